@@ -1,0 +1,33 @@
+# rlpilot: `make demo` runs the main job, `make test` runs the tests. Both set up .venv first.
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: venv demo test test-all bench clean
+
+venv: $(STAMP)
+
+$(STAMP): requirements.txt pyproject.toml
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet -r requirements.txt
+	$(BIN)/pip install --quiet --no-deps -e .
+	touch $(STAMP)
+
+demo: venv
+	$(BIN)/rlpilot demo
+
+test: venv
+	$(BIN)/python -m pytest -m "not slow" -q
+
+test-all: venv
+	$(BIN)/python -m pytest -q
+
+bench: venv
+	$(BIN)/python tools/bench_sim.py
+	$(BIN)/python tools/bench_link.py
+	$(BIN)/python tools/bench_train.py
+
+clean:
+	rm -rf $(VENV) build *.egg-info .pytest_cache

@@ -1,0 +1,56 @@
+"""The elevator servo: position saturation, rate limit and an optional first-order lag.
+
+Works on floats and numpy arrays alike (same operations, bit-identical results).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from rlpilot.sim.aircraft import Actuator
+
+Number = Any
+
+
+def clip(x: Number, lo: Number, hi: Number) -> Number:
+    """``min(max(x, lo), hi)`` for floats, ``np.clip`` for arrays (identical results)."""
+    if isinstance(x, np.ndarray) or isinstance(lo, np.ndarray) or isinstance(hi, np.ndarray):
+        return np.minimum(np.maximum(x, lo), hi)
+    return min(max(x, lo), hi)
+
+
+@dataclass(frozen=True)
+class ServoParams:
+    """Servo constants for one physics substep ``h``.
+
+    ``lag_gain`` = 1 - exp(-h/tau) (1 when there is no lag); may be an array for a batch.
+    """
+
+    limit_rad: float
+    max_step_rad: float  # rate limit * h
+    lag_gain: Number
+
+    @classmethod
+    def from_actuator(cls, act: Actuator, h: float, lag_s: Number | None = None) -> "ServoParams":
+        tau = act.lag_s if lag_s is None else lag_s
+        if isinstance(tau, np.ndarray):
+            gain = np.where(tau > 0, -np.expm1(-h / np.maximum(tau, 1e-12)), 1.0)
+        else:
+            gain = -math.expm1(-h / tau) if tau > 0 else 1.0
+        return cls(act.limit_rad, act.rate_limit_rad_s * h, gain)
+
+
+def servo_step(position: Number, command: Number, sp: ServoParams) -> Number:
+    """Advance the servo one substep toward ``command`` [rad]; returns the new position.
+
+    The command is saturated first, the move is the lag's share of the gap, clipped to the
+    rate limit. Because the target is inside the limits and the move never passes it, the
+    position never leaves ``±limit_rad`` and never moves faster than the rate limit.
+    """
+    target = clip(command, -sp.limit_rad, sp.limit_rad)
+    move = (target - position) * sp.lag_gain
+    return position + clip(move, -sp.max_step_rad, sp.max_step_rad)

@@ -1,0 +1,113 @@
+"""Disturbances: vertical gusts, sensor noise, aero-coefficient randomisation.
+
+All are off by default and drawn from a ``numpy.random.Generator`` passed in (never a
+global one), so a seed fixes every draw.
+
+Gusts: a Dryden-like vertical gust ``w_g`` as a first-order Gauss-Markov process with the
+Dryden vertical length scale, exactly discretised at the control period::
+
+    w[k+1] = a*w[k] + sigma*sqrt(1 - a^2)*n[k],   a = exp(-V*dt/L_w),  n ~ N(0, 1)
+
+It enters the dynamics as an angle-of-attack disturbance ``alpha_gust = w_g / V``.
+(The full Dryden w-spectrum is second order; the first-order form keeps its variance and
+break frequency V/L_w and is the usual simulator simplification.)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+Number = Any
+
+
+@dataclass(frozen=True)
+class GustConfig:
+    """Vertical gust process. ``sigma_m_s`` = 0 switches gusts off."""
+
+    sigma_m_s: float = 0.0
+    length_scale_m: float = 100.0
+
+    @property
+    def enabled(self) -> bool:
+        return self.sigma_m_s > 0
+
+
+@dataclass(frozen=True)
+class NoiseConfig:
+    """White Gaussian sensor noise on the measured pitch and pitch rate (1-sigma)."""
+
+    theta_deg: float = 0.0
+    q_deg_s: float = 0.0
+
+    @property
+    def enabled(self) -> bool:
+        return self.theta_deg > 0 or self.q_deg_s > 0
+
+
+GUST_PRESETS = {
+    "off": GustConfig(0.0),
+    "light": GustConfig(0.5),
+    "moderate": GustConfig(1.5),
+    "severe": GustConfig(3.0),
+}
+
+NOISE_PRESETS = {
+    "off": NoiseConfig(0.0, 0.0),
+    "low": NoiseConfig(0.02, 0.1),
+    "high": NoiseConfig(0.1, 0.5),
+}
+
+
+class GustProcess:
+    """Vertical gust state for one aircraft (shape ``()``) or a batch (shape ``(n,)``)."""
+
+    def __init__(self, cfg: GustConfig, airspeed_m_s: float, dt_s: float,
+                 rng: np.random.Generator, n: int | None = None):
+        self.cfg = cfg
+        self.airspeed = airspeed_m_s
+        self.a = math.exp(-airspeed_m_s * dt_s / cfg.length_scale_m)
+        self.b = cfg.sigma_m_s * math.sqrt(1.0 - self.a * self.a)
+        self.rng = rng
+        self.n = n
+        self.w = self._draw() * cfg.sigma_m_s if cfg.enabled else (0.0 if n is None else np.zeros(n))
+
+    def _draw(self) -> Number:
+        if self.n is None:
+            return float(self.rng.standard_normal())
+        return self.rng.standard_normal(self.n)
+
+    def alpha(self) -> Number:
+        """Current gust angle of attack [rad]."""
+        return self.w / self.airspeed
+
+    def advance(self) -> Number:
+        """Step the process one control period; returns the new gust alpha [rad]."""
+        if self.cfg.enabled:
+            self.w = self.a * self.w + self.b * self._draw()
+        return self.w / self.airspeed
+
+
+def sensor_noise(cfg: NoiseConfig, rng: np.random.Generator, n: int | None = None
+                 ) -> tuple[Number, Number]:
+    """(theta noise [rad], q noise [rad/s]) for one measurement."""
+    if not cfg.enabled:
+        return (0.0, 0.0) if n is None else (np.zeros(n), np.zeros(n))
+    if n is None:
+        a, b = rng.standard_normal(2)
+        return math.radians(cfg.theta_deg) * float(a), math.radians(cfg.q_deg_s) * float(b)
+    return (math.radians(cfg.theta_deg) * rng.standard_normal(n),
+            math.radians(cfg.q_deg_s) * rng.standard_normal(n))
+
+
+def draw_aero_scale(rng: np.random.Generator, percent: float, n: int | None = None) -> Number:
+    """Per-coefficient multipliers for (cm0, cm_alpha, cm_q, cm_de), uniform in 1 ± percent/100.
+
+    Returns a tuple of 4 floats, or an (n, 4) array for a batch.
+    """
+    if n is None:
+        return tuple(float(x) for x in 1.0 + rng.uniform(-percent, percent, 4) / 100.0)
+    return 1.0 + rng.uniform(-percent, percent, (n, 4)) / 100.0

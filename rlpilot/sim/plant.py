@@ -1,0 +1,112 @@
+"""The stateful aircraft: dynamics + servo + gusts, stepped one control period at a time.
+
+One class serves one aircraft (``n=None``: Python floats, fast for a single env or the
+SITL process) and a batch (``n=N``: numpy arrays, for vectorised training and the
+benchmark). Both call the same :func:`step_physics`, so they agree exactly.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from rlpilot.sim.actuator import ServoParams, servo_step
+from rlpilot.sim.aircraft import AircraftConfig, default_config
+from rlpilot.sim.disturbance import GustConfig, GustProcess
+from rlpilot.sim.dynamics import INTEGRATORS, PlantParams, derivatives, rk4, trim_elevator
+
+Number = Any
+
+
+def step_physics(theta: Number, q: Number, elevator: Number, command: Number,
+                 p: PlantParams, sp: ServoParams, alpha_gust: Number, h: float,
+                 substeps: int, integrator=rk4) -> tuple[Number, Number, Number]:
+    """Advance (theta, q, elevator position) by ``substeps`` physics steps of size ``h``.
+
+    Each substep first moves the servo toward ``command``, then integrates the rigid body
+    with that elevator position held (zero-order hold within the substep).
+    """
+    for _ in range(substeps):
+        elevator = servo_step(elevator, command, sp)
+        theta, q = integrator(derivatives, theta, q, elevator, p, alpha_gust, h)
+    return theta, q, elevator
+
+
+class Plant:
+    """One aircraft (``n=None``) or ``n`` aircraft in pure pitch.
+
+    State (SI): ``theta`` [rad], ``q`` [rad/s], ``elevator`` [rad] (servo position),
+    ``alpha_gust`` [rad]; ``steps`` counts control periods since reset, and
+    ``time_s = steps * dt``.
+    """
+
+    def __init__(self, cfg: AircraftConfig | None = None, n: int | None = None,
+                 aero_scale: Number = 1.0, lag_s: Number | None = None,
+                 gust: GustConfig | None = None, rng: np.random.Generator | None = None,
+                 integrator: str = "rk4"):
+        self.cfg = cfg or default_config()
+        self.n = n
+        self.dt = self.cfg.timing.dt_s
+        self.substeps = self.cfg.timing.physics_substeps
+        self.h = self.dt / self.substeps
+        self.integrator = INTEGRATORS[integrator]
+        self.rng = rng if rng is not None else np.random.default_rng()
+        self.configure(aero_scale=aero_scale, lag_s=lag_s, gust=gust)
+        self.reset()
+
+    def configure(self, aero_scale: Number = 1.0, lag_s: Number | None = None,
+                  gust: GustConfig | None = None) -> None:
+        """Set per-episode plant variations (aero scale, servo lag, gust process)."""
+        self.params = PlantParams.from_config(self.cfg, aero_scale)
+        self.servo = ServoParams.from_actuator(self.cfg.actuator, self.h, lag_s)
+        self.gust_cfg = gust or GustConfig()
+        self.gust = GustProcess(self.gust_cfg, self.cfg.flight_condition.airspeed_m_s,
+                                self.dt, self.rng, self.n)
+
+    def trim(self, theta: Number) -> Number:
+        """Trim elevator [rad] for pitch ``theta`` [rad] on this plant."""
+        return trim_elevator(theta, self.params)
+
+    def reset(self, theta: Number = 0.0, q: Number = 0.0, elevator: Number | None = None) -> None:
+        """Put the aircraft at ``theta``/``q`` with the servo at ``elevator`` (default: trim)."""
+        if self.n is not None:
+            theta = np.broadcast_to(np.asarray(theta, dtype=float), (self.n,)).copy()
+            q = np.broadcast_to(np.asarray(q, dtype=float), (self.n,)).copy()
+        else:
+            theta, q = float(theta), float(q)
+        if elevator is None:
+            elevator = self.trim(theta)
+        elif self.n is not None:
+            elevator = np.broadcast_to(np.asarray(elevator, dtype=float), (self.n,)).copy()
+        else:
+            elevator = float(elevator)
+        lim = self.servo.limit_rad
+        if self.n is None:
+            elevator = min(max(elevator, -lim), lim)
+        else:
+            elevator = np.clip(elevator, -lim, lim)
+        self.theta, self.q, self.elevator = theta, q, elevator
+        self.alpha_gust = self.gust.alpha()
+        self.steps = 0
+
+    @property
+    def time_s(self) -> float:
+        return self.steps * self.dt
+
+    def step(self, command: Number) -> None:
+        """Fly one control period with elevator ``command`` [rad] (saturated by the servo)."""
+        self.theta, self.q, self.elevator = step_physics(
+            self.theta, self.q, self.elevator, command, self.params, self.servo,
+            self.alpha_gust, self.h, self.substeps, self.integrator)
+        self.alpha_gust = self.gust.advance()
+        self.steps += 1
+
+    def q_dot(self) -> Number:
+        """Current pitch acceleration [rad/s^2]."""
+        return derivatives(self.theta, self.q, self.elevator, self.params, self.alpha_gust)[1]
+
+
+def rad(deg: float) -> float:
+    return math.radians(deg)
