@@ -1,0 +1,215 @@
+"""Live traces and recordings in Rerun (the only package that imports ``rerun``).
+
+Importing this package is cheap: ``rerun`` is imported only inside :func:`open_recording`
+(and the reader/merge helpers), so a process started without a ``--rerun-*`` flag neither
+loads the SDK nor logs anything.
+
+Typical use in a process (see docs/viz.md for the recommended call sites)::
+
+    from rlpilot import viz
+
+    viz.add_rerun_arguments(parser)            # --rerun-spawn/--rerun-connect/--rerun-save/...
+    ...
+    rec = viz.open_recording(args, role="sitl")  # None without a rerun flag
+    ...
+    if rec is not None:
+        rec.log_sim(t_s, theta_rad, q_rad_s, elevator_rad, alpha_gust_rad)
+    ...
+    if rec is not None:
+        rec.close()
+
+Units: every argument is SI (rad, rad/s, s); the recorder converts to degrees, which is what
+the entity names say (``sim/theta_deg``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import sys
+import uuid
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # pragma: no cover
+    from rlpilot.viz.recorder import Recorder
+
+log = logging.getLogger(__name__)
+
+APPLICATION_ID = "rlpilot"
+DEFAULT_CONNECT_URL = "rerun+http://127.0.0.1:9876/proxy"
+"""The local viewer's gRPC proxy (what ``rerun`` listens on by default)."""
+DEFAULT_VIEWER_PORT = 9876
+TIMELINE = "sim_time"
+"""The one timeline: simulated seconds, from the frame's time (a duration)."""
+
+ROLES = ("sitl", "autopilot", "eval", "demo")
+
+# --- entity paths: the one place they are spelled ------------------------------------------
+SIM_THETA = "sim/theta_deg"
+SIM_Q = "sim/q_deg_s"
+SIM_ELEVATOR = "sim/elevator_deg"  # the servo's actual position
+SIM_GUST = "sim/gust_deg"  # gust angle of attack, only when gusts are on
+AP_THETA_GOAL = "autopilot/theta_goal_deg"
+AP_ELEVATOR_CMD = "autopilot/elevator_cmd_deg"  # the command after ElevatorLimits
+AP_POLICY_RAW = "autopilot/policy_raw"  # the actor's raw output in [-1, 1]
+AP_LATENCY = "autopilot/decision_latency_ms"
+AP_MODE = "autopilot/mode"  # TextLog, logged when the mode changes
+EVENTS = "events"  # TextLog: failsafes, STATUSTEXT, starts/stops
+FIGURES = "figures/step_response"  # TextDocument (markdown table)
+
+SIM_ENTITIES = (SIM_THETA, SIM_Q, SIM_ELEVATOR, SIM_GUST)
+AUTOPILOT_ENTITIES = (AP_THETA_GOAL, AP_ELEVATOR_CMD, AP_POLICY_RAW, AP_LATENCY, AP_MODE)
+
+__all__ = [
+    "APPLICATION_ID",
+    "DEFAULT_CONNECT_URL",
+    "TIMELINE",
+    "Recorder",
+    "add_rerun_arguments",
+    "open_recording",
+    "rerun_requested",
+    "new_recording_id",
+    "read_recording",
+    "merge_recordings",
+    "rerun_args_for_child",
+]
+
+
+def add_rerun_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the Rerun flags to a verb's parser (sitl, autopilot, eval, demo).
+
+    Without any of ``--rerun-spawn``, ``--rerun-connect``, ``--rerun-save`` nothing is logged.
+    The sinks combine: e.g. ``--rerun-spawn --rerun-save flight.rrd`` streams live and saves.
+    """
+    g = parser.add_argument_group("Rerun (live traces and recordings)")
+    g.add_argument(
+        "--rerun-spawn", action="store_true",
+        help="start a Rerun viewer and stream to it (a warning, and logging goes on to the "
+             "other sinks, where no viewer can start)")
+    g.add_argument(
+        "--rerun-connect", nargs="?", const=DEFAULT_CONNECT_URL, default=None, metavar="URL",
+        help=f"stream to a running Rerun viewer (default {DEFAULT_CONNECT_URL})")
+    g.add_argument(
+        "--rerun-save", default=None, metavar="PATH.rrd",
+        help="save the recording to this .rrd file (open it with `rerun PATH.rrd`)")
+    g.add_argument(
+        "--recording-id", default=None, metavar="ID",
+        help="Rerun recording id shared by the processes of one flight (demo passes one to "
+             "both); default: a new random id")
+    g.add_argument(
+        "--application-id", default=APPLICATION_ID, metavar="NAME",
+        help=f"Rerun application id (default {APPLICATION_ID!r})")
+
+
+def rerun_requested(args: argparse.Namespace) -> bool:
+    """True when any Rerun sink flag was given."""
+    return bool(getattr(args, "rerun_spawn", False) or getattr(args, "rerun_connect", None)
+                or getattr(args, "rerun_save", None))
+
+
+def new_recording_id() -> str:
+    """A fresh recording id (what ``demo`` passes to both of its processes)."""
+    return str(uuid.uuid4())
+
+
+def rerun_args_for_child(args: argparse.Namespace, *, save_path: str | None = None,
+                         recording_id: str | None = None, spawn: bool = False) -> list[str]:
+    """Command-line flags that make a child process log into the same recording.
+
+    ``demo`` uses it: the child connects to the viewer the parent asked for (``spawn`` is
+    turned into a connect to the local viewer unless ``spawn=True``), saves to ``save_path``
+    if given, and shares ``recording_id`` (default ``args.recording_id``).
+    """
+    out: list[str] = []
+    if spawn and getattr(args, "rerun_spawn", False):
+        out.append("--rerun-spawn")
+    elif getattr(args, "rerun_spawn", False):
+        out += ["--rerun-connect", DEFAULT_CONNECT_URL]
+    if getattr(args, "rerun_connect", None):
+        if "--rerun-connect" not in out:
+            out += ["--rerun-connect", args.rerun_connect]
+    if save_path is not None:
+        out += ["--rerun-save", str(save_path)]
+    rid = recording_id if recording_id is not None else getattr(args, "recording_id", None)
+    if rid:
+        out += ["--recording-id", str(rid)]
+    app = getattr(args, "application_id", None)
+    if app and app != APPLICATION_ID:
+        out += ["--application-id", app]
+    return out
+
+
+def _viewer_unavailable_reason(executable: str | None = None) -> str | None:
+    """Why a viewer window cannot start here, or None if it may (checked before spawning)."""
+    exe = executable or _rerun_executable()
+    if exe is None:
+        return "the `rerun` viewer executable is not on PATH"
+    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY")
+                                                 or os.environ.get("WAYLAND_DISPLAY")):
+        return "no display (DISPLAY/WAYLAND_DISPLAY unset)"
+    return None
+
+
+def _rerun_executable() -> str | None:
+    """The `rerun` CLI: on PATH, else next to this interpreter (a venv's bin/)."""
+    import shutil
+
+    exe = shutil.which("rerun")
+    if exe:
+        return exe
+    cand = os.path.join(os.path.dirname(sys.executable), "rerun")
+    return cand if os.path.isfile(cand) and os.access(cand, os.X_OK) else None
+
+
+def open_recording(args: argparse.Namespace, role: str, *,
+                   send_blueprint: bool = True) -> "Recorder | None":
+    """Open the Recorder the flags ask for, or return None when no Rerun flag is given.
+
+    ``role`` names the process ("sitl", "autopilot", "eval", "demo"); processes of one flight
+    pass the same ``--recording-id`` (and application id) and end up in one recording.
+    ``--rerun-spawn`` where no viewer can start logs ONE warning line and logging goes on to
+    the other sinks; if there is none, None is returned.
+    """
+    if not rerun_requested(args):
+        return None
+    from rlpilot.viz.recorder import Recorder  # imports rerun
+
+    return Recorder.open(
+        role=role,
+        application_id=getattr(args, "application_id", None) or APPLICATION_ID,
+        recording_id=getattr(args, "recording_id", None),
+        spawn=bool(getattr(args, "rerun_spawn", False)),
+        connect_url=getattr(args, "rerun_connect", None),
+        save_path=getattr(args, "rerun_save", None),
+        send_blueprint=send_blueprint,
+    )
+
+
+def read_recording(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """Read a saved .rrd back with rerun's own reader: ``{entity_path: (times_s, values)}``.
+
+    Scalar entities give float arrays, text logs lists of str; times are ``sim_time`` in
+    seconds (static data gets time NaN). See :func:`rlpilot.viz.reader.read_recording`.
+    """
+    from rlpilot.viz.reader import read_recording as _read
+
+    return _read(path)
+
+
+def merge_recordings(paths: list[str | os.PathLike[str]], out_path: str | os.PathLike[str]) -> None:
+    """Merge several .rrd files (e.g. sitl's and autopilot's) into one with ``rerun rrd merge``.
+
+    Files with the same application and recording id become ONE recording in the output.
+    """
+    from rlpilot.viz.reader import merge_recordings as _merge
+
+    _merge(paths, out_path)
+
+
+def __getattr__(name: str) -> Any:  # lazy `from rlpilot.viz import Recorder`
+    if name == "Recorder":
+        from rlpilot.viz.recorder import Recorder
+
+        return Recorder
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,0 +1,334 @@
+"""The Recorder: one explicit rerun ``RecordingStream`` per process (imports rerun).
+
+Per-frame calls (``log_sim``, ``log_autopilot``) only append floats to Python lists; the
+buffered frames go to rerun as columns (``send_columns``) every ``batch_frames`` frames or
+``batch_wall_s`` wall seconds, whichever comes first, and rerun's own batcher encodes and
+writes them on its background thread. A per-frame call therefore costs about a microsecond
+and never waits on a sink (see tools/bench_viz.py). Text (mode changes, events, figures)
+is rare and logged directly.
+"""
+
+from __future__ import annotations
+
+import atexit
+import logging
+import math
+import time
+import uuid
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
+
+import rerun as rr
+import rerun.blueprint as rrb
+
+from rlpilot import viz as _v
+
+log = logging.getLogger(__name__)
+
+_RAD2DEG = 180.0 / math.pi
+
+# name, colour (RGB) and width of each scalar series; logged once, static.
+_STYLE: dict[str, tuple[str, tuple[int, int, int], float]] = {
+    _v.SIM_THETA: ("θ (truth)", (31, 119, 180), 2.0),
+    _v.AP_THETA_GOAL: ("θ goal", (214, 39, 40), 1.5),
+    _v.SIM_Q: ("q (truth)", (44, 160, 44), 2.0),
+    _v.SIM_ELEVATOR: ("elevator (servo actual)", (31, 119, 180), 2.0),
+    _v.AP_ELEVATOR_CMD: ("elevator command (after limits)", (255, 127, 14), 1.5),
+    _v.SIM_GUST: ("gust α", (127, 127, 127), 1.0),
+    _v.AP_POLICY_RAW: ("policy raw output", (148, 103, 189), 1.0),
+    _v.AP_LATENCY: ("decision latency", (140, 86, 75), 1.0),
+}
+
+_LEVELS = {
+    "trace": "TRACE", "debug": "DEBUG", "info": "INFO", "warn": "WARN", "warning": "WARN",
+    "error": "ERROR", "critical": "CRITICAL",
+}
+
+
+def default_blueprint() -> rrb.Blueprint:
+    """The layout sent with every recording: pitch, pitch rate, elevator, latency, events."""
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(
+                rrb.TimeSeriesView(name="Pitch θ and θ goal (deg)", origin="/",
+                                   contents=[f"/{_v.SIM_THETA}", f"/{_v.AP_THETA_GOAL}"]),
+                rrb.TimeSeriesView(name="Pitch rate q (deg/s)", origin="/",
+                                   contents=[f"/{_v.SIM_Q}"]),
+                rrb.TimeSeriesView(name="Elevator: command vs servo (deg)", origin="/",
+                                   contents=[f"/{_v.AP_ELEVATOR_CMD}", f"/{_v.SIM_ELEVATOR}"]),
+                row_shares=[3, 2, 2],
+            ),
+            rrb.Vertical(
+                rrb.TimeSeriesView(name="Decision latency (ms)", origin="/",
+                                   contents=[f"/{_v.AP_LATENCY}"]),
+                rrb.TimeSeriesView(name="Policy raw / gust", origin="/",
+                                   contents=[f"/{_v.AP_POLICY_RAW}", f"/{_v.SIM_GUST}"]),
+                rrb.TextLogView(name="Events and mode", origin="/",
+                                contents=[f"/{_v.EVENTS}/**", f"/{_v.AP_MODE}"]),
+                rrb.TextDocumentView(name="Step response", origin="/",
+                                     contents=[f"/{_v.FIGURES}"]),
+                row_shares=[1, 1, 2, 2],
+            ),
+            column_shares=[3, 2],
+        ),
+        rrb.TimePanel(state="collapsed"),
+        collapse_panels=False,
+    )
+
+
+class _Column:
+    """A buffered scalar series: times (s) and values, sent as one column."""
+
+    __slots__ = ("path", "times", "values")
+
+    def __init__(self, path: str) -> None:
+        self.path = path
+        self.times: list[float] = []
+        self.values: list[float] = []
+
+
+class Recorder:
+    """Logs one process's part of a flight into a rerun recording.
+
+    Arguments are SI; entity values are degrees (``*_deg``), ms, or raw. Every method is
+    safe to call at the control rate. Build it with :func:`rlpilot.viz.open_recording`.
+    """
+
+    def __init__(self, stream: rr.RecordingStream, *, role: str, sinks: Sequence[str] = (),
+                 batch_frames: int = 64, batch_wall_s: float = 0.05) -> None:
+        self.stream = stream
+        self.role = role
+        self.sinks = tuple(sinks)
+        self.batch_frames = int(batch_frames)
+        self.batch_wall_s = float(batch_wall_s)
+        self._cols = {p: _Column(p) for p in _STYLE}
+        self._c_theta = self._cols[_v.SIM_THETA]
+        self._c_q = self._cols[_v.SIM_Q]
+        self._c_elev = self._cols[_v.SIM_ELEVATOR]
+        self._c_gust = self._cols[_v.SIM_GUST]
+        self._c_goal = self._cols[_v.AP_THETA_GOAL]
+        self._c_cmd = self._cols[_v.AP_ELEVATOR_CMD]
+        self._c_raw = self._cols[_v.AP_POLICY_RAW]
+        self._c_lat = self._cols[_v.AP_LATENCY]
+        self._pending = 0
+        self._last_flush = time.monotonic()
+        self._mode: str | None = None
+        self._closed = False
+        self._log_styling()
+        atexit.register(self.close)
+
+    # -- construction ------------------------------------------------------------------------
+    @classmethod
+    def open(cls, *, role: str, application_id: str = _v.APPLICATION_ID,
+             recording_id: str | None = None, spawn: bool = False,
+             connect_url: str | None = None, save_path: str | None = None,
+             send_blueprint: bool = True, port: int = _v.DEFAULT_VIEWER_PORT) -> Recorder | None:
+        """Create the stream and its sinks; None if no sink is left (spawn failed alone)."""
+        rid = str(recording_id) if recording_id else str(uuid.uuid4())
+        stream = rr.RecordingStream(application_id, recording_id=rid)
+        sinks: list[Any] = []
+        names: list[str] = []
+        urls: list[str] = []
+        if spawn:
+            reason = _v._viewer_unavailable_reason()
+            if reason is None:
+                try:
+                    stream.spawn(port=port, connect=False, hide_welcome_screen=True)
+                except Exception as exc:  # noqa: BLE001 - any spawn failure is the same to us
+                    reason = f"{type(exc).__name__}: {exc}"
+            if reason is None:
+                urls.append(f"rerun+http://127.0.0.1:{port}/proxy")
+                names.append(f"spawned viewer :{port}")
+            else:
+                others = [s for s, on in (("--rerun-connect", connect_url),
+                                          ("--rerun-save", save_path)) if on]
+                cont = (f"logging goes on to {' and '.join(others)}" if others
+                        else "nothing will be logged")
+                log.warning("--rerun-spawn: cannot start a Rerun viewer (%s); %s", reason, cont)
+        if connect_url and connect_url not in urls:
+            urls.append(connect_url)
+            names.append(f"viewer {connect_url}")
+        for url in urls:
+            sinks.append(rr.GrpcSink(url))
+        if save_path:
+            sinks.append(rr.FileSink(str(save_path)))
+            names.append(f"file {save_path}")
+        if not sinks:
+            stream.disconnect()
+            return None
+        stream.set_sinks(*sinks, default_blueprint=default_blueprint() if send_blueprint else None)
+        rec = cls(stream, role=role, sinks=names)
+        log.info("rerun: %s logging recording %s (%s) to %s", role, rid, application_id,
+                 ", ".join(names))
+        return rec
+
+    @property
+    def recording_id(self) -> str:
+        return str(self.stream.get_recording_id())
+
+    def _log_styling(self) -> None:
+        for path, (name, color, width) in _STYLE.items():
+            self.stream.log(path, rr.SeriesLines(names=name, colors=[color], widths=width),
+                            static=True)
+
+    # -- per frame ---------------------------------------------------------------------------
+    def log_sim(self, t_s: float, theta_rad: float, q_rad_s: float, elevator_rad: float,
+                alpha_gust_rad: float | None = None) -> None:
+        """The simulator's truth at frame time ``t_s``: pitch, pitch rate, servo position, gust."""
+        t = float(t_s)
+        c = self._c_theta
+        c.times.append(t)
+        c.values.append(float(theta_rad) * _RAD2DEG)
+        c = self._c_q
+        c.times.append(t)
+        c.values.append(float(q_rad_s) * _RAD2DEG)
+        c = self._c_elev
+        c.times.append(t)
+        c.values.append(float(elevator_rad) * _RAD2DEG)
+        if alpha_gust_rad is not None:
+            c = self._c_gust
+            c.times.append(t)
+            c.values.append(float(alpha_gust_rad) * _RAD2DEG)
+        self._tick()
+
+    def log_autopilot(self, t_s: float, theta_goal_rad: float, elevator_cmd_rad: float,
+                      policy_raw: float | Sequence[float] | None, latency_ms: float | None,
+                      mode: str | None) -> None:
+        """One decision: goal, command after limits, raw policy output, latency, mode.
+
+        ``policy_raw`` None (a classical controller) and ``latency_ms`` None are skipped;
+        ``mode`` is logged as text when it changes.
+        """
+        t = float(t_s)
+        c = self._c_goal
+        c.times.append(t)
+        c.values.append(float(theta_goal_rad) * _RAD2DEG)
+        c = self._c_cmd
+        c.times.append(t)
+        c.values.append(float(elevator_cmd_rad) * _RAD2DEG)
+        if policy_raw is not None:
+            if not isinstance(policy_raw, (float, int)):
+                policy_raw = _first(policy_raw)
+            c = self._c_raw
+            c.times.append(t)
+            c.values.append(float(policy_raw))
+        if latency_ms is not None:
+            c = self._c_lat
+            c.times.append(t)
+            c.values.append(float(latency_ms))
+        if mode is not None and mode != self._mode:
+            self._mode = mode
+            self.stream.set_time(_v.TIMELINE, duration=t)
+            self.stream.log(_v.AP_MODE, rr.TextLog(str(mode), level="INFO"))
+        self._tick()
+
+    def _tick(self) -> None:
+        self._pending += 1
+        if self._pending >= self.batch_frames:
+            self.flush_buffers()
+        elif self._pending & 7 == 0 and time.monotonic() - self._last_flush >= self.batch_wall_s:
+            self.flush_buffers()
+
+    # -- rare --------------------------------------------------------------------------------
+    def log_event(self, t_s: float, text: str, level: str = "info") -> None:
+        """A failsafe, STATUSTEXT or start/stop event on ``events/<role>``."""
+        lvl = _LEVELS.get(str(level).lower())
+        if lvl is None:
+            raise ValueError(f"expected level in {sorted(_LEVELS)}, got {level!r}")
+        self.stream.set_time(_v.TIMELINE, duration=float(t_s))
+        self.stream.log(f"{_v.EVENTS}/{self.role}", rr.TextLog(str(text), level=lvl))
+
+    def log_figures(self, table: Mapping[str, Any] | Iterable[Mapping[str, Any]], *,
+                    title: str = "Step response", t_s: float | None = None) -> None:
+        """The step-response figures of eval/demo as a markdown table (``figures/step_response``).
+
+        ``table``: rows (an iterable of dicts with the same keys), a dict of columns
+        (``{"overshoot_pct": [..], ...}``), or a dict of rows (``{"0→3°": {...}, ...}``).
+        Static unless ``t_s`` is given.
+        """
+        md = f"# {title}\n\n" + to_markdown(table)
+        if t_s is None:
+            self.stream.log(_v.FIGURES, rr.TextDocument(md, media_type="text/markdown"),
+                            static=True)
+        else:
+            self.stream.set_time(_v.TIMELINE, duration=float(t_s))
+            self.stream.log(_v.FIGURES, rr.TextDocument(md, media_type="text/markdown"))
+
+    def flush_buffers(self) -> None:
+        """Hand the buffered frames to rerun (non-blocking: rerun encodes in the background)."""
+        self._pending = 0
+        self._last_flush = time.monotonic()
+        for c in self._cols.values():
+            if c.times:
+                self.stream.send_columns(
+                    c.path, indexes=[rr.TimeColumn(_v.TIMELINE, duration=c.times)],
+                    columns=rr.Scalars.columns(scalars=c.values))
+                c.times = []
+                c.values = []
+
+    def close(self, timeout_s: float = 10.0) -> None:
+        """Send what is buffered, flush every sink and finish the file (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            atexit.unregister(self.close)
+        except Exception:  # noqa: BLE001
+            pass
+        try:
+            self.flush_buffers()
+            self.stream.flush(timeout_sec=timeout_s)
+        finally:
+            self.stream.disconnect()
+
+    def __enter__(self) -> Recorder:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _first(x: Any) -> float:
+    try:
+        import numpy as np
+
+        a = np.asarray(x, dtype=float).ravel()
+        return float(a[0]) if a.size else math.nan
+    except Exception:  # noqa: BLE001
+        return math.nan
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        if math.isnan(v):
+            return "–"
+        return f"{v:.4g}"
+    return str(v)
+
+
+def to_markdown(table: Mapping[str, Any] | Iterable[Mapping[str, Any]]) -> str:
+    """Render rows / columns / named rows as a GitHub markdown table."""
+    rows: list[dict[str, Any]]
+    if isinstance(table, Mapping):
+        vals = list(table.values())
+        if vals and all(isinstance(v, Mapping) for v in vals):
+            rows = [{"": k, **dict(v)} for k, v in table.items()]
+        elif vals and all(isinstance(v, (list, tuple)) or hasattr(v, "__len__") and
+                          not isinstance(v, str) for v in vals):
+            n = max(len(v) for v in vals)
+            rows = [{k: (v[i] if i < len(v) else "") for k, v in table.items()} for i in range(n)]
+        else:
+            rows = [dict(table)]
+    else:
+        rows = [dict(r) for r in table]
+    if not rows:
+        return "(no rows)\n"
+    keys: list[str] = []
+    for r in rows:
+        for k in r:
+            if k not in keys:
+                keys.append(k)
+    lines = ["| " + " | ".join(str(k) for k in keys) + " |",
+             "|" + "|".join("---" for _ in keys) + "|"]
+    lines += ["| " + " | ".join(_fmt(r.get(k, "")) for k in keys) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
