@@ -109,6 +109,22 @@ class Observer:
         """Observation for measured ``theta`` [rad], ``q`` [rad/s], the goal [rad] and the
         previous elevator command [rad]; advances the integral by one frame."""
         s = self.spec
+        if self.n is None and s.layout == "default":  # the hot path: one aircraft, floats
+            err_deg = (theta_goal - theta) * DEG
+            if -s.int_band_deg < err_deg < s.int_band_deg:
+                i = self.integral + err_deg * self.dt
+                m = s.int_max_deg_s
+                self.integral = i = m if i > m else (-m if i < -m else i)
+            else:
+                i = self.integral
+            c = s.clip
+            e = err_deg / s.err_scale_deg
+            qs = q * DEG / s.q_scale_deg_s
+            return np.array((c if e > c else (-c if e < -c else e),
+                             c if qs > c else (-c if qs < -c else qs),
+                             i / s.int_max_deg_s,
+                             cmd_prev * DEG / s.cmd_scale_deg,
+                             theta_goal * DEG / s.goal_scale_deg), dtype=np.float32)
         err_deg = (theta_goal - theta) * DEG
         inside = abs(err_deg) < s.int_band_deg
         if self.n is None:

@@ -17,9 +17,16 @@ Number = Any
 
 
 def clip(x: Number, lo: Number, hi: Number) -> Number:
-    """``min(max(x, lo), hi)`` for floats, ``np.clip`` for arrays (identical results)."""
+    """``min(max(x, lo), hi)`` for floats, ``np.minimum(np.maximum(...))`` for arrays
+    (identical results; NaN propagates in both)."""
+    if type(x) is float and type(lo) is float and type(hi) is float:
+        if x != x:
+            return x
+        return lo if x < lo else (hi if x > hi else x)
     if isinstance(x, np.ndarray) or isinstance(lo, np.ndarray) or isinstance(hi, np.ndarray):
         return np.minimum(np.maximum(x, lo), hi)
+    if x != x:
+        return x
     return min(max(x, lo), hi)
 
 

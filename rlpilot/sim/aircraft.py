@@ -93,7 +93,7 @@ class Timing:
     """Control period and physics substeps (PyFlyt's physics/control ratio)."""
 
     dt_s: float = 0.02
-    physics_substeps: int = 4
+    physics_substeps: int = 2
 
 
 @dataclass(frozen=True)

@@ -33,7 +33,8 @@ class GustConfig:
 
     @property
     def enabled(self) -> bool:
-        return self.sigma_m_s > 0
+        """True if any aircraft has gusts (``sigma_m_s`` may be a per-aircraft array)."""
+        return bool(np.any(np.asarray(self.sigma_m_s) > 0))
 
 
 @dataclass(frozen=True)
@@ -73,7 +74,8 @@ class GustProcess:
         self.b = cfg.sigma_m_s * math.sqrt(1.0 - self.a * self.a)
         self.rng = rng
         self.n = n
-        self.w = self._draw() * cfg.sigma_m_s if cfg.enabled else (0.0 if n is None else np.zeros(n))
+        self.enabled = cfg.enabled
+        self.w = self._draw() * cfg.sigma_m_s if self.enabled else (0.0 if n is None else np.zeros(n))
 
     def _draw(self) -> Number:
         if self.n is None:
@@ -86,7 +88,7 @@ class GustProcess:
 
     def advance(self) -> Number:
         """Step the process one control period; returns the new gust alpha [rad]."""
-        if self.cfg.enabled:
+        if self.enabled:
             self.w = self.a * self.w + self.b * self._draw()
         return self.w / self.airspeed
 

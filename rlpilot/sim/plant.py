@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from rlpilot.sim.actuator import ServoParams, servo_step
+from rlpilot.sim.actuator import ServoParams, clip, servo_step
 from rlpilot.sim.aircraft import AircraftConfig, default_config
 from rlpilot.sim.disturbance import GustConfig, GustProcess
 from rlpilot.sim.dynamics import INTEGRATORS, PlantParams, derivatives, rk4, trim_elevator
@@ -28,9 +28,35 @@ def step_physics(theta: Number, q: Number, elevator: Number, command: Number,
     Each substep first moves the servo toward ``command``, then integrates the rigid body
     with that elevator position held (zero-order hold within the substep).
     """
+    if integrator is not rk4:
+        for _ in range(substeps):
+            elevator = servo_step(elevator, command, sp)
+            theta, q = integrator(derivatives, theta, q, elevator, p, alpha_gust, h)
+        return theta, q, elevator
+    # RK4 fused with the pitch ODE and the servo: the same arithmetic as
+    # servo_step + rk4(derivatives, ...) with the calls unrolled (a test checks they agree).
+    # The moment is linear: q_dot = k*(c + ca*theta + cq*q), c = cm0 + ca*alpha_gust + cm_de*de.
+    k, ca, cq, cde = p.k_per_s2, p.cm_alpha, p.cm_q_eff, p.cm_de
+    hh = 0.5 * h
+    h6 = h / 6.0
+    lim, step_max, gain = sp.limit_rad, sp.max_step_rad, sp.lag_gain
+    target = clip(command, -lim, lim)  # servo saturation (the command is held over the period)
+    cg = p.cm0 + ca * alpha_gust
     for _ in range(substeps):
-        elevator = servo_step(elevator, command, sp)
-        theta, q = integrator(derivatives, theta, q, elevator, p, alpha_gust, h)
+        elevator = elevator + clip((target - elevator) * gain, -step_max, step_max)
+        c = cg + cde * elevator
+        k1q = k * (c + ca * theta + cq * q)
+        t2 = theta + hh * q
+        q2 = q + hh * k1q
+        k2q = k * (c + ca * t2 + cq * q2)
+        t3 = theta + hh * q2
+        q3 = q + hh * k2q
+        k3q = k * (c + ca * t3 + cq * q3)
+        t4 = theta + h * q3
+        q4 = q + h * k3q
+        k4q = k * (c + ca * t4 + cq * q4)
+        theta = theta + h6 * (q + 2.0 * q2 + 2.0 * q3 + q4)
+        q = q + h6 * (k1q + 2.0 * k2q + 2.0 * k3q + k4q)
     return theta, q, elevator
 
 
