@@ -143,7 +143,7 @@ def rerun_args_for_child(args: argparse.Namespace, *, save_path: str | None = No
 def _viewer_unavailable_reason(executable: str | None = None) -> str | None:
     """Why a viewer window cannot start here, or None if it may (checked before spawning)."""
     exe = executable or _rerun_executable()
-    if exe is None:
+    if not exe:
         return "the `rerun` viewer executable is not on PATH"
     if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY")
                                                  or os.environ.get("WAYLAND_DISPLAY")):

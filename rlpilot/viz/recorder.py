@@ -13,6 +13,10 @@ from __future__ import annotations
 import atexit
 import logging
 import math
+import os
+import socket
+import subprocess
+import tempfile
 import time
 import uuid
 from collections.abc import Iterable, Mapping, Sequence
@@ -130,12 +134,10 @@ class Recorder:
         names: list[str] = []
         urls: list[str] = []
         if spawn:
-            reason = _v._viewer_unavailable_reason()
+            exe = _v._rerun_executable()
+            reason = _v._viewer_unavailable_reason(exe)
             if reason is None:
-                try:
-                    stream.spawn(port=port, connect=False, hide_welcome_screen=True)
-                except Exception as exc:  # noqa: BLE001 - any spawn failure is the same to us
-                    reason = f"{type(exc).__name__}: {exc}"
+                reason = spawn_viewer(exe, port)
             if reason is None:
                 urls.append(f"rerun+http://127.0.0.1:{port}/proxy")
                 names.append(f"spawned viewer :{port}")
@@ -278,6 +280,9 @@ class Recorder:
         try:
             self.flush_buffers()
             self.stream.flush(timeout_sec=timeout_s)
+        except Exception as exc:  # noqa: BLE001 - e.g. a viewer that went away; the file is fine
+            first = (str(exc).strip().splitlines() or [""])[0]
+            log.warning("rerun: %s could not flush every sink (%s)", self.role, first)
         finally:
             self.stream.disconnect()
 
@@ -286,6 +291,62 @@ class Recorder:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _port_open(port: int, host: str = "127.0.0.1", timeout_s: float = 0.2) -> bool:
+    try:
+        with socket.create_connection((host, port), timeout=timeout_s):
+            return True
+    except OSError:
+        return False
+
+
+def spawn_viewer(exe: str, port: int = _v.DEFAULT_VIEWER_PORT, *, timeout_s: float = 15.0,
+                 alive_s: float = 1.5) -> str | None:
+    """Start a detached Rerun viewer listening on ``port``; None on success, else why not.
+
+    A viewer already listening on the port is used as it is. The viewer binds its port
+    before it opens its window, so success is: the port accepts connections and the process
+    is still alive ``alive_s`` after starting (a viewer without a display dies at once).
+    """
+    if _port_open(port):
+        return None
+    errf = tempfile.TemporaryFile()
+    env = dict(os.environ, RERUN_APP_ONLY="true")
+    try:
+        proc = subprocess.Popen(
+            [exe, "--port", str(port), "--expect-data-soon", "--hide-welcome-screen"],
+            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=errf, env=env,
+            start_new_session=True)
+    except OSError as exc:
+        errf.close()
+        return f"{type(exc).__name__}: {exc}"
+    t0 = time.monotonic()
+    reason: str | None = "the viewer did not listen on port %d within %.0f s" % (port, timeout_s)
+    while time.monotonic() - t0 < timeout_s:
+        rc = proc.poll()
+        if rc is not None:
+            errf.seek(0)
+            lines = [ln for ln in errf.read().decode(errors="replace").splitlines()
+                     if "Error" in ln or "error" in ln]
+            detail = _strip_ansi(lines[-1]).strip() if lines else "no message"
+            reason = f"the viewer exited with code {rc}: {detail}"
+            break
+        if time.monotonic() - t0 >= alive_s and _port_open(port):
+            reason = None
+            break
+        time.sleep(0.05)
+    if reason is not None and proc.poll() is None:  # never leave a half-started viewer behind
+        proc.kill()
+        proc.wait(timeout=5)
+    errf.close()
+    return reason
+
+
+def _strip_ansi(s: str) -> str:
+    import re
+
+    return re.sub(r"\x1b\[[0-9;]*m", "", s)
 
 
 def _first(x: Any) -> float:
