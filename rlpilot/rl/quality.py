@@ -1,0 +1,60 @@
+"""The quality bar for a shipped pitch policy, as code (issue 3), and a score to rank
+checkpoints by during training (0 = meets the bar; lower is better)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any
+
+from rlpilot.evaluate.runner import run_scenario, summarise
+
+
+@dataclass(frozen=True)
+class Bar:
+    settle_s: float = 1.5
+    settle_5deg_s: float = 1.0
+    overshoot_pct: float = 5.0
+    sse_deg: float = 0.05
+    tv_factor_vs_lqr: float = 1.5
+
+
+@lru_cache(maxsize=4)
+def lqr_tv(scenario: str = "nominal") -> float:
+    """Worst elevator total variation [deg/s] of the LQR baseline on ``scenario``."""
+    return float(summarise(run_scenario("lqr", scenario, keep_traces=False))["worst"]["elevator_tv_deg_s"])
+
+
+def check(summary: dict[str, Any], bar: Bar = Bar(), scenario: str = "nominal") -> dict[str, Any]:
+    """Per-figure pass/fail of a nominal-scenario summary against the bar."""
+    w = summary["worst"]
+    rows = {r["goal_deg"]: r for r in summary["per_goal"]}
+    s5 = rows.get(5.0, {}).get("settling_time_s")
+    tv_limit = bar.tv_factor_vs_lqr * lqr_tv(scenario)
+    items = {
+        "settling_time_s": (w["settling_time_s"], bar.settle_s),
+        "settling_5deg_s": (math.inf if s5 is None else s5, bar.settle_5deg_s),
+        "overshoot_pct": (w["overshoot_pct"] or 0.0, bar.overshoot_pct),
+        "sse_deg": (w["sse_deg"], bar.sse_deg),
+        "elevator_tv_deg_s": (w["elevator_tv_deg_s"], tv_limit),
+    }
+    out = {k: {"value": v, "limit": lim, "ok": v is not None and v <= lim} for k, (v, lim) in items.items()}
+    out["ok"] = all(x["ok"] for x in out.values() if isinstance(x, dict))
+    return out
+
+
+def score(summary: dict[str, Any], bar: Bar = Bar()) -> float:
+    """Sum of relative excesses over the bar (0 when met) plus a small tie-breaker that
+    prefers faster settling and smaller error."""
+    c = check(summary, bar)
+    total = 0.0
+    for k, v in c.items():
+        if not isinstance(v, dict):
+            continue
+        val = v["value"]
+        val = 1e3 if val is None or not math.isfinite(val) else val
+        total += max(0.0, val / v["limit"] - 1.0)
+    m = summary["mean"]
+    tie = 0.01 * ((m.get("settling_time_s") or 3.0) / bar.settle_s + (m.get("sse_deg") or 1.0) / bar.sse_deg)
+    return total + tie

@@ -1,0 +1,353 @@
+"""``rlpilot train``: stable-baselines3 training that exports the policy file the autopilot flies.
+
+Algorithms: DDPG (as in the thesis), TD3, SAC, PPO, A2C. SB3 has no A3C: A2C with K
+parallel environments (``--n-envs K``) is its synchronous form, which is what we offer.
+
+Presets are data (:data:`TRAIN_PRESETS`): ``seed`` = the thesis' final agent (§5.4/§6.1),
+``default`` = the best we know (rate action, integral-aware observation, domain
+randomisation, CAPS smoothness in the actor loss for the off-policy algorithms).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import logging
+import math
+import shlex
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rlpilot.rl.task import TaskConfig, get_task
+
+log = logging.getLogger(__name__)
+
+ALGOS = ("ddpg", "td3", "sac", "ppo", "a2c")
+PRESETS = ("seed", "default")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything that defines a training run (stored in the policy file)."""
+
+    algo: str = "ddpg"
+    """ddpg | td3 | sac | ppo | a2c"""
+    preset: str = "default"
+    """the task/hyper-parameter preset this config came from"""
+    task: str = "default"
+    """task preset (rl/task.py): observation, action mode, reward, episodes, randomisation"""
+    timesteps: int = 150_000
+    """environment steps (summed over the parallel environments)"""
+    n_envs: int = 8
+    """parallel environments in one batched VecEnv"""
+    seed: int = 0
+    """seeds the environments and the networks"""
+    gamma: float = 0.98
+    """discount factor"""
+    learning_rate: float = 1e-3
+    """Adam learning rate (actor and critic)"""
+    actor_net: tuple[int, ...] = (64, 64)
+    """hidden layer widths of the actor"""
+    critic_net: tuple[int, ...] = (256, 256)
+    """hidden layer widths of the critic / value function"""
+    batch_size: int = 256
+    """minibatch size (off-policy) or PPO minibatch size"""
+    buffer_size: int = 300_000
+    """replay buffer capacity (off-policy)"""
+    learning_starts: int = 2_000
+    """random-action steps before learning starts (off-policy)"""
+    train_freq: int = 1
+    """vector steps between updates (off-policy)"""
+    gradient_steps: int = 4
+    """gradient steps per update (off-policy)"""
+    tau: float = 0.005
+    """target network soft-update rate (off-policy)"""
+    action_noise: float = 0.2
+    """std of Gaussian exploration noise (DDPG/TD3), in action units"""
+    caps_lambda_t: float = 0.0
+    """CAPS temporal smoothness weight (off-policy; 0 = off)"""
+    caps_lambda_s: float = 0.0
+    """CAPS spatial smoothness weight (off-policy; 0 = off)"""
+    caps_sigma_s: float = 0.05
+    """CAPS spatial neighbourhood std, in observation units"""
+    n_steps: int = 256
+    """rollout length per environment (PPO/A2C)"""
+    ent_coef: float = 0.0
+    """entropy coefficient (PPO/A2C)"""
+    eval_every: int = 10_000
+    """environment steps between step-response evaluations (best checkpoint kept)"""
+    torch_threads: int = 1
+    """torch intra-op threads (small networks run fastest on one)"""
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["actor_net"], d["critic_net"] = list(self.actor_net), list(self.critic_net)
+        return d
+
+
+_SEED_COMMON = dict(
+    preset="seed", task="seed", gamma=0.99, learning_rate=1e-4, buffer_size=1_000_000,
+    # §5.4/§6.1: "300 neurons in each layer for the actor and 400 ... in the critic"
+    # (§4.4 says the opposite; we follow the final agent's description).
+    actor_net=(300, 300), critic_net=(400, 400), n_envs=1, batch_size=128,
+    learning_starts=1_000, gradient_steps=1, action_noise=0.1, timesteps=100_000)
+
+TRAIN_PRESETS: dict[tuple[str, str], TrainConfig] = {
+    ("seed", "ddpg"): TrainConfig(algo="ddpg", **_SEED_COMMON),
+    ("seed", "td3"): TrainConfig(algo="td3", **_SEED_COMMON),
+    ("seed", "sac"): TrainConfig(algo="sac", **_SEED_COMMON),
+    ("seed", "ppo"): TrainConfig(algo="ppo", **{**_SEED_COMMON, "n_envs": 8, "batch_size": 256}),
+    ("seed", "a2c"): TrainConfig(algo="a2c", **{**_SEED_COMMON, "n_envs": 8, "n_steps": 8}),
+    ("default", "ddpg"): TrainConfig(algo="ddpg", caps_lambda_t=0.5, caps_lambda_s=0.5),
+    ("default", "td3"): TrainConfig(algo="td3", caps_lambda_t=0.5, caps_lambda_s=0.5),
+    ("default", "sac"): TrainConfig(algo="sac", caps_lambda_t=0.5, caps_lambda_s=0.5),
+    ("default", "ppo"): TrainConfig(algo="ppo", learning_rate=3e-4, gamma=0.98, n_envs=16,
+                                    n_steps=256, batch_size=512, timesteps=1_000_000),
+    ("default", "a2c"): TrainConfig(algo="a2c", learning_rate=7e-4, gamma=0.98, n_envs=16,
+                                    n_steps=8, timesteps=1_000_000),
+}
+
+
+def get_train_config(preset: str, algo: str, **overrides: Any) -> TrainConfig:
+    if preset not in PRESETS:
+        raise ValueError(f"expected --preset in {PRESETS}, got {preset!r}")
+    if algo not in ALGOS:
+        raise ValueError(f"expected --algo in {ALGOS}, got {algo!r}")
+    cfg = TRAIN_PRESETS[(preset, algo)]
+    clean = {k: v for k, v in overrides.items() if v is not None}
+    return dataclasses.replace(cfg, **clean) if clean else cfg
+
+
+# -- model construction --------------------------------------------------------------------
+
+def make_model(cfg: TrainConfig, env: Any, verbose: int = 0) -> Any:
+    """The SB3 model for ``cfg`` on ``env`` (a VecEnv)."""
+    from stable_baselines3 import A2C, PPO
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    from rlpilot.rl.caps import CapsDDPG, CapsSAC, CapsTD3
+
+    common = dict(gamma=cfg.gamma, learning_rate=cfg.learning_rate, seed=cfg.seed,
+                  verbose=verbose, device="cpu")
+    if cfg.algo in ("ddpg", "td3", "sac"):
+        off = dict(buffer_size=cfg.buffer_size, learning_starts=cfg.learning_starts,
+                   batch_size=cfg.batch_size, tau=cfg.tau, train_freq=cfg.train_freq,
+                   gradient_steps=cfg.gradient_steps,
+                   policy_kwargs=dict(net_arch=dict(pi=list(cfg.actor_net), qf=list(cfg.critic_net))))
+        if cfg.algo == "sac":
+            model = CapsSAC("MlpPolicy", env, **common, **off)
+        else:
+            noise = NormalActionNoise(np.zeros(1), cfg.action_noise * np.ones(1))
+            cls = CapsDDPG if cfg.algo == "ddpg" else CapsTD3
+            model = cls("MlpPolicy", env, action_noise=noise, **common, **off)
+        model.configure_caps(cfg.caps_lambda_t, cfg.caps_lambda_s, cfg.caps_sigma_s)
+        return model
+    pk = dict(net_arch=dict(pi=list(cfg.actor_net), vf=list(cfg.critic_net)))
+    if cfg.algo == "ppo":
+        return PPO("MlpPolicy", env, n_steps=cfg.n_steps, batch_size=cfg.batch_size,
+                   ent_coef=cfg.ent_coef, policy_kwargs=pk, **common)
+    return A2C("MlpPolicy", env, n_steps=cfg.n_steps, ent_coef=cfg.ent_coef, policy_kwargs=pk, **common)
+
+
+def load_model(cfg: TrainConfig, path: Path, env: Any) -> Any:
+    from stable_baselines3 import A2C, PPO
+
+    from rlpilot.rl.caps import CapsDDPG, CapsSAC, CapsTD3
+
+    cls = {"ddpg": CapsDDPG, "td3": CapsTD3, "sac": CapsSAC, "ppo": PPO, "a2c": A2C}[cfg.algo]
+    model = cls.load(path, env=env, device="cpu")
+    if hasattr(model, "configure_caps"):
+        model.configure_caps(cfg.caps_lambda_t, cfg.caps_lambda_s, cfg.caps_sigma_s)
+    return model
+
+
+# -- evaluation during training --------------------------------------------------------------
+
+def evaluate_model(model: Any, meta: dict[str, Any], scenario: str = "nominal") -> dict[str, Any]:
+    """Fly the model's current deterministic actor through ``scenario``; summary + bar check."""
+    from rlpilot.autopilot.policy_file import PolicyController
+    from rlpilot.evaluate.runner import run_scenario, summarise, jsonable
+    from rlpilot.rl.export import to_policy
+    from rlpilot.rl import quality
+
+    pol = to_policy(model, meta)
+    s = summarise(run_scenario(PolicyController(pol), scenario, keep_traces=False))
+    return {"summary": jsonable(s), "score": quality.score(s), "bar": jsonable(quality.check(s))}
+
+
+def _make_callback(cfg: TrainConfig, meta: dict[str, Any], run_dir: Path, out: Path, state: dict):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class StepResponseEval(BaseCallback):
+        """Every ``eval_every`` steps: evaluate, keep the best policy, save a checkpoint."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.next_eval = state.get("next_eval", cfg.eval_every)
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps >= self.next_eval:
+                self.next_eval += cfg.eval_every
+                state["next_eval"] = self.next_eval
+                self._evaluate()
+            return True
+
+        def _evaluate(self) -> None:
+            from rlpilot.rl.export import export_policy
+
+            res = evaluate_model(self.model, meta)
+            w = res["summary"]["worst"]
+            self.logger.record("eval/score", res["score"])
+            for k in ("settling_time_s", "overshoot_pct", "sse_deg", "elevator_tv_deg_s"):
+                v = w.get(k)
+                self.logger.record(f"eval/{k}", float("nan") if v is None else v)
+            best = state.get("best_score", math.inf)
+            log.info("eval @%d: score %.3f settle %s s, overshoot %s %%, sse %s deg, tv %s deg/s%s",
+                     self.num_timesteps, res["score"], _fmt(w.get("settling_time_s")),
+                     _fmt(w.get("overshoot_pct")), _fmt(w.get("sse_deg"), 3),
+                     _fmt(w.get("elevator_tv_deg_s")), " (best)" if res["score"] < best else "")
+            if res["score"] < best:
+                state["best_score"] = res["score"]
+                state["best_step"] = self.num_timesteps
+                state["best_eval"] = res
+                m = dict(meta, timesteps=self.num_timesteps, eval=res["summary"]["worst"],
+                         bar=res["bar"], wall_s=round(time.perf_counter() - state["t0"] + state.get("wall_before", 0.0), 1))
+                export_policy(self.model, out, m)
+                if res["bar"]["ok"] and "bar_met_at" not in state:
+                    state["bar_met_at"] = {"timesteps": self.num_timesteps,
+                                           "wall_s": m["wall_s"]}
+            self.model.save(run_dir / "checkpoint.zip")
+            if hasattr(self.model, "save_replay_buffer"):
+                self.model.save_replay_buffer(run_dir / "replay_buffer.pkl")
+            (run_dir / "state.json").write_text(json.dumps(
+                {k: v for k, v in state.items() if k != "t0"}, default=str, indent=1))
+
+    return StepResponseEval()
+
+
+def _fmt(v: Any, nd: int = 2) -> str:
+    return "-" if v is None else f"{v:.{nd}f}"
+
+
+# -- the run ------------------------------------------------------------------------------
+
+def train(cfg: TrainConfig, out: str | Path, run_dir: str | Path | None = None,
+          resume: bool = False, progress_bar: bool = True, command: str | None = None) -> dict[str, Any]:
+    """Train, keep the best checkpoint by the step-response score, export ``out``.
+
+    Returns a report dict (wall time, steps/s, best step, bar met at, final eval).
+    """
+    import torch
+    from stable_baselines3.common.logger import configure
+
+    from rlpilot.rl.export import export_policy, policy_meta
+    from rlpilot.rl.vec_env import PitchVecEnv
+    from rlpilot.sim.aircraft import default_config
+
+    torch.set_num_threads(cfg.torch_threads)
+    out = Path(out)
+    run_dir = Path(run_dir) if run_dir else Path("runs") / out.stem
+    run_dir.mkdir(parents=True, exist_ok=True)
+    task: TaskConfig = get_task(cfg.task)
+    env = PitchVecEnv(cfg.n_envs, task, seed=cfg.seed * 1000)
+    act = default_config().actuator
+    meta = policy_meta(task, cfg.algo, cfg.preset, (act.limit_deg, act.rate_limit_deg_s, default_config().timing.dt_s),
+                       {"train": cfg.to_dict(), "command": command or ""})
+    state: dict[str, Any] = {}
+    ckpt = run_dir / "checkpoint.zip"
+    if resume:
+        if not ckpt.is_file():
+            raise FileNotFoundError(f"expected a checkpoint to resume at {ckpt}, found none")
+        model = load_model(cfg, ckpt, env)
+        rb = run_dir / "replay_buffer.pkl"
+        if rb.is_file() and hasattr(model, "load_replay_buffer"):
+            model.load_replay_buffer(rb)
+        st = run_dir / "state.json"
+        if st.is_file():
+            state.update(json.loads(st.read_text()))
+        state["wall_before"] = state.get("wall_s", 0.0)
+    else:
+        model = make_model(cfg, env)
+    model.set_logger(configure(str(run_dir), ["csv"]))
+    state["t0"] = time.perf_counter()
+    cb = _make_callback(cfg, meta, run_dir, out, state)
+    remaining = cfg.timesteps - (model.num_timesteps if resume else 0)
+    if remaining > 0:
+        model.learn(total_timesteps=remaining, callback=cb, progress_bar=progress_bar,
+                    reset_num_timesteps=not resume, log_interval=1 if cfg.algo in ("ppo", "a2c") else 10)
+    wall = time.perf_counter() - state["t0"] + state.get("wall_before", 0.0)
+    state["wall_s"] = round(wall, 1)
+    final = evaluate_model(model, meta)
+    if final["score"] < state.get("best_score", math.inf):
+        state["best_score"], state["best_step"], state["best_eval"] = final["score"], model.num_timesteps, final
+        m = dict(meta, timesteps=model.num_timesteps, eval=final["summary"]["worst"], bar=final["bar"],
+                 wall_s=round(wall, 1))
+        export_policy(model, out, m)
+        if final["bar"]["ok"] and "bar_met_at" not in state:
+            state["bar_met_at"] = {"timesteps": model.num_timesteps, "wall_s": round(wall, 1)}
+    model.save(ckpt)
+    if hasattr(model, "save_replay_buffer"):
+        model.save_replay_buffer(run_dir / "replay_buffer.pkl")
+    steps_done = model.num_timesteps
+    report = {
+        "algo": cfg.algo, "preset": cfg.preset, "out": str(out), "timesteps": steps_done,
+        "wall_s": round(wall, 1), "steps_per_s": round(remaining / max(time.perf_counter() - state["t0"], 1e-9), 1),
+        "best_step": state.get("best_step"), "best_score": state.get("best_score"),
+        "bar_met_at": state.get("bar_met_at"),
+        "best": (state.get("best_eval") or final)["summary"]["worst"],
+        "bar_ok": (state.get("best_eval") or final)["bar"]["ok"],
+    }
+    (run_dir / "state.json").write_text(json.dumps({k: v for k, v in state.items() if k != "t0"},
+                                                   default=str, indent=1))
+    (run_dir / "report.json").write_text(json.dumps(report, indent=1, default=str))
+    return report
+
+
+# -- CLI ----------------------------------------------------------------------------------
+
+def configure_parser(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--algo", default="ddpg", help=f"one of {', '.join(ALGOS)} (default ddpg)")
+    p.add_argument("--preset", default="default", help="seed (the thesis' final agent) or default (ours)")
+    p.add_argument("--timesteps", type=int, default=None, help="environment steps (default: the preset's)")
+    p.add_argument("--seed", type=int, default=None, help="random seed (default 0)")
+    p.add_argument("--n-envs", type=int, default=None, help="parallel environments (default: the preset's)")
+    p.add_argument("--eval-every", type=int, default=None, help="steps between step-response evaluations")
+    p.add_argument("--out", required=True, help="policy file to write, e.g. policies/NAME.pt")
+    p.add_argument("--run-dir", default=None, help="checkpoints and CSV log (default runs/NAME)")
+    p.add_argument("--resume", action="store_true", help="continue from the run dir's checkpoint")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def main(args: argparse.Namespace) -> int:
+    from rlpilot.cli import CliError
+
+    for name in ("timesteps", "n_envs", "eval_every"):
+        v = getattr(args, name)
+        if v is not None and v < 1:
+            raise CliError(f"expected --{name.replace('_', '-')} >= 1, got {v}")
+    if not str(args.out).endswith(".pt"):
+        raise CliError(f"expected --out to name a .pt policy file, got {args.out!r}")
+    try:
+        cfg = get_train_config(args.preset, args.algo, timesteps=args.timesteps, seed=args.seed,
+                               n_envs=args.n_envs, eval_every=args.eval_every)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    command = "rlpilot train " + " ".join(shlex.quote(a) for a in sys.argv[2:])
+    try:
+        rep = train(cfg, args.out, args.run_dir, args.resume, progress_bar=not args.no_progress,
+                    command=command)
+    except FileNotFoundError as exc:
+        raise CliError(str(exc)) from None
+    b = rep["best"]
+    print(f"wrote {rep['out']}: {rep['algo']}/{rep['preset']}, {rep['timesteps']} steps in "
+          f"{rep['wall_s']:.0f} s ({rep['steps_per_s']:.0f} steps/s); best at step {rep['best_step']}: "
+          f"settle {_fmt(b.get('settling_time_s'))} s, overshoot {_fmt(b.get('overshoot_pct'))} %, "
+          f"SSE {_fmt(b.get('sse_deg'), 3)} deg, elevator TV {_fmt(b.get('elevator_tv_deg_s'))} deg/s; "
+          f"quality bar {'met' if rep['bar_ok'] else 'not met'}")
+    return 0

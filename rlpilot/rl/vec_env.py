@@ -1,0 +1,175 @@
+"""A stable-baselines3 ``VecEnv`` over N aircraft stepped as one numpy batch.
+
+The same task, episode sampler, observer, limits and reward as :class:`PitchEnv`, with the
+physics of all N aircraft advanced by one call of the batched :class:`~rlpilot.sim.plant.Plant`.
+Each sub-environment has its own random generator (seeded ``seed + i``) and auto-resets
+as SB3 expects (``terminal_observation`` and ``TimeLimit.truncated`` in its info).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Sequence
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+
+from rlpilot.autopilot.limits import ActionSpec, ElevatorLimits
+from rlpilot.autopilot.observation import Observer
+from rlpilot.rl.env import aircraft_for, resolve_task, sample_episode
+from rlpilot.rl.reward import RewardInputs, compute_reward, get_reward
+from rlpilot.rl.task import TaskConfig
+from rlpilot.sim.actuator import ServoParams
+from rlpilot.sim.aircraft import AircraftConfig
+from rlpilot.sim.dynamics import PlantParams, trim_elevator
+from rlpilot.sim.plant import Plant
+
+RAD = math.pi / 180.0
+
+
+class PitchVecEnv(VecEnv):
+    """N pitch-tracking environments with batched physics."""
+
+    def __init__(self, n_envs: int, task: TaskConfig | str | None = None,
+                 aircraft: AircraftConfig | None = None, seed: int = 0, **task_overrides: Any):
+        if n_envs < 1:
+            raise ValueError(f"expected n_envs >= 1, got {n_envs}")
+        self.task = resolve_task(task, task_overrides)
+        self.aircraft = aircraft_for(self.task, aircraft)
+        self.dt = self.aircraft.timing.dt_s
+        act = self.aircraft.actuator
+        self.limits = ElevatorLimits.from_degrees(act.limit_deg, act.rate_limit_deg_s, self.dt)
+        self.action_spec = ActionSpec(self.task.action_mode)
+        self.reward_spec = get_reward(self.task.reward)
+        spec = self.task.observation
+        b = spec.bound
+        self.render_mode = None
+        super().__init__(n_envs, gym.spaces.Box(-b, b, (spec.size,), np.float32),
+                         gym.spaces.Box(-1.0, 1.0, (1,), np.float32))
+        n = n_envs
+        self._seed = seed
+        self.rngs = [np.random.default_rng(seed + i) for i in range(n)]
+        self.noise_rng = np.random.default_rng(seed + 1_000_003)
+        self.plant = Plant(self.aircraft, n=n, rng=self.noise_rng)
+        self.observer = Observer(spec, self.dt, n=n)
+        self.env_limit = self.task.envelope_deg * RAD
+        self.aero = np.ones((n, 4))
+        self.lag = np.zeros(n)
+        self.sigma = np.zeros(n)
+        self.noise_t = np.zeros(n)
+        self.noise_q = np.zeros(n)
+        self.goal = np.zeros(n)
+        self.goal2 = np.zeros(n)
+        self.change_step = np.full(n, -1)
+        self.cmd = np.zeros(n)
+        self.action_prev = np.zeros(n)
+        self.err_integral = np.zeros(n)
+        self.steps = np.zeros(n, dtype=np.int64)
+        self._actions = np.zeros(n)
+        self._needs_qdot = any(t.block == "quad_qdot" for t in self.reward_spec.terms)
+
+    # -- episode bookkeeping ----------------------------------------------------------------
+    def _reset_envs(self, idx: np.ndarray) -> None:
+        theta0 = self.plant.theta.copy()
+        q0 = self.plant.q.copy()
+        for i in idx:
+            ep = sample_episode(self.task, self.rngs[i])
+            self.aero[i] = ep.aero_scale
+            self.lag[i] = ep.lag_s
+            self.sigma[i] = ep.gust_sigma_m_s
+            self.noise_t[i] = ep.noise.theta_deg * RAD
+            self.noise_q[i] = ep.noise.q_deg_s * RAD
+            self.goal[i], self.goal2[i], self.change_step[i] = ep.goal, ep.goal2, ep.change_step
+            theta0[i], q0[i] = ep.theta0, ep.q0
+        pl = self.plant
+        pl.params = PlantParams.from_config(self.aircraft, self.aero)
+        pl.servo = ServoParams.from_actuator(self.aircraft.actuator, pl.h, self.lag)
+        g = pl.gust
+        g.b = self.sigma * math.sqrt(1.0 - g.a * g.a)
+        g.enabled = bool(np.any(self.sigma > 0))
+        if not isinstance(g.w, np.ndarray):
+            g.w = np.zeros(self.num_envs)
+        g.w[idx] = self.sigma[idx] * self.noise_rng.standard_normal(len(idx))
+        pl.theta[idx] = theta0[idx]
+        pl.q[idx] = q0[idx]
+        trim = trim_elevator(pl.theta, pl.params)
+        pl.elevator[idx] = np.clip(trim[idx], -pl.servo.limit_rad, pl.servo.limit_rad)
+        pl.alpha_gust = g.w / g.airspeed
+        self.cmd[idx] = pl.elevator[idx]
+        self.action_prev[idx] = 0.0
+        self.err_integral[idx] = 0.0
+        self.steps[idx] = 0
+        mask = np.zeros(self.num_envs, dtype=bool)
+        mask[idx] = True
+        self.observer.reset(mask)
+
+    def _observe(self) -> np.ndarray:
+        pl = self.plant
+        n = self.num_envs
+        theta = pl.theta + self.noise_t * self.noise_rng.standard_normal(n)
+        q = pl.q + self.noise_q * self.noise_rng.standard_normal(n)
+        return self.observer.observe(theta, q, self.goal, self.cmd)
+
+    # -- VecEnv API -------------------------------------------------------------------------
+    def reset(self) -> np.ndarray:
+        self._reset_envs(np.arange(self.num_envs))
+        return self._observe()
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions, dtype=np.float64).reshape(self.num_envs)
+
+    def step_wait(self):
+        a = np.clip(np.nan_to_num(self._actions, nan=0.0), -1.0, 1.0)
+        pl = self.plant
+        cmd_prev = self.cmd
+        err_prev = self.goal - pl.theta
+        cmd = self.action_spec.to_command(a, cmd_prev, self.limits)
+        pl.step(cmd)
+        self.cmd = cmd
+        self.steps += 1
+        err = self.goal - pl.theta
+        self.err_integral = self.err_integral + 0.5 * (err + err_prev) * self.dt
+        qd = pl.q_dot() if self._needs_qdot else 0.0
+        r = compute_reward(self.reward_spec, RewardInputs(
+            err, err_prev, pl.q, qd, cmd, cmd_prev, a, self.action_prev, self.err_integral, self.dt))
+        r = np.broadcast_to(np.asarray(r, dtype=np.float64), (self.num_envs,)).copy()
+        self.action_prev = a
+        terminated = np.abs(pl.theta) > self.env_limit
+        r[terminated] -= self.task.terminal_penalty
+        truncated = (self.steps >= self.task.episode_steps) & ~terminated
+        change = self.change_step == self.steps
+        if change.any():
+            self.goal = np.where(change, self.goal2, self.goal)
+        obs = self._observe()
+        dones = terminated | truncated
+        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        if dones.any():
+            idx = np.flatnonzero(dones)
+            for i in idx:
+                infos[i]["terminal_observation"] = obs[i].copy()
+                infos[i]["TimeLimit.truncated"] = bool(truncated[i])
+            self._reset_envs(idx)
+            obs_new = self._observe()
+            obs[idx] = obs_new[idx]
+        return obs, r.astype(np.float32), dones, infos
+
+    def close(self) -> None:
+        pass
+
+    def seed(self, seed: int | None = None) -> Sequence[None | int]:
+        s = self._seed if seed is None else seed
+        self.rngs = [np.random.default_rng(s + i) for i in range(self.num_envs)]
+        return [s + i for i in range(self.num_envs)]
+
+    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+        return [getattr(self, attr_name)] * len(self._get_indices(indices))
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        setattr(self, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list[Any]:
+        raise AttributeError(f"PitchVecEnv has no per-env method {method_name!r}")
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        return [False] * len(self._get_indices(indices))
