@@ -1,7 +1,7 @@
 """The Recorder: one explicit rerun ``RecordingStream`` per process (imports rerun).
 
 Per-frame calls (``log_sim``, ``log_autopilot``) only append floats to Python lists; the
-buffered frames go to rerun as columns (``send_columns``) every ``batch_frames`` frames or
+buffered frames go to rerun as columns (``send_columns``) every ``batch_calls`` calls or
 ``batch_wall_s`` wall seconds, whichever comes first, and rerun's own batcher encodes and
 writes them on its background thread. A per-frame call therefore costs about a microsecond
 and never waits on a sink (see tools/bench_viz.py). Text (mode changes, events, figures)
@@ -22,6 +22,7 @@ import uuid
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
+import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
@@ -75,20 +76,31 @@ def default_blueprint() -> rrb.Blueprint:
             ),
             column_shares=[3, 2],
         ),
-        rrb.TimePanel(state="collapsed"),
+        rrb.TimePanel(timeline=_v.TIMELINE),
         collapse_panels=False,
     )
 
 
-class _Column:
-    """A buffered scalar series: times (s) and values, sent as one column."""
+class _Group:
+    """Buffered scalar series that share their times (one TimeColumn per flush)."""
 
-    __slots__ = ("path", "times", "values")
+    __slots__ = ("paths", "times", "values")
 
-    def __init__(self, path: str) -> None:
-        self.path = path
+    def __init__(self, *paths: str) -> None:
+        self.paths = paths
         self.times: list[float] = []
-        self.values: list[float] = []
+        self.values: tuple[list[float], ...] = tuple([] for _ in paths)
+
+    def send(self, stream: rr.RecordingStream) -> None:
+        if not self.times:
+            return
+        ns = np.asarray(self.times, dtype=np.float64) * 1e9
+        tcol = rr.TimeColumn(_v.TIMELINE, duration=np.rint(ns).astype(np.int64).view("m8[ns]"))
+        for path, vals in zip(self.paths, self.values):
+            stream.send_columns(path, indexes=[tcol],
+                                columns=rr.Scalars.columns(scalars=np.asarray(vals, np.float64)))
+        self.times = []
+        self.values = tuple([] for _ in self.paths)
 
 
 class Recorder:
@@ -99,21 +111,18 @@ class Recorder:
     """
 
     def __init__(self, stream: rr.RecordingStream, *, role: str, sinks: Sequence[str] = (),
-                 batch_frames: int = 64, batch_wall_s: float = 0.05) -> None:
+                 batch_calls: int = 1024, batch_wall_s: float = 0.1) -> None:
         self.stream = stream
         self.role = role
         self.sinks = tuple(sinks)
-        self.batch_frames = int(batch_frames)
+        self.batch_calls = int(batch_calls)
         self.batch_wall_s = float(batch_wall_s)
-        self._cols = {p: _Column(p) for p in _STYLE}
-        self._c_theta = self._cols[_v.SIM_THETA]
-        self._c_q = self._cols[_v.SIM_Q]
-        self._c_elev = self._cols[_v.SIM_ELEVATOR]
-        self._c_gust = self._cols[_v.SIM_GUST]
-        self._c_goal = self._cols[_v.AP_THETA_GOAL]
-        self._c_cmd = self._cols[_v.AP_ELEVATOR_CMD]
-        self._c_raw = self._cols[_v.AP_POLICY_RAW]
-        self._c_lat = self._cols[_v.AP_LATENCY]
+        self._sim = _Group(_v.SIM_THETA, _v.SIM_Q, _v.SIM_ELEVATOR)
+        self._gust = _Group(_v.SIM_GUST)
+        self._ap = _Group(_v.AP_THETA_GOAL, _v.AP_ELEVATOR_CMD)
+        self._raw = _Group(_v.AP_POLICY_RAW)
+        self._lat = _Group(_v.AP_LATENCY)
+        self._groups = (self._sim, self._gust, self._ap, self._raw, self._lat)
         self._pending = 0
         self._last_flush = time.monotonic()
         self._mode: str | None = None
@@ -130,6 +139,8 @@ class Recorder:
         """Create the stream and its sinks; None if no sink is left (spawn failed alone)."""
         rid = str(recording_id) if recording_id else str(uuid.uuid4())
         stream = rr.RecordingStream(application_id, recording_id=rid)
+        stream.set_log_time_enabled(False)  # one timeline: sim_time
+        stream.set_log_tick_enabled(False)
         sinks: list[Any] = []
         names: list[str] = []
         urls: list[str] = []
@@ -178,19 +189,16 @@ class Recorder:
                 alpha_gust_rad: float | None = None) -> None:
         """The simulator's truth at frame time ``t_s``: pitch, pitch rate, servo position, gust."""
         t = float(t_s)
-        c = self._c_theta
-        c.times.append(t)
-        c.values.append(float(theta_rad) * _RAD2DEG)
-        c = self._c_q
-        c.times.append(t)
-        c.values.append(float(q_rad_s) * _RAD2DEG)
-        c = self._c_elev
-        c.times.append(t)
-        c.values.append(float(elevator_rad) * _RAD2DEG)
+        g = self._sim
+        g.times.append(t)
+        th, qq, el = g.values
+        th.append(float(theta_rad) * _RAD2DEG)
+        qq.append(float(q_rad_s) * _RAD2DEG)
+        el.append(float(elevator_rad) * _RAD2DEG)
         if alpha_gust_rad is not None:
-            c = self._c_gust
-            c.times.append(t)
-            c.values.append(float(alpha_gust_rad) * _RAD2DEG)
+            g = self._gust
+            g.times.append(t)
+            g.values[0].append(float(alpha_gust_rad) * _RAD2DEG)
         self._tick()
 
     def log_autopilot(self, t_s: float, theta_goal_rad: float, elevator_cmd_rad: float,
@@ -202,22 +210,20 @@ class Recorder:
         ``mode`` is logged as text when it changes.
         """
         t = float(t_s)
-        c = self._c_goal
-        c.times.append(t)
-        c.values.append(float(theta_goal_rad) * _RAD2DEG)
-        c = self._c_cmd
-        c.times.append(t)
-        c.values.append(float(elevator_cmd_rad) * _RAD2DEG)
+        g = self._ap
+        g.times.append(t)
+        g.values[0].append(float(theta_goal_rad) * _RAD2DEG)
+        g.values[1].append(float(elevator_cmd_rad) * _RAD2DEG)
         if policy_raw is not None:
             if not isinstance(policy_raw, (float, int)):
                 policy_raw = _first(policy_raw)
-            c = self._c_raw
-            c.times.append(t)
-            c.values.append(float(policy_raw))
+            g = self._raw
+            g.times.append(t)
+            g.values[0].append(float(policy_raw))
         if latency_ms is not None:
-            c = self._c_lat
-            c.times.append(t)
-            c.values.append(float(latency_ms))
+            g = self._lat
+            g.times.append(t)
+            g.values[0].append(float(latency_ms))
         if mode is not None and mode != self._mode:
             self._mode = mode
             self.stream.set_time(_v.TIMELINE, duration=t)
@@ -226,7 +232,7 @@ class Recorder:
 
     def _tick(self) -> None:
         self._pending += 1
-        if self._pending >= self.batch_frames:
+        if self._pending >= self.batch_calls:
             self.flush_buffers()
         elif self._pending & 7 == 0 and time.monotonic() - self._last_flush >= self.batch_wall_s:
             self.flush_buffers()
@@ -260,13 +266,8 @@ class Recorder:
         """Hand the buffered frames to rerun (non-blocking: rerun encodes in the background)."""
         self._pending = 0
         self._last_flush = time.monotonic()
-        for c in self._cols.values():
-            if c.times:
-                self.stream.send_columns(
-                    c.path, indexes=[rr.TimeColumn(_v.TIMELINE, duration=c.times)],
-                    columns=rr.Scalars.columns(scalars=c.values))
-                c.times = []
-                c.values = []
+        for g in self._groups:
+            g.send(self.stream)
 
     def close(self, timeout_s: float = 10.0) -> None:
         """Send what is buffered, flush every sink and finish the file (idempotent)."""

@@ -1,0 +1,313 @@
+"""rlpilot.viz: flags, recordings saved and read back with rerun's reader, two processes
+in one recording, headless --rerun-spawn. No test starts a viewer (the spawn tests make
+the start fail on purpose, or use a fake executable)."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import socket
+import stat
+import subprocess
+import sys
+import textwrap
+import time
+import uuid
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rlpilot import viz
+
+ROOT = Path(__file__).resolve().parents[1]
+DT = 0.02
+DEG = 180.0 / math.pi
+
+
+def _args(*argv: str) -> argparse.Namespace:
+    p = argparse.ArgumentParser()
+    viz.add_rerun_arguments(p)
+    return p.parse_args(list(argv))
+
+
+def _child_env(**extra: str) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
+    env["RERUN_ANALYTICS"] = "false"
+    env.update(extra)
+    return env
+
+
+def _fake_trace(n: int = 300) -> dict[str, np.ndarray]:
+    """A deterministic flight: a damped step toward 3°, a servo, a gust and a goal."""
+    k = np.arange(n)
+    t = k * DT
+    theta = np.radians(3.0) * (1 - np.exp(-t / 0.4) * np.cos(5 * t))
+    return {
+        "t": t,
+        "theta": theta,
+        "q": np.gradient(theta, DT),
+        "elev": np.radians(2.2) - 0.3 * theta,
+        "gust": np.radians(0.5) * np.sin(0.7 * t),
+        "goal": np.where(t >= 0.0, np.radians(3.0), 0.0),
+        "cmd": np.radians(2.2) - 0.31 * theta,
+        "raw": np.tanh(theta * 10),
+        "lat": 0.1 + 0.01 * (k % 7),
+    }
+
+
+def _fly(rec: viz.Recorder, role: str, tr: dict[str, np.ndarray]) -> None:
+    for i, t in enumerate(tr["t"]):
+        if role in ("sitl", "eval"):
+            rec.log_sim(t, tr["theta"][i], tr["q"][i], tr["elev"][i], tr["gust"][i])
+        if role in ("autopilot", "eval"):
+            mode = "policy" if t < 4.0 else "fallback"
+            rec.log_autopilot(t, tr["goal"][i], tr["cmd"][i], np.array([tr["raw"][i]]),
+                              tr["lat"][i], mode)
+
+
+# --- flags ----------------------------------------------------------------------------------
+def test_no_flag_no_recorder_and_rerun_not_imported():
+    code = textwrap.dedent("""
+        import argparse, sys
+        from rlpilot import viz
+        p = argparse.ArgumentParser(); viz.add_rerun_arguments(p)
+        a = p.parse_args([])
+        assert viz.open_recording(a, "sitl") is None
+        assert not viz.rerun_requested(a)
+        assert "rerun" not in sys.modules, "rerun imported without a flag"
+        print("ok")
+    """)
+    res = subprocess.run([sys.executable, "-c", code], env=_child_env(), capture_output=True,
+                         text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == "ok"
+
+
+@pytest.mark.parametrize("argv, spawn, connect, save", [
+    ([], False, None, None),
+    (["--rerun-spawn"], True, None, None),
+    (["--rerun-connect"], False, viz.DEFAULT_CONNECT_URL, None),
+    (["--rerun-connect", "rerun+http://10.0.0.2:9000/proxy"], False,
+     "rerun+http://10.0.0.2:9000/proxy", None),
+    (["--rerun-save", "x.rrd", "--rerun-spawn"], True, None, "x.rrd"),
+])
+def test_flags(argv, spawn, connect, save):
+    a = _args(*argv)
+    assert (a.rerun_spawn, a.rerun_connect, a.rerun_save) == (spawn, connect, save)
+    assert a.application_id == "rlpilot" and a.recording_id is None
+    assert viz.rerun_requested(a) == bool(spawn or connect or save)
+
+
+def test_rerun_args_for_child():
+    a = _args("--rerun-spawn", "--recording-id", "F9")
+    out = viz.rerun_args_for_child(a, save_path="/tmp/s.rrd")
+    assert out == ["--rerun-connect", viz.DEFAULT_CONNECT_URL, "--rerun-save", "/tmp/s.rrd",
+                   "--recording-id", "F9"]
+    assert viz.rerun_args_for_child(_args()) == []
+
+
+# --- one process, read back -----------------------------------------------------------------
+def test_saved_recording_reads_back_frame_for_frame(tmp_path):
+    from rerun.chunk import RrdReader
+
+    from rlpilot.viz.reader import recordings_in
+
+    tr = _fake_trace()
+    rid = f"test-{uuid.uuid4()}"
+    path = tmp_path / "eval.rrd"
+    rec = viz.open_recording(_args("--rerun-save", str(path), "--recording-id", rid), "eval")
+    assert rec is not None and rec.recording_id == rid
+    _fly(rec, "eval", tr)
+    rec.log_event(2.5, "GCS lost: failsafe engaged", level="warning")
+    rec.log_figures([{"step": "0→3°", "overshoot_pct": 1.25, "settling_s": 0.92}])
+    rec.close()
+    rec.close()  # idempotent
+
+    assert recordings_in(path) == [("rlpilot", rid)]
+    reader = RrdReader(path)
+    assert reader.blueprints(), "the default blueprint travels with the recording"
+    timelines = {tuple(c.timeline_names) for c in reader.stream() if not c.is_static}
+    assert ("sim_time",) in timelines and all(tl in ((), ("sim_time",)) for tl in timelines)
+
+    d = viz.read_recording(path)
+    assert set(d) == {viz.SIM_THETA, viz.SIM_Q, viz.SIM_ELEVATOR, viz.SIM_GUST,
+                      viz.AP_THETA_GOAL, viz.AP_ELEVATOR_CMD, viz.AP_POLICY_RAW, viz.AP_LATENCY,
+                      viz.AP_MODE, "events/eval", viz.FIGURES}
+    n = len(tr["t"])
+    for ent, key, scale in [(viz.SIM_THETA, "theta", DEG), (viz.SIM_Q, "q", DEG),
+                            (viz.SIM_ELEVATOR, "elev", DEG), (viz.SIM_GUST, "gust", DEG),
+                            (viz.AP_THETA_GOAL, "goal", DEG), (viz.AP_ELEVATOR_CMD, "cmd", DEG),
+                            (viz.AP_POLICY_RAW, "raw", 1.0), (viz.AP_LATENCY, "lat", 1.0)]:
+        t, v = d[ent]
+        assert len(t) == n, ent
+        np.testing.assert_allclose(t, tr["t"], rtol=0, atol=1e-9, err_msg=ent)
+        np.testing.assert_allclose(v, tr[key] * scale, rtol=1e-12, atol=0, err_msg=ent)
+    t, modes = d[viz.AP_MODE]
+    assert modes == ["policy", "fallback"]  # logged on change only
+    np.testing.assert_allclose(t, [0.0, 4.0], atol=1e-9)
+    t, ev = d["events/eval"]
+    assert ev == ["GCS lost: failsafe engaged"] and abs(t[0] - 2.5) < 1e-9
+    t, fig = d[viz.FIGURES]
+    assert np.isnan(t[0]) and "| step | overshoot_pct | settling_s |" in fig[0]
+    assert "| 0→3° | 1.25 | 0.92 |" in fig[0]
+
+
+def test_classical_controller_without_policy_or_latency(tmp_path):
+    path = tmp_path / "ap.rrd"
+    rec = viz.open_recording(_args("--rerun-save", str(path)), "autopilot")
+    for k in range(10):
+        rec.log_autopilot(k * DT, 0.05, 0.03, None, None, "lqr")
+    rec.close()
+    d = viz.read_recording(path)
+    assert viz.AP_POLICY_RAW not in d and viz.AP_LATENCY not in d
+    assert len(d[viz.AP_THETA_GOAL][0]) == 10 and d[viz.AP_MODE][1] == ["lqr"]
+
+
+def test_bad_event_level_is_an_error(tmp_path):
+    rec = viz.open_recording(_args("--rerun-save", str(tmp_path / "e.rrd")), "sitl")
+    try:
+        with pytest.raises(ValueError, match="expected level"):
+            rec.log_event(0.0, "x", level="loud")
+    finally:
+        rec.close()
+
+
+# --- two processes, one recording ---------------------------------------------------------
+_CHILD = textwrap.dedent("""
+    import argparse, math, sys
+    import numpy as np
+    from rlpilot import viz
+    role, path, rid = sys.argv[1:4]
+    p = argparse.ArgumentParser(); viz.add_rerun_arguments(p)
+    rec = viz.open_recording(p.parse_args(["--rerun-save", path, "--recording-id", rid]), role)
+    k = np.arange(250); t = k * 0.02
+    theta = np.radians(3.0) * (1 - np.exp(-t / 0.4))
+    for i in range(len(t)):
+        if role == "sitl":
+            rec.log_sim(t[i], theta[i], 0.1 * theta[i], 0.03, None)
+        else:
+            rec.log_autopilot(t[i], math.radians(3.0), 0.03 - 0.2 * theta[i], 0.1, 0.05,
+                              "policy")
+    rec.log_event(t[-1], role + " stopped")
+    rec.close()
+""")
+
+
+def test_two_processes_make_one_recording(tmp_path):
+    from rlpilot.viz.reader import recordings_in
+
+    rid = f"flight-{uuid.uuid4()}"
+    paths = {r: tmp_path / f"{r}.rrd" for r in ("sitl", "autopilot")}
+    procs = [subprocess.Popen([sys.executable, "-c", _CHILD, r, str(p), rid], env=_child_env(),
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for r, p in paths.items()]
+    for pr in procs:
+        out, err = pr.communicate(timeout=120)
+        assert pr.returncode == 0, err
+    for p in paths.values():
+        assert recordings_in(p) == [("rlpilot", rid)]
+
+    merged = tmp_path / "flight.rrd"
+    viz.merge_recordings([paths["sitl"], paths["autopilot"]], merged)
+    assert recordings_in(merged) == [("rlpilot", rid)]  # ONE recording
+    d = viz.read_recording(merged)
+    assert {viz.SIM_THETA, viz.SIM_Q, viz.SIM_ELEVATOR, "events/sitl"} <= set(d)
+    assert {viz.AP_THETA_GOAL, viz.AP_ELEVATOR_CMD, viz.AP_POLICY_RAW, viz.AP_LATENCY,
+            viz.AP_MODE, "events/autopilot"} <= set(d)
+    t = np.arange(250) * 0.02
+    theta = np.radians(3.0) * (1 - np.exp(-t / 0.4))
+    np.testing.assert_allclose(d[viz.SIM_THETA][0], t, atol=1e-9)
+    np.testing.assert_allclose(d[viz.SIM_THETA][1], theta * DEG, rtol=1e-12)
+    np.testing.assert_allclose(d[viz.AP_THETA_GOAL][0], t, atol=1e-9)  # same timeline
+
+
+def test_merge_missing_file_is_an_error(tmp_path):
+    with pytest.raises(FileNotFoundError, match="expected an .rrd file"):
+        viz.merge_recordings([tmp_path / "nope.rrd"], tmp_path / "out.rrd")
+
+
+# --- --rerun-spawn without a display ----------------------------------------------------------
+_SPAWN_CHILD = textwrap.dedent("""
+    import argparse, sys
+    from rlpilot import viz
+    p = argparse.ArgumentParser(); viz.add_rerun_arguments(p)
+    rec = viz.open_recording(p.parse_args(sys.argv[1:]), "sitl")
+    if rec is None:
+        print("none"); sys.exit(0)
+    for k in range(50):
+        rec.log_sim(k * 0.02, 0.01 * k, 0.0, 0.03)
+    rec.close()
+    print("saved")
+""")
+
+
+def test_spawn_headless_warns_once_and_keeps_saving(tmp_path):
+    path = tmp_path / "s.rrd"
+    t0 = time.monotonic()
+    res = subprocess.run([sys.executable, "-c", _SPAWN_CHILD, "--rerun-spawn", "--rerun-save",
+                          str(path)], env=_child_env(), capture_output=True, text=True,
+                         timeout=60)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == "saved"
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, res.stderr
+    assert "--rerun-spawn: cannot start a Rerun viewer" in lines[0]
+    assert "no display" in lines[0] and "--rerun-save" in lines[0]
+    assert time.monotonic() - t0 < 30
+    assert len(viz.read_recording(path)[viz.SIM_THETA][0]) == 50
+
+
+def test_spawn_headless_alone_gives_no_recorder():
+    res = subprocess.run([sys.executable, "-c", _SPAWN_CHILD, "--rerun-spawn"],
+                         env=_child_env(), capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == "none"
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "nothing will be logged" in lines[0], res.stderr
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.parametrize("script, expect", [
+    ("echo 'Error: winit EventLoopError: Failed to open connection to X server' >&2; exit 1",
+     "exited with code 1: Error: winit EventLoopError"),
+    ("exec sleep 60", "did not listen on port"),
+])
+def test_spawn_viewer_failure_is_detected_and_cleaned_up(tmp_path, script, expect):
+    """A viewer that dies at start (no X server) or never listens: a reason, no process left."""
+    from rlpilot.viz.recorder import spawn_viewer
+
+    fake = tmp_path / "rerun"
+    fake.write_text("#!/bin/sh\necho $$ > " + str(tmp_path / "pid") + "\n" + script + "\n")
+    fake.chmod(fake.stat().st_mode | stat.S_IXUSR)
+    reason = spawn_viewer(str(fake), _free_port(), timeout_s=1.0, alive_s=0.2)
+    assert reason is not None and expect in reason
+    pid = int((tmp_path / "pid").read_text())
+    with pytest.raises(ProcessLookupError):
+        os.kill(pid, 0)
+
+
+# --- figures -------------------------------------------------------------------------------
+@pytest.mark.parametrize("table", [
+    [{"step": "a", "os": 1.0}, {"step": "b", "os": 2.5}],
+    {"step": ["a", "b"], "os": [1.0, 2.5]},
+])
+def test_markdown_table(table):
+    from rlpilot.viz.recorder import to_markdown
+
+    assert to_markdown(table).splitlines() == ["| step | os |", "|---|---|", "| a | 1 |",
+                                               "| b | 2.5 |"]
+
+
+def test_markdown_named_rows():
+    from rlpilot.viz.recorder import to_markdown
+
+    md = to_markdown({"0→3°": {"overshoot_pct": 1.0, "settling_s": float("nan")}})
+    assert md.splitlines()[2] == "| 0→3° | 1 | – |"
