@@ -130,15 +130,22 @@ def load_policy(path: str | Path, expect_obs: ObservationSpec | None = None) -> 
         raise PolicyFileError(f"expected a policy file, got no file at {str(p)!r}")
     try:
         raw = p.read_bytes()
+    except OSError as exc:
+        raise PolicyFileError(f"{p}: cannot read the policy file ({exc.strerror})") from None
+    if not raw.startswith(b"PK\x03\x04"):
+        raise PolicyFileError(f"{p}: expected an rlpilot policy file (a torch zip archive), "
+                              f"got {len(raw)} bytes that are not one")
+    try:
         blob = torch.load(io.BytesIO(raw), weights_only=True, map_location="cpu")
     except (RuntimeError, EOFError, OSError, ValueError, zipfile.BadZipFile, KeyError) as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise PolicyFileError(
-            f"{p}: expected an rlpilot policy file (torch zip), got an unreadable file ({first[:120]})"
-        ) from None
-    except Exception as exc:  # weights_only unpickler refuses code objects etc.
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise PolicyFileError(f"{p}: refused to load ({first[:160]})") from None
+            f"{p}: expected an rlpilot policy file, got an unreadable (corrupt or truncated) "
+            f"torch archive ({first[:100]})") from None
+    except Exception as exc:  # the weights-only unpickler refuses code objects etc.
+        name = type(exc).__name__
+        raise PolicyFileError(f"{p}: expected only tensors and plain data, got objects the "
+                              f"weights-only loader refuses ({name}); not loaded") from None
     if not isinstance(blob, dict) or blob.get("format") != FORMAT:
         got = blob.get("format") if isinstance(blob, dict) else type(blob).__name__
         raise PolicyFileError(f"{p}: expected format {FORMAT!r}, got {got!r}")

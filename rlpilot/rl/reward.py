@@ -94,7 +94,7 @@ class RewardSpec:
 
 
 def _term_text(t: Term) -> str:
-    p = "" if t.param is None or t.block not in PARAM_BLOCKS else f"@{t.param:g}"
+    p = "" if t.param is None or t.block not in PARAM_BLOCKS else f"@{t.param!r}"
     return f"{t.block}{p}:{t.weight:g}"
 
 

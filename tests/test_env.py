@@ -1,0 +1,148 @@
+"""The Gymnasium task: API conformance, determinism, scenarios, presets, the batched form."""
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import rlpilot  # noqa: F401  (registers the env)
+from rlpilot.autopilot.observation import LAYOUTS, ObservationSpec
+from rlpilot.rl.env import PitchEnv
+from rlpilot.rl.task import TASK_PRESETS, TaskConfig
+from rlpilot.rl.vec_env import PitchVecEnv
+
+
+@pytest.mark.parametrize("task", sorted(TASK_PRESETS))
+def test_check_env_passes(task):
+    check_env(gym.make("rlpilot/Pitch-v0", task=task).unwrapped, skip_render_check=True)
+
+
+@pytest.mark.parametrize("layout", sorted(LAYOUTS))
+def test_every_observation_layout_has_its_size(layout):
+    env = PitchEnv(TaskConfig(observation=ObservationSpec(layout)))
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (len(LAYOUTS[layout]),)
+    assert env.observation_space.contains(obs)
+
+
+def _rollout(env, seed, n=200):
+    obs, info = env.reset(seed=seed)
+    out = [obs]
+    rng = np.random.default_rng(123)
+    for _ in range(n):
+        obs, r, term, trunc, info = env.step(rng.uniform(-1, 1, 1).astype(np.float32))
+        out.append(np.append(obs, r))
+        if term or trunc:
+            obs, info = env.reset()
+    return np.concatenate([np.ravel(o) for o in out])
+
+
+@pytest.mark.parametrize("task", ["default", "seed"])
+def test_same_seed_same_rollout(task):
+    a = _rollout(gym.make("rlpilot/Pitch-v0", task=task), seed=7)
+    b = _rollout(gym.make("rlpilot/Pitch-v0", task=task), seed=7)
+    c = _rollout(gym.make("rlpilot/Pitch-v0", task=task), seed=8)
+    assert np.array_equal(a, b)
+    assert not np.array_equal(a, c)
+
+
+def test_reset_options_set_an_exact_scenario_and_info_is_si():
+    env = PitchEnv("default")
+    _, info = env.reset(seed=0, options={"theta_goal_deg": 3.0, "theta_deg": -2.0, "q_deg_s": 1.0})
+    assert info["theta_goal_rad"] == pytest.approx(math.radians(3.0))
+    assert info["theta_rad"] == pytest.approx(math.radians(-2.0))
+    assert info["q_rad_s"] == pytest.approx(math.radians(1.0))
+    # the servo starts at trim of the start attitude
+    assert info["elevator_rad"] == pytest.approx(env.plant.trim(math.radians(-2.0)))
+
+
+def test_goal_outside_range_is_a_clear_error():
+    env = PitchEnv("default")
+    with pytest.raises(ValueError, match=r"expected theta_goal_deg in \[-8.0, 8.0\], got 12"):
+        env.reset(options={"theta_goal_deg": 12.0})
+    with pytest.raises(ValueError, match="unknown reset option"):
+        env.reset(options={"goal": 1.0})
+
+
+def test_unknown_preset_is_a_clear_error():
+    with pytest.raises(ValueError, match="expected a task preset in"):
+        PitchEnv("nope")
+
+
+def test_leaving_the_envelope_terminates_with_penalty():
+    env = PitchEnv("default")
+    env.reset(seed=0, options={"theta_goal_deg": 0.0, "theta_deg": 8.0})
+    for _ in range(400):
+        _, r, term, trunc, info = env.step(np.array([-1.0], dtype=np.float32))  # nose up hard
+        if term:
+            break
+    assert term and not trunc
+    assert abs(math.degrees(info["theta_rad"])) > 10.0
+    assert r < -env.task.terminal_penalty + 1.0
+
+
+def test_episode_truncates_after_episode_steps():
+    env = PitchEnv(TaskConfig(episode_steps=30, goal_change_prob=0.0))
+    env.reset(seed=0, options={"theta_goal_deg": 0.0, "theta_deg": 0.0})
+    for k in range(30):
+        _, _, term, trunc, _ = env.step(np.zeros(1, dtype=np.float32))
+    assert trunc and not term
+
+
+def test_seed_start_follows_section_4_6():
+    env = PitchEnv("seed")
+    for s in range(40):
+        _, info = env.reset(seed=s)
+        d = math.degrees(info["theta_rad"] - info["theta_goal_rad"])
+        assert -5.0 - 1e-9 <= d <= 5.0 + 1e-9 or abs(math.degrees(info["theta_rad"])) >= 9.4
+        assert abs(info["q_rad_s"]) <= 0.01
+
+
+def test_deflection_action_maps_to_fifteen_degrees_and_rate_action_to_rate_limit():
+    env = PitchEnv("seed")
+    env.reset(seed=0, options={"theta_goal_deg": 0.0, "theta_deg": 0.0})
+    prev = env.cmd
+    _, _, _, _, info = env.step(np.array([1.0], dtype=np.float32))
+    # deflection mode: +1 asks for +15 deg but the command is rate limited (1.2 deg/frame)
+    assert info["elevator_cmd_rad"] == pytest.approx(prev + math.radians(60.0) * 0.02)
+    env = PitchEnv("default")
+    env.reset(seed=0, options={"theta_goal_deg": 0.0, "theta_deg": 0.0})
+    prev = env.cmd
+    _, _, _, _, info = env.step(np.array([0.5], dtype=np.float32))
+    assert info["elevator_cmd_rad"] == pytest.approx(prev + 0.5 * math.radians(60.0) * 0.02)
+
+
+def test_vec_env_steps_and_autoresets():
+    v = PitchVecEnv(4, "default", seed=3)
+    obs = v.reset()
+    assert obs.shape == (4, 5) and obs.dtype == np.float32
+    dones_seen = 0
+    for _ in range(450):
+        obs, r, d, infos = v.step(np.random.default_rng(0).uniform(-1, 1, (4, 1)))
+        assert np.all(np.isfinite(obs)) and r.shape == (4,)
+        for i in np.flatnonzero(d):
+            assert "terminal_observation" in infos[i]
+            dones_seen += 1
+    assert dones_seen >= 4  # every env finished at least one episode (400 steps)
+
+
+def test_vec_env_matches_scalar_env_on_the_nominal_plant():
+    """Same task, same start, same actions: the batched env reproduces the scalar env."""
+    task = TASK_PRESETS["default_nominal"].replace(goal_change_prob=0.0)
+    env = PitchEnv(task)
+    v = PitchVecEnv(3, task, seed=0)
+    v.reset()
+    o, _ = env.reset(seed=0, options={"theta_goal_deg": 2.0, "theta_deg": -1.0})
+    # put env 1 of the batch in the same state
+    v.goal[1] = env.goal
+    v.plant.theta[1], v.plant.q[1], v.plant.elevator[1] = env.plant.theta, env.plant.q, env.plant.elevator
+    v.cmd[1] = env.cmd
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        a = float(np.float32(rng.uniform(-1, 1)))
+        o1, r1, *_ = env.step(np.array([a], dtype=np.float32))
+        ob, rb, _, _ = v.step(np.array([[0.0], [a], [0.0]]))
+        assert v.plant.theta[1] == env.plant.theta
+        assert rb[1] == pytest.approx(r1, rel=1e-6, abs=1e-6)

@@ -1,0 +1,84 @@
+"""Tiny-budget training for every algorithm: the pipeline, the export round trip, resume."""
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from rlpilot.autopilot.policy_file import PolicyController, load_policy
+from rlpilot.rl.env import PitchEnv
+from rlpilot.rl.train import ALGOS, get_train_config, load_model, train
+
+
+def tiny(algo, preset="default", **kw):
+    cfg = get_train_config(preset, algo)
+    base = dict(timesteps=320, eval_every=160, n_envs=2, learning_starts=64, batch_size=32,
+                buffer_size=2000, gradient_steps=1, n_steps=16)
+    base.update(kw)
+    return dataclasses.replace(cfg, **base)
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_tiny_training_exports_a_policy_that_acts_like_sb3(algo, tmp_path):
+    cfg = tiny(algo)
+    out = tmp_path / f"{algo}.pt"
+    rep = train(cfg, out, tmp_path / "run", progress_bar=False)
+    assert out.is_file() and rep["timesteps"] >= 320
+    pol = load_policy(out)
+    assert pol.meta["algo"] == algo and pol.meta["preset"] == "default"
+    assert pol.meta["observation"]["layout"] == "default" and pol.meta["action"]["mode"] == "rate"
+    assert "eval" in pol.meta and "settling_time_s" in pol.meta["eval"]
+    assert (tmp_path / "run" / "progress.csv").is_file()
+    # the exported actor equals SB3's deterministic predict on the final model
+    model = load_model(cfg, tmp_path / "run" / "checkpoint.zip", env=None)
+    from rlpilot.rl.export import to_policy
+    final = to_policy(model, pol.meta)
+    obs = np.random.default_rng(0).uniform(-2, 2, (64, 5)).astype(np.float32)
+    sb3, _ = model.predict(obs, deterministic=True)
+    np.testing.assert_allclose(final.act(obs), sb3, atol=1e-6)
+
+
+def test_policy_flies_with_the_same_observation_and_action_code_as_training(tmp_path):
+    cfg = tiny("td3")
+    out = tmp_path / "p.pt"
+    train(cfg, out, tmp_path / "run", progress_bar=False)
+    pol = load_policy(out)
+    env = PitchEnv("default_nominal")
+    obs, info = env.reset(seed=0, options={"theta_goal_deg": 2.0, "theta_deg": 0.0})
+    ctl = PolicyController(pol)
+    from rlpilot.autopilot.controllers import Measurement
+    prev = info["elevator_cmd_rad"]
+    for _ in range(50):
+        a = pol.act(obs)
+        cmd = ctl.command(Measurement(info["theta_rad"], info["q_rad_s"], info["theta_goal_rad"]), prev)
+        obs, _, _, _, info = env.step(a)
+        assert info["elevator_cmd_rad"] == pytest.approx(cmd, abs=1e-9)
+        prev = info["elevator_cmd_rad"]
+
+
+def test_resume_continues_from_the_checkpoint(tmp_path):
+    cfg = tiny("ddpg")
+    train(cfg, tmp_path / "a.pt", tmp_path / "run", progress_bar=False)
+    more = dataclasses.replace(cfg, timesteps=480)
+    rep = train(more, tmp_path / "a.pt", tmp_path / "run", resume=True, progress_bar=False)
+    assert rep["timesteps"] >= 480
+    state = json.loads((tmp_path / "run" / "state.json").read_text())
+    assert state["best_step"] is not None
+
+
+def test_seed_preset_is_the_thesis_agent():
+    cfg = get_train_config("seed", "ddpg")
+    assert cfg.gamma == 0.99 and cfg.buffer_size == 1_000_000 and cfg.learning_rate == 1e-4
+    assert cfg.actor_net == (300, 300) and cfg.critic_net == (400, 400)
+    env = PitchEnv(cfg.task)
+    assert env.task.observation.layout == "seed" and env.task.reward == "seed"
+    assert env.task.action_mode == "deflection"
+
+
+def test_bad_algo_or_preset_is_a_clear_error():
+    with pytest.raises(ValueError, match="expected --algo in"):
+        get_train_config("default", "a3c")
+    with pytest.raises(ValueError, match="expected --preset in"):
+        get_train_config("fancy", "ddpg")
