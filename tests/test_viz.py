@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import signal
 import socket
 import stat
 import subprocess
@@ -180,9 +181,9 @@ _CHILD = textwrap.dedent("""
     import argparse, math, sys
     import numpy as np
     from rlpilot import viz
-    role, path, rid = sys.argv[1:4]
+    role, rid = sys.argv[1:3]
     p = argparse.ArgumentParser(); viz.add_rerun_arguments(p)
-    rec = viz.open_recording(p.parse_args(["--rerun-save", path, "--recording-id", rid]), role)
+    rec = viz.open_recording(p.parse_args(sys.argv[3:] + ["--recording-id", rid]), role)
     k = np.arange(250); t = k * 0.02
     theta = np.radians(3.0) * (1 - np.exp(-t / 0.4))
     for i in range(len(t)):
@@ -201,12 +202,7 @@ def test_two_processes_make_one_recording(tmp_path):
 
     rid = f"flight-{uuid.uuid4()}"
     paths = {r: tmp_path / f"{r}.rrd" for r in ("sitl", "autopilot")}
-    procs = [subprocess.Popen([sys.executable, "-c", _CHILD, r, str(p), rid], env=_child_env(),
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-             for r, p in paths.items()]
-    for pr in procs:
-        out, err = pr.communicate(timeout=120)
-        assert pr.returncode == 0, err
+    _run_children({r: ["--rerun-save", str(p)] for r, p in paths.items()}, rid)
     for p in paths.values():
         assert recordings_in(p) == [("rlpilot", rid)]
 
@@ -214,6 +210,19 @@ def test_two_processes_make_one_recording(tmp_path):
     viz.merge_recordings([paths["sitl"], paths["autopilot"]], merged)
     assert recordings_in(merged) == [("rlpilot", rid)]  # ONE recording
     d = viz.read_recording(merged)
+    _check_child_traces(d)
+
+
+def _run_children(flags: dict[str, list[str]], rid: str) -> None:
+    procs = [subprocess.Popen([sys.executable, "-c", _CHILD, role, rid, *f], env=_child_env(),
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for role, f in flags.items()]
+    for pr in procs:
+        _, err = pr.communicate(timeout=120)
+        assert pr.returncode == 0, err
+
+
+def _check_child_traces(d: dict) -> None:
     assert {viz.SIM_THETA, viz.SIM_Q, viz.SIM_ELEVATOR, "events/sitl"} <= set(d)
     assert {viz.AP_THETA_GOAL, viz.AP_ELEVATOR_CMD, viz.AP_POLICY_RAW, viz.AP_LATENCY,
             viz.AP_MODE, "events/autopilot"} <= set(d)
@@ -222,6 +231,35 @@ def test_two_processes_make_one_recording(tmp_path):
     np.testing.assert_allclose(d[viz.SIM_THETA][0], t, atol=1e-9)
     np.testing.assert_allclose(d[viz.SIM_THETA][1], theta * DEG, rtol=1e-12)
     np.testing.assert_allclose(d[viz.AP_THETA_GOAL][0], t, atol=1e-9)  # same timeline
+
+
+def test_two_processes_stream_into_one_saving_server(tmp_path):
+    """Both processes --rerun-connect to `rerun --serve-grpc --save` (a proxy, no window)."""
+    from rlpilot.viz.reader import recordings_in, rerun_cli
+    from rlpilot.viz.recorder import _port_open
+
+    port = _free_port()
+    out = tmp_path / "live.rrd"
+    srv = subprocess.Popen([rerun_cli(), "--serve-grpc", "--port", str(port), "--save", str(out)],
+                           env=_child_env(), stdin=subprocess.DEVNULL,
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        t0 = time.monotonic()
+        while not _port_open(port) and time.monotonic() - t0 < 20:
+            time.sleep(0.05)
+        url = f"rerun+http://127.0.0.1:{port}/proxy"
+        rid = f"live-{uuid.uuid4()}"
+        _run_children({"sitl": ["--rerun-connect", url],
+                       "autopilot": ["--rerun-connect", url]}, rid)
+    finally:
+        srv.send_signal(signal.SIGINT)
+        try:
+            srv.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            srv.kill()
+            srv.wait()
+    assert recordings_in(out) == [("rlpilot", rid)]
+    _check_child_traces(viz.read_recording(out))
 
 
 def test_merge_missing_file_is_an_error(tmp_path):
@@ -275,23 +313,38 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            state = next(ln for ln in f if ln.startswith("State:"))
+        return "Z" not in state.split()[1]
+    except (FileNotFoundError, StopIteration):
+        return False
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="uses /proc and sh")
 @pytest.mark.parametrize("script, expect", [
     ("echo 'Error: winit EventLoopError: Failed to open connection to X server' >&2; exit 1",
      "exited with code 1: Error: winit EventLoopError"),
-    ("exec sleep 60", "did not listen on port"),
+    # a wrapper whose child never listens: both must be gone afterwards
+    ("sleep 60 & echo $! > {tmp}/child; wait", "did not listen on port"),
 ])
 def test_spawn_viewer_failure_is_detected_and_cleaned_up(tmp_path, script, expect):
     """A viewer that dies at start (no X server) or never listens: a reason, no process left."""
     from rlpilot.viz.recorder import spawn_viewer
 
     fake = tmp_path / "rerun"
-    fake.write_text("#!/bin/sh\necho $$ > " + str(tmp_path / "pid") + "\n" + script + "\n")
+    fake.write_text(f"#!/bin/sh\necho $$ > {tmp_path}/pid\n" + script.format(tmp=tmp_path) + "\n")
     fake.chmod(fake.stat().st_mode | stat.S_IXUSR)
     reason = spawn_viewer(str(fake), _free_port(), timeout_s=1.0, alive_s=0.2)
     assert reason is not None and expect in reason
-    pid = int((tmp_path / "pid").read_text())
-    with pytest.raises(ProcessLookupError):
-        os.kill(pid, 0)
+    for name in ("pid", "child"):
+        if (tmp_path / name).exists():
+            pid = int((tmp_path / name).read_text())
+            t0 = time.monotonic()
+            while _alive(pid) and time.monotonic() - t0 < 5:
+                time.sleep(0.05)
+            assert not _alive(pid), f"{name} {pid} left running"
 
 
 # --- figures -------------------------------------------------------------------------------

@@ -152,9 +152,18 @@ def _viewer_unavailable_reason(executable: str | None = None) -> str | None:
 
 
 def _rerun_executable() -> str | None:
-    """The `rerun` CLI: on PATH, else next to this interpreter (a venv's bin/)."""
+    """The Rerun CLI/viewer binary: the one shipped with rerun-sdk (``rerun_cli``, same
+    version as the SDK, run directly rather than through its Python wrapper), else ``rerun``
+    on PATH, else next to this interpreter (a venv's bin/)."""
+    import importlib.util
     import shutil
 
+    spec = importlib.util.find_spec("rerun_cli")
+    if spec is not None and spec.origin and sys.platform != "darwin":
+        suffix = ".exe" if sys.platform.startswith("win") else ""
+        cand = os.path.join(os.path.dirname(spec.origin), "rerun" + suffix)
+        if os.path.isfile(cand) and os.access(cand, os.X_OK):
+            return cand
     exe = shutil.which("rerun")
     if exe:
         return exe

@@ -14,6 +14,7 @@ import atexit
 import logging
 import math
 import os
+import signal
 import socket
 import subprocess
 import tempfile
@@ -161,6 +162,10 @@ class Recorder:
         if connect_url and connect_url not in urls:
             urls.append(connect_url)
             names.append(f"viewer {connect_url}")
+            hp = _host_port(connect_url)
+            if hp is not None and not _port_open(hp[1], hp[0]):
+                log.warning("--rerun-connect: no Rerun viewer at %s yet; the data is queued "
+                            "until one listens there", connect_url)
         for url in urls:
             sinks.append(rr.GrpcSink(url))
         if save_path:
@@ -269,7 +274,7 @@ class Recorder:
         for g in self._groups:
             g.send(self.stream)
 
-    def close(self, timeout_s: float = 10.0) -> None:
+    def close(self, timeout_s: float = 2.0) -> None:
         """Send what is buffered, flush every sink and finish the file (idempotent)."""
         if self._closed:
             return
@@ -292,6 +297,16 @@ class Recorder:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _host_port(url: str) -> tuple[str, int] | None:
+    from urllib.parse import urlsplit
+
+    try:
+        u = urlsplit(url)
+        return (u.hostname or "127.0.0.1", u.port or _v.DEFAULT_VIEWER_PORT)
+    except ValueError:
+        return None
 
 
 def _port_open(port: int, host: str = "127.0.0.1", timeout_s: float = 0.2) -> bool:
@@ -337,8 +352,11 @@ def spawn_viewer(exe: str, port: int = _v.DEFAULT_VIEWER_PORT, *, timeout_s: flo
             reason = None
             break
         time.sleep(0.05)
-    if reason is not None and proc.poll() is None:  # never leave a half-started viewer behind
-        proc.kill()
+    if reason is not None:  # never leave a half-started viewer (or a wrapper's child) behind
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)  # its own session: the group is the viewer's
+        except (ProcessLookupError, PermissionError):
+            pass
         proc.wait(timeout=5)
     errf.close()
     return reason
