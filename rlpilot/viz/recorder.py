@@ -67,18 +67,21 @@ def default_blueprint() -> rrb.Blueprint:
             rrb.Vertical(
                 rrb.TimeSeriesView(name="Decision latency (ms)", origin="/",
                                    contents=[f"/{_v.AP_LATENCY}"]),
-                rrb.TimeSeriesView(name="Policy raw / gust", origin="/",
-                                   contents=[f"/{_v.AP_POLICY_RAW}", f"/{_v.SIM_GUST}"]),
+                rrb.TimeSeriesView(name="Policy raw output (-1…1)", origin="/",
+                                   contents=[f"/{_v.AP_POLICY_RAW}"]),
+                rrb.TimeSeriesView(name="Gust angle of attack (deg)", origin="/",
+                                   contents=[f"/{_v.SIM_GUST}"]),
                 rrb.TextLogView(name="Events and mode", origin="/",
                                 contents=[f"/{_v.EVENTS}/**", f"/{_v.AP_MODE}"]),
                 rrb.TextDocumentView(name="Step response", origin="/",
                                      contents=[f"/{_v.FIGURES}"]),
-                row_shares=[1, 1, 2, 2],
+                row_shares=[1, 1, 1, 2, 2],
             ),
             column_shares=[3, 2],
         ),
-        rrb.TimePanel(timeline=_v.TIMELINE),
-        collapse_panels=False,
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(timeline=_v.TIMELINE, state="collapsed"),
     )
 
 
