@@ -1,0 +1,196 @@
+"""Failsafe logic of the autopilot process, free of I/O so it can be tested alone.
+
+- :class:`LinkWatch`: GCS loss (once a GCS HEARTBEAT has been heard, ``gcs_timeout_s``
+  without one) and attitude loss (``attitude_timeout_s`` without an ATTITUDE from the
+  simulator). Each returns :class:`Event` objects when a failsafe is entered or left;
+  the service acts on them (target back to 0°, STATUSTEXT, HEARTBEAT status).
+- :class:`GuardedFlightComputer`: the primary controller (usually the policy) behind the
+  elevator limits, with a fallback controller (LQR) engaged from the first
+  :class:`~rlpilot.autopilot.controllers.ControllerFault` on (NaN/inf output or an
+  exception), for the rest of the process's life.
+- :func:`check_target`: what to do with a requested pitch target (accept, clamp to the
+  envelope, or refuse a malformed one).
+
+Times are seconds of a monotonic clock passed in by the caller.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+from rlpilot.autopilot.controllers import ControllerFault, FlightComputer, Measurement
+
+log = logging.getLogger(__name__)
+
+GCS_LOST = "gcs_lost"
+GCS_REGAINED = "gcs_regained"
+ATTITUDE_LOST = "attitude_lost"
+ATTITUDE_REGAINED = "attitude_regained"
+FALLBACK_ENGAGED = "fallback_engaged"
+
+
+@dataclass(frozen=True)
+class Event:
+    """Something a pilot must know: ``kind`` (one of the constants above), the
+    STATUSTEXT ``text`` (≤ 50 characters) and its ``severity`` name."""
+
+    kind: str
+    text: str
+    severity: str = "info"
+
+
+class LinkWatch:
+    """GCS-loss and attitude-loss failsafes."""
+
+    def __init__(self, gcs_timeout_s: float = 5.0, attitude_timeout_s: float = 0.5):
+        if not gcs_timeout_s > 0:
+            raise ValueError(f"expected a GCS timeout > 0 s, got {gcs_timeout_s!r}")
+        if not attitude_timeout_s > 0:
+            raise ValueError(f"expected an attitude timeout > 0 s, got {attitude_timeout_s!r}")
+        self.gcs_timeout_s = gcs_timeout_s
+        self.attitude_timeout_s = attitude_timeout_s
+        self.last_gcs: float | None = None
+        self.last_attitude: float | None = None
+        self.gcs_lost = False
+        self.attitude_lost = False
+
+    @property
+    def critical(self) -> bool:
+        """True while any failsafe holds (HEARTBEAT says MAV_STATE_CRITICAL)."""
+        return self.gcs_lost or self.attitude_lost
+
+    def gcs_heartbeat(self, now: float) -> list[Event]:
+        self.last_gcs = now
+        if self.gcs_lost:
+            self.gcs_lost = False
+            return [Event(GCS_REGAINED, "GCS regained: failsafe cleared", "notice")]
+        return []
+
+    def attitude(self, now: float) -> list[Event]:
+        self.last_attitude = now
+        if self.attitude_lost:
+            self.attitude_lost = False
+            return [Event(ATTITUDE_REGAINED, "attitude regained: failsafe cleared", "notice")]
+        return []
+
+    def update(self, now: float) -> list[Event]:
+        events = []
+        if (not self.gcs_lost and self.last_gcs is not None
+                and now - self.last_gcs > self.gcs_timeout_s):
+            self.gcs_lost = True
+            events.append(Event(GCS_LOST, f"GCS lost {self.gcs_timeout_s:g}s: pitch target 0 deg",
+                                "critical"))
+        if (not self.attitude_lost and self.last_attitude is not None
+                and now - self.last_attitude > self.attitude_timeout_s):
+            self.attitude_lost = True
+            events.append(Event(ATTITUDE_LOST, f"attitude lost {self.attitude_timeout_s:g}s: CRITICAL",
+                                "critical"))
+        return events
+
+
+class GuardedFlightComputer:
+    """Primary controller with a latched fallback, both behind the same limits.
+
+    ``step`` never raises: the first fault of the primary engages the fallback (which
+    takes over the previous command, so the rate limit holds across the switch) and
+    returns an :class:`Event` once through :attr:`pending_event`. Should the fallback
+    itself fault, the previous command is held.
+    """
+
+    def __init__(self, primary: FlightComputer, fallback: FlightComputer | None):
+        self.primary = primary
+        self.fallback = fallback
+        self.active = primary
+        self.fault_reason: str | None = None
+        self.pending_event: Event | None = None
+        self.fallback_faults = 0
+
+    @property
+    def mode(self) -> str:
+        return "primary" if self.active is self.primary else "fallback"
+
+    @property
+    def controller_name(self) -> str:
+        return self.active.controller.name
+
+    @property
+    def previous(self) -> float:
+        return self.active.previous
+
+    @property
+    def last_raw(self) -> float:
+        return float(getattr(self.active.controller, "last_raw", math.nan))
+
+    def reset(self, initial_command_rad: float) -> None:
+        """New flight (first frame or simulator restart): clear controller state."""
+        self.primary.reset(initial_command_rad)
+        if self.fallback is not None:
+            self.fallback.reset(initial_command_rad)
+
+    def step(self, m: Measurement) -> float:
+        active = self.active
+        try:
+            return active.step(m)
+        except Exception as exc:  # ControllerFault (NaN/inf) or anything the policy raised
+            if active is not self.primary or self.fallback is None:
+                self.fallback_faults += 1
+                log.error("fallback controller %s faulted (%s); holding the previous command",
+                          active.controller.name, exc)
+                return active.previous
+            return self._engage(m, exc)
+
+    def _engage(self, m: Measurement, exc: Exception) -> float:
+        reason = str(exc) if isinstance(exc, ControllerFault) else f"{type(exc).__name__}: {exc}"
+        self.fault_reason = reason
+        prev = self.primary.previous
+        fb = self.fallback
+        fb.reset(prev)
+        self.active = fb
+        self.pending_event = Event(FALLBACK_ENGAGED, f"policy fault: fallback {fb.controller.name} engaged",
+                                   "critical")
+        log.error("controller %s faulted (%s); fallback %s engaged", self.primary.controller.name,
+                  reason, fb.controller.name)
+        try:
+            return fb.step(m)
+        except Exception as exc2:
+            self.fallback_faults += 1
+            log.error("fallback controller %s faulted (%s); holding the previous command",
+                      fb.controller.name, exc2)
+            return prev
+
+
+@dataclass(frozen=True)
+class TargetDecision:
+    """Outcome of a requested pitch target: ``accepted`` with the ``pitch_rad`` now
+    active (``clamped`` if the envelope cut it), or refused with ``reason``."""
+
+    accepted: bool
+    pitch_rad: float = 0.0
+    requested_rad: float = 0.0
+    clamped: bool = False
+    reason: str = ""
+
+
+def check_target(q, type_mask: int, pitch_limit_rad: float, attitude_ignore_bit: int = 128,
+                 unit_tolerance: float = 0.01) -> TargetDecision:
+    """Validate a SET_ATTITUDE_TARGET: refuse NaN/inf, |q| off unit by more than 1 %, or
+    the attitude-ignore bit; clamp the Euler pitch of ``q`` to ±``pitch_limit_rad``."""
+    if type_mask & attitude_ignore_bit:
+        return TargetDecision(False, reason=f"attitude ignored (type_mask 0x{type_mask:02X})")
+    try:
+        w, x, y, z = (float(v) for v in q)
+    except (TypeError, ValueError):
+        return TargetDecision(False, reason="q is not 4 numbers")
+    if not all(math.isfinite(v) for v in (w, x, y, z)):
+        return TargetDecision(False, reason="NaN/inf in q")
+    norm = math.sqrt(w * w + x * x + y * y + z * z)
+    if abs(norm - 1.0) > unit_tolerance:
+        return TargetDecision(False, reason=f"|q|={norm:.3f}, expected 1")
+    w, x, y, z = w / norm, x / norm, y / norm, z / norm
+    s = 2.0 * (w * y - x * z)
+    pitch = math.asin(min(1.0, max(-1.0, s)))
+    if abs(pitch) > pitch_limit_rad:
+        return TargetDecision(True, math.copysign(pitch_limit_rad, pitch), pitch, clamped=True)
+    return TargetDecision(True, pitch, pitch)

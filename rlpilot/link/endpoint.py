@@ -1,0 +1,241 @@
+"""UDP endpoints: ``udpin:HOST:PORT`` (listen there, answer whoever talks) and
+``udpout:HOST:PORT`` (send there from an ephemeral port, and answer whoever talks).
+
+Every receive has a timeout: :meth:`UdpEndpoint.recv` returns ``None`` when it expires,
+:meth:`UdpEndpoint.recv_nowait` when nothing is queued. Socket errors on send or
+receive are counted, never raised, so a flood or an unreachable peer cannot stop a
+process. Opening an endpoint is the one place that raises (:class:`LinkError`, one line).
+
+:class:`Link` bundles an endpoint with an :class:`~rlpilot.link.codec.Encoder` and a
+:class:`~rlpilot.link.codec.Decoder` for convenience (GCS helper, tests, simulator).
+"""
+
+from __future__ import annotations
+
+import logging
+import select
+import socket
+import time
+from dataclasses import dataclass
+
+from rlpilot.link.codec import Decoder, Encoder, LinkError, Message
+
+log = logging.getLogger(__name__)
+
+SCHEMES = ("udpin", "udpout")
+URL_HELP = "udpin:HOST:PORT or udpout:HOST:PORT (e.g. udpin:127.0.0.1:14560)"
+PEER_EXPIRY_S = 10.0
+MAX_PEERS = 8
+RCVBUF_BYTES = 1 << 20
+
+Address = tuple[str, int]
+
+
+@dataclass(frozen=True)
+class LinkUrl:
+    scheme: str
+    host: str
+    port: int
+
+    def __str__(self) -> str:
+        return f"{self.scheme}:{self.host}:{self.port}"
+
+    @property
+    def listens(self) -> bool:
+        return self.scheme == "udpin"
+
+
+def parse_url(text: str) -> LinkUrl:
+    """Parse ``udpin:HOST:PORT`` / ``udpout:HOST:PORT`` (``udp:`` means ``udpin:``)."""
+    parts = str(text).split(":")
+    if len(parts) != 3:
+        raise LinkError(f"expected a link URL like {URL_HELP}, got {text!r}")
+    scheme, host, port_s = parts
+    scheme = {"udp": "udpin"}.get(scheme, scheme)
+    if scheme not in SCHEMES:
+        raise LinkError(f"expected a link URL scheme in {SCHEMES}, got {parts[0]!r} in {text!r}")
+    if not host:
+        raise LinkError(f"expected a host in {text!r} (like {URL_HELP})")
+    try:
+        port = int(port_s)
+    except ValueError:
+        raise LinkError(f"expected a port number 0..65535 in {text!r}, got {port_s!r}") from None
+    lo = 0 if scheme == "udpin" else 1
+    if not (lo <= port <= 65535):
+        raise LinkError(f"expected a port number {lo}..65535 in {text!r}, got {port}")
+    return LinkUrl(scheme, host, port)
+
+
+def _resolve(url: LinkUrl) -> Address:
+    try:
+        info = socket.getaddrinfo(url.host, url.port, socket.AF_INET, socket.SOCK_DGRAM)
+    except (socket.gaierror, UnicodeError) as exc:
+        raise LinkError(f"cannot resolve host {url.host!r} in {url}: {exc}") from None
+    return info[0][4][:2]
+
+
+class UdpEndpoint:
+    """One non-blocking UDP socket with a peer list.
+
+    Peers: the ``udpout`` target (always), plus every address a valid message came from
+    (call :meth:`note_peer`), forgotten after ``PEER_EXPIRY_S`` of silence.
+    """
+
+    def __init__(self, url: LinkUrl | str, rcvbuf_bytes: int = RCVBUF_BYTES):
+        self.url = parse_url(url) if isinstance(url, str) else url
+        addr = _resolve(self.url)
+        self.target: Address | None = None if self.url.listens else addr
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, rcvbuf_bytes)
+        except OSError:  # pragma: no cover - best effort
+            pass
+        if self.url.listens:
+            bind_to = addr
+        else:
+            bind_to = ("127.0.0.1" if addr[0].startswith("127.") else "0.0.0.0", 0)
+        try:
+            self.sock.bind(bind_to)
+        except OSError as exc:
+            self.sock.close()
+            what = "listen on" if self.url.listens else "open a socket for"
+            raise LinkError(f"cannot {what} {self.url}: {exc.strerror or exc}") from None
+        self.sock.setblocking(False)
+        self.local: Address = self.sock.getsockname()[:2]
+        self._peers: dict[Address, float] = {}
+        self.tx_errors = 0
+        self.rx_errors = 0
+        self.tx_datagrams = 0
+
+    # -- identity
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    @property
+    def local_url(self) -> str:
+        return f"udpin:{self.local[0]}:{self.local[1]}"
+
+    def __repr__(self) -> str:
+        return f"UdpEndpoint({self.url}, local={self.local[0]}:{self.local[1]})"
+
+    # -- receive (always bounded)
+    def recv_nowait(self) -> tuple[bytes, Address] | None:
+        try:
+            data, addr = self.sock.recvfrom(65536)
+        except (BlockingIOError, InterruptedError):
+            return None
+        except OSError:
+            self.rx_errors += 1
+            return None
+        return data, addr[:2]
+
+    def recv(self, timeout_s: float) -> tuple[bytes, Address] | None:
+        """The next datagram, or ``None`` after ``timeout_s`` seconds."""
+        got = self.recv_nowait()
+        if got is not None or timeout_s <= 0:
+            return got
+        deadline = time.monotonic() + timeout_s
+        while True:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return None
+            try:
+                ready, _, _ = select.select([self.sock], [], [], remaining)
+            except InterruptedError:  # pragma: no cover
+                continue
+            if ready:
+                got = self.recv_nowait()
+                if got is not None:
+                    return got
+
+    # -- peers and send
+    def note_peer(self, addr: Address, now: float | None = None) -> None:
+        if addr == self.target:
+            return
+        peers = self._peers
+        if addr not in peers and len(peers) >= MAX_PEERS:
+            oldest = min(peers, key=peers.__getitem__)
+            del peers[oldest]
+        peers[addr] = time.monotonic() if now is None else now
+
+    def peers(self, now: float | None = None) -> list[Address]:
+        now = time.monotonic() if now is None else now
+        stale = [a for a, t in self._peers.items() if now - t > PEER_EXPIRY_S]
+        for a in stale:
+            del self._peers[a]
+        out = [self.target] if self.target is not None else []
+        out.extend(self._peers)
+        return out
+
+    def sendto(self, data: bytes, addr: Address) -> bool:
+        try:
+            self.sock.sendto(data, addr)
+        except OSError:  # full buffer, unreachable: count, never raise
+            self.tx_errors += 1
+            return False
+        self.tx_datagrams += 1
+        return True
+
+    def send_all(self, data: bytes, now: float | None = None) -> int:
+        n = 0
+        for addr in self.peers(now):
+            n += self.sendto(data, addr)
+        return n
+
+    def close(self) -> None:
+        try:
+            self.sock.close()
+        except OSError:  # pragma: no cover
+            pass
+
+
+class Link:
+    """An endpoint with its encoder and decoder: ``receive`` messages, ``send`` bytes."""
+
+    def __init__(self, url: LinkUrl | str, system: int, component: int, key: bytes | None = None,
+                 link_id: int = 0):
+        self.endpoint = UdpEndpoint(url)
+        self.encoder = Encoder(system, component, key, link_id)
+        self.decoder = Decoder(key, self.encoder)
+        self.key = key
+
+    @property
+    def counters(self):
+        return self.decoder.counters
+
+    def fileno(self) -> int:
+        return self.endpoint.fileno()
+
+    def receive(self, timeout_s: float) -> list[tuple[Message, Address]]:
+        """Messages from the next datagram (possibly none), waiting at most ``timeout_s``."""
+        got = self.endpoint.recv(timeout_s)
+        if got is None:
+            return []
+        data, addr = got
+        msgs = self.decoder.decode(data)
+        if msgs:
+            self.endpoint.note_peer(addr)
+        return [(m, addr) for m in msgs]
+
+    def receive_until(self, deadline: float) -> list[tuple[Message, Address]]:
+        """Everything that arrives before ``deadline`` (a ``time.monotonic()`` value)."""
+        out: list[tuple[Message, Address]] = []
+        while True:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return out
+            out.extend(self.receive(remaining))
+
+    def send(self, data: bytes, addr: Address | None = None) -> int:
+        if addr is not None:
+            return int(self.endpoint.sendto(data, addr))
+        return self.endpoint.send_all(data)
+
+    def close(self) -> None:
+        self.endpoint.close()
+
+    def __enter__(self) -> "Link":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

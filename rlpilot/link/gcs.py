@@ -1,0 +1,229 @@
+"""Ground-station helper: ``rlpilot set-pitch DEG`` and the :class:`GroundStation` it uses
+(also used by ``rlpilot demo`` and the tests).
+
+``set-pitch`` listens where the autopilot streams to (default ``udpin:127.0.0.1:14550``),
+waits for its HEARTBEAT, sends SET_ATTITUDE_TARGET (pitch as a quaternion, attitude-only
+type mask) and waits for the confirming ATTITUDE_TARGET. With ``--gcs udpout:HOST:PORT``
+it talks first instead (to an autopilot that listens with ``--gcs udpin:...``).
+
+It sends no HEARTBEAT of its own: it is a one-shot command, not a ground station that
+stays connected, so it does not arm the autopilot's GCS-loss failsafe.
+
+Exit codes: 0 the target is active (printed); 2 bad input (URL, key file, pitch);
+3 no heartbeat / no confirmation within ``--timeout-s``; 4 refused; 5 clamped (the
+clamped target is active, printed in the message).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import re
+import sys
+import time
+from dataclasses import dataclass
+
+from rlpilot.link import codec
+from rlpilot.link.codec import (AttitudeTarget, Heartbeat, LinkError, StatusText, pitch_to_quaternion,
+                                quaternion_pitch)
+from rlpilot.link.endpoint import Address, Link, parse_url
+
+log = logging.getLogger(__name__)
+
+DEFAULT_URL = "udpin:127.0.0.1:14550"
+RESEND_S = 0.5
+MATCH_TOL_RAD = math.radians(0.005)
+
+EXIT_OK, EXIT_USAGE, EXIT_TIMEOUT, EXIT_REFUSED, EXIT_CLAMPED = 0, 2, 3, 4, 5
+
+_CLAMP_RE = re.compile(r"clamped to (-?[0-9.]+) deg")
+
+
+class GcsTimeout(Exception):
+    """No heartbeat or no confirmation in time (one-line reason)."""
+
+
+@dataclass(frozen=True)
+class SetPitchResult:
+    """The outcome of a pitch request: the active target [deg] and how it came about."""
+
+    requested_deg: float
+    active_deg: float | None
+    status: str  # "ok" | "clamped" | "refused"
+    reason: str = ""
+
+    @property
+    def exit_code(self) -> int:
+        return {"ok": EXIT_OK, "clamped": EXIT_CLAMPED, "refused": EXIT_REFUSED}[self.status]
+
+
+class GroundStation:
+    """A GCS endpoint talking to autopilot (system 1, component 1)."""
+
+    def __init__(self, url: str = DEFAULT_URL, key: bytes | None = None,
+                 system: int = codec.GCS_SYSTEM, component: int = codec.GCS_COMPONENT):
+        self.link = Link(url, system, component, key)
+        self.enc = self.link.encoder
+        self.autopilot: Address | None = self.link.endpoint.target
+        self.heartbeat: Heartbeat | None = None
+        self.last_attitude = None
+        self.last_target: AttitudeTarget | None = None
+        self.statustexts: list[StatusText] = []
+        self.handlers: list = []
+
+    @property
+    def listens(self) -> bool:
+        return self.link.endpoint.url.listens
+
+    def close(self) -> None:
+        self.link.close()
+
+    def __enter__(self) -> "GroundStation":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # -- receive
+    def poll(self, timeout_s: float) -> list:
+        """Messages from the autopilot in the next datagram (waits at most ``timeout_s``)."""
+        out = []
+        for m, addr in self.link.receive(timeout_s):
+            if m.src_system != codec.AUTOPILOT_SYSTEM or m.src_component != codec.AUTOPILOT_COMPONENT:
+                continue
+            if self.autopilot is None or self.listens:
+                self.autopilot = addr
+            t = type(m)
+            if t is Heartbeat:
+                self.heartbeat = m
+            elif t is codec.Attitude:
+                self.last_attitude = m
+            elif t is AttitudeTarget:
+                self.last_target = m
+            elif t is StatusText:
+                self.statustexts.append(m)
+                del self.statustexts[:-200]
+            for h in self.handlers:
+                h(m)
+            out.append(m)
+        return out
+
+    def wait_heartbeat(self, timeout_s: float) -> Heartbeat:
+        deadline = time.monotonic() + timeout_s
+        while True:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                where = self.link.endpoint.url
+                raise GcsTimeout(f"expected a HEARTBEAT from the autopilot (system 1) on {where} "
+                                 f"within {timeout_s:g} s, got none")
+            for m in self.poll(remaining):
+                if type(m) is Heartbeat:
+                    return m
+
+    # -- send
+    def send(self, data: bytes) -> None:
+        if self.autopilot is None:
+            raise GcsTimeout("no autopilot address known yet (no heartbeat heard)")
+        self.link.send(data, self.autopilot)
+
+    def send_heartbeat(self) -> None:
+        self.send(self.enc.heartbeat(codec.MAV_TYPE_GCS, codec.MAV_AUTOPILOT_INVALID, 0, 0,
+                                     codec.MAV_STATE_ACTIVE))
+
+    def send_target_q(self, q, type_mask: int = codec.PITCH_ONLY_MASK,
+                      target_system: int = codec.AUTOPILOT_SYSTEM,
+                      target_component: int = codec.AUTOPILOT_COMPONENT) -> bytes:
+        data = self.enc.set_attitude_target(q, target_system, target_component, type_mask)
+        self.send(data)
+        return data
+
+    def set_pitch(self, pitch_deg: float, timeout_s: float = 5.0) -> SetPitchResult:
+        """Send the target and wait for its confirmation (resending every 0.5 s).
+
+        Returns ``ok`` when an ATTITUDE_TARGET with the requested pitch arrives,
+        ``clamped``/``refused`` when the autopilot's STATUSTEXT says so; raises
+        :class:`GcsTimeout` if neither happens within ``timeout_s``."""
+        if not math.isfinite(pitch_deg):
+            raise ValueError(f"expected a finite pitch in degrees, got {pitch_deg!r}")
+        deadline = time.monotonic() + timeout_s
+        if self.autopilot is None or self.listens and self.heartbeat is None:
+            self.wait_heartbeat(timeout_s)
+        want = math.radians(pitch_deg)
+        q = pitch_to_quaternion(want)
+        clamp_note = None
+        while True:
+            self.send_target_q(q)
+            resend_at = min(deadline, time.monotonic() + RESEND_S)
+            while True:
+                remaining = resend_at - time.monotonic()
+                if remaining <= 0:
+                    break
+                for m in self.poll(remaining):
+                    t = type(m)
+                    if t is AttitudeTarget:
+                        active = quaternion_pitch(m.q)
+                        if abs(active - want) <= MATCH_TOL_RAD:
+                            return SetPitchResult(pitch_deg, math.degrees(active), "ok")
+                        if clamp_note is not None and abs(active - clamp_note) <= MATCH_TOL_RAD:
+                            return SetPitchResult(pitch_deg, math.degrees(active), "clamped",
+                                                  f"clamped to {math.degrees(active):.2f} deg")
+                    elif t is StatusText:
+                        text = m.text
+                        if text.startswith("target refused"):
+                            return SetPitchResult(pitch_deg, None, "refused", text)
+                        mm = _CLAMP_RE.search(text)
+                        if text.startswith("target") and mm:
+                            clamp_note = math.radians(float(mm.group(1)))
+                            if self.last_target is not None and \
+                                    abs(quaternion_pitch(self.last_target.q) - clamp_note) <= MATCH_TOL_RAD:
+                                return SetPitchResult(pitch_deg, float(mm.group(1)), "clamped",
+                                                      f"clamped to {float(mm.group(1)):.2f} deg")
+            if time.monotonic() >= deadline:
+                raise GcsTimeout(f"expected an ATTITUDE_TARGET confirming {pitch_deg:g} deg within "
+                                 f"{timeout_s:g} s, got none")
+
+
+# ====================================================================== CLI
+def configure_parser(p: argparse.ArgumentParser) -> None:
+    p.add_argument("deg", type=str, metavar="DEG", help="pitch target [deg], positive nose up")
+    p.add_argument("--gcs", default=DEFAULT_URL, metavar="URL",
+                   help=f"where to meet the autopilot (default {DEFAULT_URL}: where it streams to)")
+    p.add_argument("--timeout-s", type=float, default=5.0, metavar="T",
+                   help="give up after T s without heartbeat or confirmation (default 5)")
+    p.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing: passphrase on the first line")
+
+
+def main(args: argparse.Namespace) -> int:
+    try:
+        deg = float(args.deg)
+    except ValueError:
+        deg = math.nan
+    if not math.isfinite(deg):
+        print(f"rlpilot set-pitch: error: expected a finite pitch in degrees, got {args.deg!r}", file=sys.stderr)
+        return EXIT_USAGE
+    if not (args.timeout_s > 0 and math.isfinite(args.timeout_s)):
+        print(f"rlpilot set-pitch: error: expected --timeout-s > 0, got {args.timeout_s!r}", file=sys.stderr)
+        return EXIT_USAGE
+    try:
+        key = codec.load_signing_key(args.signing_key) if args.signing_key else None
+        parse_url(args.gcs)
+        gs = GroundStation(args.gcs, key)
+    except LinkError as exc:
+        print(f"rlpilot set-pitch: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    try:
+        res = gs.set_pitch(deg, args.timeout_s)
+    except GcsTimeout as exc:
+        print(f"rlpilot set-pitch: error: {exc}", file=sys.stderr)
+        return EXIT_TIMEOUT
+    finally:
+        gs.close()
+    if res.status == "ok":
+        print(f"pitch target {res.active_deg:.2f} deg active")
+    elif res.status == "clamped":
+        print(f"rlpilot set-pitch: error: target {deg:g} deg {res.reason} (the clamped target is active)",
+              file=sys.stderr)
+    else:
+        print(f"rlpilot set-pitch: error: {res.reason}", file=sys.stderr)
+    return res.exit_code
