@@ -167,6 +167,31 @@ def test_classical_controller_without_policy_or_latency(tmp_path):
     assert len(d[viz.AP_THETA_GOAL][0]) == 10 and d[viz.AP_MODE][1] == ["lqr"]
 
 
+def test_frame_sinks_adapt_process_hooks(tmp_path):
+    """The adapters the sitl/autopilot frame hooks use (duck-typed frame objects)."""
+    from types import SimpleNamespace as NS
+
+    path = tmp_path / "hooks.rrd"
+    rec = viz.open_recording(_args("--rerun-save", str(path)), "demo")
+    sim_nogust, sim_gust = rec.sim_frame_sink(gusts=False), rec.sim_frame_sink(gusts=True)
+    ap, ev = rec.autopilot_frame_sink(), rec.event_sink()
+    for k in range(20):
+        f = NS(t_s=k * DT, theta_rad=0.01 * k, q_rad_s=0.0, elevator_rad=0.03, alpha_gust_rad=0.002)
+        (sim_gust if k >= 10 else sim_nogust)(f)
+        ap(NS(t_s=(20 * k) * 1e-3, theta_goal_rad=0.05, elevator_cmd_rad=0.03, policy_raw=0.2,
+              latency_ms=0.1, mode="primary" if k < 15 else "fallback"))
+    ev(0.3, "GCS lost", "critical")
+    ev(0.4, "sim restarted", "notice")
+    ev(0.5, "odd", "whatever")
+    rec.close()
+    d = viz.read_recording(path)
+    assert len(d[viz.SIM_THETA][0]) == 20 and len(d[viz.SIM_GUST][0]) == 10
+    # sitl's k*dt and the autopilot's time_boot_ms*1e-3 land on the same sim_time
+    np.testing.assert_array_equal(d[viz.SIM_THETA][0], d[viz.AP_THETA_GOAL][0])
+    assert d[viz.AP_MODE][1] == ["primary", "fallback"]
+    assert d["events/demo"][1] == ["GCS lost", "sim restarted", "odd"]
+
+
 def test_bad_event_level_is_an_error(tmp_path):
     rec = viz.open_recording(_args("--rerun-save", str(tmp_path / "e.rrd")), "sitl")
     try:

@@ -20,7 +20,7 @@ import subprocess
 import tempfile
 import time
 import uuid
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -45,9 +45,11 @@ _STYLE: dict[str, tuple[str, tuple[int, int, int], float]] = {
     _v.AP_LATENCY: ("decision latency", (140, 86, 75), 1.0),
 }
 
+# our levels and MAVLink STATUSTEXT severities -> rerun TextLogLevel
 _LEVELS = {
-    "trace": "TRACE", "debug": "DEBUG", "info": "INFO", "warn": "WARN", "warning": "WARN",
-    "error": "ERROR", "critical": "CRITICAL",
+    "trace": "TRACE", "debug": "DEBUG", "info": "INFO", "notice": "INFO", "warn": "WARN",
+    "warning": "WARN", "error": "ERROR", "critical": "CRITICAL", "alert": "CRITICAL",
+    "emergency": "CRITICAL",
 }
 
 
@@ -237,6 +239,39 @@ class Recorder:
             self.stream.set_time(_v.TIMELINE, duration=t)
             self.stream.log(_v.AP_MODE, rr.TextLog(str(mode), level="INFO"))
         self._tick()
+
+    # -- adapters for the processes' per-frame hooks (duck-typed: viz imports neither) ------
+    def sim_frame_sink(self, gusts: bool) -> Callable[[Any], None]:
+        """A callable for ``Simulator.frame_sinks``: logs a frame object with ``t_s``,
+        ``theta_rad``, ``q_rad_s``, ``elevator_rad`` (servo) and ``alpha_gust_rad``; the gust
+        only when ``gusts`` is on."""
+        log_sim = self.log_sim
+
+        if gusts:
+            def sink(f: Any) -> None:
+                log_sim(f.t_s, f.theta_rad, f.q_rad_s, f.elevator_rad, f.alpha_gust_rad)
+        else:
+            def sink(f: Any) -> None:
+                log_sim(f.t_s, f.theta_rad, f.q_rad_s, f.elevator_rad)
+        return sink
+
+    def autopilot_frame_sink(self) -> Callable[[Any], None]:
+        """A callable for ``AutopilotService.frame_sinks``: logs a frame object with ``t_s``,
+        ``theta_goal_rad``, ``elevator_cmd_rad`` (after limits), ``policy_raw``, ``latency_ms``
+        and ``mode``."""
+        log_ap = self.log_autopilot
+
+        def sink(f: Any) -> None:
+            log_ap(f.t_s, f.theta_goal_rad, f.elevator_cmd_rad, f.policy_raw, f.latency_ms, f.mode)
+        return sink
+
+    def event_sink(self) -> Callable[[float, str, str], None]:
+        """A callable ``(t_s, text, severity)`` for event hooks (failsafes, STATUSTEXT);
+        unknown severities are logged as INFO rather than raising in a flight."""
+        def sink(t_s: float, text: str, severity: str = "info") -> None:
+            lvl = str(severity).lower()
+            self.log_event(t_s, text, lvl if lvl in _LEVELS else "info")
+        return sink
 
     def _tick(self) -> None:
         self._pending += 1
