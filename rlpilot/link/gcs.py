@@ -52,6 +52,7 @@ class SetPitchResult:
     active_deg: float | None
     status: str  # "ok" | "clamped" | "refused"
     reason: str = ""
+    time_boot_ms: int | None = None  # the autopilot's frame time when it confirmed
 
     @property
     def exit_code(self) -> int:
@@ -164,10 +165,12 @@ class GroundStation:
                     if t is AttitudeTarget:
                         active = quaternion_pitch(m.q)
                         if abs(active - want) <= MATCH_TOL_RAD:
-                            return SetPitchResult(pitch_deg, math.degrees(active), "ok")
+                            return SetPitchResult(pitch_deg, math.degrees(active), "ok",
+                                                  time_boot_ms=m.time_boot_ms)
                         if clamp_note is not None and abs(active - clamp_note) <= MATCH_TOL_RAD:
                             return SetPitchResult(pitch_deg, math.degrees(active), "clamped",
-                                                  f"clamped to {math.degrees(active):.2f} deg")
+                                                  f"clamped to {math.degrees(active):.2f} deg",
+                                                  m.time_boot_ms)
                     elif t is StatusText:
                         text = m.text
                         if text.startswith("target refused"):
@@ -178,7 +181,8 @@ class GroundStation:
                             if self.last_target is not None and \
                                     abs(quaternion_pitch(self.last_target.q) - clamp_note) <= MATCH_TOL_RAD:
                                 return SetPitchResult(pitch_deg, float(mm.group(1)), "clamped",
-                                                      f"clamped to {float(mm.group(1)):.2f} deg")
+                                                      f"clamped to {float(mm.group(1)):.2f} deg",
+                                                      self.last_target.time_boot_ms)
             if time.monotonic() >= deadline:
                 raise GcsTimeout(f"expected an ATTITUDE_TARGET confirming {pitch_deg:g} deg within "
                                  f"{timeout_s:g} s, got none")
