@@ -1,0 +1,126 @@
+"""``rlpilot eval``: fly controllers through the step-response scenarios.
+
+Examples::
+
+    rlpilot eval --controller lqr                       # nominal table + out/lqr_nominal.png
+    rlpilot eval --compare pid_seed pid lqr --scenario all
+    rlpilot eval --controller policies/default.pt --json
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from rlpilot.cli import CliError
+
+SCENARIO_CHOICES = ("nominal", "gusty", "perturbed", "all")
+CONTROLLER_HELP = "pid (tuned), pid_seed (the thesis' MATLAB gains), lqr, or a policy file path"
+
+
+def configure_parser(p: argparse.ArgumentParser) -> None:
+    p.description = (
+        "Step-response evaluation: fly each controller behind the elevator limits through a "
+        "scenario's steps and report rise time (10-90 %), settling time (±max(0.1°, 2 %)), "
+        "overshoot, steady-state error (mean |e| over the last 1 s), elevator total variation "
+        "and CAPS smoothness, per goal and worst case; writes a PNG per controller.")
+    p.add_argument("--controller", "-c", metavar="NAME|PATH", default=None,
+                   help=f"controller to evaluate: {CONTROLLER_HELP} (default: lqr)")
+    p.add_argument("--compare", nargs="+", metavar="NAME|PATH", default=None,
+                   help="evaluate several controllers and print them side by side "
+                        "(with --controller, that one comes first)")
+    p.add_argument("--scenario", "-s", choices=SCENARIO_CHOICES, default="nominal",
+                   help="nominal: the seed's goals from trim; gusty: moderate gusts + sensor "
+                        "noise; perturbed: ±20%% aero and 50 ms servo lag; all: the three "
+                        "(default: nominal)")
+    p.add_argument("--aircraft", metavar="TOML", default=None,
+                   help="aircraft file (default: the shipped seed aircraft)")
+    p.add_argument("--out", metavar="DIR", default="out",
+                   help="directory for the PNG figures (default: out/)")
+    p.add_argument("--no-plot", action="store_true", help="do not write PNG figures")
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON object (summaries, per-goal and per-case figures, "
+                        "PNG paths) instead of the tables")
+
+
+def _controllers(args: argparse.Namespace) -> list[str]:
+    names = ([args.controller] if args.controller else []) + list(args.compare or [])
+    if not names:
+        names = ["lqr"]
+    seen: list[str] = []
+    for n in names:
+        if n not in seen:
+            seen.append(n)
+    return seen
+
+
+def _build(spec: str, cfg):
+    from rlpilot.autopilot.controllers import CLASSICAL
+    from rlpilot.evaluate.runner import resolve_controller
+
+    if spec not in CLASSICAL:
+        p = Path(spec)
+        looks_like_path = p.suffix == ".pt" or "/" in spec or "\\" in spec
+        if not looks_like_path and not p.exists():
+            raise CliError(f"expected a controller in {', '.join(CLASSICAL)} or a policy file path, "
+                           f"got {spec!r}")
+        if not p.is_file():
+            raise CliError(f"expected a policy file, got no file at {spec!r}")
+    try:
+        return resolve_controller(spec, cfg)
+    except ValueError as exc:  # PolicyFileError and friends: one line already
+        raise CliError(str(exc).splitlines()[0]) from None
+
+
+def main(args: argparse.Namespace) -> int:
+    from rlpilot.evaluate import report
+    from rlpilot.evaluate.runner import run_scenario, summarise
+    from rlpilot.evaluate.scenarios import SCENARIOS
+    from rlpilot.sim.aircraft import ConfigError, default_config, load_config
+
+    try:
+        cfg = load_config(args.aircraft) if args.aircraft else default_config()
+    except ConfigError as exc:
+        raise CliError(str(exc)) from None
+    specs = _controllers(args)
+    controllers = [(spec, _build(spec, cfg)) for spec in specs]
+    scenarios = list(SCENARIOS) if args.scenario == "all" else [args.scenario]
+    out_dir = Path(args.out)
+    payload: dict = {"controllers": specs, "scenarios": {}, "plots": []}
+    text: list[str] = []
+    for sc in scenarios:
+        by_ctl = {}
+        summaries = []
+        for spec, ctl in controllers:
+            results = run_scenario(ctl, sc, cfg, keep_traces=not args.no_plot)
+            label = spec if spec in ("pid", "pid_seed", "lqr") else Path(spec).stem
+            by_ctl[label] = results
+            summaries.append(summarise(results))
+            payload["scenarios"].setdefault(sc, {})[label] = report.results_json(results)
+            if not args.json:
+                text.append(report.format_results(results))
+                text.append("")
+            if not args.no_plot:
+                png = report.plot_results(results, out_dir / f"{report.safe_name(label)}_{sc}.png")
+                payload["plots"].append(str(png))
+                if not args.json:
+                    text.append(f"wrote {png}")
+                    text.append("")
+        if len(controllers) > 1:
+            for s, label in zip(summaries, by_ctl):
+                s["controller"] = label
+            if not args.json:
+                text.append(report.format_compare(summaries, duration_s=6.0))
+                text.append("")
+            if not args.no_plot:
+                png = report.plot_compare(by_ctl, out_dir / f"compare_{sc}.png")
+                payload["plots"].append(str(png))
+                if not args.json:
+                    text.append(f"wrote {png}")
+                    text.append("")
+    if args.json:
+        sys.stdout.write(report.dumps(payload) + "\n")
+    else:
+        sys.stdout.write("\n".join(text).rstrip() + "\n")
+    return 0
