@@ -192,6 +192,22 @@ def test_frame_sinks_adapt_process_hooks(tmp_path):
     assert d["events/demo"][1] == ["GCS lost", "sim restarted", "odd"]
 
 
+def test_whole_traces_at_once(tmp_path):
+    tr = _fake_trace(120)
+    path = tmp_path / "trace.rrd"
+    rec = viz.open_recording(_args("--rerun-save", str(path)), "eval")
+    rec.log_sim_trace(tr["t"], tr["theta"], tr["q"], tr["elev"], tr["gust"])
+    rec.log_autopilot_trace(tr["t"], math.radians(3.0), tr["cmd"], policy_raw=tr["raw"])
+    with pytest.raises(ValueError, match="expected 120 values"):
+        rec.log_sim_trace(tr["t"], tr["theta"][:-1], tr["q"], tr["elev"])
+    rec.close()
+    d = viz.read_recording(path)
+    np.testing.assert_allclose(d[viz.SIM_THETA][1], tr["theta"] * DEG, rtol=1e-12)
+    np.testing.assert_allclose(d[viz.SIM_GUST][1], tr["gust"] * DEG, rtol=1e-12)
+    np.testing.assert_allclose(d[viz.AP_THETA_GOAL][1], 3.0, rtol=1e-12)
+    assert len(d[viz.AP_POLICY_RAW][0]) == 120 and viz.AP_LATENCY not in d
+
+
 def test_bad_event_level_is_an_error(tmp_path):
     rec = viz.open_recording(_args("--rerun-save", str(tmp_path / "e.rrd")), "sitl")
     try:

@@ -121,6 +121,7 @@ class Recorder:
         self.stream = stream
         self.role = role
         self.sinks = tuple(sinks)
+        self.viewer_urls: tuple[str, ...] = ()  # the live viewers streamed to (children connect)
         self.batch_calls = int(batch_calls)
         self.batch_wall_s = float(batch_wall_s)
         self._sim = _Group(_v.SIM_THETA, _v.SIM_Q, _v.SIM_ELEVATOR)
@@ -181,6 +182,7 @@ class Recorder:
             return None
         stream.set_sinks(*sinks, default_blueprint=default_blueprint() if send_blueprint else None)
         rec = cls(stream, role=role, sinks=names)
+        rec.viewer_urls = tuple(urls)
         log.info("rerun: %s logging recording %s (%s) to %s", role, rid, application_id,
                  ", ".join(names))
         return rec
@@ -239,6 +241,38 @@ class Recorder:
             self.stream.set_time(_v.TIMELINE, duration=t)
             self.stream.log(_v.AP_MODE, rr.TextLog(str(mode), level="INFO"))
         self._tick()
+
+    # -- whole traces at once (eval, demo: the flight is already in arrays) ---------------
+    def log_sim_trace(self, t_s: Any, theta_rad: Any, q_rad_s: Any, elevator_rad: Any,
+                      alpha_gust_rad: Any = None) -> None:
+        """``log_sim`` for whole arrays (same length, or scalars); sent at once."""
+        t = np.asarray(t_s, dtype=np.float64).ravel()
+        cols = [_as_array(x, len(t)) * _RAD2DEG for x in (theta_rad, q_rad_s, elevator_rad)]
+        gust = None if alpha_gust_rad is None else _as_array(alpha_gust_rad, len(t)) * _RAD2DEG
+        self._extend(self._sim, t, cols)
+        if gust is not None:
+            self._extend(self._gust, t, [gust])
+        self.flush_buffers()
+
+    def log_autopilot_trace(self, t_s: Any, theta_goal_rad: Any, elevator_cmd_rad: Any,
+                            policy_raw: Any = None, latency_ms: Any = None) -> None:
+        """``log_autopilot`` for whole arrays (no mode: use ``log_event``); sent at once."""
+        t = np.asarray(t_s, dtype=np.float64).ravel()
+        cols = [_as_array(x, len(t)) * _RAD2DEG for x in (theta_goal_rad, elevator_cmd_rad)]
+        raw = None if policy_raw is None else _as_array(policy_raw, len(t))
+        lat = None if latency_ms is None else _as_array(latency_ms, len(t))
+        self._extend(self._ap, t, cols)
+        if raw is not None:
+            self._extend(self._raw, t, [raw])
+        if lat is not None:
+            self._extend(self._lat, t, [lat])
+        self.flush_buffers()
+
+    @staticmethod
+    def _extend(g: _Group, t: np.ndarray, cols: list[np.ndarray]) -> None:
+        g.times.extend(t.tolist())
+        for vals, c in zip(g.values, cols):
+            vals.extend(c.tolist())
 
     # -- adapters for the processes' per-frame hooks (duck-typed: viz imports neither) ------
     def sim_frame_sink(self, gusts: bool) -> Callable[[Any], None]:
@@ -404,6 +438,15 @@ def _strip_ansi(s: str) -> str:
     import re
 
     return re.sub(r"\x1b\[[0-9;]*m", "", s)
+
+
+def _as_array(x: Any, n: int) -> np.ndarray:
+    a = np.asarray(x, dtype=np.float64).ravel()
+    if a.size == 1 and n != 1:
+        a = np.full(n, float(a[0]))
+    if a.size != n:
+        raise ValueError(f"expected {n} values (one per time), got {a.size}")
+    return a
 
 
 def _first(x: Any) -> float:
