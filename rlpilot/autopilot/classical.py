@@ -48,14 +48,18 @@ ANTI_WINDUP = ("clamp", "back_calculation", "none")
 #: The thesis' MATLAB PID-tuner gains (seed §5.3): Kp, Ki, Kd (SI, see module docstring).
 SEED_GAINS = (0.9059, 0.2738, 0.4407)
 
-#: rlpilot's PID for the default flight condition (V = 50 m/s, Cmq on): tuned on the
-#: ``nominal`` scenario for the shortest worst-case settling time with < 2 % overshoot
-#: under the ±15° / 60°/s limits (see docs/evaluation.md for the figures).
-TUNED_GAINS = (2.0, 4.0, 0.42)
+#: rlpilot's PID for the default flight condition (V = 50 m/s, Cmq on), from a grid
+#: search on the ``nominal`` scenario (shortest worst-case settling time with < 2 %
+#: overshoot under the ±15° / 60°/s limits) that also had to stay stable and settle on
+#: ``perturbed`` (±20 % aero, 50 ms servo lag). Figures: docs/evaluation.md.
+TUNED_GAINS = (1.6, 1.5, 0.4)
 TUNED_BAND_DEG = 1.0
+TUNED_CLOSING_TIME_S = 1.0
 
 #: LQR weights on (theta - goal [rad], q [rad/s], ∫(theta - goal) [rad·s]) and on the
-#: elevator [rad], for the discrete design at the control period.
+#: elevator [rad], for the discrete design at the control period. Chosen by a grid
+#: search like the PID's: heavier theta or integral weights settle the nominal steps
+#: faster but limit-cycle against the rate limit once a 50 ms servo lag is added.
 LQR_Q = (3.0, 0.1, 3.0)
 LQR_R = 1.0
 LQR_BAND_DEG = 1.0
@@ -172,9 +176,11 @@ class PID:
               dt_s: float | None = None, limits: ElevatorLimits | None = None,
               **options: Any) -> "PID":
         """rlpilot's gains for the default flight condition (:data:`TUNED_GAINS`),
-        integrating only within :data:`TUNED_BAND_DEG` of the goal."""
+        integrating only within :data:`TUNED_BAND_DEG` of the goal and when not closing
+        fast (:data:`TUNED_CLOSING_TIME_S`), see :func:`integrate_now`."""
         options.setdefault("name", "pid")
         options.setdefault("integral_band_deg", TUNED_BAND_DEG)
+        options.setdefault("closing_time_s", TUNED_CLOSING_TIME_S)
         return cls(*TUNED_GAINS, resolve_design(cfg, params, dt_s, limits), **options)
 
     # -- Controller protocol ------------------------------------------------------------

@@ -1,0 +1,143 @@
+"""Benchmark the simulator: scalar env step vs gymnasium's Pendulum-v1, and batched physics.
+
+Usage::
+
+    python tools/bench_sim.py [--json] [--steps N] [--repeats R]
+
+Measures, in one process and interleaved so both see the same machine load:
+
+- ``env_step_us``: one ``step`` of ``gymnasium.make("rlpilot/Pitch-v0")`` (default task,
+  random actions, reset when an episode ends), µs per step;
+- ``pendulum_step_us``: the same loop on ``gymnasium.make("Pendulum-v1")`` with the same
+  (default) wrappers;
+- ``plant_step_us``: one scalar ``Plant.step`` (physics alone: servo + 4 RK4 substeps);
+- ``batched_steps_per_s``: aircraft-steps per second of ``Plant(n=N).step`` (numpy),
+  the best over the batch sizes, with each size in ``batched``.
+
+Each figure is the best (fastest) of ``--repeats`` runs: the least disturbed by other
+processes on a shared machine. ``--json`` prints one JSON object on the last line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+
+import numpy as np
+
+BATCH_SIZES = (1_000, 10_000, 100_000)
+
+
+def _time_env(env, actions: np.ndarray) -> float:
+    """Seconds per step over ``actions`` (resets on episode end are included)."""
+    env.reset(seed=0)
+    step = env.step
+    reset = env.reset
+    t0 = time.perf_counter()
+    for a in actions:
+        _, _, terminated, truncated, _ = step(a)
+        if terminated or truncated:
+            reset()
+    return (time.perf_counter() - t0) / len(actions)
+
+
+def _time_plant(steps: int) -> float:
+    from rlpilot.sim.plant import Plant
+
+    plant = Plant()
+    plant.reset(0.0, 0.0)
+    cmds = [float(c) for c in np.random.default_rng(0).uniform(-0.2, 0.2, steps)]
+    step = plant.step
+    t0 = time.perf_counter()
+    for c in cmds:
+        step(c)
+    return (time.perf_counter() - t0) / steps
+
+
+def _time_batched(n: int, frames: int) -> float:
+    """Aircraft-steps per second for a batch of ``n``."""
+    from rlpilot.sim.plant import Plant
+
+    rng = np.random.default_rng(1)
+    plant = Plant(n=n, aero_scale=1.0 + rng.uniform(-0.1, 0.1, (n, 4)), rng=rng)
+    plant.reset(0.0, 0.0)
+    cmd = rng.uniform(-0.2, 0.2, n)
+    plant.step(cmd)  # warm up
+    t0 = time.perf_counter()
+    for _ in range(frames):
+        plant.step(cmd)
+    return n * frames / (time.perf_counter() - t0)
+
+
+def run(steps: int = 20_000, repeats: int = 3) -> dict:
+    import gymnasium as gym
+
+    import rlpilot  # noqa: F401  (registers rlpilot/Pitch-v0)
+
+    env = gym.make("rlpilot/Pitch-v0")
+    pend = gym.make("Pendulum-v1")
+    rng = np.random.default_rng(0)
+    a_env = rng.uniform(-1, 1, (steps,) + env.action_space.shape).astype(env.action_space.dtype)
+    a_pend = rng.uniform(-2, 2, (steps,) + pend.action_space.shape).astype(pend.action_space.dtype)
+    env_t, pend_t, plant_t = [], [], []
+    for _ in range(repeats):  # interleaved: both see the same load
+        env_t.append(_time_env(env, a_env))
+        pend_t.append(_time_env(pend, a_pend))
+        plant_t.append(_time_plant(steps))
+    env.close()
+    pend.close()
+    batched = {}
+    for n in BATCH_SIZES:
+        frames = max(20, int(2_000_000 / n))
+        batched[n] = max(_time_batched(n, frames) for _ in range(repeats))
+    env_us, pend_us = min(env_t) * 1e6, min(pend_t) * 1e6
+    return {
+        "env_step_us": round(env_us, 2),
+        "pendulum_step_us": round(pend_us, 2),
+        "ratio_vs_pendulum": round(env_us / pend_us, 3),
+        "plant_step_us": round(min(plant_t) * 1e6, 2),
+        "batched_steps_per_s": round(max(batched.values())),
+        "batched": {str(n): round(v) for n, v in batched.items()},
+        "steps": steps,
+        "repeats": repeats,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+    }
+
+
+def format_table(r: dict) -> str:
+    rows = [
+        ("rlpilot/Pitch-v0 env.step", f"{r['env_step_us']:.2f} us"),
+        ("Pendulum-v1 env.step (same wrappers)", f"{r['pendulum_step_us']:.2f} us"),
+        ("ratio Pitch-v0 / Pendulum-v1", f"{r['ratio_vs_pendulum']:.3f}"),
+        ("scalar Plant.step (physics only)", f"{r['plant_step_us']:.2f} us"),
+    ]
+    rows += [(f"batched Plant(n={int(n):,}).step", f"{v / 1e6:.2f} M aircraft-steps/s")
+             for n, v in r["batched"].items()]
+    w = max(len(a) for a, _ in rows)
+    lines = [f"{'measurement'.ljust(w)}  result", f"{'-' * w}  {'-' * 24}"]
+    lines += [f"{a.ljust(w)}  {b}" for a, b in rows]
+    lines.append(f"(best of {r['repeats']} runs of {r['steps']:,} steps; python {r['python']}, "
+                 f"numpy {r['numpy']})")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--json", action="store_true", help="print one JSON object on the last line")
+    p.add_argument("--steps", type=int, default=20_000, help="env steps per run (default 20000)")
+    p.add_argument("--repeats", type=int, default=3, help="runs per figure; the best is kept (default 3)")
+    args = p.parse_args(argv)
+    if args.steps < 100 or args.repeats < 1:
+        p.error(f"expected --steps >= 100 and --repeats >= 1, got {args.steps} and {args.repeats}")
+    r = run(args.steps, args.repeats)
+    print(format_table(r))
+    if args.json:
+        print(json.dumps(r))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
