@@ -1,0 +1,144 @@
+"""Benchmark the MAVLink loop: ``rlpilot sitl`` + ``rlpilot autopilot`` as two processes.
+
+Measures, side by side in one run:
+
+- lockstep speed (simulated seconds per wall second, ``--speedup 0``) with the policy and
+  with the LQR;
+- the autopilot's decision latency (ATTITUDE received → SERVO_OUTPUT_RAW sent, measured
+  inside the autopilot) p50/p99, for both;
+- real-time (``--no-lockstep``) frame jitter p99: how late each frame's ATTITUDE leaves
+  the simulator against its wall-clock schedule.
+
+The policy is ``policies/ddpg.pt`` if present, else a randomly initialised policy of the
+default shape (5 → 256 → 256 → 1, made with ``save_policy``; same forward-pass cost).
+
+    python tools/bench_link.py [--json] [--sim-s 120] [--realtime-s 5]
+
+Targets: lockstep ≥ 100× real time with the policy; decision latency p99 ≤ 1 ms.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from rlpilot.demo import free_udp_port, rlpilot_cmd, stop_process  # noqa: E402
+
+
+def random_policy(path: Path) -> Path:
+    import numpy as np
+
+    from rlpilot.autopilot.observation import ObservationSpec
+    from rlpilot.autopilot.policy_file import save_policy
+
+    rng = np.random.default_rng(0)
+    sizes = [ObservationSpec().size, 256, 256, 1]
+    weights = [(rng.standard_normal((o, i)) / np.sqrt(i), np.zeros(o)) for i, o in zip(sizes[:-1], sizes[1:])]
+    meta = {"observation": ObservationSpec().to_dict(),
+            "action": {"mode": "rate", "limit_deg": 15, "rate_limit_deg_s": 60, "dt_s": 0.02},
+            "algo": "random", "preset": "bench"}
+    save_policy(path, weights, ["relu", "relu", "none"], "tanh", meta)
+    return path
+
+
+def wait_ready(log: Path, proc: subprocess.Popen, timeout_s: float = 60.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise RuntimeError(f"autopilot exited: {log.read_text()[-500:]}")
+        if "autopilot: flying" in log.read_text(errors="replace"):
+            return
+        time.sleep(0.05)
+    raise RuntimeError("autopilot did not start in time")
+
+
+def fly(tmp: Path, name: str, fly_args: list[str], sim_args: list[str]) -> tuple[dict, dict]:
+    """One autopilot + one sitl run; returns (sitl stats, autopilot stats)."""
+    port = free_udp_port()
+    gcs = free_udp_port()
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    ap_log = tmp / f"{name}.autopilot.log"
+    with open(ap_log, "w") as f_ap:
+        ap = subprocess.Popen(rlpilot_cmd("autopilot", *fly_args, "--sim", f"udpin:127.0.0.1:{port}",
+                                          "--gcs", f"udpout:127.0.0.1:{gcs}", "--stats",
+                                          str(tmp / f"{name}.ap.json")),
+                              stdout=f_ap, stderr=subprocess.STDOUT, env=env)
+        try:
+            wait_ready(ap_log, ap)
+            subprocess.run(rlpilot_cmd("sitl", "--autopilot", f"udpout:127.0.0.1:{port}", "--stats",
+                                       str(tmp / f"{name}.sim.json"), "--status-s", "1000",
+                                       "--stall-timeout-s", "10", *sim_args),
+                           check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env,
+                           timeout=600)
+        finally:
+            stop_process(ap)
+    return (json.loads((tmp / f"{name}.sim.json").read_text()),
+            json.loads((tmp / f"{name}.ap.json").read_text()))
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--json", action="store_true", help="print one JSON object on the last line")
+    p.add_argument("--sim-s", type=float, default=120.0, help="simulated seconds per lockstep run")
+    p.add_argument("--realtime-s", type=float, default=5.0, help="seconds of the real-time run")
+    args = p.parse_args(argv)
+
+    shipped = REPO / "policies" / "ddpg.pt"
+    with tempfile.TemporaryDirectory(prefix="bench_link_") as td:
+        tmp = Path(td)
+        if shipped.is_file():
+            policy, policy_note = shipped, f"shipped policy {shipped.relative_to(REPO)}"
+        else:
+            policy = random_policy(tmp / "random.pt")
+            policy_note = "randomly initialised 5-256-256-1 policy (policies/ddpg.pt not found)"
+        lock = ["--speedup", "0", "--duration", f"{args.sim_s:g}"]
+        sim_pol, ap_pol = fly(tmp, "policy", ["--policy", str(policy)], lock)
+        sim_lqr, ap_lqr = fly(tmp, "lqr", ["--controller", "lqr"], lock)
+        sim_rt, ap_rt = fly(tmp, "realtime", ["--policy", str(policy)],
+                            ["--no-lockstep", "--duration", f"{args.realtime_s:g}"])
+
+    res = {
+        "lockstep_speedup_policy": sim_pol["speedup"],
+        "lockstep_speedup_lqr": sim_lqr["speedup"],
+        "decision_latency_p50_ms": ap_pol["latency_p50_ms"],
+        "decision_latency_p99_ms": ap_pol["latency_p99_ms"],
+        "decision_latency_lqr_p50_ms": ap_lqr["latency_p50_ms"],
+        "decision_latency_lqr_p99_ms": ap_lqr["latency_p99_ms"],
+        "realtime_jitter_p50_ms": sim_rt["jitter_p50_ms"],
+        "realtime_jitter_p99_ms": sim_rt["jitter_p99_ms"],
+        "realtime_missed_frames": sim_rt["missed"],
+        "realtime_frames": sim_rt["frames"],
+        "policy": policy_note,
+        "cpus": os.cpu_count(),
+    }
+    print(f"bench_link: {policy_note}; {os.cpu_count()} CPUs")
+    rows = [
+        ("lockstep speed [x real time]", sim_pol["speedup"], sim_lqr["speedup"], ">= 100 (policy)"),
+        ("decision latency p50 [ms]", ap_pol["latency_p50_ms"], ap_lqr["latency_p50_ms"], ""),
+        ("decision latency p99 [ms]", ap_pol["latency_p99_ms"], ap_lqr["latency_p99_ms"], "<= 1"),
+        ("decision latency max [ms]", ap_pol["latency_max_ms"], ap_lqr["latency_max_ms"], ""),
+        ("frames", sim_pol["frames"], sim_lqr["frames"], ""),
+    ]
+    print(f"{'':30} {'policy':>10} {'lqr':>10} {'ratio':>7}  target")
+    for name, a, b, target in rows:
+        ratio = f"{a / b:7.2f}" if isinstance(a, float) and b else "       "
+        print(f"{name:30} {a:10.3f} {b:10.3f} {ratio}  {target}")
+    print(f"real-time run ({args.realtime_s:g} s, policy): frame jitter p50 {sim_rt['jitter_p50_ms']:.3f} ms, "
+          f"p99 {sim_rt['jitter_p99_ms']:.3f} ms, max {sim_rt['jitter_max_ms']:.3f} ms; "
+          f"missed frames {sim_rt['missed']}/{sim_rt['frames']}")
+    if args.json:
+        print(json.dumps(res))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
