@@ -25,9 +25,15 @@ Anti-windup:
 - ``back_calculation``: the integrator is pulled toward the limited command with
   tracking time constant ``Tt`` (Åström & Hägglund), ``dI/dt = e + (u - u_lim)/(Ki*Tt)``.
 
-Either can be combined with an *integration band*: the integrator runs only while
-``|e| < band`` (the LQR's default, 0.5°, see docs/evaluation.md), so a large step cannot
-wind it up at all.
+Either is combined with *conditional integration* near the goal
+(:func:`integrate_now`): the integrator runs only while ``|e| < band`` and the aircraft
+is not already closing the error quickly (it would need at least ``closing_time_s`` at
+its current pitch rate). A step therefore never winds the integrator up — it only
+removes the steady error left by model error or disturbances, after the transient.
+The tuned PID and the LQR use a 1° band and a 1 s closing time; the seed PID integrates
+always (band ∞, closing time 0), as a MATLAB-tuned PID would. Why 1° and not the
+0.5° of docs/findings: on the ``perturbed`` scenario's ``soft`` plant the proportional
+loop alone leaves 0.55° of error, which a 0.5° band never lets the integrator see.
 """
 
 from __future__ import annotations
@@ -129,6 +135,9 @@ class PID:
         Td = Kd/Kp), or Ti when Kd = 0.
     integral_band_deg
         Integrate only while |e| is below this [deg]; ``inf`` (default) = always.
+    closing_time_s
+        Integrate only when closing the error at the current pitch rate would take at
+        least this long [s] (0, the default: no such condition), see :func:`integrate_now`.
     feedforward
         Add the nominal trim elevator of the goal (default True).
     """
@@ -270,11 +279,12 @@ def lqr_gain(params: PlantParams, dt_s: float, q_weights=LQR_Q, r_weight: float 
 class LQR:
     """State feedback on (theta - goal, q, ∫(theta - goal)) with trim feed-forward.
 
-    ``de = de_trim(goal) - K · x``. The integrator runs only while the aircraft is within
-    ``integral_band_deg`` of the goal (conditional integration: a step never winds it up,
-    so it only removes the steady-state error left by model error or disturbances) and
-    not in a frame where the command is limited and integrating would push it further
-    into the limit. Its contribution is clipped to ±``integral_limit_deg`` of elevator.
+    ``de = de_trim(goal) - K · x`` with ``K`` from :func:`lqr_gain`. The integrator runs
+    only while :func:`integrate_now` allows it (within ``integral_band_deg`` of the goal
+    and not closing faster than ``closing_time_s``: a step never winds it up, so it only
+    removes the steady-state error left by model error or disturbances) and not in a
+    frame where the command is limited and integrating would push it further into the
+    limit. Its contribution is clipped to ±``integral_limit_deg`` of elevator.
     """
 
     def __init__(self, gain: Any, design: Design | None = None, *,

@@ -76,7 +76,7 @@ def _build(spec: str, cfg):
 def main(args: argparse.Namespace) -> int:
     from rlpilot.evaluate import report
     from rlpilot.evaluate.runner import run_scenario, summarise
-    from rlpilot.evaluate.scenarios import SCENARIOS
+    from rlpilot.evaluate.scenarios import SCENARIOS, get_scenario
     from rlpilot.sim.aircraft import ConfigError, default_config, load_config
 
     try:
@@ -111,7 +111,7 @@ def main(args: argparse.Namespace) -> int:
             for s, label in zip(summaries, by_ctl):
                 s["controller"] = label
             if not args.json:
-                text.append(report.format_compare(summaries, duration_s=6.0))
+                text.append(report.format_compare(summaries, duration_s=get_scenario(sc).duration_s))
                 text.append("")
             if not args.no_plot:
                 png = report.plot_compare(by_ctl, out_dir / f"compare_{sc}.png")

@@ -12,7 +12,8 @@ For a step of size ``S = theta_goal - theta(0)``:
   the band at the end of the record (never settled).
 - ``overshoot_pct``: the largest excursion past the goal, in the step's direction, as a
   percentage of ``|S|`` (>= 0); ``None`` for a zero step.
-- ``sse_deg``: steady-state error, the mean of ``|theta - goal|`` over the last 1 s [deg].
+- ``sse_deg``: steady-state error, the mean of ``|theta - goal|`` over the samples of the
+  last 1 s, ``t`` in (T − 1 s, T] [deg].
 - ``elevator_tv_deg_s``: total variation of the actual (servo) elevator divided by the
   duration, ``sum |Δδ| / T`` [deg/s] — how much the elevator travels per second.
 - ``smoothness``: CAPS' Sm (Mysore et al. 2021, "Regularizing action policies for smooth

@@ -46,10 +46,7 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
 
 
 def _duration(results: Sequence[StepResult]) -> float | None:
-    for r in results:
-        if r.trace is not None:
-            return float(r.trace.t_s[-1])
-    return None
+    return max((r.duration_s for r in results), default=None)
 
 
 def format_results(results: Sequence[StepResult], duration_s: float | None = None) -> str:

@@ -59,6 +59,7 @@ class StepResult:
     case: Case
     metrics: StepMetrics
     trace: Trace | None = None
+    duration_s: float = 6.0  # length of the flight [s]
 
     @property
     def goal_deg(self) -> float:
@@ -148,7 +149,7 @@ def run_scenario(controller: Controller | str | Path, scenario: str | Scenario =
         m = step_metrics(tr.t_s, tr.theta_rad, tr.theta_goal_rad, tr.elevator_rad,
                          theta0=math.radians(case.theta0_deg))
         out.append(StepResult(getattr(ctl, "name", type(ctl).__name__), sc.name, case, m,
-                              tr if keep_traces else None))
+                              tr if keep_traces else None, sc.duration_s))
     return out
 
 
@@ -231,7 +232,3 @@ def jsonable(obj: Any) -> Any:
     if isinstance(obj, np.integer):
         return int(obj)
     return obj
-
-
-def deg(x: float) -> float:
-    return x * DEG
