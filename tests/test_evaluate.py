@@ -290,3 +290,18 @@ def test_cli_bad_input_via_subprocess(tmp_path):
     out = run_cli("--controller", "mpc", "--out", str(tmp_path))
     assert out.returncode == 2 and out.stdout == ""
     assert out.stderr.strip().count("\n") == 0 and "expected a controller in" in out.stderr
+
+
+def test_cli_logs_the_flights_to_a_rerun_recording(tmp_path, capsys):
+    pytest.importorskip("rerun")
+    from rlpilot import viz
+    from rlpilot.cli import main
+
+    rrd = tmp_path / "eval.rrd"
+    assert main(["eval", "-c", "pid", "--no-plot", "--rerun-save", str(rrd)]) == 0
+    capsys.readouterr()
+    data = viz.read_recording(rrd)
+    t, theta = data["sim/theta_deg"]
+    assert len(t) == 19 * 301  # every case's 301 samples, one case after the other
+    assert t[-1] == pytest.approx(18 * 7.0 + 6.0) and theta[-1] == pytest.approx(8.0, abs=0.01)
+    assert len(data["events/eval"][0]) == 19 and "figures/step_response" in data

@@ -42,6 +42,12 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true",
                    help="print one JSON object (summaries, per-goal and per-case figures, "
                         "PNG paths) instead of the tables")
+    from rlpilot import viz
+
+    viz.add_rerun_arguments(p)
+    p.epilog = ("With a --rerun-* flag the flights are also logged to Rerun, one after the other "
+                "on the sim_time timeline (each case shifted by its duration), with the "
+                "per-goal table under figures/step_response.")
 
 
 def _controllers(args: argparse.Namespace) -> list[str]:
@@ -73,6 +79,28 @@ def _build(spec: str, cfg):
         raise CliError(str(exc).splitlines()[0]) from None
 
 
+def _log_rerun(rec, label: str, scenario: str, results, summary: dict, t0: float) -> float:
+    """Log every case's trace one after the other from ``t0``; returns the next free time."""
+    import numpy as np
+
+    t = t0
+    for r in results:
+        tr = r.trace
+        if tr is None:
+            continue
+        rec.log_event(t, f"{label} {scenario}: theta_goal {r.goal_deg:g} deg ({r.case.label})")
+        rec.log_sim_trace(tr.t_s + t, tr.theta_rad, tr.q_rad_s, tr.elevator_rad)
+        raw = tr.raw if label not in ("pid", "pid_seed", "lqr") else None
+        rec.log_autopilot_trace(tr.t_s[:-1] + t, np.full(len(tr.command_rad), tr.theta_goal_rad),
+                                tr.command_rad, policy_raw=raw)
+        t += float(tr.t_s[-1]) + 1.0
+    rows = [{k: v for k, v in row.items() if k in ("goal_deg", "rise_time_s", "settling_time_s",
+                                                    "overshoot_pct", "sse_deg", "elevator_tv_deg_s")}
+            for row in summary["per_goal"]]
+    rec.log_figures(rows, title=f"Step response: {label}, {scenario}")
+    return t
+
+
 def main(args: argparse.Namespace) -> int:
     from rlpilot.evaluate import report
     from rlpilot.evaluate.runner import run_scenario, summarise
@@ -87,16 +115,22 @@ def main(args: argparse.Namespace) -> int:
     controllers = [(spec, _build(spec, cfg)) for spec in specs]
     scenarios = list(SCENARIOS) if args.scenario == "all" else [args.scenario]
     out_dir = Path(args.out)
+    from rlpilot import viz
+
+    rec = viz.open_recording(args, role="eval")
+    t_offset = 0.0
     payload: dict = {"controllers": specs, "scenarios": {}, "plots": []}
     text: list[str] = []
     for sc in scenarios:
         by_ctl = {}
         summaries = []
         for spec, ctl in controllers:
-            results = run_scenario(ctl, sc, cfg, keep_traces=not args.no_plot)
+            results = run_scenario(ctl, sc, cfg, keep_traces=not args.no_plot or rec is not None)
             label = spec if spec in ("pid", "pid_seed", "lqr") else Path(spec).stem
             by_ctl[label] = results
             summaries.append(summarise(results))
+            if rec is not None:
+                t_offset = _log_rerun(rec, label, sc, results, summaries[-1], t_offset)
             payload["scenarios"].setdefault(sc, {})[label] = report.results_json(results)
             if not args.json:
                 text.append(report.format_results(results))
@@ -119,6 +153,8 @@ def main(args: argparse.Namespace) -> int:
                 if not args.json:
                     text.append(f"wrote {png}")
                     text.append("")
+    if rec is not None:
+        rec.close()
     if args.json:
         sys.stdout.write(report.dumps(payload) + "\n")
     else:
