@@ -33,7 +33,7 @@ removes the steady error left by model error or disturbances, after the transien
 The tuned PID and the LQR use a 1° band and a 1 s closing time; the seed PID integrates
 always (band ∞, closing time 0), as a MATLAB-tuned PID would. Why 1° and not the
 0.5° of docs/findings: on the ``perturbed`` scenario's ``soft`` plant the proportional
-loop alone leaves 0.55° of error, which a 0.5° band never lets the integrator see.
+loop alone leaves 0.58° of error, which a 0.5° band never lets the integrator see.
 """
 
 from __future__ import annotations
