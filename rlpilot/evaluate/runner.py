@@ -23,7 +23,7 @@ import numpy as np
 
 from rlpilot.autopilot.controllers import Controller, FlightComputer, Measurement, make_controller
 from rlpilot.autopilot.limits import ElevatorLimits
-from rlpilot.evaluate.metrics import DEG, StepMetrics, step_metrics
+from rlpilot.evaluate.metrics import StepMetrics, step_metrics
 from rlpilot.evaluate.scenarios import Case, Scenario, get_scenario
 from rlpilot.sim.aircraft import AircraftConfig, default_config
 from rlpilot.sim.disturbance import sensor_noise
