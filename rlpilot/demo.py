@@ -60,7 +60,10 @@ def free_udp_port(host: str = "127.0.0.1") -> int:
 
 
 def rlpilot_cmd(*args: str) -> list[str]:
-    return [sys.executable, "-m", "rlpilot.cli", *args]
+    """The command line of ``rlpilot ARGS...`` with this interpreter (not ``-m rlpilot.cli``:
+    that would run cli.py as ``__main__``, a second copy whose CliError is not the one the
+    verbs raise)."""
+    return [sys.executable, "-c", "import sys; from rlpilot.cli import main; sys.exit(main())", *args]
 
 
 def stop_process(proc: subprocess.Popen | None, timeout_s: float = 10.0) -> int | None:

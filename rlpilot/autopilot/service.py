@@ -404,7 +404,7 @@ def limit_blas_threads(n: int = 1) -> int:
 def configure_parser(p: argparse.ArgumentParser) -> None:
     what = p.add_mutually_exclusive_group()
     what.add_argument("--policy", metavar="PATH",
-                      help=f"policy file to fly (default: the shipped {DEFAULT_POLICY.relative_to(REPO_ROOT)})")
+                      help="policy file to fly (default: the shipped policies/ddpg.pt)")
     what.add_argument("--controller", choices=CLASSICAL, help="fly a classical controller instead of a policy")
     p.add_argument("--sim", default=DEFAULT_SIM_URL, metavar="URL",
                    help=f"simulator link (default {DEFAULT_SIM_URL})")
