@@ -78,21 +78,11 @@ class Procs:
 
 
 @pytest.fixture
-def procs(tmp_path, request):
+def procs(tmp_path):
     ps = Procs(tmp_path)
     yield ps
-    failed = getattr(request.node, "rep_call", None)
-    if failed is not None and failed.failed:
-        print(ps.logs())
     ps.close()
-
-
-@pytest.hookimpl(hookwrapper=True)
-def pytest_runtest_makereport(item, call):  # pragma: no cover - keeps logs on failure
-    outcome = yield
-    rep = outcome.get_result()
-    if rep.when == "call":
-        item.rep_call = rep
+    print(ps.logs())  # pytest shows it only when the test failed
 
 
 @pytest.fixture
