@@ -139,6 +139,7 @@ def test_vec_env_matches_scalar_env_on_the_nominal_plant():
     v.goal[1] = env.goal
     v.plant.theta[1], v.plant.q[1], v.plant.elevator[1] = env.plant.theta, env.plant.q, env.plant.elevator
     v.cmd[1] = env.cmd
+    v.step_sign[1] = env.step_sign
     rng = np.random.default_rng(1)
     for _ in range(50):
         a = float(np.float32(rng.uniform(-1, 1)))

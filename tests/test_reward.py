@@ -73,3 +73,12 @@ def test_round_trip_through_dict():
     for spec in REWARD_PRESETS.values():
         again = RewardSpec.from_dict(spec.to_dict())
         assert again.terms == spec.terms and again.unit == spec.unit
+
+
+def test_overshoot_block_counts_only_error_past_the_goal():
+    spec = RewardSpec.parse("overshoot:1")
+    # stepping up (sign +1): theta below the goal (e > 0) costs nothing, above it costs |e|
+    assert compute_reward(spec, inputs(0.5, step_sign=1.0)) == 0.0
+    assert compute_reward(spec, inputs(-0.5, step_sign=1.0)) == pytest.approx(-0.5)
+    assert compute_reward(spec, inputs(0.5, step_sign=-1.0)) == pytest.approx(-0.5)
+    assert compute_reward(spec, inputs(0.5, step_sign=0.0)) == 0.0

@@ -73,6 +73,8 @@ def make_controller(spec: str | Path, limits: ElevatorLimits | None = None, **kw
     from rlpilot.autopilot import classical
 
     name = str(spec)
+    if limits is not None and name in CLASSICAL:
+        kwargs["limits"] = limits
     if name == "pid":
         return classical.PID.tuned(**kwargs)
     if name == "pid_seed":

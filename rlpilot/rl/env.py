@@ -125,6 +125,13 @@ def sample_episode(task: TaskConfig, rng: np.random.Generator, options: dict | N
     return Episode(g * RAD, t0 * RAD, q0, scale, lag, gust, noise, change, g2 * RAD)
 
 
+def step_sign(goal: Any, theta: Any) -> Any:
+    """+1 / -1: the direction of a step to ``goal``; 0 for a hold (within 0.1 deg)."""
+    d = goal - theta
+    return np.where(np.abs(d) > 0.1 * RAD, np.sign(d), 0.0) if isinstance(d, np.ndarray) else (
+        0.0 if abs(d) <= 0.1 * RAD else math.copysign(1.0, d))
+
+
 def resolve_task(task: TaskConfig | str | None, overrides: dict[str, Any]) -> TaskConfig:
     t = get_task(task or "default") if not isinstance(task, TaskConfig) else task
     return t.replace(**overrides) if overrides else t
@@ -173,6 +180,7 @@ class PitchEnv(gym.Env):
                              gust=GustConfig(ep.gust_sigma_m_s))
         self.plant.reset(ep.theta0, ep.q0)
         self.goal = ep.goal
+        self.step_sign = step_sign(ep.goal, ep.theta0)
         self.noise = ep.noise
         self.cmd = self.plant.elevator
         self.action_prev = 0.0
@@ -201,7 +209,7 @@ class PitchEnv(gym.Env):
         self.err_integral += 0.5 * (err + err_prev) * self.dt
         r = compute_reward(self.reward_spec, RewardInputs(
             err, err_prev, p.q, p.q_dot() if self._needs_qdot else 0.0, cmd, cmd_prev, a,
-            self.action_prev, self.err_integral, self.dt))
+            self.action_prev, self.err_integral, self.dt, self.step_sign))
         self.action_prev = a
         terminated = abs(p.theta) > self.env_limit
         if terminated:
@@ -209,6 +217,7 @@ class PitchEnv(gym.Env):
         truncated = self.steps >= self.task.episode_steps
         if self._ep.change_step == self.steps:
             self.goal = self._ep.goal2
+            self.step_sign = step_sign(self.goal, p.theta)
         obs = self._observe()
         return obs, float(r), terminated, truncated, self._info()
 

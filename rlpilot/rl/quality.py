@@ -57,4 +57,4 @@ def score(summary: dict[str, Any], bar: Bar = Bar()) -> float:
         total += max(0.0, val / v["limit"] - 1.0)
     m = summary["mean"]
     tie = 0.01 * ((m.get("settling_time_s") or 3.0) / bar.settle_s + (m.get("sse_deg") or 1.0) / bar.sse_deg)
-    return total + tie
+    return total + tie + 0.1 * summary.get("unsettled", 0)

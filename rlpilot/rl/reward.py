@@ -21,6 +21,8 @@ block                  value (before its weight)                               s
 ``pid``                -|PID(e) - de|  (seed MATLAB gains)                     4.3.3
 ``gaussian``           exp(-e^2)                                               4.3.4
 ``integral``           -|(e_k + e_{k-1})/2 * dt|                               4.3.3
+``overshoot``          -max(0, -e * s): error past the goal, s = sign of the   (ours)
+                       step when the goal was set (0 for a hold)
 =====================  ======================================================  ========
 
 ``e = theta_goal - theta`` after the step, ``q`` the pitch rate, angles in ``unit``
@@ -39,7 +41,8 @@ import numpy as np
 Number = Any
 
 BLOCKS = ("quad_err", "quad_q", "quad_qdot", "abs_err", "bonus", "penalty", "inside",
-          "elevator_change", "action_change", "action_sq", "pid", "gaussian", "integral")
+          "elevator_change", "action_change", "action_sq", "pid", "gaussian", "integral",
+          "overshoot")
 PARAM_BLOCKS = {"bonus": 1.0, "penalty": 3.0, "inside": 0.1}
 SEED_PID = (0.9059, 0.2738, 0.4407)  # Kp, Ki, Kd from the seed (MATLAB PID tuner)
 
@@ -142,6 +145,7 @@ class RewardInputs:
     action_prev: Number
     err_integral: Number  # integral of err [rad*s] (for the PID block)
     dt: float
+    step_sign: Number = 0.0  # sign(goal - theta) when the goal was set; 0 for a hold
 
 
 def _abs(x: Number) -> Number:
@@ -189,7 +193,10 @@ def compute_reward(spec: RewardSpec, x: RewardInputs) -> Number:
             v = -_abs((pid - x.cmd) * s)
         elif b == "gaussian":
             v = np.exp(-(e * e)) if isinstance(e, np.ndarray) else math.exp(-(e * e))
-        else:  # integral
+        elif b == "integral":
             v = -_abs(0.5 * (e + x.err_prev * s) * x.dt)
+        else:  # overshoot
+            past = -e * x.step_sign
+            v = -_where(past > 0.0, past, 0.0)
         total = total + t.weight * v
     return total

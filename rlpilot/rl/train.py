@@ -80,7 +80,7 @@ class TrainConfig:
     """rollout length per environment (PPO/A2C)"""
     ent_coef: float = 0.0
     """entropy coefficient (PPO/A2C)"""
-    eval_every: int = 10_000
+    eval_every: int = 5_000
     """environment steps between step-response evaluations (best checkpoint kept)"""
     torch_threads: int = 1
     """torch intra-op threads (small networks run fastest on one)"""

@@ -17,7 +17,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from rlpilot.autopilot.limits import ActionSpec, ElevatorLimits
 from rlpilot.autopilot.observation import Observer
-from rlpilot.rl.env import aircraft_for, resolve_task, sample_episode
+from rlpilot.rl.env import aircraft_for, resolve_task, sample_episode, step_sign
 from rlpilot.rl.reward import RewardInputs, compute_reward, get_reward
 from rlpilot.rl.task import TaskConfig
 from rlpilot.sim.actuator import ServoParams
@@ -62,6 +62,7 @@ class PitchVecEnv(VecEnv):
         self.goal = np.zeros(n)
         self.goal2 = np.zeros(n)
         self.change_step = np.full(n, -1)
+        self.step_sign = np.zeros(n)
         self.cmd = np.zeros(n)
         self.action_prev = np.zeros(n)
         self.err_integral = np.zeros(n)
@@ -97,6 +98,7 @@ class PitchVecEnv(VecEnv):
         pl.elevator[idx] = np.clip(trim[idx], -pl.servo.limit_rad, pl.servo.limit_rad)
         pl.alpha_gust = g.w / g.airspeed
         self.cmd[idx] = pl.elevator[idx]
+        self.step_sign[idx] = step_sign(self.goal[idx], pl.theta[idx])
         self.action_prev[idx] = 0.0
         self.err_integral[idx] = 0.0
         self.steps[idx] = 0
@@ -132,7 +134,8 @@ class PitchVecEnv(VecEnv):
         self.err_integral = self.err_integral + 0.5 * (err + err_prev) * self.dt
         qd = pl.q_dot() if self._needs_qdot else 0.0
         r = compute_reward(self.reward_spec, RewardInputs(
-            err, err_prev, pl.q, qd, cmd, cmd_prev, a, self.action_prev, self.err_integral, self.dt))
+            err, err_prev, pl.q, qd, cmd, cmd_prev, a, self.action_prev, self.err_integral, self.dt,
+            self.step_sign))
         r = np.broadcast_to(np.asarray(r, dtype=np.float64), (self.num_envs,)).copy()
         self.action_prev = a
         terminated = np.abs(pl.theta) > self.env_limit
@@ -141,6 +144,7 @@ class PitchVecEnv(VecEnv):
         change = self.change_step == self.steps
         if change.any():
             self.goal = np.where(change, self.goal2, self.goal)
+            self.step_sign = np.where(change, step_sign(self.goal, pl.theta), self.step_sign)
         obs = self._observe()
         dones = terminated | truncated
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]

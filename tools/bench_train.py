@@ -1,0 +1,105 @@
+"""Training throughput of every algorithm, and the default preset's time to the quality bar.
+
+    python tools/bench_train.py [--steps N] [--to-bar] [--json]
+
+For each algorithm it runs the ``default`` preset for ``--steps`` environment steps after
+learning has started and reports env-steps/s (the learner, not the environment, is the
+cost). With ``--to-bar`` it also trains the default DDPG until the nominal quality bar
+is met (or its preset budget ends) and reports the wall time; without it, the figure
+comes from the shipped policy's metadata (``policies/ddpg.pt``: the training wall time
+at the checkpoint that met the bar). Peer in the same run: the raw batched environment's
+steps/s, so the table shows how much of the budget is learning.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def steps_per_s(algo: str, steps: int) -> float:
+    from rlpilot.rl.train import get_train_config, make_model
+    from rlpilot.rl.vec_env import PitchVecEnv
+
+    cfg = get_train_config("default", algo)
+    env = PitchVecEnv(cfg.n_envs, cfg.task, seed=0)
+    cfg = dataclasses.replace(cfg, learning_starts=min(cfg.learning_starts, 500))
+    model = make_model(cfg, env)
+    warm = max(cfg.learning_starts + 2 * cfg.n_envs, cfg.n_steps * cfg.n_envs if algo in ("ppo", "a2c") else 0)
+    model.learn(warm)
+    t = time.perf_counter()
+    model.learn(steps, reset_num_timesteps=False)
+    return steps / (time.perf_counter() - t)
+
+
+def env_steps_per_s(n_envs: int = 8, steps: int = 20000) -> float:
+    from rlpilot.rl.vec_env import PitchVecEnv
+
+    env = PitchVecEnv(n_envs, "default", seed=0)
+    env.reset()
+    rng = np.random.default_rng(0)
+    acts = rng.uniform(-0.3, 0.3, (steps // n_envs, n_envs, 1))
+    t = time.perf_counter()
+    for a in acts:
+        env.step(a)
+    return steps / (time.perf_counter() - t)
+
+
+def minutes_to_bar(train_now: bool) -> tuple[float | None, str]:
+    if train_now:
+        from rlpilot.rl.train import get_train_config, train
+
+        with tempfile.TemporaryDirectory() as d:
+            rep = train(get_train_config("default", "ddpg"), Path(d) / "p.pt", Path(d) / "run",
+                        progress_bar=False)
+        hit = rep.get("bar_met_at")
+        return (hit["wall_s"] / 60.0 if hit else None), "trained now"
+    p = ROOT / "policies" / "ddpg.pt"
+    if not p.is_file():
+        return None, "no policies/ddpg.pt"
+    from rlpilot.autopilot.policy_file import load_policy
+
+    meta = load_policy(p).meta
+    hit = meta.get("bar_met_at") or ({"wall_s": meta.get("wall_s")} if meta.get("bar", {}).get("ok") else None)
+    return (hit["wall_s"] / 60.0 if hit and hit.get("wall_s") else None), "from policies/ddpg.pt metadata"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=4000, help="measured steps per algorithm")
+    ap.add_argument("--algos", default="ddpg,td3,sac,ppo,a2c")
+    ap.add_argument("--to-bar", action="store_true", help="train default DDPG to the bar now (minutes)")
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    import torch
+
+    torch.set_num_threads(1)
+    rates = {a: steps_per_s(a, args.steps) for a in args.algos.split(",")}
+    raw = env_steps_per_s()
+    mins, src = minutes_to_bar(args.to_bar)
+    print(f"{'what':<34}{'env-steps/s':>14}")
+    print("-" * 48)
+    print(f"{'batched env alone (8 envs, peer)':<34}{raw:>14.0f}")
+    for a, r in rates.items():
+        print(f"{'train ' + a + ' (default preset)':<34}{r:>14.0f}")
+    print(f"minutes to the quality bar (default DDPG): "
+          f"{'not met' if mins is None else f'{mins:.1f}'} ({src})")
+    if args.json:
+        print(json.dumps({"steps_per_s": {a: round(r, 1) for a, r in rates.items()},
+                          "env_steps_per_s": round(raw, 1),
+                          "minutes_to_bar": None if mins is None else round(mins, 2),
+                          "minutes_to_bar_source": src}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
