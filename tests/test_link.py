@@ -232,6 +232,7 @@ M = codec.PITCH_ONLY_MASK
 @pytest.mark.parametrize("q, mask, accepted, pitch_deg, clamped, reason", [
     (pitch_to_quaternion(math.radians(3)), M, True, 3.0, False, ""),
     (pitch_to_quaternion(math.radians(20)), M, True, 10.0, True, ""),
+    (pitch_to_quaternion(math.radians(10) + 5e-7), M, True, 10.0, False, ""),  # at the limit: no warning
     (pitch_to_quaternion(math.radians(-25)), M, True, -10.0, True, ""),
     (tuple(1.005 * v for v in pitch_to_quaternion(math.radians(3))), M, True, 3.0, False, ""),
     ((0.5, 0.0, 0.0, 0.0), M, False, None, False, "|q|=0.500"),

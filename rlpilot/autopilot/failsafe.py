@@ -161,6 +161,9 @@ class GuardedFlightComputer:
             return prev
 
 
+LIMIT_TOLERANCE_RAD = 1e-6
+
+
 @dataclass(frozen=True)
 class TargetDecision:
     """Outcome of a requested pitch target: ``accepted`` with the ``pitch_rad`` now
@@ -192,5 +195,7 @@ def check_target(q, type_mask: int, pitch_limit_rad: float, attitude_ignore_bit:
     s = 2.0 * (w * y - x * z)
     pitch = math.asin(min(1.0, max(-1.0, s)))
     if abs(pitch) > pitch_limit_rad:
-        return TargetDecision(True, math.copysign(pitch_limit_rad, pitch), pitch, clamped=True)
+        # a target *at* the limit may come back a hair beyond it (float32 quaternion): no warning
+        beyond = abs(pitch) - pitch_limit_rad > LIMIT_TOLERANCE_RAD
+        return TargetDecision(True, math.copysign(pitch_limit_rad, pitch), pitch, clamped=beyond)
     return TargetDecision(True, pitch, pitch)
