@@ -5,7 +5,8 @@ Starts ``rlpilot autopilot`` (the shipped policy, or ``--policy``/``--controller
 station, commands a series of pitch steps (default 0 → 3 → −5 → 6 → 0°) over the GCS link
 with the ``set-pitch`` code path, holding each for ``--hold-s`` simulated seconds, then
 stops both processes, prints the step-response table computed from the flown trace and
-writes ``demo.png`` (θ and θ_goal, q, δe) to ``--out``.
+writes ``demo.png`` (θ and θ_goal, q, δe; ``--png``). Traces, stats and the two
+processes' logs go to ``--out`` (default ``out/demo``).
 """
 
 from __future__ import annotations
@@ -34,8 +35,10 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     what = p.add_mutually_exclusive_group()
     what.add_argument("--policy", metavar="PATH", help="policy file to fly (default: policies/ddpg.pt)")
     what.add_argument("--controller", choices=("pid", "pid_seed", "lqr"), help="fly a classical controller")
-    p.add_argument("--out", default="demo_out", metavar="DIR",
-                   help="where demo.png, the traces and the process logs go (default demo_out)")
+    p.add_argument("--out", default="out/demo", metavar="DIR",
+                   help="where the traces, stats and process logs go (default out/demo)")
+    p.add_argument("--png", default=None, metavar="PATH",
+                   help="the figure (default demo.png; with --out: DIR/demo.png)")
     p.add_argument("--steps", default=DEFAULT_STEPS, metavar="DEG,DEG,...",
                    help=f"pitch targets in order [deg] (default {DEFAULT_STEPS})")
     p.add_argument("--hold-s", type=float, default=4.0, metavar="S",
@@ -225,6 +228,7 @@ def main(args: argparse.Namespace) -> int:
     if not (args.speedup > 0 and math.isfinite(args.speedup)):
         raise _cli_error(f"expected --speedup > 0, got {args.speedup!r}")
     fly_args, what = _what_flies(args)
+    out_given = args.out != "out/demo"
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     for name in ("sitl.npz", "autopilot.npz"):
@@ -278,7 +282,8 @@ def main(args: argparse.Namespace) -> int:
     print(f"\nstep response over MAVLink ({what}; {flight.t_s[-1] + 0.02:.1f} s simulated, "
           f"{len(flight.t_s)} frames):")
     print(table)
-    png = out / "demo.png"
+    png = Path(args.png) if args.png else (out / "demo.png" if out_given else Path("demo.png"))
+    png.parent.mkdir(parents=True, exist_ok=True)
     plot(flight, png, f"rlpilot demo: {what}, SITL lockstep over MAVLink")
     print(f"wrote {png} (traces and logs in {out}/)")
     return 1 if (args.check and not ok) else 0
