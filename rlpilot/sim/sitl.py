@@ -187,6 +187,7 @@ class Simulator:
         recv_nowait, recv = ep.recv_nowait, ep.recv
         pace = self.speedup > 0
         period = dt / self.speedup if pace else 0.0
+        pace0 = self._wall0
         k = 0
         while (n_frames is None or k < n_frames) and not self.stop_requested:
             if target is None:  # udpin: answer whoever talked to us last
@@ -238,10 +239,12 @@ class Simulator:
             k += 1
             now = time.monotonic()
             if pace:
-                delay = self._wall0 + k * period - now
+                delay = pace0 + k * period - now
                 if delay > 0:
                     time.sleep(delay)
                     now = time.monotonic()
+                elif delay < -0.25:  # fell behind (a stall): re-anchor rather than race to catch up
+                    pace0 = now - k * period
             if now >= self._next_status:
                 self._maybe_status(now)
 
@@ -279,6 +282,10 @@ class Simulator:
                     if ep.target is None:
                         ep.note_peer(got[1])
             now = time.monotonic()
+            if now - deadline > 0.25:  # the process was held up: re-anchor the clock, don't race
+                log.warning("free-running: %.2f s behind the wall clock at frame %d; re-anchoring",
+                            now - deadline, k)
+                t0 = now - k * dt
             if k > 0:
                 st.jitter_ms.append((now - deadline) * 1e3)
                 if not got_own:
