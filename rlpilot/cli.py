@@ -72,4 +72,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    # `python -m rlpilot.cli` runs this file as __main__; dispatch through the package module
+    # so that verbs raise the same CliError class that main() catches.
+    from rlpilot.cli import main as _main
+
+    sys.exit(_main())
