@@ -51,7 +51,9 @@ class TrainConfig:
     gamma: float = 0.98
     """discount factor"""
     learning_rate: float = 1e-3
-    """Adam learning rate (actor and critic)"""
+    """Adam learning rate (actor and critic) at the start"""
+    lr_final_fraction: float = 1.0
+    """learning rate at the end ÷ at the start, decayed linearly (1 = constant)"""
     actor_net: tuple[int, ...] = (64, 64)
     """hidden layer widths of the actor"""
     critic_net: tuple[int, ...] = (256, 256)
@@ -69,7 +71,9 @@ class TrainConfig:
     tau: float = 0.005
     """target network soft-update rate (off-policy)"""
     action_noise: float = 0.2
-    """std of Gaussian exploration noise (DDPG/TD3), in action units"""
+    """std of Gaussian exploration noise (DDPG/TD3), in action units, at the start"""
+    action_noise_final: float | None = None
+    """exploration noise std at the end, decayed linearly (None = constant)"""
     caps_lambda_t: float = 0.0
     """CAPS temporal smoothness weight (off-policy; 0 = off)"""
     caps_lambda_s: float = 0.0
@@ -98,15 +102,19 @@ _SEED_COMMON = dict(
     actor_net=(300, 300), critic_net=(400, 400), n_envs=1, batch_size=128,
     learning_starts=1_000, gradient_steps=1, action_noise=0.1, timesteps=100_000)
 
+# the default preset's off-policy schedule: learning rate and exploration noise decay
+# linearly so the late checkpoints are precise rather than still exploring.
+_DEFAULT_OFF = dict(timesteps=200_000, lr_final_fraction=0.1, action_noise_final=0.05)
+
 TRAIN_PRESETS: dict[tuple[str, str], TrainConfig] = {
     ("seed", "ddpg"): TrainConfig(algo="ddpg", **_SEED_COMMON),
     ("seed", "td3"): TrainConfig(algo="td3", **_SEED_COMMON),
     ("seed", "sac"): TrainConfig(algo="sac", **_SEED_COMMON),
     ("seed", "ppo"): TrainConfig(algo="ppo", **{**_SEED_COMMON, "n_envs": 8, "batch_size": 256}),
     ("seed", "a2c"): TrainConfig(algo="a2c", **{**_SEED_COMMON, "n_envs": 8, "n_steps": 8}),
-    ("default", "ddpg"): TrainConfig(algo="ddpg", caps_lambda_t=0.5, caps_lambda_s=0.5),
-    ("default", "td3"): TrainConfig(algo="td3", caps_lambda_t=0.5, caps_lambda_s=0.5),
-    ("default", "sac"): TrainConfig(algo="sac", caps_lambda_t=0.5, caps_lambda_s=0.5),
+    ("default", "ddpg"): TrainConfig(algo="ddpg", caps_lambda_t=0.5, caps_lambda_s=0.5, **_DEFAULT_OFF),
+    ("default", "td3"): TrainConfig(algo="td3", caps_lambda_t=0.5, caps_lambda_s=0.5, **_DEFAULT_OFF),
+    ("default", "sac"): TrainConfig(algo="sac", caps_lambda_t=0.5, caps_lambda_s=0.5, **_DEFAULT_OFF),
     ("default", "ppo"): TrainConfig(algo="ppo", learning_rate=3e-4, gamma=0.98, n_envs=16,
                                     n_steps=256, batch_size=512, timesteps=1_000_000),
     ("default", "a2c"): TrainConfig(algo="a2c", learning_rate=7e-4, gamma=0.98, n_envs=16,
@@ -116,15 +124,26 @@ TRAIN_PRESETS: dict[tuple[str, str], TrainConfig] = {
 
 def get_train_config(preset: str, algo: str, **overrides: Any) -> TrainConfig:
     if preset not in PRESETS:
-        raise ValueError(f"expected --preset in {PRESETS}, got {preset!r}")
+        raise ValueError(f"expected --preset in {', '.join(PRESETS)}, got {preset!r}")
+    if algo == "a3c":
+        raise ValueError("expected --algo in ddpg, td3, sac, ppo, a2c, got 'a3c': stable-baselines3 "
+                         "has no A3C; --algo a2c --n-envs K is its synchronous form")
     if algo not in ALGOS:
-        raise ValueError(f"expected --algo in {ALGOS}, got {algo!r}")
+        raise ValueError(f"expected --algo in {', '.join(ALGOS)}, got {algo!r}")
     cfg = TRAIN_PRESETS[(preset, algo)]
     clean = {k: v for k, v in overrides.items() if v is not None}
     return dataclasses.replace(cfg, **clean) if clean else cfg
 
 
 # -- model construction --------------------------------------------------------------------
+
+def lr_schedule(cfg: TrainConfig):
+    """SB3 schedule (progress_remaining 1 → 0): linear from lr to lr × lr_final_fraction."""
+    lr, f = cfg.learning_rate, cfg.lr_final_fraction
+    if f == 1.0:
+        return lr
+    return lambda progress_remaining: lr * (f + (1.0 - f) * progress_remaining)
+
 
 def make_model(cfg: TrainConfig, env: Any, verbose: int = 0) -> Any:
     """The SB3 model for ``cfg`` on ``env`` (a VecEnv)."""
@@ -133,7 +152,7 @@ def make_model(cfg: TrainConfig, env: Any, verbose: int = 0) -> Any:
 
     from rlpilot.rl.caps import CapsDDPG, CapsSAC, CapsTD3
 
-    common = dict(gamma=cfg.gamma, learning_rate=cfg.learning_rate, seed=cfg.seed,
+    common = dict(gamma=cfg.gamma, learning_rate=lr_schedule(cfg), seed=cfg.seed,
                   verbose=verbose, device="cpu")
     if cfg.algo in ("ddpg", "td3", "sac"):
         off = dict(buffer_size=cfg.buffer_size, learning_starts=cfg.learning_starts,
@@ -192,6 +211,12 @@ def _make_callback(cfg: TrainConfig, meta: dict[str, Any], run_dir: Path, out: P
             self.next_eval = state.get("next_eval", cfg.eval_every)
 
         def _on_step(self) -> bool:
+            noise = getattr(self.model, "action_noise", None)
+            if cfg.action_noise_final is not None and noise is not None:
+                frac = min(1.0, self.num_timesteps / max(cfg.timesteps, 1))
+                sigma = cfg.action_noise + (cfg.action_noise_final - cfg.action_noise) * frac
+                for n in getattr(noise, "noises", [noise]):  # VectorizedActionNoise or one
+                    n._sigma = np.full_like(n._sigma, sigma)
             if self.num_timesteps >= self.next_eval:
                 self.next_eval += cfg.eval_every
                 state["next_eval"] = self.next_eval
