@@ -16,7 +16,7 @@ $(STAMP): requirements.txt pyproject.toml
 	touch $(STAMP)
 
 demo: venv
-	$(BIN)/rlpilot demo
+	$(BIN)/rlpilot demo --rerun-save demo.rrd
 
 test: venv
 	$(BIN)/python -m pytest -m "not slow" -q

@@ -7,6 +7,12 @@ with the ``set-pitch`` code path, holding each for ``--hold-s`` simulated second
 stops both processes, prints the step-response table computed from the flown trace and
 writes ``demo.png`` (θ and θ_goal, q, δe; ``--png``). Traces, stats and the two
 processes' logs go to ``--out`` (default ``out/demo``).
+
+With ``--rerun-save PATH.rrd`` (``make demo`` writes ``demo.rrd``) both processes log into
+ONE Rerun recording: demo gives them the same ``--recording-id``, each saves its own part
+under ``--out`` while flying, and demo merges the parts, with its own events (targets) and
+the step-response table, into PATH.rrd at the end. ``--rerun-spawn`` / ``--rerun-connect``
+stream the same recording live (demo spawns the viewer, the processes connect to it).
 """
 
 from __future__ import annotations
@@ -24,6 +30,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from rlpilot import viz
 
 log = logging.getLogger("rlpilot.demo")
 
@@ -47,6 +55,7 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
                    help="lockstep pacing, X times real time (default 4)")
     p.add_argument("--check", action="store_true",
                    help="exit 1 if a flown step misses the quality bar")
+    viz.add_rerun_arguments(p)
 
 
 def _cli_error(msg: str):
@@ -227,12 +236,19 @@ def main(args: argparse.Namespace) -> int:
         raise _cli_error(f"expected --hold-s >= 1.5 (room to settle and measure), got {args.hold_s!r}")
     if not (args.speedup > 0 and math.isfinite(args.speedup)):
         raise _cli_error(f"expected --speedup > 0, got {args.speedup!r}")
+    if args.rerun_save:
+        try:
+            viz.check_save_path(args.rerun_save)
+        except viz.RecordingError as exc:
+            raise _cli_error(str(exc)) from None
     fly_args, what = _what_flies(args)
     out_given = args.out != "out/demo"
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    for name in ("sitl.npz", "autopilot.npz"):
+    parts = {role: out / f"rerun_{role}.rrd" for role in ("sitl", "autopilot", "demo")}
+    for name in ("sitl.npz", "autopilot.npz", *(p.name for p in parts.values())):
         (out / name).unlink(missing_ok=True)
+    rec, rerun_sim, rerun_ap = _open_rerun(args, parts)
 
     try:
         gs = GroundStation("udpin:127.0.0.1:0")
@@ -241,18 +257,21 @@ def main(args: argparse.Namespace) -> int:
     gcs_port = gs.link.endpoint.local[1]
     sim_port = free_udp_port()
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    # rerun: append viz.rerun_args_for_child(args, ...) to both command lines here
     ap_cmd = rlpilot_cmd("autopilot", *fly_args, "--sim", f"udpin:127.0.0.1:{sim_port}",
                          "--gcs", f"udpout:127.0.0.1:{gcs_port}", "--trace", str(out / "autopilot.npz"),
-                         "--stats", str(out / "autopilot.json"))
+                         "--stats", str(out / "autopilot.json"), *rerun_ap)
     sim_cmd = rlpilot_cmd("sitl", "--autopilot", f"udpout:127.0.0.1:{sim_port}", "--speedup",
                           f"{args.speedup:g}", "--trace", str(out / "sitl.npz"), "--stats",
-                          str(out / "sitl.json"), "--stall-timeout-s", "10", "--status-s", "2")
+                          str(out / "sitl.json"), "--stall-timeout-s", "10", "--status-s", "2",
+                          *rerun_sim)
     ap = sim = None
     ap_log = open(out / "autopilot.log", "w", encoding="utf-8")
     sim_log = open(out / "sitl.log", "w", encoding="utf-8")
-    print(f"demo: flying {what}; steps {', '.join(f'{s:g}' for s in steps)} deg, {args.hold_s:g} s each, "
-          f"lockstep at {args.speedup:g}x", flush=True)
+    intro = (f"demo: flying {what}; steps {', '.join(f'{s:g}' for s in steps)} deg, {args.hold_s:g} s each, "
+             f"lockstep at {args.speedup:g}x")
+    print(intro, flush=True)
+    if rec is not None:
+        rec.log_event(0.0, intro)
     try:
         ap = subprocess.Popen(ap_cmd, stdout=ap_log, stderr=subprocess.STDOUT, env=env)
         deadline = time.monotonic() + STARTUP_TIMEOUT_S
@@ -264,15 +283,19 @@ def main(args: argparse.Namespace) -> int:
                 raise _cli_error(f"expected a heartbeat from the autopilot within {STARTUP_TIMEOUT_S:g} s, got none")
             gs.poll(0.2)
         sim = subprocess.Popen(sim_cmd, stdout=sim_log, stderr=subprocess.STDOUT, env=env)
-        _fly_schedule(gs, steps, args.hold_s, ap, sim, out)
+        _fly_schedule(gs, steps, args.hold_s, ap, sim, out, rec)
     except GcsTimeout as exc:
         raise _cli_error(f"ground-station link: {exc}") from None
     finally:
-        rc_sim = stop_process(sim)
-        rc_ap = stop_process(ap)
+        # a recording's close can wait seconds on a viewer that never listened: give it room
+        grace = 10.0 if rec is None else 20.0
+        rc_sim = stop_process(sim, grace)
+        rc_ap = stop_process(ap, grace)
         gs.close()
         ap_log.close()
         sim_log.close()
+        if rec is not None and sys.exc_info()[0] is not None:
+            rec.close()  # a failed flight: the parts stay in --out
     if rc_sim not in (0, None) or rc_ap not in (0, None):
         log.warning("process exit codes: sitl %s, autopilot %s", rc_sim, rc_ap)
 
@@ -286,10 +309,73 @@ def main(args: argparse.Namespace) -> int:
     png.parent.mkdir(parents=True, exist_ok=True)
     plot(flight, png, f"rlpilot demo: {what}, SITL lockstep over MAVLink")
     print(f"wrote {png} (traces and logs in {out}/)")
+    if rec is not None:
+        rec.log_figures(figure_rows(rows), title=f"Step response over MAVLink: {what} "
+                                                 f"(quality bar {'met' if ok else 'NOT met'})")
+        rec.close()
+    if args.rerun_save:
+        _merge_rerun_parts(parts, Path(args.rerun_save))
     return 1 if (args.check and not ok) else 0
 
 
-def _fly_schedule(gs, steps: list[float], hold_s: float, ap, sim, out: Path) -> None:
+def _open_rerun(args: argparse.Namespace, parts: dict[str, Path]):
+    """demo's own recorder (events, the table) and the two children's Rerun flags.
+
+    All three share one recording id. With ``--rerun-save`` each writes its part under
+    ``--out`` (merged at the end); the children stream to the viewers demo really streams
+    to (the one it spawned, or ``--rerun-connect``'s), to none where the spawn failed."""
+    if not viz.rerun_requested(args):
+        return None, [], []
+    args.recording_id = args.recording_id or viz.new_recording_id()
+    save = bool(args.rerun_save)
+    own = argparse.Namespace(**vars(args))
+    own.rerun_save = str(parts["demo"]) if save else None
+    try:
+        rec = viz.open_recording(own, role="demo")
+    except viz.RecordingError as exc:
+        raise _cli_error(str(exc)) from None
+    urls = rec.viewer_urls if rec is not None else ()
+    child = {role: viz.rerun_args_for_child(args, save_path=str(parts[role]) if save else None,
+                                            viewer_urls=urls)
+             for role in ("sitl", "autopilot")}
+    return rec, child["sitl"], child["autopilot"]
+
+
+def _merge_rerun_parts(parts: dict[str, Path], dest: Path) -> None:
+    have = [p for p in parts.values() if p.is_file()]
+    missing = [role for role, p in parts.items() if not p.is_file()]
+    if missing:
+        log.warning("rerun: no recording from %s; %s holds the others", ", ".join(missing), dest)
+    if not have:
+        return
+    try:
+        viz.merge_recordings(have, dest)
+    except (RuntimeError, OSError, subprocess.TimeoutExpired) as exc:
+        raise _cli_error(f"could not write {dest}: {exc} (the parts are in {have[0].parent}/)") from None
+    for p in have:
+        p.unlink(missing_ok=True)
+    print(f"wrote {dest}: sitl + autopilot in one Rerun recording (open it with `rerun {dest}`)")
+
+
+def figure_rows(rows) -> list[dict]:
+    """The step table as rows for ``Recorder.log_figures``."""
+    settle_max, os_max, sse_max = _bar()
+    out = []
+    for a, b, t0, m in rows:
+        settle = m.settling_time_s
+        ok = (settle is not None and settle <= settle_max and (m.overshoot_pct or 0.0) <= os_max
+              and m.sse_deg <= sse_max)
+        nan = float("nan")
+        out.append({"step [deg]": f"{a:+.1f} → {b:+.1f}", "at [s]": t0,
+                    "rise [s]": nan if m.rise_time_s is None else m.rise_time_s,
+                    "settle [s]": nan if settle is None else settle,
+                    "overshoot [%]": nan if m.overshoot_pct is None else m.overshoot_pct,
+                    "sse [deg]": m.sse_deg, "max δe [deg]": m.max_elevator_deg,
+                    "δe TV [deg/s]": m.elevator_tv_deg_s, "bar": "ok" if ok else "MISSED"})
+    return out
+
+
+def _fly_schedule(gs, steps: list[float], hold_s: float, ap, sim, out: Path, rec=None) -> None:
     """Command each target when the simulated time says the previous one was held long
     enough; send GCS heartbeats at 1 Hz meanwhile."""
     sim_t = [0.0]
@@ -323,6 +409,9 @@ def _fly_schedule(gs, steps: list[float], hold_s: float, ap, sim, out: Path) -> 
                 if res.status != "ok":
                     msg += f" ({res.reason})"
                 print(msg, flush=True)
+                if rec is not None:
+                    rec.log_event(step_at, msg.replace(f"t={sim_t[0]:6.2f} s  ", ""),
+                                  "info" if res.status == "ok" else "warning")
                 i += 1
             elif i >= len(steps) and sim_t[0] >= step_at + hold_s:
                 return

@@ -108,6 +108,16 @@ def test_rerun_args_for_child():
     assert out == ["--rerun-connect", viz.DEFAULT_CONNECT_URL, "--rerun-save", "/tmp/s.rrd",
                    "--recording-id", "F9"]
     assert viz.rerun_args_for_child(_args()) == []
+    # the viewers the parent really streams to win over its flags; none: no connect at all
+    assert viz.rerun_args_for_child(a, viewer_urls=(), recording_id="F1") == ["--recording-id", "F1"]
+    assert viz.rerun_args_for_child(a, viewer_urls=["rerun+http://127.0.0.1:9000/proxy"]) == [
+        "--rerun-connect", "rerun+http://127.0.0.1:9000/proxy", "--recording-id", "F9"]
+
+
+@pytest.mark.parametrize("path, msg", [("x.rr", "PATH.rrd"), ("/no/such/dir/x.rrd", "existing directory")])
+def test_bad_save_path_is_a_recording_error(path, msg):
+    with pytest.raises(viz.RecordingError, match=msg):
+        viz.open_recording(_args("--rerun-save", path), "sitl")
 
 
 # --- one process, read back -----------------------------------------------------------------
@@ -190,6 +200,24 @@ def test_frame_sinks_adapt_process_hooks(tmp_path):
     np.testing.assert_array_equal(d[viz.SIM_THETA][0], d[viz.AP_THETA_GOAL][0])
     assert d[viz.AP_MODE][1] == ["primary", "fallback"]
     assert d["events/demo"][1] == ["GCS lost", "sim restarted", "odd"]
+
+
+def test_autopilot_sink_logs_policy_raw_only_while_a_policy_flies(tmp_path):
+    from types import SimpleNamespace as NS
+
+    path = tmp_path / "ap.rrd"
+    rec = viz.open_recording(_args("--rerun-save", str(path)), "autopilot")
+    ap = rec.autopilot_frame_sink(policy_modes=("primary",),
+                                  mode_labels={"primary": "primary: policy p.pt",
+                                               "fallback": "fallback: lqr"})
+    for k in range(10):
+        ap(NS(t_s=k * DT, theta_goal_rad=0.05, elevator_cmd_rad=0.03, policy_raw=0.1 * k,
+              latency_ms=0.1, mode="primary" if k < 6 else "fallback"))
+    rec.close()
+    d = viz.read_recording(path)
+    np.testing.assert_allclose(d[viz.AP_POLICY_RAW][1], 0.1 * np.arange(6))
+    assert len(d[viz.AP_THETA_GOAL][0]) == 10
+    assert d[viz.AP_MODE][1] == ["primary: policy p.pt", "fallback: lqr"]
 
 
 def test_whole_traces_at_once(tmp_path):

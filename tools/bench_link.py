@@ -7,14 +7,21 @@ Measures, side by side in one run:
 - the autopilot's decision latency (ATTITUDE received → SERVO_OUTPUT_RAW sent, measured
   inside the autopilot) p50/p99, for both;
 - real-time (``--no-lockstep``) frame jitter p99: how late each frame's ATTITUDE leaves
-  the simulator against its wall-clock schedule.
+  the simulator against its wall-clock schedule;
+- the cost of Rerun logging: lockstep speed with the policy and ``--rerun-save`` on both
+  processes (one shared ``--recording-id``) against the same flight without, runs
+  interleaved (``--repeats`` pairs), and the ratio (target ≥ 0.70). Each speed is the best
+  of its runs (the one least disturbed by other load on the machine; the ratio of the
+  medians is reported too). The saved recordings are read back to check every frame was
+  logged.
 
 The policy is ``policies/ddpg.pt`` if present, else a randomly initialised policy of the
 default shape (5 → 256 → 256 → 1, made with ``save_policy``; same forward-pass cost).
 
-    python tools/bench_link.py [--json] [--sim-s 120] [--realtime-s 5]
+    python tools/bench_link.py [--json] [--sim-s 120] [--realtime-s 5] [--repeats 3]
 
-Targets: lockstep ≥ 100× real time with the policy; decision latency p99 ≤ 1 ms.
+Targets: lockstep ≥ 100× real time with the policy; decision latency p99 ≤ 1 ms;
+lockstep speed with ``--rerun-save`` ≥ 0.70 × the speed without.
 """
 
 from __future__ import annotations
@@ -22,6 +29,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -90,7 +98,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", action="store_true", help="print one JSON object on the last line")
     p.add_argument("--sim-s", type=float, default=120.0, help="simulated seconds per lockstep run")
     p.add_argument("--realtime-s", type=float, default=5.0, help="seconds of the real-time run")
+    p.add_argument("--repeats", type=int, default=3,
+                   help="policy lockstep runs without and with --rerun-save, interleaved; the "
+                        "best of each is reported, and the ratio of the medians (default 3)")
     args = p.parse_args(argv)
+    if args.repeats < 1:
+        p.error(f"expected --repeats >= 1, got {args.repeats}")
 
     shipped = REPO / "policies" / "ddpg.pt"
     with tempfile.TemporaryDirectory(prefix="bench_link_") as td:
@@ -101,13 +114,41 @@ def main(argv: list[str] | None = None) -> int:
             policy = random_policy(tmp / "random.pt")
             policy_note = "randomly initialised 5-256-256-1 policy (policies/ddpg.pt not found)"
         lock = ["--speedup", "0", "--duration", f"{args.sim_s:g}"]
-        sim_pol, ap_pol = fly(tmp, "policy", ["--policy", str(policy)], lock)
+        plain: list[tuple[dict, dict]] = []
+        logged: list[tuple[dict, dict]] = []
+        rerun_frames: list[int] = []
+        for i in range(args.repeats):  # interleaved, alternating which goes first
+            def _plain(i=i):
+                plain.append(fly(tmp, f"policy{i}", ["--policy", str(policy)], lock))
+
+            def _logged(i=i):
+                rid = f"bench-link-{i}"
+                ap_rrd, sim_rrd = tmp / f"rerun{i}.autopilot.rrd", tmp / f"rerun{i}.sitl.rrd"
+                logged.append(fly(tmp, f"rerun{i}",
+                                  ["--policy", str(policy), "--rerun-save", str(ap_rrd),
+                                   "--recording-id", rid],
+                                  lock + ["--rerun-save", str(sim_rrd), "--recording-id", rid]))
+                rerun_frames.append(_frames_logged(sim_rrd, ap_rrd))
+
+            for run in ((_plain, _logged) if i % 2 == 0 else (_logged, _plain)):
+                run()
+        sim_pol, ap_pol = _best_run(plain)
+        sim_rr, ap_rr = _best_run(logged)
+        med_pol, med_rr = _median_run(plain)[0]["speedup"], _median_run(logged)[0]["speedup"]
         sim_lqr, ap_lqr = fly(tmp, "lqr", ["--controller", "lqr"], lock)
         sim_rt, ap_rt = fly(tmp, "realtime", ["--policy", str(policy)],
                             ["--no-lockstep", "--duration", f"{args.realtime_s:g}"])
 
+    ratio = sim_rr["speedup"] / sim_pol["speedup"] if sim_pol["speedup"] else 0.0
+    ratio_med = med_rr / med_pol if med_pol else 0.0
     res = {
         "lockstep_speedup_policy": sim_pol["speedup"],
+        "lockstep_speedup_policy_rerun": sim_rr["speedup"],
+        "rerun_speed_ratio": ratio,
+        "rerun_speed_ratio_median": ratio_med,
+        "rerun_decision_latency_p99_ms": ap_rr["latency_p99_ms"],
+        "rerun_frames_logged": min(rerun_frames),
+        "repeats": args.repeats,
         "lockstep_speedup_lqr": sim_lqr["speedup"],
         "decision_latency_p50_ms": ap_pol["latency_p50_ms"],
         "decision_latency_p99_ms": ap_pol["latency_p99_ms"],
@@ -130,14 +171,43 @@ def main(argv: list[str] | None = None) -> int:
     ]
     print(f"{'':30} {'policy':>10} {'lqr':>10} {'ratio':>7}  target")
     for name, a, b, target in rows:
-        ratio = f"{a / b:7.2f}" if isinstance(a, float) and b else "       "
-        print(f"{name:30} {a:10.3f} {b:10.3f} {ratio}  {target}")
+        r_ab = f"{a / b:7.2f}" if isinstance(a, float) and b else "       "
+        print(f"{name:30} {a:10.3f} {b:10.3f} {r_ab}  {target}")
     print(f"real-time run ({args.realtime_s:g} s, policy): frame jitter p50 {sim_rt['jitter_p50_ms']:.3f} ms, "
           f"p99 {sim_rt['jitter_p99_ms']:.3f} ms, max {sim_rt['jitter_max_ms']:.3f} ms; "
           f"missed frames {sim_rt['missed']}/{sim_rt['frames']}")
+    each = ", ".join(f"{r[0]['speedup']:.0f}" for r in logged)
+    base = ", ".join(f"{r[0]['speedup']:.0f}" for r in plain)
+    print(f"rerun logging (--rerun-save on both processes, policy, {args.repeats} interleaved pairs): "
+          f"lockstep {sim_rr['speedup']:.1f}x vs {sim_pol['speedup']:.1f}x without, best runs "
+          f"(all: {each} vs {base}); ratio {ratio:.2f} (target >= 0.70; medians: "
+          f"{ratio_med:.2f}); decision latency p99 "
+          f"{ap_rr['latency_p99_ms']:.3f} ms; {min(rerun_frames)}/{sim_rr['frames']} frames in the "
+          f"recordings")
     if args.json:
         print(json.dumps(res))
     return 0
+
+
+def _best_run(runs: list[tuple[dict, dict]]) -> tuple[dict, dict]:
+    """The run with the highest lockstep speed (the least disturbed by other load)."""
+    return max(runs, key=lambda r: r[0]["speedup"])
+
+
+def _median_run(runs: list[tuple[dict, dict]]) -> tuple[dict, dict]:
+    """The run with the median lockstep speed (the lower middle one for an even count)."""
+    speeds = [r[0]["speedup"] for r in runs]
+    med = statistics.median_low(speeds)
+    return runs[speeds.index(med)]
+
+
+def _frames_logged(sim_rrd: Path, ap_rrd: Path) -> int:
+    """Frames present in both processes' recordings (read back with rerun's reader)."""
+    from rlpilot import viz
+
+    sim = viz.read_recording(sim_rrd)
+    ap = viz.read_recording(ap_rrd)
+    return min(len(sim[viz.SIM_THETA][0]), len(ap[viz.AP_THETA_GOAL][0]))
 
 
 if __name__ == "__main__":

@@ -35,6 +35,7 @@ from typing import Callable
 
 import numpy as np
 
+from rlpilot import viz
 from rlpilot.autopilot.controllers import CLASSICAL, Controller, FlightComputer, Measurement, make_controller
 from rlpilot.autopilot.failsafe import (ATTITUDE_LOST, GCS_LOST, Event, GuardedFlightComputer,
                                         LinkWatch, check_target)
@@ -189,8 +190,7 @@ class AutopilotService:
         if fc.pending_event is not None:
             ev, fc.pending_event = fc.pending_event, None
             self._event(ev)
-        if self.frame_sinks:
-            # rerun: this is the per-frame point (helper-3 adds recorder.log_autopilot here)
+        if self.frame_sinks:  # trace, Rerun recorder (rlpilot.viz: buffered, never waits)
             f = ApFrame(t_ms * 1e-3, theta, q, self.goal, cmd, pwm, fc.last_raw, lat * 1e-6, fc.mode)
             for sink in self.frame_sinks:
                 sink(f)
@@ -249,6 +249,7 @@ class AutopilotService:
         else:
             log.info("pitch target %.2f deg from %s:%d (sys %d)", math.degrees(d.pitch_rad), addr[0],
                      addr[1], m.src_system)
+            self._note(f"pitch target {math.degrees(d.pitch_rad):.2f} deg", "info")
 
     def _event(self, ev: Event) -> None:
         level = {"critical": logging.WARNING, "warning": logging.WARNING, "error": logging.ERROR}.get(
@@ -257,9 +258,13 @@ class AutopilotService:
         now = time.monotonic()
         for p in self.gcs:
             p.endpoint.send_all(p.encoder.statustext(ev.text, ev.severity), now)
+        self._note(ev.text, ev.severity)
+
+    def _note(self, text: str, severity: str) -> None:
+        """To the event sinks only (the Rerun recorder), at the last frame's time."""
         t_s = (self.last_ms or 0) * 1e-3
         for sink in self.event_sinks:
-            sink(t_s, ev.text, ev.severity)
+            sink(t_s, text, severity)
 
     # ------------------------------------------------------------------ housekeeping
     def _housekeeping(self, now: float) -> None:
@@ -432,6 +437,11 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--stats", metavar="PATH", help="write counters and latency figures (JSON) at exit")
     p.add_argument("--run-time-s", type=float, default=None, metavar="S",
                    help="exit after S seconds of wall time (default: run until interrupted)")
+    viz.add_rerun_arguments(p)
+    p.epilog = ("With a --rerun-* flag every decision goes to Rerun (autopilot/theta_goal_deg, "
+                "autopilot/elevator_cmd_deg, autopilot/policy_raw, autopilot/decision_latency_ms, "
+                "autopilot/mode) and every failsafe / STATUSTEXT / target to events/autopilot, on "
+                "the sim_time timeline; give the sitl the same --recording-id for one recording.")
 
 
 def _cli_error(msg: str):
@@ -468,6 +478,8 @@ def main(args: argparse.Namespace) -> int:
             raise ValueError(f"expected --pitch-limit-deg > 0, got {args.pitch_limit_deg!r}")
         if args.trace:
             check_trace_path(args.trace)
+        if args.rerun_save:
+            viz.check_save_path(args.rerun_save)
         cfg = ServiceConfig(math.radians(args.pitch_limit_deg), args.gcs_timeout_s, args.attitude_timeout_s,
                             pwm, not args.no_pwm_dither, key)
         watch_check = LinkWatch(cfg.gcs_timeout_s, cfg.attitude_timeout_s)  # validates timeouts
@@ -503,6 +515,17 @@ def main(args: argparse.Namespace) -> int:
             rows.append((f.t_s, f.theta_rad, f.q_rad_s, f.theta_goal_rad, f.elevator_cmd_rad, f.pwm_us,
                          f.policy_raw, f.latency_ms, 0.0 if f.mode == "primary" else 1.0))
         svc.frame_sinks.append(_trace)
+    try:
+        rec = viz.open_recording(args, role="autopilot")
+    except viz.RecordingError as exc:
+        svc.close()
+        raise _cli_error(str(exc)) from None
+    if rec is not None:
+        # policy_raw is the actor's output only while a policy flies (PID/LQR: absent)
+        svc.frame_sinks.append(rec.autopilot_frame_sink(
+            policy_modes=() if args.controller else ("primary",),
+            mode_labels={"primary": f"primary: {what}", "fallback": "fallback: lqr"}))
+        svc.event_sinks.append(rec.event_sink())
 
     def _stop(signum, frame):
         svc.stop_requested = True
@@ -510,6 +533,8 @@ def main(args: argparse.Namespace) -> int:
     old = {s: signal.signal(s, _stop) for s in (signal.SIGTERM, signal.SIGINT)}
     log.info("autopilot: flying %s (fallback lqr); sim %s; gcs %s%s", what, sim_url,
              ", ".join(str(u) for u in gcs_urls), "; signing on" if key else "")
+    if rec is not None:
+        rec.log_event(0.0, f"autopilot: flying {what} (fallback lqr)")
     try:
         svc.run(args.run_time_s)
     finally:
@@ -524,6 +549,11 @@ def main(args: argparse.Namespace) -> int:
             trace.write()
         if args.stats:
             Path(args.stats).write_text(json.dumps(st, indent=1), encoding="utf-8")
+        if rec is not None:
+            rec.log_event((svc.last_ms or 0) * 1e-3,
+                          f"autopilot: done: frames={st['frames']} mode={st['mode']} "
+                          f"latency p99={_fmt(st['latency_p99_ms'])} ms")
+            rec.close()
         svc.close()
     return 0
 

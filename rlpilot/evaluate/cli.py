@@ -117,7 +117,10 @@ def main(args: argparse.Namespace) -> int:
     out_dir = Path(args.out)
     from rlpilot import viz
 
-    rec = viz.open_recording(args, role="eval")
+    try:
+        rec = viz.open_recording(args, role="eval")
+    except viz.RecordingError as exc:
+        raise CliError(str(exc)) from None
     t_offset = 0.0
     payload: dict = {"controllers": specs, "scenarios": {}, "plots": []}
     text: list[str] = []

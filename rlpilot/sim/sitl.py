@@ -32,6 +32,7 @@ from typing import Callable
 
 import numpy as np
 
+from rlpilot import viz
 from rlpilot.link import codec
 from rlpilot.link.codec import (Decoder, Encoder, LinkError, PwmMap, ServoOutputRaw)
 from rlpilot.link.endpoint import UdpEndpoint, parse_url
@@ -145,8 +146,7 @@ class Simulator:
 
     def _fly(self, k: int, cmd: float, theta_m: float, q_m: float) -> None:
         p = self.plant
-        if self.frame_sinks:
-            # rerun: this is the per-frame point (helper-3 adds recorder.log_sim here)
+        if self.frame_sinks:  # trace, Rerun recorder (rlpilot.viz: buffered, never waits)
             f = SimFrame(k, k * self.dt, p.theta, p.q, p.elevator, cmd, p.alpha_gust, theta_m, q_m)
             for sink in self.frame_sinks:
                 sink(f)
@@ -350,6 +350,10 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
                    help="lockstep: give up (exit 3) after T s without a reply (default: wait forever)")
     p.add_argument("--trace", metavar="PATH", help="write a per-frame trace (.csv or .npz) at exit")
     p.add_argument("--stats", metavar="PATH", help="write counters (JSON) at exit")
+    viz.add_rerun_arguments(p)
+    p.epilog = ("With a --rerun-* flag every frame's truth goes to Rerun (sim/theta_deg, "
+                "sim/q_deg_s, sim/elevator_deg, sim/gust_deg with gusts) on the sim_time "
+                "timeline; give the autopilot the same --recording-id for one recording.")
 
 
 def _cli_error(msg: str):
@@ -395,6 +399,8 @@ def main(args: argparse.Namespace) -> int:
             raise ValueError(f"expected --duration > 0 s, got {args.duration!r}")
         if args.trace:
             check_trace_path(args.trace)
+        if args.rerun_save:
+            viz.check_save_path(args.rerun_save)
         key = codec.load_signing_key(args.signing_key) if args.signing_key else None
         url = parse_url(args.autopilot)
         pwm = PwmMap(args.pwm_min, args.pwm_trim, args.pwm_max, 15.0, args.pwm_reversed)
@@ -415,6 +421,13 @@ def main(args: argparse.Namespace) -> int:
             rows.append((f.t_s, f.theta_rad, f.q_rad_s, f.elevator_rad, f.elevator_cmd_rad, f.alpha_gust_rad,
                          f.theta_meas_rad, f.q_meas_rad_s))
         sim.frame_sinks.append(_trace)
+    try:
+        rec = viz.open_recording(args, role="sitl")
+    except viz.RecordingError as exc:
+        ep.close()
+        raise _cli_error(str(exc)) from None
+    if rec is not None:
+        sim.frame_sinks.append(rec.sim_frame_sink(gusts=args.gusts != "off"))
 
     def _stop(signum, frame):
         sim.stop_requested = True
@@ -426,16 +439,25 @@ def main(args: argparse.Namespace) -> int:
     log.info("sitl: %s; autopilot %s (local %s:%d)%s; initial pitch %.2f deg; gusts %s; noise %s",
              mode, url, ep.local[0], ep.local[1], "; signing on" if key else "", args.initial_pitch_deg,
              args.gusts, args.noise)
+    if rec is not None:
+        rec.log_event(0.0, f"sitl: start, {mode}; initial pitch {args.initial_pitch_deg:g} deg; "
+                           f"gusts {args.gusts}; noise {args.noise}")
     rc = 0
     try:
         sim.run(n)
     except StallError as exc:
         print(f"rlpilot sitl: error: {exc}", file=sys.stderr)
         rc = 3
+        if rec is not None:
+            rec.log_event(sim.stats.sim_s, f"sitl: stalled: {exc}", "error")
     finally:
         for s, h in old.items():
             signal.signal(s, h)
-        _print(sim.status_line().replace("sitl:", "sitl: done:", 1))
+        done = sim.status_line().replace("sitl:", "sitl: done:", 1)
+        _print(done)
+        if rec is not None:
+            rec.log_event(sim.stats.sim_s, done)
+            rec.close()
         if trace is not None:
             trace.write()
         if args.stats:

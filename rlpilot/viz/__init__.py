@@ -29,6 +29,7 @@ import logging
 import os
 import sys
 import uuid
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -73,6 +74,8 @@ __all__ = [
     "read_recording",
     "merge_recordings",
     "rerun_args_for_child",
+    "RecordingError",
+    "check_save_path",
 ]
 
 
@@ -114,19 +117,26 @@ def new_recording_id() -> str:
 
 
 def rerun_args_for_child(args: argparse.Namespace, *, save_path: str | None = None,
-                         recording_id: str | None = None, spawn: bool = False) -> list[str]:
+                         recording_id: str | None = None, spawn: bool = False,
+                         viewer_urls: Sequence[str] | None = None) -> list[str]:
     """Command-line flags that make a child process log into the same recording.
 
     ``demo`` uses it: the child connects to the viewer the parent asked for (``spawn`` is
     turned into a connect to the local viewer unless ``spawn=True``), saves to ``save_path``
     if given, and shares ``recording_id`` (default ``args.recording_id``).
+    ``viewer_urls`` (the parent's ``Recorder.viewer_urls``, the viewers it really streams
+    to) replaces what the flags say: the child connects to the first of them, and to none
+    when it is empty (e.g. the parent's ``--rerun-spawn`` found no display).
     """
     out: list[str] = []
-    if spawn and getattr(args, "rerun_spawn", False):
+    if viewer_urls is not None:
+        if viewer_urls:
+            out += ["--rerun-connect", str(viewer_urls[0])]
+    elif spawn and getattr(args, "rerun_spawn", False):
         out.append("--rerun-spawn")
     elif getattr(args, "rerun_spawn", False):
         out += ["--rerun-connect", DEFAULT_CONNECT_URL]
-    if getattr(args, "rerun_connect", None):
+    if viewer_urls is None and getattr(args, "rerun_connect", None):
         if "--rerun-connect" not in out:
             out += ["--rerun-connect", args.rerun_connect]
     if save_path is not None:
@@ -182,17 +192,42 @@ def open_recording(args: argparse.Namespace, role: str, *,
     """
     if not rerun_requested(args):
         return None
+    save = getattr(args, "rerun_save", None)
+    if save:
+        check_save_path(save)
     from rlpilot.viz.recorder import Recorder  # imports rerun
 
-    return Recorder.open(
-        role=role,
-        application_id=getattr(args, "application_id", None) or APPLICATION_ID,
-        recording_id=getattr(args, "recording_id", None),
-        spawn=bool(getattr(args, "rerun_spawn", False)),
-        connect_url=getattr(args, "rerun_connect", None),
-        save_path=getattr(args, "rerun_save", None),
-        send_blueprint=send_blueprint,
-    )
+    try:
+        return Recorder.open(
+            role=role,
+            application_id=getattr(args, "application_id", None) or APPLICATION_ID,
+            recording_id=getattr(args, "recording_id", None),
+            spawn=bool(getattr(args, "rerun_spawn", False)),
+            connect_url=getattr(args, "rerun_connect", None),
+            save_path=save,
+            send_blueprint=send_blueprint,
+        )
+    except RuntimeError as exc:  # rerun's own errors (a sink that cannot open): one line
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        raise RecordingError(f"rerun: cannot open the recording ({first})") from None
+
+
+class RecordingError(ValueError):
+    """A Rerun flag that cannot be honoured (bad --rerun-save path, a sink rerun refuses)."""
+
+
+def check_save_path(path: str | os.PathLike[str]) -> str:
+    """``--rerun-save``'s path: ends in .rrd, in a directory that exists (else RecordingError)."""
+    p = os.fspath(path)
+    if not p.lower().endswith(".rrd"):
+        raise RecordingError(f"expected --rerun-save PATH.rrd, got {p!r}")
+    parent = os.path.dirname(os.path.abspath(p))
+    if not os.path.isdir(parent):
+        raise RecordingError(f"expected --rerun-save in an existing directory, got {p!r} "
+                             f"({parent} does not exist)")
+    if os.path.isdir(p):
+        raise RecordingError(f"expected --rerun-save to name a file, got the directory {p!r}")
+    return p
 
 
 def read_recording(path: str | os.PathLike[str]) -> dict[str, Any]:

@@ -181,7 +181,9 @@ class Recorder:
             stream.disconnect()
             return None
         stream.set_sinks(*sinks, default_blueprint=default_blueprint() if send_blueprint else None)
-        rec = cls(stream, role=role, sinks=names)
+        # live: hand frames over every 0.1 s; file only: every 1 s (each hand-over wakes
+        # rerun's threads, which a busy small machine shows as decision-latency outliers)
+        rec = cls(stream, role=role, sinks=names, batch_wall_s=0.1 if urls else 1.0)
         rec.viewer_urls = tuple(urls)
         log.info("rerun: %s logging recording %s (%s) to %s", role, rid, application_id,
                  ", ".join(names))
@@ -289,14 +291,32 @@ class Recorder:
                 log_sim(f.t_s, f.theta_rad, f.q_rad_s, f.elevator_rad)
         return sink
 
-    def autopilot_frame_sink(self) -> Callable[[Any], None]:
+    def autopilot_frame_sink(self, *, policy_modes: Iterable[str] | None = None,
+                             mode_labels: Mapping[str, str] | None = None
+                             ) -> Callable[[Any], None]:
         """A callable for ``AutopilotService.frame_sinks``: logs a frame object with ``t_s``,
         ``theta_goal_rad``, ``elevator_cmd_rad`` (after limits), ``policy_raw``, ``latency_ms``
-        and ``mode``."""
-        log_ap = self.log_autopilot
+        and ``mode``.
 
-        def sink(f: Any) -> None:
-            log_ap(f.t_s, f.theta_goal_rad, f.elevator_cmd_rad, f.policy_raw, f.latency_ms, f.mode)
+        ``policy_modes``: the modes in which ``policy_raw`` is the actor's output and is
+        logged (e.g. ``{"primary"}`` when a policy flies, ``()`` for PID/LQR, whose raw value
+        is a command in rad); None logs it always. ``mode_labels`` maps a mode to the text
+        logged on ``autopilot/mode`` (e.g. ``{"primary": "primary: policy ddpg.pt"}``).
+        """
+        log_ap = self.log_autopilot
+        raw_modes = None if policy_modes is None else frozenset(policy_modes)
+        labels = dict(mode_labels or {})
+
+        if raw_modes is None and not labels:
+            def sink(f: Any) -> None:
+                log_ap(f.t_s, f.theta_goal_rad, f.elevator_cmd_rad, f.policy_raw, f.latency_ms,
+                       f.mode)
+        else:
+            def sink(f: Any) -> None:
+                mode = f.mode
+                raw = f.policy_raw if raw_modes is None or mode in raw_modes else None
+                log_ap(f.t_s, f.theta_goal_rad, f.elevator_cmd_rad, raw, f.latency_ms,
+                       labels.get(mode, mode))
         return sink
 
     def event_sink(self) -> Callable[[float, str, str], None]:
