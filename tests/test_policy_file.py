@@ -1,8 +1,5 @@
 """Policy files: round trip, verification, and refusal of corrupt or mismatched files."""
 
-import math
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np

@@ -5,7 +5,6 @@ import json
 
 import numpy as np
 import pytest
-import torch
 
 from rlpilot.autopilot.policy_file import PolicyController, load_policy
 from rlpilot.rl.env import PitchEnv

@@ -37,7 +37,7 @@ import numpy as np
 
 from rlpilot import viz
 from rlpilot.autopilot.controllers import CLASSICAL, Controller, FlightComputer, Measurement, make_controller
-from rlpilot.autopilot.failsafe import (ATTITUDE_LOST, GCS_LOST, Event, GuardedFlightComputer,
+from rlpilot.autopilot.failsafe import (GCS_LOST, Event, GuardedFlightComputer,
                                         LinkWatch, check_target)
 from rlpilot.autopilot.limits import ElevatorLimits
 from rlpilot.link import codec

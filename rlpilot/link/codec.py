@@ -23,7 +23,7 @@ import hashlib
 import hmac
 import math
 import time
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 from pymavlink.dialects.v20 import common as _mav

@@ -144,6 +144,23 @@ def aircraft_for(task: TaskConfig, aircraft: AircraftConfig | None = None) -> Ai
     return cfg
 
 
+def setup_task(env: Any, task: TaskConfig | str | None, aircraft: AircraftConfig | None,
+               overrides: dict[str, Any]) -> None:
+    """What the scalar and the batched env share: task, aircraft, limits, action scaling,
+    reward, spaces (set as attributes of ``env``)."""
+    env.task = resolve_task(task, overrides)
+    env.aircraft = aircraft_for(env.task, aircraft)
+    env.dt = env.aircraft.timing.dt_s
+    act = env.aircraft.actuator
+    env.limits = ElevatorLimits.from_degrees(act.limit_deg, act.rate_limit_deg_s, env.dt)
+    env.action_spec = ActionSpec(env.task.action_mode)
+    env.reward_spec = get_reward(env.task.reward)
+    env._needs_qdot = any(t.block == "quad_qdot" for t in env.reward_spec.terms)
+    b = env.task.observation.bound
+    env.observation_space = gym.spaces.Box(-b, b, (env.task.observation.size,), np.float32)
+    env.action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+
 class PitchEnv(gym.Env):
     """Pure-pitch tracking (see the module docstring for the full description)."""
 
@@ -151,18 +168,8 @@ class PitchEnv(gym.Env):
 
     def __init__(self, task: TaskConfig | str | None = None, aircraft: AircraftConfig | None = None,
                  render_mode: str | None = None, **task_overrides: Any):
-        self.task = resolve_task(task, task_overrides)
-        self.aircraft = aircraft_for(self.task, aircraft)
-        self.dt = self.aircraft.timing.dt_s
-        act = self.aircraft.actuator
-        self.limits = ElevatorLimits.from_degrees(act.limit_deg, act.rate_limit_deg_s, self.dt)
-        self.action_spec = ActionSpec(self.task.action_mode)
-        self.reward_spec = get_reward(self.task.reward)
-        self._needs_qdot = any(t.block == "quad_qdot" for t in self.reward_spec.terms)
+        setup_task(self, task, aircraft, task_overrides)
         spec = self.task.observation
-        b = spec.bound
-        self.observation_space = gym.spaces.Box(-b, b, (spec.size,), np.float32)
-        self.action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
         self.observer = Observer(spec, self.dt)
         self.plant = Plant(self.aircraft, rng=np.random.default_rng(0))
         self.env_limit = self.task.envelope_deg * RAD

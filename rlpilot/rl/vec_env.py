@@ -11,14 +11,12 @@ from __future__ import annotations
 import math
 from typing import Any, Sequence
 
-import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
-from rlpilot.autopilot.limits import ActionSpec, ElevatorLimits
 from rlpilot.autopilot.observation import Observer
-from rlpilot.rl.env import aircraft_for, resolve_task, sample_episode, step_sign
-from rlpilot.rl.reward import RewardInputs, compute_reward, get_reward
+from rlpilot.rl.env import sample_episode, setup_task, step_sign
+from rlpilot.rl.reward import RewardInputs, compute_reward
 from rlpilot.rl.task import TaskConfig
 from rlpilot.sim.actuator import ServoParams
 from rlpilot.sim.aircraft import AircraftConfig
@@ -35,18 +33,10 @@ class PitchVecEnv(VecEnv):
                  aircraft: AircraftConfig | None = None, seed: int = 0, **task_overrides: Any):
         if n_envs < 1:
             raise ValueError(f"expected n_envs >= 1, got {n_envs}")
-        self.task = resolve_task(task, task_overrides)
-        self.aircraft = aircraft_for(self.task, aircraft)
-        self.dt = self.aircraft.timing.dt_s
-        act = self.aircraft.actuator
-        self.limits = ElevatorLimits.from_degrees(act.limit_deg, act.rate_limit_deg_s, self.dt)
-        self.action_spec = ActionSpec(self.task.action_mode)
-        self.reward_spec = get_reward(self.task.reward)
+        setup_task(self, task, aircraft, task_overrides)
         spec = self.task.observation
-        b = spec.bound
         self.render_mode = None
-        super().__init__(n_envs, gym.spaces.Box(-b, b, (spec.size,), np.float32),
-                         gym.spaces.Box(-1.0, 1.0, (1,), np.float32))
+        super().__init__(n_envs, self.observation_space, self.action_space)
         n = n_envs
         self._seed = seed
         self.rngs = [np.random.default_rng(seed + i) for i in range(n)]
@@ -68,7 +58,6 @@ class PitchVecEnv(VecEnv):
         self.err_integral = np.zeros(n)
         self.steps = np.zeros(n, dtype=np.int64)
         self._actions = np.zeros(n)
-        self._needs_qdot = any(t.block == "quad_qdot" for t in self.reward_spec.terms)
 
     # -- episode bookkeeping ----------------------------------------------------------------
     def _reset_envs(self, idx: np.ndarray) -> None:
