@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 import os
-import signal
 import socket
 import subprocess
 import sys
@@ -25,16 +24,11 @@ from rlpilot import viz
 from rlpilot.link.gcs import GroundStation
 from rlpilot.link.trace import read_trace
 
-RL = [sys.executable, "-c", "import sys; from rlpilot.cli import main; sys.exit(main())"]
+from support import RL, Procs, free_port
+
 DEG = 180.0 / math.pi
 ENV = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
 ENV.update(PYTHONUNBUFFERED="1", RERUN_ANALYTICS="false")
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _tcp_open(port: int) -> bool:
@@ -45,43 +39,9 @@ def _tcp_open(port: int) -> bool:
         return False
 
 
-class Procs:
-    def __init__(self, tmp: Path):
-        self.tmp = tmp
-        self.procs: list[subprocess.Popen] = []
-
-    def start(self, name: str, *args: str) -> subprocess.Popen:
-        log = self.tmp / f"{name}.log"
-        with open(log, "w") as f:
-            p = subprocess.Popen(RL + list(args), stdout=f, stderr=subprocess.STDOUT, env=ENV)
-        p.log = log  # type: ignore[attr-defined]
-        self.procs.append(p)
-        return p
-
-    def stop(self, p: subprocess.Popen, timeout: float = 10.0) -> int:
-        if p.poll() is None:
-            p.send_signal(signal.SIGTERM)
-            try:
-                p.wait(timeout)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(5)
-        return p.returncode
-
-    def close(self) -> None:
-        for p in self.procs:
-            if p.poll() is None:
-                p.kill()
-                p.wait(5)
-
-    def logs(self) -> str:
-        return "\n".join(f"--- {p.log.name}\n{p.log.read_text(errors='replace')[-3000:]}"
-                         for p in self.procs)
-
-
 @pytest.fixture
 def procs(tmp_path):
-    ps = Procs(tmp_path)
+    ps = Procs(tmp_path, ENV)
     yield ps
     ps.close()
     print(ps.logs())  # shown when the test failed

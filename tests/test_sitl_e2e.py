@@ -13,7 +13,6 @@ import math
 import os
 import random
 import shutil
-import signal
 import socket
 import subprocess
 import sys
@@ -30,56 +29,15 @@ from rlpilot.link.endpoint import Link
 from rlpilot.link.gcs import GcsTimeout, GroundStation
 from rlpilot.link.trace import read_trace
 
-RL = [sys.executable, "-c", "import sys; from rlpilot.cli import main; sys.exit(main())"]
+from support import RL, Procs, free_port
+
 ENV = dict(os.environ, PYTHONUNBUFFERED="1")
 BAR_SSE_DEG = 0.05
 
 
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-class Procs:
-    """Starts processes with their output in log files; stops them all at the end."""
-
-    def __init__(self, tmp: Path):
-        self.tmp = tmp
-        self.procs: list[tuple[subprocess.Popen, Path]] = []
-
-    def start(self, name: str, *args: str, cmd: list[str] | None = None) -> subprocess.Popen:
-        log = self.tmp / f"{name}.log"
-        f = open(log, "w")
-        p = subprocess.Popen((cmd or RL) + list(args), stdout=f, stderr=subprocess.STDOUT, env=ENV)
-        f.close()
-        p.log = log  # type: ignore[attr-defined]
-        self.procs.append((p, log))
-        return p
-
-    def stop(self, p: subprocess.Popen, timeout: float = 10.0) -> int:
-        if p.poll() is None:
-            p.send_signal(signal.SIGTERM)
-            try:
-                p.wait(timeout)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(5)
-        return p.returncode
-
-    def close(self) -> None:
-        for p, _ in self.procs:
-            if p.poll() is None:
-                p.kill()
-                p.wait(5)
-
-    def logs(self) -> str:
-        return "\n".join(f"--- {log.name}\n{log.read_text(errors='replace')[-3000:]}" for _, log in self.procs)
-
-
 @pytest.fixture
 def procs(tmp_path):
-    ps = Procs(tmp_path)
+    ps = Procs(tmp_path, ENV)
     yield ps
     ps.close()
     print(ps.logs())  # pytest shows it only when the test failed

@@ -37,7 +37,7 @@ MATCH_TOL_RAD = math.radians(0.005)
 
 EXIT_OK, EXIT_USAGE, EXIT_TIMEOUT, EXIT_REFUSED, EXIT_CLAMPED = 0, 2, 3, 4, 5
 
-_CLAMP_RE = re.compile(r"clamped to (-?[0-9.]+) deg")
+_CLAMP_RE = re.compile(r"target (-?[0-9.]+) clamped to (-?[0-9.]+) deg")
 
 
 class GcsTimeout(Exception):
@@ -176,12 +176,13 @@ class GroundStation:
                         if text.startswith("target refused"):
                             return SetPitchResult(pitch_deg, None, "refused", text)
                         mm = _CLAMP_RE.search(text)
-                        if text.startswith("target") and mm:
-                            clamp_note = math.radians(float(mm.group(1)))
+                        # only the note about *our* request (another GCS's clamp is not ours)
+                        if text.startswith("target") and mm and abs(float(mm.group(1)) - pitch_deg) < 0.006:
+                            clamp_note = math.radians(float(mm.group(2)))
                             if self.last_target is not None and \
                                     abs(quaternion_pitch(self.last_target.q) - clamp_note) <= MATCH_TOL_RAD:
-                                return SetPitchResult(pitch_deg, float(mm.group(1)), "clamped",
-                                                      f"clamped to {float(mm.group(1)):.2f} deg",
+                                return SetPitchResult(pitch_deg, float(mm.group(2)), "clamped",
+                                                      f"clamped to {float(mm.group(2)):.2f} deg",
                                                       self.last_target.time_boot_ms)
             if time.monotonic() >= deadline:
                 raise GcsTimeout(f"expected an ATTITUDE_TARGET confirming {pitch_deg:g} deg within "
