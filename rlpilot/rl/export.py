@@ -40,9 +40,14 @@ def _sequential_layers(modules: list[nn.Module]) -> tuple[list[tuple[np.ndarray,
     return weights, acts
 
 
-def actor_layers(model: Any) -> tuple[list[tuple[np.ndarray, np.ndarray]], list[str], str]:
-    """(weights, activations, output) of the deterministic actor of an SB3 model."""
+def actor_layers(model: Any, which: str = "actor") -> tuple[list[tuple[np.ndarray, np.ndarray]], list[str], str]:
+    """(weights, activations, output) of the deterministic actor of an SB3 model.
+
+    ``which="actor_target"`` takes DDPG/TD3's Polyak-averaged target actor instead."""
     from stable_baselines3 import A2C, PPO, SAC
+
+    if which not in ("actor", "actor_target"):
+        raise ValueError(f"expected which in ('actor', 'actor_target'), got {which!r}")
 
     if isinstance(model, SAC):
         w, a = _sequential_layers(list(model.actor.latent_pi) + [model.actor.mu])
@@ -51,7 +56,7 @@ def actor_layers(model: Any) -> tuple[list[tuple[np.ndarray, np.ndarray]], list[
         pol = model.policy
         w, a = _sequential_layers(list(pol.mlp_extractor.policy_net) + [pol.action_net])
         return w, a, "clip"
-    mods = list(model.actor.mu)
+    mods = list(getattr(model, which).mu)
     if not mods or not isinstance(mods[-1], nn.Tanh):
         raise ValueError("expected a DDPG/TD3 actor ending in Tanh")
     w, a = _sequential_layers(mods[:-1])
@@ -74,9 +79,9 @@ def policy_meta(task: TaskConfig, algo: str, preset: str, limits_deg: tuple[floa
     return meta
 
 
-def to_policy(model: Any, meta: dict[str, Any]) -> Policy:
+def to_policy(model: Any, meta: dict[str, Any], which: str = "actor") -> Policy:
     """An in-memory :class:`Policy` of ``model``'s current actor (no file written)."""
-    w, acts, out = actor_layers(model)
+    w, acts, out = actor_layers(model, which)
     m = dict(meta, layers=acts, output=out)
     tensors = {}
     for i, (wi, bi) in enumerate(w):
@@ -86,7 +91,7 @@ def to_policy(model: Any, meta: dict[str, Any]) -> Policy:
                   _digest(text, tensors))
 
 
-def export_policy(model: Any, path: str | Path, meta: dict[str, Any]) -> str:
-    """Write ``model``'s actor as a policy file; returns the content hash."""
-    w, acts, out = actor_layers(model)
+def export_policy(model: Any, path: str | Path, meta: dict[str, Any], which: str = "actor") -> str:
+    """Write ``model``'s actor (or target actor) as a policy file; returns the content hash."""
+    w, acts, out = actor_layers(model, which)
     return save_policy(path, w, acts, out, meta)

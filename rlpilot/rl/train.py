@@ -102,9 +102,10 @@ _SEED_COMMON = dict(
     actor_net=(300, 300), critic_net=(400, 400), n_envs=1, batch_size=128,
     learning_starts=1_000, gradient_steps=1, action_noise=0.1, timesteps=100_000)
 
-# the default preset's off-policy schedule: learning rate and exploration noise decay
-# linearly so the late checkpoints are precise rather than still exploring.
-_DEFAULT_OFF = dict(timesteps=200_000, lr_final_fraction=0.1, action_noise_final=0.05)
+# the default preset's off-policy budget. (Linear learning-rate / noise decay,
+# lr_final_fraction=0.1 and action_noise_final=0.05, was tried on three seeds and did
+# worse at 110k steps than constant rates: it is available but off.)
+_DEFAULT_OFF = dict(timesteps=150_000)
 
 TRAIN_PRESETS: dict[tuple[str, str], TrainConfig] = {
     ("seed", "ddpg"): TrainConfig(algo="ddpg", **_SEED_COMMON),
@@ -189,15 +190,27 @@ def load_model(cfg: TrainConfig, path: Path, env: Any) -> Any:
 # -- evaluation during training --------------------------------------------------------------
 
 def evaluate_model(model: Any, meta: dict[str, Any], scenario: str = "nominal") -> dict[str, Any]:
-    """Fly the model's current deterministic actor through ``scenario``; summary + bar check."""
+    """Fly the model's deterministic actor through ``scenario``; summary, bar check, score.
+
+    For DDPG/TD3 the Polyak-averaged target actor (an exponential moving average of the
+    actor's recent weights, which SB3 keeps anyway) is flown too, and the better of the
+    two is reported (``weights``: ``actor`` or ``actor_target``)."""
     from rlpilot.autopilot.policy_file import PolicyController
     from rlpilot.evaluate.runner import run_scenario, summarise, jsonable
     from rlpilot.rl.export import to_policy
     from rlpilot.rl import quality
 
-    pol = to_policy(model, meta)
-    s = summarise(run_scenario(PolicyController(pol), scenario, keep_traces=False))
-    return {"summary": jsonable(s), "score": quality.score(s), "bar": jsonable(quality.check(s))}
+    best = None
+    for which in ("actor", "actor_target"):
+        if which == "actor_target" and getattr(model, "actor_target", None) is None:
+            continue
+        pol = to_policy(model, meta, which)
+        s = summarise(run_scenario(PolicyController(pol), scenario, keep_traces=False))
+        res = {"summary": jsonable(s), "score": quality.score(s), "bar": jsonable(quality.check(s)),
+               "weights": which}
+        if best is None or res["score"] < best["score"]:
+            best = res
+    return best
 
 
 def _make_callback(cfg: TrainConfig, meta: dict[str, Any], run_dir: Path, out: Path, state: dict):
@@ -233,8 +246,8 @@ def _make_callback(cfg: TrainConfig, meta: dict[str, Any], run_dir: Path, out: P
                 v = w.get(k)
                 self.logger.record(f"eval/{k}", float("nan") if v is None else v)
             best = state.get("best_score", math.inf)
-            log.info("eval @%d: score %.3f settle %s s, overshoot %s %%, sse %s deg, tv %s deg/s%s",
-                     self.num_timesteps, res["score"], _fmt(w.get("settling_time_s")),
+            log.info("eval @%d (%s): score %.3f settle %s s, overshoot %s %%, sse %s deg, tv %s deg/s%s",
+                     self.num_timesteps, res["weights"], res["score"], _fmt(w.get("settling_time_s")),
                      _fmt(w.get("overshoot_pct")), _fmt(w.get("sse_deg"), 3),
                      _fmt(w.get("elevator_tv_deg_s")), " (best)" if res["score"] < best else "")
             if res["score"] < best:
@@ -242,8 +255,9 @@ def _make_callback(cfg: TrainConfig, meta: dict[str, Any], run_dir: Path, out: P
                 state["best_step"] = self.num_timesteps
                 state["best_eval"] = res
                 m = dict(meta, timesteps=self.num_timesteps, eval=res["summary"]["worst"],
-                         bar=res["bar"], wall_s=round(time.perf_counter() - state["t0"] + state.get("wall_before", 0.0), 1))
-                export_policy(self.model, out, m)
+                         bar=res["bar"], weights=res["weights"],
+                         wall_s=round(time.perf_counter() - state["t0"] + state.get("wall_before", 0.0), 1))
+                export_policy(self.model, out, m, res["weights"])
                 if res["bar"]["ok"] and "bar_met_at" not in state:
                     state["bar_met_at"] = {"timesteps": self.num_timesteps,
                                            "wall_s": m["wall_s"]}
@@ -312,8 +326,8 @@ def train(cfg: TrainConfig, out: str | Path, run_dir: str | Path | None = None,
     if final["score"] < state.get("best_score", math.inf):
         state["best_score"], state["best_step"], state["best_eval"] = final["score"], model.num_timesteps, final
         m = dict(meta, timesteps=model.num_timesteps, eval=final["summary"]["worst"], bar=final["bar"],
-                 wall_s=round(wall, 1))
-        export_policy(model, out, m)
+                 weights=final["weights"], wall_s=round(wall, 1))
+        export_policy(model, out, m, final["weights"])
         if final["bar"]["ok"] and "bar_met_at" not in state:
             state["bar_met_at"] = {"timesteps": model.num_timesteps, "wall_s": round(wall, 1)}
     model.save(ckpt)
