@@ -58,3 +58,22 @@ def score(summary: dict[str, Any], bar: Bar = Bar()) -> float:
     m = summary["mean"]
     tie = 0.01 * ((m.get("settling_time_s") or 3.0) / bar.settle_s + (m.get("sse_deg") or 1.0) / bar.sse_deg)
     return total + tie + 0.1 * summary.get("unsettled", 0)
+
+
+def envelope_exits(results, envelope_deg: float = 10.0) -> int:
+    """How many flown cases (with traces) left the ±envelope at any frame."""
+    lim = math.radians(envelope_deg)
+    return sum(1 for r in results if r.trace is not None and float(abs(r.trace.theta_rad).max()) >= lim)
+
+
+def off_nominal_penalty(results, bar: Bar = Bar()) -> float:
+    """Checkpoint-ranking penalty on an off-nominal scenario (perturbed): 1 per case that
+    leaves the envelope, plus the relative excess of the worst settling time and SSE over
+    the off-nominal bar (settling 1.5 s, SSE 0.15 deg), each capped at 1."""
+    s = summarise(results)
+    w = s["worst"]
+    settle = w["settling_time_s"]
+    settle = 1e3 if settle is None or not math.isfinite(settle) else settle
+    sse = w["sse_deg"] if w["sse_deg"] is not None else 1e3
+    return (envelope_exits(results) + min(1.0, max(0.0, settle / bar.settle_s - 1.0))
+            + min(1.0, max(0.0, sse / 0.15 - 1.0)))

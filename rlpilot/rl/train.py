@@ -189,8 +189,14 @@ def load_model(cfg: TrainConfig, path: Path, env: Any) -> Any:
 
 # -- evaluation during training --------------------------------------------------------------
 
-def evaluate_model(model: Any, meta: dict[str, Any], scenario: str = "nominal") -> dict[str, Any]:
+def evaluate_model(model: Any, meta: dict[str, Any], scenario: str = "nominal",
+                   off_nominal: str | None = "perturbed") -> dict[str, Any]:
     """Fly the model's deterministic actor through ``scenario``; summary, bar check, score.
+
+    The score is the nominal bar score (rl/quality.py), +1 unless the nominal bar is met,
+    plus 0.02 × the ``off_nominal`` scenario's penalty (envelope exits, settling and SSE
+    beyond the off-nominal bar, capped at 20): a checkpoint that meets the nominal bar
+    always ranks above one that does not, and among those the most robust one is kept.
 
     For DDPG/TD3 the Polyak-averaged target actor (an exponential moving average of the
     actor's recent weights, which SB3 keeps anyway) is flown too, and the better of the
@@ -206,8 +212,14 @@ def evaluate_model(model: Any, meta: dict[str, Any], scenario: str = "nominal") 
             continue
         pol = to_policy(model, meta, which)
         s = summarise(run_scenario(PolicyController(pol), scenario, keep_traces=False))
-        res = {"summary": jsonable(s), "score": quality.score(s), "bar": jsonable(quality.check(s)),
-               "weights": which}
+        bar = quality.check(s)
+        score = quality.score(s) + (0.0 if bar["ok"] else 1.0)  # meeting the bar ranks first
+        off = None
+        if off_nominal:
+            off = quality.off_nominal_penalty(run_scenario(PolicyController(pol), off_nominal))
+            score += 0.02 * min(off, 20.0)
+        res = {"summary": jsonable(s), "score": score, "bar": jsonable(bar),
+               "weights": which, "off_nominal_penalty": off}
         if best is None or res["score"] < best["score"]:
             best = res
     return best
