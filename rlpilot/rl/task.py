@@ -106,9 +106,12 @@ class TaskConfig:
 TASK_PRESETS: dict[str, TaskConfig] = {
     # The thesis' final agent (§5.4): state (q, Δθ, θ), elevator deflection as the action,
     # its final reward in degrees, θ_goal drawn per episode, start per §4.6, nominal plant.
+    # The thesis does not say what leaving the envelope costs; with no cost, DDPG learns to
+    # end its negative-reward episodes by diving out of the envelope (measured: it did, at
+    # the rate limit, for 60k steps), so the episode end costs 1000 (docs/training.md).
     "seed": TaskConfig(
         observation=ObservationSpec("seed"), action_mode="deflection", reward="seed",
-        goal_range_deg=(-8.0, 8.0), start="seed", episode_steps=400, terminal_penalty=0.0,
+        goal_range_deg=(-8.0, 8.0), start="seed", episode_steps=400, terminal_penalty=1000.0,
         goal_change_prob=0.0),
     # rlpilot's: rate action, integral-aware observation, linear-error reward with precision
     # bonuses, mid-episode goal changes, domain randomisation.
