@@ -269,10 +269,11 @@ def _make_callback(cfg: TrainConfig, meta: dict[str, Any], run_dir: Path, out: P
                 m = dict(meta, timesteps=self.num_timesteps, eval=res["summary"]["worst"],
                          bar=res["bar"], weights=res["weights"],
                          wall_s=round(time.perf_counter() - state["t0"] + state.get("wall_before", 0.0), 1))
-                export_policy(self.model, out, m, res["weights"])
                 if res["bar"]["ok"] and "bar_met_at" not in state:
                     state["bar_met_at"] = {"timesteps": self.num_timesteps,
                                            "wall_s": m["wall_s"]}
+                m["bar_met_at"] = state.get("bar_met_at")
+                export_policy(self.model, out, m, res["weights"])
             self.model.save(run_dir / "checkpoint.zip")
             if hasattr(self.model, "save_replay_buffer"):
                 self.model.save_replay_buffer(run_dir / "replay_buffer.pkl")
