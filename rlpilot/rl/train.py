@@ -329,7 +329,8 @@ def train(cfg: TrainConfig, out: str | Path, run_dir: str | Path | None = None,
     model.set_logger(configure(str(run_dir), ["csv"]))
     state["t0"] = time.perf_counter()
     cb = _make_callback(cfg, meta, run_dir, out, state)
-    remaining = cfg.timesteps - (model.num_timesteps if resume else 0)
+    start_steps = model.num_timesteps if resume else 0
+    remaining = cfg.timesteps - start_steps
     if remaining > 0:
         model.learn(total_timesteps=remaining, callback=cb, progress_bar=progress_bar,
                     reset_num_timesteps=not resume, log_interval=1 if cfg.algo in ("ppo", "a2c") else 10)
@@ -349,7 +350,8 @@ def train(cfg: TrainConfig, out: str | Path, run_dir: str | Path | None = None,
     steps_done = model.num_timesteps
     report = {
         "algo": cfg.algo, "preset": cfg.preset, "out": str(out), "timesteps": steps_done,
-        "wall_s": round(wall, 1), "steps_per_s": round(remaining / max(time.perf_counter() - state["t0"], 1e-9), 1),
+        "wall_s": round(wall, 1),
+        "steps_per_s": round((steps_done - start_steps) / max(time.perf_counter() - state["t0"], 1e-9), 1),
         "best_step": state.get("best_step"), "best_score": state.get("best_score"),
         "bar_met_at": state.get("bar_met_at"),
         "best": (state.get("best_eval") or final)["summary"]["worst"],
