@@ -326,6 +326,9 @@ def train(cfg: TrainConfig, out: str | Path, run_dir: str | Path | None = None,
         state["wall_before"] = state.get("wall_s", 0.0)
     else:
         model = make_model(cfg, env)
+    log_csv = run_dir / "progress.csv"
+    if resume and log_csv.is_file():  # SB3 rewrites progress.csv: keep the earlier part
+        log_csv.replace(run_dir / f"progress.until_{model.num_timesteps}.csv")
     model.set_logger(configure(str(run_dir), ["csv"]))
     state["t0"] = time.perf_counter()
     cb = _make_callback(cfg, meta, run_dir, out, state)
