@@ -65,6 +65,9 @@ def test_resume_continues_from_the_checkpoint(tmp_path):
     assert rep["timesteps"] >= 480
     state = json.loads((tmp_path / "run" / "state.json").read_text())
     assert state["best_step"] is not None
+    # the first part's training log is kept next to the new one
+    assert list((tmp_path / "run").glob("progress.until_*.csv"))
+    assert (tmp_path / "run" / "progress.csv").is_file()
 
 
 def test_seed_preset_is_the_thesis_agent():
