@@ -494,9 +494,10 @@ def test_free_running_autopilot_stopped_and_restarted(procs, gs, tmp_path):
 
 
 # ================================================================== interop
-@pytest.mark.skipif(shutil.which("mavproxy.py", path=str(Path(sys.executable).parent)) is None,
-                    reason="MAVProxy not installed")
 def test_mavproxy_sees_the_vehicle_and_relays_a_pitch_target(procs, tmp_path):
+    # MAVProxy is a pinned dev dependency (requirements.txt): missing, this test fails
+    assert shutil.which("mavproxy.py", path=str(Path(sys.executable).parent)), \
+        "expected mavproxy.py next to the interpreter (pip install -r requirements.txt)"
     from pymavlink import mavutil
 
     mp_in, mp_out = free_port(), free_port()

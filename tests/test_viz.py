@@ -391,7 +391,6 @@ def _alive(pid: int) -> bool:
         return False
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="uses /proc and sh")
 @pytest.mark.parametrize("script, expect", [
     ("echo 'Error: winit EventLoopError: Failed to open connection to X server' >&2; exit 1",
      "exited with code 1: Error: winit EventLoopError"),
