@@ -101,6 +101,14 @@ def _log_rerun(rec, label: str, scenario: str, results, summary: dict, t0: float
     return t
 
 
+
+def _wrote(png, payload: dict, text: list, as_json: bool) -> None:
+    """Record a written PNG in the JSON payload and, for text output, say so."""
+    payload["plots"].append(str(png))
+    if not as_json:
+        text.append(f"wrote {png}")
+        text.append("")
+
 def main(args: argparse.Namespace) -> int:
     from rlpilot.evaluate import report
     from rlpilot.evaluate.runner import run_scenario, summarise
@@ -139,11 +147,8 @@ def main(args: argparse.Namespace) -> int:
                 text.append(report.format_results(results))
                 text.append("")
             if not args.no_plot:
-                png = report.plot_results(results, out_dir / f"{report.safe_name(label)}_{sc}.png")
-                payload["plots"].append(str(png))
-                if not args.json:
-                    text.append(f"wrote {png}")
-                    text.append("")
+                _wrote(report.plot_results(results, out_dir / f"{report.safe_name(label)}_{sc}.png"),
+                       payload, text, args.json)
         if len(controllers) > 1:
             for s, label in zip(summaries, by_ctl):
                 s["controller"] = label
@@ -151,11 +156,7 @@ def main(args: argparse.Namespace) -> int:
                 text.append(report.format_compare(summaries, duration_s=get_scenario(sc).duration_s))
                 text.append("")
             if not args.no_plot:
-                png = report.plot_compare(by_ctl, out_dir / f"compare_{sc}.png")
-                payload["plots"].append(str(png))
-                if not args.json:
-                    text.append(f"wrote {png}")
-                    text.append("")
+                _wrote(report.plot_compare(by_ctl, out_dir / f"compare_{sc}.png"), payload, text, args.json)
     if rec is not None:
         rec.close()
     if args.json:
