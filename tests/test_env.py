@@ -10,6 +10,7 @@ from gymnasium.utils.env_checker import check_env
 import rlpilot  # noqa: F401  (registers the env)
 from rlpilot.autopilot.observation import LAYOUTS, ObservationSpec
 from rlpilot.rl.env import PitchEnv
+from rlpilot.rl.reward import get_reward
 from rlpilot.rl.task import TASK_PRESETS, TaskConfig
 from rlpilot.rl.vec_env import PitchVecEnv
 
@@ -130,7 +131,8 @@ def test_vec_env_steps_and_autoresets():
 
 def test_vec_env_matches_scalar_env_on_the_nominal_plant():
     """Same task, same start, same actions: the batched env reproduces the scalar env."""
-    task = TASK_PRESETS["default_nominal"].replace(goal_change_prob=0.0)
+    task = TASK_PRESETS["default_nominal"].replace(
+        goal_change_prob=0.0, reward=get_reward("default").text + ",overshoot_rel:1")
     env = PitchEnv(task)
     v = PitchVecEnv(3, task, seed=0)
     v.reset()
@@ -139,7 +141,8 @@ def test_vec_env_matches_scalar_env_on_the_nominal_plant():
     v.goal[1] = env.goal
     v.plant.theta[1], v.plant.q[1], v.plant.elevator[1] = env.plant.theta, env.plant.q, env.plant.elevator
     v.cmd[1] = env.cmd
-    v.step_sign[1] = env.step_sign
+    v.step_sign[1], v.step_size[1] = env.step_sign, env.step_size
+    assert env.step_size == pytest.approx(math.radians(3.0))
     rng = np.random.default_rng(1)
     for _ in range(50):
         a = float(np.float32(rng.uniform(-1, 1)))
@@ -147,3 +150,33 @@ def test_vec_env_matches_scalar_env_on_the_nominal_plant():
         ob, rb, _, _ = v.step(np.array([[0.0], [a], [0.0]]))
         assert v.plant.theta[1] == env.plant.theta
         assert rb[1] == pytest.approx(r1, rel=1e-6, abs=1e-6)
+
+
+def test_goal_change_sets_the_new_step_for_the_overshoot_blocks():
+    task = TASK_PRESETS["default_nominal"].replace(goal_change_prob=1.0)
+    env = PitchEnv(task)
+    env.reset(seed=4)
+    ep = env._ep
+    assert env.step_size == pytest.approx(abs(ep.goal - ep.theta0))
+    for _ in range(ep.change_step):
+        env.step(np.zeros(1, dtype=np.float32))
+    assert env.goal == ep.goal2
+    assert env.step_size == pytest.approx(abs(ep.goal2 - env.plant.theta))
+    assert env.step_sign == math.copysign(1.0, ep.goal2 - env.plant.theta)
+
+
+def test_corner_plants_put_every_coefficient_at_the_randomisation_bound():
+    from rlpilot.rl.env import sample_episode
+
+    task = TASK_PRESETS["default"].replace(aero_corner_prob=0.5)
+    eps = [sample_episode(task, np.random.default_rng(i)) for i in range(200)]
+    corners = [e for e in eps if all(abs(abs(s - 1.0) - 0.2) < 1e-12 for s in e.aero_scale)]
+    assert 60 < len(corners) < 140  # about half
+    assert all(e.lag_s == task.lag_s_range[1] for e in corners)
+    inner = [e for e in eps if e not in corners]
+    assert all(all(abs(s - 1.0) < 0.2 for s in e.aero_scale) for e in inner)
+    # off (the default) draws exactly what it drew before the option existed
+    base = TASK_PRESETS["default"]
+    a = sample_episode(base, np.random.default_rng(5))
+    b = sample_episode(base.replace(aero_corner_prob=0.0), np.random.default_rng(5))
+    assert a == b

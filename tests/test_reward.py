@@ -51,10 +51,13 @@ def test_blocks_work_on_batches_like_on_floats():
     spec = RewardSpec.parse(",".join(f"{b}:1" for b in BLOCKS))
     rng = np.random.default_rng(0)
     vals = rng.uniform(-0.1, 0.1, (10, 10))
-    batch = RewardInputs(*vals[:9], dt=0.02) if False else RewardInputs(*[v for v in vals[:9]], dt=0.02)
+    sign, size = np.sign(vals[9]), np.abs(vals[9])  # the overshoot blocks see a step too
+    batch = RewardInputs(*vals[:9], dt=0.02, step_sign=sign, step_size=size)
     r = compute_reward(spec, batch)
+    assert np.count_nonzero(compute_reward(RewardSpec.parse("overshoot_rel:1"), batch)) > 0
     for i in range(10):
-        one = RewardInputs(*[float(v[i]) for v in vals[:9]], dt=0.02)
+        one = RewardInputs(*[float(v[i]) for v in vals[:9]], dt=0.02, step_sign=float(sign[i]),
+                           step_size=float(size[i]))
         assert r[i] == pytest.approx(compute_reward(spec, one), rel=1e-12, abs=1e-12)
 
 
@@ -82,3 +85,18 @@ def test_overshoot_block_counts_only_error_past_the_goal():
     assert compute_reward(spec, inputs(-0.5, step_sign=1.0)) == pytest.approx(-0.5)
     assert compute_reward(spec, inputs(0.5, step_sign=-1.0)) == pytest.approx(-0.5)
     assert compute_reward(spec, inputs(0.5, step_sign=0.0)) == 0.0
+
+
+def test_relative_overshoot_block_is_the_overshoot_fraction_of_the_step():
+    spec = RewardSpec.parse("overshoot_rel:1")  # floor 0.5 deg
+    up4 = dict(step_sign=1.0, step_size=D(4.0))
+    assert compute_reward(spec, inputs(0.2, **up4)) == 0.0  # short of the goal: free
+    assert compute_reward(spec, inputs(-0.2, **up4)) == pytest.approx(-0.05)  # 0.2 past a 4 deg step
+    # a 0.2 deg step (below the 0.5 deg floor) counts as 0.5 deg; a hold costs nothing
+    assert compute_reward(spec, inputs(-0.1, step_sign=1.0, step_size=D(0.2))) == pytest.approx(-0.2)
+    assert compute_reward(RewardSpec.parse("overshoot_rel@1:1"),
+                          inputs(-0.1, step_sign=1.0, step_size=D(0.5))) == pytest.approx(-0.1)
+    assert compute_reward(spec, inputs(-0.5, step_sign=0.0, step_size=0.0)) == 0.0
+    # the same in a radian-unit reward: the block is a fraction, unit-free
+    rad = RewardSpec.parse("overshoot_rel:1", "rad")
+    assert compute_reward(rad, inputs(-0.2, **up4)) == pytest.approx(-0.05)

@@ -27,6 +27,8 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def steps_per_s(algo: str, steps: int) -> float:
+    from stable_baselines3.common.logger import Logger
+
     from rlpilot.rl.train import get_train_config, make_model
     from rlpilot.rl.vec_env import PitchVecEnv
 
@@ -34,6 +36,7 @@ def steps_per_s(algo: str, steps: int) -> float:
     env = PitchVecEnv(cfg.n_envs, cfg.task, seed=0)
     cfg = dataclasses.replace(cfg, learning_starts=min(cfg.learning_starts, 500))
     model = make_model(cfg, env)
+    model.set_logger(Logger(None, []))  # no SB3-<date> log folder under /tmp per run
     warm = max(cfg.learning_starts + 2 * cfg.n_envs, cfg.n_steps * cfg.n_envs if algo in ("ppo", "a2c") else 0)
     model.learn(warm)
     t = time.perf_counter()

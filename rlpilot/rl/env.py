@@ -111,7 +111,13 @@ def sample_episode(task: TaskConfig, rng: np.random.Generator, options: dict | N
         scale = (1.0, 1.0, 1.0, 1.0)
     else:
         scale = tuple(float(x) for x in 1.0 + rng.uniform(-p, p, 4))
+    corner = (not nominal and p > 0 and task.aero_corner_prob > 0
+              and rng.uniform() < task.aero_corner_prob)
+    if corner:  # a worst case: every coefficient at ±aero_pct, the longest servo lag
+        scale = tuple(float(x) for x in 1.0 + p * rng.choice((-1.0, 1.0), 4))
     lag = 0.0 if nominal else float(rng.uniform(*task.lag_s_range))
+    if corner:
+        lag = float(task.lag_s_range[1])
     gust = 0.0
     if not nominal and task.gust_prob > 0 and rng.uniform() < task.gust_prob:
         gust = float(rng.uniform(0.0, task.gust_sigma_m_s))
@@ -188,6 +194,7 @@ class PitchEnv(gym.Env):
         self.plant.reset(ep.theta0, ep.q0)
         self.goal = ep.goal
         self.step_sign = step_sign(ep.goal, ep.theta0)
+        self.step_size = abs(ep.goal - ep.theta0)
         self.noise = ep.noise
         self.cmd = self.plant.elevator
         self.action_prev = 0.0
@@ -216,7 +223,7 @@ class PitchEnv(gym.Env):
         self.err_integral += 0.5 * (err + err_prev) * self.dt
         r = compute_reward(self.reward_spec, RewardInputs(
             err, err_prev, p.q, p.q_dot() if self._needs_qdot else 0.0, cmd, cmd_prev, a,
-            self.action_prev, self.err_integral, self.dt, self.step_sign))
+            self.action_prev, self.err_integral, self.dt, self.step_sign, self.step_size))
         self.action_prev = a
         terminated = abs(p.theta) > self.env_limit
         if terminated:
@@ -225,6 +232,7 @@ class PitchEnv(gym.Env):
         if self._ep.change_step == self.steps:
             self.goal = self._ep.goal2
             self.step_sign = step_sign(self.goal, p.theta)
+            self.step_size = abs(self.goal - p.theta)
         obs = self._observe()
         return obs, float(r), terminated, truncated, self._info()
 

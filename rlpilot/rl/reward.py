@@ -23,6 +23,9 @@ block                  value (before its weight)                               s
 ``integral``           -|(e_k + e_{k-1})/2 * dt|                               4.3.3
 ``overshoot``          -max(0, -e * s): error past the goal, s = sign of the   (ours)
                        step when the goal was set (0 for a hold)
+``overshoot_rel@F``    -max(0, -e * s) / max(|S|, F): the same, as a fraction     (ours)
+                       of the step S (degrees; floored at F, default 0.5 deg):
+                       the overshoot figure, so small steps count as much
 =====================  ======================================================  ========
 
 ``e = theta_goal - theta`` after the step, ``q`` the pitch rate, angles in ``unit``
@@ -42,8 +45,8 @@ Number = Any
 
 BLOCKS = ("quad_err", "quad_q", "quad_qdot", "abs_err", "bonus", "penalty", "inside",
           "elevator_change", "action_change", "action_sq", "pid", "gaussian", "integral",
-          "overshoot")
-PARAM_BLOCKS = {"bonus": 1.0, "penalty": 3.0, "inside": 0.1}
+          "overshoot", "overshoot_rel")
+PARAM_BLOCKS = {"bonus": 1.0, "penalty": 3.0, "inside": 0.1, "overshoot_rel": 0.5}
 SEED_PID = (0.9059, 0.2738, 0.4407)  # Kp, Ki, Kd from the seed (MATLAB PID tuner)
 
 
@@ -146,6 +149,7 @@ class RewardInputs:
     err_integral: Number  # integral of err [rad*s] (for the PID block)
     dt: float
     step_sign: Number = 0.0  # sign(goal - theta) when the goal was set; 0 for a hold
+    step_size: Number = 0.0  # |goal - theta| when the goal was set [rad]
 
 
 def _abs(x: Number) -> Number:
@@ -195,8 +199,13 @@ def compute_reward(spec: RewardSpec, x: RewardInputs) -> Number:
             v = np.exp(-(e * e)) if isinstance(e, np.ndarray) else math.exp(-(e * e))
         elif b == "integral":
             v = -_abs(0.5 * (e + x.err_prev * s) * x.dt)
-        else:  # overshoot
+        elif b == "overshoot":
             past = -e * x.step_sign
             v = -_where(past > 0.0, past, 0.0)
+        else:  # overshoot_rel: degrees past the goal over the step's degrees (unit-free)
+            past = -x.err * x.step_sign
+            size = x.step_size * (180.0 / math.pi)
+            floor = t.param
+            v = -_where(past > 0.0, past * (180.0 / math.pi), 0.0) / _where(size > floor, size, floor)
         total = total + t.weight * v
     return total

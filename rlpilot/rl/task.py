@@ -39,6 +39,9 @@ class TaskConfig:
         goal_change_prob: chance per episode of one new θ_goal at a random step in the
             middle of the episode (teaches steps from any attitude, as the autopilot flies).
         aero_pct: per-episode randomisation of cm0, cm_alpha, cm_q, cm_de by ± this %.
+        aero_corner_prob: chance per randomised episode of a corner plant instead: every
+            coefficient at +aero_pct or -aero_pct and the longest servo lag (the
+            worst cases a uniform draw almost never makes).
         lag_s_range: servo first-order lag drawn uniformly from this range per episode.
         gust_prob, gust_sigma_m_s: chance per episode of gusts, and their max sigma.
         noise_prob, noise_theta_deg, noise_q_deg_s: chance per episode of sensor noise.
@@ -57,6 +60,7 @@ class TaskConfig:
     terminal_penalty: float = 50.0
     goal_change_prob: float = 0.5
     aero_pct: float = 0.0
+    aero_corner_prob: float = 0.0
     lag_s_range: tuple[float, float] = (0.0, 0.0)
     gust_prob: float = 0.0
     gust_sigma_m_s: float = 1.5

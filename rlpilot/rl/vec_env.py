@@ -53,6 +53,7 @@ class PitchVecEnv(VecEnv):
         self.goal2 = np.zeros(n)
         self.change_step = np.full(n, -1)
         self.step_sign = np.zeros(n)
+        self.step_size = np.zeros(n)
         self.cmd = np.zeros(n)
         self.action_prev = np.zeros(n)
         self.err_integral = np.zeros(n)
@@ -88,6 +89,7 @@ class PitchVecEnv(VecEnv):
         pl.alpha_gust = g.w / g.airspeed
         self.cmd[idx] = pl.elevator[idx]
         self.step_sign[idx] = step_sign(self.goal[idx], pl.theta[idx])
+        self.step_size[idx] = np.abs(self.goal[idx] - pl.theta[idx])
         self.action_prev[idx] = 0.0
         self.err_integral[idx] = 0.0
         self.steps[idx] = 0
@@ -124,7 +126,7 @@ class PitchVecEnv(VecEnv):
         qd = pl.q_dot() if self._needs_qdot else 0.0
         r = compute_reward(self.reward_spec, RewardInputs(
             err, err_prev, pl.q, qd, cmd, cmd_prev, a, self.action_prev, self.err_integral, self.dt,
-            self.step_sign))
+            self.step_sign, self.step_size))
         r = np.broadcast_to(np.asarray(r, dtype=np.float64), (self.num_envs,)).copy()
         self.action_prev = a
         terminated = np.abs(pl.theta) > self.env_limit
@@ -134,6 +136,7 @@ class PitchVecEnv(VecEnv):
         if change.any():
             self.goal = np.where(change, self.goal2, self.goal)
             self.step_sign = np.where(change, step_sign(self.goal, pl.theta), self.step_sign)
+            self.step_size = np.where(change, np.abs(self.goal - pl.theta), self.step_size)
         obs = self._observe()
         dones = terminated | truncated
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
