@@ -241,7 +241,6 @@ def test_cli_compare_and_json(tmp_path):
 
 
 def test_cli_flies_a_policy_file(tmp_path, capsys):
-    pytest.importorskip("torch")
     from rlpilot.autopilot.policy_file import save_policy
     from rlpilot.cli import main
 
@@ -251,6 +250,16 @@ def test_cli_flies_a_policy_file(tmp_path, capsys):
     assert main(["eval", "--controller", str(path), "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert "policy:hand/test - nominal" in out and (tmp_path / "hand_nominal.png").is_file()
+    # a policy is held to the quality bar of issue 3: a line per scenario, and in the JSON
+    assert "quality bar (nominal): " in out
+    assert main(["eval", "-c", str(path), "--scenario", "perturbed", "--json", "--no-plot"]) == 0
+    obj = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    bar = obj["bar"]["perturbed"]["hand"]
+    steps = obj["scenarios"]["perturbed"]["hand"]["steps"]
+    missing = sum(1 for st in steps if not (st["settling_time_s"] is not None
+                                            and st["settling_time_s"] <= 1.5 and st["sse_deg"] <= 0.15))
+    assert bar["cases"] == 76 and bar["failing"] == missing and bar["ok"] == (missing == 0)
+    assert bar["text"].startswith("off-nominal bar")
 
 
 @pytest.mark.parametrize("args, expected", [
@@ -293,7 +302,6 @@ def test_cli_bad_input_via_subprocess(tmp_path):
 
 
 def test_cli_logs_the_flights_to_a_rerun_recording(tmp_path, capsys):
-    pytest.importorskip("rerun")
     from rlpilot import viz
     from rlpilot.cli import main
 

@@ -18,6 +18,10 @@ class Bar:
     overshoot_pct: float = 5.0
     sse_deg: float = 0.05
     tv_factor_vs_lqr: float = 1.5
+    off_settle_s: float = 1.5
+    """off-nominal (perturbed, gusty) settling bar"""
+    off_sse_deg: float = 0.15
+    """off-nominal steady-state error bar"""
 
 
 @lru_cache(maxsize=4)
@@ -66,14 +70,47 @@ def envelope_exits(results, envelope_deg: float = 10.0) -> int:
     return sum(1 for r in results if r.trace is not None and float(abs(r.trace.theta_rad).max()) >= lim)
 
 
+def off_nominal_failures(results, bar: Bar = Bar()) -> int:
+    """How many off-nominal cases miss the off-nominal bar: settling within
+    ``bar.off_settle_s`` and SSE within ``bar.off_sse_deg`` (a case that never settles
+    misses it)."""
+    n = 0
+    for r in results:
+        st, sse = r.metrics.settling_time_s, r.metrics.sse_deg
+        ok = st is not None and math.isfinite(st) and st <= bar.off_settle_s and sse <= bar.off_sse_deg
+        n += not ok
+    return n
+
+
 def off_nominal_penalty(results, bar: Bar = Bar()) -> float:
     """Checkpoint-ranking penalty on an off-nominal scenario (perturbed): 1 per case that
-    leaves the envelope, plus the relative excess of the worst settling time and SSE over
-    the off-nominal bar (settling 1.5 s, SSE 0.15 deg), each capped at 1."""
+    leaves the envelope, 2 × the fraction of cases that miss the off-nominal bar, plus the
+    relative excess of the worst settling time and SSE over it, each capped at 1. The
+    fraction keeps the ranking graded when the worst case alone would be saturated."""
     s = summarise(results)
     w = s["worst"]
     settle = w["settling_time_s"]
     settle = 1e3 if settle is None or not math.isfinite(settle) else settle
     sse = w["sse_deg"] if w["sse_deg"] is not None else 1e3
-    return (envelope_exits(results) + min(1.0, max(0.0, settle / bar.settle_s - 1.0))
-            + min(1.0, max(0.0, sse / 0.15 - 1.0)))
+    frac = off_nominal_failures(results, bar) / max(len(results), 1)
+    return (envelope_exits(results) + 2.0 * frac
+            + min(1.0, max(0.0, settle / bar.off_settle_s - 1.0))
+            + min(1.0, max(0.0, sse / bar.off_sse_deg - 1.0)))
+
+
+def describe(summary: dict[str, Any], results, scenario: str, bar: Bar = Bar()) -> dict[str, Any]:
+    """The bar that applies to ``scenario``, as a JSON-able dict with a one-line ``text``:
+    the nominal bar (every figure) on ``nominal``, the off-nominal bar (inside ±10°,
+    settling and SSE per case) on any other scenario."""
+    if scenario == "nominal":
+        c = check(summary, bar)
+        missed = [f"{k} {v['value']:.3g} > {v['limit']:.3g}" for k, v in c.items()
+                  if isinstance(v, dict) and not v["ok"]]
+        text = "quality bar (nominal): " + ("met" if c["ok"] else "not met: " + ", ".join(missed))
+        return {"ok": c["ok"], "text": text, "items": c}
+    exits, fails, n = envelope_exits(results), off_nominal_failures(results, bar), len(results)
+    ok = exits == 0 and fails == 0
+    text = (f"off-nominal bar (inside ±10°, settling <= {bar.off_settle_s:g} s, SSE <= "
+            f"{bar.off_sse_deg:g} deg): {'met' if ok else 'not met'}: {n - fails} of {n} cases "
+            f"within, {exits} left the envelope")
+    return {"ok": ok, "text": text, "cases": n, "failing": fails, "envelope_exits": exits}
