@@ -175,8 +175,8 @@ def test_corner_plants_put_every_coefficient_at_the_randomisation_bound():
     assert all(e.lag_s == task.lag_s_range[1] for e in corners)
     inner = [e for e in eps if e not in corners]
     assert all(all(abs(s - 1.0) < 0.2 for s in e.aero_scale) for e in inner)
-    # off (the default) draws exactly what it drew before the option existed
-    base = TASK_PRESETS["default"]
-    a = sample_episode(base, np.random.default_rng(5))
-    b = sample_episode(base.replace(aero_corner_prob=0.0), np.random.default_rng(5))
-    assert a == b
+    # off: uniform draws only, never a corner
+    off = task.replace(aero_corner_prob=0.0)
+    eps = [sample_episode(off, np.random.default_rng(i)) for i in range(200)]
+    assert all(all(abs(s - 1.0) < 0.2 for s in e.aero_scale) for e in eps)
+    assert TASK_PRESETS["default"].aero_corner_prob == 0.25

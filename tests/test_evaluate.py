@@ -223,6 +223,7 @@ def test_cli_lqr_prints_table_and_writes_png(tmp_path):
     assert out.returncode == 0, out.stderr
     assert "lqr - nominal (19 cases, 0 unsettled)" in out.stdout
     assert "worst" in out.stdout
+    assert "quality bar (nominal): met" in out.stdout  # the LQR meets the policy bar too
     png = tmp_path / "lqr_nominal.png"
     assert f"wrote {png}" in out.stdout and png.read_bytes()[:4] == b"\x89PNG"
 

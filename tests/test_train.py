@@ -84,3 +84,39 @@ def test_bad_algo_or_preset_is_a_clear_error():
         get_train_config("default", "a3c")
     with pytest.raises(ValueError, match="expected --preset in"):
         get_train_config("fancy", "ddpg")
+
+
+def test_ema_actor_is_a_moving_average_flown_as_a_candidate_and_not_saved(tmp_path):
+    import torch
+
+    from rlpilot.rl.train import _make_callback, evaluate_model, make_model
+    from rlpilot.rl.vec_env import PitchVecEnv
+
+    cfg = tiny("ddpg", ema_steps=8)  # 2 envs: rate 2/8 per vector step
+    env = PitchVecEnv(cfg.n_envs, cfg.task, seed=0)
+    model = make_model(cfg, env)
+    cb = _make_callback(cfg, {}, tmp_path, tmp_path / "x.pt", {})
+    cb.init_callback(model)
+    cb._update_ema()  # the first call copies the actor
+    before = [p.detach().clone() for p in model.actor_ema.parameters()]
+    with torch.no_grad():
+        for p in model.actor.parameters():
+            p.add_(1.0)
+    cb._update_ema()
+    for pe, p0 in zip(model.actor_ema.parameters(), before):
+        torch.testing.assert_close(pe, p0 + 0.25)
+    assert not any(p.requires_grad for p in model.actor_ema.parameters())
+    # an evaluation flies it; a checkpoint does not carry it
+    meta = load_policy_meta_for(cfg)
+    res = evaluate_model(model, meta, off_nominal=None)
+    assert res["weights"] in ("actor", "actor_target", "actor_ema")
+    model.save(tmp_path / "ckpt.zip")
+    again = load_model(cfg, tmp_path / "ckpt.zip", env=None)
+    assert getattr(again, "actor_ema", None) is None
+
+
+def load_policy_meta_for(cfg):
+    from rlpilot.rl.export import policy_meta
+    from rlpilot.rl.task import get_task
+
+    return policy_meta(get_task(cfg.task), cfg.algo, cfg.preset, (15.0, 60.0, 0.02), {})

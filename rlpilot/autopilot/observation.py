@@ -7,7 +7,7 @@ Layouts (angles in degrees where the seed used degrees):
 ``seed``        (q [deg/s], e [deg], theta [deg]) — the thesis' final state (§5.4)
 ``seed_goal``   (q [deg/s], e [deg], theta_goal [deg]) — its first state (§5)
 ``seed_qdot``   (q [deg/s], e [deg], q_dot [deg/s^2]) — its second state (§5.2)
-``default``     (e/5°, q/(20°/s), I/I_max, previous command/limit, theta_goal/10°)
+``default``     (e/2°, q/(20°/s), I/I_max, previous command/limit, theta_goal/10°)
 ==============  ================================================================
 
 ``I`` is the integral of the error [deg·s], integrated only while |e| < ``int_band_deg``
@@ -45,11 +45,11 @@ class ObservationSpec:
     """An observation layout and its scaling (stored in the policy file)."""
 
     layout: str = "default"
-    err_scale_deg: float = 5.0
+    err_scale_deg: float = 2.0
     q_scale_deg_s: float = 20.0
     goal_scale_deg: float = 10.0
     cmd_scale_deg: float = 15.0
-    int_max_deg_s: float = 1.0
+    int_max_deg_s: float = 3.0
     int_band_deg: float = 1.0
     clip: float = 5.0
 

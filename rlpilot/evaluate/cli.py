@@ -110,7 +110,6 @@ def _wrote(png, payload: dict, text: list, as_json: bool) -> None:
         text.append("")
 
 def main(args: argparse.Namespace) -> int:
-    from rlpilot.autopilot.classical import LQR, PID
     from rlpilot.evaluate import report
     from rlpilot.rl import quality  # plain arithmetic on the summaries: no SB3, no torch
     from rlpilot.evaluate.runner import run_scenario, summarise
@@ -145,13 +144,12 @@ def main(args: argparse.Namespace) -> int:
             if rec is not None:
                 t_offset = _log_rerun(rec, label, sc, results, summaries[-1], t_offset)
             payload["scenarios"].setdefault(sc, {})[label] = report.results_json(results)
-            if not isinstance(ctl, (PID, LQR)):  # the policy quality bar of issue 3
-                bar = quality.describe(summaries[-1], results, sc)
-                payload.setdefault("bar", {}).setdefault(sc, {})[label] = bar
+            # the policy quality bar of issue 3 (the baselines are measured against it too)
+            bar = quality.describe(summaries[-1], results, sc)
+            payload.setdefault("bar", {}).setdefault(sc, {})[label] = bar
             if not args.json:
                 text.append(report.format_results(results))
-                if not isinstance(ctl, (PID, LQR)):
-                    text.append(bar["text"])
+                text.append(bar["text"])
                 text.append("")
             if not args.no_plot:
                 _wrote(report.plot_results(results, out_dir / f"{report.safe_name(label)}_{sc}.png"),

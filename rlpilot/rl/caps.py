@@ -34,6 +34,10 @@ class CapsMixin:
         self.caps_batch = int(batch)
         self._install_caps()
 
+    def _excluded_save_params(self) -> list[str]:
+        # the training callback's moving-average actor (train.py, ema_steps) is not saved
+        return [*super()._excluded_save_params(), "actor_ema"]
+
     def _setup_model(self) -> None:
         super()._setup_model()  # type: ignore[misc]
         self._install_caps()

@@ -19,7 +19,7 @@ into the command. Either way the command passes rlpilot.autopilot.limits, as in 
 | seed | q [deg/s], e = θ_goal − θ [deg], θ [deg] |
 | seed_goal | q [deg/s], e [deg], θ_goal [deg] |
 | seed_qdot | q [deg/s], e [deg], q̇ [deg/s²] |
-| default | e/5°, q/(20°/s), I/I_max, previous command/15°, θ_goal/10° |
+| default | e/2°, q/(20°/s), I/I_max, previous command/15°, θ_goal/10° |
 
 ## Rewards
 A weighted sum of named blocks (rlpilot.rl.reward); the ``seed`` preset is the thesis'

@@ -40,14 +40,19 @@ def _sequential_layers(modules: list[nn.Module]) -> tuple[list[tuple[np.ndarray,
     return weights, acts
 
 
+WHICH = ("actor", "actor_target", "actor_ema")
+
+
 def actor_layers(model: Any, which: str = "actor") -> tuple[list[tuple[np.ndarray, np.ndarray]], list[str], str]:
     """(weights, activations, output) of the deterministic actor of an SB3 model.
 
-    ``which="actor_target"`` takes DDPG/TD3's Polyak-averaged target actor instead."""
+    ``which="actor_target"`` takes DDPG/TD3's Polyak-averaged target actor instead, and
+    ``which="actor_ema"`` the slow moving average of the actor that training keeps
+    (``TrainConfig.ema_steps``)."""
     from stable_baselines3 import A2C, PPO, SAC
 
-    if which not in ("actor", "actor_target"):
-        raise ValueError(f"expected which in ('actor', 'actor_target'), got {which!r}")
+    if which not in WHICH:
+        raise ValueError(f"expected which in {WHICH}, got {which!r}")
 
     if isinstance(model, SAC):
         w, a = _sequential_layers(list(model.actor.latent_pi) + [model.actor.mu])

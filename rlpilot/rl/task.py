@@ -122,7 +122,7 @@ TASK_PRESETS: dict[str, TaskConfig] = {
     "default": TaskConfig(
         observation=ObservationSpec("default"), action_mode="rate", reward="default",
         goal_range_deg=(-8.0, 8.0), start="random", episode_steps=400, terminal_penalty=50.0,
-        goal_change_prob=0.5, aero_pct=20.0, lag_s_range=(0.0, 0.05), gust_prob=0.3,
+        goal_change_prob=0.5, aero_pct=20.0, aero_corner_prob=0.25, lag_s_range=(0.0, 0.05), gust_prob=0.3,
         gust_sigma_m_s=1.5, noise_prob=0.3),
     # The same task without randomisation (for ablations and fast tests).
     "default_nominal": TaskConfig(),

@@ -86,6 +86,9 @@ class TrainConfig:
     """entropy coefficient (PPO/A2C)"""
     eval_every: int = 5_000
     """environment steps between step-response evaluations (best checkpoint kept)"""
+    ema_steps: int = 0
+    """DDPG/TD3: horizon [environment steps] of a slow exponential moving average of the
+    actor's weights, flown as a third candidate at each evaluation (0 = off)"""
     torch_threads: int = 1
     """torch intra-op threads (small networks run fastest on one)"""
 
@@ -105,7 +108,7 @@ _SEED_COMMON = dict(
 # the default preset's off-policy budget. (Linear learning-rate / noise decay,
 # lr_final_fraction=0.1 and action_noise_final=0.05, was tried on three seeds and did
 # worse at 110k steps than constant rates: it is available but off.)
-_DEFAULT_OFF = dict(timesteps=150_000)
+_DEFAULT_OFF = dict(timesteps=200_000, eval_every=2_500, ema_steps=5_000)
 
 TRAIN_PRESETS: dict[tuple[str, str], TrainConfig] = {
     ("seed", "ddpg"): TrainConfig(algo="ddpg", **_SEED_COMMON),
@@ -199,16 +202,17 @@ def evaluate_model(model: Any, meta: dict[str, Any], scenario: str = "nominal",
     always ranks above one that does not, and among those the most robust one is kept.
 
     For DDPG/TD3 the Polyak-averaged target actor (an exponential moving average of the
-    actor's recent weights, which SB3 keeps anyway) is flown too, and the better of the
-    two is reported (``weights``: ``actor`` or ``actor_target``)."""
+    actor's recent weights, which SB3 keeps anyway) is flown too, and with ``ema_steps``
+    a slower moving average of the actor; the best is reported (``weights``: ``actor``,
+    ``actor_target`` or ``actor_ema``)."""
     from rlpilot.autopilot.policy_file import PolicyController
     from rlpilot.evaluate.runner import run_scenario, summarise, jsonable
     from rlpilot.rl.export import to_policy
     from rlpilot.rl import quality
 
     best = None
-    for which in ("actor", "actor_target"):
-        if which == "actor_target" and getattr(model, "actor_target", None) is None:
+    for which in ("actor", "actor_target", "actor_ema"):
+        if which != "actor" and getattr(model, which, None) is None:
             continue
         pol = to_policy(model, meta, which)
         s = summarise(run_scenario(PolicyController(pol), scenario, keep_traces=False))
@@ -236,6 +240,8 @@ def _make_callback(cfg: TrainConfig, meta: dict[str, Any], run_dir: Path, out: P
             self.next_eval = state.get("next_eval", cfg.eval_every)
 
         def _on_step(self) -> bool:
+            if cfg.ema_steps > 0 and cfg.algo in ("ddpg", "td3"):
+                self._update_ema()
             noise = getattr(self.model, "action_noise", None)
             if cfg.action_noise_final is not None and noise is not None:
                 frac = min(1.0, self.num_timesteps / max(cfg.timesteps, 1))
@@ -247,6 +253,24 @@ def _make_callback(cfg: TrainConfig, meta: dict[str, Any], run_dir: Path, out: P
                 state["next_eval"] = self.next_eval
                 self._evaluate()
             return True
+
+        def _update_ema(self) -> None:
+            """actor_ema ← actor_ema + r·(actor − actor_ema), r = env steps per call ÷
+            ema_steps: a moving average over the last ~ema_steps steps of training (not
+            in SB3's checkpoint: after --resume it restarts from the actor)."""
+            import copy
+
+            import torch
+
+            actor = self.model.actor
+            ema = getattr(self.model, "actor_ema", None)
+            if ema is None:
+                self.model.actor_ema = copy.deepcopy(actor).requires_grad_(False)
+                return
+            rate = min(1.0, self.training_env.num_envs / cfg.ema_steps)
+            with torch.no_grad():
+                for pe, pa in zip(ema.parameters(), actor.parameters()):
+                    pe.lerp_(pa, rate)
 
         def _evaluate(self) -> None:
             from rlpilot.rl.export import export_policy
