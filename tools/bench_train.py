@@ -63,7 +63,7 @@ def minutes_to_bar(train_now: bool) -> tuple[float | None, str]:
 
         with tempfile.TemporaryDirectory() as d:
             rep = train(get_train_config("default", "ddpg"), Path(d) / "p.pt", Path(d) / "run",
-                        progress_bar=False)
+                        progress_bar=False, stop_at_bar=True)
         hit = rep.get("bar_met_at")
         return (hit["wall_s"] / 60.0 if hit else None), "trained now"
     p = ROOT / "policies" / "ddpg.pt"

@@ -108,7 +108,7 @@ _SEED_COMMON = dict(
 # the default preset's off-policy budget. (Linear learning-rate / noise decay,
 # lr_final_fraction=0.1 and action_noise_final=0.05, was tried on three seeds and did
 # worse at 110k steps than constant rates: it is available but off.)
-_DEFAULT_OFF = dict(timesteps=200_000, eval_every=2_500, ema_steps=5_000)
+_DEFAULT_OFF = dict(timesteps=200_000, eval_every=1_000, ema_steps=5_000)
 
 TRAIN_PRESETS: dict[tuple[str, str], TrainConfig] = {
     ("seed", "ddpg"): TrainConfig(algo="ddpg", **_SEED_COMMON),
@@ -196,10 +196,13 @@ def evaluate_model(model: Any, meta: dict[str, Any], scenario: str = "nominal",
                    off_nominal: str | None = "perturbed") -> dict[str, Any]:
     """Fly the model's deterministic actor through ``scenario``; summary, bar check, score.
 
-    The score is the nominal bar score (rl/quality.py), +1 unless the nominal bar is met,
-    plus 0.02 × the ``off_nominal`` scenario's penalty (envelope exits, settling and SSE
-    beyond the off-nominal bar, capped at 20): a checkpoint that meets the nominal bar
-    always ranks above one that does not, and among those the most robust one is kept.
+    The score is the nominal bar score (rl/quality.py), +1 unless the nominal bar is met;
+    a candidate that meets it is also flown through the ``off_nominal`` scenario and
+    scores 0.02 × its penalty (envelope exits, the share of cases outside the off-nominal
+    bar, the worst settling and SSE beyond it; capped at 20) on top: a checkpoint that
+    meets the nominal bar always ranks above one that does not, and among those the most
+    robust one is kept. (Flying only the nominal scenario otherwise keeps an evaluation
+    cheap enough to run every 1000 steps.)
 
     For DDPG/TD3 the Polyak-averaged target actor (an exponential moving average of the
     actor's recent weights, which SB3 keeps anyway) is flown too, and with ``ema_steps``
@@ -219,7 +222,7 @@ def evaluate_model(model: Any, meta: dict[str, Any], scenario: str = "nominal",
         bar = quality.check(s)
         score = quality.score(s) + (0.0 if bar["ok"] else 1.0)  # meeting the bar ranks first
         off = None
-        if off_nominal:
+        if off_nominal and bar["ok"]:
             off = quality.off_nominal_penalty(run_scenario(PolicyController(pol), off_nominal))
             score += 0.02 * min(off, 20.0)
         res = {"summary": jsonable(s), "score": score, "bar": jsonable(bar),
@@ -252,7 +255,7 @@ def _make_callback(cfg: TrainConfig, meta: dict[str, Any], run_dir: Path, out: P
                 self.next_eval += cfg.eval_every
                 state["next_eval"] = self.next_eval
                 self._evaluate()
-            return True
+            return not (state.get("stop_at_bar") and "bar_met_at" in state)
 
         def _update_ema(self) -> None:
             """actor_ema ← actor_ema + r·(actor − actor_ema), r = env steps per call ÷
@@ -314,8 +317,10 @@ def _fmt(v: Any, nd: int = 2) -> str:
 # -- the run ------------------------------------------------------------------------------
 
 def train(cfg: TrainConfig, out: str | Path, run_dir: str | Path | None = None,
-          resume: bool = False, progress_bar: bool = True, command: str | None = None) -> dict[str, Any]:
+          resume: bool = False, progress_bar: bool = True, command: str | None = None,
+          stop_at_bar: bool = False) -> dict[str, Any]:
     """Train, keep the best checkpoint by the step-response score, export ``out``.
+    ``stop_at_bar``: end the run at the first evaluation that meets the quality bar.
 
     Returns a report dict (wall time, steps/s, best step, bar met at, final eval).
     """
@@ -355,6 +360,7 @@ def train(cfg: TrainConfig, out: str | Path, run_dir: str | Path | None = None,
         log_csv.replace(run_dir / f"progress.until_{model.num_timesteps}.csv")
     model.set_logger(configure(str(run_dir), ["csv"]))
     state["t0"] = time.perf_counter()
+    state["stop_at_bar"] = stop_at_bar
     cb = _make_callback(cfg, meta, run_dir, out, state)
     start_steps = model.num_timesteps if resume else 0
     remaining = cfg.timesteps - start_steps
@@ -403,6 +409,8 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--run-dir", default=None, help="checkpoints and CSV log (default runs/NAME)")
     p.add_argument("--resume", action="store_true", help="continue from the run dir's checkpoint")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--stop-at-bar", action="store_true",
+                   help="stop at the first evaluation that meets the quality bar")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -422,6 +430,7 @@ def main(args: argparse.Namespace) -> int:
     command = "rlpilot train " + " ".join(shlex.quote(a) for a in sys.argv[2:])
     try:
         rep = train(cfg, args.out, args.run_dir, args.resume, progress_bar=not args.no_progress,
+                    stop_at_bar=args.stop_at_bar,
                     command=command)
     except FileNotFoundError as exc:
         raise CliError(str(exc)) from None
