@@ -36,6 +36,12 @@ def test_shipped_ddpg_stays_in_the_envelope_off_nominal(scenario):
     results = run_scenario(PolicyController(pol), scenario, keep_traces=True)
     for r in results:
         assert max(abs(r.trace.theta_rad)) < 0.1745, f"left the ±10° envelope: {r.case.label}"
+    if scenario == "perturbed":  # the robustness the README reports: SSE everywhere, 71 of 76
+        assert max(r.metrics.sse_deg for r in results) <= 0.15
+        missing = [(r.case.label, r.goal_deg) for r in results
+                   if not (r.metrics.settling_time_s is not None and r.metrics.settling_time_s <= 1.5)]
+        assert quality.off_nominal_failures(results) == len(missing) <= 5, missing
+        assert {label for label, _ in missing} <= {"soft"}
 
 
 def test_shipped_seed_policy_is_the_thesis_agent():
