@@ -47,6 +47,7 @@ BLOCKS = ("quad_err", "quad_q", "quad_qdot", "abs_err", "bonus", "penalty", "ins
           "elevator_change", "action_change", "action_sq", "pid", "gaussian", "integral",
           "overshoot", "overshoot_rel")
 PARAM_BLOCKS = {"bonus": 1.0, "penalty": 3.0, "inside": 0.1, "overshoot_rel": 0.5}
+DEG = 180.0 / math.pi
 SEED_PID = (0.9059, 0.2738, 0.4407)  # Kp, Ki, Kd from the seed (MATLAB PID tuner)
 
 
@@ -203,9 +204,8 @@ def compute_reward(spec: RewardSpec, x: RewardInputs) -> Number:
             past = -e * x.step_sign
             v = -_where(past > 0.0, past, 0.0)
         else:  # overshoot_rel: degrees past the goal over the step's degrees (unit-free)
-            past = -x.err * x.step_sign
-            size = x.step_size * (180.0 / math.pi)
-            floor = t.param
-            v = -_where(past > 0.0, past * (180.0 / math.pi), 0.0) / _where(size > floor, size, floor)
+            past = -x.err * x.step_sign * DEG
+            size = x.step_size * DEG
+            v = -_where(past > 0.0, past, 0.0) / _where(size > t.param, size, t.param)
         total = total + t.weight * v
     return total

@@ -233,7 +233,12 @@ def evaluate_model(model: Any, meta: dict[str, Any], scenario: str = "nominal",
 
 
 def _make_callback(cfg: TrainConfig, meta: dict[str, Any], run_dir: Path, out: Path, state: dict):
+    import copy
+
+    import torch
     from stable_baselines3.common.callbacks import BaseCallback
+
+    keep_ema = cfg.ema_steps > 0 and cfg.algo in ("ddpg", "td3")
 
     class StepResponseEval(BaseCallback):
         """Every ``eval_every`` steps: evaluate, keep the best policy, save a checkpoint."""
@@ -243,7 +248,7 @@ def _make_callback(cfg: TrainConfig, meta: dict[str, Any], run_dir: Path, out: P
             self.next_eval = state.get("next_eval", cfg.eval_every)
 
         def _on_step(self) -> bool:
-            if cfg.ema_steps > 0 and cfg.algo in ("ddpg", "td3"):
+            if keep_ema:
                 self._update_ema()
             noise = getattr(self.model, "action_noise", None)
             if cfg.action_noise_final is not None and noise is not None:
@@ -261,10 +266,6 @@ def _make_callback(cfg: TrainConfig, meta: dict[str, Any], run_dir: Path, out: P
             """actor_ema ← actor_ema + r·(actor − actor_ema), r = env steps per call ÷
             ema_steps: a moving average over the last ~ema_steps steps of training (not
             in SB3's checkpoint: after --resume it restarts from the actor)."""
-            import copy
-
-            import torch
-
             actor = self.model.actor
             ema = getattr(self.model, "actor_ema", None)
             if ema is None:
