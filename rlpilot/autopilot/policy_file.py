@@ -139,6 +139,7 @@ def load_policy(path: str | Path, expect_obs: ObservationSpec | None = None) -> 
         blob = torch.load(io.BytesIO(raw), weights_only=True, map_location="cpu")
     except (RuntimeError, EOFError, OSError, ValueError, zipfile.BadZipFile, KeyError) as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        first = first.split(". ")[0].rstrip(".")  # torch's first sentence, not a cut word
         raise PolicyFileError(
             f"{p}: expected an rlpilot policy file, got an unreadable (corrupt or truncated) "
             f"torch archive ({first[:100]})") from None
