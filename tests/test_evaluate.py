@@ -117,6 +117,11 @@ def test_scenarios_have_the_seed_goals_and_their_variations():
     gus = evaluate.get_scenario("gusty")
     assert len({c.seed for c in gus.cases}) == len(gus.cases)
     assert all(c.gust.sigma_m_s > 0 and c.noise.enabled for c in gus.cases)
+    tur = evaluate.get_scenario("turbulent")  # the same cases and seeds, twice the gusts
+    assert [(c.goal_deg, c.seed, c.noise) for c in tur.cases] == \
+        [(c.goal_deg, c.seed, c.noise) for c in gus.cases]
+    assert all(t.gust.sigma_m_s == 1.5 and g.gust.sigma_m_s == 0.77
+               for t, g in zip(tur.cases, gus.cases))
     with pytest.raises(ValueError, match="expected a scenario in nominal, gusty, perturbed"):
         evaluate.get_scenario("windy")
 
@@ -142,6 +147,10 @@ def test_gusty_runs_are_reproducible_and_differ_from_nominal():
         assert np.array_equal(x.trace.theta_rad, y.trace.theta_rad)
     n = evaluate.run_scenario("pid", "nominal")
     assert not np.array_equal(a[3].trace.theta_rad, n[3].trace.theta_rad)
+    # the same gust sequence, scaled: moderate turbulence moves the aircraft more
+    t = evaluate.run_scenario("pid", "turbulent")
+    dev = [np.std(r.trace.theta_rad[150:] - r.case.goal_rad) for r in (a[3], t[3])]
+    assert dev[1] > 1.5 * dev[0]
 
 
 def linear_policy() -> Policy:

@@ -37,3 +37,15 @@ def test_off_nominal_penalty_is_graded_by_the_failing_fraction():
     out = [result(1.0, 0.01)] * 3 + [result(1.0, 0.01, theta_max_deg=10.5)]
     assert quality.off_nominal_penalty(out) == pytest.approx(1.0)
     assert quality.envelope_exits(out) == 1
+
+
+def test_describe_holds_gusty_and_perturbed_to_the_bar_but_only_reports_turbulent():
+    rs = [result(1.0, 0.01), result(1.6, 0.01), result(1.0, 0.01, theta_max_deg=11.0)]
+    for sc in ("gusty", "perturbed"):
+        d = quality.describe({}, rs, sc)
+        assert d["ok"] is False and d["failing"] == 1 and d["envelope_exits"] == 1
+        assert "not met: 2 of 3 cases within, 1 left the envelope" in d["text"]
+    assert quality.describe({}, rs[:1], "gusty")["ok"] is True
+    t = quality.describe({}, rs, "turbulent")
+    assert t["ok"] is None and t["failing"] == 1
+    assert t["text"].startswith("off-nominal bar: not applied to moderate turbulence (2 of 3")

@@ -8,12 +8,29 @@ Layouts (angles in degrees where the seed used degrees):
 ``seed_goal``   (q [deg/s], e [deg], theta_goal [deg]) — its first state (§5)
 ``seed_qdot``   (q [deg/s], e [deg], q_dot [deg/s^2]) — its second state (§5.2)
 ``default``     (e/2°, q/(20°/s), I/I_max, previous command/limit, theta_goal/10°)
+``default_dist`` ``default`` plus d/1°: a low-passed estimate of the pitching-moment
+                disturbance, in degrees of equivalent elevator (see below)
 ==============  ================================================================
 
 ``I`` is the integral of the error [deg·s], integrated only while |e| < ``int_band_deg``
 (conditional integration, so a large step does not wind it up) and clipped to
 ``±int_max_deg_s``. Because an integral that keeps changing cannot be a steady state,
 a policy that sees it can only settle where e = 0.
+
+``d`` is a disturbance observer's output, not a controller: each frame, the pitch
+acceleration measured by differencing q is compared with what the *nominal* model
+(``model`` = k, cm0, cm_α, cm_q_eff, cm_δe of the shipped aircraft unless given) predicts
+for the measured θ, q (trapezoidal over the frame) and the elevator command of that frame;
+the mismatch, divided by the nominal elevator effectiveness, is the elevator the aircraft
+behaves as if it were missing::
+
+    r = ((q_k - q_{k-1})/dt / k - cm0 - cm_α·θ̄ - cm_q_eff·q̄) / cm_δe - δe_cmd
+    d = d + dt/(τ + dt) · (r - d),   τ = ``dist_tau_s``
+
+On the nominal plant d stays near 0; a plant whose trim differs (scaled coefficients)
+shows as a steady d, a gust as d ≈ cm_α·α_gust/cm_δe, a servo lag as d during elevator
+motion. With the integral it lets a policy tell a plant error from a tracking error
+without waiting for the error to build up.
 
 All code is plain arithmetic on floats or numpy arrays (one aircraft or a batch).
 """
@@ -35,7 +52,19 @@ LAYOUTS = {
     "seed_goal": ("q_deg_s", "err_deg", "theta_goal_deg"),
     "seed_qdot": ("q_deg_s", "err_deg", "q_dot_deg_s2"),
     "default": ("err_scaled", "q_scaled", "integral_scaled", "cmd_prev_scaled", "goal_scaled"),
+    "default_dist": ("err_scaled", "q_scaled", "integral_scaled", "cmd_prev_scaled", "goal_scaled",
+                     "dist_scaled"),
 }
+#: Layouts that carry the disturbance estimate (and so a nominal model).
+MODEL_LAYOUTS = ("default_dist",)
+
+
+def nominal_model() -> tuple[float, float, float, float, float]:
+    """(k [1/s^2], cm0, cm_alpha, cm_q_eff, cm_de) of the shipped aircraft."""
+    from rlpilot.sim.dynamics import PlantParams
+
+    p = PlantParams.from_config()
+    return (float(p.k_per_s2), float(p.cm0), float(p.cm_alpha), float(p.cm_q_eff), float(p.cm_de))
 
 DEG = 180.0 / math.pi
 
@@ -52,10 +81,23 @@ class ObservationSpec:
     int_max_deg_s: float = 3.0
     int_band_deg: float = 1.0
     clip: float = 5.0
+    dist_scale_deg: float = 1.0
+    dist_tau_s: float = 0.1
+    model: tuple[float, float, float, float, float] | None = None
 
     def __post_init__(self) -> None:
         if self.layout not in LAYOUTS:
             raise ValueError(f"expected observation layout in {sorted(LAYOUTS)}, got {self.layout!r}")
+        if self.layout in MODEL_LAYOUTS:
+            model = nominal_model() if self.model is None else tuple(float(v) for v in self.model)
+            if len(model) != 5 or not all(math.isfinite(v) for v in model) or model[0] <= 0 \
+                    or model[4] == 0:
+                raise ValueError("expected model = (k > 0, cm0, cm_alpha, cm_q_eff, cm_de != 0), "
+                                 f"got {self.model!r}")
+            object.__setattr__(self, "model", model)
+        if not (self.dist_tau_s >= 0 and self.dist_scale_deg > 0):
+            raise ValueError(f"expected dist_tau_s >= 0 and dist_scale_deg > 0, got "
+                             f"{self.dist_tau_s!r}, {self.dist_scale_deg!r}")
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -68,10 +110,16 @@ class ObservationSpec:
     @property
     def bound(self) -> float:
         """Observation space bound (every component lies in ±bound)."""
-        return self.clip if self.layout == "default" else 1000.0
+        return self.clip if self.layout.startswith("default") else 1000.0
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        d = asdict(self)
+        if self.layout not in MODEL_LAYOUTS:  # the layouts without an estimator keep the
+            for k in ("dist_scale_deg", "dist_tau_s", "model"):  # keys they always had
+                d.pop(k)
+        else:
+            d["model"] = list(self.model)
+        return d
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "ObservationSpec":
@@ -101,9 +149,12 @@ class Observer:
             zero = 0.0 if self.n is None else np.zeros(self.n)
             self.integral = zero if self.n is None else zero.copy()
             self.q_prev = None if self.n is None else np.full(self.n, np.nan)
+            self.theta_prev = zero if self.n is None else zero.copy()
+            self.dist = zero if self.n is None else zero.copy()
         else:
             self.integral = np.where(mask, 0.0, self.integral)
             self.q_prev = np.where(mask, np.nan, self.q_prev)
+            self.dist = np.where(mask, 0.0, self.dist)
 
     def observe(self, theta: Number, q: Number, theta_goal: Number, cmd_prev: Number) -> np.ndarray:
         """Observation for measured ``theta`` [rad], ``q`` [rad/s], the goal [rad] and the
@@ -136,13 +187,16 @@ class Observer:
                 self.integral)
         q_deg = q * DEG
         layout = s.layout
-        if layout == "default":
+        if layout in ("default", "default_dist"):
             c = s.clip
             vals = (clip(err_deg / s.err_scale_deg, -c, c),
                     clip(q_deg / s.q_scale_deg_s, -c, c),
                     self.integral / s.int_max_deg_s,
                     cmd_prev * DEG / s.cmd_scale_deg,
                     theta_goal * DEG / s.goal_scale_deg)
+            if layout == "default_dist":
+                self._update_dist(theta, q, cmd_prev)
+                vals = vals + (clip(self.dist * DEG / s.dist_scale_deg, -c, c),)
         elif layout == "seed":
             vals = (q_deg, err_deg, theta * DEG)
         elif layout == "seed_goal":
@@ -153,8 +207,30 @@ class Observer:
             else:
                 qd = np.where(np.isnan(self.q_prev), 0.0, (q - self.q_prev) / self.dt)
             vals = (q_deg, err_deg, qd * DEG)
-        if layout == "seed_qdot":
+        if layout in ("seed_qdot", "default_dist"):
             self.q_prev = q if self.n is None else np.asarray(q, dtype=float).copy()
+            self.theta_prev = theta if self.n is None else np.asarray(theta, dtype=float).copy()
         if self.n is None:
             return np.array(vals, dtype=np.float32)
         return np.stack(np.broadcast_arrays(*vals), axis=1).astype(np.float32)
+
+    def _update_dist(self, theta: Number, q: Number, cmd_prev: Number) -> None:
+        """Advance the disturbance estimate by one frame (module docstring); the first
+        frame after a reset has no previous q and leaves it at 0."""
+        k, cm0, cm_a, cm_q, cm_de = self.spec.model
+        tau = self.spec.dist_tau_s
+        beta = self.dt / (tau + self.dt)
+        if self.n is None:
+            if self.q_prev is None:
+                return
+            qdot = (q - self.q_prev) / self.dt
+            r = (qdot / k - cm0 - cm_a * 0.5 * (theta + self.theta_prev)
+                 - cm_q * 0.5 * (q + self.q_prev)) / cm_de - cmd_prev
+            self.dist = self.dist + beta * (r - self.dist)
+            return
+        fresh = np.isnan(self.q_prev)
+        q_prev = np.where(fresh, q, self.q_prev)
+        th_prev = np.where(fresh, theta, self.theta_prev)
+        qdot = (q - q_prev) / self.dt
+        r = (qdot / k - cm0 - cm_a * 0.5 * (theta + th_prev) - cm_q * 0.5 * (q + q_prev)) / cm_de - cmd_prev
+        self.dist = np.where(fresh, self.dist, self.dist + beta * (r - self.dist))

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from rlpilot.cli import CliError
 
-SCENARIO_CHOICES = ("nominal", "gusty", "perturbed", "all")
+SCENARIO_CHOICES = ("nominal", "gusty", "perturbed", "turbulent", "all")
 CONTROLLER_HELP = "pid (tuned), pid_seed (the thesis' MATLAB gains), lqr, or a policy file path"
 
 
@@ -31,9 +31,9 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
                    help="evaluate several controllers and print them side by side "
                         "(with --controller, that one comes first)")
     p.add_argument("--scenario", "-s", choices=SCENARIO_CHOICES, default="nominal",
-                   help="nominal: the seed's goals from trim; gusty: moderate gusts + sensor "
-                        "noise; perturbed: ±20%% aero and 50 ms servo lag; all: the three "
-                        "(default: nominal)")
+                   help="nominal: the seed's goals from trim; gusty: light turbulence + sensor "
+                        "noise; perturbed: ±20%% aero and 50 ms servo lag; turbulent: moderate "
+                        "turbulence (no bar); all: the four (default: nominal)")
     p.add_argument("--aircraft", metavar="TOML", default=None,
                    help="aircraft file (default: the shipped seed aircraft)")
     p.add_argument("--out", metavar="DIR", default="out",

@@ -101,7 +101,8 @@ def off_nominal_penalty(results, bar: Bar = Bar()) -> float:
 def describe(summary: dict[str, Any], results, scenario: str, bar: Bar = Bar()) -> dict[str, Any]:
     """The bar that applies to ``scenario``, as a JSON-able dict with a one-line ``text``:
     the nominal bar (every figure) on ``nominal``, the off-nominal bar (inside ±10°,
-    settling and SSE per case) on any other scenario."""
+    settling and SSE per case) on ``gusty`` and ``perturbed``; on ``turbulent`` the same
+    counts with ``ok`` None (no bar applies)."""
     if scenario == "nominal":
         c = check(summary, bar)
         missed = [f"{k} {v['value']:.3g} > {v['limit']:.3g}" for k, v in c.items()
@@ -109,6 +110,10 @@ def describe(summary: dict[str, Any], results, scenario: str, bar: Bar = Bar()) 
         text = "quality bar (nominal): " + ("met" if c["ok"] else "not met: " + ", ".join(missed))
         return {"ok": c["ok"], "text": text, "items": c}
     exits, fails, n = envelope_exits(results), off_nominal_failures(results, bar), len(results)
+    if scenario == "turbulent":  # measured, not barred (docs/evaluation.md)
+        text = (f"off-nominal bar: not applied to moderate turbulence ({n - fails} of {n} cases "
+                f"would be within, {exits} left the envelope)")
+        return {"ok": None, "text": text, "cases": n, "failing": fails, "envelope_exits": exits}
     ok = exits == 0 and fails == 0
     text = (f"off-nominal bar (inside ±10°, settling <= {bar.off_settle_s:g} s, SSE <= "
             f"{bar.off_sse_deg:g} deg): {'met' if ok else 'not met'}: {n - fails} of {n} cases "

@@ -193,12 +193,13 @@ def load_model(cfg: TrainConfig, path: Path, env: Any) -> Any:
 # -- evaluation during training --------------------------------------------------------------
 
 def evaluate_model(model: Any, meta: dict[str, Any], scenario: str = "nominal",
-                   off_nominal: str | None = "perturbed") -> dict[str, Any]:
+                   off_nominal: tuple[str, ...] | None = ("perturbed", "gusty")
+                   ) -> dict[str, Any]:
     """Fly the model's deterministic actor through ``scenario``; summary, bar check, score.
 
     The score is the nominal bar score (rl/quality.py), +1 unless the nominal bar is met;
-    a candidate that meets it is also flown through the ``off_nominal`` scenario and
-    scores 0.02 × its penalty (envelope exits, the share of cases outside the off-nominal
+    a candidate that meets it is also flown through the ``off_nominal`` scenarios and
+    scores 0.02 × its penalty over all their cases (envelope exits, the share of cases outside the off-nominal
     bar, the worst settling and SSE beyond it; capped at 20) on top: a checkpoint that
     meets the nominal bar always ranks above one that does not, and among those the most
     robust one is kept. (Flying only the nominal scenario otherwise keeps an evaluation
@@ -223,7 +224,8 @@ def evaluate_model(model: Any, meta: dict[str, Any], scenario: str = "nominal",
         score = quality.score(s) + (0.0 if bar["ok"] else 1.0)  # meeting the bar ranks first
         off = None
         if off_nominal and bar["ok"]:
-            off = quality.off_nominal_penalty(run_scenario(PolicyController(pol), off_nominal))
+            flown = [r for sc in off_nominal for r in run_scenario(PolicyController(pol), sc)]
+            off = quality.off_nominal_penalty(flown)
             score += 0.02 * min(off, 20.0)
         res = {"summary": jsonable(s), "score": score, "bar": jsonable(bar),
                "weights": which, "off_nominal_penalty": off}

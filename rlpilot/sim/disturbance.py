@@ -49,9 +49,13 @@ class NoiseConfig:
         return self.theta_deg > 0 or self.q_deg_s > 0
 
 
+#: Intensities of the low-altitude turbulence model of MIL-F-8785C / MIL-HDBK-1797
+#: (sigma_w = 0.1 * W20 with the wind at 20 ft of 15, 30 and 45 kt for light, moderate and
+#: severe: 0.77, 1.54 and 2.31 m/s; moderate is kept at the 1.5 m/s every figure since
+#: issue 2 was measured with, severe at the 3.0 m/s of a medium-altitude encounter).
 GUST_PRESETS = {
     "off": GustConfig(0.0),
-    "light": GustConfig(0.5),
+    "light": GustConfig(0.77),
     "moderate": GustConfig(1.5),
     "severe": GustConfig(3.0),
 }

@@ -1,0 +1,92 @@
+"""The ``default_dist`` observation: its disturbance estimate on known plant errors."""
+
+import math
+
+import numpy as np
+import pytest
+
+from rlpilot.autopilot.observation import ObservationSpec, Observer, nominal_model
+from rlpilot.sim.disturbance import GustConfig
+from rlpilot.sim.plant import Plant
+
+DIST = ObservationSpec("default_dist")
+I_DIST = DIST.names.index("dist_scaled")
+
+
+def _fly(plant, observer, commands_rad, goal_rad=0.0):
+    """Fly ``commands_rad`` frame by frame; the estimate [deg] after each frame."""
+    out = []
+    observer.observe(plant.theta, plant.q, goal_rad, plant.elevator)
+    for c in commands_rad:
+        plant.step(c)
+        obs = observer.observe(plant.theta, plant.q, goal_rad, c)
+        out.append(obs[I_DIST] * DIST.dist_scale_deg)
+    return np.array(out)
+
+
+def _doublet(n=150):
+    """An elevator doublet about the nominal trim, well inside the servo's rate limit."""
+    t = np.arange(n) * 0.02
+    return Plant().trim(0.0) + math.radians(2.0) * np.sin(2.0 * t) * (t < math.pi)  # one period: ends where it began
+
+
+def test_estimate_stays_near_zero_on_the_nominal_plant_while_the_elevator_moves():
+    plant = Plant()
+    d = _fly(plant, Observer(DIST), _doublet())
+    assert math.degrees(plant.q) != 0.0
+    assert np.max(np.abs(d)) < 0.02  # deg of elevator: only the trapezoid's and the servo step's error
+
+
+def test_estimate_converges_to_the_trim_error_of_a_plant_with_another_cm0():
+    plant = Plant(aero_scale=(1.2, 1.0, 1.0, 1.0))
+    k, cm0, cm_a, cm_q, cm_de = nominal_model()
+    expected_deg = math.degrees(0.2 * cm0 / cm_de)  # the elevator the extra cm0 is worth
+    d = _fly(plant, Observer(DIST), _doublet())
+    assert abs(expected_deg) > 0.4
+    assert d[-1] == pytest.approx(expected_deg, abs=0.02)
+    assert abs(d[0]) < abs(expected_deg) / 2  # a low-pass: it takes frames to build up
+
+
+def test_estimate_follows_a_gust_as_its_equivalent_elevator():
+    rng = np.random.default_rng(5)
+    plant = Plant(gust=GustConfig(1.5), rng=rng)
+    k, cm0, cm_a, cm_q, cm_de = nominal_model()
+    obs, d, gust = Observer(DIST), [], []
+    obs.observe(plant.theta, plant.q, 0.0, plant.elevator)
+    for _ in range(500):
+        gust.append(math.degrees(cm_a * plant.alpha_gust / cm_de))
+        plant.step(plant.elevator)
+        d.append(obs.observe(plant.theta, plant.q, 0.0, plant.elevator)[I_DIST])
+    d, gust = np.array(d[50:]), np.array(gust[50:])
+    assert np.std(gust) > 0.3
+    assert np.corrcoef(d, gust)[0, 1] > 0.95
+
+
+def test_batched_estimate_equals_the_scalar_one_and_resets_per_aircraft():
+    scales = np.array([(1.0, 1.0, 1.0, 1.0), (1.2, 0.8, 0.8, 0.8), (0.8, 1.2, 1.2, 1.2)])
+    cmds = _doublet(60)
+    batch = Plant(n=3, aero_scale=scales)
+    ob = Observer(DIST, n=3)
+    ob.observe(batch.theta, batch.q, np.zeros(3), batch.elevator)
+    for c in cmds:
+        batch.step(np.full(3, c))
+        got = ob.observe(batch.theta, batch.q, np.zeros(3), np.full(3, c))
+    for i in range(3):
+        plant = Plant(aero_scale=tuple(scales[i]))
+        want = _fly(plant, Observer(DIST), cmds)[-1]
+        assert got[i, I_DIST] * DIST.dist_scale_deg == pytest.approx(want, abs=1e-5)
+    ob.reset(np.array([False, True, False]))
+    after = ob.observe(batch.theta, batch.q, np.zeros(3), np.full(3, cmds[-1]))
+    assert after[1, I_DIST] == 0.0 and after[2, I_DIST] != 0.0
+
+
+def test_spec_round_trips_with_its_model_and_refuses_a_bad_one():
+    spec = ObservationSpec("default_dist", model=(30.0, 0.0, -0.5, -0.1, -1.0))
+    again = ObservationSpec.from_dict(spec.to_dict())
+    assert again == spec and again.model == (30.0, 0.0, -0.5, -0.1, -1.0)
+    assert ObservationSpec("default_dist").model == nominal_model()
+    assert "model" not in ObservationSpec("default").to_dict()  # old files stay byte-identical
+    with pytest.raises(ValueError, match="expected model"):
+        ObservationSpec("default_dist", model=(1.0, 2.0))
+    with pytest.raises(ValueError, match="expected model"):
+        ObservationSpec("default_dist", model=(30.0, 0.0, -0.5, -0.1, 0.0))
