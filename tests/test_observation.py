@@ -90,3 +90,41 @@ def test_spec_round_trips_with_its_model_and_refuses_a_bad_one():
         ObservationSpec("default_dist", model=(1.0, 2.0))
     with pytest.raises(ValueError, match="expected model"):
         ObservationSpec("default_dist", model=(30.0, 0.0, -0.5, -0.1, 0.0))
+
+
+def test_a_servo_lag_shows_in_the_estimate_unless_the_model_has_it():
+    trim = Plant().trim(0.0)  # a 5 deg, 1.3 Hz elevator wave (40 deg/s at its fastest), then hold
+    fast = np.r_[trim + math.radians(5.0) * np.sin(np.arange(40) * 0.02 * 8.0), np.full(40, trim)]
+    lagged = {}
+    for model_lag in (0.0, 0.04):
+        spec = ObservationSpec("default_dist", dist_lag_s=model_lag)
+        ob = Observer(spec)
+        d, plant = [], Plant(lag_s=0.04)
+        ob.observe(plant.theta, plant.q, 0.0, plant.elevator)
+        for c in fast:
+            plant.step(c)
+            d.append(ob.observe(plant.theta, plant.q, 0.0, c)[I_DIST])
+        lagged[model_lag] = np.max(np.abs(d))
+    assert lagged[0.0] > 0.5  # deg: a 40 ms lag on a 40 deg/s doublet looks like a disturbance
+    assert lagged[0.04] < 0.01  # the model's servo is the simulator's: nothing left
+
+
+def test_trim_distance_is_zero_in_steady_flight_on_any_plant_and_the_deflection_on_nominal():
+    rel = ObservationSpec("default_rel", dist_tau_s=0.2)
+    i_rel = rel.names.index("trim_rel_scaled")
+    for scale in ((1.0, 1.0, 1.0, 1.0), (1.2, 0.8, 0.8, 0.8), (0.8, 1.2, 1.2, 1.2)):
+        plant = Plant(aero_scale=scale)
+        plant.reset(math.radians(3.0))  # in trim at 3 deg: the plant's trim, not the model's
+        assert abs(plant.elevator - Plant().trim(math.radians(3.0))) > 0 or scale[0] == 1.0
+        ob = Observer(rel)
+        for _ in range(100):
+            obs = ob.observe(plant.theta, plant.q, math.radians(3.0), plant.elevator)
+            assert abs(obs[i_rel]) < 1e-9
+            plant.step(plant.elevator)
+    plant, ob = Plant(), Observer(rel)
+    ob.observe(plant.theta, plant.q, 0.0, plant.elevator)
+    for c in _doublet(60):
+        plant.step(c)
+        obs = ob.observe(plant.theta, plant.q, 0.0, c)
+        deflection = c - plant.trim(plant.theta)
+        assert obs[i_rel] * rel.cmd_scale_deg == pytest.approx(math.degrees(deflection), abs=0.02)

@@ -10,6 +10,9 @@ Layouts (angles in degrees where the seed used degrees):
 ``default``     (e/2°, q/(20°/s), I/I_max, previous command/limit, theta_goal/10°)
 ``default_dist`` ``default`` plus d/1°: a low-passed estimate of the pitching-moment
                 disturbance, in degrees of equivalent elevator (see below)
+``default_rel``  ``default`` with the previous command replaced by its distance from the
+                estimated trim of the aircraft being flown, (δe + d - δe_trim(θ))/15°,
+                δe_trim the nominal model's: 0 in steady flight on any plant
 ==============  ================================================================
 
 ``I`` is the integral of the error [deg·s], integrated only while |e| < ``int_band_deg``
@@ -24,8 +27,12 @@ for the measured θ, q (trapezoidal over the frame) and the elevator command of 
 the mismatch, divided by the nominal elevator effectiveness, is the elevator the aircraft
 behaves as if it were missing::
 
-    r = ((q_k - q_{k-1})/dt / k - cm0 - cm_α·θ̄ - cm_q_eff·q̄) / cm_δe - δe_cmd
+    r = ((q_k - q_{k-1})/dt / k - cm0 - cm_α·θ̄ - cm_q_eff·q̄) / cm_δe - δ̄e
     d = d + dt/(τ + dt) · (r - d),   τ = ``dist_tau_s``
+
+where δ̄e is the frame's mean elevator of a first-order servo model with the lag
+``dist_lag_s`` driven by the commands, advanced in two half-frame steps like the
+simulator's servo (sim/actuator.py; the command itself for a lag of 0).
 
 On the nominal plant d stays near 0; a plant whose trim differs (scaled coefficients)
 shows as a steady d, a gust as d ≈ cm_α·α_gust/cm_δe, a servo lag as d during elevator
@@ -54,9 +61,10 @@ LAYOUTS = {
     "default": ("err_scaled", "q_scaled", "integral_scaled", "cmd_prev_scaled", "goal_scaled"),
     "default_dist": ("err_scaled", "q_scaled", "integral_scaled", "cmd_prev_scaled", "goal_scaled",
                      "dist_scaled"),
+    "default_rel": ("err_scaled", "q_scaled", "integral_scaled", "trim_rel_scaled", "goal_scaled"),
 }
 #: Layouts that carry the disturbance estimate (and so a nominal model).
-MODEL_LAYOUTS = ("default_dist",)
+MODEL_LAYOUTS = ("default_dist", "default_rel")
 
 
 def nominal_model() -> tuple[float, float, float, float, float]:
@@ -83,6 +91,7 @@ class ObservationSpec:
     clip: float = 5.0
     dist_scale_deg: float = 1.0
     dist_tau_s: float = 0.1
+    dist_lag_s: float = 0.0
     model: tuple[float, float, float, float, float] | None = None
 
     def __post_init__(self) -> None:
@@ -95,9 +104,9 @@ class ObservationSpec:
                 raise ValueError("expected model = (k > 0, cm0, cm_alpha, cm_q_eff, cm_de != 0), "
                                  f"got {self.model!r}")
             object.__setattr__(self, "model", model)
-        if not (self.dist_tau_s >= 0 and self.dist_scale_deg > 0):
-            raise ValueError(f"expected dist_tau_s >= 0 and dist_scale_deg > 0, got "
-                             f"{self.dist_tau_s!r}, {self.dist_scale_deg!r}")
+        if not (self.dist_tau_s >= 0 and self.dist_lag_s >= 0 and self.dist_scale_deg > 0):
+            raise ValueError(f"expected dist_tau_s >= 0, dist_lag_s >= 0 and dist_scale_deg > 0, "
+                             f"got {self.dist_tau_s!r}, {self.dist_lag_s!r}, {self.dist_scale_deg!r}")
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -115,7 +124,7 @@ class ObservationSpec:
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         if self.layout not in MODEL_LAYOUTS:  # the layouts without an estimator keep the
-            for k in ("dist_scale_deg", "dist_tau_s", "model"):  # keys they always had
+            for k in ("dist_scale_deg", "dist_tau_s", "dist_lag_s", "model"):  # keys they always had
                 d.pop(k)
         else:
             d["model"] = list(self.model)
@@ -151,6 +160,7 @@ class Observer:
             self.q_prev = None if self.n is None else np.full(self.n, np.nan)
             self.theta_prev = zero if self.n is None else zero.copy()
             self.dist = zero if self.n is None else zero.copy()
+            self.servo = zero if self.n is None else zero.copy()
         else:
             self.integral = np.where(mask, 0.0, self.integral)
             self.q_prev = np.where(mask, np.nan, self.q_prev)
@@ -187,15 +197,21 @@ class Observer:
                 self.integral)
         q_deg = q * DEG
         layout = s.layout
-        if layout in ("default", "default_dist"):
+        if layout in ("default", "default_dist", "default_rel"):
             c = s.clip
+            if layout != "default":
+                self._update_dist(theta, q, cmd_prev)
+            if layout == "default_rel":
+                k, cm0, cm_a, cm_q, cm_de = s.model
+                u = cmd_prev + self.dist + (cm0 + cm_a * theta) / cm_de
+            else:
+                u = cmd_prev
             vals = (clip(err_deg / s.err_scale_deg, -c, c),
                     clip(q_deg / s.q_scale_deg_s, -c, c),
                     self.integral / s.int_max_deg_s,
-                    cmd_prev * DEG / s.cmd_scale_deg,
+                    u * DEG / s.cmd_scale_deg,
                     theta_goal * DEG / s.goal_scale_deg)
             if layout == "default_dist":
-                self._update_dist(theta, q, cmd_prev)
                 vals = vals + (clip(self.dist * DEG / s.dist_scale_deg, -c, c),)
         elif layout == "seed":
             vals = (q_deg, err_deg, theta * DEG)
@@ -207,7 +223,7 @@ class Observer:
             else:
                 qd = np.where(np.isnan(self.q_prev), 0.0, (q - self.q_prev) / self.dt)
             vals = (q_deg, err_deg, qd * DEG)
-        if layout in ("seed_qdot", "default_dist"):
+        if layout in ("seed_qdot", "default_dist", "default_rel"):
             self.q_prev = q if self.n is None else np.asarray(q, dtype=float).copy()
             self.theta_prev = theta if self.n is None else np.asarray(theta, dtype=float).copy()
         if self.n is None:
@@ -215,22 +231,35 @@ class Observer:
         return np.stack(np.broadcast_arrays(*vals), axis=1).astype(np.float32)
 
     def _update_dist(self, theta: Number, q: Number, cmd_prev: Number) -> None:
-        """Advance the disturbance estimate by one frame (module docstring); the first
-        frame after a reset has no previous q and leaves it at 0."""
+        """Advance the disturbance estimate by one frame (module docstring). The first
+        frame after a reset has no previous q: ``default_dist`` leaves the estimate at 0,
+        ``default_rel`` sets it to its steady-flight value (the trim distance then starts
+        at 0, and a plant error shows only as the aircraft answers)."""
         k, cm0, cm_a, cm_q, cm_de = self.spec.model
-        tau = self.spec.dist_tau_s
-        beta = self.dt / (tau + self.dt)
+        tau, lag, dt = self.spec.dist_tau_s, self.spec.dist_lag_s, self.dt
+        beta = dt / (tau + dt)
+        g = 1.0 - math.exp(-0.5 * dt / lag) if lag > 0 else 1.0  # per half-frame
+        steady = (-(cm0 + cm_a * theta) / cm_de - cmd_prev) if self.spec.layout == "default_rel" else 0.0
         if self.n is None:
             if self.q_prev is None:
+                self.servo = cmd_prev
+                self.dist = steady  # default_rel: assume steady flight at the first frame
                 return
-            qdot = (q - self.q_prev) / self.dt
+            e1 = self.servo + (cmd_prev - self.servo) * g
+            self.servo = e2 = e1 + (cmd_prev - e1) * g
+            qdot = (q - self.q_prev) / dt
             r = (qdot / k - cm0 - cm_a * 0.5 * (theta + self.theta_prev)
-                 - cm_q * 0.5 * (q + self.q_prev)) / cm_de - cmd_prev
+                 - cm_q * 0.5 * (q + self.q_prev)) / cm_de - 0.5 * (e1 + e2)
             self.dist = self.dist + beta * (r - self.dist)
             return
         fresh = np.isnan(self.q_prev)
+        servo = np.where(fresh, cmd_prev, self.servo)
+        e1 = servo + (cmd_prev - servo) * g
+        self.servo = e2 = e1 + (cmd_prev - e1) * g
         q_prev = np.where(fresh, q, self.q_prev)
         th_prev = np.where(fresh, theta, self.theta_prev)
-        qdot = (q - q_prev) / self.dt
-        r = (qdot / k - cm0 - cm_a * 0.5 * (theta + th_prev) - cm_q * 0.5 * (q + q_prev)) / cm_de - cmd_prev
-        self.dist = np.where(fresh, self.dist, self.dist + beta * (r - self.dist))
+        qdot = (q - q_prev) / dt
+        r = (qdot / k - cm0 - cm_a * 0.5 * (theta + th_prev) - cm_q * 0.5 * (q + q_prev)) / cm_de \
+            - 0.5 * (e1 + e2)
+        self.dist = np.where(fresh, steady if self.spec.layout == "default_rel" else self.dist,
+                             self.dist + beta * (r - self.dist))
