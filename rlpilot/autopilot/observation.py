@@ -150,6 +150,10 @@ class Observer:
         self.spec = spec
         self.dt = dt_s
         self.n = n
+        if spec.layout in MODEL_LAYOUTS:  # the estimator's constants, once
+            tau, lag = spec.dist_tau_s, spec.dist_lag_s
+            self._dist_const = (*spec.model, dt_s / (tau + dt_s),
+                                1.0 - math.exp(-0.5 * dt_s / lag) if lag > 0 else 1.0)
         self.reset()
 
     def reset(self, mask: Any = None) -> None:
@@ -170,7 +174,14 @@ class Observer:
         """Observation for measured ``theta`` [rad], ``q`` [rad/s], the goal [rad] and the
         previous elevator command [rad]; advances the integral by one frame."""
         s = self.spec
-        if self.n is None and s.layout == "default":  # the hot path: one aircraft, floats
+        if self.n is None and s.layout in ("default", "default_rel"):  # the hot path: floats
+            if s.layout == "default":
+                u = cmd_prev
+            else:
+                self._update_dist(theta, q, cmd_prev)
+                self.q_prev, self.theta_prev = q, theta
+                dc = self._dist_const
+                u = cmd_prev + self.dist + (dc[1] + dc[2] * theta) / dc[4]
             err_deg = (theta_goal - theta) * DEG
             if -s.int_band_deg < err_deg < s.int_band_deg:
                 i = self.integral + err_deg * self.dt
@@ -184,7 +195,7 @@ class Observer:
             return np.array((c if e > c else (-c if e < -c else e),
                              c if qs > c else (-c if qs < -c else qs),
                              i / s.int_max_deg_s,
-                             cmd_prev * DEG / s.cmd_scale_deg,
+                             u * DEG / s.cmd_scale_deg,
                              theta_goal * DEG / s.goal_scale_deg), dtype=np.float32)
         err_deg = (theta_goal - theta) * DEG
         inside = abs(err_deg) < s.int_band_deg
@@ -202,8 +213,8 @@ class Observer:
             if layout != "default":
                 self._update_dist(theta, q, cmd_prev)
             if layout == "default_rel":
-                k, cm0, cm_a, cm_q, cm_de = s.model
-                u = cmd_prev + self.dist + (cm0 + cm_a * theta) / cm_de
+                dc = self._dist_const
+                u = cmd_prev + self.dist + (dc[1] + dc[2] * theta) / dc[4]
             else:
                 u = cmd_prev
             vals = (clip(err_deg / s.err_scale_deg, -c, c),
@@ -235,22 +246,20 @@ class Observer:
         frame after a reset has no previous q: ``default_dist`` leaves the estimate at 0,
         ``default_rel`` sets it to its steady-flight value (the trim distance then starts
         at 0, and a plant error shows only as the aircraft answers)."""
-        k, cm0, cm_a, cm_q, cm_de = self.spec.model
-        tau, lag, dt = self.spec.dist_tau_s, self.spec.dist_lag_s, self.dt
-        beta = dt / (tau + dt)
-        g = 1.0 - math.exp(-0.5 * dt / lag) if lag > 0 else 1.0  # per half-frame
-        steady = (-(cm0 + cm_a * theta) / cm_de - cmd_prev) if self.spec.layout == "default_rel" else 0.0
+        k, cm0, cm_a, cm_q, cm_de, beta, g = self._dist_const  # g: servo model, per half-frame
+        dt = self.dt
+        rel = self.spec.layout == "default_rel"
         if self.n is None:
             if self.q_prev is None:
                 self.servo = cmd_prev
-                self.dist = steady  # default_rel: assume steady flight at the first frame
+                if rel:  # assume steady flight at the first frame
+                    self.dist = -(cm0 + cm_a * theta) / cm_de - cmd_prev
                 return
             e1 = self.servo + (cmd_prev - self.servo) * g
             self.servo = e2 = e1 + (cmd_prev - e1) * g
-            qdot = (q - self.q_prev) / dt
-            r = (qdot / k - cm0 - cm_a * 0.5 * (theta + self.theta_prev)
+            r = (((q - self.q_prev) / dt) / k - cm0 - cm_a * 0.5 * (theta + self.theta_prev)
                  - cm_q * 0.5 * (q + self.q_prev)) / cm_de - 0.5 * (e1 + e2)
-            self.dist = self.dist + beta * (r - self.dist)
+            self.dist += beta * (r - self.dist)
             return
         fresh = np.isnan(self.q_prev)
         servo = np.where(fresh, cmd_prev, self.servo)
@@ -261,5 +270,5 @@ class Observer:
         qdot = (q - q_prev) / dt
         r = (qdot / k - cm0 - cm_a * 0.5 * (theta + th_prev) - cm_q * 0.5 * (q + q_prev)) / cm_de \
             - 0.5 * (e1 + e2)
-        self.dist = np.where(fresh, steady if self.spec.layout == "default_rel" else self.dist,
-                             self.dist + beta * (r - self.dist))
+        steady = -(cm0 + cm_a * theta) / cm_de - cmd_prev if rel else self.dist
+        self.dist = np.where(fresh, steady, self.dist + beta * (r - self.dist))

@@ -20,6 +20,8 @@ into the command. Either way the command passes rlpilot.autopilot.limits, as in 
 | seed_goal | q [deg/s], e [deg], θ_goal [deg] |
 | seed_qdot | q [deg/s], e [deg], q̇ [deg/s²] |
 | default | e/2°, q/(20°/s), I/I_max, previous command/15°, θ_goal/10° |
+| default_dist | default + d/1° (d: the disturbance observer's estimate, equivalent elevator) |
+| default_rel | e/2°, q/(20°/s), I/I_max, (previous command + d − nominal trim(θ))/15°, θ_goal/10° (default preset) |
 
 ## Rewards
 A weighted sum of named blocks (rlpilot.rl.reward); the ``seed`` preset is the thesis'

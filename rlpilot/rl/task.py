@@ -117,10 +117,11 @@ TASK_PRESETS: dict[str, TaskConfig] = {
         observation=ObservationSpec("seed"), action_mode="deflection", reward="seed",
         goal_range_deg=(-8.0, 8.0), start="seed", episode_steps=400, terminal_penalty=1000.0,
         goal_change_prob=0.0),
-    # rlpilot's: rate action, integral-aware observation, linear-error reward with precision
-    # bonuses, mid-episode goal changes, domain randomisation.
+    # rlpilot's: rate action, integral-aware observation whose elevator term is measured
+    # from the estimated trim (a disturbance observer, autopilot/observation.py), linear-
+    # error reward with precision bonuses, mid-episode goal changes, domain randomisation.
     "default": TaskConfig(
-        observation=ObservationSpec("default"), action_mode="rate", reward="default",
+        observation=ObservationSpec("default_rel", dist_tau_s=0.2), action_mode="rate", reward="default",
         goal_range_deg=(-8.0, 8.0), start="random", episode_steps=400, terminal_penalty=50.0,
         goal_change_prob=0.5, aero_pct=20.0, aero_corner_prob=0.25, lag_s_range=(0.0, 0.05), gust_prob=0.3,
         gust_sigma_m_s=1.5, noise_prob=0.3),

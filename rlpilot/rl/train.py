@@ -4,8 +4,8 @@ Algorithms: DDPG (as in the thesis), TD3, SAC, PPO, A2C. SB3 has no A3C: A2C wit
 parallel environments (``--n-envs K``) is its synchronous form, which is what we offer.
 
 Presets are data (:data:`TRAIN_PRESETS`): ``seed`` = the thesis' final agent (§5.4/§6.1),
-``default`` = the best we know (rate action, integral-aware observation, domain
-randomisation, CAPS smoothness in the actor loss for the off-policy algorithms).
+``default`` = the best we know (rate action, integral-aware observation with the elevator
+measured from the estimated trim, domain randomisation, CAPS smoothness in the actor loss for the off-policy algorithms).
 """
 
 from __future__ import annotations
