@@ -11,6 +11,10 @@ from rlpilot.rl import quality
 ROOT = Path(__file__).resolve().parent.parent
 DDPG = ROOT / "policies" / "ddpg.pt"
 SEED = ROOT / "policies" / "ddpg_seed.pt"
+#: What the README reports for the shipped ddpg.pt: settling misses of the off-nominal bar
+#: per scenario, and its worst SSE in moderate turbulence (the LQR's is 0.40°).
+OFF_NOMINAL_MISSES = {"perturbed": 0, "gusty": 0}
+TURBULENT_SSE_DEG = 0.10
 
 
 def test_shipped_ddpg_is_a_default_preset_ddpg_policy():
@@ -31,17 +35,23 @@ def test_shipped_ddpg_meets_the_nominal_quality_bar():
 
 
 @pytest.mark.parametrize("scenario", ["perturbed", "gusty"])
-def test_shipped_ddpg_stays_in_the_envelope_off_nominal(scenario):
+def test_shipped_ddpg_meets_the_off_nominal_bar(scenario):
     pol = load_policy(DDPG)
     results = run_scenario(PolicyController(pol), scenario, keep_traces=True)
     for r in results:
         assert max(abs(r.trace.theta_rad)) < 0.1745, f"left the ±10° envelope: {r.case.label}"
-    if scenario == "perturbed":  # the robustness the README reports: SSE everywhere, 71 of 76
-        assert max(r.metrics.sse_deg for r in results) <= 0.15
-        missing = [(r.case.label, r.goal_deg) for r in results
-                   if not (r.metrics.settling_time_s is not None and r.metrics.settling_time_s <= 1.5)]
-        assert quality.off_nominal_failures(results) == len(missing) <= 5, missing
-        assert {label for label, _ in missing} <= {"soft"}
+    assert max(r.metrics.sse_deg for r in results) <= 0.15
+    missing = [(r.case.label, r.goal_deg, r.metrics.settling_time_s) for r in results
+               if not (r.metrics.settling_time_s is not None and r.metrics.settling_time_s <= 1.5)]
+    assert quality.off_nominal_failures(results) == len(missing) <= OFF_NOMINAL_MISSES[scenario], missing
+    assert quality.describe({}, results, scenario)["ok"] is (not missing)
+
+
+def test_shipped_ddpg_in_moderate_turbulence_stays_in_the_envelope_and_rejects_gusts():
+    """No bar applies in moderate turbulence (docs/evaluation.md); what the README reports."""
+    results = run_scenario(PolicyController(load_policy(DDPG)), "turbulent", keep_traces=True)
+    assert all(max(abs(r.trace.theta_rad)) < 0.1745 for r in results)
+    assert max(r.metrics.sse_deg for r in results) <= TURBULENT_SSE_DEG
 
 
 def test_shipped_seed_policy_is_the_thesis_agent():

@@ -8,6 +8,7 @@ import pytest
 
 from rlpilot.autopilot.policy_file import PolicyController, load_policy
 from rlpilot.rl.env import PitchEnv
+from rlpilot.rl.task import get_task
 from rlpilot.rl.train import ALGOS, get_train_config, load_model, train
 
 
@@ -27,7 +28,7 @@ def test_tiny_training_exports_a_policy_that_acts_like_sb3(algo, tmp_path):
     assert out.is_file() and rep["timesteps"] >= 320
     pol = load_policy(out)
     assert pol.meta["algo"] == algo and pol.meta["preset"] == "default"
-    assert pol.meta["observation"]["layout"] == "default" and pol.meta["action"]["mode"] == "rate"
+    assert pol.meta["observation"]["layout"] == "default_rel" and pol.meta["action"]["mode"] == "rate"
     assert "eval" in pol.meta and "settling_time_s" in pol.meta["eval"]
     assert (tmp_path / "run" / "progress.csv").is_file()
     # the exported actor equals SB3's deterministic predict on the final model
@@ -44,7 +45,8 @@ def test_policy_flies_with_the_same_observation_and_action_code_as_training(tmp_
     out = tmp_path / "p.pt"
     train(cfg, out, tmp_path / "run", progress_bar=False)
     pol = load_policy(out)
-    env = PitchEnv("default_nominal")
+    assert pol.obs_spec.layout == "default_rel"  # the estimator's memory must match too
+    env = PitchEnv(get_task("default_nominal").replace(observation=pol.obs_spec))
     obs, info = env.reset(seed=0, options={"theta_goal_deg": 2.0, "theta_deg": 0.0})
     ctl = PolicyController(pol)
     from rlpilot.autopilot.controllers import Measurement
