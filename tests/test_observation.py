@@ -115,7 +115,8 @@ def test_trim_distance_is_zero_in_steady_flight_on_any_plant_and_the_deflection_
     for scale in ((1.0, 1.0, 1.0, 1.0), (1.2, 0.8, 0.8, 0.8), (0.8, 1.2, 1.2, 1.2)):
         plant = Plant(aero_scale=scale)
         plant.reset(math.radians(3.0))  # in trim at 3 deg: the plant's trim, not the model's
-        assert abs(plant.elevator - Plant().trim(math.radians(3.0))) > 0 or scale[0] == 1.0
+        if scale != (1.0, 1.0, 1.0, 1.0):  # the model's trim is not this plant's
+            assert abs(plant.elevator - Plant().trim(math.radians(3.0))) > math.radians(0.3)
         ob = Observer(rel)
         for _ in range(100):
             obs = ob.observe(plant.theta, plant.q, math.radians(3.0), plant.elevator)

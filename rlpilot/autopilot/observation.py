@@ -180,8 +180,7 @@ class Observer:
             else:
                 self._update_dist(theta, q, cmd_prev)
                 self.q_prev, self.theta_prev = q, theta
-                dc = self._dist_const
-                u = cmd_prev + self.dist + (dc[1] + dc[2] * theta) / dc[4]
+                u = cmd_prev + self.dist - self._nominal_trim(theta)
             err_deg = (theta_goal - theta) * DEG
             if -s.int_band_deg < err_deg < s.int_band_deg:
                 i = self.integral + err_deg * self.dt
@@ -212,11 +211,7 @@ class Observer:
             c = s.clip
             if layout != "default":
                 self._update_dist(theta, q, cmd_prev)
-            if layout == "default_rel":
-                dc = self._dist_const
-                u = cmd_prev + self.dist + (dc[1] + dc[2] * theta) / dc[4]
-            else:
-                u = cmd_prev
+            u = cmd_prev + self.dist - self._nominal_trim(theta) if layout == "default_rel" else cmd_prev
             vals = (clip(err_deg / s.err_scale_deg, -c, c),
                     clip(q_deg / s.q_scale_deg_s, -c, c),
                     self.integral / s.int_max_deg_s,
@@ -241,6 +236,11 @@ class Observer:
             return np.array(vals, dtype=np.float32)
         return np.stack(np.broadcast_arrays(*vals), axis=1).astype(np.float32)
 
+    def _nominal_trim(self, theta: Number) -> Number:
+        """The nominal model's trim elevator [rad] at ``theta`` (sim.dynamics.trim_elevator)."""
+        _, cm0, cm_a, _, cm_de, _, _ = self._dist_const
+        return -(cm0 + cm_a * theta) / cm_de
+
     def _update_dist(self, theta: Number, q: Number, cmd_prev: Number) -> None:
         """Advance the disturbance estimate by one frame (module docstring). The first
         frame after a reset has no previous q: ``default_dist`` leaves the estimate at 0,
@@ -253,7 +253,7 @@ class Observer:
             if self.q_prev is None:
                 self.servo = cmd_prev
                 if rel:  # assume steady flight at the first frame
-                    self.dist = -(cm0 + cm_a * theta) / cm_de - cmd_prev
+                    self.dist = self._nominal_trim(theta) - cmd_prev
                 return
             e1 = self.servo + (cmd_prev - self.servo) * g
             self.servo = e2 = e1 + (cmd_prev - e1) * g
@@ -270,5 +270,7 @@ class Observer:
         qdot = (q - q_prev) / dt
         r = (qdot / k - cm0 - cm_a * 0.5 * (theta + th_prev) - cm_q * 0.5 * (q + q_prev)) / cm_de \
             - 0.5 * (e1 + e2)
-        steady = -(cm0 + cm_a * theta) / cm_de - cmd_prev if rel else self.dist
-        self.dist = np.where(fresh, steady, self.dist + beta * (r - self.dist))
+        self.dist = self.dist + beta * (r - self.dist)
+        if fresh.any():  # a reset aircraft: default_rel starts at steady flight, default_dist at 0
+            steady = self._nominal_trim(theta) - cmd_prev if rel else 0.0
+            self.dist = np.where(fresh, steady, self.dist)

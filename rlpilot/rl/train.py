@@ -5,7 +5,8 @@ parallel environments (``--n-envs K``) is its synchronous form, which is what we
 
 Presets are data (:data:`TRAIN_PRESETS`): ``seed`` = the thesis' final agent (§5.4/§6.1),
 ``default`` = the best we know (rate action, integral-aware observation with the elevator
-measured from the estimated trim, domain randomisation, CAPS smoothness in the actor loss for the off-policy algorithms).
+measured from the estimated trim, domain randomisation, CAPS smoothness in the actor loss
+for the off-policy algorithms).
 """
 
 from __future__ import annotations
@@ -199,8 +200,8 @@ def evaluate_model(model: Any, meta: dict[str, Any], scenario: str = "nominal",
 
     The score is the nominal bar score (rl/quality.py), +1 unless the nominal bar is met;
     a candidate that meets it is also flown through the ``off_nominal`` scenarios and
-    scores 0.02 × its penalty over all their cases (envelope exits, the share of cases outside the off-nominal
-    bar, the worst settling and SSE beyond it; capped at 20) on top: a checkpoint that
+    scores 0.02 × its penalty over all their cases (envelope exits, the share of cases
+    outside the off-nominal bar, the worst settling and SSE beyond it; capped at 20) on top: a checkpoint that
     meets the nominal bar always ranks above one that does not, and among those the most
     robust one is kept. (Flying only the nominal scenario otherwise keeps an evaluation
     cheap enough to run every 1000 steps.)
