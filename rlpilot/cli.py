@@ -12,6 +12,8 @@ import importlib
 import logging
 import sys
 
+from rlpilot.errors import CliError
+
 VERBS: dict[str, tuple[str, str]] = {
     "sitl": ("rlpilot.sim.sitl", "run the software-in-the-loop simulator process (MAVLink over UDP)"),
     "autopilot": ("rlpilot.autopilot.service", "run the autopilot process: policy (or PID/LQR) behind limits and failsafes"),
@@ -20,10 +22,6 @@ VERBS: dict[str, tuple[str, str]] = {
     "train": ("rlpilot.rl.train", "train a policy with stable-baselines3 and export the policy file"),
     "eval": ("rlpilot.evaluate.cli", "step-response evaluation of controllers (pid, lqr, or a policy file)"),
 }
-
-
-class CliError(Exception):
-    """A user error: printed as one line, exit code 2."""
 
 
 class _Parser(argparse.ArgumentParser):

@@ -59,7 +59,7 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
 
 
 def _cli_error(msg: str):
-    from rlpilot.cli import CliError
+    from rlpilot.errors import CliError
 
     return CliError(msg)
 

@@ -13,7 +13,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from rlpilot.cli import CliError
+from rlpilot.errors import CliError
 
 SCENARIO_CHOICES = ("nominal", "gusty", "perturbed", "turbulent", "all")
 CONTROLLER_HELP = "pid (tuned), pid_seed (the thesis' MATLAB gains), lqr, or a policy file path"

@@ -418,7 +418,7 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from rlpilot.cli import CliError
+    from rlpilot.errors import CliError
 
     for name in ("timesteps", "n_envs", "eval_every"):
         v = getattr(args, name)
