@@ -228,7 +228,11 @@ class PID:
 
 
 def discretise(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Zero-order-hold discretisation of x' = A x + B u at period ``dt``."""
+    """Zero-order-hold discretisation of x' = A x + B u at period ``dt``: the matrix
+    exponential of the block matrix [[A, B], [0, 0]] (what ``scipy.signal.cont2discrete``
+    does for ``method="zoh"``; a test holds them equal). scipy.linalg, not scipy.signal:
+    importing scipy.signal costs the flight computer about 0.5 s at start (it pulls in
+    scipy.stats), for this one call."""
     from scipy.linalg import expm
 
     n, m = a.shape[0], b.shape[1]
@@ -239,6 +243,31 @@ def discretise(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.
     return e[:n, :n], e[:n, n:]
 
 
+def dlqr(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Discrete LQR gain K (u = -K x) of x[k+1] = A x[k] + B u[k] for the cost
+    sum(x'Qx + u'Ru): ``scipy.linalg.solve_discrete_are`` and K = (R + B'PB)^-1 B'PA."""
+    from scipy.linalg import solve_discrete_are
+
+    p = solve_discrete_are(a, b, q, r)
+    return np.linalg.solve(r + b.T @ p @ b, b.T @ p @ a)
+
+
+def with_integrator(a: np.ndarray, b: np.ndarray, dt_s: float | None) -> tuple[np.ndarray, np.ndarray]:
+    """The pitch model augmented with the tracking integral as a third state: its discrete
+    forward-Euler sum (``dt_s``, what the controller runs) or, with ``dt_s`` None, the
+    continuous ∫ (theta - goal) dt."""
+    aa = np.zeros((3, 3))
+    aa[:2, :2] = a
+    ba = np.zeros((3, 1))
+    ba[:2] = b
+    if dt_s is None:
+        aa[2, 0] = 1.0
+    else:
+        aa[2, 0] = dt_s
+        aa[2, 2] = 1.0
+    return aa, ba
+
+
 def lqr_gain(params: PlantParams, dt_s: float, q_weights=LQR_Q, r_weight: float = LQR_R,
              discrete: bool = True) -> np.ndarray:
     """LQR gain K (shape (3,)) on x = (theta - goal, q, ∫(theta - goal) dt).
@@ -246,9 +275,9 @@ def lqr_gain(params: PlantParams, dt_s: float, q_weights=LQR_Q, r_weight: float 
     The plant is :func:`~rlpilot.sim.dynamics.linearised` (exact: the pure-pitch model is
     linear) around the trim of the goal. ``discrete`` (default) solves the discrete
     Riccati equation of the ZOH model at ``dt_s`` with the integrator as the forward-Euler
-    sum the controller actually runs; otherwise the continuous one.
+    sum the controller actually runs (:func:`dlqr`); otherwise the continuous one.
     """
-    from scipy.linalg import solve_continuous_are, solve_discrete_are
+    from scipy.linalg import solve_continuous_are
 
     a, b, _ = linearised(params)
     qm = np.diag(np.asarray(q_weights, dtype=float))
@@ -256,21 +285,10 @@ def lqr_gain(params: PlantParams, dt_s: float, q_weights=LQR_Q, r_weight: float 
     if qm.shape != (3, 3) or np.any(np.diag(qm) < 0) or not r_weight > 0:
         raise ValueError(f"expected 3 weights >= 0 and r > 0, got {q_weights!r}, {r_weight!r}")
     if discrete:
-        ad, bd = discretise(a, b, dt_s)
-        aa = np.zeros((3, 3))
-        aa[:2, :2] = ad
-        aa[2, 0] = dt_s
-        aa[2, 2] = 1.0
-        ba = np.zeros((3, 1))
-        ba[:2] = bd
-        p = solve_discrete_are(aa, ba, qm, rm)
-        k = np.linalg.solve(rm + ba.T @ p @ ba, ba.T @ p @ aa)
+        aa, ba = with_integrator(*discretise(a, b, dt_s), dt_s)
+        k = dlqr(aa, ba, qm, rm)
     else:
-        aa = np.zeros((3, 3))
-        aa[:2, :2] = a
-        aa[2, 0] = 1.0
-        ba = np.zeros((3, 1))
-        ba[:2] = b
+        aa, ba = with_integrator(a, b, None)
         p = solve_continuous_are(aa, ba, qm, rm)
         k = np.linalg.solve(rm, ba.T @ p)
     return k.ravel()
@@ -328,13 +346,7 @@ class LQR:
         """Eigenvalues of the discrete closed loop (inside the unit circle when stable)."""
         a, b, _ = linearised(self.design.params)
         dt = self.design.dt_s
-        ad, bd = discretise(a, b, dt)
-        aa = np.zeros((3, 3))
-        aa[:2, :2] = ad
-        aa[2, 0] = dt
-        aa[2, 2] = 1.0
-        ba = np.zeros((3, 1))
-        ba[:2] = bd
+        aa, ba = with_integrator(*discretise(a, b, dt), dt)
         return np.linalg.eigvals(aa - ba @ self.gain[None, :])
 
     def reset(self) -> None:

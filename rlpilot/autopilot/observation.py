@@ -51,6 +51,7 @@ from typing import Any
 import numpy as np
 
 from rlpilot.sim.actuator import clip
+from rlpilot.sim.dynamics import PlantParams, trim_elevator
 
 Number = Any
 
@@ -69,8 +70,6 @@ MODEL_LAYOUTS = ("default_dist", "default_rel")
 
 def nominal_model() -> tuple[float, float, float, float, float]:
     """(k [1/s^2], cm0, cm_alpha, cm_q_eff, cm_de) of the shipped aircraft."""
-    from rlpilot.sim.dynamics import PlantParams
-
     p = PlantParams.from_config()
     return (float(p.k_per_s2), float(p.cm0), float(p.cm_alpha), float(p.cm_q_eff), float(p.cm_de))
 
@@ -154,6 +153,7 @@ class Observer:
             tau, lag = spec.dist_tau_s, spec.dist_lag_s
             self._dist_const = (*spec.model, dt_s / (tau + dt_s),
                                 1.0 - math.exp(-0.5 * dt_s / lag) if lag > 0 else 1.0)
+            self._model = PlantParams(*spec.model)  # the policy's nominal model (for its trim)
         self.reset()
 
     def reset(self, mask: Any = None) -> None:
@@ -237,9 +237,8 @@ class Observer:
         return np.stack(np.broadcast_arrays(*vals), axis=1).astype(np.float32)
 
     def _nominal_trim(self, theta: Number) -> Number:
-        """The nominal model's trim elevator [rad] at ``theta`` (sim.dynamics.trim_elevator)."""
-        _, cm0, cm_a, _, cm_de, _, _ = self._dist_const
-        return -(cm0 + cm_a * theta) / cm_de
+        """The nominal model's trim elevator [rad] at ``theta``."""
+        return trim_elevator(theta, self._model)
 
     def _update_dist(self, theta: Number, q: Number, cmd_prev: Number) -> None:
         """Advance the disturbance estimate by one frame (module docstring). The first

@@ -111,7 +111,7 @@ def _wrote(png, payload: dict, text: list, as_json: bool) -> None:
 
 def main(args: argparse.Namespace) -> int:
     from rlpilot.evaluate import report
-    from rlpilot.rl import quality  # plain arithmetic on the summaries: no SB3, no torch
+    from rlpilot.evaluate import quality  # plain arithmetic on the summaries: no SB3, no torch
     from rlpilot.evaluate.runner import run_scenario, summarise
     from rlpilot.evaluate.scenarios import SCENARIOS, get_scenario
     from rlpilot.sim.aircraft import ConfigError, default_config, load_config

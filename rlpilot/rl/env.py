@@ -57,7 +57,8 @@ from rlpilot.autopilot.observation import Observer
 from rlpilot.rl.reward import RewardInputs, compute_reward, get_reward
 from rlpilot.rl.task import TaskConfig, get_task
 from rlpilot.sim.aircraft import AircraftConfig, default_config
-from rlpilot.sim.disturbance import GustConfig, NoiseConfig
+from rlpilot.sim.disturbance import (GustConfig, NoiseConfig, draw_aero_corner, draw_aero_scale,
+                                     sensor_noise)
 from rlpilot.sim.plant import Plant
 
 RAD = math.pi / 180.0
@@ -108,15 +109,15 @@ def sample_episode(task: TaskConfig, rng: np.random.Generator, options: dict | N
     if "q_deg_s" in opts:
         q0 = float(opts["q_deg_s"]) * RAD
     nominal = bool(opts.get("nominal", False)) or "theta_goal_deg" in opts
-    p = task.aero_pct / 100.0
-    if nominal or p == 0:
+    pct = task.aero_pct
+    if nominal or pct == 0:
         scale = (1.0, 1.0, 1.0, 1.0)
     else:
-        scale = tuple(float(x) for x in 1.0 + rng.uniform(-p, p, 4))
-    corner = (not nominal and p > 0 and task.aero_corner_prob > 0
+        scale = draw_aero_scale(rng, pct)
+    corner = (not nominal and pct > 0 and task.aero_corner_prob > 0
               and rng.uniform() < task.aero_corner_prob)
     if corner:  # a worst case: every coefficient at ±aero_pct, the longest servo lag
-        scale = tuple(float(x) for x in 1.0 + p * rng.choice((-1.0, 1.0), 4))
+        scale = draw_aero_corner(rng, pct)
     lag = 0.0 if nominal else float(rng.uniform(*task.lag_s_range))
     if corner:
         lag = float(task.lag_s_range[1])
@@ -241,13 +242,8 @@ class PitchEnv(gym.Env):
     # -- helpers ---------------------------------------------------------------------------
     def _observe(self) -> np.ndarray:
         p = self.plant
-        theta, q = p.theta, p.q
-        nz = self.noise
-        if nz.theta_deg > 0 or nz.q_deg_s > 0:
-            n1, n2 = self.np_random.standard_normal(2)
-            theta += nz.theta_deg * RAD * float(n1)
-            q += nz.q_deg_s * RAD * float(n2)
-        return self.observer.observe(theta, q, self.goal, self.cmd)
+        nt, nq = sensor_noise(self.noise, self.np_random)
+        return self.observer.observe(p.theta + nt, p.q + nq, self.goal, self.cmd)
 
     def _info(self) -> dict[str, float]:
         p = self.plant

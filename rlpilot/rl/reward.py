@@ -41,6 +41,8 @@ from typing import Any
 
 import numpy as np
 
+from rlpilot.autopilot.classical import SEED_GAINS
+
 Number = Any
 
 BLOCKS = ("quad_err", "quad_q", "quad_qdot", "abs_err", "bonus", "penalty", "inside",
@@ -48,7 +50,6 @@ BLOCKS = ("quad_err", "quad_q", "quad_qdot", "abs_err", "bonus", "penalty", "ins
           "overshoot", "overshoot_rel")
 PARAM_BLOCKS = {"bonus": 1.0, "penalty": 3.0, "inside": 0.1, "overshoot_rel": 0.5}
 DEG = 180.0 / math.pi
-SEED_PID = (0.9059, 0.2738, 0.4407)  # Kp, Ki, Kd from the seed (MATLAB PID tuner)
 
 
 @dataclass(frozen=True)
@@ -193,7 +194,7 @@ def compute_reward(spec: RewardSpec, x: RewardInputs) -> Number:
         elif b == "action_sq":
             v = -(x.action * x.action)
         elif b == "pid":
-            kp, ki, kd = SEED_PID
+            kp, ki, kd = SEED_GAINS  # the thesis' PID (autopilot.classical)
             pid = -(kp * x.err + ki * x.err_integral) + kd * x.q
             v = -_abs((pid - x.cmd) * s)
         elif b == "gaussian":

@@ -18,9 +18,8 @@ from rlpilot.autopilot.observation import Observer
 from rlpilot.rl.env import sample_episode, setup_task, step_sign
 from rlpilot.rl.reward import RewardInputs, compute_reward
 from rlpilot.rl.task import TaskConfig
-from rlpilot.sim.actuator import ServoParams
 from rlpilot.sim.aircraft import AircraftConfig
-from rlpilot.sim.dynamics import PlantParams, trim_elevator
+from rlpilot.sim.disturbance import NoiseConfig, sensor_noise
 from rlpilot.sim.plant import Plant
 
 RAD = math.pi / 180.0
@@ -44,11 +43,9 @@ class PitchVecEnv(VecEnv):
         self.plant = Plant(self.aircraft, n=n, rng=self.noise_rng)
         self.observer = Observer(spec, self.dt, n=n)
         self.env_limit = self.task.envelope_deg * RAD
-        self.aero = np.ones((n, 4))
-        self.lag = np.zeros(n)
-        self.sigma = np.zeros(n)
-        self.noise_t = np.zeros(n)
-        self.noise_q = np.zeros(n)
+        self.noise_theta_deg = np.zeros(n)  # per-env sensor noise, set at each env's reset
+        self.noise_q_deg_s = np.zeros(n)
+        self.noise = NoiseConfig(self.noise_theta_deg, self.noise_q_deg_s)  # views of the two
         self.goal = np.zeros(n)
         self.goal2 = np.zeros(n)
         self.change_step = np.full(n, -1)
@@ -62,31 +59,15 @@ class PitchVecEnv(VecEnv):
 
     # -- episode bookkeeping ----------------------------------------------------------------
     def _reset_envs(self, idx: np.ndarray) -> None:
-        theta0 = self.plant.theta.copy()
-        q0 = self.plant.q.copy()
-        for i in idx:
-            ep = sample_episode(self.task, self.rngs[i])
-            self.aero[i] = ep.aero_scale
-            self.lag[i] = ep.lag_s
-            self.sigma[i] = ep.gust_sigma_m_s
-            self.noise_t[i] = ep.noise.theta_deg * RAD
-            self.noise_q[i] = ep.noise.q_deg_s * RAD
+        eps = [sample_episode(self.task, self.rngs[i]) for i in idx]
+        for i, ep in zip(idx, eps):
+            self.noise_theta_deg[i] = ep.noise.theta_deg
+            self.noise_q_deg_s[i] = ep.noise.q_deg_s
             self.goal[i], self.goal2[i], self.change_step[i] = ep.goal, ep.goal2, ep.change_step
-            theta0[i], q0[i] = ep.theta0, ep.q0
         pl = self.plant
-        pl.params = PlantParams.from_config(self.aircraft, self.aero)
-        pl.servo = ServoParams.from_actuator(self.aircraft.actuator, pl.h, self.lag)
-        g = pl.gust
-        g.b = self.sigma * math.sqrt(1.0 - g.a * g.a)
-        g.enabled = bool(np.any(self.sigma > 0))
-        if not isinstance(g.w, np.ndarray):
-            g.w = np.zeros(self.num_envs)
-        g.w[idx] = self.sigma[idx] * self.noise_rng.standard_normal(len(idx))
-        pl.theta[idx] = theta0[idx]
-        pl.q[idx] = q0[idx]
-        trim = trim_elevator(pl.theta, pl.params)
-        pl.elevator[idx] = np.clip(trim[idx], -pl.servo.limit_rad, pl.servo.limit_rad)
-        pl.alpha_gust = g.w / g.airspeed
+        pl.reset_some(idx, [ep.theta0 for ep in eps], [ep.q0 for ep in eps],
+                      aero_scale=[ep.aero_scale for ep in eps], lag_s=[ep.lag_s for ep in eps],
+                      gust_sigma_m_s=[ep.gust_sigma_m_s for ep in eps])
         self.cmd[idx] = pl.elevator[idx]
         self.step_sign[idx] = step_sign(self.goal[idx], pl.theta[idx])
         self.step_size[idx] = np.abs(self.goal[idx] - pl.theta[idx])
@@ -99,10 +80,8 @@ class PitchVecEnv(VecEnv):
 
     def _observe(self) -> np.ndarray:
         pl = self.plant
-        n = self.num_envs
-        theta = pl.theta + self.noise_t * self.noise_rng.standard_normal(n)
-        q = pl.q + self.noise_q * self.noise_rng.standard_normal(n)
-        return self.observer.observe(theta, q, self.goal, self.cmd)
+        nt, nq = sensor_noise(self.noise, self.noise_rng, self.num_envs)
+        return self.observer.observe(pl.theta + nt, pl.q + nq, self.goal, self.cmd)
 
     # -- VecEnv API -------------------------------------------------------------------------
     def reset(self) -> np.ndarray:

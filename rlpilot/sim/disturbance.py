@@ -23,6 +23,8 @@ import numpy as np
 
 Number = Any
 
+RAD = math.pi / 180.0
+
 
 @dataclass(frozen=True)
 class GustConfig:
@@ -46,7 +48,11 @@ class NoiseConfig:
 
     @property
     def enabled(self) -> bool:
-        return self.theta_deg > 0 or self.q_deg_s > 0
+        """True if any aircraft is noisy (the fields may be per-aircraft arrays)."""
+        t, q = self.theta_deg, self.q_deg_s
+        if type(t) is float and type(q) is float:
+            return t > 0 or q > 0
+        return bool(np.any(np.asarray(t) > 0) or np.any(np.asarray(q) > 0))
 
 
 #: Intensities of the low-altitude turbulence model of MIL-F-8785C / MIL-HDBK-1797
@@ -68,23 +74,46 @@ NOISE_PRESETS = {
 
 
 class GustProcess:
-    """Vertical gust state for one aircraft (shape ``()``) or a batch (shape ``(n,)``)."""
+    """Vertical gust state for one aircraft (shape ``()``) or a batch (shape ``(n,)``).
+
+    For a batch, ``cfg.sigma_m_s`` may be a per-aircraft array and :meth:`reset` redraws
+    the gusts of some aircraft with new intensities (the batched env's episode resets).
+    """
 
     def __init__(self, cfg: GustConfig, airspeed_m_s: float, dt_s: float,
                  rng: np.random.Generator, n: int | None = None):
         self.cfg = cfg
         self.airspeed = airspeed_m_s
         self.a = math.exp(-airspeed_m_s * dt_s / cfg.length_scale_m)
-        self.b = cfg.sigma_m_s * math.sqrt(1.0 - self.a * self.a)
         self.rng = rng
         self.n = n
-        self.enabled = cfg.enabled
+        self._set_sigma(cfg.sigma_m_s)
         self.w = self._draw() * cfg.sigma_m_s if self.enabled else (0.0 if n is None else np.zeros(n))
+
+    def _set_sigma(self, sigma_m_s: Number) -> None:
+        self.sigma = sigma_m_s
+        self.b = sigma_m_s * math.sqrt(1.0 - self.a * self.a)
+        self.enabled = bool(np.any(np.asarray(sigma_m_s) > 0))
 
     def _draw(self) -> Number:
         if self.n is None:
             return float(self.rng.standard_normal())
         return self.rng.standard_normal(self.n)
+
+    def reset(self, idx: np.ndarray, sigma_m_s: Any) -> None:
+        """Batch only: aircraft ``idx`` start a new gust history with intensities
+        ``sigma_m_s`` (one per index), drawn from the stationary distribution; the others
+        go on. Always draws ``len(idx)`` normals (so the stream does not depend on which
+        aircraft have gusts)."""
+        if self.n is None:
+            raise ValueError("expected a batched gust process (n aircraft) for reset(idx, ...)")
+        idx = np.asarray(idx)
+        sigma = np.broadcast_to(np.asarray(self.sigma, dtype=float), (self.n,)).copy()
+        sigma[idx] = sigma_m_s
+        self._set_sigma(sigma)
+        if not isinstance(self.w, np.ndarray):
+            self.w = np.zeros(self.n)
+        self.w[idx] = sigma[idx] * self.rng.standard_normal(len(idx))
 
     def alpha(self) -> Number:
         """Current gust angle of attack [rad]."""
@@ -99,14 +128,21 @@ class GustProcess:
 
 def sensor_noise(cfg: NoiseConfig, rng: np.random.Generator, n: int | None = None
                  ) -> tuple[Number, Number]:
-    """(theta noise [rad], q noise [rad/s]) for one measurement."""
-    if not cfg.enabled:
-        return (0.0, 0.0) if n is None else (np.zeros(n), np.zeros(n))
+    """(theta noise [rad], q noise [rad/s]) for one measurement of one aircraft (``n`` None)
+    or a batch of ``n``.
+
+    One aircraft: no draw when the noise is off, else two normals (theta, then q). A batch
+    (``cfg`` fields may be per-aircraft arrays) always draws ``n`` normals for theta, then
+    ``n`` for q, whatever the intensities, so the stream does not depend on them.
+    """
     if n is None:
+        if not cfg.enabled:
+            return 0.0, 0.0
         a, b = rng.standard_normal(2)
         return math.radians(cfg.theta_deg) * float(a), math.radians(cfg.q_deg_s) * float(b)
-    return (math.radians(cfg.theta_deg) * rng.standard_normal(n),
-            math.radians(cfg.q_deg_s) * rng.standard_normal(n))
+    theta_rad = np.asarray(cfg.theta_deg, dtype=float) * RAD
+    q_rad_s = np.asarray(cfg.q_deg_s, dtype=float) * RAD
+    return theta_rad * rng.standard_normal(n), q_rad_s * rng.standard_normal(n)
 
 
 def draw_aero_scale(rng: np.random.Generator, percent: float, n: int | None = None) -> Number:
@@ -114,6 +150,13 @@ def draw_aero_scale(rng: np.random.Generator, percent: float, n: int | None = No
 
     Returns a tuple of 4 floats, or an (n, 4) array for a batch.
     """
+    p = percent / 100.0
     if n is None:
-        return tuple(float(x) for x in 1.0 + rng.uniform(-percent, percent, 4) / 100.0)
-    return 1.0 + rng.uniform(-percent, percent, (n, 4)) / 100.0
+        return tuple(float(x) for x in 1.0 + rng.uniform(-p, p, 4))
+    return 1.0 + rng.uniform(-p, p, (n, 4))
+
+
+def draw_aero_corner(rng: np.random.Generator, percent: float) -> tuple[float, float, float, float]:
+    """A corner of the randomisation box: every coefficient at 1 ± percent/100 (random signs)."""
+    p = percent / 100.0
+    return tuple(float(x) for x in 1.0 + p * rng.choice((-1.0, 1.0), 4))

@@ -108,6 +108,18 @@ def trim_elevator(theta: Number, p: PlantParams) -> Number:
     return -(p.cm0 + p.cm_alpha * theta) / p.cm_de
 
 
+def nominal_trim(cfg: AircraftConfig | None = None) -> Callable[[Number], Number]:
+    """The flight computer's trim law, ``theta`` [rad] -> elevator [rad]: :func:`trim_elevator`
+    on the *nominal* model of ``cfg`` (default: the shipped aircraft).
+
+    A flight computer cannot know the true plant, so the autopilot service, the env and
+    ``rlpilot eval`` all start the controller's previous command from this (while the
+    simulated servo starts at the true plant's trim, :meth:`rlpilot.sim.plant.Plant.reset`).
+    """
+    p = PlantParams.from_config(cfg)
+    return lambda theta: trim_elevator(theta, p)
+
+
 def linearised(p: PlantParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Continuous model x' = A x + B de + c with x = (theta, q) (exact: the model is linear)."""
     a = np.array([[0.0, 1.0], [p.k_per_s2 * p.cm_alpha, p.k_per_s2 * p.cm_q_eff]])

@@ -85,6 +85,10 @@ class Plant:
     def configure(self, aero_scale: Number = 1.0, lag_s: Number | None = None,
                   gust: GustConfig | None = None) -> None:
         """Set per-episode plant variations (aero scale, servo lag, gust process)."""
+        if self.n is not None:  # per-aircraft variations, kept for reset_some()
+            self.aero_scale = np.broadcast_to(np.asarray(aero_scale, dtype=float), (self.n, 4)).copy()
+            lag = self.cfg.actuator.lag_s if lag_s is None else lag_s
+            self.lag_s = np.broadcast_to(np.asarray(lag, dtype=float), (self.n,)).copy()
         self.params = PlantParams.from_config(self.cfg, aero_scale)
         self.servo = ServoParams.from_actuator(self.cfg.actuator, self.h, lag_s)
         self.gust_cfg = gust or GustConfig()
@@ -116,6 +120,29 @@ class Plant:
         self.theta, self.q, self.elevator = theta, q, elevator
         self.alpha_gust = self.gust.alpha()
         self.steps = 0
+
+    def reset_some(self, idx: Any, theta: Any, q: Any, aero_scale: Any = 1.0, lag_s: Any = 0.0,
+                   gust_sigma_m_s: Any = 0.0) -> None:
+        """Batch only: start aircraft ``idx`` again, the others fly on.
+
+        Aircraft ``idx`` get the pitch ``theta`` [rad], rate ``q`` [rad/s], moment
+        coefficient scales ``aero_scale`` (4 per aircraft, as :meth:`configure`), servo lag
+        ``lag_s`` [s] and gust intensity ``gust_sigma_m_s`` (a fresh gust history); their
+        servo starts at their own trim of ``theta`` (saturated). ``steps`` is left as is.
+        """
+        if self.n is None:
+            raise ValueError("expected a batched plant (n aircraft) for reset_some(); use reset()")
+        idx = np.asarray(idx)
+        self.aero_scale[idx] = aero_scale
+        self.lag_s[idx] = lag_s
+        self.params = PlantParams.from_config(self.cfg, self.aero_scale)
+        self.servo = ServoParams.from_actuator(self.cfg.actuator, self.h, self.lag_s)
+        self.gust.reset(idx, gust_sigma_m_s)
+        self.theta[idx] = theta
+        self.q[idx] = q
+        trim = self.trim(self.theta)
+        self.elevator[idx] = np.clip(trim[idx], -self.servo.limit_rad, self.servo.limit_rad)
+        self.alpha_gust = self.gust.alpha()
 
     @property
     def time_s(self) -> float:
