@@ -42,7 +42,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from rlpilot.viz.recorder import _port_open
 
-    exe = viz._rerun_executable()
+    exe = viz.rerun_executable()
     if exe is None:
         print("error: the rerun viewer executable was not found", file=sys.stderr)
         return 1

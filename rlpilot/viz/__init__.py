@@ -150,9 +150,9 @@ def rerun_args_for_child(args: argparse.Namespace, *, save_path: str | None = No
     return out
 
 
-def _viewer_unavailable_reason(executable: str | None = None) -> str | None:
+def viewer_unavailable_reason(executable: str | None = None) -> str | None:
     """Why a viewer window cannot start here, or None if it may (checked before spawning)."""
-    exe = executable or _rerun_executable()
+    exe = executable or rerun_executable()
     if not exe:
         return "the `rerun` viewer executable is not on PATH"
     if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY")
@@ -161,7 +161,7 @@ def _viewer_unavailable_reason(executable: str | None = None) -> str | None:
     return None
 
 
-def _rerun_executable() -> str | None:
+def rerun_executable() -> str | None:
     """The Rerun CLI/viewer binary: the one shipped with rerun-sdk (``rerun_cli``, same
     version as the SDK, run directly rather than through its Python wrapper), else ``rerun``
     on PATH, else next to this interpreter (a venv's bin/)."""

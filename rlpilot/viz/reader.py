@@ -105,7 +105,7 @@ def read_recording(path: str | os.PathLike[str], *, recording_id: str | None = N
 
 def rerun_cli() -> str:
     """Path of the ``rerun`` CLI (PATH, else next to this interpreter)."""
-    exe = _v._rerun_executable()
+    exe = _v.rerun_executable()
     if exe is None:
         raise FileNotFoundError("expected the `rerun` CLI (from rerun-sdk) on PATH or next "
                                 "to the Python interpreter, found none")

@@ -152,8 +152,8 @@ class Recorder:
         names: list[str] = []
         urls: list[str] = []
         if spawn:
-            exe = _v._rerun_executable()
-            reason = _v._viewer_unavailable_reason(exe)
+            exe = _v.rerun_executable()
+            reason = _v.viewer_unavailable_reason(exe)
             if reason is None:
                 reason = spawn_viewer(exe, port)
             if reason is None:
