@@ -1,7 +1,8 @@
 """The policy file: an actor network plus everything needed to fly it.
 
-Format (``.pt``, written with ``torch.save``, read with ``torch.load(weights_only=True)``,
-so loading never unpickles code)::
+Format (``.pt``, written with ``torch.save``; read without torch by an allow-list
+unpickler, :mod:`rlpilot.autopilot.torch_archive`, and also readable by
+``torch.load(weights_only=True)``; loading never unpickles code)::
 
     {
       "format": "rlpilot-policy", "version": 1,
@@ -12,18 +13,22 @@ so loading never unpickles code)::
 
 The actor is a plain MLP: ``layers`` in the meta lists each linear layer's activation
 (``relu``/``tanh``/``none``) and ``output`` says how the last layer maps to [-1, 1]
-(``tanh`` for DDPG/TD3/SAC, ``clip`` for PPO/A2C). The forward pass is numpy: the
-autopilot and ``rlpilot eval`` need neither torch's autograd nor stable-baselines3.
+(``tanh`` for DDPG/TD3/SAC, ``clip`` for PPO/A2C). Loading and the forward pass are
+numpy: the autopilot and ``rlpilot eval`` import neither torch nor stable-baselines3
+(``import torch`` alone costs about a second; the flight computer starts faster).
+Writing (:func:`save_policy`) uses torch, which training has anyway.
+
+The shipped policies are package data (``rlpilot/data/policies``): :func:`shipped_policy`.
 """
 
 from __future__ import annotations
 
 import hashlib
-import io
 import json
 import math
-import zipfile
+import stat
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -32,11 +37,13 @@ import numpy as np
 from rlpilot.autopilot.controllers import Measurement
 from rlpilot.autopilot.limits import ActionSpec, ElevatorLimits
 from rlpilot.autopilot.observation import ObservationSpec, Observer
+from rlpilot.autopilot.policy_meta import ACTIVATIONS, MAX_WIDTH, OUTPUTS, check_meta, parse_meta
+from rlpilot.autopilot.torch_archive import MAX_FILE_BYTES, ArchiveError, Tensor, read_torch_archive
 
 FORMAT = "rlpilot-policy"
 VERSION = 1
-ACTIVATIONS = ("relu", "tanh", "none")
-OUTPUTS = ("tanh", "clip")
+__all__ = ["ACTIVATIONS", "OUTPUTS", "Policy", "PolicyController", "PolicyFileError", "load_policy",
+           "content_hash", "save_policy", "shipped_policy", "shipped_policies"]
 
 
 class PolicyFileError(ValueError):
@@ -66,6 +73,13 @@ class Policy:
         a = self.meta["action"]
         return ElevatorLimits.from_degrees(a["limit_deg"], a["rate_limit_deg_s"], a["dt_s"])
 
+    @property
+    def goal_range_deg(self) -> tuple[float, float] | None:
+        """The pitch goals [deg] (low, high) the policy was trained on, or None if the file
+        does not say (a checked ``[low, high]`` with low < high, each within ±90°)."""
+        g = self.meta.get("task", {}).get("goal_range_deg")
+        return None if g is None else (float(g[0]), float(g[1]))
+
     def act(self, obs: np.ndarray) -> np.ndarray:
         """Deterministic action(s) for one observation (d,) or a batch (n, d)."""
         x = np.asarray(obs, dtype=np.float32)
@@ -80,7 +94,9 @@ class Policy:
         return np.clip(x, -1.0, 1.0)
 
 
-def _digest(meta_text: str, tensors: dict[str, np.ndarray]) -> str:
+def content_hash(meta_text: str, tensors: dict[str, np.ndarray]) -> str:
+    """The sha256 a policy file carries: over the meta text and every tensor's name, shape
+    and float32 bytes, in name order."""
     h = hashlib.sha256(meta_text.encode("utf-8"))
     for name in sorted(tensors):
         arr = np.ascontiguousarray(tensors[name], dtype=np.float32)
@@ -88,6 +104,9 @@ def _digest(meta_text: str, tensors: dict[str, np.ndarray]) -> str:
         h.update(str(arr.shape).encode("ascii"))
         h.update(arr.tobytes())
     return h.hexdigest()
+
+
+_digest = content_hash  # the old private name (rlpilot/rl/export.py still imports it)
 
 
 def save_policy(path: str | Path, weights: list[tuple[np.ndarray, np.ndarray]],
@@ -105,7 +124,7 @@ def save_policy(path: str | Path, weights: list[tuple[np.ndarray, np.ndarray]],
     for i, (w, b) in enumerate(weights):
         tensors[f"{i}.weight"] = np.asarray(w, dtype=np.float32)
         tensors[f"{i}.bias"] = np.asarray(b, dtype=np.float32)
-    digest = _digest(meta_text, tensors)
+    digest = content_hash(meta_text, tensors)
     blob = {
         "format": FORMAT,
         "version": VERSION,
@@ -121,63 +140,66 @@ def save_policy(path: str | Path, weights: list[tuple[np.ndarray, np.ndarray]],
     return digest
 
 
-def load_policy(path: str | Path, expect_obs: ObservationSpec | None = None) -> Policy:
-    """Load and verify a policy file; any problem is a :class:`PolicyFileError` (one line)."""
-    import torch
+def load_policy(path: str | Path, expect_obs: ObservationSpec | None = None,
+                expect_limits: ElevatorLimits | None = None) -> Policy:
+    """Load and verify a policy file; any problem is a :class:`PolicyFileError` (one line).
 
+    Reads the torch archive without torch (:mod:`rlpilot.autopilot.torch_archive`: size
+    caps on disk and decompressed, an allow-list unpickler), checks the content hash, that
+    every weight is finite and every meta value typed and in range. ``expect_obs`` and
+    ``expect_limits``, when given, must equal the policy's (the error shows both sides)."""
     p = Path(path)
-    if not p.is_file():
-        raise PolicyFileError(f"expected a policy file, got no file at {str(p)!r}")
     try:
-        raw = p.read_bytes()
+        st = p.stat()
+    except OSError:
+        st = None
+    if st is None or not stat.S_ISREG(st.st_mode):
+        raise PolicyFileError(f"expected a policy file, got no file at {str(p)!r}")
+    if st.st_size > MAX_FILE_BYTES:
+        raise PolicyFileError(f"{p}: expected a policy file of at most {MAX_FILE_BYTES >> 20} MiB, "
+                              f"got {st.st_size} bytes; not read")
+    try:
+        with open(p, "rb") as f:
+            blob = read_torch_archive(f)
     except OSError as exc:
         raise PolicyFileError(f"{p}: cannot read the policy file ({exc.strerror})") from None
-    if not raw.startswith(b"PK\x03\x04"):
-        raise PolicyFileError(f"{p}: expected an rlpilot policy file (a torch zip archive), "
-                              f"got {len(raw)} bytes that are not one")
-    try:
-        blob = torch.load(io.BytesIO(raw), weights_only=True, map_location="cpu")
-    except (RuntimeError, EOFError, OSError, ValueError, zipfile.BadZipFile, KeyError) as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        first = first.split(". ")[0].rstrip(".")  # torch's first sentence, not a cut word
-        raise PolicyFileError(
-            f"{p}: expected an rlpilot policy file, got an unreadable (corrupt or truncated) "
-            f"torch archive ({first[:100]})") from None
-    except Exception as exc:  # the weights-only unpickler refuses code objects etc.
-        name = type(exc).__name__
-        raise PolicyFileError(f"{p}: expected only tensors and plain data, got objects the "
-                              f"weights-only loader refuses ({name}); not loaded") from None
+    except ArchiveError as exc:
+        raise PolicyFileError(f"{p}: expected an rlpilot policy file; {exc}") from None
     if not isinstance(blob, dict) or blob.get("format") != FORMAT:
         got = blob.get("format") if isinstance(blob, dict) else type(blob).__name__
-        raise PolicyFileError(f"{p}: expected format {FORMAT!r}, got {got!r}")
+        raise PolicyFileError(f"{p}: expected format {FORMAT!r}, got {got!r:.60}")
     if blob.get("version") != VERSION:
-        raise PolicyFileError(f"{p}: expected policy format version {VERSION}, got {blob.get('version')!r}")
+        raise PolicyFileError(f"{p}: expected policy format version {VERSION}, got {blob.get('version')!r:.40}")
     meta_text, tensors_t, digest = blob.get("meta"), blob.get("tensors"), blob.get("sha256")
     if not isinstance(meta_text, str) or not isinstance(tensors_t, dict) or not isinstance(digest, str):
-        raise PolicyFileError(f"{p}: expected meta, tensors and sha256 entries, got {sorted(blob)}")
-    try:
-        tensors = {k: v.detach().cpu().numpy().astype(np.float32) for k, v in tensors_t.items()}
-    except AttributeError:
-        raise PolicyFileError(f"{p}: expected tensors, got non-tensor entries") from None
-    actual = _digest(meta_text, tensors)
+        raise PolicyFileError(f"{p}: expected meta, tensors and sha256 entries, got {sorted(map(str, blob))}"[:300])
+    tensors: dict[str, np.ndarray] = {}
+    for name, t in tensors_t.items():
+        if not isinstance(name, str) or not isinstance(t, Tensor):
+            raise PolicyFileError(f"{p}: expected tensors named by strings, got {name!r:.40}: "
+                                  f"{type(t).__name__}")
+        tensors[name] = t.array
+    actual = content_hash(meta_text, tensors)
     if actual != digest:
         raise PolicyFileError(f"{p}: content hash mismatch: file says {digest[:12]}, content is {actual[:12]}")
+    for name, arr in sorted(tensors.items()):
+        bad = int(arr.size - np.count_nonzero(np.isfinite(arr)))
+        if bad:
+            raise PolicyFileError(f"{p}: tensor {name!r:.40}: expected finite weights, got {bad} "
+                                  f"NaN or infinite value(s) of {arr.size}")
     try:
-        meta = json.loads(meta_text)
-        activations = list(meta["layers"])
-        output = meta["output"]
+        meta = parse_meta(meta_text)
+        check_meta(meta)
         obs = ObservationSpec.from_dict(meta["observation"])
-        ActionSpec(meta["action"]["mode"])
-    except (ValueError, KeyError, TypeError) as exc:
-        raise PolicyFileError(f"{p}: metadata incomplete or invalid ({exc})") from None
-    if output not in OUTPUTS or any(a not in ACTIVATIONS for a in activations):
-        raise PolicyFileError(f"{p}: expected activations in {ACTIVATIONS} and output in {OUTPUTS}, "
-                              f"got {activations} / {output!r}")
+    except ValueError as exc:  # MetaError, or the spec's own checks
+        raise PolicyFileError(f"{p}: {exc}") from None
+    activations, output = list(meta["layers"]), meta["output"]
     weights = []
     in_dim = obs.size
     for i in range(len(activations)):
         w, b = tensors.get(f"{i}.weight"), tensors.get(f"{i}.bias")
-        if w is None or b is None or w.ndim != 2 or b.shape != (w.shape[0],) or w.shape[1] != in_dim:
+        if w is None or b is None or w.ndim != 2 or b.shape != (w.shape[0],) or w.shape[1] != in_dim \
+                or not 1 <= w.shape[0] <= MAX_WIDTH:
             raise PolicyFileError(
                 f"{p}: layer {i}: expected weight (?, {in_dim}) and matching bias, got "
                 f"{None if w is None else tuple(w.shape)} / {None if b is None else tuple(b.shape)}")
@@ -185,10 +207,43 @@ def load_policy(path: str | Path, expect_obs: ObservationSpec | None = None) -> 
         in_dim = w.shape[0]
     if in_dim != 1:
         raise PolicyFileError(f"{p}: expected a 1-dimensional action, got {in_dim}")
+    extra = sorted(set(tensors) - {f"{i}.{k}" for i in range(len(weights)) for k in ("weight", "bias")})
+    if extra:
+        raise PolicyFileError(f"{p}: expected one weight and bias per layer, got an extra tensor {extra[0]!r:.40}")
     if expect_obs is not None and expect_obs != obs:
         raise PolicyFileError(f"{p}: observation mismatch: env has {expect_obs.to_dict()}, "
                               f"policy has {obs.to_dict()}")
-    return Policy(weights, activations, output, meta, digest)
+    policy = Policy(weights, activations, output, meta, digest)
+    if expect_limits is not None and not _same_limits(expect_limits, policy.limits):
+        raise PolicyFileError(f"{p}: elevator limits mismatch: autopilot has {_show_limits(expect_limits)}; "
+                              f"policy has {_show_limits(policy.limits)}")
+    return policy
+
+
+def _same_limits(a: ElevatorLimits, b: ElevatorLimits) -> bool:
+    return all(math.isclose(x, y, rel_tol=1e-9, abs_tol=1e-12) for x, y in
+               ((a.limit_rad, b.limit_rad), (a.rate_limit_rad_s, b.rate_limit_rad_s), (a.dt_s, b.dt_s)))
+
+
+def _show_limits(lim: ElevatorLimits) -> str:
+    return (f"±{math.degrees(lim.limit_rad):g}°, {math.degrees(lim.rate_limit_rad_s):g}°/s, "
+            f"dt {lim.dt_s:g} s")
+
+
+def shipped_policies() -> list[str]:
+    """Names of the policies shipped inside the package (``rlpilot/data/policies``)."""
+    root = resources.files("rlpilot") / "data" / "policies"
+    return sorted(e.name for e in root.iterdir() if e.name.endswith(".pt") and e.is_file())
+
+
+def shipped_policy(name: str = "ddpg.pt") -> Path:
+    """The path of a policy shipped inside the package (package data, so an installed
+    wheel has it too): ``ddpg.pt`` (the default, flown by ``rlpilot autopilot``) or
+    ``ddpg_seed.pt`` (the thesis' agent)."""
+    names = shipped_policies()
+    if name not in names:
+        raise PolicyFileError(f"expected a shipped policy in {', '.join(names)}, got {name!r:.60}")
+    return Path(str(resources.files("rlpilot") / "data" / "policies" / name))
 
 
 class PolicyController:

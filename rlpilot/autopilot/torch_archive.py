@@ -248,7 +248,7 @@ def _check_central_directory(f: BinaryIO, size: int) -> None:
     i = tail.rfind(_EOCD)
     if i < 0 or len(tail) - i < 22:
         raise ArchiveError("expected a zip archive, got no end-of-archive record")
-    entries, cd_size = struct.unpack("<H4xI", tail[i + 10:i + 20])
+    entries, cd_size = struct.unpack("<HI", tail[i + 10:i + 16])
     if entries == 0xFFFF or cd_size == 0xFFFFFFFF:  # zip64 (torch always writes one)
         j = i - 20
         if j < 0 or tail[j:j + 4] != _ZIP64_LOCATOR:

@@ -1,0 +1,183 @@
+"""Checks on a policy file's metadata: every value typed, finite and in range.
+
+The meta is JSON text inside the policy file. It is parsed with NaN, Infinity and numbers
+that overflow to infinity refused, so every number in it is finite; then each value that
+something reads (the observation layout and scaling, the action block, the layers, the
+training goal range) is checked for its type and range against the same rules as the
+aircraft configuration where the quantity is the same (``rlpilot/sim/aircraft.py``).
+Every problem is a :class:`MetaError` whose message is one line naming the key, what was
+expected and what came.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+
+from rlpilot.autopilot.limits import ACTION_MODES
+from rlpilot.autopilot.observation import LAYOUTS
+from rlpilot.sim.aircraft import Actuator, ConfigError, Rule, Timing, rule_of
+
+ACTIVATIONS = ("relu", "tanh", "none")
+OUTPUTS = ("tanh", "clip")
+#: Most layers and widest layer an actor may have (the shipped ones: 3 layers, 300 wide).
+MAX_LAYERS = 16
+MAX_WIDTH = 4096
+
+
+class MetaError(ValueError):
+    """Metadata that cannot be flown (one line)."""
+
+
+#: The observation spec's numbers (rlpilot/autopilot/observation.py, ObservationSpec).
+OBSERVATION_RULES = {
+    "err_scale_deg": Rule(lo=0.0, hi=90.0, lo_open=True),
+    "q_scale_deg_s": Rule(lo=0.0, hi=1000.0, lo_open=True),
+    "goal_scale_deg": Rule(lo=0.0, hi=90.0, lo_open=True),
+    "cmd_scale_deg": Rule(lo=0.0, hi=90.0, lo_open=True),
+    "int_max_deg_s": Rule(lo=0.0, hi=1000.0, lo_open=True),
+    "int_band_deg": Rule(lo=0.0, hi=90.0),
+    "clip": Rule(lo=0.0, hi=1000.0, lo_open=True),
+    "dist_scale_deg": Rule(lo=0.0, hi=90.0, lo_open=True),
+    "dist_tau_s": Rule(lo=0.0, hi=10.0),
+    "dist_lag_s": Rule(lo=0.0, hi=10.0),
+}
+#: The action block (ElevatorLimits, ActionSpec): the aircraft's own rules for the same values.
+ACTION_RULES = {
+    "limit_deg": rule_of(Actuator, "limit_deg"),
+    "rate_limit_deg_s": rule_of(Actuator, "rate_limit_deg_s"),
+    "dt_s": rule_of(Timing, "dt_s"),
+}
+_ANGLE = Rule(lo=-90.0, hi=90.0)
+_COEF = Rule(lo=-1e6, hi=1e6)  # the nominal model's k, cm0, cm_alpha, cm_q_eff, cm_de
+_COUNT = Rule("int", lo=0)
+_NONNEG = Rule(lo=0.0)
+
+
+def _refuse_constant(name: str) -> Any:
+    raise MetaError(f"meta: expected finite numbers, got {name}")
+
+
+def _finite_float(text: str) -> float:
+    v = float(text)
+    if not math.isfinite(v):
+        raise MetaError(f"meta: expected finite numbers, got {text[:40]}")
+    return v
+
+
+def parse_meta(text: str) -> dict[str, Any]:
+    """The meta JSON text as a dict, every number finite."""
+    try:
+        meta = json.loads(text, parse_constant=_refuse_constant, parse_float=_finite_float)
+    except MetaError:
+        raise
+    except RecursionError:
+        raise MetaError("meta: expected a JSON object, got one nested too deep") from None
+    except ValueError as exc:
+        raise MetaError(f"meta: expected JSON text, got a parse error ({str(exc)[:80]})") from None
+    if not isinstance(meta, dict):
+        raise MetaError(f"meta: expected a JSON object, got {type(meta).__name__}")
+    return meta
+
+
+def _num(rule: Rule, value: Any, where: str) -> Any:
+    try:
+        return rule.check(value, where)
+    except ConfigError as exc:
+        raise MetaError(str(exc)) from None
+
+
+def _table(meta: dict[str, Any], key: str, where: str = "meta") -> dict[str, Any]:
+    v = meta.get(key)
+    if not isinstance(v, dict):
+        raise MetaError(f"{where} {key}: expected an object, got {_show(v)}")
+    return v
+
+
+def _show(v: Any) -> str:
+    return "nothing" if v is None else f"{type(v).__name__} {v!r:.40}"
+
+
+def _str(value: Any, where: str, choices: tuple[str, ...] | None = None) -> str:
+    if not isinstance(value, str) or (choices is not None and value not in choices) \
+            or len(value) > 200:
+        want = f"one of {', '.join(choices)}" if choices else "a string (at most 200 characters)"
+        raise MetaError(f"{where}: expected {want}, got {_show(value)}")
+    return value
+
+
+def check_observation(obs: Any, where: str = "meta observation") -> None:
+    if not isinstance(obs, dict):
+        raise MetaError(f"{where}: expected an object, got {_show(obs)}")
+    _str(obs.get("layout"), f"{where}.layout", tuple(LAYOUTS))
+    known = set(OBSERVATION_RULES) | {"layout", "model"}
+    unknown = sorted(set(obs) - known)
+    if unknown:
+        raise MetaError(f"{where}: unknown key {unknown[0]!r:.40}; expected {', '.join(sorted(known))}")
+    for key, rule in OBSERVATION_RULES.items():
+        if key in obs:
+            _num(rule, obs[key], f"{where}.{key}")
+    model = obs.get("model")
+    if model is not None:
+        if not (isinstance(model, list) and len(model) == 5):
+            raise MetaError(f"{where}.model: expected 5 numbers (k, cm0, cm_alpha, cm_q_eff, "
+                            f"cm_de), got {_show(model)}")
+        k, *_, cm_de = (_num(_COEF, v, f"{where}.model[{i}]") for i, v in enumerate(model))
+        if not (k > 0 and cm_de != 0):
+            raise MetaError(f"{where}.model: expected k > 0 and cm_de != 0, got k = {k}, cm_de = {cm_de}")
+
+
+def check_action(action: Any, where: str = "meta action") -> None:
+    if not isinstance(action, dict):
+        raise MetaError(f"{where}: expected an object, got {_show(action)}")
+    known = set(ACTION_RULES) | {"mode"}
+    if set(action) != known:
+        extra = sorted(set(action) - known) or sorted(known - set(action))
+        raise MetaError(f"{where}: expected the keys {', '.join(sorted(known))}, got "
+                        f"{', '.join(sorted(action))[:120]} ({extra[0]!r:.40})")
+    _str(action["mode"], f"{where}.mode", ACTION_MODES)
+    for key, rule in ACTION_RULES.items():
+        _num(rule, action[key], f"{where}.{key}")
+
+
+def check_task(task: Any, where: str = "meta task") -> None:
+    """The training task: only what the flight computer reads (the goal range flown in
+    training, the envelope) is checked beyond being an object."""
+    if not isinstance(task, dict):
+        raise MetaError(f"{where}: expected an object, got {_show(task)}")
+    if "goal_range_deg" in task:
+        g = task["goal_range_deg"]
+        if not (isinstance(g, list) and len(g) == 2):
+            raise MetaError(f"{where}.goal_range_deg: expected [low, high] in degrees, got {_show(g)}")
+        lo, hi = (_num(_ANGLE, v, f"{where}.goal_range_deg[{i}]") for i, v in enumerate(g))
+        if not lo < hi:
+            raise MetaError(f"{where}.goal_range_deg: expected low < high, got [{lo}, {hi}]")
+    if "envelope_deg" in task:
+        _num(Rule(lo=0.0, hi=90.0, lo_open=True), task["envelope_deg"], f"{where}.envelope_deg")
+
+
+def check_meta(meta: dict[str, Any]) -> None:
+    """Every value of the meta that something reads, typed and in range."""
+    layers = meta.get("layers")
+    if not (isinstance(layers, list) and 1 <= len(layers) <= MAX_LAYERS):
+        raise MetaError(f"meta layers: expected a list of 1..{MAX_LAYERS} activations, got {_show(layers)}")
+    for i, a in enumerate(layers):
+        _str(a, f"meta layers[{i}]", ACTIVATIONS)
+    _str(meta.get("output"), "meta output", OUTPUTS)
+    for key in ("algo", "preset", "command", "weights", "task_hash"):
+        if key in meta:
+            _str(meta[key], f"meta {key}")
+    check_observation(meta.get("observation"))
+    check_action(meta.get("action"))
+    if "task" in meta:
+        check_task(meta["task"])
+    if "timesteps" in meta:
+        _num(_COUNT, meta["timesteps"], "meta timesteps")
+    if "wall_s" in meta:
+        _num(_NONNEG, meta["wall_s"], "meta wall_s")
+    if "eval" in meta:
+        ev = _table(meta, "eval")
+        for key, v in ev.items():
+            if v is not None:
+                _num(Rule(), v, f"meta eval.{key}")
