@@ -1,16 +1,16 @@
-"""The shipped policies fly, deterministically, to the quality bar of issue 3."""
-
-from pathlib import Path
+"""The shipped policies fly, deterministically, to the quality bar (rlpilot.evaluate.quality:
+settling ≤ 1.5 s, overshoot ≤ 5 %, steady-state error ≤ 0.05°, …, on the nominal scenario;
+settling and SSE per case off-nominal), loaded from the package as an installed autopilot
+finds them."""
 
 import pytest
 
-from rlpilot.autopilot.policy_file import PolicyController, load_policy
+from rlpilot.autopilot.policy_file import PolicyController, load_policy, shipped_policy
+from rlpilot.evaluate import quality
 from rlpilot.evaluate.runner import run_scenario, summarise
-from rlpilot.rl import quality
 
-ROOT = Path(__file__).resolve().parent.parent
-DDPG = ROOT / "policies" / "ddpg.pt"
-SEED = ROOT / "policies" / "ddpg_seed.pt"
+DDPG = shipped_policy("ddpg.pt")
+SEED = shipped_policy("ddpg_seed.pt")
 #: What the README reports for the shipped ddpg.pt: settling misses of the off-nominal bar
 #: per scenario, and its worst SSE in moderate turbulence (the LQR's is 0.40°).
 OFF_NOMINAL_MISSES = {"perturbed": 0, "gusty": 0}

@@ -76,16 +76,17 @@ class Rule:
                               f", got {value!r:.60}")
         if not math.isfinite(value):
             raise ConfigError(f"{where}: expected a finite number, got {value!r}")
+        came = value
         if self.kind == "int":
             if int(value) != value:
-                raise ConfigError(f"{where}: expected {self.expected()}, got {value!r}")
+                raise ConfigError(f"{where}: expected {self.expected()}, got {came!r}")
             value = int(value)
         else:
             value = float(value)
         ok = ((self.lo is None or (value > self.lo if self.lo_open else value >= self.lo))
               and (self.hi is None or value <= self.hi) and not (self.nonzero and value == 0))
         if not ok:
-            raise ConfigError(f"{where}: expected {self.expected()}, got {value!r}")
+            raise ConfigError(f"{where}: expected {self.expected()}, got {came!r}")
         return value
 
 
