@@ -1,8 +1,8 @@
 """The house rules, checked on the source: which package may import what, no private names
 across modules, no cycles between packages, small modules, and light flight processes.
 
-Layering (docs/design.md): cli -> demo -> rl -> evaluate -> autopilot -> sim; link, viz and
-errors at the bottom. Every import counts, also the lazy ones inside functions.
+Layering (docs/design.md): cli -> demo -> rl -> evaluate -> autopilot -> sim; link, viz,
+errors and tables at the bottom. Every import counts, also the lazy ones inside functions.
 """
 
 from __future__ import annotations
@@ -22,16 +22,18 @@ MAX_LINES = 400
 
 #: What each rlpilot package may import from the others (the root package ``rlpilot`` and
 #: ``__main__`` are the top, with cli). Anything not listed is an upward or sideways arrow.
+BOTTOM = {"errors", "tables"}  # shared exceptions and the one table renderer: import nothing
 ALLOWED = {
     "errors": set(),
-    "link": {"errors"},
-    "viz": {"errors"},
-    "sim": {"errors", "link", "viz"},
-    "autopilot": {"errors", "link", "viz", "sim"},
-    "evaluate": {"errors", "viz", "autopilot", "sim"},
-    "rl": {"errors", "viz", "evaluate", "autopilot", "sim"},
-    "demo": {"errors", "link", "viz", "evaluate", "autopilot", "sim"},
-    "cli": {"errors"},  # the verbs are imported by name (importlib), never as code
+    "tables": set(),
+    "link": BOTTOM,
+    "viz": BOTTOM,
+    "sim": BOTTOM | {"link", "viz"},
+    "autopilot": BOTTOM | {"link", "viz", "sim"},
+    "evaluate": BOTTOM | {"viz", "autopilot", "sim"},
+    "rl": BOTTOM | {"viz", "evaluate", "autopilot", "sim"},
+    "demo": BOTTOM | {"link", "viz", "evaluate", "autopilot", "sim"},
+    "cli": BOTTOM,  # the verbs are imported by name (importlib), never as code
 }
 #: Third-party packages that only one rlpilot package may import.
 OWNED = {"pymavlink": "link", "rerun": "viz"}

@@ -305,7 +305,7 @@ def _check_child_traces(d: dict) -> None:
 def test_two_processes_stream_into_one_saving_server(tmp_path):
     """Both processes --rerun-connect to `rerun --serve-grpc --save` (a proxy, no window)."""
     from rlpilot.viz.reader import recordings_in, rerun_cli
-    from rlpilot.viz.recorder import _port_open
+    from rlpilot.viz.viewer import port_open
 
     port = _free_port()
     out = tmp_path / "live.rrd"
@@ -314,7 +314,7 @@ def test_two_processes_stream_into_one_saving_server(tmp_path):
                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         t0 = time.monotonic()
-        while not _port_open(port) and time.monotonic() - t0 < 20:
+        while not port_open(port) and time.monotonic() - t0 < 20:
             time.sleep(0.05)
         url = f"rerun+http://127.0.0.1:{port}/proxy"
         rid = f"live-{uuid.uuid4()}"
@@ -399,7 +399,7 @@ def _alive(pid: int) -> bool:
 ])
 def test_spawn_viewer_failure_is_detected_and_cleaned_up(tmp_path, script, expect):
     """A viewer that dies at start (no X server) or never listens: a reason, no process left."""
-    from rlpilot.viz.recorder import spawn_viewer
+    from rlpilot.viz.viewer import spawn_viewer
 
     fake = tmp_path / "rerun"
     fake.write_text(f"#!/bin/sh\necho $$ > {tmp_path}/pid\n" + script.format(tmp=tmp_path) + "\n")
@@ -421,14 +421,14 @@ def test_spawn_viewer_failure_is_detected_and_cleaned_up(tmp_path, script, expec
     {"step": ["a", "b"], "os": [1.0, 2.5]},
 ])
 def test_markdown_table(table):
-    from rlpilot.viz.recorder import to_markdown
+    from rlpilot.tables import to_markdown
 
     assert to_markdown(table).splitlines() == ["| step | os |", "|---|---|", "| a | 1 |",
                                                "| b | 2.5 |"]
 
 
 def test_markdown_named_rows():
-    from rlpilot.viz.recorder import to_markdown
+    from rlpilot.tables import to_markdown
 
     md = to_markdown({"0→3°": {"overshoot_pct": 1.0, "settling_s": float("nan")}})
     assert md.splitlines()[2] == "| 0→3° | 1 | – |"

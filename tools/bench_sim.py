@@ -74,7 +74,7 @@ def _time_batched(n: int, frames: int) -> float:
 def run(steps: int = 20_000, repeats: int = 3) -> dict:
     import gymnasium as gym
 
-    import rlpilot  # noqa: F401  (registers rlpilot/Pitch-v0)
+    import rlpilot.rl  # noqa: F401  (registers rlpilot/Pitch-v0)
 
     env = gym.make("rlpilot/Pitch-v0")
     pend = gym.make("Pendulum-v1")
@@ -116,9 +116,9 @@ def format_table(r: dict) -> str:
     ]
     rows += [(f"batched Plant(n={int(n):,}).step", f"{v / 1e6:.2f} M aircraft-steps/s")
              for n, v in r["batched"].items()]
-    w = max(len(a) for a, _ in rows)
-    lines = [f"{'measurement'.ljust(w)}  result", f"{'-' * w}  {'-' * 24}"]
-    lines += [f"{a.ljust(w)}  {b}" for a, b in rows]
+    from rlpilot.tables import render
+
+    lines = [render(["measurement", "result"], rows, align="left")]
     lines.append(f"(best of {r['repeats']} runs of {r['steps']:,} steps; python {r['python']}, "
                  f"numpy {r['numpy']})")
     return "\n".join(lines)

@@ -89,11 +89,11 @@ def main(argv: list[str] | None = None) -> int:
     rates = {a: steps_per_s(a, args.steps) for a in args.algos.split(",")}
     raw = env_steps_per_s()
     mins, src = minutes_to_bar(args.to_bar)
-    print(f"{'what':<34}{'env-steps/s':>14}")
-    print("-" * 48)
-    print(f"{'batched env alone (8 envs, peer)':<34}{raw:>14.0f}")
-    for a, r in rates.items():
-        print(f"{'train ' + a + ' (default preset)':<34}{r:>14.0f}")
+    from rlpilot.tables import render
+
+    rows = [("batched env alone (8 envs, peer)", f"{raw:.0f}")]
+    rows += [(f"train {a} (default preset)", f"{r:.0f}") for a, r in rates.items()]
+    print(render(["what", "env-steps/s"], rows, align=["left", "right"]))
     print(f"minutes to the quality bar (default DDPG): "
           f"{'not met' if mins is None else f'{mins:.1f}'} ({src})")
     if args.json:

@@ -116,12 +116,13 @@ def main(argv: list[str] | None = None) -> int:
         "close_s": close_s,
         "rrd_bytes_per_frame": size / n,
     }
-    print(f"{'mode':<8}{'frames/s':>12}{'log µs/frame':>15}{'speed vs none':>15}")
-    print(f"{'none':<8}{out['fps_none']:>12.0f}{0.0:>15.2f}{1.0:>15.2f}")
-    print(f"{'save':<8}{out['fps_save']:>12.0f}{out['log_cost_us_per_frame_save']:>15.2f}"
-          f"{out['speed_ratio_save']:>15.2f}")
-    print(f"{'naive':<8}{out['fps_naive']:>12.0f}{out['log_cost_us_per_frame_naive']:>15.2f}"
-          f"{out['speed_ratio_naive']:>15.2f}")
+    from rlpilot.tables import render
+
+    rows = [("none", f"{out['fps_none']:.0f}", f"{0.0:.2f}", f"{1.0:.2f}")]
+    rows += [(m, f"{out['fps_' + m]:.0f}", f"{out['log_cost_us_per_frame_' + m]:.2f}",
+              f"{out['speed_ratio_' + m]:.2f}") for m in ("save", "naive")]
+    print(render(["mode", "frames/s", "log µs/frame", "speed vs none"], rows,
+                 align=["left", "right", "right", "right"]))
     print(f"close (flush + footer): {close_s * 1e3:.0f} ms; file: {out['rrd_bytes_per_frame']:.0f}"
           " bytes/frame")
     if args.json:

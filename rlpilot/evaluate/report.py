@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from rlpilot.evaluate.metrics import DEG
+from rlpilot.tables import render
 from rlpilot.evaluate.runner import StepResult, jsonable, summarise
 
 #: (figure key, column header, format) for the tables.
@@ -36,15 +37,6 @@ def fmt(value: float | None, spec: str, figure: str = "", duration_s: float | No
     return spec.format(value)
 
 
-def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
-    widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h)
-              for i, h in enumerate(header)]
-    line = "  ".join(h.rjust(w) for h, w in zip(header, widths))
-    out = [line, "  ".join("-" * w for w in widths)]
-    out += ["  ".join(c.rjust(w) for c, w in zip(r, widths)) for r in rows]
-    return "\n".join(out)
-
-
 def _duration(results: Sequence[StepResult]) -> float | None:
     return max((r.duration_s for r in results), default=None)
 
@@ -62,7 +54,7 @@ def format_results(results: Sequence[StepResult], duration_s: float | None = Non
     title = f"{s['controller']} - {s['scenario']} ({s['cases']} cases, {s['unsettled']} unsettled)"
     where = ", ".join(f"{k.split('_')[0]} @ {s['worst_case'][k]}"
                       for k in ("settling_time_s", "overshoot_pct", "sse_deg") if k in s["worst_case"])
-    return f"{title}\n{_table(header, rows)}\nworst cases: {where}"
+    return f"{title}\n{render(header, rows)}\nworst cases: {where}"
 
 
 def format_compare(summaries: Sequence[dict[str, Any]], duration_s: float | None = None) -> str:
@@ -75,7 +67,7 @@ def format_compare(summaries: Sequence[dict[str, Any]], duration_s: float | None
     rows = [[label] + [fmt(s["worst"][k], f, k, duration_s) for s in summaries]
             for k, label, f in COLUMNS]
     rows.append(["unsettled"] + [str(s["unsettled"]) for s in summaries])
-    out = [f"comparison - {summaries[0]['scenario']}", _table(header, rows), ""]
+    out = [f"comparison - {summaries[0]['scenario']}", render(header, rows), ""]
     goals = [r["goal_deg"] for r in summaries[0]["per_goal"]]
     header = ["goal deg"] + [f"{n} settle s" for n in names] + [f"{n} SSE deg" for n in names]
     rows = []
@@ -84,7 +76,7 @@ def format_compare(summaries: Sequence[dict[str, Any]], duration_s: float | None
                     + [fmt(s["per_goal"][i]["settling_time_s"], "{:.3f}", "settling_time_s", duration_s)
                        for s in summaries]
                     + [fmt(s["per_goal"][i]["sse_deg"], "{:.4f}") for s in summaries])
-    out.append(_table(header, rows))
+    out.append(render(header, rows))
     return "\n".join(out)
 
 

@@ -13,11 +13,6 @@ from __future__ import annotations
 import atexit
 import logging
 import math
-import os
-import signal
-import socket
-import subprocess
-import tempfile
 import time
 import uuid
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -25,25 +20,15 @@ from typing import Any
 
 import numpy as np
 import rerun as rr
-import rerun.blueprint as rrb
 
 from rlpilot import viz as _v
+from rlpilot.tables import to_markdown
+from rlpilot.viz.blueprint import STYLE, default_blueprint
+from rlpilot.viz.viewer import host_port, port_open, spawn_viewer
 
 log = logging.getLogger(__name__)
 
 _RAD2DEG = 180.0 / math.pi
-
-# name, colour (RGB) and width of each scalar series; logged once, static.
-_STYLE: dict[str, tuple[str, tuple[int, int, int], float]] = {
-    _v.SIM_THETA: ("θ (truth)", (31, 119, 180), 2.0),
-    _v.AP_THETA_GOAL: ("θ goal", (214, 39, 40), 1.5),
-    _v.SIM_Q: ("q (truth)", (44, 160, 44), 2.0),
-    _v.SIM_ELEVATOR: ("elevator (servo actual)", (31, 119, 180), 2.0),
-    _v.AP_ELEVATOR_CMD: ("elevator command (after limits)", (255, 127, 14), 1.5),
-    _v.SIM_GUST: ("gust α", (127, 127, 127), 1.0),
-    _v.AP_POLICY_RAW: ("policy raw output", (148, 103, 189), 1.0),
-    _v.AP_LATENCY: ("decision latency", (140, 86, 75), 1.0),
-}
 
 # our levels and MAVLink STATUSTEXT severities -> rerun TextLogLevel
 _LEVELS = {
@@ -51,40 +36,6 @@ _LEVELS = {
     "warning": "WARN", "error": "ERROR", "critical": "CRITICAL", "alert": "CRITICAL",
     "emergency": "CRITICAL",
 }
-
-
-def default_blueprint() -> rrb.Blueprint:
-    """The layout sent with every recording: pitch, pitch rate, elevator, latency, events."""
-    return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Vertical(
-                rrb.TimeSeriesView(name="Pitch θ and θ goal (deg)", origin="/",
-                                   contents=[f"/{_v.SIM_THETA}", f"/{_v.AP_THETA_GOAL}"]),
-                rrb.TimeSeriesView(name="Pitch rate q (deg/s)", origin="/",
-                                   contents=[f"/{_v.SIM_Q}"]),
-                rrb.TimeSeriesView(name="Elevator: command vs servo (deg)", origin="/",
-                                   contents=[f"/{_v.AP_ELEVATOR_CMD}", f"/{_v.SIM_ELEVATOR}"]),
-                row_shares=[3, 2, 2],
-            ),
-            rrb.Vertical(
-                rrb.TimeSeriesView(name="Decision latency (ms)", origin="/",
-                                   contents=[f"/{_v.AP_LATENCY}"]),
-                rrb.TimeSeriesView(name="Policy raw output (-1…1)", origin="/",
-                                   contents=[f"/{_v.AP_POLICY_RAW}"]),
-                rrb.TimeSeriesView(name="Gust angle of attack (deg)", origin="/",
-                                   contents=[f"/{_v.SIM_GUST}"]),
-                rrb.TextLogView(name="Events and mode", origin="/",
-                                contents=[f"/{_v.EVENTS}/**", f"/{_v.AP_MODE}"]),
-                rrb.TextDocumentView(name="Step response", origin="/",
-                                     contents=[f"/{_v.FIGURES}"]),
-                row_shares=[1, 1, 1, 2, 2],
-            ),
-            column_shares=[3, 2],
-        ),
-        rrb.BlueprintPanel(state="collapsed"),
-        rrb.SelectionPanel(state="collapsed"),
-        rrb.TimePanel(timeline=_v.TIMELINE, state="collapsed"),
-    )
 
 
 class _Group:
@@ -168,8 +119,8 @@ class Recorder:
         if connect_url and connect_url not in urls:
             urls.append(connect_url)
             names.append(f"viewer {connect_url}")
-            hp = _host_port(connect_url)
-            if hp is not None and not _port_open(hp[1], hp[0]):
+            hp = host_port(connect_url)
+            if hp is not None and not port_open(hp[1], hp[0]):
                 log.warning("--rerun-connect: no Rerun viewer at %s yet; the data is queued "
                             "until one listens there", connect_url)
         for url in urls:
@@ -194,7 +145,7 @@ class Recorder:
         return str(self.stream.get_recording_id())
 
     def _log_styling(self) -> None:
-        for path, (name, color, width) in _STYLE.items():
+        for path, (name, color, width) in STYLE.items():
             self.stream.log(path, rr.SeriesLines(names=name, colors=[color], widths=width),
                             static=True)
 
@@ -391,75 +342,6 @@ class Recorder:
         self.close()
 
 
-def _host_port(url: str) -> tuple[str, int] | None:
-    from urllib.parse import urlsplit
-
-    try:
-        u = urlsplit(url)
-        return (u.hostname or "127.0.0.1", u.port or _v.DEFAULT_VIEWER_PORT)
-    except ValueError:
-        return None
-
-
-def _port_open(port: int, host: str = "127.0.0.1", timeout_s: float = 0.2) -> bool:
-    try:
-        with socket.create_connection((host, port), timeout=timeout_s):
-            return True
-    except OSError:
-        return False
-
-
-def spawn_viewer(exe: str, port: int = _v.DEFAULT_VIEWER_PORT, *, timeout_s: float = 15.0,
-                 alive_s: float = 1.5) -> str | None:
-    """Start a detached Rerun viewer listening on ``port``; None on success, else why not.
-
-    A viewer already listening on the port is used as it is. The viewer binds its port
-    before it opens its window, so success is: the port accepts connections and the process
-    is still alive ``alive_s`` after starting (a viewer without a display dies at once).
-    """
-    if _port_open(port):
-        return None
-    errf = tempfile.TemporaryFile()
-    env = dict(os.environ, RERUN_APP_ONLY="true")
-    try:
-        proc = subprocess.Popen(
-            [exe, "--port", str(port), "--expect-data-soon", "--hide-welcome-screen"],
-            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=errf, env=env,
-            start_new_session=True)
-    except OSError as exc:
-        errf.close()
-        return f"{type(exc).__name__}: {exc}"
-    t0 = time.monotonic()
-    reason: str | None = "the viewer did not listen on port %d within %.0f s" % (port, timeout_s)
-    while time.monotonic() - t0 < timeout_s:
-        rc = proc.poll()
-        if rc is not None:
-            errf.seek(0)
-            lines = [ln for ln in errf.read().decode(errors="replace").splitlines()
-                     if "Error" in ln or "error" in ln]
-            detail = _strip_ansi(lines[-1]).strip() if lines else "no message"
-            reason = f"the viewer exited with code {rc}: {detail}"
-            break
-        if time.monotonic() - t0 >= alive_s and _port_open(port):
-            reason = None
-            break
-        time.sleep(0.05)
-    if reason is not None:  # never leave a half-started viewer (or a wrapper's child) behind
-        try:
-            os.killpg(proc.pid, signal.SIGKILL)  # its own session: the group is the viewer's
-        except (ProcessLookupError, PermissionError):
-            pass
-        proc.wait(timeout=5)
-    errf.close()
-    return reason
-
-
-def _strip_ansi(s: str) -> str:
-    import re
-
-    return re.sub(r"\x1b\[[0-9;]*m", "", s)
-
-
 def _as_array(x: Any, n: int) -> np.ndarray:
     a = np.asarray(x, dtype=np.float64).ravel()
     if a.size == 1 and n != 1:
@@ -477,39 +359,3 @@ def _first(x: Any) -> float:
         return float(a[0]) if a.size else math.nan
     except Exception:  # noqa: BLE001
         return math.nan
-
-
-def _fmt(v: Any) -> str:
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "–"
-        return f"{v:.4g}"
-    return str(v)
-
-
-def to_markdown(table: Mapping[str, Any] | Iterable[Mapping[str, Any]]) -> str:
-    """Render rows / columns / named rows as a GitHub markdown table."""
-    rows: list[dict[str, Any]]
-    if isinstance(table, Mapping):
-        vals = list(table.values())
-        if vals and all(isinstance(v, Mapping) for v in vals):
-            rows = [{"": k, **dict(v)} for k, v in table.items()]
-        elif vals and all(isinstance(v, (list, tuple)) or hasattr(v, "__len__") and
-                          not isinstance(v, str) for v in vals):
-            n = max(len(v) for v in vals)
-            rows = [{k: (v[i] if i < len(v) else "") for k, v in table.items()} for i in range(n)]
-        else:
-            rows = [dict(table)]
-    else:
-        rows = [dict(r) for r in table]
-    if not rows:
-        return "(no rows)\n"
-    keys: list[str] = []
-    for r in rows:
-        for k in r:
-            if k not in keys:
-                keys.append(k)
-    lines = ["| " + " | ".join(str(k) for k in keys) + " |",
-             "|" + "|".join("---" for _ in keys) + "|"]
-    lines += ["| " + " | ".join(_fmt(r.get(k, "")) for k in keys) + " |" for r in rows]
-    return "\n".join(lines) + "\n"

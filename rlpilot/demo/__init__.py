@@ -1,0 +1,225 @@
+"""``rlpilot demo``: the whole loop in one command.
+
+Starts ``rlpilot autopilot`` (the shipped policy, or ``--policy``/``--controller``) and
+``rlpilot sitl`` (lockstep) as subprocesses on free loopback ports, becomes their ground
+station, commands a series of pitch steps (default 0 → 3 → −5 → 6 → 0°) over the GCS link
+with the ``set-pitch`` code path, holding each for ``--hold-s`` simulated seconds, then
+stops both processes, prints the step-response table computed from the flown trace and
+writes ``demo.png`` (θ and θ_goal, q, δe; ``--png``). Traces, stats and the two
+processes' logs go to ``--out`` (default ``out/demo``).
+
+With ``--rerun-save PATH.rrd`` (``make demo`` writes ``demo.rrd``) both processes log into
+ONE Rerun recording: demo gives them the same ``--recording-id``, each saves its own part
+under ``--out`` while flying, and demo merges the parts, with its own events (targets) and
+the step-response table, into PATH.rrd at the end. ``--rerun-spawn`` / ``--rerun-connect``
+stream the same recording live (demo spawns the viewer, the processes connect to it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from rlpilot import viz
+from rlpilot.demo.flight import Flight, fly_schedule, free_udp_port, merge_traces, rlpilot_cmd, stop_process, tail
+from rlpilot.demo.report import figure_rows, format_table, plot, step_table
+from rlpilot.errors import CliError
+
+__all__ = ["Flight", "configure_parser", "figure_rows", "fly_schedule", "format_table", "free_udp_port",
+           "main", "merge_traces", "plot", "rlpilot_cmd", "step_table", "stop_process"]
+
+log = logging.getLogger("rlpilot.demo")
+
+DEFAULT_STEPS = "0,3,-5,6,0"
+STARTUP_TIMEOUT_S = 60.0
+
+
+def configure_parser(p: argparse.ArgumentParser) -> None:
+    what = p.add_mutually_exclusive_group()
+    what.add_argument("--policy", metavar="PATH", help="policy file to fly (default: policies/ddpg.pt)")
+    what.add_argument("--controller", choices=("pid", "pid_seed", "lqr"), help="fly a classical controller")
+    p.add_argument("--out", default="out/demo", metavar="DIR",
+                   help="where the traces, stats and process logs go (default out/demo)")
+    p.add_argument("--png", default=None, metavar="PATH",
+                   help="the figure (default demo.png; with --out: DIR/demo.png)")
+    p.add_argument("--steps", default=DEFAULT_STEPS, metavar="DEG,DEG,...",
+                   help=f"pitch targets in order [deg] (default {DEFAULT_STEPS})")
+    p.add_argument("--hold-s", type=float, default=4.0, metavar="S",
+                   help="simulated seconds to hold each target (default 4)")
+    p.add_argument("--speedup", type=float, default=4.0, metavar="X",
+                   help="lockstep pacing, X times real time (default 4)")
+    p.add_argument("--check", action="store_true",
+                   help="exit 1 if a flown step misses the quality bar")
+    viz.add_rerun_arguments(p)
+
+
+def default_policy_path() -> Path | None:
+    """The policy ``rlpilot autopilot`` flies by default (shipped with the package); None
+    if this installation has none."""
+    from rlpilot.autopilot.policy_file import PolicyFileError, shipped_policy
+
+    try:
+        return shipped_policy()
+    except PolicyFileError:
+        return None
+
+
+def _what_flies(args) -> tuple[list[str], str]:
+    default_policy = default_policy_path()
+
+    if args.controller:
+        return ["--controller", args.controller], args.controller
+    if args.policy:
+        p = Path(args.policy)
+        if not p.is_file():
+            raise CliError(f"expected a policy file, got no file at {str(p)!r}")
+        return ["--policy", str(p.resolve())], f"policy {p}"
+    if default_policy is not None and default_policy.is_file():
+        return ["--policy", str(default_policy)], f"policy {default_policy.name}"
+    print(f"note: the shipped policy {default_policy or 'ddpg.pt'} does not exist yet: flying the LQR instead",
+          flush=True)
+    return ["--controller", "lqr"], "lqr (no shipped policy yet)"
+
+
+def main(args: argparse.Namespace) -> int:
+    from rlpilot.link.messages import LinkError
+    from rlpilot.link.gcs import GcsTimeout, GroundStation
+    from rlpilot.link.trace import read_trace
+
+    try:
+        steps = [float(s) for s in args.steps.split(",") if s.strip()]
+    except ValueError:
+        raise CliError(f"expected --steps as comma-separated degrees, got {args.steps!r}") from None
+    if not steps or not all(math.isfinite(s) for s in steps):
+        raise CliError(f"expected --steps as comma-separated finite degrees, got {args.steps!r}")
+    if not (args.hold_s >= 1.5 and math.isfinite(args.hold_s)):
+        raise CliError(f"expected --hold-s >= 1.5 (room to settle and measure), got {args.hold_s!r}")
+    if not (args.speedup > 0 and math.isfinite(args.speedup)):
+        raise CliError(f"expected --speedup > 0, got {args.speedup!r}")
+    if args.rerun_save:
+        try:
+            viz.check_save_path(args.rerun_save)
+        except viz.RecordingError as exc:
+            raise CliError(str(exc)) from None
+    fly_args, what = _what_flies(args)
+    out_given = args.out != "out/demo"
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    parts = {role: out / f"rerun_{role}.rrd" for role in ("sitl", "autopilot", "demo")}
+    for name in ("sitl.npz", "autopilot.npz", *(p.name for p in parts.values())):
+        (out / name).unlink(missing_ok=True)
+    rec, rerun_sim, rerun_ap = _open_rerun(args, parts)
+
+    try:
+        gs = GroundStation("udpin:127.0.0.1:0")
+    except LinkError as exc:
+        raise CliError(str(exc)) from None
+    gcs_port = gs.link.endpoint.local[1]
+    sim_port = free_udp_port()
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    ap_cmd = rlpilot_cmd("autopilot", *fly_args, "--sim", f"udpin:127.0.0.1:{sim_port}",
+                         "--gcs", f"udpout:127.0.0.1:{gcs_port}", "--trace", str(out / "autopilot.npz"),
+                         "--stats", str(out / "autopilot.json"), *rerun_ap)
+    sim_cmd = rlpilot_cmd("sitl", "--autopilot", f"udpout:127.0.0.1:{sim_port}", "--speedup",
+                          f"{args.speedup:g}", "--trace", str(out / "sitl.npz"), "--stats",
+                          str(out / "sitl.json"), "--stall-timeout-s", "10", "--status-s", "2",
+                          *rerun_sim)
+    ap = sim = None
+    ap_log = open(out / "autopilot.log", "w", encoding="utf-8")
+    sim_log = open(out / "sitl.log", "w", encoding="utf-8")
+    intro = (f"demo: flying {what}; steps {', '.join(f'{s:g}' for s in steps)} deg, {args.hold_s:g} s each, "
+             f"lockstep at {args.speedup:g}x")
+    print(intro, flush=True)
+    if rec is not None:
+        rec.log_event(0.0, intro)
+    try:
+        ap = subprocess.Popen(ap_cmd, stdout=ap_log, stderr=subprocess.STDOUT, env=env)
+        deadline = time.monotonic() + STARTUP_TIMEOUT_S
+        while gs.heartbeat is None:
+            if ap.poll() is not None:
+                raise CliError(f"the autopilot exited with code {ap.returncode}: "
+                                 f"{tail(out / 'autopilot.log')}")
+            if time.monotonic() > deadline:
+                raise CliError(f"expected a heartbeat from the autopilot within {STARTUP_TIMEOUT_S:g} s, got none")
+            gs.poll(0.2)
+        sim = subprocess.Popen(sim_cmd, stdout=sim_log, stderr=subprocess.STDOUT, env=env)
+        fly_schedule(gs, steps, args.hold_s, ap, sim, out, rec)
+    except GcsTimeout as exc:
+        raise CliError(f"ground-station link: {exc}") from None
+    finally:
+        # a recording's close can wait seconds on a viewer that never listened: give it room
+        grace = 10.0 if rec is None else 20.0
+        rc_sim = stop_process(sim, grace)
+        rc_ap = stop_process(ap, grace)
+        gs.close()
+        ap_log.close()
+        sim_log.close()
+        if rec is not None and sys.exc_info()[0] is not None:
+            rec.close()  # a failed flight: the parts stay in --out
+    if rc_sim not in (0, None) or rc_ap not in (0, None):
+        log.warning("process exit codes: sitl %s, autopilot %s", rc_sim, rc_ap)
+
+    flight = merge_traces(read_trace(out / "sitl.npz"), read_trace(out / "autopilot.npz"))
+    rows = step_table(flight)
+    table, ok = format_table(rows)
+    print(f"\nstep response over MAVLink ({what}; {flight.t_s[-1] + 0.02:.1f} s simulated, "
+          f"{len(flight.t_s)} frames):")
+    print(table)
+    png = Path(args.png) if args.png else (out / "demo.png" if out_given else Path("demo.png"))
+    png.parent.mkdir(parents=True, exist_ok=True)
+    plot(flight, png, f"rlpilot demo: {what}, SITL lockstep over MAVLink")
+    print(f"wrote {png} (traces and logs in {out}/)")
+    if rec is not None:
+        rec.log_figures(figure_rows(rows), title=f"Step response over MAVLink: {what} "
+                                                 f"(quality bar {'met' if ok else 'NOT met'})")
+        rec.close()
+    if args.rerun_save:
+        _merge_rerun_parts(parts, Path(args.rerun_save))
+    return 1 if (args.check and not ok) else 0
+
+
+def _open_rerun(args: argparse.Namespace, parts: dict[str, Path]):
+    """demo's own recorder (events, the table) and the two children's Rerun flags.
+
+    All three share one recording id. With ``--rerun-save`` each writes its part under
+    ``--out`` (merged at the end); the children stream to the viewers demo really streams
+    to (the one it spawned, or ``--rerun-connect``'s), to none where the spawn failed."""
+    if not viz.rerun_requested(args):
+        return None, [], []
+    args.recording_id = args.recording_id or viz.new_recording_id()
+    save = bool(args.rerun_save)
+    own = argparse.Namespace(**vars(args))
+    own.rerun_save = str(parts["demo"]) if save else None
+    try:
+        rec = viz.open_recording(own, role="demo")
+    except viz.RecordingError as exc:
+        raise CliError(str(exc)) from None
+    urls = rec.viewer_urls if rec is not None else ()
+    child = {role: viz.rerun_args_for_child(args, save_path=str(parts[role]) if save else None,
+                                            viewer_urls=urls)
+             for role in ("sitl", "autopilot")}
+    return rec, child["sitl"], child["autopilot"]
+
+
+def _merge_rerun_parts(parts: dict[str, Path], dest: Path) -> None:
+    have = [p for p in parts.values() if p.is_file()]
+    missing = [role for role, p in parts.items() if not p.is_file()]
+    if missing:
+        log.warning("rerun: no recording from %s; %s holds the others", ", ".join(missing), dest)
+    if not have:
+        return
+    try:
+        viz.merge_recordings(have, dest)
+    except (RuntimeError, OSError, subprocess.TimeoutExpired) as exc:
+        raise CliError(f"could not write {dest}: {exc} (the parts are in {have[0].parent}/)") from None
+    for p in have:
+        p.unlink(missing_ok=True)
+    print(f"wrote {dest}: sitl + autopilot in one Rerun recording (open it with `rerun {dest}`)")
+
+
