@@ -27,6 +27,7 @@ from rlpilot.evaluate.metrics import StepMetrics, step_metrics
 from rlpilot.evaluate.scenarios import Case, Scenario, get_scenario
 from rlpilot.sim.aircraft import AircraftConfig, default_config
 from rlpilot.sim.disturbance import sensor_noise
+from rlpilot.sim.dynamics import nominal_trim
 from rlpilot.sim.plant import Plant
 
 #: Figures reported per step, with the direction that is "worse" (all: larger).
@@ -101,9 +102,10 @@ def simulate(controller: Controller, case: Case, cfg: AircraftConfig | None = No
     gust_rng, noise_rng = (np.random.default_rng(s) for s in seq.spawn(2))
     plant = Plant(cfg, aero_scale=case.aero_scale, lag_s=case.lag_s, gust=case.gust,
                   rng=gust_rng)
-    plant.reset(math.radians(case.theta0_deg), math.radians(case.q0_deg_s))
+    theta0 = math.radians(case.theta0_deg)
+    plant.reset(theta0, math.radians(case.q0_deg_s))  # the servo at the true plant's trim
     fc = FlightComputer(controller, limits_for(cfg))
-    fc.reset(float(plant.elevator))
+    fc.reset(float(nominal_trim(cfg)(theta0)))  # the flight computer's: the nominal model's, as in flight
     n = int(round(duration_s / plant.dt))
     goal = case.goal_rad
     noise_cfg = case.noise

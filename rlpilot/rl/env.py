@@ -30,7 +30,8 @@ envelope subtracts ``terminal_penalty``.
 
 ## Starting State
 θ_goal ~ U(goal_range_deg). ``seed`` start: θ0 = θ_goal + U(−5°, 5°), q0 ~ U(±0.01 rad/s)
-(§4.6); ``level``: θ0 = 0; ``random``: θ0 ~ U(goal range). Servo at trim of θ0.
+(§4.6); ``level``: θ0 = 0; ``random``: θ0 ~ U(goal range). Servo at the true plant's trim
+of θ0; the previous elevator command at the nominal model's trim of θ0 (as in the autopilot).
 ``reset(options={"theta_goal_deg": g, "theta_deg": t0, "q_deg_s": q0, "nominal": True})``
 sets an exact scenario (``nominal`` switches randomisation off for that episode).
 
@@ -59,6 +60,7 @@ from rlpilot.rl.task import TaskConfig, get_task
 from rlpilot.sim.aircraft import AircraftConfig, default_config
 from rlpilot.sim.disturbance import (GustConfig, NoiseConfig, draw_aero_corner, draw_aero_scale,
                                      sensor_noise)
+from rlpilot.sim.dynamics import nominal_trim
 from rlpilot.sim.plant import Plant
 
 RAD = math.pi / 180.0
@@ -162,6 +164,7 @@ def setup_task(env: Any, task: TaskConfig | str | None, aircraft: AircraftConfig
     env.dt = env.aircraft.timing.dt_s
     act = env.aircraft.actuator
     env.limits = ElevatorLimits.from_degrees(act.limit_deg, act.rate_limit_deg_s, env.dt)
+    env.nominal_trim = nominal_trim(env.aircraft)  # where the controller's memory starts
     env.action_spec = ActionSpec(env.task.action_mode)
     env.reward_spec = get_reward(env.task.reward)
     env._needs_qdot = any(t.block == "quad_qdot" for t in env.reward_spec.terms)
@@ -199,7 +202,9 @@ class PitchEnv(gym.Env):
         self.step_sign = step_sign(ep.goal, ep.theta0)
         self.step_size = abs(ep.goal - ep.theta0)
         self.noise = ep.noise
-        self.cmd = self.plant.elevator
+        # the controller's previous command starts at the nominal model's trim (what the
+        # autopilot knows), the servo at the true plant's (Plant.reset)
+        self.cmd = self.nominal_trim(ep.theta0)
         self.action_prev = 0.0
         self.err_integral = 0.0
         self.steps = 0

@@ -68,7 +68,7 @@ class PitchVecEnv(VecEnv):
         pl.reset_some(idx, [ep.theta0 for ep in eps], [ep.q0 for ep in eps],
                       aero_scale=[ep.aero_scale for ep in eps], lag_s=[ep.lag_s for ep in eps],
                       gust_sigma_m_s=[ep.gust_sigma_m_s for ep in eps])
-        self.cmd[idx] = pl.elevator[idx]
+        self.cmd[idx] = self.nominal_trim(pl.theta[idx])  # as PitchEnv.reset
         self.step_sign[idx] = step_sign(self.goal[idx], pl.theta[idx])
         self.step_size[idx] = np.abs(self.goal[idx] - pl.theta[idx])
         self.action_prev[idx] = 0.0

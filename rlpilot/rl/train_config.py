@@ -1,0 +1,119 @@
+"""Training configuration as data: :class:`TrainConfig` (one docstring per field, stored in
+the policy file) and its presets per algorithm (:data:`TRAIN_PRESETS`): ``seed`` = the
+thesis' final agent (§5.4/§6.1), ``default`` = the best we know."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+ALGOS = ("ddpg", "td3", "sac", "ppo", "a2c")
+PRESETS = ("seed", "default")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything that defines a training run (stored in the policy file)."""
+
+    algo: str = "ddpg"
+    """ddpg | td3 | sac | ppo | a2c"""
+    preset: str = "default"
+    """the task/hyper-parameter preset this config came from"""
+    task: str = "default"
+    """task preset (rl/task.py): observation, action mode, reward, episodes, randomisation"""
+    timesteps: int = 150_000
+    """environment steps (summed over the parallel environments)"""
+    n_envs: int = 8
+    """parallel environments in one batched VecEnv"""
+    seed: int = 0
+    """seeds the environments and the networks"""
+    gamma: float = 0.98
+    """discount factor"""
+    learning_rate: float = 1e-3
+    """Adam learning rate (actor and critic) at the start"""
+    lr_final_fraction: float = 1.0
+    """learning rate at the end ÷ at the start, decayed linearly (1 = constant)"""
+    actor_net: tuple[int, ...] = (64, 64)
+    """hidden layer widths of the actor"""
+    critic_net: tuple[int, ...] = (256, 256)
+    """hidden layer widths of the critic / value function"""
+    batch_size: int = 256
+    """minibatch size (off-policy) or PPO minibatch size"""
+    buffer_size: int = 300_000
+    """replay buffer capacity (off-policy)"""
+    learning_starts: int = 2_000
+    """random-action steps before learning starts (off-policy)"""
+    train_freq: int = 1
+    """vector steps between updates (off-policy)"""
+    gradient_steps: int = 4
+    """gradient steps per update (off-policy)"""
+    tau: float = 0.005
+    """target network soft-update rate (off-policy)"""
+    action_noise: float = 0.2
+    """std of Gaussian exploration noise (DDPG/TD3), in action units, at the start"""
+    action_noise_final: float | None = None
+    """exploration noise std at the end, decayed linearly (None = constant)"""
+    caps_lambda_t: float = 0.0
+    """CAPS temporal smoothness weight (off-policy; 0 = off)"""
+    caps_lambda_s: float = 0.0
+    """CAPS spatial smoothness weight (off-policy; 0 = off)"""
+    caps_sigma_s: float = 0.05
+    """CAPS spatial neighbourhood std, in observation units"""
+    n_steps: int = 256
+    """rollout length per environment (PPO/A2C)"""
+    ent_coef: float = 0.0
+    """entropy coefficient (PPO/A2C)"""
+    eval_every: int = 5_000
+    """environment steps between step-response evaluations (best checkpoint kept)"""
+    ema_steps: int = 0
+    """DDPG/TD3: horizon [environment steps] of a slow exponential moving average of the
+    actor's weights, flown as a third candidate at each evaluation (0 = off)"""
+    torch_threads: int = 1
+    """torch intra-op threads (small networks run fastest on one)"""
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["actor_net"], d["critic_net"] = list(self.actor_net), list(self.critic_net)
+        return d
+
+
+_SEED_COMMON = dict(
+    preset="seed", task="seed", gamma=0.99, learning_rate=1e-4, buffer_size=1_000_000,
+    # §5.4/§6.1: "300 neurons in each layer for the actor and 400 ... in the critic"
+    # (§4.4 says the opposite; we follow the final agent's description).
+    actor_net=(300, 300), critic_net=(400, 400), n_envs=1, batch_size=128,
+    learning_starts=1_000, gradient_steps=1, action_noise=0.1, timesteps=100_000)
+
+# the default preset's off-policy budget. (Linear learning-rate / noise decay,
+# lr_final_fraction=0.1 and action_noise_final=0.05, was tried on three seeds and did
+# worse at 110k steps than constant rates: it is available but off.)
+_DEFAULT_OFF = dict(timesteps=200_000, eval_every=1_000, ema_steps=5_000)
+
+TRAIN_PRESETS: dict[tuple[str, str], TrainConfig] = {
+    ("seed", "ddpg"): TrainConfig(algo="ddpg", **_SEED_COMMON),
+    ("seed", "td3"): TrainConfig(algo="td3", **_SEED_COMMON),
+    ("seed", "sac"): TrainConfig(algo="sac", **_SEED_COMMON),
+    ("seed", "ppo"): TrainConfig(algo="ppo", **{**_SEED_COMMON, "n_envs": 8, "batch_size": 256}),
+    ("seed", "a2c"): TrainConfig(algo="a2c", **{**_SEED_COMMON, "n_envs": 8, "n_steps": 8}),
+    ("default", "ddpg"): TrainConfig(algo="ddpg", caps_lambda_t=0.5, caps_lambda_s=0.5, **_DEFAULT_OFF),
+    ("default", "td3"): TrainConfig(algo="td3", caps_lambda_t=0.5, caps_lambda_s=0.5, **_DEFAULT_OFF),
+    ("default", "sac"): TrainConfig(algo="sac", caps_lambda_t=0.5, caps_lambda_s=0.5, **_DEFAULT_OFF),
+    ("default", "ppo"): TrainConfig(algo="ppo", learning_rate=3e-4, gamma=0.98, n_envs=16,
+                                    n_steps=256, batch_size=512, timesteps=1_000_000),
+    ("default", "a2c"): TrainConfig(algo="a2c", learning_rate=7e-4, gamma=0.98, n_envs=16,
+                                    n_steps=8, timesteps=1_000_000),
+}
+
+
+def get_train_config(preset: str, algo: str, **overrides: Any) -> TrainConfig:
+    if preset not in PRESETS:
+        raise ValueError(f"expected --preset in {', '.join(PRESETS)}, got {preset!r}")
+    if algo == "a3c":
+        raise ValueError("expected --algo in ddpg, td3, sac, ppo, a2c, got 'a3c': stable-baselines3 "
+                         "has no A3C; --algo a2c --n-envs K is its synchronous form")
+    if algo not in ALGOS:
+        raise ValueError(f"expected --algo in {', '.join(ALGOS)}, got {algo!r}")
+    cfg = TRAIN_PRESETS[(preset, algo)]
+    clean = {k: v for k, v in overrides.items() if v is not None}
+    return dataclasses.replace(cfg, **clean) if clean else cfg
