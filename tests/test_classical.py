@@ -184,3 +184,26 @@ def test_presets_are_the_documented_constants():
     assert pid.integral_band_rad == pytest.approx(classical.TUNED_BAND_DEG * DEG)
     lqr = LQR.design()
     assert lqr.weights == (classical.LQR_Q, classical.LQR_R)
+
+
+# -- ZOH and the discrete LQR against scipy's own ----------------------------------------------
+
+@pytest.mark.parametrize("damping", [True, False])
+def test_zoh_is_scipy_cont2discrete_and_the_lqr_gain_solves_the_riccati_equation(damping):
+    from scipy.linalg import solve_discrete_are
+    from scipy.signal import cont2discrete
+
+    from rlpilot.sim.dynamics import linearised
+
+    p = PlantParams.from_config(default_config().replace(pitch_damping=damping))
+    a, b, _ = linearised(p)
+    ad, bd = classical.discretise(a, b, 0.02)
+    ref_a, ref_b, *_ = cont2discrete((a, b, np.eye(2), np.zeros((2, 1))), 0.02, method="zoh")
+    assert np.allclose(ad, ref_a, rtol=0, atol=1e-12) and np.allclose(bd, ref_b, rtol=0, atol=1e-12)
+    # the gain is the textbook one of the augmented discrete model (dlqr), to 1e-9
+    aa, ba = classical.with_integrator(ref_a, ref_b, 0.02)
+    q, r = np.diag(classical.LQR_Q), np.array([[classical.LQR_R]])
+    pm = solve_discrete_are(aa, ba, q, r)
+    k_ref = np.linalg.inv(r + ba.T @ pm @ ba) @ (ba.T @ pm @ aa)
+    assert np.allclose(lqr_gain(p, 0.02), k_ref.ravel(), rtol=1e-9, atol=1e-12)
+    assert np.all(np.abs(LQR.design(params=p, dt_s=0.02).closed_loop_poles()) < 1.0)

@@ -28,25 +28,62 @@ def test_every_observation_layout_has_its_size(layout):
     assert env.observation_space.contains(obs)
 
 
+#: every random stream of the env switched on: start, goal change, aero, lag, gusts, noise;
+#: short episodes so that one rollout spans several of them (reset without a seed in between)
+NOISY = dict(noise_prob=1.0, gust_prob=1.0, goal_change_prob=1.0, episode_steps=60)
+
+
 def _rollout(env, seed, n=200):
+    """Observations, rewards and the true state of ``n`` steps after ``reset(seed=seed)``;
+    later episodes start from ``reset()`` (no seed: the env's own generator goes on)."""
     obs, info = env.reset(seed=seed)
-    out = [obs]
-    rng = np.random.default_rng(123)
+    out = [obs, [info["theta_rad"], info["elevator_rad"], info["theta_goal_rad"]]]
+    rng = np.random.default_rng(123)  # the same actions for every rollout
+    episodes = 1
     for _ in range(n):
         obs, r, term, trunc, info = env.step(rng.uniform(-1, 1, 1).astype(np.float32))
-        out.append(np.append(obs, r))
+        out += [obs, [r, info["theta_rad"], info["q_rad_s"], info["elevator_rad"], info["theta_goal_rad"]]]
         if term or trunc:
             obs, info = env.reset()
-    return np.concatenate([np.ravel(o) for o in out])
+            out.append(obs)
+            episodes += 1
+    return np.concatenate([np.ravel(np.asarray(o, dtype=np.float64)) for o in out]), episodes
 
 
 @pytest.mark.parametrize("task", ["default", "seed"])
-def test_same_seed_same_rollout(task):
-    a = _rollout(gym.make("rlpilot/Pitch-v0", task=task), seed=7)
-    b = _rollout(gym.make("rlpilot/Pitch-v0", task=task), seed=7)
-    c = _rollout(gym.make("rlpilot/Pitch-v0", task=task), seed=8)
+def test_same_seed_same_rollout_and_different_seeds_differ(task):
+    make = lambda: gym.make("rlpilot/Pitch-v0", task=task, **NOISY)  # noqa: E731
+    a, episodes = _rollout(make(), seed=7)
+    b, _ = _rollout(make(), seed=7)
+    c, _ = _rollout(make(), seed=8)
+    assert episodes >= 3  # the unseeded resets are part of what must repeat
     assert np.array_equal(a, b)
     assert not np.array_equal(a, c)
+    # the same env object, reseeded after other episodes, repeats the first rollout too
+    env = make()
+    _rollout(env, seed=8)
+    assert np.array_equal(_rollout(env, seed=7)[0], a)
+
+
+def test_a_rollout_does_not_touch_the_global_numpy_generator():
+    state = np.random.get_state()[1].copy()
+    _rollout(gym.make("rlpilot/Pitch-v0", **NOISY), seed=1)
+    assert np.array_equal(np.random.get_state()[1], state)
+
+
+def test_the_controller_memory_starts_at_the_nominal_trim_and_the_servo_at_the_true_one():
+    """As in the autopilot: it knows the nominal model only (sim.dynamics.nominal_trim)."""
+    from rlpilot.sim.dynamics import nominal_trim
+
+    env = PitchEnv(TASK_PRESETS["default"].replace(aero_corner_prob=1.0))
+    _, info = env.reset(seed=3)
+    theta0 = info["theta_rad"]
+    assert env.cmd == nominal_trim(env.aircraft)(theta0)
+    assert info["elevator_rad"] == pytest.approx(env.plant.trim(theta0), abs=1e-15)
+    assert abs(env.cmd - info["elevator_rad"]) > 1e-3  # a corner plant trims elsewhere
+    v = PitchVecEnv(4, TASK_PRESETS["default"].replace(aero_corner_prob=1.0), seed=3)
+    v.reset()
+    assert np.array_equal(v.cmd, nominal_trim(v.aircraft)(v.plant.theta))
 
 
 def test_reset_options_set_an_exact_scenario_and_info_is_si():

@@ -129,3 +129,35 @@ def test_trim_distance_is_zero_in_steady_flight_on_any_plant_and_the_deflection_
         obs = ob.observe(plant.theta, plant.q, 0.0, c)
         deflection = c - plant.trim(plant.theta)
         assert obs[i_rel] * rel.cmd_scale_deg == pytest.approx(math.degrees(deflection), abs=0.02)
+
+
+# -- the observer's fast path (one aircraft, floats) agrees with its general path ----------
+
+def _measurements(rng, n=400):
+    """A flown-looking sequence (theta, q, goal, previous command) with goal steps and
+    errors inside and outside the integration band, plus two resets."""
+    theta = np.cumsum(rng.normal(0.0, 0.002, n)) + 0.02 * np.sin(np.arange(n) * 0.05)
+    q = np.gradient(theta, 0.02) + rng.normal(0.0, 0.001, n)
+    goal = np.where(np.arange(n) < n // 2, 0.03, -0.05)
+    cmd = 0.04 + 0.02 * np.sin(np.arange(n) * 0.11)
+    return theta, q, goal, cmd, {n // 3, 2 * n // 3}
+
+
+@pytest.mark.parametrize("layout", ["seed", "seed_goal", "seed_qdot", "default", "default_dist", "default_rel"])
+def test_the_scalar_observer_agrees_with_the_batched_general_path(layout):
+    """The scalar observer (``default``/``default_rel`` take a hand-inlined fast path) and a
+    batch of one (the general numpy path) see the same frames: same observations."""
+    spec = ObservationSpec(layout)
+    one, batch = Observer(spec), Observer(spec, n=1)
+    theta, q, goal, cmd, resets = _measurements(np.random.default_rng(11))
+    for k in range(len(theta)):
+        if k in resets:
+            one.reset()
+            batch.reset(np.array([True]))
+        a = one.observe(float(theta[k]), float(q[k]), float(goal[k]), float(cmd[k]))
+        b = batch.observe(theta[k:k + 1], q[k:k + 1], goal[k:k + 1], cmd[k:k + 1])[0]
+        assert a.dtype == b.dtype == np.float32 and a.shape == b.shape
+        assert np.allclose(a, b, rtol=1e-6, atol=1e-6), (k, a, b)
+        assert one.integral == pytest.approx(float(np.asarray(batch.integral).ravel()[0]), rel=1e-12, abs=1e-12)
+        if layout in ("default_dist", "default_rel"):
+            assert one.dist == pytest.approx(float(batch.dist[0]), rel=1e-9, abs=1e-12)

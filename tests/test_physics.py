@@ -238,3 +238,77 @@ def test_partial_config_overrides_keep_defaults():
     cfg = config_from_dict({"flight_condition": {"airspeed_m_s": 60.0}, "pitch_damping": False})
     assert cfg.flight_condition.airspeed_m_s == 60.0
     assert cfg.aero == default_config().aero and cfg.pitch_damping is False
+
+
+# -- the fused RK4 of sim/plant.py agrees with the generic rk4(derivatives, ...) ------------
+
+def _generic_rk4(f, theta, q, de, p, alpha_gust, h):
+    """dynamics.rk4 behind a different function object: step_physics then takes its generic
+    path (servo_step + integrator(derivatives, ...)) instead of the fused one."""
+    from rlpilot.sim.dynamics import rk4
+
+    return rk4(f, theta, q, de, p, alpha_gust, h)
+
+
+def _random_case(rng, n=None):
+    size = None if n is None else n
+    u = (lambda lo, hi: float(rng.uniform(lo, hi))) if n is None else (lambda lo, hi: rng.uniform(lo, hi, size))
+    scale = tuple(float(x) for x in rng.uniform(0.7, 1.3, 4)) if n is None else rng.uniform(0.7, 1.3, (n, 4))
+    lag = u(0.0, 0.08)
+    cfg = default_config()
+    p = PlantParams.from_config(cfg, scale)
+    sp = ServoParams.from_actuator(cfg.actuator, 0.01, lag)
+    state = (u(-0.3, 0.3), u(-1.0, 1.0), u(-0.3, 0.3), u(-0.4, 0.4), u(-0.05, 0.05))
+    return p, sp, state
+
+
+@pytest.mark.parametrize("n", [None, 64])
+def test_fused_rk4_agrees_with_the_generic_rk4_on_random_states(n):
+    from rlpilot.sim.plant import step_physics
+
+    rng = np.random.default_rng(2024)
+    for _ in range(200):
+        p, sp, (theta, q, elev, cmd, gust) = _random_case(rng, n)
+        substeps = int(rng.integers(1, 5))
+        h = 0.02 / substeps
+        fused = step_physics(theta, q, elev, cmd, p, sp, gust, h, substeps)
+        generic = step_physics(theta, q, elev, cmd, p, sp, gust, h, substeps, _generic_rk4)
+        for a, b in zip(fused, generic):
+            assert np.allclose(a, b, rtol=1e-12, atol=1e-12), (a, b)
+
+
+def test_fused_rk4_batch_is_the_scalar_fused_rk4_bit_for_bit():
+    from rlpilot.sim.plant import step_physics
+
+    rng = np.random.default_rng(7)
+    p, sp, (theta, q, elev, cmd, gust) = _random_case(rng, 32)
+    batch = step_physics(theta, q, elev, cmd, p, sp, gust, 0.01, 2)
+    for i in range(32):
+        pi = PlantParams(p.k_per_s2[i], p.cm0[i], p.cm_alpha[i], p.cm_q_eff[i], p.cm_de[i])
+        spi = ServoParams(sp.limit_rad, sp.max_step_rad, float(sp.lag_gain[i]))
+        one = step_physics(float(theta[i]), float(q[i]), float(elev[i]), float(cmd[i]), pi, spi,
+                           float(gust[i]), 0.01, 2)
+        assert one == tuple(float(x[i]) for x in batch)
+
+
+def test_batched_reset_some_restarts_only_those_aircraft_at_their_own_trim():
+    from rlpilot.sim.dynamics import trim_elevator
+
+    plant = Plant(default_config(), n=4, rng=np.random.default_rng(0))
+    plant.reset(0.01, 0.0)
+    for _ in range(10):
+        plant.step(np.full(4, 0.03))
+    before = (plant.theta.copy(), plant.q.copy(), plant.elevator.copy())
+    scale = (1.2, 0.8, 1.0, 1.1)
+    plant.reset_some([1, 3], [0.05, -0.02], [0.0, 0.1], aero_scale=[scale, (1.0,) * 4],
+                     lag_s=[0.05, 0.0], gust_sigma_m_s=[1.5, 0.0])
+    for i in (0, 2):  # the others fly on untouched
+        assert (plant.theta[i], plant.q[i], plant.elevator[i]) == tuple(x[i] for x in before)
+    assert plant.theta[1] == 0.05 and plant.q[3] == 0.1
+    p1 = PlantParams.from_config(default_config(), scale)
+    assert plant.elevator[1] == pytest.approx(trim_elevator(0.05, p1), abs=1e-15)
+    assert plant.params.cm_de[1] == pytest.approx(default_config().aero.cm_de * 1.1, rel=1e-15)
+    assert plant.gust.sigma[1] == 1.5 and plant.gust.sigma[3] == 0.0 and plant.alpha_gust[3] == 0.0
+    assert plant.servo.lag_gain[1] < 1.0 and plant.servo.lag_gain[3] == 1.0
+    with pytest.raises(ValueError, match="expected a batched plant"):
+        Plant(default_config()).reset_some([0], [0.0], [0.0])

@@ -127,10 +127,10 @@ def load_policy_meta_for(cfg):
 def test_stop_at_bar_ends_the_run_at_the_first_evaluation_that_meets_it(tmp_path, monkeypatch):
     from rlpilot.rl import quality
 
-    cfg = tiny("ddpg", timesteps=2000, eval_every=160)
+    cfg = tiny("ddpg", timesteps=480, eval_every=160, ema_steps=0)  # two candidates per evaluation
     monkeypatch.setattr(quality, "check", lambda summary, bar=None, scenario="nominal": {"ok": True})
     rep = train(cfg, tmp_path / "a.pt", tmp_path / "run", progress_bar=False, stop_at_bar=True)
-    assert rep["bar_met_at"]["timesteps"] < 400 and rep["timesteps"] < 400 and rep["bar_ok"]
+    assert rep["bar_met_at"]["timesteps"] < 320 and rep["timesteps"] < 320 and rep["bar_ok"]
     # without it, the same run goes the whole budget
     rep = train(cfg, tmp_path / "b.pt", tmp_path / "run2", progress_bar=False)
-    assert rep["timesteps"] >= 2000
+    assert rep["timesteps"] >= 480

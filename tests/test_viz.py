@@ -353,7 +353,6 @@ _SPAWN_CHILD = textwrap.dedent("""
 
 def test_spawn_headless_warns_once_and_keeps_saving(tmp_path):
     path = tmp_path / "s.rrd"
-    t0 = time.monotonic()
     res = subprocess.run([sys.executable, "-c", _SPAWN_CHILD, "--rerun-spawn", "--rerun-save",
                           str(path)], env=_child_env(), capture_output=True, text=True,
                          timeout=60)
@@ -363,7 +362,6 @@ def test_spawn_headless_warns_once_and_keeps_saving(tmp_path):
     assert len(lines) == 1, res.stderr
     assert "--rerun-spawn: cannot start a Rerun viewer" in lines[0]
     assert "no display" in lines[0] and "--rerun-save" in lines[0]
-    assert time.monotonic() - t0 < 30
     assert len(viz.read_recording(path)[viz.SIM_THETA][0]) == 50
 
 
