@@ -12,10 +12,12 @@ from rlpilot.autopilot.controllers import FlightComputer, Measurement
 from rlpilot.autopilot.failsafe import (ATTITUDE_LOST, ATTITUDE_REGAINED, FALLBACK_ENGAGED, GCS_LOST,
                                         GCS_REGAINED, GuardedFlightComputer, LinkWatch, check_target)
 from rlpilot.autopilot.limits import ElevatorLimits
-from rlpilot.link import codec
-from rlpilot.link.codec import (Attitude, Decoder, Encoder, LinkError, PwmMap, PwmQuantizer, ServoOutputRaw,
-                                SetAttitudeTarget, StatusText, passphrase_key, pitch_to_quaternion,
-                                quaternion_pitch)
+from rlpilot.link import messages as wire
+from rlpilot.link.codec import Decoder, Encoder
+from rlpilot.link.messages import (Attitude, LinkError, ServoOutputRaw, SetAttitudeTarget, StatusText,
+                                   pitch_to_quaternion, quaternion_pitch)
+from rlpilot.link.pwm import PwmMap, PwmQuantizer
+from rlpilot.link.signing import load_signing_key, passphrase_key
 from rlpilot.link.endpoint import Link, UdpEndpoint, parse_url
 from rlpilot.link.trace import read_trace, write_trace
 
@@ -37,7 +39,7 @@ def test_round_trip_of_every_contract_message():
     assert type(t) is SetAttitudeTarget and t.type_mask == 1 | 2 | 4 | 64
     assert quaternion_pitch(t.q) == pytest.approx(0.05, abs=1e-6)
     (st,) = dec.decode(enc.statustext("x" * 80, "warning"))
-    assert type(st) is StatusText and st.text == "x" * 50 and st.severity == codec.SEVERITY["warning"]
+    assert type(st) is StatusText and st.text == "x" * 50 and st.severity == wire.SEVERITY["warning"]
     assert dec.counters.dropped == 0 and dec.counters.messages == 4
 
 
@@ -121,12 +123,12 @@ def test_forged_message_does_not_block_the_genuine_stream():
 def test_signing_key_file(tmp_path):
     f = tmp_path / "key.txt"
     f.write_text("  correct horse battery staple  \nsecond line ignored\n")
-    assert codec.load_signing_key(f) == KEY
+    assert load_signing_key(f) == KEY
     (tmp_path / "empty.txt").write_text("\n")
     with pytest.raises(LinkError, match="expected a passphrase"):
-        codec.load_signing_key(tmp_path / "empty.txt")
+        load_signing_key(tmp_path / "empty.txt")
     with pytest.raises(LinkError, match="no file"):
-        codec.load_signing_key(tmp_path / "missing.txt")
+        load_signing_key(tmp_path / "missing.txt")
 
 
 # ------------------------------------------------------------------ PWM, quaternions
@@ -226,7 +228,7 @@ def test_attitude_loss():
     assert ev.kind == ATTITUDE_REGAINED and not w.critical
 
 
-M = codec.PITCH_ONLY_MASK
+M = wire.PITCH_ONLY_MASK
 
 
 @pytest.mark.parametrize("q, mask, accepted, pitch_deg, clamped, reason", [

@@ -23,8 +23,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rlpilot.link import codec
-from rlpilot.link.codec import Attitude, AttitudeTarget, Heartbeat, StatusText, pitch_to_quaternion, quaternion_pitch
+from rlpilot.link import messages as wire
+from rlpilot.link.codec import Encoder
+from rlpilot.link.messages import Attitude, AttitudeTarget, Heartbeat, StatusText, pitch_to_quaternion, quaternion_pitch
+from rlpilot.link.signing import load_signing_key, passphrase_key
 from rlpilot.link.endpoint import Link
 from rlpilot.link.gcs import GcsTimeout, GroundStation
 from rlpilot.link.trace import read_trace
@@ -121,13 +123,13 @@ def test_lockstep_frame_echo_repeated_frame_and_restart(procs, gs, tmp_path):
     frame gets the same answer and moves no state; time going back resets the state."""
     ap, port = start_autopilot(procs, gs, "--controller", "pid", "--stats", str(tmp_path / "ap.json"))
     hb = heartbeat(gs)
-    assert (hb.type, hb.autopilot, hb.system_status) == (codec.MAV_TYPE_FIXED_WING,
-                                                         codec.MAV_AUTOPILOT_GENERIC, codec.MAV_STATE_STANDBY)
+    assert (hb.type, hb.autopilot, hb.system_status) == (wire.MAV_TYPE_FIXED_WING,
+                                                         wire.MAV_AUTOPILOT_GENERIC, wire.MAV_STATE_STANDBY)
     ref = reference_decoder()
     sim = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sim.bind(("127.0.0.1", 0))
     sim.settimeout(2.0)
-    enc = codec.Encoder(codec.SIM_SYSTEM, codec.SIM_COMPONENT)
+    enc = Encoder(wire.SIM_SYSTEM, wire.SIM_COMPONENT)
     theta = math.radians(0.3)  # inside the PID's integration band: its state moves each frame
 
     def frame(t_ms: int) -> int:
@@ -160,7 +162,7 @@ def test_lockstep_frame_echo_repeated_frame_and_restart(procs, gs, tmp_path):
             data, _ = sim.recvfrom(4096)
             if any(m.get_type() == "SERVO_OUTPUT_RAW" for m in ref.parse_buffer(data) or []):
                 break
-    assert heartbeat(gs).system_status in (codec.MAV_STATE_ACTIVE, codec.MAV_STATE_CRITICAL)
+    assert heartbeat(gs).system_status in (wire.MAV_STATE_ACTIVE, wire.MAV_STATE_CRITICAL)
     assert procs.stop(ap) == 0
     st = json.loads((tmp_path / "ap.json").read_text())
     assert (st["frames"], st["repeated"], st["restarts"]) == (80, 2, 1)
@@ -233,12 +235,12 @@ def test_targets_clamped_malformed_and_not_for_us(procs, gs):
     assert out.returncode == 5 and "clamped to 10.00 deg" in out.stderr
     assert len(out.stderr.strip().splitlines()) == 1
     assert gs.set_pitch(4.0).status == "ok"
-    for q, mask, why in [((0.5, 0.0, 0.0, 0.0), codec.PITCH_ONLY_MASK, "|q|=0.500"),
-                         ((math.nan, 0.0, 0.0, 0.0), codec.PITCH_ONLY_MASK, "NaN"),
-                         (pitch_to_quaternion(0.1), codec.PITCH_ONLY_MASK | codec.IGNORE_ATTITUDE, "attitude")]:
+    for q, mask, why in [((0.5, 0.0, 0.0, 0.0), wire.PITCH_ONLY_MASK, "|q|=0.500"),
+                         ((math.nan, 0.0, 0.0, 0.0), wire.PITCH_ONLY_MASK, "NaN"),
+                         (pitch_to_quaternion(0.1), wire.PITCH_ONLY_MASK | wire.IGNORE_ATTITUDE, "attitude")]:
         gs.send_target_q(q, mask)
         st = statustext(gs, "target refused")
-        assert why in st.text and st.severity == codec.SEVERITY["warning"]
+        assert why in st.text and st.severity == wire.SEVERITY["warning"]
     gs.send_target_q(pitch_to_quaternion(math.radians(-2)), target_system=7)  # not for us: ignored
     gs.send_target_q(pitch_to_quaternion(math.radians(-2)), target_component=50)
     time.sleep(0.3)
@@ -246,13 +248,13 @@ def test_targets_clamped_malformed_and_not_for_us(procs, gs):
     gs.send_target_q(pitch_to_quaternion(math.radians(-2)), target_system=0, target_component=0)  # broadcast
     m = wait_for(gs, lambda m: type(m) is AttitudeTarget and abs(math.degrees(quaternion_pitch(m.q)) + 2) < 1e-3,
                  2, "broadcast target accepted")
-    assert m.type_mask == codec.PITCH_ONLY_MASK
+    assert m.type_mask == wire.PITCH_ONLY_MASK
     assert procs.stop(ap) == 0
 
 
 def test_gcs_loss_failsafe_and_attitude_loss(procs, gs):
     ap, port = start_autopilot(procs, gs, "--controller", "pid", "--gcs-timeout-s", "1")
-    enc = codec.Encoder(codec.SIM_SYSTEM, codec.SIM_COMPONENT)
+    enc = Encoder(wire.SIM_SYSTEM, wire.SIM_COMPONENT)
     sim = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     stop, frames_on, heartbeats_on = threading.Event(), threading.Event(), threading.Event()
     frames_on.set()
@@ -274,24 +276,24 @@ def test_gcs_loss_failsafe_and_attitude_loss(procs, gs):
     is_hb = (lambda status: lambda m: type(m) is Heartbeat and m.system_status == status)
     try:
         assert gs.set_pitch(4.0).status == "ok"
-        wait_for(gs, is_hb(codec.MAV_STATE_ACTIVE), 3, "HEARTBEAT active")
+        wait_for(gs, is_hb(wire.MAV_STATE_ACTIVE), 3, "HEARTBEAT active")
         # GCS silent for > 1 s: target back to 0 with STATUSTEXT, HEARTBEAT critical
         heartbeats_on.clear()
         st = statustext(gs, "GCS lost", timeout=4)
-        assert st.severity == codec.SEVERITY["critical"]
-        wait_for(gs, is_hb(codec.MAV_STATE_CRITICAL), 3, "HEARTBEAT critical")
+        assert st.severity == wire.SEVERITY["critical"]
+        wait_for(gs, is_hb(wire.MAV_STATE_CRITICAL), 3, "HEARTBEAT critical")
         assert target_deg(gs) == pytest.approx(0.0, abs=1e-6)
         heartbeats_on.set()
         statustext(gs, "GCS regained")
-        wait_for(gs, is_hb(codec.MAV_STATE_ACTIVE), 3, "HEARTBEAT active again")
+        wait_for(gs, is_hb(wire.MAV_STATE_ACTIVE), 3, "HEARTBEAT active again")
         assert target_deg(gs) == pytest.approx(0.0, abs=1e-6)  # not restored
         # attitude loss: 0.5 s without ATTITUDE -> critical; frames again -> cleared
         frames_on.clear()
         statustext(gs, "attitude lost", timeout=3)
-        wait_for(gs, is_hb(codec.MAV_STATE_CRITICAL), 3, "HEARTBEAT critical (attitude)")
+        wait_for(gs, is_hb(wire.MAV_STATE_CRITICAL), 3, "HEARTBEAT critical (attitude)")
         frames_on.set()
         statustext(gs, "attitude regained", timeout=3)
-        wait_for(gs, is_hb(codec.MAV_STATE_ACTIVE), 3, "HEARTBEAT active (attitude back)")
+        wait_for(gs, is_hb(wire.MAV_STATE_ACTIVE), 3, "HEARTBEAT active (attitude back)")
     finally:
         stop.set()
         t.join(2)
@@ -303,12 +305,15 @@ def _nan_policy(path: Path) -> Path:
     from rlpilot.autopilot.observation import ObservationSpec
     from rlpilot.autopilot.policy_file import save_policy
 
-    w1 = np.full((16, 5), np.nan, dtype=np.float32)
-    weights = [(w1, np.zeros(16)), (np.ones((1, 16)), np.zeros(1))]
+    # finite weights (a NaN weight is refused at load) whose output is inf - inf = NaN as soon
+    # as the tracking error is not 0: the fault happens in flight
+    w1 = np.zeros((2, 5), dtype=np.float32)
+    w1[0, 0], w1[1, 0] = 3e38, -3e38
+    weights = [(w1, np.zeros(2)), (np.ones((1, 2)), np.zeros(1))]
     meta = {"observation": ObservationSpec().to_dict(),
             "action": {"mode": "rate", "limit_deg": 15, "rate_limit_deg_s": 60, "dt_s": 0.02},
             "algo": "nan", "preset": "test"}
-    save_policy(path, weights, ["relu", "none"], "tanh", meta)
+    save_policy(path, weights, ["none", "none"], "tanh", meta)
     return path
 
 
@@ -336,10 +341,10 @@ def test_nan_policy_engages_the_fallback_and_still_tracks(procs, gs, tmp_path):
 def test_signing(procs, tmp_path):
     keyfile = tmp_path / "key.txt"
     keyfile.write_text("rlpilot test passphrase\n")
-    key = codec.load_signing_key(keyfile)
+    key = load_signing_key(keyfile)
     signed = GroundStation("udpin:127.0.0.1:0", key)
     plain = GroundStation("udpin:127.0.0.1:0")
-    wrong = GroundStation("udpin:127.0.0.1:0", codec.passphrase_key("not it"))
+    wrong = GroundStation("udpin:127.0.0.1:0", passphrase_key("not it"))
     try:
         ap, port = start_autopilot(procs, signed, "--controller", "pid", "--signing-key", str(keyfile),
                                    "--gcs", gcs_url(signed), "--gcs", gcs_url(plain), "--gcs", gcs_url(wrong),
@@ -381,7 +386,9 @@ def test_signing(procs, tmp_path):
     st = json.loads((tmp_path / "ap.json").read_text())
     gcs_rx = st["rx_gcs"]
     assert gcs_rx[0]["replayed"] >= 1 and gcs_rx[1]["unsigned"] >= 1 and gcs_rx[2]["bad_signature"] >= 1
-    assert st["rx_sim"]["unsigned"] >= 1 and st["targets_accepted"] == 3
+    # the unsigned sitl was never answered: dropped as unsigned, or (within 2 s of the signed
+    # simulator, still pinned) as a foreign sender
+    assert st["rx_sim"]["unsigned"] + st["sim_foreign"] >= 1 and st["targets_accepted"] == 3
 
 
 # ================================================================== robustness
@@ -397,9 +404,9 @@ class Flooder(threading.Thread):
 
     def run(self) -> None:
         rng = random.Random(7)
-        enc = codec.Encoder(1, 25)
+        enc = Encoder(1, 25)
         att = enc.attitude(0, 0.3, 0.0)
-        sat = codec.Encoder(255, 190).set_attitude_target(pitch_to_quaternion(0.1))
+        sat = Encoder(255, 190).set_attitude_target(pitch_to_quaternion(0.1))
         s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         kinds = [
             lambda: bytes(rng.getrandbits(8) for _ in range(rng.randint(0, 280))),
@@ -453,12 +460,12 @@ def test_garbage_flood_on_every_port_during_a_flight(procs, gs, tmp_path):
     assert ap.poll() is None  # still alive
     st = json.loads((tmp_path / "sitl.json").read_text())
     assert st["frames"] == 300 and st["resent"] == 0 and st["speedup"] >= 1.7  # no frame held back
-    assert st["rx"]["dropped"] > 100
+    assert st["rx"]["dropped"] + st["foreign"] > 100  # the flood comes from another address: foreign
     tr = read_trace(tmp_path / "sitl.npz")
     assert abs(np.degrees(tr["theta_rad"][-50:]) - 3.0).max() < BAR_SSE_DEG
     assert procs.stop(ap) == 0
     ap_st = json.loads((tmp_path / "ap.json").read_text())
-    assert ap_st["rx_sim"]["dropped"] > 100 and ap_st["rx_gcs"][0]["dropped"] > 100
+    assert ap_st["sim_foreign"] > 100 and ap_st["rx_gcs"][0]["dropped"] > 100
     assert ap_st["frames"] == 300 and ap_st["targets_accepted"] == 1  # flood's truncated targets never act
     at = read_trace(tmp_path / "ap.npz")
     assert at["latency_ms"].max() < 20.0  # never more than one frame
@@ -511,14 +518,14 @@ def test_mavproxy_sees_the_vehicle_and_relays_a_pitch_target(procs, tmp_path):
     conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{mp_out}", source_system=254, source_component=190)
     try:
         hb = conn.wait_heartbeat(timeout=30)
-        assert hb is not None and conn.target_system == 1 and hb.type == codec.MAV_TYPE_FIXED_WING
+        assert hb is not None and conn.target_system == 1 and hb.type == wire.MAV_TYPE_FIXED_WING
         att = conn.recv_match(type="ATTITUDE", blocking=True, timeout=10)
         assert att is not None and att.get_srcSystem() == 1
         q = pitch_to_quaternion(math.radians(4.0))
         confirmed = None
         deadline = time.monotonic() + 15
         while confirmed is None and time.monotonic() < deadline:
-            conn.mav.set_attitude_target_send(0, 1, 1, codec.PITCH_ONLY_MASK, list(q), 0, 0, 0, 0)
+            conn.mav.set_attitude_target_send(0, 1, 1, wire.PITCH_ONLY_MASK, list(q), 0, 0, 0, 0)
             end = time.monotonic() + 0.5
             while time.monotonic() < end:
                 m = conn.recv_match(type="ATTITUDE_TARGET", blocking=True, timeout=0.2)
@@ -579,7 +586,12 @@ def test_autopilot_without_the_shipped_policy_says_so(monkeypatch, tmp_path):
     from rlpilot import cli
     from rlpilot.autopilot import service
 
-    monkeypatch.setattr(service, "DEFAULT_POLICY", tmp_path / "ddpg.pt")
+    from rlpilot.autopilot.policy_file import PolicyFileError
+
+    def missing(name="ddpg.pt"):
+        raise PolicyFileError(f"expected a shipped policy in (none), got {name!r}")
+
+    monkeypatch.setattr(service, "shipped_policy", missing)
     args = cli.build_parser("autopilot").parse_args(["autopilot"])
-    with pytest.raises(cli.CliError, match="expected the shipped policy at .*ddpg.pt, got no file"):
+    with pytest.raises(cli.CliError, match="expected the shipped policy ddpg.pt, got none"):
         service.main(args)

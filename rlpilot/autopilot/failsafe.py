@@ -21,6 +21,7 @@ import math
 from dataclasses import dataclass
 
 from rlpilot.autopilot.controllers import ControllerFault, FlightComputer, Measurement
+from rlpilot.link.messages import IGNORE_ATTITUDE, quaternion_pitch
 
 log = logging.getLogger(__name__)
 
@@ -41,14 +42,25 @@ class Event:
     severity: str = "info"
 
 
+#: the shortest timeouts that make sense: attitude comes every 20 ms, a GCS HEARTBEAT every 1 s
+MIN_ATTITUDE_TIMEOUT_S = 0.1
+MIN_GCS_TIMEOUT_S = 1.0
+MAX_TIMEOUT_S = 3600.0
+
+
+def check_timeouts(gcs_timeout_s: float, attitude_timeout_s: float) -> None:
+    """Raise ValueError (one line) unless both failsafe timeouts are sane numbers."""
+    for name, v, lo in (("GCS timeout", gcs_timeout_s, MIN_GCS_TIMEOUT_S),
+                        ("attitude timeout", attitude_timeout_s, MIN_ATTITUDE_TIMEOUT_S)):
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= MAX_TIMEOUT_S):
+            raise ValueError(f"expected a {name} of {lo:g}..{MAX_TIMEOUT_S:g} s, got {v!r}")
+
+
 class LinkWatch:
     """GCS-loss and attitude-loss failsafes."""
 
     def __init__(self, gcs_timeout_s: float = 5.0, attitude_timeout_s: float = 0.5):
-        if not gcs_timeout_s > 0:
-            raise ValueError(f"expected a GCS timeout > 0 s, got {gcs_timeout_s!r}")
-        if not attitude_timeout_s > 0:
-            raise ValueError(f"expected an attitude timeout > 0 s, got {attitude_timeout_s!r}")
+        check_timeouts(gcs_timeout_s, attitude_timeout_s)
         self.gcs_timeout_s = gcs_timeout_s
         self.attitude_timeout_s = attitude_timeout_s
         self.last_gcs: float | None = None
@@ -176,10 +188,11 @@ class TargetDecision:
     reason: str = ""
 
 
-def check_target(q, type_mask: int, pitch_limit_rad: float, attitude_ignore_bit: int = 128,
-                 unit_tolerance: float = 0.01) -> TargetDecision:
+def check_target(q, type_mask: int, pitch_limit_rad: "float | tuple[float, float]",
+                 attitude_ignore_bit: int = IGNORE_ATTITUDE, unit_tolerance: float = 0.01) -> TargetDecision:
     """Validate a SET_ATTITUDE_TARGET: refuse NaN/inf, |q| off unit by more than 1 %, or
-    the attitude-ignore bit; clamp the Euler pitch of ``q`` to ±``pitch_limit_rad``."""
+    the attitude-ignore bit; clamp the Euler pitch of ``q`` to the envelope
+    (±``pitch_limit_rad``, or a ``(low, high)`` range in rad)."""
     if type_mask & attitude_ignore_bit:
         return TargetDecision(False, reason=f"attitude ignored (type_mask 0x{type_mask:02X})")
     try:
@@ -191,11 +204,39 @@ def check_target(q, type_mask: int, pitch_limit_rad: float, attitude_ignore_bit:
     norm = math.sqrt(w * w + x * x + y * y + z * z)
     if abs(norm - 1.0) > unit_tolerance:
         return TargetDecision(False, reason=f"|q|={norm:.3f}, expected 1")
-    w, x, y, z = w / norm, x / norm, y / norm, z / norm
-    s = 2.0 * (w * y - x * z)
-    pitch = math.asin(min(1.0, max(-1.0, s)))
-    if abs(pitch) > pitch_limit_rad:
+    pitch = quaternion_pitch((w / norm, x / norm, y / norm, z / norm))
+    lo, hi = ((-pitch_limit_rad, pitch_limit_rad) if isinstance(pitch_limit_rad, (int, float))
+              else pitch_limit_rad)
+    if pitch > hi or pitch < lo:
+        bound = hi if pitch > hi else lo
         # a target *at* the limit may come back a hair beyond it (float32 quaternion): no warning
-        beyond = abs(pitch) - pitch_limit_rad > LIMIT_TOLERANCE_RAD
-        return TargetDecision(True, math.copysign(pitch_limit_rad, pitch), pitch, clamped=beyond)
+        beyond = abs(pitch - bound) > LIMIT_TOLERANCE_RAD
+        return TargetDecision(True, bound, pitch, clamped=beyond)
     return TargetDecision(True, pitch, pitch)
+
+
+class EventLimiter:
+    """Rate limit for announcements (STATUSTEXT) per event kind: a token bucket of
+    ``burst`` events refilled at ``per_s``; what it holds back is counted and reported
+    with the next one let through, so a flapping failsafe or a flood of clamped targets
+    cannot flood the ground station."""
+
+    def __init__(self, burst: int = 5, per_s: float = 1.0):
+        self.burst = burst
+        self.per_s = per_s
+        self._state: dict[str, list[float]] = {}  # kind -> [tokens, last time, suppressed]
+
+    def allow(self, kind: str, now: float) -> tuple[bool, int]:
+        """(let it through?, how many of this kind were held back since the last one)."""
+        st = self._state.get(kind)
+        if st is None:
+            st = self._state[kind] = [float(self.burst), now, 0]
+        tokens = min(float(self.burst), st[0] + (now - st[1]) * self.per_s)
+        st[1] = now
+        if tokens >= 1.0:
+            st[0] = tokens - 1.0
+            held, st[2] = int(st[2]), 0
+            return True, held
+        st[0] = tokens
+        st[2] += 1
+        return False, 0

@@ -35,6 +35,36 @@ class ElevatorLimits:
             raise ValueError(f"expected an elevator rate limit > 0 deg/s, got {rate_limit_deg_s!r}")
         return cls(math.radians(limit_deg), math.radians(rate_limit_deg_s), dt_s)
 
+    @classmethod
+    def from_config(cls, cfg: Any) -> "ElevatorLimits":
+        """The aircraft's own limits: its servo's travel and rate at its control period
+        (``cfg`` an :class:`~rlpilot.sim.aircraft.AircraftConfig`)."""
+        a = cfg.actuator
+        return cls.from_degrees(a.limit_deg, a.rate_limit_deg_s, cfg.timing.dt_s)
+
+    def tightened(self, limit_deg: float | None = None, rate_limit_deg_s: float | None = None
+                  ) -> "ElevatorLimits":
+        """These limits, narrowed by an authority and a rate limit that may only be
+        tighter (ValueError, one line, for a looser or non-finite value)."""
+        out = self
+        for name, value, have, unit in (("elevator limit", limit_deg, math.degrees(self.limit_rad), "deg"),
+                                        ("elevator rate limit", rate_limit_deg_s,
+                                         math.degrees(self.rate_limit_rad_s), "deg/s")):
+            if value is None:
+                continue
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and 0 < value <= have + 1e-9):
+                raise ValueError(f"expected an {name} in (0, {have:g}] {unit} (the aircraft's servo "
+                                 f"allows {have:g}), got {value!r}")
+        lim = math.radians(limit_deg) if limit_deg is not None else self.limit_rad
+        rate = math.radians(rate_limit_deg_s) if rate_limit_deg_s is not None else self.rate_limit_rad_s
+        if (lim, rate) != (self.limit_rad, self.rate_limit_rad_s):
+            out = ElevatorLimits(min(lim, self.limit_rad), min(rate, self.rate_limit_rad_s), self.dt_s)
+        return out
+
+    def degrees(self) -> tuple[float, float, float]:
+        """(limit [deg], rate limit [deg/s], dt [s]) as a policy file's action block has them."""
+        return (math.degrees(self.limit_rad), math.degrees(self.rate_limit_rad_s), self.dt_s)
+
     @property
     def max_step_rad(self) -> float:
         return self.rate_limit_rad_s * self.dt_s

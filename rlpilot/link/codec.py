@@ -1,352 +1,143 @@
-"""MAVLink 2 encode/decode for the rlpilot wire contract (see ``rlpilot/link/README.md``).
+"""MAVLink 2 framing for rlpilot's wire contract: bounded decoding, fast encoding.
 
-This module (with the rest of :mod:`rlpilot.link`) is the only place that imports
-pymavlink. Everything else sees plain Python objects: the message classes below, with
-SI fields as MAVLink defines them (rad, rad/s, ms, µs) and the sender's ids.
+pymavlink is the reference for the dialect: its tables give every common message's
+wire size and CRC_EXTRA. The framing itself is done here, with ``struct`` and the
+C CRC (``fastcrc``, pymavlink's own accelerator), because a network input must cost
+what it weighs (pymavlink's parser retries a full decode at every byte that could
+start a frame: a 64 KB datagram of 0xFE bytes costs it a quarter of a second).
 
-Decoding works datagram by datagram: a datagram may hold several frames, and anything
-that is not a whole valid frame (garbage, a truncated frame, a wrong CRC, an unknown
-message id, an unsigned or wrongly signed or replayed frame when a key is set) is
-dropped and counted in :class:`RxCounters`. Decoding never raises.
+Decoding works datagram by datagram and never raises. A datagram may hold several
+frames; each candidate frame passes cheap checks first (magic, header flags, length
+against the end of the datagram and the message's wire size), then its CRC, then (with
+a key) its signature, and only then is its payload unpacked. Whatever fails is counted
+in :class:`RxCounters` and dropped. Work per datagram is bounded: the search for a
+frame start is ``bytes.find``; after ``max_bad`` failed candidates, or ``max_frames``
+frames, the rest of the datagram is dropped. A 64 KB datagram of garbage therefore
+costs a few CRCs of at most 280 bytes each, whatever it holds.
 
-Signing (MAVLink 2, as MAVProxy's ``signing setup``): the key is SHA-256 of the
-passphrase's UTF-8 bytes; outgoing frames carry a 48-bit timestamp in 10 µs units since
-2015-01-01 that never goes backwards; incoming frames are accepted only with a valid
-signature and a timestamp greater than the last one seen on their stream
-(link id, system, component). The signature is checked before the timestamp is
-recorded, so a forged frame cannot block a genuine stream.
+Per-link policy (:class:`Decoder` arguments): ``v1`` (accept MAVLink 1 frames; the
+simulator link does not), ``own`` (ids this process sends as: a frame claiming them is
+a spoof and is dropped), and the shared :class:`~rlpilot.link.signing.Signing` state.
 """
 
 from __future__ import annotations
 
-import hashlib
-import hmac
-import math
-import time
+import struct
 from dataclasses import dataclass, fields
-from pathlib import Path
 
-from pymavlink.dialects.v20 import common as _mav
+from fastcrc.crc16 import mcrf4xx
+from pymavlink.dialects.v20 import common as _dialect
 
-# ---------------------------------------------------------------- contract constants
-AUTOPILOT_SYSTEM = 1
-AUTOPILOT_COMPONENT = 1  # MAV_COMP_ID_AUTOPILOT1
-SIM_SYSTEM = 1
-SIM_COMPONENT = 25  # MAV_COMP_ID_USER1: "a component id other than 1"
-GCS_SYSTEM = 255
-GCS_COMPONENT = 190  # MAV_COMP_ID_MISSIONPLANNER
+from rlpilot.link import messages as M
+from rlpilot.link.messages import (Attitude, AttitudeTarget, CommandAck, CommandLong, Heartbeat,
+                                   Message, Other, ServoOutputRaw, SetAttitudeTarget, StatusText)
+from rlpilot.link.signing import BAD_SIGNATURE, REPLAYED, Signing
 
-MAV_TYPE_FIXED_WING = _mav.MAV_TYPE_FIXED_WING
-MAV_TYPE_GCS = _mav.MAV_TYPE_GCS
-MAV_TYPE_GENERIC = _mav.MAV_TYPE_GENERIC
-MAV_AUTOPILOT_GENERIC = _mav.MAV_AUTOPILOT_GENERIC
-MAV_AUTOPILOT_INVALID = _mav.MAV_AUTOPILOT_INVALID
-MAV_STATE_STANDBY = _mav.MAV_STATE_STANDBY
-MAV_STATE_ACTIVE = _mav.MAV_STATE_ACTIVE
-MAV_STATE_CRITICAL = _mav.MAV_STATE_CRITICAL
-MAV_MODE_FLAG_SAFETY_ARMED = _mav.MAV_MODE_FLAG_SAFETY_ARMED
-MAV_MODE_FLAG_STABILIZE_ENABLED = _mav.MAV_MODE_FLAG_STABILIZE_ENABLED
-MAV_MODE_FLAG_GUIDED_ENABLED = _mav.MAV_MODE_FLAG_GUIDED_ENABLED
-MAV_RESULT_UNSUPPORTED = _mav.MAV_RESULT_UNSUPPORTED
+MAGIC_V2, MAGIC_V1 = 0xFD, 0xFE
+MAX_FRAMES = 64   # frames decoded from one datagram (a GCS sends one or a few)
+MAX_BAD = 4       # failed frame candidates in one datagram before the rest is dropped
 
-SEVERITY = {
-    "emergency": _mav.MAV_SEVERITY_EMERGENCY,
-    "alert": _mav.MAV_SEVERITY_ALERT,
-    "critical": _mav.MAV_SEVERITY_CRITICAL,
-    "error": _mav.MAV_SEVERITY_ERROR,
-    "warning": _mav.MAV_SEVERITY_WARNING,
-    "notice": _mav.MAV_SEVERITY_NOTICE,
-    "info": _mav.MAV_SEVERITY_INFO,
-    "debug": _mav.MAV_SEVERITY_DEBUG,
+
+@dataclass(frozen=True, slots=True)
+class WireSpec:
+    size: int        # full payload size (with extensions)
+    crc_extra: bytes  # one byte
+
+
+#: every message of the common dialect: id -> wire size and CRC_EXTRA
+WIRE: dict[int, WireSpec] = {
+    mid: WireSpec(cls.unpacker.size, bytes((cls.crc_extra,)))
+    for mid, cls in _dialect.mavlink_map.items()
 }
-SEVERITY_NAME = {v: k for k, v in SEVERITY.items()}
 
-# SET_ATTITUDE_TARGET / ATTITUDE_TARGET type_mask bits
-IGNORE_ROLL_RATE = 1
-IGNORE_PITCH_RATE = 2
-IGNORE_YAW_RATE = 4
-IGNORE_THROTTLE = 64
-IGNORE_ATTITUDE = 128
-#: what a GCS sends and the autopilot answers with: attitude only
-PITCH_ONLY_MASK = IGNORE_ROLL_RATE | IGNORE_PITCH_RATE | IGNORE_YAW_RATE | IGNORE_THROTTLE
-
-MSG_HEARTBEAT = 0
-MSG_ATTITUDE = 30
-MSG_SERVO_OUTPUT_RAW = 36
-MSG_COMMAND_LONG = 76
-MSG_SET_ATTITUDE_TARGET = 82
-MSG_ATTITUDE_TARGET = 83
-MSG_STATUSTEXT = 253
-
-STATUSTEXT_LEN = 50
-FRAME_ECHO_MODULO = 1 << 32
-SIGNING_EPOCH_S = 1420070400  # 2015-01-01 UTC
-_NEW_STREAM_MAX_AGE = 6_000_000  # 60 s in 10 µs units (MAVLink signing spec)
-
-
-class LinkError(Exception):
-    """A link that cannot be opened or configured (bad URL, port in use, bad key file).
-
-    The message is one line saying what was expected and what came."""
-
-
-# ---------------------------------------------------------------- messages (ours, not pymavlink's)
-@dataclass(slots=True)
-class Message:
-    """Common header of a decoded message: sender ids and whether it was signed."""
-
-    src_system: int = 0
-    src_component: int = 0
-    signed: bool = False
-
-
-@dataclass(slots=True)
-class Heartbeat(Message):
-    type: int = 0
-    autopilot: int = 0
-    base_mode: int = 0
-    custom_mode: int = 0
-    system_status: int = 0
-
-
-@dataclass(slots=True)
-class Attitude(Message):
-    time_boot_ms: int = 0
-    roll: float = 0.0
-    pitch: float = 0.0
-    yaw: float = 0.0
-    rollspeed: float = 0.0
-    pitchspeed: float = 0.0
-    yawspeed: float = 0.0
-
-
-@dataclass(slots=True)
-class ServoOutputRaw(Message):
-    time_usec: int = 0
-    port: int = 0
-    servo2_raw: int = 0
-
-
-@dataclass(slots=True)
-class SetAttitudeTarget(Message):
-    time_boot_ms: int = 0
-    target_system: int = 0
-    target_component: int = 0
-    type_mask: int = 0
-    q: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
-    thrust: float = 0.0
-
-
-@dataclass(slots=True)
-class AttitudeTarget(Message):
-    time_boot_ms: int = 0
-    type_mask: int = 0
-    q: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
-
-
-@dataclass(slots=True)
-class StatusText(Message):
-    severity: int = 0
-    text: str = ""
-
-
-@dataclass(slots=True)
-class CommandLong(Message):
-    target_system: int = 0
-    target_component: int = 0
-    command: int = 0
-
-
-@dataclass(slots=True)
-class Other(Message):
-    """A valid message the contract does not use (kept so callers can count it)."""
-
-    msg_id: int = 0
-    name: str = ""
-
-
-# ---------------------------------------------------------------- pitch <-> quaternion
-def pitch_to_quaternion(theta_rad: float) -> tuple[float, float, float, float]:
-    """[w, x, y, z] of a pure pitch rotation (roll = yaw = 0)."""
-    h = 0.5 * theta_rad
-    return (math.cos(h), 0.0, math.sin(h), 0.0)
-
-
-def quaternion_pitch(q) -> float:
-    """Euler pitch [rad] of a unit quaternion [w, x, y, z] (ZYX convention)."""
-    w, x, y, z = q
-    s = 2.0 * (w * y - x * z)
-    return math.asin(min(1.0, max(-1.0, s)))
-
-
-# ---------------------------------------------------------------- PWM <-> elevator
-@dataclass(frozen=True)
-class PwmMap:
-    """Elevator PWM on servo channel 2: 1100 µs = -15°, 1500 µs = 0°, 1900 µs = +15°.
-
-    ``min_us``/``trim_us``/``max_us`` and ``reversed`` are configurable; each half of the
-    range maps linearly onto ±``limit_deg``. Positive elevator = trailing edge down.
-    """
-
-    min_us: int = 1100
-    trim_us: int = 1500
-    max_us: int = 1900
-    limit_deg: float = 15.0
-    reversed: bool = False
-
-    def __post_init__(self) -> None:
-        if not (self.min_us < self.trim_us < self.max_us):
-            raise ValueError(f"expected PWM min < trim < max, got {self.min_us}/{self.trim_us}/{self.max_us}")
-        if not (self.limit_deg > 0):
-            raise ValueError(f"expected a PWM limit > 0 deg, got {self.limit_deg!r}")
-
-    def to_us(self, elevator_rad: float) -> float:
-        """Unrounded PWM [µs] for an elevator deflection (clamped to the PWM range)."""
-        d = math.degrees(elevator_rad) / self.limit_deg
-        if self.reversed:
-            d = -d
-        us = self.trim_us + d * ((self.max_us - self.trim_us) if d >= 0 else (self.trim_us - self.min_us))
-        return min(max(us, self.min_us), self.max_us)
-
-    def to_pwm(self, elevator_rad: float) -> int:
-        return int(round(self.to_us(elevator_rad)))
-
-    def to_rad(self, pwm: float) -> tuple[float, bool]:
-        """(elevator [rad], clamped?) for a PWM value; out-of-range PWM is clamped."""
-        clamped = not (self.min_us <= pwm <= self.max_us)
-        p = min(max(pwm, self.min_us), self.max_us)
-        if p >= self.trim_us:
-            d = (p - self.trim_us) / (self.max_us - self.trim_us)
-        else:
-            d = (p - self.trim_us) / (self.trim_us - self.min_us)
-        if self.reversed:
-            d = -d
-        return math.radians(d * self.limit_deg), clamped
-
-
-class PwmQuantizer:
-    """Rounds PWM to whole microseconds with error feedback (first-order noise shaping).
-
-    Plain rounding leaves a static elevator error of up to 0.5 µs = 0.019°, i.e. a pitch
-    error up to ~0.045° on the nominal plant. Carrying the rounding residual into the
-    next frame makes the mean PWM equal the command; the ±1 µs dither at 25 Hz is far
-    above the short-period mode and invisible in pitch.
-    """
-
-    def __init__(self, pwm_map: PwmMap, error_feedback: bool = True):
-        self.map = pwm_map
-        self.error_feedback = error_feedback
-        self.residual = 0.0
-
-    def reset(self) -> None:
-        self.residual = 0.0
-
-    def __call__(self, elevator_rad: float) -> int:
-        us = self.map.to_us(elevator_rad)
-        if not self.error_feedback:
-            return int(round(us))
-        target = us + self.residual
-        pwm = int(round(target))
-        pwm = min(max(pwm, self.map.min_us), self.map.max_us)
-        self.residual = min(max(target - pwm, -1.0), 1.0)
-        return pwm
-
-
-# ---------------------------------------------------------------- signing
-def load_signing_key(path: str | Path) -> bytes:
-    """Key = SHA-256 of the passphrase on the file's first line (whitespace stripped)."""
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise LinkError(f"expected a signing key file, got no file at {str(p)!r}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise LinkError(f"cannot read signing key file {str(p)!r}: {exc}") from None
-    lines = text.splitlines()
-    phrase = lines[0].strip() if lines else ""
-    if not phrase:
-        raise LinkError(f"expected a passphrase on the first line of {str(p)!r}, got an empty line")
-    return passphrase_key(phrase)
-
-
-def passphrase_key(passphrase: str) -> bytes:
-    return hashlib.sha256(passphrase.encode("utf-8")).digest()
-
-
-def signing_now() -> int:
-    """The current signing timestamp (10 µs units since 2015-01-01)."""
-    return int((max(time.time(), SIGNING_EPOCH_S) - SIGNING_EPOCH_S) * 100_000)
+_HDR = struct.Struct("<BBBBBBBHB")  # magic len incompat compat seq sys comp msgid(lo16) msgid(hi8)
+_HEARTBEAT = struct.Struct("<IBBBBB")
+_ATTITUDE = struct.Struct("<Iffffff")
+_SERVO = struct.Struct("<IHHHHHHHHBHHHHHHHH")
+_SET_ATT = struct.Struct("<I4fffffBBB")
+_ATT_TARGET = struct.Struct("<I4fffffB")
+_STATUSTEXT = struct.Struct("<B50sHB")
+_COMMAND_LONG = struct.Struct("<fffffffHBBB")
+_COMMAND_ACK = struct.Struct("<HBBiBB")
+_ZERO_Q = (0.0, 0.0, 0.0, 0.0)
 
 
 # ---------------------------------------------------------------- encoder
-class _Sink:
-    def write(self, data: bytes) -> None:  # pymavlink wants a file; we never use it
-        pass
-
-
 class Encoder:
-    """Packs messages for one link (own sequence numbers), signed when a key is given."""
+    """Packs messages for one link (own sequence numbers), signed when a key is given.
 
-    def __init__(self, system: int, component: int, key: bytes | None = None, link_id: int = 0):
-        self._mav = _mav.MAVLink(_Sink(), system, component)
-        self.key = key
-        if key is not None:
-            s = self._mav.signing
-            s.secret_key = key
-            s.sign_outgoing = True
-            s.link_id = link_id & 0xFF
-            s.timestamp = signing_now()
+    ``key``: ``None``, a 32-byte key, or the process's shared
+    :class:`~rlpilot.link.signing.Signing` (one clock for all its links)."""
 
-    def pack(self, msg) -> bytes:
-        mav = self._mav
-        if self.key is not None:
-            now = signing_now()
-            if now > mav.signing.timestamp:
-                mav.signing.timestamp = now
-        buf = msg.pack(mav)
-        mav.seq = (mav.seq + 1) & 0xFF
-        return buf
+    def __init__(self, system: int, component: int, key: "bytes | Signing | None" = None,
+                 link_id: int = 0):
+        self.system = system & 0xFF
+        self.component = component & 0xFF
+        self.signing = Signing.of(key)
+        self.link_id = link_id & 0xFF
+        self.seq = 0
 
-    def observe_timestamp(self, ts: int) -> None:
-        """Keep our signing clock at least at the newest accepted incoming timestamp."""
-        if self.key is not None and ts > self._mav.signing.timestamp:
-            self._mav.signing.timestamp = ts
+    @property
+    def key(self) -> bytes | None:
+        return None if self.signing is None else self.signing.key
+
+    def frame(self, msg_id: int, payload: bytes) -> bytes:
+        """One MAVLink 2 frame: header, payload (trailing zeros cut), CRC, signature."""
+        spec = WIRE[msg_id]
+        p = payload.rstrip(b"\x00") or b"\x00"
+        signing = self.signing
+        hdr = _HDR.pack(MAGIC_V2, len(p), 1 if signing is not None else 0, 0, self.seq, self.system,
+                        self.component, msg_id & 0xFFFF, msg_id >> 16)
+        body = hdr + p
+        crc = mcrf4xx(spec.crc_extra, mcrf4xx(body[1:]))
+        out = body + crc.to_bytes(2, "little")
+        if signing is not None:
+            out += signing.sign(out, self.link_id)
+        self.seq = (self.seq + 1) & 0xFF
+        return out
 
     # -- messages of the contract
     def heartbeat(self, type_: int, autopilot: int, base_mode: int = 0, custom_mode: int = 0,
-                  system_status: int = MAV_STATE_ACTIVE) -> bytes:
-        return self.pack(_mav.MAVLink_heartbeat_message(type_, autopilot, base_mode, custom_mode,
-                                                        system_status, 3))
+                  system_status: int = M.MAV_STATE_ACTIVE) -> bytes:
+        return self.frame(M.MSG_HEARTBEAT, _HEARTBEAT.pack(custom_mode & 0xFFFFFFFF, type_, autopilot,
+                                                           base_mode, system_status, 3))
 
     def attitude(self, time_boot_ms: int, pitch: float, pitchspeed: float) -> bytes:
-        return self.pack(_mav.MAVLink_attitude_message(int(time_boot_ms) & 0xFFFFFFFF, 0.0, pitch, 0.0,
-                                                       0.0, pitchspeed, 0.0))
+        return self.frame(M.MSG_ATTITUDE, _ATTITUDE.pack(int(time_boot_ms) & 0xFFFFFFFF, 0.0, pitch, 0.0,
+                                                         0.0, pitchspeed, 0.0))
 
-    def servo_output_raw(self, time_usec: int, servo2_raw: int) -> bytes:
-        return self.pack(_mav.MAVLink_servo_output_raw_message(
-            int(time_usec) % FRAME_ECHO_MODULO, 0, 0, int(servo2_raw), 0, 0, 0, 0, 0, 0))
+    def servo_output_raw(self, time_usec: int, servo2_raw: int, servo3_raw: int = 0) -> bytes:
+        return self.frame(M.MSG_SERVO_OUTPUT_RAW, _SERVO.pack(
+            int(time_usec) % M.FRAME_ECHO_MODULO, 0, int(servo2_raw), int(servo3_raw), 0, 0, 0, 0, 0,
+            0, 0, 0, 0, 0, 0, 0, 0, 0))
 
-    def attitude_target(self, time_boot_ms: int, q, type_mask: int = PITCH_ONLY_MASK) -> bytes:
-        return self.pack(_mav.MAVLink_attitude_target_message(
-            int(time_boot_ms) & 0xFFFFFFFF, type_mask, list(q), 0.0, 0.0, 0.0, 0.0))
+    def attitude_target(self, time_boot_ms: int, q, type_mask: int = M.PITCH_ONLY_MASK) -> bytes:
+        return self.frame(M.MSG_ATTITUDE_TARGET, _ATT_TARGET.pack(
+            int(time_boot_ms) & 0xFFFFFFFF, *q, 0.0, 0.0, 0.0, 0.0, type_mask))
 
-    def set_attitude_target(self, q, target_system: int = AUTOPILOT_SYSTEM,
-                            target_component: int = AUTOPILOT_COMPONENT,
-                            type_mask: int = PITCH_ONLY_MASK, time_boot_ms: int = 0,
+    def set_attitude_target(self, q, target_system: int = M.AUTOPILOT_SYSTEM,
+                            target_component: int = M.AUTOPILOT_COMPONENT,
+                            type_mask: int = M.PITCH_ONLY_MASK, time_boot_ms: int = 0,
                             thrust: float = 0.0) -> bytes:
-        return self.pack(_mav.MAVLink_set_attitude_target_message(
-            int(time_boot_ms) & 0xFFFFFFFF, target_system, target_component, type_mask, list(q),
-            0.0, 0.0, 0.0, thrust))
+        return self.frame(M.MSG_SET_ATTITUDE_TARGET, _SET_ATT.pack(
+            int(time_boot_ms) & 0xFFFFFFFF, *q, 0.0, 0.0, 0.0, thrust, target_system, target_component,
+            type_mask))
 
     def statustext(self, text: str, severity: str | int = "info") -> bytes:
-        sev = SEVERITY[severity] if isinstance(severity, str) else int(severity)
-        raw = text.encode("utf-8", "replace")[:STATUSTEXT_LEN]
-        return self.pack(_mav.MAVLink_statustext_message(sev, raw))
+        sev = M.SEVERITY[severity] if isinstance(severity, str) else int(severity)
+        raw = text.encode("utf-8", "replace")[:M.STATUSTEXT_LEN]
+        return self.frame(M.MSG_STATUSTEXT, _STATUSTEXT.pack(sev, raw, 0, 0))
+
+    def command_long(self, command: int, params=(0.0,) * 7, target_system: int = M.AUTOPILOT_SYSTEM,
+                     target_component: int = M.AUTOPILOT_COMPONENT, confirmation: int = 0) -> bytes:
+        p = tuple(float(v) for v in params) + (0.0,) * (7 - len(params))
+        return self.frame(M.MSG_COMMAND_LONG, _COMMAND_LONG.pack(*p[:7], command, target_system,
+                                                                 target_component, confirmation))
 
     def command_ack(self, command: int, result: int, target_system: int = 0,
                     target_component: int = 0) -> bytes:
-        return self.pack(_mav.MAVLink_command_ack_message(command, result, 0, 0, target_system,
-                                                          target_component))
+        return self.frame(M.MSG_COMMAND_ACK, _COMMAND_ACK.pack(command, result, 0, 0, target_system,
+                                                               target_component))
 
 
 # ---------------------------------------------------------------- decoder
@@ -359,118 +150,24 @@ class RxCounters:
     bad_datagrams: int = 0     # datagrams with anything undecodable in them
     garbage: int = 0           # runs of bytes that are not a MAVLink frame
     truncated: int = 0         # a frame cut short by the end of the datagram
-    bad_crc: int = 0           # wrong CRC / undecodable payload
+    bad_crc: int = 0           # wrong CRC, impossible length or header flags
     unknown: int = 0           # valid framing, message id not in the common dialect
+    mavlink1: int = 0          # a MAVLink 1 frame on a link that takes MAVLink 2 only
+    spoofed: int = 0           # a frame claiming this process's own system/component
+    excess: int = 0            # datagrams cut short: too many frames or failed candidates
     unsigned: int = 0          # unsigned frame while a key is set
     bad_signature: int = 0     # signed with another key (or corrupted)
     replayed: int = 0          # timestamp not newer than the last one of its stream
 
     @property
     def dropped(self) -> int:
-        return (self.garbage + self.truncated + self.bad_crc + self.unknown + self.unsigned
-                + self.bad_signature + self.replayed)
+        return (self.garbage + self.truncated + self.bad_crc + self.unknown + self.mavlink1
+                + self.spoofed + self.unsigned + self.bad_signature + self.replayed)
 
     def as_dict(self) -> dict[str, int]:
         d = {f.name: getattr(self, f.name) for f in fields(self)}
         d["dropped"] = self.dropped
         return d
-
-
-_V2, _V1 = 0xFD, 0xFE
-
-
-class Decoder:
-    """Turns datagrams into :class:`Message` objects; drops and counts everything else."""
-
-    def __init__(self, key: bytes | None = None, encoder: Encoder | None = None):
-        self._mav = _mav.MAVLink(None)  # no key here: signatures are checked below
-        self.key = key
-        self.encoder = encoder  # its signing clock follows accepted timestamps
-        self.counters = RxCounters()
-        self._streams: dict[tuple[int, int, int], int] = {}
-
-    def decode(self, data: bytes) -> list[Message]:
-        c = self.counters
-        c.datagrams += 1
-        out: list[Message] = []
-        n = len(data)
-        i = 0
-        bad = n == 0
-        if bad:
-            c.garbage += 1
-        while i < n:
-            b = data[i]
-            if b == _V2:
-                if n - i < 12:
-                    c.truncated += 1
-                    bad = True
-                    break
-                flen = 12 + data[i + 1] + (13 if data[i + 2] & 0x01 else 0)
-            elif b == _V1:
-                if n - i < 8:
-                    c.truncated += 1
-                    bad = True
-                    break
-                flen = 8 + data[i + 1]
-            else:
-                j = _next_magic(data, i + 1)
-                c.garbage += 1
-                bad = True
-                i = j
-                continue
-            if i + flen > n:
-                c.truncated += 1
-                bad = True
-                break
-            frame = data[i:i + flen]
-            try:
-                m = self._mav.decode(bytearray(frame))
-            except Exception:  # wrong CRC, bad length, bad payload: resynchronise one byte on
-                c.bad_crc += 1
-                bad = True
-                i = _next_magic(data, i + 1)
-                continue
-            i += flen
-            msg = self._accept(m, frame, b == _V2)
-            if msg is not None:
-                out.append(msg)
-        if bad:
-            c.bad_datagrams += 1
-        c.messages += len(out)
-        return out
-
-    def _accept(self, m, frame: bytes, v2: bool) -> Message | None:
-        c = self.counters
-        msg_id = m.get_msgId()
-        if msg_id < 0:  # MAVLink_unknown
-            c.unknown += 1
-            return None
-        hdr = m.get_header()
-        src_sys, src_comp = hdr.srcSystem, hdr.srcComponent
-        signed = v2 and bool(hdr.incompat_flags & 0x01)
-        if self.key is not None:
-            if not signed:
-                c.unsigned += 1
-                return None
-            expect = hashlib.sha256(self.key + frame[:-6]).digest()[:6]
-            if not hmac.compare_digest(expect, frame[-6:]):
-                c.bad_signature += 1
-                return None
-            link_id = frame[-13]
-            ts = int.from_bytes(frame[-12:-6], "little")
-            stream = (link_id, src_sys, src_comp)
-            last = self._streams.get(stream)
-            if last is not None:
-                if ts <= last:
-                    c.replayed += 1
-                    return None
-            elif ts + _NEW_STREAM_MAX_AGE < signing_now():
-                c.replayed += 1
-                return None
-            self._streams[stream] = ts
-            if self.encoder is not None:
-                self.encoder.observe_timestamp(ts)
-        return _convert(m, msg_id, src_sys, src_comp, signed)
 
 
 def _next_magic(data: bytes, start: int) -> int:
@@ -480,29 +177,183 @@ def _next_magic(data: bytes, start: int) -> int:
         return b if b >= 0 else len(data)
     if b < 0:
         return a
-    return min(a, b)
+    return a if a < b else b
 
 
-def _convert(m, msg_id: int, s: int, c: int, signed: bool) -> Message:
-    if msg_id == MSG_ATTITUDE:
-        return Attitude(s, c, signed, m.time_boot_ms, m.roll, m.pitch, m.yaw,
-                        m.rollspeed, m.pitchspeed, m.yawspeed)
-    if msg_id == MSG_SERVO_OUTPUT_RAW:
-        return ServoOutputRaw(s, c, signed, m.time_usec, m.port, m.servo2_raw)
-    if msg_id == MSG_HEARTBEAT:
-        return Heartbeat(s, c, signed, m.type, m.autopilot, m.base_mode, m.custom_mode, m.system_status)
-    if msg_id == MSG_SET_ATTITUDE_TARGET:
-        return SetAttitudeTarget(s, c, signed, m.time_boot_ms, m.target_system, m.target_component,
-                                 m.type_mask, tuple(float(v) for v in m.q), float(m.thrust))
-    if msg_id == MSG_ATTITUDE_TARGET:
-        return AttitudeTarget(s, c, signed, m.time_boot_ms, m.type_mask, tuple(float(v) for v in m.q))
-    if msg_id == MSG_STATUSTEXT:
-        text = m.text
-        if isinstance(text, (bytes, bytearray)):
-            text = bytes(text).split(b"\x00", 1)[0].decode("utf-8", "replace")
-        return StatusText(s, c, signed, m.severity, str(text))
-    if msg_id == MSG_COMMAND_LONG:
-        return CommandLong(s, c, signed, m.target_system, m.target_component, m.command)
-    return Other(s, c, signed, msg_id, m.get_type())
+class Decoder:
+    """Turns datagrams into :class:`~rlpilot.link.messages.Message` objects; drops and
+    counts everything else (see the module docstring for the checks and bounds)."""
+
+    def __init__(self, key: "bytes | Signing | None" = None, encoder: Encoder | None = None, *,
+                 v1: bool = True, own: tuple[int, int] | None = None, max_frames: int = MAX_FRAMES,
+                 max_bad: int = MAX_BAD):
+        shared = encoder.signing if encoder is not None else None
+        if key is None or isinstance(key, Signing):
+            self.signing = key
+        elif shared is not None and shared.key == bytes(key):
+            self.signing = shared  # the encoder's clock follows what this decoder accepts
+        else:
+            self.signing = Signing(key)
+        self.v1 = v1
+        self.own = own
+        self.max_frames = max_frames
+        self.max_bad = max_bad
+        self.counters = RxCounters()
+
+    @property
+    def key(self) -> bytes | None:
+        return None if self.signing is None else self.signing.key
+
+    def decode(self, data: bytes) -> list[Message]:
+        c = self.counters
+        c.datagrams += 1
+        out: list[Message] = []
+        if type(data) is not bytes:
+            data = bytes(data)
+        n = len(data)
+        if n == 0:
+            c.garbage += 1
+            c.bad_datagrams += 1
+            return out
+        i = 0
+        bad = 0
+        frames = 0
+        max_frames, max_bad = self.max_frames, self.max_bad
+        while i < n:
+            b = data[i]
+            if b != MAGIC_V2 and b != MAGIC_V1:
+                c.garbage += 1
+                bad += 1
+                i = _next_magic(data, i + 1)
+                continue
+            if frames >= max_frames or bad > max_bad:
+                c.excess += 1
+                bad += 1
+                break
+            if b == MAGIC_V2:
+                if n - i < 12:
+                    c.truncated += 1
+                    bad += 1
+                    break
+                plen = data[i + 1]
+                flags = data[i + 2]
+                signed = flags == 1
+                flen = 12 + plen + (13 if signed else 0)
+                msg_id = data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16)
+                hlen, ids = 10, i + 5
+                ok = plen > 0 and flags <= 1
+            else:
+                if n - i < 8:
+                    c.truncated += 1
+                    bad += 1
+                    break
+                plen = data[i + 1]
+                signed = False
+                flen = 8 + plen
+                msg_id = data[i + 5]
+                hlen, ids = 6, i + 3
+                ok = True
+            spec = WIRE.get(msg_id) if ok else None
+            if spec is None or plen > spec.size:
+                if ok and spec is None and i + flen <= n:
+                    c.unknown += 1   # well framed, id unknown: skip the whole frame
+                    frames += 1
+                    i += flen
+                    continue
+                c.bad_crc += 1
+                bad += 1
+                i = _next_magic(data, i + 1)
+                continue
+            if i + flen > n:
+                c.truncated += 1
+                bad += 1
+                i = _next_magic(data, i + 1)
+                continue
+            end = i + hlen + plen
+            crc = mcrf4xx(spec.crc_extra, mcrf4xx(data[i + 1:end]))
+            if data[end] != (crc & 0xFF) or data[end + 1] != (crc >> 8):
+                c.bad_crc += 1
+                bad += 1
+                i = _next_magic(data, i + 1)
+                continue
+            frames += 1
+            start, i = i, i + flen
+            if b == MAGIC_V1 and not self.v1:
+                c.mavlink1 += 1
+                bad += 1
+                continue
+            src_sys, src_comp = data[ids], data[ids + 1]
+            if self.own is not None and (src_sys, src_comp) == self.own:
+                c.spoofed += 1
+                bad += 1
+                continue
+            signing = self.signing
+            if signing is not None:
+                if not signed:
+                    c.unsigned += 1
+                    continue
+                why = signing.check(data[start:i], src_sys, src_comp)
+                if why is not None:
+                    if why == BAD_SIGNATURE:
+                        c.bad_signature += 1
+                    elif why == REPLAYED:
+                        c.replayed += 1
+                    continue
+            payload = data[start + hlen:end]
+            if plen < spec.size:
+                payload += bytes(spec.size - plen)
+            conv = _CONVERT.get(msg_id)
+            out.append(conv(payload, src_sys, src_comp, signed) if conv is not None
+                       else Other(src_sys, src_comp, signed, msg_id))
+        if bad:
+            c.bad_datagrams += 1
+        c.messages += len(out)
+        return out
 
 
+# ---------------------------------------------------------------- payload -> message
+def _heartbeat(p: bytes, s: int, c: int, signed: bool) -> Heartbeat:
+    custom, type_, ap, base, status, _ver = _HEARTBEAT.unpack(p)
+    return Heartbeat(s, c, signed, type_, ap, base, custom, status)
+
+
+def _attitude(p: bytes, s: int, c: int, signed: bool) -> Attitude:
+    t, r, pi, y, rs, ps, ys = _ATTITUDE.unpack(p)
+    return Attitude(s, c, signed, t, r, pi, y, rs, ps, ys, p)
+
+
+def _servo(p: bytes, s: int, c: int, signed: bool) -> ServoOutputRaw:
+    v = _SERVO.unpack(p)
+    return ServoOutputRaw(s, c, signed, v[0], v[9], v[2], v[3])
+
+
+def _set_attitude_target(p: bytes, s: int, c: int, signed: bool) -> SetAttitudeTarget:
+    t, w, x, y, z, _rr, _pr, _yr, thrust, ts, tc, mask = _SET_ATT.unpack(p)
+    return SetAttitudeTarget(s, c, signed, t, ts, tc, mask, (w, x, y, z), thrust)
+
+
+def _attitude_target(p: bytes, s: int, c: int, signed: bool) -> AttitudeTarget:
+    t, w, x, y, z, _rr, _pr, _yr, _th, mask = _ATT_TARGET.unpack(p)
+    return AttitudeTarget(s, c, signed, t, mask, (w, x, y, z))
+
+
+def _statustext(p: bytes, s: int, c: int, signed: bool) -> StatusText:
+    sev, raw, _id, _seq = _STATUSTEXT.unpack(p)
+    return StatusText(s, c, signed, sev, raw.split(b"\x00", 1)[0].decode("utf-8", "replace"))
+
+
+def _command_long(p: bytes, s: int, c: int, signed: bool) -> CommandLong:
+    v = _COMMAND_LONG.unpack(p)
+    return CommandLong(s, c, signed, v[8], v[9], v[7], v[:7])
+
+
+def _command_ack(p: bytes, s: int, c: int, signed: bool) -> CommandAck:
+    command, result, *_ = _COMMAND_ACK.unpack(p)
+    return CommandAck(s, c, signed, command, result)
+
+
+_CONVERT = {
+    M.MSG_HEARTBEAT: _heartbeat, M.MSG_ATTITUDE: _attitude, M.MSG_SERVO_OUTPUT_RAW: _servo,
+    M.MSG_SET_ATTITUDE_TARGET: _set_attitude_target, M.MSG_ATTITUDE_TARGET: _attitude_target,
+    M.MSG_STATUSTEXT: _statustext, M.MSG_COMMAND_LONG: _command_long, M.MSG_COMMAND_ACK: _command_ack,
+}

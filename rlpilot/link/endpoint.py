@@ -18,7 +18,9 @@ import socket
 import time
 from dataclasses import dataclass
 
-from rlpilot.link.codec import Decoder, Encoder, LinkError, Message
+from rlpilot.link.codec import Decoder, Encoder
+from rlpilot.link.messages import LinkError, Message
+from rlpilot.link.signing import Signing
 
 log = logging.getLogger(__name__)
 
@@ -26,7 +28,7 @@ SCHEMES = ("udpin", "udpout")
 URL_HELP = "udpin:HOST:PORT or udpout:HOST:PORT (e.g. udpin:127.0.0.1:14560)"
 PEER_EXPIRY_S = 10.0
 MAX_PEERS = 8
-RCVBUF_BYTES = 1 << 20
+RCVBUF_BYTES = 8 << 20  # a burst of ~10k datagrams waits in the kernel, not on the floor
 
 Address = tuple[str, int]
 
@@ -74,6 +76,19 @@ def _resolve(url: LinkUrl) -> Address:
     return info[0][4][:2]
 
 
+def set_receive_buffer(sock: socket.socket, nbytes: int) -> int:
+    """Ask for an ``nbytes`` receive buffer (beyond ``net.core.rmem_max`` where the
+    process may: SO_RCVBUFFORCE needs CAP_NET_ADMIN); returns what the kernel granted."""
+    force = getattr(socket, "SO_RCVBUFFORCE", None)
+    for opt in ((force,) if force is not None else ()) + (socket.SO_RCVBUF,):
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, opt, nbytes)
+            break
+        except OSError:
+            continue
+    return sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
+
+
 class UdpEndpoint:
     """One non-blocking UDP socket with a peer list.
 
@@ -86,10 +101,7 @@ class UdpEndpoint:
         addr = _resolve(self.url)
         self.target: Address | None = None if self.url.listens else addr
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        try:
-            self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, rcvbuf_bytes)
-        except OSError:  # pragma: no cover - best effort
-            pass
+        self.rcvbuf_bytes = set_receive_buffer(self.sock, rcvbuf_bytes)
         if self.url.listens:
             bind_to = addr
         else:
@@ -192,12 +204,13 @@ class UdpEndpoint:
 class Link:
     """An endpoint with its encoder and decoder: ``receive`` messages, ``send`` bytes."""
 
-    def __init__(self, url: LinkUrl | str, system: int, component: int, key: bytes | None = None,
-                 link_id: int = 0):
+    def __init__(self, url: LinkUrl | str, system: int, component: int,
+                 key: "bytes | Signing | None" = None, link_id: int = 0):
         self.endpoint = UdpEndpoint(url)
-        self.encoder = Encoder(system, component, key, link_id)
-        self.decoder = Decoder(key, self.encoder)
-        self.key = key
+        signing = Signing.of(key)
+        self.encoder = Encoder(system, component, signing, link_id)
+        self.decoder = Decoder(signing, own=(system, component))
+        self.key = None if signing is None else signing.key
 
     @property
     def counters(self):

@@ -24,9 +24,10 @@ import sys
 import time
 from dataclasses import dataclass
 
-from rlpilot.link import codec
-from rlpilot.link.codec import (AttitudeTarget, Heartbeat, LinkError, StatusText, pitch_to_quaternion,
-                                quaternion_pitch)
+from rlpilot.link import messages as M
+from rlpilot.link.messages import (AttitudeTarget, Heartbeat, LinkError, StatusText, pitch_to_quaternion,
+                                   quaternion_pitch)
+from rlpilot.link.signing import load_signing_key
 from rlpilot.link.endpoint import Address, Link, parse_url
 
 log = logging.getLogger(__name__)
@@ -63,7 +64,7 @@ class GroundStation:
     """A GCS endpoint talking to autopilot (system 1, component 1)."""
 
     def __init__(self, url: str = DEFAULT_URL, key: bytes | None = None,
-                 system: int = codec.GCS_SYSTEM, component: int = codec.GCS_COMPONENT):
+                 system: int = M.GCS_SYSTEM, component: int = M.GCS_COMPONENT):
         self.link = Link(url, system, component, key)
         self.enc = self.link.encoder
         self.autopilot: Address | None = self.link.endpoint.target
@@ -91,14 +92,14 @@ class GroundStation:
         """Messages from the autopilot in the next datagram (waits at most ``timeout_s``)."""
         out = []
         for m, addr in self.link.receive(timeout_s):
-            if m.src_system != codec.AUTOPILOT_SYSTEM or m.src_component != codec.AUTOPILOT_COMPONENT:
+            if m.src_system != M.AUTOPILOT_SYSTEM or m.src_component != M.AUTOPILOT_COMPONENT:
                 continue
             if self.autopilot is None or self.listens:
                 self.autopilot = addr
             t = type(m)
             if t is Heartbeat:
                 self.heartbeat = m
-            elif t is codec.Attitude:
+            elif t is M.Attitude:
                 self.last_attitude = m
             elif t is AttitudeTarget:
                 self.last_target = m
@@ -129,12 +130,12 @@ class GroundStation:
         self.link.send(data, self.autopilot)
 
     def send_heartbeat(self) -> None:
-        self.send(self.enc.heartbeat(codec.MAV_TYPE_GCS, codec.MAV_AUTOPILOT_INVALID, 0, 0,
-                                     codec.MAV_STATE_ACTIVE))
+        self.send(self.enc.heartbeat(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0,
+                                     M.MAV_STATE_ACTIVE))
 
-    def send_target_q(self, q, type_mask: int = codec.PITCH_ONLY_MASK,
-                      target_system: int = codec.AUTOPILOT_SYSTEM,
-                      target_component: int = codec.AUTOPILOT_COMPONENT) -> bytes:
+    def send_target_q(self, q, type_mask: int = M.PITCH_ONLY_MASK,
+                      target_system: int = M.AUTOPILOT_SYSTEM,
+                      target_component: int = M.AUTOPILOT_COMPONENT) -> bytes:
         data = self.enc.set_attitude_target(q, target_system, target_component, type_mask)
         self.send(data)
         return data
@@ -211,7 +212,7 @@ def main(args: argparse.Namespace) -> int:
         print(f"rlpilot set-pitch: error: expected --timeout-s > 0, got {args.timeout_s!r}", file=sys.stderr)
         return EXIT_USAGE
     try:
-        key = codec.load_signing_key(args.signing_key) if args.signing_key else None
+        key = load_signing_key(args.signing_key) if args.signing_key else None
         parse_url(args.gcs)
         gs = GroundStation(args.gcs, key)
     except LinkError as exc:

@@ -1,0 +1,325 @@
+"""The autopilot process's loop: the simulator link, the flight computer, housekeeping.
+
+Simulator link: every ATTITUDE is answered with exactly one SERVO_OUTPUT_RAW carrying
+the frame echo and the elevator PWM. The decision is the same code as training:
+:class:`~rlpilot.autopilot.controllers.FlightComputer` (controller behind
+:class:`~rlpilot.autopilot.limits.ElevatorLimits`). A repeated frame gets the cached
+answer without advancing any state; a frame time that goes backwards resets the
+controllers (the simulator restarted).
+
+Who may speak on the simulator link (:class:`SimPort`): MAVLink 2 frames from system 1
+with a component other than 1, from one pinned address (the ``udpout`` target, or with
+``udpin`` the first address that sent such a frame, re-pinned only after
+``REPIN_AFTER_S`` of silence from it). A datagram from anyone else is dropped and counted
+before it is decoded. A "repeated" frame whose values differ from the first is not a
+repeat: it is dropped and counted, and the cached reply stays.
+
+One thread, one ``poll`` loop. Work per pass is bounded in frames: the simulator socket
+is drained (at most ``SIM_BATCH`` datagrams) before each GCS datagram, a GCS port gives
+at most ``GCS_FRAMES_PER_PASS`` frames a pass, and housekeeping (failsafes, HEARTBEAT,
+streams) runs every ``TICK_S`` whatever arrives.
+"""
+
+from __future__ import annotations
+
+import gc
+import math
+import select
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from rlpilot.autopilot.controllers import Measurement
+from rlpilot.autopilot.failsafe import GCS_LOST, Event, EventLimiter, GuardedFlightComputer, LinkWatch
+from rlpilot.autopilot.ground import GroundSide
+from rlpilot.link import messages as M
+from rlpilot.link.codec import Decoder, Encoder
+from rlpilot.link.endpoint import UdpEndpoint
+from rlpilot.link.messages import Attitude, pitch_to_quaternion
+from rlpilot.link.pwm import PwmMap, PwmQuantizer
+from rlpilot.link.signing import Signing
+
+HEARTBEAT_PERIOD_S = 1.0
+STREAM_PERIOD_S = 0.1
+TICK_S = 0.02            # housekeeping (failsafes, streams) granularity
+SIM_BATCH = 256          # datagrams read from the sim socket per wake-up
+GCS_FRAMES_PER_PASS = 32  # frames taken from each GCS socket per pass
+REPIN_AFTER_S = 2.0
+LATENCY_RING = 1 << 17
+
+
+@dataclass(frozen=True)
+class ServiceConfig:
+    """Autopilot settings (SI inside; the CLI converts degrees)."""
+
+    pitch_range_rad: tuple[float, float] = (-math.radians(10.0), math.radians(10.0))
+    gcs_timeout_s: float = 5.0
+    attitude_timeout_s: float = 0.5
+    pwm: PwmMap = PwmMap()
+    pwm_error_feedback: bool = True
+    signing: Signing | None = field(default=None, compare=False)
+
+
+@dataclass(slots=True)
+class ApFrame:
+    """What the autopilot decided in one frame (the one place per-frame values live)."""
+
+    t_s: float
+    theta_rad: float
+    q_rad_s: float
+    theta_goal_rad: float
+    elevator_cmd_rad: float
+    pwm_us: int
+    policy_raw: float
+    latency_ms: float
+    mode: str
+
+
+class SimPort:
+    """The simulator link: its socket, codec and who may speak on it."""
+
+    def __init__(self, endpoint: UdpEndpoint, signing: Signing | None):
+        self.ep = endpoint
+        self.enc = Encoder(M.AUTOPILOT_SYSTEM, M.AUTOPILOT_COMPONENT, signing, 0)
+        self.dec = Decoder(signing, v1=False, own=(M.AUTOPILOT_SYSTEM, M.AUTOPILOT_COMPONENT), max_frames=4)
+        self.pinned = endpoint.target          # udpout: fixed for good
+        self.fixed = endpoint.target is not None
+        self.last_heard = -math.inf
+        self.foreign = 0      # datagrams from an address other than the pinned simulator
+        self.not_sim = 0      # valid frames from a system/component that is no simulator
+        self.repins = 0
+
+    def admits(self, addr, now: float) -> bool:
+        """May a datagram from ``addr`` be decoded at all?"""
+        if addr == self.pinned:
+            return True
+        if self.fixed or (self.pinned is not None and now - self.last_heard <= REPIN_AFTER_S):
+            self.foreign += 1
+            return False
+        return True
+
+    def heard(self, addr, now: float) -> None:
+        """A valid simulator frame came from ``addr``: (re)pin it."""
+        if addr != self.pinned:
+            if self.pinned is not None:
+                self.repins += 1
+            self.pinned = addr
+        self.last_heard = now
+
+
+class AutopilotService:
+    """The autopilot process's state and loop (construct, then :meth:`run`)."""
+
+    def __init__(self, computer: GuardedFlightComputer, sim: UdpEndpoint, gcs: list[UdpEndpoint],
+                 cfg: ServiceConfig = ServiceConfig(), trim: Callable[[float], float] | None = None):
+        self.fc = computer
+        self.cfg = cfg
+        self.trim = trim or (lambda theta: 0.0)
+        self.sim = SimPort(sim, cfg.signing)
+        self.watch = LinkWatch(cfg.gcs_timeout_s, cfg.attitude_timeout_s)
+        self.ground = GroundSide(self, gcs, cfg.signing, EventLimiter())
+        self.quant = PwmQuantizer(cfg.pwm, cfg.pwm_error_feedback)
+        self.goal = 0.0
+        self.goal_q = pitch_to_quaternion(0.0)
+        # last frame
+        self.last_ms: int | None = None
+        self.last_raw = b""
+        self.last_pwm = cfg.pwm.trim_us
+        self.last_theta = 0.0
+        self.last_q = 0.0
+        self.last_cmd = 0.0
+        # counters
+        self.frames = 0
+        self.repeated = 0
+        self.mismatched_repeats = 0
+        self.restarts = 0
+        self.bad_attitude = 0
+        self.latency_ns = np.zeros(LATENCY_RING, dtype=np.int64)
+        self.latency_n = 0
+        # hooks: per-frame sinks (trace, recorder); event sinks live on the ground side
+        self.frame_sinks: list[Callable[[ApFrame], None]] = []
+        self.stop_requested = False
+        now = time.monotonic()
+        self.next_tick = now
+        self.next_heartbeat = now
+        self.next_stream = now
+
+    @property
+    def event_sinks(self) -> list[Callable[[float, str, str], None]]:
+        return self.ground.event_sinks
+
+    def set_goal(self, pitch_rad: float) -> None:
+        self.goal = pitch_rad
+        self.goal_q = pitch_to_quaternion(pitch_rad)
+
+    # ------------------------------------------------------------------ hot path
+    def on_sim(self, data: bytes, addr, t0_ns: int) -> None:
+        sim = self.sim
+        now = time.monotonic()
+        if not sim.admits(addr, now):
+            return
+        for m in sim.dec.decode(data):
+            if type(m) is Attitude and m.src_system == M.SIM_SYSTEM and m.src_component != M.AUTOPILOT_COMPONENT:
+                sim.heard(addr, now)
+                self._frame(m, addr, t0_ns)
+            else:
+                sim.not_sim += 1
+
+    def _frame(self, m: Attitude, addr, t0_ns: int) -> None:
+        t_ms = m.time_boot_ms
+        last = self.last_ms
+        ep, enc = self.sim.ep, self.sim.enc
+        if t_ms == last:  # repeated frame: same answer, no state change, if it *is* a repeat
+            if m.raw != self.last_raw:
+                self.mismatched_repeats += 1
+                if self.mismatched_repeats == 1:
+                    self.ground.event(Event("repeat_mismatch", f"frame {t_ms} ms repeated with other "
+                                                               "values: dropped", "warning"))
+                return
+            ep.sendto(enc.servo_output_raw(t_ms * 1000, self.last_pwm), addr)
+            self.repeated += 1
+            self._attitude_seen()
+            return
+        theta, q = m.pitch, m.pitchspeed
+        if not (math.isfinite(theta) and math.isfinite(q)):
+            self.bad_attitude += 1  # still answer exactly once: hold the last command
+            ep.sendto(enc.servo_output_raw(t_ms * 1000, self.last_pwm), addr)
+            return
+        new_flight = last is None or t_ms < last
+        if new_flight:
+            self.fc.reset(self.trim(theta))
+            self.quant.reset()
+            if last is not None:
+                self.restarts += 1
+        cmd = self.fc.step(Measurement(theta, q, self.goal))
+        pwm = self.quant(cmd)
+        ep.sendto(enc.servo_output_raw(t_ms * 1000, pwm), addr)
+        lat = time.perf_counter_ns() - t0_ns
+        # ---- bookkeeping after the answer is on its way
+        self.latency_ns[self.latency_n & (LATENCY_RING - 1)] = lat
+        self.latency_n += 1
+        self.frames += 1
+        self.last_ms, self.last_raw, self.last_pwm = t_ms, m.raw, pwm
+        self.last_theta, self.last_q, self.last_cmd = theta, q, cmd
+        if new_flight and last is not None:
+            self.ground.event(Event("sim_restart", f"sim restarted (t {last}->{t_ms} ms): reset", "notice"))
+        self._attitude_seen()
+        fc = self.fc
+        if fc.pending_event is not None:
+            ev, fc.pending_event = fc.pending_event, None
+            self.ground.event(ev)
+        if self.frame_sinks:  # trace, Rerun recorder (rlpilot.viz: buffered, never waits)
+            f = ApFrame(t_ms * 1e-3, theta, q, self.goal, cmd, pwm, fc.last_raw, lat * 1e-6, fc.mode)
+            for sink in self.frame_sinks:
+                sink(f)
+
+    def _attitude_seen(self) -> None:
+        w = self.watch
+        if w.attitude_lost:
+            for ev in w.attitude(time.monotonic()):
+                self.ground.event(ev)
+        else:
+            w.last_attitude = time.monotonic()
+
+    # ------------------------------------------------------------------ housekeeping
+    def housekeeping(self, now: float) -> None:
+        for ev in self.watch.update(now):
+            if ev.kind == GCS_LOST:
+                self.set_goal(0.0)
+            self.ground.event(ev)
+        if now >= self.next_heartbeat:
+            self.next_heartbeat = max(self.next_heartbeat + HEARTBEAT_PERIOD_S, now)
+            self._send_heartbeats(now)
+        if now >= self.next_stream:
+            self.next_stream = max(self.next_stream + STREAM_PERIOD_S, now)
+            self.ground.streams(now)
+
+    def system_status(self) -> int:
+        if self.watch.critical:
+            return M.MAV_STATE_CRITICAL
+        if self.last_ms is None:
+            return M.MAV_STATE_STANDBY
+        return M.MAV_STATE_ACTIVE
+
+    def _send_heartbeats(self, now: float) -> None:
+        status = self.system_status()
+        mode = (M.MAV_MODE_FLAG_SAFETY_ARMED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
+                | M.MAV_MODE_FLAG_GUIDED_ENABLED)
+        self.ground.heartbeats(now, mode, status)
+        sim = self.sim
+        if sim.pinned is not None:
+            sim.ep.sendto(sim.enc.heartbeat(M.MAV_TYPE_FIXED_WING, M.MAV_AUTOPILOT_GENERIC, mode, 0, status),
+                          sim.pinned)
+
+    # ------------------------------------------------------------------ loop
+    def run(self, run_time_s: float | None = None) -> None:
+        poller = select.poll()
+        poller.register(self.sim.ep.fileno(), select.POLLIN)
+        ports = self.ground.ports
+        for p in ports:
+            poller.register(p.endpoint.fileno(), select.POLLIN)
+        end = None if run_time_s is None else time.monotonic() + run_time_s
+        sim_recv = self.sim.ep.recv_nowait
+        on_gcs = self.ground.on_datagram
+        self.ground.announce_target("autopilot started")
+        gc.collect()
+        gc.freeze()  # keep full collections away from the hot path
+        while not self.stop_requested:
+            now = time.monotonic()
+            if now >= self.next_tick:
+                self.next_tick = now + TICK_S
+                self.housekeeping(now)
+                if end is not None and now >= end:
+                    break
+            timeout_ms = max(0, int(math.ceil((self.next_tick - time.monotonic()) * 1000.0)))
+            if not poller.poll(timeout_ms):
+                continue
+            self._drain_sim(sim_recv)
+            for p in ports:
+                recv = p.endpoint.recv_nowait
+                budget = GCS_FRAMES_PER_PASS
+                while budget > 0:
+                    got = recv()
+                    if got is None:
+                        break
+                    budget -= max(1, on_gcs(p, got[0], got[1]))
+                    self._drain_sim(sim_recv)  # a frame that arrived meanwhile goes first
+
+    def _drain_sim(self, sim_recv) -> None:
+        on_sim = self.on_sim
+        for _ in range(SIM_BATCH):
+            got = sim_recv()
+            if got is None:
+                return
+            on_sim(got[0], got[1], time.perf_counter_ns())
+
+    # ------------------------------------------------------------------ reporting
+    def latency_ms(self) -> np.ndarray:
+        n = min(self.latency_n, LATENCY_RING)
+        return self.latency_ns[:n] * 1e-6
+
+    def stats(self) -> dict:
+        lat = self.latency_ms()
+        pct = (lambda p: float(np.percentile(lat, p)) if lat.size else None)
+        sim = self.sim
+        g = self.ground.stats()
+        return {
+            "frames": self.frames, "repeated": self.repeated, "restarts": self.restarts,
+            "mismatched_repeats": self.mismatched_repeats, "bad_attitude": self.bad_attitude,
+            "mode": self.fc.mode, "controller": self.fc.controller_name, "fault": self.fc.fault_reason,
+            "targets_accepted": g["targets_accepted"], "targets_clamped": g["targets_clamped"],
+            "targets_refused": g["targets_refused"], "ignored": g["ignored"] + sim.not_sim,
+            "events_held": g["events_held"],
+            "sim_foreign": sim.foreign, "sim_not_sim": sim.not_sim, "sim_repins": sim.repins,
+            "theta_goal_deg": math.degrees(self.goal),
+            "gcs_lost": self.watch.gcs_lost, "attitude_lost": self.watch.attitude_lost,
+            "latency_p50_ms": pct(50), "latency_p99_ms": pct(99), "latency_max_ms": pct(100),
+            "rx_sim": sim.dec.counters.as_dict(), "rx_gcs": g["rx_gcs"],
+            "tx_errors": sim.ep.tx_errors + g["gcs_tx_errors"],
+        }
+
+    def close(self) -> None:
+        self.sim.ep.close()
+        self.ground.close()

@@ -1,0 +1,165 @@
+"""The messages of rlpilot's wire contract as plain Python objects, and its constants.
+
+Everything outside :mod:`rlpilot.link` sees these dataclasses (SI fields as MAVLink
+defines them: rad, rad/s, ms, µs, plus the sender's ids), never pymavlink's classes.
+The numeric constants are MAVLink's own (common dialect); the contract's choices
+(who is which system/component) are at the top.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+# ---------------------------------------------------------------- who is who
+AUTOPILOT_SYSTEM = 1
+AUTOPILOT_COMPONENT = 1  # MAV_COMP_ID_AUTOPILOT1
+SIM_SYSTEM = 1
+SIM_COMPONENT = 25  # MAV_COMP_ID_USER1: "a component id other than 1"
+GCS_SYSTEM = 255
+GCS_COMPONENT = 190  # MAV_COMP_ID_MISSIONPLANNER
+
+# ---------------------------------------------------------------- MAVLink enums used here
+MAV_TYPE_GENERIC = 0
+MAV_TYPE_FIXED_WING = 1
+MAV_TYPE_GCS = 6
+MAV_AUTOPILOT_GENERIC = 0
+MAV_AUTOPILOT_INVALID = 8
+MAV_STATE_STANDBY = 3
+MAV_STATE_ACTIVE = 4
+MAV_STATE_CRITICAL = 5
+MAV_MODE_FLAG_SAFETY_ARMED = 128
+MAV_MODE_FLAG_STABILIZE_ENABLED = 16
+MAV_MODE_FLAG_GUIDED_ENABLED = 8
+MAV_RESULT_ACCEPTED = 0
+MAV_RESULT_DENIED = 2
+MAV_RESULT_UNSUPPORTED = 3
+
+SEVERITY = {"emergency": 0, "alert": 1, "critical": 2, "error": 3, "warning": 4, "notice": 5,
+            "info": 6, "debug": 7}
+SEVERITY_NAME = {v: k for k, v in SEVERITY.items()}
+
+# SET_ATTITUDE_TARGET / ATTITUDE_TARGET type_mask bits
+IGNORE_ROLL_RATE = 1
+IGNORE_PITCH_RATE = 2
+IGNORE_YAW_RATE = 4
+IGNORE_THROTTLE = 64
+IGNORE_ATTITUDE = 128
+#: what a GCS sends and the autopilot answers with: attitude only
+PITCH_ONLY_MASK = IGNORE_ROLL_RATE | IGNORE_PITCH_RATE | IGNORE_YAW_RATE | IGNORE_THROTTLE
+
+MSG_HEARTBEAT = 0
+MSG_ATTITUDE = 30
+MSG_SERVO_OUTPUT_RAW = 36
+MSG_COMMAND_LONG = 76
+MSG_COMMAND_ACK = 77
+MSG_SET_ATTITUDE_TARGET = 82
+MSG_ATTITUDE_TARGET = 83
+MSG_STATUSTEXT = 253
+
+STATUSTEXT_LEN = 50
+FRAME_ECHO_MODULO = 1 << 32
+
+
+class LinkError(Exception):
+    """A link that cannot be opened or configured (bad URL, port in use, bad key file).
+
+    The message is one line saying what was expected and what came."""
+
+
+# ---------------------------------------------------------------- messages
+@dataclass(slots=True)
+class Message:
+    """Common header of a decoded message: sender ids, signed or not, MAVLink 2 or 1."""
+
+    src_system: int = 0
+    src_component: int = 0
+    signed: bool = False
+
+
+@dataclass(slots=True)
+class Heartbeat(Message):
+    type: int = 0
+    autopilot: int = 0
+    base_mode: int = 0
+    custom_mode: int = 0
+    system_status: int = 0
+
+
+@dataclass(slots=True)
+class Attitude(Message):
+    time_boot_ms: int = 0
+    roll: float = 0.0
+    pitch: float = 0.0
+    yaw: float = 0.0
+    rollspeed: float = 0.0
+    pitchspeed: float = 0.0
+    yawspeed: float = 0.0
+    #: the payload as it came on the wire: a repeated frame must repeat it exactly
+    raw: bytes = field(default=b"", repr=False)
+
+
+@dataclass(slots=True)
+class ServoOutputRaw(Message):
+    time_usec: int = 0
+    port: int = 0
+    servo2_raw: int = 0
+    servo3_raw: int = 0
+
+
+@dataclass(slots=True)
+class SetAttitudeTarget(Message):
+    time_boot_ms: int = 0
+    target_system: int = 0
+    target_component: int = 0
+    type_mask: int = 0
+    q: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
+    thrust: float = 0.0
+
+
+@dataclass(slots=True)
+class AttitudeTarget(Message):
+    time_boot_ms: int = 0
+    type_mask: int = 0
+    q: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
+
+
+@dataclass(slots=True)
+class StatusText(Message):
+    severity: int = 0
+    text: str = ""
+
+
+@dataclass(slots=True)
+class CommandLong(Message):
+    target_system: int = 0
+    target_component: int = 0
+    command: int = 0
+    params: tuple[float, ...] = (0.0,) * 7
+
+
+@dataclass(slots=True)
+class CommandAck(Message):
+    command: int = 0
+    result: int = 0
+
+
+@dataclass(slots=True)
+class Other(Message):
+    """A valid message the contract does not use (kept so callers can count it)."""
+
+    msg_id: int = 0
+
+
+# ---------------------------------------------------------------- pitch <-> quaternion
+def pitch_to_quaternion(theta_rad: float) -> tuple[float, float, float, float]:
+    """[w, x, y, z] of a pure pitch rotation (roll = yaw = 0)."""
+    h = 0.5 * theta_rad
+    return (math.cos(h), 0.0, math.sin(h), 0.0)
+
+
+def quaternion_pitch(q) -> float:
+    """Euler pitch [rad] of a unit quaternion [w, x, y, z] (ZYX convention)."""
+    w, x, y, z = q
+    s = 2.0 * (w * y - x * z)
+    return math.asin(min(1.0, max(-1.0, s)))
