@@ -106,9 +106,6 @@ def content_hash(meta_text: str, tensors: dict[str, np.ndarray]) -> str:
     return h.hexdigest()
 
 
-_digest = content_hash  # the old private name (rlpilot/rl/export.py still imports it)
-
-
 def save_policy(path: str | Path, weights: list[tuple[np.ndarray, np.ndarray]],
                 activations: list[str], output: str, meta: dict[str, Any]) -> str:
     """Write a policy file; returns its content hash."""

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import torch.nn as nn
 
-from rlpilot.autopilot.policy_file import Policy, _digest, save_policy
+from rlpilot.autopilot.policy_file import Policy, content_hash, save_policy
 from rlpilot.rl.task import TaskConfig
 
 
@@ -93,7 +93,7 @@ def to_policy(model: Any, meta: dict[str, Any], which: str = "actor") -> Policy:
         tensors[f"{i}.weight"], tensors[f"{i}.bias"] = wi.astype(np.float32), bi.astype(np.float32)
     text = json.dumps(m, sort_keys=True)
     return Policy([(a.astype(np.float32), b.astype(np.float32)) for a, b in w], acts, out, m,
-                  _digest(text, tensors))
+                  content_hash(text, tensors))
 
 
 def export_policy(model: Any, path: str | Path, meta: dict[str, Any], which: str = "actor") -> str:
