@@ -40,7 +40,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from rerun.experimental import ViewerClient
 
-    from rlpilot.viz.recorder import _port_open
+    from rlpilot.viz.viewer import port_open
 
     exe = viz.rerun_executable()
     if exe is None:
@@ -54,7 +54,7 @@ def main(argv: list[str] | None = None) -> int:
         stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     try:
         t0 = time.monotonic()
-        while not _port_open(port) and proc.poll() is None and time.monotonic() - t0 < 30:
+        while not port_open(port) and proc.poll() is None and time.monotonic() - t0 < 30:
             time.sleep(0.1)
         time.sleep(2.0)
         if proc.poll() is not None:
