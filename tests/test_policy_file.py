@@ -1,6 +1,7 @@
 """Policy files: round trip, torch-free loading, verification, and refusal of hostile,
 corrupt or mismatched files (each a one-line PolicyFileError, before any big read)."""
 
+import io
 import json
 import math
 import os
@@ -204,6 +205,46 @@ def test_forbidden_global_os_system_is_refused_without_running_it(tmp_path):
     assert "expected only tensors and plain data, got a reference to" in msg
     assert "system" in msg and "nothing was run" in msg
     assert not marker.exists()
+
+
+@pytest.mark.parametrize("pkl, expected", [
+    (b"\x80\x02cbuiltins\neval\nq\x00.", "got a reference to builtins.eval; not loaded (nothing was run)"),
+    (b"\x80\x04\x8e" + struct.pack("<Q", 1 << 40) + b"x", "expected a readable pickle, got MemoryError"),
+    (b"\x80\x04\x8d" + struct.pack("<Q", 30 << 30) + b"x", "expected a readable pickle, got UnpicklingError"),
+    (b"\x80\x02ccollections\nOrderedDict\n]\x85R.", "expected a readable pickle, got TypeError"),
+])
+def test_hostile_pickles_are_refused_with_one_line(tmp_path, pkl, expected):
+    with zipfile.ZipFile(tmp_path / "h.pt", "w") as z:
+        z.writestr("x/data.pkl", pkl)
+        z.writestr("x/version", "3\n")
+    assert expected in refused(tmp_path / "h.pt")
+
+
+class Ref:
+    def __init__(self, pid):
+        self.pid = pid
+
+
+class RefPickler(pickle.Pickler):
+    def persistent_id(self, obj):
+        return obj.pid if isinstance(obj, Ref) else None
+
+
+@pytest.mark.parametrize("pid, storage, expected", [
+    (("storage", 0, "0", "cpu", 1), b"", "expected a torch storage type, got 0"),
+    (("storage", torch.FloatStorage, "../../x", "cpu", 1), b"", "expected a storage key, location and size"),
+    (("storage", torch.FloatStorage, "7", "cpu", 1), b"", "expected a member x/data/7, got none"),
+    (("storage", torch.FloatStorage, "0", "cpu", 5), bytes(8), "storage 0: expected 5 x 4 bytes, got 8"),
+    (("blob", 1), b"", "expected a storage reference ('storage', type, key, location, size)"),
+])
+def test_bad_storage_references_are_refused(tmp_path, pid, storage, expected):
+    buf = io.BytesIO()
+    RefPickler(buf, protocol=2).dump({"format": "rlpilot-policy", "t": Ref(pid)})
+    with zipfile.ZipFile(tmp_path / "s.pt", "w") as z:
+        z.writestr("x/data.pkl", buf.getvalue())
+        z.writestr("x/data/0", storage)
+        z.writestr("x/version", "3\n")
+    assert expected in refused(tmp_path / "s.pt")
 
 
 def test_other_torch_file_is_refused(tmp_path):

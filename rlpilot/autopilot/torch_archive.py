@@ -191,7 +191,7 @@ class _Archive:
             raise ArchiveError(f"expected at most {MAX_TOTAL_BYTES >> 20} MiB decompressed in all, "
                                f"got {total} bytes declared; nothing decompressed")
         self.storages: dict[str, _Storage] = {}
-        order = self.text("byteorder", "little") if "byteorder" in self.members else "little"
+        order = self.text("byteorder") if "byteorder" in self.members else "little"
         if order not in ("little", "big"):
             raise ArchiveError(f"expected byteorder 'little' or 'big', got {order!r:.20}")
         self.byteorder = "<" if order == "little" else ">"
@@ -213,7 +213,7 @@ class _Archive:
             raise ArchiveError(f"{self.prefix}/{name}: expected {info.file_size} bytes, got {len(data)}")
         return data
 
-    def text(self, name: str, default: str) -> str:
+    def text(self, name: str) -> str:
         try:
             return self.read(name, 64).decode("ascii").strip()
         except UnicodeDecodeError:
@@ -279,7 +279,7 @@ def read_torch_archive(f: BinaryIO) -> Any:
     if f.read(4) != b"PK\x03\x04":
         raise ArchiveError(f"expected a torch zip archive, got {size} bytes that are not one")
     archive = _Archive(f, size)
-    version = archive.text("version", "") if "version" in archive.members else ""
+    version = archive.text("version") if "version" in archive.members else ""
     if not (version.isdigit() and 1 <= int(version) <= 3):
         raise ArchiveError(f"expected torch archive version 1..3, got {version!r:.20}")
     data = archive.read("data.pkl", MAX_PICKLE_BYTES)
@@ -290,5 +290,5 @@ def read_torch_archive(f: BinaryIO) -> Any:
     except RecursionError:
         raise ArchiveError("expected a shallow object tree, got one nested too deep") from None
     except Exception as exc:  # any malformed pickle: one line, never a traceback
-        raise ArchiveError(f"expected a readable pickle, got {type(exc).__name__}: {_first(exc)}") \
-            from None
+        why = f": {_first(exc)}" if str(exc).strip() else ""
+        raise ArchiveError(f"expected a readable pickle, got {type(exc).__name__}{why}") from None
