@@ -326,7 +326,10 @@ def load_config(path: str | Path | None = None) -> AircraftConfig:
         raise ConfigError(f"{p}: expected valid TOML, got a parse error: {first}") from None
     except RecursionError:
         raise ConfigError(f"{p}: expected valid TOML, got nesting too deep") from None
-    return config_from_dict(data)
+    try:
+        return config_from_dict(data)
+    except ConfigError as exc:  # name the file too
+        raise ConfigError(f"{p}: {exc}") from None
 
 
 _DEFAULT: AircraftConfig | None = None
