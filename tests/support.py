@@ -3,13 +3,17 @@ loopback and make sure every one of them is stopped."""
 
 from __future__ import annotations
 
+import math
 import os
 import socket
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 from rlpilot.demo import stop_process
+from rlpilot.link.gcs import GroundStation
+from rlpilot.link.messages import AttitudeTarget, Heartbeat, StatusText, quaternion_pitch
 
 #: the rlpilot CLI in a child interpreter (the venv's, whatever the PATH)
 RL = [sys.executable, "-c", "import sys; from rlpilot.cli import main; sys.exit(main())"]
@@ -52,3 +56,89 @@ class Procs:
     def logs(self) -> str:
         return "\n".join(f"--- {p.log.name}\n{p.log.read_text(errors='replace')[-3000:]}"
                          for p in self.procs)
+
+
+# ------------------------------------------------------------------ flying the processes
+ENV = dict(os.environ, PYTHONUNBUFFERED="1")
+BAR_SSE_DEG = 0.05
+
+
+def gcs_url(g: GroundStation) -> str:
+    return f"udpout:127.0.0.1:{g.link.endpoint.local[1]}"
+
+
+def start_autopilot(procs: Procs, gs: GroundStation | None, *args: str, name: str = "autopilot",
+                    sim_port: int | None = None, wait: bool = True) -> tuple[subprocess.Popen, int]:
+    sim_port = sim_port or free_port()
+    extra = ["--gcs", gcs_url(gs)] if gs is not None and "--gcs" not in args else []
+    p = procs.start(name, "autopilot", "--sim", f"udpin:127.0.0.1:{sim_port}", *extra, *args,
+                    "--run-time-s", "120")
+    if wait and gs is not None:
+        deadline = time.monotonic() + 30
+        while gs.heartbeat is None:
+            assert p.poll() is None, f"autopilot exited: {p.log.read_text()}"
+            assert time.monotonic() < deadline, "no heartbeat from the autopilot"
+            gs.poll(0.2)
+    return p, sim_port
+
+
+def wait_for(gs: GroundStation, pred, timeout: float = 5.0, what: str = "message"):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        for m in gs.poll(deadline - time.monotonic()):
+            if pred(m):
+                return m
+    raise AssertionError(f"expected {what} within {timeout} s, got none")
+
+
+def statustext(gs, start: str, timeout: float = 5.0) -> StatusText:
+    return wait_for(gs, lambda m: type(m) is StatusText and m.text.startswith(start), timeout,
+                    f"STATUSTEXT {start!r}")
+
+
+def heartbeat(gs, timeout: float = 3.0) -> Heartbeat:
+    return wait_for(gs, lambda m: type(m) is Heartbeat, timeout, "HEARTBEAT")
+
+
+def target_deg(gs, timeout: float = 2.0) -> float:
+    m = wait_for(gs, lambda m: type(m) is AttitudeTarget, timeout, "ATTITUDE_TARGET")
+    return math.degrees(quaternion_pitch(m.q))
+
+
+def sitl(procs: Procs, name: str, sim_port: int, *args: str, tmp: Path) -> subprocess.Popen:
+    return procs.start(name, "sitl", "--autopilot", f"udpout:127.0.0.1:{sim_port}", "--trace",
+                       str(tmp / f"{name}.npz"), "--stats", str(tmp / f"{name}.json"), "--status-s", "1",
+                       *args)
+
+
+def finish(p: subprocess.Popen, timeout: float = 60.0) -> int:
+    try:
+        return p.wait(timeout)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        p.wait(5)
+        raise AssertionError(f"process did not finish in {timeout} s: {p.log.read_text()[-2000:]}")
+
+
+def local_port_of_sitl(log: Path, timeout: float = 20.0) -> int:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        text = log.read_text(errors="replace")
+        if "(local 127.0.0.1:" in text:
+            return int(text.split("(local 127.0.0.1:", 1)[1].split(")", 1)[0])
+        time.sleep(0.05)
+    raise AssertionError("sitl did not log its local port")
+
+
+def latest_target_deg(gs: GroundStation, listen_s: float = 0.35) -> float:
+    """The active target [deg] as the last ATTITUDE_TARGET heard over ``listen_s`` says
+    (the 10 Hz stream: queued older ones are read and passed over)."""
+    last = None
+    deadline = time.monotonic() + listen_s
+    while time.monotonic() < deadline or last is None:
+        for m in gs.poll(max(0.0, deadline - time.monotonic()) or 0.2):
+            if type(m) is AttitudeTarget:
+                last = m
+        if last is None and time.monotonic() > deadline + 3.0:
+            raise AssertionError("expected an ATTITUDE_TARGET, got none")
+    return math.degrees(quaternion_pitch(last.q))

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import random
 import shutil
 import socket
@@ -31,83 +30,8 @@ from rlpilot.link.endpoint import Link
 from rlpilot.link.gcs import GcsTimeout, GroundStation
 from rlpilot.link.trace import read_trace
 
-from support import RL, Procs, free_port
-
-ENV = dict(os.environ, PYTHONUNBUFFERED="1")
-BAR_SSE_DEG = 0.05
-
-
-@pytest.fixture
-def procs(tmp_path):
-    ps = Procs(tmp_path, ENV)
-    yield ps
-    ps.close()
-    print(ps.logs())  # pytest shows it only when the test failed
-
-
-@pytest.fixture
-def gs():
-    g = GroundStation("udpin:127.0.0.1:0")
-    yield g
-    g.close()
-
-
-def gcs_url(g: GroundStation) -> str:
-    return f"udpout:127.0.0.1:{g.link.endpoint.local[1]}"
-
-
-def start_autopilot(procs: Procs, gs: GroundStation | None, *args: str, name: str = "autopilot",
-                    sim_port: int | None = None, wait: bool = True) -> tuple[subprocess.Popen, int]:
-    sim_port = sim_port or free_port()
-    extra = ["--gcs", gcs_url(gs)] if gs is not None and "--gcs" not in args else []
-    p = procs.start(name, "autopilot", "--sim", f"udpin:127.0.0.1:{sim_port}", *extra, *args,
-                    "--run-time-s", "120")
-    if wait and gs is not None:
-        deadline = time.monotonic() + 30
-        while gs.heartbeat is None:
-            assert p.poll() is None, f"autopilot exited: {p.log.read_text()}"
-            assert time.monotonic() < deadline, "no heartbeat from the autopilot"
-            gs.poll(0.2)
-    return p, sim_port
-
-
-def wait_for(gs: GroundStation, pred, timeout: float = 5.0, what: str = "message"):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        for m in gs.poll(deadline - time.monotonic()):
-            if pred(m):
-                return m
-    raise AssertionError(f"expected {what} within {timeout} s, got none")
-
-
-def statustext(gs, start: str, timeout: float = 5.0) -> StatusText:
-    return wait_for(gs, lambda m: type(m) is StatusText and m.text.startswith(start), timeout,
-                    f"STATUSTEXT {start!r}")
-
-
-def heartbeat(gs, timeout: float = 3.0) -> Heartbeat:
-    return wait_for(gs, lambda m: type(m) is Heartbeat, timeout, "HEARTBEAT")
-
-
-def target_deg(gs, timeout: float = 2.0) -> float:
-    m = wait_for(gs, lambda m: type(m) is AttitudeTarget, timeout, "ATTITUDE_TARGET")
-    return math.degrees(quaternion_pitch(m.q))
-
-
-def sitl(procs: Procs, name: str, sim_port: int, *args: str, tmp: Path) -> subprocess.Popen:
-    return procs.start(name, "sitl", "--autopilot", f"udpout:127.0.0.1:{sim_port}", "--trace",
-                       str(tmp / f"{name}.npz"), "--stats", str(tmp / f"{name}.json"), "--status-s", "1",
-                       *args)
-
-
-def finish(p: subprocess.Popen, timeout: float = 60.0) -> int:
-    try:
-        return p.wait(timeout)
-    except subprocess.TimeoutExpired:
-        p.kill()
-        p.wait(5)
-        raise AssertionError(f"process did not finish in {timeout} s: {p.log.read_text()[-2000:]}")
-
+from support import (BAR_SSE_DEG, ENV, RL, finish, free_port, gcs_url, heartbeat, sitl,
+                     local_port_of_sitl, start_autopilot, statustext, target_deg, wait_for)
 
 def reference_decoder():
     from pymavlink.dialects.v20 import common as mavlink2
@@ -431,22 +355,12 @@ class Flooder(threading.Thread):
         s.close()
 
 
-def _local_port_of_sitl(log: Path, timeout: float = 20.0) -> int:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        text = log.read_text(errors="replace")
-        if "(local 127.0.0.1:" in text:
-            return int(text.split("(local 127.0.0.1:", 1)[1].split(")", 1)[0])
-        time.sleep(0.05)
-    raise AssertionError("sitl did not log its local port")
-
-
 def test_garbage_flood_on_every_port_during_a_flight(procs, gs, tmp_path):
     ap, port = start_autopilot(procs, gs, "--controller", "pid", "--trace", str(tmp_path / "ap.npz"),
                                "--stats", str(tmp_path / "ap.json"))
     assert gs.autopilot is not None
     s = sitl(procs, "sitl", port, "--speedup", "2", "--duration", "6", tmp=tmp_path)
-    sitl_port = _local_port_of_sitl(s.log)
+    sitl_port = local_port_of_sitl(s.log)
     flood = Flooder([("127.0.0.1", port), gs.autopilot, ("127.0.0.1", sitl_port)])
     flood.start()
     try:

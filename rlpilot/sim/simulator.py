@@ -142,14 +142,11 @@ class Simulator:
                                     or (self.pinned is not None and now - self._last_heard <= REPIN_AFTER_S)):
             self.stats.foreign += 1
             return []
-        out = [m for m in self.dec.decode(data)
-               if type(m) is ServoOutputRaw and m.src_system == M.AUTOPILOT_SYSTEM
-               and m.src_component == M.AUTOPILOT_COMPONENT]
-        if out:
+        ours = [m for m in self.dec.decode(data)
+                if m.src_system == M.AUTOPILOT_SYSTEM and m.src_component == M.AUTOPILOT_COMPONENT]
+        if ours:  # the autopilot (its HEARTBEAT, its replies): pin its address
             self.pinned, self._last_heard = addr, now
-            if self.ep.target is None:
-                self.ep.note_peer(addr)
-        return out
+        return [m for m in ours if type(m) is ServoOutputRaw]
 
     def _command(self, pwm_us: int) -> float:
         rad, clamped = self.pwm.to_rad(pwm_us)
@@ -266,11 +263,7 @@ class Simulator:
         got = self.ep.recv(0.5)
         if got is None:
             return
-        for m in self.dec.decode(got[0]):
-            if m.src_system == M.AUTOPILOT_SYSTEM and m.src_component == M.AUTOPILOT_COMPONENT:
-                self.pinned, self._last_heard = got[1], time.monotonic()
-                self.ep.note_peer(got[1])
-                return
+        self._replies(got[0], got[1])
 
     def _run_free(self, n_frames: int | None) -> None:
         ep, enc, st, dt, p = self.ep, self.enc, self.stats, self.dt, self.plant
