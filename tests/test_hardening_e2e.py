@@ -316,3 +316,84 @@ def test_an_aircraft_file_sets_the_pwm_calibration_of_both_processes(procs, gs, 
     assert elev > 2.0 and (at["pwm_us"] < 1500).all()  # trailing edge down below 1500 µs: reversed
     assert at["pwm_us"][-20:].mean() == pytest.approx(1500 - elev / 15 * 500, abs=1.0)  # 500 µs per 15°
     assert abs(np.degrees(tr["theta_rad"][-50:]) + 3.0).max() < BAR_SSE_DEG
+
+
+# ------------------------------------------------------------------ 1. the flood
+class HeartbeatClock(threading.Thread):
+    """A second ground station that only notes when each HEARTBEAT arrives."""
+
+    def __init__(self, g: GroundStation):
+        super().__init__(daemon=True)
+        self.g, self.times, self.stop = g, [], threading.Event()
+
+    def run(self) -> None:
+        while not self.stop.is_set():
+            for m in self.g.poll(0.1):
+                if type(m) is Heartbeat:
+                    self.times.append(time.monotonic())
+
+
+def _flood(seconds: float, count: int, *ports: int) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, str(HERE / "flood.py"), "--seconds", str(seconds), "--count",
+                             str(count), *(f"127.0.0.1:{p}" for p in ports)], stdout=subprocess.PIPE, text=True,
+                            env=ENV)
+
+
+def _step_figures(tmp_path: Path, name: str, goal_deg: float):
+    """Step figures of a flown trace from the frame the autopilot first flew ``goal_deg``."""
+    from rlpilot.evaluate.metrics import step_metrics
+
+    tr = read_trace(tmp_path / f"{name}.npz")
+    at = read_trace(tmp_path / "ap.npz")
+    on = at["t_s"][np.abs(np.degrees(at["theta_goal_rad"]) - goal_deg) < 1e-6]
+    t0 = on[on >= tr["t_s"][0]][0] if name == "sitl" else tr["t_s"][0]
+    sl = tr["t_s"] >= t0 - 1e-9
+    return step_metrics(tr["t_s"][sl] - t0, tr["theta_rad"][sl], math.radians(goal_deg),
+                        tr["elevator_rad"][sl])
+
+
+def test_a_flood_on_every_port_loses_no_frame_and_the_step_meets_the_bar(procs, gs, tmp_path):
+    """100k mixed bad datagrams (random bytes, truncated, bad CRC, MAVLink 1, unknown ids,
+    64 KB frame-start garbage and packed valid frames at 1 MB/s a port) to both autopilot
+    ports and the sitl's, during a lockstep flight and then a free-running one, with the
+    shipped policy flying a 3° step."""
+    watch = GroundStation("udpin:127.0.0.1:0")
+    clock = HeartbeatClock(watch)
+    try:
+        ap, port = start_autopilot(procs, gs, "--gcs", gcs_url(gs), "--gcs", gcs_url(watch),
+                                   "--trace", str(tmp_path / "ap.npz"), "--stats", str(tmp_path / "ap.json"))
+        clock.start()
+        gcs_port = gs.autopilot[1]
+        # lockstep at real time, 8 s, flooded for 7 s
+        s = sitl(procs, "sitl", port, "--speedup", "1", "--duration", "8", tmp=tmp_path)
+        flood = _flood(7.0, 60_000, port, gcs_port, local_port_of_sitl(s.log))
+        wait_for(gs, lambda m: type(m) is Attitude and m.time_boot_ms >= 1000, 20, "sim time 1 s")
+        assert gs.set_pitch(3.0, timeout_s=5).status == "ok"
+        assert finish(s) == 0
+        report1 = json.loads(flood.communicate(timeout=30)[0])
+        time.sleep(2.2)  # the simulator port re-pins a new simulator after 2 s of silence
+        # free-running, 5 s, flooded throughout: the aircraft starts level, the target is 3°
+        s2 = sitl(procs, "sitl_free", port, "--no-lockstep", "--duration", "5", tmp=tmp_path)
+        flood = _flood(4.5, 40_000, port, gcs_port, local_port_of_sitl(s2.log))
+        assert finish(s2) == 0
+        report2 = json.loads(flood.communicate(timeout=30)[0])
+        assert ap.poll() is None  # alive
+        assert procs.stop(ap) == 0
+    finally:
+        clock.stop.set()
+        clock.join(2)
+        watch.close()
+    assert report1["sent"] + report2["sent"] == 100_000 and report1["big"] > 300
+    lock, free = (json.loads((tmp_path / f"{n}.json").read_text()) for n in ("sitl", "sitl_free"))
+    assert lock["frames"] == 400 and lock["resent"] == 0 and lock["stale"] == 0  # no frame lost
+    assert free["frames"] == 250 and free["missed"] == 0 and free["jitter_max_ms"] < 20.0  # none late
+    assert lock["foreign"] > 1000 and free["foreign"] > 1000
+    gaps = np.diff(clock.times)
+    assert len(clock.times) >= 12 and gaps.max() <= 1.2
+    ap_st = json.loads((tmp_path / "ap.json").read_text())
+    assert ap_st["sim_foreign"] > 10_000 and ap_st["rx_gcs"][0]["dropped"] > 10_000
+    assert ap_st["targets_accepted"] == 1 and ap_st["frames"] == 650
+    for name in ("sitl", "sitl_free"):
+        m = _step_figures(tmp_path, name, 3.0)
+        assert m.settling_time_s is not None and m.settling_time_s <= 1.5, (name, m)
+        assert m.overshoot_pct <= 5.0 and m.sse_deg <= BAR_SSE_DEG, (name, m)
