@@ -8,6 +8,12 @@ Measures, side by side in one run:
   inside the autopilot) p50/p99, for both;
 - real-time (``--no-lockstep``) frame jitter p99: how late each frame's ATTITUDE leaves
   the simulator against its wall-clock schedule;
+- the cost of rejecting a 64 KB datagram of garbage (``garbage_64k_cost_ms``: p99 over 200
+  datagrams of frame-start runs, random bytes, packed bad-CRC and packed valid frames, on
+  the autopilot's GCS decoder and its simulator-link decoder), beside pymavlink's own
+  parser on a few of the same datagrams (what the autopilot used before);
+- the autopilot's start time to its first HEARTBEAT (``autopilot_start_s``, median of
+  three) with the policy loaded, beside the LQR and a bare ``python -c pass``;
 - the cost of Rerun logging: lockstep speed with the policy and ``--rerun-save`` on both
   processes (one shared ``--recording-id``) against the same flight without, runs
   interleaved (``--repeats`` pairs), and the ratio (target ≥ 0.70). Each speed is the best
@@ -20,8 +26,9 @@ default shape (5 → 256 → 256 → 1, made with ``save_policy``; same forward-
 
     python tools/bench_link.py [--json] [--sim-s 120] [--realtime-s 5] [--repeats 3]
 
-Targets: lockstep ≥ 100× real time with the policy; decision latency p99 ≤ 1 ms;
-lockstep speed with ``--rerun-save`` ≥ 0.70 × the speed without.
+Targets: lockstep ≥ 200× real time with the policy; decision latency p99 ≤ 1 ms;
+lockstep speed with ``--rerun-save`` ≥ 0.70 × the speed without; a 64 KB garbage datagram
+≤ 2 ms; the autopilot up (first HEARTBEAT) in ≤ 1.5 s with a policy loaded.
 """
 
 from __future__ import annotations
@@ -40,6 +47,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from rlpilot.demo import free_udp_port, rlpilot_cmd, stop_process  # noqa: E402
+from rlpilot.tables import render  # noqa: E402
 
 
 def random_policy(path: Path) -> Path:
@@ -93,6 +101,80 @@ def fly(tmp: Path, name: str, fly_args: list[str], sim_args: list[str]) -> tuple
             json.loads((tmp / f"{name}.ap.json").read_text()))
 
 
+def garbage_datagrams(n: int = 200, size: int = 65507) -> list[bytes]:
+    """``n`` hostile 64 KB datagrams, in five kinds."""
+    import numpy as np
+
+    from rlpilot.link.codec import Encoder
+    from rlpilot.link.messages import pitch_to_quaternion
+
+    rng = np.random.default_rng(0)
+    att = Encoder(1, 25).attitude(20, 0.1, 0.0)
+    bad = att[:-8] + bytes(8)
+    sat = Encoder(255, 190).set_attitude_target(pitch_to_quaternion(0.1), target_system=7)
+    kinds = [lambda: b"\xfe" * size, lambda: b"\xfd" * size,
+             lambda: rng.integers(0, 256, size, dtype=np.uint8).tobytes(),
+             lambda: (bad * (size // len(bad) + 1))[:size], lambda: (sat * (size // len(sat) + 1))[:size]]
+    return [kinds[i % len(kinds)]() for i in range(n)]
+
+
+def garbage_cost(datagrams: list[bytes]) -> dict:
+    """Per-datagram decode cost [ms] of rlpilot's decoders and of pymavlink's parser."""
+    import numpy as np
+    from pymavlink.dialects.v20 import common as mavlink2
+
+    from rlpilot.link.codec import Decoder
+
+    out = {}
+    for name, dec in (("gcs", Decoder()), ("sim", Decoder(v1=False, own=(1, 1), max_frames=4))):
+        costs = []
+        for d in datagrams:
+            t0 = time.perf_counter()
+            dec.decode(d)
+            costs.append((time.perf_counter() - t0) * 1e3)
+        out[name] = (float(np.percentile(costs, 99)), float(np.max(costs)))
+    ref = []
+    for d in datagrams[:10]:  # pymavlink's parser is slow on these: ten are enough to see it
+        mav = mavlink2.MAVLink(None)
+        mav.robust_parsing = True
+        t0 = time.perf_counter()
+        try:
+            mav.parse_buffer(d)
+        except Exception:  # noqa: BLE001 - a parser error is also a rejection
+            pass
+        ref.append((time.perf_counter() - t0) * 1e3)
+    out["pymavlink"] = (float(np.percentile(ref, 99)), float(np.max(ref)))
+    return out
+
+
+def start_time(args: list[str], repeats: int = 3) -> float:
+    """Median seconds from starting ``rlpilot autopilot ARGS`` to its first HEARTBEAT."""
+    from rlpilot.link.endpoint import Link
+    from rlpilot.link.messages import Heartbeat
+
+    times = []
+    for _ in range(repeats):
+        with Link("udpin:127.0.0.1:0", 255, 190) as g:
+            t0 = time.monotonic()
+            ap = subprocess.Popen(rlpilot_cmd("autopilot", *args, "--sim", f"udpin:127.0.0.1:{free_udp_port()}",
+                                              "--gcs", f"udpout:127.0.0.1:{g.endpoint.local[1]}"),
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            try:
+                while time.monotonic() - t0 < 30:
+                    if any(type(m) is Heartbeat for m, _ in g.receive(1.0)):
+                        times.append(time.monotonic() - t0)
+                        break
+            finally:
+                stop_process(ap)
+    return statistics.median(times) if times else float("nan")
+
+
+def bare_python_start() -> float:
+    t0 = time.monotonic()
+    subprocess.run([sys.executable, "-c", "pass"], check=True)
+    return time.monotonic() - t0
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--json", action="store_true", help="print one JSON object on the last line")
@@ -105,11 +187,14 @@ def main(argv: list[str] | None = None) -> int:
     if args.repeats < 1:
         p.error(f"expected --repeats >= 1, got {args.repeats}")
 
-    shipped = REPO / "policies" / "ddpg.pt"
+    from rlpilot.autopilot.policy_file import shipped_policy
+
+    shipped = shipped_policy()
+    garbage = garbage_cost(garbage_datagrams())
     with tempfile.TemporaryDirectory(prefix="bench_link_") as td:
         tmp = Path(td)
         if shipped.is_file():
-            policy, policy_note = shipped, f"shipped policy {shipped.relative_to(REPO)}"
+            policy, policy_note = shipped, f"shipped policy {shipped.name}"
         else:
             policy = random_policy(tmp / "random.pt")
             policy_note = "randomly initialised 5-256-256-1 policy (policies/ddpg.pt not found)"
@@ -138,6 +223,9 @@ def main(argv: list[str] | None = None) -> int:
         sim_lqr, ap_lqr = fly(tmp, "lqr", ["--controller", "lqr"], lock)
         sim_rt, ap_rt = fly(tmp, "realtime", ["--policy", str(policy)],
                             ["--no-lockstep", "--duration", f"{args.realtime_s:g}"])
+        start_policy = start_time(["--policy", str(policy)])
+        start_lqr = start_time(["--controller", "lqr"])
+        start_bare = bare_python_start()
 
     ratio = sim_rr["speedup"] / sim_pol["speedup"] if sim_pol["speedup"] else 0.0
     ratio_med = med_rr / med_pol if med_pol else 0.0
@@ -158,21 +246,33 @@ def main(argv: list[str] | None = None) -> int:
         "realtime_jitter_p99_ms": sim_rt["jitter_p99_ms"],
         "realtime_missed_frames": sim_rt["missed"],
         "realtime_frames": sim_rt["frames"],
+        "garbage_64k_cost_ms": max(garbage["gcs"][0], garbage["sim"][0]),
+        "garbage_64k_cost_gcs_p99_ms": garbage["gcs"][0], "garbage_64k_cost_sim_p99_ms": garbage["sim"][0],
+        "garbage_64k_cost_max_ms": max(garbage["gcs"][1], garbage["sim"][1]),
+        "garbage_64k_cost_pymavlink_p99_ms": garbage["pymavlink"][0],
+        "autopilot_start_s": start_policy, "autopilot_start_lqr_s": start_lqr,
+        "python_start_s": start_bare,
         "policy": policy_note,
         "cpus": os.cpu_count(),
     }
     print(f"bench_link: {policy_note}; {os.cpu_count()} CPUs")
     rows = [
-        ("lockstep speed [x real time]", sim_pol["speedup"], sim_lqr["speedup"], ">= 100 (policy)"),
+        ("lockstep speed [x real time]", sim_pol["speedup"], sim_lqr["speedup"], ">= 200 (policy)"),
         ("decision latency p50 [ms]", ap_pol["latency_p50_ms"], ap_lqr["latency_p50_ms"], ""),
         ("decision latency p99 [ms]", ap_pol["latency_p99_ms"], ap_lqr["latency_p99_ms"], "<= 1"),
         ("decision latency max [ms]", ap_pol["latency_max_ms"], ap_lqr["latency_max_ms"], ""),
+        ("autopilot start to first HEARTBEAT [s]", start_policy, start_lqr, "<= 1.5 (policy)"),
         ("frames", sim_pol["frames"], sim_lqr["frames"], ""),
     ]
-    print(f"{'':30} {'policy':>10} {'lqr':>10} {'ratio':>7}  target")
-    for name, a, b, target in rows:
-        r_ab = f"{a / b:7.2f}" if isinstance(a, float) and b else "       "
-        print(f"{name:30} {a:10.3f} {b:10.3f} {r_ab}  {target}")
+    print(render(["", "policy", "lqr", "ratio", "target"],
+                 [(name, f"{a:.3f}", f"{b:.3f}", f"{a / b:.2f}" if isinstance(a, float) and b else "", target)
+                  for name, a, b, target in rows], align=["left", "right", "right", "right", "left"]))
+    print(f"(a bare `python -c pass` starts in {start_bare:.3f} s)")
+    print(render(["64 KB garbage datagram [ms]", "GCS decoder", "sim decoder", "pymavlink parser", "target"],
+                 [("p99", f"{garbage['gcs'][0]:.4f}", f"{garbage['sim'][0]:.4f}", f"{garbage['pymavlink'][0]:.1f}",
+                   "<= 2"),
+                  ("max", f"{garbage['gcs'][1]:.4f}", f"{garbage['sim'][1]:.4f}", f"{garbage['pymavlink'][1]:.1f}",
+                   "")], align=["left", "right", "right", "right", "left"]))
     print(f"real-time run ({args.realtime_s:g} s, policy): frame jitter p50 {sim_rt['jitter_p50_ms']:.3f} ms, "
           f"p99 {sim_rt['jitter_p99_ms']:.3f} ms, max {sim_rt['jitter_max_ms']:.3f} ms; "
           f"missed frames {sim_rt['missed']}/{sim_rt['frames']}")

@@ -17,7 +17,10 @@ repeat: it is dropped and counted, and the cached reply stays.
 One thread, one ``poll`` loop. Work per pass is bounded in frames: the simulator socket
 is drained (at most ``SIM_BATCH`` datagrams) before each GCS datagram, a GCS port gives
 at most ``GCS_FRAMES_PER_PASS`` frames a pass, and housekeeping (failsafes, HEARTBEAT,
-streams) runs every ``TICK_S`` whatever arrives.
+streams) runs every ``TICK_S`` whatever arrives. After answering a frame the loop
+busy-waits up to 0.3 ms for the next one before it sleeps
+(:func:`~rlpilot.link.endpoint.spin_budget_s`: lockstep is a ping-pong, and waking a
+sleeping process costs more than the spin).
 """
 
 from __future__ import annotations
@@ -36,7 +39,7 @@ from rlpilot.autopilot.failsafe import GCS_LOST, Event, EventLimiter, GuardedFli
 from rlpilot.autopilot.ground import GroundSide
 from rlpilot.link import messages as M
 from rlpilot.link.codec import Decoder, Encoder
-from rlpilot.link.endpoint import UdpEndpoint
+from rlpilot.link.endpoint import UdpEndpoint, spin_budget_s
 from rlpilot.link.messages import Attitude, pitch_to_quaternion
 from rlpilot.link.pwm import PwmMap, PwmQuantizer
 from rlpilot.link.signing import Signing
@@ -261,7 +264,8 @@ class AutopilotService:
         for p in ports:
             poller.register(p.endpoint.fileno(), select.POLLIN)
         end = None if run_time_s is None else time.monotonic() + run_time_s
-        sim_recv = self.sim.ep.recv_nowait
+        sim_recv, spin_recv = self.sim.ep.recv_nowait, self.sim.ep.recv_spin
+        spin, answered = spin_budget_s(), -1
         on_gcs = self.ground.on_datagram
         self.ground.announce_target("autopilot started")
         gc.collect()
@@ -273,6 +277,12 @@ class AutopilotService:
                 self.housekeeping(now)
                 if end is not None and now >= end:
                     break
+            if spin and self.frames != answered:  # a frame was just answered: the next one is near
+                answered = self.frames
+                got = spin_recv(spin)
+                if got is not None:
+                    self.on_sim(got[0], got[1], time.perf_counter_ns())
+                    continue
             timeout_ms = max(0, int(math.ceil((self.next_tick - time.monotonic()) * 1000.0)))
             if not poller.poll(timeout_ms):
                 continue

@@ -13,6 +13,7 @@ process. Opening an endpoint is the one place that raises (:class:`LinkError`, o
 from __future__ import annotations
 
 import logging
+import os
 import select
 import socket
 import time
@@ -29,6 +30,23 @@ URL_HELP = "udpin:HOST:PORT or udpout:HOST:PORT (e.g. udpin:127.0.0.1:14560)"
 PEER_EXPIRY_S = 10.0
 MAX_PEERS = 8
 RCVBUF_BYTES = 8 << 20  # a burst of ~10k datagrams waits in the kernel, not on the floor
+SPIN_S = 0.0003
+
+
+def spin_budget_s() -> float:
+    """How long a lockstep process busy-waits for the answer it knows is coming before it
+    sleeps in ``poll``: :data:`SPIN_S` where it may run on more than one CPU, else 0.
+
+    The lockstep link is a ping-pong of two processes. Waking a sleeping process on
+    another core costs ~20 µs per hop on a small VM (an inter-processor interrupt), twice a
+    frame; a bounded spin of 0.3 ms catches the answer awake (measured: lockstep 2×
+    faster). On one CPU a spin would only delay the other process, so there is none.
+    """
+    try:
+        n = len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        n = os.cpu_count() or 1
+    return SPIN_S if n > 1 else 0.0
 
 Address = tuple[str, int]
 
@@ -140,6 +158,17 @@ class UdpEndpoint:
             self.rx_errors += 1
             return None
         return data, addr[:2]
+
+    def recv_spin(self, spin_s: float) -> tuple[bytes, Address] | None:
+        """The next datagram, busy-waiting at most ``spin_s`` seconds for it (no sleep)."""
+        got = self.recv_nowait()
+        if got is not None or spin_s <= 0:
+            return got
+        end = time.monotonic() + spin_s
+        recv_nowait = self.recv_nowait
+        while got is None and time.monotonic() < end:
+            got = recv_nowait()
+        return got
 
     def recv(self, timeout_s: float) -> tuple[bytes, Address] | None:
         """The next datagram, or ``None`` after ``timeout_s`` seconds."""
