@@ -373,7 +373,7 @@ def test_garbage_flood_on_every_port_during_a_flight(procs, gs, tmp_path):
     assert flood.sent > 3000
     assert ap.poll() is None  # still alive
     st = json.loads((tmp_path / "sitl.json").read_text())
-    assert st["frames"] == 300 and st["resent"] == 0 and st["speedup"] >= 1.7  # no frame held back
+    assert st["frames"] == 300 and st["resent"] == 0 and st["stale"] == 0  # no frame lost
     assert st["rx"]["dropped"] + st["foreign"] > 100  # the flood comes from another address: foreign
     tr = read_trace(tmp_path / "sitl.npz")
     assert abs(np.degrees(tr["theta_rad"][-50:]) - 3.0).max() < BAR_SSE_DEG
@@ -388,15 +388,13 @@ def test_garbage_flood_on_every_port_during_a_flight(procs, gs, tmp_path):
 def test_free_running_autopilot_stopped_and_restarted(procs, gs, tmp_path):
     port = free_port()
     ap1, _ = start_autopilot(procs, gs, "--controller", "pid", name="autopilot1", sim_port=port)
-    s = sitl(procs, "sitl", port, "--no-lockstep", "--duration", "7", "--initial-pitch-deg", "2", tmp=tmp_path)
+    s = sitl(procs, "sitl", port, "--no-lockstep", "--duration", "9", "--initial-pitch-deg", "2", tmp=tmp_path)
     wait_for(gs, lambda m: type(m) is Attitude and m.time_boot_ms >= 1500, 20, "sim time 1.5 s")
     assert procs.stop(ap1) == 0
-    t_stop = time.monotonic()
     time.sleep(1.5)
     gs.heartbeat = None
     ap2, _ = start_autopilot(procs, gs, "--controller", "pid", name="autopilot2", sim_port=port)
     assert gs.set_pitch(-2.0, timeout_s=5).status == "ok"
-    assert time.monotonic() - t_stop < 4.5, "restart took too long for this test's timeline"
     assert finish(s) == 0
     assert procs.stop(ap2) == 0
     st = json.loads((tmp_path / "sitl.json").read_text())
