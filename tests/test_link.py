@@ -299,3 +299,44 @@ def test_trace_round_trip(tmp_path, suffix):
     back = read_trace(tmp_path / f"t{suffix}")
     assert list(back) == ["t_s", "theta_rad"]
     np.testing.assert_allclose(back["theta_rad"], cols["theta_rad"], rtol=1e-9)
+
+
+# ------------------------------------------------------------------ payload layouts
+def test_every_payload_layout_is_pymavlinks():
+    from pymavlink.dialects.v20 import common as mavlink2
+
+    from rlpilot.link.codec import WIRE
+    from rlpilot.link.payloads import LAYOUTS
+
+    for msg_id, layout in LAYOUTS.items():
+        cls = mavlink2.mavlink_map[msg_id]
+        assert layout.size == cls.unpacker.size == WIRE[msg_id].size, cls.msgname
+        assert WIRE[msg_id].crc_extra == bytes((cls.crc_extra,)), cls.msgname
+
+
+def test_new_contract_messages_round_trip_through_the_reference_decoder():
+    from pymavlink.dialects.v20 import common as mavlink2
+
+    ref = mavlink2.MAVLink(None)
+    g, ap = Encoder(255, 190), Encoder(1, 1)
+    cases = [
+        (g.set_mode(15), "SET_MODE", {"custom_mode": 15, "base_mode": 1}),
+        (g.command_int(176, (1, 5)), "COMMAND_INT", {"command": 176, "param2": 5.0}),
+        (g.param_request_list(), "PARAM_REQUEST_LIST", {"target_system": 1}),
+        (g.param_request_read("PTCH_LIM_MAX_DEG"), "PARAM_REQUEST_READ", {"param_id": "PTCH_LIM_MAX_DEG"}),
+        (g.param_set("ELEV_LIM_DEG", 12.5), "PARAM_SET", {"param_id": "ELEV_LIM_DEG", "param_value": 12.5}),
+        (ap.param_value("FS_GCS_TIMEOUT", 5.0, 3, 11), "PARAM_VALUE", {"param_index": 3, "param_count": 11}),
+        (g.rc_channels_override([0, 1700, 1200]), "RC_CHANNELS_OVERRIDE", {"chan2_raw": 1700, "chan3_raw": 1200}),
+        (g.manual_control(-300, 500), "MANUAL_CONTROL", {"x": -300, "z": 500}),
+        (ap.vfr_hud(50.0, 50.0, 0, 42, 12.5, -0.5), "VFR_HUD", {"airspeed": 50.0, "throttle": 42, "alt": 12.5}),
+        (ap.sys_status(0x23, 120), "SYS_STATUS", {"load": 120, "onboard_control_sensors_health": 0x23}),
+        (ap.autopilot_version(8202, 0x00030000), "AUTOPILOT_VERSION", {"capabilities": 8202}),
+    ]
+    dec = Decoder()
+    for buf, name, fields in cases:
+        m = ref.decode(bytearray(buf))
+        assert m.get_type() == name
+        for k, v in fields.items():
+            assert getattr(m, k) == pytest.approx(v) if isinstance(v, float) else getattr(m, k) == v, (name, k)
+        (ours,) = dec.decode(buf)
+        assert type(ours).__name__.lower().replace("_", "") == name.lower().replace("_", ""), (ours, name)

@@ -29,8 +29,9 @@ from fastcrc.crc16 import mcrf4xx
 from pymavlink.dialects.v20 import common as _dialect
 
 from rlpilot.link import messages as M
-from rlpilot.link.messages import (Attitude, AttitudeTarget, CommandAck, CommandLong, Heartbeat,
-                                   Message, Other, ServoOutputRaw, SetAttitudeTarget, StatusText)
+from rlpilot.link import payloads as P
+from rlpilot.link.messages import Message, Other
+from rlpilot.link.payloads import CONVERT
 from rlpilot.link.signing import BAD_SIGNATURE, REPLAYED, Signing
 
 MAGIC_V2, MAGIC_V1 = 0xFD, 0xFE
@@ -51,15 +52,6 @@ WIRE: dict[int, WireSpec] = {
 }
 
 _HDR = struct.Struct("<BBBBBBBHB")  # magic len incompat compat seq sys comp msgid(lo16) msgid(hi8)
-_HEARTBEAT = struct.Struct("<IBBBBB")
-_ATTITUDE = struct.Struct("<Iffffff")
-_SERVO = struct.Struct("<IHHHHHHHHBHHHHHHHH")
-_SET_ATT = struct.Struct("<I4fffffBBB")
-_ATT_TARGET = struct.Struct("<I4fffffB")
-_STATUSTEXT = struct.Struct("<B50sHB")
-_COMMAND_LONG = struct.Struct("<fffffffHBBB")
-_COMMAND_ACK = struct.Struct("<HBBiBB")
-_ZERO_Q = (0.0, 0.0, 0.0, 0.0)
 
 
 # ---------------------------------------------------------------- encoder
@@ -99,45 +91,96 @@ class Encoder:
     # -- messages of the contract
     def heartbeat(self, type_: int, autopilot: int, base_mode: int = 0, custom_mode: int = 0,
                   system_status: int = M.MAV_STATE_ACTIVE) -> bytes:
-        return self.frame(M.MSG_HEARTBEAT, _HEARTBEAT.pack(custom_mode & 0xFFFFFFFF, type_, autopilot,
-                                                           base_mode, system_status, 3))
+        return self.frame(M.MSG_HEARTBEAT, P.HEARTBEAT.pack(custom_mode & 0xFFFFFFFF, type_, autopilot,
+                                                            base_mode, system_status, 3))
 
     def attitude(self, time_boot_ms: int, pitch: float, pitchspeed: float) -> bytes:
-        return self.frame(M.MSG_ATTITUDE, _ATTITUDE.pack(int(time_boot_ms) & 0xFFFFFFFF, 0.0, pitch, 0.0,
-                                                         0.0, pitchspeed, 0.0))
+        return self.frame(M.MSG_ATTITUDE, P.ATTITUDE.pack(int(time_boot_ms) & 0xFFFFFFFF, 0.0, pitch, 0.0,
+                                                          0.0, pitchspeed, 0.0))
 
     def servo_output_raw(self, time_usec: int, servo2_raw: int, servo3_raw: int = 0) -> bytes:
-        return self.frame(M.MSG_SERVO_OUTPUT_RAW, _SERVO.pack(
+        return self.frame(M.MSG_SERVO_OUTPUT_RAW, P.SERVO_OUTPUT_RAW.pack(
             int(time_usec) % M.FRAME_ECHO_MODULO, 0, int(servo2_raw), int(servo3_raw), 0, 0, 0, 0, 0,
             0, 0, 0, 0, 0, 0, 0, 0, 0))
 
     def attitude_target(self, time_boot_ms: int, q, type_mask: int = M.PITCH_ONLY_MASK) -> bytes:
-        return self.frame(M.MSG_ATTITUDE_TARGET, _ATT_TARGET.pack(
+        return self.frame(M.MSG_ATTITUDE_TARGET, P.ATTITUDE_TARGET.pack(
             int(time_boot_ms) & 0xFFFFFFFF, *q, 0.0, 0.0, 0.0, 0.0, type_mask))
 
     def set_attitude_target(self, q, target_system: int = M.AUTOPILOT_SYSTEM,
                             target_component: int = M.AUTOPILOT_COMPONENT,
                             type_mask: int = M.PITCH_ONLY_MASK, time_boot_ms: int = 0,
                             thrust: float = 0.0) -> bytes:
-        return self.frame(M.MSG_SET_ATTITUDE_TARGET, _SET_ATT.pack(
+        return self.frame(M.MSG_SET_ATTITUDE_TARGET, P.SET_ATTITUDE_TARGET.pack(
             int(time_boot_ms) & 0xFFFFFFFF, *q, 0.0, 0.0, 0.0, thrust, target_system, target_component,
             type_mask))
 
     def statustext(self, text: str, severity: str | int = "info") -> bytes:
         sev = M.SEVERITY[severity] if isinstance(severity, str) else int(severity)
         raw = text.encode("utf-8", "replace")[:M.STATUSTEXT_LEN]
-        return self.frame(M.MSG_STATUSTEXT, _STATUSTEXT.pack(sev, raw, 0, 0))
+        return self.frame(M.MSG_STATUSTEXT, P.STATUSTEXT.pack(sev, raw, 0, 0))
 
     def command_long(self, command: int, params=(0.0,) * 7, target_system: int = M.AUTOPILOT_SYSTEM,
                      target_component: int = M.AUTOPILOT_COMPONENT, confirmation: int = 0) -> bytes:
         p = tuple(float(v) for v in params) + (0.0,) * (7 - len(params))
-        return self.frame(M.MSG_COMMAND_LONG, _COMMAND_LONG.pack(*p[:7], command, target_system,
-                                                                 target_component, confirmation))
+        return self.frame(M.MSG_COMMAND_LONG, P.COMMAND_LONG.pack(*p[:7], command, target_system,
+                                                                  target_component, confirmation))
+
+    def command_int(self, command: int, params=(0.0,) * 7, target_system: int = M.AUTOPILOT_SYSTEM,
+                    target_component: int = M.AUTOPILOT_COMPONENT, frame: int = 0) -> bytes:
+        p = tuple(float(v) for v in params) + (0.0,) * (7 - len(params))
+        return self.frame(M.MSG_COMMAND_INT, P.COMMAND_INT.pack(*p[:4], int(p[4]), int(p[5]), p[6], command,
+                                                                target_system, target_component, frame, 0, 0))
 
     def command_ack(self, command: int, result: int, target_system: int = 0,
                     target_component: int = 0) -> bytes:
-        return self.frame(M.MSG_COMMAND_ACK, _COMMAND_ACK.pack(command, result, 0, 0, target_system,
-                                                               target_component))
+        return self.frame(M.MSG_COMMAND_ACK, P.COMMAND_ACK.pack(command, result, 0, 0, target_system,
+                                                                target_component))
+
+    def set_mode(self, custom_mode: int, base_mode: int = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                 target_system: int = M.AUTOPILOT_SYSTEM) -> bytes:
+        return self.frame(M.MSG_SET_MODE, P.SET_MODE.pack(custom_mode, target_system, base_mode))
+
+    def param_request_list(self, target_system: int = M.AUTOPILOT_SYSTEM,
+                           target_component: int = M.AUTOPILOT_COMPONENT) -> bytes:
+        return self.frame(M.MSG_PARAM_REQUEST_LIST, P.PARAM_REQUEST_LIST.pack(target_system, target_component))
+
+    def param_request_read(self, name: str = "", index: int = -1, target_system: int = M.AUTOPILOT_SYSTEM,
+                           target_component: int = M.AUTOPILOT_COMPONENT) -> bytes:
+        return self.frame(M.MSG_PARAM_REQUEST_READ, P.PARAM_REQUEST_READ.pack(
+            index, target_system, target_component, P.param_id(name)))
+
+    def param_set(self, name: str, value: float, target_system: int = M.AUTOPILOT_SYSTEM,
+                  target_component: int = M.AUTOPILOT_COMPONENT) -> bytes:
+        return self.frame(M.MSG_PARAM_SET, P.PARAM_SET.pack(value, target_system, target_component,
+                                                            P.param_id(name), M.MAV_PARAM_TYPE_REAL32))
+
+    def param_value(self, name: str, value: float, index: int, count: int) -> bytes:
+        return self.frame(M.MSG_PARAM_VALUE, P.PARAM_VALUE.pack(value, count, index, P.param_id(name),
+                                                                M.MAV_PARAM_TYPE_REAL32))
+
+    def rc_channels_override(self, channels, target_system: int = M.AUTOPILOT_SYSTEM,
+                             target_component: int = M.AUTOPILOT_COMPONENT) -> bytes:
+        ch = [int(v) for v in channels] + [0] * (18 - len(channels))
+        return self.frame(M.MSG_RC_CHANNELS_OVERRIDE, P.RC_CHANNELS_OVERRIDE.pack(
+            *ch[:8], target_system, target_component, *ch[8:18]))
+
+    def manual_control(self, x: int, z: int = 0, y: int = 0, r: int = 0,
+                       target: int = M.AUTOPILOT_SYSTEM) -> bytes:
+        return self.frame(M.MSG_MANUAL_CONTROL, P.MANUAL_CONTROL.pack(
+            x, y, z, r, 0, target, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0))
+
+    def vfr_hud(self, airspeed: float, groundspeed: float, heading: int, throttle: int, alt: float,
+                climb: float) -> bytes:
+        return self.frame(M.MSG_VFR_HUD, P.VFR_HUD.pack(airspeed, groundspeed, alt, climb, heading, throttle))
+
+    def sys_status(self, sensors: int, load: int, drop_rate_comm: int = 0, errors_comm: int = 0) -> bytes:
+        return self.frame(M.MSG_SYS_STATUS, P.SYS_STATUS.pack(
+            sensors, sensors, sensors, load, 0, -1, drop_rate_comm, errors_comm, 0, 0, 0, 0, -1, 0, 0, 0))
+
+    def autopilot_version(self, capabilities: int, flight_sw_version: int, uid: int = 0) -> bytes:
+        return self.frame(M.MSG_AUTOPILOT_VERSION, P.AUTOPILOT_VERSION.pack(
+            capabilities, uid, flight_sw_version, 0, 0, 0, 0, 0, bytes(8), bytes(8), bytes(8), bytes(18)))
 
 
 # ---------------------------------------------------------------- decoder
@@ -302,58 +345,10 @@ class Decoder:
             payload = data[start + hlen:end]
             if plen < spec.size:
                 payload += bytes(spec.size - plen)
-            conv = _CONVERT.get(msg_id)
+            conv = CONVERT.get(msg_id)
             out.append(conv(payload, src_sys, src_comp, signed) if conv is not None
                        else Other(src_sys, src_comp, signed, msg_id))
         if bad:
             c.bad_datagrams += 1
         c.messages += len(out)
         return out
-
-
-# ---------------------------------------------------------------- payload -> message
-def _heartbeat(p: bytes, s: int, c: int, signed: bool) -> Heartbeat:
-    custom, type_, ap, base, status, _ver = _HEARTBEAT.unpack(p)
-    return Heartbeat(s, c, signed, type_, ap, base, custom, status)
-
-
-def _attitude(p: bytes, s: int, c: int, signed: bool) -> Attitude:
-    t, r, pi, y, rs, ps, ys = _ATTITUDE.unpack(p)
-    return Attitude(s, c, signed, t, r, pi, y, rs, ps, ys, p)
-
-
-def _servo(p: bytes, s: int, c: int, signed: bool) -> ServoOutputRaw:
-    v = _SERVO.unpack(p)
-    return ServoOutputRaw(s, c, signed, v[0], v[9], v[2], v[3])
-
-
-def _set_attitude_target(p: bytes, s: int, c: int, signed: bool) -> SetAttitudeTarget:
-    t, w, x, y, z, _rr, _pr, _yr, thrust, ts, tc, mask = _SET_ATT.unpack(p)
-    return SetAttitudeTarget(s, c, signed, t, ts, tc, mask, (w, x, y, z), thrust)
-
-
-def _attitude_target(p: bytes, s: int, c: int, signed: bool) -> AttitudeTarget:
-    t, w, x, y, z, _rr, _pr, _yr, _th, mask = _ATT_TARGET.unpack(p)
-    return AttitudeTarget(s, c, signed, t, mask, (w, x, y, z))
-
-
-def _statustext(p: bytes, s: int, c: int, signed: bool) -> StatusText:
-    sev, raw, _id, _seq = _STATUSTEXT.unpack(p)
-    return StatusText(s, c, signed, sev, raw.split(b"\x00", 1)[0].decode("utf-8", "replace"))
-
-
-def _command_long(p: bytes, s: int, c: int, signed: bool) -> CommandLong:
-    v = _COMMAND_LONG.unpack(p)
-    return CommandLong(s, c, signed, v[8], v[9], v[7], v[:7])
-
-
-def _command_ack(p: bytes, s: int, c: int, signed: bool) -> CommandAck:
-    command, result, *_ = _COMMAND_ACK.unpack(p)
-    return CommandAck(s, c, signed, command, result)
-
-
-_CONVERT = {
-    M.MSG_HEARTBEAT: _heartbeat, M.MSG_ATTITUDE: _attitude, M.MSG_SERVO_OUTPUT_RAW: _servo,
-    M.MSG_SET_ATTITUDE_TARGET: _set_attitude_target, M.MSG_ATTITUDE_TARGET: _attitude_target,
-    M.MSG_STATUSTEXT: _statustext, M.MSG_COMMAND_LONG: _command_long, M.MSG_COMMAND_ACK: _command_ack,
-}

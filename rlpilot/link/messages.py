@@ -28,12 +28,29 @@ MAV_AUTOPILOT_INVALID = 8
 MAV_STATE_STANDBY = 3
 MAV_STATE_ACTIVE = 4
 MAV_STATE_CRITICAL = 5
-MAV_MODE_FLAG_SAFETY_ARMED = 128
-MAV_MODE_FLAG_STABILIZE_ENABLED = 16
+MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
 MAV_MODE_FLAG_GUIDED_ENABLED = 8
+MAV_MODE_FLAG_STABILIZE_ENABLED = 16
+MAV_MODE_FLAG_MANUAL_INPUT_ENABLED = 64
+MAV_MODE_FLAG_SAFETY_ARMED = 128
 MAV_RESULT_ACCEPTED = 0
+MAV_RESULT_TEMPORARILY_REJECTED = 1
 MAV_RESULT_DENIED = 2
 MAV_RESULT_UNSUPPORTED = 3
+MAV_RESULT_FAILED = 4
+MAV_PARAM_TYPE_REAL32 = 9
+MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT = 2
+MAV_PROTOCOL_CAPABILITY_COMMAND_INT = 8
+MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET = 64
+MAV_PROTOCOL_CAPABILITY_MAVLINK2 = 8192
+
+# commands (COMMAND_LONG / COMMAND_INT)
+MAV_CMD_DO_SET_MODE = 176
+MAV_CMD_DO_CHANGE_SPEED = 178
+MAV_CMD_COMPONENT_ARM_DISARM = 400
+MAV_CMD_SET_MESSAGE_INTERVAL = 511
+MAV_CMD_REQUEST_MESSAGE = 512
+MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES = 520
 
 SEVERITY = {"emergency": 0, "alert": 1, "critical": 2, "error": 3, "warning": 4, "notice": 5,
             "info": 6, "debug": 7}
@@ -49,13 +66,25 @@ IGNORE_ATTITUDE = 128
 PITCH_ONLY_MASK = IGNORE_ROLL_RATE | IGNORE_PITCH_RATE | IGNORE_YAW_RATE | IGNORE_THROTTLE
 
 MSG_HEARTBEAT = 0
+MSG_SYS_STATUS = 1
+MSG_SET_MODE = 11
+MSG_PARAM_REQUEST_READ = 20
+MSG_PARAM_REQUEST_LIST = 21
+MSG_PARAM_VALUE = 22
+MSG_PARAM_SET = 23
 MSG_ATTITUDE = 30
 MSG_SERVO_OUTPUT_RAW = 36
+MSG_MANUAL_CONTROL = 69
+MSG_RC_CHANNELS_OVERRIDE = 70
+MSG_VFR_HUD = 74
+MSG_COMMAND_INT = 75
 MSG_COMMAND_LONG = 76
 MSG_COMMAND_ACK = 77
 MSG_SET_ATTITUDE_TARGET = 82
 MSG_ATTITUDE_TARGET = 83
+MSG_AUTOPILOT_VERSION = 148
 MSG_STATUSTEXT = 253
+PARAM_ID_LEN = 16
 
 STATUSTEXT_LEN = 50
 FRAME_ECHO_MODULO = 1 << 32
@@ -142,6 +171,101 @@ class CommandLong(Message):
 class CommandAck(Message):
     command: int = 0
     result: int = 0
+
+
+@dataclass(slots=True)
+class CommandInt(Message):
+    """COMMAND_INT: the same commands as COMMAND_LONG; ``params`` = param1..4, x, y, z
+    (x and y as the integers they are on the wire)."""
+
+    target_system: int = 0
+    target_component: int = 0
+    command: int = 0
+    params: tuple[float, ...] = (0.0,) * 7
+    frame: int = 0
+
+
+@dataclass(slots=True)
+class SetMode(Message):
+    target_system: int = 0
+    base_mode: int = 0
+    custom_mode: int = 0
+
+
+@dataclass(slots=True)
+class ParamRequestList(Message):
+    target_system: int = 0
+    target_component: int = 0
+
+
+@dataclass(slots=True)
+class ParamRequestRead(Message):
+    target_system: int = 0
+    target_component: int = 0
+    param_id: str = ""
+    param_index: int = -1
+
+
+@dataclass(slots=True)
+class ParamSet(Message):
+    target_system: int = 0
+    target_component: int = 0
+    param_id: str = ""
+    param_value: float = 0.0
+    param_type: int = MAV_PARAM_TYPE_REAL32
+
+
+@dataclass(slots=True)
+class ParamValue(Message):
+    param_id: str = ""
+    param_value: float = 0.0
+    param_type: int = MAV_PARAM_TYPE_REAL32
+    param_count: int = 0
+    param_index: int = 0
+
+
+@dataclass(slots=True)
+class RcChannelsOverride(Message):
+    target_system: int = 0
+    target_component: int = 0
+    #: channels 1..18 (0 / 65535 = no change, as MAVLink defines them)
+    channels: tuple[int, ...] = (0,) * 18
+
+
+@dataclass(slots=True)
+class ManualControl(Message):
+    target: int = 0
+    x: int = 0        # pitch stick, -1000..1000 (positive: forward, nose down)
+    y: int = 0
+    z: int = 0        # throttle, 0..1000
+    r: int = 0
+
+
+@dataclass(slots=True)
+class VfrHud(Message):
+    airspeed: float = 0.0
+    groundspeed: float = 0.0
+    heading: int = 0
+    throttle: int = 0
+    alt: float = 0.0
+    climb: float = 0.0
+
+
+@dataclass(slots=True)
+class SysStatus(Message):
+    sensors_present: int = 0
+    sensors_enabled: int = 0
+    sensors_health: int = 0
+    load: int = 0
+    drop_rate_comm: int = 0
+    errors_comm: int = 0
+
+
+@dataclass(slots=True)
+class AutopilotVersion(Message):
+    capabilities: int = 0
+    flight_sw_version: int = 0
+    uid: int = 0
 
 
 @dataclass(slots=True)
