@@ -1,4 +1,4 @@
-"""Aircraft, flight condition, actuator, envelope and timing parameters.
+"""Aircraft, flight condition, actuator, envelope, timing, propulsion and throttle parameters.
 
 The numbers live in ``rlpilot/data/aircraft.toml`` (the seed thesis' Tables 2.1 and 2.2
 plus rlpilot's default flight condition, the elevator servo's calibration and the pitch
@@ -187,13 +187,52 @@ class Actuator:
 
 
 @dataclass(frozen=True)
+class Propulsion:
+    """The engine and propeller (not in the thesis: rlpilot's assumption, longitudinal model).
+
+    Thrust acts along the body x axis through the centre of gravity (no pitching moment):
+    ``T = throttle * max_power_w * propeller_efficiency / max(V, min_speed_m_s)`` (constant
+    power, constant propeller efficiency; below ``min_speed_m_s`` the thrust is held at its
+    value there, the static-thrust cap). Throttle 0 (idle) gives no thrust.
+
+    - ``max_power_w`` [W]: shaft power at full throttle (> 0; default 90 kW, a Rotax 914 class
+      engine: level flight at 50 m/s needs about 52 % throttle).
+    - ``propeller_efficiency``: shaft to thrust power, in (0, 1].
+    - ``min_speed_m_s`` [m/s]: the airspeed below which thrust stops growing (> 0)."""
+
+    max_power_w: float = _f(90000.0, POSITIVE)
+    propeller_efficiency: float = _f(0.8, Rule(lo=0.0, hi=1.0, lo_open=True))
+    min_speed_m_s: float = _f(20.0, POSITIVE)
+
+
+@dataclass(frozen=True)
+class Throttle:
+    """The throttle actuator (longitudinal model): saturation 0..1, rate limit, lag.
+
+    - ``rate_limit_per_s`` [1/s]: the fastest throttle travel, full range per second
+      (> 0; default 0.5: idle to full in 2 s).
+    - ``lag_s`` [s]: first-order lag time constant of the engine's response, 0 = none
+      (0..5; default 0.3 s)."""
+
+    rate_limit_per_s: float = _f(0.5, POSITIVE)
+    lag_s: float = _f(0.3, Rule(lo=0.0, hi=5.0))
+
+
+@dataclass(frozen=True)
 class Envelope:
     """What the autopilot may be asked to fly on this aircraft.
 
     - ``pitch_limit_deg`` [deg]: the largest pitch target magnitude the autopilot accepts
-      (targets are clamped to ±this; 0 < limit ≤ 30). Positive is nose up."""
+      (targets are clamped to ±this; 0 < limit ≤ 30). Positive is nose up.
+    - ``airspeed_min_m_s``, ``airspeed_max_m_s`` [m/s]: the airspeed targets the
+      longitudinal autopilot accepts (0 < min < max ≤ 150; default 42..60).
+    - ``alpha_max_deg`` [deg]: the largest angle of attack magnitude the linear aerodynamic
+      model is trusted to (a stall beyond it; 0 < x ≤ 30; default 12)."""
 
     pitch_limit_deg: float = _f(10.0, Rule(lo=0.0, hi=30.0, lo_open=True))
+    airspeed_min_m_s: float = _f(42.0, Rule(lo=0.0, hi=150.0, lo_open=True))
+    airspeed_max_m_s: float = _f(60.0, Rule(lo=0.0, hi=150.0, lo_open=True))
+    alpha_max_deg: float = _f(12.0, Rule(lo=0.0, hi=30.0, lo_open=True))
 
     @property
     def pitch_limit_rad(self) -> float:
@@ -222,6 +261,8 @@ class AircraftConfig:
     actuator: Actuator = field(default_factory=Actuator)
     envelope: Envelope = field(default_factory=Envelope)
     timing: Timing = field(default_factory=Timing)
+    propulsion: Propulsion = field(default_factory=Propulsion)
+    throttle: Throttle = field(default_factory=Throttle)
     pitch_damping: bool = True
 
     def replace(self, **sections: Any) -> "AircraftConfig":
@@ -252,6 +293,8 @@ _SECTIONS: dict[str, type] = {
     "actuator": Actuator,
     "envelope": Envelope,
     "timing": Timing,
+    "propulsion": Propulsion,
+    "throttle": Throttle,
 }
 
 
@@ -279,6 +322,9 @@ def _cross_check(obj: Any, section: str) -> None:
         raise ConfigError(f"[actuator] pwm_min_us, pwm_trim_us, pwm_max_us: expected "
                           f"min < trim < max, got {obj.pwm_min_us}, {obj.pwm_trim_us}, "
                           f"{obj.pwm_max_us}")
+    if section == "envelope" and not obj.airspeed_min_m_s < obj.airspeed_max_m_s:
+        raise ConfigError(f"[envelope] airspeed_min_m_s, airspeed_max_m_s: expected min < max, "
+                          f"got {obj.airspeed_min_m_s:g}, {obj.airspeed_max_m_s:g}")
 
 
 def config_from_dict(data: dict[str, Any]) -> AircraftConfig:
