@@ -21,6 +21,7 @@ VERBS: dict[str, tuple[str, str]] = {
     "demo": ("rlpilot.demo", "simulator + autopilot with the shipped policy, a series of pitch steps, a figures table"),
     "train": ("rlpilot.rl.train", "train a policy with stable-baselines3 and export the policy file"),
     "eval": ("rlpilot.evaluate.cli", "step-response evaluation of controllers (pid, lqr, or a policy file)"),
+    "trim": ("rlpilot.sim.trim_cli", "longitudinal trim at an airspeed: alpha, pitch, elevator, throttle, modes, holdable pitch"),
 }
 
 
