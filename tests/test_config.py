@@ -160,3 +160,42 @@ def test_the_wheel_carries_the_aircraft_file_and_the_shipped_policies(tmp_path):
     assert any(n.endswith(".dist-info/licenses/LICENSE") for n in names)
     with zipfile.ZipFile(wheel) as z:
         assert z.read("rlpilot/data/policies/ddpg.pt") == (ROOT / "rlpilot/data/policies/ddpg.pt").read_bytes()
+
+
+@pytest.mark.parametrize("text, expected", [
+    ("[propulsion]\nmax_power_w = 0.0\n", "[propulsion] max_power_w: expected a positive number, got 0.0"),
+    ("[propulsion]\nmax_power_w = \"90 kW\"\n", "[propulsion] max_power_w: expected a number, got '90 kW'"),
+    ("[propulsion]\nmax_power_w = inf\n", "[propulsion] max_power_w: expected a finite number, got inf"),
+    ("[propulsion]\npropeller_efficiency = 1.2\n", "[propulsion] propeller_efficiency: expected a number in (0, 1], got 1.2"),
+    ("[propulsion]\npropeller_efficiency = 0\n", "[propulsion] propeller_efficiency: expected a number in (0, 1], got 0"),
+    ("[propulsion]\nmin_speed_m_s = -1.0\n", "[propulsion] min_speed_m_s: expected a positive number, got -1.0"),
+    ("[propulsion]\nthrust_n = 800\n", "[propulsion]: unknown key 'thrust_n'; expected one of max_power_w, propeller_efficiency, min_speed_m_s"),
+    ("[throttle]\nrate_limit_per_s = 0\n", "[throttle] rate_limit_per_s: expected a positive number, got 0"),
+    ("[throttle]\nlag_s = 6.0\n", "[throttle] lag_s: expected a number in [0, 5], got 6.0"),
+    ("[throttle]\nlag_s = nan\n", "[throttle] lag_s: expected a finite number, got nan"),
+    ("[throttle]\nlag_s = true\n", "[throttle] lag_s: expected a number, got True"),
+    ("throttle = 0.5\n", "[throttle]: expected a table, got 0.5"),
+    ("[envelope]\nairspeed_min_m_s = 0\n", "[envelope] airspeed_min_m_s: expected a number in (0, 150], got 0"),
+    ("[envelope]\nairspeed_max_m_s = 400\n", "[envelope] airspeed_max_m_s: expected a number in (0, 150], got 400"),
+    ("[envelope]\nairspeed_min_m_s = 70\n", "[envelope] airspeed_min_m_s, airspeed_max_m_s: expected min < max, got 70, 60"),
+    ("[envelope]\nalpha_max_deg = 45\n", "[envelope] alpha_max_deg: expected a number in (0, 30], got 45"),
+])
+def test_bad_longitudinal_keys_are_one_line_errors(tmp_path, text, expected):
+    assert expected in error_of(write(tmp_path, text))
+
+
+def test_the_longitudinal_sections_ship_their_defaults_with_units_documented():
+    from rlpilot.sim.aircraft import Propulsion, Throttle
+
+    cfg = load_config()
+    assert cfg.propulsion == Propulsion(max_power_w=90000.0, propeller_efficiency=0.8, min_speed_m_s=20.0)
+    assert cfg.throttle == Throttle(rate_limit_per_s=0.5, lag_s=0.3)
+    assert (cfg.envelope.airspeed_min_m_s, cfg.envelope.airspeed_max_m_s, cfg.envelope.alpha_max_deg) == (42.0, 60.0, 12.0)
+    for cls, names in ((Propulsion, ("max_power_w", "propeller_efficiency", "min_speed_m_s")),
+                       (Throttle, ("rate_limit_per_s", "lag_s")),
+                       (Envelope, ("airspeed_min_m_s", "airspeed_max_m_s", "alpha_max_deg"))):
+        for name in names:
+            assert f"``{name}``" in cls.__doc__, (cls.__name__, name)
+    assert cfg.replace(throttle={"lag_s": 0.0}).throttle.lag_s == 0.0
+    with pytest.raises(ConfigError, match=r"\[propulsion\] max_power_w: expected a positive number"):
+        cfg.replace(propulsion={"max_power_w": -1})

@@ -202,8 +202,7 @@ class LongPlant:
         g = _vec(0.0, self.n)
         v[idx], g[idx] = airspeed_m_s, gamma_rad
         t = trim_arrays(self.params, v, g)
-        sub = trim(self.cfg, v[idx], g[idx], params=_take(self.params, idx))  # checks the new ones
-        del sub
+        trim(self.cfg, v[idx], g[idx], params=_take(self.params, idx))  # refuses what cannot trim
         for name, value in (("u", t.u), ("w", t.w), ("theta", t.theta_rad),
                             ("elevator", t.elevator_rad), ("throttle", t.throttle)):
             getattr(self, name)[idx] = value[idx]
@@ -214,7 +213,16 @@ class LongPlant:
 
     def _set_gust(self, alpha_gust: Number) -> None:
         self.alpha_gust = alpha_gust
-        self._gust_sc = sincos(alpha_gust)
+
+    @property
+    def alpha_gust(self) -> Number:
+        """The gust angle of attack [rad], held over the next control period (settable)."""
+        return self._alpha_gust
+
+    @alpha_gust.setter
+    def alpha_gust(self, value: Number) -> None:
+        self._alpha_gust = value
+        self._gust_sc = sincos(value)
 
     @property
     def time_s(self) -> float:
