@@ -1,8 +1,10 @@
-"""Elevator command limits and the one place where actions become radians.
+"""Elevator and throttle command limits and the one place where actions become commands.
 
 Every controller's output (policy, PID, LQR) goes through :meth:`ElevatorLimits.apply`
 in the env and in the autopilot alike: saturation, then the rate limit relative to the
-previous command.
+previous command. The longitudinal task's throttle goes through :meth:`ThrottleLimits.apply`
+the same way (0..1, then a rate limit), and :meth:`ActionSpec.to_throttle` is where a policy
+action becomes a throttle command.
 """
 
 from __future__ import annotations
@@ -77,6 +79,45 @@ class ElevatorLimits:
 
 
 @dataclass(frozen=True)
+class ThrottleLimits:
+    """Throttle command limits applied by the flight computer: saturation to
+    ``[low, high]`` (a fraction of full throttle, default 0..1), then a rate limit
+    ``rate_limit_per_s`` [1/s] relative to the previous command (the aircraft's
+    ``[throttle] rate_limit_per_s``, :meth:`from_config`; the engine's lag is the plant's)."""
+
+    low: float = 0.0
+    high: float = 1.0
+    rate_limit_per_s: float = 1.0
+    dt_s: float = 0.02
+
+    def __post_init__(self) -> None:
+        vals = (self.low, self.high, self.rate_limit_per_s, self.dt_s)
+        if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in vals):
+            raise ValueError(f"expected finite throttle limits, got {vals!r}")
+        if not 0.0 <= self.low < self.high <= 1.0:
+            raise ValueError(f"expected throttle limits 0 <= low < high <= 1, got {self.low!r}..{self.high!r}")
+        if not (self.rate_limit_per_s > 0 and self.dt_s > 0):
+            raise ValueError(f"expected a throttle rate limit > 0 1/s and dt > 0 s, got "
+                             f"{self.rate_limit_per_s!r}, {self.dt_s!r}")
+
+    @classmethod
+    def from_config(cls, cfg: Any) -> "ThrottleLimits":
+        """The aircraft's own throttle limits at its control period (``cfg`` an
+        :class:`~rlpilot.sim.aircraft.AircraftConfig`)."""
+        return cls(rate_limit_per_s=cfg.throttle.rate_limit_per_s, dt_s=cfg.timing.dt_s)
+
+    @property
+    def max_step(self) -> float:
+        return self.rate_limit_per_s * self.dt_s
+
+    def apply(self, command: Number, previous: Number) -> Number:
+        """Saturate ``command`` to [low, high], then limit its change from ``previous``."""
+        c = clip(command, self.low, self.high)
+        step = self.max_step
+        return clip(c, previous - step, previous + step)
+
+
+@dataclass(frozen=True)
 class ActionSpec:
     """How a policy action in [-1, 1] becomes an elevator command.
 
@@ -84,6 +125,10 @@ class ActionSpec:
     - ``rate``: the action is an elevator rate, ±1 = ± the rate limit, integrated into the
       previous command: command = previous + action × rate_limit × dt. This makes the
       policy's output smooth by construction (see docs/design.md).
+
+    The throttle (:meth:`to_throttle`, the longitudinal task) reads the same two ways:
+    ``deflection``: throttle = low + (action + 1)/2 × (high − low); ``rate``: previous +
+    action × throttle rate limit × dt.
     """
 
     mode: str = "deflection"
@@ -99,4 +144,13 @@ class ActionSpec:
             cmd = a * limits.limit_rad
         else:
             cmd = previous + a * limits.max_step_rad
+        return limits.apply(cmd, previous)
+
+    def to_throttle(self, action: Number, previous: Number, limits: ThrottleLimits) -> Number:
+        """The throttle command (0..1) for ``action`` (clipped to [-1, 1]), after limits."""
+        a = clip(action, -1.0, 1.0)
+        if self.mode == "deflection":
+            cmd = limits.low + (a + 1.0) * 0.5 * (limits.high - limits.low)
+        else:
+            cmd = previous + a * limits.max_step
         return limits.apply(cmd, previous)

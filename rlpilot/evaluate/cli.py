@@ -16,6 +16,10 @@ from pathlib import Path
 from rlpilot.errors import CliError
 
 SCENARIO_CHOICES = ("nominal", "gusty", "perturbed", "turbulent", "all")
+#: the longitudinal model's own scenarios (--model longitudinal; nominal, gusty, perturbed
+#: and all are shared names)
+LONG_ONLY_SCENARIOS = ("pitch", "airspeed", "combined")
+MODELS = ("pitch", "longitudinal")
 CONTROLLER_HELP = "pid (tuned), pid_seed (the thesis' MATLAB gains), lqr, or a policy file path"
 
 
@@ -30,10 +34,15 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--compare", nargs="+", metavar="NAME|PATH", default=None,
                    help="evaluate several controllers and print them side by side "
                         "(with --controller, that one comes first)")
-    p.add_argument("--scenario", "-s", choices=SCENARIO_CHOICES, default="nominal",
+    p.add_argument("--model", choices=MODELS, default="pitch",
+                   help="pitch: the pure-pitch thesis model (default); longitudinal: the 3-DOF "
+                        "aircraft with elevator and throttle (controllers pid, lqr)")
+    p.add_argument("--scenario", "-s", choices=SCENARIO_CHOICES + LONG_ONLY_SCENARIOS, default="nominal",
                    help="nominal: the seed's goals from trim; gusty: light turbulence + sensor "
                         "noise; perturbed: ±20%% aero and 50 ms servo lag; turbulent: moderate "
-                        "turbulence (no bar); all: the four (default: nominal)")
+                        "turbulence (no bar); all: the four (default: nominal). With --model "
+                        "longitudinal: nominal (pitch + airspeed steps, the LQR acceptance), pitch, "
+                        "airspeed, combined, perturbed, gusty, all")
     p.add_argument("--aircraft", metavar="TOML", default=None,
                    help="aircraft file (default: the shipped seed aircraft)")
     p.add_argument("--out", metavar="DIR", default="out",
@@ -120,6 +129,13 @@ def main(args: argparse.Namespace) -> int:
         cfg = load_config(args.aircraft) if args.aircraft else default_config()
     except ConfigError as exc:
         raise CliError(str(exc)) from None
+    if getattr(args, "model", "pitch") == "longitudinal":
+        from rlpilot.evaluate.long_cli import main_long
+
+        return main_long(args, cfg)
+    if args.scenario in LONG_ONLY_SCENARIOS:
+        raise CliError(f"expected --scenario in {', '.join(SCENARIO_CHOICES)} for --model pitch, got "
+                       f"{args.scenario!r} (a --model longitudinal scenario)")
     specs = _controllers(args)
     controllers = [(spec, _build(spec, cfg)) for spec in specs]
     scenarios = list(SCENARIOS) if args.scenario == "all" else [args.scenario]

@@ -1,0 +1,126 @@
+"""Reward blocks of the longitudinal task, composable by name with weights (as rl/reward.py).
+
+A reward is ``"block[@param]:weight, ..."``; angles in degrees, airspeed in m/s:
+
+=====================  ===========================================================
+block                  value (before its weight)
+=====================  ===========================================================
+``abs_err``            −|e| (e = θ_goal − θ) [deg]
+``quad_err``           −e² [deg²]
+``abs_v_err``          −|e_V| (e_V = V_goal − V) [m/s]
+``quad_v_err``         −e_V² [(m/s)²]
+``quad_q``             −q² [(deg/s)²]
+``inside@T``           1 while |e| < T deg (default 0.1)
+``v_inside@T``         1 while |e_V| < T m/s (default 0.5)
+``action_sq``          −(a_e² + a_t²): both raw actions
+``action_change``      −(|Δa_e| + |Δa_t|)
+``throttle_change``    −|Δthrottle command| (0..1 units)
+=====================  ===========================================================
+
+Every block is plain arithmetic on floats (one env) or numpy arrays (the batched env).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+Number = Any
+DEG = 57.29577951308232
+BLOCKS = ("abs_err", "quad_err", "abs_v_err", "quad_v_err", "quad_q", "inside", "v_inside",
+          "action_sq", "action_change", "throttle_change")
+PARAM_BLOCKS = {"inside": 0.1, "v_inside": 0.5}
+
+
+@dataclass(frozen=True)
+class LongRewardSpec:
+    """A weighted sum of blocks: ``terms`` = ((block, weight, param), ...)."""
+
+    terms: tuple[tuple[str, float, float | None], ...]
+    text: str = ""
+
+    @classmethod
+    def parse(cls, text: str) -> "LongRewardSpec":
+        terms = []
+        for raw in text.split(","):
+            item = raw.strip()
+            if not item:
+                continue
+            name, _, weight = item.partition(":")
+            block, _, param = name.strip().partition("@")
+            if block not in BLOCKS:
+                raise ValueError(f"expected a longitudinal reward block in {', '.join(BLOCKS)}, got {block!r}")
+            if param and block not in PARAM_BLOCKS:
+                raise ValueError(f"reward block {block!r} takes no @parameter, got {item!r}")
+            try:
+                w = float(weight) if weight.strip() else 1.0
+                p = float(param) if param else PARAM_BLOCKS.get(block)
+            except ValueError:
+                raise ValueError(f"expected 'block[@number]:number', got {item!r}") from None
+            terms.append((block, w, p))
+        if not terms:
+            raise ValueError(f"expected at least one reward block, got {text!r}")
+        return cls(tuple(terms), text)
+
+
+LONG_REWARD_PRESETS: dict[str, LongRewardSpec] = {
+    # the pitch default's shape on both errors: linear errors, light rate and action costs,
+    # sparse precision bonuses (0.1 deg, 0.5 m/s).
+    "default": LongRewardSpec.parse(
+        "abs_err:0.25,abs_v_err:0.1,quad_q:0.0005,action_sq:0.05,action_change:0.2,"
+        "inside@0.1:0.3,v_inside@0.5:0.3"),
+    # quadratic errors only (an ablation).
+    "quadratic": LongRewardSpec.parse("quad_err:0.1,quad_v_err:0.05,quad_q:0.0005,action_sq:0.05"),
+}
+
+
+def get_long_reward(name_or_text: str) -> LongRewardSpec:
+    if name_or_text in LONG_REWARD_PRESETS:
+        return LONG_REWARD_PRESETS[name_or_text]
+    if ":" not in name_or_text and "," not in name_or_text:
+        raise ValueError(f"expected a longitudinal reward preset in {sorted(LONG_REWARD_PRESETS)} or "
+                         f"'block:weight,...', got {name_or_text!r}")
+    return LongRewardSpec.parse(name_or_text)
+
+
+def _abs(x: Number) -> Number:
+    return np.abs(x) if isinstance(x, np.ndarray) else abs(x)
+
+
+def _ind(cond: Number) -> Number:
+    return cond.astype(float) if isinstance(cond, np.ndarray) else (1.0 if cond else 0.0)
+
+
+def long_reward(spec: LongRewardSpec, err: Number, v_err: Number, q: Number, action: tuple,
+                action_prev: tuple, throttle_cmd: Number, throttle_prev: Number) -> Number:
+    """The reward of one step: ``err`` [rad], ``v_err`` [m/s], ``q`` [rad/s] after the step,
+    the two raw actions (elevator, throttle) of this and the previous step, the throttle
+    commands of this and the previous step."""
+    e = err * DEG
+    total: Number = 0.0
+    for block, w, p in spec.terms:
+        if block == "abs_err":
+            v = -_abs(e)
+        elif block == "quad_err":
+            v = -(e * e)
+        elif block == "abs_v_err":
+            v = -_abs(v_err)
+        elif block == "quad_v_err":
+            v = -(v_err * v_err)
+        elif block == "quad_q":
+            qd = q * DEG
+            v = -(qd * qd)
+        elif block == "inside":
+            v = _ind(_abs(e) < p)
+        elif block == "v_inside":
+            v = _ind(_abs(v_err) < p)
+        elif block == "action_sq":
+            v = -(action[0] * action[0] + action[1] * action[1])
+        elif block == "action_change":
+            v = -(_abs(action[0] - action_prev[0]) + _abs(action[1] - action_prev[1]))
+        else:  # throttle_change
+            v = -_abs(throttle_cmd - throttle_prev)
+        total = total + w * v
+    return total
