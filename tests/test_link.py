@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from rlpilot.autopilot.controllers import FlightComputer, Measurement
-from rlpilot.autopilot.failsafe import (ATTITUDE_LOST, ATTITUDE_REGAINED, FALLBACK_ENGAGED, GCS_LOST,
-                                        GCS_REGAINED, GuardedFlightComputer, LinkWatch, check_target)
+from rlpilot.autopilot.failsafe import (ATTITUDE_LOST, ATTITUDE_REGAINED, GCS_LOST, GCS_REGAINED, LinkWatch,
+                                        check_target)
+from rlpilot.autopilot.modes import FALLBACK_ENGAGED, FBWA, GUIDED, ModeManager
 from rlpilot.autopilot.limits import ElevatorLimits
 from rlpilot.link import messages as wire
 from rlpilot.link.codec import Decoder, Encoder
@@ -263,31 +264,34 @@ class _Const:
         return self.value
 
 
+def _modes(primary, fallback, lim=ElevatorLimits()) -> ModeManager:
+    env = (-math.radians(10), math.radians(10))
+    return ModeManager(FlightComputer(fallback, lim), FlightComputer(primary, lim), PwmMap(), 0.0, lambda: env)
+
+
 @pytest.mark.parametrize("bad", [math.nan, math.inf, RuntimeError("boom")])
-def test_fault_engages_the_fallback_once_and_for_good(bad):
-    lim = ElevatorLimits()
+def test_a_policy_fault_switches_to_fbwa_once_and_for_good(bad):
     primary, fallback = _Const(0.0, "policy"), _Const(math.radians(1.0), "lqr")
-    g = GuardedFlightComputer(FlightComputer(primary, lim), FlightComputer(fallback, lim))
+    g = _modes(primary, fallback)
     g.reset(0.0)
-    assert g.step(Measurement(0.0, 0.0, 0.0)) == 0.0 and g.mode == "primary"
+    assert g.step(Measurement(0.0, 0.0, 0.0), 0.0) == 0.0 and g.mode == GUIDED
     primary.value = bad
-    cmd = g.step(Measurement(0.0, 0.0, 0.0))
-    assert g.mode == "fallback" and g.pending_event.kind == FALLBACK_ENGAGED
+    cmd = g.step(Measurement(0.0, 0.0, 0.0), 0.02)
+    assert g.mode == FBWA and [e.kind for e in g.events] == [FALLBACK_ENGAGED]
     assert cmd == pytest.approx(math.radians(1.0))  # within the 1.2°/frame rate limit
-    g.pending_event = None
+    g.events.clear()
     primary.value = 0.0
-    g.step(Measurement(0.0, 0.0, 0.0))
-    assert g.mode == "fallback" and g.pending_event is None and primary.calls == 2
+    g.step(Measurement(0.0, 0.0, 0.0), 0.04)
+    assert g.mode == FBWA and not g.events and primary.calls == 2
 
 
 def test_fallback_respects_the_rate_limit_at_the_switch():
-    lim = ElevatorLimits()
     primary, fallback = _Const(math.radians(5.0)), _Const(math.radians(-15.0))
-    g = GuardedFlightComputer(FlightComputer(primary, lim), FlightComputer(fallback, lim))
+    g = _modes(primary, fallback)
     g.reset(math.radians(5.0))
-    g.step(Measurement(0.0, 0.0, 0.0))
+    g.step(Measurement(0.0, 0.0, 0.0), 0.0)
     primary.value = math.nan
-    cmd = g.step(Measurement(0.0, 0.0, 0.0))
+    cmd = g.step(Measurement(0.0, 0.0, 0.0), 0.02)
     assert math.degrees(cmd) == pytest.approx(5.0 - 60.0 * 0.02)
 
 

@@ -136,7 +136,7 @@ def test_lockstep_flight_is_one_recording_frame_for_frame(procs, gs, tmp_path):
         np.testing.assert_allclose(v, at[col] * scale, rtol=1e-12, atol=1e-15, err_msg=ent)
     np.testing.assert_allclose(d[viz.AP_THETA_GOAL][1], 3.0, rtol=0, atol=1e-6)  # via a quaternion
     assert np.ptp(d[viz.AP_POLICY_RAW][1]) > 0 and np.all(np.abs(d[viz.AP_POLICY_RAW][1]) <= 1)
-    assert d[viz.AP_MODE][1] == [f"primary: policy {policy}"]
+    assert d[viz.AP_MODE][1] == [f"GUIDED: policy {policy}"]
 
     ev_ap = d["events/autopilot"][1]
     assert any(e.startswith("autopilot: flying policy") for e in ev_ap), ev_ap

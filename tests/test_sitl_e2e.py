@@ -254,9 +254,9 @@ def test_nan_policy_engages_the_fallback_and_still_tracks(procs, gs, tmp_path):
     assert not [m for m in gs.poll(0.2) if type(m) is StatusText and m.text.startswith("policy fault")]
     assert procs.stop(ap) == 0
     stats = json.loads((tmp_path / "ap.json").read_text())
-    assert stats["mode"] == "fallback" and "non-finite" in stats["fault"]
+    assert stats["mode"] == "FBWA" and "non-finite" in stats["fault"]
     at = read_trace(tmp_path / "ap.npz")
-    assert np.all(at["fallback"] == 1.0) and np.all(np.abs(np.degrees(at["elevator_cmd_rad"])) <= 15)
+    assert np.all(at["mode"] == 5.0) and np.all(np.abs(np.degrees(at["elevator_cmd_rad"])) <= 15)
     tr = read_trace(tmp_path / "sitl.npz")
     assert len(tr["t_s"]) == 250
     assert abs(np.degrees(tr["theta_rad"][-50:]) - 3.0).max() < BAR_SSE_DEG

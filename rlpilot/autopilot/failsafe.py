@@ -4,10 +4,7 @@
   without one) and attitude loss (``attitude_timeout_s`` without an ATTITUDE from the
   simulator). Each returns :class:`Event` objects when a failsafe is entered or left;
   the service acts on them (target back to 0°, STATUSTEXT, HEARTBEAT status).
-- :class:`GuardedFlightComputer`: the primary controller (usually the policy) behind the
-  elevator limits, with a fallback controller (LQR) engaged from the first
-  :class:`~rlpilot.autopilot.controllers.ControllerFault` on (NaN/inf output or an
-  exception), for the rest of the process's life.
+- :class:`EventLimiter`: rate limit for the announcements of flapping events.
 - :func:`check_target`: what to do with a requested pitch target (accept, clamp to the
   envelope, or refuse a malformed one).
 
@@ -20,7 +17,6 @@ import logging
 import math
 from dataclasses import dataclass
 
-from rlpilot.autopilot.controllers import ControllerFault, FlightComputer, Measurement
 from rlpilot.link.messages import IGNORE_ATTITUDE, quaternion_pitch
 
 log = logging.getLogger(__name__)
@@ -29,7 +25,6 @@ GCS_LOST = "gcs_lost"
 GCS_REGAINED = "gcs_regained"
 ATTITUDE_LOST = "attitude_lost"
 ATTITUDE_REGAINED = "attitude_regained"
-FALLBACK_ENGAGED = "fallback_engaged"
 
 
 @dataclass(frozen=True)
@@ -100,77 +95,6 @@ class LinkWatch:
             events.append(Event(ATTITUDE_LOST, f"attitude lost {self.attitude_timeout_s:g}s: CRITICAL",
                                 "critical"))
         return events
-
-
-class GuardedFlightComputer:
-    """Primary controller with a latched fallback, both behind the same limits.
-
-    ``step`` never raises: the first fault of the primary engages the fallback (which
-    takes over the previous command, so the rate limit holds across the switch) and
-    returns an :class:`Event` once through :attr:`pending_event`. Should the fallback
-    itself fault, the previous command is held.
-    """
-
-    def __init__(self, primary: FlightComputer, fallback: FlightComputer | None):
-        self.primary = primary
-        self.fallback = fallback
-        self.active = primary
-        self.fault_reason: str | None = None
-        self.pending_event: Event | None = None
-        self.fallback_faults = 0
-
-    @property
-    def mode(self) -> str:
-        return "primary" if self.active is self.primary else "fallback"
-
-    @property
-    def controller_name(self) -> str:
-        return self.active.controller.name
-
-    @property
-    def previous(self) -> float:
-        return self.active.previous
-
-    @property
-    def last_raw(self) -> float:
-        return float(getattr(self.active.controller, "last_raw", math.nan))
-
-    def reset(self, initial_command_rad: float) -> None:
-        """New flight (first frame or simulator restart): clear controller state."""
-        self.primary.reset(initial_command_rad)
-        if self.fallback is not None:
-            self.fallback.reset(initial_command_rad)
-
-    def step(self, m: Measurement) -> float:
-        active = self.active
-        try:
-            return active.step(m)
-        except Exception as exc:  # ControllerFault (NaN/inf) or anything the policy raised
-            if active is not self.primary or self.fallback is None:
-                self.fallback_faults += 1
-                log.error("fallback controller %s faulted (%s); holding the previous command",
-                          active.controller.name, exc)
-                return active.previous
-            return self._engage(m, exc)
-
-    def _engage(self, m: Measurement, exc: Exception) -> float:
-        reason = str(exc) if isinstance(exc, ControllerFault) else f"{type(exc).__name__}: {exc}"
-        self.fault_reason = reason
-        prev = self.primary.previous
-        fb = self.fallback
-        fb.reset(prev)
-        self.active = fb
-        self.pending_event = Event(FALLBACK_ENGAGED, f"policy fault: fallback {fb.controller.name} engaged",
-                                   "critical")
-        log.error("controller %s faulted (%s); fallback %s engaged", self.primary.controller.name,
-                  reason, fb.controller.name)
-        try:
-            return fb.step(m)
-        except Exception as exc2:
-            self.fallback_faults += 1
-            log.error("fallback controller %s faulted (%s); holding the previous command",
-                      fb.controller.name, exc2)
-            return prev
 
 
 LIMIT_TOLERANCE_RAD = 1e-6

@@ -1,9 +1,12 @@
-"""The autopilot's ground-station side: GCS ports, targets, commands, telemetry, events.
+"""The autopilot's ground-station side: GCS ports, targets, telemetry, events.
 
 Each ``--gcs`` URL is one :class:`GcsPort` (its own socket, encoder and decoder, all
 sharing the process's signing state). :class:`GroundSide` answers what the ground
-stations send (SET_ATTITUDE_TARGET, COMMAND_LONG, HEARTBEAT for the GCS-loss failsafe)
-and sends what they must see (HEARTBEAT, the 10 Hz streams, STATUSTEXT for events).
+stations send (SET_ATTITUDE_TARGET, HEARTBEAT for the GCS-loss failsafe; modes, arming,
+parameters, commands and pilot input go to :mod:`rlpilot.autopilot.commands`) and sends
+what they must see: HEARTBEAT (1 Hz), the streams (ATTITUDE, SERVO_OUTPUT_RAW,
+ATTITUDE_TARGET and VFR_HUD at 10 Hz, SYS_STATUS at 1 Hz; rates from the ``SR_*``
+parameters, changed per message by SET_MESSAGE_INTERVAL), STATUSTEXT for events.
 
 Announcements are rate limited per kind (:class:`~rlpilot.autopilot.failsafe.EventLimiter`):
 a flapping failsafe or a datagram packed with clamped targets costs the ground station
@@ -17,11 +20,14 @@ import math
 import time
 from typing import TYPE_CHECKING, Callable
 
+from rlpilot import __version__
+from rlpilot.autopilot.commands import CommandHandler
 from rlpilot.autopilot.failsafe import Event, EventLimiter, check_target
+from rlpilot.autopilot.modes import GUIDED, MANUAL
 from rlpilot.link import messages as M
 from rlpilot.link.codec import Decoder, Encoder
 from rlpilot.link.endpoint import UdpEndpoint
-from rlpilot.link.messages import CommandLong, Heartbeat, SetAttitudeTarget
+from rlpilot.link.messages import Heartbeat, SetAttitudeTarget
 from rlpilot.link.signing import Signing
 
 if TYPE_CHECKING:  # the service owns us; imported for annotations only
@@ -31,6 +37,20 @@ log = logging.getLogger("rlpilot.autopilot")
 
 GCS_MAX_FRAMES = 32        # frames decoded from one GCS datagram (MAVProxy sends one)
 LEVELS = {"critical": logging.WARNING, "warning": logging.WARNING, "error": logging.ERROR}
+#: streamed messages and the parameter holding each one's default rate [Hz]
+STREAMS = {M.MSG_ATTITUDE: "SR_ATTITUDE_HZ", M.MSG_SERVO_OUTPUT_RAW: "SR_SERVO_HZ",
+           M.MSG_ATTITUDE_TARGET: "SR_ATT_TGT_HZ", M.MSG_VFR_HUD: "SR_VFR_HUD_HZ",
+           M.MSG_SYS_STATUS: "SR_SYS_STAT_HZ"}
+MIN_INTERVAL_S = 0.02
+CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+                | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT)
+SENSORS = 1 | 1 << 10 | 1 << 15  # 3D gyro, attitude stabilisation, pitch (angular rate) control
+
+
+def sw_version() -> int:
+    """rlpilot's version as AUTOPILOT_VERSION's flight_sw_version (major, minor, patch, 255 = release)."""
+    parts = [int(x) for x in __version__.split(".")[:3] if x.isdigit()] + [0, 0, 0]
+    return parts[0] << 24 | parts[1] << 16 | parts[2] << 8 | 255
 
 
 class GcsPort:
@@ -60,7 +80,10 @@ class GroundSide:
                  limiter: EventLimiter | None = None):
         self.svc = svc
         self.ports = [GcsPort(ep, signing, i + 1) for i, ep in enumerate(endpoints)]
+        self.commands = CommandHandler(self)
         self.limiter = limiter or EventLimiter()
+        self.interval_override: dict[int, float | None] = {}   # SET_MESSAGE_INTERVAL's
+        self.next_due: dict[int, float] = {}
         self.event_sinks: list[Callable[[float, str, str], None]] = []
         self.targets_accepted = 0
         self.targets_clamped = 0
@@ -91,19 +114,13 @@ class GroundSide:
                     self.set_target(port, m, addr)
                 else:
                     self.ignored += 1
-            elif tm is CommandLong:
-                if _for_us(m):
-                    port.endpoint.sendto(port.encoder.command_ack(
-                        m.command, M.MAV_RESULT_UNSUPPORTED, m.src_system, m.src_component), addr)
-                else:
-                    self.ignored += 1
-            else:
+            elif not self.commands.handle(port, m, addr):
                 self.ignored += 1
         return len(msgs)
 
     def set_target(self, port: GcsPort, m: SetAttitudeTarget, addr) -> None:
         svc = self.svc
-        d = check_target(m.q, m.type_mask, svc.cfg.pitch_range_rad)
+        d = check_target(m.q, m.type_mask, svc.pitch_range())
         if not d.accepted:
             self.targets_refused += 1
             self.event(Event("target_refused", f"target refused: {d.reason}", "warning"))
@@ -149,23 +166,90 @@ class GroundSide:
         for sink in self.event_sinks:
             sink(t_s, text, severity)
 
-    def heartbeats(self, now: float, mode: int, status: int) -> None:
-        for p in self.ports:
-            p.send_all(p.encoder.heartbeat(M.MAV_TYPE_FIXED_WING, M.MAV_AUTOPILOT_GENERIC, mode, 0, status),
-                       now)
+    def heartbeat(self, enc: Encoder, status: int) -> bytes:
+        modes = self.svc.modes
+        base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if modes.armed:
+            base |= M.MAV_MODE_FLAG_SAFETY_ARMED
+        if modes.mode == MANUAL:
+            base |= M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+        else:
+            base |= M.MAV_MODE_FLAG_STABILIZE_ENABLED | (M.MAV_MODE_FLAG_GUIDED_ENABLED if modes.mode == GUIDED else 0)
+        return enc.heartbeat(M.MAV_TYPE_FIXED_WING, M.MAV_AUTOPILOT_GENERIC, base, modes.mode, status)
 
-    def streams(self, now: float) -> None:
+    def heartbeats(self, now: float, status: int) -> None:
+        for p in self.ports:
+            p.send_all(self.heartbeat(p.encoder, status), now)
+
+    # ------------------------------------------------------------------ streams
+    def interval_s(self, msg_id: int) -> float | None:
+        """The stream's period [s], None when off."""
+        if msg_id in self.interval_override:
+            return self.interval_override[msg_id]
+        hz = self.svc.params[STREAMS[msg_id]]
+        return None if hz <= 0 else max(MIN_INTERVAL_S, 1.0 / hz)
+
+    def set_interval(self, msg_id: int, interval_us: float) -> bool:
+        """SET_MESSAGE_INTERVAL: µs > 0, 0 = the default (the SR_* parameter), -1 = off."""
+        if msg_id not in STREAMS or not (interval_us == -1 or interval_us >= 0):
+            return False
+        if interval_us == 0:
+            self.interval_override.pop(msg_id, None)
+        else:
+            self.interval_override[msg_id] = None if interval_us < 0 else max(MIN_INTERVAL_S, interval_us * 1e-6)
+        self.next_due.pop(msg_id, None)
+        return True
+
+    @property
+    def requestable(self) -> frozenset[int]:
+        return frozenset(STREAMS) | {M.MSG_AUTOPILOT_VERSION, M.MSG_HEARTBEAT}
+
+    def encode(self, enc: Encoder, msg_id: int) -> bytes | None:
+        """One message of ``msg_id`` as it stands now (None if there is nothing to say yet)."""
         svc = self.svc
         t_ms = svc.last_ms or 0
-        for p in self.ports:
-            enc = p.encoder
-            if svc.last_ms is not None:
-                p.send_all(enc.attitude(t_ms, svc.last_theta, svc.last_q), now)
-                p.send_all(enc.servo_output_raw(t_ms * 1000, svc.last_pwm), now)
-            p.send_all(enc.attitude_target(t_ms, svc.goal_q), now)
+        if msg_id == M.MSG_ATTITUDE:
+            return None if svc.last_ms is None else enc.attitude(t_ms, svc.last_theta, svc.last_q)
+        if msg_id == M.MSG_SERVO_OUTPUT_RAW:
+            return None if svc.last_ms is None else enc.servo_output_raw(t_ms * 1000, svc.last_pwm)
+        if msg_id == M.MSG_ATTITUDE_TARGET:
+            return enc.attitude_target(t_ms, svc.goal_q)
+        if msg_id == M.MSG_VFR_HUD:
+            v = svc.airspeed_m_s
+            return enc.vfr_hud(v, v, 0, 0, 0.0, 0.0)
+        if msg_id == M.MSG_SYS_STATUS:
+            healthy = not svc.watch.attitude_lost and svc.last_ms is not None
+            dropped = sum(p.decoder.counters.dropped for p in self.ports)
+            return enc.sys_status(SENSORS, svc.load_permille(), errors_comm=min(dropped, 65535),
+                                  health=SENSORS if healthy else SENSORS & ~1)
+        if msg_id == M.MSG_AUTOPILOT_VERSION:
+            return enc.autopilot_version(CAPABILITIES, sw_version())
+        if msg_id == M.MSG_HEARTBEAT:
+            return self.heartbeat(enc, svc.system_status())
+        return None
+
+    def send_message(self, port: GcsPort, msg_id: int, addr) -> None:
+        data = self.encode(port.encoder, msg_id)
+        if data is not None:
+            port.endpoint.sendto(data, addr)
+
+    def streams(self, now: float) -> None:
+        for msg_id in STREAMS:
+            period = self.interval_s(msg_id)
+            if period is None:
+                continue
+            due = self.next_due.get(msg_id, now)
+            if now < due:
+                continue
+            self.next_due[msg_id] = max(due + period, now)
+            for p in self.ports:
+                data = self.encode(p.encoder, msg_id)
+                if data is not None:
+                    p.send_all(data, now)
 
     def stats(self) -> dict:
         return {"targets_accepted": self.targets_accepted, "targets_clamped": self.targets_clamped,
+                "command_acks": self.commands.acks,
                 "targets_refused": self.targets_refused, "ignored": self.ignored,
                 "events_held": self.events_held,
                 "rx_gcs": [p.decoder.counters.as_dict() for p in self.ports],

@@ -35,8 +35,10 @@ from typing import Callable
 import numpy as np
 
 from rlpilot.autopilot.controllers import Measurement
-from rlpilot.autopilot.failsafe import GCS_LOST, Event, EventLimiter, GuardedFlightComputer, LinkWatch
+from rlpilot.autopilot.failsafe import GCS_LOST, Event, EventLimiter, LinkWatch
 from rlpilot.autopilot.ground import GroundSide
+from rlpilot.autopilot.modes import ModeManager
+from rlpilot.autopilot.params import Params
 from rlpilot.link import messages as M
 from rlpilot.link.codec import Decoder, Encoder
 from rlpilot.link.endpoint import UdpEndpoint, spin_budget_s
@@ -45,7 +47,6 @@ from rlpilot.link.pwm import PwmMap, PwmQuantizer
 from rlpilot.link.signing import Signing
 
 HEARTBEAT_PERIOD_S = 1.0
-STREAM_PERIOD_S = 0.1
 TICK_S = 0.02            # housekeeping (failsafes, streams) granularity
 SIM_BATCH = 256          # datagrams read from the sim socket per wake-up
 GCS_FRAMES_PER_PASS = 32  # frames taken from each GCS socket per pass
@@ -55,14 +56,12 @@ LATENCY_RING = 1 << 17
 
 @dataclass(frozen=True)
 class ServiceConfig:
-    """Autopilot settings (SI inside; the CLI converts degrees)."""
+    """Autopilot settings that no ground station changes (the rest are :class:`Params`)."""
 
-    pitch_range_rad: tuple[float, float] = (-math.radians(10.0), math.radians(10.0))
-    gcs_timeout_s: float = 5.0
-    attitude_timeout_s: float = 0.5
     pwm: PwmMap = PwmMap()
     pwm_error_feedback: bool = True
     signing: Signing | None = field(default=None, compare=False)
+    airspeed_m_s: float = 50.0   # what VFR_HUD says on the pure-pitch model (its flight condition)
 
 
 @dataclass(slots=True)
@@ -77,7 +76,8 @@ class ApFrame:
     pwm_us: int
     policy_raw: float
     latency_ms: float
-    mode: str
+    mode: str        # MANUAL, FBWA, GUIDED
+    armed: bool
 
 
 class SimPort:
@@ -115,14 +115,17 @@ class SimPort:
 class AutopilotService:
     """The autopilot process's state and loop (construct, then :meth:`run`)."""
 
-    def __init__(self, computer: GuardedFlightComputer, sim: UdpEndpoint, gcs: list[UdpEndpoint],
+    def __init__(self, modes: ModeManager, params: Params, sim: UdpEndpoint, gcs: list[UdpEndpoint],
                  cfg: ServiceConfig = ServiceConfig(), trim: Callable[[float], float] | None = None):
-        self.fc = computer
+        self.modes = modes
+        self.params = params
         self.cfg = cfg
         self.trim = trim or (lambda theta: 0.0)
         self.sim = SimPort(sim, cfg.signing)
-        self.watch = LinkWatch(cfg.gcs_timeout_s, cfg.attitude_timeout_s)
+        self.watch = LinkWatch(params["FS_GCS_TIMEOUT"], params["FS_ATT_TIMEOUT"])
         self.ground = GroundSide(self, gcs, cfg.signing, EventLimiter())
+        self.airspeed_m_s = cfg.airspeed_m_s
+        self._load = (time.monotonic(), time.process_time(), 0)
         self.quant = PwmQuantizer(cfg.pwm, cfg.pwm_error_feedback)
         self.goal = 0.0
         self.goal_q = pitch_to_quaternion(0.0)
@@ -147,7 +150,6 @@ class AutopilotService:
         now = time.monotonic()
         self.next_tick = now
         self.next_heartbeat = now
-        self.next_stream = now
 
     @property
     def event_sinks(self) -> list[Callable[[float, str, str], None]]:
@@ -156,6 +158,21 @@ class AutopilotService:
     def set_goal(self, pitch_rad: float) -> None:
         self.goal = pitch_rad
         self.goal_q = pitch_to_quaternion(pitch_rad)
+
+    def pitch_range(self) -> tuple[float, float]:
+        """The active envelope [rad] (the PTCH_LIM_* parameters)."""
+        p = self.params
+        return math.radians(p["PTCH_LIM_MIN_DEG"]), math.radians(p["PTCH_LIM_MAX_DEG"])
+
+    def load_permille(self) -> int:
+        """CPU time over wall time since the last call [‰] (SYS_STATUS's load)."""
+        t0, c0, last = self._load
+        t, c = time.monotonic(), time.process_time()
+        if t - t0 < 0.5:
+            return last
+        val = int(min(1000, max(0, 1000 * (c - c0) / (t - t0))))
+        self._load = (t, c, val)
+        return val
 
     # ------------------------------------------------------------------ hot path
     def on_sim(self, data: bytes, addr, t0_ns: int) -> None:
@@ -191,12 +208,13 @@ class AutopilotService:
             ep.sendto(enc.servo_output_raw(t_ms * 1000, self.last_pwm), addr)
             return
         new_flight = last is None or t_ms < last
+        modes = self.modes
         if new_flight:
-            self.fc.reset(self.trim(theta))
+            modes.reset(self.trim(theta))
             self.quant.reset()
             if last is not None:
                 self.restarts += 1
-        cmd = self.fc.step(Measurement(theta, q, self.goal))
+        cmd = modes.step(Measurement(theta, q, self.goal), time.monotonic())
         pwm = self.quant(cmd)
         ep.sendto(enc.servo_output_raw(t_ms * 1000, pwm), addr)
         lat = time.perf_counter_ns() - t0_ns
@@ -209,12 +227,13 @@ class AutopilotService:
         if new_flight and last is not None:
             self.ground.event(Event("sim_restart", f"sim restarted (t {last}->{t_ms} ms): reset", "notice"))
         self._attitude_seen()
-        fc = self.fc
-        if fc.pending_event is not None:
-            ev, fc.pending_event = fc.pending_event, None
-            self.ground.event(ev)
+        if modes.events:
+            events, modes.events = modes.events, []
+            for ev in events:
+                self.ground.event(ev)
         if self.frame_sinks:  # trace, Rerun recorder (rlpilot.viz: buffered, never waits)
-            f = ApFrame(t_ms * 1e-3, theta, q, self.goal, cmd, pwm, fc.last_raw, lat * 1e-6, fc.mode)
+            f = ApFrame(t_ms * 1e-3, theta, q, self.goal, cmd, pwm, modes.last_raw, lat * 1e-6, modes.name,
+                        modes.armed)
             for sink in self.frame_sinks:
                 sink(f)
 
@@ -235,9 +254,7 @@ class AutopilotService:
         if now >= self.next_heartbeat:
             self.next_heartbeat = max(self.next_heartbeat + HEARTBEAT_PERIOD_S, now)
             self._send_heartbeats(now)
-        if now >= self.next_stream:
-            self.next_stream = max(self.next_stream + STREAM_PERIOD_S, now)
-            self.ground.streams(now)
+        self.ground.streams(now)
 
     def system_status(self) -> int:
         if self.watch.critical:
@@ -248,13 +265,10 @@ class AutopilotService:
 
     def _send_heartbeats(self, now: float) -> None:
         status = self.system_status()
-        mode = (M.MAV_MODE_FLAG_SAFETY_ARMED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
-                | M.MAV_MODE_FLAG_GUIDED_ENABLED)
-        self.ground.heartbeats(now, mode, status)
+        self.ground.heartbeats(now, status)
         sim = self.sim
         if sim.pinned is not None:
-            sim.ep.sendto(sim.enc.heartbeat(M.MAV_TYPE_FIXED_WING, M.MAV_AUTOPILOT_GENERIC, mode, 0, status),
-                          sim.pinned)
+            sim.ep.sendto(self.ground.heartbeat(sim.enc, status), sim.pinned)
 
     # ------------------------------------------------------------------ loop
     def run(self, run_time_s: float | None = None) -> None:
@@ -318,7 +332,9 @@ class AutopilotService:
         return {
             "frames": self.frames, "repeated": self.repeated, "restarts": self.restarts,
             "mismatched_repeats": self.mismatched_repeats, "bad_attitude": self.bad_attitude,
-            "mode": self.fc.mode, "controller": self.fc.controller_name, "fault": self.fc.fault_reason,
+            "mode": self.modes.name, "armed": self.modes.armed, "controller": self.modes.controller_name,
+            "fault": self.modes.fault_reason, "params": dict(self.params.values),
+            "command_acks": g["command_acks"],
             "targets_accepted": g["targets_accepted"], "targets_clamped": g["targets_clamped"],
             "targets_refused": g["targets_refused"], "ignored": g["ignored"] + sim.not_sim,
             "events_held": g["events_held"],

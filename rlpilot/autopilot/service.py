@@ -22,9 +22,11 @@ import math
 from pathlib import Path
 
 from rlpilot.autopilot.controllers import CLASSICAL, Controller, FlightComputer, make_controller
-from rlpilot.autopilot.failsafe import GuardedFlightComputer, check_timeouts
+from rlpilot.autopilot.failsafe import check_timeouts
 from rlpilot.autopilot.limits import ElevatorLimits
-from rlpilot.autopilot.loop import ApFrame, AutopilotService, ServiceConfig
+from rlpilot.autopilot.loop import AutopilotService, ServiceConfig
+from rlpilot.autopilot.modes import NAMES, ModeManager
+from rlpilot.autopilot.params import Params, ParamSpec
 from rlpilot.autopilot.policy_file import PolicyController, PolicyFileError, load_policy, shipped_policy
 from rlpilot.errors import CliError
 from rlpilot.link.endpoint import UdpEndpoint, parse_url
@@ -39,9 +41,12 @@ log = logging.getLogger("rlpilot.autopilot")
 DEFAULT_SIM_URL = "udpin:127.0.0.1:14560"
 DEFAULT_GCS_URL = "udpout:127.0.0.1:14550"
 MODEL_RTOL = 1e-6
+DEFAULT_GCS_TIMEOUT_S = 5.0
+DEFAULT_ATTITUDE_TIMEOUT_S = 0.5
 
 TRACE_COLUMNS = ("t_s", "theta_rad", "q_rad_s", "theta_goal_rad", "elevator_cmd_rad", "pwm_us",
-                 "policy_raw", "latency_ms", "fallback")
+                 "policy_raw", "latency_ms", "mode", "armed")
+MODE_NUMBER = {v: k for k, v in NAMES.items()}
 
 
 def configure_parser(p: argparse.ArgumentParser) -> None:
@@ -54,18 +59,26 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--gcs", action="append", metavar="URL",
                    help=f"ground-station link, may repeat (default {DEFAULT_GCS_URL})")
     p.add_argument("--pitch-limit-deg", type=float, default=None, metavar="L",
-                   help="pitch-target envelope ±L deg, targets beyond are clamped (default and maximum: "
-                        "the aircraft's [envelope] pitch_limit_deg, 10; never beyond the goal range a "
-                        "policy was trained on)")
+                   help="parameters PTCH_LIM_MAX_DEG / PTCH_LIM_MIN_DEG: pitch-target envelope ±L deg, "
+                        "targets beyond are clamped (default and maximum: the aircraft's [envelope] "
+                        "pitch_limit_deg, 10; never beyond the goal range a policy was trained on)")
     p.add_argument("--elevator-limit-deg", type=float, default=None, metavar="D",
-                   help="elevator command authority ±D deg (default and maximum: the servo's travel, 15); "
-                        "limits the command, never rescales the PWM map")
+                   help="parameter ELEV_LIM_DEG: elevator command authority ±D deg (default and maximum: "
+                        "the servo's travel, 15); limits the command, never rescales the PWM map")
     p.add_argument("--elevator-rate-limit-deg-s", type=float, default=None, metavar="R",
-                   help="elevator command rate limit (default and maximum: the servo's, 60 deg/s)")
-    p.add_argument("--gcs-timeout-s", type=float, default=5.0, metavar="T",
-                   help="GCS-loss failsafe after T s without a GCS heartbeat (1..3600, default 5)")
-    p.add_argument("--attitude-timeout-s", type=float, default=0.5, metavar="T",
-                   help="attitude-loss failsafe after T s without ATTITUDE (0.1..3600, default 0.5)")
+                   help="parameter ELEV_RATE_DEGS: elevator command rate limit (default and maximum: the "
+                        "servo's, 60 deg/s)")
+    p.add_argument("--gcs-timeout-s", type=float, default=None, metavar="T",
+                   help="parameter FS_GCS_TIMEOUT: GCS-loss failsafe after T s without a GCS heartbeat "
+                        "(1..3600, default 5)")
+    p.add_argument("--attitude-timeout-s", type=float, default=None, metavar="T",
+                   help="parameter FS_ATT_TIMEOUT: attitude-loss failsafe after T s without ATTITUDE "
+                        "(0.1..3600, default 0.5)")
+    p.add_argument("--params", metavar="FILE",
+                   help="parameter file (MAVProxy's NAME VALUE format): loaded at start over the defaults "
+                        "(flags given explicitly win), every accepted PARAM_SET saved to it at once")
+    p.add_argument("--start-disarmed", action="store_true",
+                   help="start disarmed (elevator at level trim until MAV_CMD_COMPONENT_ARM_DISARM arms)")
     p.add_argument("--no-pwm-dither", action="store_true",
                    help="round PWM plainly instead of with error feedback")
     p.add_argument("--run-time-s", type=float, default=None, metavar="S",
@@ -102,22 +115,71 @@ def _fmt_tuple(v) -> str:
     return "(" + ", ".join(f"{x:.6g}" for x in v) + ")"
 
 
-def pitch_range(cfg: AircraftConfig, limit_deg: float | None, ctrl: Controller
-                ) -> tuple[tuple[float, float], str | None]:
-    """The active envelope [rad] and, if a policy narrowed it, a line saying so."""
+def pitch_range(cfg: AircraftConfig, limit_deg: float | None, ctrl: Controller | None
+                ) -> tuple[tuple[float, float], tuple[float, float], str | None]:
+    """The widest envelope allowed [deg] (the aircraft's, narrowed to a policy's trained goal
+    range), the start envelope [deg] (``--pitch-limit-deg`` within it) and, if the policy
+    narrowed it, a line saying so."""
     top = cfg.envelope.pitch_limit_deg
     lim = top if limit_deg is None else check_number("--pitch-limit-deg (the aircraft's envelope)",
                                                      limit_deg, 0.0, top, lo_open=True)
-    lo, hi = -lim, lim
+    widest = (-top, top)
     note = None
     goal_range = getattr(getattr(ctrl, "policy", None), "meta", {}).get("task", {}).get("goal_range_deg")
     if goal_range is not None:
         glo, ghi = float(goal_range[0]), float(goal_range[1])
-        if glo > lo or ghi < hi:
-            lo, hi = max(lo, glo), min(hi, ghi)
-            note = (f"pitch envelope {lo:g}..{hi:g} deg: the policy was trained on goals "
-                    f"{glo:g}..{ghi:g} deg (asked for ±{lim:g})")
-    return (math.radians(lo), math.radians(hi)), note
+        if glo > -top or ghi < top:
+            widest = (max(-top, glo), min(top, ghi))
+            if glo > -lim or ghi < lim:
+                note = (f"pitch envelope {max(-lim, glo):g}..{min(lim, ghi):g} deg: the policy was trained "
+                        f"on goals {glo:g}..{ghi:g} deg (asked for ±{lim:g})")
+    start = (max(-lim, widest[0]), min(lim, widest[1]))
+    return widest, start, note
+
+
+def autopilot_params(cfg: AircraftConfig, widest: tuple[float, float], start: tuple[float, float],
+                     limits: ElevatorLimits, args: argparse.Namespace) -> Params:
+    """The parameter table: start values from the flags, ranges from the aircraft (and a
+    policy's trained goal range)."""
+    travel, rate, _ = ElevatorLimits.from_config(cfg).degrees()
+    lim, rl, _ = limits.degrees()
+    v = cfg.flight_condition.airspeed_m_s
+    specs = [
+        ParamSpec("PTCH_LIM_MAX_DEG", start[1], 0.5, widest[1], "deg", "largest nose-up pitch target",
+                  "--pitch-limit-deg"),
+        ParamSpec("PTCH_LIM_MIN_DEG", start[0], widest[0], -0.5, "deg", "largest nose-down pitch target",
+                  "--pitch-limit-deg"),
+        ParamSpec("ELEV_LIM_DEG", lim, 1.0, travel, "deg", "elevator command authority", "--elevator-limit-deg"),
+        ParamSpec("ELEV_RATE_DEGS", rl, 1.0, rate, "deg/s", "elevator command rate limit",
+                  "--elevator-rate-limit-deg-s"),
+        ParamSpec("FS_GCS_TIMEOUT", gcs_timeout_s(args), 1.0, 3600.0, "s", "GCS-loss failsafe", "--gcs-timeout-s"),
+        ParamSpec("FS_ATT_TIMEOUT", attitude_timeout_s(args), 0.1, 3600.0, "s", "attitude-loss failsafe",
+                  "--attitude-timeout-s"),
+        ParamSpec("ARSPD_FBW_MIN", min(42.0, v), 10.0, v, "m/s", "airspeed envelope, low end (longitudinal)"),
+        ParamSpec("ARSPD_FBW_MAX", max(60.0, v), v, 150.0, "m/s", "airspeed envelope, high end (longitudinal)"),
+    ] + [ParamSpec(name, hz, 0.0, 50.0, "Hz", f"{what} stream rate (0 = off)")
+         for name, hz, what in (("SR_ATTITUDE_HZ", 10.0, "ATTITUDE"), ("SR_SERVO_HZ", 10.0, "SERVO_OUTPUT_RAW"),
+                                ("SR_ATT_TGT_HZ", 10.0, "ATTITUDE_TARGET"), ("SR_VFR_HUD_HZ", 10.0, "VFR_HUD"),
+                                ("SR_SYS_STAT_HZ", 1.0, "SYS_STATUS"))]
+    return Params(specs, args.params)
+
+
+def gcs_timeout_s(args: argparse.Namespace) -> float:
+    return DEFAULT_GCS_TIMEOUT_S if args.gcs_timeout_s is None else args.gcs_timeout_s
+
+
+def attitude_timeout_s(args: argparse.Namespace) -> float:
+    return DEFAULT_ATTITUDE_TIMEOUT_S if args.attitude_timeout_s is None else args.attitude_timeout_s
+
+
+def explicit_params(args: argparse.Namespace, params: Params) -> frozenset[str]:
+    """Parameters whose start value the command line gave explicitly (they win over --params)."""
+    given = {flag for flag, value in (("--pitch-limit-deg", args.pitch_limit_deg),
+                                      ("--elevator-limit-deg", args.elevator_limit_deg),
+                                      ("--elevator-rate-limit-deg-s", args.elevator_rate_limit_deg_s),
+                                      ("--gcs-timeout-s", args.gcs_timeout_s),
+                                      ("--attitude-timeout-s", args.attitude_timeout_s)) if value is not None}
+    return frozenset(n for n, spec in params.specs.items() if spec.flag in given)
 
 
 def build_controller(args: argparse.Namespace, cfg: AircraftConfig, limits: ElevatorLimits
@@ -145,7 +207,7 @@ def main(args: argparse.Namespace) -> int:
         gcs_urls = [parse_url(u) for u in (args.gcs or [DEFAULT_GCS_URL])]
         limits = ElevatorLimits.from_config(cfg).tightened(args.elevator_limit_deg,
                                                           args.elevator_rate_limit_deg_s)
-        check_timeouts(args.gcs_timeout_s, args.attitude_timeout_s)
+        check_timeouts(gcs_timeout_s(args), attitude_timeout_s(args))
         if args.run_time_s is not None:
             check_number("--run-time-s", args.run_time_s, 0.0, 1e7, lo_open=True)
         pwm = PwmMap.from_actuator(cfg.actuator)
@@ -153,13 +215,25 @@ def main(args: argparse.Namespace) -> int:
         raise CliError(str(exc)) from None
     primary, what = build_controller(args, cfg, limits)
     try:
-        prange, note = pitch_range(cfg, args.pitch_limit_deg, primary)
+        widest, start, note = pitch_range(cfg, args.pitch_limit_deg, primary)
+        params = autopilot_params(cfg, widest, start, limits, args)
+        if args.params and Path(args.params).exists():
+            params.load(args.params, keep=explicit_params(args, params))
+        if args.params:
+            from rlpilot.sim.process import check_output_path
+
+            check_output_path(args.params, "--params")
+            params.save()
     except ValueError as exc:
         raise CliError(str(exc)) from None
-    scfg = ServiceConfig(prange, args.gcs_timeout_s, args.attitude_timeout_s, pwm, not args.no_pwm_dither,
-                         proc.signing)
-    fallback = make_controller("lqr", limits, cfg=cfg)
-    computer = GuardedFlightComputer(FlightComputer(primary, limits), FlightComputer(fallback, limits))
+    scfg = ServiceConfig(pwm, not args.no_pwm_dither, proc.signing, cfg.flight_condition.airspeed_m_s)
+    classical = make_controller("lqr", limits, cfg=cfg) if not args.controller else primary
+    learned = None if args.controller else FlightComputer(primary, limits)
+    params_trim = PlantParams.from_config(cfg)
+    modes = ModeManager(FlightComputer(classical, limits), learned, pwm, float(trim_elevator(0.0, params_trim)),
+                        lambda: (math.radians(params["PTCH_LIM_MIN_DEG"]), math.radians(params["PTCH_LIM_MAX_DEG"])),
+                        armed=not args.start_disarmed)
+    aircraft_limits = ElevatorLimits.from_config(cfg)
 
     endpoints: list[UdpEndpoint] = []
     try:
@@ -170,13 +244,22 @@ def main(args: argparse.Namespace) -> int:
             ep.close()
         raise CliError(str(exc)) from None
     limit_blas_threads(1)
-    params = PlantParams.from_config(cfg)
-    svc = AutopilotService(computer, endpoints[0], endpoints[1:], scfg,
-                           trim=lambda th: float(trim_elevator(th, params)))
+    svc = AutopilotService(modes, params, endpoints[0], endpoints[1:], scfg,
+                           trim=lambda th: float(trim_elevator(th, params_trim)))
+
+    def apply(name: str, value: float) -> None:  # a parameter set by a ground station takes effect
+        if name in ("ELEV_LIM_DEG", "ELEV_RATE_DEGS"):
+            modes.set_limits(aircraft_limits.tightened(params["ELEV_LIM_DEG"], params["ELEV_RATE_DEGS"]))
+        elif name == "FS_GCS_TIMEOUT":
+            svc.watch.gcs_timeout_s = value
+        elif name == "FS_ATT_TIMEOUT":
+            svc.watch.attitude_timeout_s = value
+
+    params.listeners.append(apply)
     try:
         proc.open_outputs(svc.frame_sinks, lambda f: (
             f.t_s, f.theta_rad, f.q_rad_s, f.theta_goal_rad, f.elevator_cmd_rad, f.pwm_us, f.policy_raw,
-            f.latency_ms, 0.0 if f.mode == "primary" else 1.0))
+            f.latency_ms, float(MODE_NUMBER[f.mode]), float(f.armed)))
     except CliError:
         svc.close()
         raise
@@ -184,19 +267,19 @@ def main(args: argparse.Namespace) -> int:
     if rec is not None:
         # policy_raw is the actor's output only while a policy flies (PID/LQR: absent)
         svc.frame_sinks.append(rec.autopilot_frame_sink(
-            policy_modes=() if args.controller else ("primary",),
-            mode_labels={"primary": f"primary: {what}", "fallback": "fallback: lqr"}))
+            policy_modes=() if args.controller else ("GUIDED",),
+            mode_labels={"GUIDED": f"GUIDED: {what}", "FBWA": f"FBWA: {classical.name}", "MANUAL": "MANUAL"}))
         svc.event_sinks.append(rec.event_sink())
 
-    lo, hi = (math.degrees(v) for v in prange)
+    lo, hi = params["PTCH_LIM_MIN_DEG"], params["PTCH_LIM_MAX_DEG"]
     lim_deg, rate_deg, _ = limits.degrees()
-    log.info("autopilot: flying %s (fallback lqr); sim %s; gcs %s; envelope %g..%g deg; elevator ±%g deg, "
-             "%g deg/s%s", what, sim_url, ", ".join(str(u) for u in gcs_urls), lo, hi, lim_deg, rate_deg,
-             "; signing on" if proc.signing else "")
+    log.info("autopilot: flying %s in %s%s (FBWA: %s); sim %s; gcs %s; envelope %g..%g deg; elevator ±%g deg, "
+             "%g deg/s%s", what, modes.name, "" if modes.armed else ", disarmed", classical.name, sim_url,
+             ", ".join(str(u) for u in gcs_urls), lo, hi, lim_deg, rate_deg, "; signing on" if proc.signing else "")
     if note:
         log.warning("%s", note)
     if rec is not None:
-        rec.log_event(0.0, f"autopilot: flying {what} (fallback lqr)")
+        rec.log_event(0.0, f"autopilot: flying {what} in {modes.name} (FBWA: {classical.name})")
         if note:
             rec.log_event(0.0, note, "warning")
     try:

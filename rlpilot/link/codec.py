@@ -174,9 +174,12 @@ class Encoder:
                 climb: float) -> bytes:
         return self.frame(M.MSG_VFR_HUD, P.VFR_HUD.pack(airspeed, groundspeed, alt, climb, heading, throttle))
 
-    def sys_status(self, sensors: int, load: int, drop_rate_comm: int = 0, errors_comm: int = 0) -> bytes:
+    def sys_status(self, sensors: int, load: int, drop_rate_comm: int = 0, errors_comm: int = 0,
+                   health: int | None = None) -> bytes:
+        """``sensors`` present and enabled; ``health`` (default: all of them healthy)."""
+        h = sensors if health is None else health
         return self.frame(M.MSG_SYS_STATUS, P.SYS_STATUS.pack(
-            sensors, sensors, sensors, load, 0, -1, drop_rate_comm, errors_comm, 0, 0, 0, 0, -1, 0, 0, 0))
+            sensors, sensors, h, load, 0, -1, drop_rate_comm, errors_comm, 0, 0, 0, 0, -1, 0, 0, 0))
 
     def autopilot_version(self, capabilities: int, flight_sw_version: int, uid: int = 0) -> bytes:
         return self.frame(M.MSG_AUTOPILOT_VERSION, P.AUTOPILOT_VERSION.pack(

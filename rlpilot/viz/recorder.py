@@ -250,9 +250,9 @@ class Recorder:
         and ``mode``.
 
         ``policy_modes``: the modes in which ``policy_raw`` is the actor's output and is
-        logged (e.g. ``{"primary"}`` when a policy flies, ``()`` for PID/LQR, whose raw value
+        logged (e.g. ``{"GUIDED"}`` when a policy flies, ``()`` for PID/LQR, whose raw value
         is a command in rad); None logs it always. ``mode_labels`` maps a mode to the text
-        logged on ``autopilot/mode`` (e.g. ``{"primary": "primary: policy ddpg.pt"}``).
+        logged on ``autopilot/mode`` (e.g. ``{"GUIDED": "GUIDED: policy ddpg.pt"}``).
         """
         log_ap = self.log_autopilot
         raw_modes = None if policy_modes is None else frozenset(policy_modes)

@@ -1,0 +1,182 @@
+"""What a ground station asks of the autopilot, beyond pitch targets: modes, arming,
+parameters, commands, pilot input. One handler per message; every COMMAND_LONG and
+COMMAND_INT addressed to us gets exactly one COMMAND_ACK.
+
+| command | id | answer |
+|---|---|---|
+| MAV_CMD_DO_SET_MODE | 176 | ACCEPTED, or DENIED (unknown mode; GUIDED without a policy) |
+| MAV_CMD_COMPONENT_ARM_DISARM | 400 | ACCEPTED (param1 1 arm, 0 disarm) |
+| MAV_CMD_DO_CHANGE_SPEED | 178 | UNSUPPORTED on the pure-pitch model (airspeed is the flight condition's) |
+| MAV_CMD_REQUEST_MESSAGE | 512 | ACCEPTED and the message (AUTOPILOT_VERSION, HEARTBEAT, SYS_STATUS, ATTITUDE, SERVO_OUTPUT_RAW, VFR_HUD, ATTITUDE_TARGET), else DENIED |
+| MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES | 520 | ACCEPTED and AUTOPILOT_VERSION |
+| MAV_CMD_SET_MESSAGE_INTERVAL | 511 | ACCEPTED for a streamed message (param2 µs; 0 default, -1 off), else DENIED |
+| anything else | | UNSUPPORTED |
+
+SET_MODE (#11, a message, not a command) is answered with a COMMAND_ACK whose command
+field is 11, as PX4 does, so that a ground station waiting for an answer gets one.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from typing import TYPE_CHECKING
+
+from rlpilot.autopilot.failsafe import Event
+from rlpilot.autopilot.modes import NAMES
+from rlpilot.link import messages as M
+from rlpilot.link.messages import (CommandInt, CommandLong, ManualControl, ParamRequestList, ParamRequestRead,
+                                   ParamSet, RcChannelsOverride, SetMode)
+
+if TYPE_CHECKING:  # the ground side owns us; for annotations only
+    from rlpilot.autopilot.ground import GcsPort, GroundSide
+
+log = logging.getLogger("rlpilot.autopilot")
+
+
+class CommandHandler:
+    """Answers modes, arming, parameters, commands and pilot input for the ground side."""
+
+    def __init__(self, ground: "GroundSide"):
+        self.ground = ground
+        self.acks = 0
+
+    @property
+    def svc(self):
+        return self.ground.svc
+
+    # ------------------------------------------------------------------ dispatch
+    def handle(self, port: "GcsPort", m, addr) -> bool:
+        """Act on ``m`` if it is one of ours; False if this handler does not take it."""
+        tm = type(m)
+        fn = _HANDLERS.get(tm)
+        if fn is None:
+            return False
+        fn(self, port, m, addr)
+        return True
+
+    def ack(self, port: "GcsPort", m, command: int, result: int, addr) -> None:
+        self.acks += 1
+        port.endpoint.sendto(port.encoder.command_ack(command, result, m.src_system, m.src_component), addr)
+
+    # ------------------------------------------------------------------ commands
+    def command(self, port: "GcsPort", m: CommandLong | CommandInt, addr) -> None:
+        if not _for_us(m):
+            self.ground.ignored += 1
+            return
+        c, p = m.command, m.params
+        g = self.ground
+        if c == M.MAV_CMD_DO_SET_MODE:
+            custom = int(p[1]) if math.isfinite(p[1]) else -1
+            ok = int(p[0]) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED and self.set_mode(custom)
+            self.ack(port, m, c, M.MAV_RESULT_ACCEPTED if ok else M.MAV_RESULT_DENIED, addr)
+        elif c == M.MAV_CMD_COMPONENT_ARM_DISARM:
+            if p[0] in (0.0, 1.0):
+                self.ack(port, m, c, M.MAV_RESULT_ACCEPTED, addr)
+                self.arm(p[0] == 1.0)
+            else:
+                self.ack(port, m, c, M.MAV_RESULT_DENIED, addr)
+        elif c == M.MAV_CMD_REQUEST_MESSAGE:
+            msg_id = int(p[0]) if math.isfinite(p[0]) else -1
+            ok = msg_id in g.requestable
+            self.ack(port, m, c, M.MAV_RESULT_ACCEPTED if ok else M.MAV_RESULT_DENIED, addr)
+            if ok:
+                g.send_message(port, msg_id, addr)
+        elif c == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+            self.ack(port, m, c, M.MAV_RESULT_ACCEPTED, addr)
+            g.send_message(port, M.MSG_AUTOPILOT_VERSION, addr)
+        elif c == M.MAV_CMD_SET_MESSAGE_INTERVAL:
+            ok = math.isfinite(p[0]) and math.isfinite(p[1]) and g.set_interval(int(p[0]), p[1])
+            self.ack(port, m, c, M.MAV_RESULT_ACCEPTED if ok else M.MAV_RESULT_DENIED, addr)
+        else:  # DO_CHANGE_SPEED included: the pure-pitch model flies at the flight condition's airspeed
+            self.ack(port, m, c, M.MAV_RESULT_UNSUPPORTED, addr)
+
+    def set_mode_message(self, port: "GcsPort", m: SetMode, addr) -> None:
+        if m.target_system not in (0, M.AUTOPILOT_SYSTEM):
+            self.ground.ignored += 1
+            return
+        ok = bool(m.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED) and self.set_mode(m.custom_mode)
+        self.ack(port, m, M.MSG_SET_MODE, M.MAV_RESULT_ACCEPTED if ok else M.MAV_RESULT_DENIED, addr)
+
+    def set_mode(self, mode: int) -> bool:
+        modes = self.svc.modes
+        before = modes.mode
+        done, text = modes.set_mode(mode)
+        if not done:
+            self.ground.event(Event("mode_refused", f"mode refused: {text}", "warning"))
+        elif modes.mode != before:
+            self.ground.event(Event("mode", f"mode {NAMES[modes.mode]}", "notice"))
+        return done
+
+    def arm(self, armed: bool) -> None:
+        modes = self.svc.modes
+        if modes.armed != armed:
+            modes.arm(armed)
+            self.ground.event(Event("arming", "armed" if armed else "disarmed", "notice"))
+
+    # ------------------------------------------------------------------ parameters
+    def param_list(self, port: "GcsPort", m: ParamRequestList, addr) -> None:
+        if not _for_us(m):
+            return
+        prm = self.svc.params
+        for i, name in enumerate(prm.order):
+            port.endpoint.sendto(port.encoder.param_value(name, prm[name], i, len(prm)), addr)
+
+    def param_read(self, port: "GcsPort", m: ParamRequestRead, addr) -> None:
+        if not _for_us(m):
+            return
+        prm = self.svc.params
+        if 0 <= m.param_index < len(prm):
+            name = prm.order[m.param_index]
+        elif m.param_index < 0 and m.param_id in prm.specs:
+            name = m.param_id
+        else:
+            return  # no such parameter: no answer (as ArduPilot)
+        port.endpoint.sendto(port.encoder.param_value(name, prm[name], prm.index(name), len(prm)), addr)
+
+    def param_set(self, port: "GcsPort", m: ParamSet, addr) -> None:
+        if not _for_us(m):
+            return
+        prm = self.svc.params
+        if m.param_id not in prm.specs:
+            self.ground.event(Event("param_refused", f"param {m.param_id[:16]}: no such parameter", "warning"))
+            return
+        why = prm.set(m.param_id, m.param_value)
+        i = prm.index(m.param_id)
+        reply = port.encoder.param_value(m.param_id, prm[m.param_id], i, len(prm))
+        if why is not None:
+            port.endpoint.sendto(reply, addr)  # the unchanged value
+            self.ground.event(Event("param_refused", f"refused: {why}"[:50], "warning"))
+            return
+        log.info("param %s = %g from %s:%d", m.param_id, prm[m.param_id], addr[0], addr[1])
+        now = time.monotonic()
+        for p in self.ground.ports:  # every ground station sees the new value
+            p.send_all(p.encoder.param_value(m.param_id, prm[m.param_id], i, len(prm)), now)
+        if addr not in port.endpoint.peers(now):
+            port.endpoint.sendto(reply, addr)
+
+    # ------------------------------------------------------------------ pilot input
+    def rc_override(self, port: "GcsPort", m: RcChannelsOverride, addr) -> None:
+        if not _for_us(m):
+            return
+        ch2 = m.channels[1]
+        if 0 < ch2 < 65535:
+            self.svc.modes.manual_elevator_pwm(ch2, time.monotonic())
+
+    def manual_control(self, port: "GcsPort", m: ManualControl, addr) -> None:
+        if m.target in (0, M.AUTOPILOT_SYSTEM):
+            self.svc.modes.manual_stick(m.x, time.monotonic())
+
+
+def _for_us(m) -> bool:
+    return (m.target_system in (0, M.AUTOPILOT_SYSTEM)
+            and m.target_component in (0, M.AUTOPILOT_COMPONENT))
+
+
+_HANDLERS = {
+    CommandLong: CommandHandler.command, CommandInt: CommandHandler.command,
+    SetMode: CommandHandler.set_mode_message, ParamRequestList: CommandHandler.param_list,
+    ParamRequestRead: CommandHandler.param_read, ParamSet: CommandHandler.param_set,
+    RcChannelsOverride: CommandHandler.rc_override, ManualControl: CommandHandler.manual_control,
+}

@@ -1,0 +1,212 @@
+"""Flight modes and arming: who flies the targets, with ArduPlane's mode numbers.
+
+- **GUIDED (15)**: the learned policy flies the targets (the start mode when a policy is
+  loaded).
+- **FBWA (5)**: the classical controller (LQR unless ``--controller`` names another)
+  flies them; the start mode without a policy, and where a policy fault lands.
+- **MANUAL (0)**: the elevator comes straight from the pilot (RC_CHANNELS_OVERRIDE
+  channel 2 as PWM through the servo's map, or MANUAL_CONTROL's pitch stick x:
+  ±1000 = ±the authority, forward = nose down); no input for 0.5 s → level trim.
+
+In every mode the elevator limits hold (the same :class:`~rlpilot.autopilot.limits.ElevatorLimits`,
+relative to the one previous command all modes share) and so does the pitch envelope:
+in MANUAL, beyond it the classical controller flies back to its edge (envelope
+protection) until the aircraft is inside again. Disarmed, the elevator goes (rate
+limited) to level trim.
+
+A switch is bumpless: the previous command is shared, so no frame's elevator moves more
+than the rate limit allows; the incoming controller's error integral is initialised
+from the outgoing one's (policy observer ↔ PID/LQR integrator, in their units), so
+neither starts from a cold integrator in the middle of a correction.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from typing import Callable
+
+from rlpilot.autopilot.controllers import ControllerFault, FlightComputer, Measurement
+from rlpilot.autopilot.failsafe import Event
+from rlpilot.autopilot.limits import ElevatorLimits
+from rlpilot.link.pwm import PwmMap
+
+log = logging.getLogger(__name__)
+
+MANUAL, FBWA, GUIDED = 0, 5, 15
+NAMES = {MANUAL: "MANUAL", FBWA: "FBWA", GUIDED: "GUIDED"}
+NUMBERS = {v: k for k, v in NAMES.items()}
+MANUAL_INPUT_TIMEOUT_S = 0.5
+DEG = 180.0 / math.pi
+FALLBACK_ENGAGED = "fallback_engaged"
+
+
+def error_integral(ctrl) -> float | None:
+    """The controller's integral of the tracking error e = goal - θ [rad·s], if it has one."""
+    obs = getattr(ctrl, "observer", None)
+    if obs is not None:
+        return float(obs.integral) / DEG  # the observer integrates e in deg·s
+    if hasattr(ctrl, "k_int"):
+        return -float(ctrl.integral)      # the LQR integrates θ - goal
+    if hasattr(ctrl, "ki"):
+        return float(ctrl.integral)       # the PID integrates e
+    return None
+
+
+def set_error_integral(ctrl, value_rad_s: float) -> None:
+    """Initialise the controller's error integral (clipped where the controller clips)."""
+    obs = getattr(ctrl, "observer", None)
+    if obs is not None:
+        m = obs.spec.int_max_deg_s
+        obs.integral = max(-m, min(m, value_rad_s * DEG))
+    elif hasattr(ctrl, "k_int"):
+        ctrl.integral = -value_rad_s
+    elif hasattr(ctrl, "ki"):
+        ctrl.integral = value_rad_s
+
+
+class ModeManager:
+    """The mode, the arming state and the shared previous command; :meth:`step` flies one
+    frame and never raises (a policy fault switches to FBWA, see :attr:`events`)."""
+
+    def __init__(self, classical: FlightComputer, learned: FlightComputer | None, pwm: PwmMap,
+                 level_trim_rad: float, pitch_range: Callable[[], tuple[float, float]],
+                 armed: bool = True):
+        self.classical = classical
+        self.learned = learned
+        self.pwm = pwm
+        self.level_trim = level_trim_rad
+        self.pitch_range = pitch_range
+        self.mode = GUIDED if learned is not None else FBWA
+        self.armed = armed
+        self.previous = level_trim_rad
+        self.limits = classical.limits
+        self.manual: tuple[float, float] | None = None   # (elevator [rad], time received)
+        self.protecting = False
+        self.fault_reason: str | None = None
+        self.fallback_faults = 0
+        self.events: list[Event] = []
+        self.last_raw = 0.0
+
+    # ------------------------------------------------------------------ state
+    @property
+    def name(self) -> str:
+        return NAMES[self.mode]
+
+    @property
+    def active(self) -> FlightComputer | None:
+        return {GUIDED: self.learned, FBWA: self.classical}.get(self.mode)
+
+    @property
+    def controller_name(self) -> str:
+        fc = self.active
+        return "manual" if fc is None else fc.controller.name
+
+    def set_limits(self, limits: ElevatorLimits) -> None:
+        self.limits = limits
+        for fc in (self.classical, self.learned):
+            if fc is not None:
+                fc.limits = limits
+
+    def reset(self, initial_command_rad: float) -> None:
+        """New flight (first frame or simulator restart): clear controller state."""
+        for fc in (self.classical, self.learned):
+            if fc is not None:
+                fc.reset(initial_command_rad)
+        self.previous = initial_command_rad
+
+    # ------------------------------------------------------------------ commands
+    def set_mode(self, mode: int) -> tuple[bool, str]:
+        """Switch (bumpless); ``(done, what to say)``."""
+        if mode not in NAMES:
+            return False, f"mode {mode} unknown: MANUAL 0, FBWA 5, GUIDED 15"
+        if mode == GUIDED and self.learned is None:
+            return False, "GUIDED needs a policy: none loaded"
+        if mode == self.mode:
+            return True, f"mode {NAMES[mode]}"
+        out, inn = self.active, {GUIDED: self.learned, FBWA: self.classical}.get(mode)
+        if inn is not None:
+            inn.controller.reset()
+            if out is not None:
+                v = error_integral(out.controller)
+                if v is not None:
+                    set_error_integral(inn.controller, v)
+            inn.previous = self.previous
+        self.mode = mode
+        self.protecting = False
+        return True, f"mode {NAMES[mode]}"
+
+    def arm(self, armed: bool) -> str:
+        if armed and not self.armed:
+            self.reset(self.previous)
+        self.armed = armed
+        return "armed" if armed else "disarmed"
+
+    def manual_elevator_pwm(self, pwm_us: int, now: float) -> None:
+        if 800 <= pwm_us <= 2200:
+            self.manual = (self.pwm.to_rad(pwm_us)[0], now)
+
+    def manual_stick(self, x: int, now: float) -> None:
+        if -1000 <= x <= 1000:
+            self.manual = (x / 1000.0 * self.limits.limit_rad, now)
+
+    # ------------------------------------------------------------------ one frame
+    def step(self, m: Measurement, now: float) -> float:
+        prev = self.previous
+        if not self.armed:
+            cmd = self.limits.apply(self.level_trim, prev)
+            self.last_raw = self.level_trim
+        elif self.mode == MANUAL:
+            cmd = self._manual(m, now)
+        else:
+            cmd = self._auto(m)
+        cmd = float(cmd)
+        self.previous = cmd
+        return cmd
+
+    def _auto(self, m: Measurement) -> float:
+        fc = self.active
+        fc.previous = self.previous
+        try:
+            cmd = fc.step(m)
+        except Exception as exc:  # ControllerFault (NaN/inf) or anything the controller raised
+            if fc is self.learned:
+                return self._fault(m, exc)
+            self.fallback_faults += 1
+            log.error("controller %s faulted (%s); holding the previous command", fc.controller.name, exc)
+            return self.previous
+        self.last_raw = float(getattr(fc.controller, "last_raw", cmd))
+        return cmd
+
+    def _fault(self, m: Measurement, exc: Exception) -> float:
+        reason = str(exc) if isinstance(exc, ControllerFault) else f"{type(exc).__name__}: {exc}"
+        self.fault_reason = reason
+        self.set_mode(FBWA)
+        name = self.classical.controller.name
+        self.events.append(Event(FALLBACK_ENGAGED, f"policy fault: fallback {name} engaged (FBWA)", "critical"))
+        log.error("policy faulted (%s); fallback %s engaged in FBWA", reason, name)
+        return self._auto(m)
+
+    def _manual(self, m: Measurement, now: float) -> float:
+        lo, hi = self.pitch_range()
+        outside = m.theta_rad > hi or m.theta_rad < lo
+        if outside or (self.protecting and not lo + 0.01 < m.theta_rad < hi - 0.01):
+            if not self.protecting:
+                self.protecting = True
+                self.classical.controller.reset()
+                self.events.append(Event("envelope_protection", "MANUAL: beyond the pitch envelope, "
+                                                                "protection", "warning"))
+            edge = hi if m.theta_rad > 0 else lo
+            fc = self.classical
+            fc.previous = self.previous
+            try:
+                return fc.step(Measurement(m.theta_rad, m.q_rad_s, edge))
+            except Exception:  # noqa: BLE001 - hold rather than fly garbage
+                return self.previous
+        self.protecting = False
+        if self.manual is not None and now - self.manual[1] <= MANUAL_INPUT_TIMEOUT_S:
+            target = self.manual[0]
+        else:
+            target = self.level_trim
+        self.last_raw = target
+        return self.limits.apply(target, self.previous)
