@@ -21,7 +21,7 @@ import numpy as np
 from rlpilot.sim.actuator import ServoParams, clip
 from rlpilot.sim.aircraft import AircraftConfig, Throttle, default_config
 from rlpilot.sim.disturbance import GustConfig, GustProcess
-from rlpilot.sim.longitudinal_model import (LongParams, abs_, atan2_, atan_, body_rates,
+from rlpilot.sim.longitudinal_model import (LongParams, abs_, atan2_, atan_, body_rates, gust_sincos,
                                             long_derivatives, long_rates, sincos, thrust_n)
 from rlpilot.sim.longitudinal_trim import (LongModes, LongTrim, holdable_pitch_range, linearize,
                                            modes, speed_change_time_s, steady_at_throttle, trim,
@@ -62,7 +62,7 @@ def throttle_step(position: Number, command: Number, tp: ThrottleParams) -> Numb
 
 def step_long(state: tuple[Number, ...], elevator: Number, throttle: Number, de_cmd: Number,
               thr_cmd: Number, p: LongParams, sp: ServoParams, tp: ThrottleParams,
-              alpha_gust: Number, gust_sc: tuple[Number, Number], h: float,
+              alpha_gust: Number, gust_sc: tuple[Number, Number] | None, h: float,
               substeps: int) -> tuple[tuple[Number, ...], Number, Number]:
     """Advance ((u, w, q, theta, x, h), elevator, throttle) by ``substeps`` RK4 steps of ``h``.
 
@@ -222,7 +222,7 @@ class LongPlant:
     @alpha_gust.setter
     def alpha_gust(self, value: Number) -> None:
         self._alpha_gust = value
-        self._gust_sc = sincos(value)
+        self._gust_sc = gust_sincos(value)
 
     @property
     def time_s(self) -> float:

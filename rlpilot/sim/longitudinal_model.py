@@ -199,10 +199,10 @@ def abs_(x: Number) -> Number:
 
 
 def body_rates(u: Number, w: Number, q: Number, theta: Number, cl_b: Number, cd_b: Number,
-               cm_b: Number, p: LongParams, alpha_gust: Number, gust_sc: tuple[Number, Number],
+               cm_b: Number, p: LongParams, alpha_gust: Number, gust_sc: tuple[Number, Number] | None,
                thrust_acc: Number | None, power_acc: Number) -> tuple[Number, ...]:
     """The ODE's core, with the elevator folded into ``cl_b = cl0 + cl_de de``, ``cd_b = cd0 +
-    cd_de |de|``, ``cm_b = cm0 + cm_de de`` and ``gust_sc = sincos(alpha_gust)``. Thrust per
+    cd_de |de|``, ``cm_b = cm0 + cm_de de`` and ``gust_sc = gust_sincos(alpha_gust)`` (None: no gust). Thrust per
     unit mass is ``thrust_acc`` [m/s²] or, if that is None, ``power_acc / max(V, V_min)`` with
     ``power_acc = throttle P eta / m``."""
     v2 = u * u + w * w
@@ -214,23 +214,34 @@ def body_rates(u: Number, w: Number, q: Number, theta: Number, cl_b: Number, cd_
         v = math.sqrt(v2)
         if thrust_acc is None:
             thrust_acc = power_acc / (v if v > p.min_speed_m_s else p.min_speed_m_s)
-    alpha = atan2_(w, u) + alpha_gust
+    alpha = atan2_(w, u) if gust_sc is None else atan2_(w, u) + alpha_gust
     qhat = q * p.half_chord_m / v
     cl = cl_b + p.cl_alpha * alpha + p.cl_q * qhat
     cd = cd_b + p.cd_alpha * alpha + p.k_induced * cl * cl
     cm = cm_b + p.cm_alpha * alpha + p.cm_q * qhat
     st, ct = sincos(theta)
     g = p.gravity_m_s2
-    # V sin(alpha), V cos(alpha) of the total alpha (body alpha rotated by the gust's)
-    sg, cg = gust_sc
-    vs = w * cg + u * sg
-    vc = u * cg - w * sg
+    # V sin(alpha), V cos(alpha) of the total alpha (body alpha rotated by the gust's; with
+    # no gust, gust_sc None, exactly w and u: w*1 + u*0 = w)
+    if gust_sc is None:
+        vs, vc = w, u
+    else:
+        sg, cg = gust_sc
+        vs = w * cg + u * sg
+        vc = u * cg - w * sg
     # (L sin a - D cos a)/m = (rho S/2m) V (CL V sin a - CD V cos a), the z force likewise
     kv = p.half_rho_s / p.mass_kg * v
     du = kv * (cl * vs - cd * vc) + thrust_acc - g * st - q * w
     dw = g * ct + q * u - kv * (cl * vc + cd * vs)
     dq = p.pitch_coef * v2 * cm
     return du, dw, dq, q, u * ct + w * st, u * st - w * ct
+
+
+def gust_sincos(alpha_gust: Number) -> tuple[Number, Number] | None:
+    """``sincos(alpha_gust)``, or None when every gust is 0 (the rotation is then skipped)."""
+    if isinstance(alpha_gust, np.ndarray):
+        return sincos(alpha_gust) if alpha_gust.any() else None
+    return sincos(alpha_gust) if alpha_gust != 0.0 else None
 
 
 def long_derivatives(u: Number, w: Number, q: Number, theta: Number, elevator: Number,
@@ -240,7 +251,7 @@ def long_derivatives(u: Number, w: Number, q: Number, theta: Number, elevator: N
     for axes, signs and the equations). A pure function of floats or arrays."""
     de = elevator
     return body_rates(u, w, q, theta, p.cl0 + p.cl_de * de, p.cd0 + p.cd_de * abs_(de),
-                      p.cm0 + p.cm_de * de, p, alpha_gust, sincos(alpha_gust),
+                      p.cm0 + p.cm_de * de, p, alpha_gust, gust_sincos(alpha_gust),
                       throttle_thrust_n / p.mass_kg, 0.0)
 
 
@@ -250,5 +261,5 @@ def long_rates(u: Number, w: Number, q: Number, theta: Number, elevator: Number,
     is :func:`thrust_n` at this state's airspeed (what the plant integrates)."""
     de = elevator
     return body_rates(u, w, q, theta, p.cl0 + p.cl_de * de, p.cd0 + p.cd_de * abs_(de),
-                      p.cm0 + p.cm_de * de, p, alpha_gust, sincos(alpha_gust), None,
+                      p.cm0 + p.cm_de * de, p, alpha_gust, gust_sincos(alpha_gust), None,
                       throttle * p.power_w / p.mass_kg)
