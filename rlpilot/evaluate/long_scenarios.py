@@ -94,12 +94,12 @@ class LongScenario:
     cases: tuple[LongCase, ...]
 
 
-def _pitch_cases(goals=NOMINAL_GOALS_DEG, **kw) -> list[LongCase]:
+def pitch_cases(goals=NOMINAL_GOALS_DEG, **kw) -> list[LongCase]:
     return [LongCase(f"pitch {g:+g}", V_PITCH_M_S,
                      ((g, V_PITCH_M_S),), PITCH_SEGMENT_S, "pitch", **kw) for g in goals]
 
 
-def _speed_cases(sequences=SPEED_SEQUENCES, **kw) -> list[LongCase]:
+def speed_cases(sequences=SPEED_SEQUENCES, **kw) -> list[LongCase]:
     return [LongCase("speed " + "-".join(f"{v:g}" for v in seq), seq[0],
                      tuple((None, v) for v in seq[1:]), SPEED_SEGMENT_S, "airspeed", **kw)
             for seq in sequences]
@@ -107,12 +107,12 @@ def _speed_cases(sequences=SPEED_SEQUENCES, **kw) -> list[LongCase]:
 
 def pitch() -> LongScenario:
     return LongScenario("pitch", "pitch steps from level trim at 50 m/s, V_goal 50 m/s, nominal plant",
-                        tuple(_pitch_cases()))
+                        tuple(pitch_cases()))
 
 
 def airspeed() -> LongScenario:
     return LongScenario("airspeed", "airspeed steps at the start's trim pitch, nominal plant",
-                        tuple(_speed_cases()))
+                        tuple(speed_cases()))
 
 
 def nominal() -> LongScenario:
@@ -126,22 +126,22 @@ def combined() -> LongScenario:
                               for label, v0, segs in COMBINED))
 
 
-def _off_nominal(**kw) -> list[LongCase]:
-    return (_pitch_cases(OFF_NOMINAL_PITCH_DEG, **kw)
-            + _speed_cases((SPEED_SEQUENCES[1],), **kw))
+def off_nominal_cases(**kw) -> list[LongCase]:
+    return (pitch_cases(OFF_NOMINAL_PITCH_DEG, **kw)
+            + speed_cases((SPEED_SEQUENCES[1],), **kw))
 
 
 def perturbed(lag_s: float = PERTURBED_LAG_S) -> LongScenario:
     cases = [replace(c, label=f"{c.label} ({label})")
              for label, aero, mass, thrust in LONG_PERTURBATIONS
-             for c in _off_nominal(aero_scale=aero, mass_scale=mass, thrust_scale=thrust, lag_s=lag_s)]
+             for c in off_nominal_cases(aero_scale=aero, mass_scale=mass, thrust_scale=thrust, lag_s=lag_s)]
     return LongScenario("perturbed", f"{len(LONG_PERTURBATIONS)} plants: mass ±10 %, thrust ±15 %, "
                         f"moment coefficients ±20 %, {lag_s * 1000:.0f} ms servo lag", tuple(cases))
 
 
 def gusty(gust: str = "light", noise: str = "low") -> LongScenario:
     g, n = GUST_PRESETS[gust], NOISE_PRESETS[noise]
-    cases = [replace(c, gust=g, noise=n, seed=GUSTY_SEED + i) for i, c in enumerate(_off_nominal())]
+    cases = [replace(c, gust=g, noise=n, seed=GUSTY_SEED + i) for i, c in enumerate(off_nominal_cases())]
     return LongScenario("gusty", f"{gust} vertical turbulence (sigma {g.sigma_m_s} m/s) and {noise} "
                         f"sensor noise ({n.theta_deg} deg, {n.q_deg_s} deg/s), seeded", tuple(cases))
 

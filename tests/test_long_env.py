@@ -1,0 +1,151 @@
+"""rlpilot/Longitudinal-v0 and its batched VecEnv: the Gymnasium contract, determinism,
+batched = scalar, the envelope and stall ends, randomisation ranges, both command limits."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import rlpilot.rl  # noqa: F401  (registers the envs)
+from rlpilot.rl.long_env import LongitudinalEnv, sample_long_episode
+from rlpilot.rl.long_task import LONG_TASK_PRESETS, LongTaskConfig
+from rlpilot.rl.long_vec_env import LongVecEnv
+
+
+@pytest.mark.parametrize("kw", [{}, {"task": "default_nominal"}, {"action_mode": "deflection"},
+                                {"observation": __import__("rlpilot.autopilot.observation", fromlist=["x"])
+                                 .LongObservationSpec("long_raw")}])
+def test_check_env_passes(kw):
+    env = gym.make("rlpilot/Longitudinal-v0", **kw)
+    check_env(env.unwrapped, skip_render_check=True)
+    obs, info = env.reset(seed=3)
+    assert env.observation_space.contains(obs) and env.action_space.shape == (2,)
+    assert {"airspeed_m_s", "alpha_rad", "h_m", "throttle", "v_goal_m_s"} <= set(info)
+
+
+def rollout(seed, steps=150):
+    env = LongitudinalEnv("default")  # every random stream on: plant draws, gusts, noise
+    obs, _ = env.reset(seed=seed)
+    rng = np.random.default_rng(99)
+    out = [obs]
+    for _ in range(steps):
+        obs, r, term, trunc, _ = env.step(rng.uniform(-0.3, 0.3, 2))
+        out.append(np.append(obs, r))
+        if term or trunc:
+            obs, _ = env.reset()
+    return np.concatenate(out)
+
+
+def test_same_seed_same_rollout_other_seed_differs():
+    a, b, c = rollout(5), rollout(5), rollout(6)
+    assert np.array_equal(a, b)
+    assert not np.array_equal(a, c)
+
+
+def test_batched_equals_scalar():
+    n = 3
+    kw = dict(task="default", noise_prob=0.0, gust_prob=0.0)  # the noise/gust streams differ by design
+    ve = LongVecEnv(n, seed=20, **kw)
+    envs = [LongitudinalEnv(**kw) for _ in range(n)]
+    obs = ve.reset()
+    ref = np.stack([e.reset(seed=20 + i)[0] for i, e in enumerate(envs)])
+    np.testing.assert_array_equal(obs, ref)
+    rng = np.random.default_rng(1)
+    for k in range(200):
+        a = rng.uniform(-0.2, 0.2, (n, 2)).astype(np.float32)
+        obs, r, done, _ = ve.step(a)
+        outs = [e.step(a[i]) for i, e in enumerate(envs)]
+        if done.any():
+            break
+        np.testing.assert_allclose(obs, np.stack([o[0] for o in outs]), atol=1e-6)
+        np.testing.assert_allclose(r, [o[1] for o in outs], rtol=1e-5, atol=1e-6)
+    assert k > 50
+
+
+def test_vec_env_auto_resets_with_terminal_observation():
+    ve = LongVecEnv(4, task="default_nominal", seed=0, episode_steps=5)
+    ve.reset()
+    for _ in range(5):
+        obs, r, done, infos = ve.step(np.zeros((4, 2)))
+    assert done.all() and all(i["TimeLimit.truncated"] for i in infos)
+    assert all(i["terminal_observation"].shape == (9,) for i in infos)
+
+
+def test_envelope_and_stall_end_the_episode():
+    env = LongitudinalEnv("default_nominal")
+    env.reset(seed=0, options={"theta_goal_deg": 0.0, "v_goal_m_s": 50.0, "v0_m_s": 50.0})
+    p = env.plant
+    v = p.airspeed_m_s
+    lim = env.aircraft.envelope.alpha_max_deg
+    assert lim == 12.0 and env.alpha_limit == pytest.approx(math.radians(12.0))
+    for alpha_deg, theta_deg, ends in ((11.0, 5.0, False), (13.0, 5.0, True), (-13.0, 0.0, True),
+                                       (0.0, 10.5, True), (0.0, 9.0, False)):
+        env.reset(seed=0, options={"theta_goal_deg": 0.0, "v_goal_m_s": 50.0, "v0_m_s": 50.0})
+        a = math.radians(alpha_deg)
+        p.u, p.w, p.theta, p.q = v * math.cos(a), v * math.sin(a), math.radians(theta_deg), 0.0
+        _, r, term, trunc, _ = env.step(np.zeros(2))
+        assert term is ends, (alpha_deg, theta_deg)
+        if ends:
+            assert r < -env.task.terminal_penalty + 1.0
+
+
+def test_randomisation_ranges():
+    task = LONG_TASK_PRESETS["default"]
+    rng = np.random.default_rng(0)
+    eps = [sample_long_episode(task, (42.0, 60.0), rng) for _ in range(2000)]
+    mass = np.array([e.mass_scale for e in eps])
+    thrust = np.array([e.thrust_scale for e in eps])
+    aero = np.array([e.aero_scale for e in eps])
+    lag = np.array([e.lag_s for e in eps])
+    assert 0.9 <= mass.min() < 0.92 and 1.08 < mass.max() <= 1.1
+    assert 0.85 <= thrust.min() < 0.87 and 1.13 < thrust.max() <= 1.15
+    assert 0.8 - 1e-12 <= aero.min() and aero.max() <= 1.2 + 1e-12 and np.isclose(aero, 0.8).any()
+    assert 0.0 <= lag.min() and lag.max() <= 0.05
+    goals = np.degrees([e.goal for e in eps])
+    vg = np.array([e.v_goal for e in eps])
+    assert -5 <= goals.min() < -4.9 and 4.9 < goals.max() <= 5 and 42 <= vg.min() < 42.2 and 59.8 < vg.max() <= 60
+    nominal = sample_long_episode(task, (42.0, 60.0), rng, {"theta_goal_deg": 2.0, "v_goal_m_s": 55.0})
+    assert (nominal.mass_scale, nominal.thrust_scale, nominal.lag_s, nominal.gust_sigma_m_s) == (1.0, 1.0, 0.0, 0.0)
+
+
+def test_every_start_is_trimmable_and_commands_respect_both_limits():
+    env = LongitudinalEnv("default")
+    rng = np.random.default_rng(2)
+    for seed in range(30):  # heavy, weak-engine plants at 60 m/s start level instead of climbing
+        env.reset(seed=seed)
+        assert 0.0 <= env.plant.throttle <= 1.0
+    lim = env.throttle_limits
+    prev = env.thr_cmd
+    for _ in range(100):
+        env.step(rng.choice([-1.0, 1.0], 2))
+        assert 0.0 <= env.thr_cmd <= 1.0 and abs(env.thr_cmd - prev) <= lim.max_step + 1e-12
+        assert abs(env.cmd) <= env.limits.limit_rad + 1e-12
+        prev = env.thr_cmd
+
+
+@pytest.mark.parametrize("bad, msg", [
+    ({"options": {"wind": 1}}, "unknown reset option 'wind'"),
+    ({"options": {"v_goal_m_s": 80.0}}, "expected v_goal_m_s in [42, 60], got 80.0"),
+])
+def test_bad_reset_options_are_one_line_errors(bad, msg):
+    env = LongitudinalEnv()
+    with pytest.raises(ValueError) as exc:
+        env.reset(seed=0, **bad)
+    assert msg in str(exc.value) and "\n" not in str(exc.value)
+
+
+def test_bad_task_values_are_errors():
+    with pytest.raises(ValueError, match="expected mass_pct in"):
+        LongTaskConfig(mass_pct=-1.0)
+    with pytest.raises(ValueError, match="unknown task option 'masss'"):
+        LongitudinalEnv(masss=3)
+    with pytest.raises(ValueError, match="expected a longitudinal reward block"):
+        LongTaskConfig(reward="abs_err:1,wobble:2")
+    env = LongitudinalEnv()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="expected 2 finite actions"):
+        env.step(np.array([np.nan, 0.0]))

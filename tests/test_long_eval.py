@@ -1,0 +1,91 @@
+"""rlpilot eval --model longitudinal: segment figures on signals with known answers, the
+scenarios, the CLI (tables with the physical bound, JSON, bad input), and --model pitch
+unchanged."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from rlpilot.evaluate.long_metrics import band_settling_time, segment_metrics
+from rlpilot.evaluate.long_scenarios import LONG_PERTURBATIONS, get_long_scenario
+
+
+def test_segment_figures_of_a_first_order_airspeed_step():
+    t = np.arange(0, 30.0001, 0.02)
+    tau = 3.0
+    v = 50.0 + 5.0 * (1 - np.exp(-t / tau))
+    theta = np.full_like(t, 0.01)
+    h = 2.0 * t
+    m = segment_metrics(t, theta, v, h, np.zeros_like(t), np.full_like(t, 0.5), 0.01, 55.0, speed_bound_s=6.0)
+    assert m.kind == "airspeed"
+    assert m.v_settle_s == pytest.approx(tau * math.log(10.0), abs=0.02)   # |e| = 0.5 m/s
+    assert m.v_rise_s == pytest.approx(tau * math.log(9.0), abs=0.02)      # 10 % -> 90 %
+    assert m.v_overshoot_pct == 0.0 and m.theta_dev_max_deg == pytest.approx(0.0)
+    assert m.altitude_change_m == pytest.approx(60.0) and m.speed_bound_s == 6.0
+    assert m.v_dev_max_m_s is None and m.theta_rise_s is None
+    assert band_settling_time(t, v, 55.0, 10.0) == 0.0
+    assert band_settling_time(t, v, 60.0, 0.5) is None
+
+
+def test_scenarios():
+    nom = get_long_scenario("nominal")
+    assert [c.label for c in nom.cases if c.kind == "airspeed"] == ["speed 45-55-45", "speed 50-55-45-50"]
+    assert len([c for c in nom.cases if c.kind == "pitch"]) == 19
+    per = get_long_scenario("perturbed")
+    assert len(per.cases) == 5 * len(LONG_PERTURBATIONS)
+    assert {c.mass_scale for c in per.cases} >= {1.1, 0.9} and {c.thrust_scale for c in per.cases} >= {0.85, 1.15}
+    assert all(c.lag_s == 0.05 for c in per.cases)
+    assert all(c.gust.sigma_m_s > 0 and c.noise.enabled for c in get_long_scenario("gusty").cases)
+    with pytest.raises(ValueError, match="expected a longitudinal scenario in nominal, pitch, airspeed"):
+        get_long_scenario("windy")
+
+
+def eval_main(capsys, *args):
+    from rlpilot.cli import main
+
+    try:
+        rc = main(["eval", *args])
+    except SystemExit as exc:
+        rc = exc.code
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+def test_cli_airspeed_table_prints_the_bound(capsys, tmp_path):
+    rc, out, _ = eval_main(capsys, "--model", "longitudinal", "-c", "lqr", "--scenario", "airspeed",
+                           "--out", str(tmp_path))
+    assert rc == 0
+    assert "bound s" in out and "settle/bound" in out and "speed 50-55-45-50 #2" in out
+    assert (tmp_path / "long_lqr_airspeed.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_cli_json_carries_segments_bounds_and_the_bar(capsys):
+    rc, out, _ = eval_main(capsys, "--model", "longitudinal", "--compare", "lqr", "pid", "--json", "--no-plot")
+    assert rc == 0
+    obj = json.loads(out.strip().splitlines()[-1])
+    assert obj["model"] == "longitudinal" and obj["plots"] == []
+    lqr = obj["scenarios"]["nominal"]["lqr"]
+    segs = [s for c in lqr["cases_detail"] if c["case"] == "speed 50-55-45-50" for s in c["segments"]]
+    assert len(segs) == 3 and all(s["speed_bound_s"] > 0 for s in segs)
+    assert obj["bar"]["lqr"]["ok"] is True and obj["bar"]["lqr"]["holdable_deg"][1] >= 4.0
+
+
+@pytest.mark.parametrize("args, expected", [
+    (["--model", "longitudinal", "-c", "pid_seed"], "expected a longitudinal controller in pid, lqr, got 'pid_seed'"),
+    (["--model", "longitudinal", "-s", "turbulent"], "expected a longitudinal scenario in"),
+    (["--scenario", "airspeed"], "for --model pitch, got 'airspeed'"),
+    (["--model", "sideways"], "invalid choice: 'sideways'"),
+])
+def test_bad_input_is_one_line_exit_2(capsys, args, expected):
+    rc, _, err = eval_main(capsys, *args, "--no-plot")
+    assert rc == 2 and expected in err and err.count("\n") == 1
+
+
+def test_model_pitch_is_the_default_and_unchanged(capsys):
+    rc1, a, _ = eval_main(capsys, "-c", "lqr", "--no-plot", "--json")
+    rc2, b, _ = eval_main(capsys, "-c", "lqr", "--no-plot", "--json", "--model", "pitch")
+    assert rc1 == rc2 == 0 and a == b and "lqr" in json.loads(a)["scenarios"]["nominal"]
