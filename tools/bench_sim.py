@@ -2,7 +2,10 @@
 
 Usage::
 
-    python tools/bench_sim.py [--json] [--steps N] [--repeats R]
+    python tools/bench_sim.py [--json] [--steps N] [--repeats R] [--model pitch|longitudinal]
+
+``--model longitudinal`` measures ``rlpilot/Longitudinal-v0`` and the batched
+``LongPlant`` instead (same keys; bar: env step <= 1.0x Pendulum-v1, batched >= 5 M/s).
 
 Measures, in one process and interleaved so both see the same machine load:
 
@@ -43,12 +46,22 @@ def _time_env(env, actions: np.ndarray) -> float:
     return (time.perf_counter() - t0) / len(actions)
 
 
-def _time_plant(steps: int) -> float:
+def _time_plant(steps: int, model: str = "pitch") -> float:
+    cmds = [float(c) for c in np.random.default_rng(0).uniform(-0.2, 0.2, steps)]
+    if model == "longitudinal":
+        from rlpilot.sim.longitudinal import LongPlant
+
+        plant = LongPlant()
+        plant.reset()
+        de, step = plant.elevator, plant.step
+        t0 = time.perf_counter()
+        for c in cmds:
+            step(de + 0.05 * c, 0.5 + c)
+        return (time.perf_counter() - t0) / steps
     from rlpilot.sim.plant import Plant
 
     plant = Plant()
     plant.reset(0.0, 0.0)
-    cmds = [float(c) for c in np.random.default_rng(0).uniform(-0.2, 0.2, steps)]
     step = plant.step
     t0 = time.perf_counter()
     for c in cmds:
@@ -56,11 +69,22 @@ def _time_plant(steps: int) -> float:
     return (time.perf_counter() - t0) / steps
 
 
-def _time_batched(n: int, frames: int) -> float:
+def _time_batched(n: int, frames: int, model: str = "pitch") -> float:
     """Aircraft-steps per second for a batch of ``n``."""
+    rng = np.random.default_rng(1)
+    if model == "longitudinal":
+        from rlpilot.sim.longitudinal import LongPlant
+
+        plant = LongPlant(n=n, aero_scale=1.0 + rng.uniform(-0.1, 0.1, (n, 4)), rng=rng)
+        plant.reset()
+        de, thr = plant.elevator + rng.uniform(-0.01, 0.01, n), rng.uniform(0.4, 0.6, n)
+        plant.step(de, thr)
+        t0 = time.perf_counter()
+        for _ in range(frames):
+            plant.step(de, thr)
+        return n * frames / (time.perf_counter() - t0)
     from rlpilot.sim.plant import Plant
 
-    rng = np.random.default_rng(1)
     plant = Plant(n=n, aero_scale=1.0 + rng.uniform(-0.1, 0.1, (n, 4)), rng=rng)
     plant.reset(0.0, 0.0)
     cmd = rng.uniform(-0.2, 0.2, n)
@@ -71,12 +95,15 @@ def _time_batched(n: int, frames: int) -> float:
     return n * frames / (time.perf_counter() - t0)
 
 
-def run(steps: int = 20_000, repeats: int = 3) -> dict:
+ENV_IDS = {"pitch": "rlpilot/Pitch-v0", "longitudinal": "rlpilot/Longitudinal-v0"}
+
+
+def run(steps: int = 20_000, repeats: int = 3, model: str = "pitch") -> dict:
     import gymnasium as gym
 
-    import rlpilot.rl  # noqa: F401  (registers rlpilot/Pitch-v0)
+    import rlpilot.rl  # noqa: F401  (registers rlpilot/Pitch-v0 and rlpilot/Longitudinal-v0)
 
-    env = gym.make("rlpilot/Pitch-v0")
+    env = gym.make(ENV_IDS[model])
     pend = gym.make("Pendulum-v1")
     rng = np.random.default_rng(0)
     a_env = rng.uniform(-1, 1, (steps,) + env.action_space.shape).astype(env.action_space.dtype)
@@ -85,15 +112,15 @@ def run(steps: int = 20_000, repeats: int = 3) -> dict:
     for _ in range(repeats):  # interleaved: both see the same load
         env_t.append(_time_env(env, a_env))
         pend_t.append(_time_env(pend, a_pend))
-        plant_t.append(_time_plant(steps))
+        plant_t.append(_time_plant(steps, model))
     env.close()
     pend.close()
     batched = {}
     for n in BATCH_SIZES:
         frames = max(20, int(2_000_000 / n))
-        batched[n] = max(_time_batched(n, frames) for _ in range(repeats))
+        batched[n] = max(_time_batched(n, frames, model) for _ in range(repeats))
     env_us, pend_us = min(env_t) * 1e6, min(pend_t) * 1e6
-    return {
+    out = {
         "env_step_us": round(env_us, 2),
         "pendulum_step_us": round(pend_us, 2),
         "ratio_vs_pendulum": round(env_us / pend_us, 3),
@@ -105,16 +132,21 @@ def run(steps: int = 20_000, repeats: int = 3) -> dict:
         "python": platform.python_version(),
         "numpy": np.__version__,
     }
+    if model != "pitch":  # the pitch JSON keeps exactly its keys
+        out["model"] = model
+    return out
 
 
 def format_table(r: dict) -> str:
+    long = r.get("model") == "longitudinal"
+    env, plant = ("Longitudinal-v0", "LongPlant") if long else ("Pitch-v0", "Plant")
     rows = [
-        ("rlpilot/Pitch-v0 env.step", f"{r['env_step_us']:.2f} us"),
+        (f"rlpilot/{env} env.step", f"{r['env_step_us']:.2f} us"),
         ("Pendulum-v1 env.step (same wrappers)", f"{r['pendulum_step_us']:.2f} us"),
-        ("ratio Pitch-v0 / Pendulum-v1", f"{r['ratio_vs_pendulum']:.3f}"),
-        ("scalar Plant.step (physics only)", f"{r['plant_step_us']:.2f} us"),
+        (f"ratio {env} / Pendulum-v1", f"{r['ratio_vs_pendulum']:.3f}"),
+        (f"scalar {plant}.step (physics only)", f"{r['plant_step_us']:.2f} us"),
     ]
-    rows += [(f"batched Plant(n={int(n):,}).step", f"{v / 1e6:.2f} M aircraft-steps/s")
+    rows += [(f"batched {plant}(n={int(n):,}).step", f"{v / 1e6:.2f} M aircraft-steps/s")
              for n, v in r["batched"].items()]
     from rlpilot.tables import render
 
@@ -129,10 +161,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", action="store_true", help="print one JSON object on the last line")
     p.add_argument("--steps", type=int, default=20_000, help="env steps per run (default 20000)")
     p.add_argument("--repeats", type=int, default=3, help="runs per figure; the best is kept (default 3)")
+    p.add_argument("--model", choices=tuple(ENV_IDS), default="pitch",
+                   help="pitch (default) or longitudinal")
     args = p.parse_args(argv)
     if args.steps < 100 or args.repeats < 1:
         p.error(f"expected --steps >= 100 and --repeats >= 1, got {args.steps} and {args.repeats}")
-    r = run(args.steps, args.repeats)
+    r = run(args.steps, args.repeats, args.model)
     print(format_table(r))
     if args.json:
         print(json.dumps(r))
