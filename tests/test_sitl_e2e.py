@@ -156,8 +156,8 @@ def test_targets_clamped_malformed_and_not_for_us(procs, gs):
                             f"udpout:127.0.0.1:{cli_port}")
     out = subprocess.run(RL + ["set-pitch", "20", "--gcs", f"udpin:127.0.0.1:{cli_port}", "--timeout-s", "5"],
                          capture_output=True, text=True, timeout=60, env=ENV)
-    assert out.returncode == 5 and "clamped to 10.00 deg" in out.stderr
-    assert len(out.stderr.strip().splitlines()) == 1
+    # accepted but clamped: the clamped target is active, so the exit status is success
+    assert out.returncode == 0 and "pitch target 10.00 deg active (asked for 20: clamped" in out.stdout
     assert gs.set_pitch(4.0).status == "ok"
     for q, mask, why in [((0.5, 0.0, 0.0, 0.0), wire.PITCH_ONLY_MASK, "|q|=0.500"),
                          ((math.nan, 0.0, 0.0, 0.0), wire.PITCH_ONLY_MASK, "NaN"),

@@ -147,7 +147,9 @@ class CommandHandler:
         reply = port.encoder.param_value(m.param_id, prm[m.param_id], i, len(prm))
         if why is not None:
             port.endpoint.sendto(reply, addr)  # the unchanged value
-            self.ground.event(Event("param_refused", f"refused: {why}"[:50], "warning"))
+            spec = prm.specs[m.param_id]
+            self.ground.event(Event("param_refused", f"{m.param_id} {m.param_value:g}: not in "
+                                                     f"{spec.lo:g}..{spec.hi:g}", "warning"))
             return
         log.info("param %s = %g from %s:%d", m.param_id, prm[m.param_id], addr[0], addr[1])
         now = time.monotonic()

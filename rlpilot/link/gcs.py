@@ -9,9 +9,10 @@ it talks first instead (to an autopilot that listens with ``--gcs udpin:...``).
 It sends no HEARTBEAT of its own: it is a one-shot command, not a ground station that
 stays connected, so it does not arm the autopilot's GCS-loss failsafe.
 
-Exit codes: 0 the target is active (printed); 2 bad input (URL, key file, pitch);
-3 no heartbeat / no confirmation within ``--timeout-s``; 4 refused; 5 clamped (the
-clamped target is active, printed in the message).
+Exit codes: 0 the target is active (printed; a target the envelope clamped is active
+too: the line says it was clamped and to what); 2 bad input (URL, key file, pitch, port
+in use); 3 no heartbeat / no confirmation within ``--timeout-s`` (the line says when
+the autopilot was heard but only signed, i.e. a ``--signing-key`` is missing); 4 refused.
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ DEFAULT_URL = "udpin:127.0.0.1:14550"
 RESEND_S = 0.5
 MATCH_TOL_RAD = math.radians(0.005)
 
-EXIT_OK, EXIT_USAGE, EXIT_TIMEOUT, EXIT_REFUSED, EXIT_CLAMPED = 0, 2, 3, 4, 5
+EXIT_OK, EXIT_USAGE, EXIT_TIMEOUT, EXIT_REFUSED = 0, 2, 3, 4
 
 _CLAMP_RE = re.compile(r"target (-?[0-9.]+) clamped to (-?[0-9.]+) deg")
 
@@ -57,7 +58,7 @@ class SetPitchResult:
 
     @property
     def exit_code(self) -> int:
-        return {"ok": EXIT_OK, "clamped": EXIT_CLAMPED, "refused": EXIT_REFUSED}[self.status]
+        return {"ok": EXIT_OK, "clamped": EXIT_OK, "refused": EXIT_REFUSED}[self.status]
 
 
 class GroundStation:
@@ -117,8 +118,13 @@ class GroundStation:
             remaining = deadline - time.monotonic()
             if remaining <= 0:
                 where = self.link.endpoint.url
+                c = self.link.counters
+                hint = ""
+                if self.link.key is not None and (c.unsigned or c.bad_signature):
+                    hint = (f" ({c.unsigned} unsigned and {c.bad_signature} wrongly signed frames dropped: "
+                            "is the key the autopilot's?)")
                 raise GcsTimeout(f"expected a HEARTBEAT from the autopilot (system 1) on {where} "
-                                 f"within {timeout_s:g} s, got none")
+                                 f"within {timeout_s:g} s, got none{hint}")
             for m in self.poll(remaining):
                 if type(m) is Heartbeat:
                     return m
@@ -186,8 +192,12 @@ class GroundStation:
                                                       f"clamped to {float(mm.group(2)):.2f} deg",
                                                       self.last_target.time_boot_ms)
             if time.monotonic() >= deadline:
+                hint = ""
+                if self.link.key is None and self.heartbeat is not None and self.heartbeat.signed:
+                    hint = (" (the autopilot signs its messages and acts on signed ones only: "
+                            "give --signing-key FILE)")
                 raise GcsTimeout(f"expected an ATTITUDE_TARGET confirming {pitch_deg:g} deg within "
-                                 f"{timeout_s:g} s, got none")
+                                 f"{timeout_s:g} s, got none{hint}")
 
 
 # ====================================================================== CLI
@@ -211,12 +221,17 @@ def main(args: argparse.Namespace) -> int:
     if not (args.timeout_s > 0 and math.isfinite(args.timeout_s)):
         print(f"rlpilot set-pitch: error: expected --timeout-s > 0, got {args.timeout_s!r}", file=sys.stderr)
         return EXIT_USAGE
+    url = None
     try:
         key = load_signing_key(args.signing_key) if args.signing_key else None
-        parse_url(args.gcs)
+        url = parse_url(args.gcs)
         gs = GroundStation(args.gcs, key)
     except LinkError as exc:
-        print(f"rlpilot set-pitch: error: {exc}", file=sys.stderr)
+        hint = ""
+        if "in use" in str(exc) and url is not None and url.listens:
+            hint = (f" (a ground station such as MAVProxy or QGroundControl may hold {url.host}:{url.port}; "
+                    f"give the autopilot another --gcs udpout:HOST:PORT and set-pitch --gcs udpin:HOST:PORT)")
+        print(f"rlpilot set-pitch: error: {exc}{hint}", file=sys.stderr)
         return EXIT_USAGE
     try:
         res = gs.set_pitch(deg, args.timeout_s)
@@ -228,8 +243,7 @@ def main(args: argparse.Namespace) -> int:
     if res.status == "ok":
         print(f"pitch target {res.active_deg:.2f} deg active")
     elif res.status == "clamped":
-        print(f"rlpilot set-pitch: error: target {deg:g} deg {res.reason} (the clamped target is active)",
-              file=sys.stderr)
+        print(f"pitch target {res.active_deg:.2f} deg active (asked for {deg:g}: clamped to the envelope)")
     else:
         print(f"rlpilot set-pitch: error: {res.reason}", file=sys.stderr)
     return res.exit_code
