@@ -153,8 +153,10 @@ def test_reset_some_retrims_only_the_chosen_aircraft():
     one.reset(52.0, 0.02)
     assert batch.u[1] == one.u and batch.theta[1] == one.theta and batch.throttle[1] == one.throttle
     assert batch.u[0] == before[0] and batch.u[2] == before[2]
+    u_before = batch.u.copy()
     with pytest.raises(ValueError, match="expected a trim throttle in 0..1"):
-        batch.reset_some([2], 60.0, 0.1)
+        batch.reset_some([2], 60.0, 0.1, mass_scale=1.1)
+    assert np.array_equal(batch.u, u_before) and batch.mass_scale[2] == 1.0  # nothing changed
     with pytest.raises(ValueError, match="expected a batched plant"):
         LongPlant().reset_some([0], 50.0, 0.0)
 

@@ -192,17 +192,23 @@ class LongPlant:
         if self.n is None:
             raise ValueError("expected a batched plant (n aircraft) for reset_some(); use reset()")
         idx = np.asarray(idx)
+        old = (self.aero_scale.copy(), self.mass_scale.copy(), self.thrust_scale.copy(), self.lag_s.copy())
         self.aero_scale[idx] = 1.0 if aero_scale is None else aero_scale
         self.mass_scale[idx] = 1.0 if mass_scale is None else mass_scale
         self.thrust_scale[idx] = 1.0 if thrust_scale is None else thrust_scale
         self.lag_s[idx] = self.cfg.actuator.lag_s if lag_s is None else lag_s
-        self._rebuild()
-        self.gust.reset(idx, 0.0 if gust_sigma_m_s is None else gust_sigma_m_s)
         v = _vec(self.airspeed_m_s, self.n)
         g = _vec(0.0, self.n)
         v[idx], g[idx] = airspeed_m_s, gamma_rad
+        params = LongParams.from_config(self.cfg, self.aero_scale, self.mass_scale, self.thrust_scale)
+        try:
+            trim(self.cfg, v[idx], g[idx], params=_take(params, idx))  # refuses what cannot trim
+        except ValueError:
+            self.aero_scale, self.mass_scale, self.thrust_scale, self.lag_s = old  # nothing changed
+            raise
+        self._rebuild()
+        self.gust.reset(idx, 0.0 if gust_sigma_m_s is None else gust_sigma_m_s)
         t = trim_arrays(self.params, v, g)
-        trim(self.cfg, v[idx], g[idx], params=_take(self.params, idx))  # refuses what cannot trim
         for name, value in (("u", t.u), ("w", t.w), ("theta", t.theta_rad),
                             ("elevator", t.elevator_rad), ("throttle", t.throttle)):
             getattr(self, name)[idx] = value[idx]
