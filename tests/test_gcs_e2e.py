@@ -22,7 +22,7 @@ from rlpilot.link.gcs import GroundStation
 from rlpilot.link.messages import AutopilotVersion, CommandAck, Heartbeat, ParamValue, StatusText
 from rlpilot.link.trace import read_trace
 
-from support import (BAR_SSE_DEG, finish, free_port, gcs_url, latest_target_deg, sitl, start_autopilot,
+from support import (BAR_SSE_DEG, RL, finish, free_port, gcs_url, latest_target_deg, sitl, start_autopilot,
                      statustext, wait_for)
 
 N_PARAMS = 13
@@ -92,6 +92,14 @@ def test_mavproxy_flies_modes_arming_and_parameters(procs, gs, tmp_path):
             mp.send(f"mode {mode}")
             mp.expect(rf"DO_SET_MODE: ACCEPTED")
             mp.expect(rf"{mode}> ")
+        # a pitch target from MAVProxy's `attitude` command, the quaternion from `rlpilot set-pitch --quaternion`
+        line = subprocess.run(RL + ["set-pitch", "2", "--quaternion"], capture_output=True, text=True,
+                              timeout=30).stdout.strip()
+        assert line.startswith("attitude 0.99")
+        mp.send(line)
+        deadline = time.monotonic() + 5
+        while abs(latest_target_deg(gs, 0.2) - 2.0) > 1e-3:
+            assert time.monotonic() < deadline, "MAVProxy's attitude command did not set the target"
         mp.send("disarm")
         mp.expect(r"DISARMED")
         hb = wait_for(gs, lambda m: type(m) is Heartbeat and not m.base_mode & wire.MAV_MODE_FLAG_SAFETY_ARMED, 5,

@@ -208,6 +208,14 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--timeout-s", type=float, default=5.0, metavar="T",
                    help="give up after T s without heartbeat or confirmation (default 5)")
     p.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing: passphrase on the first line")
+    p.add_argument("--quaternion", action="store_true",
+                   help="send nothing: print the quaternion of the pitch as MAVProxy's `attitude` command")
+
+
+def mavproxy_attitude_command(pitch_deg: float) -> str:
+    """MAVProxy's ``attitude q0 q1 q2 q3 thrust`` line for a pure pitch of ``pitch_deg``."""
+    w, x, y, z = pitch_to_quaternion(math.radians(pitch_deg))
+    return f"attitude {w:.6f} {x:g} {y:.6f} {z:g} 0"
 
 
 def main(args: argparse.Namespace) -> int:
@@ -218,6 +226,9 @@ def main(args: argparse.Namespace) -> int:
     if not math.isfinite(deg):
         print(f"rlpilot set-pitch: error: expected a finite pitch in degrees, got {args.deg!r}", file=sys.stderr)
         return EXIT_USAGE
+    if args.quaternion:
+        print(mavproxy_attitude_command(deg))
+        return EXIT_OK
     if not (args.timeout_s > 0 and math.isfinite(args.timeout_s)):
         print(f"rlpilot set-pitch: error: expected --timeout-s > 0, got {args.timeout_s!r}", file=sys.stderr)
         return EXIT_USAGE
