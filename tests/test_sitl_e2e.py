@@ -277,8 +277,8 @@ def test_signing(procs, tmp_path):
         assert hb.signed
         assert signed.set_pitch(2.0).status == "ok"
         heartbeat(plain)  # no key: it hears the (signed) stream but cannot verify it
-        with pytest.raises(GcsTimeout):
-            plain.set_pitch(5.0, timeout_s=1.2)  # unsigned: not acted on
+        with pytest.raises(GcsTimeout, match="signs its messages .*give --signing-key"):
+            plain.set_pitch(5.0, timeout_s=1.2)  # unsigned: not acted on, and it says why
         got = wrong.link.endpoint.recv(3.0)  # the wrong key rejects all it hears; learn the address raw
         assert got is not None and wrong.link.decoder.decode(got[0]) == []
         wrong.autopilot = got[1]
@@ -483,7 +483,7 @@ BUSY_PORT = BUSY.getsockname()[1]
     (["sitl", "--gusts", "hurricane"], 2, "invalid choice"),
     (["set-pitch", "abc"], 2, "expected a finite pitch"),
     (["set-pitch", "3", "--gcs", "udpin:127.0.0.1:99999"], 2, "port number"),
-    (["set-pitch", "3", "--gcs", f"udpin:127.0.0.1:{BUSY_PORT}"], 2, "in use"),
+    (["set-pitch", "3", "--gcs", f"udpin:127.0.0.1:{BUSY_PORT}"], 2, "MAVProxy or QGroundControl may hold"),
     (["set-pitch", "3", "--gcs", "udpin:127.0.0.1:0", "--timeout-s", "0.3"], 3, "HEARTBEAT"),
     (["demo", "--policy", "/nonexistent/policy.pt"], 2, "expected a policy file"),
 ])
