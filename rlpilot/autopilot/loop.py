@@ -78,6 +78,7 @@ class ApFrame:
     latency_ms: float
     mode: str        # MANUAL, FBWA, GUIDED
     armed: bool
+    obs: np.ndarray | None = None  # the policy's observation this frame; None when no policy flies
 
 
 class SimPort:
@@ -232,8 +233,11 @@ class AutopilotService:
             for ev in events:
                 self.ground.event(ev)
         if self.frame_sinks:  # trace, Rerun recorder (rlpilot.viz: buffered, never waits)
-            f = ApFrame(t_ms * 1e-3, theta, q, self.goal, cmd, pwm, modes.last_raw, lat * 1e-6, modes.name,
-                        modes.armed)
+            name = modes.name
+            obs = getattr(modes.learned.controller, "last_obs", None) \
+                if name == "GUIDED" and modes.armed else None
+            f = ApFrame(t_ms * 1e-3, theta, q, self.goal, cmd, pwm, modes.last_raw, lat * 1e-6, name,
+                        modes.armed, obs)
             for sink in self.frame_sinks:
                 sink(f)
 

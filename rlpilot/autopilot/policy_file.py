@@ -253,13 +253,16 @@ class PolicyController:
         self.action = policy.action_spec
         self.observer = Observer(policy.obs_spec, dt_s or self.limits.dt_s)
         self.last_raw = 0.0
+        self.last_obs: np.ndarray | None = None  # the last observation (the observer's new array)
 
     def reset(self) -> None:
         self.observer.reset()
         self.last_raw = 0.0
+        self.last_obs = None
 
     def command(self, m: Measurement, previous_command_rad: float) -> float:
         obs = self.observer.observe(m.theta_rad, m.q_rad_s, m.theta_goal_rad, previous_command_rad)
+        self.last_obs = obs
         a = float(self.policy.act(obs)[0])
         self.last_raw = a
         if not math.isfinite(a):

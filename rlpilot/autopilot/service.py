@@ -266,9 +266,12 @@ def main(args: argparse.Namespace) -> int:
     rec = proc.rec
     if rec is not None:
         # policy_raw is the actor's output only while a policy flies (PID/LQR: absent)
+        # the layout: the policy's panels only with a policy (the sitl's side: no gusts, its default)
+        rec.set_layout(policy=not args.controller)
         svc.frame_sinks.append(rec.autopilot_frame_sink(
             policy_modes=() if args.controller else ("GUIDED",),
-            mode_labels={"GUIDED": f"GUIDED: {what}", "FBWA": f"FBWA: {classical.name}", "MANUAL": "MANUAL"}))
+            mode_labels={"GUIDED": f"GUIDED: {what}", "FBWA": f"FBWA: {classical.name}", "MANUAL": "MANUAL"},
+            obs_names=() if args.controller else primary.policy.obs_spec.names))
         svc.event_sinks.append(rec.event_sink())
 
     lo, hi = params["PTCH_LIM_MIN_DEG"], params["PTCH_LIM_MAX_DEG"]

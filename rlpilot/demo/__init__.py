@@ -115,6 +115,8 @@ def main(args: argparse.Namespace) -> int:
     for name in ("sitl.npz", "autopilot.npz", *(p.name for p in parts.values())):
         (out / name).unlink(missing_ok=True)
     rec, rerun_sim, rerun_ap = _open_rerun(args, parts)
+    if rec is not None:  # demo knows both sides: no gusts, a policy unless --controller/lqr
+        rec.set_layout(gusts=False, policy=fly_args[0] == "--policy", figures=True)
 
     try:
         gs = GroundStation("udpin:127.0.0.1:0")
@@ -189,7 +191,9 @@ def _open_rerun(args: argparse.Namespace, parts: dict[str, Path]):
 
     All three share one recording id. With ``--rerun-save`` each writes its part under
     ``--out`` (merged at the end); the children stream to the viewers demo really streams
-    to (the one it spawned, or ``--rerun-connect``'s), to none where the spawn failed."""
+    to (the one it spawned, or ``--rerun-connect``'s), to none where the spawn failed.
+    The children send no layout (``--rerun-no-blueprint``): demo sends the one that fits
+    both."""
     if not viz.rerun_requested(args):
         return None, [], []
     args.recording_id = args.recording_id or viz.new_recording_id()
@@ -202,7 +206,7 @@ def _open_rerun(args: argparse.Namespace, parts: dict[str, Path]):
         raise CliError(str(exc)) from None
     urls = rec.viewer_urls if rec is not None else ()
     child = {role: viz.rerun_args_for_child(args, save_path=str(parts[role]) if save else None,
-                                            viewer_urls=urls)
+                                            viewer_urls=urls, blueprint=False)
              for role in ("sitl", "autopilot")}
     return rec, child["sitl"], child["autopilot"]
 

@@ -127,6 +127,8 @@ def main(args: argparse.Namespace) -> int:
         raise
     rec = proc.rec
     if rec is not None:
+        # the layout: the gust panel only with gusts (the autopilot's side: a policy, its default)
+        rec.set_layout(gusts=args.gusts != "off")
         sim.frame_sinks.append(rec.sim_frame_sink(gusts=args.gusts != "off"))
     n = None if args.duration is None else int(round(args.duration / plant.dt))
     mode = "lockstep" + (f" at {args.speedup:g}x" if args.speedup > 0 else " as fast as possible") \

@@ -42,7 +42,9 @@ DEFAULT_CONNECT_URL = "rerun+http://127.0.0.1:9876/proxy"
 """The local viewer's gRPC proxy (what ``rerun`` listens on by default)."""
 DEFAULT_VIEWER_PORT = 9876
 TIMELINE = "sim_time"
-"""The one timeline: simulated seconds, from the frame's time (a duration)."""
+"""The main timeline: simulated seconds, from the frame's time (a duration)."""
+WALL_TIMELINE = "wall_time"
+"""Beside it: the wall clock (a timestamp) at which the sitl/autopilot logged each frame."""
 
 ROLES = ("sitl", "autopilot", "eval", "demo")
 
@@ -53,19 +55,44 @@ SIM_ELEVATOR = "sim/elevator_deg"  # the servo's actual position
 SIM_GUST = "sim/gust_deg"  # gust angle of attack, only when gusts are on
 AP_THETA_GOAL = "autopilot/theta_goal_deg"
 AP_ELEVATOR_CMD = "autopilot/elevator_cmd_deg"  # the command after ElevatorLimits
+AP_THETA_MEAS = "autopilot/theta_meas_deg"  # θ as received in ATTITUDE (noise included)
+AP_Q_MEAS = "autopilot/q_meas_deg_s"  # q as received in ATTITUDE (noise included)
+AP_TRACKING_ERROR = "autopilot/tracking_error_deg"  # θ_goal − θ received
 AP_POLICY_RAW = "autopilot/policy_raw"  # the actor's raw output in [-1, 1]
+AP_POLICY_OBS = "autopilot/policy_obs"  # + "/<name>": the observation, one series a component
 AP_LATENCY = "autopilot/decision_latency_ms"
-AP_MODE = "autopilot/mode"  # TextLog, logged when the mode changes
+AP_MODE = "autopilot/mode"  # TextLog, logged when the mode or the arming state changes
+AP_MODE_NUMBER = "autopilot/mode_number"  # 0 MANUAL, 5 FBWA, 15 GUIDED (ArduPlane's numbers)
+AP_ARMED = "autopilot/armed"  # 1 armed, 0 disarmed
 EVENTS = "events"  # TextLog: failsafes, STATUSTEXT, starts/stops
-FIGURES = "figures/step_response"  # TextDocument (markdown table)
+FIGURES = "figures/step_response"  # TextDocument (markdown table); eval: + "/<controller>"
+EVAL = "eval"  # eval's overlay: eval/theta_goal_deg and eval/<controller>/<series>
+EVAL_THETA_GOAL = "eval/theta_goal_deg"
+EVAL_SERIES = ("theta_deg", "tracking_error_deg", "elevator_deg")  # per controller
+
+MODE_NUMBERS = {"MANUAL": 0, "FBWA": 5, "GUIDED": 15}
+"""The autopilot's modes as numbers (``autopilot/mode_number``; rlpilot.autopilot.modes)."""
+
+
+def policy_obs_path(name: str) -> str:
+    """The entity of one observation component, e.g. ``autopilot/policy_obs/err_scaled``."""
+    return f"{AP_POLICY_OBS}/{name}"
+
+
+def eval_path(controller: str, series: str) -> str:
+    """eval's entity of one controller's series, e.g. ``eval/lqr/theta_deg``."""
+    return f"{EVAL}/{controller}/{series}"
+
 
 SIM_ENTITIES = (SIM_THETA, SIM_Q, SIM_ELEVATOR, SIM_GUST)
-AUTOPILOT_ENTITIES = (AP_THETA_GOAL, AP_ELEVATOR_CMD, AP_POLICY_RAW, AP_LATENCY, AP_MODE)
+AUTOPILOT_ENTITIES = (AP_THETA_GOAL, AP_ELEVATOR_CMD, AP_THETA_MEAS, AP_Q_MEAS, AP_TRACKING_ERROR,
+                      AP_POLICY_RAW, AP_LATENCY, AP_MODE, AP_MODE_NUMBER, AP_ARMED)
 
 __all__ = [
     "APPLICATION_ID",
     "DEFAULT_CONNECT_URL",
     "TIMELINE",
+    "WALL_TIMELINE",
     "Recorder",
     "add_rerun_arguments",
     "open_recording",
@@ -103,6 +130,10 @@ def add_rerun_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--application-id", default=APPLICATION_ID, metavar="NAME",
         help=f"Rerun application id (default {APPLICATION_ID!r})")
+    g.add_argument(
+        "--rerun-no-blueprint", action="store_true",
+        help="send no layout with the recording (the process that started this one sends it, "
+             "knowing both sides: demo does)")
 
 
 def rerun_requested(args: argparse.Namespace) -> bool:
@@ -118,7 +149,8 @@ def new_recording_id() -> str:
 
 def rerun_args_for_child(args: argparse.Namespace, *, save_path: str | None = None,
                          recording_id: str | None = None, spawn: bool = False,
-                         viewer_urls: Sequence[str] | None = None) -> list[str]:
+                         viewer_urls: Sequence[str] | None = None,
+                         blueprint: bool = True) -> list[str]:
     """Command-line flags that make a child process log into the same recording.
 
     ``demo`` uses it: the child connects to the viewer the parent asked for (``spawn`` is
@@ -127,6 +159,7 @@ def rerun_args_for_child(args: argparse.Namespace, *, save_path: str | None = No
     ``viewer_urls`` (the parent's ``Recorder.viewer_urls``, the viewers it really streams
     to) replaces what the flags say: the child connects to the first of them, and to none
     when it is empty (e.g. the parent's ``--rerun-spawn`` found no display).
+    ``blueprint=False`` adds ``--rerun-no-blueprint`` (the parent sends the layout).
     """
     out: list[str] = []
     if viewer_urls is not None:
@@ -147,6 +180,8 @@ def rerun_args_for_child(args: argparse.Namespace, *, save_path: str | None = No
     app = getattr(args, "application_id", None)
     if app and app != APPLICATION_ID:
         out += ["--application-id", app]
+    if not blueprint and out:
+        out.append("--rerun-no-blueprint")
     return out
 
 
@@ -205,7 +240,7 @@ def open_recording(args: argparse.Namespace, role: str, *,
             spawn=bool(getattr(args, "rerun_spawn", False)),
             connect_url=getattr(args, "rerun_connect", None),
             save_path=save,
-            send_blueprint=send_blueprint,
+            send_blueprint=send_blueprint and not getattr(args, "rerun_no_blueprint", False),
         )
     except RuntimeError as exc:  # rerun's own errors (a sink that cannot open): one line
         first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]

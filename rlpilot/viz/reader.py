@@ -32,6 +32,35 @@ def recordings_in(path: str | os.PathLike[str]) -> list[tuple[str, str]]:
     return [(s.application_id, s.recording_id) for s in reader.recordings()]
 
 
+def blueprint_views(path: str | os.PathLike[str]) -> list[list[str]]:
+    """The view names of every layout (blueprint store) in an .rrd file, in file order
+    (the last one is the one the viewer makes active)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        reader = RrdReader(path)
+    out: list[list[str]] = []
+    for bp in reader.blueprints():
+        names: list[tuple[bytes, str]] = []
+        for chunk in reader.stream(store=bp):
+            rb = chunk.to_record_batch()
+            if "ViewBlueprint:display_name" not in rb.schema.names:
+                continue
+            rows = rb.column("rerun.controls.RowId").to_pylist()
+            for row, v in zip(rows, rb.column("ViewBlueprint:display_name").to_pylist()):
+                if v:
+                    names.append((row, v[0] if isinstance(v, list) else v))
+        out.append([n for _, n in sorted(names)])
+    return out
+
+
+def timelines_in(path: str | os.PathLike[str]) -> set[str]:
+    """The timelines of the temporal data in an .rrd file (e.g. sim_time, wall_time)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        reader = RrdReader(path)
+    return {name for c in reader.stream() if not c.is_static for name in c.timeline_names}
+
+
 def read_recording(path: str | os.PathLike[str], *, recording_id: str | None = None,
                    timeline: str = _v.TIMELINE) -> dict[str, tuple[np.ndarray, Any]]:
     """``{entity_path: (times_s, values)}`` of one recording in an .rrd file.

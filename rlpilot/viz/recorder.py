@@ -1,11 +1,14 @@
 """The Recorder: one explicit rerun ``RecordingStream`` per process (imports rerun).
 
-Per-frame calls (``log_sim``, ``log_autopilot``) only append floats to Python lists; the
-buffered frames go to rerun as columns (``send_columns``) every ``batch_calls`` calls or
-``batch_wall_s`` wall seconds, whichever comes first, and rerun's own batcher encodes and
-writes them on its background thread. A per-frame call therefore costs about a microsecond
-and never waits on a sink (see tools/bench_viz.py). Text (mode changes, events, figures)
-is rare and logged directly.
+Per-frame calls (``log_sim``, ``log_autopilot``) only append floats to Python lists
+(:class:`~rlpilot.viz.series.SeriesGroup`); the buffered frames go to rerun as columns
+(``send_columns``) every ``batch_calls`` calls or ``batch_wall_s`` wall seconds, whichever
+comes first, and rerun's own batcher encodes and writes them on its background thread. A
+per-frame call therefore costs a microsecond or two and never waits on a sink (see
+tools/bench_viz.py). Text (mode changes, events, figures) is rare and logged directly.
+Every per-frame call and every text carries the wall clock (``wall_time``) beside
+``sim_time``. The layout (:mod:`rlpilot.viz.blueprint`) is sent by :meth:`Recorder.set_layout`
+(or, if nobody calls it, the default one at the first flush).
 """
 
 from __future__ import annotations
@@ -23,7 +26,9 @@ import rerun as rr
 
 from rlpilot import viz as _v
 from rlpilot.tables import to_markdown
-from rlpilot.viz.blueprint import STYLE, default_blueprint
+from rlpilot.viz import sinks as _sinks
+from rlpilot.viz.blueprint import STYLE, default_blueprint, obs_style
+from rlpilot.viz.series import SeriesGroup, as_array
 from rlpilot.viz.viewer import host_port, port_open, spawn_viewer
 
 log = logging.getLogger(__name__)
@@ -36,28 +41,6 @@ _LEVELS = {
     "warning": "WARN", "error": "ERROR", "critical": "CRITICAL", "alert": "CRITICAL",
     "emergency": "CRITICAL",
 }
-
-
-class _Group:
-    """Buffered scalar series that share their times (one TimeColumn per flush)."""
-
-    __slots__ = ("paths", "times", "values")
-
-    def __init__(self, *paths: str) -> None:
-        self.paths = paths
-        self.times: list[float] = []
-        self.values: tuple[list[float], ...] = tuple([] for _ in paths)
-
-    def send(self, stream: rr.RecordingStream) -> None:
-        if not self.times:
-            return
-        ns = np.asarray(self.times, dtype=np.float64) * 1e9
-        tcol = rr.TimeColumn(_v.TIMELINE, duration=np.rint(ns).astype(np.int64).view("m8[ns]"))
-        for path, vals in zip(self.paths, self.values):
-            stream.send_columns(path, indexes=[tcol],
-                                columns=rr.Scalars.columns(scalars=np.asarray(vals, np.float64)))
-        self.times = []
-        self.values = tuple([] for _ in self.paths)
 
 
 class Recorder:
@@ -75,16 +58,22 @@ class Recorder:
         self.viewer_urls: tuple[str, ...] = ()  # the live viewers streamed to (children connect)
         self.batch_calls = int(batch_calls)
         self.batch_wall_s = float(batch_wall_s)
-        self._sim = _Group(_v.SIM_THETA, _v.SIM_Q, _v.SIM_ELEVATOR)
-        self._gust = _Group(_v.SIM_GUST)
-        self._ap = _Group(_v.AP_THETA_GOAL, _v.AP_ELEVATOR_CMD)
-        self._raw = _Group(_v.AP_POLICY_RAW)
-        self._lat = _Group(_v.AP_LATENCY)
-        self._groups = (self._sim, self._gust, self._ap, self._raw, self._lat)
+        self._sim = SeriesGroup(_v.SIM_THETA, _v.SIM_Q, _v.SIM_ELEVATOR)
+        self._gust = SeriesGroup(_v.SIM_GUST)
+        self._ap = SeriesGroup(_v.AP_THETA_GOAL, _v.AP_ELEVATOR_CMD)
+        self._meas = SeriesGroup(_v.AP_THETA_MEAS, _v.AP_Q_MEAS, _v.AP_TRACKING_ERROR)
+        self._state = SeriesGroup(_v.AP_MODE_NUMBER, _v.AP_ARMED)
+        self._raw = SeriesGroup(_v.AP_POLICY_RAW)
+        self._lat = SeriesGroup(_v.AP_LATENCY)
+        self._obs: SeriesGroup | None = None  # the policy's inputs, named by set_obs_names
+        self._groups: list[SeriesGroup] = [self._sim, self._gust, self._ap, self._meas,
+                                           self._state, self._raw, self._lat]
         self._pending = 0
         self._last_flush = time.monotonic()
         self._mode: str | None = None
         self._closed = False
+        self.send_blueprints = True  # False: another process sends the layout
+        self._blueprint_sent = False
         self._log_styling()
         atexit.register(self.close)
 
@@ -131,11 +120,12 @@ class Recorder:
         if not sinks:
             stream.disconnect()
             return None
-        stream.set_sinks(*sinks, default_blueprint=default_blueprint() if send_blueprint else None)
+        stream.set_sinks(*sinks)  # the layout follows: set_layout, else the first flush
         # live: hand frames over every 0.1 s; file only: every 1 s (each hand-over wakes
         # rerun's threads, which a busy small machine shows as decision-latency outliers)
         rec = cls(stream, role=role, sinks=names, batch_wall_s=0.1 if urls else 1.0)
         rec.viewer_urls = tuple(urls)
+        rec.send_blueprints = bool(send_blueprint)
         log.info("rerun: %s logging recording %s (%s) to %s", role, rid, application_id,
                  ", ".join(names))
         return rec
@@ -146,16 +136,48 @@ class Recorder:
 
     def _log_styling(self) -> None:
         for path, (name, color, width) in STYLE.items():
-            self.stream.log(path, rr.SeriesLines(names=name, colors=[color], widths=width),
-                            static=True)
+            self.log_style(path, name, color, width)
+
+    def log_style(self, path: str, name: str, color: tuple[int, int, int], width: float) -> None:
+        """A series' legend name, colour and width (static)."""
+        self.stream.log(path, rr.SeriesLines(names=name, colors=[color], widths=width), static=True)
+
+    # -- layout ------------------------------------------------------------------------------
+    def set_layout(self, *, gusts: bool = False, policy: bool = True, figures: bool = False) -> None:
+        """Send the default layout with the panels this flight has (no empty ones): the gust
+        panel with ``gusts``, the policy's inputs and raw output with ``policy``, the
+        step-response table with ``figures``. A process knows its own side; for the other
+        it assumes the other process's default (the sitl flies no gusts, the autopilot a
+        policy). Nothing is sent where another process sends the layout (--rerun-no-blueprint)."""
+        self.send_blueprint(default_blueprint(gusts=gusts, policy=policy, figures=figures))
+
+    def send_blueprint(self, blueprint: Any) -> None:
+        """Send ``blueprint`` as the active and default layout (unless blueprints are off)."""
+        self._blueprint_sent = True
+        if self.send_blueprints:
+            self.stream.send_blueprint(blueprint, make_active=True, make_default=True)
+
+    def set_obs_names(self, names: Sequence[str]) -> None:
+        """Name the policy's inputs: one series ``autopilot/policy_obs/<name>`` each."""
+        if self._obs is not None and self._obs.paths == tuple(_v.policy_obs_path(n) for n in names):
+            return
+        if self._obs is not None:
+            self._obs.send(self.stream)
+            self._groups.remove(self._obs)
+        self._obs = SeriesGroup(*(_v.policy_obs_path(n) for n in names))
+        self._groups.append(self._obs)
+        for i, n in enumerate(names):
+            self.log_style(_v.policy_obs_path(n), *obs_style(n, i))
 
     # -- per frame ---------------------------------------------------------------------------
     def log_sim(self, t_s: float, theta_rad: float, q_rad_s: float, elevator_rad: float,
                 alpha_gust_rad: float | None = None) -> None:
         """The simulator's truth at frame time ``t_s``: pitch, pitch rate, servo position, gust."""
         t = float(t_s)
+        w = time.time()
         g = self._sim
         g.times.append(t)
+        g.walls.append(w)
         th, qq, el = g.values
         th.append(float(theta_rad) * _RAD2DEG)
         qq.append(float(q_rad_s) * _RAD2DEG)
@@ -163,112 +185,127 @@ class Recorder:
         if alpha_gust_rad is not None:
             g = self._gust
             g.times.append(t)
+            g.walls.append(w)
             g.values[0].append(float(alpha_gust_rad) * _RAD2DEG)
         self._tick()
 
     def log_autopilot(self, t_s: float, theta_goal_rad: float, elevator_cmd_rad: float,
                       policy_raw: float | Sequence[float] | None, latency_ms: float | None,
-                      mode: str | None) -> None:
-        """One decision: goal, command after limits, raw policy output, latency, mode.
+                      mode: str | None, *, theta_rad: float | None = None,
+                      q_rad_s: float | None = None, armed: bool | None = None,
+                      obs: Any = None, mode_number: float | None = None) -> None:
+        """One decision: goal, command after limits, raw policy output, latency, mode; and,
+        where given, the θ/q received (with the tracking error θ_goal − θ), the arming
+        state, the policy's observation and the mode's number.
 
-        ``policy_raw`` None (a classical controller) and ``latency_ms`` None are skipped;
-        ``mode`` is logged as text when it changes.
+        ``policy_raw`` None (a classical controller), ``latency_ms`` None and ``obs`` None
+        (no policy flies) are skipped; ``mode`` (with ", disarmed" when ``armed`` is False)
+        is logged as text when it changes. ``mode_number`` defaults to
+        :data:`rlpilot.viz.MODE_NUMBERS` of ``mode``.
         """
         t = float(t_s)
+        w = time.time()
         g = self._ap
         g.times.append(t)
-        g.values[0].append(float(theta_goal_rad) * _RAD2DEG)
+        g.walls.append(w)
+        goal = float(theta_goal_rad)
+        g.values[0].append(goal * _RAD2DEG)
         g.values[1].append(float(elevator_cmd_rad) * _RAD2DEG)
+        if theta_rad is not None:
+            g = self._meas
+            g.times.append(t)
+            g.walls.append(w)
+            th = float(theta_rad)
+            a, b, c = g.values
+            a.append(th * _RAD2DEG)
+            b.append(float(q_rad_s) * _RAD2DEG if q_rad_s is not None else math.nan)
+            c.append((goal - th) * _RAD2DEG)
+        if mode_number is None and mode is not None:
+            mode_number = _v.MODE_NUMBERS.get(mode)
+        if mode_number is not None or armed is not None:
+            g = self._state
+            g.times.append(t)
+            g.walls.append(w)
+            g.values[0].append(math.nan if mode_number is None else float(mode_number))
+            g.values[1].append(math.nan if armed is None else float(bool(armed)))
         if policy_raw is not None:
             if not isinstance(policy_raw, (float, int)):
                 policy_raw = _first(policy_raw)
             g = self._raw
             g.times.append(t)
+            g.walls.append(w)
             g.values[0].append(float(policy_raw))
+        if obs is not None:
+            vals = obs.tolist() if hasattr(obs, "tolist") else list(obs)
+            g = self._obs
+            if g is None or len(g.paths) != len(vals):
+                self.set_obs_names([f"obs{i}" for i in range(len(vals))])
+                g = self._obs
+            g.times.append(t)
+            g.walls.append(w)
+            for lst, x in zip(g.values, vals):
+                lst.append(x)
         if latency_ms is not None:
             g = self._lat
             g.times.append(t)
+            g.walls.append(w)
             g.values[0].append(float(latency_ms))
-        if mode is not None and mode != self._mode:
-            self._mode = mode
-            self.stream.set_time(_v.TIMELINE, duration=t)
-            self.stream.log(_v.AP_MODE, rr.TextLog(str(mode), level="INFO"))
+        if mode is not None:
+            label = mode if armed is None or armed else f"{mode}, disarmed"
+            if label != self._mode:
+                self._mode = label
+                self._set_times(t, w)
+                self.stream.log(_v.AP_MODE, rr.TextLog(str(label), level="INFO"))
         self._tick()
+
+    def _set_times(self, t_s: float, wall_s: float | None = None) -> None:
+        self.stream.set_time(_v.TIMELINE, duration=float(t_s))
+        self.stream.set_time(_v.WALL_TIMELINE, timestamp=time.time() if wall_s is None else wall_s)
 
     # -- whole traces at once (eval, demo: the flight is already in arrays) ---------------
     def log_sim_trace(self, t_s: Any, theta_rad: Any, q_rad_s: Any, elevator_rad: Any,
                       alpha_gust_rad: Any = None) -> None:
         """``log_sim`` for whole arrays (same length, or scalars); sent at once."""
         t = np.asarray(t_s, dtype=np.float64).ravel()
-        cols = [_as_array(x, len(t)) * _RAD2DEG for x in (theta_rad, q_rad_s, elevator_rad)]
-        gust = None if alpha_gust_rad is None else _as_array(alpha_gust_rad, len(t)) * _RAD2DEG
-        self._extend(self._sim, t, cols)
+        cols = [as_array(x, len(t)) * _RAD2DEG for x in (theta_rad, q_rad_s, elevator_rad)]
+        gust = None if alpha_gust_rad is None else as_array(alpha_gust_rad, len(t)) * _RAD2DEG
+        self._sim.extend(t, cols)
         if gust is not None:
-            self._extend(self._gust, t, [gust])
+            self._gust.extend(t, [gust])
         self.flush_buffers()
 
     def log_autopilot_trace(self, t_s: Any, theta_goal_rad: Any, elevator_cmd_rad: Any,
                             policy_raw: Any = None, latency_ms: Any = None) -> None:
         """``log_autopilot`` for whole arrays (no mode: use ``log_event``); sent at once."""
         t = np.asarray(t_s, dtype=np.float64).ravel()
-        cols = [_as_array(x, len(t)) * _RAD2DEG for x in (theta_goal_rad, elevator_cmd_rad)]
-        raw = None if policy_raw is None else _as_array(policy_raw, len(t))
-        lat = None if latency_ms is None else _as_array(latency_ms, len(t))
-        self._extend(self._ap, t, cols)
+        cols = [as_array(x, len(t)) * _RAD2DEG for x in (theta_goal_rad, elevator_cmd_rad)]
+        raw = None if policy_raw is None else as_array(policy_raw, len(t))
+        lat = None if latency_ms is None else as_array(latency_ms, len(t))
+        self._ap.extend(t, cols)
         if raw is not None:
-            self._extend(self._raw, t, [raw])
+            self._raw.extend(t, [raw])
         if lat is not None:
-            self._extend(self._lat, t, [lat])
+            self._lat.extend(t, [lat])
         self.flush_buffers()
-
-    @staticmethod
-    def _extend(g: _Group, t: np.ndarray, cols: list[np.ndarray]) -> None:
-        g.times.extend(t.tolist())
-        for vals, c in zip(g.values, cols):
-            vals.extend(c.tolist())
 
     # -- adapters for the processes' per-frame hooks (duck-typed: viz imports neither) ------
     def sim_frame_sink(self, gusts: bool) -> Callable[[Any], None]:
-        """A callable for ``Simulator.frame_sinks``: logs a frame object with ``t_s``,
-        ``theta_rad``, ``q_rad_s``, ``elevator_rad`` (servo) and ``alpha_gust_rad``; the gust
-        only when ``gusts`` is on."""
-        log_sim = self.log_sim
-
-        if gusts:
-            def sink(f: Any) -> None:
-                log_sim(f.t_s, f.theta_rad, f.q_rad_s, f.elevator_rad, f.alpha_gust_rad)
-        else:
-            def sink(f: Any) -> None:
-                log_sim(f.t_s, f.theta_rad, f.q_rad_s, f.elevator_rad)
-        return sink
+        """A callable for ``Simulator.frame_sinks`` (:func:`rlpilot.viz.sinks.sim_frame_sink`)."""
+        return _sinks.sim_frame_sink(self, gusts)
 
     def autopilot_frame_sink(self, *, policy_modes: Iterable[str] | None = None,
-                             mode_labels: Mapping[str, str] | None = None
-                             ) -> Callable[[Any], None]:
-        """A callable for ``AutopilotService.frame_sinks``: logs a frame object with ``t_s``,
-        ``theta_goal_rad``, ``elevator_cmd_rad`` (after limits), ``policy_raw``, ``latency_ms``
-        and ``mode``.
+                             mode_labels: Mapping[str, str] | None = None,
+                             obs_names: Sequence[str] | None = None) -> Callable[[Any], None]:
+        """A callable for ``AutopilotService.frame_sinks``
+        (:func:`rlpilot.viz.sinks.autopilot_frame_sink`)."""
+        return _sinks.autopilot_frame_sink(self, policy_modes=policy_modes,
+                                           mode_labels=mode_labels, obs_names=obs_names)
 
-        ``policy_modes``: the modes in which ``policy_raw`` is the actor's output and is
-        logged (e.g. ``{"GUIDED"}`` when a policy flies, ``()`` for PID/LQR, whose raw value
-        is a command in rad); None logs it always. ``mode_labels`` maps a mode to the text
-        logged on ``autopilot/mode`` (e.g. ``{"GUIDED": "GUIDED: policy ddpg.pt"}``).
-        """
-        log_ap = self.log_autopilot
-        raw_modes = None if policy_modes is None else frozenset(policy_modes)
-        labels = dict(mode_labels or {})
+    def eval_overlay(self, controllers: Sequence[str]) -> Any:
+        """eval's overlay (:class:`rlpilot.viz.overlay.EvalOverlay`): sends its layout."""
+        from rlpilot.viz.overlay import EvalOverlay
 
-        if raw_modes is None and not labels:
-            def sink(f: Any) -> None:
-                log_ap(f.t_s, f.theta_goal_rad, f.elevator_cmd_rad, f.policy_raw, f.latency_ms,
-                       f.mode)
-        else:
-            def sink(f: Any) -> None:
-                mode = f.mode
-                raw = f.policy_raw if raw_modes is None or mode in raw_modes else None
-                log_ap(f.t_s, f.theta_goal_rad, f.elevator_cmd_rad, raw, f.latency_ms,
-                       labels.get(mode, mode))
-        return sink
+        return EvalOverlay(self, controllers)
 
     def event_sink(self) -> Callable[[float, str, str], None]:
         """A callable ``(t_s, text, severity)`` for event hooks (failsafes, STATUSTEXT);
@@ -291,29 +328,31 @@ class Recorder:
         lvl = _LEVELS.get(str(level).lower())
         if lvl is None:
             raise ValueError(f"expected level in {sorted(_LEVELS)}, got {level!r}")
-        self.stream.set_time(_v.TIMELINE, duration=float(t_s))
+        self._set_times(t_s)
         self.stream.log(f"{_v.EVENTS}/{self.role}", rr.TextLog(str(text), level=lvl))
 
     def log_figures(self, table: Mapping[str, Any] | Iterable[Mapping[str, Any]], *,
-                    title: str = "Step response", t_s: float | None = None) -> None:
+                    title: str = "Step response", t_s: float | None = None,
+                    path: str = _v.FIGURES) -> None:
         """The step-response figures of eval/demo as a markdown table (``figures/step_response``).
 
         ``table``: rows (an iterable of dicts with the same keys), a dict of columns
         (``{"overshoot_pct": [..], ...}``), or a dict of rows (``{"0→3°": {...}, ...}``).
-        Static unless ``t_s`` is given.
+        Static unless ``t_s`` is given; ``path`` e.g. ``figures/step_response/<controller>``.
         """
         md = f"# {title}\n\n" + to_markdown(table)
         if t_s is None:
-            self.stream.log(_v.FIGURES, rr.TextDocument(md, media_type="text/markdown"),
-                            static=True)
+            self.stream.log(path, rr.TextDocument(md, media_type="text/markdown"), static=True)
         else:
-            self.stream.set_time(_v.TIMELINE, duration=float(t_s))
-            self.stream.log(_v.FIGURES, rr.TextDocument(md, media_type="text/markdown"))
+            self._set_times(t_s)
+            self.stream.log(path, rr.TextDocument(md, media_type="text/markdown"))
 
     def flush_buffers(self) -> None:
         """Hand the buffered frames to rerun (non-blocking: rerun encodes in the background)."""
         self._pending = 0
         self._last_flush = time.monotonic()
+        if not self._blueprint_sent:
+            self.set_layout()
         for g in self._groups:
             g.send(self.stream)
 
@@ -340,15 +379,6 @@ class Recorder:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
-def _as_array(x: Any, n: int) -> np.ndarray:
-    a = np.asarray(x, dtype=np.float64).ravel()
-    if a.size == 1 and n != 1:
-        a = np.full(n, float(a[0]))
-    if a.size != n:
-        raise ValueError(f"expected {n} values (one per time), got {a.size}")
-    return a
 
 
 def _first(x: Any) -> float:
