@@ -73,7 +73,7 @@ def small_policy(path: Path) -> Path:
 def test_lockstep_flight_is_one_recording_frame_for_frame(procs, gs, tmp_path):
     from rerun.chunk import RrdReader
 
-    from rlpilot.viz.reader import recordings_in
+    from rlpilot.viz.reader import blueprint_views, recordings_in
 
     rid = f"e2e-{uuid.uuid4()}"
     port = free_port()
@@ -88,7 +88,7 @@ def test_lockstep_flight_is_one_recording_frame_for_frame(procs, gs, tmp_path):
     assert res.status == "ok", procs.logs()
     sim = procs.start("sitl", "sitl", "--autopilot", f"udpout:127.0.0.1:{port}", "--speedup", "0",
                       "--duration", "3", "--initial-pitch-deg", "1", "--gusts", "light",
-                      "--seed", "7", "--stall-timeout-s", "10", "--trace", str(tmp_path / "sim.npz"),
+                      "--noise", "low", "--seed", "7", "--stall-timeout-s", "10", "--trace", str(tmp_path / "sim.npz"),
                       "--rerun-save", str(sim_rrd), "--recording-id", rid)
     assert sim.wait(60) == 0, procs.logs()
     # the autopilot sees the simulator go: its attitude-loss failsafe (0.5 s) is an event
@@ -106,7 +106,12 @@ def test_lockstep_flight_is_one_recording_frame_for_frame(procs, gs, tmp_path):
     reader = RrdReader(merged)
     assert reader.blueprints(), "the default blueprint travels with the recording"
     timelines = {tuple(c.timeline_names) for c in reader.stream() if not c.is_static}
-    assert timelines == {("sim_time",)}
+    assert timelines == {("sim_time", "wall_time")}  # every frame and text on both
+    # each process sent the layout of its side: the sitl's has the gust panel (gusts fly)
+    sim_views, ap_views = blueprint_views(sim_rrd), blueprint_views(ap_rrd)
+    assert len(sim_views) == len(ap_views) == 1
+    assert "Gust angle of attack (deg)" in sim_views[0]
+    assert {"Policy inputs (observation, GUIDED)", "Policy raw output (-1…1)"} <= set(ap_views[0])
 
     d = viz.read_recording(merged)
     assert {viz.SIM_THETA, viz.SIM_Q, viz.SIM_ELEVATOR, viz.SIM_GUST, viz.AP_THETA_GOAL,
@@ -138,6 +143,40 @@ def test_lockstep_flight_is_one_recording_frame_for_frame(procs, gs, tmp_path):
     assert np.ptp(d[viz.AP_POLICY_RAW][1]) > 0 and np.all(np.abs(d[viz.AP_POLICY_RAW][1]) <= 1)
     assert d[viz.AP_MODE][1] == [f"GUIDED: policy {policy}"]
 
+    # what the autopilot received (noise on: not the truth) and the tracking error
+    t_sim = d[viz.SIM_THETA][0]
+    for ent, col in [(viz.AP_THETA_MEAS, "theta_rad"), (viz.AP_Q_MEAS, "q_rad_s")]:
+        np.testing.assert_array_equal(d[ent][0], t_sim, err_msg=ent)
+        np.testing.assert_allclose(d[ent][1], at[col] * DEG, rtol=1e-12, atol=1e-15, err_msg=ent)
+    np.testing.assert_allclose(d[viz.AP_THETA_MEAS][1], st["theta_meas_rad"] * DEG, rtol=1e-6,
+                               atol=1e-6)  # ATTITUDE carries float32
+    assert np.max(np.abs(d[viz.AP_THETA_MEAS][1] - d[viz.SIM_THETA][1])) > 1e-3  # noise
+    np.testing.assert_allclose(d[viz.AP_TRACKING_ERROR][1], (at["theta_goal_rad"] - at["theta_rad"]) * DEG,
+                               rtol=1e-9, atol=1e-12)
+    np.testing.assert_array_equal(d[viz.AP_MODE_NUMBER][1], 15.0)  # GUIDED, armed, throughout
+    np.testing.assert_array_equal(d[viz.AP_ARMED][1], 1.0)
+    # the policy's inputs: one series per component, equal to its observer replayed on the trace
+    from rlpilot.autopilot.observation import ObservationSpec, Observer
+    from rlpilot.sim.dynamics import PlantParams, trim_elevator
+
+    spec = ObservationSpec()
+    obs_obs = Observer(spec, 0.02)
+    prev = float(trim_elevator(at["theta_rad"][0], PlantParams.from_config()))
+    want = []
+    for th, q, goal, cmd in zip(at["theta_rad"], at["q_rad_s"], at["theta_goal_rad"], at["elevator_cmd_rad"]):
+        want.append(obs_obs.observe(th, q, goal, prev))
+        prev = cmd
+    want = np.array(want, dtype=np.float64)
+    for i, name in enumerate(spec.names):
+        t, v = d[viz.policy_obs_path(name)]
+        np.testing.assert_array_equal(t, t_sim, err_msg=name)
+        np.testing.assert_allclose(v, want[:, i], rtol=1e-6, atol=1e-7, err_msg=name)
+    # the wall clock of each frame: increasing, and within the flight
+    wall = viz.read_recording(merged, timeline=viz.WALL_TIMELINE)
+    for ent in (viz.SIM_THETA, viz.AP_THETA_MEAS):
+        w = wall[ent][0]
+        assert len(w) == n and np.all(np.diff(w) >= 0) and w[0] > 1.7e9, ent
+
     ev_ap = d["events/autopilot"][1]
     assert any(e.startswith("autopilot: flying policy") for e in ev_ap), ev_ap
     assert "pitch target 3.00 deg" in ev_ap
@@ -150,7 +189,7 @@ def test_demo_rerun_save_with_headless_spawn_is_one_recording(tmp_path):
     """``demo --rerun-spawn --rerun-save`` where no viewer can start: one line, the flight
     goes on, and the file holds both processes (and demo's events and table) in one
     recording."""
-    from rlpilot.viz.reader import recordings_in
+    from rlpilot.viz.reader import blueprint_views, recordings_in
 
     viewer_was_up = _tcp_open(viz.DEFAULT_VIEWER_PORT)
     rrd = tmp_path / "demo.rrd"
@@ -178,6 +217,13 @@ def test_demo_rerun_save_with_headless_spawn_is_one_recording(tmp_path):
             viz.AP_LATENCY, viz.AP_MODE, viz.FIGURES, "events/sitl", "events/autopilot",
             "events/demo"} <= set(d), sorted(d)
     assert viz.SIM_GUST not in d and viz.AP_POLICY_RAW not in d  # no gusts; LQR has no raw
+    assert not any(k.startswith(viz.AP_POLICY_OBS) for k in d)  # and no policy inputs
+    np.testing.assert_array_equal(d[viz.AP_MODE_NUMBER][1], 5.0)  # FBWA: the LQR flies
+    # one layout, demo's (the children send none): no gust panel, no policy panels
+    (views,) = blueprint_views(rrd)
+    assert "Gust angle of attack (deg)" not in views and not any("Policy" in v for v in views)
+    assert {"Tracking error θ goal − θ (deg)", "Mode (0 MANUAL, 5 FBWA, 15 GUIDED)",
+            "Armed (1) / disarmed (0)", "Step response"} <= set(views)
     st = read_trace(out / "sitl.npz")
     np.testing.assert_allclose(d[viz.SIM_THETA][1], st["theta_rad"] * DEG, rtol=1e-12, atol=1e-15)
     np.testing.assert_array_equal(d[viz.AP_THETA_GOAL][0], d[viz.SIM_THETA][0])
@@ -187,6 +233,100 @@ def test_demo_rerun_save_with_headless_spawn_is_one_recording(tmp_path):
     assert "demo: set-pitch 3 deg -> ok" in ev, ev
     (fig,) = d[viz.FIGURES][1]
     assert "Step response over MAVLink: lqr" in fig and "+0.0 → +3.0" in fig and "| ok |" in fig
+
+
+def test_make_demo_recording_holds_what_a_pilot_sees(tmp_path):
+    """``rlpilot demo --rerun-save`` as ``make demo`` runs it (the shipped policy, the default
+    steps; only paced faster): the merged recording holds the tracking error, θ/q as
+    received beside the truth, the policy's inputs (the shipped policy's names) and raw
+    output, mode and arming as series, the wall clock; its one layout has the policy panels
+    and no gust panel (no gusts fly)."""
+    from rlpilot.autopilot.policy_file import load_policy, shipped_policy
+    from rlpilot.viz.reader import blueprint_views, recordings_in, timelines_in
+
+    rrd, out = tmp_path / "demo.rrd", tmp_path / "out"
+    res = subprocess.run(RL + ["demo", "--rerun-save", str(rrd), "--out", str(out), "--speedup", "20"],
+                         capture_output=True, text=True, timeout=180, env=ENV)
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert len(recordings_in(rrd)) == 1
+    d = viz.read_recording(rrd)
+    names = load_policy(shipped_policy()).obs_spec.names
+    new = {viz.AP_THETA_MEAS, viz.AP_Q_MEAS, viz.AP_TRACKING_ERROR, viz.AP_MODE_NUMBER, viz.AP_ARMED,
+           viz.AP_POLICY_RAW, *(viz.policy_obs_path(n) for n in names)}
+    assert new <= set(d), sorted(new - set(d))
+    st, at = read_trace(out / "sitl.npz"), read_trace(out / "autopilot.npz")
+    t = d[viz.SIM_THETA][0]
+    assert len(t) == len(st["t_s"]) > 20 * 50 - 5  # 5 targets, 4 s each
+    for ent in new:
+        np.testing.assert_array_equal(d[ent][0], t, err_msg=ent)  # every frame: GUIDED throughout
+    np.testing.assert_allclose(d[viz.AP_THETA_MEAS][1], d[viz.SIM_THETA][1], atol=1e-5)  # no noise
+    np.testing.assert_allclose(d[viz.AP_TRACKING_ERROR][1],
+                               d[viz.AP_THETA_GOAL][1] - d[viz.AP_THETA_MEAS][1], atol=1e-9)
+    assert np.max(np.abs(d[viz.AP_TRACKING_ERROR][1])) > 5.0  # the steps show (−5 → 6°)
+    np.testing.assert_array_equal(d[viz.AP_MODE_NUMBER][1], 15.0)
+    np.testing.assert_array_equal(d[viz.AP_ARMED][1], 1.0)
+    np.testing.assert_allclose(d[viz.AP_POLICY_RAW][1], at["policy_raw"], rtol=1e-12)
+    assert timelines_in(rrd) == {"sim_time", "wall_time"}
+    (views,) = blueprint_views(rrd)
+    assert {"Policy inputs (observation, GUIDED)", "Policy raw output (-1…1)", "Step response"} <= set(views)
+    assert "Gust angle of attack (deg)" not in views
+
+
+def test_policy_inputs_only_while_the_policy_flies(procs, gs, tmp_path):
+    """A real flight GUIDED → FBWA → GUIDED → disarmed → armed (commands from a ground
+    station): the mode and arming series follow, and the policy's inputs and raw output are
+    in exactly the frames flown by the policy (GUIDED and armed)."""
+    from rlpilot.link import messages as wire
+
+    port = free_port()
+    ap_rrd = tmp_path / "autopilot.rrd"
+    ap = procs.start("autopilot", "autopilot", "--sim", f"udpin:127.0.0.1:{port}",
+                     "--gcs", f"udpout:127.0.0.1:{gs.link.endpoint.local[1]}", "--run-time-s", "120",
+                     "--trace", str(tmp_path / "ap.npz"), "--rerun-save", str(ap_rrd))
+    gs.wait_heartbeat(30.0)
+    sim = procs.start("sitl", "sitl", "--autopilot", f"udpout:127.0.0.1:{port}", "--speedup", "2",
+                      "--duration", "4", "--stall-timeout-s", "10")
+    plan = [(0.5, gs.enc.set_mode(5), "mode FBWA"), (1.2, gs.enc.set_mode(15), "mode GUIDED"),
+            (1.9, gs.enc.command_long(wire.MAV_CMD_COMPONENT_ARM_DISARM, (0,)), "disarmed"),
+            (2.6, gs.enc.command_long(wire.MAV_CMD_COMPONENT_ARM_DISARM, (1,)), "armed")]
+    for at_s, msg, said in plan:
+        _wait_sim_time(gs, at_s)
+        gs.send(msg)
+        _wait_text(gs, said)
+    assert sim.wait(60) == 0, procs.logs()
+    assert procs.stop(ap) == 0, procs.logs()
+    d = viz.read_recording(ap_rrd)
+    at = read_trace(tmp_path / "ap.npz")
+    t, mode = d[viz.AP_MODE_NUMBER]
+    np.testing.assert_array_equal(mode, at["mode"])
+    np.testing.assert_array_equal(d[viz.AP_ARMED][1], at["armed"])
+    assert set(mode) == {5.0, 15.0} and set(d[viz.AP_ARMED][1]) == {0.0, 1.0}
+    flying = (mode == 15) & (d[viz.AP_ARMED][1] == 1)
+    assert 0 < flying.sum() < len(t)
+    for name in ("err_scaled", "q_scaled", "integral_scaled", "trim_rel_scaled", "goal_scaled"):
+        np.testing.assert_array_equal(d[viz.policy_obs_path(name)][0], t[flying], err_msg=name)
+    np.testing.assert_array_equal(d[viz.AP_POLICY_RAW][0], t[flying])
+    texts = d[viz.AP_MODE][1]
+    assert [x.split(":")[0].split(",")[0] for x in texts] == ["GUIDED", "FBWA", "GUIDED", "GUIDED", "GUIDED"]
+    assert texts[3].endswith(", disarmed") and not texts[4].endswith(", disarmed")
+
+
+def _wait_sim_time(gs, t_s: float) -> None:
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        for m in gs.poll(0.05):
+            if type(m).__name__ == "Attitude" and m.time_boot_ms >= t_s * 1000:
+                return
+    raise AssertionError(f"expected the flight at {t_s} s within 30 s")
+
+
+def _wait_text(gs, start: str) -> None:
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline:
+        for m in gs.poll(0.05):
+            if type(m).__name__ == "StatusText" and m.text.startswith(start):
+                return
+    raise AssertionError(f"expected STATUSTEXT {start!r} within 10 s")
 
 
 def test_bad_rerun_save_path_is_one_line_error(tmp_path):

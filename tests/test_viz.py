@@ -141,7 +141,8 @@ def test_saved_recording_reads_back_frame_for_frame(tmp_path):
     reader = RrdReader(path)
     assert reader.blueprints(), "the default blueprint travels with the recording"
     timelines = {tuple(c.timeline_names) for c in reader.stream() if not c.is_static}
-    assert ("sim_time",) in timelines and all(tl in ((), ("sim_time",)) for tl in timelines)
+    # every frame and every text on sim_time and, beside it, the wall clock
+    assert timelines == {("sim_time", "wall_time")}, timelines
 
     d = viz.read_recording(path)
     assert set(d) == {viz.SIM_THETA, viz.SIM_Q, viz.SIM_ELEVATOR, viz.SIM_GUST,
@@ -430,3 +431,140 @@ def test_markdown_named_rows():
 
     md = to_markdown({"0→3°": {"overshoot_pct": 1.0, "settling_s": float("nan")}})
     assert md.splitlines()[2] == "| 0→3° | 1 | – |"
+
+
+# --- what a pilot sees: measured θ/q, tracking error, mode/arming, the policy's inputs -------
+OBS_NAMES = ("err_scaled", "q_scaled", "integral_scaled", "trim_rel_scaled", "goal_scaled")
+
+
+def _ap_frame(k: int, mode: str, armed: bool, obs_on: bool):
+    from types import SimpleNamespace as NS
+
+    theta, q = 0.001 * k, 0.002 * k
+    obs = np.arange(5, dtype=np.float32) + k if obs_on else None
+    return NS(t_s=k * DT, theta_rad=theta, q_rad_s=q, theta_goal_rad=0.05, elevator_cmd_rad=0.03,
+              pwm_us=1500, policy_raw=0.01 * k, latency_ms=0.1, mode=mode, armed=armed, obs=obs)
+
+
+def test_autopilot_sink_logs_what_the_pilot_sees(tmp_path):
+    """θ/q as received, θ_goal − θ, the mode number and armed every frame; the policy's
+    inputs (one series per named component) and raw output only while it flies (GUIDED and
+    armed); the mode text on each change of mode or arming; wall_time beside sim_time."""
+    from rlpilot.viz.reader import timelines_in
+
+    path = tmp_path / "ap.rrd"
+    rec = viz.open_recording(_args("--rerun-save", str(path)), "autopilot")
+    sink = rec.autopilot_frame_sink(policy_modes=("GUIDED",),
+                                    mode_labels={"GUIDED": "GUIDED: policy p.pt", "FBWA": "FBWA: lqr"},
+                                    obs_names=OBS_NAMES)
+    # GUIDED 0-9, FBWA 10-19, MANUAL 20-24, GUIDED disarmed 25-29, GUIDED armed 30-39
+    plan = [("GUIDED", True)] * 10 + [("FBWA", True)] * 10 + [("MANUAL", True)] * 5 + \
+           [("GUIDED", False)] * 5 + [("GUIDED", True)] * 10
+    w0 = time.time()
+    for k, (mode, armed) in enumerate(plan):
+        sink(_ap_frame(k, mode, armed, obs_on=mode == "GUIDED" and armed))
+    w1 = time.time()
+    rec.close()
+    d = viz.read_recording(path)
+    k = np.arange(len(plan))
+    t = k * DT
+    for ent, want in [(viz.AP_THETA_MEAS, 0.001 * k * DEG), (viz.AP_Q_MEAS, 0.002 * k * DEG),
+                      (viz.AP_TRACKING_ERROR, (0.05 - 0.001 * k) * DEG),
+                      (viz.AP_MODE_NUMBER, [viz.MODE_NUMBERS[m] for m, _ in plan]),
+                      (viz.AP_ARMED, [float(a) for _, a in plan])]:
+        np.testing.assert_allclose(d[ent][0], t, atol=1e-9, err_msg=ent)
+        np.testing.assert_allclose(d[ent][1], want, rtol=1e-12, atol=1e-12, err_msg=ent)
+    flying = np.array([m == "GUIDED" and a for m, a in plan])
+    for i, name in enumerate(OBS_NAMES):
+        tt, v = d[viz.policy_obs_path(name)]
+        np.testing.assert_allclose(tt, t[flying], atol=1e-9, err_msg=name)
+        np.testing.assert_allclose(v, i + k[flying], err_msg=name)
+    np.testing.assert_allclose(d[viz.AP_POLICY_RAW][0], t[flying], atol=1e-9)
+    assert d[viz.AP_MODE][1] == ["GUIDED: policy p.pt", "FBWA: lqr", "MANUAL",
+                                 "GUIDED: policy p.pt, disarmed", "GUIDED: policy p.pt"]
+    np.testing.assert_allclose(d[viz.AP_MODE][0], [0.0, 0.2, 0.4, 0.5, 0.6], atol=1e-9)
+    assert timelines_in(path) == {"sim_time", "wall_time"}
+    wt, _ = viz.read_recording(path, timeline=viz.WALL_TIMELINE)[viz.AP_THETA_MEAS]
+    assert len(wt) == len(plan) and np.all(np.diff(wt) >= 0)
+    assert w0 - 1e-3 <= wt[0] and wt[-1] <= w1 + 1e-3  # the wall clock of each frame
+
+
+def test_mode_numbers_are_the_autopilots():
+    from rlpilot.autopilot.modes import NAMES
+
+    assert viz.MODE_NUMBERS == {name: num for num, name in NAMES.items()}
+
+
+# --- the layout: no empty panels ----------------------------------------------------------
+def _views(path) -> list[list[str]]:
+    from rlpilot.viz.reader import blueprint_views
+
+    return blueprint_views(path)
+
+
+PILOT_VIEWS = {"Pitch θ: truth, received, goal (deg)", "Tracking error θ goal − θ (deg)",
+               "Pitch rate q: truth, received (deg/s)", "Elevator: command vs servo (deg)",
+               "Mode (0 MANUAL, 5 FBWA, 15 GUIDED)", "Armed (1) / disarmed (0)",
+               "Decision latency (ms)", "Events and mode"}
+GUST_VIEW = "Gust angle of attack (deg)"
+POLICY_VIEWS = {"Policy inputs (observation, GUIDED)", "Policy raw output (-1…1)"}
+
+
+@pytest.mark.parametrize("layout, extra", [
+    ({}, POLICY_VIEWS),                                        # nobody said: the defaults
+    ({"gusts": True}, POLICY_VIEWS | {GUST_VIEW}),             # the sitl with gusts
+    ({"policy": False}, set()),                                # the autopilot flying the LQR
+    ({"gusts": True, "policy": False, "figures": True}, {GUST_VIEW, "Step response"}),
+])
+def test_layout_has_the_panels_the_flight_has(tmp_path, layout, extra):
+    path = tmp_path / "l.rrd"
+    rec = viz.open_recording(_args("--rerun-save", str(path)), "sitl")
+    if layout:
+        rec.set_layout(**layout)
+    rec.log_sim(0.0, 0.0, 0.0, 0.0)
+    rec.close()
+    (views,) = _views(path)  # exactly one layout in the file
+    assert set(views) == PILOT_VIEWS | extra and len(views) == len(set(views))
+
+
+def test_no_blueprint_flag_sends_no_layout(tmp_path):
+    path = tmp_path / "child.rrd"
+    a = _args("--rerun-save", str(path), "--rerun-no-blueprint")
+    rec = viz.open_recording(a, "autopilot")
+    rec.set_layout(policy=False)
+    rec.log_autopilot(0.0, 0.0, 0.0, None, None, "FBWA")
+    rec.close()
+    assert _views(path) == []
+    assert viz.AP_THETA_GOAL in viz.read_recording(path)
+    child = viz.rerun_args_for_child(_args("--rerun-save", "x.rrd"), save_path="/tmp/p.rrd",
+                                     blueprint=False)
+    assert child == ["--rerun-save", "/tmp/p.rrd", "--rerun-no-blueprint"]
+
+
+# --- eval: the controllers overlaid -------------------------------------------------------
+def test_eval_compare_overlays_the_controllers_in_one_recording(tmp_path, capsys):
+    from rlpilot.cli import main
+    from rlpilot.viz.reader import recordings_in
+
+    rrd = tmp_path / "eval.rrd"
+    assert main(["eval", "--compare", "pid", "lqr", "--no-plot", "--rerun-save", str(rrd)]) == 0
+    capsys.readouterr()
+    assert len(recordings_in(rrd)) == 1
+    d = viz.read_recording(rrd)
+    n_cases, n = 19, 301
+    tg, goal = d[viz.EVAL_THETA_GOAL]
+    assert len(tg) == n_cases * n  # the goal once, not once per controller
+    for c in ("pid", "lqr"):
+        for series in viz.EVAL_SERIES:
+            assert viz.eval_path(c, series) in d, (c, series)
+        t, th = d[viz.eval_path(c, "theta_deg")]
+        np.testing.assert_array_equal(t, tg)  # every controller on the same case times
+        np.testing.assert_allclose(d[viz.eval_path(c, "tracking_error_deg")][1], goal - th,
+                                   rtol=1e-12, atol=1e-12)
+        assert th[-1] == pytest.approx(goal[-1], abs=0.01)
+        assert f"{viz.FIGURES}/{c}" in d
+    assert not np.array_equal(d[viz.eval_path("pid", "theta_deg")][1],
+                              d[viz.eval_path("lqr", "theta_deg")][1])
+    assert not any(k.startswith(("sim/", "autopilot/")) for k in d)  # no one-after-another
+    (views,) = _views(rrd)
+    assert "Pitch θ: controllers and goal (deg)" in views

@@ -265,15 +265,16 @@ def check_save_path(path: str | os.PathLike[str]) -> str:
     return p
 
 
-def read_recording(path: str | os.PathLike[str]) -> dict[str, Any]:
+def read_recording(path: str | os.PathLike[str], **kwargs: Any) -> dict[str, Any]:
     """Read a saved .rrd back with rerun's own reader: ``{entity_path: (times_s, values)}``.
 
     Scalar entities give float arrays, text logs lists of str; times are ``sim_time`` in
-    seconds (static data gets time NaN). See :func:`rlpilot.viz.reader.read_recording`.
+    seconds (static data gets time NaN; ``timeline=WALL_TIMELINE``: seconds since the
+    epoch). See :func:`rlpilot.viz.reader.read_recording`.
     """
     from rlpilot.viz.reader import read_recording as _read
 
-    return _read(path)
+    return _read(path, **kwargs)
 
 
 def merge_recordings(paths: list[str | os.PathLike[str]], out_path: str | os.PathLike[str]) -> None:
