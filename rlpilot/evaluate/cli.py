@@ -54,9 +54,11 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     from rlpilot import viz
 
     viz.add_rerun_arguments(p)
-    p.epilog = ("With a --rerun-* flag the flights are also logged to Rerun, one after the other "
-                "on the sim_time timeline (each case shifted by its duration), with the "
-                "per-goal table under figures/step_response.")
+    p.epilog = ("With a --rerun-* flag the flights are also logged to Rerun, the controllers "
+                "overlaid (eval/<controller>/theta_deg, .../tracking_error_deg, .../elevator_deg, "
+                "the goal once as eval/theta_goal_deg), the cases one after the other on the "
+                "sim_time timeline, each controller's per-goal table under "
+                "figures/step_response/<controller>.")
 
 
 def _controllers(args: argparse.Namespace) -> list[str]:
@@ -88,25 +90,25 @@ def _build(spec: str, cfg):
         raise CliError(str(exc).splitlines()[0]) from None
 
 
-def _log_rerun(rec, label: str, scenario: str, results, summary: dict, t0: float) -> float:
-    """Log every case's trace one after the other from ``t0``; returns the next free time."""
-    import numpy as np
-
+def _log_rerun(rec, overlay, label: str, scenario: str, results, summary: dict, t0: float,
+               first: bool) -> float:
+    """Log every case's trace one after the other from ``t0`` (every controller from the
+    same ``t0``: overlaid); returns the next free time."""
     t = t0
     for r in results:
         tr = r.trace
         if tr is None:
             continue
-        rec.log_event(t, f"{label} {scenario}: theta_goal {r.goal_deg:g} deg ({r.case.label})")
-        rec.log_sim_trace(tr.t_s + t, tr.theta_rad, tr.q_rad_s, tr.elevator_rad)
-        raw = tr.raw if label not in ("pid", "pid_seed", "lqr") else None
-        rec.log_autopilot_trace(tr.t_s[:-1] + t, np.full(len(tr.command_rad), tr.theta_goal_rad),
-                                tr.command_rad, policy_raw=raw)
+        if first:
+            rec.log_event(t, f"{scenario}: theta_goal {r.goal_deg:g} deg ({r.case.label})")
+        overlay.log_case(label, tr.t_s + t, tr.theta_rad, tr.theta_goal_rad, tr.t_s[:-1] + t,
+                         tr.command_rad)
         t += float(tr.t_s[-1]) + 1.0
     rows = [{k: v for k, v in row.items() if k in ("goal_deg", "rise_time_s", "settling_time_s",
                                                     "overshoot_pct", "sse_deg", "elevator_tv_deg_s")}
             for row in summary["per_goal"]]
-    rec.log_figures(rows, title=f"Step response: {label}, {scenario}")
+    rec.log_figures(rows, title=f"Step response: {label}, {scenario}", path=overlay.figures_path(label),
+                    t_s=t0)  # at the scenario's start: the table follows the time cursor
     return t
 
 
@@ -147,18 +149,22 @@ def main(args: argparse.Namespace) -> int:
     except viz.RecordingError as exc:
         raise CliError(str(exc)) from None
     t_offset = 0.0
+    overlay = None if rec is None else rec.eval_overlay(
+        [spec if spec in ("pid", "pid_seed", "lqr") else Path(spec).stem for spec in specs])
     payload: dict = {"controllers": specs, "scenarios": {}, "plots": []}
     text: list[str] = []
     for sc in scenarios:
         by_ctl = {}
         summaries = []
+        sc_t0 = t_offset  # every controller flies the scenario's cases on the same times
         for spec, ctl in controllers:
             results = run_scenario(ctl, sc, cfg, keep_traces=not args.no_plot or rec is not None)
             label = spec if spec in ("pid", "pid_seed", "lqr") else Path(spec).stem
             by_ctl[label] = results
             summaries.append(summarise(results))
             if rec is not None:
-                t_offset = _log_rerun(rec, label, sc, results, summaries[-1], t_offset)
+                t_offset = max(t_offset, _log_rerun(rec, overlay, label, sc, results, summaries[-1],
+                                                    sc_t0, first=len(summaries) == 1))
             payload["scenarios"].setdefault(sc, {})[label] = report.results_json(results)
             # the policy quality bar of issue 3 (the baselines are measured against it too)
             bar = quality.describe(summaries[-1], results, sc)

@@ -46,6 +46,10 @@ class EvalOverlay:
             rec.log_style(_v.eval_path(n, "tracking_error_deg"), f"{c}: θ goal − θ", color, 1.5)
             rec.log_style(_v.eval_path(n, "elevator_deg"), f"{c}: elevator command", color, 1.5)
 
+    def figures_path(self, controller: str) -> str:
+        """Where ``controller``'s step-response table goes: ``figures/step_response/<name>``."""
+        return f"{_v.FIGURES}/{self.names.get(controller) or entity_name(controller)}"
+
     def log_case(self, controller: str, t_s: Any, theta_rad: Any, theta_goal_rad: float,
                  t_cmd_s: Any, elevator_cmd_rad: Any) -> None:
         """One flight of ``controller``: θ at ``t_s``, its command at ``t_cmd_s`` (sim_time
