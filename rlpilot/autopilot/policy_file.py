@@ -36,8 +36,9 @@ import numpy as np
 
 from rlpilot.autopilot.controllers import Measurement
 from rlpilot.autopilot.limits import ActionSpec, ElevatorLimits
-from rlpilot.autopilot.observation import ObservationSpec, Observer
-from rlpilot.autopilot.policy_meta import ACTIVATIONS, MAX_WIDTH, OUTPUTS, check_meta, parse_meta
+from rlpilot.autopilot.observation import LongObservationSpec, ObservationSpec, Observer
+from rlpilot.autopilot.policy_meta import (ACTION_DIMS, ACTIVATIONS, MAX_WIDTH, OUTPUTS, check_meta,
+                                           model_of, parse_meta)
 from rlpilot.autopilot.torch_archive import MAX_FILE_BYTES, ArchiveError, Tensor, read_torch_archive
 
 FORMAT = "rlpilot-policy"
@@ -138,13 +139,15 @@ def save_policy(path: str | Path, weights: list[tuple[np.ndarray, np.ndarray]],
 
 
 def load_policy(path: str | Path, expect_obs: ObservationSpec | None = None,
-                expect_limits: ElevatorLimits | None = None) -> Policy:
+                expect_limits: ElevatorLimits | None = None, expect_model: str | None = None) -> Policy:
     """Load and verify a policy file; any problem is a :class:`PolicyFileError` (one line).
 
     Reads the torch archive without torch (:mod:`rlpilot.autopilot.torch_archive`: size
     caps on disk and decompressed, an allow-list unpickler), checks the content hash, that
     every weight is finite and every meta value typed and in range. ``expect_obs`` and
-    ``expect_limits``, when given, must equal the policy's (the error shows both sides)."""
+    ``expect_limits``, when given, must equal the policy's (the error shows both sides).
+    ``expect_model`` (``pitch`` or ``longitudinal``), when given, refuses a policy of the
+    other model (a file without ``model`` is a pitch policy)."""
     p = Path(path)
     try:
         st = p.stat()
@@ -187,9 +190,12 @@ def load_policy(path: str | Path, expect_obs: ObservationSpec | None = None,
     try:
         meta = parse_meta(meta_text)
         check_meta(meta)
-        obs = ObservationSpec.from_dict(meta["observation"])
+        model = model_of(meta)
+        obs = (LongObservationSpec if model == "longitudinal" else ObservationSpec).from_dict(meta["observation"])
     except ValueError as exc:  # MetaError, or the spec's own checks
         raise PolicyFileError(f"{p}: {exc}") from None
+    if expect_model is not None and model != expect_model:
+        raise PolicyFileError(f"{p}: expected a {expect_model} policy, got a {model} policy")
     activations, output = list(meta["layers"]), meta["output"]
     weights = []
     in_dim = obs.size
@@ -202,8 +208,8 @@ def load_policy(path: str | Path, expect_obs: ObservationSpec | None = None,
                 f"{None if w is None else tuple(w.shape)} / {None if b is None else tuple(b.shape)}")
         weights.append((w, b))
         in_dim = w.shape[0]
-    if in_dim != 1:
-        raise PolicyFileError(f"{p}: expected a 1-dimensional action, got {in_dim}")
+    if in_dim != ACTION_DIMS[model]:
+        raise PolicyFileError(f"{p}: expected a {ACTION_DIMS[model]}-dimensional action ({model}), got {in_dim}")
     extra = sorted(set(tensors) - {f"{i}.{k}" for i in range(len(weights)) for k in ("weight", "bias")})
     if extra:
         raise PolicyFileError(f"{p}: expected one weight and bias per layer, got an extra tensor {extra[0]!r:.40}")

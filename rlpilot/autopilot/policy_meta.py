@@ -16,10 +16,15 @@ import math
 from typing import Any
 
 from rlpilot.autopilot.limits import ACTION_MODES
-from rlpilot.autopilot.observation import LAYOUTS
-from rlpilot.sim.aircraft import Actuator, ConfigError, Rule, Timing, rule_of
+from rlpilot.autopilot.observation import LAYOUTS, LONG_LAYOUTS
+from rlpilot.sim.aircraft import Actuator, ConfigError, Rule, Throttle, Timing, rule_of
 
 ACTIVATIONS = ("relu", "tanh", "none")
+#: What a policy file flies: ``pitch`` (the elevator; a file without ``model`` is one) or
+#: ``longitudinal`` (elevator and throttle: the ``long_*`` layouts, a ``throttle`` block).
+MODELS = ("pitch", "longitudinal")
+#: Outputs (actions) of each model's actor.
+ACTION_DIMS = {"pitch": 1, "longitudinal": 2}
 OUTPUTS = ("tanh", "clip")
 #: Most layers and widest layer an actor may have (the shipped ones: 3 layers, 300 wide).
 MAX_LAYERS = 16
@@ -47,6 +52,30 @@ OBSERVATION_RULES = {
 ACTION_RULES = {
     "limit_deg": rule_of(Actuator, "limit_deg"),
     "rate_limit_deg_s": rule_of(Actuator, "rate_limit_deg_s"),
+    "dt_s": rule_of(Timing, "dt_s"),
+}
+#: The longitudinal observation spec's numbers (LongObservationSpec): every one required.
+LONG_OBSERVATION_RULES = {
+    "err_scale_deg": Rule(lo=0.0, hi=90.0, lo_open=True),
+    "q_scale_deg_s": Rule(lo=0.0, hi=1000.0, lo_open=True),
+    "goal_scale_deg": Rule(lo=0.0, hi=90.0, lo_open=True),
+    "cmd_scale_deg": Rule(lo=0.0, hi=90.0, lo_open=True),
+    "int_max_deg_s": Rule(lo=0.0, hi=1000.0, lo_open=True),
+    "int_band_deg": Rule(lo=0.0, hi=90.0, lo_open=True),
+    "v_err_scale_m_s": Rule(lo=0.0, hi=100.0, lo_open=True),
+    "v_int_max_m_s_s": Rule(lo=0.0, hi=1000.0, lo_open=True),
+    "v_int_band_m_s": Rule(lo=0.0, hi=100.0, lo_open=True),
+    "throttle_scale": Rule(lo=0.0, hi=1.0, lo_open=True),
+    "v_goal_mid_m_s": Rule(lo=0.0, hi=500.0),
+    "v_goal_scale_m_s": Rule(lo=0.0, hi=500.0, lo_open=True),
+    "clip": Rule(lo=0.0, hi=1000.0, lo_open=True),
+}
+#: The throttle block (ThrottleLimits): a fraction of full throttle, the aircraft's rules
+#: for the rate and the period.
+THROTTLE_RULES = {
+    "low": Rule(lo=0.0, hi=1.0),
+    "high": Rule(lo=0.0, hi=1.0),
+    "rate_limit_per_s": rule_of(Throttle, "rate_limit_per_s"),
     "dt_s": rule_of(Timing, "dt_s"),
 }
 _ANGLE = Rule(lo=-90.0, hi=90.0)
@@ -128,6 +157,38 @@ def check_observation(obs: Any, where: str = "meta observation") -> None:
             raise MetaError(f"{where}.model: expected k > 0 and cm_de != 0, got k = {k}, cm_de = {cm_de}")
 
 
+def _exact_keys(block: Any, known: set[str], where: str) -> dict[str, Any]:
+    if not isinstance(block, dict):
+        raise MetaError(f"{where}: expected an object, got {_show(block)}")
+    if set(block) != known:
+        extra = sorted(set(block) - known) or sorted(known - set(block))
+        raise MetaError(f"{where}: expected the keys {', '.join(sorted(known))}, got "
+                        f"{', '.join(sorted(map(str, block)))[:160]} ({extra[0]!r:.40})")
+    return block
+
+
+def check_long_observation(obs: Any, where: str = "meta observation") -> None:
+    """A ``long_*`` layout with every number of LongObservationSpec, typed and in range."""
+    obs = _exact_keys(obs, set(LONG_OBSERVATION_RULES) | {"layout"}, where)
+    _str(obs["layout"], f"{where}.layout", tuple(LONG_LAYOUTS))
+    for key, rule in LONG_OBSERVATION_RULES.items():
+        _num(rule, obs[key], f"{where}.{key}")
+
+
+def check_throttle(block: Any, where: str = "meta throttle") -> None:
+    """The throttle limits block: low < high in 0..1, the rate limit and the period."""
+    block = _exact_keys(block, set(THROTTLE_RULES), where)
+    for key, rule in THROTTLE_RULES.items():
+        _num(rule, block[key], f"{where}.{key}")
+    if not block["low"] < block["high"]:
+        raise MetaError(f"{where}: expected low < high, got {block['low']!r} and {block['high']!r}")
+
+
+def model_of(meta: dict[str, Any]) -> str:
+    """The model a (checked) meta flies: ``pitch`` unless it says ``longitudinal``."""
+    return _str(meta.get("model", "pitch"), "meta model", MODELS)
+
+
 def check_action(action: Any, where: str = "meta action") -> None:
     if not isinstance(action, dict):
         raise MetaError(f"{where}: expected an object, got {_show(action)}")
@@ -168,8 +229,16 @@ def check_meta(meta: dict[str, Any]) -> None:
     for key in ("algo", "preset", "command", "weights", "task_hash"):
         if key in meta:
             _str(meta[key], f"meta {key}")
-    check_observation(meta.get("observation"))
-    check_action(meta.get("action"))
+    if model_of(meta) == "longitudinal":
+        check_long_observation(meta.get("observation"))
+        check_action(meta.get("action"))
+        check_throttle(meta.get("throttle"))
+        a, t = meta["action"]["dt_s"], meta["throttle"]["dt_s"]
+        if a != t:
+            raise MetaError(f"meta throttle.dt_s: expected the elevator's period {a!r}, got {t!r}")
+    else:
+        check_observation(meta.get("observation"))
+        check_action(meta.get("action"))
     if "task" in meta:
         check_task(meta["task"])
     if "timesteps" in meta:

@@ -129,7 +129,10 @@ def trace_segments(trace: LongTrace, case: LongCase, cfg: AircraftConfig | None 
         v_from = float(trace.airspeed_m_s[i0])
         bound = None
         if abs(vg - v_from) >= 0.05 and case.kind == "airspeed":
-            bound = float(speed_change_time_s(cfg, v_from, vg, tg))
+            try:
+                bound = float(speed_change_time_s(cfg, v_from, vg, tg))
+            except ValueError:  # a segment started where the engine cannot trim (a bad flight)
+                bound = None
         out.append(segment_metrics(trace.t_s[sl] - trace.t_s[i0], trace.theta_rad[sl],
                                    trace.airspeed_m_s[sl], trace.h_m[sl], trace.elevator_rad[sl],
                                    trace.throttle[sl], tg, vg, bound))

@@ -71,6 +71,12 @@ LONG_REWARD_PRESETS: dict[str, LongRewardSpec] = {
     "default": LongRewardSpec.parse(
         "abs_err:0.25,abs_v_err:0.1,quad_q:0.0005,action_sq:0.05,action_change:0.2,"
         "inside@0.1:0.3,v_inside@0.5:0.3"),
+    # training (rl/train_config.py, the longitudinal preset): the default plus the pitch
+    # default's second precision bonus (0.02 deg) and a tighter airspeed one (0.1 m/s), for
+    # the policy bar's SSE (0.05 deg, 0.2 m/s).
+    "train": LongRewardSpec.parse(
+        "abs_err:0.25,abs_v_err:0.1,quad_q:0.0005,action_sq:0.05,action_change:0.2,"
+        "inside@0.1:0.3,inside@0.02:0.3,v_inside@0.5:0.3,v_inside@0.1:0.3"),
     # quadratic errors only (an ablation).
     "quadratic": LongRewardSpec.parse("quad_err:0.1,quad_v_err:0.05,quad_q:0.0005,action_sq:0.05"),
 }
@@ -122,5 +128,45 @@ def long_reward(spec: LongRewardSpec, err: Number, v_err: Number, q: Number, act
             v = -(_abs(action[0] - action_prev[0]) + _abs(action[1] - action_prev[1]))
         else:  # throttle_change
             v = -_abs(throttle_cmd - throttle_prev)
+        total = total + w * v
+    return total
+
+
+_CODES = {b: i for i, b in enumerate(BLOCKS)}
+
+
+def long_reward_codes(spec: LongRewardSpec) -> tuple[tuple[int, float, float | None], ...]:
+    """``spec.terms`` with each block as its index in :data:`BLOCKS` (for :func:`long_reward_float`)."""
+    return tuple((_CODES[b], w, p) for b, w, p in spec.terms)
+
+
+def long_reward_float(codes: tuple, err: float, v_err: float, q: float, a_e: float, a_t: float,
+                      prev_e: float, prev_t: float, throttle_cmd: float, throttle_prev: float) -> float:
+    """:func:`long_reward` for one env (Python floats), the same arithmetic in the same order:
+    ``codes`` from :func:`long_reward_codes`, the actions as four floats."""
+    e = err * DEG
+    total = 0.0
+    for code, w, p in codes:
+        if code == 0:
+            v = -abs(e)
+        elif code == 1:
+            v = -(e * e)
+        elif code == 2:
+            v = -abs(v_err)
+        elif code == 3:
+            v = -(v_err * v_err)
+        elif code == 4:
+            qd = q * DEG
+            v = -(qd * qd)
+        elif code == 5:
+            v = 1.0 if abs(e) < p else 0.0
+        elif code == 6:
+            v = 1.0 if abs(v_err) < p else 0.0
+        elif code == 7:
+            v = -(a_e * a_e + a_t * a_t)
+        elif code == 8:
+            v = -(abs(a_e - prev_e) + abs(a_t - prev_t))
+        else:
+            v = -abs(throttle_cmd - throttle_prev)
         total = total + w * v
     return total

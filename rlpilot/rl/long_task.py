@@ -94,6 +94,16 @@ LONG_TASK_PRESETS: dict[str, LongTaskConfig] = {
     "default": LongTaskConfig(aero_pct=20.0, aero_corner_prob=0.25, lag_s_range=(0.0, 0.05), mass_pct=10.0,
                               thrust_pct=15.0, gust_prob=0.3, noise_prob=0.3),
     "default_nominal": LongTaskConfig(),
+    # what `rlpilot train --model longitudinal` trains on: the default randomisation, the
+    # pitch goals over the whole range the evaluation steps to (±8°, as the pitch task) and
+    # the reward with the precision bonuses of the policy bar (rl/long_reward.py "train");
+    # starts in level flight at 42..56 m/s (the evaluation flies 45..55), which every
+    # randomised plant's engine can hold (at 60 m/s, or 56 m/s climbing 1°, the heavy
+    # weak-engine corner cannot: docs/training.md).
+    "train": LongTaskConfig(goal_range_deg=(-8.0, 8.0), reward="train", start="level",
+                            v_goal_range_m_s=(42.0, 56.0), aero_pct=20.0,
+                            aero_corner_prob=0.25, lag_s_range=(0.0, 0.05), mass_pct=10.0,
+                            thrust_pct=15.0, gust_prob=0.3, noise_prob=0.3),
 }
 
 

@@ -58,7 +58,8 @@ def make_model(cfg: TrainConfig, env: Any, verbose: int = 0) -> Any:
         if cfg.algo == "sac":
             model = CapsSAC("MlpPolicy", env, **common, **off)
         else:
-            noise = NormalActionNoise(np.zeros(1), cfg.action_noise * np.ones(1))
+            n_act = env.action_space.shape[0]  # 1 (pitch) or 2 (longitudinal)
+            noise = NormalActionNoise(np.zeros(n_act), cfg.action_noise * np.ones(n_act))
             cls = CapsDDPG if cfg.algo == "ddpg" else CapsTD3
             model = cls("MlpPolicy", env, action_noise=noise, **common, **off)
         model.configure_caps(cfg.caps_lambda_t, cfg.caps_lambda_s, cfg.caps_sigma_s)
@@ -126,7 +127,14 @@ def evaluate_model(model: Any, meta: dict[str, Any], scenario: str = "nominal",
     return best
 
 
-def _make_callback(cfg: TrainConfig, meta: dict[str, Any], run_dir: Path, out: Path, state: dict):
+def _show_pitch(res: dict[str, Any]) -> str:
+    w = res["summary"]["worst"]
+    return (f"settle {_fmt(w.get('settling_time_s'))} s, overshoot {_fmt(w.get('overshoot_pct'))} %, "
+            f"sse {_fmt(w.get('sse_deg'), 3)} deg, tv {_fmt(w.get('elevator_tv_deg_s'))} deg/s")
+
+
+def _make_callback(cfg: TrainConfig, meta: dict[str, Any], run_dir: Path, out: Path, state: dict,
+                   evaluate=evaluate_model, show=_show_pitch):
     import copy
 
     import torch
@@ -173,17 +181,17 @@ def _make_callback(cfg: TrainConfig, meta: dict[str, Any], run_dir: Path, out: P
         def _evaluate(self) -> None:
             from rlpilot.rl.export import export_policy
 
-            res = evaluate_model(self.model, meta)
+            res = evaluate(self.model, meta)
             w = res["summary"]["worst"]
             self.logger.record("eval/score", res["score"])
-            for k in ("settling_time_s", "overshoot_pct", "sse_deg", "elevator_tv_deg_s"):
+            keys = ("settling_time_s", "overshoot_pct", "sse_deg", "elevator_tv_deg_s") \
+                if show is _show_pitch else tuple(w)
+            for k in keys:
                 v = w.get(k)
                 self.logger.record(f"eval/{k}", float("nan") if v is None else v)
             best = state.get("best_score", math.inf)
-            log.info("eval @%d (%s): score %.3f settle %s s, overshoot %s %%, sse %s deg, tv %s deg/s%s",
-                     self.num_timesteps, res["weights"], res["score"], _fmt(w.get("settling_time_s")),
-                     _fmt(w.get("overshoot_pct")), _fmt(w.get("sse_deg"), 3),
-                     _fmt(w.get("elevator_tv_deg_s")), " (best)" if res["score"] < best else "")
+            log.info("eval @%d (%s): score %.3f %s%s", self.num_timesteps, res["weights"], res["score"],
+                     show(res), " (best)" if res["score"] < best else "")
             if res["score"] < best:
                 state["best_score"] = res["score"]
                 state["best_step"] = self.num_timesteps
@@ -213,9 +221,11 @@ def _fmt(v: Any, nd: int = 2) -> str:
 
 def train(cfg: TrainConfig, out: str | Path, run_dir: str | Path | None = None,
           resume: bool = False, progress_bar: bool = True, command: str | None = None,
-          stop_at_bar: bool = False) -> dict[str, Any]:
+          stop_at_bar: bool = False, model_kind: str = "pitch") -> dict[str, Any]:
     """Train, keep the best checkpoint by the step-response score, export ``out``.
     ``stop_at_bar``: end the run at the first evaluation that meets the quality bar.
+    ``model_kind``: ``pitch`` (rlpilot/Pitch-v0) or ``longitudinal`` (rlpilot/Longitudinal-v0,
+    rl/train_long.py: its env, policy meta and bar; ``cfg`` from its presets).
 
     Returns a report dict (wall time, steps/s, best step, bar met at, final eval).
     """
@@ -230,11 +240,21 @@ def train(cfg: TrainConfig, out: str | Path, run_dir: str | Path | None = None,
     out = Path(out)
     run_dir = Path(run_dir) if run_dir else Path("runs") / out.stem
     run_dir.mkdir(parents=True, exist_ok=True)
-    task: TaskConfig = get_task(cfg.task)
-    env = PitchVecEnv(cfg.n_envs, task, seed=cfg.seed * 1000)
-    act = default_config().actuator
-    meta = policy_meta(task, cfg.algo, cfg.preset, (act.limit_deg, act.rate_limit_deg_s, default_config().timing.dt_s),
-                       {"train": cfg.to_dict(), "command": command or ""})
+    evaluate, show = evaluate_model, _show_pitch
+    if model_kind == "longitudinal":
+        from rlpilot.rl import train_long
+
+        env, meta = train_long.make_long_env(cfg), train_long.long_policy_meta(cfg, command)
+        evaluate, show = train_long.evaluate_long_model, train_long.show_long
+    elif model_kind == "pitch":
+        task: TaskConfig = get_task(cfg.task)
+        env = PitchVecEnv(cfg.n_envs, task, seed=cfg.seed * 1000)
+        act = default_config().actuator
+        meta = policy_meta(task, cfg.algo, cfg.preset,
+                           (act.limit_deg, act.rate_limit_deg_s, default_config().timing.dt_s),
+                           {"train": cfg.to_dict(), "command": command or ""})
+    else:
+        raise ValueError(f"expected model_kind pitch or longitudinal, got {model_kind!r}")
     state: dict[str, Any] = {}
     ckpt = run_dir / "checkpoint.zip"
     if resume:
@@ -256,7 +276,7 @@ def train(cfg: TrainConfig, out: str | Path, run_dir: str | Path | None = None,
     model.set_logger(configure(str(run_dir), ["csv"]))
     state["t0"] = time.perf_counter()
     state["stop_at_bar"] = stop_at_bar
-    cb = _make_callback(cfg, meta, run_dir, out, state)
+    cb = _make_callback(cfg, meta, run_dir, out, state, evaluate, show)
     start_steps = model.num_timesteps if resume else 0
     remaining = cfg.timesteps - start_steps
     if remaining > 0:
@@ -264,7 +284,7 @@ def train(cfg: TrainConfig, out: str | Path, run_dir: str | Path | None = None,
                     reset_num_timesteps=not resume, log_interval=1 if cfg.algo in ("ppo", "a2c") else 10)
     wall = time.perf_counter() - state["t0"] + state.get("wall_before", 0.0)
     state["wall_s"] = round(wall, 1)
-    final = evaluate_model(model, meta)
+    final = evaluate(model, meta)
     if final["score"] < state.get("best_score", math.inf):
         state["best_score"], state["best_step"], state["best_eval"] = final["score"], model.num_timesteps, final
         m = dict(meta, timesteps=model.num_timesteps, eval=final["summary"]["worst"], bar=final["bar"],
@@ -277,7 +297,7 @@ def train(cfg: TrainConfig, out: str | Path, run_dir: str | Path | None = None,
         model.save_replay_buffer(run_dir / "replay_buffer.pkl")
     steps_done = model.num_timesteps
     report = {
-        "algo": cfg.algo, "preset": cfg.preset, "out": str(out), "timesteps": steps_done,
+        "model": model_kind, "algo": cfg.algo, "preset": cfg.preset, "out": str(out), "timesteps": steps_done,
         "wall_s": round(wall, 1),
         "steps_per_s": round((steps_done - start_steps) / max(time.perf_counter() - state["t0"], 1e-9), 1),
         "best_step": state.get("best_step"), "best_score": state.get("best_score"),
@@ -294,6 +314,9 @@ def train(cfg: TrainConfig, out: str | Path, run_dir: str | Path | None = None,
 # -- CLI ----------------------------------------------------------------------------------
 
 def configure_parser(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--model", choices=("pitch", "longitudinal"), default="pitch",
+                   help="pitch: rlpilot/Pitch-v0, the elevator (default); longitudinal: "
+                        "rlpilot/Longitudinal-v0, elevator and throttle (preset default only)")
     p.add_argument("--algo", default="ddpg", help=f"one of {', '.join(ALGOS)} (default ddpg)")
     p.add_argument("--preset", default="default", help="seed (the thesis' final agent) or default (ours)")
     p.add_argument("--timesteps", type=int, default=None, help="environment steps (default: the preset's)")
@@ -317,19 +340,31 @@ def main(args: argparse.Namespace) -> int:
             raise CliError(f"expected --{name.replace('_', '-')} >= 1, got {v}")
     if not str(args.out).endswith(".pt"):
         raise CliError(f"expected --out to name a .pt policy file, got {args.out!r}")
+    kind = getattr(args, "model", "pitch")
     try:
-        cfg = get_train_config(args.preset, args.algo, timesteps=args.timesteps, seed=args.seed,
-                               n_envs=args.n_envs, eval_every=args.eval_every)
+        if kind == "longitudinal":
+            from rlpilot.rl.train_long import get_long_train_config as get_cfg
+        else:
+            get_cfg = get_train_config
+        cfg = get_cfg(args.preset, args.algo, timesteps=args.timesteps, seed=args.seed,
+                      n_envs=args.n_envs, eval_every=args.eval_every)
     except ValueError as exc:
         raise CliError(str(exc)) from None
     command = "rlpilot train " + " ".join(shlex.quote(a) for a in sys.argv[2:])
     try:
         rep = train(cfg, args.out, args.run_dir, args.resume, progress_bar=not args.no_progress,
                     stop_at_bar=args.stop_at_bar,
-                    command=command)
+                    command=command, model_kind=kind)
     except FileNotFoundError as exc:
         raise CliError(str(exc)) from None
     b = rep["best"]
+    if kind == "longitudinal":
+        from rlpilot.rl.train_long import show_long
+
+        print(f"wrote {rep['out']}: longitudinal {rep['algo']}/{rep['preset']}, {rep['timesteps']} steps in "
+              f"{rep['wall_s']:.0f} s ({rep['steps_per_s']:.0f} steps/s); best at step {rep['best_step']}: "
+              f"{show_long({'summary': {'worst': b}})}; policy bar {'met' if rep['bar_ok'] else 'not met'}")
+        return 0
     print(f"wrote {rep['out']}: {rep['algo']}/{rep['preset']}, {rep['timesteps']} steps in "
           f"{rep['wall_s']:.0f} s ({rep['steps_per_s']:.0f} steps/s); best at step {rep['best_step']}: "
           f"settle {_fmt(b.get('settling_time_s'))} s, overshoot {_fmt(b.get('overshoot_pct'))} %, "

@@ -1,0 +1,155 @@
+"""The bar a longitudinal *policy* is held to (issue 12), as code: ``rlpilot eval --model
+longitudinal`` reports it, training ranks its checkpoints by it (rlpilot/rl/train_long.py).
+
+Nominal (:func:`check_long`, on the ``nominal`` scenario's results):
+
+- every pitch step across the envelope (−8 … 8° at 50 m/s): settling ≤ 1.5 s, overshoot
+  ≤ 5 %, SSE ≤ 0.05° (the pitch task's bar); inside ``holdable_pitch_range`` the airspeed
+  also stays within ±1 m/s of its goal (beyond it the drift is reported, not barred);
+- the acceptance's airspeed steps (50 → 55 → 45 → 50 m/s): pitch within ±0.5°, settling
+  into ±0.5 m/s within min(25 s, 1.3 × the saturated-throttle bound), SSE ≤ 0.2 m/s;
+- travel: the worst elevator total variation [deg/s] and the worst throttle total
+  variation [1/s] over all segments no more than 1.5 × the LQR's on the same scenario.
+
+Off-nominal (``perturbed``, ``gusty``; :func:`long_off_nominal_failures`): every case
+inside the pitch envelope (±10°), pitch settling ≤ 1.5 s on the pitch steps, pitch SSE ≤
+0.15° and airspeed SSE ≤ 0.5 m/s on every segment.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any, Sequence
+
+from rlpilot.evaluate.long_report import holdable_deg
+from rlpilot.evaluate.long_runner import LongResult, run_long_scenario
+from rlpilot.evaluate.long_scenarios import ACCEPTANCE_SEQUENCE
+
+
+@dataclass(frozen=True)
+class LongBar:
+    settle_s: float = 1.5
+    overshoot_pct: float = 5.0
+    sse_deg: float = 0.05
+    v_dev_m_s: float = 1.0
+    """airspeed hold during pitch steps inside the holdable range"""
+    speed_theta_dev_deg: float = 0.5
+    speed_settle_cap_s: float = 25.0
+    speed_bound_factor: float = 1.3
+    v_sse_m_s: float = 0.2
+    travel_factor_vs_lqr: float = 1.5
+    off_settle_s: float = 1.5
+    off_sse_deg: float = 0.15
+    off_v_sse_m_s: float = 0.5
+    envelope_deg: float = 10.0
+
+
+def _worst(vals: Sequence[float | None], none_is: float) -> float:
+    out = [none_is if v is None else v for v in vals]
+    return max(out) if out else math.inf
+
+
+def travel(results: Sequence[LongResult]) -> tuple[float, float]:
+    """(worst elevator TV [deg/s], worst throttle TV [1/s]) over every segment."""
+    segs = [s for r in results for s in r.segments]
+    return (max(s.elevator_tv_deg_s for s in segs), max(s.throttle_tv_per_s for s in segs))
+
+
+@lru_cache(maxsize=4)
+def lqr_travel(scenario: str = "nominal") -> tuple[float, float]:
+    """:func:`travel` of the longitudinal LQR on ``scenario`` (the default aircraft)."""
+    return travel(run_long_scenario("lqr", scenario, keep_traces=False))
+
+
+def check_long(results: Sequence[LongResult], bar: LongBar = LongBar(), cfg=None) -> dict[str, Any]:
+    """Per-figure pass/fail of the nominal scenario's results against the policy bar:
+    ``{figure: {"value", "limit", "ok"}, ..., "ok": bool, "text": one line}``."""
+    lo, hi = holdable_deg(cfg)
+    # by case, not by segment kind: a bad flight must not drop a segment out of the bar
+    pitch = [(r, i, s) for r in results if r.case.kind == "pitch" for i, s in enumerate(r.segments)]
+    inside = [s for r, i, s in pitch if r.case.segments[i][0] is not None and lo <= r.case.segments[i][0] <= hi]
+    speed = [s for r in results if r.case.label == ACCEPTANCE_SEQUENCE for s in r.segments]
+    ratios = []
+    for s in speed:
+        limit = min(bar.speed_settle_cap_s, bar.speed_bound_factor * (s.speed_bound_s or math.inf))
+        ratios.append(None if s.v_settle_s is None or s.speed_bound_s is None else s.v_settle_s / limit)
+    e_tv, t_tv = travel(results)
+    l_e, l_t = lqr_travel("nominal") if cfg is None else travel(run_long_scenario("lqr", "nominal", cfg, False))
+    items = {
+        "theta_settle_s": (_worst([s.theta_settle_s for _, _, s in pitch], math.inf), bar.settle_s),
+        "theta_overshoot_pct": (_worst([s.theta_overshoot_pct for _, _, s in pitch], 0.0), bar.overshoot_pct),
+        "theta_sse_deg": (_worst([s.theta_sse_deg for _, _, s in pitch], math.inf), bar.sse_deg),
+        "v_dev_max_m_s": (_worst([s.v_dev_max_m_s for s in inside], math.inf), bar.v_dev_m_s),
+        "speed_theta_dev_deg": (_worst([s.theta_dev_max_deg for s in speed], math.inf), bar.speed_theta_dev_deg),
+        "speed_settle_vs_limit": (_worst(ratios, math.inf), 1.0),
+        "v_sse_m_s": (_worst([s.v_sse_m_s for s in speed], math.inf), bar.v_sse_m_s),
+        "elevator_tv_deg_s": (e_tv, bar.travel_factor_vs_lqr * l_e),
+        "throttle_tv_per_s": (t_tv, bar.travel_factor_vs_lqr * l_t),
+    }
+    out: dict[str, Any] = {k: {"value": v, "limit": lim, "ok": math.isfinite(v) and v <= lim}
+                           for k, (v, lim) in items.items()}
+    ok = bool(pitch) and bool(speed) and all(x["ok"] for x in out.values())
+    missed = [f"{k} {v['value']:.3g} > {v['limit']:.3g}" for k, v in out.items() if not v["ok"]]
+    out["ok"] = ok
+    out["text"] = ("longitudinal policy bar (nominal, issue 12): "
+                   + ("met" if ok else "not met: " + ", ".join(missed)))
+    return out
+
+
+def long_score(c: dict[str, Any], results: Sequence[LongResult] | None = None) -> float:
+    """Sum of the relative excesses over the bar (0 when met; each capped at 10) plus a
+    small tie-breaker preferring less pitch error and faster settling."""
+    total = 0.0
+    for k, v in c.items():
+        if not isinstance(v, dict):
+            continue
+        val = v["value"]
+        val = 1e3 if val is None or not math.isfinite(val) else val
+        total += min(10.0, max(0.0, val / v["limit"] - 1.0))
+    tie = 0.01 * sum(min(1.0, c[k]["value"] / c[k]["limit"]) if math.isfinite(c[k]["value"]) else 1.0
+                     for k in ("theta_settle_s", "theta_sse_deg", "speed_settle_vs_limit"))
+    return total + tie
+
+
+def envelope_exits(results: Sequence[LongResult], envelope_deg: float = 10.0) -> int:
+    lim = math.radians(envelope_deg)
+    return sum(1 for r in results if r.trace is not None and float(abs(r.trace.theta_rad).max()) >= lim)
+
+
+def long_off_nominal_failures(results: Sequence[LongResult], bar: LongBar = LongBar()) -> int:
+    """How many off-nominal cases miss the off-nominal bar on any of their segments."""
+    n = 0
+    for r in results:
+        ok = True
+        for s in r.segments:
+            if s.kind in ("pitch", "both") and not (s.theta_settle_s is not None and s.theta_settle_s <= bar.off_settle_s):
+                ok = False
+            if not (s.theta_sse_deg <= bar.off_sse_deg and s.v_sse_m_s <= bar.off_v_sse_m_s):
+                ok = False
+        n += not ok
+    return n
+
+
+def long_off_nominal_penalty(results: Sequence[LongResult], bar: LongBar = LongBar()) -> float:
+    """Checkpoint-ranking penalty (as the pitch one): 1 per envelope exit plus 2 × the
+    fraction of cases outside the off-nominal bar."""
+    return envelope_exits(results, bar.envelope_deg) + 2.0 * long_off_nominal_failures(results, bar) / max(len(results), 1)
+
+
+def describe_long(results: Sequence[LongResult], scenario: str, bar: LongBar = LongBar(), cfg=None) -> dict[str, Any]:
+    """The policy bar that applies to ``scenario`` as ``{"ok", "text", ...}``: the nominal
+    bar on ``nominal``, the off-nominal bar on ``perturbed`` and ``gusty``; None elsewhere."""
+    if scenario == "nominal":
+        c = check_long(results, bar, cfg)
+        return {"ok": c["ok"], "text": c["text"], "items": {k: v for k, v in c.items() if isinstance(v, dict)}}
+    if scenario not in ("perturbed", "gusty"):
+        return {"ok": None, "text": f"no policy bar applies to {scenario}"}
+    exits, fails, n = envelope_exits(results, bar.envelope_deg), long_off_nominal_failures(results, bar), len(results)
+    ok = exits == 0 and fails == 0
+    return {"ok": ok, "cases": n, "failing": fails, "envelope_exits": exits,
+            "text": (f"longitudinal off-nominal bar (inside ±{bar.envelope_deg:g}°, pitch settling <= "
+                     f"{bar.off_settle_s:g} s, SSE <= {bar.off_sse_deg:g} deg, airspeed SSE <= "
+                     f"{bar.off_v_sse_m_s:g} m/s): {'met' if ok else 'not met'}: {n - fails} of {n} "
+                     f"cases within, {exits} left the envelope")}
