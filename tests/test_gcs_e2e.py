@@ -3,7 +3,6 @@ a pilot types), MAVSDK-Python, and raw MAVLink for every command of the contract
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import pty
@@ -19,7 +18,7 @@ import pytest
 
 from rlpilot.link import messages as wire
 from rlpilot.link.gcs import GroundStation
-from rlpilot.link.messages import AutopilotVersion, CommandAck, Heartbeat, ParamValue, StatusText
+from rlpilot.link.messages import AutopilotVersion, CommandAck, Heartbeat, ParamValue
 from rlpilot.link.trace import read_trace
 
 from support import (BAR_SSE_DEG, RL, finish, free_port, gcs_url, latest_target_deg, sitl, start_autopilot,
@@ -90,7 +89,7 @@ def test_mavproxy_flies_modes_arming_and_parameters(procs, gs, tmp_path):
         mp.expect(r"Received (\d+) parameters")       # MAVProxy fetches them on connect
         for mode in ("FBWA", "GUIDED"):
             mp.send(f"mode {mode}")
-            mp.expect(rf"DO_SET_MODE: ACCEPTED")
+            mp.expect(r"DO_SET_MODE: ACCEPTED")
             mp.expect(rf"{mode}> ")
         # a pitch target from MAVProxy's `attitude` command, the quaternion from `rlpilot set-pitch --quaternion`
         line = subprocess.run(RL + ["set-pitch", "2", "--quaternion"], capture_output=True, text=True,

@@ -21,7 +21,7 @@ from rlpilot.link.messages import Attitude, Heartbeat, ServoOutputRaw, StatusTex
 from rlpilot.link.signing import passphrase_key
 from rlpilot.link.trace import read_trace
 
-from support import (BAR_SSE_DEG, ENV, RL, finish, free_port, gcs_url, local_port_of_sitl, sitl, start_autopilot,
+from support import (BAR_SSE_DEG, ENV, RL, finish, gcs_url, local_port_of_sitl, sitl, start_autopilot,
                      statustext, latest_target_deg, wait_for)
 
 HERE = Path(__file__).resolve().parent
