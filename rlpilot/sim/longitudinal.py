@@ -21,6 +21,7 @@ import numpy as np
 from rlpilot.sim.actuator import ServoParams, clip
 from rlpilot.sim.aircraft import AircraftConfig, Throttle, default_config
 from rlpilot.sim.disturbance import GustConfig, GustProcess
+from rlpilot.sim import longitudinal_fused as fused
 from rlpilot.sim.longitudinal_model import (LongParams, abs_, atan2_, atan_, body_rates, gust_sincos,
                                             long_derivatives, long_rates, sincos, thrust_n)
 from rlpilot.sim.longitudinal_trim import (LongModes, LongTrim, holdable_pitch_range, linearize,
@@ -112,14 +113,23 @@ class LongPlant:
 
     Per-aircraft variations (``aero_scale`` as :class:`rlpilot.sim.plant.Plant`; ``mass_scale``,
     ``thrust_scale``; the servo lag ``lag_s`` and throttle lag ``throttle_lag_s``, default the
-    config's) and a gust process (off by default)."""
+    config's) and a gust process (off by default).
+
+    ``kernel`` picks the code that steps it, all giving the same bits: ``generic``
+    (:func:`step_long`), ``fused`` (:func:`rlpilot.sim.longitudinal_fused.step_one` in Python
+    for one aircraft; the generic numpy path for a batch), ``jit`` (the fused step compiled by
+    numba, one aircraft or a loop over the batch; ValueError without numba) and ``auto``
+    (default: ``jit`` where numba is installed, else ``fused``)."""
 
     def __init__(self, cfg: AircraftConfig | None = None, n: int | None = None, *,
                  aero_scale: Number = 1.0, mass_scale: Number = 1.0, thrust_scale: Number = 1.0,
                  lag_s: Number | None = None, throttle_lag_s: Number | None = None,
-                 gust: GustConfig | None = None, rng: np.random.Generator | None = None):
+                 gust: GustConfig | None = None, rng: np.random.Generator | None = None,
+                 kernel: str = "auto"):
         self.cfg = cfg or default_config()
         self.n = n
+        self._jit = _pick_kernel(kernel)
+        self.kernel = "jit" if self._jit else kernel if kernel != "auto" else "fused"
         self.dt = self.cfg.timing.dt_s
         self.substeps = self.cfg.timing.physics_substeps
         self.rng = rng if rng is not None else np.random.default_rng()
@@ -151,6 +161,8 @@ class LongPlant:
         self.servo = ServoParams.from_actuator(self.cfg.actuator, self.h_step, self.lag_s)
         self.throttle_params = ThrottleParams.from_config(self.cfg.throttle, self.h_step,
                                                           self.throttle_lag_s)
+        c = fused.consts(self.params, self.servo, self.throttle_params, self.n)
+        self._consts = np.asarray(c, dtype=np.float64) if self._jit and self.n is None else c
 
     def trim_command(self, airspeed_m_s: Number | None = None, gamma_rad: Number = 0.0) -> tuple[Number, Number]:
         """(elevator [rad], throttle) of this plant's trim (unchecked, see :func:`trim`)."""
@@ -228,7 +240,14 @@ class LongPlant:
     @alpha_gust.setter
     def alpha_gust(self, value: Number) -> None:
         self._alpha_gust = value
-        self._gust_sc = gust_sincos(value)
+        self._gust_sc = sc = gust_sincos(value)
+        if sc is None:
+            self._gust_args = (value, 0.0, 1.0, False)
+        elif self.n is None:
+            self._gust_args = (value, sc[0], sc[1], True)
+        else:
+            self._gust_args = tuple(np.ascontiguousarray(np.broadcast_to(np.asarray(a, dtype=np.float64),
+                                                                         (self.n,))) for a in (value, *sc)) + (True,)
 
     @property
     def time_s(self) -> float:
@@ -258,11 +277,29 @@ class LongPlant:
     def step(self, elevator_cmd_rad: Number, throttle_cmd: Number) -> None:
         """Fly one control period with the elevator command [rad] (servo: saturation, rate,
         lag) and the throttle command (0..1; actuator: saturation, rate limit, lag)."""
-        state, self.elevator, self.throttle = step_long(
-            (self.u, self.w, self.q, self.theta, self.x, self.h), self.elevator, self.throttle,
-            elevator_cmd_rad, throttle_cmd, self.params, self.servo, self.throttle_params,
-            self.alpha_gust, self._gust_sc, self.h_step, self.substeps)
-        self.u, self.w, self.q, self.theta, self.x, self.h = state
+        if self.n is None and self.kernel != "generic":
+            one = self._jit[0] if self._jit else fused.step_one
+            ag, sg, cg, gusty = self._gust_args
+            (self.u, self.w, self.q, self.theta, self.x, self.h, self.elevator, self.throttle) = one(
+                self.u, self.w, self.q, self.theta, self.x, self.h, self.elevator, self.throttle,
+                float(elevator_cmd_rad), float(throttle_cmd), self._consts, ag, sg, cg, gusty,
+                self.h_step, self.substeps)
+        elif self._jit:
+            n = self.n
+            state = np.stack((self.u, self.w, self.q, self.theta, self.x, self.h, self.elevator,
+                              self.throttle)).astype(np.float64, copy=False)
+            ag, sg, cg, gusty = self._gust_args
+            if not gusty:
+                ag = sg = cg = _zeros(n)
+            self._jit[1](state, self._consts, _arg(elevator_cmd_rad, n), _arg(throttle_cmd, n),
+                         ag, sg, cg, gusty, self.h_step, self.substeps)
+            self.u, self.w, self.q, self.theta, self.x, self.h, self.elevator, self.throttle = state
+        else:
+            state, self.elevator, self.throttle = step_long(
+                (self.u, self.w, self.q, self.theta, self.x, self.h), self.elevator, self.throttle,
+                elevator_cmd_rad, throttle_cmd, self.params, self.servo, self.throttle_params,
+                self.alpha_gust, self._gust_sc, self.h_step, self.substeps)
+            self.u, self.w, self.q, self.theta, self.x, self.h = state
         self._set_gust(self.gust.advance())
         self.steps += 1
 
@@ -270,6 +307,37 @@ class LongPlant:
     def h_step(self) -> float:
         """The physics substep [s] (``dt / physics_substeps``)."""
         return self.dt / self.substeps
+
+
+KERNELS = ("auto", "generic", "fused", "jit")
+
+
+def _pick_kernel(kernel: str) -> tuple | None:
+    """The compiled (step_one, step_batch) for ``jit``/``auto`` where numba is there, else None."""
+    if kernel not in KERNELS:
+        raise ValueError(f"expected kernel in {KERNELS}, got {kernel!r}")
+    if kernel not in ("auto", "jit"):
+        return None
+    jitted = fused.jit_kernels()
+    if jitted is None and kernel == "jit":
+        raise ValueError("kernel 'jit' needs numba (pip install numba; RLPILOT_NO_JIT unset)")
+    return jitted
+
+
+def _arg(x: Number, n: int) -> np.ndarray:
+    a = np.asarray(x, dtype=np.float64)
+    return a if a.shape == (n,) and a.flags.c_contiguous else np.ascontiguousarray(np.broadcast_to(a, (n,)))
+
+
+_ZEROS: dict[int, np.ndarray] = {}
+
+
+def _zeros(n: int) -> np.ndarray:
+    """Zeros for the gust arguments of a batch without gusts (the kernel only reads them)."""
+    z = _ZEROS.get(n)
+    if z is None:
+        z = _ZEROS[n] = np.zeros(n)
+    return z
 
 
 def _take(p: LongParams, idx: np.ndarray) -> LongParams:
