@@ -415,3 +415,104 @@ def test_mismatched_limits_are_refused_showing_both_sides(tmp_path):
 
 def test_goal_range_of_the_shipped_policy():
     assert load_policy(shipped_policy()).goal_range_deg == (-8.0, 8.0)
+
+
+# -- longitudinal policy files: the model, the long layout and the throttle block -------------
+
+LONG_META = {"model": "longitudinal", "algo": "ddpg", "preset": "default",
+             "observation": {"layout": "long_default", "err_scale_deg": 2.0, "q_scale_deg_s": 20.0,
+                             "goal_scale_deg": 10.0, "cmd_scale_deg": 15.0, "int_max_deg_s": 3.0,
+                             "int_band_deg": 1.0, "v_err_scale_m_s": 2.0, "v_int_max_m_s_s": 5.0,
+                             "v_int_band_m_s": 2.0, "throttle_scale": 0.5, "v_goal_mid_m_s": 51.0,
+                             "v_goal_scale_m_s": 9.0, "clip": 5.0},
+             "action": {"mode": "rate", "limit_deg": 15.0, "rate_limit_deg_s": 60.0, "dt_s": 0.02},
+             "throttle": {"low": 0.0, "high": 1.0, "rate_limit_per_s": 0.5, "dt_s": 0.02}}
+
+
+def long_policy(path, meta=LONG_META, out_dim=2, in_dim=9, seed=0):
+    rng = np.random.default_rng(seed)
+    w = [(rng.normal(size=(16, in_dim)), rng.normal(size=16)), (rng.normal(size=(out_dim, 16)), rng.normal(size=out_dim))]
+    return save_policy(path, w, ["relu", "none"], "tanh", meta), w
+
+
+def long_meta(**changes):
+    meta = json.loads(json.dumps(LONG_META))
+    for dotted, value in changes.items():
+        d = meta
+        *path, last = dotted.split("__")
+        for k in path:
+            d = d[k]
+        if value is ...:
+            del d[last]
+        else:
+            d[last] = value
+    return meta
+
+
+def test_long_policy_round_trip_two_outputs_and_the_layout(tmp_path):
+    from rlpilot.autopilot.long_policy import LongPolicyController, load_long_policy, long_limits
+    from rlpilot.autopilot.observation import LongObservationSpec
+
+    digest, w = long_policy(tmp_path / "l.pt")
+    pol = load_long_policy(tmp_path / "l.pt")
+    assert pol.sha256 == digest and pol.meta["model"] == "longitudinal"
+    obs = np.random.default_rng(1).uniform(-1, 1, (8, 9)).astype(np.float32)
+    ref = np.tanh(np.maximum(obs @ w[0][0].T.astype(np.float32) + w[0][1].astype(np.float32), 0)
+                  @ w[1][0].T.astype(np.float32) + w[1][1].astype(np.float32))
+    assert pol.act(obs).shape == (8, 2)
+    np.testing.assert_allclose(pol.act(obs), ref, rtol=1e-5, atol=1e-6)
+    el, th = long_limits(pol)
+    assert (math.degrees(el.limit_rad), th.rate_limit_per_s, th.dt_s) == pytest.approx((15.0, 0.5, 0.02))
+    assert LongPolicyController(pol).observer.spec == LongObservationSpec()
+    # loading does not care which way it is asked: with expect_model="longitudinal" too
+    assert load_policy(tmp_path / "l.pt", expect_model="longitudinal").sha256 == digest
+
+
+def test_a_policy_of_the_other_model_is_refused_with_one_line(tmp_path):
+    long_policy(tmp_path / "l.pt")
+    msg = refused(tmp_path / "l.pt", expect_model="pitch")
+    assert msg.endswith("expected a pitch policy, got a longitudinal policy")
+    random_policy(tmp_path / "p.pt")  # no "model": a pitch policy
+    assert refused(tmp_path / "p.pt", expect_model="longitudinal").endswith(
+        "expected a longitudinal policy, got a pitch policy")
+    assert load_policy(tmp_path / "p.pt", expect_model="pitch").meta["algo"] == "ddpg"
+
+
+@pytest.mark.parametrize("changes, expected", [
+    ({"model": "sideways"}, "meta model: expected one of pitch, longitudinal, got str 'sideways'"),
+    ({"model": 2}, "meta model: expected one of pitch, longitudinal, got int 2"),
+    ({"throttle": ...}, "meta throttle: expected an object, got nothing"),
+    ({"throttle__low": ...}, "meta throttle: expected the keys dt_s, high, low, rate_limit_per_s"),
+    ({"throttle__extra": 1.0}, "meta throttle: expected the keys dt_s, high, low, rate_limit_per_s"),
+    ({"throttle__low": "0"}, "meta throttle.low: expected a number, got '0'"),
+    ({"throttle__high": 1.5}, "meta throttle.high: expected a number in [0, 1], got 1.5"),
+    ({"throttle__low": 0.8, "throttle__high": 0.2}, "meta throttle: expected low < high, got 0.8 and 0.2"),
+    ({"throttle__rate_limit_per_s": 0.0}, "meta throttle.rate_limit_per_s: expected a positive number, got 0.0"),
+    ({"throttle__rate_limit_per_s": True}, "meta throttle.rate_limit_per_s: expected a number, got True"),
+    ({"throttle__dt_s": 5.0}, "meta throttle.dt_s: expected a number in [0.001, 0.1], got 5.0"),
+    ({"throttle__dt_s": 0.01}, "meta throttle.dt_s: expected the elevator's period 0.02, got 0.01"),
+    ({"action__limit_deg": -1.0}, "meta action.limit_deg: expected a number in (0, 45], got -1.0"),
+    ({"observation__layout": "default_rel"}, "meta observation.layout: expected one of long_default, long_raw"),
+    ({"observation__v_err_scale_m_s": ...}, "meta observation: expected the keys clip, cmd_scale_deg"),
+    ({"observation__dist_tau_s": 0.2}, "meta observation: expected the keys clip, cmd_scale_deg"),
+    ({"observation__throttle_scale": 2.0}, "meta observation.throttle_scale: expected a number in (0, 1], got 2.0"),
+    ({"observation__v_goal_scale_m_s": 0.0}, "meta observation.v_goal_scale_m_s: expected a number in (0, 500], got 0.0"),
+    ({"observation__clip": None}, "meta observation.clip: expected a number, got None"),
+])
+def test_bad_longitudinal_meta_values_are_one_line_errors(tmp_path, changes, expected):
+    long_policy(tmp_path / "m.pt", meta=long_meta(**changes))
+    assert expected in refused(tmp_path / "m.pt")
+
+
+def test_the_action_width_follows_the_model(tmp_path):
+    long_policy(tmp_path / "one.pt", out_dim=1)
+    assert "expected a 2-dimensional action (longitudinal), got 1" in refused(tmp_path / "one.pt")
+    long_policy(tmp_path / "raw.pt", in_dim=9)  # long_raw has 7 inputs
+    meta = long_meta(observation={"layout": "long_raw", **{k: v for k, v in LONG_META["observation"].items()
+                                                            if k != "layout"}})
+    long_policy(tmp_path / "raw.pt", meta=meta, in_dim=9)
+    assert "layer 0: expected weight (?, 7)" in refused(tmp_path / "raw.pt")
+    rng = np.random.default_rng(0)
+    save_policy(tmp_path / "two.pt", [(rng.normal(size=(4, 5)), np.zeros(4)), (rng.normal(size=(2, 4)), np.zeros(2))],
+                ["relu", "none"], "tanh", META)
+    assert "expected a 1-dimensional action (pitch), got 2" in refused(tmp_path / "two.pt")

@@ -98,16 +98,18 @@ def check_long(results: Sequence[LongResult], bar: LongBar = LongBar(), cfg=None
     return out
 
 
-def long_score(c: dict[str, Any], results: Sequence[LongResult] | None = None) -> float:
-    """Sum of the relative excesses over the bar (0 when met; each capped at 10) plus a
-    small tie-breaker preferring less pitch error and faster settling."""
+def long_score(c: dict[str, Any]) -> float:
+    """Sum over the figures of log(1 + relative excess over the bar) (0 when met; a figure
+    that never settles counts as 1000 × its limit), so that a far-off checkpoint still
+    ranks by how far off it is, plus a small tie-breaker preferring less pitch error and
+    faster settling."""
     total = 0.0
     for k, v in c.items():
         if not isinstance(v, dict):
             continue
         val = v["value"]
-        val = 1e3 if val is None or not math.isfinite(val) else val
-        total += min(10.0, max(0.0, val / v["limit"] - 1.0))
+        ratio = 1e3 if val is None or not math.isfinite(val) else min(val / v["limit"], 1e3)
+        total += math.log1p(max(0.0, ratio - 1.0))
     tie = 0.01 * sum(min(1.0, c[k]["value"] / c[k]["limit"]) if math.isfinite(c[k]["value"]) else 1.0
                      for k in ("theta_settle_s", "theta_sse_deg", "speed_settle_vs_limit"))
     return total + tie
