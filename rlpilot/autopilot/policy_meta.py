@@ -128,10 +128,10 @@ def _show(v: Any) -> str:
     return "nothing" if v is None else f"{type(v).__name__} {v!r:.40}"
 
 
-def _str(value: Any, where: str, choices: tuple[str, ...] | None = None) -> str:
+def _str(value: Any, where: str, choices: tuple[str, ...] | None = None, max_len: int = 200) -> str:
     if not isinstance(value, str) or (choices is not None and value not in choices) \
-            or len(value) > 200:
-        want = f"one of {', '.join(choices)}" if choices else "a string (at most 200 characters)"
+            or len(value) > max_len:
+        want = f"one of {', '.join(choices)}" if choices else f"a string (at most {max_len} characters)"
         raise MetaError(f"{where}: expected {want}, got {_show(value)}")
     return value
 
@@ -227,8 +227,8 @@ def check_meta(meta: dict[str, Any]) -> None:
         _str(a, f"meta layers[{i}]", ACTIVATIONS)
     _str(meta.get("output"), "meta output", OUTPUTS)
     for key in ("algo", "preset", "command", "weights", "task_hash"):
-        if key in meta:
-            _str(meta[key], f"meta {key}")
+        if key in meta:  # a training command names paths: longer
+            _str(meta[key], f"meta {key}", max_len=2000 if key == "command" else 200)
     if model_of(meta) == "longitudinal":
         check_long_observation(meta.get("observation"))
         check_action(meta.get("action"))
