@@ -1,6 +1,6 @@
 """Training throughput of every algorithm, and the default preset's time to the quality bar.
 
-    python tools/bench_train.py [--steps N] [--to-bar] [--json]
+    python tools/bench_train.py [--model pitch|longitudinal] [--steps N] [--to-bar] [--json]
 
 For each algorithm it runs the ``default`` preset for ``--steps`` environment steps after
 learning has started and reports env-steps/s (the learner, not the environment, is the
@@ -8,7 +8,9 @@ cost). With ``--to-bar`` it also trains the default DDPG until the nominal quali
 is met (or its preset budget ends) and reports the wall time; without it, the figure
 comes from the shipped policy's metadata (``policies/ddpg.pt``: the training wall time
 at the checkpoint that met the bar). Peer in the same run: the raw batched environment's
-steps/s, so the table shows how much of the budget is learning.
+steps/s, so the table shows how much of the budget is learning. ``--model longitudinal``
+does the same on ``rlpilot/Longitudinal-v0`` (its presets, rl/train_long.py; the bar of
+issue 12; ``policies/ddpg_longitudinal.pt``).
 """
 
 from __future__ import annotations
@@ -26,14 +28,33 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def steps_per_s(algo: str, steps: int) -> float:
-    from stable_baselines3.common.logger import Logger
+def _config(model: str, algo: str):
+    if model == "longitudinal":
+        from rlpilot.rl.train_long import get_long_train_config
 
-    from rlpilot.rl.train import get_train_config, make_model
+        return get_long_train_config("default", algo)
+    from rlpilot.rl.train import get_train_config
+
+    return get_train_config("default", algo)
+
+
+def _env(model: str, n_envs: int, task: str):
+    if model == "longitudinal":
+        from rlpilot.rl.long_vec_env import LongVecEnv
+
+        return LongVecEnv(n_envs, task, seed=0)
     from rlpilot.rl.vec_env import PitchVecEnv
 
-    cfg = get_train_config("default", algo)
-    env = PitchVecEnv(cfg.n_envs, cfg.task, seed=0)
+    return PitchVecEnv(n_envs, task, seed=0)
+
+
+def steps_per_s(algo: str, steps: int, model: str = "pitch") -> float:
+    from stable_baselines3.common.logger import Logger
+
+    from rlpilot.rl.train import make_model
+
+    cfg = _config(model, algo)
+    env = _env(model, cfg.n_envs, cfg.task)
     cfg = dataclasses.replace(cfg, learning_starts=min(cfg.learning_starts, 500))
     model = make_model(cfg, env)
     model.set_logger(Logger(None, []))  # no SB3-<date> log folder under /tmp per run
@@ -44,40 +65,42 @@ def steps_per_s(algo: str, steps: int) -> float:
     return steps / (time.perf_counter() - t)
 
 
-def env_steps_per_s(n_envs: int = 8, steps: int = 20000) -> float:
-    from rlpilot.rl.vec_env import PitchVecEnv
-
-    env = PitchVecEnv(n_envs, "default", seed=0)
+def env_steps_per_s(n_envs: int = 8, steps: int = 20000, model: str = "pitch") -> float:
+    env = _env(model, n_envs, "train" if model == "longitudinal" else "default")
     env.reset()
     rng = np.random.default_rng(0)
-    acts = rng.uniform(-0.3, 0.3, (steps // n_envs, n_envs, 1))
+    acts = rng.uniform(-0.3, 0.3, (steps // n_envs, n_envs, env.action_space.shape[0]))
     t = time.perf_counter()
     for a in acts:
         env.step(a)
     return steps / (time.perf_counter() - t)
 
 
-def minutes_to_bar(train_now: bool) -> tuple[float | None, str]:
+def minutes_to_bar(train_now: bool, model: str = "pitch", seed: int = 0) -> tuple[float | None, str]:
     if train_now:
-        from rlpilot.rl.train import get_train_config, train
+        from rlpilot.rl.train import train
 
+        cfg = dataclasses.replace(_config(model, "ddpg"), seed=seed)
         with tempfile.TemporaryDirectory() as d:
-            rep = train(get_train_config("default", "ddpg"), Path(d) / "p.pt", Path(d) / "run",
-                        progress_bar=False, stop_at_bar=True)
+            rep = train(cfg, Path(d) / "p.pt", Path(d) / "run",
+                        progress_bar=False, stop_at_bar=True, model_kind=model)
         hit = rep.get("bar_met_at")
         return (hit["wall_s"] / 60.0 if hit else None), "trained now"
-    p = ROOT / "policies" / "ddpg.pt"
+    name = "ddpg_longitudinal.pt" if model == "longitudinal" else "ddpg.pt"
+    p = ROOT / "policies" / name
     if not p.is_file():
-        return None, "no policies/ddpg.pt"
+        return None, f"no policies/{name}"
     from rlpilot.autopilot.policy_file import load_policy
 
     meta = load_policy(p).meta
     hit = meta.get("bar_met_at") or ({"wall_s": meta.get("wall_s")} if meta.get("bar", {}).get("ok") else None)
-    return (hit["wall_s"] / 60.0 if hit and hit.get("wall_s") else None), "from policies/ddpg.pt metadata"
+    return (hit["wall_s"] / 60.0 if hit and hit.get("wall_s") else None), f"from policies/{name} metadata"
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--model", choices=("pitch", "longitudinal"), default="pitch")
+    ap.add_argument("--seed", type=int, default=0, help="the --to-bar run's seed")
     ap.add_argument("--steps", type=int, default=4000, help="measured steps per algorithm")
     ap.add_argument("--algos", default="ddpg,td3,sac,ppo,a2c")
     ap.add_argument("--to-bar", action="store_true", help="train default DDPG to the bar now (minutes)")
@@ -86,18 +109,19 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     torch.set_num_threads(1)
-    rates = {a: steps_per_s(a, args.steps) for a in args.algos.split(",")}
-    raw = env_steps_per_s()
-    mins, src = minutes_to_bar(args.to_bar)
+    rates = {a: steps_per_s(a, args.steps, args.model) for a in args.algos.split(",")}
+    raw = env_steps_per_s(model=args.model)
+    mins, src = minutes_to_bar(args.to_bar, args.model, args.seed)
+    what = "" if args.model == "pitch" else "longitudinal "
     from rlpilot.tables import render
 
-    rows = [("batched env alone (8 envs, peer)", f"{raw:.0f}")]
-    rows += [(f"train {a} (default preset)", f"{r:.0f}") for a, r in rates.items()]
+    rows = [(f"{what}batched env alone (8 envs, peer)", f"{raw:.0f}")]
+    rows += [(f"{what}train {a} (default preset)", f"{r:.0f}") for a, r in rates.items()]
     print(render(["what", "env-steps/s"], rows, align=["left", "right"]))
-    print(f"minutes to the quality bar (default DDPG): "
+    print(f"minutes to the {'policy bar of issue 12' if what else 'quality bar'} ({what}default DDPG): "
           f"{'not met' if mins is None else f'{mins:.1f}'} ({src})")
     if args.json:
-        print(json.dumps({"steps_per_s": {a: round(r, 1) for a, r in rates.items()},
+        print(json.dumps({"model": args.model, "steps_per_s": {a: round(r, 1) for a, r in rates.items()},
                           "env_steps_per_s": round(raw, 1),
                           "minutes_to_bar": None if mins is None else round(mins, 2),
                           "minutes_to_bar_source": src}))
