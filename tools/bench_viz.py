@@ -4,7 +4,8 @@ Runs the same in-process frame loop (plant step + a P controller: the sitl and a
 work of one frame, without the UDP hops) N times
 
   none    no recorder (what a process does without a --rerun-* flag)
-  save    Recorder with --rerun-save: log_sim + log_autopilot every frame (buffered columns)
+  save    Recorder with --rerun-save: log_sim + log_autopilot every frame (buffered columns:
+          what the sitl and the autopilot log while a policy flies, its five inputs included)
   naive   for comparison: one ``rr.log(path, rr.Scalars(x))`` per entity per frame
 
 and prints frames/s, the logging cost per frame (µs) and the speed ratio against ``none``.
@@ -27,6 +28,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+import numpy as np  # noqa: E402
+
 from rlpilot import viz  # noqa: E402
 from rlpilot.sim.plant import Plant  # noqa: E402
 
@@ -37,6 +40,10 @@ def _loop(frames: int, rec=None, naive=None) -> float:
     plant.reset(theta=0.0)
     goal = math.radians(3.0)
     cmd = float(plant.elevator)
+    obs = np.zeros(5, dtype=np.float32)  # the policy's five inputs, as the autopilot logs them
+    if rec is not None:
+        rec.set_obs_names(("err_scaled", "q_scaled", "integral_scaled", "trim_rel_scaled",
+                           "goal_scaled"))
     t0 = time.perf_counter()
     for k in range(frames):
         t = plant.time_s
@@ -50,7 +57,8 @@ def _loop(frames: int, rec=None, naive=None) -> float:
         lat_ms = (time.perf_counter() - d0) * 1e3
         if rec is not None:
             rec.log_sim(t, plant.theta, plant.q, plant.elevator, plant.alpha_gust)
-            rec.log_autopilot(t, goal, cmd, raw, lat_ms, "policy")
+            rec.log_autopilot(t, goal, cmd, raw, lat_ms, "GUIDED", theta_rad=plant.theta,
+                              q_rad_s=plant.q, armed=True, obs=obs)
         elif naive is not None:
             naive(t, plant, goal, cmd, raw, lat_ms)
     return time.perf_counter() - t0

@@ -2,7 +2,8 @@
 layout can be checked without the SITL.
 
 Flies the nominal plant with a simple PD loop through the demo's pitch steps
-(0 → 3 → −5 → 6 → 0°), logging through rlpilot.viz exactly like sitl + autopilot do.
+(0 → 3 → −5 → 6 → 0°), logging through rlpilot.viz exactly like sitl + autopilot do (a
+sensor's noise on θ/q, and the five inputs a policy would see, for the layout).
 
     python tools/viz_sample.py [--rerun-save sample.rrd | --rerun-spawn | --rerun-connect]
 """
@@ -45,6 +46,11 @@ def main(argv: list[str] | None = None) -> int:
     lim = math.radians(15.0)
     rate = math.radians(60.0) * plant.dt
     n = int(args.duration_s / plant.dt)
+    rng = np.random.default_rng(1)
+    integral = 0.0
+    rec.set_layout(gusts=gust is not None, policy=True, figures=True)
+    rec.set_obs_names(("err_scaled", "q_scaled", "integral_scaled", "trim_rel_scaled",
+                       "goal_scaled"))
     rec.log_event(0.0, "sample flight: PD loop on the nominal plant")
     goal_deg = 0.0
     for _ in range(n):
@@ -62,7 +68,14 @@ def main(argv: list[str] | None = None) -> int:
         lat_ms = (time.perf_counter() - t0) * 1e3
         rec.log_sim(t, plant.theta, plant.q, plant.elevator,
                     plant.alpha_gust if gust is not None else None)
-        rec.log_autopilot(t, goal, cmd, raw, lat_ms, "pd (sample)")
+        th_m = plant.theta + math.radians(0.02) * rng.standard_normal()  # what a sensor says
+        q_m = plant.q + math.radians(0.1) * rng.standard_normal()
+        err = math.degrees(goal - th_m)
+        integral = max(-3.0, min(3.0, integral + err * plant.dt)) if abs(err) < 1.0 else integral
+        obs = (err / 2.0, math.degrees(q_m) / 20.0, integral / 3.0,
+               math.degrees(cmd - trim) / 15.0, goal_deg / 10.0)
+        rec.log_autopilot(t, goal, cmd, raw, lat_ms, "GUIDED", theta_rad=th_m, q_rad_s=q_m,
+                          armed=True, obs=obs)
         plant.step(cmd)
     rec.log_figures([{"step": f"{a:+.0f}→{b:+.0f}°", "note": "sample, not measured"}
                      for (_, a), (_, b) in zip(STEPS_DEG, STEPS_DEG[1:])],

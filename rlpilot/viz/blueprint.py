@@ -33,6 +33,9 @@ STYLE: dict[str, tuple[str, Color, float]] = {
     _v.AP_ARMED: ("armed (1) / disarmed (0)", (188, 189, 34), 2.0),
 }
 
+MODE_VIEW = "Mode (0 MANUAL, 5 FBWA, 15 GUIDED)"
+ARMED_VIEW = "Armed (1) / disarmed (0)"
+
 # one colour per policy input and per compared controller (tab10, in order)
 PALETTE: tuple[Color, ...] = (
     (31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
@@ -44,8 +47,10 @@ def obs_style(name: str, index: int) -> tuple[str, Color, float]:
     return (f"obs[{index}] {name}", PALETTE[index % len(PALETTE)], 1.5)
 
 
-def series_view(name: str, *paths: str) -> rrb.TimeSeriesView:
-    return rrb.TimeSeriesView(name=name, origin="/", contents=[f"/{p}" for p in paths])
+def series_view(name: str, *paths: str, y_range: tuple[float, float] | None = None
+                ) -> rrb.TimeSeriesView:
+    axis = None if y_range is None else rrb.ScalarAxis(range=y_range, zoom_lock=True)
+    return rrb.TimeSeriesView(name=name, origin="/", contents=[f"/{p}" for p in paths], axis_y=axis)
 
 
 def default_blueprint(*, gusts: bool = False, policy: bool = True,
@@ -59,9 +64,9 @@ def default_blueprint(*, gusts: bool = False, policy: bool = True,
         series_view("Pitch rate q: truth, received (deg/s)", _v.SIM_Q, _v.AP_Q_MEAS),
         series_view("Elevator: command vs servo (deg)", _v.AP_ELEVATOR_CMD, _v.SIM_ELEVATOR),
     ]
-    right: list = [rrb.Horizontal(
-        series_view("Mode (0 MANUAL, 5 FBWA, 15 GUIDED)", _v.AP_MODE_NUMBER),
-        series_view("Armed (1) / disarmed (0)", _v.AP_ARMED))]
+    right: list = [rrb.Horizontal(  # fixed axes: a flat line reads as the state it is
+        series_view(MODE_VIEW, _v.AP_MODE_NUMBER, y_range=(-1.0, 16.0)),
+        series_view(ARMED_VIEW, _v.AP_ARMED, y_range=(-0.1, 1.1)), column_shares=[3, 2])]
     shares = [1]
     if policy:
         right += [rrb.TimeSeriesView(name="Policy inputs (observation, GUIDED)", origin="/",
