@@ -149,3 +149,31 @@ def test_bad_task_values_are_errors():
     env.reset(seed=0)
     with pytest.raises(ValueError, match="expected 2 finite actions"):
         env.step(np.array([np.nan, 0.0]))
+
+
+def test_the_float_paths_of_reward_and_observer_equal_the_batch_paths():
+    from rlpilot.autopilot.long_trim import trim_table
+    from rlpilot.autopilot.observation import LongObservationSpec, LongObserver
+    from rlpilot.rl.long_reward import LONG_REWARD_PRESETS, long_reward, long_reward_codes, long_reward_float
+    from rlpilot.sim.aircraft import default_config
+
+    rng = np.random.default_rng(4)
+    specs = list(LONG_REWARD_PRESETS.values()) + [
+        __import__("rlpilot.rl.long_reward", fromlist=["x"]).LongRewardSpec.parse("throttle_change:2,quad_v_err:1")]
+    for spec in specs:
+        codes = long_reward_codes(spec)
+        for _ in range(200):
+            x = rng.normal(0, [0.02, 2.0, 0.2, 0.5, 0.5, 0.5, 0.5, 0.3, 0.3])
+            ref = long_reward(spec, x[0], x[1], x[2], (x[3], x[4]), (x[5], x[6]), 0.5 + x[7], 0.5 + x[8])
+            assert long_reward_float(codes, *x[:7], 0.5 + x[7], 0.5 + x[8]) == ref
+    trim = trim_table(default_config())
+    one = LongObserver(LongObservationSpec(), trim)
+    batch = LongObserver(LongObservationSpec(), trim, n=1)
+    for k in range(300):
+        th, q, v = rng.normal(0, 0.05), rng.normal(0, 0.1), rng.uniform(42, 60)
+        goal, vg = (0.02, 50.0) if k < 150 else (-0.03, 55.0)
+        de, thr = rng.normal(-0.02, 0.05), rng.uniform(0, 1)
+        a = one.observe(float(th), float(q), float(v), goal, vg, float(de), float(thr))
+        b = batch.observe(np.array([th]), np.array([q]), np.array([v]), np.array([goal]), np.array([vg]),
+                          np.array([de]), np.array([thr]))
+        np.testing.assert_array_equal(a, b[0])

@@ -220,3 +220,88 @@ def test_rlpilot_trim_prints_the_table_and_refuses_bad_input(capsys):
     assert err.startswith("rlpilot trim: error: expected a trim throttle in 0..1") and err.count("\n") == 1
     assert cli_main(["trim", "--airspeed", "-3"]) == 2
     assert "expected --airspeed in (0, 150]" in capsys.readouterr().err
+
+
+# --- the fused and compiled kernels: the same bits as the generic step ---------------------
+def _kernels():
+    from rlpilot.sim.longitudinal_fused import jit_kernels
+
+    return ["fused"] + (["jit"] if jit_kernels() is not None else [])
+
+
+@pytest.mark.parametrize("kernel", _kernels())
+@pytest.mark.parametrize("gust", [0.0, 1.5])
+def test_fused_and_compiled_kernels_equal_the_generic_step_bit_for_bit(kernel, gust):
+    rng = np.random.default_rng(7)
+    n = 5
+    kw = dict(aero_scale=rng.uniform(0.8, 1.2, (n, 4)), mass_scale=rng.uniform(0.9, 1.1, n),
+              thrust_scale=rng.uniform(0.85, 1.15, n), lag_s=np.array([0.0, 0.05, 0.02, 0.0, 0.01]),
+              throttle_lag_s=np.array([0.3, 0.0, 0.5, 0.1, 0.2]), gust=GustConfig(gust))
+    ref = LongPlant(n=n, rng=np.random.default_rng(0), kernel="generic", **kw)
+    fast = LongPlant(n=n, rng=np.random.default_rng(0), kernel=kernel, **kw)
+    speeds, gammas = np.array([42.0, 50.0, 55.0, 60.0, 47.0]), np.array([0.0, 0.03, -0.04, 0.0, 0.01])
+    ref.reset(speeds, gammas)
+    fast.reset(speeds, gammas)
+    ones = [LongPlant(kernel=kernel, **{k: (tuple(v[i]) if k == "aero_scale" else float(v[i]))
+                                        for k, v in kw.items() if k != "gust"}) for i in range(n)]
+    gen = [LongPlant(kernel="generic", **{k: (tuple(v[i]) if k == "aero_scale" else float(v[i]))
+                                          for k, v in kw.items() if k != "gust"}) for i in range(n)]
+    for p in ones + gen:
+        i = (ones + gen).index(p) % n
+        p.reset(float(speeds[i]), float(gammas[i]))
+    names = ("u", "w", "q", "theta", "x", "h", "elevator", "throttle")
+    for k in range(300):
+        de = rng.uniform(-0.2, 0.2, n)  # beyond the servo's limits and rate, and the throttle's
+        thr = rng.uniform(-0.5, 1.5, n)
+        ga = ref.alpha_gust
+        for i in range(n):
+            for p in (ones[i], gen[i]):
+                p.alpha_gust = float(ga[i]) if isinstance(ga, np.ndarray) else ga
+                p.step(float(de[i]), float(thr[i]))
+        ref.step(de, thr)
+        fast.step(de, thr)
+        for name in names:
+            assert np.array_equal(getattr(fast, name), getattr(ref, name)), (k, name)
+            for i in range(n):
+                assert getattr(ones[i], name) == getattr(ref, name)[i] == getattr(gen[i], name), (k, i, name)
+        for i in range(n):  # the alpha the kernel hands back is atan2_(w, u)
+            assert ones[i].alpha_rad == gen[i].alpha_rad == float(ref.alpha_rad[i])
+    assert all(type(p.u) is float and type(p.throttle) is float for p in ones)
+    assert fast.kernel == kernel and ones[0].kernel == kernel
+
+
+@pytest.mark.parametrize("kernel", _kernels())
+def test_the_fast_scalar_trim_is_trim_arrays_bit_for_bit(kernel):
+    from rlpilot.sim.longitudinal import trim_arrays
+
+    rng = np.random.default_rng(2)
+    for _ in range(50):
+        p = LongPlant(kernel=kernel, aero_scale=tuple(rng.uniform(0.8, 1.2, 4)),
+                      mass_scale=float(rng.uniform(0.9, 1.1)), thrust_scale=float(rng.uniform(0.85, 1.15)))
+        v, g = float(rng.uniform(40, 62)), float(rng.uniform(-0.08, 0.08))
+        assert p._trim_arrays(v, g) == trim_arrays(p.params, v, g)
+        assert p._trim_arrays(v, g) is p._trim_arrays(v, g)  # remembered
+
+
+def test_kernel_names_and_jit_without_numba_are_one_line_errors(monkeypatch):
+    with pytest.raises(ValueError, match="expected kernel in"):
+        LongPlant(kernel="fast")
+    monkeypatch.setenv("RLPILOT_NO_JIT", "1")
+    from rlpilot.sim import longitudinal_fused
+
+    monkeypatch.setattr(longitudinal_fused, "_KERNELS", [])
+    with pytest.raises(ValueError, match="needs numba"):
+        LongPlant(kernel="jit")
+    assert LongPlant().kernel == "fused"  # auto falls back to the Python fused step
+
+
+def test_the_pitch_flight_processes_do_not_import_numba():
+    import subprocess
+    import sys
+
+    code = ("import sys, rlpilot, rlpilot.autopilot.service, rlpilot.sim.sitl, rlpilot.sim.plant\n"
+            "from rlpilot.sim.plant import Plant; Plant().step(0.0)\n"
+            "print('numba' in sys.modules)\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.strip().splitlines()[-1] == "False"

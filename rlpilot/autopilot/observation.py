@@ -41,20 +41,8 @@ without waiting for the error to build up.
 
 All code is plain arithmetic on floats or numpy arrays (one aircraft or a batch).
 
-Longitudinal layouts (:class:`LongObservationSpec`, :class:`LongObserver`: the task
-``rlpilot/Longitudinal-v0``; e_V = V_goal − V, "trim" = the nominal model's trim at the goal
-pair (V_goal, θ_goal), :mod:`rlpilot.autopilot.long_trim`):
-
-================  ===============================================================
-``long_default``  (e/2°, q/(20°/s), I/I_max, e_V/(2 m/s), I_V/I_V_max,
-                  (δe_prev − δe_trim)/15°, (throttle_prev − throttle_trim)/0.5,
-                  θ_goal/10°, (V_goal − 51 m/s)/9 m/s) — 9 components, clipped to ±5
-``long_raw``      (q [deg/s], e [deg], θ [deg], e_V [m/s], V [m/s], δe_prev [deg],
-                  throttle_prev) — unscaled, for ablations
-================  ===============================================================
-
-``I_V`` is the airspeed-error integral [m/s·s], integrated only while |e_V| <
-``v_int_band_m_s`` and clipped to ±``v_int_max_m_s_s`` (as ``I`` for the pitch error).
+Longitudinal layouts (``long_*``, the task ``rlpilot/Longitudinal-v0``): see
+:mod:`rlpilot.autopilot.long_observation`; its names are importable from here too.
 """
 
 from __future__ import annotations
@@ -65,8 +53,12 @@ from typing import Any
 
 import numpy as np
 
+from rlpilot.autopilot.long_observation import LONG_LAYOUTS, LongObservationSpec, LongObserver
 from rlpilot.sim.actuator import clip
 from rlpilot.sim.dynamics import PlantParams, trim_elevator
+
+__all__ = ["LAYOUTS", "MODEL_LAYOUTS", "ObservationSpec", "Observer", "nominal_model", "LONG_LAYOUTS",
+           "LongObservationSpec", "LongObserver"]
 
 Number = Any
 
@@ -289,111 +281,3 @@ class Observer:
             steady = self._nominal_trim(theta) - cmd_prev if rel else 0.0
             self.dist = np.where(fresh, steady, self.dist)
 
-
-LONG_LAYOUTS = {
-    "long_default": ("err_scaled", "q_scaled", "integral_scaled", "v_err_scaled", "v_integral_scaled",
-                     "elevator_rel_scaled", "throttle_rel_scaled", "goal_scaled", "v_goal_scaled"),
-    "long_raw": ("q_deg_s", "err_deg", "theta_deg", "v_err_m_s", "airspeed_m_s", "elevator_deg",
-                 "throttle"),
-}
-
-
-@dataclass(frozen=True)
-class LongObservationSpec:
-    """A longitudinal observation layout and its scaling (module docstring)."""
-
-    layout: str = "long_default"
-    err_scale_deg: float = 2.0
-    q_scale_deg_s: float = 20.0
-    goal_scale_deg: float = 10.0
-    cmd_scale_deg: float = 15.0
-    int_max_deg_s: float = 3.0
-    int_band_deg: float = 1.0
-    v_err_scale_m_s: float = 2.0
-    v_int_max_m_s_s: float = 5.0
-    v_int_band_m_s: float = 2.0
-    throttle_scale: float = 0.5
-    v_goal_mid_m_s: float = 51.0
-    v_goal_scale_m_s: float = 9.0
-    clip: float = 5.0
-
-    def __post_init__(self) -> None:
-        if self.layout not in LONG_LAYOUTS:
-            raise ValueError(f"expected a longitudinal observation layout in {sorted(LONG_LAYOUTS)}, "
-                             f"got {self.layout!r}")
-        bad = [(k, v) for k, v in asdict(self).items() if k not in ("layout", "v_goal_mid_m_s")
-               and not (isinstance(v, (int, float)) and v > 0 and math.isfinite(v))]
-        if bad:
-            raise ValueError(f"expected observation {bad[0][0]} > 0 (finite), got {bad[0][1]!r}")
-
-    names = property(lambda self: LONG_LAYOUTS[self.layout])
-    size = property(lambda self: len(LONG_LAYOUTS[self.layout]))
-    bound = property(lambda self: self.clip if self.layout == "long_default" else 1000.0)
-    to_dict = asdict
-    from_dict = classmethod(ObservationSpec.from_dict.__func__)
-
-
-class LongObserver:
-    """Longitudinal observations and their memory (the two error integrals). ``trim`` is
-    a :class:`~rlpilot.autopilot.long_trim.TrimTable` (the nominal model's); call
-    :meth:`reset` at the start of a flight and :meth:`observe` once per frame."""
-
-    def __init__(self, spec: LongObservationSpec, trim: Any, dt_s: float = 0.02, n: int | None = None):
-        self.spec, self.trim, self.dt, self.n = spec, trim, dt_s, n
-        self._goals: tuple | None = None
-        self.reset()
-
-    def reset(self, mask: Any = None) -> None:
-        """Forget both integrals (all, or where ``mask`` is True)."""
-        if self.n is None or mask is None:
-            self.integral, self.v_integral = (0.0, 0.0) if self.n is None else (np.zeros(self.n),) * 2
-        else:
-            self.integral = np.where(mask, 0.0, self.integral)
-            self.v_integral = np.where(mask, 0.0, self.v_integral)
-
-    def trim_at(self, v_goal: Number, theta_goal: Number) -> tuple[Number, Number]:
-        """(elevator [rad], throttle) of the nominal trim at the goals (cached for one
-        aircraft while the goals stay the same)."""
-        if self.n is None:
-            if self._goals is None or self._goals[:2] != (v_goal, theta_goal):
-                de, thr, _ = self.trim.at(v_goal, theta_goal)
-                self._goals = (v_goal, theta_goal, float(de), float(thr))
-            return self._goals[2], self._goals[3]
-        de, thr, _ = self.trim.at(v_goal, theta_goal)
-        return de, thr
-
-    def observe(self, theta: Number, q: Number, airspeed: Number, theta_goal: Number, v_goal: Number,
-                elevator_prev: Number, throttle_prev: Number) -> np.ndarray:
-        """Observation for measured θ [rad], q [rad/s], V [m/s], the goals [rad, m/s] and
-        the previous commands (elevator [rad], throttle); advances the integrals."""
-        s = self.spec
-        err_deg = (theta_goal - theta) * DEG
-        v_err = v_goal - airspeed
-        if self.n is None:
-            if -s.int_band_deg < err_deg < s.int_band_deg:
-                self.integral = clip(self.integral + err_deg * self.dt, -s.int_max_deg_s, s.int_max_deg_s)
-            if -s.v_int_band_m_s < v_err < s.v_int_band_m_s:
-                self.v_integral = clip(self.v_integral + v_err * self.dt, -s.v_int_max_m_s_s,
-                                       s.v_int_max_m_s_s)
-        else:
-            self.integral = np.where(np.abs(err_deg) < s.int_band_deg, clip(
-                self.integral + err_deg * self.dt, -s.int_max_deg_s, s.int_max_deg_s), self.integral)
-            self.v_integral = np.where(np.abs(v_err) < s.v_int_band_m_s, clip(
-                self.v_integral + v_err * self.dt, -s.v_int_max_m_s_s, s.v_int_max_m_s_s), self.v_integral)
-        if s.layout == "long_raw":
-            vals = (q * DEG, err_deg, theta * DEG, v_err, airspeed, elevator_prev * DEG, throttle_prev)
-        else:
-            c = s.clip
-            de_trim, thr_trim = self.trim_at(v_goal, theta_goal)
-            vals = (clip(err_deg / s.err_scale_deg, -c, c),
-                    clip(q * DEG / s.q_scale_deg_s, -c, c),
-                    self.integral / s.int_max_deg_s,
-                    clip(v_err / s.v_err_scale_m_s, -c, c),
-                    self.v_integral / s.v_int_max_m_s_s,
-                    clip((elevator_prev - de_trim) * DEG / s.cmd_scale_deg, -c, c),
-                    clip((throttle_prev - thr_trim) / s.throttle_scale, -c, c),
-                    theta_goal * DEG / s.goal_scale_deg,
-                    (v_goal - s.v_goal_mid_m_s) / s.v_goal_scale_m_s)
-        if self.n is None:
-            return np.array(vals, dtype=np.float32)
-        return np.stack(np.broadcast_arrays(*vals), axis=1).astype(np.float32)

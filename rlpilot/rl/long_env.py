@@ -56,7 +56,7 @@ import numpy as np
 from rlpilot.autopilot.limits import ActionSpec, ElevatorLimits, ThrottleLimits
 from rlpilot.autopilot.long_trim import trim_table
 from rlpilot.autopilot.observation import LongObserver
-from rlpilot.rl.long_reward import get_long_reward, long_reward
+from rlpilot.rl.long_reward import get_long_reward, long_reward_codes, long_reward_float
 from rlpilot.rl.long_task import LongTaskConfig, get_long_task
 from rlpilot.sim.aircraft import AircraftConfig, default_config
 from rlpilot.sim.disturbance import GustConfig, NoiseConfig, draw_aero_corner, draw_aero_scale, sensor_noise
@@ -184,6 +184,7 @@ class LongitudinalEnv(gym.Env):
         self.plant = LongPlant(self.aircraft, rng=np.random.default_rng(0))
         self.render_mode = render_mode
         self._ep: LongEpisode | None = None
+        self._reward_codes = long_reward_codes(self.reward_spec)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -206,11 +207,17 @@ class LongitudinalEnv(gym.Env):
         return self._observe(), self._info()
 
     def step(self, action):
-        a = np.asarray(action, dtype=np.float64).reshape(-1)
-        if a.shape != (2,) or not np.all(np.isfinite(a)):
+        if type(action) is np.ndarray and action.shape == (2,):  # the usual case, cheaply
+            ae, at = action.tolist()
+        else:
+            a = np.asarray(action, dtype=np.float64).reshape(-1)
+            if a.shape != (2,):
+                raise ValueError(f"expected 2 finite actions in [-1, 1], got {action!r}")
+            ae, at = float(a[0]), float(a[1])
+        if not (math.isfinite(ae) and math.isfinite(at)):
             raise ValueError(f"expected 2 finite actions in [-1, 1], got {action!r}")
-        ae = min(max(float(a[0]), -1.0), 1.0)
-        at = min(max(float(a[1]), -1.0), 1.0)
+        ae = -1.0 if ae < -1.0 else (1.0 if ae > 1.0 else ae)
+        at = -1.0 if at < -1.0 else (1.0 if at > 1.0 else at)
         thr_prev = self.thr_cmd
         spec = self.action_spec
         self.cmd = cmd = spec.to_command(ae, self.cmd, self.limits)
@@ -218,17 +225,22 @@ class LongitudinalEnv(gym.Env):
         p = self.plant
         p.step(cmd, thr)
         self.steps += 1
-        err = self.goal - p.theta
-        v = p.airspeed_m_s
-        r = long_reward(self.reward_spec, err, self.v_goal - v, p.q, (ae, at), self.action_prev, thr, thr_prev)
+        theta, q = p.theta, p.q
+        v = math.sqrt(p.u * p.u + p.w * p.w)
+        prev = self.action_prev
+        r = long_reward_float(self._reward_codes, self.goal - theta, self.v_goal - v, q, ae, at,
+                              prev[0], prev[1], thr, thr_prev)
         self.action_prev = (ae, at)
-        terminated = bool(abs(p.theta) > self.env_limit or abs(p.alpha_rad + p.alpha_gust) > self.alpha_limit)
+        alpha = p.alpha_rad
+        terminated = abs(theta) > self.env_limit or abs(alpha + p.alpha_gust) > self.alpha_limit
         if terminated:
             r -= self.task.terminal_penalty
         truncated = self.steps >= self.task.episode_steps
         if self._ep.change_step == self.steps:
             self.goal, self.v_goal = self._ep.goal2, self._ep.v_goal2
-        return self._observe(), float(r), terminated, truncated, self._info()
+        nt, nq = sensor_noise(self.noise, self.np_random)
+        obs = self.observer.observe(theta + nt, q + nq, v, self.goal, self.v_goal, cmd, thr)
+        return obs, float(r), bool(terminated), truncated, self._info(v, alpha)
 
     def _observe(self) -> np.ndarray:
         p = self.plant
@@ -236,9 +248,12 @@ class LongitudinalEnv(gym.Env):
         return self.observer.observe(p.theta + nt, p.q + nq, p.airspeed_m_s, self.goal, self.v_goal,
                                      self.cmd, self.thr_cmd)
 
-    def _info(self) -> dict[str, float]:
+    def _info(self, airspeed: float | None = None, alpha: float | None = None) -> dict[str, float]:
+        """``airspeed``/``alpha``: the plant's, where the caller has them already (floats)."""
         p = self.plant
-        return {"theta_rad": float(p.theta), "q_rad_s": float(p.q), "airspeed_m_s": float(p.airspeed_m_s),
-                "alpha_rad": float(p.alpha_rad), "h_m": float(p.h), "elevator_rad": float(p.elevator),
-                "throttle": float(p.throttle), "theta_goal_rad": self.goal, "v_goal_m_s": self.v_goal,
+        return {"theta_rad": float(p.theta), "q_rad_s": float(p.q),
+                "airspeed_m_s": float(p.airspeed_m_s) if airspeed is None else airspeed,
+                "alpha_rad": float(p.alpha_rad) if alpha is None else alpha, "h_m": float(p.h),
+                "elevator_rad": float(p.elevator), "throttle": float(p.throttle),
+                "theta_goal_rad": self.goal, "v_goal_m_s": self.v_goal,
                 "elevator_cmd_rad": self.cmd, "throttle_cmd": self.thr_cmd}

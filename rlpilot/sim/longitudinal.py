@@ -24,7 +24,7 @@ from rlpilot.sim.disturbance import GustConfig, GustProcess
 from rlpilot.sim import longitudinal_fused as fused
 from rlpilot.sim.longitudinal_model import (LongParams, abs_, atan2_, atan_, body_rates, gust_sincos,
                                             long_derivatives, long_rates, sincos, thrust_n)
-from rlpilot.sim.longitudinal_trim import (LongModes, LongTrim, holdable_pitch_range, linearize,
+from rlpilot.sim.longitudinal_trim import (TRIM_ITERATIONS, LongModes, LongTrim, holdable_pitch_range, linearize,
                                            modes, speed_change_time_s, steady_at_throttle, trim,
                                            trim_arrays)
 
@@ -128,6 +128,7 @@ class LongPlant:
                  kernel: str = "auto"):
         self.cfg = cfg or default_config()
         self.n = n
+        self._alpha: tuple | None = None
         self._jit = _pick_kernel(kernel)
         self.kernel = "jit" if self._jit else kernel if kernel != "auto" else "fused"
         self.dt = self.cfg.timing.dt_s
@@ -158,6 +159,7 @@ class LongPlant:
     def _rebuild(self) -> None:
         self.params = LongParams.from_config(self.cfg, self.aero_scale, self.mass_scale,
                                              self.thrust_scale)
+        self._trim_memo: dict = {}
         self.servo = ServoParams.from_actuator(self.cfg.actuator, self.h_step, self.lag_s)
         self.throttle_params = ThrottleParams.from_config(self.cfg.throttle, self.h_step,
                                                           self.throttle_lag_s)
@@ -167,11 +169,34 @@ class LongPlant:
     def trim_command(self, airspeed_m_s: Number | None = None, gamma_rad: Number = 0.0) -> tuple[Number, Number]:
         """(elevator [rad], throttle) of this plant's trim (unchecked, see :func:`trim`)."""
         v = self.cfg.flight_condition.airspeed_m_s if airspeed_m_s is None else airspeed_m_s
-        t = trim_arrays(self.params, v, gamma_rad)
+        t = self._trim_arrays(v, gamma_rad)
         return t.elevator_rad, t.throttle
 
+    def _trim_arrays(self, v: Number, gamma_rad: Number) -> LongTrim:
+        """:func:`trim_arrays` on this plant; one aircraft remembers its last few (an env's
+        reset asks for the same trim twice: is it holdable, then fly it)."""
+        if self.n is not None or type(v) is not float or type(gamma_rad) is not float:
+            return trim_arrays(self.params, v, gamma_rad)
+        memo = self._trim_memo
+        t = memo.get((v, gamma_rad))
+        if t is None:
+            if len(memo) > 8:
+                memo.clear()
+            if self._jit:  # the same bits, compiled
+                pp = self.params
+                al, de, thr, thrust, ca, sa = self._jit[2](
+                    pp.mass_kg, pp.gravity_m_s2, pp.half_rho_s, pp.cl0, pp.cl_alpha, pp.cl_de, pp.cd0,
+                    pp.cd_alpha, pp.k_induced, pp.cd_de, pp.cm0, pp.cm_alpha, pp.cm_de, pp.power_w,
+                    pp.min_speed_m_s, v, gamma_rad, TRIM_ITERATIONS)
+                t = LongTrim(v, gamma_rad, al, al + gamma_rad, de, thr, thrust, v * ca, v * sa)
+            else:
+                t = trim_arrays(self.params, v, gamma_rad)
+            memo[(v, gamma_rad)] = t
+        return t
+
     def _trimmed(self, airspeed_m_s: Number, gamma_rad: Number) -> LongTrim:
-        return trim(self.cfg, airspeed_m_s, gamma_rad, params=self.params)
+        return trim(self.cfg, airspeed_m_s, gamma_rad, params=self.params,
+                    unchecked=self._trim_arrays(airspeed_m_s, gamma_rad))
 
     def reset(self, airspeed_m_s: Number | None = None, gamma_rad: Number = 0.0) -> None:
         """Trimmed flight at ``airspeed_m_s`` (default: the config's) and flight-path angle
@@ -261,6 +286,9 @@ class LongPlant:
     @property
     def alpha_rad(self) -> Number:
         """Body angle of attack atan2(w, u) [rad] (the gust's ``alpha_gust`` not included)."""
+        a = self._alpha  # one aircraft: the step's, while u and w are the step's
+        if a is not None and a[0] == self.u and a[1] == self.w and self.n is None:
+            return a[2]
         return atan2_(self.w, self.u)
 
     @property
@@ -280,10 +308,12 @@ class LongPlant:
         if self.n is None and self.kernel != "generic":
             one = self._jit[0] if self._jit else fused.step_one
             ag, sg, cg, gusty = self._gust_args
-            (self.u, self.w, self.q, self.theta, self.x, self.h, self.elevator, self.throttle) = one(
+            (self.u, self.w, self.q, self.theta, self.x, self.h, self.elevator, self.throttle,
+             alpha) = one(
                 self.u, self.w, self.q, self.theta, self.x, self.h, self.elevator, self.throttle,
                 float(elevator_cmd_rad), float(throttle_cmd), self._consts, ag, sg, cg, gusty,
                 self.h_step, self.substeps)
+            self._alpha = (self.u, self.w, alpha)
         elif self._jit:
             n = self.n
             state = np.stack((self.u, self.w, self.q, self.theta, self.x, self.h, self.elevator,

@@ -20,17 +20,19 @@ from typing import Any
 
 import numpy as np
 
-from rlpilot.sim.longitudinal_model import _AP, _AQ, _COS, _DP1, _DP2, _DP3, _MOREBITS, _PIO4, _SIN, _T3P8
+from rlpilot.sim.longitudinal_model import CEPHES
 
 CONSTS = ("half_chord_m", "kv_coef", "gravity_m_s2", "pitch_coef", "cl0", "cl_alpha", "cl_q", "cl_de",
           "cd0", "cd_alpha", "k_induced", "cd_de", "cm0", "cm_alpha", "cm_q", "cm_de", "power_w",
           "inv_mass", "min_speed_m_s", "servo_limit", "servo_step", "servo_gain", "thr_step", "thr_gain")
 STATE = ("u", "w", "q", "theta", "x", "h", "elevator", "throttle")
 
-A0, A1, A2, A3, A4 = _AP
-B0, B1, B2, B3, B4 = _AQ
-S0, S1, S2, S3, S4, S5 = _SIN
-C0, C1, C2, C3, C4, C5 = _COS
+A0, A1, A2, A3, A4 = CEPHES["atan_p"]
+B0, B1, B2, B3, B4 = CEPHES["atan_q"]
+S0, S1, S2, S3, S4, S5 = CEPHES["sin"]
+C0, C1, C2, C3, C4, C5 = CEPHES["cos"]
+_DP1, _DP2, _DP3 = CEPHES["pi_4_parts"]
+_T3P8, _MOREBITS, _PIO4 = CEPHES["tan_3pi_8"], CEPHES["morebits"], CEPHES["pi_4"]
 PI = math.pi
 HALF_PI = math.pi / 2
 TWO_OVER_PI = 2.0 / math.pi
@@ -46,7 +48,7 @@ def consts(p: Any, sp: Any, tp: Any, n: int | None = None) -> Any:
             p.cm_q, p.cm_de, p.power_w, 1.0 / p.mass_kg, p.min_speed_m_s, sp.limit_rad,
             sp.max_step_rad, sp.lag_gain, tp.max_step, tp.lag_gain)
     if n is None:
-        return tuple(float(v) for v in vals)
+        return tuple(map(float, vals))
     return np.ascontiguousarray(np.stack([np.broadcast_to(np.asarray(v, dtype=np.float64), (n,))
                                           for v in vals]))
 
@@ -54,7 +56,8 @@ def consts(p: Any, sp: Any, tp: Any, n: int | None = None) -> Any:
 def step_one(u: float, w: float, q: float, th: float, x: float, z: float, de: float, thr: float,
              de_cmd: float, thr_cmd: float, c: Any, ag: float, sg: float, cg: float, gusty: bool,
              h: float, substeps: int) -> tuple:
-    """One control period of one aircraft: returns (u, w, q, theta, x, h, elevator, throttle).
+    """One control period of one aircraft: returns (u, w, q, theta, x, h, elevator, throttle,
+    alpha), alpha = ``atan2_(w, u)`` of the new state (handed back so that nobody computes it again).
     ``c``: its
     :data:`CONSTS`; ``gusty``: rotate by the gust (``ag``, ``sg = sin ag``, ``cg = cos ag``)
     as the generic path does when any gust of the batch is non-zero."""
@@ -176,7 +179,29 @@ def step_one(u: float, w: float, q: float, th: float, x: float, z: float, de: fl
         th = th + h6 * st_
         x = x + h6 * sx
         z = z + h6 * sz
-    return u, w, q, th, x, z, de, thr
+    # the new state's alpha = atan2_(w, u), as in the stages
+    xa = w / u
+    if -0.66 <= xa <= 0.66:
+        zt = xa * xa
+        pp = (((A0 * zt + A1) * zt + A2) * zt + A3) * zt + A4
+        qp = ((((zt + B0) * zt + B1) * zt + B2) * zt + B3) * zt + B4
+        al = xa * (zt * pp / qp) + xa
+    else:
+        aa = abs(xa)
+        if aa > _T3P8:
+            r, base, mb = -1.0 / aa, HALF_PI, MB
+        else:
+            r, base, mb = (aa - 1.0) / (aa + 1.0), _PIO4, HMB
+        zt = r * r
+        pp = (((A0 * zt + A1) * zt + A2) * zt + A3) * zt + A4
+        qp = ((((zt + B0) * zt + B1) * zt + B2) * zt + B3) * zt + B4
+        al = base + ((r * (zt * pp / qp) + r) + mb)
+        if xa < 0:
+            al = -al
+    if u < 0:
+        al = al - PI if w < 0 else al + PI
+    return u, w, q, th, x, z, de, thr, al
+
 
 
 BLOCK = 64  # aircraft per block of the batch kernel: its work arrays stay in the L1 cache
@@ -303,11 +328,44 @@ def step_batch(state: np.ndarray, c: np.ndarray, de_cmd: np.ndarray, thr_cmd: np
             state[4, i], state[5, i], state[6, i], state[7, i] = x[j], z[j], de[j], thr[j]
 
 
+def trim_one(m: float, g: float, hrs: float, cl0: float, cla: float, clde: float, cd0: float,
+             cda: float, kin: float, cdde: float, cm0: float, cma: float, cmde: float, pw: float,
+             vmin: float, v: float, gamma: float, iterations: int) -> tuple:
+    """:func:`rlpilot.sim.longitudinal_trim.trim_arrays` for one aircraft (the same bits):
+    (alpha, elevator, throttle, thrust, cos alpha, sin alpha)."""
+    def sc(x: float) -> tuple:  # sincos() of longitudinal_model, on a float
+        if -_PIO4 <= x <= _PIO4:
+            k, r = 0, x
+        else:
+            kf = float(round(x * TWO_OVER_PI))
+            k, r = int(kf) & 3, ((x - kf * D1) - kf * D2) - kf * D3
+        zz = r * r
+        sn = r + r * zz * (((((S0 * zz + S1) * zz + S2) * zz + S3) * zz + S4) * zz + S5)
+        cs = 1.0 - 0.5 * zz + zz * zz * (((((C0 * zz + C1) * zz + C2) * zz + C3) * zz + C4) * zz + C5)
+        return (sn, cs) if k == 0 else ((cs, -sn) if k == 1 else ((-sn, -cs) if k == 2 else (-cs, sn)))
+
+    weight = m * g
+    qs = hrs * v * v
+    sg, cg = sc(gamma)
+    a, b = cl0 - clde * cm0 / cmde, cla - clde * cma / cmde
+    alpha = 0.0 * qs
+    for it in range(iterations + 1):
+        de = -(cm0 + cma * alpha) / cmde
+        cl = cl0 + cla * alpha + clde * de
+        drag = qs * (cd0 + cda * alpha + kin * cl * cl + cdde * abs(de))
+        sa, ca = sc(alpha)
+        thrust = (drag + weight * sg) / ca
+        if it == iterations:
+            return alpha, de, thrust / (1.0 * pw / (v if v > vmin else vmin)), thrust, ca, sa
+        alpha = ((weight * cg - thrust * sa) / qs - a) / b
+    return alpha, 0.0, 0.0, 0.0, 1.0, 0.0  # not reached
+
+
 _KERNELS: list = []
 
 
 def jit_kernels() -> tuple | None:
-    """(step_one, step_batch) compiled by numba (cached on disk), or None where numba is not
+    """(step_one, step_batch, trim_one) compiled by numba (cached on disk), or None where numba is not
     installed or ``RLPILOT_NO_JIT=1``. Imported on the first call only: nothing else pays for
     numba's import."""
     if not _KERNELS:
@@ -318,8 +376,8 @@ def jit_kernels() -> tuple | None:
             except ImportError:
                 numba = None
             if numba is not None:
-                one = numba.njit(cache=True, fastmath=False, error_model="numpy")(step_one)
-                batch = numba.njit(cache=True, fastmath=False, error_model="numpy")(step_batch)
-                kernels = (one, batch)
+                jit = numba.njit(cache=True, fastmath=False, error_model="numpy")
+                one = jit(step_one)
+                kernels = (one, jit(step_batch), jit(trim_one))
         _KERNELS.append(kernels)
     return _KERNELS[0]

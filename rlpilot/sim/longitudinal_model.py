@@ -58,6 +58,9 @@ _COS = (-1.13585365213876817300e-11, 2.08757008419747316778e-9, -2.7557314179296
         2.48015872888517045348e-5, -1.38888888888730564116e-3, 4.16666666666665929218e-2)
 _DP1, _DP2, _DP3 = 7.85398125648498535156e-1, 3.77489470793079817668e-8, 2.69515142907905952645e-15
 _PIO4 = math.pi / 4.0
+#: The constants above by name, for the fused step (:mod:`rlpilot.sim.longitudinal_fused`).
+CEPHES = {"atan_p": _AP, "atan_q": _AQ, "tan_3pi_8": _T3P8, "morebits": _MOREBITS, "sin": _SIN,
+          "cos": _COS, "pi_4_parts": (_DP1, _DP2, _DP3), "pi_4": _PIO4}
 
 
 def _atan_core(x: Number) -> Number:

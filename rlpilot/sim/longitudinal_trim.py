@@ -81,16 +81,23 @@ def trim_arrays(p: LongParams, airspeed_m_s: Number, gamma_rad: Number) -> LongT
 
 
 def trim(cfg: AircraftConfig | None = None, airspeed_m_s: float | None = None,
-         gamma_rad: float = 0.0, params: LongParams | None = None) -> LongTrim:
+         gamma_rad: float = 0.0, params: LongParams | None = None,
+         unchecked: LongTrim | None = None) -> LongTrim:
     """Trim at ``airspeed_m_s`` (default: the config's) and flight-path angle ``gamma_rad``
     (positive climbing). ValueError if the throttle needed is outside 0..1 or the elevator
-    outside the servo's limits."""
+    outside the servo's limits. ``unchecked``: :func:`trim_arrays` of these very inputs,
+    where the caller has it already (it is checked, not computed again)."""
     cfg = cfg or default_config()
     p = params if params is not None else LongParams.from_config(cfg)
     v = cfg.flight_condition.airspeed_m_s if airspeed_m_s is None else airspeed_m_s
+    if unchecked is not None and type(v) is float and type(unchecked.throttle) is float:  # one, cheaply
+        t = unchecked
+        if (0.0 < v < math.inf and 0.0 <= t.throttle <= 1.0
+                and abs(t.elevator_rad) <= cfg.actuator.limit_rad):
+            return t  # else the checks below say what is wrong
     if not np.all(np.asarray(v) > 0) or not np.all(np.isfinite(np.asarray(v))):
         raise ValueError(f"expected a positive, finite airspeed [m/s], got {v!r}")
-    t = trim_arrays(p, v, gamma_rad)
+    t = trim_arrays(p, v, gamma_rad) if unchecked is None else unchecked
     thr = np.asarray(t.throttle)
     if not np.all((thr >= 0.0) & (thr <= 1.0)):
         bad = float(thr.flat[int(np.argmax((thr < 0) | (thr > 1)))])
