@@ -133,7 +133,10 @@ def run(steps: int = 20_000, repeats: int = 3, model: str = "pitch") -> dict:
         "numpy": np.__version__,
     }
     if model != "pitch":  # the pitch JSON keeps exactly its keys
+        from rlpilot.sim.longitudinal import LongPlant
+
         out["model"] = model
+        out["kernel"] = LongPlant().kernel  # jit (numba) or fused (its Python fallback)
     return out
 
 
@@ -151,8 +154,9 @@ def format_table(r: dict) -> str:
     from rlpilot.tables import render
 
     lines = [render(["measurement", "result"], rows, align="left")]
+    kernel = f", LongPlant kernel {r['kernel']}" if "kernel" in r else ""
     lines.append(f"(best of {r['repeats']} runs of {r['steps']:,} steps; python {r['python']}, "
-                 f"numpy {r['numpy']})")
+                 f"numpy {r['numpy']}{kernel})")
     return "\n".join(lines)
 
 
