@@ -71,11 +71,12 @@ LONG_REWARD_PRESETS: dict[str, LongRewardSpec] = {
     "default": LongRewardSpec.parse(
         "abs_err:0.25,abs_v_err:0.1,quad_q:0.0005,action_sq:0.05,action_change:0.2,"
         "inside@0.1:0.3,v_inside@0.5:0.3"),
-    # training (rl/train_config.py, the longitudinal preset): the default plus the pitch
-    # default's second precision bonus (0.02 deg) and a tighter airspeed one (0.1 m/s), for
-    # the policy bar's SSE (0.05 deg, 0.2 m/s).
+    # training (rl/train_long.py, the longitudinal preset): the default with the airspeed
+    # error weighed 0.2 (not 0.1: 1 m/s about as bad as 1 deg), plus the pitch default's
+    # second precision bonus (0.02 deg) and a tighter airspeed one (0.1 m/s), for the policy
+    # bar's SSE (0.05 deg, 0.2 m/s).
     "train": LongRewardSpec.parse(
-        "abs_err:0.25,abs_v_err:0.1,quad_q:0.0005,action_sq:0.05,action_change:0.2,"
+        "abs_err:0.25,abs_v_err:0.2,quad_q:0.0005,action_sq:0.05,action_change:0.2,"
         "inside@0.1:0.3,inside@0.02:0.3,v_inside@0.5:0.3,v_inside@0.1:0.3"),
     # quadratic errors only (an ablation).
     "quadratic": LongRewardSpec.parse("quad_err:0.1,quad_v_err:0.05,quad_q:0.0005,action_sq:0.05"),
