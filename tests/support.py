@@ -5,6 +5,9 @@ from __future__ import annotations
 
 import math
 import os
+import pty
+import re
+import select
 import socket
 import subprocess
 import sys
@@ -142,3 +145,52 @@ def latest_target_deg(gs: GroundStation, listen_s: float = 0.35) -> float:
         if last is None and time.monotonic() > deadline + 3.0:
             raise AssertionError("expected an ATTITUDE_TARGET, got none")
     return math.degrees(quaternion_pitch(last.q))
+
+
+class MavProxy:
+    """MAVProxy on a pseudo-terminal: ``send`` a command line, ``expect`` its output."""
+
+    def __init__(self, procs, master_port: int, tmp: Path):
+        exe = Path(sys.executable).parent / "mavproxy.py"
+        assert exe.exists(), "expected mavproxy.py next to the interpreter (pip install -r requirements.txt)"
+        self.fd, slave = pty.openpty()
+        log = tmp / "mavproxy.log"
+        self.log = open(log, "wb")
+        self.proc = subprocess.Popen([sys.executable, str(exe), "--master", f"udpin:127.0.0.1:{master_port}",
+                                      "--no-state", "--state-basedir", str(tmp), "--default-modules",
+                                      "param,mode,arm,cmdlong,signing"], stdin=slave, stdout=slave,
+                                     stderr=slave, close_fds=True, env=dict(os.environ, PYTHONUNBUFFERED="1"))
+        self.proc.log = log
+        procs.procs.append(self.proc)
+        os.close(slave)
+        self.out = ""
+        self.seen = 0
+
+    def send(self, line: str) -> None:
+        os.write(self.fd, (line + "\n").encode())
+
+    def expect(self, pattern: str, timeout: float = 15.0) -> re.Match:
+        """The first match of ``pattern`` in the output after the previous match."""
+        rx = re.compile(pattern)
+        deadline = time.monotonic() + timeout
+        while True:
+            m = rx.search(self.out, self.seen)
+            if m:
+                self.seen = m.end()
+                return m
+            left = deadline - time.monotonic()
+            assert left > 0, f"MAVProxy never printed {pattern!r}; it printed:\n{self.out[-3000:]}"
+            r, _, _ = select.select([self.fd], [], [], min(left, 0.2))
+            if r:
+                try:
+                    data = os.read(self.fd, 65536)
+                except OSError:
+                    data = b""
+                self.log.write(data)
+                self.out += data.decode("utf-8", "replace")
+
+    def close(self) -> None:
+        self.proc.kill()
+        self.proc.wait(5)
+        os.close(self.fd)
+        self.log.close()

@@ -6,7 +6,7 @@ COMMAND_INT addressed to us gets exactly one COMMAND_ACK.
 |---|---|---|
 | MAV_CMD_DO_SET_MODE | 176 | ACCEPTED, or DENIED (unknown mode; GUIDED without a policy) |
 | MAV_CMD_COMPONENT_ARM_DISARM | 400 | ACCEPTED (param1 1 arm, 0 disarm) |
-| MAV_CMD_DO_CHANGE_SPEED | 178 | UNSUPPORTED on the pure-pitch model (airspeed is the flight condition's) |
+| MAV_CMD_DO_CHANGE_SPEED | 178 | longitudinal: ACCEPTED (clamped to ARSPD_FBW_MIN..MAX, STATUSTEXT), DENIED for NaN/inf/negative; UNSUPPORTED on the pure-pitch model (airspeed is the flight condition's) |
 | MAV_CMD_REQUEST_MESSAGE | 512 | ACCEPTED and the message (AUTOPILOT_VERSION, HEARTBEAT, SYS_STATUS, ATTITUDE, SERVO_OUTPUT_RAW, VFR_HUD, ATTITUDE_TARGET), else DENIED |
 | MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES | 520 | ACCEPTED and AUTOPILOT_VERSION |
 | MAV_CMD_SET_MESSAGE_INTERVAL | 511 | ACCEPTED for a streamed message (param2 µs; 0 default, -1 off), else DENIED |
@@ -89,8 +89,29 @@ class CommandHandler:
         elif c == M.MAV_CMD_SET_MESSAGE_INTERVAL:
             ok = math.isfinite(p[0]) and math.isfinite(p[1]) and g.set_interval(int(p[0]), p[1])
             self.ack(port, m, c, M.MAV_RESULT_ACCEPTED if ok else M.MAV_RESULT_DENIED, addr)
-        else:  # DO_CHANGE_SPEED included: the pure-pitch model flies at the flight condition's airspeed
+        elif c == M.MAV_CMD_DO_CHANGE_SPEED and self.svc.longitudinal:
+            self.ack(port, m, c, self.change_speed(p[0], p[1]), addr)
+        else:  # DO_CHANGE_SPEED on the pure-pitch model (it flies the flight condition's airspeed)
             self.ack(port, m, c, M.MAV_RESULT_UNSUPPORTED, addr)
+
+    def change_speed(self, speed_type: float, speed: float) -> int:
+        """MAV_CMD_DO_CHANGE_SPEED: param1 0 (airspeed) or 1 (ground speed, flown as airspeed:
+        still air), param2 m/s (-1: no change); clamped to ARSPD_FBW_MIN..MAX."""
+        if speed_type not in (0.0, 1.0) or not math.isfinite(speed) or (speed < 0 and speed != -1.0):
+            self.ground.event(Event("speed_refused", f"speed target refused: {speed!r:.12}", "warning"))
+            return M.MAV_RESULT_DENIED
+        if speed == -1.0:
+            return M.MAV_RESULT_ACCEPTED
+        prm, svc = self.svc.params, self.svc
+        lo, hi = prm["ARSPD_FBW_MIN"], prm["ARSPD_FBW_MAX"]
+        active = min(max(speed, lo), hi)
+        svc.speed_goal = active
+        if active != speed:
+            self.ground.event(Event("speed_clamped", f"speed {speed:.2f} clamped to {active:.2f} m/s", "warning"))
+        else:
+            self.ground.note(f"airspeed target {active:.2f} m/s", "info")
+            log.info("airspeed target %.2f m/s", active)
+        return M.MAV_RESULT_ACCEPTED
 
     def set_mode_message(self, port: "GcsPort", m: SetMode, addr) -> None:
         if m.target_system not in (0, M.AUTOPILOT_SYSTEM):
@@ -162,13 +183,16 @@ class CommandHandler:
     def rc_override(self, port: "GcsPort", m: RcChannelsOverride, addr) -> None:
         if not _for_us(m):
             return
-        ch2 = m.channels[1]
+        ch2, ch3 = m.channels[1], m.channels[2]
+        now = time.monotonic()
         if 0 < ch2 < 65535:
-            self.svc.modes.manual_elevator_pwm(ch2, time.monotonic())
+            self.svc.modes.manual_elevator_pwm(ch2, now)
+        if 0 < ch3 < 65535 and self.svc.longitudinal:
+            self.svc.modes.manual_throttle_pwm(ch3, now)
 
     def manual_control(self, port: "GcsPort", m: ManualControl, addr) -> None:
         if m.target in (0, M.AUTOPILOT_SYSTEM):
-            self.svc.modes.manual_stick(m.x, time.monotonic())
+            self.svc.modes.manual_stick(m.x, time.monotonic(), m.z if self.svc.longitudinal else None)
 
 
 def _for_us(m) -> bool:

@@ -25,6 +25,8 @@ GCS_LOST = "gcs_lost"
 GCS_REGAINED = "gcs_regained"
 ATTITUDE_LOST = "attitude_lost"
 ATTITUDE_REGAINED = "attitude_regained"
+HUD_LOST = "hud_lost"
+HUD_REGAINED = "hud_regained"
 
 
 @dataclass(frozen=True)
@@ -60,13 +62,23 @@ class LinkWatch:
         self.attitude_timeout_s = attitude_timeout_s
         self.last_gcs: float | None = None
         self.last_attitude: float | None = None
+        self.pending: list[Event] = []
         self.gcs_lost = False
         self.attitude_lost = False
+        #: longitudinal: VFR_HUD (airspeed) loss after the attitude timeout, once one was heard
+        self.last_hud: float | None = None
+        self.hud_lost = False
 
     @property
     def critical(self) -> bool:
         """True while any failsafe holds (HEARTBEAT says MAV_STATE_CRITICAL)."""
-        return self.gcs_lost or self.attitude_lost
+        return self.gcs_lost or self.attitude_lost or self.hud_lost
+
+    def hud_seen(self, now: float) -> None:
+        self.last_hud = now
+        if self.hud_lost:
+            self.hud_lost = False
+            self.pending.append(Event(HUD_REGAINED, "VFR_HUD regained: airspeed back", "notice"))
 
     def gcs_heartbeat(self, now: float) -> list[Event]:
         self.last_gcs = now
@@ -83,7 +95,12 @@ class LinkWatch:
         return []
 
     def update(self, now: float) -> list[Event]:
-        events = []
+        events, self.pending = self.pending, []
+        if (not self.hud_lost and self.last_hud is not None
+                and now - self.last_hud > self.attitude_timeout_s):
+            self.hud_lost = True
+            events.append(Event(HUD_LOST, f"VFR_HUD lost {self.attitude_timeout_s:g}s: throttle held",
+                                "critical"))
         if (not self.gcs_lost and self.last_gcs is not None
                 and now - self.last_gcs > self.gcs_timeout_s):
             self.gcs_lost = True

@@ -211,12 +211,16 @@ class GroundSide:
         if msg_id == M.MSG_ATTITUDE:
             return None if svc.last_ms is None else enc.attitude(t_ms, svc.last_theta, svc.last_q)
         if msg_id == M.MSG_SERVO_OUTPUT_RAW:
-            return None if svc.last_ms is None else enc.servo_output_raw(t_ms * 1000, svc.last_pwm)
+            return None if svc.last_ms is None else enc.servo_output_raw(t_ms * 1000, svc.last_pwm, svc.last_pwm3)
         if msg_id == M.MSG_ATTITUDE_TARGET:
             return enc.attitude_target(t_ms, svc.goal_q)
         if msg_id == M.MSG_VFR_HUD:
-            v = svc.airspeed_m_s
-            return enc.vfr_hud(v, v, 0, 0, 0.0, 0.0)
+            h = svc.frame_hud
+            if h is None:  # pure pitch (or no frame yet): the flight condition's airspeed
+                v = svc.airspeed_m_s
+                return enc.vfr_hud(v, v, 0, 0, 0.0, 0.0)
+            thr = int(round(100 * svc.last_cmd[1])) if svc.longitudinal else h.throttle
+            return enc.vfr_hud(h.airspeed, h.groundspeed, h.heading, thr, h.alt, h.climb)
         if msg_id == M.MSG_SYS_STATUS:
             healthy = not svc.watch.attitude_lost and svc.last_ms is not None
             dropped = sum(p.decoder.counters.dropped for p in self.ports)

@@ -36,13 +36,14 @@ import numpy as np
 
 from rlpilot.autopilot.controllers import Measurement
 from rlpilot.autopilot.failsafe import GCS_LOST, Event, EventLimiter, LinkWatch
+from rlpilot.autopilot.frames import PitchFrames
 from rlpilot.autopilot.ground import GroundSide
 from rlpilot.autopilot.modes import ModeManager
 from rlpilot.autopilot.params import Params
 from rlpilot.link import messages as M
 from rlpilot.link.codec import Decoder, Encoder
 from rlpilot.link.endpoint import UdpEndpoint, spin_budget_s
-from rlpilot.link.messages import Attitude, pitch_to_quaternion
+from rlpilot.link.messages import Attitude, VfrHud, pitch_to_quaternion
 from rlpilot.link.pwm import PwmMap, PwmQuantizer
 from rlpilot.link.signing import Signing
 
@@ -79,6 +80,9 @@ class ApFrame:
     mode: str        # MANUAL, FBWA, GUIDED
     armed: bool
     obs: np.ndarray | None = None  # the policy's observation this frame; None when no policy flies
+    airspeed_m_s: float = math.nan      # longitudinal: the frame's VFR_HUD airspeed
+    airspeed_goal_m_s: float = math.nan
+    throttle_cmd: float = math.nan      # longitudinal: the throttle commanded (0..1)
 
 
 class SimPort:
@@ -117,7 +121,8 @@ class AutopilotService:
     """The autopilot process's state and loop (construct, then :meth:`run`)."""
 
     def __init__(self, modes: ModeManager, params: Params, sim: UdpEndpoint, gcs: list[UdpEndpoint],
-                 cfg: ServiceConfig = ServiceConfig(), trim: Callable[[float], float] | None = None):
+                 cfg: ServiceConfig = ServiceConfig(), trim: Callable[[float], float] | None = None,
+                 frames=None):
         self.modes = modes
         self.params = params
         self.cfg = cfg
@@ -128,6 +133,14 @@ class AutopilotService:
         self.airspeed_m_s = cfg.airspeed_m_s
         self._load = (time.monotonic(), time.process_time(), 0)
         self.quant = PwmQuantizer(cfg.pwm, cfg.pwm_error_feedback)
+        #: what a frame is (pure pitch, or longitudinal with VFR_HUD and the throttle)
+        self.frame_model = frames if frames is not None else PitchFrames(self.quant, self.trim)
+        self.longitudinal = self.frame_model.two_channels
+        self.speed_goal = cfg.airspeed_m_s
+        self.hud: VfrHud | None = None        # the last VFR_HUD from the simulator
+        self.frame_hud: VfrHud | None = None  # the one the last frame flew with
+        self.hold_throttle = 0.0              # the trim throttle, held while VFR_HUD is lost
+        self.last_pwm3 = 0
         self.goal = 0.0
         self.goal_q = pitch_to_quaternion(0.0)
         # last frame
@@ -182,9 +195,15 @@ class AutopilotService:
         if not sim.admits(addr, now):
             return
         for m in sim.dec.decode(data):
-            if type(m) is Attitude and m.src_system == M.SIM_SYSTEM and m.src_component != M.AUTOPILOT_COMPONENT:
+            tm = type(m)
+            if m.src_system != M.SIM_SYSTEM or m.src_component == M.AUTOPILOT_COMPONENT:
+                sim.not_sim += 1
+            elif tm is Attitude:
                 sim.heard(addr, now)
                 self._frame(m, addr, t0_ns)
+            elif tm is VfrHud and self.longitudinal:
+                self.hud = m
+                self.watch.hud_seen(now)
             else:
                 sim.not_sim += 1
 
@@ -192,38 +211,46 @@ class AutopilotService:
         t_ms = m.time_boot_ms
         last = self.last_ms
         ep, enc = self.sim.ep, self.sim.enc
+        hud = self.hud
+        raw = m.raw if hud is None else m.raw + hud.raw
         if t_ms == last:  # repeated frame: same answer, no state change, if it *is* a repeat
-            if m.raw != self.last_raw:
+            if raw != self.last_raw:
                 self.mismatched_repeats += 1
                 if self.mismatched_repeats == 1:
                     self.ground.event(Event("repeat_mismatch", f"frame {t_ms} ms repeated with other "
                                                                "values: dropped", "warning"))
                 return
-            ep.sendto(enc.servo_output_raw(t_ms * 1000, self.last_pwm), addr)
+            ep.sendto(enc.servo_output_raw(t_ms * 1000, self.last_pwm, self.last_pwm3), addr)
             self.repeated += 1
             self._attitude_seen()
             return
         theta, q = m.pitch, m.pitchspeed
         if not (math.isfinite(theta) and math.isfinite(q)):
             self.bad_attitude += 1  # still answer exactly once: hold the last command
-            ep.sendto(enc.servo_output_raw(t_ms * 1000, self.last_pwm), addr)
+            ep.sendto(enc.servo_output_raw(t_ms * 1000, self.last_pwm, self.last_pwm3), addr)
             return
         new_flight = last is None or t_ms < last
         modes = self.modes
+        frames = self.frame_model
         if new_flight:
-            modes.reset(self.trim(theta))
-            self.quant.reset()
+            modes.reset(frames.initial(m, hud))
+            frames.reset()
             if last is not None:
                 self.restarts += 1
-        cmd = modes.step(Measurement(theta, q, self.goal), time.monotonic())
-        pwm = self.quant(cmd)
-        ep.sendto(enc.servo_output_raw(t_ms * 1000, pwm), addr)
+        if self.longitudinal:
+            cmd = self._long_command(m, hud)
+            pwm, pwm3 = frames.pwm(cmd)
+        else:
+            cmd = modes.step(Measurement(theta, q, self.goal), time.monotonic())
+            pwm, pwm3 = self.quant(cmd), 0
+        ep.sendto(enc.servo_output_raw(t_ms * 1000, pwm, pwm3), addr)
         lat = time.perf_counter_ns() - t0_ns
         # ---- bookkeeping after the answer is on its way
         self.latency_ns[self.latency_n & (LATENCY_RING - 1)] = lat
         self.latency_n += 1
         self.frames += 1
-        self.last_ms, self.last_raw, self.last_pwm = t_ms, m.raw, pwm
+        self.last_ms, self.last_raw, self.last_pwm, self.last_pwm3 = t_ms, raw, pwm, pwm3
+        self.frame_hud = hud
         self.last_theta, self.last_q, self.last_cmd = theta, q, cmd
         if new_flight and last is not None:
             self.ground.event(Event("sim_restart", f"sim restarted (t {last}->{t_ms} ms): reset", "notice"))
@@ -236,10 +263,26 @@ class AutopilotService:
             name = modes.name
             obs = getattr(modes.learned.controller, "last_obs", None) \
                 if name == "GUIDED" and modes.armed else None
-            f = ApFrame(t_ms * 1e-3, theta, q, self.goal, cmd, pwm, modes.last_raw, lat * 1e-6, name,
-                        modes.armed, obs)
+            if self.longitudinal:
+                f = ApFrame(t_ms * 1e-3, theta, q, self.goal, cmd[0], pwm, modes.last_raw, lat * 1e-6, name,
+                            modes.armed, obs, math.nan if hud is None else hud.airspeed, self.speed_goal, cmd[1])
+            else:
+                f = ApFrame(t_ms * 1e-3, theta, q, self.goal, cmd, pwm, modes.last_raw, lat * 1e-6, name,
+                            modes.armed, obs)
             for sink in self.frame_sinks:
                 sink(f)
+
+    def _long_command(self, att: Attitude, hud: VfrHud | None) -> tuple[float, float]:
+        """The longitudinal frame's (elevator, throttle); while VFR_HUD is lost the airspeed
+        is unknown: the throttle is held at the last trim value (rate limited)."""
+        modes = self.modes
+        cmd = modes.step(self.frame_model.measurement(att, hud, self.goal, self.speed_goal), time.monotonic())
+        if self.watch.hud_lost:
+            cmd = modes.limits.apply((cmd[0], self.hold_throttle), modes.previous)
+            modes.previous = cmd
+        elif hud is not None:
+            self.hold_throttle = self.frame_model.initial(att, hud)[1]
+        return cmd
 
     def _attitude_seen(self) -> None:
         w = self.watch

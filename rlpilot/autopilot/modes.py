@@ -22,9 +22,10 @@ neither starts from a cold integrator in the middle of a correction.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
-from typing import Callable
+from typing import Any, Callable
 
 from rlpilot.autopilot.controllers import ControllerFault, FlightComputer, Measurement
 from rlpilot.autopilot.failsafe import Event
@@ -70,18 +71,27 @@ class ModeManager:
     frame and never raises (a policy fault switches to FBWA, see :attr:`events`)."""
 
     def __init__(self, classical: FlightComputer, learned: FlightComputer | None, pwm: PwmMap,
-                 level_trim_rad: float, pitch_range: Callable[[], tuple[float, float]],
-                 armed: bool = True):
+                 level_trim_rad: Any, pitch_range: Callable[[], tuple[float, float]],
+                 armed: bool = True, disarmed_command: Any = None, throttle_pwm: Any = None):
+        """``level_trim_rad``: the command at level trim (the elevator [rad]; for the
+        longitudinal model (elevator, throttle), with ``disarmed_command`` (elevator, 0.0)
+        and ``throttle_pwm`` the servo-3 map). The computers may be
+        :class:`~rlpilot.autopilot.controllers.FlightComputer` or anything with the same
+        ``limits``/``previous``/``reset``/``step`` (the longitudinal one)."""
         self.classical = classical
         self.learned = learned
         self.pwm = pwm
+        self.throttle_pwm = throttle_pwm
         self.level_trim = level_trim_rad
+        self.disarmed_command = level_trim_rad if disarmed_command is None else disarmed_command
+        self.two_channels = isinstance(level_trim_rad, tuple)
         self.pitch_range = pitch_range
         self.mode = GUIDED if learned is not None else FBWA
         self.armed = armed
         self.previous = level_trim_rad
         self.limits = classical.limits
         self.manual: tuple[float, float] | None = None   # (elevator [rad], time received)
+        self.manual_throttle: tuple[float, float] | None = None  # (throttle 0..1, time received)
         self.protecting = False
         self.fault_reason: str | None = None
         self.fallback_faults = 0
@@ -108,7 +118,7 @@ class ModeManager:
             if fc is not None:
                 fc.limits = limits
 
-    def reset(self, initial_command_rad: float) -> None:
+    def reset(self, initial_command_rad: Any) -> None:
         """New flight (first frame or simulator restart): clear controller state."""
         for fc in (self.classical, self.learned):
             if fc is not None:
@@ -127,7 +137,7 @@ class ModeManager:
         out, inn = self.active, {GUIDED: self.learned, FBWA: self.classical}.get(mode)
         if inn is not None:
             inn.controller.reset()
-            if out is not None:
+            if out is not None and not self.two_channels:
                 v = error_integral(out.controller)
                 if v is not None:
                     set_error_integral(inn.controller, v)
@@ -146,21 +156,28 @@ class ModeManager:
         if 800 <= pwm_us <= 2200:
             self.manual = (self.pwm.to_rad(pwm_us)[0], now)
 
-    def manual_stick(self, x: int, now: float) -> None:
+    def manual_stick(self, x: int, now: float, z: int | None = None) -> None:
         if -1000 <= x <= 1000:
             self.manual = (x / 1000.0 * self.limits.limit_rad, now)
+        if z is not None and 0 <= z <= 1000:
+            self.manual_throttle = (z / 1000.0, now)
+
+    def manual_throttle_pwm(self, pwm_us: int, now: float) -> None:
+        if self.throttle_pwm is not None and 800 <= pwm_us <= 2200:
+            self.manual_throttle = (self.throttle_pwm.to_throttle(pwm_us)[0], now)
 
     # ------------------------------------------------------------------ one frame
-    def step(self, m: Measurement, now: float) -> float:
+    def step(self, m: Any, now: float) -> Any:
+        """One frame's command (the elevator [rad]; (elevator, throttle) longitudinal)."""
         prev = self.previous
         if not self.armed:
-            cmd = self.limits.apply(self.level_trim, prev)
-            self.last_raw = self.level_trim
+            cmd = self.limits.apply(self.disarmed_command, prev)
+            self.last_raw = self.disarmed_command
         elif self.mode == MANUAL:
             cmd = self._manual(m, now)
         else:
             cmd = self._auto(m)
-        cmd = float(cmd)
+        cmd = tuple(float(c) for c in cmd) if self.two_channels else float(cmd)
         self.previous = cmd
         return cmd
 
@@ -175,7 +192,8 @@ class ModeManager:
             self.fallback_faults += 1
             log.error("controller %s faulted (%s); holding the previous command", fc.controller.name, exc)
             return self.previous
-        self.last_raw = float(getattr(fc.controller, "last_raw", cmd))
+        raw = getattr(fc.controller, "last_raw", cmd)
+        self.last_raw = tuple(float(v) for v in raw) if isinstance(raw, tuple) else float(raw)
         return cmd
 
     def _fault(self, m: Measurement, exc: Exception) -> float:
@@ -200,13 +218,19 @@ class ModeManager:
             fc = self.classical
             fc.previous = self.previous
             try:
-                return fc.step(Measurement(m.theta_rad, m.q_rad_s, edge))
+                return fc.step(dataclasses.replace(m, theta_goal_rad=edge))
             except Exception:  # noqa: BLE001 - hold rather than fly garbage
                 return self.previous
         self.protecting = False
-        if self.manual is not None and now - self.manual[1] <= MANUAL_INPUT_TIMEOUT_S:
-            target = self.manual[0]
-        else:
-            target = self.level_trim
+        target = self._manual_target(now)
         self.last_raw = target
         return self.limits.apply(target, self.previous)
+
+    def _manual_target(self, now: float) -> Any:
+        fresh = (lambda v: v is not None and now - v[1] <= MANUAL_INPUT_TIMEOUT_S)
+        trim = self.level_trim
+        if not self.two_channels:
+            return self.manual[0] if fresh(self.manual) else trim
+        elev = self.manual[0] if fresh(self.manual) else trim[0]
+        thr = self.manual_throttle[0] if fresh(self.manual_throttle) else trim[1]
+        return (elev, thr)

@@ -21,10 +21,13 @@ import logging
 import math
 from pathlib import Path
 
+from rlpilot import viz
 from rlpilot.autopilot.controllers import CLASSICAL, Controller, FlightComputer, make_controller
 from rlpilot.autopilot.failsafe import check_timeouts
 from rlpilot.autopilot.limits import ElevatorLimits
 from rlpilot.autopilot.loop import AutopilotService, ServiceConfig
+from rlpilot.autopilot.frames import LongLimits
+from rlpilot.autopilot.long_service import LONG_TRACE_COLUMNS, long_setup, policy_model
 from rlpilot.autopilot.modes import NAMES, ModeManager
 from rlpilot.autopilot.params import Params, ParamSpec
 from rlpilot.autopilot.policy_file import PolicyController, PolicyFileError, load_policy, shipped_policy
@@ -54,6 +57,10 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     what.add_argument("--policy", metavar="PATH",
                       help="policy file to fly (default: the shipped ddpg.pt)")
     what.add_argument("--controller", choices=CLASSICAL, help="fly a classical controller instead of a policy")
+    p.add_argument("--model", choices=("pitch", "longitudinal"), default=None,
+                   help="pitch (the thesis' pure-pitch model) or longitudinal (pitch on the elevator, airspeed "
+                        "on the throttle; the sitl must fly the same); default: the policy file's model, "
+                        "else pitch")
     p.add_argument("--sim", default=DEFAULT_SIM_URL, metavar="URL",
                    help=f"simulator link (default {DEFAULT_SIM_URL})")
     p.add_argument("--gcs", action="append", metavar="URL",
@@ -99,7 +106,7 @@ def nominal_model_of(cfg: AircraftConfig) -> tuple[float, ...]:
 def load_flyable_policy(path: Path, cfg: AircraftConfig) -> PolicyController:
     """The policy at ``path`` if it fits ``cfg`` (CliError showing both sides if not)."""
     try:
-        policy = load_policy(path, expect_limits=ElevatorLimits.from_config(cfg))
+        policy = load_policy(path, expect_limits=ElevatorLimits.from_config(cfg), expect_model="pitch")
     except PolicyFileError as exc:
         raise CliError(str(exc)) from None
     model = policy.obs_spec.model
@@ -144,6 +151,7 @@ def autopilot_params(cfg: AircraftConfig, widest: tuple[float, float], start: tu
     travel, rate, _ = ElevatorLimits.from_config(cfg).degrees()
     lim, rl, _ = limits.degrees()
     v = cfg.flight_condition.airspeed_m_s
+    env = cfg.envelope
     specs = [
         ParamSpec("PTCH_LIM_MAX_DEG", start[1], 0.5, widest[1], "deg", "largest nose-up pitch target",
                   "--pitch-limit-deg"),
@@ -155,8 +163,10 @@ def autopilot_params(cfg: AircraftConfig, widest: tuple[float, float], start: tu
         ParamSpec("FS_GCS_TIMEOUT", gcs_timeout_s(args), 1.0, 3600.0, "s", "GCS-loss failsafe", "--gcs-timeout-s"),
         ParamSpec("FS_ATT_TIMEOUT", attitude_timeout_s(args), 0.1, 3600.0, "s", "attitude-loss failsafe",
                   "--attitude-timeout-s"),
-        ParamSpec("ARSPD_FBW_MIN", min(42.0, v), 10.0, v, "m/s", "airspeed envelope, low end (longitudinal)"),
-        ParamSpec("ARSPD_FBW_MAX", max(60.0, v), v, 150.0, "m/s", "airspeed envelope, high end (longitudinal)"),
+        ParamSpec("ARSPD_FBW_MIN", min(env.airspeed_min_m_s, v), min(env.airspeed_min_m_s, v), v, "m/s",
+                  "airspeed envelope, low end (longitudinal)"),
+        ParamSpec("ARSPD_FBW_MAX", max(env.airspeed_max_m_s, v), v, max(env.airspeed_max_m_s, v), "m/s",
+                  "airspeed envelope, high end (longitudinal)"),
     ] + [ParamSpec(name, hz, 0.0, 50.0, "Hz", f"{what} stream rate (0 = off)")
          for name, hz, what in (("SR_ATTITUDE_HZ", 10.0, "ATTITUDE"), ("SR_SERVO_HZ", 10.0, "SERVO_OUTPUT_RAW"),
                                 ("SR_ATT_TGT_HZ", 10.0, "ATTITUDE_TARGET"), ("SR_VFR_HUD_HZ", 10.0, "VFR_HUD"),
@@ -213,7 +223,21 @@ def main(args: argparse.Namespace) -> int:
         pwm = PwmMap.from_actuator(cfg.actuator)
     except (LinkError, ValueError) as exc:
         raise CliError(str(exc)) from None
-    primary, what = build_controller(args, cfg, limits)
+    policy_path = None if args.controller else (Path(args.policy) if args.policy else None)
+    model = args.model or (policy_model(policy_path) if policy_path is not None else "pitch")
+    if model == "longitudinal" and viz.rerun_requested(args):
+        raise CliError("expected no --rerun-* flag with --model longitudinal: its Rerun traces are not "
+                       "built yet (use --trace)")
+    if model == "longitudinal" and not args.controller and policy_path is None:
+        raise CliError("expected --policy PATH (a longitudinal policy) or --controller lqr|pid with --model "
+                       "longitudinal, got neither (the shipped ddpg.pt flies pure pitch)")
+    envelope = (lambda: (math.radians(params["PTCH_LIM_MIN_DEG"]), math.radians(params["PTCH_LIM_MAX_DEG"])))
+    frames = setup = None
+    if model == "longitudinal":
+        setup = long_setup(args, cfg, limits, pwm, policy_path, envelope)
+        primary, what = setup.policy, setup.what
+    else:
+        primary, what = build_controller(args, cfg, limits)
     try:
         widest, start, note = pitch_range(cfg, args.pitch_limit_deg, primary)
         params = autopilot_params(cfg, widest, start, limits, args)
@@ -227,12 +251,16 @@ def main(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise CliError(str(exc)) from None
     scfg = ServiceConfig(pwm, not args.no_pwm_dither, proc.signing, cfg.flight_condition.airspeed_m_s)
-    classical = make_controller("lqr", limits, cfg=cfg) if not args.controller else primary
-    learned = None if args.controller else FlightComputer(primary, limits)
     params_trim = PlantParams.from_config(cfg)
-    modes = ModeManager(FlightComputer(classical, limits), learned, pwm, float(trim_elevator(0.0, params_trim)),
-                        lambda: (math.radians(params["PTCH_LIM_MIN_DEG"]), math.radians(params["PTCH_LIM_MAX_DEG"])),
-                        armed=not args.start_disarmed)
+    if setup is not None:
+        modes, frames, fbwa = setup.modes, setup.frames, setup.fbwa
+        proc.trace_columns = LONG_TRACE_COLUMNS
+    else:
+        classical = make_controller("lqr", limits, cfg=cfg) if not args.controller else primary
+        fbwa = classical.name
+        learned = None if args.controller else FlightComputer(primary, limits)
+        modes = ModeManager(FlightComputer(classical, limits), learned, pwm, float(trim_elevator(0.0, params_trim)),
+                            envelope, armed=not args.start_disarmed)
     aircraft_limits = ElevatorLimits.from_config(cfg)
 
     endpoints: list[UdpEndpoint] = []
@@ -245,11 +273,12 @@ def main(args: argparse.Namespace) -> int:
         raise CliError(str(exc)) from None
     limit_blas_threads(1)
     svc = AutopilotService(modes, params, endpoints[0], endpoints[1:], scfg,
-                           trim=lambda th: float(trim_elevator(th, params_trim)))
+                           trim=lambda th: float(trim_elevator(th, params_trim)), frames=frames)
 
     def apply(name: str, value: float) -> None:  # a parameter set by a ground station takes effect
         if name in ("ELEV_LIM_DEG", "ELEV_RATE_DEGS"):
-            modes.set_limits(aircraft_limits.tightened(params["ELEV_LIM_DEG"], params["ELEV_RATE_DEGS"]))
+            elev = aircraft_limits.tightened(params["ELEV_LIM_DEG"], params["ELEV_RATE_DEGS"])
+            modes.set_limits(elev if frames is None else LongLimits(elev, modes.limits.throttle))
         elif name == "FS_GCS_TIMEOUT":
             svc.watch.gcs_timeout_s = value
         elif name == "FS_ATT_TIMEOUT":
@@ -258,8 +287,10 @@ def main(args: argparse.Namespace) -> int:
     params.listeners.append(apply)
     try:
         proc.open_outputs(svc.frame_sinks, lambda f: (
-            f.t_s, f.theta_rad, f.q_rad_s, f.theta_goal_rad, f.elevator_cmd_rad, f.pwm_us, f.policy_raw,
-            f.latency_ms, float(MODE_NUMBER[f.mode]), float(f.armed)))
+            f.t_s, f.theta_rad, f.q_rad_s, f.theta_goal_rad, f.elevator_cmd_rad, f.pwm_us,
+            f.policy_raw if isinstance(f.policy_raw, float) else f.policy_raw[0], f.latency_ms,
+            float(MODE_NUMBER[f.mode]), float(f.armed)) + ((f.airspeed_m_s, f.airspeed_goal_m_s, f.throttle_cmd)
+                                                          if frames is not None else ()))
     except CliError:
         svc.close()
         raise
@@ -270,19 +301,19 @@ def main(args: argparse.Namespace) -> int:
         rec.set_layout(policy=not args.controller)
         svc.frame_sinks.append(rec.autopilot_frame_sink(
             policy_modes=() if args.controller else ("GUIDED",),
-            mode_labels={"GUIDED": f"GUIDED: {what}", "FBWA": f"FBWA: {classical.name}", "MANUAL": "MANUAL"},
+            mode_labels={"GUIDED": f"GUIDED: {what}", "FBWA": f"FBWA: {fbwa}", "MANUAL": "MANUAL"},
             obs_names=() if args.controller else primary.policy.obs_spec.names))
         svc.event_sinks.append(rec.event_sink())
 
     lo, hi = params["PTCH_LIM_MIN_DEG"], params["PTCH_LIM_MAX_DEG"]
     lim_deg, rate_deg, _ = limits.degrees()
-    log.info("autopilot: flying %s in %s%s (FBWA: %s); sim %s; gcs %s; envelope %g..%g deg; elevator ±%g deg, "
-             "%g deg/s%s", what, modes.name, "" if modes.armed else ", disarmed", classical.name, sim_url,
+    log.info("autopilot: flying %s (%s) in %s%s (FBWA: %s); sim %s; gcs %s; envelope %g..%g deg; elevator ±%g deg, "
+             "%g deg/s%s", what, model, modes.name, "" if modes.armed else ", disarmed", fbwa, sim_url,
              ", ".join(str(u) for u in gcs_urls), lo, hi, lim_deg, rate_deg, "; signing on" if proc.signing else "")
     if note:
         log.warning("%s", note)
     if rec is not None:
-        rec.log_event(0.0, f"autopilot: flying {what} in {modes.name} (FBWA: {classical.name})")
+        rec.log_event(0.0, f"autopilot: flying {what} in {modes.name} (FBWA: {fbwa})")
         if note:
             rec.log_event(0.0, note, "warning")
     try:

@@ -249,6 +249,8 @@ class VfrHud(Message):
     throttle: int = 0
     alt: float = 0.0
     climb: float = 0.0
+    #: the payload as it came on the wire (a repeated frame must repeat it too)
+    raw: bytes = field(default=b"", repr=False)
 
 
 @dataclass(slots=True)

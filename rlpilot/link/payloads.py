@@ -145,7 +145,7 @@ def _manual_control(p: bytes, s: int, c: int, signed: bool) -> ManualControl:
 
 def _vfr_hud(p: bytes, s: int, c: int, signed: bool) -> VfrHud:
     airspeed, ground, alt, climb, heading, throttle = VFR_HUD.unpack(p)
-    return VfrHud(s, c, signed, airspeed, ground, heading, throttle, alt, climb)
+    return VfrHud(s, c, signed, airspeed, ground, heading, throttle, alt, climb, p)
 
 
 def _sys_status(p: bytes, s: int, c: int, signed: bool) -> SysStatus:

@@ -96,3 +96,32 @@ class PwmQuantizer:
         pwm = min(max(pwm, self.map.min_us), self.map.max_us)
         self.residual = min(max(target - pwm, -1.0), 1.0)
         return pwm
+
+
+@dataclass(frozen=True)
+class ThrottlePwm:
+    """Throttle PWM on servo channel 3 (ArduPlane's): ``min_us`` = 0 %, ``max_us`` = 100 %,
+    linear between (defaults 1100 and 1900 µs; the aircraft's ``[throttle]`` may set
+    ``pwm_min_us``/``pwm_max_us``)."""
+
+    min_us: int = 1100
+    max_us: int = 1900
+
+    def __post_init__(self) -> None:
+        if not self.min_us < self.max_us:
+            raise ValueError(f"expected throttle PWM min < max, got {self.min_us}/{self.max_us}")
+
+    @classmethod
+    def from_throttle(cls, throttle: Any) -> "ThrottlePwm":
+        d = cls()
+        return cls(int(getattr(throttle, "pwm_min_us", d.min_us)), int(getattr(throttle, "pwm_max_us", d.max_us)))
+
+    def to_pwm(self, throttle: float) -> int:
+        t = min(max(throttle, 0.0), 1.0)
+        return int(round(self.min_us + t * (self.max_us - self.min_us)))
+
+    def to_throttle(self, pwm: float) -> tuple[float, bool]:
+        """(throttle 0..1, clamped?) for a PWM value; out-of-range PWM is clamped."""
+        clamped = not (self.min_us <= pwm <= self.max_us)
+        p = min(max(pwm, self.min_us), self.max_us)
+        return (p - self.min_us) / (self.max_us - self.min_us), clamped

@@ -126,13 +126,51 @@ class Simulator:
         self._wall0 = 0.0
         self._next_status = 0.0
 
-    # -------------------------------------------------------------- helpers
-    def _measure(self) -> tuple[float, float]:
+    # -------------------------------------------------------------- the model's side (a subclass flies another)
+    def _measure(self) -> tuple:
+        """What the frame sends: (θ, q) as measured (with the sensor noise)."""
         p = self.plant
         if self.noise.enabled:
             nt, nq = sensor_noise(self.noise, p.rng)
             return p.theta + nt, p.q + nq
         return p.theta, p.q
+
+    def _encode(self, t_ms: int, meas: tuple) -> bytes:
+        """The frame's datagram: ATTITUDE."""
+        return self.enc.attitude(t_ms, meas[0], meas[1])
+
+    def _command(self, reply: ServoOutputRaw):
+        """The command a reply carries: the elevator [rad] from servo2."""
+        return self._elevator(reply.servo2_raw)
+
+    def _hold_command(self):
+        """The command flown while the autopilot is silent (free-running): trim."""
+        p = self.plant
+        return p.trim(p.theta)
+
+    def _elevator(self, pwm_us: int) -> float:
+        rad, clamped = self.pwm.to_rad(pwm_us)
+        if clamped:
+            self.stats.pwm_clamped += 1
+            if self.stats.pwm_clamped in (1, 10, 100, 1000):
+                log.warning("servo2_raw %d outside %d..%d: clamped (%d so far)", pwm_us, self.pwm.min_us,
+                            self.pwm.max_us, self.stats.pwm_clamped)
+        return rad
+
+    def _fly(self, k: int, cmd, meas: tuple) -> None:
+        p = self.plant
+        if self.frame_sinks:  # trace, Rerun recorder (rlpilot.viz: buffered, never waits)
+            f = SimFrame(k, k * self.dt, p.theta, p.q, p.elevator, cmd, p.alpha_gust, meas[0], meas[1])
+            for sink in self.frame_sinks:
+                sink(f)
+        p.step(cmd)
+        self._count(k)
+
+    def _count(self, k: int) -> None:
+        self.stats.frames = k + 1
+        self.stats.sim_s = (k + 1) * self.dt
+
+    # -------------------------------------------------------------- helpers
 
     def _replies(self, data: bytes, addr) -> list[ServoOutputRaw]:
         """The autopilot's SERVO_OUTPUT_RAW frames in a datagram from ``addr`` (none if
@@ -147,25 +185,6 @@ class Simulator:
         if ours:  # the autopilot (its HEARTBEAT, its replies): pin its address
             self.pinned, self._last_heard = addr, now
         return [m for m in ours if type(m) is ServoOutputRaw]
-
-    def _command(self, pwm_us: int) -> float:
-        rad, clamped = self.pwm.to_rad(pwm_us)
-        if clamped:
-            self.stats.pwm_clamped += 1
-            if self.stats.pwm_clamped in (1, 10, 100, 1000):
-                log.warning("servo2_raw %d outside %d..%d: clamped (%d so far)", pwm_us, self.pwm.min_us,
-                            self.pwm.max_us, self.stats.pwm_clamped)
-        return rad
-
-    def _fly(self, k: int, cmd: float, theta_m: float, q_m: float) -> None:
-        p = self.plant
-        if self.frame_sinks:  # trace, Rerun recorder (rlpilot.viz: buffered, never waits)
-            f = SimFrame(k, k * self.dt, p.theta, p.q, p.elevator, cmd, p.alpha_gust, theta_m, q_m)
-            for sink in self.frame_sinks:
-                sink(f)
-        p.step(cmd)
-        self.stats.frames = k + 1
-        self.stats.sim_s = (k + 1) * self.dt
 
     def _maybe_status(self, now: float) -> None:
         if now >= self._next_status:
@@ -194,7 +213,7 @@ class Simulator:
         return self.stats
 
     def _run_lockstep(self, n_frames: int | None) -> None:
-        ep, enc, st, dt = self.ep, self.enc, self.stats, self.dt
+        ep, st, dt = self.ep, self.stats, self.dt
         target = ep.target
         send = ep.sendto
         recv_nowait, recv = ep.recv_nowait, ep.recv
@@ -213,8 +232,8 @@ class Simulator:
                 dest = target
             t_ms = k * 20 if dt == 0.02 else int(round(k * dt * 1000))
             echo = (t_ms * 1000) % M.FRAME_ECHO_MODULO
-            theta_m, q_m = self._measure()
-            buf = enc.attitude(t_ms, theta_m, q_m)
+            meas = self._measure()
+            buf = self._encode(t_ms, meas)
             send(buf, dest)
             sent_at = time.monotonic()
             waited_since = sent_at
@@ -248,7 +267,7 @@ class Simulator:
                         reply = m
                     else:
                         st.stale += 1
-            self._fly(k, self._command(reply.servo2_raw), theta_m, q_m)
+            self._fly(k, self._command(reply), meas)
             k += 1
             now = time.monotonic()
             if pace:
@@ -269,16 +288,16 @@ class Simulator:
         self._replies(got[0], got[1])
 
     def _run_free(self, n_frames: int | None) -> None:
-        ep, enc, st, dt, p = self.ep, self.enc, self.stats, self.dt, self.plant
+        ep, st, dt = self.ep, self.stats, self.dt
         t0 = time.monotonic()
-        newest_cmd = p.trim(p.theta)
+        newest_cmd = self._hold_command()
         last_reply_at = t0
         holding = False
         got_own = False
         awaited_echo = None
         sent = deque(maxlen=ECHO_WINDOW)   # echoes of the frames sent, oldest first
         newest_used = -1                   # index in frame numbers of the newest reply flown
-        prev_meas = (0.0, 0.0)
+        prev_meas: tuple = ()  # set before its first use (frame 0 is sent before any is flown)
         k = 0
         while (n_frames is None or k <= n_frames) and not self.stop_requested:
             deadline = t0 + k * dt
@@ -297,7 +316,7 @@ class Simulator:
                         st.stale += 1
                         continue
                     newest_used = frame
-                    newest_cmd = self._command(m.servo2_raw)
+                    newest_cmd = self._command(m)
                     last_reply_at = time.monotonic()
                     if m.time_usec == awaited_echo:
                         got_own = True
@@ -311,18 +330,18 @@ class Simulator:
                 if not got_own:
                     st.missed += 1
                 if now - last_reply_at > NO_REPLY_TRIM_S:
-                    cmd = p.trim(p.theta)
+                    cmd = self._hold_command()
                     if not holding:
                         holding = True
                         st.trim_holds += 1
-                        log.warning("no reply from the autopilot for %.1f s: elevator to trim (%.2f deg)",
-                                    now - last_reply_at, math.degrees(cmd))
+                        log.warning("no reply from the autopilot for %.1f s: elevator to trim (%s)",
+                                    now - last_reply_at, _fmt_cmd(cmd))
                 else:
                     cmd = newest_cmd
                     if holding:
                         holding = False
                         log.warning("autopilot replies again: elevator back under its command")
-                self._fly(k - 1, cmd, *prev_meas)
+                self._fly(k - 1, cmd, prev_meas)
                 if k == n_frames:
                     break
             t_ms = k * 20 if dt == 0.02 else int(round(k * dt * 1000))
@@ -331,7 +350,7 @@ class Simulator:
             prev_meas = self._measure()
             dest = ep.target if ep.target is not None else self.pinned
             if dest is not None:
-                ep.sendto(enc.attitude(t_ms, *prev_meas), dest)
+                ep.sendto(self._encode(t_ms, prev_meas), dest)
                 sent.append((k, awaited_echo))
             k += 1
             self._maybe_status(now)
@@ -345,3 +364,9 @@ def _frame_of(sent: deque, echo: int) -> int | None:
         if e == echo:
             return k
     return None
+
+
+def _fmt_cmd(cmd) -> str:
+    if isinstance(cmd, tuple):
+        return f"{math.degrees(cmd[0]):.2f} deg, throttle {cmd[1]:.2f}"
+    return f"{math.degrees(cmd):.2f} deg"

@@ -32,11 +32,19 @@ MAX_DURATION_S = 1e7       # 116 days of simulated time
 MAX_SPEEDUP = 1e4
 TRACE_COLUMNS = ("t_s", "theta_rad", "q_rad_s", "elevator_rad", "elevator_cmd_rad", "alpha_gust_rad",
                  "theta_meas_rad", "q_meas_rad_s")
+LONG_TRACE_COLUMNS = TRACE_COLUMNS + ("airspeed_m_s", "alpha_rad", "alt_m", "climb_m_s", "throttle",
+                                      "throttle_cmd")
+MODELS = ("pitch", "longitudinal")
 
 
 def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--autopilot", default=DEFAULT_AUTOPILOT_URL, metavar="URL",
                    help=f"autopilot link (default {DEFAULT_AUTOPILOT_URL})")
+    p.add_argument("--model", choices=MODELS, default="pitch",
+                   help="pitch: the thesis' pure-pitch model (default); longitudinal: 3 DOF with throttle "
+                        "(VFR_HUD + ATTITUDE each frame, servo3 = throttle)")
+    p.add_argument("--initial-airspeed-m-s", type=float, default=None, metavar="V",
+                   help="longitudinal: start trimmed in level flight at V (default: the flight condition's, 50)")
     p.add_argument("--no-lockstep", action="store_true",
                    help="free-running at wall-clock rate with the newest reply (default: lockstep)")
     p.add_argument("--speedup", type=float, default=1.0, metavar="X",
@@ -79,7 +87,7 @@ def parse_aero_scale(text: str):
     return vals[0] if len(vals) == 1 else tuple(vals)
 
 
-def build_plant(args: argparse.Namespace, cfg: AircraftConfig) -> Plant:
+def build_plant(args: argparse.Namespace, cfg: AircraftConfig):
     if args.servo_rate_deg_s is not None:
         check_number("--servo-rate-deg-s", args.servo_rate_deg_s, 0.0, 1e4, lo_open=True)
         cfg = cfg.replace(actuator={"rate_limit_deg_s": args.servo_rate_deg_s})
@@ -87,6 +95,24 @@ def build_plant(args: argparse.Namespace, cfg: AircraftConfig) -> Plant:
     if lag is not None:
         check_number("--servo-lag-s", lag, 0.0, 10.0)
     check_number("--initial-pitch-deg", args.initial_pitch_deg, -45.0, 45.0)
+    if args.model == "longitudinal":
+        from rlpilot.sim.longitudinal import LongPlant
+
+        if args.initial_pitch_deg != 0.0:
+            raise ValueError("expected no --initial-pitch-deg with --model longitudinal (it starts in level "
+                             "trim at --initial-airspeed-m-s), got "
+                             f"{args.initial_pitch_deg:g}")
+        env = cfg.envelope
+        v = cfg.flight_condition.airspeed_m_s if args.initial_airspeed_m_s is None else check_number(
+            "--initial-airspeed-m-s (the aircraft's airspeed envelope)", args.initial_airspeed_m_s,
+            env.airspeed_min_m_s, env.airspeed_max_m_s)
+        plant = LongPlant(cfg, aero_scale=parse_aero_scale(args.aero_scale), lag_s=lag,
+                          gust=GUST_PRESETS[args.gusts], rng=np.random.default_rng(args.seed))
+        plant.reset(v)
+        return plant
+    if args.initial_airspeed_m_s is not None:
+        raise ValueError(f"expected --initial-airspeed-m-s with --model longitudinal only, got "
+                         f"{args.initial_airspeed_m_s:g} with --model pitch")
     plant = Plant(cfg, aero_scale=parse_aero_scale(args.aero_scale), lag_s=lag,
                   gust=GUST_PRESETS[args.gusts], rng=np.random.default_rng(args.seed))
     plant.reset(math.radians(args.initial_pitch_deg))
@@ -115,13 +141,24 @@ def main(args: argparse.Namespace) -> int:
     def _print(line: str) -> None:
         print(line, flush=True)
 
-    sim = Simulator(plant, ep, key=proc.signing, noise=NOISE_PRESETS[args.noise], pwm=pwm,
-                    lockstep=not args.no_lockstep, speedup=args.speedup, status_period_s=args.status_s,
-                    stall_timeout_s=args.stall_timeout_s, status=_print)
+    kw = dict(key=proc.signing, noise=NOISE_PRESETS[args.noise], pwm=pwm, lockstep=not args.no_lockstep,
+              speedup=args.speedup, status_period_s=args.status_s, stall_timeout_s=args.stall_timeout_s,
+              status=_print)
+    if args.model == "longitudinal":
+        from rlpilot.link.pwm import ThrottlePwm
+        from rlpilot.sim.long_simulator import LongSimulator
+
+        proc.trace_columns = LONG_TRACE_COLUMNS
+        sim = LongSimulator(plant, ep, throttle_pwm=ThrottlePwm.from_throttle(proc.cfg.throttle), **kw)
+        row = (lambda f: (f.t_s, f.theta_rad, f.q_rad_s, f.elevator_rad, f.elevator_cmd_rad, f.alpha_gust_rad,
+                          f.theta_meas_rad, f.q_meas_rad_s, f.airspeed_m_s, f.alpha_rad, f.alt_m, f.climb_m_s,
+                          f.throttle, f.throttle_cmd))
+    else:
+        sim = Simulator(plant, ep, **kw)
+        row = (lambda f: (f.t_s, f.theta_rad, f.q_rad_s, f.elevator_rad, f.elevator_cmd_rad, f.alpha_gust_rad,
+                          f.theta_meas_rad, f.q_meas_rad_s))
     try:
-        proc.open_outputs(sim.frame_sinks, lambda f: (
-            f.t_s, f.theta_rad, f.q_rad_s, f.elevator_rad, f.elevator_cmd_rad, f.alpha_gust_rad,
-            f.theta_meas_rad, f.q_meas_rad_s))
+        proc.open_outputs(sim.frame_sinks, row)
     except CliError:
         ep.close()
         raise

@@ -1,0 +1,172 @@
+"""The longitudinal aircraft flown over MAVLink: `rlpilot sitl --model longitudinal` and
+`rlpilot autopilot --model longitudinal` (VFR_HUD + ATTITUDE each frame, elevator and
+throttle back), targets from set-pitch and set-speed, the VFR_HUD failsafe, MAVProxy."""
+
+from __future__ import annotations
+
+import json
+import math
+import socket
+import subprocess
+import time
+
+import numpy as np
+import pytest
+
+from rlpilot.link import messages as wire
+from rlpilot.link.codec import Decoder, Encoder
+from rlpilot.link.messages import Attitude, Heartbeat, ServoOutputRaw, VfrHud
+from rlpilot.link.trace import read_trace
+
+from support import (BAR_SSE_DEG, ENV, RL, finish, free_port, gcs_url, sitl, start_autopilot, statustext,
+                     wait_for)
+
+LONG = ("--model", "longitudinal")
+
+
+def _cli(*argv: str) -> subprocess.CompletedProcess:
+    return subprocess.run(RL + list(argv), capture_output=True, text=True, timeout=60, env=ENV)
+
+
+def test_lqr_flies_a_pitch_step_then_a_speed_step_over_mavlink(procs, gs, tmp_path):
+    from rlpilot.evaluate.metrics import step_metrics
+    from rlpilot.sim.longitudinal import speed_change_time_s
+
+    ap, port = start_autopilot(procs, gs, "--controller", "lqr", *LONG, "--trace", str(tmp_path / "ap.npz"))
+    assert gs.set_pitch(2.0).status == "ok"
+    s = sitl(procs, "sitl", port, *LONG, "--speedup", "4", "--duration", "24", tmp=tmp_path)
+    hud = wait_for(gs, lambda m: type(m) is VfrHud and m.airspeed > 40, 20, "VFR_HUD relayed to the GCS")
+    assert abs(hud.airspeed - 50.0) < 1.0
+    wait_for(gs, lambda m: type(m) is Attitude and m.time_boot_ms >= 6000, 30, "6 s flown")
+    gs.send(gs.enc.command_long(wire.MAV_CMD_DO_CHANGE_SPEED, (0, 54, -1)))
+    ack = wait_for(gs, lambda m: type(m).__name__ == "CommandAck" and m.command == wire.MAV_CMD_DO_CHANGE_SPEED,
+                   3, "the DO_CHANGE_SPEED ACK")
+    assert ack.result == wire.MAV_RESULT_ACCEPTED
+    assert finish(s) == 0
+    assert procs.stop(ap) == 0
+    tr, at = read_trace(tmp_path / "sitl.npz"), read_trace(tmp_path / "ap.npz")
+    t = tr["t_s"]
+    # the pitch step (0 -> 2 deg at 50 m/s): the pitch bar, airspeed within 1 m/s
+    first = t < 6.0
+    m = step_metrics(t[first], tr["theta_rad"][first], math.radians(2.0), tr["elevator_rad"][first], theta0=0.0)
+    assert m.settling_time_s <= 1.5 and m.overshoot_pct <= 5.0 and m.sse_deg <= BAR_SSE_DEG, m
+    assert np.abs(tr["airspeed_m_s"][first] - 50.0).max() <= 1.0
+    # the speed step (50 -> 54 m/s at 2 deg): settles within 0.5 m/s within 1.3 x the physical bound
+    t0 = at["t_s"][np.flatnonzero(at["airspeed_goal_m_s"] == 54.0)[0]]
+    after = t >= t0
+    v = tr["airspeed_m_s"][after]
+    out_of_band = np.flatnonzero(np.abs(v - 54.0) > 0.5)
+    settle = (out_of_band[-1] + 1) * 0.02 if out_of_band.size else 0.0
+    bound = speed_change_time_s(None, 50.0, 54.0, theta_rad=math.radians(2.0))  # throttle at full, pitch held
+    assert settle <= 1.3 * bound and settle < t[-1] - t0 - 1.0, (settle, bound)
+    assert np.abs(np.degrees(tr["theta_rad"][after]) - 2.0).max() <= 0.5
+    assert np.all((at["throttle_cmd"] >= 0) & (at["throttle_cmd"] <= 1))
+
+
+def test_set_speed_clamps_refuses_and_a_pitch_autopilot_says_unsupported(procs, gs):
+    cli_port = free_port()
+    ap, _ = start_autopilot(procs, gs, "--controller", "pid", *LONG, "--gcs", gcs_url(gs), "--gcs",
+                            f"udpout:127.0.0.1:{cli_port}")
+    out = _cli("set-speed", "80", "--gcs", f"udpin:127.0.0.1:{cli_port}")
+    assert out.returncode == 0 and "airspeed target 60.00 m/s active (asked for 80: clamped" in out.stdout
+    out = _cli("set-speed", "55", "--gcs", f"udpin:127.0.0.1:{cli_port}")
+    assert out.returncode == 0 and out.stdout.strip() == "airspeed target 55.00 m/s active"
+    gs.send(gs.enc.command_long(wire.MAV_CMD_DO_CHANGE_SPEED, (0, math.nan, -1)))
+    ack = wait_for(gs, lambda m: type(m).__name__ == "CommandAck" and m.command == wire.MAV_CMD_DO_CHANGE_SPEED,
+                   3, "ACK")
+    assert ack.result == wire.MAV_RESULT_DENIED
+    assert procs.stop(ap) == 0
+    cli2 = free_port()
+    ap2, _ = start_autopilot(procs, gs, "--controller", "pid", "--gcs", gcs_url(gs), "--gcs",
+                             f"udpout:127.0.0.1:{cli2}", name="pitch_autopilot")
+    out = _cli("set-speed", "55", "--gcs", f"udpin:127.0.0.1:{cli2}")
+    assert out.returncode == 4 and "unsupported" in out.stderr
+    assert procs.stop(ap2) == 0
+
+
+def _reply(sock: socket.socket, timeout: float = 0.5):
+    dec = Decoder()
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        try:
+            data, _ = sock.recvfrom(65536)
+        except OSError:
+            continue
+        for m in dec.decode(data):
+            if type(m) is ServoOutputRaw:
+                return m
+    return None
+
+
+def test_vfr_hud_loss_holds_the_throttle_and_repeats_must_repeat_both(procs, gs, tmp_path):
+    ap, port = start_autopilot(procs, gs, "--controller", "lqr", *LONG, "--stats", str(tmp_path / "ap.json"))
+    sim = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sim.bind(("127.0.0.1", 0))
+    sim.settimeout(0.2)
+    enc, addr = Encoder(1, 25), ("127.0.0.1", port)
+    try:
+        def frame(k, v=50.0, hud=True):
+            data = (enc.vfr_hud(v, v, 0, 52, 0.0, 0.0) if hud else b"") + enc.attitude(20 * k, -0.005, 0.0)
+            sim.sendto(data, addr)
+            return _reply(sim)
+
+        r0 = frame(0)
+        assert r0 is not None and 1100 < r0.servo3_raw < 1900  # trim throttle near 52 %
+        r1 = frame(1)
+        sim.sendto(enc.vfr_hud(45.0, 45.0, 0, 52, 0.0, 0.0) + enc.attitude(20, -0.005, 0.0), addr)
+        assert _reply(sim, 0.3) is None                          # "repeat" with another VFR_HUD: dropped
+        again = frame(1)                                         # a true repeat: the same answer
+        assert (again.servo2_raw, again.servo3_raw) == (r1.servo2_raw, r1.servo3_raw)
+        for k in range(2, 60):                                   # ATTITUDE only for 1.2 s
+            r = frame(k, hud=False)
+            time.sleep(0.02)
+        st = statustext(gs, "VFR_HUD lost")
+        assert st.severity == wire.SEVERITY["critical"]
+        wait_for(gs, lambda m: type(m) is Heartbeat and m.system_status == wire.MAV_STATE_CRITICAL, 3,
+                 "HEARTBEAT critical")
+        held = [frame(k, hud=False).servo3_raw for k in range(60, 70)]
+        assert len(set(held)) == 1 and abs(held[0] - r.servo3_raw) <= 1  # the throttle is held
+        frame(70)
+        statustext(gs, "VFR_HUD regained")
+    finally:
+        sim.close()
+    assert procs.stop(ap) == 0
+    assert json.loads((tmp_path / "ap.json").read_text())["mismatched_repeats"] == 1
+
+
+@pytest.mark.parametrize("argv, expect", [
+    (["autopilot", *LONG], "expected --policy PATH (a longitudinal policy) or --controller lqr|pid"),
+    (["autopilot", *LONG, "--controller", "pid_seed"], "expected --controller in pid, lqr with --model longitudinal"),
+    (["autopilot", *LONG, "--policy", "policies/ddpg.pt"], "expected a longitudinal policy, got a pitch policy"),
+    (["autopilot", *LONG, "--controller", "lqr", "--rerun-save", "x.rrd"], "expected no --rerun-* flag"),
+    (["sitl", *LONG, "--initial-airspeed-m-s", "90"], "expected --initial-airspeed-m-s"),
+    (["sitl", "--initial-airspeed-m-s", "50"], "with --model longitudinal only"),
+    (["set-speed", "-3"], "expected an airspeed > 0 m/s"),
+])
+def test_bad_longitudinal_arguments_are_one_line(argv, expect):
+    out = _cli(*argv)
+    assert out.returncode == 2, out.stderr
+    lines = [x for x in out.stderr.splitlines() if x.strip()]
+    assert len(lines) == 1 and expect in lines[0], out.stderr
+
+
+def test_mavproxy_shows_airspeed_and_altitude_from_vfr_hud(procs, tmp_path):
+    from support import MavProxy
+
+    mp_port = free_port()
+    ap, port = start_autopilot(procs, None, "--controller", "lqr", *LONG, "--gcs", f"udpout:127.0.0.1:{mp_port}",
+                               wait=False)
+    s = sitl(procs, "sitl", port, *LONG, "--speedup", "1", "--duration", "60", tmp=tmp_path)
+    mp = MavProxy(procs, mp_port, tmp_path)
+    try:
+        mp.expect(r"FBWA> ")
+        time.sleep(1.0)
+        mp.send("status VFR_HUD")
+        m = mp.expect(r"VFR_HUD \{airspeed : ([-0-9.e]+), groundspeed : [-0-9.e]+, heading : \d+, "
+                      r"throttle : (\d+), alt : ([-0-9.e]+), climb : ([-0-9.e]+)\}")
+        airspeed, throttle, alt = float(m.group(1)), int(m.group(2)), float(m.group(3))
+        assert abs(airspeed - 50.0) < 1.0 and 30 <= throttle <= 80 and abs(alt) < 5.0
+    finally:
+        mp.close()
+        procs.stop(s)
+        procs.stop(ap)
