@@ -248,3 +248,28 @@ def test_a_process_checks_its_output_paths_before_it_flies(tmp_path):
 def test_servo_output_echo_of_the_contract_round_trips():
     (m,) = Decoder().decode(Encoder(1, 1).servo_output_raw(5_000_000_000, 1623, 1200))
     assert type(m) is ServoOutputRaw and m.time_usec == 5_000_000_000 % 2**32 and m.servo3_raw == 1200
+
+
+def test_the_lockstep_spin_backs_off_when_it_does_not_pay():
+    from rlpilot.link.endpoint import Spinner
+
+    ep = UdpEndpoint("udpin:127.0.0.1:0")
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        sp = Spinner(0.0005)
+        assert sp.recv(ep) is None and sp.skip == 2          # an empty spin: the next two do not spin
+        assert sp.recv(ep) is None and sp.recv(ep) is None and sp.skip == 0
+        assert sp.recv(ep) is None and sp.skip == 4          # and again: twice as long
+        tx.sendto(b"x", ep.local)
+        for _ in range(4):
+            got = sp.recv(ep)
+            if got is not None:
+                break
+        assert got is not None and got[0] == b"x"
+        tx.sendto(b"y", ep.local)
+        sp.skip = 0
+        assert sp.recv(ep) is not None and sp.misses == 0    # a spin that catches its datagram resets it
+        assert Spinner(0.0).recv(ep) is None                 # no budget: never spins
+    finally:
+        tx.close()
+        ep.close()

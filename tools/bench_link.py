@@ -3,7 +3,8 @@
 Measures, side by side in one run:
 
 - lockstep speed (simulated seconds per wall second, ``--speedup 0``) with the policy and
-  with the LQR;
+  with the LQR, and the longitudinal model's with its LQR (``--model longitudinal`` on
+  both processes) beside the pure-pitch LQR;
 - the autopilot's decision latency (ATTITUDE received → SERVO_OUTPUT_RAW sent, measured
   inside the autopilot) p50/p99, for both;
 - real-time (``--no-lockstep``) frame jitter p99: how late each frame's ATTITUDE leaves
@@ -221,6 +222,8 @@ def main(argv: list[str] | None = None) -> int:
         sim_rr, ap_rr = _best_run(logged)
         med_pol, med_rr = _median_run(plain)[0]["speedup"], _median_run(logged)[0]["speedup"]
         sim_lqr, ap_lqr = fly(tmp, "lqr", ["--controller", "lqr"], lock)
+        long_args = ["--model", "longitudinal"]
+        sim_long, ap_long = fly(tmp, "long_lqr", ["--controller", "lqr", *long_args], lock + long_args)
         sim_rt, ap_rt = fly(tmp, "realtime", ["--policy", str(policy)],
                             ["--no-lockstep", "--duration", f"{args.realtime_s:g}"])
         start_policy = start_time(["--policy", str(policy)])
@@ -238,6 +241,8 @@ def main(argv: list[str] | None = None) -> int:
         "rerun_frames_logged": min(rerun_frames),
         "repeats": args.repeats,
         "lockstep_speedup_lqr": sim_lqr["speedup"],
+        "lockstep_speedup_longitudinal_lqr": sim_long["speedup"],
+        "decision_latency_longitudinal_lqr_p99_ms": ap_long["latency_p99_ms"],
         "decision_latency_p50_ms": ap_pol["latency_p50_ms"],
         "decision_latency_p99_ms": ap_pol["latency_p99_ms"],
         "decision_latency_lqr_p50_ms": ap_lqr["latency_p50_ms"],
@@ -268,6 +273,11 @@ def main(argv: list[str] | None = None) -> int:
                  [(name, f"{a:.3f}", f"{b:.3f}", f"{a / b:.2f}" if isinstance(a, float) and b else "", target)
                   for name, a, b, target in rows], align=["left", "right", "right", "right", "left"]))
     print(f"(a bare `python -c pass` starts in {start_bare:.3f} s)")
+    print(render(["lockstep, LQR", "pure pitch", "longitudinal", "ratio", "target"],
+                 [("speed [x real time]", f"{sim_lqr['speedup']:.1f}", f"{sim_long['speedup']:.1f}",
+                   f"{sim_long['speedup'] / sim_lqr['speedup']:.2f}" if sim_lqr["speedup"] else "", ">= 100 (longitudinal)"),
+                  ("decision latency p99 [ms]", f"{ap_lqr['latency_p99_ms']:.3f}", f"{ap_long['latency_p99_ms']:.3f}",
+                   "", "")], align=["left", "right", "right", "right", "left"]))
     print(render(["64 KB garbage datagram [ms]", "GCS decoder", "sim decoder", "pymavlink parser", "target"],
                  [("p99", f"{garbage['gcs'][0]:.4f}", f"{garbage['sim'][0]:.4f}", f"{garbage['pymavlink'][0]:.1f}",
                    "<= 2"),

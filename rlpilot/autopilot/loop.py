@@ -42,7 +42,7 @@ from rlpilot.autopilot.modes import ModeManager
 from rlpilot.autopilot.params import Params
 from rlpilot.link import messages as M
 from rlpilot.link.codec import Decoder, Encoder
-from rlpilot.link.endpoint import UdpEndpoint, spin_budget_s
+from rlpilot.link.endpoint import Spinner, UdpEndpoint, spin_budget_s
 from rlpilot.link.messages import Attitude, VfrHud, pitch_to_quaternion
 from rlpilot.link.pwm import PwmMap, PwmQuantizer
 from rlpilot.link.signing import Signing
@@ -325,8 +325,9 @@ class AutopilotService:
         for p in ports:
             poller.register(p.endpoint.fileno(), select.POLLIN)
         end = None if run_time_s is None else time.monotonic() + run_time_s
-        sim_recv, spin_recv = self.sim.ep.recv_nowait, self.sim.ep.recv_spin
-        spin, answered = spin_budget_s(), -1
+        sim_ep = self.sim.ep
+        sim_recv = sim_ep.recv_nowait
+        spinner, answered = Spinner(spin_budget_s()), -1
         on_gcs = self.ground.on_datagram
         self.ground.announce_target("autopilot started")
         gc.collect()
@@ -338,9 +339,9 @@ class AutopilotService:
                 self.housekeeping(now)
                 if end is not None and now >= end:
                     break
-            if spin and self.frames != answered:  # a frame was just answered: the next one is near
+            if self.frames != answered:  # a frame was just answered: the next one may be near
                 answered = self.frames
-                got = spin_recv(spin)
+                got = spinner.recv(sim_ep)
                 if got is not None:
                     self.on_sim(got[0], got[1], time.perf_counter_ns())
                     continue

@@ -48,6 +48,37 @@ def spin_budget_s() -> float:
         n = os.cpu_count() or 1
     return SPIN_S if n > 1 else 0.0
 
+
+class Spinner:
+    """A bounded busy-wait that backs off when it does not pay.
+
+    Each :meth:`recv` spins up to ``budget_s`` for a datagram. A spin that ends empty
+    means the peer did not run meanwhile (the cores are busy elsewhere, or the peer is
+    paced: real time), and spinning would only take the core it needs: the next
+    2, 4, 8 … 1024 waits do not spin, then one tries again. A spin that catches its
+    datagram resets the back-off. With a budget of 0 it never spins."""
+
+    MAX_SKIP = 1024
+
+    def __init__(self, budget_s: float):
+        self.budget_s = budget_s
+        self.skip = 0
+        self.misses = 0
+
+    def recv(self, ep: "UdpEndpoint") -> tuple[bytes, Address] | None:
+        if self.budget_s <= 0:
+            return ep.recv_nowait()
+        if self.skip > 0:
+            self.skip -= 1
+            return ep.recv_nowait()
+        got = ep.recv_spin(self.budget_s)
+        if got is None:
+            self.misses += 1
+            self.skip = min(1 << min(self.misses, 10), self.MAX_SKIP)
+        else:
+            self.misses = 0
+        return got
+
 Address = tuple[str, int]
 
 

@@ -34,7 +34,7 @@ import numpy as np
 
 from rlpilot.link import messages as M
 from rlpilot.link.codec import Decoder, Encoder
-from rlpilot.link.endpoint import UdpEndpoint, spin_budget_s
+from rlpilot.link.endpoint import Spinner, UdpEndpoint, spin_budget_s
 from rlpilot.link.messages import ServoOutputRaw
 from rlpilot.link.pwm import PwmMap
 from rlpilot.link.signing import Signing
@@ -217,7 +217,7 @@ class Simulator:
         target = ep.target
         send = ep.sendto
         recv_nowait, recv = ep.recv_nowait, ep.recv
-        spin = spin_budget_s()
+        spinner = Spinner(spin_budget_s())
         pace = self.speedup > 0
         period = dt / self.speedup if pace else 0.0
         pace0 = self._wall0
@@ -257,7 +257,7 @@ class Simulator:
                         sent_at = now
                         self._maybe_status(now)
                         continue
-                    got = ep.recv_spin(spin) if spin else None  # the reply is ~0.1 ms away
+                    got = spinner.recv(ep)  # the reply is ~0.1 ms away: a short spin catches it awake
                     if got is None:
                         got = recv(remaining)
                     if got is None:
