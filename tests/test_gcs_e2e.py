@@ -18,7 +18,7 @@ from rlpilot.link.trace import read_trace
 from support import (BAR_SSE_DEG, RL, MavProxy, finish, free_port, gcs_url, latest_target_deg, sitl, start_autopilot,
                      statustext, wait_for)
 
-N_PARAMS = 13
+N_PARAMS = 16
 SHOWN = r"(?m)(?:^|> )PTCH_LIM_MAX_DEG\s+([-0-9.]+)"   # `param show`'s line, not the echoed command
 
 

@@ -170,3 +170,18 @@ def test_mavproxy_shows_airspeed_and_altitude_from_vfr_hud(procs, tmp_path):
         mp.close()
         procs.stop(s)
         procs.stop(ap)
+
+
+def test_throttle_parameters_limit_the_throttle_and_a_params_file_applies_at_start(procs, gs, tmp_path):
+    prm = tmp_path / "ap.parm"
+    prm.write_text("THR_MAX 60\nELEV_LIM_DEG 8\n")
+    ap, port = start_autopilot(procs, gs, "--controller", "lqr", *LONG, "--params", str(prm),
+                               "--trace", str(tmp_path / "ap.npz"))
+    gs.send(gs.enc.command_long(wire.MAV_CMD_DO_CHANGE_SPEED, (0, 60, -1)))  # wants full throttle
+    assert gs.set_pitch(-3.0).status == "ok"                               # and a big elevator move
+    s = sitl(procs, "sitl", port, *LONG, "--speedup", "0", "--duration", "6", tmp=tmp_path)
+    assert finish(s) == 0
+    assert procs.stop(ap) == 0
+    at = read_trace(tmp_path / "ap.npz")
+    assert at["throttle_cmd"].max() <= 0.60 + 1e-9 and at["throttle_cmd"].max() > 0.59
+    assert np.abs(np.degrees(at["elevator_cmd_rad"])).max() <= 8.0 + 1e-9

@@ -23,7 +23,7 @@ from pathlib import Path
 
 from rlpilot import viz
 from rlpilot.autopilot.controllers import CLASSICAL, Controller, FlightComputer, make_controller
-from rlpilot.autopilot.failsafe import check_timeouts
+from rlpilot.autopilot.failsafe import Event, check_timeouts
 from rlpilot.autopilot.limits import ElevatorLimits
 from rlpilot.autopilot.loop import AutopilotService, ServiceConfig
 from rlpilot.autopilot.frames import LongLimits
@@ -167,11 +167,25 @@ def autopilot_params(cfg: AircraftConfig, widest: tuple[float, float], start: tu
                   "airspeed envelope, low end (longitudinal)"),
         ParamSpec("ARSPD_FBW_MAX", max(env.airspeed_max_m_s, v), v, max(env.airspeed_max_m_s, v), "m/s",
                   "airspeed envelope, high end (longitudinal)"),
+        ParamSpec("THR_MIN", 0.0, 0.0, 100.0, "%", "throttle command floor (longitudinal)"),
+        ParamSpec("THR_MAX", 100.0, 0.0, 100.0, "%", "throttle command ceiling (longitudinal)"),
+        ParamSpec("THR_SLEWRATE", 100.0 * cfg.throttle.rate_limit_per_s, 1.0, 100.0 * cfg.throttle.rate_limit_per_s,
+                  "%/s", "throttle command rate limit (longitudinal)"),
     ] + [ParamSpec(name, hz, 0.0, 50.0, "Hz", f"{what} stream rate (0 = off)")
          for name, hz, what in (("SR_ATTITUDE_HZ", 10.0, "ATTITUDE"), ("SR_SERVO_HZ", 10.0, "SERVO_OUTPUT_RAW"),
                                 ("SR_ATT_TGT_HZ", 10.0, "ATTITUDE_TARGET"), ("SR_VFR_HUD_HZ", 10.0, "VFR_HUD"),
                                 ("SR_SYS_STAT_HZ", 1.0, "SYS_STATUS"))]
     return Params(specs, args.params)
+
+
+def throttle_limits(params: Params, cfg: AircraftConfig):
+    """The THR_* parameters as ThrottleLimits (None while THR_MIN is not below THR_MAX)."""
+    from rlpilot.autopilot.limits import ThrottleLimits
+
+    lo, hi = params["THR_MIN"] / 100.0, params["THR_MAX"] / 100.0
+    if not lo < hi:
+        return None
+    return ThrottleLimits(lo, hi, params["THR_SLEWRATE"] / 100.0, cfg.timing.dt_s)
 
 
 def gcs_timeout_s(args: argparse.Namespace) -> float:
@@ -279,12 +293,20 @@ def main(args: argparse.Namespace) -> int:
         if name in ("ELEV_LIM_DEG", "ELEV_RATE_DEGS"):
             elev = aircraft_limits.tightened(params["ELEV_LIM_DEG"], params["ELEV_RATE_DEGS"])
             modes.set_limits(elev if frames is None else LongLimits(elev, modes.limits.throttle))
+        elif name in ("THR_MIN", "THR_MAX", "THR_SLEWRATE") and frames is not None:
+            thr = throttle_limits(params, cfg)
+            if thr is None:  # THR_MIN >= THR_MAX: keep the limits flying now, say so
+                svc.ground.event(Event("param_refused", "THR_MIN must stay below THR_MAX", "warning"))
+            else:
+                modes.set_limits(LongLimits(modes.limits.elevator, thr))
         elif name == "FS_GCS_TIMEOUT":
             svc.watch.gcs_timeout_s = value
         elif name == "FS_ATT_TIMEOUT":
             svc.watch.attitude_timeout_s = value
 
     params.listeners.append(apply)
+    for name in ("ELEV_LIM_DEG", "THR_MIN", "FS_GCS_TIMEOUT", "FS_ATT_TIMEOUT"):  # what --params loaded
+        apply(name, params[name])
     try:
         proc.open_outputs(svc.frame_sinks, lambda f: (
             f.t_s, f.theta_rad, f.q_rad_s, f.theta_goal_rad, f.elevator_cmd_rad, f.pwm_us,
