@@ -185,3 +185,15 @@ def test_throttle_parameters_limit_the_throttle_and_a_params_file_applies_at_sta
     at = read_trace(tmp_path / "ap.npz")
     assert at["throttle_cmd"].max() <= 0.60 + 1e-9 and at["throttle_cmd"].max() > 0.59
     assert np.abs(np.degrees(at["elevator_cmd_rad"])).max() <= 8.0 + 1e-9
+
+
+def test_free_running_longitudinal_flight_holds_its_frames_and_the_target(procs, gs, tmp_path):
+    ap, port = start_autopilot(procs, gs, "--controller", "pid", *LONG)
+    assert gs.set_pitch(1.0).status == "ok"
+    s = sitl(procs, "sitl", port, *LONG, "--no-lockstep", "--duration", "4", tmp=tmp_path)
+    assert finish(s) == 0
+    assert procs.stop(ap) == 0
+    st = json.loads((tmp_path / "sitl.json").read_text())
+    assert st["frames"] == 200 and st["missed"] <= 2 and st["trim_holds"] == 0
+    tr = read_trace(tmp_path / "sitl.npz")
+    assert abs(np.degrees(tr["theta_rad"][-25:]) - 1.0).max() < 0.1 and np.abs(tr["airspeed_m_s"] - 50).max() < 1
