@@ -319,7 +319,7 @@ def test_cli_logs_the_flights_to_a_rerun_recording(tmp_path, capsys):
     assert main(["eval", "-c", "pid", "--no-plot", "--rerun-save", str(rrd)]) == 0
     capsys.readouterr()
     data = viz.read_recording(rrd)
-    t, theta = data["sim/theta_deg"]
+    t, theta = data["eval/pid/theta_deg"]
     assert len(t) == 19 * 301  # every case's 301 samples, one case after the other
     assert t[-1] == pytest.approx(18 * 7.0 + 6.0) and theta[-1] == pytest.approx(8.0, abs=0.01)
-    assert len(data["events/eval"][0]) == 19 and "figures/step_response" in data
+    assert len(data["events/eval"][0]) == 19 and "figures/step_response/pid" in data

@@ -91,10 +91,10 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--run-time-s", type=float, default=None, metavar="S",
                    help="exit after S seconds of wall time (default: run until interrupted)")
     add_process_arguments(p, "autopilot")
-    p.epilog = ("With a --rerun-* flag every decision goes to Rerun (autopilot/theta_goal_deg, "
-                "autopilot/elevator_cmd_deg, autopilot/policy_raw, autopilot/decision_latency_ms, "
-                "autopilot/mode) and every failsafe / STATUSTEXT / target to events/autopilot, on "
-                "the sim_time timeline; give the sitl the same --recording-id for one recording.")
+    p.epilog = ("With a --rerun-* flag every decision goes to Rerun under autopilot/ (goal, tracking error, "
+                "θ/q as received, elevator command, mode and arming, decision latency, and while the policy "
+                "flies its inputs and raw output) and every event to events/autopilot, on the sim_time and "
+                "wall_time timelines; give the sitl the same --recording-id for one recording (docs/viz.md).")
 
 
 def nominal_model_of(cfg: AircraftConfig) -> tuple[float, ...]:

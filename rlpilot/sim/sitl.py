@@ -70,9 +70,9 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--stall-timeout-s", type=float, default=None, metavar="T",
                    help="lockstep: give up (exit 3) after T s without a reply (default: wait forever)")
     add_process_arguments(p, "sitl")
-    p.epilog = ("With a --rerun-* flag every frame's truth goes to Rerun (sim/theta_deg, "
-                "sim/q_deg_s, sim/elevator_deg, sim/gust_deg with gusts) on the sim_time "
-                "timeline; give the autopilot the same --recording-id for one recording.")
+    p.epilog = ("With a --rerun-* flag every frame's truth goes to Rerun under sim/ (θ, q, elevator, gusts "
+                "when they fly) on the sim_time and wall_time timelines; give the autopilot the same "
+                "--recording-id for one recording (docs/viz.md).")
 
 
 def parse_aero_scale(text: str):
