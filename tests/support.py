@@ -15,8 +15,9 @@ import time
 from pathlib import Path
 
 from rlpilot.demo import stop_process
+from rlpilot.link.codec import Decoder
 from rlpilot.link.gcs import GroundStation
-from rlpilot.link.messages import AttitudeTarget, Heartbeat, StatusText, quaternion_pitch
+from rlpilot.link.messages import AttitudeTarget, Heartbeat, ServoOutputRaw, StatusText, quaternion_pitch
 
 #: the rlpilot CLI in a child interpreter (the venv's, whatever the PATH)
 RL = [sys.executable, "-c", "import sys; from rlpilot.cli import main; sys.exit(main())"]
@@ -194,3 +195,26 @@ class MavProxy:
         self.proc.wait(5)
         os.close(self.fd)
         self.log.close()
+
+
+def sim_socket(timeout_s: float = 0.5) -> socket.socket:
+    """A UDP socket on loopback that plays a simulator (or a spoofer) by hand."""
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    s.settimeout(timeout_s)
+    return s
+
+
+def servo_reply(sock: socket.socket, timeout: float = 0.5):
+    """The next SERVO_OUTPUT_RAW the autopilot sends to ``sock`` (None if none comes)."""
+    dec = Decoder()
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            data, _ = sock.recvfrom(65536)
+        except OSError:
+            continue
+        for m in dec.decode(data):
+            if type(m) is ServoOutputRaw:
+                return m
+    return None

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import math
-import socket
 import subprocess
 import sys
 import threading
@@ -15,38 +14,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rlpilot.link.codec import Decoder, Encoder
+from rlpilot.link.codec import Encoder
 from rlpilot.link.gcs import GroundStation
 from rlpilot.link.messages import Attitude, Heartbeat, ServoOutputRaw, StatusText, pitch_to_quaternion
 from rlpilot.link.signing import passphrase_key
 from rlpilot.link.trace import read_trace
 
 from support import (BAR_SSE_DEG, ENV, RL, finish, gcs_url, local_port_of_sitl, sitl, start_autopilot,
-                     statustext, latest_target_deg, wait_for)
+                     servo_reply, sim_socket, statustext, latest_target_deg, wait_for)
 
 HERE = Path(__file__).resolve().parent
-
-
-def _sim_socket() -> socket.socket:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    s.settimeout(0.5)
-    return s
-
-
-def _servo_reply(sock: socket.socket, timeout: float = 0.5):
-    """The next SERVO_OUTPUT_RAW the autopilot sends to ``sock`` (None if none comes)."""
-    dec = Decoder()
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        try:
-            data, _ = sock.recvfrom(65536)
-        except OSError:
-            continue
-        for m in dec.decode(data):
-            if type(m) is ServoOutputRaw:
-                return m
-    return None
 
 
 # ------------------------------------------------------------------ 2. spoofed frames
@@ -63,7 +40,7 @@ def test_spoofed_attitude_ahead_of_every_frame_is_never_flown(procs, gs, tmp_pat
     sent = [0]
 
     def spoof():
-        fake = _sim_socket()
+        fake = sim_socket()
         encs = [Encoder(1, 25), Encoder(1, 1), Encoder(255, 190)]
         v1 = bytes([0xFE, 28, 0, 1, 25, 30]) + bytes(28) + b"\x00\x00"
         k = 0
@@ -96,22 +73,22 @@ def test_spoofed_attitude_ahead_of_every_frame_is_never_flown(procs, gs, tmp_pat
 
 def test_a_repeated_frame_with_other_values_is_dropped_not_answered(procs, gs, tmp_path):
     ap, port = start_autopilot(procs, gs, "--controller", "pid", "--stats", str(tmp_path / "ap.json"))
-    sim, enc = _sim_socket(), Encoder(1, 25)
+    sim, enc = sim_socket(), Encoder(1, 25)
     try:
         addr = ("127.0.0.1", port)
         sim.sendto(enc.attitude(0, 0.0, 0.0), addr)
-        assert _servo_reply(sim) is not None
+        assert servo_reply(sim) is not None
         sim.sendto(enc.attitude(20, 0.01, 0.0), addr)
-        first = _servo_reply(sim)
+        first = servo_reply(sim)
         sim.sendto(enc.attitude(20, -0.7, 0.0), addr)       # "repeat" with other values
-        assert _servo_reply(sim, 0.4) is None
+        assert servo_reply(sim, 0.4) is None
         st = statustext(gs, "frame 20 ms repeated with other values")
         assert st.severity == 4
         sim.sendto(enc.attitude(20, 0.01, 0.0), addr)       # a true repeat: the cached answer
-        again = _servo_reply(sim)
+        again = servo_reply(sim)
         assert again is not None and again.servo2_raw == first.servo2_raw
         sim.sendto(Encoder(1, 1).attitude(40, 0.5, 0.0), addr)  # claims the autopilot's own ids
-        assert _servo_reply(sim, 0.4) is None
+        assert servo_reply(sim, 0.4) is None
     finally:
         sim.close()
     assert procs.stop(ap) == 0
@@ -147,10 +124,10 @@ def test_signed_frames_replayed_across_links_are_refused(procs, tmp_path):
             if any(type(m) is Attitude for m in a.link.decoder.decode(got[0])):
                 own = got[0]
         time.sleep(2.2)
-        fake = _sim_socket()
+        fake = sim_socket()
         for _ in range(20):
             fake.sendto(own, ("127.0.0.1", port))
-        assert _servo_reply(fake, 0.4) is None
+        assert servo_reply(fake, 0.4) is None
         fake.close()
         s = sitl(procs, "sitl2", port, "--speedup", "0", "--duration", "1", "--signing-key", str(keyfile),
                  tmp=tmp_path)
@@ -187,7 +164,7 @@ def test_replayed_servo_outputs_never_fly_a_free_running_sitl(procs, gs, tmp_pat
                 captured.append(got[0])
         assert captured
         assert g.set_pitch(-5.0).status == "ok"
-        rep = _sim_socket()
+        rep = sim_socket()
         end = time.monotonic() + 2.5
         while time.monotonic() < end:
             for c in captured:

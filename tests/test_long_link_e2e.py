@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import math
-import socket
 import subprocess
 import time
 
@@ -14,12 +13,12 @@ import numpy as np
 import pytest
 
 from rlpilot.link import messages as wire
-from rlpilot.link.codec import Decoder, Encoder
-from rlpilot.link.messages import Attitude, Heartbeat, ServoOutputRaw, VfrHud
+from rlpilot.link.codec import Encoder
+from rlpilot.link.messages import Attitude, Heartbeat, VfrHud
 from rlpilot.link.trace import read_trace
 
-from support import (BAR_SSE_DEG, ENV, RL, finish, free_port, gcs_url, sitl, start_autopilot, statustext,
-                     wait_for)
+from support import (BAR_SSE_DEG, ENV, RL, finish, free_port, gcs_url, servo_reply, sim_socket, sitl,
+                     start_autopilot, statustext, wait_for)
 
 LONG = ("--model", "longitudinal")
 
@@ -84,37 +83,21 @@ def test_set_speed_clamps_refuses_and_a_pitch_autopilot_says_unsupported(procs, 
     assert procs.stop(ap2) == 0
 
 
-def _reply(sock: socket.socket, timeout: float = 0.5):
-    dec = Decoder()
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        try:
-            data, _ = sock.recvfrom(65536)
-        except OSError:
-            continue
-        for m in dec.decode(data):
-            if type(m) is ServoOutputRaw:
-                return m
-    return None
-
-
 def test_vfr_hud_loss_holds_the_throttle_and_repeats_must_repeat_both(procs, gs, tmp_path):
     ap, port = start_autopilot(procs, gs, "--controller", "lqr", *LONG, "--stats", str(tmp_path / "ap.json"))
-    sim = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sim.bind(("127.0.0.1", 0))
-    sim.settimeout(0.2)
+    sim = sim_socket(0.2)
     enc, addr = Encoder(1, 25), ("127.0.0.1", port)
     try:
         def frame(k, v=50.0, hud=True):
             data = (enc.vfr_hud(v, v, 0, 52, 0.0, 0.0) if hud else b"") + enc.attitude(20 * k, -0.005, 0.0)
             sim.sendto(data, addr)
-            return _reply(sim)
+            return servo_reply(sim)
 
         r0 = frame(0)
         assert r0 is not None and 1100 < r0.servo3_raw < 1900  # trim throttle near 52 %
         r1 = frame(1)
         sim.sendto(enc.vfr_hud(45.0, 45.0, 0, 52, 0.0, 0.0) + enc.attitude(20, -0.005, 0.0), addr)
-        assert _reply(sim, 0.3) is None                          # "repeat" with another VFR_HUD: dropped
+        assert servo_reply(sim, 0.3) is None                          # "repeat" with another VFR_HUD: dropped
         again = frame(1)                                         # a true repeat: the same answer
         assert (again.servo2_raw, again.servo3_raw) == (r1.servo2_raw, r1.servo3_raw)
         for k in range(2, 60):                                   # ATTITUDE only for 1.2 s
