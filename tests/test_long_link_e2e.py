@@ -121,7 +121,6 @@ def test_vfr_hud_loss_holds_the_throttle_and_repeats_must_repeat_both(procs, gs,
     (["autopilot", *LONG], "expected --policy PATH (a longitudinal policy) or --controller lqr|pid"),
     (["autopilot", *LONG, "--controller", "pid_seed"], "expected --controller in pid, lqr with --model longitudinal"),
     (["autopilot", *LONG, "--policy", "policies/ddpg.pt"], "expected a longitudinal policy, got a pitch policy"),
-    (["autopilot", *LONG, "--controller", "lqr", "--rerun-save", "x.rrd"], "expected no --rerun-* flag"),
     (["sitl", *LONG, "--initial-airspeed-m-s", "90"], "expected --initial-airspeed-m-s"),
     (["sitl", "--initial-airspeed-m-s", "50"], "with --model longitudinal only"),
     (["set-speed", "-3"], "expected an airspeed > 0 m/s"),
@@ -180,3 +179,26 @@ def test_free_running_longitudinal_flight_holds_its_frames_and_the_target(procs,
     assert st["frames"] == 200 and st["missed"] <= 2 and st["trim_holds"] == 0
     tr = read_trace(tmp_path / "sitl.npz")
     assert abs(np.degrees(tr["theta_rad"][-25:]) - 1.0).max() < 0.1 and np.abs(tr["airspeed_m_s"] - 50).max() < 1
+
+
+def test_a_longitudinal_flight_is_one_rerun_recording_with_airspeed_and_throttle(procs, gs, tmp_path):
+    from rlpilot import viz
+
+    rid = "long-e2e"
+    ap_rrd, sim_rrd = tmp_path / "ap.rrd", tmp_path / "sim.rrd"
+    ap, port = start_autopilot(procs, gs, "--controller", "lqr", *LONG, "--rerun-save", str(ap_rrd),
+                               "--recording-id", rid)
+    gs.send(gs.enc.command_long(wire.MAV_CMD_DO_CHANGE_SPEED, (0, 53, -1)))
+    s = sitl(procs, "sitl", port, *LONG, "--speedup", "0", "--duration", "3", "--rerun-save", str(sim_rrd),
+             "--recording-id", rid, tmp=tmp_path)
+    assert finish(s) == 0
+    assert procs.stop(ap) == 0
+    sim, apd = viz.read_recording(sim_rrd), viz.read_recording(ap_rrd)
+    for d, ent in ((sim, viz.SIM_AIRSPEED), (sim, viz.SIM_ALT), (sim, viz.SIM_CLIMB), (sim, viz.SIM_ALPHA),
+                   (sim, viz.SIM_THROTTLE), (apd, viz.AP_AIRSPEED_GOAL), (apd, viz.AP_AIRSPEED_MEAS),
+                   (apd, viz.AP_THROTTLE_CMD)):
+        assert len(d[ent][0]) == 150, ent
+    assert np.allclose(apd[viz.AP_AIRSPEED_GOAL][1], 53.0)
+    assert abs(sim[viz.SIM_AIRSPEED][1][0] - 50.0) < 1e-6 and sim[viz.SIM_AIRSPEED][1][-1] > 50.3
+    thr = np.asarray(apd[viz.AP_THROTTLE_CMD][1])
+    assert thr.max() > 60 and np.all((thr >= 0) & (thr <= 100))

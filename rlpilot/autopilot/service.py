@@ -19,14 +19,15 @@ from __future__ import annotations
 import argparse
 import logging
 import math
+from functools import partial
 from pathlib import Path
 
-from rlpilot import viz
 from rlpilot.autopilot.controllers import CLASSICAL, Controller, FlightComputer, make_controller
 from rlpilot.autopilot.failsafe import Event, check_timeouts
 from rlpilot.autopilot.limits import ElevatorLimits
 from rlpilot.autopilot.loop import AutopilotService, ServiceConfig
 from rlpilot.autopilot.frames import LongLimits
+from rlpilot.autopilot.long_policy import long_obs_spec
 from rlpilot.autopilot.long_service import LONG_TRACE_COLUMNS, long_setup, policy_model
 from rlpilot.autopilot.modes import NAMES, ModeManager
 from rlpilot.autopilot.params import Params, ParamSpec
@@ -35,6 +36,7 @@ from rlpilot.errors import CliError
 from rlpilot.link.endpoint import UdpEndpoint, parse_url
 from rlpilot.link.messages import LinkError
 from rlpilot.link.pwm import PwmMap
+from rlpilot.viz.sinks import long_autopilot_frame_sink
 from rlpilot.sim.process import LinkProcess, add_process_arguments, check_number
 from rlpilot.sim.aircraft import AircraftConfig
 from rlpilot.sim.dynamics import PlantParams, trim_elevator
@@ -239,9 +241,6 @@ def main(args: argparse.Namespace) -> int:
         raise CliError(str(exc)) from None
     policy_path = None if args.controller else (Path(args.policy) if args.policy else None)
     model = args.model or (policy_model(policy_path) if policy_path is not None else "pitch")
-    if model == "longitudinal" and viz.rerun_requested(args):
-        raise CliError("expected no --rerun-* flag with --model longitudinal: its Rerun traces are not "
-                       "built yet (use --trace)")
     if model == "longitudinal" and not args.controller and policy_path is None:
         raise CliError("expected --policy PATH (a longitudinal policy) or --controller lqr|pid with --model "
                        "longitudinal, got neither (the shipped ddpg.pt flies pure pitch)")
@@ -320,11 +319,13 @@ def main(args: argparse.Namespace) -> int:
     if rec is not None:
         # policy_raw is the actor's output only while a policy flies (PID/LQR: absent)
         # the layout: the policy's panels only with a policy (the sitl's side: no gusts, its default)
-        rec.set_layout(policy=not args.controller)
-        svc.frame_sinks.append(rec.autopilot_frame_sink(
+        rec.set_layout(policy=not args.controller, longitudinal=frames is not None)
+        make_sink = rec.autopilot_frame_sink if frames is None else partial(long_autopilot_frame_sink, rec)
+        svc.frame_sinks.append(make_sink(
             policy_modes=() if args.controller else ("GUIDED",),
             mode_labels={"GUIDED": f"GUIDED: {what}", "FBWA": f"FBWA: {fbwa}", "MANUAL": "MANUAL"},
-            obs_names=() if args.controller else primary.policy.obs_spec.names))
+            obs_names=() if args.controller else (primary.policy.obs_spec.names if frames is None
+                                                  else long_obs_spec(primary.policy).names)))
         svc.event_sinks.append(rec.event_sink())
 
     lo, hi = params["PTCH_LIM_MIN_DEG"], params["PTCH_LIM_MAX_DEG"]

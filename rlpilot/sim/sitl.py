@@ -165,8 +165,14 @@ def main(args: argparse.Namespace) -> int:
     rec = proc.rec
     if rec is not None:
         # the layout: the gust panel only with gusts (the autopilot's side: a policy, its default)
-        rec.set_layout(gusts=args.gusts != "off")
-        sim.frame_sinks.append(rec.sim_frame_sink(gusts=args.gusts != "off"))
+        gusts = args.gusts != "off"
+        rec.set_layout(gusts=gusts, longitudinal=args.model == "longitudinal")
+        if args.model == "longitudinal":
+            from rlpilot.viz.sinks import long_sim_frame_sink
+
+            sim.frame_sinks.append(long_sim_frame_sink(rec, gusts))
+        else:
+            sim.frame_sinks.append(rec.sim_frame_sink(gusts=gusts))
     n = None if args.duration is None else int(round(args.duration / plant.dt))
     mode = "lockstep" + (f" at {args.speedup:g}x" if args.speedup > 0 else " as fast as possible") \
         if not args.no_lockstep else "free-running (real time)"

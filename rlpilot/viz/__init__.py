@@ -64,6 +64,15 @@ AP_LATENCY = "autopilot/decision_latency_ms"
 AP_MODE = "autopilot/mode"  # TextLog, logged when the mode or the arming state changes
 AP_MODE_NUMBER = "autopilot/mode_number"  # 0 MANUAL, 5 FBWA, 15 GUIDED (ArduPlane's numbers)
 AP_ARMED = "autopilot/armed"  # 1 armed, 0 disarmed
+# the longitudinal model (--model longitudinal) adds:
+SIM_AIRSPEED = "sim/airspeed_m_s"
+SIM_ALT = "sim/alt_m"  # above the start
+SIM_CLIMB = "sim/climb_m_s"
+SIM_ALPHA = "sim/alpha_deg"
+SIM_THROTTLE = "sim/throttle_pct"  # the engine's actual throttle
+AP_AIRSPEED_GOAL = "autopilot/airspeed_goal_m_s"
+AP_AIRSPEED_MEAS = "autopilot/airspeed_meas_m_s"  # as received in VFR_HUD
+AP_THROTTLE_CMD = "autopilot/throttle_cmd_pct"  # the command after ThrottleLimits
 EVENTS = "events"  # TextLog: failsafes, STATUSTEXT, starts/stops
 FIGURES = "figures/step_response"  # TextDocument (markdown table); eval: + "/<controller>"
 EVAL = "eval"  # eval's overlay: eval/theta_goal_deg and eval/<controller>/<series>

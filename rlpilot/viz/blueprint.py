@@ -54,7 +54,7 @@ def series_view(name: str, *paths: str, y_range: tuple[float, float] | None = No
 
 
 def default_blueprint(*, gusts: bool = False, policy: bool = True,
-                      figures: bool = False) -> rrb.Blueprint:
+                      figures: bool = False, longitudinal: bool = False) -> rrb.Blueprint:
     """The layout of a flight: what the pilot sees (pitch, tracking error, pitch rate,
     elevator, mode and arming, latency, events) plus the panels this flight has."""
     left = [
@@ -64,6 +64,13 @@ def default_blueprint(*, gusts: bool = False, policy: bool = True,
         series_view("Pitch rate q: truth, received (deg/s)", _v.SIM_Q, _v.AP_Q_MEAS),
         series_view("Elevator: command vs servo (deg)", _v.AP_ELEVATOR_CMD, _v.SIM_ELEVATOR),
     ]
+    rows = [3, 2, 2, 2]
+    if longitudinal:
+        left += [series_view("Airspeed: truth, received, goal (m/s)", _v.SIM_AIRSPEED, _v.AP_AIRSPEED_MEAS,
+                             _v.AP_AIRSPEED_GOAL),
+                 series_view("Throttle: command vs engine (%)", _v.AP_THROTTLE_CMD, _v.SIM_THROTTLE),
+                 series_view("Altitude (m), climb (m/s), α (deg)", _v.SIM_ALT, _v.SIM_CLIMB, _v.SIM_ALPHA)]
+        rows += [2, 2, 2]
     right: list = [rrb.Horizontal(  # fixed axes: a flat line reads as the state it is
         series_view(MODE_VIEW, _v.AP_MODE_NUMBER, y_range=(-1.0, 16.0)),
         series_view(ARMED_VIEW, _v.AP_ARMED, y_range=(-0.1, 1.1)), column_shares=[3, 2])]
@@ -84,7 +91,7 @@ def default_blueprint(*, gusts: bool = False, policy: bool = True,
         right.append(rrb.TextDocumentView(name="Step response", origin="/",
                                           contents=[f"/{_v.FIGURES}/**"]))
         shares.append(2)
-    return _blueprint(rrb.Vertical(*left, row_shares=[3, 2, 2, 2]),
+    return _blueprint(rrb.Vertical(*left, row_shares=rows),
                       rrb.Vertical(*right, row_shares=shares))
 
 

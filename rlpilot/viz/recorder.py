@@ -143,19 +143,27 @@ class Recorder:
         self.stream.log(path, rr.SeriesLines(names=name, colors=[color], widths=width), static=True)
 
     # -- layout ------------------------------------------------------------------------------
-    def set_layout(self, *, gusts: bool = False, policy: bool = True, figures: bool = False) -> None:
+    def set_layout(self, *, gusts: bool = False, policy: bool = True, figures: bool = False,
+                   longitudinal: bool = False) -> None:
         """Send the default layout with the panels this flight has (no empty ones): the gust
         panel with ``gusts``, the policy's inputs and raw output with ``policy``, the
         step-response table with ``figures``. A process knows its own side; for the other
         it assumes the other process's default (the sitl flies no gusts, the autopilot a
         policy). Nothing is sent where another process sends the layout (--rerun-no-blueprint)."""
-        self.send_blueprint(default_blueprint(gusts=gusts, policy=policy, figures=figures))
+        self.send_blueprint(default_blueprint(gusts=gusts, policy=policy, figures=figures,
+                                              longitudinal=longitudinal))
 
     def send_blueprint(self, blueprint: Any) -> None:
         """Send ``blueprint`` as the active and default layout (unless blueprints are off)."""
         self._blueprint_sent = True
         if self.send_blueprints:
             self.stream.send_blueprint(blueprint, make_active=True, make_default=True)
+
+    def series(self, *paths: str) -> SeriesGroup:
+        """A new group of buffered scalar series, flushed with the others."""
+        g = SeriesGroup(*paths)
+        self._groups.append(g)
+        return g
 
     def set_obs_names(self, names: Sequence[str]) -> None:
         """Name the policy's inputs: one series ``autopilot/policy_obs/<name>`` each."""
@@ -187,7 +195,7 @@ class Recorder:
             g.times.append(t)
             g.walls.append(w)
             g.values[0].append(float(alpha_gust_rad) * _RAD2DEG)
-        self._tick()
+        self.tick()
 
     def log_autopilot(self, t_s: float, theta_goal_rad: float, elevator_cmd_rad: float,
                       policy_raw: float | Sequence[float] | None, latency_ms: float | None,
@@ -256,7 +264,7 @@ class Recorder:
                 self._mode = label
                 self._set_times(t, w)
                 self.stream.log(_v.AP_MODE, rr.TextLog(str(label), level="INFO"))
-        self._tick()
+        self.tick()
 
     def _set_times(self, t_s: float, wall_s: float | None = None) -> None:
         self.stream.set_time(_v.TIMELINE, duration=float(t_s))
@@ -315,7 +323,7 @@ class Recorder:
             self.log_event(t_s, text, lvl if lvl in _LEVELS else "info")
         return sink
 
-    def _tick(self) -> None:
+    def tick(self) -> None:
         self._pending += 1
         if self._pending >= self.batch_calls:
             self.flush_buffers()

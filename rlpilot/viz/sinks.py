@@ -3,6 +3,7 @@ neither the simulator nor the autopilot; no rerun import here)."""
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -58,4 +59,46 @@ def autopilot_frame_sink(rec: Recorder, *, policy_modes: Iterable[str] | None = 
                f.latency_ms, labels.get(mode, mode), theta_rad=getattr(f, "theta_rad", None),
                q_rad_s=getattr(f, "q_rad_s", None), armed=armed,
                obs=getattr(f, "obs", None) if flying else None, mode_number=numbers.get(mode))
+    return sink
+
+
+_DEG = 57.29577951308232
+
+
+def long_sim_frame_sink(rec: Recorder, gusts: bool) -> Callable[[Any], None]:
+    """:func:`sim_frame_sink` plus the longitudinal truth: airspeed, altitude, climb, α,
+    the engine's throttle (a frame with ``airspeed_m_s``, ``alt_m``, ``climb_m_s``,
+    ``alpha_rad`` and ``throttle``)."""
+    base = sim_frame_sink(rec, gusts)
+    g = rec.series(_v.SIM_AIRSPEED, _v.SIM_ALT, _v.SIM_CLIMB, _v.SIM_ALPHA, _v.SIM_THROTTLE)
+
+    def sink(f: Any) -> None:
+        base(f)
+        v, alt, climb, alpha, thr = g.values  # a flush replaces the lists
+        g.times.append(float(f.t_s))
+        g.walls.append(time.time())
+        v.append(float(f.airspeed_m_s))
+        alt.append(float(f.alt_m))
+        climb.append(float(f.climb_m_s))
+        alpha.append(float(f.alpha_rad) * _DEG)
+        thr.append(float(f.throttle) * 100.0)
+        rec.tick()
+    return sink
+
+
+def long_autopilot_frame_sink(rec: Recorder, **kwargs: Any) -> Callable[[Any], None]:
+    """:func:`autopilot_frame_sink` plus the airspeed goal, the airspeed as received and the
+    throttle command (a frame with ``airspeed_goal_m_s``, ``airspeed_m_s``, ``throttle_cmd``)."""
+    base = autopilot_frame_sink(rec, **kwargs)
+    g = rec.series(_v.AP_AIRSPEED_GOAL, _v.AP_AIRSPEED_MEAS, _v.AP_THROTTLE_CMD)
+
+    def sink(f: Any) -> None:
+        base(f)
+        goal, meas, thr = g.values  # a flush replaces the lists
+        g.times.append(float(f.t_s))
+        g.walls.append(time.time())
+        goal.append(float(f.airspeed_goal_m_s))
+        meas.append(float(f.airspeed_m_s))
+        thr.append(float(f.throttle_cmd) * 100.0)
+        rec.tick()
     return sink
