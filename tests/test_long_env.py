@@ -177,3 +177,20 @@ def test_the_float_paths_of_reward_and_observer_equal_the_batch_paths():
         b = batch.observe(np.array([th]), np.array([q]), np.array([v]), np.array([goal]), np.array([vg]),
                           np.array([de]), np.array([thr]))
         np.testing.assert_array_equal(a, b[0])
+
+
+def test_holdable_start_takes_for_each_aircraft_the_first_start_its_engine_can_trim():
+    import numpy as np
+
+    from rlpilot.rl.long_env import holdable_start
+    from rlpilot.sim.longitudinal import LongPlant
+
+    plant = LongPlant(n=3)
+    v0 = np.array([50.0, 50.0, 50.0])
+    g0 = np.radians(np.array([1.0, 30.0, -30.0]))  # a climb it holds; one too steep up, one too steep down
+    v, g = holdable_start(plant, v0, g0)
+    assert np.allclose(v, 50.0) and g[0] == g0[0] and g[1] == 0.0 and g[2] == 0.0
+    _, thr = plant.trim_command(v, g)
+    assert np.all((thr > 0.02) & (thr < 0.98))
+    sv, sg = holdable_start(LongPlant(), 50.0, float(g0[1]))   # the scalar path agrees
+    assert (sv, sg) == (50.0, 0.0)

@@ -140,16 +140,21 @@ def holdable_start(plant: LongPlant, v0: Any, gamma0: Any) -> tuple[Any, Any]:
     """``(v0, gamma0)`` where the plant's engine can trim them (throttle within 0.02..0.98);
     else level flight at v0, else level flight at 50 m/s (elementwise for a batch: one value
     per aircraft of the plant)."""
+    done = None
+    out_v, out_g = v0, gamma0
     for v, g in ((v0, gamma0), (v0, 0.0 * gamma0), (50.0 + 0.0 * v0, 0.0 * gamma0)):
         _, thr = plant.trim_command(v, g)
         ok = (thr > 0.02) & (thr < 0.98) if isinstance(thr, np.ndarray) else 0.02 < thr < 0.98
         if isinstance(ok, np.ndarray):
-            v0, gamma0 = np.where(ok, v0, v), np.where(ok, gamma0, g)
-            if ok.all():
+            # each aircraft takes the first candidate its engine can trim (none: its own start)
+            take = ok if done is None else ok & ~done
+            out_v, out_g = np.where(take, v, out_v), np.where(take, g, out_g)
+            done = ok if done is None else done | ok
+            if done.all():
                 break
         elif ok:
             return v, g
-    return v0, gamma0
+    return out_v, out_g
 
 
 def setup_long_task(env: Any, task: LongTaskConfig | str | None, aircraft: AircraftConfig | None,
