@@ -114,7 +114,7 @@ def test_mavsdk_connects_reads_telemetry_and_a_parameter(procs, tmp_path):
 
 
 # ------------------------------------------------------------------ raw MAVLink
-def _acks(g: GroundStation, listen_s: float = 0.6) -> list:
+def _acks(g: GroundStation, listen_s: float = 0.35) -> list:
     out = []
     deadline = time.monotonic() + listen_s
     while time.monotonic() < deadline:
