@@ -5,6 +5,7 @@ throttle back), targets from set-pitch and set-speed, the VFR_HUD failsafe, MAVP
 from __future__ import annotations
 
 import json
+import re
 import math
 import subprocess
 import time
@@ -202,3 +203,14 @@ def test_a_longitudinal_flight_is_one_rerun_recording_with_airspeed_and_throttle
     assert abs(sim[viz.SIM_AIRSPEED][1][0] - 50.0) < 1e-6 and sim[viz.SIM_AIRSPEED][1][-1] > 50.3
     thr = np.asarray(apd[viz.AP_THROTTLE_CMD][1])
     assert thr.max() > 60 and np.all((thr >= 0) & (thr <= 100))
+
+
+def test_demo_flies_the_longitudinal_schedule_and_reports_pitch_and_airspeed(tmp_path):
+    out = subprocess.run(RL + ["demo", "--model", "longitudinal", "--speedup", "10", "--out", str(tmp_path),
+                               "--steps", "0,3,0", "--speeds", "50,50,45", "--hold-s", "10"],
+                         capture_output=True, text=True, timeout=180, env=ENV, cwd=tmp_path)
+    assert out.returncode == 0, out.stderr[-2000:]
+    text = out.stdout
+    assert "set-speed 45 m/s -> airspeed target 45.00 m/s active" in text
+    assert re.search(r"\+0\.0 ->  \+3\.0 .* ok", text) and re.search(r"50\.0 -> 45\.0 .* ok", text), text
+    assert "airspeed bar: " in text and (tmp_path / "demo.png").exists()

@@ -28,7 +28,7 @@ from pathlib import Path
 
 from rlpilot import viz
 from rlpilot.demo.flight import Flight, fly_schedule, free_udp_port, merge_traces, rlpilot_cmd, stop_process, tail
-from rlpilot.demo.report import figure_rows, format_table, plot, step_table
+from rlpilot.demo.report import figure_rows, format_table, plot, speed_table, step_table
 from rlpilot.errors import CliError
 
 __all__ = ["Flight", "configure_parser", "figure_rows", "fly_schedule", "format_table", "free_udp_port",
@@ -37,6 +37,8 @@ __all__ = ["Flight", "configure_parser", "figure_rows", "fly_schedule", "format_
 log = logging.getLogger("rlpilot.demo")
 
 DEFAULT_STEPS = "0,3,-5,6,0"
+#: longitudinal: a pitch step at constant airspeed, back, a speed change at constant pitch, both
+LONG_STEPS, LONG_SPEEDS, LONG_HOLD_S = "0,3,0,0,2", "50,50,50,45,50", 12.0
 STARTUP_TIMEOUT_S = 60.0
 
 
@@ -48,10 +50,14 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
                    help="where the traces, stats and process logs go (default out/demo)")
     p.add_argument("--png", default=None, metavar="PATH",
                    help="the figure (default demo.png; with --out: DIR/demo.png)")
-    p.add_argument("--steps", default=DEFAULT_STEPS, metavar="DEG,DEG,...",
-                   help=f"pitch targets in order [deg] (default {DEFAULT_STEPS})")
-    p.add_argument("--hold-s", type=float, default=4.0, metavar="S",
-                   help="simulated seconds to hold each target (default 4)")
+    p.add_argument("--model", choices=("pitch", "longitudinal"), default="pitch",
+                   help="pitch (default) or longitudinal: pitch and airspeed targets, elevator and throttle")
+    p.add_argument("--steps", default=None, metavar="DEG,DEG,...",
+                   help=f"pitch targets in order [deg] (default {DEFAULT_STEPS}; longitudinal {LONG_STEPS})")
+    p.add_argument("--speeds", default=None, metavar="M_S,M_S,...",
+                   help=f"longitudinal: the airspeed target of each step [m/s] (default {LONG_SPEEDS})")
+    p.add_argument("--hold-s", type=float, default=None, metavar="S",
+                   help=f"simulated seconds to hold each target (default 4; longitudinal {LONG_HOLD_S:g})")
     p.add_argument("--speedup", type=float, default=4.0, metavar="X",
                    help="lockstep pacing, X times real time (default 4)")
     p.add_argument("--check", action="store_true",
@@ -71,6 +77,9 @@ def default_policy_path() -> Path | None:
 
 
 def _what_flies(args) -> tuple[list[str], str]:
+    if getattr(args, "model", "pitch") == "longitudinal" and not (args.controller or args.policy):
+        print("note: no longitudinal policy is shipped yet: flying the longitudinal LQR", flush=True)
+        return ["--controller", "lqr"], "lqr (longitudinal)"
     default_policy = default_policy_path()
 
     if args.controller:
@@ -92,12 +101,27 @@ def main(args: argparse.Namespace) -> int:
     from rlpilot.link.gcs import GcsTimeout, GroundStation
     from rlpilot.link.trace import read_trace
 
+    long_model = args.model == "longitudinal"
+    args.steps = args.steps or (LONG_STEPS if long_model else DEFAULT_STEPS)
+    args.hold_s = args.hold_s if args.hold_s is not None else (LONG_HOLD_S if long_model else 4.0)
     try:
         steps = [float(s) for s in args.steps.split(",") if s.strip()]
     except ValueError:
         raise CliError(f"expected --steps as comma-separated degrees, got {args.steps!r}") from None
     if not steps or not all(math.isfinite(s) for s in steps):
         raise CliError(f"expected --steps as comma-separated finite degrees, got {args.steps!r}")
+    speeds = None
+    if long_model:
+        text = args.speeds or (LONG_SPEEDS if args.steps == LONG_STEPS else ",".join(["50"] * len(steps)))
+        try:
+            speeds = [float(s) for s in text.split(",") if s.strip()]
+        except ValueError:
+            speeds = []
+        if len(speeds) != len(steps) or not all(math.isfinite(v) and v > 0 for v in speeds):
+            raise CliError(f"expected --speeds as {len(steps)} comma-separated airspeeds > 0 m/s (one per "
+                           f"step), got {text!r}")
+    elif args.speeds:
+        raise CliError(f"expected --speeds with --model longitudinal only, got {args.speeds!r}")
     if not (args.hold_s >= 1.5 and math.isfinite(args.hold_s)):
         raise CliError(f"expected --hold-s >= 1.5 (room to settle and measure), got {args.hold_s!r}")
     if not (args.speedup > 0 and math.isfinite(args.speedup)):
@@ -115,8 +139,10 @@ def main(args: argparse.Namespace) -> int:
     for name in ("sitl.npz", "autopilot.npz", *(p.name for p in parts.values())):
         (out / name).unlink(missing_ok=True)
     rec, rerun_sim, rerun_ap = _open_rerun(args, parts)
+    if long_model:
+        fly_args = fly_args + ["--model", "longitudinal"]
     if rec is not None:  # demo knows both sides: no gusts, a policy unless --controller/lqr
-        rec.set_layout(gusts=False, policy=fly_args[0] == "--policy", figures=True)
+        rec.set_layout(gusts=False, policy=fly_args[0] == "--policy", figures=True, longitudinal=long_model)
 
     try:
         gs = GroundStation("udpin:127.0.0.1:0")
@@ -131,7 +157,7 @@ def main(args: argparse.Namespace) -> int:
     sim_cmd = rlpilot_cmd("sitl", "--autopilot", f"udpout:127.0.0.1:{sim_port}", "--speedup",
                           f"{args.speedup:g}", "--trace", str(out / "sitl.npz"), "--stats",
                           str(out / "sitl.json"), "--stall-timeout-s", "10", "--status-s", "2",
-                          *rerun_sim)
+                          *(["--model", "longitudinal"] if long_model else []), *rerun_sim)
     ap = sim = None
     ap_log = open(out / "autopilot.log", "w", encoding="utf-8")
     sim_log = open(out / "sitl.log", "w", encoding="utf-8")
@@ -151,7 +177,7 @@ def main(args: argparse.Namespace) -> int:
                 raise CliError(f"expected a heartbeat from the autopilot within {STARTUP_TIMEOUT_S:g} s, got none")
             gs.poll(0.2)
         sim = subprocess.Popen(sim_cmd, stdout=sim_log, stderr=subprocess.STDOUT, env=env)
-        fly_schedule(gs, steps, args.hold_s, ap, sim, out, rec)
+        fly_schedule(gs, steps, args.hold_s, ap, sim, out, rec, speeds)
     except GcsTimeout as exc:
         raise CliError(f"ground-station link: {exc}") from None
     finally:
@@ -173,6 +199,10 @@ def main(args: argparse.Namespace) -> int:
     print(f"\nstep response over MAVLink ({what}; {flight.t_s[-1] + 0.02:.1f} s simulated, "
           f"{len(flight.t_s)} frames):")
     print(table)
+    if long_model:
+        speed_text, speed_ok = speed_table(flight)
+        print(speed_text)
+        ok = ok and speed_ok
     png = Path(args.png) if args.png else (out / "demo.png" if out_given else Path("demo.png"))
     png.parent.mkdir(parents=True, exist_ok=True)
     plot(flight, png, f"rlpilot demo: {what}, SITL lockstep over MAVLink")

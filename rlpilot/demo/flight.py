@@ -60,6 +60,8 @@ class Flight:
     elevator_rad: np.ndarray
     elevator_cmd_rad: np.ndarray
     theta_goal_rad: np.ndarray
+    airspeed_m_s: np.ndarray | None = None       # longitudinal only
+    airspeed_goal_m_s: np.ndarray | None = None
 
 
 def merge_traces(sim: dict, ap: dict) -> Flight:
@@ -74,13 +76,18 @@ def merge_traces(sim: dict, ap: dict) -> Flight:
         missing = int(np.sum(ta_sorted[np.clip(idx, 0, None)] != t))
         raise ValueError(f"expected an autopilot trace row for every simulator frame, got {missing} missing")
     goal = np.asarray(ap["theta_goal_rad"])[order][idx]
+    v = v_goal = None
+    if "airspeed_m_s" in sim and "airspeed_goal_m_s" in ap:
+        v, v_goal = np.asarray(sim["airspeed_m_s"]), np.asarray(ap["airspeed_goal_m_s"])[order][idx]
     return Flight(np.asarray(sim["t_s"]), np.asarray(sim["theta_rad"]), np.asarray(sim["q_rad_s"]),
-                  np.asarray(sim["elevator_rad"]), np.asarray(sim["elevator_cmd_rad"]), goal)
+                  np.asarray(sim["elevator_rad"]), np.asarray(sim["elevator_cmd_rad"]), goal, v, v_goal)
 
 
-def fly_schedule(gs, steps: list[float], hold_s: float, ap, sim, out: Path, rec=None) -> None:
+def fly_schedule(gs, steps: list[float], hold_s: float, ap, sim, out: Path, rec=None,
+                 speeds: list[float] | None = None) -> None:
     """Command each target when the simulated time says the previous one was held long
-    enough; send GCS heartbeats at 1 Hz meanwhile."""
+    enough; send GCS heartbeats at 1 Hz meanwhile. ``speeds`` (longitudinal): the airspeed
+    target of each step, sent (MAV_CMD_DO_CHANGE_SPEED) when it changes."""
     sim_t = [0.0]
 
     def on_msg(m) -> None:
@@ -105,6 +112,11 @@ def fly_schedule(gs, steps: list[float], hold_s: float, ap, sim, out: Path, rec=
             started = True
         if started:
             if i < len(steps) and (i == 0 or sim_t[0] >= step_at + hold_s):
+                if speeds is not None and (i == 0 or speeds[i] != speeds[i - 1]):
+                    from rlpilot.link.set_speed import set_speed
+
+                    _, line = set_speed(gs, speeds[i], 5.0)
+                    print(f"demo: t={sim_t[0]:6.2f} s  set-speed {speeds[i]:g} m/s -> {line}", flush=True)
                 res = gs.set_pitch(steps[i], timeout_s=5.0)
                 # the confirmation carries the frame time at which the target changed
                 step_at = res.time_boot_ms * 1e-3 if res.time_boot_ms is not None else sim_t[0]

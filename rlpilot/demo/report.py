@@ -17,10 +17,14 @@ from rlpilot.tables import render
 def step_table(f: Flight):
     """One row per goal change: (from_deg, to_deg, t_step_s, StepMetrics)."""
     changes = np.flatnonzero(np.abs(np.diff(f.theta_goal_rad)) > 1e-9) + 1
-    bounds = list(changes) + [len(f.t_s)]
+    cuts = set(changes.tolist())
+    if f.airspeed_goal_m_s is not None:  # a pitch step's record ends where any target changes
+        cuts |= set((np.flatnonzero(np.abs(np.diff(f.airspeed_goal_m_s)) > 1e-9) + 1).tolist())
+    ends = sorted(cuts) + [len(f.t_s)]
+    bounds = [next(e for e in ends if e > c) for c in changes] + [len(f.t_s)]
     rows = []
     for i, start in enumerate(changes):
-        end = bounds[i + 1]
+        end = bounds[i]
         if end - start < 3:
             continue
         sl = slice(start, end)
@@ -30,6 +34,38 @@ def step_table(f: Flight):
         rows.append((math.degrees(float(f.theta_goal_rad[start - 1])), math.degrees(goal),
                      float(f.t_s[start]), m))
     return rows
+
+
+def speed_table(f: Flight) -> tuple[str, bool]:
+    """The airspeed steps of a longitudinal flight: settling into ±0.5 m/s against the
+    physical bound (throttle at its limit, pitch held) and the error over the last second."""
+    from rlpilot.sim.longitudinal import speed_change_time_s
+
+    g = f.airspeed_goal_m_s
+    changes = np.flatnonzero(np.abs(np.diff(g)) > 1e-9) + 1
+    bounds = list(changes) + [len(f.t_s)]
+    cells, all_ok = [], True
+    for i, start in enumerate(changes):
+        sl = slice(start, bounds[i + 1])
+        v, goal = f.airspeed_m_s[sl], float(g[start])
+        out = np.flatnonzero(np.abs(v - goal) > 0.5)
+        settle = (out[-1] + 1) * 0.02 if out.size else 0.0
+        held = float(f.theta_goal_rad[sl][-1])  # the pitch held (set with it, or before)
+        try:
+            bound = speed_change_time_s(None, float(f.airspeed_m_s[start]), goal, theta_rad=held)
+        except ValueError:
+            bound = math.nan
+        n1 = min(50, v.size)
+        sse = float(np.abs(v[-n1:] - goal).max())
+        ok = out.size < v.size - n1 and settle <= 1.3 * bound and sse <= 0.2
+        all_ok &= ok
+        cells.append((f"{float(g[start - 1]):.1f} -> {goal:.1f}", f"{float(f.t_s[start]):.2f}", f"{settle:.2f}",
+                      f"{bound:.2f}", f"{sse:.3f}", f"{math.degrees(held):.1f}", "ok" if ok else "MISSED"))
+    table = render(("airspeed [m/s]", "at [s]", "settle [s]", "bound [s]", "sse [m/s]", "pitch [deg]", "bar"),
+                   cells, align=["right"] * 6 + ["left"])
+    table += ("\nairspeed bar: settle (±0.5 m/s) within 1.3 x the bound (throttle at its limit, pitch held), "
+              f"error <= 0.2 m/s over the last second: {'met' if all_ok else 'NOT met'}")
+    return table, all_ok
 
 
 def step_ok(m, bar: Bar = Bar()) -> bool:

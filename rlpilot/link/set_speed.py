@@ -38,12 +38,7 @@ def set_speed(gs: GroundStation, speed_m_s: float, timeout_s: float = 5.0) -> tu
                 if mm and abs(float(mm.group(1)) - speed_m_s) < 0.006:  # said with (just before) the ACK
                     clamped_to = float(mm.group(2))
                 if type(m) is CommandAck and m.command == M.MAV_CMD_DO_CHANGE_SPEED:
-                    end = time.monotonic() + 0.3
-                    while clamped_to is None and m.result == M.MAV_RESULT_ACCEPTED and time.monotonic() < end:
-                        for t in gs.poll(end - time.monotonic()):
-                            mm = _CLAMP_RE.search(t.text) if type(t) is StatusText else None
-                            if mm and abs(float(mm.group(1)) - speed_m_s) < 0.006:
-                                clamped_to = float(mm.group(2))
+                    # the autopilot says a clamp (STATUSTEXT) before it acknowledges, on the same link
                     if clamped_to is None:
                         return m.result, f"airspeed target {speed_m_s:.2f} m/s active"
                     return m.result, (f"airspeed target {clamped_to:.2f} m/s active (asked for {speed_m_s:g}: "
