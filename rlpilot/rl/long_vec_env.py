@@ -9,21 +9,21 @@ and auto-resets as SB3 expects (``terminal_observation``, ``TimeLimit.truncated`
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
-from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from rlpilot.autopilot.observation import LongObserver
 from rlpilot.rl.long_env import holdable_start, sample_long_episode, setup_long_task
 from rlpilot.rl.long_reward import long_reward
 from rlpilot.rl.long_task import LongTaskConfig
+from rlpilot.rl.vec_env import BatchedVecEnv
 from rlpilot.sim.aircraft import AircraftConfig
 from rlpilot.sim.disturbance import NoiseConfig, sensor_noise
 from rlpilot.sim.longitudinal import LongPlant
 
 
-class LongVecEnv(VecEnv):
+class LongVecEnv(BatchedVecEnv):
     """N longitudinal environments with batched physics."""
 
     def __init__(self, n_envs: int, task: LongTaskConfig | str | None = None,
@@ -118,23 +118,3 @@ class LongVecEnv(VecEnv):
             self._reset_envs(idx)
             obs[idx] = self._observe()[idx]
         return obs, r.astype(np.float32), dones, infos
-
-    def close(self) -> None:
-        pass
-
-    def seed(self, seed: int | None = None) -> Sequence[None | int]:
-        s = self._seed if seed is None else seed
-        self.rngs = [np.random.default_rng(s + i) for i in range(self.num_envs)]
-        return [s + i for i in range(self.num_envs)]
-
-    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
-        return [getattr(self, attr_name)] * len(self._get_indices(indices))
-
-    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
-        setattr(self, attr_name, value)
-
-    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list[Any]:
-        raise AttributeError(f"LongVecEnv has no per-env method {method_name!r}")
-
-    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
-        return [False] * len(self._get_indices(indices))

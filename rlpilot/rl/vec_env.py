@@ -25,7 +25,32 @@ from rlpilot.sim.plant import Plant
 RAD = math.pi / 180.0
 
 
-class PitchVecEnv(VecEnv):
+class BatchedVecEnv(VecEnv):
+    """What rlpilot's batched envs (one physics batch, no per-env objects) share of SB3's
+    VecEnv interface: seeding one generator per env, attributes held once for all."""
+
+    def close(self) -> None:
+        pass
+
+    def seed(self, seed: int | None = None) -> Sequence[None | int]:
+        s = self._seed if seed is None else seed
+        self.rngs = [np.random.default_rng(s + i) for i in range(self.num_envs)]
+        return [s + i for i in range(self.num_envs)]
+
+    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+        return [getattr(self, attr_name)] * len(self._get_indices(indices))
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        setattr(self, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list[Any]:
+        raise AttributeError(f"{type(self).__name__} has no per-env method {method_name!r}")
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        return [False] * len(self._get_indices(indices))
+
+
+class PitchVecEnv(BatchedVecEnv):
     """N pitch-tracking environments with batched physics."""
 
     def __init__(self, n_envs: int, task: TaskConfig | str | None = None,
@@ -128,23 +153,3 @@ class PitchVecEnv(VecEnv):
             obs_new = self._observe()
             obs[idx] = obs_new[idx]
         return obs, r.astype(np.float32), dones, infos
-
-    def close(self) -> None:
-        pass
-
-    def seed(self, seed: int | None = None) -> Sequence[None | int]:
-        s = self._seed if seed is None else seed
-        self.rngs = [np.random.default_rng(s + i) for i in range(self.num_envs)]
-        return [s + i for i in range(self.num_envs)]
-
-    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
-        return [getattr(self, attr_name)] * len(self._get_indices(indices))
-
-    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
-        setattr(self, attr_name, value)
-
-    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list[Any]:
-        raise AttributeError(f"PitchVecEnv has no per-env method {method_name!r}")
-
-    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
-        return [False] * len(self._get_indices(indices))
