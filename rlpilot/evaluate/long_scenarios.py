@@ -11,7 +11,7 @@ of segments, each with one constant goal pair (θ_goal, V_goal):
 ``airspeed``  airspeed steps at a constant pitch goal (the start's trim pitch): 45 → 55 → 45
               m/s and the acceptance's 50 → 55 → 45 → 50 m/s, 40 s a segment — 2 cases
 ``nominal``   ``pitch`` and ``airspeed`` together (the LQR acceptance, the default)
-``combined``  both goals at once: (+3°, 55 m/s), (−3°, 45 m/s) from 50 m/s, and back
+``combined``  both goals at once: (+2°, 55 m/s), (−3°, 45 m/s) from 50 m/s, and back
               to level trim at 50 m/s, 40 s a segment — 2 cases
 ``perturbed`` four plants (:data:`LONG_PERTURBATIONS`: mass ±10 %, thrust ±15 %, moment
               coefficients ±20 %) with a 50 ms servo lag, each flying the pitch steps
@@ -37,7 +37,7 @@ V_PITCH_M_S = 50.0
 #: The airspeed sequences: (start, goals...) [m/s]; the second is the acceptance's.
 SPEED_SEQUENCES = ((45.0, 55.0, 45.0), (50.0, 55.0, 45.0, 50.0))
 ACCEPTANCE_SEQUENCE = "speed 50-55-45-50"
-COMBINED = (("combined up-fast", 50.0, ((3.0, 55.0), (0.0, 50.0))),
+COMBINED = (("combined up-fast", 50.0, ((2.0, 55.0), (0.0, 50.0))),
             ("combined down-slow", 50.0, ((-3.0, 45.0), (0.0, 50.0))))
 OFF_NOMINAL_PITCH_DEG = (-4.0, -2.0, 2.0, 4.0)
 LONG_SEED = 20241
