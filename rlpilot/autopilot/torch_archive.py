@@ -206,7 +206,7 @@ class _Archive:
         try:
             with self.zip.open(info) as m:
                 data = m.read(info.file_size + 1)
-        except (zipfile.BadZipFile, ValueError, EOFError, OSError, NotImplementedError) as exc:
+        except (zipfile.BadZipFile, ValueError, EOFError, OSError, RuntimeError) as exc:  # RuntimeError: zipfile refusing a compression method
             raise ArchiveError(f"{self.prefix}/{name}: expected a readable member, got "
                                f"{_first(exc)}") from None
         if len(data) != info.file_size:

@@ -107,14 +107,5 @@ class LongVecEnv(BatchedVecEnv):
         if change.any():
             self.goal = np.where(change, self.goal2, self.goal)
             self.v_goal = np.where(change, self.v_goal2, self.v_goal)
-        obs = self._observe()
-        dones = terminated | truncated
-        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
-        if dones.any():
-            idx = np.flatnonzero(dones)
-            for i in idx:
-                infos[i]["terminal_observation"] = obs[i].copy()
-                infos[i]["TimeLimit.truncated"] = bool(truncated[i])
-            self._reset_envs(idx)
-            obs[idx] = self._observe()[idx]
+        obs, dones, infos = self.finish_step(terminated, truncated)
         return obs, r.astype(np.float32), dones, infos

@@ -29,6 +29,22 @@ class BatchedVecEnv(VecEnv):
     """What rlpilot's batched envs (one physics batch, no per-env objects) share of SB3's
     VecEnv interface: seeding one generator per env, attributes held once for all."""
 
+    def finish_step(self, terminated: np.ndarray, truncated: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray, list[dict[str, Any]]]:
+        """The observation, dones and infos of a step: ended aircraft report their last
+        observation (SB3's ``terminal_observation``) and start their next episode."""
+        obs = self._observe()
+        dones = terminated | truncated
+        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        if dones.any():
+            idx = np.flatnonzero(dones)
+            for i in idx:
+                infos[i]["terminal_observation"] = obs[i].copy()
+                infos[i]["TimeLimit.truncated"] = bool(truncated[i])
+            self._reset_envs(idx)
+            obs[idx] = self._observe()[idx]
+        return obs, dones, infos
+
     def close(self) -> None:
         pass
 
@@ -141,15 +157,5 @@ class PitchVecEnv(BatchedVecEnv):
             self.goal = np.where(change, self.goal2, self.goal)
             self.step_sign = np.where(change, step_sign(self.goal, pl.theta), self.step_sign)
             self.step_size = np.where(change, np.abs(self.goal - pl.theta), self.step_size)
-        obs = self._observe()
-        dones = terminated | truncated
-        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
-        if dones.any():
-            idx = np.flatnonzero(dones)
-            for i in idx:
-                infos[i]["terminal_observation"] = obs[i].copy()
-                infos[i]["TimeLimit.truncated"] = bool(truncated[i])
-            self._reset_envs(idx)
-            obs_new = self._observe()
-            obs[idx] = obs_new[idx]
+        obs, dones, infos = self.finish_step(terminated, truncated)
         return obs, r.astype(np.float32), dones, infos
