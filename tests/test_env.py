@@ -98,10 +98,28 @@ def test_reset_options_set_an_exact_scenario_and_info_is_si():
 
 def test_goal_outside_range_is_a_clear_error():
     env = PitchEnv("default")
-    with pytest.raises(ValueError, match=r"expected theta_goal_deg in \[-8.0, 8.0\], got 12"):
+    with pytest.raises(ValueError, match=r"expected theta_goal_deg in \[-10, 10\] \(the pitch envelope\), got 12"):
         env.reset(options={"theta_goal_deg": 12.0})
     with pytest.raises(ValueError, match="unknown reset option"):
         env.reset(options={"goal": 1.0})
+
+
+@pytest.mark.parametrize("task,goal", [("default", 10.0), ("default", -10.0), ("seed", 9.0), ("seed", -9.5)])
+def test_any_goal_the_autopilot_accepts_is_a_valid_reset(task, goal):
+    """The env accepts every goal in the ±10° pitch envelope, also outside the trained range
+    (the seed task trains on ±8°)."""
+    env = PitchEnv(task)
+    _, info = env.reset(seed=1, options={"theta_goal_deg": goal})
+    assert info["theta_goal_rad"] == pytest.approx(math.radians(goal))
+    for _ in range(5):
+        env.step(env.action_space.sample())
+
+
+def test_default_task_trains_the_whole_envelope():
+    env = PitchEnv("default")
+    goals = [env.reset(seed=s)[1]["theta_goal_rad"] for s in range(400)]
+    assert max(goals) > math.radians(9.5) and min(goals) < math.radians(-9.5)
+    assert env.task.envelope_deg > 10.0  # a +10° goal's overshoot does not end the episode
 
 
 def test_unknown_preset_is_a_clear_error():

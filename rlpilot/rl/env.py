@@ -81,8 +81,12 @@ class Episode:
     goal2: float
 
 
-def sample_episode(task: TaskConfig, rng: np.random.Generator, options: dict | None = None) -> Episode:
-    """Draw an episode's goal, start and plant variation (the seed's second methodology)."""
+def sample_episode(task: TaskConfig, rng: np.random.Generator, options: dict | None = None,
+                   goal_limit_deg: float = 10.0) -> Episode:
+    """Draw an episode's goal, start and plant variation (the seed's second methodology).
+    A goal in ``options`` may be anything the autopilot accepts (``|goal| <=
+    goal_limit_deg``, the aircraft's pitch envelope, and inside the task's), not only the
+    trained range."""
     opts = dict(options or {})
     unknown = sorted(set(opts) - {"theta_goal_deg", "theta_deg", "q_deg_s", "nominal"})
     if unknown:
@@ -91,8 +95,9 @@ def sample_episode(task: TaskConfig, rng: np.random.Generator, options: dict | N
     lo, hi = task.goal_range_deg
     if "theta_goal_deg" in opts:
         g = float(opts["theta_goal_deg"])
-        if not (lo <= g <= hi):
-            raise ValueError(f"expected theta_goal_deg in [{lo}, {hi}], got {g}")
+        lim = min(goal_limit_deg, task.envelope_deg)
+        if not (abs(g) <= lim and abs(g) < task.envelope_deg):
+            raise ValueError(f"expected theta_goal_deg in [-{lim:g}, {lim:g}] (the pitch envelope), got {g:g}")
     else:
         g = float(rng.uniform(lo, hi))
     if task.start == "seed":
@@ -192,7 +197,7 @@ class PitchEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         rng = self.np_random
-        ep = sample_episode(self.task, rng, options)
+        ep = sample_episode(self.task, rng, options, self.aircraft.envelope.pitch_limit_deg)
         self._ep = ep
         self.plant.rng = rng
         self.plant.configure(aero_scale=ep.aero_scale, lag_s=ep.lag_s,

@@ -122,7 +122,8 @@ TASK_PRESETS: dict[str, TaskConfig] = {
     # error reward with precision bonuses, mid-episode goal changes, domain randomisation.
     "default": TaskConfig(
         observation=ObservationSpec("default_rel", dist_tau_s=0.2), action_mode="rate", reward="default",
-        goal_range_deg=(-8.0, 8.0), start="random", episode_steps=400, terminal_penalty=50.0,
+        goal_range_deg=(-10.0, 10.0), envelope_deg=15.0, start="random", episode_steps=400,
+        terminal_penalty=50.0,
         goal_change_prob=0.5, aero_pct=20.0, aero_corner_prob=0.25, lag_s_range=(0.0, 0.05), gust_prob=0.3,
         gust_sigma_m_s=1.5, noise_prob=0.3),
     # The same task without randomisation (for ablations and fast tests).
