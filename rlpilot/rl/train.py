@@ -19,11 +19,11 @@ import shlex
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
-from rlpilot.rl.task import TaskConfig, get_task
+from rlpilot.rl.task import TaskConfig
 from rlpilot.rl.train_config import ALGOS, PRESETS, TRAIN_PRESETS, TrainConfig, get_train_config
 
 log = logging.getLogger(__name__)
@@ -134,7 +134,7 @@ def _show_pitch(res: dict[str, Any]) -> str:
 
 
 def _make_callback(cfg: TrainConfig, meta: dict[str, Any], run_dir: Path, out: Path, state: dict,
-                   evaluate=evaluate_model, show=_show_pitch):
+                   evaluate=evaluate_model, show=_show_pitch, on_eval=None):
     import copy
 
     import torch
@@ -189,6 +189,7 @@ def _make_callback(cfg: TrainConfig, meta: dict[str, Any], run_dir: Path, out: P
             for k in keys:
                 v = w.get(k)
                 self.logger.record(f"eval/{k}", float("nan") if v is None else v)
+            self.logger.dump(self.num_timesteps)  # every evaluation in the CSV and TensorBoard logs
             best = state.get("best_score", math.inf)
             log.info("eval @%d (%s): score %.3f %s%s", self.num_timesteps, res["weights"], res["score"],
                      show(res), " (best)" if res["score"] < best else "")
@@ -209,6 +210,8 @@ def _make_callback(cfg: TrainConfig, meta: dict[str, Any], run_dir: Path, out: P
                 self.model.save_replay_buffer(run_dir / "replay_buffer.pkl")
             (run_dir / "state.json").write_text(json.dumps(
                 {k: v for k, v in state.items() if k != "t0"}, default=str, indent=1))
+            if on_eval is not None:  # last: what it raises ends the run (optuna.TrialPruned)
+                on_eval(self.num_timesteps, res)
 
     return StepResponseEval()
 
@@ -221,11 +224,17 @@ def _fmt(v: Any, nd: int = 2) -> str:
 
 def train(cfg: TrainConfig, out: str | Path, run_dir: str | Path | None = None,
           resume: bool = False, progress_bar: bool = True, command: str | None = None,
-          stop_at_bar: bool = False, model_kind: str = "pitch") -> dict[str, Any]:
+          stop_at_bar: bool = False, model_kind: str = "pitch",
+          on_eval: Callable[[int, dict], None] | None = None) -> dict[str, Any]:
     """Train, keep the best checkpoint by the step-response score, export ``out``.
     ``stop_at_bar``: end the run at the first evaluation that meets the quality bar.
     ``model_kind``: ``pitch`` (rlpilot/Pitch-v0) or ``longitudinal`` (rlpilot/Longitudinal-v0,
     rl/train_long.py: its env, policy meta and bar; ``cfg`` from its presets).
+    ``on_eval(num_timesteps, res)``: called after every periodic evaluation (``res``: its
+    ``score``, ``bar``, ``summary``, ...); an exception it raises ends the run and propagates.
+    The task is ``cfg.task`` with ``cfg.env_kwargs`` over it. Writes ``run_dir/config.json``
+    (model, env id, command, the TrainConfig) at the start, and SB3's log as CSV and
+    TensorBoard events in ``run_dir``.
 
     Returns a report dict (wall time, steps/s, best step, bar met at, final eval).
     """
@@ -233,6 +242,8 @@ def train(cfg: TrainConfig, out: str | Path, run_dir: str | Path | None = None,
     from stable_baselines3.common.logger import configure
 
     from rlpilot.rl.export import export_policy, policy_meta
+    from rlpilot.rl.hyperparams import ENV_IDS
+    from rlpilot.rl.task_options import task_of
     from rlpilot.rl.vec_env import PitchVecEnv
     from rlpilot.sim.aircraft import default_config
 
@@ -247,7 +258,7 @@ def train(cfg: TrainConfig, out: str | Path, run_dir: str | Path | None = None,
         env, meta = train_long.make_long_env(cfg), train_long.long_policy_meta(cfg, command)
         evaluate, show = train_long.evaluate_long_model, train_long.show_long
     elif model_kind == "pitch":
-        task: TaskConfig = get_task(cfg.task)
+        task: TaskConfig = task_of("pitch", cfg.task, cfg.env_kwargs)
         env = PitchVecEnv(cfg.n_envs, task, seed=cfg.seed * 1000)
         act = default_config().actuator
         meta = policy_meta(task, cfg.algo, cfg.preset,
@@ -255,6 +266,8 @@ def train(cfg: TrainConfig, out: str | Path, run_dir: str | Path | None = None,
                            {"train": cfg.to_dict(), "command": command or ""})
     else:
         raise ValueError(f"expected model_kind pitch or longitudinal, got {model_kind!r}")
+    (run_dir / "config.json").write_text(json.dumps({"model": model_kind, "env_id": ENV_IDS[model_kind],
+                                                     "command": command or "", "train": cfg.to_dict()}, indent=1))
     state: dict[str, Any] = {}
     ckpt = run_dir / "checkpoint.zip"
     if resume:
@@ -273,15 +286,18 @@ def train(cfg: TrainConfig, out: str | Path, run_dir: str | Path | None = None,
     log_csv = run_dir / "progress.csv"
     if resume and log_csv.is_file():  # SB3 rewrites progress.csv: keep the earlier part
         log_csv.replace(run_dir / f"progress.until_{model.num_timesteps}.csv")
-    model.set_logger(configure(str(run_dir), ["csv"]))
+    model.set_logger(configure(str(run_dir), ["csv", "tensorboard"]))
     state["t0"] = time.perf_counter()
     state["stop_at_bar"] = stop_at_bar
-    cb = _make_callback(cfg, meta, run_dir, out, state, evaluate, show)
+    cb = _make_callback(cfg, meta, run_dir, out, state, evaluate, show, on_eval)
     start_steps = model.num_timesteps if resume else 0
     remaining = cfg.timesteps - start_steps
-    if remaining > 0:
-        model.learn(total_timesteps=remaining, callback=cb, progress_bar=progress_bar,
-                    reset_num_timesteps=not resume, log_interval=1 if cfg.algo in ("ppo", "a2c") else 10)
+    try:
+        if remaining > 0:
+            model.learn(total_timesteps=remaining, callback=cb, progress_bar=progress_bar,
+                        reset_num_timesteps=not resume, log_interval=1 if cfg.algo in ("ppo", "a2c") else 10)
+    finally:
+        model.logger.close()  # the CSV and TensorBoard files, also when on_eval ends the run
     wall = time.perf_counter() - state["t0"] + state.get("wall_before", 0.0)
     state["wall_s"] = round(wall, 1)
     final = evaluate(model, meta)
@@ -318,7 +334,14 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
                    help="pitch: rlpilot/Pitch-v0, the elevator (default); longitudinal: "
                         "rlpilot/Longitudinal-v0, elevator and throttle (preset default only)")
     p.add_argument("--algo", default="ddpg", help=f"one of {', '.join(ALGOS)} (default ddpg)")
-    p.add_argument("--preset", default="default", help="seed (the thesis' final agent) or default (ours)")
+    p.add_argument("--preset", default=None, help="seed (the thesis' final agent) or default (ours; the default, "
+                   "or the --hyperparams file's preset)")
+    p.add_argument("--hyperparams", default=None, metavar="FILE",
+                   help="rl-zoo3 hyper-parameter file (YAML, e.g. rlpilot/data/hyperparams/ddpg.yml): its "
+                        "values replace the preset's; --timesteps, --seed, --n-envs, --eval-every still win")
+    p.add_argument("--env-kwargs", nargs="+", action="extend", default=None, metavar="KEY=VALUE",
+                   help="task options over the task preset and the file's env_kwargs, values in YAML: "
+                        "goal_range_deg=[-10,10] reward=abs_err:0.25,quad_q:0.0005")
     p.add_argument("--timesteps", type=int, default=None, help="environment steps (default: the preset's)")
     p.add_argument("--seed", type=int, default=None, help="random seed (default 0)")
     p.add_argument("--n-envs", type=int, default=None, help="parallel environments (default: the preset's)")
@@ -340,14 +363,15 @@ def main(args: argparse.Namespace) -> int:
             raise CliError(f"expected --{name.replace('_', '-')} >= 1, got {v}")
     if not str(args.out).endswith(".pt"):
         raise CliError(f"expected --out to name a .pt policy file, got {args.out!r}")
+    from rlpilot.rl.hyperparams import resolve_train_config
+    from rlpilot.rl.task_options import parse_env_kwargs
+
     kind = getattr(args, "model", "pitch")
     try:
-        if kind == "longitudinal":
-            from rlpilot.rl.train_long import get_long_train_config as get_cfg
-        else:
-            get_cfg = get_train_config
-        cfg = get_cfg(args.preset, args.algo, timesteps=args.timesteps, seed=args.seed,
-                      n_envs=args.n_envs, eval_every=args.eval_every)
+        cfg = resolve_train_config(kind, getattr(args, "preset", None), args.algo, getattr(args, "hyperparams", None),
+                                   parse_env_kwargs(getattr(args, "env_kwargs", None), kind),
+                                   timesteps=args.timesteps, seed=args.seed, n_envs=args.n_envs,
+                                   eval_every=args.eval_every)
     except ValueError as exc:
         raise CliError(str(exc)) from None
     command = "rlpilot train " + " ".join(shlex.quote(a) for a in sys.argv[2:])

@@ -5,7 +5,8 @@ thesis' final agent (§5.4/§6.1), ``default`` = the best we know."""
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+import json
+from dataclasses import dataclass, field
 from typing import Any
 
 ALGOS = ("ddpg", "td3", "sac", "ppo", "a2c")
@@ -22,6 +23,9 @@ class TrainConfig:
     """the task/hyper-parameter preset this config came from"""
     task: str = "default"
     """task preset (rl/task.py): observation, action mode, reward, episodes, randomisation"""
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    """task options over the task preset (TaskConfig / LongTaskConfig field names; rl-zoo3's
+    ``env_kwargs``), e.g. ``{"goal_range_deg": (-10.0, 10.0)}``"""
     timesteps: int = 150_000
     """environment steps (summed over the parallel environments)"""
     n_envs: int = 8
@@ -75,7 +79,22 @@ class TrainConfig:
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
         d["actor_net"], d["critic_net"] = list(self.actor_net), list(self.critic_net)
+        d["env_kwargs"] = json.loads(json.dumps(d["env_kwargs"]))  # tuples as lists, as in the file
         return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "TrainConfig":
+        """The inverse of :meth:`to_dict` (a policy file's ``train``, a run's config.json);
+        the env_kwargs' lists stay lists (the task makes them tuples)."""
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ValueError(f"train config: unknown key {unknown[0]!r}; expected one of {sorted(known)}")
+        d = dict(d)
+        for k in ("actor_net", "critic_net"):
+            if k in d:
+                d[k] = tuple(d[k])
+        return cls(**d)
 
 
 _SEED_COMMON = dict(

@@ -56,10 +56,9 @@ def get_long_train_config(preset: str, algo: str, **overrides: Any) -> TrainConf
 def long_policy_meta(cfg: TrainConfig, command: str | None = None) -> dict[str, Any]:
     """The meta of a longitudinal policy file trained with ``cfg``."""
     from rlpilot.autopilot.limits import ThrottleLimits
-    from rlpilot.rl.long_task import get_long_task
     from rlpilot.sim.aircraft import default_config
 
-    task = get_long_task(cfg.task)
+    task = long_task_of(cfg)
     ac = default_config()
     thr = ThrottleLimits.from_config(ac)
     task_d = json.loads(json.dumps(dataclasses.asdict(task)))
@@ -124,7 +123,14 @@ def show_long(res: dict[str, Any]) -> str:
             f"V SSE {f('v_sse_m_s', 3)} m/s, TV {f('elevator_tv_deg_s')} deg/s, thr TV {f('throttle_tv_per_s', 3)}/s")
 
 
+def long_task_of(cfg: TrainConfig) -> Any:
+    """The LongTaskConfig ``cfg`` trains on: the preset ``cfg.task`` with ``cfg.env_kwargs``."""
+    from rlpilot.rl.task_options import task_of
+
+    return task_of("longitudinal", cfg.task, cfg.env_kwargs)
+
+
 def make_long_env(cfg: TrainConfig) -> Any:
     from rlpilot.rl.long_vec_env import LongVecEnv
 
-    return LongVecEnv(cfg.n_envs, cfg.task, seed=cfg.seed * 1000)
+    return LongVecEnv(cfg.n_envs, long_task_of(cfg), seed=cfg.seed * 1000)

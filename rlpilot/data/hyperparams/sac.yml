@@ -1,0 +1,52 @@
+# rlpilot's default sac preset (rl-zoo3 format): rlpilot train --hyperparams rlpilot/data/hyperparams/sac.yml
+# pitch: the elevator (rlpilot train --model pitch)
+rlpilot/Pitch-v0:
+  algo: sac
+  policy: MlpPolicy
+  n_timesteps: 200000
+  n_envs: 8
+  seed: 0
+  learning_rate: 0.001
+  gamma: 0.98
+  batch_size: 256
+  buffer_size: 300000
+  learning_starts: 2000
+  train_freq: 1
+  gradient_steps: 4
+  tau: 0.005
+  policy_kwargs: "dict(net_arch=dict(pi=[64, 64], qf=[256, 256]))"
+  env_kwargs: {}
+  preset: default
+  task: default
+  lr_final_fraction: 1.0
+  caps_lambda_t: 0.5
+  caps_lambda_s: 0.5
+  caps_sigma_s: 0.05
+  eval_every: 1000
+  torch_threads: 1
+
+# elevator and throttle (rlpilot train --model longitudinal)
+rlpilot/Longitudinal-v0:
+  algo: sac
+  policy: MlpPolicy
+  n_timesteps: 450000
+  n_envs: 8
+  seed: 0
+  learning_rate: 0.001
+  gamma: 0.99
+  batch_size: 256
+  buffer_size: 300000
+  learning_starts: 2000
+  train_freq: 1
+  gradient_steps: 4
+  tau: 0.005
+  policy_kwargs: "dict(net_arch=dict(pi=[64, 64], qf=[256, 256]))"
+  env_kwargs: {}
+  preset: default
+  task: train
+  lr_final_fraction: 1.0
+  caps_lambda_t: 0.5
+  caps_lambda_s: 0.5
+  caps_sigma_s: 0.05
+  eval_every: 5000
+  torch_threads: 1

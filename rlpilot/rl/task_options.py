@@ -1,0 +1,112 @@
+"""Task options over a task preset (rl-zoo3's ``env_kwargs``; ``TrainConfig.env_kwargs``,
+``rlpilot train --env-kwargs``, hyper-parameter files): option names checked against the
+task of the model (rl/task.py for ``pitch``, rl/long_task.py for ``longitudinal``), YAML
+lists made tuples where the task wants tuples. Every problem is a one-line ValueError."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+def task_class(model: str) -> type:
+    if model == "pitch":
+        from rlpilot.rl.task import TaskConfig
+        return TaskConfig
+    if model == "longitudinal":
+        from rlpilot.rl.long_task import LongTaskConfig
+        return LongTaskConfig
+    raise ValueError(f"expected model pitch or longitudinal, got {model!r}")
+
+
+def normalise_env_kwargs(model: str, env_kwargs: Any, where: str = "env_kwargs") -> dict[str, Any]:
+    """Check the option names against the task of ``model``; lists become tuples where
+    the task wants tuples (``goal_range_deg: [-10, 10]``)."""
+    if env_kwargs is None:
+        return {}
+    if not isinstance(env_kwargs, dict) or not all(isinstance(k, str) for k in env_kwargs):
+        raise ValueError(f"{where}: expected a mapping of task options, got {_show(env_kwargs)}")
+    fields = {f.name: str(f.type) for f in dataclasses.fields(task_class(model))}
+    out = {}
+    for k, v in env_kwargs.items():
+        if k not in fields:
+            raise ValueError(f"{where}: unknown {model} task option {k!r}; expected one of {sorted(fields)}")
+        out[k] = _typed(v, fields[k], f"{where} {k}")
+    return out
+
+
+def _typed(v: Any, typ: str, where: str) -> Any:
+    """``v`` as the task field of type ``typ`` wants it (ints as floats, lists as tuples)."""
+    if v is None and typ.endswith("| None"):
+        return None
+    base = typ.removesuffix(" | None")
+    if base == "float" and type(v) in (int, float):
+        return float(v)
+    if base in ("int", "str", "bool") and type(v).__name__ == base:
+        return v
+    if base.startswith("tuple[") and isinstance(v, (list, tuple)) \
+            and len(v) == base.count(",") + 1 and all(type(x) in (int, float) for x in v):
+        return tuple(float(x) for x in v)
+    if not base.startswith(("tuple", "float", "int", "str", "bool")) and (isinstance(v, dict) or hasattr(v, "to_dict")):
+        return v  # the observation spec: a mapping of its fields
+    raise ValueError(f"{where}: expected {base if base != 'str' else 'a name'}{' or null' if base != typ else ''}, "
+                     f"got {_show(v)}")
+
+
+def task_presets(model: str) -> list[str]:
+    if model == "pitch":
+        from rlpilot.rl.task import TASK_PRESETS
+        return sorted(TASK_PRESETS)
+    from rlpilot.rl.long_task import LONG_TASK_PRESETS
+    return sorted(LONG_TASK_PRESETS)
+
+
+def task_of(model: str, task: Any, env_kwargs: dict[str, Any] | None = None) -> Any:
+    """The task of ``model`` (``pitch``: rl/task.py, ``longitudinal``: rl/long_task.py):
+    the preset ``task`` (or a task object) with ``env_kwargs`` replaced."""
+    kw = normalise_env_kwargs(model, env_kwargs)
+    if model == "pitch":
+        from rlpilot.rl.task import TaskConfig, get_task
+        base = task if isinstance(task, TaskConfig) else get_task(task)
+    else:
+        from rlpilot.rl.long_task import get_long_task
+        base = get_long_task(task)
+    if isinstance(kw.get("observation"), dict):
+        kw["observation"] = type(base.observation).from_dict(kw["observation"])
+    try:
+        return base.replace(**kw) if kw else base
+    except TypeError as exc:  # a value the task's own checks cannot compare
+        raise ValueError(f"env_kwargs {sorted(kw)}: expected values the {model} task takes, got {_first(exc)}") from None
+
+
+def plain_value(v: Any) -> Any:
+    """Tuples as lists, specs as dicts (what YAML and JSON write)."""
+    if isinstance(v, (list, tuple)):
+        return [plain_value(x) for x in v]
+    if isinstance(v, dict):
+        return {k: plain_value(x) for k, x in v.items()}
+    return v.to_dict() if hasattr(v, "to_dict") else v
+
+
+def parse_env_kwargs(items: list[str] | None, model: str) -> dict[str, Any]:
+    """``["goal_range_deg=[-10,10]", "reward=abs_err:0.25"]`` -> task options (YAML values)."""
+    import yaml
+
+    out: dict[str, Any] = {}
+    for item in items or ():
+        key, sep, text = item.partition("=")
+        if not sep or not key.strip():
+            raise ValueError(f"expected --env-kwargs KEY=VALUE, got {item!r}")
+        try:
+            out[key.strip()] = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            raise ValueError(f"--env-kwargs {key.strip()}: expected a YAML value, got {text!r} "
+                             f"({_first(exc)})") from None
+    return normalise_env_kwargs(model, out, "--env-kwargs")
+
+
+def _show(v: Any) -> str:
+    return f"{type(v).__name__} {v!r:.60}"
+
+
+def _first(exc: BaseException) -> str:
+    return " ".join(str(exc).split())[:160]

@@ -1,0 +1,252 @@
+"""The conventions of the field (rl-zoo3): hyper-parameter files, env_kwargs, TensorBoard
+logs, the tuner's evaluation hook, ``rlpilot export`` of SB3 checkpoints, and the loaders'
+message for a checkpoint handed over as a policy file. Tiny budgets, real files."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rlpilot.rl.hyperparams import (ENV_IDS, dump_hyperparams, literal, load_hyperparams, relevant_fields,
+                                    resolve_train_config, write_example_files)
+from rlpilot.rl.task_options import parse_env_kwargs, task_of
+from rlpilot.rl.train_config import ALGOS, TRAIN_PRESETS, TrainConfig
+from rlpilot.rl.train_long import LONG_TRAIN_PRESETS
+
+ROOT = Path(__file__).resolve().parent.parent
+SHIPPED = ROOT / "rlpilot" / "data" / "hyperparams"
+PRESETS = {"pitch": TRAIN_PRESETS, "longitudinal": LONG_TRAIN_PRESETS}
+TINY = dict(timesteps=320, eval_every=160, n_envs=2, learning_starts=64, batch_size=32, buffer_size=2000,
+            gradient_steps=1, n_steps=16)
+
+
+def tiny(algo: str = "td3", **kw) -> TrainConfig:
+    return dataclasses.replace(TRAIN_PRESETS[("default", algo)], **{**TINY, **kw})
+
+
+def rlpilot(*argv: str, cwd: Path = ROOT) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "rlpilot", *argv], capture_output=True, text=True, cwd=cwd,
+                          timeout=240)
+
+
+def one_line_error(r: subprocess.CompletedProcess) -> str:
+    assert r.returncode == 2, (r.returncode, r.stderr[-2000:])
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1, r.stderr
+    return lines[0]
+
+
+# -- 1. hyper-parameter files -----------------------------------------------------------------
+
+@pytest.mark.parametrize("model", ["pitch", "longitudinal"])
+@pytest.mark.parametrize("algo", ALGOS)
+def test_shipped_files_reproduce_the_default_presets(algo, model):
+    over = load_hyperparams(SHIPPED / f"{algo}.yml", ENV_IDS[model], algo)
+    assert set(over) == set(relevant_fields(algo))  # every value the algorithm uses is in the file
+    from_file = dataclasses.replace(TrainConfig(algo=algo), **over)  # not the preset underneath
+    preset = PRESETS[model][("default", algo)]
+    assert {f: getattr(from_file, f) for f in over} == {f: getattr(preset, f) for f in over}, \
+        "a default preset changed: rewrite the examples with hyperparams.write_example_files()"
+
+
+def test_the_examples_are_what_write_example_files_writes(tmp_path):
+    write_example_files(tmp_path)
+    for algo in ALGOS:
+        assert (tmp_path / f"{algo}.yml").read_text() == (SHIPPED / f"{algo}.yml").read_text()
+
+
+def test_the_examples_are_package_data():
+    import tomllib
+
+    data = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]["rlpilot"]
+    assert "data/hyperparams/*.yml" in data
+
+
+@pytest.mark.parametrize("model", ["pitch", "longitudinal"])
+@pytest.mark.parametrize("algo", ALGOS)
+def test_dump_then_load_gives_the_config_back(algo, model, tmp_path):
+    base = PRESETS[model][("default", algo)]
+    changed = dict(timesteps=12_345, seed=7, gamma=0.95, learning_rate=2.5e-5, actor_net=(32, 16),
+                   critic_net=(128,), env_kwargs={"goal_range_deg": (-6.0, 6.5), "reward": "train"
+                                                  if model == "longitudinal" else "abs_err:0.25,quad_q:0.0005"},
+                   lr_final_fraction=0.3, eval_every=777)
+    changed.update({"ddpg": dict(action_noise=0.11, caps_lambda_s=0.0, tau=0.01, action_noise_final=0.05),
+                    "td3": dict(action_noise=0.3, ema_steps=0, buffer_size=5000, train_freq=2),
+                    "sac": dict(gradient_steps=-1, learning_starts=0, caps_sigma_s=0.1),
+                    "ppo": dict(n_steps=64, ent_coef=0.01, batch_size=128),
+                    "a2c": dict(n_steps=5, ent_coef=0.001)}[algo])
+    cfg = dataclasses.replace(base, **changed)
+    path = tmp_path / "best.yml"
+    dump_hyperparams(cfg, ENV_IDS[model], path, comment="trial 3 of study x\nscore 0.12")
+    text = path.read_text()
+    assert text.startswith("# trial 3 of study x\n# score 0.12\n")
+    back = dataclasses.replace(base, **load_hyperparams(path, ENV_IDS[model], algo))
+    assert back == cfg
+    # a second env id joins the file; the first entry is kept as it was
+    other = "pitch" if model == "longitudinal" else "longitudinal"
+    dump_hyperparams(PRESETS[other][("default", algo)], ENV_IDS[other], path)
+    assert path.read_text().startswith(text.rstrip("\n"))
+    assert dataclasses.replace(base, **load_hyperparams(path, ENV_IDS[model], algo)) == cfg
+    # rewriting an entry replaces it in place
+    dump_hyperparams(dataclasses.replace(cfg, seed=8), ENV_IDS[model], path, comment="again")
+    assert load_hyperparams(path, ENV_IDS[model], algo)["seed"] == 8
+    assert path.read_text().count(ENV_IDS[model] + ":") == 1
+
+
+def test_rl_zoo_spellings_are_read(tmp_path):
+    p = tmp_path / "zoo.yml"
+    p.write_text("rlpilot/Pitch-v0:\n  n_timesteps: !!float 2e4\n  policy: 'MlpPolicy'\n"
+                 "  learning_rate: lin_7.3e-4\n  noise_type: 'normal'\n  noise_std: 0.1\n"
+                 "  batch_size: 64\n  tau: 1e-2\n  policy_kwargs: \"dict(net_arch=[400, 300])\"\n"
+                 "  env_kwargs:\n    goal_range_deg: [-10, 10]\n    lag_s_range: [0, 0.02]\n")
+    over = load_hyperparams(p, "rlpilot/Pitch-v0", "ddpg")
+    assert over == {"timesteps": 20_000, "learning_rate": 7.3e-4, "lr_final_fraction": 0.0, "action_noise": 0.1,
+                    "batch_size": 64, "tau": 0.01, "actor_net": (400, 300), "critic_net": (400, 300),
+                    "env_kwargs": {"goal_range_deg": (-10.0, 10.0), "lag_s_range": (0.0, 0.02)}}
+    task = task_of("pitch", "default", over["env_kwargs"])
+    assert task.goal_range_deg == (-10.0, 10.0) and task.lag_s_range == (0.0, 0.02)
+
+
+def test_policy_kwargs_are_parsed_without_running_anything(tmp_path):
+    assert literal("dict(net_arch=dict(pi=[64, 64], vf=[32]))") == {"net_arch": {"pi": [64, 64], "vf": [32]}}
+    assert literal("{'a': (1, -2.5), 'b': None}") == {"a": [1, -2.5], "b": None}
+    marker = tmp_path / "ran"
+    for text in (f"__import__('pathlib').Path({str(marker)!r}).touch()", "dict(net_arch=nn.Tanh)",
+                 "dict(activation_fn=open('x'))", "dict(**x)", "[x for x in 'ab']", "lambda: 1"):
+        with pytest.raises(ValueError, match="policy_kwargs") as e:
+            literal(text)
+        assert "\n" not in str(e.value)
+    assert not marker.exists()
+
+
+@pytest.mark.parametrize("body,algo,expected", [
+    ("  n_timesteps: 100\n  normalize: true\n", "ddpg", "unknown key 'normalize'"),
+    ("  timesteps: 100\n", "ddpg", "rl-zoo3 name: n_timesteps"),
+    ("  n_timesteps: ten\n", "ddpg", "n_timesteps: expected an integer >= 1, got str 'ten'"),
+    ("  n_envs: 2.5\n", "sac", "n_envs: expected an integer >= 1, got float 2.5"),
+    ("  gamma: 1.5\n", "td3", "gamma: expected a number in (0, 1], got 1.5"),
+    ("  buffer_size: 1000\n", "ppo", "buffer_size: expected hyper-parameters of ppo, got a ddpg/td3/sac key"),
+    ("  n_steps: 8\n", "ddpg", "n_steps: expected hyper-parameters of ddpg, got a ppo/a2c key"),
+    ("  noise_std: 0.1\n", "sac", "expected hyper-parameters of sac, got a ddpg/td3 key"),
+    ("  algo: td3\n", "ddpg", "expected hyper-parameters for algo ddpg, got algo: str 'td3'"),
+    ("  noise_type: ornstein-uhlenbeck\n", "ddpg", "expected normal (Gaussian action noise)"),
+    ("  policy: CnnPolicy\n", "ddpg", "expected MlpPolicy, got str 'CnnPolicy'"),
+    ("  policy_kwargs: \"dict(net_arch=dict(pi=[64], vf=[64]))\"\n", "td3", "dict(pi=[...], qf=[...]) for td3"),
+    ("  policy_kwargs: \"dict(net_arch=[64], activation_fn='tanh')\"\n", "ppo", "net_arch=...) and nothing else"),
+    ("  env_kwargs: {goal_rang_deg: [-1, 1]}\n", "ddpg", "unknown pitch task option 'goal_rang_deg'"),
+    ("  env_kwargs: {goal_range_deg: 5}\n", "ddpg", "goal_range_deg: expected tuple[float, float], got int 5"),
+    ("  task: nope\n", "ddpg", "task: expected a pitch task preset in"),
+])
+def test_bad_files_are_one_line_errors_saying_what_was_expected(tmp_path, body, algo, expected):
+    p = tmp_path / "h.yml"
+    p.write_text("rlpilot/Pitch-v0:\n" + body)
+    with pytest.raises(ValueError) as e:
+        load_hyperparams(p, "rlpilot/Pitch-v0", algo)
+    assert expected in str(e.value) and "\n" not in str(e.value)
+
+
+def test_a_missing_env_id_a_file_named_for_another_algo_and_bad_yaml(tmp_path):
+    with pytest.raises(ValueError, match=r"expected an entry 'rlpilot/Longitudinal-v0', got entries \['rlpilot/Pitch-v0'\]"):
+        load_hyperparams(_pitch_only(tmp_path), "rlpilot/Longitudinal-v0", "ddpg")
+    with pytest.raises(ValueError, match="expected hyper-parameters for algo td3, got a file named for ddpg"):
+        load_hyperparams(SHIPPED / "ddpg.yml", "rlpilot/Pitch-v0", "td3")
+    with pytest.raises(ValueError, match="expected an env id in"):
+        load_hyperparams(SHIPPED / "ddpg.yml", "Pendulum-v1", "ddpg")
+    bad = tmp_path / "bad.yml"
+    bad.write_text("rlpilot/Pitch-v0:\n  gamma: [1\n")
+    with pytest.raises(ValueError, match="expected YAML") as e:
+        load_hyperparams(bad, "rlpilot/Pitch-v0", "ddpg")
+    assert "\n" not in str(e.value)
+    with pytest.raises(ValueError, match="cannot read it"):
+        load_hyperparams(tmp_path / "none.yml", "rlpilot/Pitch-v0", "ddpg")
+
+
+def _pitch_only(tmp_path: Path) -> Path:
+    p = tmp_path / "only.yml"
+    dump_hyperparams(TRAIN_PRESETS[("default", "ddpg")], "rlpilot/Pitch-v0", p)
+    return p
+
+
+# -- 2. env_kwargs, 3. the CLI's resolution --------------------------------------------------
+
+def test_env_kwargs_replace_the_task_preset_and_travel_in_the_train_config():
+    kw = parse_env_kwargs(["goal_range_deg=[-10,10]", "reward=abs_err:0.25,quad_q:0.0005"], "pitch")
+    assert kw == {"goal_range_deg": (-10.0, 10.0), "reward": "abs_err:0.25,quad_q:0.0005"}
+    t = task_of("pitch", "default", kw)
+    assert t.goal_range_deg == (-10.0, 10.0) and t.reward == "abs_err:0.25,quad_q:0.0005"
+    assert t.aero_pct == 20.0  # the rest is the preset's
+    cfg = TrainConfig(env_kwargs=kw)
+    assert cfg.to_dict()["env_kwargs"] == {"goal_range_deg": [-10.0, 10.0], "reward": "abs_err:0.25,quad_q:0.0005"}
+    assert TrainConfig.from_dict(json.loads(json.dumps(cfg.to_dict()))).env_kwargs["goal_range_deg"] == [-10.0, 10.0]
+    lt = task_of("longitudinal", "train", {"v_goal_range_m_s": [44, 54], "mass_pct": 5})
+    assert lt.v_goal_range_m_s == (44.0, 54.0) and lt.mass_pct == 5.0 and lt.reward == "train"
+    with pytest.raises(ValueError, match="expected --env-kwargs KEY=VALUE, got 'goal_range_deg'"):
+        parse_env_kwargs(["goal_range_deg"], "pitch")
+    with pytest.raises(ValueError, match="unknown longitudinal task option 'pitch_damping'"):
+        parse_env_kwargs(["pitch_damping=false"], "longitudinal")
+
+
+def test_the_file_replaces_the_preset_the_cli_env_kwargs_and_flags_win(tmp_path):
+    p = tmp_path / "f.yml"
+    p.write_text("rlpilot/Pitch-v0:\n  n_timesteps: 5000\n  gamma: 0.9\n  n_envs: 3\n  preset: seed\n"
+                 "  env_kwargs: {goal_range_deg: [-7, 7], episode_steps: 200}\n")
+    cfg = resolve_train_config("pitch", None, "ddpg", p, {"episode_steps": 300}, timesteps=None, n_envs=4)
+    assert cfg.timesteps == 5000 and cfg.gamma == 0.9 and cfg.n_envs == 4
+    assert cfg.preset == "seed" and cfg.buffer_size == 1_000_000  # the file's preset is the base
+    assert cfg.env_kwargs == {"goal_range_deg": (-7.0, 7.0), "episode_steps": 300}
+    assert resolve_train_config("pitch", "default", "ddpg", p).buffer_size == 300_000
+    with pytest.raises(ValueError, match="goal range inside"):
+        resolve_train_config("pitch", None, "ddpg", None, {"goal_range_deg": (-40.0, 40.0)})
+
+
+# -- 3. TensorBoard, 4. the evaluation hook and config.json -----------------------------------
+
+def test_a_run_logs_tensorboard_calls_on_eval_and_writes_its_config(tmp_path):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    from rlpilot.autopilot.policy_file import load_policy
+    from rlpilot.rl.train import train
+
+    seen = []
+    cfg = tiny("td3", env_kwargs={"goal_range_deg": (-6.0, 6.0)})
+    rep = train(cfg, tmp_path / "p.pt", tmp_path / "run", progress_bar=False,
+                on_eval=lambda n, res: seen.append((n, res)))
+    assert [n for n, _ in seen] == [160, 320]
+    assert all({"score", "bar", "summary"} <= set(res) for _, res in seen)
+    assert rep["best_score"] == min(res["score"] for _, res in seen) or rep["best_step"] == 320
+    conf = json.loads((tmp_path / "run" / "config.json").read_text())
+    assert conf["model"] == "pitch" and conf["env_id"] == "rlpilot/Pitch-v0"
+    assert TrainConfig.from_dict(conf["train"]) == dataclasses.replace(cfg, env_kwargs={"goal_range_deg": [-6.0, 6.0]})
+    assert load_policy(tmp_path / "p.pt").meta["task"]["goal_range_deg"] == [-6.0, 6.0]
+    events = list((tmp_path / "run").glob("events.out.tfevents.*"))
+    assert len(events) == 1
+    acc = EventAccumulator(str(events[0]))
+    acc.Reload()
+    scores = acc.Scalars("eval/score")
+    assert [e.step for e in scores] == [160, 320]
+    np.testing.assert_allclose([e.value for e in scores], [res["score"] for _, res in seen], rtol=1e-6)
+
+
+def test_an_exception_from_on_eval_ends_the_run_and_propagates(tmp_path):
+    from rlpilot.rl.train import train
+
+    class Pruned(Exception):
+        pass
+
+    calls = []
+
+    def prune(n, res):
+        calls.append(n)
+        raise Pruned(f"pruned at {n}")
+
+    cfg = tiny("ppo", timesteps=2000, eval_every=64)
+    with pytest.raises(Pruned, match="pruned at 64"):
+        train(cfg, tmp_path / "p.pt", tmp_path / "run", progress_bar=False, on_eval=prune)
+    assert calls == [64]
+    assert (tmp_path / "run" / "config.json").is_file() and not (tmp_path / "run" / "report.json").exists()
