@@ -22,6 +22,8 @@ VERBS: dict[str, tuple[str, str]] = {
     "demo": ("rlpilot.demo", "simulator + autopilot with the shipped policy, a series of pitch steps, a figures table"),
     "train": ("rlpilot.rl.train", "train a policy with stable-baselines3 and export the policy file"),
     "eval": ("rlpilot.evaluate.cli", "step-response evaluation of controllers (pid, lqr, or a policy file)"),
+    "tune": ("rlpilot.rl.tune", "search reward weights and hyper-parameters with Optuna (SQLite or a shared PostgreSQL study)"),
+    "export": ("rlpilot.rl.export_cli", "turn a stable-baselines3 checkpoint (.zip) into an rlpilot policy file (.pt)"),
     "trim": ("rlpilot.sim.trim_cli", "longitudinal trim at an airspeed: alpha, pitch, elevator, throttle, modes, holdable pitch"),
 }
 

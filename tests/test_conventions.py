@@ -205,6 +205,27 @@ def test_the_file_replaces_the_preset_the_cli_env_kwargs_and_flags_win(tmp_path)
         resolve_train_config("pitch", None, "ddpg", None, {"goal_range_deg": (-40.0, 40.0)})
 
 
+def test_rlpilot_train_with_a_file_env_kwargs_and_flags(tmp_path):
+    hp = tmp_path / "small.yml"
+    dump_hyperparams(tiny("ddpg", timesteps=99_999, seed=3, actor_net=(8,), critic_net=(16,),
+                          env_kwargs={"episode_steps": 100}), ENV_IDS["pitch"], hp)
+    r = rlpilot("train", "--hyperparams", str(hp), "--env-kwargs", "goal_range_deg=[-5,5]",
+                "reward=abs_err:0.25,quad_q:0.0005", "--timesteps", "160", "--out", str(tmp_path / "x.pt"),
+                "--run-dir", str(tmp_path / "run"), "--no-progress")
+    assert r.returncode == 0, r.stderr[-2000:]
+    train = json.loads((tmp_path / "run" / "config.json").read_text())["train"]
+    assert train["timesteps"] == 160 and train["seed"] == 3 and train["actor_net"] == [8] and train["n_envs"] == 2
+    assert train["env_kwargs"] == {"episode_steps": 100, "goal_range_deg": [-5.0, 5.0],
+                                   "reward": "abs_err:0.25,quad_q:0.0005"}
+    assert "rlpilot train --hyperparams" in json.loads((tmp_path / "run" / "config.json").read_text())["command"]
+    bad = tmp_path / "bad.yml"
+    bad.write_text("rlpilot/Pitch-v0:\n  n_timestep: 10\n")
+    line = one_line_error(rlpilot("train", "--hyperparams", str(bad), "--out", str(tmp_path / "y.pt")))
+    assert "unknown key 'n_timestep'" in line
+    line = one_line_error(rlpilot("train", "--env-kwargs", "goal_range_deg=[-5", "--out", str(tmp_path / "y.pt")))
+    assert "--env-kwargs goal_range_deg: expected a YAML value" in line
+
+
 # -- 3. TensorBoard, 4. the evaluation hook and config.json -----------------------------------
 
 def test_a_run_logs_tensorboard_calls_on_eval_and_writes_its_config(tmp_path):
@@ -250,3 +271,154 @@ def test_an_exception_from_on_eval_ends_the_run_and_propagates(tmp_path):
         train(cfg, tmp_path / "p.pt", tmp_path / "run", progress_bar=False, on_eval=prune)
     assert calls == [64]
     assert (tmp_path / "run" / "config.json").is_file() and not (tmp_path / "run" / "report.json").exists()
+
+
+# -- 5. rlpilot export, 6. a checkpoint handed over as a policy file ------------------------
+
+@pytest.fixture(scope="module")
+def checkpoints(tmp_path_factory):
+    """Untrained SB3 checkpoints of every algorithm on the pitch task (plain SB3, no run
+    dir) and one DDPG on the longitudinal task."""
+    from stable_baselines3 import A2C, DDPG, PPO, SAC, TD3
+
+    from rlpilot.rl.long_vec_env import LongVecEnv
+    from rlpilot.rl.task import get_task
+    from rlpilot.rl.vec_env import PitchVecEnv
+
+    d = tmp_path_factory.mktemp("sb3")
+    env = PitchVecEnv(1, get_task("default"))
+    out = {}
+    for algo, cls in (("ddpg", DDPG), ("td3", TD3), ("sac", SAC), ("ppo", PPO), ("a2c", A2C)):
+        kw = dict(n_steps=8, batch_size=8) if algo == "ppo" else dict(n_steps=8) if algo == "a2c" else {}
+        cls("MlpPolicy", env, device="cpu", seed=1, policy_kwargs=dict(net_arch=[16, 8]), **kw).save(d / f"{algo}.zip")
+        out[algo] = d / f"{algo}.zip"
+    DDPG("MlpPolicy", LongVecEnv(1, "train"), device="cpu", seed=1,
+         policy_kwargs=dict(net_arch=[16])).save(d / "long_ddpg.zip")
+    out["long"] = d / "long_ddpg.zip"
+    return out
+
+
+def export_in_process(capsys, *argv: str) -> tuple[int, str, str]:
+    from rlpilot.cli import main
+
+    rc = main(["export", *argv])
+    cap = capsys.readouterr()
+    return rc, cap.out, cap.err
+
+
+def acts_like_sb3(policy_path: Path, ckpt: Path, algo: str, n_obs: int) -> None:
+    from rlpilot.autopilot.policy_file import load_policy
+    from rlpilot.rl.export import load_checkpoint
+
+    pol = load_policy(policy_path)
+    sb3 = load_checkpoint(ckpt, algo)
+    obs = np.random.default_rng(0).uniform(-2, 2, (32, n_obs)).astype(np.float32)
+    np.testing.assert_allclose(pol.act(obs), sb3.predict(obs, deterministic=True)[0], atol=1e-6)
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_export_reads_the_algorithm_from_any_sb3_checkpoint(checkpoints, algo, tmp_path, capsys):
+    from rlpilot.autopilot.policy_file import load_policy
+
+    out = tmp_path / f"{algo}.pt"
+    rc, text, err = export_in_process(capsys, str(checkpoints[algo]), "--out", str(out))
+    assert rc == 0, err
+    assert f"pitch {algo} actor" in text
+    pol = load_policy(out, expect_model="pitch")
+    assert pol.meta["algo"] == algo and pol.meta["train"]["algo"] == algo  # DDPG and TD3 told apart
+    from rlpilot.rl.task import get_task
+
+    assert pol.meta["observation"]["layout"] == "default_rel"
+    assert pol.meta["task"] == json.loads(json.dumps(get_task("default").to_dict()))
+    assert pol.meta["exported_from"] == str(checkpoints[algo])
+    acts_like_sb3(out, checkpoints[algo], algo, 5)
+
+
+def test_export_of_a_longitudinal_checkpoint(checkpoints, tmp_path, capsys):
+    from rlpilot.autopilot.policy_file import load_policy
+
+    out = tmp_path / "long.pt"
+    rc, _, err = export_in_process(capsys, str(checkpoints["long"]), "--out", str(out), "--model", "longitudinal")
+    assert rc == 0, err
+    pol = load_policy(out, expect_model="longitudinal")
+    assert pol.meta["model"] == "longitudinal" and pol.meta["train"]["task"] == "train"
+    acts_like_sb3(out, checkpoints["long"], "ddpg", 9)
+
+
+def test_export_of_a_run_dir_takes_model_algo_task_and_env_kwargs_from_its_config(tmp_path):
+    from rlpilot.autopilot.policy_file import load_policy
+    from rlpilot.rl.train import train
+
+    cfg = tiny("ddpg", timesteps=160, eval_every=160, env_kwargs={"goal_range_deg": (-6.0, 6.0)},
+               actor_net=(8,), critic_net=(16,))
+    train(cfg, tmp_path / "best.pt", tmp_path / "run", progress_bar=False)
+    ckpt = tmp_path / "run" / "checkpoint.zip"
+    r = rlpilot("export", str(ckpt), "--out", str(tmp_path / "last.pt"))
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "pitch ddpg actor" in r.stdout and '"goal_range_deg": [-6.0, 6.0]' in r.stdout
+    pol = load_policy(tmp_path / "last.pt")
+    assert pol.meta["task"]["goal_range_deg"] == [-6.0, 6.0] and pol.meta["train"]["caps_lambda_t"] == 0.5
+    assert pol.meta["timesteps"] >= 160 and pol.meta["preset"] == "default"
+    acts_like_sb3(tmp_path / "last.pt", ckpt, "ddpg", 5)
+    # the flags win over the config: another goal range, the target actor
+    r = rlpilot("export", str(ckpt), "--out", str(tmp_path / "t.pt"), "--env-kwargs", "goal_range_deg=[-5,5]",
+                "--weights", "actor_target")
+    assert r.returncode == 0, r.stderr[-2000:]
+    t = load_policy(tmp_path / "t.pt")
+    assert t.meta["task"]["goal_range_deg"] == [-5.0, 5.0] and t.meta["weights"] == "actor_target"
+
+
+@pytest.mark.parametrize("argv,expected", [
+    (["--model", "longitudinal"], "observation/action size mismatch: the checkpoint observes 5 and acts on 1; "
+                                  "the longitudinal task 'train' observes 9"),
+    (["--algo", "sac"], "expected a sac checkpoint (SACPolicy), got SB3's TD3Policy (a ddpg/td3 checkpoint)"),
+    (["--algo", "ppo", "--weights", "actor_target"], "got SB3's TD3Policy"),
+    (["--env-kwargs", "observation={layout: seed}"], "the checkpoint observes 5 and acts on 1; the pitch task "
+                                                     "'default' observes 3 (layout seed)"),
+    (["--task", "nope"], "expected a task preset in"),
+])
+def test_export_refuses_a_checkpoint_that_does_not_fit_saying_both_sides(checkpoints, tmp_path, capsys, argv,
+                                                                         expected):
+    rc, _, err = export_in_process(capsys, str(checkpoints["td3"]), "--out", str(tmp_path / "x.pt"), *argv)
+    assert rc == 2 and expected in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "x.pt").exists()
+
+
+def test_export_refuses_what_is_not_an_sb3_checkpoint_with_one_line(tmp_path, capsys):
+    import zipfile
+
+    text = tmp_path / "notes.zip"
+    text.write_text("not a zip")
+    other = tmp_path / "other.zip"
+    with zipfile.ZipFile(other, "w") as z:
+        z.writestr("readme.txt", "hello")
+    for path, expected in ((text, "expected a stable-baselines3 checkpoint (a zip archive), got a file that is not"),
+                           (other, "expected a stable-baselines3 checkpoint (a zip with data and policy.pth), got a "
+                                   "zip of ['readme.txt']"),
+                           (tmp_path / "none.zip", "got no file at")):
+        rc, _, err = export_in_process(capsys, str(path), "--out", str(tmp_path / "x.pt"))
+        assert rc == 2 and expected in err and len(err.strip().splitlines()) == 1, err
+    rc, _, err = export_in_process(capsys, str(text), "--out", str(tmp_path / "x.zip"))
+    assert rc == 2 and "expected --out to name a .pt policy file" in err
+
+
+@pytest.mark.parametrize("verb", [["eval", "-c"], ["autopilot", "--policy"]])
+def test_eval_and_the_autopilot_point_at_rlpilot_export_for_a_checkpoint(checkpoints, tmp_path, verb):
+    import shutil
+
+    ckpt = tmp_path / "runs" / "checkpoint.zip"
+    ckpt.parent.mkdir()
+    shutil.copy(checkpoints["ddpg"], ckpt)
+    r = rlpilot(*verb, "runs/checkpoint.zip", cwd=tmp_path)
+    line = one_line_error(r)
+    assert "runs/checkpoint.zip: expected an rlpilot policy file; got a stable-baselines3 checkpoint" in line
+    assert "run `rlpilot export runs/checkpoint.zip --out runs/checkpoint.pt` first" in line
+
+
+def test_the_policy_loader_names_a_checkpoint_without_importing_the_learning_stack(checkpoints):
+    code = ("import sys\nfrom rlpilot.autopilot.policy_file import PolicyFileError, load_policy\n"
+            f"try:\n    load_policy({str(checkpoints['sac'])!r})\nexcept PolicyFileError as e:\n    print(e)\n"
+            "print([m for m in ('torch', 'stable_baselines3', 'gymnasium') if m in sys.modules])\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    out = r.stdout.strip().splitlines()
+    assert "got a stable-baselines3 checkpoint" in out[0] and out[-1] == "[]", r.stdout + r.stderr

@@ -26,6 +26,7 @@ import io
 import os
 import pickle
 import re
+import shlex
 import struct
 import zipfile
 from dataclasses import dataclass
@@ -165,6 +166,11 @@ class _Archive:
         infos = self.zip.infolist()
         if not infos or len(infos) > MAX_MEMBERS:
             raise ArchiveError(f"expected 1..{MAX_MEMBERS} archive members, got {len(infos)}")
+        if {"data", "policy.pth"} <= {i.filename for i in infos}:  # SB3's save(): nothing read from it
+            name = str(getattr(f, "name", "") or "CHECKPOINT.zip")
+            out = name[:-4] + ".pt" if name.endswith(".zip") else name + ".pt"
+            raise ArchiveError(f"got a stable-baselines3 checkpoint (a whole SB3 model): run "
+                               f"`rlpilot export {shlex.quote(name)} --out {shlex.quote(out)}` first")
         self.prefix = infos[0].filename.split("/", 1)[0]
         total = 0
         self.members: dict[str, zipfile.ZipInfo] = {}

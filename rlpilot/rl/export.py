@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -100,3 +101,79 @@ def export_policy(model: Any, path: str | Path, meta: dict[str, Any], which: str
     """Write ``model``'s actor (or target actor) as a policy file; returns the content hash."""
     w, acts, out = actor_layers(model, which)
     return save_policy(path, w, acts, out, meta)
+
+
+# -- SB3 checkpoints (rlpilot export) ----------------------------------------------------------
+
+#: Largest ``data`` entry read from a checkpoint (SB3's JSON: hyper-parameters, spaces).
+MAX_DATA_BYTES = 16 << 20
+
+
+def checkpoint_data(path: str | Path) -> dict[str, Any]:
+    """The JSON ``data`` entry of the SB3 checkpoint at ``path``, read as text (nothing is
+    unpickled). One-line ValueError for a file that is not an SB3 checkpoint."""
+    p = Path(path)
+    if not p.is_file():
+        raise ValueError(f"expected a stable-baselines3 checkpoint (.zip), got no file at {str(p)!r}")
+    try:
+        with zipfile.ZipFile(p) as z:
+            names = set(z.namelist())
+            if not {"data", "policy.pth"} <= names:
+                raise ValueError(f"{p}: expected a stable-baselines3 checkpoint (a zip with data and policy.pth), "
+                                 f"got a zip of {sorted(names)[:5]}"[:300])
+            if z.getinfo("data").file_size > MAX_DATA_BYTES:
+                raise ValueError(f"{p}: expected SB3's data entry of at most {MAX_DATA_BYTES >> 20} MiB, got "
+                                 f"{z.getinfo('data').file_size} bytes")
+            text = z.read("data")
+    except (zipfile.BadZipFile, OSError, EOFError) as exc:
+        raise ValueError(f"{p}: expected a stable-baselines3 checkpoint (a zip archive), got a file that is not "
+                         f"one ({str(exc).splitlines()[0][:80] if str(exc) else type(exc).__name__})") from None
+    try:
+        data = json.loads(text)
+    except (ValueError, UnicodeDecodeError):
+        raise ValueError(f"{p}: expected SB3's data entry (JSON), got unreadable text") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{p}: expected SB3's data entry (a JSON object), got {type(data).__name__}")
+    return data
+
+
+def checkpoint_algo(data: dict[str, Any]) -> str | None:
+    """The algorithm an SB3 checkpoint's ``data`` says: the policy class, and for TD3Policy
+    (DDPG and TD3 share it) SB3's DDPG settings (policy_delay 1, target_noise_clip 0);
+    ActorCriticPolicy is PPO if the data has clip_range, else A2C. None if it cannot tell."""
+    pc = data.get("policy_class")
+    mod = pc.get("__module__", "") if isinstance(pc, dict) else ""
+    if mod == "stable_baselines3.td3.policies":
+        return "ddpg" if data.get("policy_delay") == 1 and data.get("target_noise_clip") == 0.0 else "td3"
+    if mod == "stable_baselines3.sac.policies":
+        return "sac"
+    if mod == "stable_baselines3.common.policies":
+        return "ppo" if "clip_range" in data else "a2c"
+    return None
+
+
+POLICY_OF = {"ddpg": "TD3Policy", "td3": "TD3Policy", "sac": "SACPolicy", "ppo": "ActorCriticPolicy",
+             "a2c": "ActorCriticPolicy"}
+
+
+def space_size(data: dict[str, Any], key: str) -> int | None:
+    """The flat size of the Box ``observation_space`` / ``action_space`` in ``data``."""
+    shape = data.get(key, {}).get("_shape") if isinstance(data.get(key), dict) else None
+    if not (isinstance(shape, list) and all(type(v) is int for v in shape)):
+        return None
+    return int(np.prod(shape)) if shape else 1
+
+
+def load_checkpoint(path: str | Path, algo: str) -> Any:
+    """SB3's ``load`` of the checkpoint (on the CPU; this unpickles what SB3 saved, so load
+    only checkpoints you trust, as with SB3)."""
+    from stable_baselines3 import A2C, DDPG, PPO, SAC, TD3
+
+    cls = {"ddpg": DDPG, "td3": TD3, "sac": SAC, "ppo": PPO, "a2c": A2C}[algo]
+    try:
+        return cls.load(path, device="cpu")
+    except Exception as exc:  # anything SB3 raises: one line
+        text = str(exc).strip()
+        raise ValueError(f"{path}: expected a {algo} checkpoint SB3 can load, got {type(exc).__name__}"
+                         f"{': ' + text.splitlines()[0][:120] if text else ''}") from None
+

@@ -1,0 +1,129 @@
+"""``rlpilot export CHECKPOINT.zip --out NAME.pt``: a stable-baselines3 checkpoint (DDPG, TD3,
+SAC, PPO, A2C) as an rlpilot policy file, which ``rlpilot eval`` and the autopilot fly.
+
+In a ``rlpilot train`` run directory the ``config.json`` beside the checkpoint says the
+model, algorithm, task and task options; elsewhere (any SB3 checkpoint) they come from the
+flags: ``--model`` (default pitch), ``--algo`` (default: read from the checkpoint's ``data``
+entry: the policy class; DDPG and TD3 share TD3Policy and are told apart by SB3's DDPG
+settings, policy_delay 1 and no target noise), ``--task``, ``--env-kwargs``. Flags win over
+the config. The checkpoint's observation and action sizes must be the task's.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import shlex
+import sys
+from pathlib import Path
+from typing import Any
+
+from rlpilot.rl.export import (POLICY_OF, WHICH, checkpoint_algo, checkpoint_data, export_policy, load_checkpoint,
+                               policy_meta, space_size)
+from rlpilot.rl.train_config import ALGOS, TrainConfig
+
+#: the task a model trains on by default (rlpilot train)
+DEFAULT_TASK = {"pitch": "default", "longitudinal": "train"}
+
+
+def configure_parser(p: argparse.ArgumentParser) -> None:
+    p.add_argument("checkpoint", help="SB3 checkpoint, e.g. runs/NAME/checkpoint.zip")
+    p.add_argument("--out", required=True, help="policy file to write, e.g. policies/NAME.pt")
+    p.add_argument("--model", choices=("pitch", "longitudinal"), default=None,
+                   help="pitch (rlpilot/Pitch-v0) or longitudinal (default: the run's config.json, else pitch)")
+    p.add_argument("--algo", choices=ALGOS, default=None,
+                   help="the checkpoint's algorithm (default: the run's config.json, else read from the checkpoint)")
+    p.add_argument("--task", default=None, help="the task preset it was trained on (default: the run's, else "
+                                                "the model's default: default for pitch, train for longitudinal)")
+    p.add_argument("--env-kwargs", nargs="+", action="extend", default=None, metavar="KEY=VALUE",
+                   help="task options it was trained with (over the run's), values in YAML")
+    p.add_argument("--weights", choices=WHICH[:2], default="actor",
+                   help="actor (default) or DDPG/TD3's Polyak-averaged actor_target")
+
+
+def run_config(checkpoint: Path) -> dict[str, Any] | None:
+    """The ``config.json`` of the ``rlpilot train`` run the checkpoint lies in, or None."""
+    p = checkpoint.parent / "config.json"
+    if not p.is_file():
+        return None
+    try:
+        conf = json.loads(p.read_text(encoding="utf-8"))
+        train = TrainConfig.from_dict(conf["train"])
+        model = conf["model"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ValueError(f"{p}: expected a run's config.json (model, train), got an unreadable one "
+                         f"({type(exc).__name__}: {str(exc)[:80]})") from None
+    if model not in DEFAULT_TASK:
+        raise ValueError(f"{p}: expected model pitch or longitudinal, got {model!r:.40}")
+    return {"model": model, "train": train}
+
+
+def main(args: argparse.Namespace) -> int:
+    from rlpilot.errors import CliError
+
+    try:
+        print(export(args))
+    except ValueError as exc:
+        raise CliError(str(exc).splitlines()[0] if str(exc) else type(exc).__name__) from None
+    return 0
+
+
+def export(args: argparse.Namespace) -> str:
+    """Do the export; returns the line to print. ValueError (one line) on any problem."""
+    from rlpilot.autopilot.policy_file import load_policy
+    from rlpilot.autopilot.policy_meta import ACTION_DIMS
+    from rlpilot.rl.task_options import parse_env_kwargs, task_of
+
+    ckpt, out = Path(args.checkpoint), Path(args.out)
+    if out.suffix != ".pt":
+        raise ValueError(f"expected --out to name a .pt policy file, got {args.out!r}")
+    data = checkpoint_data(ckpt)
+    conf = run_config(ckpt)
+    model = args.model or (conf["model"] if conf else "pitch")
+    detected = checkpoint_algo(data)
+    cfg: TrainConfig = conf["train"] if conf else TrainConfig(preset="exported", task=DEFAULT_TASK[model])
+    algo = args.algo or (cfg.algo if conf else detected)
+    if algo is None:
+        raise ValueError(f"{ckpt}: cannot tell the algorithm from the checkpoint (policy class "
+                         f"{_policy_class(data)}); pass --algo")
+    if detected is not None and POLICY_OF[algo] != POLICY_OF[detected]:
+        raise ValueError(f"{ckpt}: expected a {algo} checkpoint ({POLICY_OF[algo]}), got SB3's "
+                         f"{POLICY_OF[detected]} (a {'/'.join(a for a in ALGOS if POLICY_OF[a] == POLICY_OF[detected])} "
+                         "checkpoint)")
+    if args.weights == "actor_target" and algo not in ("ddpg", "td3"):
+        raise ValueError(f"expected --weights actor for {algo} (only DDPG/TD3 keep a target actor), got actor_target")
+    env_kwargs = {**cfg.env_kwargs, **parse_env_kwargs(args.env_kwargs, model)}
+    cfg = dataclasses.replace(cfg, algo=algo, task=args.task or cfg.task, env_kwargs=env_kwargs)
+    task = task_of(model, cfg.task, cfg.env_kwargs)
+    n_obs, n_act = space_size(data, "observation_space"), space_size(data, "action_space")
+    want_obs, want_act = task.observation.size, ACTION_DIMS[model]
+    if (n_obs, n_act) != (want_obs, want_act):
+        raise ValueError(f"{ckpt}: observation/action size mismatch: the checkpoint observes {n_obs} and acts on "
+                         f"{n_act}; the {model} task {cfg.task!r} observes {want_obs} (layout "
+                         f"{task.observation.layout}) and acts on {want_act}: pass the --model, --task and "
+                         "--env-kwargs it was trained with")
+    sb3 = load_checkpoint(ckpt, algo)
+    command = "rlpilot export " + " ".join(shlex.quote(a) for a in sys.argv[2:])
+    extra = {"train": cfg.to_dict(), "command": command, "weights": args.weights,
+             "timesteps": int(sb3.num_timesteps), "exported_from": str(ckpt)}
+    if model == "longitudinal":
+        from rlpilot.rl.train_long import long_policy_meta
+
+        meta = dict(long_policy_meta(cfg, command), **extra)
+    else:
+        from rlpilot.sim.aircraft import default_config
+
+        ac = default_config()
+        meta = policy_meta(task, algo, cfg.preset, (ac.actuator.limit_deg, ac.actuator.rate_limit_deg_s,
+                                                    ac.timing.dt_s), extra)
+    export_policy(sb3, out, meta, args.weights)
+    pol = load_policy(out, expect_model=model)  # what was written flies
+    return (f"wrote {out}: {model} {algo} {args.weights} of {ckpt} ({sb3.num_timesteps} steps), task {cfg.task!r}"
+            f"{' with ' + json.dumps(cfg.to_dict()['env_kwargs']) if env_kwargs else ''}, observation "
+            f"{task.observation.layout} ({want_obs}), sha256 {pol.sha256[:12]}")
+
+
+def _policy_class(data: dict[str, Any]) -> str:
+    pc = data.get("policy_class")
+    return str(pc.get("__module__", "?")) if isinstance(pc, dict) else "?"
