@@ -40,6 +40,7 @@ from rlpilot.autopilot.observation import LongObservationSpec, ObservationSpec, 
 from rlpilot.autopilot.policy_meta import (ACTION_DIMS, ACTIVATIONS, MAX_WIDTH, OUTPUTS, check_meta,
                                            model_of, parse_meta)
 from rlpilot.autopilot.torch_archive import MAX_FILE_BYTES, ArchiveError, Tensor, read_torch_archive
+from rlpilot.sim.actuator import IDEAL_RATE_LIMIT_DEG_S, is_ideal_rate
 
 FORMAT = "rlpilot-policy"
 VERSION = 1
@@ -70,9 +71,19 @@ class Policy:
         return ActionSpec(self.meta["action"]["mode"])
 
     @property
+    def servo(self) -> str:
+        """The elevator servo it was trained on: ``real`` (the aircraft's; a file that does
+        not say) or ``ideal`` (no rate limit, no lag: rlpilot.sim.actuator)."""
+        return str(self.meta.get("task", {}).get("servo", "real"))
+
+    @property
     def limits(self) -> ElevatorLimits:
+        """The command limits it was trained behind: the action block's; on the ideal servo
+        with no rate limit in effect, whatever rate the block names (the trainer writes the
+        aircraft's)."""
         a = self.meta["action"]
-        return ElevatorLimits.from_degrees(a["limit_deg"], a["rate_limit_deg_s"], a["dt_s"])
+        rate = IDEAL_RATE_LIMIT_DEG_S if self.servo == "ideal" else a["rate_limit_deg_s"]
+        return ElevatorLimits.from_degrees(a["limit_deg"], rate, a["dt_s"])
 
     @property
     def goal_range_deg(self) -> tuple[float, float] | None:
@@ -218,8 +229,10 @@ def load_policy(path: str | Path, expect_obs: ObservationSpec | None = None,
                               f"policy has {obs.to_dict()}")
     policy = Policy(weights, activations, output, meta, digest)
     if expect_limits is not None and not _same_limits(expect_limits, policy.limits):
+        hint = (" (trained on the ideal elevator, task servo 'ideal': it flies only where the servo has "
+                "no rate limit, e.g. rlpilot eval --servo ideal)") if policy.servo == "ideal" else ""
         raise PolicyFileError(f"{p}: elevator limits mismatch: autopilot has {_show_limits(expect_limits)}; "
-                              f"policy has {_show_limits(policy.limits)}")
+                              f"policy has {_show_limits(policy.limits)}{hint}")
     return policy
 
 
@@ -229,7 +242,8 @@ def _same_limits(a: ElevatorLimits, b: ElevatorLimits) -> bool:
 
 
 def _show_limits(lim: ElevatorLimits) -> str:
-    return (f"±{math.degrees(lim.limit_rad):g}°, {math.degrees(lim.rate_limit_rad_s):g}°/s, "
+    rate = math.degrees(lim.rate_limit_rad_s)
+    return (f"±{math.degrees(lim.limit_rad):g}°, {'no rate limit' if is_ideal_rate(rate) else f'{rate:g}°/s'}, "
             f"dt {lim.dt_s:g} s")
 
 

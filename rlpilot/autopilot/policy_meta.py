@@ -17,6 +17,7 @@ from typing import Any
 
 from rlpilot.autopilot.limits import ACTION_MODES
 from rlpilot.autopilot.observation import LAYOUTS, LONG_LAYOUTS
+from rlpilot.sim.actuator import SERVOS
 from rlpilot.sim.aircraft import Actuator, ConfigError, Rule, Throttle, Timing, rule_of
 
 ACTIVATIONS = ("relu", "tanh", "none")
@@ -204,7 +205,7 @@ def check_action(action: Any, where: str = "meta action") -> None:
 
 def check_task(task: Any, where: str = "meta task") -> None:
     """The training task: only what the flight computer reads (the goal range flown in
-    training, the envelope) is checked beyond being an object."""
+    training, the envelope, the servo) is checked beyond being an object."""
     if not isinstance(task, dict):
         raise MetaError(f"{where}: expected an object, got {_show(task)}")
     if "goal_range_deg" in task:
@@ -214,6 +215,8 @@ def check_task(task: Any, where: str = "meta task") -> None:
         lo, hi = (_num(_ANGLE, v, f"{where}.goal_range_deg[{i}]") for i, v in enumerate(g))
         if not lo < hi:
             raise MetaError(f"{where}.goal_range_deg: expected low < high, got [{lo}, {hi}]")
+    if "servo" in task:
+        _str(task["servo"], f"{where}.servo", SERVOS)
     if "envelope_deg" in task:
         _num(Rule(lo=0.0, hi=90.0, lo_open=True), task["envelope_deg"], f"{where}.envelope_deg")
 

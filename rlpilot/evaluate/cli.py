@@ -43,6 +43,10 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
                         "turbulence (no bar); all: the four (default: nominal). With --model "
                         "longitudinal: nominal (pitch + airspeed steps, the LQR acceptance), pitch, "
                         "airspeed, combined, perturbed, gusty, all")
+    p.add_argument("--servo", choices=("real", "ideal"), default=None,
+                   help="the elevator servo flown: real (the aircraft's: rate limit, lag) or ideal (the "
+                        "thesis': no rate limit, no lag, saturation kept); default: a policy its own "
+                        "(its task's servo), pid/lqr the real one")
     p.add_argument("--aircraft", metavar="TOML", default=None,
                    help="aircraft file (default: the shipped seed aircraft)")
     p.add_argument("--out", metavar="DIR", default="out",
@@ -88,6 +92,18 @@ def _build(spec: str, cfg):
         return resolve_controller(spec, cfg)
     except ValueError as exc:  # PolicyFileError and friends: one line already
         raise CliError(str(exc).splitlines()[0]) from None
+
+
+def _servo_of(args: argparse.Namespace, ctl) -> str:
+    """The servo ``ctl`` flies: --servo, else a policy's own, else the real one."""
+    policy = getattr(ctl, "policy", None)
+    return args.servo or (policy.servo if policy is not None else "real")
+
+
+def _label(spec: str, servo: str, args: argparse.Namespace) -> str:
+    """A controller's name in the tables; ``@ideal`` when it flies the ideal servo by default."""
+    base = spec if spec in ("pid", "pid_seed", "lqr") else Path(spec).stem
+    return f"{base}@ideal" if servo == "ideal" and args.servo is None else base
 
 
 def _log_rerun(rec, overlay, label: str, scenario: str, results, summary: dict, t0: float,
@@ -138,8 +154,13 @@ def main(args: argparse.Namespace) -> int:
     if args.scenario in LONG_ONLY_SCENARIOS:
         raise CliError(f"expected --scenario in {', '.join(SCENARIO_CHOICES)} for --model pitch, got "
                        f"{args.scenario!r} (a --model longitudinal scenario)")
+    from rlpilot.sim.actuator import with_servo
+
     specs = _controllers(args)
     controllers = [(spec, _build(spec, cfg)) for spec in specs]
+    servos = [_servo_of(args, ctl) for _, ctl in controllers]
+    labels = [_label(spec, sv, args) for spec, sv in zip(specs, servos)]
+    flown = {sv: with_servo(cfg, sv) for sv in set(servos)}  # the aircraft with each servo
     scenarios = list(SCENARIOS) if args.scenario == "all" else [args.scenario]
     out_dir = Path(args.out)
     from rlpilot import viz
@@ -149,17 +170,15 @@ def main(args: argparse.Namespace) -> int:
     except viz.RecordingError as exc:
         raise CliError(str(exc)) from None
     t_offset = 0.0
-    overlay = None if rec is None else rec.eval_overlay(
-        [spec if spec in ("pid", "pid_seed", "lqr") else Path(spec).stem for spec in specs])
-    payload: dict = {"controllers": specs, "scenarios": {}, "plots": []}
+    overlay = None if rec is None else rec.eval_overlay(labels)
+    payload: dict = {"controllers": specs, "servo": dict(zip(labels, servos)), "scenarios": {}, "plots": []}
     text: list[str] = []
     for sc in scenarios:
         by_ctl = {}
         summaries = []
         sc_t0 = t_offset  # every controller flies the scenario's cases on the same times
-        for spec, ctl in controllers:
-            results = run_scenario(ctl, sc, cfg, keep_traces=not args.no_plot or rec is not None)
-            label = spec if spec in ("pid", "pid_seed", "lqr") else Path(spec).stem
+        for (spec, ctl), servo, label in zip(controllers, servos, labels):
+            results = run_scenario(ctl, sc, flown[servo], keep_traces=not args.no_plot or rec is not None)
             by_ctl[label] = results
             summaries.append(summarise(results))
             if rec is not None:
@@ -170,6 +189,9 @@ def main(args: argparse.Namespace) -> int:
             bar = quality.describe(summaries[-1], results, sc)
             payload.setdefault("bar", {}).setdefault(sc, {})[label] = bar
             if not args.json:
+                if servo == "ideal":
+                    text.append(f"{label}: the ideal elevator servo (no rate limit, no lag, ±"
+                                f"{cfg.actuator.limit_deg:g}° travel)")
                 text.append(report.format_results(results))
                 text.append(bar["text"])
                 text.append("")

@@ -4,7 +4,9 @@
 The agent flies the seed thesis' 700 kg aircraft in pure pitch (α = θ) with the
 elevator, to hold a pitch goal θ_goal drawn per episode. Physics: rlpilot.sim (RK4,
 servo saturation ±15°, rate limit 60°/s, optional lag, gusts, sensor noise, aero
-randomisation), the same code the SITL process flies.
+randomisation), the same code the SITL process flies. With the task's ``servo="ideal"``
+(preset ``seed_ideal``, the thesis' own elevator) the servo has no rate limit and no lag,
+and neither has the flight computer: a command inside ±15° is applied at once.
 
 ## Action Space
 ``Box(-1, 1, (1,), float32)``. ``deflection`` mode (the seed's): elevator command =
@@ -57,6 +59,7 @@ from rlpilot.autopilot.limits import ActionSpec, ElevatorLimits
 from rlpilot.autopilot.observation import Observer
 from rlpilot.rl.reward import RewardInputs, compute_reward, get_reward
 from rlpilot.rl.task import TaskConfig, get_task
+from rlpilot.sim.actuator import with_servo
 from rlpilot.sim.aircraft import AircraftConfig, default_config
 from rlpilot.sim.disturbance import (GustConfig, NoiseConfig, draw_aero_corner, draw_aero_scale,
                                      sensor_noise)
@@ -154,10 +157,12 @@ def resolve_task(task: TaskConfig | str | None, overrides: dict[str, Any]) -> Ta
 
 
 def aircraft_for(task: TaskConfig, aircraft: AircraftConfig | None = None) -> AircraftConfig:
+    """The aircraft the task flies: ``aircraft`` (default: the shipped one) with the task's
+    pitch damping and servo (``ideal``: no rate limit, no lag; rlpilot.sim.actuator)."""
     cfg = aircraft or default_config()
     if cfg.pitch_damping != task.pitch_damping:
         cfg = cfg.replace(pitch_damping=task.pitch_damping)
-    return cfg
+    return with_servo(cfg, task.servo)
 
 
 def setup_task(env: Any, task: TaskConfig | str | None, aircraft: AircraftConfig | None,

@@ -1,7 +1,8 @@
 """The learning task as data: what the agent sees, does, is rewarded for, and meets.
 
 ``TaskConfig`` is stored in every policy file, so a policy always carries the task it
-was trained on. Presets: ``seed`` (the thesis' final setting) and ``default`` (rlpilot's).
+was trained on. Presets: ``seed`` (the thesis' final setting), ``seed_ideal`` (the same on
+the ideal elevator the thesis trained with) and ``default`` (rlpilot's).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from typing import Any
 from rlpilot.autopilot.limits import ACTION_MODES
 from rlpilot.autopilot.observation import ObservationSpec
 from rlpilot.rl.reward import get_reward
+from rlpilot.sim.actuator import SERVOS
 
 START_MODES = ("seed", "level", "random")
 
@@ -46,6 +48,11 @@ class TaskConfig:
         gust_prob, gust_sigma_m_s: chance per episode of gusts, and their max sigma.
         noise_prob, noise_theta_deg, noise_q_deg_s: chance per episode of sensor noise.
         pitch_damping: False = the seed-exact model (no Cmq term).
+        servo: ``real`` = the aircraft's elevator servo (±15°, 60°/s, its lag) and the flight
+            computer's rate limit; ``ideal`` = the thesis' (its §6.2.3): the command is
+            applied with no rate limit and no lag, saturation ±15° kept
+            (rlpilot.sim.actuator.with_servo). Ideal needs the ``deflection`` action (a rate
+            action is scaled by the rate limit it removes) and no servo lag.
     """
 
     observation: ObservationSpec = field(default_factory=ObservationSpec)
@@ -68,6 +75,7 @@ class TaskConfig:
     noise_theta_deg: float = 0.02
     noise_q_deg_s: float = 0.1
     pitch_damping: bool = True
+    servo: str = "real"
 
     def __post_init__(self) -> None:
         if self.action_mode not in ACTION_MODES:
@@ -78,6 +86,11 @@ class TaskConfig:
         if not (lo <= hi and abs(lo) < self.envelope_deg and abs(hi) < self.envelope_deg):
             raise ValueError(f"expected a goal range inside ±{self.envelope_deg} deg, got {self.goal_range_deg}")
         get_reward(self.reward)  # validates
+        if self.servo not in SERVOS:
+            raise ValueError(f"expected servo in {SERVOS}, got {self.servo!r}")
+        if self.servo == "ideal" and (self.action_mode != "deflection" or tuple(self.lag_s_range) != (0.0, 0.0)):
+            raise ValueError(f"expected action_mode 'deflection' and lag_s_range (0, 0) with servo 'ideal' "
+                             f"(no rate limit, no lag), got {self.action_mode!r} and {tuple(self.lag_s_range)}")
 
     def replace(self, **kw: Any) -> "TaskConfig":
         known = {f.name for f in dataclasses.fields(self)}
@@ -126,6 +139,11 @@ TASK_PRESETS: dict[str, TaskConfig] = {
         terminal_penalty=50.0,
         goal_change_prob=0.5, aero_pct=20.0, aero_corner_prob=0.25, lag_s_range=(0.0, 0.05), gust_prob=0.3,
         gust_sigma_m_s=1.5, noise_prob=0.3),
+    # The thesis' agent on the elevator it trained with: no rate limit, no lag (§6.2.3).
+    "seed_ideal": TaskConfig(
+        observation=ObservationSpec("seed"), action_mode="deflection", reward="seed",
+        goal_range_deg=(-8.0, 8.0), start="seed", episode_steps=400, terminal_penalty=1000.0,
+        goal_change_prob=0.0, servo="ideal"),
     # The same task without randomisation (for ablations and fast tests).
     "default_nominal": TaskConfig(),
 }

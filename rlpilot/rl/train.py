@@ -106,18 +106,21 @@ def evaluate_model(model: Any, meta: dict[str, Any], scenario: str = "nominal",
     from rlpilot.evaluate.runner import run_scenario, summarise, jsonable
     from rlpilot.rl.export import to_policy
     from rlpilot.rl import quality
+    from rlpilot.sim.actuator import with_servo
+    from rlpilot.sim.aircraft import default_config
 
+    cfg = with_servo(default_config(), meta.get("task", {}).get("servo", "real"))  # the task's servo
     best = None
     for which in ("actor", "actor_target", "actor_ema"):
         if which != "actor" and getattr(model, which, None) is None:
             continue
         pol = to_policy(model, meta, which)
-        s = summarise(run_scenario(PolicyController(pol), scenario, keep_traces=False))
+        s = summarise(run_scenario(PolicyController(pol), scenario, cfg, keep_traces=False))
         bar = quality.check(s)
         score = quality.score(s) + (0.0 if bar["ok"] else 1.0)  # meeting the bar ranks first
         off = None
         if off_nominal and bar["ok"]:
-            flown = [r for sc in off_nominal for r in run_scenario(PolicyController(pol), sc)]
+            flown = [r for sc in off_nominal for r in run_scenario(PolicyController(pol), sc, cfg)]
             off = quality.off_nominal_penalty(flown)
             score += 0.02 * min(off, 20.0)
         res = {"summary": jsonable(s), "score": score, "bar": jsonable(bar),
@@ -245,7 +248,6 @@ def train(cfg: TrainConfig, out: str | Path, run_dir: str | Path | None = None,
     from rlpilot.rl.hyperparams import ENV_IDS
     from rlpilot.rl.task_options import task_of
     from rlpilot.rl.vec_env import PitchVecEnv
-    from rlpilot.sim.aircraft import default_config
 
     torch.set_num_threads(cfg.torch_threads)
     out = Path(out)
@@ -260,9 +262,9 @@ def train(cfg: TrainConfig, out: str | Path, run_dir: str | Path | None = None,
     elif model_kind == "pitch":
         task: TaskConfig = task_of("pitch", cfg.task, cfg.env_kwargs)
         env = PitchVecEnv(cfg.n_envs, task, seed=cfg.seed * 1000)
-        act = default_config().actuator
+        act = env.aircraft.actuator  # the task's servo (ideal: no rate limit)
         meta = policy_meta(task, cfg.algo, cfg.preset,
-                           (act.limit_deg, act.rate_limit_deg_s, default_config().timing.dt_s),
+                           (act.limit_deg, act.rate_limit_deg_s, env.aircraft.timing.dt_s),
                            {"train": cfg.to_dict(), "command": command or ""})
     else:
         raise ValueError(f"expected model_kind pitch or longitudinal, got {model_kind!r}")

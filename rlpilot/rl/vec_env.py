@@ -2,6 +2,8 @@
 
 The same task, episode sampler, observer, limits and reward as :class:`PitchEnv`, with the
 physics of all N aircraft advanced by one call of the batched :class:`~rlpilot.sim.plant.Plant`.
+The task's servo (``ideal``: no rate limit, no lag) comes with the task, through the same
+:func:`~rlpilot.rl.env.setup_task`, so the batch flies the elevator the scalar env does.
 Each sub-environment has its own random generator (seeded ``seed + i``) and auto-resets
 as SB3 expects (``terminal_observation`` and ``TimeLimit.truncated`` in its info).
 """

@@ -1,6 +1,12 @@
 """The elevator servo: position saturation, rate limit and an optional first-order lag.
 
 Works on floats and numpy arrays alike (same operations, bit-identical results).
+
+Two servos (:data:`SERVOS`): ``real``, the aircraft file's (±15°, 60°/s, its lag), and
+``ideal``, the thesis' elevator (its §6.2.3: saturation kept, rate limit and lag ignored):
+:func:`with_servo` gives the aircraft with the ideal servo, whose rate limit
+(:data:`IDEAL_RATE_LIMIT_DEG_S`) never binds and whose lag is 0, so a command inside the
+travel is where the elevator is from the first physics substep on.
 """
 
 from __future__ import annotations
@@ -11,9 +17,30 @@ from typing import Any
 
 import numpy as np
 
-from rlpilot.sim.aircraft import Actuator
+from rlpilot.sim.aircraft import Actuator, AircraftConfig
 
 Number = Any
+
+#: The elevator servos a task or an evaluation can fly: the aircraft's own, or the ideal one.
+SERVOS = ("real", "ideal")
+#: The ideal servo's rate limit [deg/s]: it never binds (a 90° swing, ±45°, the widest travel an
+#: aircraft file allows, in one substep of 1/64 of the shortest 1 ms period: 5.8e6 deg/s).
+IDEAL_RATE_LIMIT_DEG_S = 1e7
+
+
+def with_servo(cfg: AircraftConfig, servo: str = "real") -> AircraftConfig:
+    """``cfg`` flying ``servo``: ``real`` = as it is; ``ideal`` = its actuator's travel
+    (saturation) with no rate limit in effect and no lag."""
+    if servo not in SERVOS:
+        raise ValueError(f"expected a servo in {', '.join(SERVOS)}, got {servo!r:.40}")
+    if servo == "real":
+        return cfg
+    return cfg.replace(actuator={"rate_limit_deg_s": IDEAL_RATE_LIMIT_DEG_S, "lag_s": 0.0})
+
+
+def is_ideal_rate(rate_limit_deg_s: float) -> bool:
+    """Whether a rate limit [deg/s] is the ideal servo's (none in effect)."""
+    return rate_limit_deg_s >= IDEAL_RATE_LIMIT_DEG_S * (1 - 1e-9)
 
 
 def clip(x: Number, lo: Number, hi: Number) -> Number:
