@@ -13,6 +13,11 @@ from rlpilot.autopilot.classical import LQR, PID, integrate_now, lqr_gain, resol
 from rlpilot.autopilot.controllers import FlightComputer, Measurement, make_controller
 from rlpilot.autopilot.limits import ElevatorLimits
 from rlpilot.evaluate import run_scenario, summarise
+from rlpilot.evaluate.scenarios import NOMINAL_GOALS_DEG, nominal as nominal_scenario
+
+#: The baselines' own bars are on the seed's goals (and +5°, +8°) from level flight; the
+#: whole-envelope nominal scenario adds steps of up to 20° (test_lqr_across_the_envelope).
+SEED_LEVEL = nominal_scenario(NOMINAL_GOALS_DEG, ())
 from rlpilot.sim.aircraft import default_config
 from rlpilot.sim.dynamics import PlantParams, trim_elevator
 
@@ -21,7 +26,7 @@ DEG = math.pi / 180.0
 
 @pytest.fixture(scope="module")
 def nominal():
-    return {name: summarise(run_scenario(name, "nominal", keep_traces=False))
+    return {name: summarise(run_scenario(name, SEED_LEVEL, keep_traces=False))
             for name in ("pid_seed", "pid", "lqr")}
 
 
@@ -120,7 +125,7 @@ def test_lqr_design_for_the_seed_exact_model_is_stable():
     cfg = default_config().replace(pitch_damping=False)
     lqr = LQR.design(cfg=cfg)
     assert np.all(np.abs(lqr.closed_loop_poles()) < 1.0)
-    s = summarise(run_scenario(lqr, "nominal", cfg, keep_traces=False))
+    s = summarise(run_scenario(lqr, SEED_LEVEL, cfg, keep_traces=False))
     assert s["unsettled"] == 0 and s["worst"]["settling_time_s"] < 1.5
 
 
@@ -158,6 +163,18 @@ def test_lqr_meets_its_bar_on_nominal(nominal):
     assert w["overshoot_pct"] < 2.0
     assert w["sse_deg"] < 0.02
     assert w["max_elevator_deg"] <= 15.0 and w["max_elevator_rate_deg_s"] <= 60.0 + 1e-9
+
+
+def test_lqr_across_the_envelope_overshoots_the_largest_steps():
+    """What docs/evaluation.md reports: the LQR settles every step of the whole-envelope
+    nominal scenario within 1.2 s, but saturating the servo on the 20° steps (−10° ↔ +10°)
+    it overshoots by 14.5 % (the policy bar asks for 5 %)."""
+    s = summarise(run_scenario("lqr", "nominal", keep_traces=False))
+    assert s["unsettled"] == 0 and s["worst"]["settling_time_s"] < 1.2
+    assert s["worst_case"]["overshoot_pct"] in ("-10 -> 10 deg", "10 -> -10 deg")
+    assert 14.0 < s["worst"]["overshoot_pct"] < 15.0
+    small = [r for r in s["per_goal"] if abs(r["goal_deg"] - r["from_deg"]) <= 10.0]
+    assert max(r["overshoot_pct"] or 0.0 for r in small) < 2.0
 
 
 def test_tuned_pid_meets_its_bar_and_beats_the_seed_gains(nominal):

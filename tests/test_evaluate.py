@@ -108,7 +108,12 @@ def test_step_metrics_rejects_mismatched_arrays():
 
 def test_scenarios_have_the_seed_goals_and_their_variations():
     nom = evaluate.get_scenario("nominal")
-    assert [c.goal_deg for c in nom.cases] == list(SEED_GOALS_DEG) + [5.0, 8.0]
+    level = [c.goal_deg for c in nom.cases if c.theta0_deg == 0.0]
+    assert level == sorted(list(SEED_GOALS_DEG) + [5.0, 8.0, -10.0, -9.0, 9.0, 10.0])
+    steps = {(c.theta0_deg, c.goal_deg) for c in nom.cases if c.theta0_deg != 0.0}
+    assert {(-10.0, 10.0), (10.0, -10.0), (10.0, 0.0), (-10.0, 0.0), (9.0, 10.0)} <= steps
+    assert all(abs(c.goal_deg) <= 10.0 and abs(c.theta0_deg) <= 10.0 for c in nom.cases)
+    assert len(nom.cases) == 33
     assert nom.duration_s == 6.0
     per = evaluate.get_scenario("perturbed")
     assert len(per.cases) == len(PERTURBATIONS) * len(NOMINAL_GOALS_DEG)
@@ -128,13 +133,16 @@ def test_scenarios_have_the_seed_goals_and_their_variations():
 
 def test_runner_traces_respect_the_limits_and_start_in_trim():
     res = evaluate.run_scenario("lqr", "nominal")
-    assert len(res) == 19
+    assert len(res) == 33
     for r in res:
         tr = r.trace
         assert tr.t_s[0] == 0.0 and tr.t_s[-1] == pytest.approx(6.0)
         assert len(tr.command_rad) == len(tr.t_s) - 1
-        assert tr.theta_rad[0] == 0.0 and tr.q_rad_s[0] == 0.0
-        assert tr.elevator_rad[0] == pytest.approx(-0.05 / -1.28)  # trim at alpha = 0
+        assert tr.theta_rad[0] == pytest.approx(r.case.theta0_deg * DEG) and tr.q_rad_s[0] == 0.0
+        if r.case.theta0_deg == 0.0:
+            assert tr.elevator_rad[0] == pytest.approx(-0.05 / -1.28)  # trim at alpha = 0
+        else:  # trimmed at the first goal: it stays there until the step
+            assert tr.elevator_rad[0] != pytest.approx(-0.05 / -1.28)
         assert np.all(np.abs(tr.command_rad) <= 15 * DEG + 1e-15)
         assert np.all(np.abs(np.diff(np.r_[tr.elevator_rad[0], tr.command_rad])) <= 1.2 * DEG + 1e-12)
         assert np.all(np.abs(tr.elevator_rad) <= 15 * DEG + 1e-15)
@@ -167,12 +175,12 @@ def test_runner_flies_a_policy_controller():
     pol = linear_policy()
     assert ActionSpec("rate") == pol.action_spec
     res = evaluate.run_scenario(PolicyController(pol), "nominal")
-    assert len(res) == 19 and res[0].controller == "policy:hand/test"
+    assert len(res) == 33 and res[0].controller == "policy:hand/test"
     for r in res:
         assert np.all(np.abs(r.trace.raw) <= 1.0)  # raw = the action
         assert np.all(np.abs(r.trace.command_rad) <= 15 * DEG + 1e-15)
     s = evaluate.summarise(res)
-    assert s["cases"] == 19 and s["worst"]["max_elevator_rate_deg_s"] <= 60.0 + 1e-9
+    assert s["cases"] == 33 and s["worst"]["max_elevator_rate_deg_s"] <= 60.0 + 1e-9
 
 
 def test_runner_rejects_non_controllers():
@@ -183,14 +191,16 @@ def test_runner_rejects_non_controllers():
 def test_summarise_worst_case_and_per_goal():
     res = evaluate.run_scenario("pid_seed", "nominal", keep_traces=False)
     s = evaluate.summarise(res)
-    assert s["cases"] == 19 and len(s["per_goal"]) == 19
+    assert s["cases"] == 33 and len(s["per_goal"]) == 33  # one row per (start, goal)
+    assert [(r["from_deg"], r["goal_deg"]) for r in s["per_goal"]][:2] == [(0.0, -10.0), (0.0, -9.0)]
+    assert (-10.0, 10.0) in {(r["from_deg"], r["goal_deg"]) for r in s["per_goal"]}
     settles = [r.metrics.settling_time_s for r in res]
     if any(v is None for v in settles):
         assert s["worst"]["settling_time_s"] == math.inf
         assert s["unsettled"] == sum(v is None for v in settles)
     assert s["worst"]["sse_deg"] == max(r.metrics.sse_deg for r in res)
     assert s["worst"]["overshoot_pct"] == max(r.metrics.overshoot_pct or 0 for r in res)
-    only = evaluate.summarise(res, goals_deg=[5.0, -8.0, 8.0])
+    only = evaluate.summarise([r for r in res if r.case.theta0_deg == 0.0], goals_deg=[5.0, -8.0, 8.0])
     assert only["cases"] == 3
     js = json.loads(json.dumps(evaluate.jsonable(s), allow_nan=False))
     assert js["worst"]["settling_time_s"] is None or math.isfinite(js["worst"]["settling_time_s"])
@@ -202,7 +212,8 @@ def test_report_tables_and_png(tmp_path):
     lqr = evaluate.run_scenario("lqr", "nominal")
     pid = evaluate.run_scenario("pid", "nominal")
     text = report.format_results(lqr)
-    assert text.splitlines()[0].startswith("lqr - nominal (19 cases")
+    assert text.splitlines()[0].startswith("lqr - nominal (33 cases")
+    assert "-10 -> 10" in text  # the steps between two goals have their own rows
     assert any(line.lstrip().startswith("worst") for line in text.splitlines())
     assert "     -" in text  # the 0 deg step has no rise time
     cmp = report.format_compare([evaluate.summarise(pid), evaluate.summarise(lqr)])
@@ -230,9 +241,10 @@ def run_cli(*args, cwd=None):
 def test_cli_lqr_prints_table_and_writes_png(tmp_path):
     out = run_cli("--controller", "lqr", "--out", str(tmp_path))
     assert out.returncode == 0, out.stderr
-    assert "lqr - nominal (19 cases, 0 unsettled)" in out.stdout
+    assert "lqr - nominal (33 cases, 0 unsettled)" in out.stdout
     assert "worst" in out.stdout
-    assert "quality bar (nominal): met" in out.stdout  # the LQR meets the policy bar too
+    # across the whole envelope the LQR overshoots the large steps (14.5 % of -10 -> +10)
+    assert "quality bar (nominal): not met: overshoot_pct 14.5 > 5" in out.stdout
     png = tmp_path / "lqr_nominal.png"
     assert f"wrote {png}" in out.stdout and png.read_bytes()[:4] == b"\x89PNG"
 
@@ -320,6 +332,6 @@ def test_cli_logs_the_flights_to_a_rerun_recording(tmp_path, capsys):
     capsys.readouterr()
     data = viz.read_recording(rrd)
     t, theta = data["eval/pid/theta_deg"]
-    assert len(t) == 19 * 301  # every case's 301 samples, one case after the other
-    assert t[-1] == pytest.approx(18 * 7.0 + 6.0) and theta[-1] == pytest.approx(8.0, abs=0.01)
-    assert len(data["events/eval"][0]) == 19 and "figures/step_response/pid" in data
+    assert len(t) == 33 * 301  # every case's 301 samples, one case after the other
+    assert t[-1] == pytest.approx(32 * 7.0 + 6.0) and theta[-1] == pytest.approx(-10.0, abs=0.01)
+    assert len(data["events/eval"][0]) == 33 and "figures/step_response/pid" in data

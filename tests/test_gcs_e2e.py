@@ -56,7 +56,7 @@ def test_mavproxy_flies_modes_arming_and_parameters(procs, gs, tmp_path):
         n = int(mp.expect(r"Received (\d+) parameters").group(1))
         assert n == N_PARAMS
         mp.send("param show PTCH*")
-        assert float(mp.expect(SHOWN).group(1)) == pytest.approx(8.0)
+        assert float(mp.expect(SHOWN).group(1)) == pytest.approx(10.0)  # ddpg.pt flies the whole ±10°
         mp.send("param set PTCH_LIM_MAX_DEG 3")
         wait_for(gs, lambda m: type(m) is ParamValue and m.param_id == "PTCH_LIM_MAX_DEG" and m.param_value == 3.0,
                  5, "the new value announced to every ground station")
@@ -64,7 +64,7 @@ def test_mavproxy_flies_modes_arming_and_parameters(procs, gs, tmp_path):
         assert float(mp.expect(SHOWN).group(1)) == pytest.approx(3.0)
         res = gs.set_pitch(5.0)                        # the smaller envelope clamps the next target
         assert res.status == "clamped" and res.active_deg == pytest.approx(3.0, abs=1e-3)
-        mp.send("param set PTCH_LIM_MAX_DEG 50")       # beyond the policy's trained range: refused
+        mp.send("param set PTCH_LIM_MAX_DEG 50")       # beyond the envelope: refused
         mp.expect(r"Failed to set PTCH_LIM_MAX_DEG")
         assert "PTCH_LIM_MAX_DEG 3" in " ".join(prm.read_text().split())
         # restart the autopilot on the same parameter file: the set value survives

@@ -198,15 +198,28 @@ def test_an_elevator_authority_limit_limits_the_command_and_never_rescales_the_p
     assert abs(np.degrees(tr["theta_rad"][-50:]) - 8.0).max() < BAR_SSE_DEG
 
 
-def test_the_shipped_policy_flies_only_the_goal_range_it_was_trained_on(procs, gs, tmp_path):
-    from rlpilot.autopilot.policy_file import load_policy, shipped_policy
+def test_a_policy_flies_only_the_goal_range_it_was_trained_on(procs, gs, tmp_path):
+    """The shipped ddpg.pt was trained on the aircraft's whole ±10° envelope: nothing narrows
+    it. The same weights with a ±8° trained range in their file: the autopilot narrows its
+    envelope to ±8° and says so."""
+    from rlpilot.autopilot.policy_file import load_policy, save_policy, shipped_policy
 
-    lo, hi = load_policy(shipped_policy()).goal_range_deg
+    pol = load_policy(shipped_policy())
+    assert pol.goal_range_deg == (-10.0, 10.0)
     ap, _ = start_autopilot(procs, gs)
-    assert f"pitch envelope {lo:g}..{hi:g} deg: the policy was trained on goals" in ap.log.read_text()
-    res = gs.set_pitch(hi + 1.0)
-    assert res.status == "clamped" and res.active_deg == pytest.approx(hi, abs=1e-3)
+    assert "the policy was trained on goals" not in ap.log.read_text()
+    res = gs.set_pitch(10.0)
+    assert res.status == "ok" and res.active_deg == pytest.approx(10.0, abs=1e-3)
     assert procs.stop(ap) == 0
+    meta = dict(pol.meta, task=dict(pol.meta["task"], goal_range_deg=[-8.0, 8.0]))
+    narrow = tmp_path / "narrow.pt"
+    save_policy(narrow, pol.weights, pol.activations, pol.output, meta)
+    gs.heartbeat = None
+    ap2, _ = start_autopilot(procs, gs, "--policy", str(narrow), name="autopilot2")
+    assert "pitch envelope -8..8 deg: the policy was trained on goals" in ap2.log.read_text()
+    res = gs.set_pitch(9.0)
+    assert res.status == "clamped" and res.active_deg == pytest.approx(8.0, abs=1e-3)
+    assert procs.stop(ap2) == 0
 
 
 def _said(gs: GroundStation, start: str) -> StatusText:

@@ -414,7 +414,8 @@ def test_mismatched_limits_are_refused_showing_both_sides(tmp_path):
 
 
 def test_goal_range_of_the_shipped_policy():
-    assert load_policy(shipped_policy()).goal_range_deg == (-8.0, 8.0)
+    """ddpg.pt was trained on the whole pitch envelope the autopilot accepts (±10°)."""
+    assert load_policy(shipped_policy()).goal_range_deg == (-10.0, 10.0)
 
 
 # -- longitudinal policy files: the model, the long layout and the throttle block -------------

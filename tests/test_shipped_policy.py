@@ -14,7 +14,7 @@ SEED = shipped_policy("ddpg_seed.pt")
 #: What the README reports for the shipped ddpg.pt: settling misses of the off-nominal bar
 #: per scenario, and its worst SSE in moderate turbulence (the LQR's is 0.40°).
 OFF_NOMINAL_MISSES = {"perturbed": 0, "gusty": 0}
-TURBULENT_SSE_DEG = 0.10
+TURBULENT_SSE_DEG = 0.101  # measured 0.1000 (the LQR: 0.40)
 
 
 def test_shipped_ddpg_is_a_default_preset_ddpg_policy():
@@ -29,9 +29,24 @@ def test_shipped_ddpg_meets_the_nominal_quality_bar():
     c = quality.check(s)
     failing = {k: v for k, v in c.items() if isinstance(v, dict) and not v["ok"]}
     assert c["ok"], f"nominal bar not met: {failing}"
-    # every goal of the seed's list, and +-8 deg, is part of the scenario
-    goals = {r["goal_deg"] for r in s["per_goal"]}
-    assert {-8.0, -5.0, 0.0, 4.0, 5.0, 8.0} <= goals
+    # every goal of the seed's list and the whole ±10° envelope is part of the scenario, from
+    # level flight and between two goals (the largest step the autopilot can be asked for)
+    steps = {(r["from_deg"], r["goal_deg"]) for r in s["per_goal"]}
+    assert {(0.0, g) for g in (-10.0, -9.0, -8.0, -5.0, 0.0, 4.0, 5.0, 8.0, 9.0, 10.0)} <= steps
+    assert {(-10.0, 10.0), (10.0, -10.0), (10.0, 0.0), (-10.0, 0.0), (9.0, 10.0)} <= steps
+
+
+def test_shipped_ddpg_flies_goals_and_steps_the_scenario_does_not_list():
+    """Between the listed cases: a +-10 deg policy, not a lookup of the scenario's goals."""
+    from rlpilot.evaluate.scenarios import Case, Scenario
+
+    cases = tuple(Case(g, label=f"from {t0:g}", theta0_deg=t0)
+                  for t0, g in ((0.0, 9.5), (0.0, -9.5), (-7.0, 6.0), (6.5, -9.0), (3.0, 9.75), (-2.0, -6.25)))
+    s = summarise(run_scenario(PolicyController(load_policy(DDPG)), Scenario("between", "x", cases),
+                               keep_traces=False))
+    c = quality.check(s)
+    for k in ("settling_time_s", "overshoot_pct", "sse_deg"):
+        assert c[k]["ok"], (k, c[k], s["worst_case"].get(k))
 
 
 @pytest.mark.parametrize("scenario", ["perturbed", "gusty"])

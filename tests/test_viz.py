@@ -551,7 +551,7 @@ def test_eval_compare_overlays_the_controllers_in_one_recording(tmp_path, capsys
     capsys.readouterr()
     assert len(recordings_in(rrd)) == 1
     d = viz.read_recording(rrd)
-    n_cases, n = 19, 301
+    n_cases, n = 33, 301  # the whole-envelope nominal scenario
     tg, goal = d[viz.EVAL_THETA_GOAL]
     assert len(tg) == n_cases * n  # the goal once, not once per controller
     for c in ("pid", "lqr"):

@@ -39,7 +39,7 @@ def lqr_tv(scenario: str = "nominal") -> float:
 def check(summary: dict[str, Any], bar: Bar = Bar(), scenario: str = "nominal") -> dict[str, Any]:
     """Per-figure pass/fail of a nominal-scenario summary against the bar."""
     w = summary["worst"]
-    rows = {r["goal_deg"]: r for r in summary["per_goal"]}
+    rows = {r["goal_deg"]: r for r in summary["per_goal"] if r.get("from_deg", 0.0) == 0.0}
     s5 = rows.get(5.0, {}).get("settling_time_s")
     tv_limit = bar.tv_factor_vs_lqr * lqr_tv(scenario)
     items = {

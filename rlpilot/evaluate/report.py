@@ -41,14 +41,20 @@ def _duration(results: Sequence[StepResult]) -> float | None:
     return max((r.duration_s for r in results), default=None)
 
 
+def step_label(row: dict[str, Any]) -> str:
+    """``"5"`` for a step to 5° from level flight, ``"-10 -> 10"`` for one between two goals."""
+    t0 = row.get("from_deg", 0.0)
+    return f"{row['goal_deg']:g}" if t0 == 0.0 else f"{t0:g} -> {row['goal_deg']:g}"
+
+
 def format_results(results: Sequence[StepResult], duration_s: float | None = None) -> str:
     """Per-goal table (worst over the goal's cases) followed by the worst case row."""
     s = summarise(results)
     dur = duration_s or _duration(results)
-    header = ["goal deg", "cases"] + [c[1] for c in COLUMNS]
+    header = ["step deg", "cases"] + [c[1] for c in COLUMNS]
     rows = []
     for row in s["per_goal"]:
-        rows.append([f"{row['goal_deg']:g}", str(row["cases"])]
+        rows.append([step_label(row), str(row["cases"])]
                     + [fmt(row[k], f, k, dur) for k, _, f in COLUMNS])
     rows.append(["worst", str(s["cases"])] + [fmt(s["worst"][k], f, k, dur) for k, _, f in COLUMNS])
     title = f"{s['controller']} - {s['scenario']} ({s['cases']} cases, {s['unsettled']} unsettled)"
@@ -68,11 +74,11 @@ def format_compare(summaries: Sequence[dict[str, Any]], duration_s: float | None
             for k, label, f in COLUMNS]
     rows.append(["unsettled"] + [str(s["unsettled"]) for s in summaries])
     out = [f"comparison - {summaries[0]['scenario']}", render(header, rows), ""]
-    goals = [r["goal_deg"] for r in summaries[0]["per_goal"]]
-    header = ["goal deg"] + [f"{n} settle s" for n in names] + [f"{n} SSE deg" for n in names]
+    steps = [step_label(r) for r in summaries[0]["per_goal"]]
+    header = ["step deg"] + [f"{n} settle s" for n in names] + [f"{n} SSE deg" for n in names]
     rows = []
-    for i, g in enumerate(goals):
-        rows.append([f"{g:g}"]
+    for i, g in enumerate(steps):
+        rows.append([g]
                     + [fmt(s["per_goal"][i]["settling_time_s"], "{:.3f}", "settling_time_s", duration_s)
                        for s in summaries]
                     + [fmt(s["per_goal"][i]["sse_deg"], "{:.4f}") for s in summaries])

@@ -171,12 +171,14 @@ def _mean(values: Iterable[float | None]) -> float | None:
 
 
 def per_goal(results: Sequence[StepResult]) -> list[dict[str, Any]]:
-    """One row per goal: the worst of each figure over that goal's cases."""
-    goals = sorted({r.goal_deg for r in results})
+    """One row per step (start attitude, goal): the worst of each figure over its cases.
+    Rows from level flight come first (``from_deg`` 0), by goal; then the steps between
+    two goals, by start and goal."""
+    keys = sorted({(r.case.theta0_deg != 0.0, r.case.theta0_deg, r.goal_deg) for r in results})
     rows = []
-    for g in goals:
-        rs = [r for r in results if r.goal_deg == g]
-        row: dict[str, Any] = {"goal_deg": g, "cases": len(rs)}
+    for _, t0, g in keys:
+        rs = [r for r in results if r.goal_deg == g and r.case.theta0_deg == t0]
+        row: dict[str, Any] = {"from_deg": t0, "goal_deg": g, "cases": len(rs)}
         for f in FIGURES:
             row[f] = _worse((getattr(r.metrics, f) for r in rs), f)
         rows.append(row)
@@ -207,7 +209,8 @@ def summarise(results: Sequence[StepResult], goals_deg: Sequence[float] | None =
         cands = [(v, i) for i, v in enumerate(key) if v is not None]
         if cands:
             i = max(cands)[1]
-            where[f] = f"{rs[i].goal_deg:g} deg ({rs[i].case.label})"
+            where[f] = f"{rs[i].goal_deg:g} deg ({rs[i].case.label})" if rs[i].case.theta0_deg == 0 \
+                else f"{rs[i].case.theta0_deg:g} -> {rs[i].goal_deg:g} deg"
         mean[f] = _mean(vals)
     return {
         "controller": rs[0].controller,

@@ -5,9 +5,12 @@ elevator of the plant being flown) and commands one constant ``theta_goal`` for
 ``duration_s`` (6 s).
 
 ========== =============================================================================
-``nominal``  the seed's goal list (−8 … 4°) plus +5° and +8°, nominal plant, no
-             disturbances — 19 cases.
-``gusty``    the same goals in light vertical turbulence (σ_w = 0.77 m/s, Dryden-like,
+``nominal``  the whole envelope the autopilot flies (±10°), nominal plant, no
+             disturbances — 33 cases: from level flight, the seed's goal list (−8 … 4°),
+             +5°, +8° and ±9°, ±10°; and steps between two goals away from level
+             (:data:`ENVELOPE_STEPS_DEG`: −10° → +10° and back, ±10° → 0°, ±5° → ∓5°,
+             ±9° → ±10°, ±8° → ±10°), each started trimmed at its first goal.
+``gusty``    the off-nominal goal list (the seed's, +5° and +8°) in light vertical turbulence (σ_w = 0.77 m/s, Dryden-like,
              ``GUST_PRESETS["light"]``) and low sensor noise (0.02°, 0.1°/s); every
              case has its own fixed seed — 19 cases.
 ``turbulent`` the same, in moderate turbulence (σ_w = 1.5 m/s, ``GUST_PRESETS
@@ -32,8 +35,17 @@ from rlpilot.sim.disturbance import (GUST_PRESETS, NOISE_PRESETS, GustConfig, No
 #: The seed thesis' evaluation goals (figures 5.21-5.36) [deg] ...
 SEED_GOALS_DEG = (-8.0, -7.0, -5.0, -4.0, -3.0, -2.0, -1.5, -1.0, -0.5, 0.0,
                   0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0)
-#: ... plus the +5° and +8° steps the policy quality bar also checks.
+#: ... plus the +5° and +8° steps: the goals of the off-nominal scenarios (gusty,
+#: perturbed, turbulent), from level flight.
 NOMINAL_GOALS_DEG = SEED_GOALS_DEG + (5.0, 8.0)
+#: The nominal scenario's goals from level flight: the above and the edges of the ±10°
+#: pitch envelope the autopilot accepts.
+ENVELOPE_GOALS_DEG = tuple(sorted(NOMINAL_GOALS_DEG + (-10.0, -9.0, 9.0, 10.0)))
+#: (from, to) steps between two goals away from level flight [deg]: the largest step the
+#: autopilot can be asked for (−10° → +10°), back to level from each edge, symmetric
+#: mid-size steps, and small steps at the edges.
+ENVELOPE_STEPS_DEG = ((-10.0, 10.0), (10.0, -10.0), (10.0, 0.0), (-10.0, 0.0), (5.0, -5.0), (-5.0, 5.0),
+                      (9.0, 10.0), (-9.0, -10.0), (8.0, 10.0), (-8.0, -10.0))
 
 DURATION_S = 6.0
 PERTURBED_SEED = 20240
@@ -89,9 +101,11 @@ class Scenario:
         return tuple(sorted({c.goal_deg for c in self.cases}))
 
 
-def nominal(goals_deg=NOMINAL_GOALS_DEG) -> Scenario:
-    return Scenario("nominal", "steps from trimmed level flight, nominal plant, no disturbances",
-                    tuple(Case(g) for g in goals_deg))
+def nominal(goals_deg=ENVELOPE_GOALS_DEG, steps_deg=ENVELOPE_STEPS_DEG) -> Scenario:
+    return Scenario("nominal", "steps across the ±10 deg envelope from trimmed flight (level, and "
+                    "between two goals), nominal plant, no disturbances",
+                    tuple(Case(g) for g in goals_deg)
+                    + tuple(Case(g, label=f"from {t0:g}", theta0_deg=t0) for t0, g in steps_deg))
 
 
 def gusty(goals_deg=NOMINAL_GOALS_DEG, gust: str = "light", noise: str = "low") -> Scenario:
