@@ -27,6 +27,8 @@ from typing import Any
 
 import numpy as np
 
+from rlpilot.rl.reward import parse_terms
+
 Number = Any
 DEG = 57.29577951308232
 BLOCKS = ("abs_err", "quad_err", "abs_v_err", "quad_v_err", "quad_q", "inside", "v_inside",
@@ -43,26 +45,7 @@ class LongRewardSpec:
 
     @classmethod
     def parse(cls, text: str) -> "LongRewardSpec":
-        terms = []
-        for raw in text.split(","):
-            item = raw.strip()
-            if not item:
-                continue
-            name, _, weight = item.partition(":")
-            block, _, param = name.strip().partition("@")
-            if block not in BLOCKS:
-                raise ValueError(f"expected a longitudinal reward block in {', '.join(BLOCKS)}, got {block!r}")
-            if param and block not in PARAM_BLOCKS:
-                raise ValueError(f"reward block {block!r} takes no @parameter, got {item!r}")
-            try:
-                w = float(weight) if weight.strip() else 1.0
-                p = float(param) if param else PARAM_BLOCKS.get(block)
-            except ValueError:
-                raise ValueError(f"expected 'block[@number]:number', got {item!r}") from None
-            terms.append((block, w, p))
-        if not terms:
-            raise ValueError(f"expected at least one reward block, got {text!r}")
-        return cls(tuple(terms), text)
+        return cls(tuple(parse_terms(text, BLOCKS, PARAM_BLOCKS, "a longitudinal reward block")), text)
 
 
 LONG_REWARD_PRESETS: dict[str, LongRewardSpec] = {

@@ -59,6 +59,33 @@ class Term:
     param: float | None = None
 
 
+def parse_terms(text: str, blocks: tuple[str, ...], param_blocks: dict[str, float], what: str
+                ) -> list[tuple[str, float, float | None]]:
+    """``"block[@param]:weight, ..."`` as (block, weight, param) triples, checked against
+    ``blocks`` (``param_blocks``: those that take an @parameter, with its default); the
+    pitch and the longitudinal rewards share this grammar. Errors name what was expected."""
+    terms = []
+    for raw in text.split(","):
+        item = raw.strip()
+        if not item:
+            continue
+        name, _, weight = item.partition(":")
+        block, _, param = name.strip().partition("@")
+        if block not in blocks:
+            raise ValueError(f"expected {what} in {', '.join(blocks)}, got {block!r}")
+        if param and block not in param_blocks:
+            raise ValueError(f"reward block {block!r} takes no @parameter, got {item!r}")
+        try:
+            w = float(weight) if weight.strip() else 1.0
+            p = float(param) if param else param_blocks.get(block)
+        except ValueError:
+            raise ValueError(f"expected 'block[@number]:number', got {item!r}") from None
+        terms.append((block, w, p))
+    if not terms:
+        raise ValueError(f"expected at least one reward block, got {text!r}")
+    return terms
+
+
 @dataclass(frozen=True)
 class RewardSpec:
     """A weighted sum of blocks; ``unit`` is the angle unit the blocks see."""
@@ -72,26 +99,8 @@ class RewardSpec:
         """Parse ``"block[@param]:weight, ..."``; errors name the expected blocks."""
         if unit not in ("deg", "rad"):
             raise ValueError(f"expected reward unit 'deg' or 'rad', got {unit!r}")
-        terms = []
-        for raw in text.split(","):
-            item = raw.strip()
-            if not item:
-                continue
-            name, _, weight = item.partition(":")
-            block, _, param = name.strip().partition("@")
-            if block not in BLOCKS:
-                raise ValueError(f"expected a reward block in {', '.join(BLOCKS)}, got {block!r}")
-            try:
-                w = float(weight) if weight.strip() else 1.0
-                p = float(param) if param else PARAM_BLOCKS.get(block)
-            except ValueError:
-                raise ValueError(f"expected 'block[@number]:number', got {item!r}") from None
-            if param and block not in PARAM_BLOCKS:
-                raise ValueError(f"reward block {block!r} takes no @parameter, got {item!r}")
-            terms.append(Term(block, w, p))
-        if not terms:
-            raise ValueError(f"expected at least one reward block, got {text!r}")
-        return cls(tuple(terms), unit, text)
+        terms = tuple(Term(*t) for t in parse_terms(text, BLOCKS, PARAM_BLOCKS, "a reward block"))
+        return cls(terms, unit, text)
 
     def to_dict(self) -> dict[str, Any]:
         return {"text": ",".join(_term_text(t) for t in self.terms), "unit": self.unit}
