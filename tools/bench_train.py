@@ -1,13 +1,17 @@
 """Training throughput of every algorithm, and the default preset's time to the quality bar.
 
-    python tools/bench_train.py [--model pitch|longitudinal] [--steps N] [--to-bar] [--json]
+    python tools/bench_train.py [--model pitch|longitudinal] [--steps N] [--to-bar
+        [--hyperparams FILE ...] [--max-steps N]] [--json]
 
 For each algorithm it runs the ``default`` preset for ``--steps`` environment steps after
 learning has started and reports env-steps/s (the learner, not the environment, is the
 cost). With ``--to-bar`` it also trains the default DDPG until the nominal quality bar
 is met (or its preset budget ends) and reports the wall time; without it, the figure
 comes from the shipped policy's metadata (``policies/ddpg.pt``: the training wall time
-at the checkpoint that met the bar). Peer in the same run: the raw batched environment's
+at the checkpoint that met the bar). ``--hyperparams FILE ...`` (with ``--to-bar``) trains
+each file's DDPG preset (an rl-zoo3 file, e.g. ``rlpilot tune``'s ``best.yml``) to the bar
+too, one after the other in the same run, beside the default preset; ``--max-steps`` caps
+every such run (default: each preset's own budget). Peer in the same run: the raw batched environment's
 steps/s, so the table shows how much of the budget is learning. ``--model longitudinal``
 does the same on ``rlpilot/Longitudinal-v0`` (its presets, rl/train_long.py; the bar of
 issue 12; ``policies/ddpg_longitudinal.pt``).
@@ -76,16 +80,27 @@ def env_steps_per_s(n_envs: int = 8, steps: int = 20000, model: str = "pitch") -
     return steps / (time.perf_counter() - t)
 
 
-def minutes_to_bar(train_now: bool, model: str = "pitch", seed: int = 0) -> tuple[float | None, str]:
-    if train_now:
-        from rlpilot.rl.train import train
+def train_to_bar(model: str = "pitch", seed: int = 0, hyperparams: str | None = None,
+                 max_steps: int | None = None) -> dict:
+    """Train DDPG (the default preset, or ``hyperparams``' preset) until the bar is met or
+    the budget ends: {"minutes", "steps" (None: not met), "budget", "steps_per_s"}."""
+    from rlpilot.rl.hyperparams import resolve_train_config
+    from rlpilot.rl.train import train
 
-        cfg = dataclasses.replace(_config(model, "ddpg"), seed=seed)
-        with tempfile.TemporaryDirectory() as d:
-            rep = train(cfg, Path(d) / "p.pt", Path(d) / "run",
-                        progress_bar=False, stop_at_bar=True, model_kind=model)
-        hit = rep.get("bar_met_at")
-        return (hit["wall_s"] / 60.0 if hit else None), "trained now"
+    cfg = resolve_train_config(model, None, "ddpg", hyperparams, seed=seed, timesteps=max_steps)
+    with tempfile.TemporaryDirectory() as d:
+        rep = train(cfg, Path(d) / "p.pt", Path(d) / "run",
+                    progress_bar=False, stop_at_bar=True, model_kind=model)
+    hit = rep.get("bar_met_at")
+    return {"minutes": hit["wall_s"] / 60.0 if hit else None, "steps": hit["timesteps"] if hit else None,
+            "budget": cfg.timesteps, "steps_per_s": rep.get("steps_per_s")}
+
+
+def minutes_to_bar(train_now: bool, model: str = "pitch", seed: int = 0,
+                   max_steps: int | None = None) -> tuple[float | None, str]:
+    if train_now:
+        r = train_to_bar(model, seed, None, max_steps)
+        return r["minutes"], "trained now" + (f", at {r['steps']} steps" if r["steps"] else f", {r['budget']} steps")
     name = "ddpg_longitudinal.pt" if model == "longitudinal" else "ddpg.pt"
     p = ROOT / "policies" / name
     if not p.is_file():
@@ -104,14 +119,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=4000, help="measured steps per algorithm")
     ap.add_argument("--algos", default="ddpg,td3,sac,ppo,a2c")
     ap.add_argument("--to-bar", action="store_true", help="train default DDPG to the bar now (minutes)")
+    ap.add_argument("--hyperparams", nargs="+", default=[], metavar="FILE",
+                    help="with --to-bar: also train these presets (rl-zoo3 files) to the bar, beside the default")
+    ap.add_argument("--max-steps", type=int, default=None, help="with --to-bar: cap every run at N steps")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
+    if args.hyperparams and not args.to_bar:
+        ap.error("--hyperparams needs --to-bar")
     import torch
 
     torch.set_num_threads(1)
     rates = {a: steps_per_s(a, args.steps, args.model) for a in args.algos.split(",")}
     raw = env_steps_per_s(model=args.model)
-    mins, src = minutes_to_bar(args.to_bar, args.model, args.seed)
+    mins, src = minutes_to_bar(args.to_bar, args.model, args.seed, args.max_steps)
+    others = {f: train_to_bar(args.model, args.seed, f, args.max_steps) for f in args.hyperparams}
     what = "" if args.model == "pitch" else "longitudinal "
     from rlpilot.tables import render
 
@@ -120,11 +141,17 @@ def main(argv: list[str] | None = None) -> int:
     print(render(["what", "env-steps/s"], rows, align=["left", "right"]))
     print(f"minutes to the {'policy bar of issue 12' if what else 'quality bar'} ({what}default DDPG): "
           f"{'not met' if mins is None else f'{mins:.1f}'} ({src})")
+    for f, r in others.items():
+        m = "not met" if r["minutes"] is None else f"{r['minutes']:.1f}"
+        at = f"at {r['steps']} steps" if r["steps"] else f"{r['budget']} steps"
+        print(f"minutes to the same bar ({what}DDPG, {f}): {m} ({at}, {r['steps_per_s']} steps/s)")
     if args.json:
         print(json.dumps({"model": args.model, "steps_per_s": {a: round(r, 1) for a, r in rates.items()},
                           "env_steps_per_s": round(raw, 1),
                           "minutes_to_bar": None if mins is None else round(mins, 2),
-                          "minutes_to_bar_source": src}))
+                          "minutes_to_bar_source": src,
+                          "presets_to_bar": {f: {k: (round(v, 2) if isinstance(v, float) else v) for k, v in r.items()}
+                                             for f, r in others.items()}}))
     return 0
 
 
