@@ -38,16 +38,19 @@ from train_runs import ROOT, Run, median, spread, train_all, write_markdown  # n
 THESIS_SSE_DEG = 0.3  # "in between -5 and 5 degrees ... a maximum value of 0.3 degrees" (§5.4)
 THESIS_BAND_DEG = 0.3
 HEADERS = ("algorithm", "trained on", "flown on", "runs", "settling (s), median", "settling (s), worst",
-           "into ±0.3° (s), median", "SSE within ±5° (°), worst", "SSE (°), worst", "overshoot (%), worst",
+           "into ±0.3° (s), median", "goals within ±5° at SSE < 0.3°", "SSE within ±5° (°), worst", "SSE (°), worst", "overshoot (%), worst",
            "elevator TV (°/s), worst", "thesis' figure met")
-THESIS_ROW = ("thesis: DDPG (§5.4, §6.1)", "ideal", "ideal", "–", "–", "–", "\"as low as 1 s\"",
+THESIS_ROW = ("thesis: DDPG (§5.4, §6.1)", "ideal", "ideal", "–", "–", "–", "\"as low as 1 s\"", "all",
               "< 0.3", "not given (only within ±5°)", "not given", "not given (δe chattering 0…5°)", "–")
 NOTES = (
-    "Median [range] over the seeds; \"never\": some goal did not settle in the 6 s flight. Settling "
-    "(the quality bar's band ±max(0.1°, 2 %)) and into ±0.3° (the thesis' precision), the steady-state "
-    "error (mean |e| over the last second), overshoot and elevator total variation (°/s of elevator "
-    "travel: the chattering) are worst cases over the thesis' goals −8…4° from trimmed level flight "
-    "(docs/evaluation.md). \"Thesis' figure met\": runs with SSE < 0.3° on every goal within ±5°.",
+    "Median [range] over the seeds of per-run figures over the thesis' goals −8…4° from trimmed level "
+    "flight, 6 s each (docs/evaluation.md): settling time in the quality bar's band ±max(0.1°, 2 %), "
+    "median and worst over the goals (\"never\": that goal, or more than half of them for a median, "
+    "did not settle), and into ±0.3° (the thesis' precision), median; the steady-state error (mean |e| "
+    "over the last second), overshoot and elevator total variation (°/s of elevator travel: the "
+    "chattering), worst over the goals. \"Thesis' figure met\": runs with SSE < 0.3° on every goal "
+    "within ±5° (15 goals).",
+    "",
     "The thesis tried SAC and A3C only with its earlier state (q, Δθ, θ_goal) and first network "
     "(§5.1.2–5.1.3: \"the oscillations for the elevator are very high\"); its future work (§6.2.4) asks "
     "for them with the final agent's, which is what these rows are. A2C with 8 environments is "
@@ -87,6 +90,7 @@ def figures(policy_path: Path, servo: str) -> dict[str, float]:
     sse5 = [x.sse_deg for r, x in zip(res, m) if abs(r.goal_deg) <= 5.0]
     return {"settle_median": median(settle), "settle_worst": max(settle),
             "into_03_median": median(settle_into(r.trace, THESIS_BAND_DEG) for r in res),
+            "sse5_ok": float(sum(x < THESIS_SSE_DEG for x in sse5)), "sse5_n": float(len(sse5)),
             "sse5": max(sse5), "sse_worst": max(x.sse_deg for x in m),
             "overshoot": max((x.overshoot_pct for x in m if x.overshoot_pct is not None), default=math.nan),
             "tv": max(x.elevator_tv_deg_s for x in m),
@@ -119,7 +123,8 @@ def table(runs: list[Run], servos) -> tuple[list[tuple], dict]:
                 per_run[f"{r.run_dir.relative_to(r.run_dir.parent.parent)} on {flown}"] = f
             col = lambda k: [f[k] for f in figs]  # noqa: E731
             rows.append((algo, trained, flown, str(len(have)), spread(col("settle_median")),
-                         spread(col("settle_worst")), spread(col("into_03_median")), spread(col("sse5"), 3),
+                         spread(col("settle_worst")), spread(col("into_03_median")),
+                         f"{spread(col('sse5_ok'), 0)} of {int(figs[0]['sse5_n'])}", spread(col("sse5"), 3),
                          spread(col("sse_worst"), 3), spread(col("overshoot"), 1), spread(col("tv"), 1),
                          f"{int(sum(col('thesis_met')))} of {len(have)}"))
     return rows, per_run
@@ -154,7 +159,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"no runs with a policy under {root}", file=sys.stderr)
         return 1
     rows.append(THESIS_ROW)
-    print(render(HEADERS, rows, align=["left"] * 3 + ["right"] * 9, rule_before_last=True))
+    print(render(HEADERS, rows, align=["left"] * 3 + ["right"] * (len(HEADERS) - 3), rule_before_last=True))
     write_markdown(Path(a.md), "The thesis reproduced", HEADERS, rows, NOTES)
     print(f"wrote {a.md}")
     if a.json:

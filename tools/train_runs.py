@@ -186,6 +186,8 @@ def fmt(v: float | None, nd: int = 2, never: str = "never") -> str:
         return "–"
     if math.isinf(v):
         return never
+    if nd == 0 and v != round(v):  # a median of two counts
+        return f"{v:.1f}"
     return f"{v:.{nd}f}"
 
 
