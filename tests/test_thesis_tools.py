@@ -194,7 +194,10 @@ def test_compare_algos_draws_the_learning_curves_and_the_final_table(tmp_path):
     assert (w, h) == (1200, 800)
     rows = _md_rows(png.with_suffix(".md"))
     assert [r[0] for r in rows] == ["ddpg", "ppo"] and all(r[1] == "1" for r in rows)
-    assert rows[0][2] == "600" and int(rows[1][2]) >= 600 and rows[0][-1].endswith("of 95")
+    from rlpilot.evaluate.scenarios import get_scenario
+
+    off = sum(len(get_scenario(sc).cases) for sc in ("perturbed", "gusty"))
+    assert rows[0][2] == "600" and int(rows[1][2]) >= 600 and rows[0][-1].endswith(f"of {off}")
     sys.path.insert(0, str(TOOLS))
     try:
         from train_runs import read_evals
