@@ -422,3 +422,18 @@ def test_the_policy_loader_names_a_checkpoint_without_importing_the_learning_sta
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
     out = r.stdout.strip().splitlines()
     assert "got a stable-baselines3 checkpoint" in out[0] and out[-1] == "[]", r.stdout + r.stderr
+
+
+def test_the_shipped_fast_preset_is_the_tune_studys_best_trial():
+    """rlpilot/data/hyperparams/ddpg_fast.yml: the 20-trial study's best (docs/training.md),
+    read as rlpilot train reads it; it differs from the default where the study moved it."""
+    from rlpilot.rl.hyperparams import resolve_train_config
+    from rlpilot.rl.train_config import get_train_config
+
+    path = Path(__file__).resolve().parent.parent / "rlpilot" / "data" / "hyperparams" / "ddpg_fast.yml"
+    fast = resolve_train_config("pitch", None, "ddpg", path)
+    base = get_train_config("default", "ddpg")
+    assert fast.algo == "ddpg" and fast.task == "default" and fast.timesteps == 200_000
+    assert fast.batch_size == 512 and fast.gamma == pytest.approx(0.9646, abs=1e-4) and base.gamma == 0.98
+    assert fast.env_kwargs["reward"].startswith("abs_err:0.53") and "action_change:0.05" in fast.env_kwargs["reward"]
+    assert (fast.actor_net, fast.critic_net, fast.n_envs) == (base.actor_net, base.critic_net, base.n_envs)
