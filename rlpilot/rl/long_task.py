@@ -3,13 +3,13 @@ is rewarded for and meets. Presets: ``default`` (randomised) and ``default_nomin
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
 from rlpilot.autopilot.limits import ACTION_MODES
 from rlpilot.autopilot.observation import LongObservationSpec
 from rlpilot.rl.long_reward import get_long_reward
+from rlpilot.rl.task import replace_checked
 
 LONG_START_MODES = ("level", "random")
 
@@ -81,11 +81,7 @@ class LongTaskConfig:
         get_long_reward(self.reward)  # validates
 
     def replace(self, **kw: Any) -> "LongTaskConfig":
-        known = {f.name for f in dataclasses.fields(self)}
-        unknown = sorted(set(kw) - known)
-        if unknown:
-            raise ValueError(f"unknown task option {unknown[0]!r}; expected one of {sorted(known)}")
-        return dataclasses.replace(self, **kw)
+        return replace_checked(self, kw)
 
 
 LONG_TASK_PRESETS: dict[str, LongTaskConfig] = {

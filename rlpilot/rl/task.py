@@ -20,6 +20,16 @@ from rlpilot.sim.actuator import SERVOS
 START_MODES = ("seed", "level", "random")
 
 
+def replace_checked(cfg: Any, kw: dict[str, Any]) -> Any:
+    """``dataclasses.replace(cfg, **kw)``, an unknown option a one-line error naming the
+    known ones (the pitch and the longitudinal task configs share it)."""
+    known = {f.name for f in dataclasses.fields(cfg)}
+    unknown = sorted(set(kw) - known)
+    if unknown:
+        raise ValueError(f"unknown task option {unknown[0]!r}; expected one of {sorted(known)}")
+    return dataclasses.replace(cfg, **kw)
+
+
 @dataclass(frozen=True)
 class TaskConfig:
     """One pitch-tracking task.
@@ -93,11 +103,7 @@ class TaskConfig:
                              f"(no rate limit, no lag), got {self.action_mode!r} and {tuple(self.lag_s_range)}")
 
     def replace(self, **kw: Any) -> "TaskConfig":
-        known = {f.name for f in dataclasses.fields(self)}
-        unknown = sorted(set(kw) - known)
-        if unknown:
-            raise ValueError(f"unknown task option {unknown[0]!r}; expected one of {sorted(known)}")
-        return dataclasses.replace(self, **kw)
+        return replace_checked(self, kw)
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
