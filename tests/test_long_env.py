@@ -159,13 +159,18 @@ def test_the_float_paths_of_reward_and_observer_equal_the_batch_paths():
 
     rng = np.random.default_rng(4)
     specs = list(LONG_REWARD_PRESETS.values()) + [
-        __import__("rlpilot.rl.long_reward", fromlist=["x"]).LongRewardSpec.parse("throttle_change:2,quad_v_err:1")]
+        __import__("rlpilot.rl.long_reward", fromlist=["x"]).LongRewardSpec.parse("throttle_change:2,quad_v_err:1"),
+        __import__("rlpilot.rl.long_reward", fromlist=["x"]).LongRewardSpec.parse("v_sat@1.5:0.3,v_progress:0.2")]
     for spec in specs:
         codes = long_reward_codes(spec)
         for _ in range(200):
-            x = rng.normal(0, [0.02, 2.0, 0.2, 0.5, 0.5, 0.5, 0.5, 0.3, 0.3])
-            ref = long_reward(spec, x[0], x[1], x[2], (x[3], x[4]), (x[5], x[6]), 0.5 + x[7], 0.5 + x[8])
-            assert long_reward_float(codes, *x[:7], 0.5 + x[7], 0.5 + x[8]) == ref
+            x = rng.normal(0, [0.02, 2.0, 0.2, 0.5, 0.5, 0.5, 0.5, 0.3, 0.3, 2.0])
+            ref = long_reward(spec, x[0], x[1], x[2], (x[3], x[4]), (x[5], x[6]), 0.5 + x[7], 0.5 + x[8], x[9])
+            assert long_reward_float(codes, *x[:7], 0.5 + x[7], 0.5 + x[8], x[9]) == ref
+            batch = long_reward(spec, np.array([x[0]]), np.array([x[1]]), np.array([x[2]]),
+                                (np.array([x[3]]), np.array([x[4]])), (np.array([x[5]]), np.array([x[6]])),
+                                np.array([0.5 + x[7]]), np.array([0.5 + x[8]]), np.array([x[9]]))
+            assert float(np.asarray(batch).reshape(-1)[0]) == pytest.approx(ref, rel=1e-12, abs=1e-12)
     trim = trim_table(default_config())
     one = LongObserver(LongObservationSpec(), trim)
     batch = LongObserver(LongObservationSpec(), trim, n=1)
@@ -177,6 +182,27 @@ def test_the_float_paths_of_reward_and_observer_equal_the_batch_paths():
         b = batch.observe(np.array([th]), np.array([q]), np.array([v]), np.array([goal]), np.array([vg]),
                           np.array([de]), np.array([thr]))
         np.testing.assert_array_equal(a, b[0])
+
+
+def test_airspeed_progress_rewards_closing_on_the_goal_and_the_bounded_error_saturates():
+    from rlpilot.rl.long_reward import LongRewardSpec, long_reward
+
+    prog = LongRewardSpec.parse("v_progress:1")
+    args = (0.0, (0.0, 0.0), (0.0, 0.0), 0.5, 0.5)
+    # 0.02 m/s closer in one 0.02 s step: +1 m/s^2; away: -1; from either side alike
+    assert long_reward(prog, 0.0, 2.98, *args, v_err_prev=3.0) == pytest.approx(1.0)
+    assert long_reward(prog, 0.0, -2.98, *args, v_err_prev=-3.0) == pytest.approx(1.0)
+    assert long_reward(prog, 0.0, 3.02, *args, v_err_prev=3.0) == pytest.approx(-1.0)
+    sat = LongRewardSpec.parse("v_sat@2:1")
+    assert long_reward(sat, 0.0, 1.5, *args) == pytest.approx(-1.5)
+    assert long_reward(sat, 0.0, -9.0, *args) == pytest.approx(-2.0)
+    # in the env: full throttle from trim below the goal speed earns progress, idle loses it
+    env = LongitudinalEnv(task="default_nominal", reward="v_progress:1")
+    totals = []
+    for a_t in (1.0, -1.0):
+        env.reset(seed=0, options={"theta_goal_deg": 0.0, "v_goal_m_s": 55.0, "v0_m_s": 48.0, "gamma0_deg": 0.0})
+        totals.append(sum(env.step(np.array([0.0, a_t], dtype=np.float32))[1] for _ in range(100)))
+    assert totals[0] > 0.5 > -0.5 > totals[1]
 
 
 def test_holdable_start_takes_for_each_aircraft_the_first_start_its_engine_can_trim():

@@ -224,17 +224,18 @@ class LongitudinalEnv(gym.Env):
         ae = -1.0 if ae < -1.0 else (1.0 if ae > 1.0 else ae)
         at = -1.0 if at < -1.0 else (1.0 if at > 1.0 else at)
         thr_prev = self.thr_cmd
+        p = self.plant
+        v_err_prev = self.v_goal - math.sqrt(p.u * p.u + p.w * p.w)
         spec = self.action_spec
         self.cmd = cmd = spec.to_command(ae, self.cmd, self.limits)
         self.thr_cmd = thr = spec.to_throttle(at, thr_prev, self.throttle_limits)
-        p = self.plant
         p.step(cmd, thr)
         self.steps += 1
         theta, q = p.theta, p.q
         v = math.sqrt(p.u * p.u + p.w * p.w)
         prev = self.action_prev
         r = long_reward_float(self._reward_codes, self.goal - theta, self.v_goal - v, q, ae, at,
-                              prev[0], prev[1], thr, thr_prev)
+                              prev[0], prev[1], thr, thr_prev, v_err_prev, self.dt)
         self.action_prev = (ae, at)
         alpha = p.alpha_rad
         terminated = abs(theta) > self.env_limit or abs(alpha + p.alpha_gust) > self.alpha_limit

@@ -8,6 +8,12 @@ block                  value (before its weight)
 ``abs_err``            −|e| (e = θ_goal − θ) [deg]
 ``quad_err``           −e² [deg²]
 ``abs_v_err``          −|e_V| (e_V = V_goal − V) [m/s]
+``v_sat@T``            −min(|e_V|, T) [m/s] (default 2): the airspeed error, bounded, so
+                       that a long speed change does not swamp the pitch terms
+``v_progress``         (|e_V| before the step − |e_V| after it) / dt [m/s²]: how fast the
+                       airspeed closes on its goal (potential-based shaping, Φ = −|e_V|,
+                       with γ = 1), a signal as immediate as the throttle's effect on the
+                       acceleration, where the error itself changes over seconds
 ``quad_v_err``         −e_V² [(m/s)²]
 ``quad_q``             −q² [(deg/s)²]
 ``inside@T``           1 while |e| < T deg (default 0.1)
@@ -32,8 +38,8 @@ from rlpilot.rl.reward import parse_terms
 Number = Any
 DEG = 57.29577951308232
 BLOCKS = ("abs_err", "quad_err", "abs_v_err", "quad_v_err", "quad_q", "inside", "v_inside",
-          "action_sq", "action_change", "throttle_change")
-PARAM_BLOCKS = {"inside": 0.1, "v_inside": 0.5}
+          "action_sq", "action_change", "throttle_change", "v_sat", "v_progress")
+PARAM_BLOCKS = {"inside": 0.1, "v_inside": 0.5, "v_sat": 2.0}
 
 
 @dataclass(frozen=True)
@@ -84,10 +90,12 @@ def _ind(cond: Number) -> Number:
 
 
 def long_reward(spec: LongRewardSpec, err: Number, v_err: Number, q: Number, action: tuple,
-                action_prev: tuple, throttle_cmd: Number, throttle_prev: Number) -> Number:
+                action_prev: tuple, throttle_cmd: Number, throttle_prev: Number,
+                v_err_prev: Number = 0.0, dt: float = 0.02) -> Number:
     """The reward of one step: ``err`` [rad], ``v_err`` [m/s], ``q`` [rad/s] after the step,
     the two raw actions (elevator, throttle) of this and the previous step, the throttle
-    commands of this and the previous step."""
+    commands of this and the previous step, ``v_err_prev`` the airspeed error before the
+    step (against the same goal) and ``dt`` the step [s]."""
     e = err * DEG
     total: Number = 0.0
     for block, w, p in spec.terms:
@@ -110,6 +118,10 @@ def long_reward(spec: LongRewardSpec, err: Number, v_err: Number, q: Number, act
             v = -(action[0] * action[0] + action[1] * action[1])
         elif block == "action_change":
             v = -(_abs(action[0] - action_prev[0]) + _abs(action[1] - action_prev[1]))
+        elif block == "v_sat":
+            v = -np.minimum(_abs(v_err), p) if isinstance(v_err, np.ndarray) else -min(abs(v_err), p)
+        elif block == "v_progress":
+            v = (_abs(v_err_prev) - _abs(v_err)) / dt
         else:  # throttle_change
             v = -_abs(throttle_cmd - throttle_prev)
         total = total + w * v
@@ -125,7 +137,8 @@ def long_reward_codes(spec: LongRewardSpec) -> tuple[tuple[int, float, float | N
 
 
 def long_reward_float(codes: tuple, err: float, v_err: float, q: float, a_e: float, a_t: float,
-                      prev_e: float, prev_t: float, throttle_cmd: float, throttle_prev: float) -> float:
+                      prev_e: float, prev_t: float, throttle_cmd: float, throttle_prev: float,
+                      v_err_prev: float = 0.0, dt: float = 0.02) -> float:
     """:func:`long_reward` for one env (Python floats), the same arithmetic in the same order:
     ``codes`` from :func:`long_reward_codes`, the actions as four floats."""
     e = err * DEG
@@ -150,7 +163,11 @@ def long_reward_float(codes: tuple, err: float, v_err: float, q: float, a_e: flo
             v = -(a_e * a_e + a_t * a_t)
         elif code == 8:
             v = -(abs(a_e - prev_e) + abs(a_t - prev_t))
-        else:
+        elif code == 9:
             v = -abs(throttle_cmd - throttle_prev)
+        elif code == 10:
+            v = -min(abs(v_err), p)
+        else:
+            v = (abs(v_err_prev) - abs(v_err)) / dt
         total = total + w * v
     return total

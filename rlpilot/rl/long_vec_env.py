@@ -91,13 +91,14 @@ class LongVecEnv(BatchedVecEnv):
         ae, at = a[:, 0].copy(), a[:, 1].copy()
         pl = self.plant
         thr_prev = self.thr_cmd
+        v_err_prev = self.v_goal - pl.airspeed_m_s
         self.cmd = cmd = self.action_spec.to_command(ae, self.cmd, self.limits)
         self.thr_cmd = thr = self.action_spec.to_throttle(at, thr_prev, self.throttle_limits)
         pl.step(cmd, thr)
         self.steps += 1
         err = self.goal - pl.theta
         r = long_reward(self.reward_spec, err, self.v_goal - pl.airspeed_m_s, pl.q, (ae, at),
-                        self.action_prev, thr, thr_prev)
+                        self.action_prev, thr, thr_prev, v_err_prev, self.dt)
         r = np.broadcast_to(np.asarray(r, dtype=np.float64), (self.num_envs,)).copy()
         self.action_prev = (ae, at)
         terminated = (np.abs(pl.theta) > self.env_limit) | (np.abs(pl.alpha_rad + pl.alpha_gust) > self.alpha_limit)
