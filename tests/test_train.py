@@ -72,6 +72,27 @@ def test_resume_continues_from_the_checkpoint(tmp_path):
     assert (tmp_path / "run" / "progress.csv").is_file()
 
 
+def test_resume_takes_the_configs_learning_rate_and_noise_over_the_checkpoints(tmp_path):
+    """``--resume --hyperparams FILE`` goes on with the file's lr and noise (a fine-tuning phase)."""
+    from rlpilot.rl.vec_env import PitchVecEnv
+
+    cfg = tiny("ddpg")
+    train(cfg, tmp_path / "a.pt", tmp_path / "run", progress_bar=False)
+    env = PitchVecEnv(cfg.n_envs, cfg.task)
+    same = load_model(cfg, tmp_path / "run" / "checkpoint.zip", env)
+    assert same.lr_schedule(1.0) == pytest.approx(cfg.learning_rate)
+    np.testing.assert_allclose(same.action_noise._sigma, cfg.action_noise)
+    fine = dataclasses.replace(cfg, learning_rate=1e-4, action_noise=0.05, timesteps=480)
+    model = load_model(fine, tmp_path / "run" / "checkpoint.zip", env)
+    assert model.lr_schedule(1.0) == pytest.approx(1e-4) and model.lr_schedule(0.0) == pytest.approx(1e-4)
+    np.testing.assert_allclose(model.action_noise._sigma, 0.05)
+    rep = train(fine, tmp_path / "a.pt", tmp_path / "run", resume=True, progress_bar=False)
+    assert rep["timesteps"] >= 480
+    after = load_model(fine, tmp_path / "run" / "checkpoint.zip", env)
+    for opt in (after.actor.optimizer, after.critic.optimizer):
+        assert opt.param_groups[0]["lr"] == pytest.approx(1e-4)
+
+
 def test_seed_preset_is_the_thesis_agent():
     cfg = get_train_config("seed", "ddpg")
     assert cfg.gamma == 0.99 and cfg.buffer_size == 1_000_000 and cfg.learning_rate == 1e-4

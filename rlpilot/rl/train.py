@@ -77,7 +77,15 @@ def load_model(cfg: TrainConfig, path: Path, env: Any) -> Any:
     from rlpilot.rl.caps import CapsDDPG, CapsSAC, CapsTD3
 
     cls = {"ddpg": CapsDDPG, "td3": CapsTD3, "sac": CapsSAC, "ppo": PPO, "a2c": A2C}[cfg.algo]
-    model = cls.load(path, env=env, device="cpu")
+    # the config's learning rate and exploration noise win over the checkpoint's, so that a
+    # run can go on with other values (``--resume --hyperparams FILE``, a fine-tuning phase)
+    custom: dict[str, Any] = {"learning_rate": lr_schedule(cfg)}
+    if cfg.algo in ("ddpg", "td3"):
+        from stable_baselines3.common.noise import NormalActionNoise
+
+        n_act = env.action_space.shape[0]
+        custom["action_noise"] = NormalActionNoise(np.zeros(n_act), cfg.action_noise * np.ones(n_act))
+    model = cls.load(path, env=env, device="cpu", custom_objects=custom)
     if hasattr(model, "configure_caps"):
         model.configure_caps(cfg.caps_lambda_t, cfg.caps_lambda_s, cfg.caps_sigma_s)
     return model
