@@ -51,7 +51,12 @@ def trained(tmp_path_factory):
 
 def test_the_preset_is_data_and_the_pitch_presets_are_untouched():
     cfg = get_long_train_config("default", "ddpg")
-    assert cfg.task == "train" and cfg.caps_lambda_t == cfg.caps_lambda_s == 0.5
+    assert cfg.task == "train" and cfg.caps_lambda_t == cfg.caps_lambda_s == 0.5 and cfg.gamma == 0.98
+    from rlpilot.rl.long_reward import LONG_REWARD_PRESETS
+    from rlpilot.rl.long_task import get_long_task
+
+    blocks = {b for b, _, _ in LONG_REWARD_PRESETS[get_long_task(cfg.task).reward].terms}
+    assert {"v_sat", "v_progress", "inside", "v_inside"} <= blocks and "abs_v_err" not in blocks
     pitch = TRAIN_PRESETS[("default", "ddpg")]
     assert pitch.task == "default" and pitch.timesteps == 200_000 and pitch.eval_every == 1_000
     assert set(LONG_TRAIN_PRESETS) == {("default", a) for a in ("ddpg", "td3", "sac", "ppo", "a2c")}

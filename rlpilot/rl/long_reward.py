@@ -60,11 +60,17 @@ LONG_REWARD_PRESETS: dict[str, LongRewardSpec] = {
     "default": LongRewardSpec.parse(
         "abs_err:0.25,abs_v_err:0.1,quad_q:0.0005,action_sq:0.05,action_change:0.2,"
         "inside@0.1:0.3,v_inside@0.5:0.3"),
-    # training (rl/train_long.py, the longitudinal preset): the default with the airspeed
-    # error weighed 0.2 (not 0.1: 1 m/s about as bad as 1 deg), plus the pitch default's
-    # second precision bonus (0.02 deg) and a tighter airspeed one (0.1 m/s), for the policy
-    # bar's SSE (0.05 deg, 0.2 m/s).
+    # training (rl/train_long.py, the longitudinal preset, "v5" in docs/training.md): the
+    # pitch default's blocks and precision bonuses (0.1 and 0.02 deg) as they are; for the
+    # airspeed, its error bounded at 2 m/s (a long speed change no longer swamps the pitch
+    # terms and the critic's scale) plus the rate at which it closes on the goal (shaping
+    # whose signal is as immediate as the throttle's effect on the acceleration), and the
+    # precision bonuses 0.5 and 0.1 m/s for the policy bar's 0.2 m/s SSE.
     "train": LongRewardSpec.parse(
+        "abs_err:0.25,quad_q:0.0005,action_sq:0.05,action_change:0.2,inside@0.1:0.3,inside@0.02:0.3,"
+        "v_sat@2:0.1,v_progress:0.2,v_inside@0.5:0.3,v_inside@0.1:0.3"),
+    # the previous training reward ("v2"): the airspeed error unbounded and weighed 0.2.
+    "train_v2": LongRewardSpec.parse(
         "abs_err:0.25,abs_v_err:0.2,quad_q:0.0005,action_sq:0.05,action_change:0.2,"
         "inside@0.1:0.3,inside@0.02:0.3,v_inside@0.5:0.3,v_inside@0.1:0.3"),
     # quadratic errors only (an ablation).

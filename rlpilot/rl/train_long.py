@@ -25,10 +25,11 @@ from rlpilot.rl.train_config import ALGOS, TrainConfig
 LONG_MODEL = "longitudinal"
 LONG_PRESETS = ("default",)
 
-# γ 0.99, not the pitch default's 0.98: a horizon of 2 s rather than 1 s for the airspeed
-# loop, whose time constant is many seconds (with 0.98, seed 0 had not learned which way the
-# throttle moves the airspeed by 180k steps: docs/training.md, "Runs").
-_LONG_OFF = dict(task="train", gamma=0.99, timesteps=450_000, eval_every=5_000, ema_steps=5_000,
+# γ 0.98, the pitch default's. (With the airspeed error alone in the reward, 0.98 had not
+# learned which way the throttle moves the airspeed by 180k steps and 0.99 was used; the
+# training reward's v_progress term makes that signal immediate, and 0.99 was no better
+# with it: docs/training.md, "Runs".)
+_LONG_OFF = dict(task="train", gamma=0.98, timesteps=450_000, eval_every=5_000, ema_steps=5_000,
                  caps_lambda_t=0.5, caps_lambda_s=0.5)
 
 LONG_TRAIN_PRESETS: dict[tuple[str, str], TrainConfig] = {

@@ -37,7 +37,7 @@ rlpilot/Longitudinal-v0:
   n_envs: 8
   seed: 0
   learning_rate: 0.001
-  gamma: 0.99
+  gamma: 0.98
   batch_size: 256
   buffer_size: 300000
   learning_starts: 2000
