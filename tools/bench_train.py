@@ -1,7 +1,7 @@
 """Training throughput of every algorithm, and the default preset's time to the quality bar.
 
     python tools/bench_train.py [--model pitch|longitudinal] [--steps N] [--to-bar
-        [--hyperparams FILE ...] [--max-steps N]] [--json]
+        [--hyperparams FILE ...] [--max-steps N]] [--throughput FILE ...] [--json]
 
 For each algorithm it runs the ``default`` preset for ``--steps`` environment steps after
 learning has started and reports env-steps/s (the learner, not the environment, is the
@@ -11,7 +11,8 @@ comes from the shipped policy's metadata (``policies/ddpg.pt``: the training wal
 at the checkpoint that met the bar). ``--hyperparams FILE ...`` (with ``--to-bar``) trains
 each file's DDPG preset (an rl-zoo3 file, e.g. ``rlpilot tune``'s ``best.yml``) to the bar
 too, one after the other in the same run, beside the default preset; ``--max-steps`` caps
-every such run (default: each preset's own budget). Peer in the same run: the raw batched environment's
+every such run (default: each preset's own budget). ``--throughput FILE ...`` measures
+the training env-steps/s of each file's DDPG preset beside the default's. Peer in the same run: the raw batched environment's
 steps/s, so the table shows how much of the budget is learning. ``--model longitudinal``
 does the same on ``rlpilot/Longitudinal-v0`` (its presets, rl/train_long.py; the bar of
 issue 12; ``policies/ddpg_longitudinal.pt``).
@@ -52,12 +53,18 @@ def _env(model: str, n_envs: int, task: str):
     return PitchVecEnv(n_envs, task, seed=0)
 
 
-def steps_per_s(algo: str, steps: int, model: str = "pitch") -> float:
+def steps_per_s(algo: str, steps: int, model: str = "pitch", hyperparams: str | None = None) -> float:
+    """Env-steps/s of training ``algo``'s default preset (or ``hyperparams``' preset)."""
     from stable_baselines3.common.logger import Logger
 
     from rlpilot.rl.train import make_model
 
-    cfg = _config(model, algo)
+    if hyperparams:
+        from rlpilot.rl.hyperparams import resolve_train_config
+
+        cfg = resolve_train_config(model, None, algo, hyperparams)
+    else:
+        cfg = _config(model, algo)
     env = _env(model, cfg.n_envs, cfg.task)
     cfg = dataclasses.replace(cfg, learning_starts=min(cfg.learning_starts, 500))
     model = make_model(cfg, env)
@@ -122,6 +129,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--hyperparams", nargs="+", default=[], metavar="FILE",
                     help="with --to-bar: also train these presets (rl-zoo3 files) to the bar, beside the default")
     ap.add_argument("--max-steps", type=int, default=None, help="with --to-bar: cap every run at N steps")
+    ap.add_argument("--throughput", nargs="+", default=[], metavar="FILE",
+                    help="also measure the training env-steps/s of these presets' DDPG (rl-zoo3 files)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     if args.hyperparams and not args.to_bar:
@@ -130,6 +139,7 @@ def main(argv: list[str] | None = None) -> int:
 
     torch.set_num_threads(1)
     rates = {a: steps_per_s(a, args.steps, args.model) for a in args.algos.split(",")}
+    thr = {f: steps_per_s("ddpg", args.steps, args.model, f) for f in args.throughput}
     raw = env_steps_per_s(model=args.model)
     mins, src = minutes_to_bar(args.to_bar, args.model, args.seed, args.max_steps)
     others = {f: train_to_bar(args.model, args.seed, f, args.max_steps) for f in args.hyperparams}
@@ -138,6 +148,7 @@ def main(argv: list[str] | None = None) -> int:
 
     rows = [(f"{what}batched env alone (8 envs, peer)", f"{raw:.0f}")]
     rows += [(f"{what}train {a} (default preset)", f"{r:.0f}") for a, r in rates.items()]
+    rows += [(f"{what}train ddpg ({f})", f"{r:.0f}") for f, r in thr.items()]
     print(render(["what", "env-steps/s"], rows, align=["left", "right"]))
     print(f"minutes to the {'policy bar of issue 12' if what else 'quality bar'} ({what}default DDPG): "
           f"{'not met' if mins is None else f'{mins:.1f}'} ({src})")
@@ -148,6 +159,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         print(json.dumps({"model": args.model, "steps_per_s": {a: round(r, 1) for a, r in rates.items()},
                           "env_steps_per_s": round(raw, 1),
+                          "throughput": {f: round(r, 1) for f, r in thr.items()},
                           "minutes_to_bar": None if mins is None else round(mins, 2),
                           "minutes_to_bar_source": src,
                           "presets_to_bar": {f: {k: (round(v, 2) if isinstance(v, float) else v) for k, v in r.items()}
