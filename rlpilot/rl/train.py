@@ -23,6 +23,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from rlpilot.rl.sb3_models import load_model, lr_schedule, make_model
 from rlpilot.rl.task import TaskConfig
 from rlpilot.rl.train_config import ALGOS, PRESETS, TRAIN_PRESETS, TrainConfig, get_train_config
 
@@ -30,66 +31,6 @@ log = logging.getLogger(__name__)
 
 __all__ = ["ALGOS", "PRESETS", "TRAIN_PRESETS", "TrainConfig", "configure_parser", "evaluate_model",
            "get_train_config", "load_model", "lr_schedule", "main", "make_model", "train"]
-
-# -- model construction --------------------------------------------------------------------
-
-def lr_schedule(cfg: TrainConfig):
-    """SB3 schedule (progress_remaining 1 → 0): linear from lr to lr × lr_final_fraction."""
-    lr, f = cfg.learning_rate, cfg.lr_final_fraction
-    if f == 1.0:
-        return lr
-    return lambda progress_remaining: lr * (f + (1.0 - f) * progress_remaining)
-
-
-def make_model(cfg: TrainConfig, env: Any, verbose: int = 0) -> Any:
-    """The SB3 model for ``cfg`` on ``env`` (a VecEnv)."""
-    from stable_baselines3 import A2C, PPO
-    from stable_baselines3.common.noise import NormalActionNoise
-
-    from rlpilot.rl.caps import CapsDDPG, CapsSAC, CapsTD3
-
-    common = dict(gamma=cfg.gamma, learning_rate=lr_schedule(cfg), seed=cfg.seed,
-                  verbose=verbose, device="cpu")
-    if cfg.algo in ("ddpg", "td3", "sac"):
-        off = dict(buffer_size=cfg.buffer_size, learning_starts=cfg.learning_starts,
-                   batch_size=cfg.batch_size, tau=cfg.tau, train_freq=cfg.train_freq,
-                   gradient_steps=cfg.gradient_steps,
-                   policy_kwargs=dict(net_arch=dict(pi=list(cfg.actor_net), qf=list(cfg.critic_net))))
-        if cfg.algo == "sac":
-            model = CapsSAC("MlpPolicy", env, **common, **off)
-        else:
-            n_act = env.action_space.shape[0]  # 1 (pitch) or 2 (longitudinal)
-            noise = NormalActionNoise(np.zeros(n_act), cfg.action_noise * np.ones(n_act))
-            cls = CapsDDPG if cfg.algo == "ddpg" else CapsTD3
-            model = cls("MlpPolicy", env, action_noise=noise, **common, **off)
-        model.configure_caps(cfg.caps_lambda_t, cfg.caps_lambda_s, cfg.caps_sigma_s)
-        return model
-    pk = dict(net_arch=dict(pi=list(cfg.actor_net), vf=list(cfg.critic_net)))
-    if cfg.algo == "ppo":
-        return PPO("MlpPolicy", env, n_steps=cfg.n_steps, batch_size=cfg.batch_size,
-                   ent_coef=cfg.ent_coef, policy_kwargs=pk, **common)
-    return A2C("MlpPolicy", env, n_steps=cfg.n_steps, ent_coef=cfg.ent_coef, policy_kwargs=pk, **common)
-
-
-def load_model(cfg: TrainConfig, path: Path, env: Any) -> Any:
-    from stable_baselines3 import A2C, PPO
-
-    from rlpilot.rl.caps import CapsDDPG, CapsSAC, CapsTD3
-
-    cls = {"ddpg": CapsDDPG, "td3": CapsTD3, "sac": CapsSAC, "ppo": PPO, "a2c": A2C}[cfg.algo]
-    # the config's learning rate and exploration noise win over the checkpoint's, so that a
-    # run can go on with other values (``--resume --hyperparams FILE``, a fine-tuning phase)
-    custom: dict[str, Any] = {"learning_rate": lr_schedule(cfg)}
-    if cfg.algo in ("ddpg", "td3"):
-        from stable_baselines3.common.noise import NormalActionNoise
-
-        n_act = env.action_space.shape[0]
-        custom["action_noise"] = NormalActionNoise(np.zeros(n_act), cfg.action_noise * np.ones(n_act))
-    model = cls.load(path, env=env, device="cpu", custom_objects=custom)
-    if hasattr(model, "configure_caps"):
-        model.configure_caps(cfg.caps_lambda_t, cfg.caps_lambda_s, cfg.caps_sigma_s)
-    return model
-
 
 # -- evaluation during training --------------------------------------------------------------
 
