@@ -4,6 +4,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -55,6 +56,8 @@ def make_model(cfg: TrainConfig, env: Any, verbose: int = 0) -> Any:
 
 
 def load_model(cfg: TrainConfig, path: Path, env: Any) -> Any:
+    """The SB3 model saved at ``path`` (a run's checkpoint.zip) on ``env`` (None: for
+    prediction only), with ``cfg``'s CAPS weights, learning rate and (given an env) noise."""
     from stable_baselines3 import A2C, PPO
 
     from rlpilot.rl.caps import CapsDDPG, CapsSAC, CapsTD3
