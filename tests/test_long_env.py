@@ -160,7 +160,8 @@ def test_the_float_paths_of_reward_and_observer_equal_the_batch_paths():
     rng = np.random.default_rng(4)
     specs = list(LONG_REWARD_PRESETS.values()) + [
         __import__("rlpilot.rl.long_reward", fromlist=["x"]).LongRewardSpec.parse("throttle_change:2,quad_v_err:1"),
-        __import__("rlpilot.rl.long_reward", fromlist=["x"]).LongRewardSpec.parse("v_sat@1.5:0.3,v_progress:0.2")]
+        __import__("rlpilot.rl.long_reward", fromlist=["x"]).LongRewardSpec.parse("v_sat@1.5:0.3,v_progress:0.2"),
+        __import__("rlpilot.rl.long_reward", fromlist=["x"]).LongRewardSpec.parse("away_rate:0.7,abs_err:1")]
     for spec in specs:
         codes = long_reward_codes(spec)
         for _ in range(200):
@@ -203,6 +204,28 @@ def test_airspeed_progress_rewards_closing_on_the_goal_and_the_bounded_error_sat
         env.reset(seed=0, options={"theta_goal_deg": 0.0, "v_goal_m_s": 55.0, "v0_m_s": 48.0, "gamma0_deg": 0.0})
         totals.append(sum(env.step(np.array([0.0, a_t], dtype=np.float32))[1] for _ in range(100)))
     assert totals[0] > 0.5 > -0.5 > totals[1]
+
+
+def test_the_rate_away_from_the_pitch_goal_is_penalised_and_closing_on_it_is_not():
+    from rlpilot.rl.long_reward import LongRewardSpec, long_reward, long_reward_codes, long_reward_float
+
+    away = LongRewardSpec.parse("away_rate:1")
+    args = (0.0, (0.0, 0.0), (0.0, 0.0), 0.5, 0.5)
+    d = math.radians
+    # below the goal (e > 0): climbing closes on it (free), descending moves away (its rate)
+    assert long_reward(away, d(0.5), 0.0, d(2.0), *args) == 0.0
+    assert long_reward(away, d(0.5), 0.0, d(-2.0), *args) == pytest.approx(-2.0)
+    # past it (an overshoot of 0.01 deg): still climbing costs the rate, however small the error
+    assert long_reward(away, d(-0.01), 0.0, d(0.3), *args) == pytest.approx(-0.3)
+    assert long_reward(away, d(-0.01), 0.0, d(-0.3), *args) == 0.0
+    assert long_reward(away, 0.0, 0.0, d(5.0), *args) == 0.0  # on the goal
+    e = np.array([d(0.5), d(0.5), d(-0.01), 0.0])
+    q = np.array([d(2.0), d(-2.0), d(0.3), d(5.0)])
+    z = np.zeros(4)
+    np.testing.assert_allclose(long_reward(away, e, z, q, (z, z), (z, z), z + 0.5, z + 0.5), [0, -2, -0.3, 0])
+    codes = long_reward_codes(away)
+    assert [long_reward_float(codes, float(a), 0.0, float(b), 0, 0, 0, 0, 0.5, 0.5) for a, b in zip(e, q)] == \
+        pytest.approx([0, -2, -0.3, 0])
 
 
 def test_holdable_start_takes_for_each_aircraft_the_first_start_its_engine_can_trim():

@@ -45,7 +45,7 @@ from rlpilot.sim.actuator import IDEAL_RATE_LIMIT_DEG_S, is_ideal_rate
 FORMAT = "rlpilot-policy"
 VERSION = 1
 __all__ = ["ACTIVATIONS", "OUTPUTS", "Policy", "PolicyController", "PolicyFileError", "load_policy",
-           "content_hash", "save_policy", "shipped_policy", "shipped_policies"]
+           "content_hash", "save_policy", "shipped_long_policy", "shipped_policy", "shipped_policies"]
 
 
 class PolicyFileError(ValueError):
@@ -261,6 +261,16 @@ def shipped_policy(name: str = "ddpg.pt") -> Path:
     if name not in names:
         raise PolicyFileError(f"expected a shipped policy in {', '.join(names)}, got {name!r:.60}")
     return Path(str(resources.files("rlpilot") / "data" / "policies" / name))
+
+
+#: The shipped longitudinal policy's file name (``rlpilot autopilot/demo --model longitudinal``).
+LONG_POLICY_NAME = "ddpg_longitudinal.pt"
+
+
+def shipped_long_policy() -> Path | None:
+    """The shipped longitudinal policy (:data:`LONG_POLICY_NAME`), None where this
+    installation has none (the longitudinal LQR flies instead, with a note)."""
+    return shipped_policy(LONG_POLICY_NAME) if LONG_POLICY_NAME in shipped_policies() else None
 
 
 class PolicyController:

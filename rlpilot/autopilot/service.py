@@ -31,7 +31,8 @@ from rlpilot.autopilot.long_policy import long_obs_spec
 from rlpilot.autopilot.long_service import LONG_TRACE_COLUMNS, long_setup, policy_model
 from rlpilot.autopilot.modes import NAMES, ModeManager
 from rlpilot.autopilot.params import Params, ParamSpec
-from rlpilot.autopilot.policy_file import PolicyController, PolicyFileError, load_policy, shipped_policy
+from rlpilot.autopilot.policy_file import (PolicyController, PolicyFileError, load_policy, shipped_long_policy,
+                                           shipped_policy)
 from rlpilot.errors import CliError
 from rlpilot.link.endpoint import UdpEndpoint, parse_url
 from rlpilot.link.messages import LinkError
@@ -242,8 +243,10 @@ def main(args: argparse.Namespace) -> int:
     policy_path = None if args.controller else (Path(args.policy) if args.policy else None)
     model = args.model or (policy_model(policy_path) if policy_path is not None else "pitch")
     if model == "longitudinal" and not args.controller and policy_path is None:
-        raise CliError("expected --policy PATH (a longitudinal policy) or --controller lqr|pid with --model "
-                       "longitudinal, got neither (the shipped ddpg.pt flies pure pitch)")
+        policy_path = shipped_long_policy()
+        if policy_path is None:
+            raise CliError("expected --policy PATH (a longitudinal policy) or --controller lqr|pid with --model "
+                           "longitudinal, got neither (this installation ships no ddpg_longitudinal.pt)")
     envelope = (lambda: (math.radians(params["PTCH_LIM_MIN_DEG"]), math.radians(params["PTCH_LIM_MAX_DEG"])))
     frames = setup = None
     if model == "longitudinal":

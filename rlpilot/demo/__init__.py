@@ -78,6 +78,11 @@ def default_policy_path() -> Path | None:
 
 def _what_flies(args) -> tuple[list[str], str]:
     if getattr(args, "model", "pitch") == "longitudinal" and not (args.controller or args.policy):
+        from rlpilot.autopilot.policy_file import shipped_long_policy
+
+        long_policy = shipped_long_policy()
+        if long_policy is not None:
+            return ["--policy", str(long_policy)], f"policy {long_policy.name}"
         print("note: no longitudinal policy is shipped yet: flying the longitudinal LQR", flush=True)
         return ["--controller", "lqr"], "lqr (longitudinal)"
     default_policy = default_policy_path()

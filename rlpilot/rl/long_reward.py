@@ -16,6 +16,10 @@ block                  value (before its weight)
                        acceleration, where the error itself changes over seconds
 ``quad_v_err``         −e_V² [(m/s)²]
 ``quad_q``             −q² [(deg/s)²]
+``away_rate``          −max(0, −sign(e)·q) [deg/s]: the pitch rate away from the goal
+                       (0 while θ closes on it): an overshoot costs from its first
+                       degree-fraction on, however small the step (a function of the
+                       observed e and q, so the critic can know it)
 ``inside@T``           1 while |e| < T deg (default 0.1)
 ``v_inside@T``         1 while |e_V| < T m/s (default 0.5)
 ``action_sq``          −(a_e² + a_t²): both raw actions
@@ -38,7 +42,7 @@ from rlpilot.rl.reward import parse_terms
 Number = Any
 DEG = 57.29577951308232
 BLOCKS = ("abs_err", "quad_err", "abs_v_err", "quad_v_err", "quad_q", "inside", "v_inside",
-          "action_sq", "action_change", "throttle_change", "v_sat", "v_progress")
+          "action_sq", "action_change", "throttle_change", "v_sat", "v_progress", "away_rate")
 PARAM_BLOCKS = {"inside": 0.1, "v_inside": 0.5, "v_sat": 2.0}
 
 
@@ -69,6 +73,13 @@ LONG_REWARD_PRESETS: dict[str, LongRewardSpec] = {
     "train": LongRewardSpec.parse(
         "abs_err:0.25,quad_q:0.0005,action_sq:0.05,action_change:0.2,inside@0.1:0.3,inside@0.02:0.3,"
         "v_sat@2:0.1,v_progress:0.2,v_inside@0.5:0.3,v_inside@0.1:0.3"),
+    # v5 with the pitch rate away from the goal penalised ("v6", docs/training.md, "Runs"):
+    # v5's policies came within a hair of the bar but for the overshoot of the smallest
+    # steps (0.014 deg on the 0.28 deg step from trim to level), which the 0.02 deg bonus
+    # does not see.
+    "train_v6": LongRewardSpec.parse(
+        "abs_err:0.25,quad_q:0.0005,action_sq:0.05,action_change:0.2,inside@0.1:0.3,inside@0.02:0.3,"
+        "v_sat@2:0.1,v_progress:0.2,v_inside@0.5:0.3,v_inside@0.1:0.3,away_rate:0.3"),
     # the previous training reward ("v2"): the airspeed error unbounded and weighed 0.2.
     "train_v2": LongRewardSpec.parse(
         "abs_err:0.25,abs_v_err:0.2,quad_q:0.0005,action_sq:0.05,action_change:0.2,"
@@ -128,6 +139,10 @@ def long_reward(spec: LongRewardSpec, err: Number, v_err: Number, q: Number, act
             v = -np.minimum(_abs(v_err), p) if isinstance(v_err, np.ndarray) else -min(abs(v_err), p)
         elif block == "v_progress":
             v = (_abs(v_err_prev) - _abs(v_err)) / dt
+        elif block == "away_rate":
+            qd = q * DEG
+            v = -np.maximum(0.0, -np.sign(e) * qd) if isinstance(e, np.ndarray) else \
+                -max(0.0, -(qd if e > 0 else (-qd if e < 0 else 0.0)))
         else:  # throttle_change
             v = -_abs(throttle_cmd - throttle_prev)
         total = total + w * v
@@ -173,7 +188,10 @@ def long_reward_float(codes: tuple, err: float, v_err: float, q: float, a_e: flo
             v = -abs(throttle_cmd - throttle_prev)
         elif code == 10:
             v = -min(abs(v_err), p)
-        else:
+        elif code == 11:
             v = (abs(v_err_prev) - abs(v_err)) / dt
+        else:
+            qd = q * DEG
+            v = -max(0.0, -(qd if e > 0 else (-qd if e < 0 else 0.0)))
         total = total + w * v
     return total
