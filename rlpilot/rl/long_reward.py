@@ -73,13 +73,13 @@ LONG_REWARD_PRESETS: dict[str, LongRewardSpec] = {
     "train": LongRewardSpec.parse(
         "abs_err:0.25,quad_q:0.0005,action_sq:0.05,action_change:0.2,inside@0.1:0.3,inside@0.02:0.3,"
         "v_sat@2:0.1,v_progress:0.2,v_inside@0.5:0.3,v_inside@0.1:0.3"),
-    # v5 with the pitch rate away from the goal penalised ("v6", docs/training.md, "Runs"):
-    # v5's policies came within a hair of the bar but for the overshoot of the smallest
-    # steps (0.014 deg on the 0.28 deg step from trim to level), which the 0.02 deg bonus
-    # does not see.
-    "train_v6": LongRewardSpec.parse(
+    # v5 with a third precision bonus, 0.01 deg ("v7", docs/training.md, "Runs"): v5's
+    # policies came within a hair of the bar but for the overshoot of the smallest step
+    # (0.014 deg on the 0.28 deg step from trim to level), which the 0.02 deg bonus does not
+    # see: inside it, getting there first pays and going past costs nothing.
+    "train_v7": LongRewardSpec.parse(
         "abs_err:0.25,quad_q:0.0005,action_sq:0.05,action_change:0.2,inside@0.1:0.3,inside@0.02:0.3,"
-        "v_sat@2:0.1,v_progress:0.2,v_inside@0.5:0.3,v_inside@0.1:0.3,away_rate:0.3"),
+        "inside@0.01:0.3,v_sat@2:0.1,v_progress:0.2,v_inside@0.5:0.3,v_inside@0.1:0.3"),
     # the previous training reward ("v2"): the airspeed error unbounded and weighed 0.2.
     "train_v2": LongRewardSpec.parse(
         "abs_err:0.25,abs_v_err:0.2,quad_q:0.0005,action_sq:0.05,action_change:0.2,"
