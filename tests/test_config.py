@@ -154,8 +154,8 @@ def test_the_wheel_carries_the_aircraft_file_and_the_shipped_policies(tmp_path):
                    check=True, capture_output=True, text=True)
     (wheel,) = (tmp_path / "dist").glob("rlpilot-*.whl")
     names = set(zipfile.ZipFile(wheel).namelist())
-    for member in ("rlpilot/data/aircraft.toml", "rlpilot/data/policies/ddpg.pt",
-                   "rlpilot/data/policies/ddpg_seed.pt", "rlpilot/autopilot/torch_archive.py"):
+    for member in ("rlpilot/data/aircraft.toml", "rlpilot/data/policies/ddpg.pt", "rlpilot/data/policies/ddpg_seed.pt",
+                   "rlpilot/data/policies/ddpg_longitudinal.pt", "rlpilot/autopilot/torch_archive.py"):
         assert member in names, member
     assert any(n.endswith(".dist-info/licenses/LICENSE") for n in names)
     with zipfile.ZipFile(wheel) as z:

@@ -63,6 +63,46 @@ def test_lqr_flies_a_pitch_step_then_a_speed_step_over_mavlink(procs, gs, tmp_pa
     assert np.all((at["throttle_cmd"] >= 0) & (at["throttle_cmd"] <= 1))
 
 
+def test_the_shipped_policy_flies_set_pitch_and_set_speed_over_mavlink(procs, gs, tmp_path):
+    """`rlpilot autopilot --model longitudinal` flies the shipped ddpg_longitudinal.pt by
+    default; targets come from the `set-pitch` and `set-speed` commands (separate
+    processes); the pitch step meets the pitch bar at constant airspeed, the speed step
+    settles within 1.3 x the saturated-throttle bound with pitch held."""
+    from rlpilot.evaluate.metrics import step_metrics
+    from rlpilot.sim.longitudinal import speed_change_time_s
+
+    cli_port = free_port()
+    ap, port = start_autopilot(procs, gs, *LONG, "--gcs", gcs_url(gs), "--gcs", f"udpout:127.0.0.1:{cli_port}",
+                               "--trace", str(tmp_path / "ap.npz"))
+    hb_log = ap.log.read_text()
+    assert "ddpg_longitudinal.pt" in hb_log, hb_log[-1000:]
+    cli = ("--gcs", f"udpin:127.0.0.1:{cli_port}", "--timeout-s", "5")
+    out = _cli("set-pitch", "2", *cli)
+    assert out.returncode == 0, out.stderr
+    s = sitl(procs, "sitl", port, *LONG, "--speedup", "4", "--duration", "40", tmp=tmp_path)
+    wait_for(gs, lambda m: type(m) is Attitude and m.time_boot_ms >= 10000, 40, "10 s flown")
+    out = _cli("set-speed", "54", *cli)
+    assert out.returncode == 0 and "airspeed target 54.00 m/s active" in out.stdout, (out.stdout, out.stderr)
+    assert finish(s, 90) == 0
+    assert procs.stop(ap) == 0
+    tr, at = read_trace(tmp_path / "sitl.npz"), read_trace(tmp_path / "ap.npz")
+    t = tr["t_s"]
+    first = t < 10.0
+    m = step_metrics(t[first], tr["theta_rad"][first], math.radians(2.0), tr["elevator_rad"][first],
+                     theta0=float(tr["theta_rad"][0]))
+    assert m.settling_time_s is not None and m.settling_time_s <= 1.5, m
+    assert m.overshoot_pct <= 5.0 and m.sse_deg <= BAR_SSE_DEG, m
+    assert np.abs(tr["airspeed_m_s"][first] - 50.0).max() <= 1.0
+    t0 = at["t_s"][np.flatnonzero(at["airspeed_goal_m_s"] == 54.0)[0]]
+    after = t >= t0
+    v = tr["airspeed_m_s"][after]
+    out_of_band = np.flatnonzero(np.abs(v - 54.0) > 0.5)
+    settle = (out_of_band[-1] + 1) * 0.02 if out_of_band.size else 0.0
+    bound = speed_change_time_s(None, 50.0, 54.0, theta_rad=math.radians(2.0))  # full throttle, pitch held
+    assert settle <= 1.3 * bound and settle < t[-1] - t0 - 1.0, (settle, bound)
+    assert np.abs(v[-50:] - 54.0).mean() <= 0.2
+    assert np.abs(np.degrees(tr["theta_rad"][after]) - 2.0).max() <= 0.5
+
 def test_set_speed_clamps_refuses_and_a_pitch_autopilot_says_unsupported(procs, gs):
     cli_port = free_port()
     ap, _ = start_autopilot(procs, gs, "--controller", "pid", *LONG, "--gcs", gcs_url(gs), "--gcs",
@@ -206,11 +246,14 @@ def test_a_longitudinal_flight_is_one_rerun_recording_with_airspeed_and_throttle
 
 
 def test_demo_flies_the_longitudinal_schedule_and_reports_pitch_and_airspeed(tmp_path):
+    """The shipped longitudinal policy flies by default, and --check holds it to both bars."""
     out = subprocess.run(RL + ["demo", "--model", "longitudinal", "--speedup", "10", "--out", str(tmp_path),
-                               "--steps", "0,3,0", "--speeds", "50,50,45", "--hold-s", "10"],
+                               "--steps", "0,3,0,2", "--speeds", "50,50,45,50", "--hold-s", "10", "--check"],
                          capture_output=True, text=True, timeout=180, env=ENV, cwd=tmp_path)
     assert out.returncode == 0, out.stderr[-2000:]
     text = out.stdout
     assert "set-speed 45 m/s -> airspeed target 45.00 m/s active" in text
     assert re.search(r"\+0\.0 ->  \+3\.0 .* ok", text) and re.search(r"50\.0 -> 45\.0 .* ok", text), text
     assert "airspeed bar: " in text and (tmp_path / "demo.png").exists()
+    assert "demo: flying policy ddpg_longitudinal.pt" in text
+    assert re.search(r"45\.0 -> 50\.0 .* ok", text) and re.search(r"\+0\.0 ->  \+2\.0 .* ok", text), text

@@ -20,7 +20,7 @@ import torch
 from rlpilot.autopilot.limits import ElevatorLimits
 from rlpilot.autopilot.observation import ObservationSpec
 from rlpilot.autopilot.policy_file import (PolicyFileError, content_hash, load_policy, save_policy,
-                                           shipped_policies, shipped_policy)
+                                           shipped_long_policy, shipped_policies, shipped_policy)
 from rlpilot.autopilot.torch_archive import MAX_MEMBERS, ArchiveError, read_torch_archive
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -144,12 +144,16 @@ def test_loading_the_shipped_policy_does_not_import_torch():
 
 
 def test_shipped_policies_are_package_data():
-    assert shipped_policies() == ["ddpg.pt", "ddpg_seed.pt"]
+    assert shipped_policies() == ["ddpg.pt", "ddpg_longitudinal.pt", "ddpg_seed.pt"]
     p = shipped_policy()
     assert p.name == "ddpg.pt" and p.is_file() and p.parent.parts[-3:] == ("rlpilot", "data", "policies")
     # the repository's policies/ paths (what users type) are the same files
     assert (ROOT / "policies" / "ddpg.pt").resolve() == p.resolve()
-    with pytest.raises(PolicyFileError, match=r"expected a shipped policy in ddpg.pt, ddpg_seed.pt, got 'nope.pt'"):
+    long_policy = shipped_long_policy()
+    assert long_policy is not None and long_policy.name == "ddpg_longitudinal.pt" and long_policy.is_file()
+    assert (ROOT / "policies" / "ddpg_longitudinal.pt").resolve() == long_policy.resolve()
+    with pytest.raises(PolicyFileError, match=r"expected a shipped policy in ddpg.pt, ddpg_longitudinal.pt, "
+                                              r"ddpg_seed.pt, got 'nope.pt'"):
         shipped_policy("nope.pt")
 
 

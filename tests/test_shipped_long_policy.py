@@ -1,0 +1,42 @@
+"""The shipped longitudinal policy (``ddpg_longitudinal.pt``, package data) flies the
+longitudinal policy bar on the nominal scenario (rlpilot.evaluate.long_quality.check_long),
+and what the README reports for it off-nominal, deterministically."""
+
+from rlpilot.autopilot.long_policy import LongPolicyController, load_long_policy
+from rlpilot.autopilot.policy_file import LONG_POLICY_NAME, shipped_long_policy, shipped_policy
+from rlpilot.evaluate.long_quality import (check_long, envelope_exits, long_off_nominal_failures)
+from rlpilot.evaluate.long_runner import run_long_scenario
+
+POLICY = shipped_policy(LONG_POLICY_NAME)
+#: What the README reports for the shipped policy off-nominal: cases outside the
+#: off-nominal bar per scenario (of 20 and 5; the LQR misses 12 and 5).
+OFF_NOMINAL_MISSES = {"perturbed": 9, "gusty": 0}
+
+
+def _ctl():
+    return LongPolicyController(load_long_policy(POLICY))
+
+
+def test_the_shipped_longitudinal_policy_is_a_default_preset_ddpg_trained_by_the_cli():
+    pol = load_long_policy(POLICY)
+    assert shipped_long_policy() == POLICY
+    assert pol.meta["model"] == "longitudinal" and pol.meta["algo"] == "ddpg" and pol.meta["preset"] == "default"
+    assert pol.meta["command"].startswith("rlpilot train --model longitudinal")
+    assert pol.meta["observation"]["layout"] == "long_default"
+    assert pol.meta["bar_met_at"]["timesteps"] == pol.meta["timesteps"] == 395_000
+
+
+def test_the_shipped_longitudinal_policy_meets_the_nominal_bar():
+    c = check_long(run_long_scenario(_ctl(), "nominal", keep_traces=False))
+    assert c["ok"], c["text"]
+
+
+def test_the_shipped_longitudinal_policy_off_nominal_is_what_the_readme_reports_and_beats_the_lqr():
+    """Not the off-nominal bar (every case): what the README says of it, and fewer misses
+    than the LQR's on both scenarios."""
+    for scenario, misses in OFF_NOMINAL_MISSES.items():
+        res = run_long_scenario(_ctl(), scenario, keep_traces=True)
+        assert envelope_exits(res) == 0, scenario
+        assert long_off_nominal_failures(res) == misses, scenario
+        lqr = run_long_scenario("lqr", scenario, keep_traces=False)
+        assert long_off_nominal_failures(lqr) > misses, scenario
