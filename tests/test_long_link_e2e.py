@@ -159,7 +159,8 @@ def test_vfr_hud_loss_holds_the_throttle_and_repeats_must_repeat_both(procs, gs,
 
 
 @pytest.mark.parametrize("argv, expect", [
-    (["autopilot", *LONG], "expected --policy PATH (a longitudinal policy) or --controller lqr|pid"),
+    (["autopilot", "--model", "pitch", "--policy", "policies/ddpg_longitudinal.pt"],
+     "expected a pitch policy, got a longitudinal policy"),
     (["autopilot", *LONG, "--controller", "pid_seed"], "expected --controller in pid, lqr with --model longitudinal"),
     (["autopilot", *LONG, "--policy", "policies/ddpg.pt"], "expected a longitudinal policy, got a pitch policy"),
     (["sitl", *LONG, "--initial-airspeed-m-s", "90"], "expected --initial-airspeed-m-s"),
