@@ -2,11 +2,16 @@
 longitudinal policy bar on the nominal scenario (rlpilot.evaluate.long_quality.check_long),
 and what the README reports for it off-nominal, deterministically."""
 
+from pathlib import Path
+
+import pytest
+
 from rlpilot.autopilot.long_policy import LongPolicyController, load_long_policy
 from rlpilot.autopilot.policy_file import LONG_POLICY_NAME, shipped_long_policy, shipped_policy
 from rlpilot.evaluate.long_quality import (check_long, envelope_exits, long_off_nominal_failures)
 from rlpilot.evaluate.long_runner import run_long_scenario
 
+ROOT = Path(__file__).resolve().parent.parent
 POLICY = shipped_policy(LONG_POLICY_NAME)
 #: What the README reports for the shipped policy off-nominal: cases outside the
 #: off-nominal bar per scenario (of 20 and 5; the LQR misses 12 and 5).
@@ -40,3 +45,21 @@ def test_the_shipped_longitudinal_policy_off_nominal_is_what_the_readme_reports_
         assert long_off_nominal_failures(res) == misses, scenario
         lqr = run_long_scenario("lqr", scenario, keep_traces=False)
         assert long_off_nominal_failures(lqr) > misses, scenario
+
+
+#: The other training runs that met the nominal bar (docs/seeds/, docs/training.md "Runs"):
+#: file -> (seed, the reward the run ended on, the step of the checkpoint)
+SEEDS = {"ddpg_longitudinal_v5_s0_645k.pt": (0, "train", 645_000),
+         "ddpg_longitudinal_v7_s0_645k.pt": (0, "train_v7", 645_000)}
+
+
+@pytest.mark.parametrize("name", sorted(SEEDS))
+def test_the_kept_seed_checkpoints_meet_the_nominal_bar_too(name):
+    """The three-seed claim as far as it goes: each kept file is the best checkpoint of its
+    run, trained with the CLI, and meets the nominal bar through the evaluation's code."""
+    pol = load_long_policy(ROOT / "docs" / "seeds" / name)
+    seed, reward, step = SEEDS[name]
+    assert pol.meta["train"]["seed"] == seed and pol.meta["task"]["reward"] == reward
+    assert pol.meta["timesteps"] == step and pol.meta["command"].startswith("rlpilot train --model longitudinal")
+    c = check_long(run_long_scenario(LongPolicyController(pol), "nominal", keep_traces=False))
+    assert c["ok"], c["text"]
