@@ -28,10 +28,36 @@ def _cli(*argv: str) -> subprocess.CompletedProcess:
     return subprocess.run(RL + list(argv), capture_output=True, text=True, timeout=60, env=ENV)
 
 
-def test_lqr_flies_a_pitch_step_then_a_speed_step_over_mavlink(procs, gs, tmp_path):
+def _check_pitch_then_speed_step(tmp_path, pitch_until_s: float, theta0: float | None) -> None:
+    """The flight of the two tests below, from its traces: the pitch step (0 -> 2 deg at
+    50 m/s, before ``pitch_until_s``) within the pitch bar with the airspeed within 1 m/s;
+    the speed step (50 -> 54 m/s at 2 deg) settled (+-0.5 m/s) within 1.3 x the physical
+    bound (the throttle at full, pitch held), its error <= 0.2 m/s at the end, pitch held
+    within 0.5 deg, and the throttle commands within 0..1."""
     from rlpilot.evaluate.metrics import step_metrics
     from rlpilot.sim.longitudinal import speed_change_time_s
 
+    tr, at = read_trace(tmp_path / "sitl.npz"), read_trace(tmp_path / "ap.npz")
+    t = tr["t_s"]
+    first = t < pitch_until_s
+    m = step_metrics(t[first], tr["theta_rad"][first], math.radians(2.0), tr["elevator_rad"][first],
+                     theta0=float(tr["theta_rad"][0]) if theta0 is None else theta0)
+    assert m.settling_time_s is not None and m.settling_time_s <= 1.5, m
+    assert m.overshoot_pct <= 5.0 and m.sse_deg <= BAR_SSE_DEG, m
+    assert np.abs(tr["airspeed_m_s"][first] - 50.0).max() <= 1.0
+    t0 = at["t_s"][np.flatnonzero(at["airspeed_goal_m_s"] == 54.0)[0]]
+    after = t >= t0
+    v = tr["airspeed_m_s"][after]
+    out_of_band = np.flatnonzero(np.abs(v - 54.0) > 0.5)
+    settle = (out_of_band[-1] + 1) * 0.02 if out_of_band.size else 0.0
+    bound = speed_change_time_s(None, 50.0, 54.0, theta_rad=math.radians(2.0))
+    assert settle <= 1.3 * bound and settle < t[-1] - t0 - 1.0, (settle, bound)
+    assert np.abs(v[-50:] - 54.0).mean() <= 0.2
+    assert np.abs(np.degrees(tr["theta_rad"][after]) - 2.0).max() <= 0.5
+    assert np.all((at["throttle_cmd"] >= 0) & (at["throttle_cmd"] <= 1))
+
+
+def test_lqr_flies_a_pitch_step_then_a_speed_step_over_mavlink(procs, gs, tmp_path):
     ap, port = start_autopilot(procs, gs, "--controller", "lqr", *LONG, "--trace", str(tmp_path / "ap.npz"))
     assert gs.set_pitch(2.0).status == "ok"
     s = sitl(procs, "sitl", port, *LONG, "--speedup", "4", "--duration", "24", tmp=tmp_path)
@@ -44,33 +70,13 @@ def test_lqr_flies_a_pitch_step_then_a_speed_step_over_mavlink(procs, gs, tmp_pa
     assert ack.result == wire.MAV_RESULT_ACCEPTED
     assert finish(s) == 0
     assert procs.stop(ap) == 0
-    tr, at = read_trace(tmp_path / "sitl.npz"), read_trace(tmp_path / "ap.npz")
-    t = tr["t_s"]
-    # the pitch step (0 -> 2 deg at 50 m/s): the pitch bar, airspeed within 1 m/s
-    first = t < 6.0
-    m = step_metrics(t[first], tr["theta_rad"][first], math.radians(2.0), tr["elevator_rad"][first], theta0=0.0)
-    assert m.settling_time_s <= 1.5 and m.overshoot_pct <= 5.0 and m.sse_deg <= BAR_SSE_DEG, m
-    assert np.abs(tr["airspeed_m_s"][first] - 50.0).max() <= 1.0
-    # the speed step (50 -> 54 m/s at 2 deg): settles within 0.5 m/s within 1.3 x the physical bound
-    t0 = at["t_s"][np.flatnonzero(at["airspeed_goal_m_s"] == 54.0)[0]]
-    after = t >= t0
-    v = tr["airspeed_m_s"][after]
-    out_of_band = np.flatnonzero(np.abs(v - 54.0) > 0.5)
-    settle = (out_of_band[-1] + 1) * 0.02 if out_of_band.size else 0.0
-    bound = speed_change_time_s(None, 50.0, 54.0, theta_rad=math.radians(2.0))  # throttle at full, pitch held
-    assert settle <= 1.3 * bound and settle < t[-1] - t0 - 1.0, (settle, bound)
-    assert np.abs(np.degrees(tr["theta_rad"][after]) - 2.0).max() <= 0.5
-    assert np.all((at["throttle_cmd"] >= 0) & (at["throttle_cmd"] <= 1))
+    _check_pitch_then_speed_step(tmp_path, 6.0, theta0=0.0)
 
 
 def test_the_shipped_policy_flies_set_pitch_and_set_speed_over_mavlink(procs, gs, tmp_path):
     """`rlpilot autopilot --model longitudinal` flies the shipped ddpg_longitudinal.pt by
     default; targets come from the `set-pitch` and `set-speed` commands (separate
-    processes); the pitch step meets the pitch bar at constant airspeed, the speed step
-    settles within 1.3 x the saturated-throttle bound with pitch held."""
-    from rlpilot.evaluate.metrics import step_metrics
-    from rlpilot.sim.longitudinal import speed_change_time_s
-
+    processes); the same flight and figures as the LQR's above."""
     cli_port = free_port()
     ap, port = start_autopilot(procs, gs, *LONG, "--gcs", gcs_url(gs), "--gcs", f"udpout:127.0.0.1:{cli_port}",
                                "--trace", str(tmp_path / "ap.npz"))
@@ -85,23 +91,8 @@ def test_the_shipped_policy_flies_set_pitch_and_set_speed_over_mavlink(procs, gs
     assert out.returncode == 0 and "airspeed target 54.00 m/s active" in out.stdout, (out.stdout, out.stderr)
     assert finish(s, 90) == 0
     assert procs.stop(ap) == 0
-    tr, at = read_trace(tmp_path / "sitl.npz"), read_trace(tmp_path / "ap.npz")
-    t = tr["t_s"]
-    first = t < 10.0
-    m = step_metrics(t[first], tr["theta_rad"][first], math.radians(2.0), tr["elevator_rad"][first],
-                     theta0=float(tr["theta_rad"][0]))
-    assert m.settling_time_s is not None and m.settling_time_s <= 1.5, m
-    assert m.overshoot_pct <= 5.0 and m.sse_deg <= BAR_SSE_DEG, m
-    assert np.abs(tr["airspeed_m_s"][first] - 50.0).max() <= 1.0
-    t0 = at["t_s"][np.flatnonzero(at["airspeed_goal_m_s"] == 54.0)[0]]
-    after = t >= t0
-    v = tr["airspeed_m_s"][after]
-    out_of_band = np.flatnonzero(np.abs(v - 54.0) > 0.5)
-    settle = (out_of_band[-1] + 1) * 0.02 if out_of_band.size else 0.0
-    bound = speed_change_time_s(None, 50.0, 54.0, theta_rad=math.radians(2.0))  # full throttle, pitch held
-    assert settle <= 1.3 * bound and settle < t[-1] - t0 - 1.0, (settle, bound)
-    assert np.abs(v[-50:] - 54.0).mean() <= 0.2
-    assert np.abs(np.degrees(tr["theta_rad"][after]) - 2.0).max() <= 0.5
+    _check_pitch_then_speed_step(tmp_path, 10.0, theta0=None)
+
 
 def test_set_speed_clamps_refuses_and_a_pitch_autopilot_says_unsupported(procs, gs):
     cli_port = free_port()
