@@ -65,6 +65,9 @@ def steps_per_s(algo: str, steps: int, model: str = "pitch", hyperparams: str | 
         cfg = resolve_train_config(model, None, algo, hyperparams)
     else:
         cfg = _config(model, algo)
+    import torch
+
+    torch.set_num_threads(cfg.torch_threads)  # as rlpilot train does (the presets: 1)
     env = _env(model, cfg.n_envs, cfg.task)
     cfg = dataclasses.replace(cfg, learning_starts=min(cfg.learning_starts, 500))
     model = make_model(cfg, env)
@@ -73,7 +76,9 @@ def steps_per_s(algo: str, steps: int, model: str = "pitch", hyperparams: str | 
     model.learn(warm)
     t = time.perf_counter()
     model.learn(steps, reset_num_timesteps=False)
-    return steps / (time.perf_counter() - t)
+    rate = steps / (time.perf_counter() - t)
+    torch.set_num_threads(1)
+    return rate
 
 
 def env_steps_per_s(n_envs: int = 8, steps: int = 20000, model: str = "pitch") -> float:
