@@ -19,7 +19,9 @@ block                  value (before its weight)
 ``away_rate``          −max(0, −sign(e)·q) [deg/s]: the pitch rate away from the goal
                        (0 while θ closes on it): an overshoot costs from its first
                        degree-fraction on, however small the step (a function of the
-                       observed e and q, so the critic can know it)
+                       observed e and q, so the critic can know it). Tried at 0.3 on
+                       top of ``train`` ("v6"): worse, as gusts make it a large
+                       penalty everywhere (docs/training.md, "Runs")
 ``inside@T``           1 while |e| < T deg (default 0.1)
 ``v_inside@T``         1 while |e_V| < T m/s (default 0.5)
 ``action_sq``          −(a_e² + a_t²): both raw actions
