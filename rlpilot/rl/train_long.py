@@ -29,7 +29,8 @@ LONG_PRESETS = ("default",)
 # learned which way the throttle moves the airspeed by 180k steps and 0.99 was used; the
 # training reward's v_progress term makes that signal immediate, and 0.99 was no better
 # with it: docs/training.md, "Runs".)
-_LONG_OFF = dict(task="train", gamma=0.98, timesteps=450_000, eval_every=5_000, ema_steps=5_000,
+# 700k steps: seed 2 met the policy bar at 395k, seed 0 at 645k (docs/training.md, "Runs").
+_LONG_OFF = dict(task="train", gamma=0.98, timesteps=700_000, eval_every=5_000, ema_steps=5_000,
                  caps_lambda_t=0.5, caps_lambda_s=0.5)
 
 LONG_TRAIN_PRESETS: dict[tuple[str, str], TrainConfig] = {

@@ -29,7 +29,7 @@ rlpilot/Pitch-v0:
 rlpilot/Longitudinal-v0:
   algo: sac
   policy: MlpPolicy
-  n_timesteps: 450000
+  n_timesteps: 700000
   n_envs: 8
   seed: 0
   learning_rate: 0.001
