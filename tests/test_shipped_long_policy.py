@@ -50,13 +50,15 @@ def test_the_shipped_longitudinal_policy_off_nominal_is_what_the_readme_reports_
 #: The other training runs that met the nominal bar (docs/seeds/, docs/training.md "Runs"):
 #: file -> (seed, the reward the run ended on, the step of the checkpoint)
 SEEDS = {"ddpg_longitudinal_v5_s0_645k.pt": (0, "train", 645_000),
+         "ddpg_longitudinal_v5_s3_380k.pt": (3, "train", 380_000),
          "ddpg_longitudinal_v7_s0_645k.pt": (0, "train_v7", 645_000)}
 
 
 @pytest.mark.parametrize("name", sorted(SEEDS))
 def test_the_kept_seed_checkpoints_meet_the_nominal_bar_too(name):
-    """The three-seed claim as far as it goes: each kept file is the best checkpoint of its
-    run, trained with the CLI, and meets the nominal bar through the evaluation's code."""
+    """The three-seed claim (seeds 2 — the shipped file —, 0 and 3 with preset v5): each kept
+    file is the best checkpoint of its run, trained with the CLI, and meets the nominal bar
+    through the evaluation's code."""
     pol = load_long_policy(ROOT / "docs" / "seeds" / name)
     seed, reward, step = SEEDS[name]
     assert pol.meta["train"]["seed"] == seed and pol.meta["task"]["reward"] == reward
