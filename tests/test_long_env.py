@@ -112,6 +112,28 @@ def test_randomisation_ranges():
     assert (nominal.mass_scale, nominal.thrust_scale, nominal.lag_s, nominal.gust_sigma_m_s) == (1.0, 1.0, 0.0, 0.0)
 
 
+def test_corner_mass_thrust_puts_corner_plants_at_every_corner():
+    task = LONG_TASK_PRESETS["train"].replace(aero_corner_prob=0.6, corner_mass_thrust=True)
+    rng = np.random.default_rng(1)
+    eps = [sample_long_episode(task, (42.0, 56.0), rng) for _ in range(3000)]
+    corner = np.array([np.allclose(np.abs(np.array(e.aero_scale) - 1.0), 0.2) for e in eps])
+    mt = np.array([(e.mass_scale, e.thrust_scale) for e in eps])
+    assert 0.55 < corner.mean() < 0.65
+    # every corner plant at a mass and thrust corner, all four of them drawn
+    assert np.allclose(np.abs(mt[corner] - 1.0), (0.1, 0.15))
+    assert len({(round(m, 2), round(t, 2)) for m, t in mt[corner]}) == 4
+    # the soft, heavy, weak-engine plant of the evaluation's "heavy-weak" comes about 1 in 110
+    hw = [c and e.aero_scale == (1.2, 0.8, 0.8, 0.8) and e.mass_scale == 1.1 and e.thrust_scale == 0.85
+          for c, e in zip(corner, eps)]
+    assert 10 <= sum(hw) <= 50
+    # the others draw mass and thrust uniformly, as without the option
+    assert not np.allclose(np.abs(mt[~corner] - 1.0), (0.1, 0.15))
+    rng = np.random.default_rng(1)
+    eps = [sample_long_episode(task.replace(corner_mass_thrust=False), (42.0, 56.0), rng) for _ in range(300)]
+    mt = np.array([(e.mass_scale, e.thrust_scale) for e in eps])
+    assert not np.isclose(np.abs(mt - 1.0), (0.1, 0.15)).all(axis=1).any()
+
+
 def test_every_start_is_trimmable_and_commands_respect_both_limits():
     env = LongitudinalEnv("default")
     rng = np.random.default_rng(2)

@@ -150,3 +150,13 @@ def test_the_policy_bar_grades_the_baselines():
     assert c["elevator_tv_deg_s"]["ok"] and c["throttle_tv_per_s"]["ok"] and c["v_dev_max_m_s"]["ok"]
     assert not c["theta_sse_deg"]["ok"] and not c["ok"] and "theta_sse_deg" in c["text"]
     assert 0 < long_score(c) < 1 and math.isfinite(long_score(c))
+
+
+def test_the_training_log_line_says_how_many_off_nominal_cases_are_within():
+    from rlpilot.rl.train_long import show_long
+
+    worst = {"theta_settle_s": 0.92, "theta_sse_deg": 0.049}
+    line = show_long({"summary": {"worst": worst}, "off_nominal_within": "16 of 25"})
+    assert line.startswith("settle 0.92 s") and "SSE 0.049 deg" in line and "|dV| - m/s" in line
+    assert line.endswith(", off-nominal cases within 16 of 25")
+    assert "off-nominal" not in show_long({"summary": {"worst": worst}, "off_nominal_within": None})

@@ -121,6 +121,9 @@ def sample_long_episode(task: LongTaskConfig, v_range: tuple[float, float], rng:
         scale = draw_aero_corner(rng, pct)
     mass = 1.0 if nominal or task.mass_pct == 0 else float(1.0 + rng.uniform(-1, 1) * task.mass_pct / 100)
     thrust = 1.0 if nominal or task.thrust_pct == 0 else float(1.0 + rng.uniform(-1, 1) * task.thrust_pct / 100)
+    if corner and task.corner_mass_thrust:
+        mass = float(1.0 + rng.choice((-1.0, 1.0)) * task.mass_pct / 100)
+        thrust = float(1.0 + rng.choice((-1.0, 1.0)) * task.thrust_pct / 100)
     lag = 0.0 if nominal else float(task.lag_s_range[1] if corner else rng.uniform(*task.lag_s_range))
     gust = 0.0
     if not nominal and task.gust_prob > 0 and rng.uniform() < task.gust_prob:

@@ -37,6 +37,11 @@ class LongTaskConfig:
         aero_pct, aero_corner_prob, lag_s_range: as the pitch task (moment coefficients,
             corners, servo lag).
         mass_pct, thrust_pct: per-episode mass and thrust scale drawn in 1 ± this %.
+        corner_mass_thrust: on a corner plant (``aero_corner_prob``), the mass and thrust
+            scales at their corners too (1 ± ``mass_pct``, 1 ± ``thrust_pct``, random
+            signs): the evaluation's ``heavy-weak`` and ``light-strong`` plants are such
+            corners (without it, each aero corner comes in 1 of 64 episodes at any
+            mass and thrust).
         gust_prob, gust_sigma_m_s, noise_prob, noise_theta_deg, noise_q_deg_s: as the pitch task.
     """
 
@@ -57,6 +62,7 @@ class LongTaskConfig:
     lag_s_range: tuple[float, float] = (0.0, 0.0)
     mass_pct: float = 0.0
     thrust_pct: float = 0.0
+    corner_mass_thrust: bool = False
     gust_prob: float = 0.0
     gust_sigma_m_s: float = 1.5
     noise_prob: float = 0.0

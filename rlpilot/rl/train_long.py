@@ -87,7 +87,8 @@ def evaluate_long_model(model: Any, meta: dict[str, Any],
     score is the policy bar's (0 = met), +1 unless met; a candidate that meets it also
     flies ``off_nominal`` and scores 0.02 × its off-nominal penalty on top."""
     from rlpilot.autopilot.long_policy import LongPolicyController
-    from rlpilot.evaluate.long_quality import check_long, long_off_nominal_penalty, long_score
+    from rlpilot.evaluate.long_quality import (check_long, long_off_nominal_failures,
+                                               long_off_nominal_penalty, long_score)
     from rlpilot.evaluate.long_runner import run_long_scenario
     from rlpilot.evaluate.runner import jsonable
     from rlpilot.rl.export import WHICH, to_policy
@@ -99,14 +100,16 @@ def evaluate_long_model(model: Any, meta: dict[str, Any],
         pol = to_policy(model, meta, which)
         c = check_long(run_long_scenario(LongPolicyController(pol), "nominal", keep_traces=False))
         score = long_score(c) + (0.0 if c["ok"] else 1.0)
-        off = None
+        off = within = None
         if off_nominal and c["ok"]:
             flown = [r for sc in off_nominal for r in run_long_scenario(LongPolicyController(pol), sc)]
             off = long_off_nominal_penalty(flown)
             score += 0.02 * min(off, 20.0)
+            within = f"{len(flown) - long_off_nominal_failures(flown)} of {len(flown)}"
         items = {k: v for k, v in c.items() if isinstance(v, dict)}
         res = {"summary": {"worst": jsonable({k: v["value"] for k, v in items.items()})}, "score": score,
-               "bar": jsonable({"ok": c["ok"], **items}), "weights": which, "off_nominal_penalty": off}
+               "bar": jsonable({"ok": c["ok"], **items}), "weights": which, "off_nominal_penalty": off,
+               "off_nominal_within": within}
         if best is None or res["score"] < best["score"]:
             best = res
     return best
@@ -122,7 +125,8 @@ def show_long(res: dict[str, Any]) -> str:
 
     return (f"settle {f('theta_settle_s')} s, OS {f('theta_overshoot_pct')} %, SSE {f('theta_sse_deg', 3)} deg, "
             f"|dV| {f('v_dev_max_m_s')} m/s, speed settle/limit {f('speed_settle_vs_limit')}, "
-            f"V SSE {f('v_sse_m_s', 3)} m/s, TV {f('elevator_tv_deg_s')} deg/s, thr TV {f('throttle_tv_per_s', 3)}/s")
+            f"V SSE {f('v_sse_m_s', 3)} m/s, TV {f('elevator_tv_deg_s')} deg/s, thr TV {f('throttle_tv_per_s', 3)}/s"
+            + (f", off-nominal cases within {res['off_nominal_within']}" if res.get("off_nominal_within") else ""))
 
 
 def long_task_of(cfg: TrainConfig) -> Any:
