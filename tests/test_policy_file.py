@@ -497,12 +497,13 @@ def test_a_policy_of_the_other_model_is_refused_with_one_line(tmp_path):
     ({"throttle__dt_s": 5.0}, "meta throttle.dt_s: expected a number in [0.001, 0.1], got 5.0"),
     ({"throttle__dt_s": 0.01}, "meta throttle.dt_s: expected the elevator's period 0.02, got 0.01"),
     ({"action__limit_deg": -1.0}, "meta action.limit_deg: expected a number in (0, 45], got -1.0"),
-    ({"observation__layout": "default_rel"}, "meta observation.layout: expected one of long_default, long_raw"),
+    ({"observation__layout": "default_rel"}, "meta observation.layout: expected one of long_default, long_rel, long_raw"),
     ({"observation__v_err_scale_m_s": ...}, "meta observation: expected the keys clip, cmd_scale_deg"),
     ({"observation__dist_tau_s": 0.2}, "meta observation: expected the keys clip, cmd_scale_deg"),
     ({"observation__throttle_scale": 2.0}, "meta observation.throttle_scale: expected a number in (0, 1], got 2.0"),
     ({"observation__v_goal_scale_m_s": 0.0}, "meta observation.v_goal_scale_m_s: expected a number in (0, 500], got 0.0"),
     ({"observation__clip": None}, "meta observation.clip: expected a number, got None"),
+    ({"observation__layout": "long_rel"}, "meta observation: expected the keys clip, cmd_scale_deg, dist_tau_s"),
 ])
 def test_bad_longitudinal_meta_values_are_one_line_errors(tmp_path, changes, expected):
     long_policy(tmp_path / "m.pt", meta=long_meta(**changes))
@@ -521,3 +522,19 @@ def test_the_action_width_follows_the_model(tmp_path):
     save_policy(tmp_path / "two.pt", [(rng.normal(size=(4, 5)), np.zeros(4)), (rng.normal(size=(2, 4)), np.zeros(2))],
                 ["relu", "none"], "tanh", META)
     assert "expected a 1-dimensional action (pitch), got 2" in refused(tmp_path / "two.pt")
+
+
+def test_a_long_rel_policy_carries_its_estimator_and_refuses_a_bad_one(tmp_path):
+    from rlpilot.autopilot.long_dist import long_nominal_model
+    from rlpilot.autopilot.long_policy import LongPolicyController, load_long_policy
+    from rlpilot.autopilot.observation import LongObservationSpec
+
+    spec = LongObservationSpec("long_rel", dist_tau_s=0.25)
+    long_policy(tmp_path / "r.pt", meta=long_meta(observation=spec.to_dict()))
+    ctl = LongPolicyController(load_long_policy(tmp_path / "r.pt"))
+    assert ctl.observer.spec == spec and ctl.observer.moment.model == long_nominal_model()
+    for bad, expected in (({"model": [1.0, 2.0]}, "meta observation.model: expected 5 numbers"),
+                          ({"model": [0.0, 0.0, -1.0, -1.0, -1.0]}, "expected pitch_coef > 0 and cm_de != 0"),
+                          ({"dist_tau_s": 0.0}, "meta observation.dist_tau_s: expected a number in (0, 10]")):
+        long_policy(tmp_path / "b.pt", meta=long_meta(observation={**spec.to_dict(), **bad}))
+        assert expected in refused(tmp_path / "b.pt")

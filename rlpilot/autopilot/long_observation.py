@@ -8,6 +8,10 @@ pair (V_goal, θ_goal), :mod:`rlpilot.autopilot.long_trim`):
 ``long_default``  (e/2°, q/(20°/s), I/I_max, e_V/(2 m/s), I_V/I_V_max,
                   (δe_prev − δe_trim)/15°, (throttle_prev − throttle_trim)/0.5,
                   θ_goal/10°, (V_goal − 51 m/s)/9 m/s) — 9 components, clipped to ±5
+``long_rel``      ``long_default`` with the elevator term measured from the *estimated*
+                  trim of the aircraft being flown, (δe_prev + d − δe_trim(α))/15°: a
+                  pitching-moment disturbance observer (:mod:`rlpilot.autopilot.long_dist`),
+                  0 in steady flight on any plant; needs α
 ``long_raw``      (q [deg/s], e [deg], θ [deg], e_V [m/s], V [m/s], δe_prev [deg],
                   throttle_prev) — unscaled, for ablations
 ================  ===============================================================
@@ -36,6 +40,8 @@ DEG = 180.0 / math.pi
 LONG_LAYOUTS = {
     "long_default": ("err_scaled", "q_scaled", "integral_scaled", "v_err_scaled", "v_integral_scaled",
                      "elevator_rel_scaled", "throttle_rel_scaled", "goal_scaled", "v_goal_scaled"),
+    "long_rel": ("err_scaled", "q_scaled", "integral_scaled", "v_err_scaled", "v_integral_scaled",
+                 "elevator_trim_rel_scaled", "throttle_rel_scaled", "goal_scaled", "v_goal_scaled"),
     "long_raw": ("q_deg_s", "err_deg", "theta_deg", "v_err_m_s", "airspeed_m_s", "elevator_deg",
                  "throttle"),
 }
@@ -59,20 +65,39 @@ class LongObservationSpec:
     v_goal_mid_m_s: float = 51.0
     v_goal_scale_m_s: float = 9.0
     clip: float = 5.0
+    dist_tau_s: float = 0.2
+    model: tuple[float, float, float, float, float] | None = None
 
     def __post_init__(self) -> None:
         if self.layout not in LONG_LAYOUTS:
             raise ValueError(f"expected a longitudinal observation layout in {sorted(LONG_LAYOUTS)}, "
                              f"got {self.layout!r}")
-        bad = [(k, v) for k, v in asdict(self).items() if k not in ("layout", "v_goal_mid_m_s")
+        bad = [(k, v) for k, v in asdict(self).items() if k not in ("layout", "v_goal_mid_m_s", "model")
                and not (isinstance(v, (int, float)) and v > 0 and math.isfinite(v))]
         if bad:
             raise ValueError(f"expected observation {bad[0][0]} > 0 (finite), got {bad[0][1]!r}")
+        if self.layout == "long_rel":
+            from rlpilot.autopilot.long_dist import long_nominal_model
+
+            m = long_nominal_model() if self.model is None else self.model
+            ok = isinstance(m, (list, tuple)) and len(m) == 5 and all(
+                isinstance(v, (int, float)) and math.isfinite(v) for v in m)
+            if not ok or m[0] <= 0 or m[4] == 0:
+                raise ValueError("expected observation model = (pitch_coef > 0, cm0, cm_alpha, cm_q_c, "
+                                 f"cm_de != 0), got {self.model!r:.80}")
+            object.__setattr__(self, "model", tuple(float(v) for v in m))
 
     names = property(lambda self: LONG_LAYOUTS[self.layout])
     size = property(lambda self: len(LONG_LAYOUTS[self.layout]))
-    bound = property(lambda self: self.clip if self.layout == "long_default" else 1000.0)
-    to_dict = asdict
+    bound = property(lambda self: self.clip if self.layout in ("long_default", "long_rel") else 1000.0)
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        if self.layout != "long_rel":  # the layouts without the estimator keep the keys they always had
+            d.pop("dist_tau_s"), d.pop("model")
+        else:
+            d["model"] = list(self.model)
+        return d
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "LongObservationSpec":
@@ -91,10 +116,17 @@ class LongObserver:
     def __init__(self, spec: LongObservationSpec, trim: Any, dt_s: float = 0.02, n: int | None = None):
         self.spec, self.trim, self.dt, self.n = spec, trim, dt_s, n
         self._goals: tuple | None = None
+        self.moment = None
+        if spec.layout == "long_rel":
+            from rlpilot.autopilot.long_dist import MomentObserver
+
+            self.moment = MomentObserver(spec.model, spec.dist_tau_s, dt_s, n)
         self.reset()
 
     def reset(self, mask: Any = None) -> None:
-        """Forget both integrals (all, or where ``mask`` is True)."""
+        """Forget both integrals and the disturbance estimate (all, or where ``mask`` is True)."""
+        if self.moment is not None:
+            self.moment.reset(mask)
         if self.n is None or mask is None:
             self.integral, self.v_integral = (0.0, 0.0) if self.n is None else (np.zeros(self.n),) * 2
         else:
@@ -113,10 +145,13 @@ class LongObserver:
         return de, thr
 
     def observe(self, theta: Number, q: Number, airspeed: Number, theta_goal: Number, v_goal: Number,
-                elevator_prev: Number, throttle_prev: Number) -> np.ndarray:
+                elevator_prev: Number, throttle_prev: Number, alpha: Number | None = None) -> np.ndarray:
         """Observation for measured θ [rad], q [rad/s], V [m/s], the goals [rad, m/s] and
-        the previous commands (elevator [rad], throttle); advances the integrals."""
+        the previous commands (elevator [rad], throttle); advances the integrals (and, for
+        ``long_rel``, the disturbance estimate, which needs the estimated α [rad])."""
         s = self.spec
+        if self.moment is not None and alpha is None:
+            raise ValueError("expected alpha (the estimated angle of attack) for the long_rel layout, got None")
         err_deg = (theta_goal - theta) * DEG
         v_err = v_goal - airspeed
         if self.n is None and s.layout == "long_default":  # the hot path: floats, no clip() calls
@@ -138,12 +173,14 @@ class LongObserver:
         else:
             c = s.clip
             de_trim, thr_trim = self.trim_at(v_goal, theta_goal)
+            de_rel = (elevator_prev - de_trim if self.moment is None
+                      else self.moment.update(q, airspeed, alpha, elevator_prev))
             vals = (clip(err_deg / s.err_scale_deg, -c, c),
                     clip(q * DEG / s.q_scale_deg_s, -c, c),
                     self.integral / s.int_max_deg_s,
                     clip(v_err / s.v_err_scale_m_s, -c, c),
                     self.v_integral / s.v_int_max_m_s_s,
-                    clip((elevator_prev - de_trim) * DEG / s.cmd_scale_deg, -c, c),
+                    clip(de_rel * DEG / s.cmd_scale_deg, -c, c),
                     clip((throttle_prev - thr_trim) / s.throttle_scale, -c, c),
                     theta_goal * DEG / s.goal_scale_deg,
                     (v_goal - s.v_goal_mid_m_s) / s.v_goal_scale_m_s)

@@ -58,7 +58,7 @@ class LongPolicyController:
     def command(self, m: LongMeasurement, previous: tuple[float, float]) -> tuple[float, float]:
         pe, pt = previous
         obs = self.observer.observe(m.theta_rad, m.q_rad_s, m.airspeed_m_s, m.theta_goal_rad,
-                                    m.airspeed_goal_m_s, pe, pt)
+                                    m.airspeed_goal_m_s, pe, pt, m.alpha_rad)
         a = self.policy.act(obs)
         ae, at = float(a[0]), float(a[1])
         self.last_raw = (ae, at)

@@ -169,11 +169,24 @@ def _exact_keys(block: Any, known: set[str], where: str) -> dict[str, Any]:
 
 
 def check_long_observation(obs: Any, where: str = "meta observation") -> None:
-    """A ``long_*`` layout with every number of LongObservationSpec, typed and in range."""
-    obs = _exact_keys(obs, set(LONG_OBSERVATION_RULES) | {"layout"}, where)
-    _str(obs["layout"], f"{where}.layout", tuple(LONG_LAYOUTS))
+    """A ``long_*`` layout with every number of LongObservationSpec, typed and in range
+    (``long_rel`` also its estimator's ``dist_tau_s`` and nominal ``model``)."""
+    if not isinstance(obs, dict):
+        raise MetaError(f"{where}: expected an object, got {_show(obs)}")
+    layout = _str(obs.get("layout"), f"{where}.layout", tuple(LONG_LAYOUTS))
+    extra = {"dist_tau_s", "model"} if layout == "long_rel" else set()
+    obs = _exact_keys(obs, set(LONG_OBSERVATION_RULES) | {"layout"} | extra, where)
     for key, rule in LONG_OBSERVATION_RULES.items():
         _num(rule, obs[key], f"{where}.{key}")
+    if extra:
+        _num(Rule(lo=0.0, hi=10.0, lo_open=True), obs["dist_tau_s"], f"{where}.dist_tau_s")
+        model = obs["model"]
+        if not (isinstance(model, list) and len(model) == 5):
+            raise MetaError(f"{where}.model: expected 5 numbers (pitch_coef, cm0, cm_alpha, cm_q_c, "
+                            f"cm_de), got {_show(model)}")
+        pc, *_, cm_de = (_num(_COEF, v, f"{where}.model[{i}]") for i, v in enumerate(model))
+        if not (pc > 0 and cm_de != 0):
+            raise MetaError(f"{where}.model: expected pitch_coef > 0 and cm_de != 0, got {pc}, {cm_de}")
 
 
 def check_throttle(block: Any, where: str = "meta throttle") -> None:

@@ -248,14 +248,14 @@ class LongitudinalEnv(gym.Env):
         if self._ep.change_step == self.steps:
             self.goal, self.v_goal = self._ep.goal2, self._ep.v_goal2
         nt, nq = sensor_noise(self.noise, self.np_random)
-        obs = self.observer.observe(theta + nt, q + nq, v, self.goal, self.v_goal, cmd, thr)
+        obs = self.observer.observe(theta + nt, q + nq, v, self.goal, self.v_goal, cmd, thr, alpha)
         return obs, float(r), bool(terminated), truncated, self._info(v, alpha)
 
     def _observe(self) -> np.ndarray:
         p = self.plant
         nt, nq = sensor_noise(self.noise, self.np_random)
         return self.observer.observe(p.theta + nt, p.q + nq, p.airspeed_m_s, self.goal, self.v_goal,
-                                     self.cmd, self.thr_cmd)
+                                     self.cmd, self.thr_cmd, p.alpha_rad)
 
     def _info(self, airspeed: float | None = None, alpha: float | None = None) -> dict[str, float]:
         """``airspeed``/``alpha``: the plant's, where the caller has them already (floats)."""

@@ -77,7 +77,7 @@ class LongVecEnv(BatchedVecEnv):
         pl = self.plant
         nt, nq = sensor_noise(self.noise, self.noise_rng, self.num_envs)
         return self.observer.observe(pl.theta + nt, pl.q + nq, pl.airspeed_m_s, self.goal, self.v_goal,
-                                     self.cmd, self.thr_cmd)
+                                     self.cmd, self.thr_cmd, pl.alpha_rad)
 
     def reset(self) -> np.ndarray:
         self._reset_envs(np.arange(self.num_envs))
