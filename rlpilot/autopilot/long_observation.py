@@ -154,9 +154,9 @@ class LongObserver:
             raise ValueError("expected alpha (the estimated angle of attack) for the long_rel layout, got None")
         err_deg = (theta_goal - theta) * DEG
         v_err = v_goal - airspeed
-        if self.n is None and s.layout == "long_default":  # the hot path: floats, no clip() calls
+        if self.n is None and s.layout != "long_raw":  # the hot path: floats, no clip() calls
             return self._observe_float(s, err_deg, v_err, q, theta_goal, v_goal, elevator_prev,
-                                       throttle_prev)
+                                       throttle_prev, airspeed, alpha)
         if self.n is None:
             if -s.int_band_deg < err_deg < s.int_band_deg:
                 self.integral = clip(self.integral + err_deg * self.dt, -s.int_max_deg_s, s.int_max_deg_s)
@@ -190,8 +190,8 @@ class LongObserver:
 
     def _observe_float(self, s: LongObservationSpec, err_deg: float, v_err: float, q: float,
                        theta_goal: float, v_goal: float, elevator_prev: float,
-                       throttle_prev: float) -> np.ndarray:
-        """``long_default`` for one aircraft: the batch path's arithmetic on floats."""
+                       throttle_prev: float, airspeed: float, alpha: float | None) -> np.ndarray:
+        """``long_default`` and ``long_rel`` for one aircraft: the batch path's arithmetic on floats."""
         if -s.int_band_deg < err_deg < s.int_band_deg:
             i, m = self.integral + err_deg * self.dt, s.int_max_deg_s
             self.integral = i if i != i else (-m if i < -m else (m if i > m else i))
@@ -209,7 +209,9 @@ class LongObserver:
         b = b if b != b else (-c if b < -c else (c if b > c else b))
         d = v_err / s.v_err_scale_m_s
         d = d if d != d else (-c if d < -c else (c if d > c else d))
-        e = (elevator_prev - g[2]) * DEG / s.cmd_scale_deg
+        rel = (elevator_prev - g[2] if self.moment is None
+               else self.moment.update(q, airspeed, alpha, elevator_prev))
+        e = rel * DEG / s.cmd_scale_deg
         e = e if e != e else (-c if e < -c else (c if e > c else e))
         f = (throttle_prev - g[3]) / s.throttle_scale
         f = f if f != f else (-c if f < -c else (c if f > c else f))
