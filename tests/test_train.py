@@ -72,6 +72,33 @@ def test_resume_continues_from_the_checkpoint(tmp_path):
     assert (tmp_path / "run" / "progress.csv").is_file()
 
 
+def test_resume_without_a_replay_buffer_refills_it_before_learning_again(tmp_path):
+    """A resume whose buffer was set aside (a phase with another observation layout): the
+    actor collects learning_starts steps, no update in between, then learning goes on."""
+    import torch
+
+    cfg = tiny("ddpg")
+    train(cfg, tmp_path / "a.pt", tmp_path / "run", progress_bar=False)
+    (tmp_path / "run" / "replay_buffer.pkl").unlink()
+    before = load_model(cfg, tmp_path / "run" / "checkpoint.zip", env=None)
+    w0 = [p.detach().clone() for p in before.actor.parameters()]
+    refill = dataclasses.replace(cfg, timesteps=480, learning_starts=400)  # 320 -> 480: all refill
+    train(refill, tmp_path / "a.pt", tmp_path / "run", resume=True, progress_bar=False)
+    after = load_model(refill, tmp_path / "run" / "checkpoint.zip", env=None)
+    assert after.num_timesteps >= 480
+    assert all(torch.equal(a, b) for a, b in zip(w0, after.actor.parameters()))
+    from rlpilot.rl.vec_env import PitchVecEnv
+
+    model = load_model(refill, tmp_path / "run" / "checkpoint.zip", PitchVecEnv(2, cfg.task))
+    model.load_replay_buffer(tmp_path / "run" / "replay_buffer.pkl")
+    assert model.replay_buffer.size() >= 160 // 2  # the refill's transitions, per env
+    (tmp_path / "run" / "replay_buffer.pkl").unlink()
+    longer = dataclasses.replace(cfg, timesteps=800, learning_starts=160)  # 160 refill, then updates
+    train(longer, tmp_path / "a.pt", tmp_path / "run", resume=True, progress_bar=False)
+    moved = load_model(longer, tmp_path / "run" / "checkpoint.zip", env=None)
+    assert not all(torch.equal(a, b) for a, b in zip(w0, moved.actor.parameters()))
+
+
 def test_resume_takes_the_configs_learning_rate_and_noise_over_the_checkpoints(tmp_path):
     """``--resume --hyperparams FILE`` goes on with the file's lr and noise (a fine-tuning phase)."""
     from rlpilot.rl.vec_env import PitchVecEnv

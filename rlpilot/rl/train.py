@@ -102,6 +102,11 @@ def _make_callback(cfg: TrainConfig, meta: dict[str, Any], run_dir: Path, out: P
             self.next_eval = state.get("next_eval", cfg.eval_every)
 
         def _on_step(self) -> bool:
+            if "refill_until" in state:  # a resume without its replay buffer: no updates yet
+                refill = self.num_timesteps < state["refill_until"]
+                self.model.gradient_steps = 0 if refill else cfg.gradient_steps
+                if not refill:
+                    del state["refill_until"]
             if keep_ema:
                 self._update_ema()
             noise = getattr(self.model, "action_noise", None)
@@ -228,6 +233,13 @@ def train(cfg: TrainConfig, out: str | Path, run_dir: str | Path | None = None,
         rb = run_dir / "replay_buffer.pkl"
         if rb.is_file() and hasattr(model, "load_replay_buffer"):
             model.load_replay_buffer(rb)
+        elif hasattr(model, "replay_buffer"):
+            # no buffer (deleted, e.g. for a phase whose observations differ from the stored
+            # ones): the actor (with its noise) refills it for learning_starts steps before the
+            # next update, instead of fitting the first minibatches to a handful of transitions
+            state["refill_until"] = model.num_timesteps + cfg.learning_starts
+            log.info("no replay buffer in %s: the actor collects %d steps before learning again", run_dir,
+                     cfg.learning_starts)
         st = run_dir / "state.json"
         if st.is_file():
             state.update(json.loads(st.read_text()))
