@@ -148,14 +148,18 @@ def check_observation(obs: Any, where: str = "meta observation") -> None:
     for key, rule in OBSERVATION_RULES.items():
         if key in obs:
             _num(rule, obs[key], f"{where}.{key}")
-    model = obs.get("model")
-    if model is not None:
-        if not (isinstance(model, list) and len(model) == 5):
-            raise MetaError(f"{where}.model: expected 5 numbers (k, cm0, cm_alpha, cm_q_eff, "
-                            f"cm_de), got {_show(model)}")
-        k, *_, cm_de = (_num(_COEF, v, f"{where}.model[{i}]") for i, v in enumerate(model))
-        if not (k > 0 and cm_de != 0):
-            raise MetaError(f"{where}.model: expected k > 0 and cm_de != 0, got k = {k}, cm_de = {cm_de}")
+    if obs.get("model") is not None:
+        _check_model(obs["model"], f"{where}.model", ("k", "cm0", "cm_alpha", "cm_q_eff", "cm_de"))
+
+
+def _check_model(model: Any, where: str, names: tuple[str, ...]) -> None:
+    """A nominal model of an estimator: 5 numbers, the first > 0 and the last (cm_δe) != 0."""
+    if not (isinstance(model, list) and len(model) == 5):
+        raise MetaError(f"{where}: expected 5 numbers ({', '.join(names)}), got {_show(model)}")
+    first, *_, cm_de = (_num(_COEF, v, f"{where}[{i}]") for i, v in enumerate(model))
+    if not (first > 0 and cm_de != 0):
+        raise MetaError(f"{where}: expected {names[0]} > 0 and cm_de != 0, got {names[0]} = {first}, "
+                        f"cm_de = {cm_de}")
 
 
 def _exact_keys(block: Any, known: set[str], where: str) -> dict[str, Any]:
@@ -180,13 +184,7 @@ def check_long_observation(obs: Any, where: str = "meta observation") -> None:
         _num(rule, obs[key], f"{where}.{key}")
     if extra:
         _num(Rule(lo=0.0, hi=10.0, lo_open=True), obs["dist_tau_s"], f"{where}.dist_tau_s")
-        model = obs["model"]
-        if not (isinstance(model, list) and len(model) == 5):
-            raise MetaError(f"{where}.model: expected 5 numbers (pitch_coef, cm0, cm_alpha, cm_q_c, "
-                            f"cm_de), got {_show(model)}")
-        pc, *_, cm_de = (_num(_COEF, v, f"{where}.model[{i}]") for i, v in enumerate(model))
-        if not (pc > 0 and cm_de != 0):
-            raise MetaError(f"{where}.model: expected pitch_coef > 0 and cm_de != 0, got {pc}, {cm_de}")
+        _check_model(obs["model"], f"{where}.model", ("pitch_coef", "cm0", "cm_alpha", "cm_q_c", "cm_de"))
 
 
 def check_throttle(block: Any, where: str = "meta throttle") -> None:
