@@ -1,0 +1,41 @@
+"""tools/relayout_policy.py: the shipped longitudinal actor with the long_rel layout (the
+ablation docs/training.md reports), its weights unchanged; other widths and pitch files
+refused with one line."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from rlpilot.autopilot.long_policy import LongPolicyController, load_long_policy
+from rlpilot.autopilot.policy_file import LONG_POLICY_NAME, shipped_policy
+
+ROOT = Path(__file__).resolve().parent.parent
+TOOL = ROOT / "tools" / "relayout_policy.py"
+
+
+def run(*args):
+    return subprocess.run([sys.executable, str(TOOL), *map(str, args)], capture_output=True, text=True)
+
+
+def test_the_copy_feeds_the_same_weights_another_layout(tmp_path):
+    src = shipped_policy(LONG_POLICY_NAME)
+    r = run(src, "--layout", "long_rel", "--out", tmp_path / "rel.pt")
+    assert r.returncode == 0 and "wrote" in r.stdout, r.stderr
+    a, b = load_long_policy(src), load_long_policy(tmp_path / "rel.pt")
+    assert b.meta["observation"]["layout"] == "long_rel" and "bar" not in b.meta
+    assert b.meta["relayout"] == {"from_sha256": a.sha256, "from_layout": "long_default"}
+    for (wa, ba), (wb, bb) in zip(a.weights, b.weights):
+        np.testing.assert_array_equal(wa, wb)
+        np.testing.assert_array_equal(ba, bb)
+    assert LongPolicyController(b).observer.moment is not None
+
+
+def test_another_width_or_a_pitch_file_is_refused_with_one_line(tmp_path):
+    r = run(shipped_policy(LONG_POLICY_NAME), "--layout", "long_raw", "--out", tmp_path / "raw.pt")
+    assert r.returncode == 2 and r.stderr.strip().count("\n") == 0
+    assert "expected a layout of 9 values like long_default, got long_raw (7)" in r.stderr
+    r = run(shipped_policy("ddpg.pt"), "--layout", "long_rel", "--out", tmp_path / "p.pt")
+    assert r.returncode == 2 and "expected a longitudinal policy, got a pitch policy" in r.stderr
+    assert not (tmp_path / "raw.pt").exists() and not (tmp_path / "p.pt").exists()

@@ -1,0 +1,58 @@
+"""The same longitudinal actor fed another observation layout: an ablation, not a policy.
+
+    python tools/relayout_policy.py IN.pt --layout long_rel --out OUT.pt
+
+Writes a copy of the longitudinal policy file ``IN.pt`` whose meta names another layout of
+the same width (``long_default`` ↔ ``long_rel``: the same nine values but the elevator
+term, measured from the nominal trim at the goals or from the estimated trim of the
+aircraft being flown); the weights are unchanged. ``rlpilot eval --model longitudinal -c
+OUT.pt`` then shows what the new observation alone does for a network trained on the old
+one (docs/training.md, "The estimated-trim observation"). The meta says so: its
+``relayout`` block names the source file's hash and layout, and ``bar`` is dropped (the
+figures recorded at training were the old layout's).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+
+def relayout(src: Path, layout: str, out: Path) -> str:
+    from rlpilot.autopilot.long_observation import LongObservationSpec
+    from rlpilot.autopilot.long_policy import load_long_policy
+    from rlpilot.autopilot.policy_file import save_policy
+
+    pol = load_long_policy(src)
+    old = LongObservationSpec.from_dict(pol.meta["observation"])
+    new = LongObservationSpec(layout, **{k: v for k, v in old.to_dict().items()
+                                         if k not in ("layout", "dist_tau_s", "model")})
+    if new.size != old.size:
+        raise ValueError(f"expected a layout of {old.size} values like {old.layout}, got {layout} ({new.size})")
+    meta = {k: v for k, v in pol.meta.items() if k not in ("layers", "output", "bar")}
+    meta["observation"] = new.to_dict()
+    meta["relayout"] = {"from_sha256": pol.sha256, "from_layout": old.layout}
+    return save_policy(out, pol.weights, pol.activations, pol.output, meta)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("policy", type=Path)
+    ap.add_argument("--layout", required=True, help="the layout to feed (long_default, long_rel)")
+    ap.add_argument("--out", type=Path, required=True)
+    args = ap.parse_args(argv)
+    try:
+        digest = relayout(args.policy, args.layout, args.out)
+    except (ValueError, OSError) as exc:
+        print(f"relayout_policy: {exc}", file=sys.stderr)
+        return 2
+    print(f"wrote {args.out} ({args.layout}, sha256 {digest[:12]})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
