@@ -51,7 +51,9 @@ def test_the_shipped_longitudinal_policy_off_nominal_is_what_the_readme_reports_
 #: file -> (seed, the reward the run ended on, the step of the checkpoint)
 SEEDS = {"ddpg_longitudinal_v5_s0_645k.pt": (0, "train", 645_000),
          "ddpg_longitudinal_v5_s3_380k.pt": (3, "train", 380_000),
-         "ddpg_longitudinal_v7_s0_645k.pt": (0, "train_v7", 645_000)}
+         "ddpg_longitudinal_v7_s0_645k.pt": (0, "train_v7", 645_000),
+         # the estimated-trim observation (long_rel) from scratch, seed 2: a fourth file at the bar
+         "ddpg_longitudinal_rel_s2_700k.pt": (2, "train", 700_000)}
 
 
 @pytest.mark.parametrize("name", sorted(SEEDS))
