@@ -41,8 +41,9 @@ def long_nominal_model() -> tuple[float, float, float, float, float]:
 
 
 class MomentObserver:
-    """``update(q, airspeed, alpha, elevator_prev)`` once per frame; ``trim_distance`` is
-    the layout's elevator term [rad] (module docstring). ``n`` = None for one aircraft."""
+    """``update(q, airspeed, alpha, elevator_prev)`` once per frame returns the layout's
+    elevator term [rad] (module docstring); ``dist`` is the estimate d. ``n`` = None for
+    one aircraft, or the batch size."""
 
     def __init__(self, model: tuple[float, ...], tau_s: float, dt_s: float, n: int | None = None):
         self.model, self.dt, self.n = tuple(model), dt_s, n
