@@ -89,3 +89,29 @@ def test_model_pitch_is_the_default_and_unchanged(capsys):
     rc1, a, _ = eval_main(capsys, "-c", "lqr", "--no-plot", "--json")
     rc2, b, _ = eval_main(capsys, "-c", "lqr", "--no-plot", "--json", "--model", "pitch")
     assert rc1 == rc2 == 0 and a == b and "lqr" in json.loads(a)["scenarios"]["nominal"]
+
+
+def test_the_off_nominal_airspeed_sse_is_not_barred_beyond_the_plants_holdable_pitch():
+    """The heavy-weak plant (10 % heavier, 15 % less thrust) holds 50 m/s only up to 3.5°
+    of pitch (the shipped aircraft: 5.5°): on its +4° step the LQR sits at full throttle and
+    still loses airspeed, so that step's airspeed SSE is reported, not barred; its pitch
+    figures and every other step's airspeed SSE still count."""
+    from rlpilot.evaluate.long_quality import (LongBar, beyond_holdable, describe_long,
+                                               long_off_nominal_failures)
+    from rlpilot.evaluate.long_runner import run_long_scenario
+    from rlpilot.sim.longitudinal_trim import holdable_pitch_range
+
+    aero, mass, thrust = next((a, m, t) for label, a, m, t in LONG_PERTURBATIONS if label == "heavy-weak")
+    hi = math.degrees(holdable_pitch_range(None, 50.0, aero, mass, thrust)[1])
+    assert 3.0 < hi < 4.0 < math.degrees(holdable_pitch_range(None, 50.0)[1])
+    res = run_long_scenario("lqr", "perturbed", keep_traces=True)
+    beyond = beyond_holdable(res)
+    assert [c for c, _ in beyond] == ["pitch +4 (heavy-weak)"] and beyond[0][1] > 0.5
+    seg = next(r for r in res if r.case.label == "pitch +4 (heavy-weak)").segments[0]
+    assert seg.throttle_max == pytest.approx(1.0)
+    # the LQR misses that case on its pitch settling anyway (12 of 20); a tighter airspeed
+    # bar still counts the other steps' airspeed SSE
+    assert long_off_nominal_failures(res) == 12
+    assert long_off_nominal_failures(res, LongBar(off_v_sse_m_s=0.01)) > 12
+    assert "beyond the plant's holdable pitch (airspeed SSE reported, not barred): pitch +4 (heavy-weak)" \
+        in describe_long(res, "perturbed")["text"]

@@ -497,13 +497,14 @@ def test_a_policy_of_the_other_model_is_refused_with_one_line(tmp_path):
     ({"throttle__dt_s": 5.0}, "meta throttle.dt_s: expected a number in [0.001, 0.1], got 5.0"),
     ({"throttle__dt_s": 0.01}, "meta throttle.dt_s: expected the elevator's period 0.02, got 0.01"),
     ({"action__limit_deg": -1.0}, "meta action.limit_deg: expected a number in (0, 45], got -1.0"),
-    ({"observation__layout": "default_rel"}, "meta observation.layout: expected one of long_default, long_rel, long_raw"),
+    ({"observation__layout": "default_rel"}, "meta observation.layout: expected one of long_default, long_rel, long_est, long_raw"),
     ({"observation__v_err_scale_m_s": ...}, "meta observation: expected the keys clip, cmd_scale_deg"),
     ({"observation__dist_tau_s": 0.2}, "meta observation: expected the keys clip, cmd_scale_deg"),
     ({"observation__throttle_scale": 2.0}, "meta observation.throttle_scale: expected a number in (0, 1], got 2.0"),
     ({"observation__v_goal_scale_m_s": 0.0}, "meta observation.v_goal_scale_m_s: expected a number in (0, 500], got 0.0"),
     ({"observation__clip": None}, "meta observation.clip: expected a number, got None"),
     ({"observation__layout": "long_rel"}, "meta observation: expected the keys clip, cmd_scale_deg, dist_tau_s"),
+    ({"observation__layout": "long_est"}, "meta observation: expected the keys axial_model, clip, cmd_scale_deg"),
 ])
 def test_bad_longitudinal_meta_values_are_one_line_errors(tmp_path, changes, expected):
     long_policy(tmp_path / "m.pt", meta=long_meta(**changes))
@@ -536,5 +537,24 @@ def test_a_long_rel_policy_carries_its_estimator_and_refuses_a_bad_one(tmp_path)
     for bad, expected in (({"model": [1.0, 2.0]}, "meta observation.model: expected 5 numbers"),
                           ({"model": [0.0, 0.0, -1.0, -1.0, -1.0]}, "expected pitch_coef > 0 and cm_de != 0"),
                           ({"dist_tau_s": 0.0}, "meta observation.dist_tau_s: expected a number in (0, 10]")):
+        long_policy(tmp_path / "b.pt", meta=long_meta(observation={**spec.to_dict(), **bad}))
+        assert expected in refused(tmp_path / "b.pt")
+
+
+def test_a_long_est_policy_carries_both_estimators_and_refuses_a_bad_one(tmp_path):
+    from rlpilot.autopilot.long_dist import long_axial_model
+    from rlpilot.autopilot.long_policy import LongPolicyController, load_long_policy
+    from rlpilot.autopilot.observation import LongObservationSpec
+
+    spec = LongObservationSpec("long_est", dist_tau_s=0.08, thrust_tau_s=0.7)
+    long_policy(tmp_path / "e.pt", meta=long_meta(observation=spec.to_dict()))
+    ctl = LongPolicyController(load_long_policy(tmp_path / "e.pt"))
+    assert ctl.observer.spec == spec and ctl.observer.thrust.model == long_axial_model()
+    assert ctl.observer.moment is not None
+    good = list(long_axial_model())
+    for bad, expected in (({"axial_model": good[:5]}, "meta observation.axial_model: expected 15 numbers"),
+                          ({"axial_model": [0.0] + good[1:]}, "meta observation.axial_model[0]: expected > 0"),
+                          ({"axial_model": good[:14] + [-0.1]}, "meta observation.axial_model[14]: expected > 0 (>= 0"),
+                          ({"thrust_tau_s": 0.0}, "meta observation.thrust_tau_s: expected a number in (0, 100]")):
         long_policy(tmp_path / "b.pt", meta=long_meta(observation={**spec.to_dict(), **bad}))
         assert expected in refused(tmp_path / "b.pt")

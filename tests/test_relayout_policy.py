@@ -32,6 +32,19 @@ def test_the_copy_feeds_the_same_weights_another_layout(tmp_path):
     assert LongPolicyController(b).observer.moment is not None
 
 
+def test_long_est_takes_the_estimators_time_constants(tmp_path):
+    r = run(shipped_policy(LONG_POLICY_NAME), "--layout", "long_est", "--dist-tau-s", "0.08",
+            "--out", tmp_path / "est.pt")
+    assert r.returncode == 0, r.stderr
+    ctl = LongPolicyController(load_long_policy(tmp_path / "est.pt"))
+    spec = ctl.observer.spec
+    assert spec.layout == "long_est" and spec.dist_tau_s == 0.08 and spec.thrust_tau_s == 0.5
+    assert ctl.observer.thrust is not None and ctl.observer.moment is not None
+    r = run(tmp_path / "est.pt", "--layout", "long_rel", "--out", tmp_path / "rel.pt")  # back: 0.08 kept
+    rel = load_long_policy(tmp_path / "rel.pt").meta["observation"]
+    assert r.returncode == 0 and rel["dist_tau_s"] == 0.08 and "thrust_tau_s" not in rel
+
+
 def test_another_width_or_a_pitch_file_is_refused_with_one_line(tmp_path):
     r = run(shipped_policy(LONG_POLICY_NAME), "--layout", "long_raw", "--out", tmp_path / "raw.pt")
     assert r.returncode == 2 and r.stderr.strip().count("\n") == 0

@@ -8,7 +8,8 @@ import pytest
 
 from rlpilot.autopilot.long_policy import LongPolicyController, load_long_policy
 from rlpilot.autopilot.policy_file import LONG_POLICY_NAME, shipped_long_policy, shipped_policy
-from rlpilot.evaluate.long_quality import (check_long, envelope_exits, long_off_nominal_failures)
+from rlpilot.evaluate.long_quality import (beyond_holdable, check_long, envelope_exits,
+                                           long_off_nominal_failures)
 from rlpilot.evaluate.long_runner import run_long_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -67,3 +68,22 @@ def test_the_kept_seed_checkpoints_meet_the_nominal_bar_too(name):
     assert pol.meta["timesteps"] == step and pol.meta["command"].startswith("rlpilot train --model longitudinal")
     c = check_long(run_long_scenario(LongPolicyController(pol), "nominal", keep_traces=False))
     assert c["ok"], c["text"]
+
+
+def test_the_estimated_trim_file_meets_the_off_nominal_bar_on_every_case():
+    """docs/seeds/ddpg_longitudinal_est_s2_700k.pt: the long_rel seed-2 network (its weights,
+    learned by RL on long_rel) fed long_est (the thrust observer beside the moment one, the
+    latter's τ 0.08 s): the nominal bar, and the off-nominal bar on every perturbed and
+    gusty case (the airspeed SSE of the one pitch step beyond its plant's holdable pitch
+    reported, not barred), where the LQR misses 12 and 5."""
+    rel = load_long_policy(ROOT / "docs" / "seeds" / "ddpg_longitudinal_rel_s2_700k.pt")
+    pol = load_long_policy(ROOT / "docs" / "seeds" / "ddpg_longitudinal_est_s2_700k.pt")
+    assert pol.meta["relayout"] == {"from_sha256": rel.sha256, "from_layout": "long_rel"}
+    assert pol.meta["observation"]["layout"] == "long_est" and pol.meta["observation"]["dist_tau_s"] == 0.08
+    c = check_long(run_long_scenario(LongPolicyController(pol), "nominal", keep_traces=False))
+    assert c["ok"], c["text"]
+    res = {s: run_long_scenario(LongPolicyController(pol), s, keep_traces=True) for s in ("perturbed", "gusty")}
+    for scenario, r in res.items():
+        assert envelope_exits(r) == 0 and long_off_nominal_failures(r) == 0, scenario
+    assert [c for c, _ in beyond_holdable(res["perturbed"])] == ["pitch +4 (heavy-weak)"]
+    assert beyond_holdable(res["gusty"]) == []

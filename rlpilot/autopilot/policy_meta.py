@@ -174,17 +174,34 @@ def _exact_keys(block: Any, known: set[str], where: str) -> dict[str, Any]:
 
 def check_long_observation(obs: Any, where: str = "meta observation") -> None:
     """A ``long_*`` layout with every number of LongObservationSpec, typed and in range
-    (``long_rel`` also its estimator's ``dist_tau_s`` and nominal ``model``)."""
+    (``long_rel`` also its estimator's ``dist_tau_s`` and nominal ``model``; ``long_est``
+    those and its thrust observer's ``thrust_tau_s`` and ``axial_model``)."""
     if not isinstance(obs, dict):
         raise MetaError(f"{where}: expected an object, got {_show(obs)}")
     layout = _str(obs.get("layout"), f"{where}.layout", tuple(LONG_LAYOUTS))
-    extra = {"dist_tau_s", "model"} if layout == "long_rel" else set()
+    extra = {"dist_tau_s", "model"} if layout in ("long_rel", "long_est") else set()
+    extra |= {"thrust_tau_s", "axial_model"} if layout == "long_est" else set()
     obs = _exact_keys(obs, set(LONG_OBSERVATION_RULES) | {"layout"} | extra, where)
     for key, rule in LONG_OBSERVATION_RULES.items():
         _num(rule, obs[key], f"{where}.{key}")
     if extra:
         _num(Rule(lo=0.0, hi=10.0, lo_open=True), obs["dist_tau_s"], f"{where}.dist_tau_s")
         _check_model(obs["model"], f"{where}.model", ("pitch_coef", "cm0", "cm_alpha", "cm_q_c", "cm_de"))
+    if "axial_model" in extra:
+        _num(Rule(lo=0.0, hi=100.0, lo_open=True), obs["thrust_tau_s"], f"{where}.thrust_tau_s")
+        _check_axial(obs["axial_model"], f"{where}.axial_model")
+
+
+def _check_axial(model: Any, where: str) -> None:
+    """The thrust observer's nominal aircraft: 15 numbers, ρS/2, mass, power and the throttle
+    rate > 0, the throttle lag >= 0 (rlpilot.autopilot.long_dist)."""
+    if not (isinstance(model, list) and len(model) == 15):
+        raise MetaError(f"{where}: expected 15 numbers (rho_s/2, mass, g, cl0, cl_alpha, cl_q_c, cl_de, cd0, "
+                        f"cd_alpha, k_induced, cd_de, power, v_min, throttle rate, throttle lag), got {_show(model)}")
+    vals = [_num(_COEF, v, f"{where}[{i}]") for i, v in enumerate(model)]
+    bad = [i for i in (0, 1, 11, 13) if not vals[i] > 0] + ([14] if vals[14] < 0 else [])
+    if bad:
+        raise MetaError(f"{where}[{bad[0]}]: expected > 0 (>= 0 for the lag), got {vals[bad[0]]}")
 
 
 def check_throttle(block: Any, where: str = "meta throttle") -> None:

@@ -13,7 +13,12 @@ Nominal (:func:`check_long`, on the ``nominal`` scenario's results):
 
 Off-nominal (``perturbed``, ``gusty``; :func:`long_off_nominal_failures`): every case
 inside the pitch envelope (±10°), pitch settling ≤ 1.5 s on the pitch steps, pitch SSE ≤
-0.15° and airspeed SSE ≤ 0.5 m/s on every segment.
+0.15° and airspeed SSE ≤ 0.5 m/s on every segment, but for the airspeed SSE of a pitch
+step beyond what *that* plant's engine can hold at constant airspeed (its
+``holdable_pitch_range``, as the nominal bar's): there no throttle holds the airspeed
+(the LQR's is at full throttle too), so its airspeed SSE is reported
+(:func:`beyond_holdable`), not barred. That is rlpilot's reading of issue 12, whose
+nominal bar makes the same exception (docs/training.md, "The off-nominal bar").
 """
 
 from __future__ import annotations
@@ -120,15 +125,40 @@ def envelope_exits(results: Sequence[LongResult], envelope_deg: float = 10.0) ->
     return sum(1 for r in results if r.trace is not None and float(abs(r.trace.theta_rad).max()) >= lim)
 
 
+@lru_cache(maxsize=64)
+def _holdable(aero: tuple[float, ...], mass: float, thrust: float, v: float) -> tuple[float, float]:
+    from rlpilot.sim.longitudinal_trim import holdable_pitch_range
+
+    lo, hi = holdable_pitch_range(None, v, aero, mass, thrust)
+    return math.degrees(lo), math.degrees(hi)
+
+
+def _beyond(r: LongResult, i: int) -> bool:
+    """Is segment ``i`` of ``r`` a pitch step to a pitch its plant cannot hold at its airspeed?"""
+    c = r.case
+    goal, v = c.segments[i]
+    if r.segments[i].kind != "pitch" or goal is None:
+        return False
+    lo, hi = _holdable(tuple(c.aero_scale), float(c.mass_scale), float(c.thrust_scale), float(v))
+    return not lo <= goal <= hi
+
+
+def beyond_holdable(results: Sequence[LongResult]) -> list[tuple[str, float]]:
+    """(case, airspeed SSE [m/s]) of the pitch steps beyond their plant's holdable range."""
+    return [(r.case.label, r.segments[i].v_sse_m_s) for r in results for i in range(len(r.segments))
+            if _beyond(r, i)]
+
+
 def long_off_nominal_failures(results: Sequence[LongResult], bar: LongBar = LongBar()) -> int:
-    """How many off-nominal cases miss the off-nominal bar on any of their segments."""
+    """How many off-nominal cases miss the off-nominal bar on any of their segments (the
+    airspeed SSE not counted beyond the plant's holdable range: module docstring)."""
     n = 0
     for r in results:
         ok = True
-        for s in r.segments:
+        for i, s in enumerate(r.segments):
             if s.kind in ("pitch", "both") and not (s.theta_settle_s is not None and s.theta_settle_s <= bar.off_settle_s):
                 ok = False
-            if not (s.theta_sse_deg <= bar.off_sse_deg and s.v_sse_m_s <= bar.off_v_sse_m_s):
+            if not (s.theta_sse_deg <= bar.off_sse_deg and (s.v_sse_m_s <= bar.off_v_sse_m_s or _beyond(r, i))):
                 ok = False
         n += not ok
     return n
@@ -150,8 +180,12 @@ def describe_long(results: Sequence[LongResult], scenario: str, bar: LongBar = L
         return {"ok": None, "text": f"no policy bar applies to {scenario}"}
     exits, fails, n = envelope_exits(results, bar.envelope_deg), long_off_nominal_failures(results, bar), len(results)
     ok = exits == 0 and fails == 0
+    beyond = beyond_holdable(results)
+    note = ("; beyond the plant's holdable pitch (airspeed SSE reported, not barred): "
+            + ", ".join(f"{c} {v:.2f} m/s" for c, v in beyond)) if beyond else ""
     return {"ok": ok, "cases": n, "failing": fails, "envelope_exits": exits,
+            "beyond_holdable": [{"case": c, "v_sse_m_s": v} for c, v in beyond],
             "text": (f"longitudinal off-nominal bar (inside ±{bar.envelope_deg:g}°, pitch settling <= "
                      f"{bar.off_settle_s:g} s, SSE <= {bar.off_sse_deg:g} deg, airspeed SSE <= "
                      f"{bar.off_v_sse_m_s:g} m/s): {'met' if ok else 'not met'}: {n - fails} of {n} "
-                     f"cases within, {exits} left the envelope")}
+                     f"cases within, {exits} left the envelope{note}")}

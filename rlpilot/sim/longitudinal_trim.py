@@ -197,11 +197,13 @@ def steady_at_throttle(p: LongParams, airspeed_m_s: Number, throttle: Number) ->
 
 
 def holdable_pitch_range(cfg: AircraftConfig | None = None,
-                         airspeed_m_s: float | None = None) -> tuple[float, float]:
+                         airspeed_m_s: float | None = None, aero_scale: Any = 1.0,
+                         mass_scale: float = 1.0, thrust_scale: float = 1.0) -> tuple[float, float]:
     """(theta_min, theta_max) [rad]: the steady pitch attitudes at constant airspeed, from the
-    idle descent (drag = W sin|gamma|) to the full-throttle climb (T = D + W sin gamma)."""
+    idle descent (drag = W sin|gamma|) to the full-throttle climb (T = D + W sin gamma); of
+    the shipped aircraft, or of a perturbed one (the scales of :class:`LongParams`)."""
     cfg = cfg or default_config()
-    p = LongParams.from_config(cfg)
+    p = LongParams.from_config(cfg, aero_scale, mass_scale, thrust_scale)
     v = cfg.flight_condition.airspeed_m_s if airspeed_m_s is None else float(airspeed_m_s)
     g_lo, a_lo = steady_at_throttle(p, v, 0.0)
     g_hi, a_hi = steady_at_throttle(p, v, 1.0)
