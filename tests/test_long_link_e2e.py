@@ -175,11 +175,15 @@ def test_mavproxy_shows_airspeed_and_altitude_from_vfr_hud(procs, tmp_path):
     mp = MavProxy(procs, mp_port, tmp_path)
     try:
         mp.expect(r"FBWA> ")
-        time.sleep(1.0)
-        mp.send("status VFR_HUD")
-        m = mp.expect(r"VFR_HUD \{airspeed : ([-0-9.e]+), groundspeed : [-0-9.e]+, heading : \d+, "
-                      r"throttle : (\d+), alt : ([-0-9.e]+), climb : ([-0-9.e]+)\}")
-        airspeed, throttle, alt = float(m.group(1)), int(m.group(2)), float(m.group(3))
+        deadline = time.monotonic() + 20.0  # the simulator's first frames (a slow start on a busy machine)
+        while True:
+            time.sleep(1.0)
+            mp.send("status VFR_HUD")
+            m = mp.expect(r"VFR_HUD \{airspeed : ([-0-9.e]+), groundspeed : [-0-9.e]+, heading : \d+, "
+                          r"throttle : (\d+), alt : ([-0-9.e]+), climb : ([-0-9.e]+)\}")
+            airspeed, throttle, alt = float(m.group(1)), int(m.group(2)), float(m.group(3))
+            if throttle > 0 or time.monotonic() > deadline:  # before the first frame: the HUD's zero throttle
+                break
         assert abs(airspeed - 50.0) < 1.0 and 30 <= throttle <= 80 and abs(alt) < 5.0
     finally:
         mp.close()
