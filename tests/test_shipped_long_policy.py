@@ -54,7 +54,11 @@ SEEDS = {"ddpg_longitudinal_v5_s0_645k.pt": (0, "train", 645_000),
          "ddpg_longitudinal_v5_s3_380k.pt": (3, "train", 380_000),
          "ddpg_longitudinal_v7_s0_645k.pt": (0, "train_v7", 645_000),
          # the estimated-trim observation (long_rel) from scratch, seed 2: a fourth file at the bar
-         "ddpg_longitudinal_rel_s2_700k.pt": (2, "train", 700_000)}
+         "ddpg_longitudinal_rel_s2_700k.pt": (2, "train", 700_000),
+         # both trims estimated (long_est): seed 2 from scratch, and seed 3's long_rel run
+         # resumed on long_est from 445k (docs/training.md, "long_est trained")
+         "ddpg_longitudinal_est_s2_670k.pt": (2, "train", 670_000),
+         "ddpg_longitudinal_est_s3_660k.pt": (3, "train", 660_000)}
 
 
 @pytest.mark.parametrize("name", sorted(SEEDS))
