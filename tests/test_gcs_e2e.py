@@ -19,7 +19,10 @@ from support import (BAR_SSE_DEG, RL, MavProxy, finish, free_port, gcs_url, late
                      statustext, wait_for)
 
 N_PARAMS = 16
-SHOWN = r"(?m)(?:^|> )PTCH_LIM_MAX_DEG\s+([-0-9.]+)"   # `param show`'s line, not the echoed command
+#: `param show`'s line (a float), not an echoed command: `param set NAME 3` (an integer) or
+#: `param show NAME` (a line end); MAVProxy's prompt may land in the middle of its output
+#: (seen: "GUIDPTCH_LIM_MAX_DEG 3.0ED>"), so the name is not anchored to a line start.
+SHOWN = r"(?<!set )PTCH_LIM_MAX_DEG[ \t]+(-?\d+\.\d+)"
 
 
 def test_mavproxy_flies_modes_arming_and_parameters(procs, gs, tmp_path):
