@@ -115,3 +115,19 @@ def test_the_off_nominal_airspeed_sse_is_not_barred_beyond_the_plants_holdable_p
     assert long_off_nominal_failures(res, LongBar(off_v_sse_m_s=0.01)) > 12
     assert "beyond the plant's holdable pitch (airspeed SSE reported, not barred): pitch +4 (heavy-weak)" \
         in describe_long(res, "perturbed")["text"]
+
+
+def test_the_holdable_range_is_the_flown_aircrafts():
+    """With a stronger engine in the aircraft file (``--aircraft``), the heavy-weak plant
+    holds 50 m/s at +4° too, and nothing is left beyond its holdable pitch."""
+    from dataclasses import replace
+
+    from rlpilot.evaluate.long_quality import beyond_holdable
+    from rlpilot.evaluate.long_runner import run_long_scenario
+    from rlpilot.sim.aircraft import default_config
+
+    cfg = default_config()
+    strong = replace(cfg, propulsion=replace(cfg.propulsion, max_power_w=1.5 * cfg.propulsion.max_power_w))
+    res = run_long_scenario("lqr", "perturbed", keep_traces=False)
+    assert [c for c, _ in beyond_holdable(res)] == ["pitch +4 (heavy-weak)"]
+    assert beyond_holdable(res, strong) == []

@@ -126,39 +126,41 @@ def envelope_exits(results: Sequence[LongResult], envelope_deg: float = 10.0) ->
 
 
 @lru_cache(maxsize=64)
-def _holdable(aero: tuple[float, ...], mass: float, thrust: float, v: float) -> tuple[float, float]:
+def _holdable(cfg, aero: tuple[float, ...], mass: float, thrust: float, v: float) -> tuple[float, float]:
     from rlpilot.sim.longitudinal_trim import holdable_pitch_range
 
-    lo, hi = holdable_pitch_range(None, v, aero, mass, thrust)
+    lo, hi = holdable_pitch_range(cfg, v, aero, mass, thrust)
     return math.degrees(lo), math.degrees(hi)
 
 
-def _beyond(r: LongResult, i: int) -> bool:
-    """Is segment ``i`` of ``r`` a pitch step to a pitch its plant cannot hold at its airspeed?"""
+def _beyond(r: LongResult, i: int, cfg=None) -> bool:
+    """Is segment ``i`` of ``r`` a pitch step to a pitch its plant (``cfg``'s aircraft with
+    the case's scales) cannot hold at its airspeed?"""
     c = r.case
     goal, v = c.segments[i]
     if r.segments[i].kind != "pitch" or goal is None:
         return False
-    lo, hi = _holdable(tuple(c.aero_scale), float(c.mass_scale), float(c.thrust_scale), float(v))
+    lo, hi = _holdable(cfg, tuple(c.aero_scale), float(c.mass_scale), float(c.thrust_scale), float(v))
     return not lo <= goal <= hi
 
 
-def beyond_holdable(results: Sequence[LongResult]) -> list[tuple[str, float]]:
+def beyond_holdable(results: Sequence[LongResult], cfg=None) -> list[tuple[str, float]]:
     """(case, airspeed SSE [m/s]) of the pitch steps beyond their plant's holdable range."""
     return [(r.case.label, r.segments[i].v_sse_m_s) for r in results for i in range(len(r.segments))
-            if _beyond(r, i)]
+            if _beyond(r, i, cfg)]
 
 
-def long_off_nominal_failures(results: Sequence[LongResult], bar: LongBar = LongBar()) -> int:
+def long_off_nominal_failures(results: Sequence[LongResult], bar: LongBar = LongBar(), cfg=None) -> int:
     """How many off-nominal cases miss the off-nominal bar on any of their segments (the
-    airspeed SSE not counted beyond the plant's holdable range: module docstring)."""
+    airspeed SSE not counted beyond the plant's holdable range: module docstring; ``cfg``
+    the aircraft flown, default the shipped one)."""
     n = 0
     for r in results:
         ok = True
         for i, s in enumerate(r.segments):
             if s.kind in ("pitch", "both") and not (s.theta_settle_s is not None and s.theta_settle_s <= bar.off_settle_s):
                 ok = False
-            if not (s.theta_sse_deg <= bar.off_sse_deg and (s.v_sse_m_s <= bar.off_v_sse_m_s or _beyond(r, i))):
+            if not (s.theta_sse_deg <= bar.off_sse_deg and (s.v_sse_m_s <= bar.off_v_sse_m_s or _beyond(r, i, cfg))):
                 ok = False
         n += not ok
     return n
@@ -178,9 +180,9 @@ def describe_long(results: Sequence[LongResult], scenario: str, bar: LongBar = L
         return {"ok": c["ok"], "text": c["text"], "items": {k: v for k, v in c.items() if isinstance(v, dict)}}
     if scenario not in ("perturbed", "gusty"):
         return {"ok": None, "text": f"no policy bar applies to {scenario}"}
-    exits, fails, n = envelope_exits(results, bar.envelope_deg), long_off_nominal_failures(results, bar), len(results)
+    exits, fails, n = envelope_exits(results, bar.envelope_deg), long_off_nominal_failures(results, bar, cfg), len(results)
     ok = exits == 0 and fails == 0
-    beyond = beyond_holdable(results)
+    beyond = beyond_holdable(results, cfg)
     note = ("; beyond the plant's holdable pitch (airspeed SSE reported, not barred): "
             + ", ".join(f"{c} {v:.2f} m/s" for c, v in beyond)) if beyond else ""
     return {"ok": ok, "cases": n, "failing": fails, "envelope_exits": exits,
