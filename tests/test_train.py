@@ -182,3 +182,14 @@ def test_stop_at_bar_ends_the_run_at_the_first_evaluation_that_meets_it(tmp_path
     # without it, the same run goes the whole budget
     rep = train(cfg, tmp_path / "b.pt", tmp_path / "run2", progress_bar=False)
     assert rep["timesteps"] >= 480
+    # every evaluation that met the bar kept its candidate, named by its step
+    kept = sorted((tmp_path / "run2" / "met").glob("*.pt"))
+    assert len(kept) == 3, kept
+    for f in kept:
+        assert load_policy(f).meta["timesteps"] == int(f.stem) and load_policy(f).meta["bar"]["ok"]
+    assert [int(f.stem) for f in kept] == sorted({int(f.stem) for f in kept})
+
+
+def test_a_run_that_misses_the_bar_keeps_no_met_candidates(tmp_path):
+    train(tiny("ddpg"), tmp_path / "a.pt", tmp_path / "run", progress_bar=False)
+    assert (tmp_path / "a.pt").is_file() and not (tmp_path / "run" / "met").exists()

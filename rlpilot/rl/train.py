@@ -95,7 +95,8 @@ def _make_callback(cfg: TrainConfig, meta: dict[str, Any], run_dir: Path, out: P
     keep_ema = cfg.ema_steps > 0 and cfg.algo in ("ddpg", "td3")
 
     class StepResponseEval(BaseCallback):
-        """Every ``eval_every`` steps: evaluate, keep the best policy, save a checkpoint."""
+        """Every ``eval_every`` steps: evaluate, keep the best policy, save a checkpoint; each
+        candidate that meets the bar is also kept as ``RUN/met/STEP.pt`` (a few tens of kB)."""
 
         def __init__(self) -> None:
             super().__init__()
@@ -162,6 +163,10 @@ def _make_callback(cfg: TrainConfig, meta: dict[str, Any], run_dir: Path, out: P
                                            "wall_s": m["wall_s"]}
                 m["bar_met_at"] = state.get("bar_met_at")
                 export_policy(self.model, out, m, res["weights"])
+            if res["bar"]["ok"]:  # every one that meets the bar, for a selection on other scenarios
+                m = dict(meta, timesteps=self.num_timesteps, eval=res["summary"]["worst"], bar=res["bar"],
+                         weights=res["weights"], bar_met_at=state.get("bar_met_at"))
+                export_policy(self.model, run_dir / "met" / f"{self.num_timesteps:07d}.pt", m, res["weights"])
             self.model.save(run_dir / "checkpoint.zip")
             if hasattr(self.model, "save_replay_buffer"):
                 self.model.save_replay_buffer(run_dir / "replay_buffer.pkl")
