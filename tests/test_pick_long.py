@@ -28,6 +28,10 @@ def test_the_demo_case_is_the_demos_default_schedule():
     assert n == 5 * 600 and all(len(a) == n for a in (f.theta_rad, f.theta_goal_rad, f.airspeed_m_s,
                                                        f.airspeed_goal_m_s, f.elevator_cmd_rad))
     assert np.isclose(np.degrees(f.theta_goal_rad[700]), 3.0) and f.airspeed_goal_m_s[2000] == 45.0
+    # the other one: the e2e test's, both speed changes with a pitch change
+    c = demo_case("combined")
+    assert c.segments == ((0.0, 50.0), (3.0, 50.0), (0.0, 45.0), (2.0, 50.0)) and c.segment_s == 10.0
+    assert len(demo_flight("lqr", "combined").t_s) == 4 * 500
 
 
 def test_the_simulated_demo_tells_the_seed_files_apart_as_the_flown_demo_did():
@@ -47,7 +51,8 @@ def test_one_file_is_judged_on_every_bar(tmp_path):
     r = run(SEEDS / "ddpg_longitudinal_est_s3_660k.pt", "--json")
     assert r.returncode == 1, r.stderr  # no file given meets every bar
     (out,) = json.loads(r.stdout)
-    assert out["timesteps"] == 660000 and out["nominal_ok"] and out["demo"]["speed_ok"]
+    assert out["timesteps"] == 660000 and out["nominal_ok"] and out["demo"]["default"]["speed_ok"]
+    assert set(out["demo"]) == {"default", "combined"}
     assert out["perturbed"] == {"within": 19, "cases": 20, "exits": 0} and out["gusty"]["within"] == 4
     assert out["all"] is False
 

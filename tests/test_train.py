@@ -186,7 +186,8 @@ def test_stop_at_bar_ends_the_run_at_the_first_evaluation_that_meets_it(tmp_path
     kept = sorted((tmp_path / "run2" / "met").glob("*.pt"))
     assert len(kept) == 3, kept
     for f in kept:
-        assert load_policy(f).meta["timesteps"] == int(f.stem) and load_policy(f).meta["bar"]["ok"]
+        meta = load_policy(f).meta
+        assert meta["timesteps"] == int(f.stem) and meta["bar"]["ok"] and meta["wall_s"] > 0
     assert [int(f.stem) for f in kept] == sorted({int(f.stem) for f in kept})
 
 

@@ -8,10 +8,13 @@ its off-nominal penalty) and, beside it, every candidate that met the nominal ba
 
 - ``nominal``: the longitudinal policy bar (``check_long``);
 - ``perturbed`` and ``gusty``: the off-nominal bar, case by case;
-- the schedule ``rlpilot demo --model longitudinal`` flies (pitch 0, 3, 0, 0, 2° at 50, 50,
-  50, 45, 50 m/s, 12 s each), simulated here without the link, judged as the demo judges
-  it (``rlpilot.demo.report``: each pitch step within the pitch bar; each airspeed change
-  settled within 1.3 × its bound and within 0.2 m/s over the last second of its hold),
+- two demo schedules (:data:`DEMO_SCHEDULES`): the one ``rlpilot demo --model
+  longitudinal`` flies by default (pitch 0, 3, 0, 0, 2° at 50, 50, 50, 45, 50 m/s, 12 s
+  each) and a shorter one whose speed changes both come with a pitch change (0, 3, 0, 2° at
+  50, 50, 45, 50 m/s, 10 s each: what tests/test_long_link_e2e.py flies over MAVLink),
+  simulated here without the link, judged as the demo judges them (``rlpilot.demo.report``:
+  each pitch step within the pitch bar; each airspeed change settled within 1.3 × its
+  bound and within 0.2 m/s over the last second of its hold),
 
 and prints one row per file with ``all`` = every one met. The demo over MAVLink
 (``rlpilot demo --model longitudinal --policy FILE --check``) remains the last word: the
@@ -32,32 +35,40 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 
-def demo_case():
-    """The demo's default longitudinal schedule as an evaluation case (nominal plant)."""
+#: name -> (pitch targets [deg], airspeed targets [m/s], hold [s]), as ``rlpilot demo`` takes them.
+DEMO_SCHEDULES = {"default": None,  # the demo's own defaults (rlpilot.demo)
+                  "combined": ("0,3,0,2", "50,50,45,50", 10.0)}
+
+
+def demo_case(name: str = "default"):
+    """A demo schedule (:data:`DEMO_SCHEDULES`) as an evaluation case (nominal plant)."""
     from rlpilot.demo import LONG_HOLD_S, LONG_SPEEDS, LONG_STEPS
     from rlpilot.evaluate.long_scenarios import LongCase
 
-    steps = [float(s) for s in LONG_STEPS.split(",")]
-    speeds = [float(s) for s in LONG_SPEEDS.split(",")]
-    return LongCase("demo", speeds[0], tuple(zip(steps, speeds)), LONG_HOLD_S, "combined")
+    steps_text, speeds_text, hold = DEMO_SCHEDULES[name] or (LONG_STEPS, LONG_SPEEDS, LONG_HOLD_S)
+    steps = [float(s) for s in steps_text.split(",")]
+    speeds = [float(s) for s in speeds_text.split(",")]
+    return LongCase(f"demo {name}", speeds[0], tuple(zip(steps, speeds)), hold, "combined")
 
 
-def demo_flight(controller):
-    """The demo's schedule flown in simulation, as the demo's :class:`Flight`."""
+def demo_flight(controller, name: str = "default"):
+    """A demo schedule flown in simulation, as the demo's :class:`Flight`."""
     from rlpilot.demo.flight import Flight
     from rlpilot.evaluate.long_runner import resolve_long_controller, simulate_long
 
-    tr = simulate_long(resolve_long_controller(controller), demo_case())
+    tr = simulate_long(resolve_long_controller(controller), demo_case(name))
     n = len(tr.theta_goal_rad)  # the frames; the states have one more sample
     return Flight(tr.t_s[:n], tr.theta_rad[:n], tr.q_rad_s[:n], tr.elevator_rad[:n], tr.elevator_cmd_rad,
                   tr.theta_goal_rad, tr.airspeed_m_s[:n], tr.v_goal_m_s)
 
 
-def judge_demo(controller) -> dict:
-    """The demo's two bars on its simulated schedule: pitch steps, airspeed changes."""
+def judge_demo(controller, name: str = "default") -> dict:
+    """The demo's two bars on a simulated schedule: pitch steps, airspeed changes."""
     from rlpilot.demo.report import format_table, speed_table, step_table
 
-    f = demo_flight(controller)
+    if hasattr(controller, "reset"):
+        controller.reset()
+    f = demo_flight(controller, name)
     rows = step_table(f)
     _, pitch_ok = format_table(rows)
     _, speed_ok = speed_table(f)
@@ -85,10 +96,10 @@ def judge(path: str) -> dict:
         res = run_long_scenario(ctl, sc, keep_traces=False)
         fails, exits = long_off_nominal_failures(res), envelope_exits(res)
         out[sc] = {"within": len(res) - fails, "cases": len(res), "exits": exits}
-    out["demo"] = judge_demo(ctl)
+    out["demo"] = {name: judge_demo(ctl, name) for name in DEMO_SCHEDULES}
     out["all"] = bool(out["nominal_ok"] and all(out[s]["within"] == out[s]["cases"] and out[s]["exits"] == 0
                                                 for s in ("perturbed", "gusty"))
-                      and out["demo"]["pitch_ok"] and out["demo"]["speed_ok"])
+                      and all(d["pitch_ok"] and d["speed_ok"] for d in out["demo"].values()))
     return out
 
 
@@ -107,12 +118,16 @@ def files_of(args: list[str]) -> list[Path]:
     return out
 
 
+def _demo_cell(d: dict) -> str:
+    missed = [k for k, ok in (("pitch", d["pitch_ok"]), ("airspeed", d["speed_ok"])) if not ok]
+    return "met" if not missed else "missed " + ",".join(missed) + f" ({d['worst_pitch_sse_deg']:.3f}°, " \
+        f"{d['last_speed_err_m_s']:.2f} m/s)"
+
+
 def row(r: dict) -> tuple[str, ...]:
-    d = r["demo"]
     return (Path(r["file"]).name, str(r["timesteps"]), "met" if r["nominal_ok"] else "missed " + ",".join(r["nominal_missed"]),
             f"{r['perturbed']['within']}/{r['perturbed']['cases']}", f"{r['gusty']['within']}/{r['gusty']['cases']}",
-            "met" if d["pitch_ok"] else "missed", f"{d['last_speed_err_m_s']:.3f}" + ("" if d["speed_ok"] else " missed"),
-            "yes" if r["all"] else "no")
+            *(_demo_cell(r["demo"][name]) for name in DEMO_SCHEDULES), "yes" if r["all"] else "no")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -134,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
     else:
         from rlpilot.tables import render
 
-        head = ("file", "step", "nominal", "perturbed", "gusty", "demo pitch", "demo last V err [m/s]", "all")
+        head = ("file", "step", "nominal", "perturbed", "gusty", *(f"demo {n}" for n in DEMO_SCHEDULES), "all")
         print(render(head, [row(r) for r in results]))
         print(f"{sum(r['all'] for r in results)} of {len(results)} meet every bar")
     return 0 if any(r["all"] for r in results) else 1

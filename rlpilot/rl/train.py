@@ -165,7 +165,8 @@ def _make_callback(cfg: TrainConfig, meta: dict[str, Any], run_dir: Path, out: P
                 export_policy(self.model, out, m, res["weights"])
             if res["bar"]["ok"]:  # every one that meets the bar, for a selection on other scenarios
                 m = dict(meta, timesteps=self.num_timesteps, eval=res["summary"]["worst"], bar=res["bar"],
-                         weights=res["weights"], bar_met_at=state.get("bar_met_at"))
+                         weights=res["weights"], bar_met_at=state.get("bar_met_at"),
+                         wall_s=round(time.perf_counter() - state["t0"] + state.get("wall_before", 0.0), 1))
                 export_policy(self.model, run_dir / "met" / f"{self.num_timesteps:07d}.pt", m, res["weights"])
             self.model.save(run_dir / "checkpoint.zip")
             if hasattr(self.model, "save_replay_buffer"):
