@@ -74,7 +74,8 @@ def test_tiny_run_exports_a_longitudinal_policy_file(trained):
     pol = load_policy(out)
     m = pol.meta
     assert m["model"] == "longitudinal" and m["algo"] == "ddpg" and m["preset"] == "default"
-    assert m["observation"]["layout"] == "long_default" and m["task"]["goal_range_deg"] == [-8.0, 8.0]
+    assert m["observation"]["layout"] == "long_est" and m["observation"]["dist_tau_s"] == 0.08
+    assert m["task"]["goal_range_deg"] == [-8.0, 8.0]
     assert m["action"] == {"mode": "rate", "limit_deg": 15.0, "rate_limit_deg_s": 60.0, "dt_s": 0.02}
     assert m["throttle"] == {"low": 0.0, "high": 1.0, "rate_limit_per_s": 0.5, "dt_s": 0.02}
     assert m["command"].startswith("rlpilot train --model longitudinal --algo ddpg --timesteps 3000")
@@ -105,7 +106,12 @@ def test_the_controller_commands_what_the_env_commands(trained):
 
     out, _ = trained
     pol = load_long_policy(out)
-    env = LongitudinalEnv("default_nominal")
+    from rlpilot.rl.task_options import task_of
+
+    o = pol.meta["observation"]  # the env observes as the policy was trained to
+    env = LongitudinalEnv(task_of("longitudinal", "default_nominal",
+                                  {"observation": {"layout": o["layout"], "dist_tau_s": o["dist_tau_s"]}}))
+    assert env.task.observation.to_dict() == o
     obs, info = env.reset(seed=0, options={"theta_goal_deg": 2.0, "v_goal_m_s": 52.0, "v0_m_s": 50.0})
     ctl = LongPolicyController(pol)
     prev = (info["elevator_cmd_rad"], info["throttle_cmd"])

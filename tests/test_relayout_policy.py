@@ -1,4 +1,4 @@
-"""tools/relayout_policy.py: the shipped longitudinal actor with the long_rel layout (the
+"""tools/relayout_policy.py: a long_default longitudinal actor with the long_rel layout (the
 ablation docs/training.md reports), its weights unchanged; other widths and pitch files
 refused with one line."""
 
@@ -9,10 +9,12 @@ from pathlib import Path
 import numpy as np
 
 from rlpilot.autopilot.long_policy import LongPolicyController, load_long_policy
-from rlpilot.autopilot.policy_file import LONG_POLICY_NAME, shipped_policy
+from rlpilot.autopilot.policy_file import shipped_policy
 
 ROOT = Path(__file__).resolve().parent.parent
 TOOL = ROOT / "tools" / "relayout_policy.py"
+#: a long_default file (shipped until the preset became long_est)
+SRC = ROOT / "docs" / "seeds" / "ddpg_longitudinal_v5_s2_395k.pt"
 
 
 def run(*args):
@@ -20,7 +22,7 @@ def run(*args):
 
 
 def test_the_copy_feeds_the_same_weights_another_layout(tmp_path):
-    src = shipped_policy(LONG_POLICY_NAME)
+    src = SRC
     r = run(src, "--layout", "long_rel", "--out", tmp_path / "rel.pt")
     assert r.returncode == 0 and "wrote" in r.stdout, r.stderr
     a, b = load_long_policy(src), load_long_policy(tmp_path / "rel.pt")
@@ -33,7 +35,7 @@ def test_the_copy_feeds_the_same_weights_another_layout(tmp_path):
 
 
 def test_long_est_takes_the_estimators_time_constants(tmp_path):
-    r = run(shipped_policy(LONG_POLICY_NAME), "--layout", "long_est", "--dist-tau-s", "0.08",
+    r = run(SRC, "--layout", "long_est", "--dist-tau-s", "0.08",
             "--out", tmp_path / "est.pt")
     assert r.returncode == 0, r.stderr
     ctl = LongPolicyController(load_long_policy(tmp_path / "est.pt"))
@@ -46,7 +48,7 @@ def test_long_est_takes_the_estimators_time_constants(tmp_path):
 
 
 def test_another_width_or_a_pitch_file_is_refused_with_one_line(tmp_path):
-    r = run(shipped_policy(LONG_POLICY_NAME), "--layout", "long_raw", "--out", tmp_path / "raw.pt")
+    r = run(SRC, "--layout", "long_raw", "--out", tmp_path / "raw.pt")
     assert r.returncode == 2 and r.stderr.strip().count("\n") == 0
     assert "expected a layout of 9 values like long_default, got long_raw (7)" in r.stderr
     r = run(shipped_policy("ddpg.pt"), "--layout", "long_rel", "--out", tmp_path / "p.pt")

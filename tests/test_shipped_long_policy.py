@@ -1,7 +1,12 @@
 """The shipped longitudinal policy (``ddpg_longitudinal.pt``, package data) flies the
 longitudinal policy bar on the nominal scenario (rlpilot.evaluate.long_quality.check_long),
-and what the README reports for it off-nominal, deterministically."""
+the off-nominal bar on every perturbed and gusty case, and the demo's schedules within the
+demo's bars, deterministically."""
 
+import dataclasses
+import hashlib
+import json
+import sys
 from pathlib import Path
 
 import pytest
@@ -14,9 +19,6 @@ from rlpilot.evaluate.long_runner import run_long_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 POLICY = shipped_policy(LONG_POLICY_NAME)
-#: What the README reports for the shipped policy off-nominal: cases outside the
-#: off-nominal bar per scenario (of 20 and 5; the LQR misses 12 and 5).
-OFF_NOMINAL_MISSES = {"perturbed": 9, "gusty": 0}
 
 
 def _ctl():
@@ -24,12 +26,18 @@ def _ctl():
 
 
 def test_the_shipped_longitudinal_policy_is_a_default_preset_ddpg_trained_by_the_cli():
+    from rlpilot.rl.task_options import task_of
+
     pol = load_long_policy(POLICY)
     assert shipped_long_policy() == POLICY
     assert pol.meta["model"] == "longitudinal" and pol.meta["algo"] == "ddpg" and pol.meta["preset"] == "default"
-    assert pol.meta["command"].startswith("rlpilot train --model longitudinal")
-    assert pol.meta["observation"]["layout"] == "long_default"
-    assert pol.meta["bar_met_at"]["timesteps"] == pol.meta["timesteps"] == 395_000
+    assert pol.meta["command"].startswith("rlpilot train --model longitudinal --algo ddpg --seed 0")
+    assert pol.meta["observation"]["layout"] == "long_est" and pol.meta["observation"]["dist_tau_s"] == 0.08
+    assert pol.meta["timesteps"] == 795_000 and pol.meta["bar_met_at"]["timesteps"] == 610_000
+    # trained on exactly today's default task (the preset `rlpilot train --model longitudinal` uses)
+    task = json.loads(json.dumps(dataclasses.asdict(task_of("longitudinal", "train", {}))))
+    assert pol.meta["task"] == task
+    assert pol.meta["task_hash"] == hashlib.sha256(json.dumps(task, sort_keys=True).encode()).hexdigest()[:16]
 
 
 def test_the_shipped_longitudinal_policy_meets_the_nominal_bar():
@@ -37,20 +45,34 @@ def test_the_shipped_longitudinal_policy_meets_the_nominal_bar():
     assert c["ok"], c["text"]
 
 
-def test_the_shipped_longitudinal_policy_off_nominal_is_what_the_readme_reports_and_beats_the_lqr():
-    """Not the off-nominal bar (every case): what the README says of it, and fewer misses
-    than the LQR's on both scenarios."""
-    for scenario, misses in OFF_NOMINAL_MISSES.items():
+def test_the_shipped_longitudinal_policy_meets_the_off_nominal_bar_on_every_case():
+    """Every perturbed and gusty case within the off-nominal bar (the airspeed SSE of the one
+    pitch step beyond its plant's holdable pitch reported, not barred), where the LQR misses
+    12 of 20 and 5 of 5."""
+    for scenario in ("perturbed", "gusty"):
         res = run_long_scenario(_ctl(), scenario, keep_traces=True)
-        assert envelope_exits(res) == 0, scenario
-        assert long_off_nominal_failures(res) == misses, scenario
+        assert envelope_exits(res) == 0 and long_off_nominal_failures(res) == 0, scenario
+        assert beyond_holdable(res) == ([("pitch +4 (heavy-weak)", pytest.approx(0.67, abs=0.01))]
+                                        if scenario == "perturbed" else [])
         lqr = run_long_scenario("lqr", scenario, keep_traces=False)
-        assert long_off_nominal_failures(lqr) > misses, scenario
+        assert long_off_nominal_failures(lqr) == {"perturbed": 12, "gusty": 5}[scenario]
+
+
+def test_the_shipped_longitudinal_policy_flies_the_demo_schedules_within_the_demos_bars():
+    """The default demo schedule and the e2e test's (tools/pick_long.py, simulated as the demo
+    flies it, judged by the demo's own tables); over MAVLink: tests/test_long_link_e2e.py."""
+    sys.path.insert(0, str(ROOT / "tools"))
+    from pick_long import DEMO_SCHEDULES, judge_demo
+
+    for name in DEMO_SCHEDULES:
+        d = judge_demo(_ctl(), name)
+        assert d["pitch_ok"] and d["speed_ok"], (name, d)
 
 
 #: The other training runs that met the nominal bar (docs/seeds/, docs/training.md "Runs"):
 #: file -> (seed, the reward the run ended on, the step of the checkpoint)
-SEEDS = {"ddpg_longitudinal_v5_s0_645k.pt": (0, "train", 645_000),
+SEEDS = {"ddpg_longitudinal_v5_s2_395k.pt": (2, "train", 395_000),  # shipped until long_est
+         "ddpg_longitudinal_v5_s0_645k.pt": (0, "train", 645_000),
          "ddpg_longitudinal_v5_s3_380k.pt": (3, "train", 380_000),
          "ddpg_longitudinal_v7_s0_645k.pt": (0, "train_v7", 645_000),
          # the estimated-trim observation (long_rel) from scratch, seed 2: a fourth file at the bar
@@ -58,14 +80,18 @@ SEEDS = {"ddpg_longitudinal_v5_s0_645k.pt": (0, "train", 645_000),
          # both trims estimated (long_est): seed 2 from scratch, and seed 3's long_rel run
          # resumed on long_est from 445k (docs/training.md, "long_est trained")
          "ddpg_longitudinal_est_s2_670k.pt": (2, "train", 670_000),
-         "ddpg_longitudinal_est_s3_660k.pt": (3, "train", 660_000)}
+         "ddpg_longitudinal_est_s3_660k.pt": (3, "train", 660_000),
+         # long_est as the preset: seed 1 from scratch (its first at the bar), and seed 2's
+         # run resumed past 765k (every off-nominal case; misses one demo schedule's pitch SSE)
+         "ddpg_longitudinal_est_s1_375k.pt": (1, "train", 375_000),
+         "ddpg_longitudinal_est_s2_815k.pt": (2, "train", 815_000)}
 
 
 @pytest.mark.parametrize("name", sorted(SEEDS))
 def test_the_kept_seed_checkpoints_meet_the_nominal_bar_too(name):
-    """The three-seed claim (seeds 2 — the shipped file —, 0 and 3 with preset v5): each kept
-    file is the best checkpoint of its run, trained with the CLI, and meets the nominal bar
-    through the evaluation's code."""
+    """The three-seed claims (v5: seeds 2, 0 and 3; long_est: seeds 0 — the shipped file —,
+    1 and 2): each kept file is a checkpoint of its run that met the bar, trained with the
+    CLI, and meets the nominal bar through the evaluation's code."""
     pol = load_long_policy(ROOT / "docs" / "seeds" / name)
     seed, reward, step = SEEDS[name]
     assert pol.meta["train"]["seed"] == seed and pol.meta["task"]["reward"] == reward

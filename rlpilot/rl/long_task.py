@@ -101,8 +101,12 @@ LONG_TASK_PRESETS: dict[str, LongTaskConfig] = {
     # the reward with the precision bonuses of the policy bar (rl/long_reward.py "train");
     # starts in level flight at 42..56 m/s (the evaluation flies 45..55), which every
     # randomised plant's engine can hold (at 60 m/s, or 56 m/s climbing 1°, the heavy
-    # weak-engine corner cannot: docs/training.md).
+    # weak-engine corner cannot: docs/training.md). The observation is ``long_est``: both
+    # trims estimated (the moment observer, τ 0.08 s, and the thrust observer), which flies
+    # every off-nominal case within the bar where ``long_default`` misses 9 of 20
+    # (docs/training.md, "Both trims estimated").
     "train": LongTaskConfig(goal_range_deg=(-8.0, 8.0), reward="train", start="level",
+                            observation=LongObservationSpec(layout="long_est", dist_tau_s=0.08),
                             v_goal_range_m_s=(42.0, 56.0), aero_pct=20.0,
                             aero_corner_prob=0.25, lag_s_range=(0.0, 0.05), mass_pct=10.0,
                             thrust_pct=15.0, gust_prob=0.3, noise_prob=0.3),
