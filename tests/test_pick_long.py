@@ -32,6 +32,7 @@ def test_the_demo_case_is_the_demos_default_schedule():
     c = demo_case("combined")
     assert c.segments == ((0.0, 50.0), (3.0, 50.0), (0.0, 45.0), (2.0, 50.0)) and c.segment_s == 10.0
     assert len(demo_flight("lqr", "combined").t_s) == 4 * 500
+    assert demo_case("climb").segments == ((0.0, 50.0), (2.0, 50.0), (2.0, 54.0))
 
 
 def test_the_simulated_demo_tells_the_seed_files_apart_as_the_flown_demo_did():
@@ -52,7 +53,7 @@ def test_one_file_is_judged_on_every_bar(tmp_path):
     assert r.returncode == 1, r.stderr  # no file given meets every bar
     (out,) = json.loads(r.stdout)
     assert out["timesteps"] == 660000 and out["nominal_ok"] and out["demo"]["default"]["speed_ok"]
-    assert set(out["demo"]) == {"default", "combined"}
+    assert set(out["demo"]) == {"default", "combined", "climb"}
     assert out["perturbed"] == {"within": 19, "cases": 20, "exits": 0} and out["gusty"]["within"] == 4
     assert out["all"] is False
 

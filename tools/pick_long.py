@@ -8,10 +8,12 @@ its off-nominal penalty) and, beside it, every candidate that met the nominal ba
 
 - ``nominal``: the longitudinal policy bar (``check_long``);
 - ``perturbed`` and ``gusty``: the off-nominal bar, case by case;
-- two demo schedules (:data:`DEMO_SCHEDULES`): the one ``rlpilot demo --model
+- three demo schedules (:data:`DEMO_SCHEDULES`): the one ``rlpilot demo --model
   longitudinal`` flies by default (pitch 0, 3, 0, 0, 2° at 50, 50, 50, 45, 50 m/s, 12 s
   each) and a shorter one whose speed changes both come with a pitch change (0, 3, 0, 2° at
-  50, 50, 45, 50 m/s, 10 s each: what tests/test_long_link_e2e.py flies over MAVLink),
+  50, 50, 45, 50 m/s, 10 s each: what tests/test_long_link_e2e.py flies over MAVLink), and
+  a speed change while holding a climb (0, 2, 2° at 50, 50, 54 m/s, 30 s each: the e2e test's
+  ``set-pitch 2``, ``set-speed 54``),
   simulated here without the link, judged as the demo judges them (``rlpilot.demo.report``:
   each pitch step within the pitch bar; each airspeed change settled within 1.3 × its
   bound and within 0.2 m/s over the last second of its hold),
@@ -37,7 +39,9 @@ sys.path.insert(0, str(ROOT))
 
 #: name -> (pitch targets [deg], airspeed targets [m/s], hold [s]), as ``rlpilot demo`` takes them.
 DEMO_SCHEDULES = {"default": None,  # the demo's own defaults (rlpilot.demo)
-                  "combined": ("0,3,0,2", "50,50,45,50", 10.0)}
+                  "combined": ("0,3,0,2", "50,50,45,50", 10.0),
+                  # holding a climb, a speed change (tests/test_long_link_e2e.py's set-pitch 2, set-speed 54)
+                  "climb": ("0,2,2", "50,50,54", 30.0)}
 
 
 def demo_case(name: str = "default"):
@@ -77,7 +81,7 @@ def judge_demo(controller, name: str = "default") -> dict:
     n1 = min(50, len(g) - last)
     v_err = float(np.abs(f.airspeed_m_s[-n1:] - g[-1]).max())
     return {"pitch_ok": bool(pitch_ok), "speed_ok": bool(speed_ok),
-            "worst_pitch_sse_deg": max(m.sse_deg for *_, m in rows), "last_speed_err_m_s": v_err}
+            "worst_pitch_sse_deg": max((m.sse_deg for *_, m in rows), default=0.0), "last_speed_err_m_s": v_err}
 
 
 def judge(path: str) -> dict:
