@@ -102,9 +102,9 @@ LONG_TASK_PRESETS: dict[str, LongTaskConfig] = {
     # starts in level flight at 42..56 m/s (the evaluation flies 45..55), which every
     # randomised plant's engine can hold (at 60 m/s, or 56 m/s climbing 1°, the heavy
     # weak-engine corner cannot: docs/training.md). The observation is ``long_est``: both
-    # trims estimated (the moment observer, τ 0.08 s, and the thrust observer), which flies
-    # every off-nominal case within the bar where ``long_default`` misses 9 of 20
-    # (docs/training.md, "Both trims estimated").
+    # trims estimated (the moment observer, τ 0.08 s, and the thrust observer): its files
+    # fly 19-20 of the 20 perturbed cases within the off-nominal bar, ``long_default``'s
+    # 4-11 (docs/training.md, "Both trims estimated" and "long_est as the preset").
     "train": LongTaskConfig(goal_range_deg=(-8.0, 8.0), reward="train", start="level",
                             observation=LongObservationSpec(layout="long_est", dist_tau_s=0.08),
                             v_goal_range_m_s=(42.0, 56.0), aero_pct=20.0,

@@ -151,13 +151,13 @@ def _make_callback(cfg: TrainConfig, meta: dict[str, Any], run_dir: Path, out: P
             best = state.get("best_score", math.inf)
             log.info("eval @%d (%s): score %.3f %s%s", self.num_timesteps, res["weights"], res["score"],
                      show(res), " (best)" if res["score"] < best else "")
+            wall_s = round(time.perf_counter() - state["t0"] + state.get("wall_before", 0.0), 1)
             if res["score"] < best:
                 state["best_score"] = res["score"]
                 state["best_step"] = self.num_timesteps
                 state["best_eval"] = res
                 m = dict(meta, timesteps=self.num_timesteps, eval=res["summary"]["worst"],
-                         bar=res["bar"], weights=res["weights"],
-                         wall_s=round(time.perf_counter() - state["t0"] + state.get("wall_before", 0.0), 1))
+                         bar=res["bar"], weights=res["weights"], wall_s=wall_s)
                 if res["bar"]["ok"] and "bar_met_at" not in state:
                     state["bar_met_at"] = {"timesteps": self.num_timesteps,
                                            "wall_s": m["wall_s"]}
@@ -165,8 +165,7 @@ def _make_callback(cfg: TrainConfig, meta: dict[str, Any], run_dir: Path, out: P
                 export_policy(self.model, out, m, res["weights"])
             if res["bar"]["ok"]:  # every one that meets the bar, for a selection on other scenarios
                 m = dict(meta, timesteps=self.num_timesteps, eval=res["summary"]["worst"], bar=res["bar"],
-                         weights=res["weights"], bar_met_at=state.get("bar_met_at"),
-                         wall_s=round(time.perf_counter() - state["t0"] + state.get("wall_before", 0.0), 1))
+                         weights=res["weights"], bar_met_at=state.get("bar_met_at"), wall_s=wall_s)
                 export_policy(self.model, run_dir / "met" / f"{self.num_timesteps:07d}.pt", m, res["weights"])
             self.model.save(run_dir / "checkpoint.zip")
             if hasattr(self.model, "save_replay_buffer"):
