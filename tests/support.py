@@ -190,6 +190,20 @@ class MavProxy:
                 self.log.write(data)
                 self.out += data.decode("utf-8", "replace")
 
+    def show_until(self, name: str, pattern: str, want: float, timeout: float = 5.0) -> float:
+        """``param show NAME`` until it prints ``want`` (or the deadline), the last value shown.
+
+        MAVProxy applies a PARAM_VALUE on its link thread, while ``param show`` runs on its
+        command thread, so a show right after the vehicle announced a new value may print the
+        old one; a pilot would show it again."""
+        deadline = time.monotonic() + timeout
+        while True:
+            self.send(f"param show {name}")
+            value = float(self.expect(pattern).group(1))
+            if abs(value - want) < 1e-6 or time.monotonic() > deadline:
+                return value
+            time.sleep(0.2)
+
     def close(self) -> None:
         self.proc.kill()
         self.proc.wait(5)

@@ -63,8 +63,7 @@ def test_mavproxy_flies_modes_arming_and_parameters(procs, gs, tmp_path):
         mp.send("param set PTCH_LIM_MAX_DEG 3")
         wait_for(gs, lambda m: type(m) is ParamValue and m.param_id == "PTCH_LIM_MAX_DEG" and m.param_value == 3.0,
                  5, "the new value announced to every ground station")
-        mp.send("param show PTCH_LIM_MAX_DEG")
-        assert float(mp.expect(SHOWN).group(1)) == pytest.approx(3.0)
+        assert mp.show_until("PTCH_LIM_MAX_DEG", SHOWN, 3.0) == pytest.approx(3.0)
         res = gs.set_pitch(5.0)                        # the smaller envelope clamps the next target
         assert res.status == "clamped" and res.active_deg == pytest.approx(3.0, abs=1e-3)
         mp.send("param set PTCH_LIM_MAX_DEG 50")       # beyond the envelope: refused
@@ -76,8 +75,7 @@ def test_mavproxy_flies_modes_arming_and_parameters(procs, gs, tmp_path):
         ap2, _ = start_autopilot(procs, gs, *args, name="autopilot2", sim_port=port)
         mp.send("param fetch")
         mp.expect(r"Received (\d+) parameters")
-        mp.send("param show PTCH_LIM_MAX_DEG")
-        assert float(mp.expect(SHOWN).group(1)) == pytest.approx(3.0)
+        assert mp.show_until("PTCH_LIM_MAX_DEG", SHOWN, 3.0) == pytest.approx(3.0)
         assert procs.stop(ap2) == 0
     finally:
         mp.close()
