@@ -172,6 +172,9 @@ def load_policy_meta_for(cfg):
     return policy_meta(get_task(cfg.task), cfg.algo, cfg.preset, (15.0, 60.0, 0.02), {})
 
 
+OTHER = {"actor": "actor_target", "actor_target": "actor"}
+
+
 def test_stop_at_bar_ends_the_run_at_the_first_evaluation_that_meets_it(tmp_path, monkeypatch):
     from rlpilot.rl import quality
 
@@ -182,13 +185,18 @@ def test_stop_at_bar_ends_the_run_at_the_first_evaluation_that_meets_it(tmp_path
     # without it, the same run goes the whole budget
     rep = train(cfg, tmp_path / "b.pt", tmp_path / "run2", progress_bar=False)
     assert rep["timesteps"] >= 480
-    # every evaluation that met the bar kept its candidate, named by its step
+    # every evaluation that met the bar kept its candidates, named by its step: STEP.pt the
+    # best of the weights flown, STEP-WHICH.pt each other one that met it (here: all of them)
     kept = sorted((tmp_path / "run2" / "met").glob("*.pt"))
-    assert len(kept) == 3, kept
-    for f in kept:
-        meta = load_policy(f).meta
-        assert meta["timesteps"] == int(f.stem) and meta["bar"]["ok"] and meta["wall_s"] > 0
-    assert [int(f.stem) for f in kept] == sorted({int(f.stem) for f in kept})
+    best = [f for f in kept if "-" not in f.stem]
+    assert len(best) == 3 and len(kept) == 6, kept
+    for f in best:
+        pol, other = load_policy(f), load_policy(f.with_name(f"{f.stem}-{OTHER[load_policy(f).meta['weights']]}.pt"))
+        for p in (pol, other):
+            assert p.meta["timesteps"] == int(f.stem) and p.meta["bar"]["ok"] and p.meta["wall_s"] > 0
+        assert {pol.meta["weights"], other.meta["weights"]} == {"actor", "actor_target"}
+        assert not np.array_equal(pol.weights[0][0], other.weights[0][0])  # two different networks
+    assert [int(f.stem) for f in best] == sorted({int(f.stem) for f in best})
 
 
 def test_a_run_that_misses_the_bar_keeps_no_met_candidates(tmp_path):

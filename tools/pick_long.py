@@ -4,7 +4,8 @@
 
 Training keeps the candidate with the best score on the nominal scenario (plus a share of
 its off-nominal penalty) and, beside it, every candidate that met the nominal bar as
-``RUN/met/STEP.pt``. This flies each file given (a directory: its ``*.pt``) on
+``RUN/met/STEP.pt`` (and ``STEP-WHICH.pt``: the other weights flown at that step that met
+it). This flies each file given (a directory: its ``*.pt``) on
 
 - ``nominal``: the longitudinal policy bar (``check_long``);
 - ``perturbed`` and ``gusty``: the off-nominal bar, case by case;

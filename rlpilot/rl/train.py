@@ -74,9 +74,18 @@ def evaluate_model(model: Any, meta: dict[str, Any], scenario: str = "nominal",
             score += 0.02 * min(off, 20.0)
         res = {"summary": jsonable(s), "score": score, "bar": jsonable(bar),
                "weights": which, "off_nominal_penalty": off}
-        if best is None or res["score"] < best["score"]:
-            best = res
+        best = better_candidate(best, res)
     return best
+
+
+def better_candidate(best: dict[str, Any] | None, res: dict[str, Any]) -> dict[str, Any]:
+    """The lower-scored of two evaluated candidates, carrying ``met``: every candidate
+    flown so far that met the bar, by weights (``{which: {"summary", "bar"}}``)."""
+    met = dict(best["met"]) if best else {}
+    if res["bar"]["ok"]:
+        met[res["weights"]] = {"summary": res["summary"], "bar": res["bar"]}
+    out = res if best is None or res["score"] < best["score"] else best
+    return dict(out, met=met)
 
 
 def _show_pitch(res: dict[str, Any]) -> str:
@@ -96,7 +105,8 @@ def _make_callback(cfg: TrainConfig, meta: dict[str, Any], run_dir: Path, out: P
 
     class StepResponseEval(BaseCallback):
         """Every ``eval_every`` steps: evaluate, keep the best policy, save a checkpoint; each
-        candidate that meets the bar is also kept as ``RUN/met/STEP.pt`` (a few tens of kB)."""
+        candidate that meets the bar is also kept as ``RUN/met/STEP.pt`` (a few tens of kB; the
+        other weights flown at that step that met it too, as ``RUN/met/STEP-WHICH.pt``)."""
 
         def __init__(self) -> None:
             super().__init__()
@@ -163,10 +173,13 @@ def _make_callback(cfg: TrainConfig, meta: dict[str, Any], run_dir: Path, out: P
                                            "wall_s": m["wall_s"]}
                 m["bar_met_at"] = state.get("bar_met_at")
                 export_policy(self.model, out, m, res["weights"])
-            if res["bar"]["ok"]:  # every one that meets the bar, for a selection on other scenarios
-                m = dict(meta, timesteps=self.num_timesteps, eval=res["summary"]["worst"], bar=res["bar"],
-                         weights=res["weights"], bar_met_at=state.get("bar_met_at"), wall_s=wall_s)
-                export_policy(self.model, run_dir / "met" / f"{self.num_timesteps:07d}.pt", m, res["weights"])
+            # every candidate that meets the bar (each of the weights flown), for a selection on
+            # other scenarios: STEP.pt the best one, STEP-WHICH.pt the others
+            for which, r in res.get("met", {}).items():
+                m = dict(meta, timesteps=self.num_timesteps, eval=r["summary"]["worst"], bar=r["bar"],
+                         weights=which, bar_met_at=state.get("bar_met_at"), wall_s=wall_s)
+                name = f"{self.num_timesteps:07d}" + ("" if which == res["weights"] else f"-{which}")
+                export_policy(self.model, run_dir / "met" / f"{name}.pt", m, which)
             self.model.save(run_dir / "checkpoint.zip")
             if hasattr(self.model, "save_replay_buffer"):
                 self.model.save_replay_buffer(run_dir / "replay_buffer.pkl")

@@ -92,6 +92,7 @@ def evaluate_long_model(model: Any, meta: dict[str, Any],
     from rlpilot.evaluate.long_runner import run_long_scenario
     from rlpilot.evaluate.runner import jsonable
     from rlpilot.rl.export import WHICH, to_policy
+    from rlpilot.rl.train import better_candidate
 
     best = None
     for which in WHICH:
@@ -110,8 +111,7 @@ def evaluate_long_model(model: Any, meta: dict[str, Any],
         res = {"summary": {"worst": jsonable({k: v["value"] for k, v in items.items()})}, "score": score,
                "bar": jsonable({"ok": c["ok"], **items}), "weights": which, "off_nominal_penalty": off,
                "off_nominal_within": within}
-        if best is None or res["score"] < best["score"]:
-            best = res
+        best = better_candidate(best, res)
     return best
 
 
