@@ -27,8 +27,8 @@ def _ctl():
 
 #: The step of the shipped checkpoint, and the cases outside the off-nominal bar that the
 #: README reports for it (per scenario; the LQR misses 12 of 20 and 5 of 5).
-SHIPPED_STEP = 945_000
-OFF_NOMINAL_MISSES = {"perturbed": ["pitch -4 (light-strong)"], "gusty": []}
+SHIPPED_STEP = 410_000
+OFF_NOMINAL_MISSES = {"perturbed": [], "gusty": []}
 
 
 def test_the_shipped_longitudinal_policy_is_a_default_preset_ddpg_trained_by_the_cli():
@@ -37,9 +37,9 @@ def test_the_shipped_longitudinal_policy_is_a_default_preset_ddpg_trained_by_the
     pol = load_long_policy(POLICY)
     assert shipped_long_policy() == POLICY
     assert pol.meta["model"] == "longitudinal" and pol.meta["algo"] == "ddpg" and pol.meta["preset"] == "default"
-    assert pol.meta["command"].startswith("rlpilot train --model longitudinal --algo ddpg --seed 0")
+    assert pol.meta["command"].startswith("rlpilot train --model longitudinal --algo ddpg --seed 5 ")
     assert pol.meta["observation"]["layout"] == "long_est" and pol.meta["observation"]["dist_tau_s"] == 0.08
-    assert pol.meta["timesteps"] == SHIPPED_STEP and pol.meta["bar_met_at"]["timesteps"] == 610_000
+    assert pol.meta["timesteps"] == SHIPPED_STEP and pol.meta["bar_met_at"]["timesteps"] == 380_000
     # trained on exactly today's default task (the preset `rlpilot train --model longitudinal` uses)
     task = json.loads(json.dumps(dataclasses.asdict(task_of("longitudinal", "train", {}))))
     assert pol.meta["task"] == task
@@ -90,13 +90,18 @@ SEEDS = {"ddpg_longitudinal_v5_s2_395k.pt": (2, "train", 395_000),  # shipped un
          # long_est as the preset: seed 1 from scratch (its first at the bar), and seed 2's
          # run resumed past 765k (every off-nominal case; misses one demo schedule's pitch SSE)
          "ddpg_longitudinal_est_s1_375k.pt": (1, "train", 375_000),
-         "ddpg_longitudinal_est_s2_815k.pt": (2, "train", 815_000)}
+         "ddpg_longitudinal_est_s2_815k.pt": (2, "train", 815_000),
+         # seed 0's 945k (shipped until seed 5's 410k), and seeds 4 and 5 at their first
+         # checkpoint at the bar (450k, 380k)
+         "ddpg_longitudinal_est_s0_945k.pt": (0, "train", 945_000),
+         "ddpg_longitudinal_est_s4_450k.pt": (4, "train", 450_000),
+         "ddpg_longitudinal_est_s5_380k.pt": (5, "train", 380_000)}
 
 
 @pytest.mark.parametrize("name", sorted(SEEDS))
 def test_the_kept_seed_checkpoints_meet_the_nominal_bar_too(name):
-    """The three-seed claims (v5: seeds 2, 0 and 3; long_est: seeds 0 — the shipped file —,
-    1 and 2): each kept file is a checkpoint of its run that met the bar, trained with the
+    """The three-seed claims (v5: seeds 2, 0 and 3; long_est: seeds 0, 1, 2, 4 and 5 — the
+    shipped file is seed 5's): each kept file is a checkpoint of its run that met the bar, trained with the
     CLI, and meets the nominal bar through the evaluation's code."""
     pol = load_long_policy(ROOT / "docs" / "seeds" / name)
     seed, reward, step = SEEDS[name]
