@@ -9,13 +9,17 @@ wraps the actor optimiser's ``step``: just before each actor update it samples a
 minibatch of transitions from the replay buffer, back-propagates the CAPS terms into the
 actor's gradients (which already hold the policy-gradient loss), then lets the optimiser
 step. The result is exactly ``∇(L_actor + L_CAPS)`` with the CAPS expectation taken over an
-independent minibatch of the same buffer. Works with TD3, DDPG (a TD3 in SB3) and SAC.
+independent minibatch of the same buffer. Works with TD3, DDPG (a TD3 in SB3) and SAC. For TD3
+and DDPG, rl/fused_update.py computes the same sum in one pass (CAPS' batches beside the
+policy minibatch) and one backward; SAC goes through the optimiser hook.
 """
 
 from __future__ import annotations
 
 import torch as th
 from stable_baselines3 import DDPG, SAC, TD3
+
+from rlpilot.rl.fused_update import FusedTD3Mixin
 
 
 class CapsMixin:
@@ -54,11 +58,21 @@ class CapsMixin:
 
         opt.step = step
         opt._caps_wrapped = True
+        opt._unwrapped_step = inner  # for rl/fused_update.py, which puts CAPS in the actor's loss
 
     def _caps_action(self, obs: th.Tensor) -> th.Tensor:
         if isinstance(self, SAC):
             return self.actor(obs, deterministic=True)
         return self.actor(obs)  # type: ignore[attr-defined]
+
+    def caps_terms(self, a: th.Tensor, a_next: th.Tensor | None, a_near: th.Tensor | None) -> th.Tensor:
+        """λ_T·mean‖a − a_next‖ + λ_S·mean‖a − a_near‖ (a term whose action is None: 0)."""
+        loss = th.zeros((), device=a.device)
+        if a_next is not None:
+            loss = loss + self.caps_lambda_t * th.linalg.vector_norm(a - a_next, dim=1).mean()
+        if a_near is not None:
+            loss = loss + self.caps_lambda_s * th.linalg.vector_norm(a - a_near, dim=1).mean()
+        return loss
 
     def _caps_backward(self) -> None:
         if self.caps_lambda_t <= 0 and self.caps_lambda_s <= 0:
@@ -69,22 +83,19 @@ class CapsMixin:
         data = buf.sample(self.caps_batch, env=self._vec_normalize_env)  # type: ignore[attr-defined]
         obs = data.observations
         a = self._caps_action(obs)
-        loss = th.zeros((), device=a.device)
-        if self.caps_lambda_t > 0:
-            a_next = self._caps_action(data.next_observations)
-            loss = loss + self.caps_lambda_t * th.linalg.vector_norm(a - a_next, dim=1).mean()
-        if self.caps_lambda_s > 0:
-            a_near = self._caps_action(obs + self.caps_sigma_s * th.randn_like(obs))
-            loss = loss + self.caps_lambda_s * th.linalg.vector_norm(a - a_near, dim=1).mean()
+        a_next = self._caps_action(data.next_observations) if self.caps_lambda_t > 0 else None
+        a_near = (self._caps_action(obs + self.caps_sigma_s * th.randn_like(obs))
+                  if self.caps_lambda_s > 0 else None)
+        loss = self.caps_terms(a, a_next, a_near)
         loss.backward()
         self.logger.record("train/caps_loss", float(loss.item()))  # type: ignore[attr-defined]
 
 
-class CapsDDPG(CapsMixin, DDPG):
+class CapsDDPG(FusedTD3Mixin, CapsMixin, DDPG):
     """DDPG with CAPS smoothness regularisation."""
 
 
-class CapsTD3(CapsMixin, TD3):
+class CapsTD3(FusedTD3Mixin, CapsMixin, TD3):
     """TD3 with CAPS smoothness regularisation."""
 
 

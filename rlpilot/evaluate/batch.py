@@ -1,0 +1,97 @@
+"""A policy flown through every case of a scenario at once: the runner's frame, batched.
+
+:func:`rlpilot.evaluate.runner.simulate` flies one case at a time in Python floats, which
+is what the autopilot does and what ``rlpilot eval`` reports. Training evaluates a
+checkpoint every few thousand steps, and there the per-frame cost of one case at a time
+(the policy's forward pass, the observer, the plant, each for one aircraft) was most of an
+evaluation. :func:`simulate_batch` flies all cases of a scenario as one batch: the batched
+:class:`~rlpilot.sim.plant.Plant` (the same ``step_physics``), the batched
+:class:`~rlpilot.autopilot.observation.Observer`, one forward pass of the policy per
+frame, the same two limits (the policy's action scaling, then the flight computer's) and
+the same initial conditions (servo at the true plant's trim, the flight computer's
+previous command at the nominal model's).
+
+It covers the cases it can fly exactly as the runner does: no gusts and no sensor noise
+(their random streams are per case in the runner); :func:`batchable` says which. The
+figures agree with the runner's to rounding (the batched matrix products of float32
+weights sum in another order): tests/test_batch_eval.py compares both, case by case. Where
+a figure decides something (a checkpoint meeting the bar), training flies the runner again
+(rl/train.py).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+
+from rlpilot.autopilot.controllers import ControllerFault
+from rlpilot.autopilot.observation import Observer
+from rlpilot.evaluate.metrics import step_metrics
+from rlpilot.evaluate.runner import StepResult, Trace, limits_for
+from rlpilot.evaluate.scenarios import Case, Scenario, get_scenario
+from rlpilot.sim.aircraft import AircraftConfig, default_config
+from rlpilot.sim.dynamics import nominal_trim
+from rlpilot.sim.plant import Plant
+
+
+def batchable(case: Case) -> bool:
+    """True where :func:`simulate_batch` flies ``case`` as the runner does: no gusts, no noise."""
+    return not case.gust.enabled and not case.noise.enabled
+
+
+def simulate_batch(policy, cases: Sequence[Case], cfg: AircraftConfig | None = None,
+                   duration_s: float = 6.0) -> list[Trace]:
+    """Fly every case with ``policy`` (a :class:`~rlpilot.autopilot.policy_file.Policy`)
+    behind the aircraft's limits, as :func:`~rlpilot.evaluate.runner.simulate` does each."""
+    cfg = cfg or default_config()
+    bad = [c.label or f"{c.goal_deg:g} deg" for c in cases if not batchable(c)]
+    if bad:
+        raise ValueError(f"expected cases without gusts or sensor noise, got {', '.join(bad[:3])}")
+    n_cases = len(cases)
+    fc_limits, limits, action = limits_for(cfg), policy.limits, policy.action_spec
+    plant = Plant(cfg, n=n_cases)
+    lag = [cfg.actuator.lag_s if c.lag_s is None else c.lag_s for c in cases]
+    theta0 = np.radians([c.theta0_deg for c in cases])
+    plant.reset_some(np.arange(n_cases), theta0, np.radians([c.q0_deg_s for c in cases]),
+                     aero_scale=np.array([c.aero_scale for c in cases], dtype=float), lag_s=lag)
+    observer = Observer(policy.obs_spec, limits.dt_s, n=n_cases)
+    observer.reset()
+    prev = np.asarray(nominal_trim(cfg)(theta0), dtype=float)
+    goal = np.array([c.goal_rad for c in cases])
+    steps = int(round(duration_s / plant.dt))
+    theta = np.empty((steps + 1, n_cases))
+    q = np.empty((steps + 1, n_cases))
+    elev = np.empty((steps + 1, n_cases))
+    cmd_hist = np.empty((steps, n_cases))
+    raw_hist = np.empty((steps, n_cases))
+    for k in range(steps):
+        theta[k], q[k], elev[k] = plant.theta, plant.q, plant.elevator
+        obs = observer.observe(plant.theta, plant.q, goal, prev)
+        a = policy.act(obs)[:, 0].astype(float)
+        if not np.isfinite(a).all():
+            raise ControllerFault(f"policy returned a non-finite command at frame {k}")
+        cmd = fc_limits.apply(action.to_command(a, prev, limits), prev)
+        cmd_hist[k], raw_hist[k] = cmd, a
+        prev = cmd
+        plant.step(cmd)
+    theta[steps], q[steps], elev[steps] = plant.theta, plant.q, plant.elevator
+    t = np.arange(steps + 1) * plant.dt
+    return [Trace(t, theta[:, i].copy(), q[:, i].copy(), elev[:, i].copy(), cmd_hist[:, i].copy(),
+                  raw_hist[:, i].copy(), float(goal[i])) for i in range(n_cases)]
+
+
+def run_scenario_batch(policy, scenario: str | Scenario = "nominal", cfg: AircraftConfig | None = None,
+                       keep_traces: bool = False, name: str | None = None) -> list[StepResult]:
+    """:func:`~rlpilot.evaluate.runner.run_scenario` for a policy, every case in one batch
+    (every case must be :func:`batchable`)."""
+    sc = get_scenario(scenario)
+    traces = simulate_batch(policy, sc.cases, cfg, sc.duration_s)
+    label = name or f"policy:{policy.meta.get('algo', '?')}/{policy.meta.get('preset', '?')}"
+    out = []
+    for case, tr in zip(sc.cases, traces):
+        m = step_metrics(tr.t_s, tr.theta_rad, tr.theta_goal_rad, tr.elevator_rad,
+                         theta0=math.radians(case.theta0_deg))
+        out.append(StepResult(label, sc.name, case, m, tr if keep_traces else None, sc.duration_s))
+    return out

@@ -1,0 +1,174 @@
+"""TD3/DDPG's gradient steps, the same update as stable-baselines3's ``TD3.train`` at a
+fraction of its cost on a CPU.
+
+Why: the learner is the cost of training (docs/training.md, "Faster training"), and on a
+2-core CPU with a 256×256 critic more than half of SB3's gradient step was not
+arithmetic: a replay-buffer draw and ``th.tensor`` copy per minibatch, a per-tensor Adam,
+a per-tensor Polyak loop, CAPS' own minibatch, three actor passes and a second backward,
+and the critic's weight gradients computed (then thrown away) in the actor's backward.
+:meth:`FusedTD3Mixin.train` does the same arithmetic without them:
+
+- all the ``gradient_steps`` minibatches (and CAPS' minibatches) of one call gathered at
+  once from the buffer's arrays, with the very random draws ``ReplayBuffer.sample`` would
+  make, in its order;
+- the critic frozen (``requires_grad_(False)``) while the actor's loss is back-propagated:
+  the gradient reaching the actor is the same, the critic's discarded one is not computed;
+- CAPS (rl/caps.py) in the actor's loss: one actor pass over the policy minibatch and CAPS'
+  three batches together, one backward: ``∇(L_actor + L_CAPS)``, as before;
+- Adam with ``foreach`` (one kernel per step, not one per tensor), Polyak averaging as one
+  ``_foreach_lerp_`` (target + τ·(param − target), SB3's ``polyak_update``).
+
+The result is the update SB3 computes, to floating-point rounding, given the same random
+state (tests/test_fused_update.py holds it against ``TD3.train`` with CAPS, for DDPG and TD3).
+``fused_update = False`` on a model runs SB3's own ``train`` (and CAPS through its optimiser
+hook). Anything else than a plain ``ReplayBuffer`` without VecNormalize (a dict, n-step or
+memory-optimised buffer) falls back to ``ReplayBuffer.sample`` per minibatch.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch as th
+import torch.nn.functional as F
+from stable_baselines3.common.buffers import ReplayBuffer
+
+
+def _plain_buffer(buf: Any, vec_normalize: Any) -> bool:
+    return (type(buf) is ReplayBuffer and not buf.optimize_memory_usage and vec_normalize is None)
+
+
+class FusedTD3Mixin:
+    """``train()`` for SB3's TD3 and DDPG (with :class:`~rlpilot.rl.caps.CapsMixin`)."""
+
+    fused_update: bool = True
+
+    def _foreach_optimisers(self) -> None:
+        # at every call: loading a checkpoint restores the optimisers' saved param_groups
+        for opt in (self.actor.optimizer, self.critic.optimizer):  # type: ignore[attr-defined]
+            for g in opt.param_groups:
+                if "foreach" in g and not g.get("fused"):
+                    g["foreach"] = True
+
+    # -- the minibatches ---------------------------------------------------------------
+    def _draw(self, buf: ReplayBuffer, n: int, upper: int) -> tuple[np.ndarray, np.ndarray]:
+        # ReplayBuffer.sample's two draws (BaseBuffer.sample, then _get_samples), in its order
+        return np.random.randint(0, upper, size=n), np.random.randint(0, high=buf.n_envs, size=(n,))
+
+    def _gather(self, buf: ReplayBuffer, inds: np.ndarray, envs: np.ndarray) -> dict[str, th.Tensor]:
+        def t(a: np.ndarray) -> th.Tensor:
+            return th.from_numpy(np.ascontiguousarray(a)).to(self.device)  # type: ignore[attr-defined]
+
+        done = buf.dones[inds, envs] * (1 - buf.timeouts[inds, envs])
+        return {"obs": t(buf.observations[inds, envs, :]), "act": t(buf.actions[inds, envs, :]),
+                "next_obs": t(buf.next_observations[inds, envs, :]),
+                "done": t(done.reshape(-1, 1).astype(np.float32, copy=False)),
+                "rew": t(buf.rewards[inds, envs].reshape(-1, 1))}
+
+    def _minibatches(self, gradient_steps: int, batch_size: int, caps_at: list[bool]) -> list[dict]:
+        """One dict per gradient step: ``obs``, ``act``, ``next_obs``, ``done``, ``rew`` (and
+        ``caps_obs``, ``caps_next_obs`` where CAPS runs at that step), gathered in one go."""
+        buf = self.replay_buffer  # type: ignore[attr-defined]
+        if not _plain_buffer(buf, self._vec_normalize_env):  # type: ignore[attr-defined]
+            out = []
+            for caps in caps_at:
+                d = buf.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[attr-defined]
+                mb = {"obs": d.observations, "act": d.actions, "next_obs": d.next_observations,
+                      "done": d.dones, "rew": d.rewards}
+                if caps:
+                    c = buf.sample(self.caps_batch, env=self._vec_normalize_env)  # type: ignore[attr-defined]
+                    mb.update(caps_obs=c.observations, caps_next_obs=c.next_observations)
+                out.append(mb)
+            return out
+        upper = buf.buffer_size if buf.full else buf.pos
+        draws, sizes = [], []
+        for caps in caps_at:
+            draws.append(self._draw(buf, batch_size, upper))
+            sizes.append(batch_size)
+            if caps:
+                draws.append(self._draw(buf, self.caps_batch, upper))  # type: ignore[attr-defined]
+                sizes.append(self.caps_batch)  # type: ignore[attr-defined]
+        allx = self._gather(buf, np.concatenate([d[0] for d in draws]), np.concatenate([d[1] for d in draws]))
+        parts = {k: th.split(v, sizes) for k, v in allx.items()}
+        out, j = [], 0
+        for caps in caps_at:
+            mb = {k: parts[k][j] for k in allx}
+            j += 1
+            if caps:
+                mb.update(caps_obs=parts["obs"][j], caps_next_obs=parts["next_obs"][j])
+                j += 1
+            out.append(mb)
+        return out
+
+    # -- the update -----------------------------------------------------------------------
+    def train(self, gradient_steps: int, batch_size: int = 100) -> None:
+        if not self.fused_update or self.critic_batch_norm_stats or self.actor_batch_norm_stats:  # type: ignore[attr-defined]
+            return super().train(gradient_steps, batch_size)  # type: ignore[misc]
+        actor, critic = self.actor, self.critic  # type: ignore[attr-defined]
+        self._foreach_optimisers()
+        self.policy.set_training_mode(True)  # type: ignore[attr-defined]
+        self._update_learning_rate([actor.optimizer, critic.optimizer])  # type: ignore[attr-defined]
+        buf = self.replay_buffer  # type: ignore[attr-defined]
+        caps_on = (self.caps_lambda_t > 0 or self.caps_lambda_s > 0) and buf.size() >= 2  # type: ignore[attr-defined]
+        n0 = self._n_updates  # type: ignore[attr-defined]
+        policy_at = [(n0 + i + 1) % self.policy_delay == 0 for i in range(gradient_steps)]  # type: ignore[attr-defined]
+        batches = self._minibatches(gradient_steps, batch_size, [caps_on and p for p in policy_at])
+        critic_params = list(critic.parameters())
+        targets = list(self.critic_target.parameters()) + list(self.actor_target.parameters())  # type: ignore[attr-defined]
+        sources = critic_params + list(actor.parameters())
+        actor_step = getattr(actor.optimizer, "_unwrapped_step", actor.optimizer.step)  # CAPS is in the loss
+        critic_losses, actor_losses, caps_losses = [], [], []
+        for mb, policy_step in zip(batches, policy_at):
+            self._n_updates += 1  # type: ignore[attr-defined]
+            with th.no_grad():
+                # SB3's target policy smoothing (DDPG: clipped to 0, still drawn: the same random state)
+                noise = mb["act"].clone().data.normal_(0, self.target_policy_noise)  # type: ignore[attr-defined]
+                noise = noise.clamp(-self.target_noise_clip, self.target_noise_clip)  # type: ignore[attr-defined]
+                next_a = (self.actor_target(mb["next_obs"]) + noise).clamp(-1, 1)  # type: ignore[attr-defined]
+                next_q = th.cat(self.critic_target(mb["next_obs"], next_a), dim=1)  # type: ignore[attr-defined]
+                next_q, _ = th.min(next_q, dim=1, keepdim=True)
+                target_q = mb["rew"] + (1 - mb["done"]) * self.gamma * next_q  # type: ignore[attr-defined]
+            current = critic(mb["obs"], mb["act"])
+            critic_loss = sum(F.mse_loss(q, target_q) for q in current)
+            critic.optimizer.zero_grad()
+            critic_loss.backward()
+            critic.optimizer.step()
+            critic_losses.append(critic_loss.detach())
+            if not policy_step:
+                continue
+            pieces = [mb["obs"]]
+            if "caps_obs" in mb:  # CAPS' batches beside the policy minibatch, in one actor pass
+                co = mb["caps_obs"]
+                pieces.append(co)
+                if self.caps_lambda_t > 0:  # type: ignore[attr-defined]
+                    pieces.append(mb["caps_next_obs"])
+                if self.caps_lambda_s > 0:  # type: ignore[attr-defined]
+                    pieces.append(co + self.caps_sigma_s * th.randn_like(co))  # type: ignore[attr-defined]
+            a_all = actor(th.cat(pieces)) if len(pieces) > 1 else actor(pieces[0])
+            chunks = list(th.split(a_all, [x.shape[0] for x in pieces]))
+            for p in critic_params:
+                p.requires_grad_(False)
+            actor_loss = -critic.q1_forward(mb["obs"], chunks[0]).mean()
+            for p in critic_params:
+                p.requires_grad_(True)
+            loss = actor_loss
+            if len(chunks) > 1:
+                a = chunks[1]
+                a_next = chunks[2] if self.caps_lambda_t > 0 else None  # type: ignore[attr-defined]
+                a_near = chunks[-1] if self.caps_lambda_s > 0 else None  # type: ignore[attr-defined]
+                caps_loss = self.caps_terms(a, a_next, a_near)  # type: ignore[attr-defined]
+                loss = loss + caps_loss
+                caps_losses.append(caps_loss.detach())
+            actor_losses.append(actor_loss.detach())
+            actor.optimizer.zero_grad()
+            loss.backward()
+            actor_step()
+            with th.no_grad():
+                th._foreach_lerp_(targets, sources, self.tau)  # type: ignore[attr-defined]
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")  # type: ignore[attr-defined]
+        if actor_losses:
+            self.logger.record("train/actor_loss", float(th.stack(actor_losses).mean()))  # type: ignore[attr-defined]
+        self.logger.record("train/critic_loss", float(th.stack(critic_losses).mean()))  # type: ignore[attr-defined]
+        if caps_losses:
+            self.logger.record("train/caps_loss", float(caps_losses[-1]))  # type: ignore[attr-defined]
