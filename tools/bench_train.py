@@ -13,7 +13,9 @@ each file's DDPG preset (an rl-zoo3 file, e.g. ``rlpilot tune``'s ``best.yml``) 
 too, one after the other in the same run, beside the default preset; ``--max-steps`` caps
 every such run (default: each preset's own budget). ``--throughput FILE ...`` measures
 the training env-steps/s of each file's DDPG preset beside the default's. Peer in the same run: the raw batched environment's
-steps/s, so the table shows how much of the budget is learning. ``--model longitudinal``
+steps/s, so the table shows how much of the budget is learning; the default DDPG with
+SB3's own ``TD3.train`` beside rl/fused_update.py's (what ``rlpilot train`` runs); and one
+training evaluation flown by the runner beside the batch (evaluate/batch.py). ``--model longitudinal``
 does the same on ``rlpilot/Longitudinal-v0`` (its presets, rl/train_long.py; the bar of
 issue 12; ``policies/ddpg_longitudinal.pt``).
 """
@@ -53,8 +55,10 @@ def _env(model: str, n_envs: int, task: str):
     return PitchVecEnv(n_envs, task, seed=0)
 
 
-def steps_per_s(algo: str, steps: int, model: str = "pitch", hyperparams: str | None = None) -> float:
-    """Env-steps/s of training ``algo``'s default preset (or ``hyperparams``' preset)."""
+def steps_per_s(algo: str, steps: int, model: str = "pitch", hyperparams: str | None = None,
+                fused: bool = True) -> float:
+    """Env-steps/s of training ``algo``'s default preset (or ``hyperparams``' preset);
+    ``fused=False``: with SB3's own ``TD3.train`` (the peer of rl/fused_update.py)."""
     from stable_baselines3.common.logger import Logger
 
     from rlpilot.rl.train import make_model
@@ -71,6 +75,8 @@ def steps_per_s(algo: str, steps: int, model: str = "pitch", hyperparams: str | 
     env = _env(model, cfg.n_envs, cfg.task)
     cfg = dataclasses.replace(cfg, learning_starts=min(cfg.learning_starts, 500))
     model = make_model(cfg, env)
+    if hasattr(model, "fused_update"):
+        model.fused_update = fused
     model.set_logger(Logger(None, []))  # no SB3-<date> log folder under /tmp per run
     warm = max(cfg.learning_starts + 2 * cfg.n_envs, cfg.n_steps * cfg.n_envs if algo in ("ppo", "a2c") else 0)
     model.learn(warm)
@@ -79,6 +85,27 @@ def steps_per_s(algo: str, steps: int, model: str = "pitch", hyperparams: str | 
     rate = steps / (time.perf_counter() - t)
     torch.set_num_threads(1)
     return rate
+
+
+def evaluation_s(repeat: int = 3) -> tuple[float, float]:
+    """Seconds per flight of policies/ddpg.pt through the nominal scenario, as training's
+    evaluation flies one candidate: the runner (one case at a time, the peer) and the batch
+    (evaluate/batch.py, every case at once); the best of ``repeat``."""
+    from rlpilot.autopilot.policy_file import PolicyController, load_policy
+    from rlpilot.evaluate.batch import run_scenario_batch
+    from rlpilot.evaluate.runner import run_scenario, summarise
+
+    pol = load_policy(ROOT / "policies" / "ddpg.pt")
+    out = []
+    for fly in (lambda: run_scenario(PolicyController(pol), "nominal", keep_traces=False),
+                lambda: run_scenario_batch(pol, "nominal")):
+        best = float("inf")
+        for _ in range(repeat):
+            t = time.perf_counter()
+            summarise(fly())
+            best = min(best, time.perf_counter() - t)
+        out.append(best)
+    return out[0], out[1]
 
 
 def env_steps_per_s(n_envs: int = 8, steps: int = 20000, model: str = "pitch") -> float:
@@ -145,6 +172,8 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(1)
     rates = {a: steps_per_s(a, args.steps, args.model) for a in args.algos.split(",")}
     thr = {f: steps_per_s("ddpg", args.steps, args.model, f) for f in args.throughput}
+    sb3 = steps_per_s("ddpg", args.steps, args.model, fused=False) if "ddpg" in rates else None
+    ev = evaluation_s() if args.model == "pitch" else None
     raw = env_steps_per_s(model=args.model)
     mins, src = minutes_to_bar(args.to_bar, args.model, args.seed, args.max_steps)
     others = {f: train_to_bar(args.model, args.seed, f, args.max_steps) for f in args.hyperparams}
@@ -153,8 +182,14 @@ def main(argv: list[str] | None = None) -> int:
 
     rows = [(f"{what}batched env alone (8 envs, peer)", f"{raw:.0f}")]
     rows += [(f"{what}train {a} (default preset)", f"{r:.0f}") for a, r in rates.items()]
+    if sb3 is not None:
+        rows.insert(2, (f"{what}train ddpg (default preset), SB3's own update (peer of the fused one)", f"{sb3:.0f}"))
     rows += [(f"{what}train ddpg ({f})", f"{r:.0f}") for f, r in thr.items()]
     print(render(["what", "env-steps/s"], rows, align=["left", "right"]))
+    if ev is not None:
+        print(render(["one evaluation (policies/ddpg.pt, nominal scenario)", "s"],
+                     [("runner, one case at a time (peer)", f"{ev[0]:.3f}"),
+                      ("batch, every case at once (training's)", f"{ev[1]:.3f}")], align=["left", "right"]))
     print(f"minutes to the {'policy bar of issue 12' if what else 'quality bar'} ({what}default DDPG): "
           f"{'not met' if mins is None else f'{mins:.1f}'} ({src})")
     for f, r in others.items():
@@ -164,6 +199,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         print(json.dumps({"model": args.model, "steps_per_s": {a: round(r, 1) for a, r in rates.items()},
                           "env_steps_per_s": round(raw, 1),
+                          "ddpg_sb3_update_steps_per_s": None if sb3 is None else round(sb3, 1),
+                          "evaluation_s": None if ev is None else {"runner": round(ev[0], 4), "batch": round(ev[1], 4)},
                           "throughput": {f: round(r, 1) for f, r in thr.items()},
                           "minutes_to_bar": None if mins is None else round(mins, 2),
                           "minutes_to_bar_source": src,
