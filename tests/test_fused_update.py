@@ -41,6 +41,9 @@ def _params(m):
     (CapsDDPG, (0.0, 0.4, 0.05), {}),          # one CAPS term only
     (CapsDDPG, (0.0, 0.0, 0.05), {}),          # no CAPS
     (CapsTD3, (0.2, 0.3, 0.05), {"policy_delay": 2}),
+    # a buffer the fused gather does not read (memory-optimised): ReplayBuffer.sample per minibatch
+    (CapsDDPG, (0.5, 0.3, 0.05), {"optimize_memory_usage": True,
+                                  "replay_buffer_kwargs": dict(handle_timeout_termination=False)}),
 ])
 def test_fused_update_is_sb3s_update(cls, caps, kw):
     ref = _model(cls, caps, **kw)

@@ -76,6 +76,8 @@ class FusedTD3Mixin:
                 d = buf.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[attr-defined]
                 mb = {"obs": d.observations, "act": d.actions, "next_obs": d.next_observations,
                       "done": d.dones, "rew": d.rewards}
+                if getattr(d, "discounts", None) is not None:  # an n-step buffer's γ^n
+                    mb["discount"] = d.discounts
                 if caps:
                     c = buf.sample(self.caps_batch, env=self._vec_normalize_env)  # type: ignore[attr-defined]
                     mb.update(caps_obs=c.observations, caps_next_obs=c.next_observations)
@@ -128,7 +130,8 @@ class FusedTD3Mixin:
                 next_a = (self.actor_target(mb["next_obs"]) + noise).clamp(-1, 1)  # type: ignore[attr-defined]
                 next_q = th.cat(self.critic_target(mb["next_obs"], next_a), dim=1)  # type: ignore[attr-defined]
                 next_q, _ = th.min(next_q, dim=1, keepdim=True)
-                target_q = mb["rew"] + (1 - mb["done"]) * self.gamma * next_q  # type: ignore[attr-defined]
+                discount = mb.get("discount", self.gamma)  # type: ignore[attr-defined]
+                target_q = mb["rew"] + (1 - mb["done"]) * discount * next_q
             current = critic(mb["obs"], mb["act"])
             critic_loss = sum(F.mse_loss(q, target_q) for q in current)
             critic.optimizer.zero_grad()

@@ -29,5 +29,5 @@ rlpilot/Pitch-v0:
   caps_lambda_s: 0.372471363481204
   caps_sigma_s: 0.05
   ema_steps: 5000
-  eval_every: 2500
+  eval_every: 1000
   torch_threads: 1
