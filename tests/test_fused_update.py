@@ -100,7 +100,7 @@ def test_caps_pulls_the_actor_towards_smoothness():
     assert spread() < 0.7 * s0
 
 
-def test_the_fused_update_keeps_adam_foreach_after_a_checkpoint_load(tmp_path):
+def test_the_fused_update_keeps_adams_fused_kernel_after_a_checkpoint_load(tmp_path):
     m = _model(CapsDDPG, (0.5, 0.3, 0.05))
     m.train(gradient_steps=2, batch_size=64)
     m.save(tmp_path / "c.zip")
@@ -109,4 +109,4 @@ def test_the_fused_update_keeps_adam_foreach_after_a_checkpoint_load(tmp_path):
     from stable_baselines3.common.logger import Logger
     back.set_logger(Logger(None, []))
     back.train(gradient_steps=2, batch_size=64)
-    assert all(g["foreach"] for g in back.actor.optimizer.param_groups + back.critic.optimizer.param_groups)
+    assert all(g["fused"] for g in back.actor.optimizer.param_groups + back.critic.optimizer.param_groups)

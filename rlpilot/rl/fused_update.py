@@ -15,8 +15,8 @@ and the critic's weight gradients computed (then thrown away) in the actor's bac
   the gradient reaching the actor is the same, the critic's discarded one is not computed;
 - CAPS (rl/caps.py) in the actor's loss: one actor pass over the policy minibatch and CAPS'
   three batches together, one backward: ``∇(L_actor + L_CAPS)``, as before;
-- Adam with ``foreach`` (one kernel per step, not one per tensor), Polyak averaging as one
-  ``_foreach_lerp_`` (target + τ·(param − target), SB3's ``polyak_update``).
+- Adam's fused kernel (one pass over all tensors, not a few per tensor), Polyak averaging as
+  one ``_foreach_lerp_`` (target + τ·(param − target), SB3's ``polyak_update``).
 
 The result is the update SB3 computes, to floating-point rounding, given the same random
 state (tests/test_fused_update.py holds it against ``TD3.train`` with CAPS, for DDPG and TD3).
@@ -44,12 +44,16 @@ class FusedTD3Mixin:
 
     fused_update: bool = True
 
-    def _foreach_optimisers(self) -> None:
-        # at every call: loading a checkpoint restores the optimisers' saved param_groups
+    def _fuse_optimisers(self) -> None:
+        """Adam's fused kernel (torch's ``fused=True``: one pass over all tensors; on this
+        CPU 3× faster than ``foreach`` for the 256×256 critic, the same update to rounding).
+        At every call: loading a checkpoint restores the optimisers' saved param_groups."""
         for opt in (self.actor.optimizer, self.critic.optimizer):  # type: ignore[attr-defined]
+            if not isinstance(opt, th.optim.Adam):
+                continue
             for g in opt.param_groups:
-                if "foreach" in g and not g.get("fused"):
-                    g["foreach"] = True
+                if not g.get("fused"):
+                    g["fused"], g["foreach"] = True, False
 
     # -- the minibatches ---------------------------------------------------------------
     def _draw(self, buf: ReplayBuffer, n: int, upper: int) -> tuple[np.ndarray, np.ndarray]:
@@ -108,7 +112,7 @@ class FusedTD3Mixin:
         if not self.fused_update or self.critic_batch_norm_stats or self.actor_batch_norm_stats:  # type: ignore[attr-defined]
             return super().train(gradient_steps, batch_size)  # type: ignore[misc]
         actor, critic = self.actor, self.critic  # type: ignore[attr-defined]
-        self._foreach_optimisers()
+        self._fuse_optimisers()
         self.policy.set_training_mode(True)  # type: ignore[attr-defined]
         self._update_learning_rate([actor.optimizer, critic.optimizer])  # type: ignore[attr-defined]
         buf = self.replay_buffer  # type: ignore[attr-defined]
