@@ -2,6 +2,8 @@
 # (trial 9 of 20, docs/training.md "The study run for real"), with the default budget of 200 000 steps.
 # `python tools/bench_train.py --to-bar --hyperparams rlpilot/data/hyperparams/ddpg_fast.yml` trains it to the whole-envelope
 # quality bar; measured: 4.9 min (57 504 steps) against the default preset's 13.4 min (189 000 steps), in one run.
+# With the fused update (rl/fused_update.py, the same update to rounding) a later run took 9.2 min (96 000 steps):
+# a run to the bar is one draw from a wide spread (docs/training.md, "The fused update and the batched evaluation").
 # rlpilot train --hyperparams rlpilot/data/hyperparams/ddpg_fast.yml --stop-at-bar --out policies/fast.pt
 rlpilot/Pitch-v0:
   algo: ddpg
