@@ -2,7 +2,7 @@
 fraction of its cost on a CPU.
 
 Why: the learner is the cost of training (docs/training.md, "Faster training"), and on a
-2-core CPU with a 256×256 critic more than half of SB3's gradient step was not
+2-core CPU with a 256×256 critic a good part of SB3's gradient step was not the network's
 arithmetic: a replay-buffer draw and ``th.tensor`` copy per minibatch, a per-tensor Adam,
 a per-tensor Polyak loop, CAPS' own minibatch, three actor passes and a second backward,
 and the critic's weight gradients computed (then thrown away) in the actor's backward.
