@@ -21,15 +21,13 @@ a figure decides something (a checkpoint meeting the bar), training flies the ru
 
 from __future__ import annotations
 
-import math
 from typing import Sequence
 
 import numpy as np
 
 from rlpilot.autopilot.controllers import ControllerFault
 from rlpilot.autopilot.observation import Observer
-from rlpilot.evaluate.metrics import step_metrics
-from rlpilot.evaluate.runner import StepResult, Trace, limits_for
+from rlpilot.evaluate.runner import StepResult, Trace, limits_for, step_results
 from rlpilot.evaluate.scenarios import Case, Scenario, get_scenario
 from rlpilot.sim.aircraft import AircraftConfig, default_config
 from rlpilot.sim.dynamics import nominal_trim
@@ -89,9 +87,4 @@ def run_scenario_batch(policy, scenario: str | Scenario = "nominal", cfg: Aircra
     sc = get_scenario(scenario)
     traces = simulate_batch(policy, sc.cases, cfg, sc.duration_s)
     label = name or f"policy:{policy.meta.get('algo', '?')}/{policy.meta.get('preset', '?')}"
-    out = []
-    for case, tr in zip(sc.cases, traces):
-        m = step_metrics(tr.t_s, tr.theta_rad, tr.theta_goal_rad, tr.elevator_rad,
-                         theta0=math.radians(case.theta0_deg))
-        out.append(StepResult(label, sc.name, case, m, tr if keep_traces else None, sc.duration_s))
-    return out
+    return step_results(label, sc, traces, keep_traces)

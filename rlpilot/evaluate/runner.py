@@ -144,14 +144,21 @@ def run_scenario(controller: Controller | str | Path, scenario: str | Scenario =
     cfg = cfg or default_config()
     ctl = resolve_controller(controller, cfg)
     sc = get_scenario(scenario)
-    out = []
+    traces = []
     for case in sc.cases:
         ctl.reset()
-        tr = simulate(ctl, case, cfg, sc.duration_s)
+        traces.append(simulate(ctl, case, cfg, sc.duration_s))
+    return step_results(getattr(ctl, "name", type(ctl).__name__), sc, traces, keep_traces)
+
+
+def step_results(name: str, sc: Scenario, traces: Sequence[Trace], keep_traces: bool = True
+                 ) -> list[StepResult]:
+    """One :class:`StepResult` per case of ``sc`` from its flown ``traces`` (in case order)."""
+    out = []
+    for case, tr in zip(sc.cases, traces):
         m = step_metrics(tr.t_s, tr.theta_rad, tr.theta_goal_rad, tr.elevator_rad,
                          theta0=math.radians(case.theta0_deg))
-        out.append(StepResult(getattr(ctl, "name", type(ctl).__name__), sc.name, case, m,
-                              tr if keep_traces else None, sc.duration_s))
+        out.append(StepResult(name, sc.name, case, m, tr if keep_traces else None, sc.duration_s))
     return out
 
 
