@@ -89,8 +89,8 @@ def test_training_flies_a_chattering_policy_through_the_runner(monkeypatch):
     assert far > 1e-3  # why the runner flies it
 
     calls = []
-    real = batch_mod.run_scenario_batch
-    monkeypatch.setattr(batch_mod, "run_scenario_batch", lambda *a, **k: calls.append(1) or real(*a, **k))
+    real = batch_mod.run_scenario_batch_many
+    monkeypatch.setattr(batch_mod, "run_scenario_batch_many", lambda *a, **k: calls.append(1) or real(*a, **k))
 
     class Model:  # what evaluate_model reads of an SB3 model: its actor, flown as a policy file
         actor = object()
@@ -104,3 +104,31 @@ def test_training_flies_a_chattering_policy_through_the_runner(monkeypatch):
         ref = summarise(run_scenario(PolicyController(pol), "nominal", with_servo(
             default_config(), pol.meta["task"].get("servo", "real")), keep_traces=False))
         assert _close(res["summary"]["worst"]["sse_deg"], ref["worst"]["sse_deg"]), name
+
+
+def test_several_weights_in_one_batch_fly_as_each_alone():
+    """simulate_batch_many: each policy's flights are the ones it flies alone, bit for bit;
+    policies that observe or act differently are refused."""
+    from rlpilot.evaluate.batch import run_scenario_batch_many, simulate_batch_many
+
+    pol = load_policy(shipped_policy("ddpg.pt"))
+    rng = np.random.default_rng(3)
+    other = dataclasses.replace(pol, weights=[(w + rng.normal(0, 0.05, w.shape).astype(w.dtype), b)
+                                              for w, b in pol.weights])
+    sc = get_scenario("nominal")
+    cases = sc.cases[:9]
+    both = simulate_batch_many([pol, other], cases, None, 3.0)
+    for p, flown in zip((pol, other), both):
+        alone = simulate_batch(p, cases, None, 3.0)
+        assert len(flown) == len(alone) == len(cases)
+        for g, r in zip(flown, alone):
+            assert np.array_equal(g.theta_rad, r.theta_rad) and np.array_equal(g.command_rad, r.command_rad)
+    # the two policies fly differently (the rows are not shared)
+    assert not np.array_equal(both[0][3].theta_rad, both[1][3].theta_rad)
+    res = run_scenario_batch_many([pol, other], sc)
+    assert [summarise(r)["worst"] for r in res] == [summarise(run_scenario_batch(p, sc))["worst"] for p in (pol, other)]
+    deflection = dataclasses.replace(pol, meta=dict(pol.meta, action=dict(pol.meta["action"], mode="deflection")))
+    with pytest.raises(ValueError, match="expected policies with one observation, action and limits"):
+        simulate_batch_many([pol, deflection], cases)
+    with pytest.raises(ValueError, match="at least one policy"):
+        simulate_batch_many([], cases)

@@ -63,6 +63,10 @@ def test_fused_update_is_sb3s_update(cls, caps, kw):
         moved += not th.equal(a[k], before[k])
     assert moved == len(a)  # every tensor (actor, critic, both targets) was updated
     assert ref._n_updates == fused._n_updates == 8
+    for name in ("actor", "critic"):  # Adam's step counts advanced once per update on both paths
+        steps_a = [st["step"] for st in getattr(ref, name).optimizer.state.values()]
+        steps_b = [st["step"] for st in getattr(fused, name).optimizer.state.values()]
+        assert [float(x) for x in steps_a] == [float(x) for x in steps_b] and steps_b
     # the optimisers' state too (Adam's moments), so the next update is the same again
     for name in ("actor", "critic"):
         sa = getattr(ref, name).optimizer.state_dict()["state"]
@@ -110,3 +114,30 @@ def test_the_fused_update_keeps_adams_fused_kernel_after_a_checkpoint_load(tmp_p
     back.set_logger(Logger(None, []))
     back.train(gradient_steps=2, batch_size=64)
     assert all(g["fused"] for g in back.actor.optimizer.param_groups + back.critic.optimizer.param_groups)
+
+
+def test_the_fused_update_steps_adam_through_its_kernel_after_the_first_update(monkeypatch):
+    """After the first update made Adam's state, each update calls the fused kernel itself
+    (rl/fused_update.py ``_adam_step``), not ``Optimizer.step``; with an optimiser hook it
+    falls back to ``Optimizer.step``, and both give SB3's update (above)."""
+    m = _model(CapsDDPG, (0.5, 0.3, 0.05))
+    calls = {"step": 0, "kernel": 0}
+    for opt in (m.actor.optimizer, m.critic.optimizer):
+        inner = opt._unwrapped_step if hasattr(opt, "_unwrapped_step") else opt.step
+
+        def counted(*a, inner=inner, **k):
+            calls["step"] += 1
+            return inner(*a, **k)
+        if hasattr(opt, "_unwrapped_step"):
+            opt._unwrapped_step = counted
+        else:
+            opt.step = counted
+    kernel = th._fused_adam_
+    monkeypatch.setattr(th, "_fused_adam_", lambda *a, **k: calls.__setitem__("kernel", calls["kernel"] + 1) or kernel(*a, **k))
+    m.train(gradient_steps=1, batch_size=64)
+    assert calls == {"step": 2, "kernel": 2}  # the first update: through Optimizer.step (it makes the state)
+    m.train(gradient_steps=4, batch_size=64)
+    assert calls == {"step": 2, "kernel": 10}  # then the kernel alone, for actor and critic
+    m.critic.optimizer.register_step_post_hook(lambda *a: None)
+    m.train(gradient_steps=2, batch_size=64)
+    assert calls == {"step": 4, "kernel": 14}  # a hook: Optimizer.step for the critic again

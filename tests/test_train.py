@@ -202,3 +202,39 @@ def test_stop_at_bar_ends_the_run_at_the_first_evaluation_that_meets_it(tmp_path
 def test_a_run_that_misses_the_bar_keeps_no_met_candidates(tmp_path):
     train(tiny("ddpg"), tmp_path / "a.pt", tmp_path / "run", progress_bar=False)
     assert (tmp_path / "a.pt").is_file() and not (tmp_path / "run" / "met").exists()
+
+
+def test_a_ddpg_policy_delay_from_a_hyperparameter_file_updates_the_actor_every_other_step(tmp_path):
+    """``policy_delay: 2`` (rl-zoo3's TD3 name) on DDPG: the critic steps every gradient step,
+    the actor and the targets every second; kept through a checkpoint and read back as DDPG;
+    a bad value is a one-line error."""
+    from rlpilot.rl.export import checkpoint_algo, checkpoint_data
+    from rlpilot.rl.hyperparams import resolve_train_config
+    from rlpilot.rl.sb3_models import make_model
+    from rlpilot.rl.vec_env import PitchVecEnv
+
+    f = tmp_path / "pd.yml"
+    f.write_text("rlpilot/Pitch-v0:\n  algo: ddpg\n  policy_delay: 2\n  n_timesteps: 320\n")
+    cfg = resolve_train_config("pitch", None, "ddpg", str(f))
+    assert cfg.policy_delay == 2 and get_train_config("default", "ddpg").policy_delay == 0
+    cfg = dataclasses.replace(tiny("ddpg"), policy_delay=2)
+    env = PitchVecEnv(cfg.n_envs, cfg.task)
+    m = make_model(cfg, env)
+    assert m.policy_delay == 2 and make_model(tiny("ddpg"), env).policy_delay == 1
+    assert make_model(tiny("td3"), env).policy_delay == 2  # 0: the algorithm's own
+    m.learn(200)
+    steps = {n: [float(s["step"]) for s in getattr(m, n).optimizer.state.values()] for n in ("actor", "critic")}
+    assert steps["critic"] and steps["actor"]
+    assert max(steps["critic"]) == m._n_updates and max(steps["actor"]) == m._n_updates // 2
+    rep = train(cfg, tmp_path / "a.pt", tmp_path / "run", progress_bar=False)
+    assert rep["timesteps"] >= 320
+    data = checkpoint_data(tmp_path / "run" / "checkpoint.zip")
+    assert data["policy_delay"] == 2 and checkpoint_algo(data) == "ddpg"
+    assert load_model(cfg, tmp_path / "run" / "checkpoint.zip", env).policy_delay == 2
+    assert load_policy(tmp_path / "a.pt").meta["train"]["policy_delay"] == 2
+    f.write_text("rlpilot/Pitch-v0:\n  algo: ddpg\n  policy_delay: -1\n")
+    with pytest.raises(ValueError, match="policy_delay: expected an integer >= 0, got int -1"):
+        resolve_train_config("pitch", None, "ddpg", str(f))
+    f.write_text("rlpilot/Pitch-v0:\n  algo: sac\n  policy_delay: 2\n")
+    with pytest.raises(ValueError, match="policy_delay"):
+        resolve_train_config("pitch", None, "sac", str(f))

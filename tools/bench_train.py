@@ -1,7 +1,7 @@
 """Training throughput of every algorithm, and the default preset's time to the quality bar.
 
     python tools/bench_train.py [--model pitch|longitudinal] [--steps N] [--to-bar
-        [--hyperparams FILE ...] [--max-steps N]] [--throughput FILE ...] [--json]
+        [--hyperparams FILE ...] [--seeds S ...] [--max-steps N]] [--throughput FILE ...] [--json]
 
 For each algorithm it runs the ``default`` preset for ``--steps`` environment steps after
 learning has started and reports env-steps/s (the learner, not the environment, is the
@@ -10,8 +10,10 @@ is met (or its preset budget ends) and reports the wall time; without it, the fi
 comes from the shipped policy's metadata (``policies/ddpg.pt``: the training wall time
 at the checkpoint that met the bar). ``--hyperparams FILE ...`` (with ``--to-bar``) trains
 each file's DDPG preset (an rl-zoo3 file, e.g. ``rlpilot tune``'s ``best.yml``) to the bar
-too, one after the other in the same run, beside the default preset; ``--max-steps`` caps
-every such run (default: each preset's own budget). ``--throughput FILE ...`` measures
+too, one after the other in the same run, beside the default preset; ``--seeds S ...`` trains
+each file from each of those seeds (a run to the bar is one draw from a wide spread) and
+prints how many met it, the median and the worst; ``--max-steps`` caps every such run
+(default: each preset's own budget). ``--throughput FILE ...`` measures
 the training env-steps/s of each file's DDPG preset beside the default's. Peer in the same run: the raw batched environment's
 steps/s, so the table shows how much of the budget is learning; the default DDPG with
 SB3's own ``TD3.train`` beside rl/fused_update.py's (what ``rlpilot train`` runs); and one
@@ -25,6 +27,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import sys
 import tempfile
 import time
@@ -155,6 +158,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", choices=("pitch", "longitudinal"), default="pitch")
     ap.add_argument("--seed", type=int, default=0, help="the --to-bar run's seed")
+    ap.add_argument("--seeds", type=int, nargs="+", default=None, metavar="S",
+                    help="with --hyperparams: train each file from each of these seeds (default: --seed); "
+                         "the default preset still trains from --seed")
     ap.add_argument("--steps", type=int, default=4000, help="measured steps per algorithm")
     ap.add_argument("--algos", default="ddpg,td3,sac,ppo,a2c")
     ap.add_argument("--to-bar", action="store_true", help="train default DDPG to the bar now (minutes)")
@@ -176,7 +182,8 @@ def main(argv: list[str] | None = None) -> int:
     ev = evaluation_s() if args.model == "pitch" else None
     raw = env_steps_per_s(model=args.model)
     mins, src = minutes_to_bar(args.to_bar, args.model, args.seed, args.max_steps)
-    others = {f: train_to_bar(args.model, args.seed, f, args.max_steps) for f in args.hyperparams}
+    seeds = args.seeds if args.seeds else [args.seed]
+    others = {(f, s): train_to_bar(args.model, s, f, args.max_steps) for f in args.hyperparams for s in seeds}
     what = "" if args.model == "pitch" else "longitudinal "
     from rlpilot.tables import render
 
@@ -192,10 +199,16 @@ def main(argv: list[str] | None = None) -> int:
                       ("batch, every case at once (training's)", f"{ev[1]:.3f}")], align=["left", "right"]))
     print(f"minutes to the {'policy bar of issue 12' if what else 'quality bar'} ({what}default DDPG): "
           f"{'not met' if mins is None else f'{mins:.1f}'} ({src})")
-    for f, r in others.items():
-        m = "not met" if r["minutes"] is None else f"{r['minutes']:.1f}"
+    for (f, s), r in others.items():
+        m = "not met" if r["minutes"] is None else f"{r['minutes']:.2f}"
         at = f"at {r['steps']} steps" if r["steps"] else f"{r['budget']} steps"
-        print(f"minutes to the same bar ({what}DDPG, {f}): {m} ({at}, {r['steps_per_s']} steps/s)")
+        print(f"minutes to the same bar ({what}DDPG, {f}, seed {s}): {m} ({at}, {r['steps_per_s']} steps/s)")
+    for f in args.hyperparams if len(seeds) > 1 else []:
+        mins_f = [others[(f, s)]["minutes"] for s in seeds]
+        met = sorted(m for m in mins_f if m is not None)
+        med = float(np.median([math.inf if m is None else m for m in mins_f]))
+        print(f"  {f}: met on {len(met)} of {len(seeds)} seeds; median {'not met' if math.isinf(med) else f'{med:.2f}'} min"
+              + (f", worst {'not met' if len(met) < len(seeds) else f'{met[-1]:.2f}'} min"))
     if args.json:
         print(json.dumps({"model": args.model, "steps_per_s": {a: round(r, 1) for a, r in rates.items()},
                           "env_steps_per_s": round(raw, 1),
@@ -204,8 +217,9 @@ def main(argv: list[str] | None = None) -> int:
                           "throughput": {f: round(r, 1) for f, r in thr.items()},
                           "minutes_to_bar": None if mins is None else round(mins, 2),
                           "minutes_to_bar_source": src,
-                          "presets_to_bar": {f: {k: (round(v, 2) if isinstance(v, float) else v) for k, v in r.items()}
-                                             for f, r in others.items()}}))
+                          "presets_to_bar": [dict(file=f, seed=s, **{k: (round(v, 2) if isinstance(v, float) else v)
+                                                                      for k, v in r.items()})
+                                             for (f, s), r in others.items()]}))
     return 0
 
 

@@ -24,6 +24,7 @@ rlpilot/Pitch-v0:
   caps_lambda_t: 0.1063530275883634
   caps_lambda_s: 0.372471363481204
   caps_sigma_s: 0.05
+  policy_delay: 0
   ema_steps: 5000
   eval_every: 2500
   torch_threads: 1

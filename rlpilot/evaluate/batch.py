@@ -43,41 +43,63 @@ def simulate_batch(policy, cases: Sequence[Case], cfg: AircraftConfig | None = N
                    duration_s: float = 6.0) -> list[Trace]:
     """Fly every case with ``policy`` (a :class:`~rlpilot.autopilot.policy_file.Policy`)
     behind the aircraft's limits, as :func:`~rlpilot.evaluate.runner.simulate` does each."""
+    return simulate_batch_many([policy], cases, cfg, duration_s)[0]
+
+
+def simulate_batch_many(policies: Sequence, cases: Sequence[Case], cfg: AircraftConfig | None = None,
+                        duration_s: float = 6.0) -> list[list[Trace]]:
+    """Fly every case with each of ``policies`` (weights of one actor: the same observation,
+    action and limits) in one batch of ``len(policies) × len(cases)`` aircraft: one plant,
+    observer and limit step per frame for all of them, each policy's forward pass on its own
+    rows. Each policy's flights are those :func:`simulate_batch` gives it alone (the same
+    rows, the same arithmetic: tests/test_batch_eval.py). Returns one list of traces per policy."""
     cfg = cfg or default_config()
     bad = [c.label or f"{c.goal_deg:g} deg" for c in cases if not batchable(c)]
     if bad:
         raise ValueError(f"expected cases without gusts or sensor noise, got {', '.join(bad[:3])}")
-    n_cases = len(cases)
-    fc_limits, limits, action = limits_for(cfg), policy.limits, policy.action_spec
-    plant = Plant(cfg, n=n_cases)
-    lag = [cfg.actuator.lag_s if c.lag_s is None else c.lag_s for c in cases]
-    theta0 = np.radians([c.theta0_deg for c in cases])
-    plant.reset_some(np.arange(n_cases), theta0, np.radians([c.q0_deg_s for c in cases]),
-                     aero_scale=np.array([c.aero_scale for c in cases], dtype=float), lag_s=lag)
-    observer = Observer(policy.obs_spec, limits.dt_s, n=n_cases)
+    if not policies:
+        raise ValueError("expected at least one policy to fly, got none")
+    first = policies[0]
+    for p in policies[1:]:
+        if (p.obs_spec, p.action_spec, p.limits) != (first.obs_spec, first.action_spec, first.limits):
+            raise ValueError("expected policies with one observation, action and limits, got "
+                             f"{p.obs_spec.layout}/{p.action_spec.mode} beside "
+                             f"{first.obs_spec.layout}/{first.action_spec.mode}")
+    n_cases, k = len(cases), len(policies)
+    n = n_cases * k
+    fc_limits, limits, action = limits_for(cfg), first.limits, first.action_spec
+    plant = Plant(cfg, n=n)
+    lag = [cfg.actuator.lag_s if c.lag_s is None else c.lag_s for c in cases] * k
+    theta0 = np.tile(np.radians([c.theta0_deg for c in cases]), k)
+    plant.reset_some(np.arange(n), theta0, np.tile(np.radians([c.q0_deg_s for c in cases]), k),
+                     aero_scale=np.tile(np.array([c.aero_scale for c in cases], dtype=float), (k, 1)), lag_s=lag)
+    observer = Observer(first.obs_spec, limits.dt_s, n=n)
     observer.reset()
     prev = np.asarray(nominal_trim(cfg)(theta0), dtype=float)
-    goal = np.array([c.goal_rad for c in cases])
+    goal = np.tile(np.array([c.goal_rad for c in cases]), k)
     steps = int(round(duration_s / plant.dt))
-    theta = np.empty((steps + 1, n_cases))
-    q = np.empty((steps + 1, n_cases))
-    elev = np.empty((steps + 1, n_cases))
-    cmd_hist = np.empty((steps, n_cases))
-    raw_hist = np.empty((steps, n_cases))
-    for k in range(steps):
-        theta[k], q[k], elev[k] = plant.theta, plant.q, plant.elevator
+    theta = np.empty((steps + 1, n))
+    q = np.empty((steps + 1, n))
+    elev = np.empty((steps + 1, n))
+    cmd_hist = np.empty((steps, n))
+    raw_hist = np.empty((steps, n))
+    rows = [slice(i * n_cases, (i + 1) * n_cases) for i in range(k)]
+    a = np.empty(n)
+    for f in range(steps):
+        theta[f], q[f], elev[f] = plant.theta, plant.q, plant.elevator
         obs = observer.observe(plant.theta, plant.q, goal, prev)
-        a = policy.act(obs)[:, 0].astype(float)
+        for p, r in zip(policies, rows):
+            a[r] = p.act(obs[r])[:, 0]
         if not np.isfinite(a).all():
-            raise ControllerFault(f"policy returned a non-finite command at frame {k}")
+            raise ControllerFault(f"policy returned a non-finite command at frame {f}")
         cmd = fc_limits.apply(action.to_command(a, prev, limits), prev)
-        cmd_hist[k], raw_hist[k] = cmd, a
+        cmd_hist[f], raw_hist[f] = cmd, a
         prev = cmd
         plant.step(cmd)
     theta[steps], q[steps], elev[steps] = plant.theta, plant.q, plant.elevator
     t = np.arange(steps + 1) * plant.dt
-    return [Trace(t, theta[:, i].copy(), q[:, i].copy(), elev[:, i].copy(), cmd_hist[:, i].copy(),
-                  raw_hist[:, i].copy(), float(goal[i])) for i in range(n_cases)]
+    return [[Trace(t, theta[:, i].copy(), q[:, i].copy(), elev[:, i].copy(), cmd_hist[:, i].copy(),
+                   raw_hist[:, i].copy(), float(goal[i])) for i in range(r.start, r.stop)] for r in rows]
 
 
 def run_scenario_batch(policy, scenario: str | Scenario = "nominal", cfg: AircraftConfig | None = None,
@@ -88,3 +110,13 @@ def run_scenario_batch(policy, scenario: str | Scenario = "nominal", cfg: Aircra
     traces = simulate_batch(policy, sc.cases, cfg, sc.duration_s)
     label = name or f"policy:{policy.meta.get('algo', '?')}/{policy.meta.get('preset', '?')}"
     return step_results(label, sc, traces, keep_traces)
+
+
+def run_scenario_batch_many(policies: Sequence, scenario: str | Scenario = "nominal",
+                            cfg: AircraftConfig | None = None) -> list[list[StepResult]]:
+    """:func:`run_scenario_batch` for each of ``policies``, all flown in one batch
+    (:func:`simulate_batch_many`): one list of step results per policy."""
+    sc = get_scenario(scenario)
+    flown = simulate_batch_many(policies, sc.cases, cfg, sc.duration_s)
+    return [step_results(f"policy:{p.meta.get('algo', '?')}/{p.meta.get('preset', '?')}", sc, traces, False)
+            for p, traces in zip(policies, flown)]

@@ -139,12 +139,13 @@ def checkpoint_data(path: str | Path) -> dict[str, Any]:
 
 def checkpoint_algo(data: dict[str, Any]) -> str | None:
     """The algorithm an SB3 checkpoint's ``data`` says: the policy class, and for TD3Policy
-    (DDPG and TD3 share it) SB3's DDPG settings (policy_delay 1, target_noise_clip 0);
+    (DDPG and TD3 share it) SB3's DDPG setting of no target policy smoothing
+    (target_noise_clip 0; a DDPG may have a policy_delay, ``TrainConfig.policy_delay``);
     ActorCriticPolicy is PPO if the data has clip_range, else A2C. None if it cannot tell."""
     pc = data.get("policy_class")
     mod = pc.get("__module__", "") if isinstance(pc, dict) else ""
     if mod == "stable_baselines3.td3.policies":
-        return "ddpg" if data.get("policy_delay") == 1 and data.get("target_noise_clip") == 0.0 else "td3"
+        return "ddpg" if data.get("target_noise_clip") == 0.0 else "td3"
     if mod == "stable_baselines3.sac.policies":
         return "sac"
     if mod == "stable_baselines3.common.policies":

@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 import torch as th
 import torch.nn.functional as F
+import torch.optim.optimizer as _optim_mod
 from stable_baselines3.common.buffers import ReplayBuffer
 
 
@@ -54,6 +55,33 @@ class FusedTD3Mixin:
             for g in opt.param_groups:
                 if not g.get("fused"):
                     g["fused"], g["foreach"] = True, False
+
+    def _adam_step(self, opt: th.optim.Optimizer, fallback: Any = None) -> None:
+        """``opt.step()`` for a fused Adam (see :meth:`_fuse_optimisers`): the very kernel
+        calls torch's ``_fused_adam`` makes (one ``_foreach_add_`` of the step counts, one
+        ``_fused_adam_``), without the ``Optimizer.step`` wrapper's per-call bookkeeping
+        (hooks, profiler record, state look-up per tensor), which cost as much as the
+        kernel here. Anything else (state not yet made, amsgrad, maximize, several groups,
+        a parameter without a gradient, hooks) goes through ``fallback`` (default ``opt.step``)."""
+        groups = opt.param_groups
+        g = groups[0]
+        params = g["params"]
+        ok = (type(opt) is th.optim.Adam and len(groups) == 1 and g.get("fused") and not g["amsgrad"]
+              and not g["maximize"] and not g.get("differentiable") and not g.get("decoupled_weight_decay")
+              and not opt._optimizer_step_pre_hooks and not opt._optimizer_step_post_hooks
+              and not _optim_mod._global_optimizer_pre_hooks
+              and not _optim_mod._global_optimizer_post_hooks)
+        grads = [p.grad for p in params] if ok else []
+        state = [opt.state.get(p) for p in params] if ok else []
+        if not ok or any(gr is None or gr.is_sparse for gr in grads) or any(not st for st in state):
+            (fallback or opt.step)()
+            return
+        steps = [st["step"] for st in state]
+        th._foreach_add_(steps, 1)
+        beta1, beta2 = g["betas"]
+        th._fused_adam_(params, grads, [st["exp_avg"] for st in state], [st["exp_avg_sq"] for st in state], [],
+                        steps, amsgrad=False, lr=g["lr"], beta1=beta1, beta2=beta2,
+                        weight_decay=g["weight_decay"], eps=g["eps"], maximize=False, grad_scale=None, found_inf=None)
 
     # -- the minibatches ---------------------------------------------------------------
     def _draw(self, buf: ReplayBuffer, n: int, upper: int) -> tuple[np.ndarray, np.ndarray]:
@@ -123,7 +151,8 @@ class FusedTD3Mixin:
         critic_params = list(critic.parameters())
         targets = list(self.critic_target.parameters()) + list(self.actor_target.parameters())  # type: ignore[attr-defined]
         sources = critic_params + list(actor.parameters())
-        actor_step = getattr(actor.optimizer, "_unwrapped_step", actor.optimizer.step)  # CAPS is in the loss
+        # CAPS is in the loss: the actor's optimiser steps without CAPS' hook (rl/caps.py)
+        actor_step = getattr(actor.optimizer, "_unwrapped_step", actor.optimizer.step)
         critic_losses, actor_losses, caps_losses = [], [], []
         for mb, policy_step in zip(batches, policy_at):
             self._n_updates += 1  # type: ignore[attr-defined]
@@ -140,7 +169,7 @@ class FusedTD3Mixin:
             critic_loss = sum(F.mse_loss(q, target_q) for q in current)
             critic.optimizer.zero_grad()
             critic_loss.backward()
-            critic.optimizer.step()
+            self._adam_step(critic.optimizer)
             critic_losses.append(critic_loss.detach())
             if not policy_step:
                 continue
@@ -170,7 +199,7 @@ class FusedTD3Mixin:
             actor_losses.append(actor_loss.detach())
             actor.optimizer.zero_grad()
             loss.backward()
-            actor_step()
+            self._adam_step(actor.optimizer, actor_step)
             with th.no_grad():
                 th._foreach_lerp_(targets, sources, self.tau)  # type: ignore[attr-defined]
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")  # type: ignore[attr-defined]

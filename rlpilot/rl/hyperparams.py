@@ -55,7 +55,7 @@ KEYS: dict[str, tuple[str, tuple[str, ...]]] = {
     "preset": ("preset", ALL), "task": ("task", ALL), "lr_final_fraction": ("lr_final_fraction", ALL),
     "action_noise_final": ("action_noise_final", NOISY), "caps_lambda_t": ("caps_lambda_t", OFF),
     "caps_lambda_s": ("caps_lambda_s", OFF), "caps_sigma_s": ("caps_sigma_s", OFF),
-    "ema_steps": ("ema_steps", NOISY), "eval_every": ("eval_every", ALL),
+    "ema_steps": ("ema_steps", NOISY), "eval_every": ("eval_every", ALL), "policy_delay": ("policy_delay", NOISY),
     "torch_threads": ("torch_threads", ALL),
 }
 RL_ZOO_NAMES = {"timesteps": "n_timesteps", "action_noise": "noise_std", "actor_net": "policy_kwargs",

@@ -46,6 +46,8 @@ def make_model(cfg: TrainConfig, env: Any, verbose: int = 0) -> Any:
         else:
             cls = CapsDDPG if cfg.algo == "ddpg" else CapsTD3
             model = cls("MlpPolicy", env, action_noise=action_noise(cfg, env), **common, **off)
+            if cfg.policy_delay:  # SB3's DDPG fixes 1 in its constructor
+                model.policy_delay = cfg.policy_delay
         model.configure_caps(cfg.caps_lambda_t, cfg.caps_lambda_s, cfg.caps_sigma_s)
         return model
     pk = dict(net_arch=dict(pi=list(cfg.actor_net), vf=list(cfg.critic_net)))
@@ -71,4 +73,6 @@ def load_model(cfg: TrainConfig, path: Path, env: Any) -> Any:
     model = cls.load(path, env=env, device="cpu", custom_objects=custom)
     if hasattr(model, "configure_caps"):
         model.configure_caps(cfg.caps_lambda_t, cfg.caps_lambda_s, cfg.caps_sigma_s)
+    if cfg.algo in ("ddpg", "td3") and cfg.policy_delay:
+        model.policy_delay = cfg.policy_delay
     return model

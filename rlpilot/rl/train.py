@@ -52,11 +52,11 @@ def evaluate_model(model: Any, meta: dict[str, Any], scenario: str = "nominal",
     a slower moving average of the actor; the best is reported (``weights``: ``actor``,
     ``actor_target`` or ``actor_ema``).
 
-    A policy with the rate action is flown through every case at once
-    (:mod:`rlpilot.evaluate.batch`, the runner's figures to float32 rounding); a candidate
+    A policy with the rate action is flown through every case at once, all its weights in one
+    batch (:mod:`rlpilot.evaluate.batch`, the runner's figures to float32 rounding); a candidate
     that meets the bar is flown again by the runner, whose figures it then carries."""
     from rlpilot.autopilot.policy_file import PolicyController
-    from rlpilot.evaluate.batch import batchable, run_scenario_batch
+    from rlpilot.evaluate.batch import batchable, run_scenario_batch_many
     from rlpilot.evaluate.runner import run_scenario, summarise, jsonable
     from rlpilot.evaluate.scenarios import get_scenario
     from rlpilot.rl.export import to_policy
@@ -66,18 +66,17 @@ def evaluate_model(model: Any, meta: dict[str, Any], scenario: str = "nominal",
 
     cfg = with_servo(default_config(), meta.get("task", {}).get("servo", "real"))  # the task's servo
     sc = get_scenario(scenario)
-    batch = all(batchable(c) for c in sc.cases)
+    names = [w for w in ("actor", "actor_target", "actor_ema")
+             if w == "actor" or getattr(model, w, None) is not None]
+    pols = {w: to_policy(model, meta, w) for w in names}
+    # every case of every weight at once (evaluate/batch.py) for a rate-action policy; the runner
+    # where the bar is met (it decides), and for a deflection action, which chatters bang-bang
+    # and grows a float32 rounding into another flight
+    fast = all(batchable(c) for c in sc.cases) and pols["actor"].action_spec.mode == "rate"
+    flown = dict(zip(names, run_scenario_batch_many(list(pols.values()), sc, cfg))) if fast else {}
     best = None
-    for which in ("actor", "actor_target", "actor_ema"):
-        if which != "actor" and getattr(model, which, None) is None:
-            continue
-        pol = to_policy(model, meta, which)
-        # every case at once (evaluate/batch.py) for a rate-action policy; the runner where the
-        # bar is met (it decides), and for a deflection action, which chatters bang-bang and
-        # grows a float32 rounding into another flight
-        fast = batch and pol.action_spec.mode == "rate"
-        s = summarise(run_scenario_batch(pol, sc, cfg) if fast else
-                      run_scenario(PolicyController(pol), sc, cfg, keep_traces=False))
+    for which, pol in pols.items():
+        s = summarise(flown[which] if fast else run_scenario(PolicyController(pol), sc, cfg, keep_traces=False))
         bar = quality.check(s)
         if fast and bar["ok"]:
             s = summarise(run_scenario(PolicyController(pol), sc, cfg, keep_traces=False))
@@ -85,8 +84,8 @@ def evaluate_model(model: Any, meta: dict[str, Any], scenario: str = "nominal",
         score = quality.score(s) + (0.0 if bar["ok"] else 1.0)  # meeting the bar ranks first
         off = None
         if off_nominal and bar["ok"]:
-            flown = [r for name in off_nominal for r in run_scenario(PolicyController(pol), name, cfg)]
-            off = quality.off_nominal_penalty(flown)
+            off_flown = [r for name in off_nominal for r in run_scenario(PolicyController(pol), name, cfg)]
+            off = quality.off_nominal_penalty(off_flown)
             score += 0.02 * min(off, 20.0)
         res = {"summary": jsonable(s), "score": score, "bar": jsonable(bar),
                "weights": which, "off_nominal_penalty": off}

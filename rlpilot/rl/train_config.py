@@ -70,6 +70,10 @@ class TrainConfig:
     """entropy coefficient (PPO/A2C)"""
     eval_every: int = 5_000
     """environment steps between step-response evaluations (best checkpoint kept)"""
+    policy_delay: int = 0
+    """DDPG/TD3: gradient steps per actor (and target) update (0 = the algorithm's own:
+    DDPG 1, TD3 2); DDPG with 2 is TD3's delayed policy update without its twin critics
+    or target smoothing"""
     ema_steps: int = 0
     """DDPG/TD3: horizon [environment steps] of a slow exponential moving average of the
     actor's weights, flown as a third candidate at each evaluation (0 = off)"""

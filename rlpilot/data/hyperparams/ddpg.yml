@@ -27,6 +27,7 @@ rlpilot/Pitch-v0:
   caps_sigma_s: 0.05
   ema_steps: 5000
   eval_every: 1000
+  policy_delay: 0
   torch_threads: 1
 
 # elevator and throttle (rlpilot train --model longitudinal)
@@ -57,4 +58,5 @@ rlpilot/Longitudinal-v0:
   caps_sigma_s: 0.05
   ema_steps: 5000
   eval_every: 5000
+  policy_delay: 0
   torch_threads: 1
