@@ -238,3 +238,35 @@ def test_a_ddpg_policy_delay_from_a_hyperparameter_file_updates_the_actor_every_
     f.write_text("rlpilot/Pitch-v0:\n  algo: sac\n  policy_delay: 2\n")
     with pytest.raises(ValueError, match="policy_delay"):
         resolve_train_config("pitch", None, "sac", str(f))
+
+
+def test_evaluations_in_a_second_process_give_the_runs_own_results(tmp_path):
+    """``eval_workers: 1``: the same evaluations at the same steps, the same best policy and
+    checkpoint as in the training loop (the evaluation draws no random numbers); the worker is
+    gone after the run. Not for the longitudinal model, not more than one worker."""
+    import csv
+    import multiprocessing
+
+    from rlpilot.rl.hyperparams import resolve_train_config
+
+    runs = {}
+    for workers in (0, 1):
+        cfg = tiny("ddpg", timesteps=960, eval_every=240, eval_workers=workers)
+        rep = train(cfg, tmp_path / f"p{workers}.pt", tmp_path / f"run{workers}", progress_bar=False)
+        rows = list(csv.DictReader(open(tmp_path / f"run{workers}" / "progress.csv")))
+        evals = [r["eval/score"] for r in rows if r.get("eval/score")]
+        runs[workers] = (rep, evals, load_policy(tmp_path / f"p{workers}.pt"))
+    (rep0, ev0, pol0), (rep1, ev1, pol1) = runs[0], runs[1]
+    assert len(ev0) == 4 and ev1 == ev0
+    assert (rep1["best_step"], rep1["best_score"]) == (rep0["best_step"], rep0["best_score"])
+    assert all(np.array_equal(a, b) for (a, _), (b, _) in zip(pol0.weights, pol1.weights))
+    assert pol1.meta["timesteps"] == pol0.meta["timesteps"] == rep0["best_step"]
+    assert not multiprocessing.active_children()
+    with pytest.raises(ValueError, match="expected eval_workers 0 for the longitudinal model"):
+        from rlpilot.rl.train_long import get_long_train_config
+        train(dataclasses.replace(get_long_train_config("default", "ddpg"), eval_workers=1),
+              tmp_path / "l.pt", tmp_path / "l", progress_bar=False, model_kind="longitudinal")
+    f = tmp_path / "w.yml"
+    f.write_text("rlpilot/Pitch-v0:\n  algo: ddpg\n  eval_workers: 2\n")
+    with pytest.raises(ValueError, match="eval_workers: expected an integer <= 1, got int 2"):
+        resolve_train_config("pitch", None, "ddpg", str(f))

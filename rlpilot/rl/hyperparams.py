@@ -56,6 +56,7 @@ KEYS: dict[str, tuple[str, tuple[str, ...]]] = {
     "action_noise_final": ("action_noise_final", NOISY), "caps_lambda_t": ("caps_lambda_t", OFF),
     "caps_lambda_s": ("caps_lambda_s", OFF), "caps_sigma_s": ("caps_sigma_s", OFF),
     "ema_steps": ("ema_steps", NOISY), "eval_every": ("eval_every", ALL), "policy_delay": ("policy_delay", NOISY),
+    "eval_workers": ("eval_workers", ALL),
     "torch_threads": ("torch_threads", ALL),
 }
 RL_ZOO_NAMES = {"timesteps": "n_timesteps", "action_noise": "noise_std", "actor_net": "policy_kwargs",
@@ -63,6 +64,8 @@ RL_ZOO_NAMES = {"timesteps": "n_timesteps", "action_noise": "noise_std", "actor_
 #: lower bounds of the integer fields
 INT_MIN = {"timesteps": 1, "n_envs": 1, "eval_every": 1, "batch_size": 1, "buffer_size": 1, "n_steps": 1,
            "train_freq": 1, "torch_threads": 1, "gradient_steps": -1}
+#: upper bounds of the integer fields
+INT_MAX = {"eval_workers": 1}
 
 
 def relevant_fields(algo: str) -> tuple[str, ...]:
@@ -134,6 +137,8 @@ def _value(field: str, v: Any, typ: str, where: str) -> Any:
             v = int(v)
         if type(v) is not int or v < INT_MIN.get(field, 0):
             raise ValueError(f"{where}: expected an integer >= {INT_MIN.get(field, 0)}, got {_show(v)}")
+        if v > INT_MAX.get(field, v):
+            raise ValueError(f"{where}: expected an integer <= {INT_MAX[field]}, got {_show(v)}")
         return v
     if typ.startswith("float"):
         if v is None and "None" in typ:

@@ -23,13 +23,14 @@ from typing import Any, Callable
 
 import numpy as np
 
+from rlpilot.rl.evaluation import better_candidate
 from rlpilot.rl.sb3_models import load_model, lr_schedule, make_model
 from rlpilot.rl.task import TaskConfig
 from rlpilot.rl.train_config import ALGOS, PRESETS, TRAIN_PRESETS, TrainConfig, get_train_config
 
 log = logging.getLogger(__name__)
 
-__all__ = ["ALGOS", "PRESETS", "TRAIN_PRESETS", "TrainConfig", "configure_parser", "evaluate_model",
+__all__ = ["ALGOS", "PRESETS", "TRAIN_PRESETS", "TrainConfig", "better_candidate", "configure_parser", "evaluate_model",
            "get_train_config", "load_model", "lr_schedule", "main", "make_model", "train"]
 
 # -- evaluation during training --------------------------------------------------------------
@@ -54,53 +55,20 @@ def evaluate_model(model: Any, meta: dict[str, Any], scenario: str = "nominal",
 
     A policy with the rate action is flown through every case at once, all its weights in one
     batch (:mod:`rlpilot.evaluate.batch`, the runner's figures to float32 rounding); a candidate
-    that meets the bar is flown again by the runner, whose figures it then carries."""
-    from rlpilot.autopilot.policy_file import PolicyController
-    from rlpilot.evaluate.batch import batchable, run_scenario_batch_many
-    from rlpilot.evaluate.runner import run_scenario, summarise, jsonable
-    from rlpilot.evaluate.scenarios import get_scenario
+    that meets the bar is flown again by the runner, whose figures it then carries. The
+    flying is :func:`rlpilot.rl.evaluation.evaluate_policies`, on a snapshot of the weights."""
+    from rlpilot.rl.evaluation import evaluate_policies
+
+    return evaluate_policies(snapshot(model, meta), meta, scenario, off_nominal)
+
+
+def snapshot(model: Any, meta: dict[str, Any]) -> dict[str, Any]:
+    """The model's candidate weights as in-memory policy files: actor, and where the model
+    has them, actor_target and actor_ema."""
     from rlpilot.rl.export import to_policy
-    from rlpilot.rl import quality
-    from rlpilot.sim.actuator import with_servo
-    from rlpilot.sim.aircraft import default_config
 
-    cfg = with_servo(default_config(), meta.get("task", {}).get("servo", "real"))  # the task's servo
-    sc = get_scenario(scenario)
-    names = [w for w in ("actor", "actor_target", "actor_ema")
-             if w == "actor" or getattr(model, w, None) is not None]
-    pols = {w: to_policy(model, meta, w) for w in names}
-    # every case of every weight at once (evaluate/batch.py) for a rate-action policy; the runner
-    # where the bar is met (it decides), and for a deflection action, which chatters bang-bang
-    # and grows a float32 rounding into another flight
-    fast = all(batchable(c) for c in sc.cases) and pols["actor"].action_spec.mode == "rate"
-    flown = dict(zip(names, run_scenario_batch_many(list(pols.values()), sc, cfg))) if fast else {}
-    best = None
-    for which, pol in pols.items():
-        s = summarise(flown[which] if fast else run_scenario(PolicyController(pol), sc, cfg, keep_traces=False))
-        bar = quality.check(s)
-        if fast and bar["ok"]:
-            s = summarise(run_scenario(PolicyController(pol), sc, cfg, keep_traces=False))
-            bar = quality.check(s)
-        score = quality.score(s) + (0.0 if bar["ok"] else 1.0)  # meeting the bar ranks first
-        off = None
-        if off_nominal and bar["ok"]:
-            off_flown = [r for name in off_nominal for r in run_scenario(PolicyController(pol), name, cfg)]
-            off = quality.off_nominal_penalty(off_flown)
-            score += 0.02 * min(off, 20.0)
-        res = {"summary": jsonable(s), "score": score, "bar": jsonable(bar),
-               "weights": which, "off_nominal_penalty": off}
-        best = better_candidate(best, res)
-    return best
-
-
-def better_candidate(best: dict[str, Any] | None, res: dict[str, Any]) -> dict[str, Any]:
-    """The lower-scored of two evaluated candidates, carrying ``met``: every candidate
-    flown so far that met the bar, by weights (``{which: {"summary", "bar"}}``)."""
-    met = dict(best["met"]) if best else {}
-    if res["bar"]["ok"]:
-        met[res["weights"]] = {"summary": res["summary"], "bar": res["bar"]}
-    out = res if best is None or res["score"] < best["score"] else best
-    return dict(out, met=met)
+    return {w: to_policy(model, meta, w) for w in ("actor", "actor_target", "actor_ema")
+            if w == "actor" or getattr(model, w, None) is not None}
 
 
 def _show_pitch(res: dict[str, Any]) -> str:
@@ -110,7 +78,7 @@ def _show_pitch(res: dict[str, Any]) -> str:
 
 
 def _make_callback(cfg: TrainConfig, meta: dict[str, Any], run_dir: Path, out: Path, state: dict,
-                   evaluate=evaluate_model, show=_show_pitch, on_eval=None):
+                   evaluate=evaluate_model, show=_show_pitch, on_eval=None, pool=None):
     import copy
 
     import torch
@@ -145,6 +113,7 @@ def _make_callback(cfg: TrainConfig, meta: dict[str, Any], run_dir: Path, out: P
                 self.next_eval += cfg.eval_every
                 state["next_eval"] = self.next_eval
                 self._evaluate()
+            self.collect()
             return not (state.get("stop_at_bar") and "bar_met_at" in state)
 
         def _update_ema(self) -> None:
@@ -162,9 +131,35 @@ def _make_callback(cfg: TrainConfig, meta: dict[str, Any], run_dir: Path, out: P
                     pe.lerp_(pa, rate)
 
         def _evaluate(self) -> None:
+            if pool is None:
+                res = evaluate(self.model, meta)
+                self._consume(self.num_timesteps, res, None)
+                self._save()
+                if on_eval is not None:  # last: what it raises ends the run (optuna.TrialPruned)
+                    on_eval(self.num_timesteps, res)
+                return
+            pool.submit(self.num_timesteps, snapshot(self.model, meta), meta)  # flown beside the learner
+            self._save()
+
+        def collect(self, wait: bool = False) -> None:
+            """The worker's finished evaluations (every pending one with ``wait``), in order."""
+            for step, pols, res in (pool.done(wait) if pool is not None else []):
+                if not (state.get("stop_at_bar") and "bar_met_at" in state):
+                    self._consume(step, res, pols)
+                    self._write_state()
+                    if on_eval is not None:
+                        on_eval(step, res)
+
+        def _export(self, path: Path, m: dict, which: str, pols: dict | None) -> None:
+            from rlpilot.autopilot.policy_file import save_policy
             from rlpilot.rl.export import export_policy
 
-            res = evaluate(self.model, meta)
+            if pols is None:
+                export_policy(self.model, path, m, which)
+            else:  # the weights as they were at the evaluated step
+                save_policy(path, pols[which].weights, pols[which].activations, pols[which].output, m)
+
+        def _consume(self, step: int, res: dict, pols: dict | None) -> None:
             w = res["summary"]["worst"]
             self.logger.record("eval/score", res["score"])
             keys = ("settling_time_s", "overshoot_pct", "sse_deg", "elevator_tv_deg_s") \
@@ -172,36 +167,36 @@ def _make_callback(cfg: TrainConfig, meta: dict[str, Any], run_dir: Path, out: P
             for k in keys:
                 v = w.get(k)
                 self.logger.record(f"eval/{k}", float("nan") if v is None else v)
-            self.logger.dump(self.num_timesteps)  # every evaluation in the CSV and TensorBoard logs
+            self.logger.dump(step)  # every evaluation in the CSV and TensorBoard logs
             best = state.get("best_score", math.inf)
-            log.info("eval @%d (%s): score %.3f %s%s", self.num_timesteps, res["weights"], res["score"],
+            log.info("eval @%d (%s): score %.3f %s%s", step, res["weights"], res["score"],
                      show(res), " (best)" if res["score"] < best else "")
             wall_s = round(time.perf_counter() - state["t0"] + state.get("wall_before", 0.0), 1)
             if res["score"] < best:
-                state["best_score"] = res["score"]
-                state["best_step"] = self.num_timesteps
-                state["best_eval"] = res
-                m = dict(meta, timesteps=self.num_timesteps, eval=res["summary"]["worst"],
+                state["best_score"], state["best_step"], state["best_eval"] = res["score"], step, res
+                m = dict(meta, timesteps=step, eval=res["summary"]["worst"],
                          bar=res["bar"], weights=res["weights"], wall_s=wall_s)
                 if res["bar"]["ok"] and "bar_met_at" not in state:
-                    state["bar_met_at"] = {"timesteps": self.num_timesteps,
-                                           "wall_s": m["wall_s"]}
+                    state["bar_met_at"] = {"timesteps": step, "wall_s": m["wall_s"]}
                 m["bar_met_at"] = state.get("bar_met_at")
-                export_policy(self.model, out, m, res["weights"])
+                self._export(out, m, res["weights"], pols)
             # every candidate that meets the bar (each of the weights flown), for a selection on
             # other scenarios: STEP.pt the best one, STEP-WHICH.pt the others
             for which, r in res.get("met", {}).items():
-                m = dict(meta, timesteps=self.num_timesteps, eval=r["summary"]["worst"], bar=r["bar"],
+                m = dict(meta, timesteps=step, eval=r["summary"]["worst"], bar=r["bar"],
                          weights=which, bar_met_at=state.get("bar_met_at"), wall_s=wall_s)
-                name = f"{self.num_timesteps:07d}" + ("" if which == res["weights"] else f"-{which}")
-                export_policy(self.model, run_dir / "met" / f"{name}.pt", m, which)
+                name = f"{step:07d}" + ("" if which == res["weights"] else f"-{which}")
+                self._export(run_dir / "met" / f"{name}.pt", m, which, pols)
+
+        def _save(self) -> None:
             self.model.save(run_dir / "checkpoint.zip")
             if hasattr(self.model, "save_replay_buffer"):
                 self.model.save_replay_buffer(run_dir / "replay_buffer.pkl")
+            self._write_state()
+
+        def _write_state(self) -> None:
             (run_dir / "state.json").write_text(json.dumps(
                 {k: v for k, v in state.items() if k != "t0"}, default=str, indent=1))
-            if on_eval is not None:  # last: what it raises ends the run (optuna.TrialPruned)
-                on_eval(self.num_timesteps, res)
 
     return StepResponseEval()
 
@@ -285,14 +280,25 @@ def train(cfg: TrainConfig, out: str | Path, run_dir: str | Path | None = None,
     model.set_logger(configure(str(run_dir), ["csv", "tensorboard"]))
     state["t0"] = time.perf_counter()
     state["stop_at_bar"] = stop_at_bar
-    cb = _make_callback(cfg, meta, run_dir, out, state, evaluate, show, on_eval)
+    pool = None
+    if cfg.eval_workers:  # evaluations in a second process (rl/evaluation.py)
+        if model_kind != "pitch":
+            raise ValueError(f"expected eval_workers 0 for the {model_kind} model (its evaluation runs "
+                             f"in the training loop), got {cfg.eval_workers}")
+        from rlpilot.rl.evaluation import AsyncEvaluator
+
+        pool = AsyncEvaluator()
+    cb = _make_callback(cfg, meta, run_dir, out, state, evaluate, show, on_eval, pool)
     start_steps = model.num_timesteps if resume else 0
     remaining = cfg.timesteps - start_steps
     try:
         if remaining > 0:
             model.learn(total_timesteps=remaining, callback=cb, progress_bar=progress_bar,
                         reset_num_timesteps=not resume, log_interval=1 if cfg.algo in ("ppo", "a2c") else 10)
+        cb.collect(wait=True)  # the evaluations still in flight
     finally:
+        if pool is not None:
+            pool.close()
         model.logger.close()  # the CSV and TensorBoard files, also when on_eval ends the run
     wall = time.perf_counter() - state["t0"] + state.get("wall_before", 0.0)
     state["wall_s"] = round(wall, 1)

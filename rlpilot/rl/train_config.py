@@ -77,6 +77,10 @@ class TrainConfig:
     ema_steps: int = 0
     """DDPG/TD3: horizon [environment steps] of a slow exponential moving average of the
     actor's weights, flown as a third candidate at each evaluation (0 = off)"""
+    eval_workers: int = 0
+    """pitch: 1 = the periodic evaluations in a second process beside the learner
+    (rl/evaluation.py; the same training run, results a few hundred steps later), 0 = in
+    the training loop"""
     torch_threads: int = 1
     """torch intra-op threads (small networks run fastest on one)"""
 

@@ -17,6 +17,7 @@ rlpilot/Pitch-v0:
   task: default
   lr_final_fraction: 1.0
   eval_every: 5000
+  eval_workers: 0
   torch_threads: 1
 
 # elevator and throttle (rlpilot train --model longitudinal)
@@ -37,4 +38,5 @@ rlpilot/Longitudinal-v0:
   task: train
   lr_final_fraction: 1.0
   eval_every: 20000
+  eval_workers: 0
   torch_threads: 1

@@ -23,6 +23,7 @@ rlpilot/Pitch-v0:
   caps_lambda_s: 0.5
   caps_sigma_s: 0.05
   eval_every: 1000
+  eval_workers: 0
   torch_threads: 1
 
 # elevator and throttle (rlpilot train --model longitudinal)
@@ -49,4 +50,5 @@ rlpilot/Longitudinal-v0:
   caps_lambda_s: 0.5
   caps_sigma_s: 0.05
   eval_every: 5000
+  eval_workers: 0
   torch_threads: 1

@@ -28,6 +28,7 @@ rlpilot/Pitch-v0:
   ema_steps: 5000
   eval_every: 1000
   policy_delay: 0
+  eval_workers: 0
   torch_threads: 1
 
 # elevator and throttle (rlpilot train --model longitudinal)
@@ -59,4 +60,5 @@ rlpilot/Longitudinal-v0:
   ema_steps: 5000
   eval_every: 5000
   policy_delay: 0
+  eval_workers: 0
   torch_threads: 1
