@@ -137,6 +137,13 @@ def test_set_pitch_confirmed_aircraft_converges_and_streams(procs, gs, tmp_path)
     while time.monotonic() < t_end:
         for m in gs.poll(t_end - time.monotonic()):
             counts[type(m).__name__] = counts.get(type(m).__name__, 0) + 1
+    # the 1 Hz heartbeat: at most 2 in the second; none only when one fell just before the
+    # window and the next just after it (timer jitter), so then one within another 0.5 s
+    t_hb = time.monotonic() + 0.5
+    while counts.get("Heartbeat", 0) == 0 and time.monotonic() < t_hb:
+        for m in gs.poll(t_hb - time.monotonic()):
+            if type(m).__name__ == "Heartbeat":
+                counts["Heartbeat"] = 1
     assert 7 <= counts.get("Attitude", 0) <= 13 and 7 <= counts.get("AttitudeTarget", 0) <= 13
     assert 7 <= counts.get("ServoOutputRaw", 0) <= 13 and 1 <= counts.get("Heartbeat", 0) <= 2
     assert finish(s) == 0
