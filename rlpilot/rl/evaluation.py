@@ -7,8 +7,9 @@ its bar check and score (rl/quality.py), off-nominal flights for a candidate tha
 the bar. :func:`rlpilot.rl.train.evaluate_model` snapshots a model's weights and calls it.
 
 Why a second process: on a 2-core machine a one-thread learner leaves a core idle, and an
-evaluation every 500 steps (0.1 s of flying and writing) was 15-20 % of a fast preset's wall
-time (docs/training.md, "Evaluations beside the learner"). :class:`AsyncEvaluator` sends each
+evaluation every 500 steps (0.1 s of flying and writing) cost a fast preset up to a sixth of
+its wall time (docs/training.md, "Batch 256, decaying noise, evaluations every 500 steps and
+beside the learner"). :class:`AsyncEvaluator` sends each
 snapshot to a worker process and hands the results back in order; the learner goes on in
 the meantime. The evaluation draws no random numbers, so the training run is the same either
 way; what changes is when a result is known (a few hundred steps later), so a run that stops
@@ -100,10 +101,6 @@ class AsyncEvaluator:
     def submit(self, step: int, pols: dict[str, Any], meta: dict[str, Any],
                off_nominal: tuple[str, ...] | None = ("perturbed", "gusty")) -> None:
         self._queue.append((step, pols, self._pool.submit(evaluate_policies, pols, meta, "nominal", off_nominal)))
-
-    @property
-    def pending(self) -> int:
-        return len(self._queue)
 
     def done(self, wait: bool = False) -> list[tuple[int, dict[str, Any], dict[str, Any]]]:
         out = []
