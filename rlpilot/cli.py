@@ -23,7 +23,8 @@ VERBS: dict[str, tuple[str, str]] = {
     "train": ("rlpilot.rl.train", "train a policy with stable-baselines3 and export the policy file"),
     "eval": ("rlpilot.evaluate.cli", "step-response evaluation of controllers (pid, lqr, or a policy file)"),
     "tune": ("rlpilot.rl.tune", "search reward weights and hyper-parameters with Optuna (SQLite or a shared PostgreSQL study)"),
-    "export": ("rlpilot.rl.export_cli", "turn a stable-baselines3 checkpoint (.zip) into an rlpilot policy file (.pt)"),
+    "export": ("rlpilot.rl.export_cli", "turn a stable-baselines3 checkpoint (.zip) into an rlpilot policy file (.safetensors)"),
+    "convert-policy": ("rlpilot.autopilot.policy_convert", "convert an old policy file (.pt) into a policy file (.safetensors), once"),
     "trim": ("rlpilot.sim.trim_cli", "longitudinal trim at an airspeed: alpha, pitch, elevator, throttle, modes, holdable pitch"),
 }
 

@@ -151,13 +151,13 @@ def latest_target_deg(gs: GroundStation, listen_s: float = 0.35) -> float:
 class MavProxy:
     """MAVProxy on a pseudo-terminal: ``send`` a command line, ``expect`` its output."""
 
-    def __init__(self, procs, master_port: int, tmp: Path):
+    def __init__(self, procs, master_port: int, tmp: Path, scheme: str = "udpin"):
         exe = Path(sys.executable).parent / "mavproxy.py"
         assert exe.exists(), "expected mavproxy.py next to the interpreter (pip install -r requirements.txt)"
         self.fd, slave = pty.openpty()
         log = tmp / "mavproxy.log"
         self.log = open(log, "wb")
-        self.proc = subprocess.Popen([sys.executable, str(exe), "--master", f"udpin:127.0.0.1:{master_port}",
+        self.proc = subprocess.Popen([sys.executable, str(exe), "--master", f"{scheme}:127.0.0.1:{master_port}",
                                       "--no-state", "--state-basedir", str(tmp), "--default-modules",
                                       "param,mode,arm,cmdlong,signing"], stdin=slave, stdout=slave,
                                      stderr=slave, close_fds=True, env=dict(os.environ, PYTHONUNBUFFERED="1"))

@@ -27,7 +27,7 @@ def _close(a, b, rel=1e-5):
     return math.isclose(a, b, rel_tol=rel, abs_tol=1e-6) or (math.isinf(a) and math.isinf(b))
 
 
-@pytest.mark.parametrize("name", ["ddpg.pt"])
+@pytest.mark.parametrize("name", ["ddpg.safetensors"])
 def test_batch_flies_every_nominal_case_as_the_runner(name):
     """Frame by frame to 1e-7 rad, every figure to rounding, the same bar decision."""
     atol = 1e-7
@@ -54,7 +54,7 @@ def test_batch_flies_every_nominal_case_as_the_runner(name):
 def test_batch_flies_perturbed_plants_and_lags_as_the_runner():
     """Per-case aero scales and servo lags (the perturbed scenario, which has no gusts or
     noise) reach each aircraft of the batch."""
-    pol = load_policy(shipped_policy("ddpg.pt"))
+    pol = load_policy(shipped_policy("ddpg.safetensors"))
     sc = get_scenario("perturbed")
     assert all(batchable(c) for c in sc.cases)
     cases = sc.cases[:12]
@@ -67,7 +67,7 @@ def test_batch_flies_perturbed_plants_and_lags_as_the_runner():
 
 
 def test_batch_refuses_gusts_and_noise_saying_which_case():
-    pol = load_policy(shipped_policy("ddpg.pt"))
+    pol = load_policy(shipped_policy("ddpg.safetensors"))
     sc = get_scenario("gusty")
     assert not any(batchable(c) for c in sc.cases)
     with pytest.raises(ValueError, match="expected cases without gusts or sensor noise, got gust0"):
@@ -81,7 +81,7 @@ def test_training_flies_a_chattering_policy_through_the_runner(monkeypatch):
     import rlpilot.evaluate.batch as batch_mod
     from rlpilot.rl import train as train_mod
 
-    seed = load_policy(shipped_policy("ddpg_seed.pt"))
+    seed = load_policy(shipped_policy("ddpg_seed.safetensors"))
     sc = get_scenario("nominal")
     cfg = with_servo(default_config(), seed.meta["task"].get("servo", "real"))
     far = max(float(np.abs(g.theta_rad - simulate(PolicyController(seed), c, cfg, sc.duration_s).theta_rad).max())
@@ -95,7 +95,7 @@ def test_training_flies_a_chattering_policy_through_the_runner(monkeypatch):
     class Model:  # what evaluate_model reads of an SB3 model: its actor, flown as a policy file
         actor = object()
 
-    for name, batched in (("ddpg_seed.pt", False), ("ddpg.pt", True)):
+    for name, batched in (("ddpg_seed.safetensors", False), ("ddpg.safetensors", True)):
         pol = load_policy(shipped_policy(name))
         monkeypatch.setattr("rlpilot.rl.export.to_policy", lambda model, meta, which, pol=pol: pol)
         calls.clear()
@@ -111,7 +111,7 @@ def test_several_weights_in_one_batch_fly_as_each_alone():
     policies that observe or act differently are refused."""
     from rlpilot.evaluate.batch import run_scenario_batch_many, simulate_batch_many
 
-    pol = load_policy(shipped_policy("ddpg.pt"))
+    pol = load_policy(shipped_policy("ddpg.safetensors"))
     rng = np.random.default_rng(3)
     other = dataclasses.replace(pol, weights=[(w + rng.normal(0, 0.05, w.shape).astype(w.dtype), b)
                                               for w, b in pol.weights])

@@ -154,12 +154,12 @@ def test_the_wheel_carries_the_aircraft_file_and_the_shipped_policies(tmp_path):
                    check=True, capture_output=True, text=True)
     (wheel,) = (tmp_path / "dist").glob("rlpilot-*.whl")
     names = set(zipfile.ZipFile(wheel).namelist())
-    for member in ("rlpilot/data/aircraft.toml", "rlpilot/data/policies/ddpg.pt", "rlpilot/data/policies/ddpg_seed.pt",
-                   "rlpilot/data/policies/ddpg_longitudinal.pt", "rlpilot/autopilot/torch_archive.py"):
+    for member in ("rlpilot/data/aircraft.toml", "rlpilot/data/policies/ddpg.safetensors", "rlpilot/data/policies/ddpg_seed.safetensors",
+                   "rlpilot/data/policies/ddpg_longitudinal.safetensors", "rlpilot/autopilot/safetensors_file.py"):
         assert member in names, member
     assert any(n.endswith(".dist-info/licenses/LICENSE") for n in names)
     with zipfile.ZipFile(wheel) as z:
-        assert z.read("rlpilot/data/policies/ddpg.pt") == (ROOT / "rlpilot/data/policies/ddpg.pt").read_bytes()
+        assert z.read("rlpilot/data/policies/ddpg.safetensors") == (ROOT / "rlpilot/data/policies/ddpg.safetensors").read_bytes()
 
 
 @pytest.mark.parametrize("text, expected", [

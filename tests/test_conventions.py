@@ -210,7 +210,7 @@ def test_rlpilot_train_with_a_file_env_kwargs_and_flags(tmp_path):
     dump_hyperparams(tiny("ddpg", timesteps=99_999, seed=3, actor_net=(8,), critic_net=(16,),
                           env_kwargs={"episode_steps": 100}), ENV_IDS["pitch"], hp)
     r = rlpilot("train", "--hyperparams", str(hp), "--env-kwargs", "goal_range_deg=[-5,5]",
-                "reward=abs_err:0.25,quad_q:0.0005", "--timesteps", "160", "--out", str(tmp_path / "x.pt"),
+                "reward=abs_err:0.25,quad_q:0.0005", "--timesteps", "160", "--out", str(tmp_path / "x.safetensors"),
                 "--run-dir", str(tmp_path / "run"), "--no-progress")
     assert r.returncode == 0, r.stderr[-2000:]
     train = json.loads((tmp_path / "run" / "config.json").read_text())["train"]
@@ -220,9 +220,9 @@ def test_rlpilot_train_with_a_file_env_kwargs_and_flags(tmp_path):
     assert "rlpilot train --hyperparams" in json.loads((tmp_path / "run" / "config.json").read_text())["command"]
     bad = tmp_path / "bad.yml"
     bad.write_text("rlpilot/Pitch-v0:\n  n_timestep: 10\n")
-    line = one_line_error(rlpilot("train", "--hyperparams", str(bad), "--out", str(tmp_path / "y.pt")))
+    line = one_line_error(rlpilot("train", "--hyperparams", str(bad), "--out", str(tmp_path / "y.safetensors")))
     assert "unknown key 'n_timestep'" in line
-    line = one_line_error(rlpilot("train", "--env-kwargs", "goal_range_deg=[-5", "--out", str(tmp_path / "y.pt")))
+    line = one_line_error(rlpilot("train", "--env-kwargs", "goal_range_deg=[-5", "--out", str(tmp_path / "y.safetensors")))
     assert "--env-kwargs goal_range_deg: expected a YAML value" in line
 
 
@@ -236,7 +236,7 @@ def test_a_run_logs_tensorboard_calls_on_eval_and_writes_its_config(tmp_path):
 
     seen = []
     cfg = tiny("td3", env_kwargs={"goal_range_deg": (-6.0, 6.0)})
-    rep = train(cfg, tmp_path / "p.pt", tmp_path / "run", progress_bar=False,
+    rep = train(cfg, tmp_path / "p.safetensors", tmp_path / "run", progress_bar=False,
                 on_eval=lambda n, res: seen.append((n, res)))
     assert [n for n, _ in seen] == [160, 320]
     assert all({"score", "bar", "summary"} <= set(res) for _, res in seen)
@@ -244,7 +244,7 @@ def test_a_run_logs_tensorboard_calls_on_eval_and_writes_its_config(tmp_path):
     conf = json.loads((tmp_path / "run" / "config.json").read_text())
     assert conf["model"] == "pitch" and conf["env_id"] == "rlpilot/Pitch-v0"
     assert TrainConfig.from_dict(conf["train"]) == dataclasses.replace(cfg, env_kwargs={"goal_range_deg": [-6.0, 6.0]})
-    assert load_policy(tmp_path / "p.pt").meta["task"]["goal_range_deg"] == [-6.0, 6.0]
+    assert load_policy(tmp_path / "p.safetensors").meta["task"]["goal_range_deg"] == [-6.0, 6.0]
     events = list((tmp_path / "run").glob("events.out.tfevents.*"))
     assert len(events) == 1
     acc = EventAccumulator(str(events[0]))
@@ -268,7 +268,7 @@ def test_an_exception_from_on_eval_ends_the_run_and_propagates(tmp_path):
 
     cfg = tiny("ppo", timesteps=2000, eval_every=64)
     with pytest.raises(Pruned, match="pruned at 64"):
-        train(cfg, tmp_path / "p.pt", tmp_path / "run", progress_bar=False, on_eval=prune)
+        train(cfg, tmp_path / "p.safetensors", tmp_path / "run", progress_bar=False, on_eval=prune)
     assert calls == [64]
     assert (tmp_path / "run" / "config.json").is_file() and not (tmp_path / "run" / "report.json").exists()
 
@@ -320,7 +320,7 @@ def acts_like_sb3(policy_path: Path, ckpt: Path, algo: str, n_obs: int) -> None:
 def test_export_reads_the_algorithm_from_any_sb3_checkpoint(checkpoints, algo, tmp_path, capsys):
     from rlpilot.autopilot.policy_file import load_policy
 
-    out = tmp_path / f"{algo}.pt"
+    out = tmp_path / f"{algo}.safetensors"
     rc, text, err = export_in_process(capsys, str(checkpoints[algo]), "--out", str(out))
     assert rc == 0, err
     assert f"pitch {algo} actor" in text
@@ -337,7 +337,7 @@ def test_export_reads_the_algorithm_from_any_sb3_checkpoint(checkpoints, algo, t
 def test_export_of_a_longitudinal_checkpoint(checkpoints, tmp_path, capsys):
     from rlpilot.autopilot.policy_file import load_policy
 
-    out = tmp_path / "long.pt"
+    out = tmp_path / "long.safetensors"
     rc, _, err = export_in_process(capsys, str(checkpoints["long"]), "--out", str(out), "--model", "longitudinal")
     assert rc == 0, err
     pol = load_policy(out, expect_model="longitudinal")
@@ -351,20 +351,20 @@ def test_export_of_a_run_dir_takes_model_algo_task_and_env_kwargs_from_its_confi
 
     cfg = tiny("ddpg", timesteps=160, eval_every=160, env_kwargs={"goal_range_deg": (-6.0, 6.0)},
                actor_net=(8,), critic_net=(16,))
-    train(cfg, tmp_path / "best.pt", tmp_path / "run", progress_bar=False)
+    train(cfg, tmp_path / "best.safetensors", tmp_path / "run", progress_bar=False)
     ckpt = tmp_path / "run" / "checkpoint.zip"
-    r = rlpilot("export", str(ckpt), "--out", str(tmp_path / "last.pt"))
+    r = rlpilot("export", str(ckpt), "--out", str(tmp_path / "last.safetensors"))
     assert r.returncode == 0, r.stderr[-2000:]
     assert "pitch ddpg actor" in r.stdout and '"goal_range_deg": [-6.0, 6.0]' in r.stdout
-    pol = load_policy(tmp_path / "last.pt")
+    pol = load_policy(tmp_path / "last.safetensors")
     assert pol.meta["task"]["goal_range_deg"] == [-6.0, 6.0] and pol.meta["train"]["caps_lambda_t"] == 0.5
     assert pol.meta["timesteps"] >= 160 and pol.meta["preset"] == "default"
-    acts_like_sb3(tmp_path / "last.pt", ckpt, "ddpg", 5)
+    acts_like_sb3(tmp_path / "last.safetensors", ckpt, "ddpg", 5)
     # the flags win over the config: another goal range, the target actor
-    r = rlpilot("export", str(ckpt), "--out", str(tmp_path / "t.pt"), "--env-kwargs", "goal_range_deg=[-5,5]",
+    r = rlpilot("export", str(ckpt), "--out", str(tmp_path / "t.safetensors"), "--env-kwargs", "goal_range_deg=[-5,5]",
                 "--weights", "actor_target")
     assert r.returncode == 0, r.stderr[-2000:]
-    t = load_policy(tmp_path / "t.pt")
+    t = load_policy(tmp_path / "t.safetensors")
     assert t.meta["task"]["goal_range_deg"] == [-5.0, 5.0] and t.meta["weights"] == "actor_target"
 
 
@@ -379,9 +379,9 @@ def test_export_of_a_run_dir_takes_model_algo_task_and_env_kwargs_from_its_confi
 ])
 def test_export_refuses_a_checkpoint_that_does_not_fit_saying_both_sides(checkpoints, tmp_path, capsys, argv,
                                                                          expected):
-    rc, _, err = export_in_process(capsys, str(checkpoints["td3"]), "--out", str(tmp_path / "x.pt"), *argv)
+    rc, _, err = export_in_process(capsys, str(checkpoints["td3"]), "--out", str(tmp_path / "x.safetensors"), *argv)
     assert rc == 2 and expected in err and len(err.strip().splitlines()) == 1, err
-    assert not (tmp_path / "x.pt").exists()
+    assert not (tmp_path / "x.safetensors").exists()
 
 
 def test_export_refuses_what_is_not_an_sb3_checkpoint_with_one_line(tmp_path, capsys):
@@ -396,10 +396,10 @@ def test_export_refuses_what_is_not_an_sb3_checkpoint_with_one_line(tmp_path, ca
                            (other, "expected a stable-baselines3 checkpoint (a zip with data and policy.pth), got a "
                                    "zip of ['readme.txt']"),
                            (tmp_path / "none.zip", "got no file at")):
-        rc, _, err = export_in_process(capsys, str(path), "--out", str(tmp_path / "x.pt"))
+        rc, _, err = export_in_process(capsys, str(path), "--out", str(tmp_path / "x.safetensors"))
         assert rc == 2 and expected in err and len(err.strip().splitlines()) == 1, err
     rc, _, err = export_in_process(capsys, str(text), "--out", str(tmp_path / "x.zip"))
-    assert rc == 2 and "expected --out to name a .pt policy file" in err
+    assert rc == 2 and "expected --out to name a .safetensors policy file" in err
 
 
 @pytest.mark.parametrize("verb", [["eval", "-c"], ["autopilot", "--policy"]])
@@ -412,7 +412,7 @@ def test_eval_and_the_autopilot_point_at_rlpilot_export_for_a_checkpoint(checkpo
     r = rlpilot(*verb, "runs/checkpoint.zip", cwd=tmp_path)
     line = one_line_error(r)
     assert "runs/checkpoint.zip: expected an rlpilot policy file; got a stable-baselines3 checkpoint" in line
-    assert "run `rlpilot export runs/checkpoint.zip --out runs/checkpoint.pt` first" in line
+    assert "run `rlpilot export runs/checkpoint.zip --out runs/checkpoint.safetensors` first" in line
 
 
 def test_the_policy_loader_names_a_checkpoint_without_importing_the_learning_stack(checkpoints):

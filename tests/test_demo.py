@@ -34,7 +34,7 @@ def test_demo_flies_steps_prints_the_table_and_writes_the_png(tmp_path):
 
 
 def test_without_the_shipped_policy_the_demo_says_it_flies_lqr(monkeypatch, tmp_path, capsys):
-    monkeypatch.setattr(demo, "default_policy_path", lambda: tmp_path / "ddpg.pt")
+    monkeypatch.setattr(demo, "default_policy_path", lambda: tmp_path / "ddpg.safetensors")
     import argparse
 
     args = argparse.Namespace(controller=None, policy=None)

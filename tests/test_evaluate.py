@@ -267,7 +267,7 @@ def test_cli_flies_a_policy_file(tmp_path, capsys):
     from rlpilot.cli import main
 
     pol = linear_policy()
-    path = tmp_path / "hand.pt"
+    path = tmp_path / "hand.safetensors"
     save_policy(path, pol.weights, pol.activations, pol.output, pol.meta)
     assert main(["eval", "--controller", str(path), "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
@@ -286,7 +286,7 @@ def test_cli_flies_a_policy_file(tmp_path, capsys):
 
 @pytest.mark.parametrize("args, expected", [
     (["--controller", "mpc"], "expected a controller in pid, pid_seed, lqr or a policy file path, got 'mpc'"),
-    (["--controller", "nowhere/best.pt"], "expected a policy file, got no file at 'nowhere/best.pt'"),
+    (["--controller", "nowhere/best.safetensors"], "expected a policy file, got no file at 'nowhere/best.safetensors'"),
     (["--compare", "pid", "fuzzy"], "got 'fuzzy'"),
     (["--scenario", "windy"], "invalid choice: 'windy'"),
 ])
@@ -310,7 +310,7 @@ def test_cli_bad_aircraft_file_and_garbage_policy(tmp_path, capsys):
     assert main(["eval", "--aircraft", str(bad), "--no-plot"]) == 2
     err = capsys.readouterr().err
     assert "unknown key 'cm_zz'; expected one of" in err and err.count("\n") == 1
-    junk = tmp_path / "junk.pt"
+    junk = tmp_path / "junk.safetensors"
     junk.write_bytes(b"not a policy")
     assert main(["eval", "--controller", str(junk), "--no-plot"]) == 2
     err = capsys.readouterr().err

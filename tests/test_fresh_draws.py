@@ -31,12 +31,12 @@ def test_fresh_plants_and_gusts_are_flown_and_counted_deterministically():
 
 
 def test_bad_arguments_are_one_line_errors(tmp_path):
-    r = run("nosuch.pt")
-    assert r.returncode == 2 and "expected pid, lqr or a policy file, got 'nosuch.pt'" in r.stderr
+    r = run("nosuch.safetensors")
+    assert r.returncode == 2 and "expected pid, lqr or a policy file, got 'nosuch.safetensors'" in r.stderr
     r = run("lqr", "--plants", "0")
     assert r.returncode == 2 and "expected --plants and --gusts >= 1, got 0 and 4" in r.stderr
     from rlpilot.autopilot.policy_file import shipped_policy
 
-    r = run(shipped_policy("ddpg.pt"), "--plants", "1", "--gusts", "1")
+    r = run(shipped_policy("ddpg.safetensors"), "--plants", "1", "--gusts", "1")
     assert r.returncode == 2 and r.stderr.strip().count("\n") == 0
     assert "expected a longitudinal policy" in r.stderr

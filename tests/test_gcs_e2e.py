@@ -47,7 +47,9 @@ def test_mavproxy_flies_modes_arming_and_parameters(procs, gs, tmp_path):
         deadline = time.monotonic() + 5
         while abs(latest_target_deg(gs, 0.2) - 2.0) > 1e-3:
             assert time.monotonic() < deadline, "MAVProxy's attitude command did not set the target"
-        mp.send("disarm")
+        mp.send("disarm")                              # in flight: refused without the force code
+        mp.expect(r"COMPONENT_ARM_DISARM: DENIED")
+        mp.send("disarm force")                        # param2 21196, as ArduPlane wants in flight
         mp.expect(r"DISARMED")
         hb = wait_for(gs, lambda m: type(m) is Heartbeat and not m.base_mode & wire.MAV_MODE_FLAG_SAFETY_ARMED, 5,
                       "a disarmed HEARTBEAT")
@@ -59,7 +61,7 @@ def test_mavproxy_flies_modes_arming_and_parameters(procs, gs, tmp_path):
         n = int(mp.expect(r"Received (\d+) parameters").group(1))
         assert n == N_PARAMS
         mp.send("param show PTCH*")
-        assert float(mp.expect(SHOWN).group(1)) == pytest.approx(10.0)  # ddpg.pt flies the whole ±10°
+        assert float(mp.expect(SHOWN).group(1)) == pytest.approx(10.0)  # ddpg.safetensors flies the whole ±10°
         mp.send("param set PTCH_LIM_MAX_DEG 3")
         wait_for(gs, lambda m: type(m) is ParamValue and m.param_id == "PTCH_LIM_MAX_DEG" and m.param_value == 3.0,
                  5, "the new value announced to every ground station")

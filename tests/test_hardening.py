@@ -273,3 +273,29 @@ def test_the_lockstep_spin_backs_off_when_it_does_not_pay():
     finally:
         tx.close()
         ep.close()
+
+
+# ------------------------------------------------------------------ 7. bad signatures cost the budget
+def test_a_datagram_of_wrongly_signed_frames_is_cut_at_the_bad_frame_budget():
+    """32 frames with a valid CRC and a wrong signature in one datagram: each cost a SHA-256
+    before (0.61 ms a datagram in the review). Now a frame refused by signing is a failed
+    candidate: at most MAX_BAD + 1 signatures are checked, the rest is dropped unread, and
+    the real ground station's signed frame still gets through."""
+    signing = Signing(KEY)
+    dec = Decoder(signing, max_frames=32)
+    forger = Encoder(255, 190, passphrase_key("not the key"))
+    blob = b"".join(forger.set_attitude_target(pitch_to_quaternion(0.01 * k)) for k in range(32))
+    assert dec.decode(blob) == []
+    c = dec.counters
+    assert signing.hashes <= codec.MAX_BAD + 1 and c.bad_signature == signing.hashes
+    assert c.excess == 1 and c.bad_datagrams == 1
+    unsigned = Encoder(255, 190).heartbeat(6, 8) * 32  # unsigned frames: no signature to check at all
+    assert dec.decode(unsigned) == [] and c.unsigned <= codec.MAX_BAD + 1 and c.excess == 2
+    before = signing.hashes
+    (m,) = dec.decode(Encoder(255, 190, KEY).set_attitude_target(pitch_to_quaternion(0.05)))
+    assert m.signed and signing.hashes == before + 1
+    # a captured genuine frame replayed 32 times: refused on its timestamp, before any SHA-256
+    real = Encoder(255, 190, signing).heartbeat(6, 8)
+    assert len(dec.decode(real)) == 1
+    before = signing.hashes
+    assert dec.decode(real * 32) == [] and signing.hashes == before and c.replayed <= codec.MAX_BAD + 1

@@ -199,7 +199,7 @@ def test_an_elevator_authority_limit_limits_the_command_and_never_rescales_the_p
 
 
 def test_a_policy_flies_only_the_goal_range_it_was_trained_on(procs, gs, tmp_path):
-    """The shipped ddpg.pt was trained on the aircraft's whole ±10° envelope: nothing narrows
+    """The shipped ddpg.safetensors was trained on the aircraft's whole ±10° envelope: nothing narrows
     it. The same weights with a ±8° trained range in their file: the autopilot narrows its
     envelope to ±8° and says so."""
     from rlpilot.autopilot.policy_file import load_policy, save_policy, shipped_policy
@@ -212,7 +212,7 @@ def test_a_policy_flies_only_the_goal_range_it_was_trained_on(procs, gs, tmp_pat
     assert res.status == "ok" and res.active_deg == pytest.approx(10.0, abs=1e-3)
     assert procs.stop(ap) == 0
     meta = dict(pol.meta, task=dict(pol.meta["task"], goal_range_deg=[-8.0, 8.0]))
-    narrow = tmp_path / "narrow.pt"
+    narrow = tmp_path / "narrow.safetensors"
     save_policy(narrow, pol.weights, pol.activations, pol.output, meta)
     gs.heartbeat = None
     ap2, _ = start_autopilot(procs, gs, "--policy", str(narrow), name="autopilot2")
@@ -252,7 +252,7 @@ def _policy_with(tmp_path: Path, limit_deg: float) -> Path:
     meta = {"observation": ObservationSpec().to_dict(),
             "action": {"mode": "rate", "limit_deg": limit_deg, "rate_limit_deg_s": 60, "dt_s": 0.02},
             "algo": "test", "preset": "test"}
-    p = tmp_path / f"limit{limit_deg:g}.pt"
+    p = tmp_path / f"limit{limit_deg:g}.safetensors"
     save_policy(p, [(np.ones((4, 5)), np.zeros(4)), (np.ones((1, 4)), np.zeros(1))], ["relu", "none"], "tanh",
                 meta)
     return p

@@ -74,14 +74,14 @@ def test_lqr_flies_a_pitch_step_then_a_speed_step_over_mavlink(procs, gs, tmp_pa
 
 
 def test_the_shipped_policy_flies_set_pitch_and_set_speed_over_mavlink(procs, gs, tmp_path):
-    """`rlpilot autopilot --model longitudinal` flies the shipped ddpg_longitudinal.pt by
+    """`rlpilot autopilot --model longitudinal` flies the shipped ddpg_longitudinal.safetensors by
     default; targets come from the `set-pitch` and `set-speed` commands (separate
     processes); the same flight and figures as the LQR's above."""
     cli_port = free_port()
     ap, port = start_autopilot(procs, gs, *LONG, "--gcs", gcs_url(gs), "--gcs", f"udpout:127.0.0.1:{cli_port}",
                                "--trace", str(tmp_path / "ap.npz"))
     hb_log = ap.log.read_text()
-    assert "ddpg_longitudinal.pt" in hb_log, hb_log[-1000:]
+    assert "ddpg_longitudinal.safetensors" in hb_log, hb_log[-1000:]
     cli = ("--gcs", f"udpin:127.0.0.1:{cli_port}", "--timeout-s", "5")
     out = _cli("set-pitch", "2", *cli)
     assert out.returncode == 0, out.stderr
@@ -150,10 +150,10 @@ def test_vfr_hud_loss_holds_the_throttle_and_repeats_must_repeat_both(procs, gs,
 
 
 @pytest.mark.parametrize("argv, expect", [
-    (["autopilot", "--model", "pitch", "--policy", "policies/ddpg_longitudinal.pt"],
+    (["autopilot", "--model", "pitch", "--policy", "policies/ddpg_longitudinal.safetensors"],
      "expected a pitch policy, got a longitudinal policy"),
     (["autopilot", *LONG, "--controller", "pid_seed"], "expected --controller in pid, lqr with --model longitudinal"),
-    (["autopilot", *LONG, "--policy", "policies/ddpg.pt"], "expected a longitudinal policy, got a pitch policy"),
+    (["autopilot", *LONG, "--policy", "policies/ddpg.safetensors"], "expected a longitudinal policy, got a pitch policy"),
     (["sitl", *LONG, "--initial-airspeed-m-s", "90"], "expected --initial-airspeed-m-s"),
     (["sitl", "--initial-airspeed-m-s", "50"], "with --model longitudinal only"),
     (["set-speed", "-3"], "expected an airspeed > 0 m/s"),
@@ -251,5 +251,5 @@ def test_demo_flies_the_longitudinal_schedule_and_reports_pitch_and_airspeed(tmp
     assert "set-speed 45 m/s -> airspeed target 45.00 m/s active" in text
     assert re.search(r"\+0\.0 ->  \+3\.0 .* ok", text) and re.search(r"50\.0 -> 45\.0 .* ok", text), text
     assert "airspeed bar: " in text and (tmp_path / "demo.png").exists()
-    assert "demo: flying policy ddpg_longitudinal.pt" in text
+    assert "demo: flying policy ddpg_longitudinal.safetensors" in text
     assert re.search(r"45\.0 -> 50\.0 .* ok", text) and re.search(r"\+0\.0 ->  \+2\.0 .* ok", text), text

@@ -36,7 +36,7 @@ def trained(tmp_path_factory):
     from rlpilot.cli import main
 
     d = tmp_path_factory.mktemp("long_train")
-    out = d / "long.pt"
+    out = d / "long.safetensors"
     argv = ["train", "--model", "longitudinal", "--algo", "ddpg", "--timesteps", "3000",
             "--eval-every", "1500", "--n-envs", "4", "--out", str(out), "--run-dir", str(d / "run"),
             "--no-progress"]
@@ -65,7 +65,7 @@ def test_the_preset_is_data_and_the_pitch_presets_are_untouched():
 
 
 def test_the_seed_preset_is_refused_for_longitudinal_with_one_line(capsys, tmp_path):
-    rc, _, err = cli(capsys, "train", "--model", "longitudinal", "--preset", "seed", "--out", str(tmp_path / "x.pt"))
+    rc, _, err = cli(capsys, "train", "--model", "longitudinal", "--preset", "seed", "--out", str(tmp_path / "x.safetensors"))
     assert rc == 2 and "expected --preset in default for --model longitudinal" in err and err.count("\n") == 1
 
 
@@ -90,7 +90,7 @@ def test_tiny_run_exports_a_longitudinal_policy_file(trained):
 def test_the_file_round_trips_and_a_pitch_expectation_refuses_it(trained, tmp_path):
     out, _ = trained
     pol = load_long_policy(out)
-    again = tmp_path / "again.pt"
+    again = tmp_path / "again.safetensors"
     meta = {k: v for k, v in pol.meta.items() if k not in ("layers", "output")}
     assert save_policy(again, pol.weights, pol.activations, pol.output, meta) == pol.sha256
     back = load_long_policy(again)

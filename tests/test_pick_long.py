@@ -42,14 +42,14 @@ def test_the_simulated_demo_tells_the_seed_files_apart_as_the_flown_demo_did():
 
     from rlpilot.autopilot.long_policy import LongPolicyController, load_long_policy
 
-    s2 = judge_demo(LongPolicyController(load_long_policy(SEEDS / "ddpg_longitudinal_est_s2_670k.pt")))
-    s3 = judge_demo(LongPolicyController(load_long_policy(SEEDS / "ddpg_longitudinal_est_s3_660k.pt")))
+    s2 = judge_demo(LongPolicyController(load_long_policy(SEEDS / "ddpg_longitudinal_est_s2_670k.safetensors")))
+    s3 = judge_demo(LongPolicyController(load_long_policy(SEEDS / "ddpg_longitudinal_est_s3_660k.safetensors")))
     assert s2["pitch_ok"] and not s2["speed_ok"] and 0.2 < s2["last_speed_err_m_s"] < 0.35
     assert s3["pitch_ok"] and s3["speed_ok"] and s3["last_speed_err_m_s"] < 0.2
 
 
 def test_one_file_is_judged_on_every_bar(tmp_path):
-    r = run(SEEDS / "ddpg_longitudinal_est_s3_660k.pt", "--json")
+    r = run(SEEDS / "ddpg_longitudinal_est_s3_660k.safetensors", "--json")
     assert r.returncode == 1, r.stderr  # no file given meets every bar
     (out,) = json.loads(r.stdout)
     assert out["timesteps"] == 660000 and out["nominal_ok"] and out["demo"]["default"]["speed_ok"]
@@ -59,9 +59,9 @@ def test_one_file_is_judged_on_every_bar(tmp_path):
 
 
 def test_bad_paths_are_one_line_errors(tmp_path):
-    r = run(tmp_path / "nope.pt")
-    assert r.returncode != 0 and "expected a policy file or a directory" in r.stderr and "nope.pt" in r.stderr
+    r = run(tmp_path / "nope.safetensors")
+    assert r.returncode != 0 and "expected a policy file or a directory" in r.stderr and "nope.safetensors" in r.stderr
     r = run(tmp_path)
-    assert r.returncode != 0 and "expected at least one .pt file" in r.stderr
-    r = run(SEEDS / "ddpg_longitudinal_est_s3_660k.pt", "--jobs", "0")
+    assert r.returncode != 0 and "expected at least one .safetensors file" in r.stderr
+    r = run(SEEDS / "ddpg_longitudinal_est_s3_660k.safetensors", "--jobs", "0")
     assert r.returncode != 0 and "expected --jobs >= 1, got 0" in r.stderr

@@ -1,27 +1,21 @@
-"""Policy files: round trip, torch-free loading, verification, and refusal of hostile,
-corrupt or mismatched files (each a one-line PolicyFileError, before any big read)."""
+"""Policy files (safetensors): round trip, torch-free loading, the content hash, the meta's
+checks, longitudinal files, and the one-time conversion of an old ``.pt``. Hostile and
+oversize files: tests/test_policy_file_bounds.py."""
 
-import io
 import json
 import math
-import os
-import pickle
-import struct
 import subprocess
 import sys
-import zipfile
-import zlib
 from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 
 from rlpilot.autopilot.limits import ElevatorLimits
 from rlpilot.autopilot.observation import ObservationSpec
 from rlpilot.autopilot.policy_file import (PolicyFileError, content_hash, load_policy, save_policy,
-                                           shipped_long_policy, shipped_policies, shipped_policy)
-from rlpilot.autopilot.torch_archive import MAX_MEMBERS, ArchiveError, read_torch_archive
+                                           shipped_long_policy, shipped_policies, shipped_policy,
+                                           write_policy_file)
 
 ROOT = Path(__file__).resolve().parent.parent
 META = {"algo": "ddpg", "preset": "default", "observation": ObservationSpec().to_dict(),
@@ -37,10 +31,7 @@ def random_policy(path, in_dim=5, hidden=16, seed=0, meta=META):
 
 def write_blob(path, meta_text, tensors):
     """A policy file with a meta text of our choosing and a valid content hash."""
-    arrays = {k: np.asarray(v, dtype=np.float32) for k, v in tensors.items()}
-    torch.save({"format": "rlpilot-policy", "version": 1, "meta": meta_text,
-                "tensors": {k: torch.from_numpy(v.copy()) for k, v in arrays.items()},
-                "sha256": content_hash(meta_text, arrays)}, path)
+    write_policy_file(path, meta_text, tensors)
 
 
 def refused(path, **kw):
@@ -51,87 +42,51 @@ def refused(path, **kw):
     return msg
 
 
-def raw_zip(path, members):
-    """A zip written by hand: (name, method, payload, declared size, crc) per member, so a
-    member can claim any size and carry any deflate stream."""
-    out, central = bytearray(), bytearray()
-    for name, method, payload, size, crc in members:
-        n = name.encode()
-        offset = len(out)
-        out += struct.pack("<4sHHHHHIIIHH", b"PK\x03\x04", 20, 0, method, 0, 0, crc,
-                           len(payload), size, len(n), 0) + n + payload
-        central += struct.pack("<4sHHHHHHIIIHHHHHII", b"PK\x01\x02", 20, 20, 0, method, 0, 0,
-                               crc, len(payload), size, len(n), 0, 0, 0, 0, 0, offset) + n
-    cd_offset = len(out)
-    out += central + struct.pack("<4sHHHHIIH", b"PK\x05\x06", 0, 0, len(members), len(members),
-                                 len(central), cd_offset, 0)
-    Path(path).write_bytes(bytes(out))
+def same_bits(a, b):
+    return a.dtype == b.dtype == np.float32 and a.shape == b.shape and \
+        np.array_equal(a.view(np.uint32), b.view(np.uint32))
 
 
-def zero_bomb(mib):
-    """A raw deflate stream of ``mib`` MiB of zeros, about 1 KB per MiB (no big compress:
-    full-flush blocks of 1 MiB of zeros are identical, so the stream is one block repeated)."""
-    c = zlib.compressobj(9, zlib.DEFLATED, -15)
-    c.compress(bytes(1 << 20))
-    c.flush(zlib.Z_FULL_FLUSH)
-    block = c.compress(bytes(1 << 20)) + c.flush(zlib.Z_FULL_FLUSH)
-    return block * mib + c.flush()
+def forward(weights, acts, x):
+    """Policy.act's forward pass, on any (w, b) arrays."""
+    x = np.asarray(x, dtype=np.float32)
+    for (w, b), a in zip(weights, acts):
+        x = x @ w.T + b
+        x = np.maximum(x, 0.0) if a == "relu" else np.tanh(x) if a == "tanh" else x
+    return np.tanh(x)
 
 
-# --- round trip and the torch-free reader -------------------------------------------------
+# --- round trip, the container, torch-free loading ------------------------------------------
 
 def test_round_trip_and_forward_pass(tmp_path):
-    digest, w = random_policy(tmp_path / "p.pt")
-    pol = load_policy(tmp_path / "p.pt")
+    digest, w = random_policy(tmp_path / "p.safetensors")
+    pol = load_policy(tmp_path / "p.safetensors")
     assert pol.sha256 == digest and pol.meta["algo"] == "ddpg"
     x = np.random.default_rng(1).normal(size=(8, 5)).astype(np.float32)
     ref = np.tanh(np.maximum(x @ w[0][0].T + w[0][1], 0) @ w[1][0].T + w[1][1])
     np.testing.assert_allclose(pol.act(x), ref, atol=1e-5)
 
 
-def same_bits(a, b):
-    return a.dtype == b.dtype == np.float32 and a.shape == b.shape and \
-        np.array_equal(a.view(np.uint32), b.view(np.uint32))
+def test_a_policy_file_is_a_plain_safetensors_file(tmp_path):
+    """Any safetensors reader opens it: the tensors, and the meta and hash in __metadata__."""
+    from safetensors import safe_open
+    from safetensors.numpy import load_file
+
+    digest, w = random_policy(tmp_path / "p.safetensors", hidden=7)
+    arrays = load_file(tmp_path / "p.safetensors")
+    assert sorted(arrays) == ["0.bias", "0.weight", "1.bias", "1.weight"]
+    assert same_bits(arrays["0.weight"], w[0][0].astype(np.float32))
+    with safe_open(tmp_path / "p.safetensors", framework="numpy") as f:
+        md = f.metadata()
+    assert md["format"] == "rlpilot-policy" and md["version"] == "1" and md["sha256"] == digest
+    assert json.loads(md["meta"])["layers"] == ["relu", "none"]
+    assert content_hash(md["meta"], arrays) == digest
 
 
-@pytest.mark.parametrize("name", ["ddpg.pt", "ddpg_seed.pt", "fresh"])
-def test_weights_equal_torch_load_bit_for_bit(tmp_path, name):
-    if name == "fresh":
-        path = tmp_path / "fresh.pt"
-        random_policy(path, hidden=33, seed=7)
-    else:
-        path = shipped_policy(name)
-    ref = torch.load(path, weights_only=True)
-    pol = load_policy(path)
-    assert pol.meta == json.loads(ref["meta"]) and pol.sha256 == ref["sha256"]
-    for i, (w, b) in enumerate(pol.weights):
-        assert same_bits(w, ref["tensors"][f"{i}.weight"].numpy())
-        assert same_bits(b, ref["tensors"][f"{i}.bias"].numpy())
-    assert 2 * len(pol.weights) == len(ref["tensors"])
-
-
-def test_the_reader_respects_offsets_shared_storages_and_byteorder(tmp_path):
-    base = torch.arange(24, dtype=torch.float32) * 0.37 - 3.0
-    torch.save({"all": base, "tail": base[5:], "mat": base[4:16].view(3, 4), "empty": base[:0]},
-               tmp_path / "v.pt")
-    with open(tmp_path / "v.pt", "rb") as f:
-        got = read_torch_archive(f)
-    ref = torch.load(tmp_path / "v.pt", weights_only=True)
-    for k in ref:
-        assert same_bits(got[k].array, ref[k].numpy()), k
-    # the same archive written big-endian (byteorder member + swapped storages) reads the same
-    with zipfile.ZipFile(tmp_path / "v.pt") as src, zipfile.ZipFile(tmp_path / "big.pt", "w") as dst:
-        for info in src.infolist():
-            data = src.read(info)
-            if info.filename.endswith("/byteorder"):
-                data = b"big"
-            elif "/data/" in info.filename:
-                data = np.frombuffer(data, "<f4").astype(">f4").tobytes()
-            dst.writestr(info.filename, data)
-    with open(tmp_path / "big.pt", "rb") as f:
-        big = read_torch_archive(f)
-    for k in ref:
-        assert same_bits(big[k].array, ref[k].numpy()), k
+def test_the_name_must_end_in_safetensors(tmp_path):
+    with pytest.raises(ValueError, match=r"expected a policy file name ending in .safetensors, got .*p.pt'"):
+        random_policy(tmp_path / "p.pt")
+    assert not (tmp_path / "p.pt").exists()
 
 
 def test_loading_the_shipped_policy_does_not_import_torch():
@@ -144,199 +99,128 @@ def test_loading_the_shipped_policy_does_not_import_torch():
 
 
 def test_shipped_policies_are_package_data():
-    assert shipped_policies() == ["ddpg.pt", "ddpg_longitudinal.pt", "ddpg_seed.pt"]
+    assert shipped_policies() == ["ddpg.safetensors", "ddpg_longitudinal.safetensors", "ddpg_seed.safetensors"]
     p = shipped_policy()
-    assert p.name == "ddpg.pt" and p.is_file() and p.parent.parts[-3:] == ("rlpilot", "data", "policies")
+    assert p.name == "ddpg.safetensors" and p.is_file() and p.parent.parts[-3:] == ("rlpilot", "data", "policies")
     # the repository's policies/ paths (what users type) are the same files
-    assert (ROOT / "policies" / "ddpg.pt").resolve() == p.resolve()
+    assert (ROOT / "policies" / "ddpg.safetensors").resolve() == p.resolve()
     long_policy = shipped_long_policy()
-    assert long_policy is not None and long_policy.name == "ddpg_longitudinal.pt" and long_policy.is_file()
-    assert (ROOT / "policies" / "ddpg_longitudinal.pt").resolve() == long_policy.resolve()
-    with pytest.raises(PolicyFileError, match=r"expected a shipped policy in ddpg.pt, ddpg_longitudinal.pt, "
-                                              r"ddpg_seed.pt, got 'nope.pt'"):
-        shipped_policy("nope.pt")
+    assert long_policy is not None and long_policy.name == "ddpg_longitudinal.safetensors" and long_policy.is_file()
+    assert (ROOT / "policies" / "ddpg_longitudinal.safetensors").resolve() == long_policy.resolve()
+    with pytest.raises(PolicyFileError, match=r"expected a shipped policy in ddpg.safetensors, "
+                                              r"ddpg_longitudinal.safetensors, ddpg_seed.safetensors, got 'ddpg.pt'"):
+        shipped_policy("ddpg.pt")
 
 
-# --- corrupt and foreign files ------------------------------------------------------------
-
-def test_truncated_file_is_refused_with_one_line(tmp_path):
-    random_policy(tmp_path / "p.pt")
-    data = (tmp_path / "p.pt").read_bytes()
-    (tmp_path / "t.pt").write_bytes(data[: len(data) // 2])
-    assert "expected an rlpilot policy file" in refused(tmp_path / "t.pt")
+#: The content hashes the shipped .pt files carried (git history keeps them): a converted file
+#: carries its .pt's hash, so the same hash is the same meta and the same weights, bit for bit.
+PT_HASHES = {"ddpg.safetensors": "5e586a18e185", "ddpg_seed.safetensors": "df2db7b29bf8",
+             "ddpg_longitudinal.safetensors": "66a5da778455"}
 
 
-def test_garbage_file_is_refused(tmp_path):
-    (tmp_path / "g.pt").write_bytes(b"not a policy at all")
-    assert "expected an rlpilot policy file" in refused(tmp_path / "g.pt")
+@pytest.mark.parametrize("name", sorted(PT_HASHES))
+def test_the_shipped_files_carry_the_hashes_of_the_pt_files_they_were_converted_from(name):
+    assert load_policy(shipped_policy(name)).sha256.startswith(PT_HASHES[name])
 
 
-def test_tampered_weights_fail_the_hash(tmp_path):
-    random_policy(tmp_path / "p.pt")
-    blob = torch.load(tmp_path / "p.pt", weights_only=True)
-    blob["tensors"]["0.weight"][0, 0] += 1.0
-    torch.save(blob, tmp_path / "x.pt")
-    assert "content hash mismatch" in refused(tmp_path / "x.pt")
+def test_the_seed_files_beside_the_docs_load_and_no_pt_is_left():
+    seeds = sorted((ROOT / "docs" / "seeds").glob("*.safetensors"))
+    assert len(seeds) == 13
+    for p in seeds:
+        assert load_policy(p, expect_model="longitudinal").meta["model"] == "longitudinal"
+    left = [str(p) for d in ("docs/seeds", "policies", "rlpilot/data/policies") for p in (ROOT / d).glob("*.pt")]
+    assert left == []
 
 
-def test_file_with_code_is_refused_without_running_it(tmp_path):
+# --- the one-time conversion of an old .pt --------------------------------------------------
+
+def write_old_pt(path, meta_text, arrays, digest=None):
+    """A policy file as the old save_policy wrote it: torch.save of the old dict layout."""
+    import torch
+
+    torch.save({"format": "rlpilot-policy", "version": 1, "meta": meta_text,
+                "tensors": {k: torch.from_numpy(np.asarray(v, dtype=np.float32).copy()) for k, v in arrays.items()},
+                "sha256": digest or content_hash(meta_text, arrays)}, path)
+
+
+def old_policy(path, hidden=(64, 48), in_dim=5, seed=3):
+    rng = np.random.default_rng(seed)
+    dims = [in_dim, *hidden, 1]
+    arrays = {}
+    for i in range(len(dims) - 1):
+        arrays[f"{i}.weight"] = rng.normal(0, 0.4, (dims[i + 1], dims[i])).astype(np.float32)
+        arrays[f"{i}.bias"] = rng.normal(0, 0.1, dims[i + 1]).astype(np.float32)
+    meta_text = json.dumps(dict(META, layers=["relu"] * len(hidden) + ["none"], output="tanh"), sort_keys=True)
+    write_old_pt(path, meta_text, arrays)
+    return arrays
+
+
+def rlpilot(*argv, cwd=ROOT):
+    return subprocess.run([sys.executable, "-m", "rlpilot", *map(str, argv)], capture_output=True, text=True,
+                          cwd=cwd, timeout=120)
+
+
+def test_a_converted_pt_flies_like_the_torch_loaded_pt(tmp_path):
+    import torch
+
+    old_policy(tmp_path / "old.pt")
+    r = rlpilot("convert-policy", tmp_path / "old.pt")
+    assert r.returncode == 0, r.stderr
+    ref = torch.load(tmp_path / "old.pt", weights_only=True)
+    assert f"wrote {tmp_path / 'old.safetensors'}: sha256 {ref['sha256'][:12]}, the same as" in r.stdout
+    pol = load_policy(tmp_path / "old.safetensors")
+    assert pol.sha256 == ref["sha256"] and pol.meta == json.loads(ref["meta"])
+    t = ref["tensors"]
+    for i, (w, b) in enumerate(pol.weights):
+        assert same_bits(w, t[f"{i}.weight"].numpy()) and same_bits(b, t[f"{i}.bias"].numpy())
+    obs = np.random.default_rng(5).uniform(-3, 3, (4096, 5)).astype(np.float32)
+    torch_weights = [(t[f"{i}.weight"].numpy(), t[f"{i}.bias"].numpy()) for i in range(3)]
+    assert np.array_equal(pol.act(obs), forward(torch_weights, pol.activations, obs))
+    with torch.no_grad():  # and torch's own forward pass of the .pt's tensors
+        x = torch.from_numpy(obs)
+        for i in range(3):
+            x = x @ t[f"{i}.weight"].T + t[f"{i}.bias"]
+            x = torch.relu(x) if i < 2 else torch.tanh(x)
+    np.testing.assert_allclose(pol.act(obs), x.numpy(), rtol=0, atol=2e-6)
+
+
+def test_convert_with_out_and_refusals_in_one_line(tmp_path):
+    old_policy(tmp_path / "old.pt")
+    assert rlpilot("convert-policy", tmp_path / "old.pt", "--out", tmp_path / "new.safetensors").returncode == 0
+    cases = [
+        (["--out", tmp_path / "new.safetensors"], "new.safetensors: exists; not overwritten (pass --force)"),
+        (["--out", tmp_path / "new.pt"], "expected --out to name a .safetensors policy file"),
+    ]
+    for argv, expected in cases:
+        r = rlpilot("convert-policy", tmp_path / "old.pt", *argv)
+        assert r.returncode == 2 and expected in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert rlpilot("convert-policy", tmp_path / "old.pt", "--out", tmp_path / "new.safetensors",
+                   "--force").returncode == 0
+
+
+def test_convert_refuses_a_pt_whose_hash_does_not_match(tmp_path):
+    arrays = old_policy(tmp_path / "old.pt")
+    write_old_pt(tmp_path / "bad.pt", json.dumps(dict(META, layers=["relu", "relu", "none"], output="tanh")),
+                 arrays, digest="0" * 64)
+    r = rlpilot("convert-policy", tmp_path / "bad.pt")
+    assert r.returncode == 2 and "content hash mismatch: file says 000000000000" in r.stderr
+    assert not (tmp_path / "bad.safetensors").exists()
+
+
+def test_convert_reads_with_weights_only_and_never_runs_code(tmp_path):
+    import torch
+
     marker = tmp_path / "pwned"
 
     class Evil:
         def __reduce__(self):
             return (Path.touch, (marker,))
 
-    torch.save({"format": "rlpilot-policy", "x": Evil()}, tmp_path / "evil.pt")
-    assert "expected only tensors and plain data, got a reference to" in refused(tmp_path / "evil.pt")
-    assert not marker.exists()
-
-
-def test_forbidden_global_os_system_is_refused_without_running_it(tmp_path):
-    marker = tmp_path / "pwned"
-
-    class Shell:
-        def __reduce__(self):
-            return (os.system, (f"touch {marker}",))
-
-    random_policy(tmp_path / "p.pt")
-    with zipfile.ZipFile(tmp_path / "p.pt") as src, zipfile.ZipFile(tmp_path / "evil.pt", "w") as dst:
-        for info in src.infolist():  # a real policy archive whose pickle is replaced
-            data = src.read(info)
-            if info.filename.endswith("/data.pkl"):
-                data = pickle.dumps({"format": "rlpilot-policy", "run": Shell()}, protocol=2)
-            dst.writestr(info.filename, data)
-    msg = refused(tmp_path / "evil.pt")
-    assert "expected only tensors and plain data, got a reference to" in msg
-    assert "system" in msg and "nothing was run" in msg
-    assert not marker.exists()
-
-
-@pytest.mark.parametrize("pkl, expected", [
-    (b"\x80\x02cbuiltins\neval\nq\x00.", "got a reference to builtins.eval; not loaded (nothing was run)"),
-    (b"\x80\x04\x8e" + struct.pack("<Q", 1 << 40) + b"x", "expected a readable pickle, got MemoryError"),
-    (b"\x80\x04\x8d" + struct.pack("<Q", 30 << 30) + b"x", "expected a readable pickle, got UnpicklingError"),
-    (b"\x80\x02ccollections\nOrderedDict\n]\x85R.", "expected a readable pickle, got TypeError"),
-])
-def test_hostile_pickles_are_refused_with_one_line(tmp_path, pkl, expected):
-    with zipfile.ZipFile(tmp_path / "h.pt", "w") as z:
-        z.writestr("x/data.pkl", pkl)
-        z.writestr("x/version", "3\n")
-    assert expected in refused(tmp_path / "h.pt")
-
-
-class Ref:
-    def __init__(self, pid):
-        self.pid = pid
-
-
-class RefPickler(pickle.Pickler):
-    def persistent_id(self, obj):
-        return obj.pid if isinstance(obj, Ref) else None
-
-
-@pytest.mark.parametrize("pid, storage, expected", [
-    (("storage", 0, "0", "cpu", 1), b"", "expected a torch storage type, got 0"),
-    (("storage", torch.FloatStorage, "../../x", "cpu", 1), b"", "expected a storage key, location and size"),
-    (("storage", torch.FloatStorage, "7", "cpu", 1), b"", "expected a member x/data/7, got none"),
-    (("storage", torch.FloatStorage, "0", "cpu", 5), bytes(8), "storage 0: expected 5 x 4 bytes, got 8"),
-    (("blob", 1), b"", "expected a storage reference ('storage', type, key, location, size)"),
-])
-def test_bad_storage_references_are_refused(tmp_path, pid, storage, expected):
-    buf = io.BytesIO()
-    RefPickler(buf, protocol=2).dump({"format": "rlpilot-policy", "t": Ref(pid)})
-    with zipfile.ZipFile(tmp_path / "s.pt", "w") as z:
-        z.writestr("x/data.pkl", buf.getvalue())
-        z.writestr("x/data/0", storage)
-        z.writestr("x/version", "3\n")
-    assert expected in refused(tmp_path / "s.pt")
-
-
-def test_other_torch_file_is_refused(tmp_path):
-    torch.save({"weights": torch.zeros(3)}, tmp_path / "o.pt")
-    assert "expected format 'rlpilot-policy'" in refused(tmp_path / "o.pt")
-
-
-def test_missing_file(tmp_path):
-    assert "expected a policy file, got no file" in refused(tmp_path / "none.pt")
-    assert "expected a policy file, got no file" in refused(tmp_path)  # a directory
-
-
-@pytest.mark.parametrize("tensor, expected", [
-    (torch.zeros(5, 3, dtype=torch.float64), "expected float32 tensors (torch.FloatStorage), got torch.DoubleStorage"),
-    (torch.zeros(3, 5).t(), "expected a contiguous tensor, got size (5, 3) with stride (1, 5)"),
-])
-def test_other_dtypes_and_strided_tensors_are_refused(tmp_path, tensor, expected):
-    torch.save({"format": "rlpilot-policy", "tensors": {"0.weight": tensor}}, tmp_path / "d.pt")
-    assert expected in refused(tmp_path / "d.pt")
-
-
-# --- size caps: on disk, per member, in all, compression ratio, central directory -------
-
-def test_a_3_gb_file_is_refused_before_it_is_read(tmp_path):
-    with open(tmp_path / "big.pt", "wb") as f:
-        f.write(b"PK\x03\x04")
-        f.truncate(3 << 30)  # sparse: no disk used
-    msg = refused(tmp_path / "big.pt")
-    assert "expected a policy file of at most 64 MiB, got 3221225472 bytes; not read" in msg
-
-
-def test_a_2_mb_zip_bomb_is_refused_before_decompressing(tmp_path):
-    stream = zero_bomb(2048)  # 2 GiB of zeros in ~2 MB
-    assert len(stream) < 3 << 20
-    raw_zip(tmp_path / "bomb.pt", [("x/version", 0, b"3\n", 2, zlib.crc32(b"3\n")),
-                                   ("x/data.pkl", 8, stream, 2 << 30, 0)])
-    msg = refused(tmp_path / "bomb.pt")
-    assert "x/data.pkl: expected at most 32 MiB decompressed per member, got 2147483648 bytes " \
-           "declared; nothing decompressed" in msg
-
-
-def test_zip_bomb_memory_stays_bounded(tmp_path):
-    """In a fresh process, refusing the bomb adds almost nothing to the peak memory."""
-    raw_zip(tmp_path / "bomb.pt", [("x/data.pkl", 8, zero_bomb(2048), 2 << 30, 0)])
-    code = ("import resource, sys\nfrom rlpilot.autopilot.policy_file import PolicyFileError, load_policy\n"
-            "before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
-            "try:\n    load_policy(sys.argv[1])\nexcept PolicyFileError:\n    pass\n"
-            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before)")
-    out = subprocess.run([sys.executable, "-c", code, str(tmp_path / "bomb.pt")], capture_output=True,
-                         text=True, cwd=ROOT, check=True).stdout
-    assert int(out) < 32 * 1024  # KiB: far less than one member cap, let alone 2 GiB
-
-
-def test_members_whose_sizes_add_up_past_the_total_cap_are_refused(tmp_path):
-    members = [(f"x/data/{i}", 0, b"", 30 << 20, 0) for i in range(3)]  # stored, sizes declared
-    raw_zip(tmp_path / "sum.pt", members)
-    assert "expected at most 64 MiB decompressed in all, got 94371840 bytes declared; nothing " \
-           "decompressed" in refused(tmp_path / "sum.pt")
-
-
-def test_absurd_compression_ratio_is_refused(tmp_path):
-    raw_zip(tmp_path / "ratio.pt", [("x/data.pkl", 8, zero_bomb(8), 8 << 20, 0)])
-    msg = refused(tmp_path / "ratio.pt")
-    assert "x/data.pkl: expected a compression ratio of at most 100, got 8388608 bytes from" in msg
-
-
-def test_a_member_that_lies_about_its_size_is_cut_at_its_declared_size(tmp_path):
-    """A bomb whose directory claims 1000 bytes: reading stops at 1000 and the CRC fails."""
-    raw_zip(tmp_path / "liar.pt", [("x/version", 0, b"3\n", 2, zlib.crc32(b"3\n")),
-                                   ("x/data.pkl", 8, zero_bomb(512), 1000, 12345)])
-    assert "x/data.pkl: expected a readable member, got Bad CRC-32" in refused(tmp_path / "liar.pt")
-
-
-def test_too_many_members_are_refused_before_the_directory_is_parsed(tmp_path):
-    with zipfile.ZipFile(tmp_path / "many.pt", "w") as z:
-        for i in range(MAX_MEMBERS + 1):
-            z.writestr(f"x/data/{i}", b"")
-    assert f"expected at most {MAX_MEMBERS} members" in refused(tmp_path / "many.pt")
-
-
-def test_unsupported_compression_is_refused(tmp_path):
-    with zipfile.ZipFile(tmp_path / "lz.pt", "w", compression=zipfile.ZIP_LZMA) as z:
-        z.writestr("x/data.pkl", b"x" * 100)
-    assert "expected a stored or deflated member, got compression method 14" in refused(tmp_path / "lz.pt")
-
-
-def test_archive_errors_are_value_errors_with_one_line():
-    assert issubclass(ArchiveError, ValueError) and issubclass(PolicyFileError, ValueError)
+    torch.save({"format": "rlpilot-policy", "version": 1, "x": Evil()}, tmp_path / "evil.pt")
+    r = rlpilot("convert-policy", tmp_path / "evil.pt")
+    assert r.returncode == 2 and "expected an old policy file torch.load(weights_only=True) reads, got " \
+        "UnpicklingError" in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert not marker.exists() and not (tmp_path / "evil.safetensors").exists()
 
 
 # --- weights and meta: finite, typed, in range ---------------------------------------------
@@ -344,9 +228,9 @@ def test_archive_errors_are_value_errors_with_one_line():
 def test_nan_weights_are_refused(tmp_path):
     rng = np.random.default_rng(0)
     w = [(rng.normal(size=(4, 5)), rng.normal(size=4)), (rng.normal(size=(1, 4)), np.array([math.nan]))]
-    save_policy(tmp_path / "nan.pt", w, ["relu", "none"], "tanh", META)
+    save_policy(tmp_path / "nan.safetensors", w, ["relu", "none"], "tanh", META)
     assert "tensor '1.bias': expected finite weights, got 1 NaN or infinite value(s) of 1" \
-        in refused(tmp_path / "nan.pt")
+        in refused(tmp_path / "nan.safetensors")
 
 
 def with_meta(**changes):
@@ -385,40 +269,35 @@ def with_meta(**changes):
     ({"eval": {"sse_deg": "small"}}, "meta eval.sse_deg: expected a number, got 'small'"),
 ])
 def test_bad_meta_values_are_one_line_errors(tmp_path, changes, expected):
-    random_policy(tmp_path / "m.pt", meta=with_meta(**changes))
-    assert expected in refused(tmp_path / "m.pt")
+    random_policy(tmp_path / "m.safetensors", meta=with_meta(**changes))
+    assert expected in refused(tmp_path / "m.safetensors")
 
 
 @pytest.mark.parametrize("literal", ["NaN", "Infinity", "-Infinity", "1e999"])
 def test_non_finite_numbers_in_the_meta_are_refused(tmp_path, literal):
     text = json.dumps(dict(META, layers=["relu", "none"], output="tanh")).replace('"dt_s": 0.02', f'"dt_s": {literal}')
     rng = np.random.default_rng(0)
-    write_blob(tmp_path / "inf.pt", text, {"0.weight": rng.normal(size=(4, 5)), "0.bias": np.zeros(4),
+    write_blob(tmp_path / "inf.safetensors", text, {"0.weight": rng.normal(size=(4, 5)), "0.bias": np.zeros(4),
                                            "1.weight": rng.normal(size=(1, 4)), "1.bias": np.zeros(1)})
-    assert "meta: expected finite numbers, got" in refused(tmp_path / "inf.pt")
-
-
-def test_meta_nested_too_deep_is_refused(tmp_path):
-    write_blob(tmp_path / "deep.pt", "[" * 100_000 + "]" * 100_000, {})
-    assert "meta: expected a JSON object, got one nested too deep" in refused(tmp_path / "deep.pt")
+    assert "meta: expected finite numbers, got" in refused(tmp_path / "inf.safetensors")
 
 
 def test_mismatched_layout_is_refused(tmp_path):
-    random_policy(tmp_path / "p.pt", in_dim=3)  # 3 inputs but the meta says 'default' (5)
-    assert "layer 0: expected weight (?, 5)" in refused(tmp_path / "p.pt")
-    random_policy(tmp_path / "q.pt")
-    assert "observation mismatch" in refused(tmp_path / "q.pt", expect_obs=ObservationSpec("seed"))
+    random_policy(tmp_path / "p.safetensors", in_dim=3)  # 3 inputs but the meta says 'default' (5)
+    assert "layer 0: expected weight (1..4096, 5)" in refused(tmp_path / "p.safetensors")
+    random_policy(tmp_path / "q.safetensors")
+    assert "observation mismatch" in refused(tmp_path / "q.safetensors", expect_obs=ObservationSpec("seed"))
 
 
 def test_mismatched_limits_are_refused_showing_both_sides(tmp_path):
-    random_policy(tmp_path / "p.pt")
-    assert load_policy(tmp_path / "p.pt", expect_limits=ElevatorLimits.from_degrees(15.0, 60.0, 0.02))
-    msg = refused(tmp_path / "p.pt", expect_limits=ElevatorLimits.from_degrees(5.0, 60.0, 0.02))
+    random_policy(tmp_path / "p.safetensors")
+    assert load_policy(tmp_path / "p.safetensors", expect_limits=ElevatorLimits.from_degrees(15.0, 60.0, 0.02))
+    msg = refused(tmp_path / "p.safetensors", expect_limits=ElevatorLimits.from_degrees(5.0, 60.0, 0.02))
     assert "elevator limits mismatch: autopilot has ±5°, 60°/s, dt 0.02 s; policy has ±15°, 60°/s, dt 0.02 s" in msg
 
 
 def test_goal_range_of_the_shipped_policy():
-    """ddpg.pt was trained on the whole pitch envelope the autopilot accepts (±10°)."""
+    """ddpg.safetensors was trained on the whole pitch envelope the autopilot accepts (±10°)."""
     assert load_policy(shipped_policy()).goal_range_deg == (-10.0, 10.0)
 
 
@@ -458,8 +337,8 @@ def test_long_policy_round_trip_two_outputs_and_the_layout(tmp_path):
     from rlpilot.autopilot.long_policy import LongPolicyController, load_long_policy, long_limits
     from rlpilot.autopilot.observation import LongObservationSpec
 
-    digest, w = long_policy(tmp_path / "l.pt")
-    pol = load_long_policy(tmp_path / "l.pt")
+    digest, w = long_policy(tmp_path / "l.safetensors")
+    pol = load_long_policy(tmp_path / "l.safetensors")
     assert pol.sha256 == digest and pol.meta["model"] == "longitudinal"
     obs = np.random.default_rng(1).uniform(-1, 1, (8, 9)).astype(np.float32)
     ref = np.tanh(np.maximum(obs @ w[0][0].T.astype(np.float32) + w[0][1].astype(np.float32), 0)
@@ -470,17 +349,17 @@ def test_long_policy_round_trip_two_outputs_and_the_layout(tmp_path):
     assert (math.degrees(el.limit_rad), th.rate_limit_per_s, th.dt_s) == pytest.approx((15.0, 0.5, 0.02))
     assert LongPolicyController(pol).observer.spec == LongObservationSpec()
     # loading does not care which way it is asked: with expect_model="longitudinal" too
-    assert load_policy(tmp_path / "l.pt", expect_model="longitudinal").sha256 == digest
+    assert load_policy(tmp_path / "l.safetensors", expect_model="longitudinal").sha256 == digest
 
 
 def test_a_policy_of_the_other_model_is_refused_with_one_line(tmp_path):
-    long_policy(tmp_path / "l.pt")
-    msg = refused(tmp_path / "l.pt", expect_model="pitch")
+    long_policy(tmp_path / "l.safetensors")
+    msg = refused(tmp_path / "l.safetensors", expect_model="pitch")
     assert msg.endswith("expected a pitch policy, got a longitudinal policy")
-    random_policy(tmp_path / "p.pt")  # no "model": a pitch policy
-    assert refused(tmp_path / "p.pt", expect_model="longitudinal").endswith(
+    random_policy(tmp_path / "p.safetensors")  # no "model": a pitch policy
+    assert refused(tmp_path / "p.safetensors", expect_model="longitudinal").endswith(
         "expected a longitudinal policy, got a pitch policy")
-    assert load_policy(tmp_path / "p.pt", expect_model="pitch").meta["algo"] == "ddpg"
+    assert load_policy(tmp_path / "p.safetensors", expect_model="pitch").meta["algo"] == "ddpg"
 
 
 @pytest.mark.parametrize("changes, expected", [
@@ -507,22 +386,22 @@ def test_a_policy_of_the_other_model_is_refused_with_one_line(tmp_path):
     ({"observation__layout": "long_est"}, "meta observation: expected the keys axial_model, clip, cmd_scale_deg"),
 ])
 def test_bad_longitudinal_meta_values_are_one_line_errors(tmp_path, changes, expected):
-    long_policy(tmp_path / "m.pt", meta=long_meta(**changes))
-    assert expected in refused(tmp_path / "m.pt")
+    long_policy(tmp_path / "m.safetensors", meta=long_meta(**changes))
+    assert expected in refused(tmp_path / "m.safetensors")
 
 
 def test_the_action_width_follows_the_model(tmp_path):
-    long_policy(tmp_path / "one.pt", out_dim=1)
-    assert "expected a 2-dimensional action (longitudinal), got 1" in refused(tmp_path / "one.pt")
-    long_policy(tmp_path / "raw.pt", in_dim=9)  # long_raw has 7 inputs
+    long_policy(tmp_path / "one.safetensors", out_dim=1)
+    assert "expected a 2-dimensional action (longitudinal), got 1" in refused(tmp_path / "one.safetensors")
+    long_policy(tmp_path / "raw.safetensors", in_dim=9)  # long_raw has 7 inputs
     meta = long_meta(observation={"layout": "long_raw", **{k: v for k, v in LONG_META["observation"].items()
                                                             if k != "layout"}})
-    long_policy(tmp_path / "raw.pt", meta=meta, in_dim=9)
-    assert "layer 0: expected weight (?, 7)" in refused(tmp_path / "raw.pt")
+    long_policy(tmp_path / "raw.safetensors", meta=meta, in_dim=9)
+    assert "layer 0: expected weight (1..4096, 7)" in refused(tmp_path / "raw.safetensors")
     rng = np.random.default_rng(0)
-    save_policy(tmp_path / "two.pt", [(rng.normal(size=(4, 5)), np.zeros(4)), (rng.normal(size=(2, 4)), np.zeros(2))],
+    save_policy(tmp_path / "two.safetensors", [(rng.normal(size=(4, 5)), np.zeros(4)), (rng.normal(size=(2, 4)), np.zeros(2))],
                 ["relu", "none"], "tanh", META)
-    assert "expected a 1-dimensional action (pitch), got 2" in refused(tmp_path / "two.pt")
+    assert "expected a 1-dimensional action (pitch), got 2" in refused(tmp_path / "two.safetensors")
 
 
 def test_a_long_rel_policy_carries_its_estimator_and_refuses_a_bad_one(tmp_path):
@@ -531,14 +410,14 @@ def test_a_long_rel_policy_carries_its_estimator_and_refuses_a_bad_one(tmp_path)
     from rlpilot.autopilot.observation import LongObservationSpec
 
     spec = LongObservationSpec("long_rel", dist_tau_s=0.25)
-    long_policy(tmp_path / "r.pt", meta=long_meta(observation=spec.to_dict()))
-    ctl = LongPolicyController(load_long_policy(tmp_path / "r.pt"))
+    long_policy(tmp_path / "r.safetensors", meta=long_meta(observation=spec.to_dict()))
+    ctl = LongPolicyController(load_long_policy(tmp_path / "r.safetensors"))
     assert ctl.observer.spec == spec and ctl.observer.moment.model == long_nominal_model()
     for bad, expected in (({"model": [1.0, 2.0]}, "meta observation.model: expected 5 numbers"),
                           ({"model": [0.0, 0.0, -1.0, -1.0, -1.0]}, "expected pitch_coef > 0 and cm_de != 0"),
                           ({"dist_tau_s": 0.0}, "meta observation.dist_tau_s: expected a number in (0, 10]")):
-        long_policy(tmp_path / "b.pt", meta=long_meta(observation={**spec.to_dict(), **bad}))
-        assert expected in refused(tmp_path / "b.pt")
+        long_policy(tmp_path / "b.safetensors", meta=long_meta(observation={**spec.to_dict(), **bad}))
+        assert expected in refused(tmp_path / "b.safetensors")
 
 
 def test_a_long_est_policy_carries_both_estimators_and_refuses_a_bad_one(tmp_path):
@@ -547,8 +426,8 @@ def test_a_long_est_policy_carries_both_estimators_and_refuses_a_bad_one(tmp_pat
     from rlpilot.autopilot.observation import LongObservationSpec
 
     spec = LongObservationSpec("long_est", dist_tau_s=0.08, thrust_tau_s=0.7)
-    long_policy(tmp_path / "e.pt", meta=long_meta(observation=spec.to_dict()))
-    ctl = LongPolicyController(load_long_policy(tmp_path / "e.pt"))
+    long_policy(tmp_path / "e.safetensors", meta=long_meta(observation=spec.to_dict()))
+    ctl = LongPolicyController(load_long_policy(tmp_path / "e.safetensors"))
     assert ctl.observer.spec == spec and ctl.observer.thrust.model == long_axial_model()
     assert ctl.observer.moment is not None
     good = list(long_axial_model())
@@ -556,5 +435,5 @@ def test_a_long_est_policy_carries_both_estimators_and_refuses_a_bad_one(tmp_pat
                           ({"axial_model": [0.0] + good[1:]}, "meta observation.axial_model[0]: expected > 0"),
                           ({"axial_model": good[:14] + [-0.1]}, "meta observation.axial_model[14]: expected > 0 (>= 0"),
                           ({"thrust_tau_s": 0.0}, "meta observation.thrust_tau_s: expected a number in (0, 100]")):
-        long_policy(tmp_path / "b.pt", meta=long_meta(observation={**spec.to_dict(), **bad}))
-        assert expected in refused(tmp_path / "b.pt")
+        long_policy(tmp_path / "b.safetensors", meta=long_meta(observation={**spec.to_dict(), **bad}))
+        assert expected in refused(tmp_path / "b.safetensors")

@@ -77,7 +77,7 @@ def test_lockstep_flight_is_one_recording_frame_for_frame(procs, gs, tmp_path):
 
     rid = f"e2e-{uuid.uuid4()}"
     port = free_port()
-    policy = small_policy(tmp_path / "small.pt")
+    policy = small_policy(tmp_path / "small.safetensors")
     ap_rrd, sim_rrd, merged = tmp_path / "autopilot.rrd", tmp_path / "sitl.rrd", tmp_path / "flight.rrd"
     ap = procs.start("autopilot", "autopilot", "--policy", str(policy),
                      "--sim", f"udpin:127.0.0.1:{port}",
@@ -287,7 +287,7 @@ def test_policy_inputs_only_while_the_policy_flies(procs, gs, tmp_path):
     sim = procs.start("sitl", "sitl", "--autopilot", f"udpout:127.0.0.1:{port}", "--speedup", "2",
                       "--duration", "4", "--stall-timeout-s", "10")
     plan = [(0.5, gs.enc.set_mode(5), "mode FBWA"), (1.2, gs.enc.set_mode(15), "mode GUIDED"),
-            (1.9, gs.enc.command_long(wire.MAV_CMD_COMPONENT_ARM_DISARM, (0,)), "disarmed"),
+            (1.9, gs.enc.command_long(wire.MAV_CMD_COMPONENT_ARM_DISARM, (0, 21196)), "disarmed"),  # in flight: forced
             (2.6, gs.enc.command_long(wire.MAV_CMD_COMPONENT_ARM_DISARM, (1,)), "armed")]
     for at_s, msg, said in plan:
         _wait_sim_time(gs, at_s)

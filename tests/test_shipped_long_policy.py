@@ -1,4 +1,4 @@
-"""The shipped longitudinal policy (``ddpg_longitudinal.pt``, package data) flies the
+"""The shipped longitudinal policy (``ddpg_longitudinal.safetensors``, package data) flies the
 longitudinal policy bar on the nominal scenario (rlpilot.evaluate.long_quality.check_long),
 off-nominal what the README reports for it, and the demo's schedules within the demo's
 bars, deterministically."""
@@ -77,25 +77,25 @@ def test_the_shipped_longitudinal_policy_flies_the_demo_schedules_within_the_dem
 
 #: The other training runs that met the nominal bar (docs/seeds/, docs/training.md "Runs"):
 #: file -> (seed, the reward the run ended on, the step of the checkpoint)
-SEEDS = {"ddpg_longitudinal_v5_s2_395k.pt": (2, "train", 395_000),  # shipped until long_est
-         "ddpg_longitudinal_v5_s0_645k.pt": (0, "train", 645_000),
-         "ddpg_longitudinal_v5_s3_380k.pt": (3, "train", 380_000),
-         "ddpg_longitudinal_v7_s0_645k.pt": (0, "train_v7", 645_000),
+SEEDS = {"ddpg_longitudinal_v5_s2_395k.safetensors": (2, "train", 395_000),  # shipped until long_est
+         "ddpg_longitudinal_v5_s0_645k.safetensors": (0, "train", 645_000),
+         "ddpg_longitudinal_v5_s3_380k.safetensors": (3, "train", 380_000),
+         "ddpg_longitudinal_v7_s0_645k.safetensors": (0, "train_v7", 645_000),
          # the estimated-trim observation (long_rel) from scratch, seed 2: a fourth file at the bar
-         "ddpg_longitudinal_rel_s2_700k.pt": (2, "train", 700_000),
+         "ddpg_longitudinal_rel_s2_700k.safetensors": (2, "train", 700_000),
          # both trims estimated (long_est): seed 2 from scratch, and seed 3's long_rel run
          # resumed on long_est from 445k (docs/training.md, "long_est trained")
-         "ddpg_longitudinal_est_s2_670k.pt": (2, "train", 670_000),
-         "ddpg_longitudinal_est_s3_660k.pt": (3, "train", 660_000),
+         "ddpg_longitudinal_est_s2_670k.safetensors": (2, "train", 670_000),
+         "ddpg_longitudinal_est_s3_660k.safetensors": (3, "train", 660_000),
          # long_est as the preset: seed 1 from scratch (its first at the bar), and seed 2's
          # run resumed past 765k (every off-nominal case; misses one demo schedule's pitch SSE)
-         "ddpg_longitudinal_est_s1_375k.pt": (1, "train", 375_000),
-         "ddpg_longitudinal_est_s2_815k.pt": (2, "train", 815_000),
+         "ddpg_longitudinal_est_s1_375k.safetensors": (1, "train", 375_000),
+         "ddpg_longitudinal_est_s2_815k.safetensors": (2, "train", 815_000),
          # seed 0's 945k (shipped until seed 5's 410k), and seeds 4 and 5 at their first
          # checkpoint at the bar (450k, 380k)
-         "ddpg_longitudinal_est_s0_945k.pt": (0, "train", 945_000),
-         "ddpg_longitudinal_est_s4_450k.pt": (4, "train", 450_000),
-         "ddpg_longitudinal_est_s5_380k.pt": (5, "train", 380_000)}
+         "ddpg_longitudinal_est_s0_945k.safetensors": (0, "train", 945_000),
+         "ddpg_longitudinal_est_s4_450k.safetensors": (4, "train", 450_000),
+         "ddpg_longitudinal_est_s5_380k.safetensors": (5, "train", 380_000)}
 
 
 @pytest.mark.parametrize("name", sorted(SEEDS))
@@ -112,13 +112,13 @@ def test_the_kept_seed_checkpoints_meet_the_nominal_bar_too(name):
 
 
 def test_the_estimated_trim_file_meets_the_off_nominal_bar_on_every_case():
-    """docs/seeds/ddpg_longitudinal_est_s2_700k.pt: the long_rel seed-2 network (its weights,
+    """docs/seeds/ddpg_longitudinal_est_s2_700k.safetensors: the long_rel seed-2 network (its weights,
     learned by RL on long_rel) fed long_est (the thrust observer beside the moment one, the
     latter's τ 0.08 s): the nominal bar, and the off-nominal bar on every perturbed and
     gusty case (the airspeed SSE of the one pitch step beyond its plant's holdable pitch
     reported, not barred), where the LQR misses 12 and 5."""
-    rel = load_long_policy(ROOT / "docs" / "seeds" / "ddpg_longitudinal_rel_s2_700k.pt")
-    pol = load_long_policy(ROOT / "docs" / "seeds" / "ddpg_longitudinal_est_s2_700k.pt")
+    rel = load_long_policy(ROOT / "docs" / "seeds" / "ddpg_longitudinal_rel_s2_700k.safetensors")
+    pol = load_long_policy(ROOT / "docs" / "seeds" / "ddpg_longitudinal_est_s2_700k.safetensors")
     assert pol.meta["relayout"] == {"from_sha256": rel.sha256, "from_layout": "long_rel"}
     assert pol.meta["observation"]["layout"] == "long_est" and pol.meta["observation"]["dist_tau_s"] == 0.08
     c = check_long(run_long_scenario(LongPolicyController(pol), "nominal", keep_traces=False))

@@ -9,9 +9,9 @@ from rlpilot.autopilot.policy_file import PolicyController, load_policy, shipped
 from rlpilot.evaluate import quality
 from rlpilot.evaluate.runner import run_scenario, summarise
 
-DDPG = shipped_policy("ddpg.pt")
-SEED = shipped_policy("ddpg_seed.pt")
-#: What the README reports for the shipped ddpg.pt: settling misses of the off-nominal bar
+DDPG = shipped_policy("ddpg.safetensors")
+SEED = shipped_policy("ddpg_seed.safetensors")
+#: What the README reports for the shipped ddpg.safetensors: settling misses of the off-nominal bar
 #: per scenario, and its worst SSE in moderate turbulence (the LQR's is 0.40°).
 OFF_NOMINAL_MISSES = {"perturbed": 0, "gusty": 0}
 TURBULENT_SSE_DEG = 0.101  # measured 0.1000 (the LQR: 0.40)

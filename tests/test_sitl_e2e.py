@@ -249,7 +249,7 @@ def _nan_policy(path: Path) -> Path:
 
 
 def test_nan_policy_engages_the_fallback_and_still_tracks(procs, gs, tmp_path):
-    policy = _nan_policy(tmp_path / "nan.pt")
+    policy = _nan_policy(tmp_path / "nan.safetensors")
     ap, port = start_autopilot(procs, gs, "--policy", str(policy), "--trace", str(tmp_path / "ap.npz"),
                                "--stats", str(tmp_path / "ap.json"))
     assert gs.set_pitch(3.0).status == "ok"
@@ -481,7 +481,7 @@ BUSY_PORT = BUSY.getsockname()[1]
 @pytest.mark.parametrize("argv, rc, expect", [
     (["autopilot", "--controller", "pid", "--sim", "bogus"], 2, "expected a link URL"),
     (["autopilot", "--controller", "pid", "--gcs", "tcp:127.0.0.1:5"], 2, "scheme"),
-    (["autopilot", "--policy", "/nonexistent/policy.pt"], 2, "expected a policy file"),
+    (["autopilot", "--policy", "/nonexistent/policy.safetensors"], 2, "expected a policy file"),
     (["autopilot", "--controller", "pid", "--sim", f"udpin:127.0.0.1:{BUSY_PORT}"], 2, "in use"),
     (["autopilot", "--controller", "pid", "--signing-key", "/nonexistent/key"], 2, "signing key"),
     (["sitl", "--autopilot", "udpout:127.0.0.1:0"], 2, "port number"),
@@ -492,7 +492,7 @@ BUSY_PORT = BUSY.getsockname()[1]
     (["set-pitch", "3", "--gcs", "udpin:127.0.0.1:99999"], 2, "port number"),
     (["set-pitch", "3", "--gcs", f"udpin:127.0.0.1:{BUSY_PORT}"], 2, "MAVProxy or QGroundControl may hold"),
     (["set-pitch", "3", "--gcs", "udpin:127.0.0.1:0", "--timeout-s", "0.3"], 3, "HEARTBEAT"),
-    (["demo", "--policy", "/nonexistent/policy.pt"], 2, "expected a policy file"),
+    (["demo", "--policy", "/nonexistent/policy.safetensors"], 2, "expected a policy file"),
 ])
 def test_bad_cli_input_is_one_line_and_nonzero(argv, rc, expect):
     out = subprocess.run(RL + argv, capture_output=True, text=True, timeout=60, env=ENV)
@@ -507,10 +507,10 @@ def test_autopilot_without_the_shipped_policy_says_so(monkeypatch, tmp_path):
 
     from rlpilot.autopilot.policy_file import PolicyFileError
 
-    def missing(name="ddpg.pt"):
+    def missing(name="ddpg.safetensors"):
         raise PolicyFileError(f"expected a shipped policy in (none), got {name!r}")
 
     monkeypatch.setattr(service, "shipped_policy", missing)
     args = cli.build_parser("autopilot").parse_args(["autopilot"])
-    with pytest.raises(cli.CliError, match="expected the shipped policy ddpg.pt, got none"):
+    with pytest.raises(cli.CliError, match="expected the shipped policy ddpg.safetensors, got none"):
         service.main(args)

@@ -94,10 +94,10 @@ def _ideal_policy(path: Path, servo: str = "ideal") -> Path:
 
 
 def test_an_ideal_servo_policy_records_it_and_flies_without_a_rate_limit(tmp_path):
-    pol = load_policy(_ideal_policy(tmp_path / "ideal.pt"))
+    pol = load_policy(_ideal_policy(tmp_path / "ideal.safetensors"))
     assert pol.servo == "ideal" and pol.meta["task"]["servo"] == "ideal"
     assert pol.limits.rate_limit_rad_s == pytest.approx(IDEAL_RATE_LIMIT_DEG_S * RAD)
-    assert load_policy(_ideal_policy(tmp_path / "real.pt", "real")).limits.rate_limit_rad_s == pytest.approx(60 * RAD)
+    assert load_policy(_ideal_policy(tmp_path / "real.safetensors", "real")).limits.rate_limit_rad_s == pytest.approx(60 * RAD)
     with pytest.raises(MetaError, match=r"meta task.servo: expected one of real, ideal, got str 'perfect'"):
         check_task({"servo": "perfect"})
 
@@ -107,7 +107,7 @@ def test_the_autopilot_refuses_an_ideal_servo_policy_with_one_line(tmp_path):
     from rlpilot.autopilot.service import load_flyable_policy
     from rlpilot.errors import CliError
 
-    path = _ideal_policy(tmp_path / "ideal.pt")
+    path = _ideal_policy(tmp_path / "ideal.safetensors")
     with pytest.raises(CliError) as e:
         load_flyable_policy(path, default_config())
     msg = str(e.value)
@@ -117,7 +117,7 @@ def test_the_autopilot_refuses_an_ideal_servo_policy_with_one_line(tmp_path):
         load_policy(path, expect_limits=ElevatorLimits.from_config(default_config()))
     # on an aircraft whose servo is the ideal one it flies
     assert load_flyable_policy(path, with_servo(default_config(), "ideal")).policy.servo == "ideal"
-    assert load_flyable_policy(_ideal_policy(tmp_path / "real.pt", "real"), default_config())
+    assert load_flyable_policy(_ideal_policy(tmp_path / "real.safetensors", "real"), default_config())
 
 
 def _eval(capsys, *args):
@@ -130,7 +130,7 @@ def _eval(capsys, *args):
 
 
 def test_eval_flies_a_policy_on_its_own_servo_unless_told(tmp_path, capsys):
-    path = str(_ideal_policy(tmp_path / "ideal.pt"))
+    path = str(_ideal_policy(tmp_path / "ideal.safetensors"))
     own = _eval(capsys, "-c", path)
     real = _eval(capsys, "-c", path, "--servo", "real")
     lqr_ideal = _eval(capsys, "-c", "lqr", "--servo", "ideal")
@@ -164,7 +164,7 @@ def test_reproduce_thesis_trains_tabulates_and_tabulates_again_from_the_runs(tmp
     assert [r[:3] for r in rows] == [["ddpg", "ideal", "ideal"], ["ddpg", "ideal", "real"], ["a2c", "ideal", "ideal"],
                                      ["a2c", "ideal", "real"], ["thesis: DDPG (§5.4, §6.1)", "ideal", "ideal"]]
     assert all(r[3] == "1" and r[-1] in ("0 of 1", "1 of 1") for r in rows[:4])
-    pol = load_policy(runs / "ideal" / "ddpg_s0" / "policy.pt")
+    pol = load_policy(runs / "ideal" / "ddpg_s0" / "policy.safetensors")
     assert pol.servo == "ideal" and pol.meta["preset"] == "seed" and pol.meta["timesteps"] == 600
     # the file names the limits it trained behind, and training ranked it on the ideal servo
     assert pol.meta["action"]["rate_limit_deg_s"] == IDEAL_RATE_LIMIT_DEG_S

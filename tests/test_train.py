@@ -23,7 +23,7 @@ def tiny(algo, preset="default", **kw):
 @pytest.mark.parametrize("algo", ALGOS)
 def test_tiny_training_exports_a_policy_that_acts_like_sb3(algo, tmp_path):
     cfg = tiny(algo)
-    out = tmp_path / f"{algo}.pt"
+    out = tmp_path / f"{algo}.safetensors"
     rep = train(cfg, out, tmp_path / "run", progress_bar=False)
     assert out.is_file() and rep["timesteps"] >= 320
     pol = load_policy(out)
@@ -42,7 +42,7 @@ def test_tiny_training_exports_a_policy_that_acts_like_sb3(algo, tmp_path):
 
 def test_policy_flies_with_the_same_observation_and_action_code_as_training(tmp_path):
     cfg = tiny("td3")
-    out = tmp_path / "p.pt"
+    out = tmp_path / "p.safetensors"
     train(cfg, out, tmp_path / "run", progress_bar=False)
     pol = load_policy(out)
     assert pol.obs_spec.layout == "default_rel"  # the estimator's memory must match too
@@ -61,9 +61,9 @@ def test_policy_flies_with_the_same_observation_and_action_code_as_training(tmp_
 
 def test_resume_continues_from_the_checkpoint(tmp_path):
     cfg = tiny("ddpg")
-    train(cfg, tmp_path / "a.pt", tmp_path / "run", progress_bar=False)
+    train(cfg, tmp_path / "a.safetensors", tmp_path / "run", progress_bar=False)
     more = dataclasses.replace(cfg, timesteps=480)
-    rep = train(more, tmp_path / "a.pt", tmp_path / "run", resume=True, progress_bar=False)
+    rep = train(more, tmp_path / "a.safetensors", tmp_path / "run", resume=True, progress_bar=False)
     assert rep["timesteps"] >= 480
     state = json.loads((tmp_path / "run" / "state.json").read_text())
     assert state["best_step"] is not None
@@ -78,12 +78,12 @@ def test_resume_without_a_replay_buffer_refills_it_before_learning_again(tmp_pat
     import torch
 
     cfg = tiny("ddpg")
-    train(cfg, tmp_path / "a.pt", tmp_path / "run", progress_bar=False)
+    train(cfg, tmp_path / "a.safetensors", tmp_path / "run", progress_bar=False)
     (tmp_path / "run" / "replay_buffer.pkl").unlink()
     before = load_model(cfg, tmp_path / "run" / "checkpoint.zip", env=None)
     w0 = [p.detach().clone() for p in before.actor.parameters()]
     refill = dataclasses.replace(cfg, timesteps=480, learning_starts=400)  # 320 -> 480: all refill
-    train(refill, tmp_path / "a.pt", tmp_path / "run", resume=True, progress_bar=False)
+    train(refill, tmp_path / "a.safetensors", tmp_path / "run", resume=True, progress_bar=False)
     after = load_model(refill, tmp_path / "run" / "checkpoint.zip", env=None)
     assert after.num_timesteps >= 480
     assert all(torch.equal(a, b) for a, b in zip(w0, after.actor.parameters()))
@@ -94,7 +94,7 @@ def test_resume_without_a_replay_buffer_refills_it_before_learning_again(tmp_pat
     assert model.replay_buffer.size() >= 160 // 2  # the refill's transitions, per env
     (tmp_path / "run" / "replay_buffer.pkl").unlink()
     longer = dataclasses.replace(cfg, timesteps=800, learning_starts=160)  # 160 refill, then updates
-    train(longer, tmp_path / "a.pt", tmp_path / "run", resume=True, progress_bar=False)
+    train(longer, tmp_path / "a.safetensors", tmp_path / "run", resume=True, progress_bar=False)
     moved = load_model(longer, tmp_path / "run" / "checkpoint.zip", env=None)
     assert not all(torch.equal(a, b) for a, b in zip(w0, moved.actor.parameters()))
 
@@ -104,7 +104,7 @@ def test_resume_takes_the_configs_learning_rate_and_noise_over_the_checkpoints(t
     from rlpilot.rl.vec_env import PitchVecEnv
 
     cfg = tiny("ddpg")
-    train(cfg, tmp_path / "a.pt", tmp_path / "run", progress_bar=False)
+    train(cfg, tmp_path / "a.safetensors", tmp_path / "run", progress_bar=False)
     env = PitchVecEnv(cfg.n_envs, cfg.task)
     same = load_model(cfg, tmp_path / "run" / "checkpoint.zip", env)
     assert same.lr_schedule(1.0) == pytest.approx(cfg.learning_rate)
@@ -113,7 +113,7 @@ def test_resume_takes_the_configs_learning_rate_and_noise_over_the_checkpoints(t
     model = load_model(fine, tmp_path / "run" / "checkpoint.zip", env)
     assert model.lr_schedule(1.0) == pytest.approx(1e-4) and model.lr_schedule(0.0) == pytest.approx(1e-4)
     np.testing.assert_allclose(model.action_noise._sigma, 0.05)
-    rep = train(fine, tmp_path / "a.pt", tmp_path / "run", resume=True, progress_bar=False)
+    rep = train(fine, tmp_path / "a.safetensors", tmp_path / "run", resume=True, progress_bar=False)
     assert rep["timesteps"] >= 480
     after = load_model(fine, tmp_path / "run" / "checkpoint.zip", env)
     for opt in (after.actor.optimizer, after.critic.optimizer):
@@ -145,7 +145,7 @@ def test_ema_actor_is_a_moving_average_flown_as_a_candidate_and_not_saved(tmp_pa
     cfg = tiny("ddpg", ema_steps=8)  # 2 envs: rate 2/8 per vector step
     env = PitchVecEnv(cfg.n_envs, cfg.task, seed=0)
     model = make_model(cfg, env)
-    cb = _make_callback(cfg, {}, tmp_path, tmp_path / "x.pt", {})
+    cb = _make_callback(cfg, {}, tmp_path, tmp_path / "x.safetensors", {})
     cb.init_callback(model)
     cb._update_ema()  # the first call copies the actor
     before = [p.detach().clone() for p in model.actor_ema.parameters()]
@@ -180,18 +180,18 @@ def test_stop_at_bar_ends_the_run_at_the_first_evaluation_that_meets_it(tmp_path
 
     cfg = tiny("ddpg", timesteps=480, eval_every=160, ema_steps=0)  # two candidates per evaluation
     monkeypatch.setattr(quality, "check", lambda summary, bar=None, scenario="nominal": {"ok": True})
-    rep = train(cfg, tmp_path / "a.pt", tmp_path / "run", progress_bar=False, stop_at_bar=True)
+    rep = train(cfg, tmp_path / "a.safetensors", tmp_path / "run", progress_bar=False, stop_at_bar=True)
     assert rep["bar_met_at"]["timesteps"] < 320 and rep["timesteps"] < 320 and rep["bar_ok"]
     # without it, the same run goes the whole budget
-    rep = train(cfg, tmp_path / "b.pt", tmp_path / "run2", progress_bar=False)
+    rep = train(cfg, tmp_path / "b.safetensors", tmp_path / "run2", progress_bar=False)
     assert rep["timesteps"] >= 480
-    # every evaluation that met the bar kept its candidates, named by its step: STEP.pt the
-    # best of the weights flown, STEP-WHICH.pt each other one that met it (here: all of them)
-    kept = sorted((tmp_path / "run2" / "met").glob("*.pt"))
+    # every evaluation that met the bar kept its candidates, named by its step: STEP.safetensors the
+    # best of the weights flown, STEP-WHICH.safetensors each other one that met it (here: all of them)
+    kept = sorted((tmp_path / "run2" / "met").glob("*.safetensors"))
     best = [f for f in kept if "-" not in f.stem]
     assert len(best) == 3 and len(kept) == 6, kept
     for f in best:
-        pol, other = load_policy(f), load_policy(f.with_name(f"{f.stem}-{OTHER[load_policy(f).meta['weights']]}.pt"))
+        pol, other = load_policy(f), load_policy(f.with_name(f"{f.stem}-{OTHER[load_policy(f).meta['weights']]}.safetensors"))
         for p in (pol, other):
             assert p.meta["timesteps"] == int(f.stem) and p.meta["bar"]["ok"] and p.meta["wall_s"] > 0
         assert {pol.meta["weights"], other.meta["weights"]} == {"actor", "actor_target"}
@@ -200,8 +200,8 @@ def test_stop_at_bar_ends_the_run_at_the_first_evaluation_that_meets_it(tmp_path
 
 
 def test_a_run_that_misses_the_bar_keeps_no_met_candidates(tmp_path):
-    train(tiny("ddpg"), tmp_path / "a.pt", tmp_path / "run", progress_bar=False)
-    assert (tmp_path / "a.pt").is_file() and not (tmp_path / "run" / "met").exists()
+    train(tiny("ddpg"), tmp_path / "a.safetensors", tmp_path / "run", progress_bar=False)
+    assert (tmp_path / "a.safetensors").is_file() and not (tmp_path / "run" / "met").exists()
 
 
 def test_a_ddpg_policy_delay_from_a_hyperparameter_file_updates_the_actor_every_other_step(tmp_path):
@@ -226,12 +226,12 @@ def test_a_ddpg_policy_delay_from_a_hyperparameter_file_updates_the_actor_every_
     steps = {n: [float(s["step"]) for s in getattr(m, n).optimizer.state.values()] for n in ("actor", "critic")}
     assert steps["critic"] and steps["actor"]
     assert max(steps["critic"]) == m._n_updates and max(steps["actor"]) == m._n_updates // 2
-    rep = train(cfg, tmp_path / "a.pt", tmp_path / "run", progress_bar=False)
+    rep = train(cfg, tmp_path / "a.safetensors", tmp_path / "run", progress_bar=False)
     assert rep["timesteps"] >= 320
     data = checkpoint_data(tmp_path / "run" / "checkpoint.zip")
     assert data["policy_delay"] == 2 and checkpoint_algo(data) == "ddpg"
     assert load_model(cfg, tmp_path / "run" / "checkpoint.zip", env).policy_delay == 2
-    assert load_policy(tmp_path / "a.pt").meta["train"]["policy_delay"] == 2
+    assert load_policy(tmp_path / "a.safetensors").meta["train"]["policy_delay"] == 2
     f.write_text("rlpilot/Pitch-v0:\n  algo: ddpg\n  policy_delay: -1\n")
     with pytest.raises(ValueError, match="policy_delay: expected an integer >= 0, got int -1"):
         resolve_train_config("pitch", None, "ddpg", str(f))
@@ -252,10 +252,10 @@ def test_evaluations_in_a_second_process_give_the_runs_own_results(tmp_path):
     runs = {}
     for workers in (0, 1):
         cfg = tiny("ddpg", timesteps=960, eval_every=240, eval_workers=workers)
-        rep = train(cfg, tmp_path / f"p{workers}.pt", tmp_path / f"run{workers}", progress_bar=False)
+        rep = train(cfg, tmp_path / f"p{workers}.safetensors", tmp_path / f"run{workers}", progress_bar=False)
         rows = list(csv.DictReader(open(tmp_path / f"run{workers}" / "progress.csv")))
         evals = [r["eval/score"] for r in rows if r.get("eval/score")]
-        runs[workers] = (rep, evals, load_policy(tmp_path / f"p{workers}.pt"))
+        runs[workers] = (rep, evals, load_policy(tmp_path / f"p{workers}.safetensors"))
     (rep0, ev0, pol0), (rep1, ev1, pol1) = runs[0], runs[1]
     assert len(ev0) == 4 and ev1 == ev0
     assert (rep1["best_step"], rep1["best_score"]) == (rep0["best_step"], rep0["best_score"])
@@ -265,7 +265,7 @@ def test_evaluations_in_a_second_process_give_the_runs_own_results(tmp_path):
     with pytest.raises(ValueError, match="expected eval_workers 0 for the longitudinal model"):
         from rlpilot.rl.train_long import get_long_train_config
         train(dataclasses.replace(get_long_train_config("default", "ddpg"), eval_workers=1),
-              tmp_path / "l.pt", tmp_path / "l", progress_bar=False, model_kind="longitudinal")
+              tmp_path / "l.safetensors", tmp_path / "l", progress_bar=False, model_kind="longitudinal")
     f = tmp_path / "w.yml"
     f.write_text("rlpilot/Pitch-v0:\n  algo: ddpg\n  eval_workers: 2\n")
     with pytest.raises(ValueError, match="eval_workers: expected an integer <= 1, got int 2"):

@@ -109,7 +109,7 @@ def test_a_sqlite_study_records_its_trials_and_writes_the_best_as_a_hyperparamet
     assert sorted(t.number for t in trials) == [0, 1, 2] and all(t.state in FINISHED for t in trials)
     for t in trials:
         assert FIGURES | {"worker", "reward"} <= set(t.user_attrs), t.user_attrs
-        assert (tmp_path / "runs" / "tune" / "s" / f"trial_{t.number}" / "policy.pt").is_file()
+        assert (tmp_path / "runs" / "tune" / "s" / f"trial_{t.number}" / "policy.safetensors").is_file()
     # trial 0 is the preset itself (the baseline); the others are drawn
     base = trials[0]
     assert base.user_attrs["baseline"] is True
@@ -129,13 +129,13 @@ def test_a_sqlite_study_records_its_trials_and_writes_the_best_as_a_hyperparamet
     # the trial trained on its reward (the task in its policy file), and `rlpilot train` takes the file
     from rlpilot.autopilot.policy_file import load_policy
 
-    pol = load_policy(tmp_path / "runs" / "tune" / "s" / f"trial_{best.number}" / "policy.pt")
+    pol = load_policy(tmp_path / "runs" / "tune" / "s" / f"trial_{best.number}" / "policy.safetensors")
     assert get_reward(pol.meta["task"]["reward"]).terms == get_reward(best.user_attrs["reward"]).terms
-    t = subprocess.run(RL + ["train", "--hyperparams", str(path), "--timesteps", "500", "--out", "again.pt",
+    t = subprocess.run(RL + ["train", "--hyperparams", str(path), "--timesteps", "500", "--out", "again.safetensors",
                              "--run-dir", "again", "--no-progress"],
                        capture_output=True, text=True, cwd=tmp_path, env=ENV, timeout=300)
     assert t.returncode == 0, t.stderr[-3000:]
-    again = load_policy(tmp_path / "again.pt").meta
+    again = load_policy(tmp_path / "again.safetensors").meta
     assert get_reward(again["task"]["reward"]).terms == get_reward(ov["env_kwargs"]["reward"]).terms
     assert again["train"]["learning_rate"] == pytest.approx(best.params["learning_rate"], rel=1e-12)
     # the summary: every trial, and the best beside the preset

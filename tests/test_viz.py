@@ -209,7 +209,7 @@ def test_autopilot_sink_logs_policy_raw_only_while_a_policy_flies(tmp_path):
     path = tmp_path / "ap.rrd"
     rec = viz.open_recording(_args("--rerun-save", str(path)), "autopilot")
     ap = rec.autopilot_frame_sink(policy_modes=("primary",),
-                                  mode_labels={"primary": "primary: policy p.pt",
+                                  mode_labels={"primary": "primary: policy p.safetensors",
                                                "fallback": "fallback: lqr"})
     for k in range(10):
         ap(NS(t_s=k * DT, theta_goal_rad=0.05, elevator_cmd_rad=0.03, policy_raw=0.1 * k,
@@ -218,7 +218,7 @@ def test_autopilot_sink_logs_policy_raw_only_while_a_policy_flies(tmp_path):
     d = viz.read_recording(path)
     np.testing.assert_allclose(d[viz.AP_POLICY_RAW][1], 0.1 * np.arange(6))
     assert len(d[viz.AP_THETA_GOAL][0]) == 10
-    assert d[viz.AP_MODE][1] == ["primary: policy p.pt", "fallback: lqr"]
+    assert d[viz.AP_MODE][1] == ["primary: policy p.safetensors", "fallback: lqr"]
 
 
 def test_whole_traces_at_once(tmp_path):
@@ -455,7 +455,7 @@ def test_autopilot_sink_logs_what_the_pilot_sees(tmp_path):
     path = tmp_path / "ap.rrd"
     rec = viz.open_recording(_args("--rerun-save", str(path)), "autopilot")
     sink = rec.autopilot_frame_sink(policy_modes=("GUIDED",),
-                                    mode_labels={"GUIDED": "GUIDED: policy p.pt", "FBWA": "FBWA: lqr"},
+                                    mode_labels={"GUIDED": "GUIDED: policy p.safetensors", "FBWA": "FBWA: lqr"},
                                     obs_names=OBS_NAMES)
     # GUIDED 0-9, FBWA 10-19, MANUAL 20-24, GUIDED disarmed 25-29, GUIDED armed 30-39
     plan = [("GUIDED", True)] * 10 + [("FBWA", True)] * 10 + [("MANUAL", True)] * 5 + \
@@ -480,8 +480,8 @@ def test_autopilot_sink_logs_what_the_pilot_sees(tmp_path):
         np.testing.assert_allclose(tt, t[flying], atol=1e-9, err_msg=name)
         np.testing.assert_allclose(v, i + k[flying], err_msg=name)
     np.testing.assert_allclose(d[viz.AP_POLICY_RAW][0], t[flying], atol=1e-9)
-    assert d[viz.AP_MODE][1] == ["GUIDED: policy p.pt", "FBWA: lqr", "MANUAL",
-                                 "GUIDED: policy p.pt, disarmed", "GUIDED: policy p.pt"]
+    assert d[viz.AP_MODE][1] == ["GUIDED: policy p.safetensors", "FBWA: lqr", "MANUAL",
+                                 "GUIDED: policy p.safetensors, disarmed", "GUIDED: policy p.safetensors"]
     np.testing.assert_allclose(d[viz.AP_MODE][0], [0.0, 0.2, 0.4, 0.5, 0.6], atol=1e-9)
     assert timelines_in(path) == {"sim_time", "wall_time"}
     wt, _ = viz.read_recording(path, timeline=viz.WALL_TIMELINE)[viz.AP_THETA_MEAS]

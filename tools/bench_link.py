@@ -22,7 +22,7 @@ Measures, side by side in one run:
   medians is reported too). The saved recordings are read back to check every frame was
   logged.
 
-The policy is ``policies/ddpg.pt`` if present, else a randomly initialised policy of the
+The policy is ``policies/ddpg.safetensors`` if present, else a randomly initialised policy of the
 default shape (5 → 256 → 256 → 1, made with ``save_policy``; same forward-pass cost).
 
     python tools/bench_link.py [--json] [--sim-s 120] [--realtime-s 5] [--repeats 3]
@@ -197,8 +197,8 @@ def main(argv: list[str] | None = None) -> int:
         if shipped.is_file():
             policy, policy_note = shipped, f"shipped policy {shipped.name}"
         else:
-            policy = random_policy(tmp / "random.pt")
-            policy_note = "randomly initialised 5-256-256-1 policy (policies/ddpg.pt not found)"
+            policy = random_policy(tmp / "random.safetensors")
+            policy_note = "randomly initialised 5-256-256-1 policy (policies/ddpg.safetensors not found)"
         lock = ["--speedup", "0", "--duration", f"{args.sim_s:g}"]
         plain: list[tuple[dict, dict]] = []
         logged: list[tuple[dict, dict]] = []

@@ -7,7 +7,7 @@ For each algorithm it runs the ``default`` preset for ``--steps`` environment st
 learning has started and reports env-steps/s (the learner, not the environment, is the
 cost). With ``--to-bar`` it also trains the default DDPG until the nominal quality bar
 is met (or its preset budget ends) and reports the wall time; without it, the figure
-comes from the shipped policy's metadata (``policies/ddpg.pt``: the training wall time
+comes from the shipped policy's metadata (``policies/ddpg.safetensors``: the training wall time
 at the checkpoint that met the bar). ``--hyperparams FILE ...`` (with ``--to-bar``) trains
 each file's DDPG preset (an rl-zoo3 file, e.g. ``rlpilot tune``'s ``best.yml``) to the bar
 too, one after the other in the same run, beside the default preset; ``--seeds S ...`` trains
@@ -19,7 +19,7 @@ steps/s, so the table shows how much of the budget is learning; the default DDPG
 SB3's own ``TD3.train`` beside rl/fused_update.py's (what ``rlpilot train`` runs); and one
 training evaluation flown by the runner beside the batch (evaluate/batch.py). ``--model longitudinal``
 does the same on ``rlpilot/Longitudinal-v0`` (its presets, rl/train_long.py; the bar of
-issue 12; ``policies/ddpg_longitudinal.pt``).
+issue 12; ``policies/ddpg_longitudinal.safetensors``).
 """
 
 from __future__ import annotations
@@ -91,14 +91,14 @@ def steps_per_s(algo: str, steps: int, model: str = "pitch", hyperparams: str | 
 
 
 def evaluation_s(repeat: int = 3) -> tuple[float, float]:
-    """Seconds per flight of policies/ddpg.pt through the nominal scenario, as training's
+    """Seconds per flight of policies/ddpg.safetensors through the nominal scenario, as training's
     evaluation flies one candidate: the runner (one case at a time, the peer) and the batch
     (evaluate/batch.py, every case at once); the best of ``repeat``."""
     from rlpilot.autopilot.policy_file import PolicyController, load_policy
     from rlpilot.evaluate.batch import run_scenario_batch
     from rlpilot.evaluate.runner import run_scenario, summarise
 
-    pol = load_policy(ROOT / "policies" / "ddpg.pt")
+    pol = load_policy(ROOT / "policies" / "ddpg.safetensors")
     out = []
     for fly in (lambda: run_scenario(PolicyController(pol), "nominal", keep_traces=False),
                 lambda: run_scenario_batch(pol, "nominal")):
@@ -131,7 +131,7 @@ def train_to_bar(model: str = "pitch", seed: int = 0, hyperparams: str | None = 
 
     cfg = resolve_train_config(model, None, "ddpg", hyperparams, seed=seed, timesteps=max_steps)
     with tempfile.TemporaryDirectory() as d:
-        rep = train(cfg, Path(d) / "p.pt", Path(d) / "run",
+        rep = train(cfg, Path(d) / "p.safetensors", Path(d) / "run",
                     progress_bar=False, stop_at_bar=True, model_kind=model)
     hit = rep.get("bar_met_at")
     return {"minutes": hit["wall_s"] / 60.0 if hit else None, "steps": hit["timesteps"] if hit else None,
@@ -143,7 +143,7 @@ def minutes_to_bar(train_now: bool, model: str = "pitch", seed: int = 0,
     if train_now:
         r = train_to_bar(model, seed, None, max_steps)
         return r["minutes"], "trained now" + (f", at {r['steps']} steps" if r["steps"] else f", {r['budget']} steps")
-    name = "ddpg_longitudinal.pt" if model == "longitudinal" else "ddpg.pt"
+    name = "ddpg_longitudinal.safetensors" if model == "longitudinal" else "ddpg.safetensors"
     p = ROOT / "policies" / name
     if not p.is_file():
         return None, f"no policies/{name}"
@@ -194,7 +194,7 @@ def main(argv: list[str] | None = None) -> int:
     rows += [(f"{what}train ddpg ({f})", f"{r:.0f}") for f, r in thr.items()]
     print(render(["what", "env-steps/s"], rows, align=["left", "right"]))
     if ev is not None:
-        print(render(["one evaluation (policies/ddpg.pt, nominal scenario)", "s"],
+        print(render(["one evaluation (policies/ddpg.safetensors, nominal scenario)", "s"],
                      [("runner, one case at a time (peer)", f"{ev[0]:.3f}"),
                       ("batch, every case at once (training's)", f"{ev[1]:.3f}")], align=["left", "right"]))
     print(f"minutes to the {'policy bar of issue 12' if what else 'quality bar'} ({what}default DDPG): "

@@ -4,8 +4,8 @@
 
 Training keeps the candidate with the best score on the nominal scenario (plus a share of
 its off-nominal penalty) and, beside it, every candidate that met the nominal bar as
-``RUN/met/STEP.pt`` (and ``STEP-WHICH.pt``: the other weights flown at that step that met
-it). This flies each file given (a directory: its ``*.pt``) on
+``RUN/met/STEP.safetensors`` (and ``STEP-WHICH.safetensors``: the other weights flown at that step that met
+it). This flies each file given (a directory: its ``*.safetensors``) on
 
 - ``nominal``: the longitudinal policy bar (``check_long``);
 - ``perturbed`` and ``gusty``: the off-nominal bar, case by case;
@@ -113,13 +113,13 @@ def files_of(args: list[str]) -> list[Path]:
     for a in args:
         p = Path(a)
         if p.is_dir():
-            out += sorted(p.glob("*.pt"))
+            out += sorted(p.glob("*.safetensors"))
         elif p.is_file():
             out.append(p)
         else:
             raise SystemExit(f"pick_long: expected a policy file or a directory of them, got {a!r} (no such path)")
     if not out:
-        raise SystemExit(f"pick_long: expected at least one .pt file, got none in {' '.join(args)}")
+        raise SystemExit(f"pick_long: expected at least one .safetensors file, got none in {' '.join(args)}")
     return out
 
 

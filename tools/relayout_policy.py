@@ -1,14 +1,14 @@
 """The same longitudinal actor fed another observation layout: an ablation, not a policy.
 
-    python tools/relayout_policy.py IN.pt --layout long_rel|long_est|long_default --out OUT.pt
+    python tools/relayout_policy.py IN.safetensors --layout long_rel|long_est|long_default --out OUT.safetensors
         [--dist-tau-s S] [--thrust-tau-s S]
 
-Writes a copy of the longitudinal policy file ``IN.pt`` whose meta names another layout of
+Writes a copy of the longitudinal policy file ``IN.safetensors`` whose meta names another layout of
 the same width (``long_default``, ``long_rel``, ``long_est``: the same nine values but the
 elevator and throttle terms, measured from the nominal trim at the goals or from the
 estimated trim of the aircraft being flown), with the estimators' time constants (default:
 the source's, else the layout's); the weights are unchanged. ``rlpilot eval --model longitudinal -c
-OUT.pt`` then shows what the new observation alone does for a network trained on the old
+OUT.safetensors`` then shows what the new observation alone does for a network trained on the old
 one (docs/training.md, "The estimated-trim observation"). The meta says so: its
 ``relayout`` block names the source file's hash and layout, and ``bar`` is dropped (the
 figures recorded at training were the old layout's).

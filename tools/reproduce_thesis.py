@@ -9,7 +9,7 @@ for the thesis' A3C) on the servo named: ``ideal`` = ``--env-kwargs servo=ideal`
 elevator with no rate limit and no lag the thesis trained with, its §6.2.3; where this
 checkout's ``rlpilot train`` has no ``--env-kwargs`` yet, the task preset ``seed_ideal``
 through ``train()``), ``real`` = the aircraft's servo (60°/s, the preset as it is). Runs go
-to ``RUNS/SERVO/ALGO_sSEED/`` (``policy.pt`` = the best checkpoint; a run whose report.json
+to ``RUNS/SERVO/ALGO_sSEED/`` (``policy.safetensors`` = the best checkpoint; a run whose report.json
 shows the budget done is not trained again); ``--from-runs`` only reads them.
 
 Every policy flies the thesis' goals (−8…4°, from trimmed level flight, 6 s, Figs.

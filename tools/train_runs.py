@@ -2,7 +2,7 @@
 ``rlpilot train`` processes (K at once), reading a run back (its periodic evaluations in
 progress.csv, its report.json, its policy file) and the median / range cells of the tables.
 
-A run is a directory holding ``policy.pt`` (the best checkpoint, as exported), ``train.log``
+A run is a directory holding ``policy.safetensors`` (the best checkpoint, as exported), ``train.log``
 (the training's stdout and stderr), SB3's ``progress.csv`` and train.py's ``report.json``.
 """
 
@@ -42,7 +42,7 @@ class Run:
 
     @property
     def policy(self) -> Path:
-        return self.run_dir / "policy.pt"
+        return self.run_dir / "policy.safetensors"
 
     def done(self) -> bool:
         """Whether the run already finished with this budget (its report says so)."""

@@ -1,7 +1,7 @@
 # ddpg_fast_gs2.yml with the learning rate decayed linearly to 0.2 of its start over the 150 000-step
 # budget (docs/training.md, "The fused update and the batched evaluation": seeds 1 and 2 meet the bar with it,
 # where without the decay they had not by 102 504 steps); measure with
-#   rlpilot train --hyperparams docs/hyperparams/ddpg_fast_gs2_lr.yml --stop-at-bar --seed S --out runs/x.pt
+#   rlpilot train --hyperparams docs/hyperparams/ddpg_fast_gs2_lr.yml --stop-at-bar --seed S --out runs/x.safetensors
 rlpilot/Pitch-v0:
   algo: ddpg
   policy: MlpPolicy

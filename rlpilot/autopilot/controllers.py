@@ -82,7 +82,7 @@ def make_controller(spec: str | Path, limits: ElevatorLimits | None = None, **kw
     if name == "lqr":
         return classical.LQR.design(**kwargs)
     p = Path(name)
-    if p.suffix == ".pt" or p.exists():
+    if p.suffix in (".safetensors", ".pt") or p.exists():  # a .pt: load_policy names its conversion
         from rlpilot.autopilot.policy_file import PolicyController, load_policy
 
         return PolicyController(load_policy(p))

@@ -8,9 +8,18 @@ what they must see: HEARTBEAT (1 Hz), the streams (ATTITUDE, SERVO_OUTPUT_RAW,
 ATTITUDE_TARGET and VFR_HUD at 10 Hz, SYS_STATUS at 1 Hz; rates from the ``SR_*``
 parameters, changed per message by SET_MESSAGE_INTERVAL), STATUSTEXT for events.
 
-Announcements are rate limited per kind (:class:`~rlpilot.autopilot.failsafe.EventLimiter`):
-a flapping failsafe or a datagram packed with clamped targets costs the ground station
-a few lines, not a flood; what was held back is counted in the next line of its kind.
+Announcements, log lines and event-sink entries caused by what arrives are rate limited
+per kind (:class:`~rlpilot.autopilot.failsafe.EventLimiter`): a flapping failsafe or a
+datagram packed with targets costs a few lines, not a flood; what was held back is
+counted in the next line of its kind.
+
+Who is answered how much (:mod:`rlpilot.link.peers`): the ports are guarded. A
+ground station is a stream peer once proven (the ``udpout`` target; a signed frame; a
+HEARTBEAT stream of about a second); an address that has not proven itself gets replies
+paced by its credit (a few times the bytes it sent) and HEARTBEAT (so a ground station
+finds us at once) only from that credit, no stream. PARAM_REQUEST_LIST is paced per
+asker: ``PARAMS_PER_TICK`` PARAM_VALUE per housekeeping tick; a new request from the same
+address restarts its list.
 """
 
 from __future__ import annotations
@@ -26,7 +35,7 @@ from rlpilot.autopilot.failsafe import Event, EventLimiter, check_target
 from rlpilot.autopilot.modes import GUIDED, MANUAL
 from rlpilot.link import messages as M
 from rlpilot.link.codec import Decoder, Encoder
-from rlpilot.link.endpoint import UdpEndpoint
+from rlpilot.link.endpoint import Address, UdpEndpoint
 from rlpilot.link.messages import Heartbeat, SetAttitudeTarget
 from rlpilot.link.signing import Signing
 
@@ -45,6 +54,10 @@ MIN_INTERVAL_S = 0.02
 CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
                 | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT)
 SENSORS = 1 | 1 << 10 | 1 << 15  # 3D gyro, attitude stabilisation, pitch (angular rate) control
+PARAMS_PER_TICK = 4        # PARAM_VALUE per asker and housekeeping tick (20 ms): a list of 16 in 80 ms
+PARAM_VALUE_BYTES = 50     # a PARAM_VALUE frame at most (signed)
+MAX_PARAM_LISTS = 16       # askers served at once (a new one replaces the oldest)
+PARAM_LIST_STALL_S = 10.0  # a list its (unproven) asker has no credit for is dropped after this
 
 
 def sw_version() -> int:
@@ -59,6 +72,7 @@ class GcsPort:
     __slots__ = ("endpoint", "encoder", "decoder")
 
     def __init__(self, endpoint: UdpEndpoint, signing: Signing | None, link_id: int):
+        endpoint.guarded = True  # peers prove themselves; replies to the others are paced
         self.endpoint = endpoint
         self.encoder = Encoder(M.AUTOPILOT_SYSTEM, M.AUTOPILOT_COMPONENT, signing, link_id)
         self.decoder = Decoder(signing, own=(M.AUTOPILOT_SYSTEM, M.AUTOPILOT_COMPONENT),
@@ -90,6 +104,8 @@ class GroundSide:
         self.targets_refused = 0
         self.ignored = 0
         self.events_held = 0
+        #: PARAM_REQUEST_LIST in progress: (port index, asker) -> [next index, last progress]
+        self.param_lists: dict[tuple[int, Address], list] = {}
 
     # ------------------------------------------------------------------ receive
     def on_datagram(self, port: GcsPort, data: bytes, addr) -> int:
@@ -98,7 +114,8 @@ class GroundSide:
         if not msgs:
             return 0
         now = time.monotonic()
-        port.endpoint.note_peer(addr, now)
+        port.endpoint.note_peer(addr, now, len(data), any(type(m) is Heartbeat for m in msgs),
+                                port.decoder.signing is not None)
         svc = self.svc
         for m in msgs:
             tm = type(m)
@@ -123,7 +140,7 @@ class GroundSide:
         d = check_target(m.q, m.type_mask, svc.pitch_range())
         if not d.accepted:
             self.targets_refused += 1
-            self.event(Event("target_refused", f"target refused: {d.reason}", "warning"))
+            self.event(Event("target_refused", f"target refused: {d.reason}", "warning"), reply=(port, addr))
             return
         self.targets_accepted += 1
         svc.set_goal(d.pitch_rad)
@@ -131,11 +148,10 @@ class GroundSide:
         if d.clamped:
             self.targets_clamped += 1
             self.event(Event("target_clamped", f"target {math.degrees(d.requested_rad):.2f} clamped to "
-                                               f"{math.degrees(d.pitch_rad):.2f} deg", "warning"))
+                                               f"{math.degrees(d.pitch_rad):.2f} deg", "warning"), reply=(port, addr))
         else:
-            log.info("pitch target %.2f deg from %s:%d (sys %d)", math.degrees(d.pitch_rad), addr[0],
-                     addr[1], m.src_system)
-            self.note(f"pitch target {math.degrees(d.pitch_rad):.2f} deg", "info")
+            self.event(Event("target", f"pitch target {math.degrees(d.pitch_rad):.2f} deg", "info"),
+                       statustext=False, detail=f" from {addr[0]}:{addr[1]} (sys {m.src_system})")
 
     def announce_target(self, why: str) -> None:
         """Say which target is active: after a start (it is 0°, whatever a GCS set before
@@ -144,24 +160,36 @@ class GroundSide:
         self.event(Event("target_active", f"{why}: pitch target {deg:.2f} deg", "notice"))
 
     # ------------------------------------------------------------------ send
-    def event(self, ev: Event) -> None:
-        """Log, STATUSTEXT to every GCS peer and the event sinks: rate limited per kind."""
+    def event(self, ev: Event, reply: "tuple[GcsPort, Address] | None" = None, statustext: bool = True,
+              detail: str = "") -> None:
+        """Log (the text and ``detail``), STATUSTEXT to every GCS peer (and to ``reply``, the
+        port and address whose message caused it, if that is no stream peer) and the event
+        sinks: rate limited per kind; the next one let through says how many were held."""
         now = time.monotonic()
         ok, held = self.limiter.allow(ev.kind, now)
         if not ok:
             self.events_held += 1
-            log.debug("held back: %s", ev.text)
             return
         text = ev.text if not held else f"{ev.text} (+{held} held)"
-        if len(text.encode("utf-8")) > M.STATUSTEXT_LEN:
-            text = ev.text
-        log.log(LEVELS.get(ev.severity, logging.INFO), "%s", text)
-        for p in self.ports:
-            p.send_all(p.encoder.statustext(text, ev.severity), now)
-        self.note(text, ev.severity)
+        log.log(LEVELS.get(ev.severity, logging.INFO), "%s%s", text, detail)
+        if statustext:
+            said = text if len(text.encode("utf-8")) <= M.STATUSTEXT_LEN else ev.text
+            for p in self.ports:
+                p.send_all(p.encoder.statustext(said, ev.severity), now)
+            if reply is not None and reply[1] not in reply[0].endpoint.peers(now):
+                reply[0].endpoint.sendto(reply[0].encoder.statustext(said, ev.severity), reply[1])
+        self._sink(text, ev.severity)
 
-    def note(self, text: str, severity: str) -> None:
-        """To the event sinks only (the Rerun recorder), at the last frame's time."""
+    def note(self, text: str, severity: str, kind: str = "note") -> None:
+        """To the event sinks only (the Rerun recorder), at the last frame's time; rate
+        limited per ``kind`` like :meth:`event`."""
+        ok, held = self.limiter.allow(kind, time.monotonic())
+        if not ok:
+            self.events_held += 1
+            return
+        self._sink(text if not held else f"{text} (+{held} held)", severity)
+
+    def _sink(self, text: str, severity: str) -> None:
         t_s = (self.svc.last_ms or 0) * 1e-3
         for sink in self.event_sinks:
             sink(t_s, text, severity)
@@ -178,8 +206,45 @@ class GroundSide:
         return enc.heartbeat(M.MAV_TYPE_FIXED_WING, M.MAV_AUTOPILOT_GENERIC, base, modes.mode, status)
 
     def heartbeats(self, now: float, status: int) -> None:
+        """To every stream peer; to an unproven address that sends HEARTBEATs, from its credit."""
         for p in self.ports:
-            p.send_all(self.heartbeat(p.encoder, status), now)
+            data = self.heartbeat(p.encoder, status)
+            p.send_all(data, now)
+            ep = p.endpoint
+            for addr in ep.candidates(now):
+                ep.sendto(data, addr)
+
+    # ------------------------------------------------------------------ parameter lists
+    def start_param_list(self, port: GcsPort, addr) -> None:
+        """PARAM_REQUEST_LIST from ``addr``: (re)start its list; housekeeping sends it."""
+        key = (self.ports.index(port), addr)
+        lists = self.param_lists
+        lists.pop(key, None)  # a new request restarts the list (and makes it the newest)
+        if len(lists) >= MAX_PARAM_LISTS:
+            del lists[next(iter(lists))]
+        lists[key] = [0, time.monotonic()]
+
+    def param_tick(self, now: float) -> None:
+        """At most ``PARAMS_PER_TICK`` PARAM_VALUE to each asker, within its credit."""
+        if not self.param_lists:
+            return
+        prm = self.svc.params
+        n = len(prm)
+        done = []
+        for key, st in self.param_lists.items():
+            port, addr = self.ports[key[0]], key[1]
+            ep = port.endpoint
+            for _ in range(PARAMS_PER_TICK):
+                if st[0] >= n or ep.credit(addr, now) < PARAM_VALUE_BYTES:
+                    break
+                name = prm.order[st[0]]
+                ep.sendto(port.encoder.param_value(name, prm[name], st[0], n), addr)
+                st[0] += 1
+                st[1] = now
+            if st[0] >= n or now - st[1] > PARAM_LIST_STALL_S:
+                done.append(key)
+        for key in done:
+            del self.param_lists[key]
 
     # ------------------------------------------------------------------ streams
     def interval_s(self, msg_id: int) -> float | None:
@@ -238,6 +303,8 @@ class GroundSide:
             port.endpoint.sendto(data, addr)
 
     def streams(self, now: float) -> None:
+        """The telemetry streams that are due, and the parameter lists in progress."""
+        self.param_tick(now)
         for msg_id in STREAMS:
             period = self.interval_s(msg_id)
             if period is None:
@@ -256,7 +323,8 @@ class GroundSide:
                 "command_acks": self.commands.acks,
                 "targets_refused": self.targets_refused, "ignored": self.ignored,
                 "events_held": self.events_held,
-                "rx_gcs": [p.decoder.counters.as_dict() for p in self.ports],
+                "rx_gcs": [dict(p.decoder.counters.as_dict(), replies_held=p.endpoint.peer_table.held)
+                           for p in self.ports],
                 "gcs_tx_errors": sum(p.endpoint.tx_errors for p in self.ports)}
 
     def close(self) -> None:

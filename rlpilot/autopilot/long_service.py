@@ -74,8 +74,11 @@ def long_setup(args: argparse.Namespace, cfg: AircraftConfig, limits: ElevatorLi
     level = trim(cfg, cfg.flight_condition.airspeed_m_s)
     level_cmd = (float(level.elevator_rad), float(level.throttle))
     throttle_pwm = ThrottlePwm.from_throttle(cfg.throttle)
+    from rlpilot.autopilot.protection import longitudinal_protection
+
     modes = ModeManager(classical, learned, pwm, level_cmd, pitch_range, armed=not args.start_disarmed,
-                        disarmed_command=(level_cmd[0], 0.0), throttle_pwm=throttle_pwm)
+                        disarmed_command=(level_cmd[0], 0.0), throttle_pwm=throttle_pwm,
+                        protection=longitudinal_protection(cfg, limits, pitch_range))
     frames = LongFrames(PwmQuantizer(pwm, not args.no_pwm_dither), throttle_pwm, trim_table(cfg).at)
     what = fbwa_name if policy is None else f"policy {policy_path}"
     return LongSetup(modes, frames, what, fbwa_name, policy)

@@ -302,6 +302,7 @@ class AutopilotService:
             self.next_heartbeat = max(self.next_heartbeat + HEARTBEAT_PERIOD_S, now)
             self._send_heartbeats(now)
         self.ground.streams(now)
+        self.params.deliver()  # what the parameter writer thread has to say (a failed save)
 
     def system_status(self) -> int:
         if self.watch.critical:

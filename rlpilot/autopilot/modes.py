@@ -9,10 +9,18 @@
   ±1000 = ±the authority, forward = nose down); no input for 0.5 s → level trim.
 
 In every mode the elevator limits hold (the same :class:`~rlpilot.autopilot.limits.ElevatorLimits`,
-relative to the one previous command all modes share) and so does the pitch envelope:
-in MANUAL, beyond it the classical controller flies back to its edge (envelope
-protection) until the aircraft is inside again. Disarmed, the elevator goes (rate
-limited) to level trim.
+relative to the one previous command all modes share) and so does the envelope: in
+MANUAL the stick's elevator is bounded by :mod:`rlpilot.autopilot.protection` only in the
+frames where it would carry θ (and α, longitudinal) past its limit — no latch: a stick
+command away from the limit flies at once. Disarmed, the elevator goes (rate limited) to
+level trim.
+
+**Decision deadline**: every decision's own compute is timed in thread CPU time (what
+other load on the machine cannot inflate), in every mode. A policy that takes longer than
+the budget (``budget_s``, the ``CTRL_BUDGET_MS`` parameter) on ``budget_frames``
+(``CTRL_BUDGET_N``) frames in a row is dropped to FBWA with a CRITICAL STATUSTEXT, as a
+NaN policy is; a classical controller or MANUAL that misses it is reported (there is
+nothing slower-proof to fall back to).
 
 A switch is bumpless: the previous command is shared, so no frame's elevator moves more
 than the rate limit allows; the incoming controller's error integral is initialised
@@ -22,9 +30,9 @@ neither starts from a cold integrator in the middle of a correction.
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import math
+import time
 from typing import Any, Callable
 
 from rlpilot.autopilot.controllers import ControllerFault, FlightComputer, Measurement
@@ -40,6 +48,9 @@ NUMBERS = {v: k for k, v in NAMES.items()}
 MANUAL_INPUT_TIMEOUT_S = 0.5
 DEG = 180.0 / math.pi
 FALLBACK_ENGAGED = "fallback_engaged"
+DEADLINE_MISSED = "deadline_missed"
+BUDGET_S = 0.005     # default decision budget [s] (thread CPU time): the shipped actor takes ~0.05 ms
+BUDGET_FRAMES = 3    # misses in a row before a policy is dropped
 
 
 def error_integral(ctrl) -> float | None:
@@ -72,7 +83,8 @@ class ModeManager:
 
     def __init__(self, classical: FlightComputer, learned: FlightComputer | None, pwm: PwmMap,
                  level_trim_rad: Any, pitch_range: Callable[[], tuple[float, float]],
-                 armed: bool = True, disarmed_command: Any = None, throttle_pwm: Any = None):
+                 armed: bool = True, disarmed_command: Any = None, throttle_pwm: Any = None,
+                 protection: Any = None, budget_s: float = BUDGET_S, budget_frames: int = BUDGET_FRAMES):
         """``level_trim_rad``: the command at level trim (the elevator [rad]; for the
         longitudinal model (elevator, throttle), with ``disarmed_command`` (elevator, 0.0)
         and ``throttle_pwm`` the servo-3 map). The computers may be
@@ -97,6 +109,16 @@ class ModeManager:
         self.fallback_faults = 0
         self.events: list[Event] = []
         self.last_raw = 0.0
+        if protection is None:
+            from rlpilot.autopilot.protection import pitch_protection
+
+            protection = pitch_protection(None, getattr(classical.limits, "elevator", classical.limits), pitch_range)
+        self.protection = protection
+        self.budget_s = float(budget_s)
+        self.budget_frames = int(budget_frames)
+        self.late = 0            # consecutive decisions over the budget
+        self.deadline_misses = 0
+        self.last_cpu_s = 0.0    # the last decision's thread CPU time [s]
 
     # ------------------------------------------------------------------ state
     @property
@@ -114,6 +136,7 @@ class ModeManager:
 
     def set_limits(self, limits: ElevatorLimits) -> None:
         self.limits = limits
+        self.protection.limits = getattr(limits, "elevator", limits)
         for fc in (self.classical, self.learned):
             if fc is not None:
                 fc.limits = limits
@@ -128,7 +151,7 @@ class ModeManager:
     # ------------------------------------------------------------------ commands
     def set_mode(self, mode: int) -> tuple[bool, str]:
         """Switch (bumpless); ``(done, what to say)``."""
-        if mode not in NAMES:
+        if type(mode) is not int or mode not in NAMES:
             return False, f"mode {mode} unknown: MANUAL 0, FBWA 5, GUIDED 15"
         if mode == GUIDED and self.learned is None:
             return False, "GUIDED needs a policy: none loaded"
@@ -144,6 +167,7 @@ class ModeManager:
             inn.previous = self.previous
         self.mode = mode
         self.protecting = False
+        self.late = 0
         return True, f"mode {NAMES[mode]}"
 
     def arm(self, armed: bool) -> str:
@@ -170,6 +194,7 @@ class ModeManager:
     def step(self, m: Any, now: float) -> Any:
         """One frame's command (the elevator [rad]; (elevator, throttle) longitudinal)."""
         prev = self.previous
+        t0 = time.thread_time()
         if not self.armed:
             cmd = self.limits.apply(self.disarmed_command, prev)
             self.last_raw = self.disarmed_command
@@ -177,8 +202,35 @@ class ModeManager:
             cmd = self._manual(m, now)
         else:
             cmd = self._auto(m)
+        cpu = self.last_cpu_s = time.thread_time() - t0
+        if cpu > self.budget_s and self.armed:
+            cmd = self._late(m, cpu, cmd)
+        else:
+            self.late = 0
         cmd = tuple(float(c) for c in cmd) if self.two_channels else float(cmd)
         self.previous = cmd
+        self.protection.observe(cmd[0] if self.two_channels else cmd)
+        return cmd
+
+    def _late(self, m: Any, cpu_s: float, cmd: Any) -> Any:
+        """A decision over the budget: count it; a policy late ``budget_frames`` times in a
+        row is dropped to FBWA (this frame already flies the classical controller)."""
+        self.late += 1
+        self.deadline_misses += 1
+        who = self.controller_name
+        if self.late < self.budget_frames:
+            return cmd
+        text = (f"{who} missed its {self.budget_s * 1e3:.1f} ms decision budget {self.late} frames "
+                f"in a row ({cpu_s * 1e3:.1f} ms)")
+        self.late = 0
+        if self.mode == GUIDED:
+            self.fault_reason = text
+            self.set_mode(FBWA)
+            name = self.classical.controller.name
+            self.events.append(Event(FALLBACK_ENGAGED, f"{text}: fallback {name} engaged (FBWA)", "critical"))
+            log.error("%s; fallback %s engaged in FBWA", text, name)
+            return self._auto(m)
+        self.events.append(Event(DEADLINE_MISSED, text, "critical"))
         return cmd
 
     def _auto(self, m: Measurement) -> float:
@@ -205,26 +257,22 @@ class ModeManager:
         log.error("policy faulted (%s); fallback %s engaged in FBWA", reason, name)
         return self._auto(m)
 
-    def _manual(self, m: Measurement, now: float) -> float:
-        lo, hi = self.pitch_range()
-        outside = m.theta_rad > hi or m.theta_rad < lo
-        if outside or (self.protecting and not lo + 0.01 < m.theta_rad < hi - 0.01):
-            if not self.protecting:
-                self.protecting = True
-                self.classical.controller.reset()
-                self.events.append(Event("envelope_protection", "MANUAL: beyond the pitch envelope, "
-                                                                "protection", "warning"))
-            edge = hi if m.theta_rad > 0 else lo
-            fc = self.classical
-            fc.previous = self.previous
-            try:
-                return fc.step(dataclasses.replace(m, theta_goal_rad=edge))
-            except Exception:  # noqa: BLE001 - hold rather than fly garbage
-                return self.previous
-        self.protecting = False
+    def _manual(self, m: Any, now: float) -> Any:
+        """The stick's command, bounded by envelope protection where it must be."""
         target = self._manual_target(now)
         self.last_raw = target
-        return self.limits.apply(target, self.previous)
+        two = self.two_channels
+        pilot = target[0] if two else target
+        prev = self.previous[0] if two else self.previous
+        try:
+            elev, acted = self.protection.limit(pilot, m, prev)
+        except Exception as exc:  # noqa: BLE001 - never fly garbage: hold the nose where it is
+            log.error("envelope protection failed (%s: %s); holding the previous elevator", type(exc).__name__, exc)
+            elev, acted = prev, True
+        if acted and not self.protecting:
+            self.events.append(Event("envelope_protection", "MANUAL: envelope protection acting", "warning"))
+        self.protecting = acted
+        return self.limits.apply((elev, target[1]) if two else elev, self.previous)
 
     def _manual_target(self, now: float) -> Any:
         fresh = (lambda v: v is not None and now - v[1] <= MANUAL_INPUT_TIMEOUT_S)

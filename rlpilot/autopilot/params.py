@@ -1,24 +1,48 @@
 """The autopilot's parameters: the settings a ground station reads and writes with the
 MAVLink parameter protocol (PARAM_REQUEST_LIST / _READ / PARAM_SET → PARAM_VALUE).
 
-ArduPilot-style names (at most 16 characters), float32 values, each with a range; a set
-outside it is refused and the value stays. A command-line flag sets a parameter's start
-value (``rlpilot autopilot --help`` names the parameter beside each flag); ``--params
-FILE`` loads the file over the defaults (explicit flags win over the file) and saves
-every accepted set at once, in MAVProxy's ``NAME VALUE`` format (``param save`` /
-``param load`` read and write the same).
+ArduPilot-style names (at most 16 characters), float32 values, each with a range, and
+cross-parameter rules (``THR_MIN`` below ``THR_MAX``); a set outside them is refused
+before anything is stored, and the value in force stays. A command-line flag sets a
+parameter's start value (``rlpilot autopilot --help`` names the parameter beside each
+flag); ``--params FILE`` loads the file over the defaults (explicit flags win over the
+file) and saves the accepted sets to it, in MAVProxy's ``NAME VALUE`` format (``param
+save`` / ``param load`` read and write the same).
+
+Saving, as the autopilot process does it (:meth:`Params.start_writer`): a set takes effect
+at once in memory; a writer thread saves the latest values at most once per
+``SAVE_PERIOD_S`` (a PARAM_SET flood costs one file write a second, and a slow disk never
+stalls the loop), and :meth:`Params.flush` writes what is pending at exit. Each save is
+atomic: a new temporary file in FILE's directory (created with O_EXCL|O_NOFOLLOW, so no
+pre-existing ``FILE.tmp`` or link is followed), fsynced, renamed over FILE, the directory
+fsynced. A failed save (disk full, directory gone) never ends the process: the values stay
+in force, only the file is stale; it is reported through :attr:`Params.report` (the
+autopilot's STATUSTEXT) on the loop's thread (:meth:`Params.deliver`), and the next set
+tries again. Without a writer (a library use), a set saves at once, with the same report.
 """
 
 from __future__ import annotations
 
+import collections
+import errno
+import logging
 import math
 import os
 import struct
+import tempfile
+import threading
+import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Iterable, Mapping
+
+from rlpilot.errors import bounded_repr, read_small_file
+
+log = logging.getLogger("rlpilot.autopilot")
 
 MAX_FILE_BYTES = 1 << 20
+SAVE_PERIOD_S = 1.0     # at most one file write per period while sets keep coming
+FLUSH_TIMEOUT_S = 5.0   # how long an exit waits for the last save
 
 
 @dataclass(frozen=True)
@@ -36,9 +60,32 @@ class ParamSpec:
 
     def __post_init__(self) -> None:
         if not (0 < len(self.name) <= 16 and self.name.isascii()):
-            raise ValueError(f"expected a parameter name of 1..16 ASCII characters, got {self.name!r}")
+            raise ValueError(f"expected a parameter name of 1..16 ASCII characters, got {bounded_repr(self.name)}")
         if not (self.lo <= self.default <= self.hi):
             raise ValueError(f"{self.name}: expected a default in {self.lo:g}..{self.hi:g}, got {self.default!r}")
+
+
+@dataclass(frozen=True)
+class Below:
+    """A cross-parameter rule: ``lo``'s value stays strictly below ``hi``'s (ArduPlane's
+    THR_MIN < THR_MAX: a throttle band of zero width, or upside down, is refused)."""
+
+    lo: str
+    hi: str
+
+    def check(self, values: Mapping[str, float]) -> str | None:
+        a, b = values.get(self.lo), values.get(self.hi)
+        if a is None or b is None or a < b:
+            return None
+        return f"expected {self.lo} < {self.hi}, got {a:g} >= {b:g}"
+
+
+class ParamsFileError(ValueError):
+    """The parameter file cannot be written (one line); ``code`` the errno's name (ENOSPC)."""
+
+    def __init__(self, path: Path, exc: OSError):
+        super().__init__(f"params: save to {path} failed ({exc.strerror or type(exc).__name__})")
+        self.code = errno.errorcode.get(exc.errno or 0, type(exc).__name__)
 
 
 def f32(v: float) -> float:
@@ -47,14 +94,24 @@ def f32(v: float) -> float:
 
 
 class Params:
-    """The parameter table: values by name and index, range-checked sets, persistence."""
+    """The parameter table: values by name and index, checked sets, persistence."""
 
-    def __init__(self, specs: list[ParamSpec], path: str | os.PathLike[str] | None = None):
+    def __init__(self, specs: list[ParamSpec], path: str | os.PathLike[str] | None = None,
+                 rules: Iterable[Below] = ()):
         self.specs = {s.name: s for s in specs}
         self.order = [s.name for s in specs]
         self.values = {s.name: float(s.default) for s in specs}
         self.path = Path(path) if path is not None else None
+        self.rules = tuple(r for r in rules if r.lo in self.specs and r.hi in self.specs)
         self.listeners: list[Callable[[str, float], None]] = []
+        #: ``report(text, severity)``: a save's failure (and recovery) for the ground station,
+        #: called on the thread that calls :meth:`deliver` (the loop's); None: logged only
+        self.report: Callable[[str, str], None] | None = None
+        self.saves = 0          # files written
+        self.save_errors = 0    # saves that failed
+        self._reports: collections.deque[tuple[str, str]] = collections.deque(maxlen=16)
+        self._failing = False
+        self._writer: _Writer | None = None
 
     def __len__(self) -> int:
         return len(self.order)
@@ -65,71 +122,251 @@ class Params:
     def index(self, name: str) -> int:
         return self.order.index(name)
 
-    def check(self, name: str, value: float) -> str | None:
-        """``None`` if ``name`` may take ``value``, else why not (one line)."""
+    # ------------------------------------------------------------------ checks
+    def check_value(self, name: str, value: float) -> str | None:
+        """``None`` if ``value`` is within ``name``'s own range, else why not (one line)."""
         spec = self.specs.get(name)
         if spec is None:
-            return f"no parameter {name!r}"
+            return f"no parameter {bounded_repr(name, 20)}"
         if not (isinstance(value, (int, float)) and math.isfinite(value)):
-            return f"{name}: expected a finite number, got {value!r}"
+            return f"{name}: expected a finite number, got {bounded_repr(value, 20)}"
         # a ground station sends float32: compare at that precision
         if not f32(spec.lo) <= f32(value) <= f32(spec.hi):
             return f"{name}: expected {spec.lo:g}..{spec.hi:g} {spec.unit}, got {value:g}"
         return None
 
+    def check_rules(self, values: Mapping[str, float]) -> str | None:
+        """``None`` if ``values`` keep every cross-parameter rule, else the first broken one."""
+        for rule in self.rules:
+            why = rule.check(values)
+            if why is not None:
+                return why
+        return None
+
+    def check(self, name: str, value: float) -> str | None:
+        """``None`` if ``name`` may take ``value`` now (its range, then the rules with the
+        other values in force), else why not (one line)."""
+        why = self.check_value(name, value)
+        if why is None and self.rules:
+            why = self.check_rules({**self.values, name: min(max(float(value), self.specs[name].lo),
+                                                             self.specs[name].hi)})
+        return why
+
     def set(self, name: str, value: float, save: bool = True) -> str | None:
-        """Set a value (and tell the listeners, and save); the reason if refused."""
+        """Set a value (tell the listeners, save); the reason if refused (nothing stored)."""
         why = self.check(name, value)
         if why is not None:
             return why
+        self._store(name, value)
+        if save and self.path is not None:
+            if self._writer is not None:
+                self._writer.request()
+            else:
+                self._save_reporting(dict(self.values))
+                self.deliver()
+        return None
+
+    def _store(self, name: str, value: float) -> None:
         spec = self.specs[name]
         value = min(max(float(value), spec.lo), spec.hi)
         self.values[name] = value
         for fn in self.listeners:
             fn(name, value)
-        if save and self.path is not None:
-            self.save()
-        return None
 
-    # ------------------------------------------------------------------ files
-    def text(self) -> str:
+    # ------------------------------------------------------------------ saving
+    def start_writer(self, period_s: float = SAVE_PERIOD_S) -> None:
+        """Save from a writer thread, at most once per ``period_s`` (the autopilot process)."""
+        if self._writer is None and self.path is not None:
+            self._writer = _Writer(self, period_s)
+
+    def flush(self, timeout_s: float = FLUSH_TIMEOUT_S) -> bool:
+        """Write what a set left pending now and wait for it (at most ``timeout_s``);
+        deliver the reports. False if a save was still running at the timeout. A file
+        left stale by a failed save is written again."""
+        if self._failing and self.path is not None:
+            if self._writer is not None:
+                self._writer.request()
+            else:
+                self._save_reporting(dict(self.values))
+        done = self._writer.flush(timeout_s) if self._writer is not None else True
+        if not done:
+            log.warning("params: the save to %s still runs after %g s", self.path, timeout_s)
+        self.deliver()
+        return done
+
+    def close(self, timeout_s: float = FLUSH_TIMEOUT_S) -> None:
+        """Flush, then end the writer thread (sets save at once again)."""
+        self.flush(timeout_s)
+        w, self._writer = self._writer, None
+        if w is not None:
+            w.stop(timeout_s)
+
+    def deliver(self) -> None:
+        """Hand the writer's reports to :attr:`report` (call from the loop's thread)."""
+        while self._reports:
+            text, severity = self._reports.popleft()
+            if self.report is not None:
+                self.report(text, severity)
+
+    def text(self, values: Mapping[str, float] | None = None) -> str:
+        values = self.values if values is None else values
         width = max(len(n) for n in self.order)
-        return "".join(f"{n:<{width}} {f32(self.values[n]):.9g}\n" for n in self.order)
+        return "".join(f"{n:<{width}} {f32(values[n]):.9g}\n" for n in self.order)
 
-    def save(self) -> None:
-        if self.path is None:
+    def save(self, values: Mapping[str, float] | None = None) -> None:
+        """Write the file now, atomically; ParamsFileError (one line) if it cannot be."""
+        if self.path is not None:
+            self._write(self.text(values))
+
+    def _write(self, text: str) -> None:
+        path = self.path
+        folder = path.parent
+        try:
+            mode = os.stat(path).st_mode & 0o777
+        except OSError:
+            mode = 0o644
+        try:
+            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)  # O_EXCL|O_NOFOLLOW
+        except OSError as exc:
+            raise ParamsFileError(path, exc) from None
+        try:
+            with os.fdopen(fd, "w", encoding="utf-8") as f:
+                f.write(text)
+                f.flush()
+                os.fchmod(f.fileno(), mode)
+                os.fsync(f.fileno())
+            os.replace(tmp, path)
+        except OSError as exc:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
+            raise ParamsFileError(path, exc) from None
+        try:  # the rename itself survives a power cut once the directory is on disk
+            dfd = os.open(folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+            try:
+                os.fsync(dfd)
+            finally:
+                os.close(dfd)
+        except OSError:
+            pass  # some file systems cannot fsync a directory; the file itself is written
+
+    def _save_reporting(self, values: Mapping[str, float]) -> None:
+        """Save ``values``; a failure is logged and queued for :meth:`deliver`, never raised."""
+        try:
+            self.save(values)
+        except ParamsFileError as exc:
+            self.save_errors += 1
+            self._failing = True
+            log.warning("%s: values in force, file not updated", exc)
+            self._reports.append((f"params: save failed ({exc.code}), values in force", "warning"))
             return
-        tmp = self.path.with_name(self.path.name + ".tmp")
-        tmp.write_text(self.text(), encoding="utf-8")
-        tmp.replace(self.path)
+        self.saves += 1
+        if self._failing:
+            self._failing = False
+            log.info("params: saved to %s again", self.path)
+            self._reports.append(("params: saved to file again", "notice"))
 
+    # ------------------------------------------------------------------ loading
     def load(self, path: str | os.PathLike[str], keep: frozenset[str] = frozenset()) -> int:
         """Apply a ``NAME VALUE`` file (``#`` comments, blank lines allowed; names not in
-        ``keep``); returns how many values it set. ValueError (one line) for a bad file."""
+        ``keep``); returns how many values it set. ValueError (one line) for a bad file:
+        not a regular file of at most 1 MiB (checked before reading), a bad line, a value
+        out of range, or values that together break a rule; then nothing is applied."""
         p = Path(path)
+        raw = read_small_file(p, MAX_FILE_BYTES, "a parameter file (NAME VALUE lines)")
         try:
-            if p.stat().st_size > MAX_FILE_BYTES:
-                raise ValueError(f"{p}: expected a parameter file of at most 1 MiB")
-            text = p.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ValueError(f"{p}: cannot read the parameter file ({exc})") from None
-        n = 0
-        for lineno, raw in enumerate(text.splitlines(), 1):
-            line = raw.split("#", 1)[0].strip()
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise ValueError(f"{p}: expected UTF-8 NAME VALUE lines, got byte 0x{raw[exc.start]:02x} at offset "
+                             f"{exc.start}") from None
+        new: dict[str, float] = {}
+        for lineno, line_raw in enumerate(text.splitlines(), 1):
+            line = line_raw.split("#", 1)[0].strip()
             if not line:
                 continue
             parts = line.replace(",", " ").split()
             if len(parts) != 2:
-                raise ValueError(f"{p}:{lineno}: expected 'NAME VALUE', got {raw.strip()!r:.60}")
+                raise ValueError(f"{p}:{lineno}: expected 'NAME VALUE', got {bounded_repr(line_raw.strip())}")
             name, value_s = parts
             try:
                 value = float(value_s)
             except ValueError:
-                raise ValueError(f"{p}:{lineno}: {name}: expected a number, got {value_s!r:.30}") from None
+                raise ValueError(f"{p}:{lineno}: {bounded_repr(name, 20)}: expected a number, got "
+                                 f"{bounded_repr(value_s, 30)}") from None
             if name in keep:
                 continue
-            why = self.set(name, value, save=False)
+            why = self.check_value(name, value)
             if why is not None:
                 raise ValueError(f"{p}:{lineno}: {why}")
-            n += 1
-        return n
+            new[name] = value
+        why = self.check_rules({**self.values, **new})
+        if why is not None:
+            raise ValueError(f"{p}: {why}")
+        for name, value in new.items():
+            self._store(name, value)
+        return len(new)
+
+
+class _Writer:
+    """The writer thread: saves the table's latest values, at most once per period."""
+
+    def __init__(self, params: Params, period_s: float):
+        self.params = params
+        self.period_s = period_s
+        self.cond = threading.Condition()
+        self.dirty = False     # a set is not on file yet
+        self.busy = False      # a save runs now
+        self.urgent = False    # flush: save now, no coalescing wait
+        self.stopping = False
+        self.last = -math.inf  # when the last save ended
+        self.thread = threading.Thread(target=self._run, name="rlpilot-params", daemon=True)
+        self.thread.start()
+
+    def request(self) -> None:
+        with self.cond:
+            self.dirty = True
+            self.cond.notify_all()
+
+    def flush(self, timeout_s: float) -> bool:
+        deadline = time.monotonic() + timeout_s
+        with self.cond:
+            self.urgent = True
+            self.cond.notify_all()
+            while self.dirty or self.busy:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    break
+                self.cond.wait(left)
+            self.urgent = False
+            return not (self.dirty or self.busy)
+
+    def stop(self, timeout_s: float) -> None:
+        with self.cond:
+            self.stopping = True
+            self.cond.notify_all()
+        self.thread.join(timeout_s)
+
+    def _run(self) -> None:
+        cond = self.cond
+        with cond:
+            while True:
+                while not self.dirty and not self.stopping:
+                    cond.wait()
+                if not self.dirty:
+                    return
+                while not (self.urgent or self.stopping):  # coalesce the sets of one period
+                    wait = self.last + self.period_s - time.monotonic()
+                    if wait <= 0:
+                        break
+                    cond.wait(wait)
+                self.dirty, self.busy = False, True
+                values = dict(self.params.values)  # the latest: every set until now
+                cond.release()
+                try:
+                    self.params._save_reporting(values)
+                finally:
+                    cond.acquire()
+                    self.busy = False
+                    self.last = time.monotonic()
+                    cond.notify_all()

@@ -1,22 +1,31 @@
 """The policy file: an actor network plus everything needed to fly it.
 
-Format (``.pt``, written with ``torch.save``; read without torch by an allow-list
-unpickler, :mod:`rlpilot.autopilot.torch_archive`, and also readable by
-``torch.load(weights_only=True)``; loading never unpickles code)::
+Format (``NAME.safetensors``: a `safetensors <https://github.com/huggingface/safetensors>`_
+file, JSON and raw numbers, nothing to unpickle; :mod:`rlpilot.autopilot.safetensors_file`)::
 
-    {
-      "format": "rlpilot-policy", "version": 1,
+    header __metadata__ (strings):
+      "format": "rlpilot-policy", "version": "1",
       "meta": "<JSON text>",            # layout, scaling, action, algorithm, figures, ...
-      "tensors": {"0.weight": Tensor, "0.bias": Tensor, ...},
       "sha256": "<hex>",                # over the meta text and every tensor's bytes
-    }
+    tensors (float32): "0.weight" (out, in), "0.bias" (out,), "1.weight", ...
 
 The actor is a plain MLP: ``layers`` in the meta lists each linear layer's activation
 (``relu``/``tanh``/``none``) and ``output`` says how the last layer maps to [-1, 1]
 (``tanh`` for DDPG/TD3/SAC, ``clip`` for PPO/A2C). Loading and the forward pass are
-numpy: the autopilot and ``rlpilot eval`` import neither torch nor stable-baselines3
-(``import torch`` alone costs about a second; the flight computer starts faster).
-Writing (:func:`save_policy`) uses torch, which training has anyway.
+numpy (``safetensors.numpy``): the autopilot and ``rlpilot eval`` import neither torch nor
+stable-baselines3 (``import torch`` alone costs about a second). The content hash is the
+one the old ``.pt`` files carried, so a converted file (``rlpilot convert-policy OLD.pt``,
+:mod:`rlpilot.autopilot.policy_convert`) carries its ``.pt``'s hash: the same bits.
+
+Bounds, all checked before the weights are read (a hostile file costs what it weighs): the
+file (regular, at most 16 MiB), the header (at most 256 KiB, 3 deep), the meta text (at
+most :data:`MAX_META_CHARS` characters, nested at most :data:`MAX_META_DEPTH` deep), the
+tensors (float32 only, shapes chaining the declared layers from the observation to the
+action) and the network: at most ``MAX_LAYERS`` = 8 layers of at most ``MAX_WIDTH`` = 4096,
+at most :data:`MAX_PARAMETERS` = 2,000,000 parameters and :data:`MAX_MACS` = 2,000,000
+multiply-adds per decision (the shipped actors: 4.7k to 92k; a 16-layer, 2800-wide net is
+125 M and 89 ms a decision). A ``.pt`` or an SB3 checkpoint is refused with the command
+that turns it into a policy file.
 
 The shipped policies are package data (``rlpilot/data/policies``): :func:`shipped_policy`.
 """
@@ -26,7 +35,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import stat
+import shlex
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -37,13 +46,20 @@ import numpy as np
 from rlpilot.autopilot.controllers import Measurement
 from rlpilot.autopilot.limits import ActionSpec, ElevatorLimits
 from rlpilot.autopilot.observation import LongObservationSpec, ObservationSpec, Observer
+from rlpilot.autopilot import safetensors_file as st
 from rlpilot.autopilot.policy_meta import (ACTION_DIMS, ACTIVATIONS, MAX_WIDTH, OUTPUTS, check_meta,
                                            model_of, parse_meta)
-from rlpilot.autopilot.torch_archive import MAX_FILE_BYTES, ArchiveError, Tensor, read_torch_archive
 from rlpilot.sim.actuator import IDEAL_RATE_LIMIT_DEG_S, is_ideal_rate
 
 FORMAT = "rlpilot-policy"
-VERSION = 1
+VERSION = "1"
+SUFFIX = ".safetensors"
+#: Largest meta text [characters], and its deepest nesting (the shipped ones: 4 KB, 4 deep).
+MAX_META_CHARS = 64 << 10
+MAX_META_DEPTH = 12
+#: Largest network flown: parameters (weights and biases) and multiply-adds per decision.
+MAX_PARAMETERS = 2_000_000
+MAX_MACS = 2_000_000
 __all__ = ["ACTIVATIONS", "OUTPUTS", "Policy", "PolicyController", "PolicyFileError", "load_policy",
            "content_hash", "save_policy", "shipped_long_policy", "shipped_policy", "shipped_policies"]
 
@@ -118,78 +134,83 @@ def content_hash(meta_text: str, tensors: dict[str, np.ndarray]) -> str:
     return h.hexdigest()
 
 
+def write_policy_file(path: str | Path, meta_text: str, tensors: dict[str, np.ndarray]) -> str:
+    """Write a policy file of this meta text and these tensors (float32); returns its
+    content hash. ``path`` must end in ``.safetensors`` (ValueError otherwise)."""
+    p = Path(path)
+    if p.suffix != SUFFIX:
+        raise ValueError(f"expected a policy file name ending in {SUFFIX}, got {str(p)!r}")
+    arrays = {k: np.asarray(v, dtype=np.float32) for k, v in tensors.items()}
+    digest = content_hash(meta_text, arrays)
+    st.write(p, arrays, {"format": FORMAT, "version": VERSION, "meta": meta_text, "sha256": digest})
+    return digest
+
+
 def save_policy(path: str | Path, weights: list[tuple[np.ndarray, np.ndarray]],
                 activations: list[str], output: str, meta: dict[str, Any]) -> str:
-    """Write a policy file; returns its content hash."""
-    import torch
-
+    """Write a policy file (``NAME.safetensors``); returns its content hash."""
     if len(weights) != len(activations):
         raise ValueError(f"expected one activation per layer ({len(weights)}), got {len(activations)}")
     meta = dict(meta)
     meta["layers"] = list(activations)
     meta["output"] = output
-    meta_text = json.dumps(meta, sort_keys=True)
     tensors: dict[str, np.ndarray] = {}
     for i, (w, b) in enumerate(weights):
         tensors[f"{i}.weight"] = np.asarray(w, dtype=np.float32)
         tensors[f"{i}.bias"] = np.asarray(b, dtype=np.float32)
-    digest = content_hash(meta_text, tensors)
-    blob = {
-        "format": FORMAT,
-        "version": VERSION,
-        "meta": meta_text,
-        "tensors": {k: torch.from_numpy(v.copy()) for k, v in tensors.items()},
-        "sha256": digest,
-    }
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    tmp = p.with_suffix(p.suffix + ".tmp")
-    torch.save(blob, tmp)
-    tmp.replace(p)
-    return digest
+    return write_policy_file(path, json.dumps(meta, sort_keys=True), tensors)
+
+
+def convert_command(path: Path) -> str:
+    """The command that turns the old ``.pt`` at ``path`` into a policy file."""
+    return f"rlpilot convert-policy {shlex.quote(str(path))}"
+
+
+def _foreign(p: Path, exc: st.ForeignFile) -> PolicyFileError:
+    name = str(p)
+    if exc.kind == "sb3":
+        out = (name[:-4] if name.endswith(".zip") else name) + SUFFIX
+        why = f"{exc}: run `rlpilot export {shlex.quote(name)} --out {shlex.quote(out)}` first"
+    elif exc.kind in ("torch", "pickle"):
+        why = (f"{exc}, the old policy format: convert it once with `{convert_command(p)}` "
+               f"(writes {p.with_suffix(SUFFIX).name})")
+    else:
+        why = str(exc)
+    return PolicyFileError(f"{p}: expected an rlpilot policy file ({SUFFIX}); {why}")
 
 
 def load_policy(path: str | Path, expect_obs: ObservationSpec | None = None,
                 expect_limits: ElevatorLimits | None = None, expect_model: str | None = None) -> Policy:
     """Load and verify a policy file; any problem is a :class:`PolicyFileError` (one line).
 
-    Reads the torch archive without torch (:mod:`rlpilot.autopilot.torch_archive`: size
-    caps on disk and decompressed, an allow-list unpickler), checks the content hash, that
-    every weight is finite and every meta value typed and in range. ``expect_obs`` and
+    Checks, in order, before the weights are read: the file and its header (the bounds of
+    :mod:`rlpilot.autopilot.safetensors_file`), the format, the meta (size, depth, every
+    value typed and in range), the tensors' shapes against the layers and the network's
+    size and cost (:data:`MAX_PARAMETERS`, :data:`MAX_MACS`); then reads the weights and
+    checks the content hash and that every weight is finite. ``expect_obs`` and
     ``expect_limits``, when given, must equal the policy's (the error shows both sides).
     ``expect_model`` (``pitch`` or ``longitudinal``), when given, refuses a policy of the
     other model (a file without ``model`` is a pitch policy)."""
     p = Path(path)
     try:
-        st = p.stat()
-    except OSError:
-        st = None
-    if st is None or not stat.S_ISREG(st.st_mode):
-        raise PolicyFileError(f"expected a policy file, got no file at {str(p)!r}")
-    if st.st_size > MAX_FILE_BYTES:
-        raise PolicyFileError(f"{p}: expected a policy file of at most {MAX_FILE_BYTES >> 20} MiB, "
-                              f"got {st.st_size} bytes; not read")
-    try:
-        with open(p, "rb") as f:
-            blob = read_torch_archive(f)
+        with st.open_bounded(p) as (f, size):
+            h = st.read_header(f, size)
+            meta_text, digest = _check_metadata(p, h.metadata)
+            meta, model, obs = _meta_of(p, meta_text)
+            if expect_model is not None and model != expect_model:
+                raise PolicyFileError(f"{p}: expected a {expect_model} policy, got a {model} policy")
+            _check_network(p, {k: t.shape for k, t in h.tensors.items()}, meta["layers"], obs.size, model)
+            tensors = st.read_tensors(f, h)
+    except FileNotFoundError:
+        raise PolicyFileError(f"expected a policy file, got no file at {str(p)!r}") from None
+    except IsADirectoryError:
+        raise PolicyFileError(f"expected a policy file, got no file at {str(p)!r} (a directory)") from None
     except OSError as exc:
-        raise PolicyFileError(f"{p}: cannot read the policy file ({exc.strerror})") from None
-    except ArchiveError as exc:
-        raise PolicyFileError(f"{p}: expected an rlpilot policy file; {exc}") from None
-    if not isinstance(blob, dict) or blob.get("format") != FORMAT:
-        got = blob.get("format") if isinstance(blob, dict) else type(blob).__name__
-        raise PolicyFileError(f"{p}: expected format {FORMAT!r}, got {got!r:.60}")
-    if blob.get("version") != VERSION:
-        raise PolicyFileError(f"{p}: expected policy format version {VERSION}, got {blob.get('version')!r:.40}")
-    meta_text, tensors_t, digest = blob.get("meta"), blob.get("tensors"), blob.get("sha256")
-    if not isinstance(meta_text, str) or not isinstance(tensors_t, dict) or not isinstance(digest, str):
-        raise PolicyFileError(f"{p}: expected meta, tensors and sha256 entries, got {sorted(map(str, blob))}"[:300])
-    tensors: dict[str, np.ndarray] = {}
-    for name, t in tensors_t.items():
-        if not isinstance(name, str) or not isinstance(t, Tensor):
-            raise PolicyFileError(f"{p}: expected tensors named by strings, got {name!r:.40}: "
-                                  f"{type(t).__name__}")
-        tensors[name] = t.array
+        raise PolicyFileError(f"{p}: cannot read the policy file ({exc.strerror or type(exc).__name__})") from None
+    except st.ForeignFile as exc:
+        raise _foreign(p, exc) from None
+    except st.ContainerError as exc:
+        raise PolicyFileError(f"{p}: expected an rlpilot policy file ({SUFFIX}); {exc}") from None
     actual = content_hash(meta_text, tensors)
     if actual != digest:
         raise PolicyFileError(f"{p}: content hash mismatch: file says {digest[:12]}, content is {actual[:12]}")
@@ -198,32 +219,8 @@ def load_policy(path: str | Path, expect_obs: ObservationSpec | None = None,
         if bad:
             raise PolicyFileError(f"{p}: tensor {name!r:.40}: expected finite weights, got {bad} "
                                   f"NaN or infinite value(s) of {arr.size}")
-    try:
-        meta = parse_meta(meta_text)
-        check_meta(meta)
-        model = model_of(meta)
-        obs = (LongObservationSpec if model == "longitudinal" else ObservationSpec).from_dict(meta["observation"])
-    except ValueError as exc:  # MetaError, or the spec's own checks
-        raise PolicyFileError(f"{p}: {exc}") from None
-    if expect_model is not None and model != expect_model:
-        raise PolicyFileError(f"{p}: expected a {expect_model} policy, got a {model} policy")
     activations, output = list(meta["layers"]), meta["output"]
-    weights = []
-    in_dim = obs.size
-    for i in range(len(activations)):
-        w, b = tensors.get(f"{i}.weight"), tensors.get(f"{i}.bias")
-        if w is None or b is None or w.ndim != 2 or b.shape != (w.shape[0],) or w.shape[1] != in_dim \
-                or not 1 <= w.shape[0] <= MAX_WIDTH:
-            raise PolicyFileError(
-                f"{p}: layer {i}: expected weight (?, {in_dim}) and matching bias, got "
-                f"{None if w is None else tuple(w.shape)} / {None if b is None else tuple(b.shape)}")
-        weights.append((w, b))
-        in_dim = w.shape[0]
-    if in_dim != ACTION_DIMS[model]:
-        raise PolicyFileError(f"{p}: expected a {ACTION_DIMS[model]}-dimensional action ({model}), got {in_dim}")
-    extra = sorted(set(tensors) - {f"{i}.{k}" for i in range(len(weights)) for k in ("weight", "bias")})
-    if extra:
-        raise PolicyFileError(f"{p}: expected one weight and bias per layer, got an extra tensor {extra[0]!r:.40}")
+    weights = [(tensors[f"{i}.weight"], tensors[f"{i}.bias"]) for i in range(len(activations))]
     if expect_obs is not None and expect_obs != obs:
         raise PolicyFileError(f"{p}: observation mismatch: env has {expect_obs.to_dict()}, "
                               f"policy has {obs.to_dict()}")
@@ -234,6 +231,63 @@ def load_policy(path: str | Path, expect_obs: ObservationSpec | None = None,
         raise PolicyFileError(f"{p}: elevator limits mismatch: autopilot has {_show_limits(expect_limits)}; "
                               f"policy has {_show_limits(policy.limits)}{hint}")
     return policy
+
+
+def _check_metadata(p: Path, md: dict[str, str]) -> tuple[str, str]:
+    """The header's metadata: format, version, meta text (bounded) and hash."""
+    if md.get("format") != FORMAT:
+        raise PolicyFileError(f"{p}: expected format {FORMAT!r}, got {md.get('format')!r:.60}")
+    if md.get("version") != VERSION:
+        raise PolicyFileError(f"{p}: expected policy format version {VERSION!r}, got {md.get('version')!r:.40}")
+    known = {"format", "version", "meta", "sha256"}
+    if set(md) != known:
+        odd = sorted(set(md) ^ known)[0]
+        raise PolicyFileError(f"{p}: expected the metadata keys {', '.join(sorted(known))}, got "
+                              f"{', '.join(sorted(md))[:120]} ({odd!r:.40})")
+    text = md["meta"]
+    if len(text) > MAX_META_CHARS:
+        raise PolicyFileError(f"{p}: meta: expected at most {MAX_META_CHARS} characters (MAX_META_CHARS), "
+                              f"got {len(text)}")
+    depth = st.json_depth(text)
+    if depth > MAX_META_DEPTH:
+        raise PolicyFileError(f"{p}: meta: expected JSON nested at most {MAX_META_DEPTH} deep (MAX_META_DEPTH), "
+                              f"got {depth}")
+    return text, md["sha256"]
+
+
+def _meta_of(p: Path, meta_text: str) -> tuple[dict[str, Any], str, ObservationSpec | LongObservationSpec]:
+    try:
+        meta = parse_meta(meta_text)
+        check_meta(meta)
+        model = model_of(meta)
+        obs = (LongObservationSpec if model == "longitudinal" else ObservationSpec).from_dict(meta["observation"])
+    except ValueError as exc:  # MetaError, or the spec's own checks
+        raise PolicyFileError(f"{p}: {exc}") from None
+    return meta, model, obs
+
+
+def _check_network(p: Path, shapes: dict[str, tuple[int, ...]], layers: list[str], in_dim: int, model: str) -> None:
+    """The tensors chain the layers from the observation to the action, nothing else; the
+    network within :data:`MAX_PARAMETERS` and :data:`MAX_MACS`."""
+    params = macs = 0
+    for i in range(len(layers)):
+        w, b = shapes.get(f"{i}.weight"), shapes.get(f"{i}.bias")
+        if w is None or b is None or len(w) != 2 or b != (w[0],) or w[1] != in_dim or not 1 <= w[0] <= MAX_WIDTH:
+            raise PolicyFileError(
+                f"{p}: layer {i}: expected weight (1..{MAX_WIDTH}, {in_dim}) and matching bias, got "
+                f"{w} / {b}")
+        params += w[0] * w[1] + w[0]
+        macs += w[0] * w[1]
+        in_dim = w[0]
+    if in_dim != ACTION_DIMS[model]:
+        raise PolicyFileError(f"{p}: expected a {ACTION_DIMS[model]}-dimensional action ({model}), got {in_dim}")
+    extra = sorted(set(shapes) - {f"{i}.{k}" for i in range(len(layers)) for k in ("weight", "bias")})
+    if extra:
+        raise PolicyFileError(f"{p}: expected one weight and bias per layer, got an extra tensor {extra[0]!r:.40}")
+    if params > MAX_PARAMETERS or macs > MAX_MACS:
+        raise PolicyFileError(f"{p}: expected a network of at most {MAX_PARAMETERS:,} parameters (MAX_PARAMETERS) and "
+                              f"{MAX_MACS:,} multiply-adds per decision (MAX_MACS), got {params:,} parameters and "
+                              f"{macs:,} multiply-adds ({len(layers)} layers); not read")
 
 
 def _same_limits(a: ElevatorLimits, b: ElevatorLimits) -> bool:
@@ -250,13 +304,13 @@ def _show_limits(lim: ElevatorLimits) -> str:
 def shipped_policies() -> list[str]:
     """Names of the policies shipped inside the package (``rlpilot/data/policies``)."""
     root = resources.files("rlpilot") / "data" / "policies"
-    return sorted(e.name for e in root.iterdir() if e.name.endswith(".pt") and e.is_file())
+    return sorted(e.name for e in root.iterdir() if e.name.endswith(SUFFIX) and e.is_file())
 
 
-def shipped_policy(name: str = "ddpg.pt") -> Path:
+def shipped_policy(name: str = "ddpg.safetensors") -> Path:
     """The path of a policy shipped inside the package (package data, so an installed
-    wheel has it too): ``ddpg.pt`` (the default, flown by ``rlpilot autopilot``) or
-    ``ddpg_seed.pt`` (the thesis' agent)."""
+    wheel has it too): ``ddpg.safetensors`` (the default, flown by ``rlpilot autopilot``)
+    or ``ddpg_seed.safetensors`` (the thesis' agent)."""
     names = shipped_policies()
     if name not in names:
         raise PolicyFileError(f"expected a shipped policy in {', '.join(names)}, got {name!r:.60}")
@@ -264,7 +318,7 @@ def shipped_policy(name: str = "ddpg.pt") -> Path:
 
 
 #: The shipped longitudinal policy's file name (``rlpilot autopilot/demo --model longitudinal``).
-LONG_POLICY_NAME = "ddpg_longitudinal.pt"
+LONG_POLICY_NAME = "ddpg_longitudinal.safetensors"
 
 
 def shipped_long_policy() -> Path | None:

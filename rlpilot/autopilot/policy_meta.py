@@ -27,8 +27,9 @@ MODELS = ("pitch", "longitudinal")
 #: Outputs (actions) of each model's actor.
 ACTION_DIMS = {"pitch": 1, "longitudinal": 2}
 OUTPUTS = ("tanh", "clip")
-#: Most layers and widest layer an actor may have (the shipped ones: 3 layers, 300 wide).
-MAX_LAYERS = 16
+#: Most layers and widest layer an actor may have (the shipped ones: 3 layers, 300 wide);
+#: its size and cost per decision are bounded too (policy_file.MAX_PARAMETERS, MAX_MACS).
+MAX_LAYERS = 8
 MAX_WIDTH = 4096
 
 
@@ -253,7 +254,8 @@ def check_meta(meta: dict[str, Any]) -> None:
     """Every value of the meta that something reads, typed and in range."""
     layers = meta.get("layers")
     if not (isinstance(layers, list) and 1 <= len(layers) <= MAX_LAYERS):
-        raise MetaError(f"meta layers: expected a list of 1..{MAX_LAYERS} activations, got {_show(layers)}")
+        got = f"a list of {len(layers)}" if isinstance(layers, list) else _show(layers)
+        raise MetaError(f"meta layers: expected a list of 1..{MAX_LAYERS} activations (MAX_LAYERS), got {got}")
     for i, a in enumerate(layers):
         _str(a, f"meta layers[{i}]", ACTIVATIONS)
     _str(meta.get("output"), "meta output", OUTPUTS)

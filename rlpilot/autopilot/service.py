@@ -29,8 +29,8 @@ from rlpilot.autopilot.loop import AutopilotService, ServiceConfig
 from rlpilot.autopilot.frames import LongLimits
 from rlpilot.autopilot.long_policy import long_obs_spec
 from rlpilot.autopilot.long_service import LONG_TRACE_COLUMNS, long_setup, policy_model
-from rlpilot.autopilot.modes import NAMES, ModeManager
-from rlpilot.autopilot.params import Params, ParamSpec
+from rlpilot.autopilot.modes import BUDGET_FRAMES, BUDGET_S, NAMES, ModeManager
+from rlpilot.autopilot.params import Below, Params, ParamSpec
 from rlpilot.autopilot.policy_file import (PolicyController, PolicyFileError, load_policy, shipped_long_policy,
                                            shipped_policy)
 from rlpilot.errors import CliError
@@ -58,7 +58,7 @@ MODE_NUMBER = {v: k for k, v in NAMES.items()}
 def configure_parser(p: argparse.ArgumentParser) -> None:
     what = p.add_mutually_exclusive_group()
     what.add_argument("--policy", metavar="PATH",
-                      help="policy file to fly (default: the shipped ddpg.pt)")
+                      help="policy file to fly (default: the shipped ddpg.safetensors)")
     what.add_argument("--controller", choices=CLASSICAL, help="fly a classical controller instead of a policy")
     p.add_argument("--model", choices=("pitch", "longitudinal"), default=None,
                    help="pitch (the thesis' pure-pitch model) or longitudinal (pitch on the elevator, airspeed "
@@ -174,11 +174,14 @@ def autopilot_params(cfg: AircraftConfig, widest: tuple[float, float], start: tu
         ParamSpec("THR_MAX", 100.0, 0.0, 100.0, "%", "throttle command ceiling (longitudinal)"),
         ParamSpec("THR_SLEWRATE", 100.0 * cfg.throttle.rate_limit_per_s, 1.0, 100.0 * cfg.throttle.rate_limit_per_s,
                   "%/s", "throttle command rate limit (longitudinal)"),
+        ParamSpec("CTRL_BUDGET_MS", 1e3 * BUDGET_S, 0.5, 20.0, "ms", "decision budget (thread CPU time)"),
+        ParamSpec("CTRL_BUDGET_N", float(BUDGET_FRAMES), 1.0, 50.0, "frames",
+                  "decisions over the budget in a row before a policy is dropped to FBWA"),
     ] + [ParamSpec(name, hz, 0.0, 50.0, "Hz", f"{what} stream rate (0 = off)")
          for name, hz, what in (("SR_ATTITUDE_HZ", 10.0, "ATTITUDE"), ("SR_SERVO_HZ", 10.0, "SERVO_OUTPUT_RAW"),
                                 ("SR_ATT_TGT_HZ", 10.0, "ATTITUDE_TARGET"), ("SR_VFR_HUD_HZ", 10.0, "VFR_HUD"),
                                 ("SR_SYS_STAT_HZ", 1.0, "SYS_STATUS"))]
-    return Params(specs, args.params)
+    return Params(specs, args.params, rules=(Below("THR_MIN", "THR_MAX"),))
 
 
 def throttle_limits(params: Params, cfg: AircraftConfig):
@@ -220,7 +223,7 @@ def build_controller(args: argparse.Namespace, cfg: AircraftConfig, limits: Elev
         try:
             path = shipped_policy()
         except PolicyFileError as exc:
-            raise CliError(f"expected the shipped policy ddpg.pt, got none ({exc}); train one, or fly "
+            raise CliError(f"expected the shipped policy ddpg.safetensors, got none ({exc}); train one, or fly "
                            f"--policy PATH or --controller lqr") from None
     return load_flyable_policy(path, cfg), f"policy {path}"
 
@@ -246,7 +249,7 @@ def main(args: argparse.Namespace) -> int:
         policy_path = shipped_long_policy()
         if policy_path is None:
             raise CliError("expected --policy PATH (a longitudinal policy) or --controller lqr|pid with --model "
-                           "longitudinal, got neither (this installation ships no ddpg_longitudinal.pt)")
+                           "longitudinal, got neither (this installation ships no ddpg_longitudinal.safetensors)")
     envelope = (lambda: (math.radians(params["PTCH_LIM_MIN_DEG"]), math.radians(params["PTCH_LIM_MAX_DEG"])))
     frames = setup = None
     if model == "longitudinal":
@@ -275,8 +278,10 @@ def main(args: argparse.Namespace) -> int:
         classical = make_controller("lqr", limits, cfg=cfg) if not args.controller else primary
         fbwa = classical.name
         learned = None if args.controller else FlightComputer(primary, limits)
+        from rlpilot.autopilot.protection import pitch_protection
+
         modes = ModeManager(FlightComputer(classical, limits), learned, pwm, float(trim_elevator(0.0, params_trim)),
-                            envelope, armed=not args.start_disarmed)
+                            envelope, armed=not args.start_disarmed, protection=pitch_protection(cfg, limits, envelope))
     aircraft_limits = ElevatorLimits.from_config(cfg)
 
     endpoints: list[UdpEndpoint] = []
@@ -301,13 +306,21 @@ def main(args: argparse.Namespace) -> int:
                 svc.ground.event(Event("param_refused", "THR_MIN must stay below THR_MAX", "warning"))
             else:
                 modes.set_limits(LongLimits(modes.limits.elevator, thr))
+        elif name == "CTRL_BUDGET_MS":
+            modes.budget_s = 1e-3 * value
+        elif name == "CTRL_BUDGET_N":
+            modes.budget_frames = int(round(value))
         elif name == "FS_GCS_TIMEOUT":
             svc.watch.gcs_timeout_s = value
         elif name == "FS_ATT_TIMEOUT":
             svc.watch.attitude_timeout_s = value
 
     params.listeners.append(apply)
-    for name in ("ELEV_LIM_DEG", "THR_MIN", "FS_GCS_TIMEOUT", "FS_ATT_TIMEOUT"):  # what --params loaded
+    # a failed save is a STATUSTEXT (from the loop's thread), never the end of the process
+    params.report = lambda text, severity: svc.ground.event(Event("params_save", text, severity))
+    params.start_writer()  # PARAM_SETs saved at most once a second, off the control path
+    for name in ("ELEV_LIM_DEG", "THR_MIN", "FS_GCS_TIMEOUT", "FS_ATT_TIMEOUT", "CTRL_BUDGET_MS",
+                 "CTRL_BUDGET_N"):  # what --params loaded
         apply(name, params[name])
     try:
         proc.open_outputs(svc.frame_sinks, lambda f: (
@@ -346,6 +359,7 @@ def main(args: argparse.Namespace) -> int:
         with proc.stoppable(lambda: setattr(svc, "stop_requested", True)):
             svc.run(args.run_time_s)
     finally:
+        params.flush()  # the last sets on file before the process ends
         st = svc.stats()
         log.info("autopilot: done: frames=%d repeated=%d restarts=%d mode=%s latency p50=%s p99=%s ms "
                  "rx_sim_dropped=%d sim_foreign=%d rx_gcs_dropped=%d", st["frames"], st["repeated"],

@@ -44,7 +44,7 @@ STARTUP_TIMEOUT_S = 60.0
 
 def configure_parser(p: argparse.ArgumentParser) -> None:
     what = p.add_mutually_exclusive_group()
-    what.add_argument("--policy", metavar="PATH", help="policy file to fly (default: policies/ddpg.pt)")
+    what.add_argument("--policy", metavar="PATH", help="policy file to fly (default: policies/ddpg.safetensors)")
     what.add_argument("--controller", choices=("pid", "pid_seed", "lqr"), help="fly a classical controller")
     p.add_argument("--out", default="out/demo", metavar="DIR",
                    help="where the traces, stats and process logs go (default out/demo)")
@@ -93,10 +93,16 @@ def _what_flies(args) -> tuple[list[str], str]:
         p = Path(args.policy)
         if not p.is_file():
             raise CliError(f"expected a policy file, got no file at {str(p)!r}")
+        from rlpilot.autopilot.policy_file import PolicyFileError, load_policy
+
+        try:  # before anything starts: a .pt or a checkpoint gets the one line naming its command
+            load_policy(p)
+        except PolicyFileError as exc:
+            raise CliError(str(exc)) from None
         return ["--policy", str(p.resolve())], f"policy {p}"
     if default_policy is not None and default_policy.is_file():
         return ["--policy", str(default_policy)], f"policy {default_policy.name}"
-    print(f"note: the shipped policy {default_policy or 'ddpg.pt'} does not exist yet: flying the LQR instead",
+    print(f"note: the shipped policy {default_policy or 'ddpg.safetensors'} does not exist yet: flying the LQR instead",
           flush=True)
     return ["--controller", "lqr"], "lqr (no shipped policy yet)"
 

@@ -4,7 +4,7 @@ Examples::
 
     rlpilot eval --controller lqr                       # nominal table + out/lqr_nominal.png
     rlpilot eval --compare pid_seed pid lqr --scenario all
-    rlpilot eval --controller policies/default.pt --json
+    rlpilot eval --controller policies/default.safetensors --json
 """
 
 from __future__ import annotations
@@ -82,7 +82,7 @@ def _build(spec: str, cfg):
 
     if spec not in CLASSICAL:
         p = Path(spec)
-        looks_like_path = p.suffix == ".pt" or "/" in spec or "\\" in spec
+        looks_like_path = p.suffix in (".safetensors", ".pt") or "/" in spec or "\\" in spec
         if not looks_like_path and not p.exists():
             raise CliError(f"expected a controller in {', '.join(CLASSICAL)} or a policy file path, "
                            f"got {spec!r}")

@@ -18,7 +18,7 @@ def _build_long(spec: str, cfg):
     if spec in LONG_CONTROLLERS:
         return spec
     p = Path(spec)
-    if not (p.suffix == ".pt" or "/" in spec or "\\" in spec or p.exists()):
+    if not (p.suffix in (".safetensors", ".pt") or "/" in spec or "\\" in spec or p.exists()):
         raise CliError(f"expected a longitudinal controller in {', '.join(LONG_CONTROLLERS)}, got {spec!r} "
                        f"(or a policy file path)")
     from rlpilot.autopilot.long_policy import LongPolicyController, load_long_policy

@@ -9,11 +9,13 @@ start a frame: a 64 KB datagram of 0xFE bytes costs it a quarter of a second).
 Decoding works datagram by datagram and never raises. A datagram may hold several
 frames; each candidate frame passes cheap checks first (magic, header flags, length
 against the end of the datagram and the message's wire size), then its CRC, then (with
-a key) its signature, and only then is its payload unpacked. Whatever fails is counted
-in :class:`RxCounters` and dropped. Work per datagram is bounded: the search for a
-frame start is ``bytes.find``; after ``max_bad`` failed candidates, or ``max_frames``
-frames, the rest of the datagram is dropped. A 64 KB datagram of garbage therefore
-costs a few CRCs of at most 280 bytes each, whatever it holds.
+a key) its signature (the replay check on its timestamp before the SHA-256), and only
+then is its payload unpacked. Whatever fails is counted in :class:`RxCounters` and
+dropped. Work per datagram is bounded: the search for a frame start is ``bytes.find``;
+after ``max_bad`` failed candidates (a frame refused by signing, unsigned, wrongly
+signed or replayed, is one), or ``max_frames`` frames, the rest of the datagram is
+dropped. A 64 KB datagram of garbage therefore costs a few CRCs of at most 280 bytes
+each, and a datagram of 32 wrongly signed frames ``max_bad + 1`` signature checks.
 
 Per-link policy (:class:`Decoder` arguments): ``v1`` (accept MAVLink 1 frames; the
 simulator link does not), ``own`` (ids this process sends as: a frame claiming them is
@@ -158,6 +160,12 @@ class Encoder:
     def param_value(self, name: str, value: float, index: int, count: int) -> bytes:
         return self.frame(M.MSG_PARAM_VALUE, P.PARAM_VALUE.pack(value, count, index, P.param_id(name),
                                                                 M.MAV_PARAM_TYPE_REAL32))
+
+    def param_error(self, name: str, index: int, error: int, target_system: int = 0,
+                    target_component: int = 0) -> bytes:
+        """PARAM_ERROR (#345): why a PARAM_SET was refused (``error`` a MAV_PARAM_ERROR)."""
+        return self.frame(M.MSG_PARAM_ERROR, struct.pack("<hBB16sB", index, target_system, target_component,
+                                                         P.param_id(name), error))
 
     def rc_channels_override(self, channels, target_system: int = M.AUTOPILOT_SYSTEM,
                              target_component: int = M.AUTOPILOT_COMPONENT) -> bytes:
@@ -334,9 +342,10 @@ class Decoder:
                 bad += 1
                 continue
             signing = self.signing
-            if signing is not None:
+            if signing is not None:  # a frame refused by signing is a failed candidate too
                 if not signed:
                     c.unsigned += 1
+                    bad += 1
                     continue
                 why = signing.check(data[start:i], src_sys, src_comp)
                 if why is not None:
@@ -344,6 +353,7 @@ class Decoder:
                         c.bad_signature += 1
                     elif why == REPLAYED:
                         c.replayed += 1
+                    bad += 1
                     continue
             payload = data[start + hlen:end]
             if plen < spec.size:

@@ -21,14 +21,13 @@ from dataclasses import dataclass
 
 from rlpilot.link.codec import Decoder, Encoder
 from rlpilot.link.messages import LinkError, Message
+from rlpilot.link.peers import MAX_PEERS, PEER_EXPIRY_S, PeerTable
 from rlpilot.link.signing import Signing
 
 log = logging.getLogger(__name__)
 
 SCHEMES = ("udpin", "udpout")
 URL_HELP = "udpin:HOST:PORT or udpout:HOST:PORT (e.g. udpin:127.0.0.1:14560)"
-PEER_EXPIRY_S = 10.0
-MAX_PEERS = 8
 RCVBUF_BYTES = 8 << 20  # a burst of ~10k datagrams waits in the kernel, not on the floor
 SPIN_S = 0.0003
 
@@ -139,13 +138,16 @@ def set_receive_buffer(sock: socket.socket, nbytes: int) -> int:
 
 
 class UdpEndpoint:
-    """One non-blocking UDP socket with a peer list.
+    """One non-blocking UDP socket with a peer list (:mod:`rlpilot.link.peers`).
 
-    Peers: the ``udpout`` target (always), plus every address a valid message came from
-    (call :meth:`note_peer`), forgotten after ``PEER_EXPIRY_S`` of silence.
+    Stream peers (:meth:`peers`, where :meth:`send_all` sends): the ``udpout`` target
+    (always), plus up to ``MAX_PEERS`` proven addresses a valid message came from (call
+    :meth:`note_peer`), first come first served, forgotten after ``PEER_EXPIRY_S`` of
+    silence. ``guarded`` (ground-station ports): proof is a signed frame or a HEARTBEAT
+    stream, and :meth:`sendto` paces what goes to an unproven address by its credit.
     """
 
-    def __init__(self, url: LinkUrl | str, rcvbuf_bytes: int = RCVBUF_BYTES):
+    def __init__(self, url: LinkUrl | str, rcvbuf_bytes: int = RCVBUF_BYTES, guarded: bool = False):
         self.url = parse_url(url) if isinstance(url, str) else url
         addr = _resolve(self.url)
         self.target: Address | None = None if self.url.listens else addr
@@ -163,7 +165,7 @@ class UdpEndpoint:
             raise LinkError(f"cannot {what} {self.url}: {exc.strerror or exc}") from None
         self.sock.setblocking(False)
         self.local: Address = self.sock.getsockname()[:2]
-        self._peers: dict[Address, float] = {}
+        self.peer_table = PeerTable(guarded)
         self.tx_errors = 0
         self.rx_errors = 0
         self.tx_datagrams = 0
@@ -221,25 +223,44 @@ class UdpEndpoint:
                     return got
 
     # -- peers and send
-    def note_peer(self, addr: Address, now: float | None = None) -> None:
-        if addr == self.target:
-            return
-        peers = self._peers
-        if addr not in peers and len(peers) >= MAX_PEERS:
-            oldest = min(peers, key=peers.__getitem__)
-            del peers[oldest]
-        peers[addr] = time.monotonic() if now is None else now
+    @property
+    def guarded(self) -> bool:
+        return self.peer_table.guarded
+
+    @guarded.setter
+    def guarded(self, on: bool) -> None:
+        self.peer_table.guarded = bool(on)
+
+    def note_peer(self, addr: Address, now: float | None = None, nbytes: int = 0, heartbeat: bool = False,
+                  signed: bool = False) -> None:
+        """A valid datagram of ``nbytes`` came from ``addr`` (see :meth:`PeerTable.note`)."""
+        if addr != self.target:
+            self.peer_table.note(addr, time.monotonic() if now is None else now, nbytes, heartbeat, signed)
 
     def peers(self, now: float | None = None) -> list[Address]:
-        now = time.monotonic() if now is None else now
-        stale = [a for a, t in self._peers.items() if now - t > PEER_EXPIRY_S]
-        for a in stale:
-            del self._peers[a]
+        """The stream peers: the ``udpout`` target and the proven addresses holding a slot."""
         out = [self.target] if self.target is not None else []
-        out.extend(self._peers)
+        out.extend(self.peer_table.streams(time.monotonic() if now is None else now))
         return out
 
+    def candidates(self, now: float | None = None) -> list[Address]:
+        """Addresses that send HEARTBEATs but are no stream peer (yet)."""
+        return self.peer_table.candidates(time.monotonic() if now is None else now)
+
+    def proven(self, addr: Address, now: float | None = None) -> bool:
+        return addr == self.target or self.peer_table.proven(addr, time.monotonic() if now is None else now)
+
+    def credit(self, addr: Address, now: float | None = None) -> float:
+        """Bytes :meth:`sendto` may still send ``addr`` (inf where it is not paced)."""
+        if addr == self.target:
+            return float("inf")
+        return self.peer_table.credit(addr, time.monotonic() if now is None else now)
+
     def sendto(self, data: bytes, addr: Address) -> bool:
+        """Send one datagram (False: a socket error, or held back: ``addr`` unproven and out of credit)."""
+        if self.peer_table.guarded and addr != self.target and \
+                not self.peer_table.admit(addr, len(data), time.monotonic()):
+            return False
         try:
             self.sock.sendto(data, addr)
         except OSError:  # full buffer, unreachable: count, never raise

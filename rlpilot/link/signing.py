@@ -8,7 +8,8 @@
   the last one accepted for their stream (link id, system, component). The table is
   the process's, not a socket's: a signed frame seen on one link cannot be replayed on
   another. The signature is checked before the timestamp is recorded, so a forged frame
-  cannot block a genuine stream; only frames with a valid signature create streams.
+  cannot block a genuine stream; only frames with a valid signature create streams. A
+  timestamp that could not be accepted anyway is refused before the (costly) SHA-256.
 """
 
 from __future__ import annotations
@@ -68,6 +69,7 @@ class Signing:
         self.key = bytes(key)
         self.timestamp = signing_now()
         self.streams: dict[tuple[int, int, int], int] = {}
+        self.hashes = 0  # signatures computed to check incoming frames (the costly step)
 
     @classmethod
     def of(cls, key: "bytes | Signing | None") -> "Signing | None":
@@ -86,10 +88,11 @@ class Signing:
 
     def check(self, frame, src_system: int, src_component: int) -> str | None:
         """``None`` if a signed frame (bytes-like, signature included) is genuine and new,
-        else the reason (:data:`BAD_SIGNATURE` or :data:`REPLAYED`)."""
-        expect = hashlib.sha256(self.key + bytes(frame[:-6])).digest()[:6]
-        if not hmac.compare_digest(expect, bytes(frame[-6:])):
-            return BAD_SIGNATURE
+        else the reason (:data:`BAD_SIGNATURE` or :data:`REPLAYED`).
+
+        The cheap check first: a timestamp not newer than its stream's (or a new stream's
+        older than 60 s) is refused before the SHA-256 is computed; nothing is recorded
+        before the signature is found genuine."""
         link_id = frame[-13]
         ts = int.from_bytes(frame[-12:-6], "little")
         stream = (link_id, src_system, src_component)
@@ -100,6 +103,10 @@ class Signing:
                 return REPLAYED
         elif ts + NEW_STREAM_MAX_AGE < signing_now():
             return REPLAYED
+        self.hashes += 1
+        expect = hashlib.sha256(self.key + bytes(frame[:-6])).digest()[:6]
+        if not hmac.compare_digest(expect, bytes(frame[-6:])):
+            return BAD_SIGNATURE
         if last is None and len(streams) >= MAX_STREAMS:
             del streams[min(streams, key=streams.__getitem__)]
         streams[stream] = ts

@@ -6,12 +6,21 @@ The actor of each algorithm becomes a list of linear layers with activations:
 - SAC: ``actor.latent_pi`` + ``actor.mu``; the deterministic action is tanh(mu) → ``tanh``.
 - PPO/A2C: ``mlp_extractor.policy_net`` + ``action_net``; the deterministic action is the
   mean, clipped to the action space by ``predict`` → ``clip``.
+
+An SB3 checkpoint (``rlpilot export``) is read without SB3's ``load``, which unpickles the
+cloudpickled (``:serialized:``) entries of its ``data`` and so runs whatever code they
+carry: :func:`read_checkpoint` reads ``data`` as JSON text (only its plain fields are
+used: the policy class's module, the spaces' shapes, the step count, policy_kwargs'
+printed activation) and ``policy.pth`` with ``torch.load(weights_only=True)``;
+:func:`checkpoint_layers` takes the actor's architecture from the weights' names and shapes.
 """
 
 from __future__ import annotations
 
 import hashlib
+import io
 import json
+import re
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -109,9 +118,11 @@ def export_policy(model: Any, path: str | Path, meta: dict[str, Any], which: str
 MAX_DATA_BYTES = 16 << 20
 
 
-def checkpoint_data(path: str | Path) -> dict[str, Any]:
-    """The JSON ``data`` entry of the SB3 checkpoint at ``path``, read as text (nothing is
-    unpickled). One-line ValueError for a file that is not an SB3 checkpoint."""
+#: Largest ``policy.pth`` read (the state dict of actor and critics: the seed preset's is ~2 MB).
+MAX_POLICY_BYTES = 64 << 20
+
+
+def _checkpoint_members(path: str | Path, policy: bool) -> tuple[bytes, bytes | None]:
     p = Path(path)
     if not p.is_file():
         raise ValueError(f"expected a stable-baselines3 checkpoint (.zip), got no file at {str(p)!r}")
@@ -121,20 +132,124 @@ def checkpoint_data(path: str | Path) -> dict[str, Any]:
             if not {"data", "policy.pth"} <= names:
                 raise ValueError(f"{p}: expected a stable-baselines3 checkpoint (a zip with data and policy.pth), "
                                  f"got a zip of {sorted(names)[:5]}"[:300])
-            if z.getinfo("data").file_size > MAX_DATA_BYTES:
-                raise ValueError(f"{p}: expected SB3's data entry of at most {MAX_DATA_BYTES >> 20} MiB, got "
-                                 f"{z.getinfo('data').file_size} bytes")
-            text = z.read("data")
-    except (zipfile.BadZipFile, OSError, EOFError) as exc:
+            for name, cap in (("data", MAX_DATA_BYTES), ("policy.pth", MAX_POLICY_BYTES)):
+                if z.getinfo(name).file_size > cap:
+                    raise ValueError(f"{p}: expected SB3's {name} entry of at most {cap >> 20} MiB, got "
+                                     f"{z.getinfo(name).file_size} bytes")
+            return z.read("data"), (z.read("policy.pth") if policy else None)
+    except (zipfile.BadZipFile, OSError, EOFError, RuntimeError) as exc:
         raise ValueError(f"{p}: expected a stable-baselines3 checkpoint (a zip archive), got a file that is not "
                          f"one ({str(exc).splitlines()[0][:80] if str(exc) else type(exc).__name__})") from None
+
+
+def _data_of(p: Path, text: bytes) -> dict[str, Any]:
     try:
         data = json.loads(text)
-    except (ValueError, UnicodeDecodeError):
+    except (ValueError, UnicodeDecodeError, RecursionError):
         raise ValueError(f"{p}: expected SB3's data entry (JSON), got unreadable text") from None
     if not isinstance(data, dict):
         raise ValueError(f"{p}: expected SB3's data entry (a JSON object), got {type(data).__name__}")
     return data
+
+
+def checkpoint_data(path: str | Path) -> dict[str, Any]:
+    """The JSON ``data`` entry of the SB3 checkpoint at ``path``, read as text (nothing is
+    unpickled). One-line ValueError for a file that is not an SB3 checkpoint."""
+    return _data_of(Path(path), _checkpoint_members(path, policy=False)[0])
+
+
+def read_checkpoint(path: str | Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """(``data``, the policy's state dict as float32 arrays) of an SB3 checkpoint: ``data``
+    as JSON text, ``policy.pth`` with ``torch.load(weights_only=True)``; nothing in the
+    checkpoint is run. One-line ValueError on any problem."""
+    import torch
+
+    p = Path(path)
+    text, pth = _checkpoint_members(p, policy=True)
+    data = _data_of(p, text)
+    try:
+        sd = torch.load(io.BytesIO(pth), map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch's UnpicklingError (code refused), a bad archive: one line
+        first = str(exc).strip().splitlines()[0][:120] if str(exc).strip() else ""
+        raise ValueError(f"{p}: expected policy.pth that torch.load(weights_only=True) reads, got "
+                         f"{type(exc).__name__}{': ' + first if first else ''}") from None
+    if not (isinstance(sd, dict) and all(isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in sd.items())):
+        raise ValueError(f"{p}: expected policy.pth to hold a state dict (names to tensors), got {type(sd).__name__}")
+    return data, {k: v.detach().cpu().numpy() for k, v in sd.items()}
+
+
+#: The actor's hidden-layer activation stable-baselines3 builds when policy_kwargs name none.
+SB3_ACTIVATION = {"ddpg": "relu", "td3": "relu", "sac": "relu", "ppo": "tanh", "a2c": "tanh"}
+_TORCH_ACTIVATION = re.compile(r"<class 'torch\.nn\.modules\.activation\.(\w+)'>")
+
+
+def checkpoint_activation(data: dict[str, Any], algo: str, configured: str | None = None) -> tuple[str, str]:
+    """(activation, where it came from): ``configured`` (a run's config.json), else the
+    printed ``activation_fn`` SB3 writes beside the serialised policy_kwargs (read as text,
+    never unpickled), else SB3's default for ``algo``."""
+    if configured is not None:
+        return configured, "the run's config.json"
+    pk = data.get("policy_kwargs")
+    if isinstance(pk, dict) and "activation_fn" in pk:
+        m = _TORCH_ACTIVATION.fullmatch(str(pk["activation_fn"]))
+        name = {"ReLU": "relu", "Tanh": "tanh"}.get(m.group(1) if m else "")
+        if name is None:
+            raise ValueError(f"expected the checkpoint's activation_fn ReLU or Tanh, got {str(pk['activation_fn'])[:80]!r}")
+        return name, "the checkpoint's policy_kwargs (its printed activation_fn)"
+    return SB3_ACTIVATION[algo], f"stable-baselines3's default for {algo} (the checkpoint names none)"
+
+
+def _linear(sd: dict[str, np.ndarray], prefix: str) -> tuple[np.ndarray, np.ndarray]:
+    w, b = sd.get(prefix + "weight"), sd.get(prefix + "bias")
+    if w is None or b is None or w.ndim != 2 or b.shape != (w.shape[0],):
+        raise ValueError(f"expected a linear layer {prefix}weight/bias in the checkpoint, got "
+                         f"{None if w is None else w.shape} / {None if b is None else b.shape}")
+    return w, b
+
+
+def _sequential(sd: dict[str, np.ndarray], prefix: str) -> list[tuple[np.ndarray, np.ndarray]]:
+    """SB3's ``create_mlp`` under ``prefix``: Linear at 0, 2, 4, ... (an activation between)."""
+    idx = set()
+    for k in sd:
+        if k.startswith(prefix):
+            m = re.fullmatch(r"(\d+)\.(weight|bias)", k[len(prefix):])
+            if m is None:
+                raise ValueError(f"expected only linear layers under {prefix}, got {k!r:.80}")
+            idx.add(int(m.group(1)))
+    if sorted(idx) != list(range(0, 2 * len(idx), 2)):
+        raise ValueError(f"expected SB3's MLP layout under {prefix} (linear layers 0, 2, 4, ...), got {sorted(idx)}")
+    return [_linear(sd, f"{prefix}{i}.") for i in sorted(idx)]
+
+
+def checkpoint_layers(sd: dict[str, np.ndarray], algo: str, which: str = "actor",
+                      activation: str = "relu") -> tuple[list[tuple[np.ndarray, np.ndarray]], list[str], str]:
+    """(weights, activations, output) of the deterministic actor in an SB3 state dict, the
+    architecture read from the weights' names and shapes (as :func:`actor_layers` does on
+    a live model)."""
+    if algo in ("ddpg", "td3"):
+        if which not in WHICH[:2]:
+            raise ValueError(f"expected which in {WHICH[:2]}, got {which!r}")
+        seq, out = _sequential(sd, f"{which}.mu."), "tanh"
+    else:
+        if which != "actor":
+            raise ValueError(f"expected which actor for {algo} (only DDPG/TD3 keep a target actor), got {which!r}")
+        hidden, last = (("actor.latent_pi.", "actor.mu.") if algo == "sac"
+                        else ("mlp_extractor.policy_net.", "action_net."))
+        known = {f"{last}weight", f"{last}bias", "actor.log_std.weight", "actor.log_std.bias"}
+        odd = sorted(k for k in sd if k.startswith("actor.") and not k.startswith(hidden) and k not in known)
+        if odd:
+            raise ValueError(f"expected SB3's {algo} actor (an MLP and its mean layer), got {odd[0]!r:.80}")
+        seq, out = _sequential(sd, hidden) + [_linear(sd, last)], "tanh" if algo == "sac" else "clip"
+    if not seq:
+        raise ValueError(f"expected the {which} of an SB3 {algo} checkpoint, got no layers")
+    for i in range(1, len(seq)):
+        if seq[i][0].shape[1] != seq[i - 1][0].shape[0]:
+            raise ValueError(f"expected layer {i} to take layer {i - 1}'s {seq[i - 1][0].shape[0]} outputs, got "
+                             f"weight {seq[i][0].shape}")
+    bad = [a.dtype for wb in seq for a in wb if a.dtype != np.float32]
+    if bad:
+        raise ValueError(f"expected float32 weights in the checkpoint, got {bad[0]}")
+    return [(w.copy(), b.copy()) for w, b in seq], [activation] * (len(seq) - 1) + ["none"], out
 
 
 def checkpoint_algo(data: dict[str, Any]) -> str | None:
@@ -163,18 +278,3 @@ def space_size(data: dict[str, Any], key: str) -> int | None:
     if not (isinstance(shape, list) and all(type(v) is int for v in shape)):
         return None
     return int(np.prod(shape)) if shape else 1
-
-
-def load_checkpoint(path: str | Path, algo: str) -> Any:
-    """SB3's ``load`` of the checkpoint (on the CPU; this unpickles what SB3 saved, so load
-    only checkpoints you trust, as with SB3)."""
-    from stable_baselines3 import A2C, DDPG, PPO, SAC, TD3
-
-    cls = {"ddpg": DDPG, "td3": TD3, "sac": SAC, "ppo": PPO, "a2c": A2C}[algo]
-    try:
-        return cls.load(path, device="cpu")
-    except Exception as exc:  # anything SB3 raises: one line
-        text = str(exc).strip()
-        raise ValueError(f"{path}: expected a {algo} checkpoint SB3 can load, got {type(exc).__name__}"
-                         f"{': ' + text.splitlines()[0][:120] if text else ''}") from None
-

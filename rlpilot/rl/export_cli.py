@@ -1,5 +1,13 @@
-"""``rlpilot export CHECKPOINT.zip --out NAME.pt``: a stable-baselines3 checkpoint (DDPG, TD3,
-SAC, PPO, A2C) as an rlpilot policy file, which ``rlpilot eval`` and the autopilot fly.
+"""``rlpilot export CHECKPOINT.zip --out NAME.safetensors``: a stable-baselines3 checkpoint
+(DDPG, TD3, SAC, PPO, A2C) as an rlpilot policy file, which ``rlpilot eval`` and the
+autopilot fly.
+
+Nothing in the checkpoint is run: it is never handed to SB3's ``load`` (which unpickles the
+cloudpickled ``:serialized:`` entries of its ``data``). ``policy.pth`` is read with
+``torch.load(weights_only=True)`` and the actor's architecture taken from the weights'
+names and shapes; its activation from the run's ``config.json`` (an ``activation`` key),
+else the printed ``activation_fn`` beside the checkpoint's policy_kwargs, else SB3's default
+for the algorithm (ReLU for DDPG/TD3/SAC, Tanh for PPO/A2C), which one logged on one line.
 
 In a ``rlpilot train`` run directory the ``config.json`` beside the checkpoint says the
 model, algorithm, task and task options; elsewhere (any SB3 checkpoint) they come from the
@@ -14,14 +22,17 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import logging
 import shlex
 import sys
 from pathlib import Path
 from typing import Any
 
-from rlpilot.rl.export import (POLICY_OF, WHICH, checkpoint_algo, checkpoint_data, export_policy, load_checkpoint,
-                               policy_meta, space_size)
+from rlpilot.rl.export import (POLICY_OF, WHICH, checkpoint_activation, checkpoint_algo, checkpoint_layers,
+                               policy_meta, read_checkpoint, space_size)
 from rlpilot.rl.train_config import ALGOS, TrainConfig
+
+log = logging.getLogger(__name__)
 
 #: the task a model trains on by default (rlpilot train)
 DEFAULT_TASK = {"pitch": "default", "longitudinal": "train"}
@@ -29,7 +40,7 @@ DEFAULT_TASK = {"pitch": "default", "longitudinal": "train"}
 
 def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("checkpoint", help="SB3 checkpoint, e.g. runs/NAME/checkpoint.zip")
-    p.add_argument("--out", required=True, help="policy file to write, e.g. policies/NAME.pt")
+    p.add_argument("--out", required=True, help="policy file to write, e.g. policies/NAME.safetensors")
     p.add_argument("--model", choices=("pitch", "longitudinal"), default=None,
                    help="pitch (rlpilot/Pitch-v0) or longitudinal (default: the run's config.json, else pitch)")
     p.add_argument("--algo", choices=ALGOS, default=None,
@@ -43,7 +54,8 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
 
 
 def run_config(checkpoint: Path) -> dict[str, Any] | None:
-    """The ``config.json`` of the ``rlpilot train`` run the checkpoint lies in, or None."""
+    """The ``config.json`` of the ``rlpilot train`` run the checkpoint lies in (model, train
+    config and, where it names one, the actor's ``activation``), or None."""
     p = checkpoint.parent / "config.json"
     if not p.is_file():
         return None
@@ -51,12 +63,15 @@ def run_config(checkpoint: Path) -> dict[str, Any] | None:
         conf = json.loads(p.read_text(encoding="utf-8"))
         train = TrainConfig.from_dict(conf["train"])
         model = conf["model"]
+        activation = conf.get("activation")
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise ValueError(f"{p}: expected a run's config.json (model, train), got an unreadable one "
                          f"({type(exc).__name__}: {str(exc)[:80]})") from None
     if model not in DEFAULT_TASK:
         raise ValueError(f"{p}: expected model pitch or longitudinal, got {model!r:.40}")
-    return {"model": model, "train": train}
+    if activation not in (None, "relu", "tanh"):
+        raise ValueError(f"{p}: expected activation relu or tanh, got {activation!r:.40}")
+    return {"model": model, "train": train, "activation": activation}
 
 
 def main(args: argparse.Namespace) -> int:
@@ -71,14 +86,14 @@ def main(args: argparse.Namespace) -> int:
 
 def export(args: argparse.Namespace) -> str:
     """Do the export; returns the line to print. ValueError (one line) on any problem."""
-    from rlpilot.autopilot.policy_file import load_policy
+    from rlpilot.autopilot.policy_file import SUFFIX, load_policy, save_policy
     from rlpilot.autopilot.policy_meta import ACTION_DIMS
     from rlpilot.rl.task_options import parse_env_kwargs, task_of
 
     ckpt, out = Path(args.checkpoint), Path(args.out)
-    if out.suffix != ".pt":
-        raise ValueError(f"expected --out to name a .pt policy file, got {args.out!r}")
-    data = checkpoint_data(ckpt)
+    if out.suffix != SUFFIX:
+        raise ValueError(f"expected --out to name a {SUFFIX} policy file, got {args.out!r}")
+    data, state = read_checkpoint(ckpt)
     conf = run_config(ckpt)
     model = args.model or (conf["model"] if conf else "pitch")
     detected = checkpoint_algo(data)
@@ -103,10 +118,14 @@ def export(args: argparse.Namespace) -> str:
                          f"{n_act}; the {model} task {cfg.task!r} observes {want_obs} (layout "
                          f"{task.observation.layout}) and acts on {want_act}: pass the --model, --task and "
                          "--env-kwargs it was trained with")
-    sb3 = load_checkpoint(ckpt, algo)
+    activation, source = checkpoint_activation(data, algo, conf["activation"] if conf else None)
+    log.info("actor activation %s: from %s", activation, source)
+    weights, acts, output = checkpoint_layers(state, algo, args.weights, activation)
+    steps = data.get("num_timesteps")
+    steps = steps if type(steps) is int and steps >= 0 else 0
     command = "rlpilot export " + " ".join(shlex.quote(a) for a in sys.argv[2:])
     extra = {"train": cfg.to_dict(), "command": command, "weights": args.weights,
-             "timesteps": int(sb3.num_timesteps), "exported_from": str(ckpt)}
+             "timesteps": steps, "exported_from": str(ckpt)}
     if model == "longitudinal":
         from rlpilot.rl.train_long import long_policy_meta
 
@@ -117,9 +136,13 @@ def export(args: argparse.Namespace) -> str:
         ac = default_config()
         meta = policy_meta(task, algo, cfg.preset, (ac.actuator.limit_deg, ac.actuator.rate_limit_deg_s,
                                                     ac.timing.dt_s), extra)
-    export_policy(sb3, out, meta, args.weights)
-    pol = load_policy(out, expect_model=model)  # what was written flies
-    return (f"wrote {out}: {model} {algo} {args.weights} of {ckpt} ({sb3.num_timesteps} steps), task {cfg.task!r}"
+    save_policy(out, weights, acts, output, meta)
+    try:
+        pol = load_policy(out, expect_model=model)  # what was written flies
+    except ValueError:
+        out.unlink()
+        raise
+    return (f"wrote {out}: {model} {algo} {args.weights} of {ckpt} ({steps} steps), task {cfg.task!r}"
             f"{' with ' + json.dumps(cfg.to_dict()['env_kwargs']) if env_kwargs else ''}, observation "
             f"{task.observation.layout} ({want_obs}), sha256 {pol.sha256[:12]}")
 

@@ -19,7 +19,10 @@ rlpilot's (rl-zoo3 names the file after the algorithm: a file named ``ddpg.yml``
 hyper-parameters too). ``learning_rate: lin_0.001`` is rl-zoo3's linear decay to 0.
 ``policy_kwargs`` is parsed with :mod:`ast`: literals and ``dict(...)`` only, never run.
 ``env_kwargs`` are task options (rl/task.py, rl/long_task.py) over the task preset. Every
-problem is a one-line :class:`ValueError`.
+problem is a one-line :class:`ValueError`. The file is read only if it is a regular file of
+at most 1 MiB, as YAML without aliases (:func:`~rlpilot.rl.task_options.load_yaml`: a
+400-byte alias bomb is refused, not expanded), and messages show untrusted values cut
+before they are formatted (:func:`~rlpilot.errors.bounded_repr`).
 """
 
 from __future__ import annotations
@@ -31,11 +34,13 @@ import re
 from pathlib import Path
 from typing import Any
 
-from rlpilot.rl.task_options import normalise_env_kwargs, plain_value, task_presets
+from rlpilot.errors import bounded_repr, read_small_file
+from rlpilot.rl.task_options import load_yaml, normalise_env_kwargs, plain_value, task_presets
 from rlpilot.rl.train_config import ALGOS, TRAIN_PRESETS, TrainConfig
 
 ENV_IDS = {"pitch": "rlpilot/Pitch-v0", "longitudinal": "rlpilot/Longitudinal-v0"}
 MODEL_OF_ENV = {v: k for k, v in ENV_IDS.items()}
+MAX_FILE_BYTES = 1 << 20
 
 ALL = ALGOS
 OFF = ("ddpg", "td3", "sac")
@@ -83,8 +88,8 @@ def literal(text: str) -> Any:
     only literals, lists, tuples, dicts and ``dict(key=...)`` calls are accepted."""
     try:
         node = ast.parse(text.strip(), mode="eval").body
-    except SyntaxError as exc:
-        raise ValueError(f"policy_kwargs: expected a Python literal, got {text!r:.80} ({exc.msg})") from None
+    except (SyntaxError, ValueError, RecursionError) as exc:  # ValueError: a null byte; RecursionError: nesting
+        raise ValueError(f"policy_kwargs: expected a Python literal, got {bounded_repr(text, 80)} ({exc.msg})") from None
 
     def value(n: ast.AST) -> Any:
         if isinstance(n, ast.Constant) and isinstance(n.value, (int, float, str, bool, type(None))):
@@ -99,8 +104,9 @@ def literal(text: str) -> Any:
         if isinstance(n, ast.Call) and isinstance(n.func, ast.Name) and n.func.id == "dict" and not n.args \
                 and all(k.arg is not None for k in n.keywords):
             return {k.arg: value(k.value) for k in n.keywords}
-        raise ValueError(f"policy_kwargs: expected only literals and dict(...), got "
-                         f"{ast.get_source_segment(text.strip(), n) or type(n).__name__!s:.60} in {text!r:.80}")
+        seg = ast.get_source_segment(text.strip(), n) or type(n).__name__
+        raise ValueError(f"policy_kwargs: expected only literals and dict(...), got {seg[:60]} in "
+                         f"{bounded_repr(text, 80)}")
 
     return value(node)
 
@@ -174,7 +180,7 @@ def entry_overrides(entry: Any, env_id: str, algo: str, where: str) -> dict[str,
         w = f"{where} {key}"
         if key not in KEYS:
             hint = f" (rl-zoo3 name: {RL_ZOO_NAMES[key]})" if key in RL_ZOO_NAMES else ""
-            raise ValueError(f"{where}: unknown key {key!r}{hint}; expected one of "
+            raise ValueError(f"{where}: unknown key {bounded_repr(key, 40)}{hint}; expected one of "
                              f"{[k for k, (_, a) in KEYS.items() if algo in a]}")
         field, algos = KEYS[key]
         if algo not in algos:
@@ -203,7 +209,8 @@ def entry_overrides(entry: Any, env_id: str, algo: str, where: str) -> dict[str,
     if "task" in out:
         names = task_presets(model)
         if out["task"] not in names:
-            raise ValueError(f"{where} task: expected a {model} task preset in {names}, got {out['task']!r}")
+            raise ValueError(f"{where} task: expected a {model} task preset in {names}, got "
+                             f"{bounded_repr(out['task'], 40)}")
     if out.get("learning_rate") == 0.0:
         raise ValueError(f"{where} learning_rate: expected a number > 0, got 0")
     return out
@@ -212,26 +219,23 @@ def entry_overrides(entry: Any, env_id: str, algo: str, where: str) -> dict[str,
 def load_hyperparams(path: str | Path, env_id: str, algo: str) -> dict[str, Any]:
     """The TrainConfig overrides (field names; ``env_kwargs`` a dict) of ``env_id`` in the
     rl-zoo3 file at ``path``, for ``algo``. One-line ValueError on any problem."""
-    import yaml
-
     if algo not in ALGOS:
-        raise ValueError(f"expected algo in {', '.join(ALGOS)}, got {algo!r}")
+        raise ValueError(f"expected algo in {', '.join(ALGOS)}, got {bounded_repr(algo, 20)}")
     if env_id not in MODEL_OF_ENV:
-        raise ValueError(f"expected an env id in {', '.join(MODEL_OF_ENV)}, got {env_id!r}")
+        raise ValueError(f"expected an env id in {', '.join(MODEL_OF_ENV)}, got {bounded_repr(env_id, 40)}")
     p = Path(path)
+    raw = read_small_file(p, MAX_FILE_BYTES, "a hyper-parameter file (YAML)")
     try:
-        text = p.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        why = getattr(exc, "strerror", None) or type(exc).__name__
-        raise ValueError(f"expected a hyper-parameter file (YAML) at {str(p)!r}, cannot read it ({why})") from None
-    try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ValueError(f"{p}: expected YAML, got {_first(exc)}") from None
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{p}: expected a hyper-parameter file in UTF-8 YAML, got byte 0x{raw[exc.start]:02x} "
+                         f"at offset {exc.start}") from None
+    doc = load_yaml(text, str(p))
     if not isinstance(doc, dict):
         raise ValueError(f"{p}: expected a mapping of env ids to hyper-parameters (rl-zoo3), got {_show(doc)}")
     if env_id not in doc:
-        raise ValueError(f"{p}: expected an entry {env_id!r}, got entries {sorted(map(str, doc))}"[:300])
+        raise ValueError(f"{p}: expected an entry {env_id!r}, got entries "
+                         f"{bounded_repr(sorted(str(k)[:40] for k in list(doc)[:20]), 200)}")
     entry = doc[env_id]
     if p.stem in ALGOS and p.stem != algo and not (isinstance(entry, dict) and entry.get("algo") == algo):
         raise ValueError(f"{p}: expected hyper-parameters for algo {algo}, got a file named for {p.stem}")
@@ -275,15 +279,13 @@ _TOP = re.compile(r"^[^\s#-]")
 
 def _blocks(text: str) -> list[tuple[str | None, list[str]]]:
     """The file cut into (top-level key, its lines with the comments above it)."""
-    import yaml
-
     blocks: list[tuple[str | None, list[str]]] = [(None, [])]
     pending: list[str] = []
     for line in text.splitlines():
         if _TOP.match(line):
             try:
-                d = yaml.safe_load(line)
-            except yaml.YAMLError:
+                d = load_yaml(line, "")
+            except ValueError:
                 d = None
             key = next(iter(d)) if isinstance(d, dict) and d else line
             blocks.append((key, pending + [line]))
@@ -306,19 +308,15 @@ def dump_hyperparams(cfg: TrainConfig, env_id: str, path: str | Path, comment: s
     """Write ``cfg`` as ``env_id``'s entry of the rl-zoo3 file at ``path`` (an existing
     file keeps its other entries; ``comment`` goes above the entry). Only the keys
     ``cfg.algo`` uses are written; load_hyperparams gives them back exactly."""
-    import yaml
-
     if env_id not in MODEL_OF_ENV:
         raise ValueError(f"expected an env id in {', '.join(MODEL_OF_ENV)}, got {env_id!r}")
     if cfg.algo not in ALGOS:
         raise ValueError(f"expected algo in {', '.join(ALGOS)}, got {cfg.algo!r}")
     normalise_env_kwargs(MODEL_OF_ENV[env_id], cfg.env_kwargs)
     p = Path(path)
-    old = p.read_text(encoding="utf-8") if p.is_file() else ""
-    try:
-        doc = yaml.safe_load(old) if old.strip() else {}
-    except yaml.YAMLError as exc:
-        raise ValueError(f"{p}: expected a hyper-parameter file to add to, got {_first(exc)}") from None
+    old = read_small_file(p, MAX_FILE_BYTES, "a hyper-parameter file to add to").decode("utf-8", "replace") \
+        if p.is_file() else ""
+    doc = load_yaml(old, str(p), "a hyper-parameter file to add to") if old.strip() else {}
     if not isinstance(doc, dict):
         raise ValueError(f"{p}: expected a hyper-parameter file to add to, got {_show(doc)}")
     new = [f"# {c}".rstrip() for c in comment.splitlines()] + [f"{env_id}:"] + entry_lines(cfg)
@@ -380,8 +378,4 @@ def write_example_files(folder: str | Path | None = None) -> list[Path]:
 
 
 def _show(v: Any) -> str:
-    return f"{type(v).__name__} {v!r:.60}"
-
-
-def _first(exc: BaseException) -> str:
-    return " ".join(str(exc).split())[:160]
+    return f"{type(v).__name__} {bounded_repr(v)}"

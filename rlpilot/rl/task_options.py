@@ -1,12 +1,20 @@
 """Task options over a task preset (rl-zoo3's ``env_kwargs``; ``TrainConfig.env_kwargs``,
 ``rlpilot train --env-kwargs``, hyper-parameter files): option names checked against the
 task of the model (rl/task.py for ``pitch``, rl/long_task.py for ``longitudinal``), YAML
-lists made tuples where the task wants tuples. Every problem is a one-line ValueError."""
+lists made tuples where the task wants tuples. Every problem is a one-line ValueError.
+
+YAML (here and in hyper-parameter files) is read by :func:`load_yaml`: safe types only,
+and no aliases (``*name``): a few hundred bytes of nested aliases (the "billion laughs")
+would expand to billions of items in anything that walks the value. Messages show
+untrusted values through :func:`~rlpilot.errors.bounded_repr` (cut before they are built)."""
 
 from __future__ import annotations
 
 import dataclasses
 from typing import Any
+
+from rlpilot.errors import bounded_repr
+
 
 def task_class(model: str) -> type:
     if model == "pitch":
@@ -29,7 +37,8 @@ def normalise_env_kwargs(model: str, env_kwargs: Any, where: str = "env_kwargs")
     out = {}
     for k, v in env_kwargs.items():
         if k not in fields:
-            raise ValueError(f"{where}: unknown {model} task option {k!r}; expected one of {sorted(fields)}")
+            raise ValueError(f"{where}: unknown {model} task option {bounded_repr(k, 40)}; expected one of "
+                             f"{sorted(fields)}")
         out[k] = _typed(v, fields[k], f"{where} {k}")
     return out
 
@@ -87,25 +96,55 @@ def plain_value(v: Any) -> Any:
     return v.to_dict() if hasattr(v, "to_dict") else v
 
 
-def parse_env_kwargs(items: list[str] | None, model: str) -> dict[str, Any]:
-    """``["goal_range_deg=[-10,10]", "reward=abs_err:0.25"]`` -> task options (YAML values)."""
+def load_yaml(text: str, where: str, what: str = "YAML", show_text: bool = False) -> Any:
+    """``text`` as YAML's safe types, refusing aliases; ValueError ``where: expected
+    {what}, got ...`` (one line; ``show_text``: with the start of ``text``) for anything
+    that does not parse."""
     import yaml
 
+    try:
+        return yaml.load(text, Loader=_loader())
+    except (yaml.YAMLError, ValueError, RecursionError) as exc:  # ValueError: an int of > 4300 digits
+        why = _first(exc) if isinstance(exc, yaml.YAMLError) else f"{type(exc).__name__}: {_first(exc)}"
+        got = f"{bounded_repr(text, 40)} ({why})" if show_text else why
+        raise ValueError(f"{where}: expected {what}, got {got}"[:400]) from None
+
+
+_LOADER: Any = None
+
+
+def _loader() -> Any:
+    """yaml.SafeLoader whose composer refuses an alias (``*name``) where it meets one."""
+    global _LOADER
+    if _LOADER is None:
+        import yaml
+
+        class NoAliasLoader(yaml.SafeLoader):
+            def compose_node(self, parent: Any, index: Any) -> Any:
+                if self.check_event(yaml.AliasEvent):
+                    ev = self.peek_event()
+                    raise yaml.composer.ComposerError(
+                        None, None, f"an alias *{bounded_repr(ev.anchor, 20).strip(chr(39))} (YAML aliases and "
+                        "anchors are not supported: write the values out)", ev.start_mark)
+                return super().compose_node(parent, index)
+
+        _LOADER = NoAliasLoader
+    return _LOADER
+
+
+def parse_env_kwargs(items: list[str] | None, model: str) -> dict[str, Any]:
+    """``["goal_range_deg=[-10,10]", "reward=abs_err:0.25"]`` -> task options (YAML values)."""
     out: dict[str, Any] = {}
     for item in items or ():
         key, sep, text = item.partition("=")
         if not sep or not key.strip():
-            raise ValueError(f"expected --env-kwargs KEY=VALUE, got {item!r}")
-        try:
-            out[key.strip()] = yaml.safe_load(text)
-        except yaml.YAMLError as exc:
-            raise ValueError(f"--env-kwargs {key.strip()}: expected a YAML value, got {text!r} "
-                             f"({_first(exc)})") from None
+            raise ValueError(f"expected --env-kwargs KEY=VALUE, got {bounded_repr(item)}")
+        out[key.strip()] = load_yaml(text, f"--env-kwargs {key.strip()[:40]}", "a YAML value", show_text=True)
     return normalise_env_kwargs(model, out, "--env-kwargs")
 
 
 def _show(v: Any) -> str:
-    return f"{type(v).__name__} {v!r:.60}"
+    return f"{type(v).__name__} {bounded_repr(v)}"
 
 
 def _first(exc: BaseException) -> str:

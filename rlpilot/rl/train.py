@@ -88,8 +88,8 @@ def _make_callback(cfg: TrainConfig, meta: dict[str, Any], run_dir: Path, out: P
 
     class StepResponseEval(BaseCallback):
         """Every ``eval_every`` steps: evaluate, keep the best policy, save a checkpoint; each
-        candidate that meets the bar is also kept as ``RUN/met/STEP.pt`` (a few tens of kB; the
-        other weights flown at that step that met it too, as ``RUN/met/STEP-WHICH.pt``)."""
+        candidate that meets the bar is also kept as ``RUN/met/STEP.safetensors`` (a few tens of kB; the
+        other weights flown at that step that met it too, as ``RUN/met/STEP-WHICH.safetensors``)."""
 
         def __init__(self) -> None:
             super().__init__()
@@ -181,12 +181,12 @@ def _make_callback(cfg: TrainConfig, meta: dict[str, Any], run_dir: Path, out: P
                 m["bar_met_at"] = state.get("bar_met_at")
                 self._export(out, m, res["weights"], pols)
             # every candidate that meets the bar (each of the weights flown), for a selection on
-            # other scenarios: STEP.pt the best one, STEP-WHICH.pt the others
+            # other scenarios: STEP.safetensors the best one, STEP-WHICH.safetensors the others
             for which, r in res.get("met", {}).items():
                 m = dict(meta, timesteps=step, eval=r["summary"]["worst"], bar=r["bar"],
                          weights=which, bar_met_at=state.get("bar_met_at"), wall_s=wall_s)
                 name = f"{step:07d}" + ("" if which == res["weights"] else f"-{which}")
-                self._export(run_dir / "met" / f"{name}.pt", m, which, pols)
+                self._export(run_dir / "met" / f"{name}.safetensors", m, which, pols)
 
         def _save(self) -> None:
             self.model.save(run_dir / "checkpoint.zip")
@@ -348,7 +348,7 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=None, help="random seed (default 0)")
     p.add_argument("--n-envs", type=int, default=None, help="parallel environments (default: the preset's)")
     p.add_argument("--eval-every", type=int, default=None, help="steps between step-response evaluations")
-    p.add_argument("--out", required=True, help="policy file to write, e.g. policies/NAME.pt")
+    p.add_argument("--out", required=True, help="policy file to write, e.g. policies/NAME.safetensors")
     p.add_argument("--run-dir", default=None, help="checkpoints and CSV log (default runs/NAME)")
     p.add_argument("--resume", action="store_true", help="continue from the run dir's checkpoint")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -363,8 +363,8 @@ def main(args: argparse.Namespace) -> int:
         v = getattr(args, name)
         if v is not None and v < 1:
             raise CliError(f"expected --{name.replace('_', '-')} >= 1, got {v}")
-    if not str(args.out).endswith(".pt"):
-        raise CliError(f"expected --out to name a .pt policy file, got {args.out!r}")
+    if not str(args.out).endswith(".safetensors"):
+        raise CliError(f"expected --out to name a .safetensors policy file, got {args.out!r}")
     from rlpilot.rl.hyperparams import resolve_train_config
     from rlpilot.rl.task_options import parse_env_kwargs
 

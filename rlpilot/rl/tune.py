@@ -188,7 +188,7 @@ def make_objective(args: argparse.Namespace, cfg: Any, dims: list, root: Path):
         log.info("trial %d (%s): reward %s", trial.number, worker, tcfg.env_kwargs["reward"])
         record: dict[str, Any] = {}
         try:
-            rep = train(tcfg, run_dir / "policy.pt", run_dir, progress_bar=not args.no_progress,
+            rep = train(tcfg, run_dir / "policy.safetensors", run_dir, progress_bar=not args.no_progress,
                         command=f"{command}  # trial {trial.number}", model_kind=args.model,
                         on_eval=make_on_eval(trial, record))
         finally:  # a trial is never resumed: its replay buffer is only disk (tens of MB)
@@ -196,7 +196,7 @@ def make_objective(args: argparse.Namespace, cfg: Any, dims: list, root: Path):
         final = figures_of({"score": rep["best_score"], "summary": {"worst": rep["best"]},
                             "bar": {"ok": rep["bar_ok"]}})
         for k, v in dict(final, best_step=rep["best_step"], wall_s=rep["wall_s"],
-                         policy=str(run_dir / "policy.pt")).items():
+                         policy=str(run_dir / "policy.safetensors")).items():
             trial.set_user_attr(k, v)
         return float(rep["best_score"])
 
@@ -371,5 +371,5 @@ def main(args: argparse.Namespace) -> int:
     if cmp_:
         print(cmp_)
     print(f"this worker ran {ran} trials; " + (f"wrote {out}: trial {best.number}, score {best.value:.4g} "
-          f"(rlpilot train --hyperparams {out} --out policies/NAME.pt)" if best else "no complete trial yet"))
+          f"(rlpilot train --hyperparams {out} --out policies/NAME.safetensors)" if best else "no complete trial yet"))
     return 0

@@ -26,7 +26,7 @@ _RAD2DEG = 180.0 / math.pi
 
 
 def entity_name(controller: str) -> str:
-    """A controller's label as one entity-path part (``policies/x.pt`` → ``x.pt`` is the
+    """A controller's label as one entity-path part (``policies/x.safetensors`` → ``x.safetensors`` is the
     caller's; here anything but letters, digits, ``_``, ``-`` and ``.`` becomes ``_``)."""
     return re.sub(r"[^A-Za-z0-9_.\-]", "_", str(controller)) or "_"
 

@@ -40,7 +40,7 @@ def autopilot_frame_sink(rec: Recorder, *, policy_modes: Iterable[str] | None = 
     logged (e.g. ``{"GUIDED"}`` when a policy flies, ``()`` for PID/LQR, whose raw value
     is a command in rad); None logs it always. Disarmed, no policy flies: neither the raw
     output nor the observation is logged. ``mode_labels`` maps a mode to the text logged on
-    ``autopilot/mode`` (e.g. ``{"GUIDED": "GUIDED: policy ddpg.pt"}``); its number goes to
+    ``autopilot/mode`` (e.g. ``{"GUIDED": "GUIDED: policy ddpg.safetensors"}``); its number goes to
     ``autopilot/mode_number`` (:data:`rlpilot.viz.MODE_NUMBERS`). ``obs_names`` names the
     observation's components (``ObservationSpec.names``).
     """

@@ -4,7 +4,7 @@
 # quality bar; measured: 4.9 min (57 504 steps) against the default preset's 13.4 min (189 000 steps), in one run.
 # With the fused update (rl/fused_update.py, the same update to rounding) a later run took 9.2 min (96 000 steps):
 # a run to the bar is one draw from a wide spread (docs/training.md, "The fused update and the batched evaluation").
-# rlpilot train --hyperparams rlpilot/data/hyperparams/ddpg_fast.yml --stop-at-bar --out policies/fast.pt
+# rlpilot train --hyperparams rlpilot/data/hyperparams/ddpg_fast.yml --stop-at-bar --out policies/fast.safetensors
 rlpilot/Pitch-v0:
   algo: ddpg
   policy: MlpPolicy
