@@ -22,16 +22,20 @@ from rlpilot.sim.aircraft import default_config
 ENVELOPE = (math.radians(-10.0), math.radians(10.0))
 
 
+def params():
+    """The autopilot's parameter table with its default start values."""
+    cfg = default_config()
+    args = argparse.Namespace(gcs_timeout_s=None, attitude_timeout_s=None, params=None)
+    return autopilot_params(cfg, (-10.0, 10.0), (-10.0, 10.0), ElevatorLimits.from_config(cfg), args)
+
+
 def service(*gcs_urls: str, signing=None) -> AutopilotService:
     """An LQR-only service with one GCS endpoint per URL (``udpin:127.0.0.1:0`` by default)."""
-    cfg = default_config()
-    lim = ElevatorLimits.from_config(cfg)
-    args = argparse.Namespace(gcs_timeout_s=None, attitude_timeout_s=None, params=None)
-    params = autopilot_params(cfg, (-10.0, 10.0), (-10.0, 10.0), lim, args)
+    lim = ElevatorLimits.from_config(default_config())
     modes = ModeManager(FlightComputer(make_controller("lqr", lim), lim), None, PwmMap(), 0.0, lambda: ENVELOPE)
     sim = UdpEndpoint("udpin:127.0.0.1:0")
     gcs = [UdpEndpoint(u) for u in (gcs_urls or ("udpin:127.0.0.1:0",))]
-    return AutopilotService(modes, params, sim, gcs, ServiceConfig(signing=signing))
+    return AutopilotService(modes, params(), sim, gcs, ServiceConfig(signing=signing))
 
 
 def client() -> socket.socket:

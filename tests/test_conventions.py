@@ -307,11 +307,13 @@ def export_in_process(capsys, *argv: str) -> tuple[int, str, str]:
 
 
 def acts_like_sb3(policy_path: Path, ckpt: Path, algo: str, n_obs: int) -> None:
+    from stable_baselines3 import A2C, DDPG, PPO, SAC, TD3
+
     from rlpilot.autopilot.policy_file import load_policy
-    from rlpilot.rl.export import load_checkpoint
 
     pol = load_policy(policy_path)
-    sb3 = load_checkpoint(ckpt, algo)
+    # the test's own checkpoint: SB3's load (which unpickles) is the reference, export never uses it
+    sb3 = {"ddpg": DDPG, "td3": TD3, "sac": SAC, "ppo": PPO, "a2c": A2C}[algo].load(ckpt, device="cpu")
     obs = np.random.default_rng(0).uniform(-2, 2, (32, n_obs)).astype(np.float32)
     np.testing.assert_allclose(pol.act(obs), sb3.predict(obs, deterministic=True)[0], atol=1e-6)
 
@@ -411,7 +413,7 @@ def test_eval_and_the_autopilot_point_at_rlpilot_export_for_a_checkpoint(checkpo
     shutil.copy(checkpoints["ddpg"], ckpt)
     r = rlpilot(*verb, "runs/checkpoint.zip", cwd=tmp_path)
     line = one_line_error(r)
-    assert "runs/checkpoint.zip: expected an rlpilot policy file; got a stable-baselines3 checkpoint" in line
+    assert "runs/checkpoint.zip: expected an rlpilot policy file (.safetensors); got a stable-baselines3 checkpoint" in line
     assert "run `rlpilot export runs/checkpoint.zip --out runs/checkpoint.safetensors` first" in line
 
 

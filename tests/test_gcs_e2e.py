@@ -34,7 +34,8 @@ def test_mavproxy_flies_modes_arming_and_parameters(procs, gs, tmp_path):
     mp = MavProxy(procs, mp_port, tmp_path)
     try:
         mp.expect(r"GUIDED> ")                        # the prompt names the mode
-        mp.expect(r"Received (\d+) parameters")       # MAVProxy fetches them on connect
+        n = int(mp.expect(r"Received (\d+) parameters").group(1))  # MAVProxy fetches them on connect,
+        assert n == N_PARAMS                                          # all of them (paced, per asker)
         for mode in ("FBWA", "GUIDED"):
             mp.send(f"mode {mode}")
             mp.expect(r"DO_SET_MODE: ACCEPTED")

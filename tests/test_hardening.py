@@ -13,7 +13,7 @@ import pytest
 
 from rlpilot.autopilot.failsafe import EventLimiter, LinkWatch, check_target
 from rlpilot.autopilot.limits import ElevatorLimits
-from rlpilot.autopilot.loop import REPIN_AFTER_S, SimPort
+from rlpilot.autopilot.sim_port import REPIN_AFTER_S, SimPort
 from rlpilot.link import codec
 from rlpilot.link.codec import Decoder, Encoder
 from rlpilot.link.endpoint import UdpEndpoint
@@ -284,6 +284,7 @@ def test_a_datagram_of_wrongly_signed_frames_is_cut_at_the_bad_frame_budget():
     signing = Signing(KEY)
     dec = Decoder(signing, max_frames=32)
     forger = Encoder(255, 190, passphrase_key("not the key"))
+    forger.signing.timestamp += 100_000_000  # 1000 s ahead: none is refused as a replay
     blob = b"".join(forger.set_attitude_target(pitch_to_quaternion(0.01 * k)) for k in range(32))
     assert dec.decode(blob) == []
     c = dec.counters

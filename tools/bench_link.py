@@ -13,6 +13,12 @@ Measures, side by side in one run:
   datagrams of frame-start runs, random bytes, packed bad-CRC and packed valid frames, on
   the autopilot's GCS decoder and its simulator-link decoder), beside pymavlink's own
   parser on a few of the same datagrams (what the autopilot used before);
+- the cost of rejecting a datagram of 32 frames with a valid CRC and a wrong signature,
+  and of 32 replays, beside the 64 KB garbage datagram, on decoders with a key; an
+  autopilot listening on ``--gcs udpin:`` with a real ground station beside a forged-source
+  PARAM_REQUEST_LIST (bytes back per byte sent), nine ports heartbeating (the real
+  station's ATTITUDE rate before and during) and a burst of accepted targets (log bytes
+  per target): ``tools/bench_link_hostile.py``;
 - the autopilot's start time to its first HEARTBEAT (``autopilot_start_s``, median of
   three) with the policy loaded, beside the LQR and a bare ``python -c pass``;
 - the cost of Rerun logging: lockstep speed with the policy and ``--rerun-save`` on both
@@ -25,7 +31,7 @@ Measures, side by side in one run:
 The policy is ``policies/ddpg.safetensors`` if present, else a randomly initialised policy of the
 default shape (5 → 256 → 256 → 1, made with ``save_policy``; same forward-pass cost).
 
-    python tools/bench_link.py [--json] [--sim-s 120] [--realtime-s 5] [--repeats 3]
+    python tools/bench_link.py [--json] [--sim-s 120] [--realtime-s 5] [--repeats 3] [--only hostile]
 
 Targets: lockstep ≥ 200× real time with the policy; decision latency p99 ≤ 1 ms;
 lockstep speed with ``--rerun-save`` ≥ 0.70 × the speed without; a 64 KB garbage datagram
@@ -184,14 +190,21 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeats", type=int, default=3,
                    help="policy lockstep runs without and with --rerun-save, interleaved; the "
                         "best of each is reported, and the ratio of the medians (default 3)")
+    p.add_argument("--only", choices=("all", "hostile"), default="all",
+                   help="hostile: only the hostile-input figures (decoders, hostile peers; ~30 s)")
     args = p.parse_args(argv)
     if args.repeats < 1:
         p.error(f"expected --repeats >= 1, got {args.repeats}")
+    if args.only == "hostile":
+        return _hostile_only(args)
 
     from rlpilot.autopilot.policy_file import shipped_policy
 
     shipped = shipped_policy()
+    import bench_link_hostile as hostile
+
     garbage = garbage_cost(garbage_datagrams())
+    badsig = hostile.bad_signature_cost(garbage_datagrams())
     with tempfile.TemporaryDirectory(prefix="bench_link_") as td:
         tmp = Path(td)
         if shipped.is_file():
@@ -255,6 +268,7 @@ def main(argv: list[str] | None = None) -> int:
         "garbage_64k_cost_gcs_p99_ms": garbage["gcs"][0], "garbage_64k_cost_sim_p99_ms": garbage["sim"][0],
         "garbage_64k_cost_max_ms": max(garbage["gcs"][1], garbage["sim"][1]),
         "garbage_64k_cost_pymavlink_p99_ms": garbage["pymavlink"][0],
+        "bad_signature_cost_ms": max(badsig["gcs"]["bad_signature"][0], badsig["sim"]["bad_signature"][0]),
         "autopilot_start_s": start_policy, "autopilot_start_lqr_s": start_lqr,
         "python_start_s": start_bare,
         "policy": policy_note,
@@ -282,7 +296,10 @@ def main(argv: list[str] | None = None) -> int:
                  [("p99", f"{garbage['gcs'][0]:.4f}", f"{garbage['sim'][0]:.4f}", f"{garbage['pymavlink'][0]:.1f}",
                    "<= 2"),
                   ("max", f"{garbage['gcs'][1]:.4f}", f"{garbage['sim'][1]:.4f}", f"{garbage['pymavlink'][1]:.1f}",
-                   "")], align=["left", "right", "right", "right", "left"]))
+                   ""),
+                  ("32 wrongly signed frames (with a key), p99", f"{badsig['gcs']['bad_signature'][0]:.4f}",
+                   f"{badsig['sim']['bad_signature'][0]:.4f}", "", "<= 2")],
+                 align=["left", "right", "right", "right", "left"]))
     print(f"real-time run ({args.realtime_s:g} s, policy): frame jitter p50 {sim_rt['jitter_p50_ms']:.3f} ms, "
           f"p99 {sim_rt['jitter_p99_ms']:.3f} ms, max {sim_rt['jitter_max_ms']:.3f} ms; "
           f"missed frames {sim_rt['missed']}/{sim_rt['frames']}")
@@ -296,6 +313,22 @@ def main(argv: list[str] | None = None) -> int:
           f"recordings")
     if args.json:
         print(json.dumps(res))
+    return 0
+
+
+def _hostile_only(args) -> int:
+    import bench_link_hostile as hostile
+
+    bad = hostile.bad_signature_cost(garbage_datagrams())
+    with tempfile.TemporaryDirectory(prefix="bench_link_") as td:
+        peers = hostile.hostile_peers(Path(td))
+    rows1, rows2 = hostile.render_rows(bad, peers)
+    print(render(["decoder with a key, per datagram [ms]", "GCS decoder", "sim decoder"], rows1,
+                 align=["left", "right", "right"]))
+    print(render(["autopilot on --gcs udpin:", "real GCS (heartbeats)", "forged source / flood"], rows2,
+                 align=["left", "right", "right"]))
+    if args.json:
+        print(json.dumps({"bad_signature": bad, "hostile_peers": peers}))
     return 0
 
 

@@ -40,10 +40,10 @@ from rlpilot.autopilot.frames import PitchFrames
 from rlpilot.autopilot.ground import GroundSide
 from rlpilot.autopilot.modes import ModeManager
 from rlpilot.autopilot.params import Params
+from rlpilot.autopilot.sim_port import SimPort
 from rlpilot.link import messages as M
-from rlpilot.link.codec import Decoder, Encoder
 from rlpilot.link.endpoint import Spinner, UdpEndpoint, spin_budget_s
-from rlpilot.link.messages import Attitude, VfrHud, pitch_to_quaternion
+from rlpilot.link.messages import Attitude, NamedValueInt, VfrHud, pitch_to_quaternion
 from rlpilot.link.pwm import PwmMap, PwmQuantizer
 from rlpilot.link.signing import Signing
 
@@ -51,7 +51,6 @@ HEARTBEAT_PERIOD_S = 1.0
 TICK_S = 0.02            # housekeeping (failsafes, streams) granularity
 SIM_BATCH = 256          # datagrams read from the sim socket per wake-up
 GCS_FRAMES_PER_PASS = 32  # frames taken from each GCS socket per pass
-REPIN_AFTER_S = 2.0
 LATENCY_RING = 1 << 17
 
 
@@ -83,38 +82,6 @@ class ApFrame:
     airspeed_m_s: float = math.nan      # longitudinal: the frame's VFR_HUD airspeed
     airspeed_goal_m_s: float = math.nan
     throttle_cmd: float = math.nan      # longitudinal: the throttle commanded (0..1)
-
-
-class SimPort:
-    """The simulator link: its socket, codec and who may speak on it."""
-
-    def __init__(self, endpoint: UdpEndpoint, signing: Signing | None):
-        self.ep = endpoint
-        self.enc = Encoder(M.AUTOPILOT_SYSTEM, M.AUTOPILOT_COMPONENT, signing, 0)
-        self.dec = Decoder(signing, v1=False, own=(M.AUTOPILOT_SYSTEM, M.AUTOPILOT_COMPONENT), max_frames=4)
-        self.pinned = endpoint.target          # udpout: fixed for good
-        self.fixed = endpoint.target is not None
-        self.last_heard = -math.inf
-        self.foreign = 0      # datagrams from an address other than the pinned simulator
-        self.not_sim = 0      # valid frames from a system/component that is no simulator
-        self.repins = 0
-
-    def admits(self, addr, now: float) -> bool:
-        """May a datagram from ``addr`` be decoded at all?"""
-        if addr == self.pinned:
-            return True
-        if self.fixed or (self.pinned is not None and now - self.last_heard <= REPIN_AFTER_S):
-            self.foreign += 1
-            return False
-        return True
-
-    def heard(self, addr, now: float) -> None:
-        """A valid simulator frame came from ``addr``: (re)pin it."""
-        if addr != self.pinned:
-            if self.pinned is not None:
-                self.repins += 1
-            self.pinned = addr
-        self.last_heard = now
 
 
 class AutopilotService:
@@ -156,6 +123,7 @@ class AutopilotService:
         self.mismatched_repeats = 0
         self.restarts = 0
         self.bad_attitude = 0
+        self.refused_frames = 0
         self.latency_ns = np.zeros(LATENCY_RING, dtype=np.int64)
         self.latency_n = 0
         # hooks: per-frame sinks (trace, recorder); event sinks live on the ground side
@@ -204,10 +172,29 @@ class AutopilotService:
             elif tm is VfrHud and self.longitudinal:
                 self.hud = m
                 self.watch.hud_seen(now)
+            elif tm is NamedValueInt and m.name == M.MODEL_VALUE_NAME:
+                sim.heard(addr, now)
+                self._sim_announced(m.value)
             else:
                 sim.not_sim += 1
 
+    @property
+    def model(self) -> str:
+        return "longitudinal" if self.longitudinal else "pitch"
+
+    def _sim_announced(self, value: int) -> None:
+        ev = self.sim.announced(value, self.model)
+        if ev is not None:
+            self.ground.event(ev)
+
+    @property
+    def model_refused(self) -> bool:
+        return self.sim.model_refused
+
     def _frame(self, m: Attitude, addr, t0_ns: int) -> None:
+        if self.model_refused:
+            self.refused_frames += 1
+            return
         t_ms = m.time_boot_ms
         last = self.last_ms
         ep, enc = self.sim.ep, self.sim.enc
@@ -243,7 +230,8 @@ class AutopilotService:
         else:
             cmd = modes.step(Measurement(theta, q, self.goal), time.monotonic())
             pwm, pwm3 = self.quant(cmd), 0
-        ep.sendto(enc.servo_output_raw(t_ms * 1000, pwm, pwm3), addr)
+        reply = enc.servo_output_raw(t_ms * 1000, pwm, pwm3)
+        ep.sendto(reply + enc.model(self.model, t_ms) if new_flight else reply, addr)
         lat = time.perf_counter_ns() - t0_ns
         # ---- bookkeeping after the answer is on its way
         self.latency_ns[self.latency_n & (LATENCY_RING - 1)] = lat
@@ -305,7 +293,7 @@ class AutopilotService:
         self.params.deliver()  # what the parameter writer thread has to say (a failed save)
 
     def system_status(self) -> int:
-        if self.watch.critical:
+        if self.watch.critical or self.model_refused:
             return M.MAV_STATE_CRITICAL
         if self.last_ms is None:
             return M.MAV_STATE_STANDBY
@@ -316,7 +304,7 @@ class AutopilotService:
         self.ground.heartbeats(now, status)
         sim = self.sim
         if sim.pinned is not None:
-            sim.ep.sendto(self.ground.heartbeat(sim.enc, status), sim.pinned)
+            sim.ep.sendto(self.ground.heartbeat(sim.enc, status) + sim.enc.model(self.model), sim.pinned)
 
     # ------------------------------------------------------------------ loop
     def run(self, run_time_s: float | None = None) -> None:
@@ -381,6 +369,7 @@ class AutopilotService:
         return {
             "frames": self.frames, "repeated": self.repeated, "restarts": self.restarts,
             "mismatched_repeats": self.mismatched_repeats, "bad_attitude": self.bad_attitude,
+            "model_refused": self.model_refused, "refused_frames": self.refused_frames,
             "mode": self.modes.name, "armed": self.modes.armed, "controller": self.modes.controller_name,
             "fault": self.modes.fault_reason, "params": dict(self.params.values),
             "command_acks": g["command_acks"],

@@ -107,9 +107,22 @@ def _what_flies(args) -> tuple[list[str], str]:
     return ["--controller", "lqr"], "lqr (no shipped policy yet)"
 
 
+def new_link_key(out: Path) -> Path:
+    """A fresh random passphrase for this demo's link, in ``out/link.key`` (owner-only)."""
+    import secrets
+
+    path = out / "link.key"
+    path.unlink(missing_ok=True)
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o600)
+    with os.fdopen(fd, "w", encoding="utf-8") as f:
+        f.write(secrets.token_urlsafe(24) + "\n")
+    return path
+
+
 def main(args: argparse.Namespace) -> int:
     from rlpilot.link.messages import LinkError
     from rlpilot.link.gcs import GcsTimeout, GroundStation
+    from rlpilot.link.signing import load_signing_key
     from rlpilot.link.trace import read_trace
 
     long_model = args.model == "longitudinal"
@@ -155,8 +168,9 @@ def main(args: argparse.Namespace) -> int:
     if rec is not None:  # demo knows both sides: no gusts, a policy unless --controller/lqr
         rec.set_layout(gusts=False, policy=fly_args[0] == "--policy", figures=True, longitudinal=long_model)
 
+    key_file = new_link_key(out)  # the pair (and the demo's GCS) sign: no local process can fly them
     try:
-        gs = GroundStation("udpin:127.0.0.1:0")
+        gs = GroundStation("udpin:127.0.0.1:0", load_signing_key(key_file))
     except LinkError as exc:
         raise CliError(str(exc)) from None
     gcs_port = gs.link.endpoint.local[1]
@@ -164,10 +178,11 @@ def main(args: argparse.Namespace) -> int:
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     ap_cmd = rlpilot_cmd("autopilot", *fly_args, "--sim", f"udpin:127.0.0.1:{sim_port}",
                          "--gcs", f"udpout:127.0.0.1:{gcs_port}", "--trace", str(out / "autopilot.npz"),
-                         "--stats", str(out / "autopilot.json"), *rerun_ap)
+                         "--stats", str(out / "autopilot.json"), "--signing-key", str(key_file), *rerun_ap)
     sim_cmd = rlpilot_cmd("sitl", "--autopilot", f"udpout:127.0.0.1:{sim_port}", "--speedup",
                           f"{args.speedup:g}", "--trace", str(out / "sitl.npz"), "--stats",
                           str(out / "sitl.json"), "--stall-timeout-s", "10", "--status-s", "2",
+                          "--signing-key", str(key_file),
                           *(["--model", "longitudinal"] if long_model else []), *rerun_sim)
     ap = sim = None
     ap_log = open(out / "autopilot.log", "w", encoding="utf-8")

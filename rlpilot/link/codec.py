@@ -122,6 +122,14 @@ class Encoder:
         raw = text.encode("utf-8", "replace")[:M.STATUSTEXT_LEN]
         return self.frame(M.MSG_STATUSTEXT, P.STATUSTEXT.pack(sev, raw, 0, 0))
 
+    def named_value_int(self, name: str, value: int, time_boot_ms: int = 0) -> bytes:
+        raw = name.encode("ascii", "replace")[:10]
+        return self.frame(M.MSG_NAMED_VALUE_INT, P.NAMED_VALUE_INT.pack(time_boot_ms & 0xFFFFFFFF, int(value), raw))
+
+    def model(self, model: str, time_boot_ms: int = 0) -> bytes:
+        """The simulator link's model announcement (NAMED_VALUE_INT ``RLP_MODEL``)."""
+        return self.named_value_int(M.MODEL_VALUE_NAME, M.MODEL_IDS[model], time_boot_ms)
+
     def command_long(self, command: int, params=(0.0,) * 7, target_system: int = M.AUTOPILOT_SYSTEM,
                      target_component: int = M.AUTOPILOT_COMPONENT, confirmation: int = 0) -> bytes:
         p = tuple(float(v) for v in params) + (0.0,) * (7 - len(params))

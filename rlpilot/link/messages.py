@@ -85,6 +85,7 @@ MSG_COMMAND_ACK = 77
 MSG_SET_ATTITUDE_TARGET = 82
 MSG_ATTITUDE_TARGET = 83
 MSG_AUTOPILOT_VERSION = 148
+MSG_NAMED_VALUE_INT = 252
 MSG_STATUSTEXT = 253
 MSG_PARAM_ERROR = 345  # the answer to a refused PARAM_SET (sent, never decoded)
 PARAM_ID_LEN = 16
@@ -271,6 +272,18 @@ class AutopilotVersion(Message):
     capabilities: int = 0
     flight_sw_version: int = 0
     uid: int = 0
+
+
+@dataclass(slots=True)
+class NamedValueInt(Message):
+    name: str = ""
+    value: int = 0
+
+
+#: the simulator link's model announcement (NAMED_VALUE_INT, both ways): name and the
+#: value of each model (rlpilot/link/README.md, "The model announced")
+MODEL_VALUE_NAME = "RLP_MODEL"
+MODEL_IDS = {"pitch": 1, "longitudinal": 2}
 
 
 @dataclass(slots=True)

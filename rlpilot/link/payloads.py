@@ -16,7 +16,7 @@ from typing import Callable
 from rlpilot.link import messages as M
 from rlpilot.link.messages import (Attitude, AttitudeTarget, AutopilotVersion, CommandAck, CommandInt,
                                    CommandLong, Heartbeat, ManualControl, Message, ParamRequestList,
-                                   ParamRequestRead, ParamSet, ParamValue, RcChannelsOverride, ServoOutputRaw,
+                                   NamedValueInt, ParamRequestRead, ParamSet, ParamValue, RcChannelsOverride, ServoOutputRaw,
                                    SetAttitudeTarget, SetMode, StatusText, SysStatus, VfrHud)
 
 HEARTBEAT = struct.Struct("<IBBBBB")
@@ -38,6 +38,7 @@ SET_ATTITUDE_TARGET = struct.Struct("<I4fffffBBB")
 ATTITUDE_TARGET = struct.Struct("<I4fffffB")
 AUTOPILOT_VERSION = struct.Struct("<QQIIIIHH8s8s8s18s")
 STATUSTEXT = struct.Struct("<B50sHB")
+NAMED_VALUE_INT = struct.Struct("<Ii10s")
 
 #: message id -> layout, for the check against pymavlink
 LAYOUTS = {
@@ -49,6 +50,7 @@ LAYOUTS = {
     M.MSG_COMMAND_LONG: COMMAND_LONG, M.MSG_COMMAND_ACK: COMMAND_ACK,
     M.MSG_SET_ATTITUDE_TARGET: SET_ATTITUDE_TARGET, M.MSG_ATTITUDE_TARGET: ATTITUDE_TARGET,
     M.MSG_AUTOPILOT_VERSION: AUTOPILOT_VERSION, M.MSG_STATUSTEXT: STATUSTEXT,
+    M.MSG_NAMED_VALUE_INT: NAMED_VALUE_INT,
 }
 
 
@@ -91,6 +93,11 @@ def _attitude_target(p: bytes, s: int, c: int, signed: bool) -> AttitudeTarget:
 def _statustext(p: bytes, s: int, c: int, signed: bool) -> StatusText:
     sev, raw, _id, _seq = STATUSTEXT.unpack(p)
     return StatusText(s, c, signed, sev, text_of(raw))
+
+
+def _named_value_int(p: bytes, s: int, c: int, signed: bool) -> NamedValueInt:
+    _t, value, raw = NAMED_VALUE_INT.unpack(p)
+    return NamedValueInt(s, c, signed, text_of(raw), value)
 
 
 def _command_long(p: bytes, s: int, c: int, signed: bool) -> CommandLong:
@@ -162,7 +169,8 @@ def _autopilot_version(p: bytes, s: int, c: int, signed: bool) -> AutopilotVersi
 CONVERT: dict[int, Callable[[bytes, int, int, bool], Message]] = {
     M.MSG_HEARTBEAT: _heartbeat, M.MSG_ATTITUDE: _attitude, M.MSG_SERVO_OUTPUT_RAW: _servo,
     M.MSG_SET_ATTITUDE_TARGET: _set_attitude_target, M.MSG_ATTITUDE_TARGET: _attitude_target,
-    M.MSG_STATUSTEXT: _statustext, M.MSG_COMMAND_LONG: _command_long, M.MSG_COMMAND_INT: _command_int,
+    M.MSG_STATUSTEXT: _statustext, M.MSG_NAMED_VALUE_INT: _named_value_int,
+    M.MSG_COMMAND_LONG: _command_long, M.MSG_COMMAND_INT: _command_int,
     M.MSG_COMMAND_ACK: _command_ack, M.MSG_SET_MODE: _set_mode, M.MSG_PARAM_REQUEST_LIST: _param_request_list,
     M.MSG_PARAM_REQUEST_READ: _param_request_read, M.MSG_PARAM_SET: _param_set, M.MSG_PARAM_VALUE: _param_value,
     M.MSG_RC_CHANNELS_OVERRIDE: _rc_override, M.MSG_MANUAL_CONTROL: _manual_control, M.MSG_VFR_HUD: _vfr_hud,

@@ -44,6 +44,8 @@ class LongSimFrame:
 class LongSimulator(Simulator):
     """:class:`Simulator` flying a :class:`~rlpilot.sim.longitudinal.LongPlant`."""
 
+    MODEL = "longitudinal"
+
     def __init__(self, plant: LongPlant, endpoint, *, throttle_pwm: ThrottlePwm = ThrottlePwm(), **kwargs):
         super().__init__(plant, endpoint, **kwargs)
         self.throttle_pwm = throttle_pwm

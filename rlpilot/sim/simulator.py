@@ -13,12 +13,11 @@ plant one period with it.
   reply for 0.5 s the elevator goes to trim (warning), and back to the autopilot's
   command when replies return.
 
-Who may answer: MAVLink 2 SERVO_OUTPUT_RAW from system 1, component 1, from the
-autopilot's address (the ``udpout`` target; with ``udpin`` the first address that
-answered, re-pinned after 2 s of silence); anything else is dropped and counted before
-it is decoded. A reply counts only for a frame this simulator sent and only once, newer
-than the newest reply used (the frame echo): a replayed or forged old reply flies
-nothing.
+Who may answer: SERVO_OUTPUT_RAW from system 1, component 1, from the autopilot's
+address (the ``udpout`` target; with ``udpin`` the first to answer, re-pinned after 2 s
+of silence), once, for a frame this simulator sent and newer than the newest used (the
+frame echo). Unsigned, a local process that forges that address is believed: sign both
+ends (rlpilot/link/README.md, "What the simulator link trusts").
 """
 
 from __future__ import annotations
@@ -35,7 +34,7 @@ import numpy as np
 from rlpilot.link import messages as M
 from rlpilot.link.codec import Decoder, Encoder
 from rlpilot.link.endpoint import Spinner, UdpEndpoint, spin_budget_s
-from rlpilot.link.messages import ServoOutputRaw
+from rlpilot.link.messages import NamedValueInt, ServoOutputRaw
 from rlpilot.link.pwm import PwmMap
 from rlpilot.link.signing import Signing
 from rlpilot.sim.disturbance import NoiseConfig, sensor_noise
@@ -47,6 +46,7 @@ DEFAULT_AUTOPILOT_URL = "udpout:127.0.0.1:14560"
 RESEND_S = 0.5
 NO_REPLY_TRIM_S = 0.5
 REPIN_AFTER_S = 2.0
+ANNOUNCE_FOR_MS = 1000      # the model announcement precedes every frame of the first second
 ECHO_WINDOW = 64            # free-running: replies are taken for the last 64 frames sent (1.3 s)
 
 
@@ -74,6 +74,7 @@ class SitlStats:
     foreign: int = 0            # datagrams from an address other than the autopilot's
     pwm_clamped: int = 0
     trim_holds: int = 0         # free-running: times the elevator went to trim
+    model_refused: bool = False  # the autopilot announced another model: its replies are not flown
     wall_s: float = 0.0
     sim_s: float = 0.0
     jitter_ms: list[float] = field(default_factory=list)  # free-running: send time - schedule
@@ -85,7 +86,7 @@ class SitlStats:
         j = np.asarray(self.jitter_ms) if self.jitter_ms else None
         return {
             "frames": self.frames, "resent": self.resent, "missed": self.missed, "stale": self.stale,
-            "foreign": self.foreign,
+            "foreign": self.foreign, "model_refused": self.model_refused,
             "pwm_clamped": self.pwm_clamped, "trim_holds": self.trim_holds, "wall_s": self.wall_s,
             "sim_s": self.sim_s, "speedup": self.speedup(),
             "jitter_p50_ms": None if j is None else float(np.percentile(j, 50)),
@@ -99,7 +100,14 @@ class StallError(RuntimeError):
 
 
 class Simulator:
-    """The simulator loop; :meth:`run` flies ``n_frames`` frames (None: until stopped)."""
+    """The simulator loop; :meth:`run` flies ``n_frames`` frames (None: until stopped).
+
+    The link's model announcement (NAMED_VALUE_INT ``RLP_MODEL``) goes in front of every
+    frame of the first second and of every whole second after it; an autopilot announcing
+    another model is refused in one error line (its replies are not flown: it refuses our
+    frames too, so a lockstep run waits)."""
+
+    MODEL = "pitch"
 
     def __init__(self, plant: Plant, endpoint: UdpEndpoint, *, key: "bytes | Signing | None" = None,
                  noise: NoiseConfig = NoiseConfig(), pwm: PwmMap = PwmMap(), lockstep: bool = True,
@@ -125,6 +133,7 @@ class Simulator:
         self.dt = plant.dt
         self._wall0 = 0.0
         self._next_status = 0.0
+        self.peer_model: int | None = None   # the autopilot's announced model id
 
     # -------------------------------------------------------------- the model's side (a subclass flies another)
     def _measure(self) -> tuple:
@@ -138,6 +147,23 @@ class Simulator:
     def _encode(self, t_ms: int, meas: tuple) -> bytes:
         """The frame's datagram: ATTITUDE."""
         return self.enc.attitude(t_ms, meas[0], meas[1])
+
+    def _datagram(self, t_ms: int, meas: tuple) -> bytes:
+        """The frame's datagram, behind the model announcement where it is due."""
+        if t_ms < ANNOUNCE_FOR_MS or t_ms % 1000 == 0:  # encoded first: signed timestamps rise in order
+            return self.enc.model(self.MODEL, t_ms) + self._encode(t_ms, meas)
+        return self._encode(t_ms, meas)
+
+    def _peer_announced(self, value: int) -> None:
+        """The autopilot's model id: another model than ours is refused (one error line)."""
+        if value != self.peer_model:
+            self.peer_model, ours = value, M.MODEL_IDS[self.MODEL]
+            if value != ours or self.stats.model_refused:
+                theirs = {v: k for k, v in M.MODEL_IDS.items()}.get(value, f"unknown ({value})")
+                log.log(logging.ERROR if value != ours else logging.WARNING, "sitl: the autopilot flies the %s "
+                        "model, this simulator the %s model: %s", theirs, self.MODEL,
+                        "refused (start both with the same --model)" if value != ours else "accepted")
+            self.stats.model_refused = value != ours
 
     def _command(self, reply: ServoOutputRaw):
         """The command a reply carries: the elevator [rad] from servo2."""
@@ -184,6 +210,11 @@ class Simulator:
                 if m.src_system == M.AUTOPILOT_SYSTEM and m.src_component == M.AUTOPILOT_COMPONENT]
         if ours:  # the autopilot (its HEARTBEAT, its replies): pin its address
             self.pinned, self._last_heard = addr, now
+        for m in ours:
+            if type(m) is NamedValueInt and m.name == M.MODEL_VALUE_NAME:
+                self._peer_announced(m.value)
+        if self.stats.model_refused:
+            return []
         return [m for m in ours if type(m) is ServoOutputRaw]
 
     def _maybe_status(self, now: float) -> None:
@@ -233,7 +264,7 @@ class Simulator:
             t_ms = k * 20 if dt == 0.02 else int(round(k * dt * 1000))
             echo = (t_ms * 1000) % M.FRAME_ECHO_MODULO
             meas = self._measure()
-            buf = self._encode(t_ms, meas)
+            buf = self._datagram(t_ms, meas)
             send(buf, dest)
             sent_at = time.monotonic()
             waited_since = sent_at
@@ -350,7 +381,7 @@ class Simulator:
             prev_meas = self._measure()
             dest = ep.target if ep.target is not None else self.pinned
             if dest is not None:
-                ep.sendto(self._encode(t_ms, prev_meas), dest)
+                ep.sendto(self._datagram(t_ms, prev_meas), dest)
                 sent.append((k, awaited_echo))
             k += 1
             self._maybe_status(now)

@@ -1,0 +1,81 @@
+"""The autopilot's simulator link: its socket, codec, who may speak on it, and the model
+the simulator announced.
+
+Who may speak (:class:`SimPort`): MAVLink 2 frames from system 1 with a component other
+than 1, from one pinned address (the ``udpout`` target, or with ``udpin`` the first
+address that sent such a frame, re-pinned only after ``REPIN_AFTER_S`` of silence from
+it). Unsigned, that is all the link checks: any local process that can send from the
+pinned address (a raw socket) is believed. Signed (``--signing-key`` on both processes),
+a frame without a valid signature is dropped before it is decoded
+(rlpilot/link/README.md, "What the simulator link trusts").
+
+The model: both processes announce theirs (NAMED_VALUE_INT ``RLP_MODEL``). While the
+simulator's is not ours, its frames are refused (not answered), with one CRITICAL line.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+
+from rlpilot.autopilot.failsafe import Event
+from rlpilot.link import messages as M
+from rlpilot.link.codec import Decoder, Encoder
+from rlpilot.link.endpoint import UdpEndpoint
+from rlpilot.link.signing import Signing
+
+log = logging.getLogger("rlpilot.autopilot")
+
+REPIN_AFTER_S = 2.0
+_NAMES = {v: k for k, v in M.MODEL_IDS.items()}
+
+
+class SimPort:
+    """The simulator link: its socket, codec and who may speak on it."""
+
+    def __init__(self, endpoint: UdpEndpoint, signing: Signing | None):
+        self.ep = endpoint
+        self.enc = Encoder(M.AUTOPILOT_SYSTEM, M.AUTOPILOT_COMPONENT, signing, 0)
+        self.dec = Decoder(signing, v1=False, own=(M.AUTOPILOT_SYSTEM, M.AUTOPILOT_COMPONENT), max_frames=4)
+        self.pinned = endpoint.target          # udpout: fixed for good
+        self.fixed = endpoint.target is not None
+        self.last_heard = -math.inf
+        self.foreign = 0      # datagrams from an address other than the pinned simulator
+        self.not_sim = 0      # valid frames from a system/component that is no simulator
+        self.repins = 0
+        self.sim_model: int | None = None   # the announced model id
+        self.model_refused = False
+
+    def admits(self, addr, now: float) -> bool:
+        """May a datagram from ``addr`` be decoded at all?"""
+        if addr == self.pinned:
+            return True
+        if self.fixed or (self.pinned is not None and now - self.last_heard <= REPIN_AFTER_S):
+            self.foreign += 1
+            return False
+        return True
+
+    def heard(self, addr, now: float) -> None:
+        """A valid simulator frame came from ``addr``: (re)pin it."""
+        if addr != self.pinned:
+            if self.pinned is not None:
+                self.repins += 1
+            self.pinned = addr
+        self.last_heard = now
+
+    def announced(self, value: int, ours: str) -> Event | None:
+        """The simulator announced model id ``value``: refuse its frames while it is not
+        ``ours``; the event to tell, on a change."""
+        if value == self.sim_model:
+            return None
+        self.sim_model = value
+        theirs = _NAMES.get(value, f"unknown ({value})")
+        if value != M.MODEL_IDS[ours]:
+            self.model_refused = True
+            log.error("the simulator flies the %s model, this autopilot the %s model: its frames are refused "
+                      "(start both with the same --model)", theirs, ours)
+            return Event("model_mismatch", f"sim flies {theirs}, autopilot {ours}: frames refused", "critical")
+        if self.model_refused:
+            self.model_refused = False
+            return Event("model_mismatch", f"sim flies {ours}: frames accepted", "notice")
+        return None
