@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: venv demo test test-all bench clean
+.PHONY: venv demo test test-all test-timing bench clean
 
 venv: $(STAMP)
 
@@ -23,6 +23,11 @@ test: venv
 
 test-all: venv
 	$(BIN)/python -m pytest -q
+
+# the timing-marked end-to-end tests, 3 times in a row, beside two CPU-bound processes
+test-timing: venv
+	@set -e; $(BIN)/python -c "while True: pass" & b1=$$!; $(BIN)/python -c "while True: pass" & b2=$$!; \
+	trap 'kill $$b1 $$b2' EXIT; for i in 1 2 3; do $(BIN)/python -m pytest -m timing -q; done
 
 bench: venv
 	$(BIN)/python tools/bench_sim.py

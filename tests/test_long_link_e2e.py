@@ -206,6 +206,7 @@ def test_throttle_parameters_limit_the_throttle_and_a_params_file_applies_at_sta
     assert np.abs(np.degrees(at["elevator_cmd_rad"])).max() <= 8.0 + 1e-9
 
 
+@pytest.mark.timing
 def test_free_running_longitudinal_flight_holds_its_frames_and_the_target(procs, gs, tmp_path):
     ap, port = start_autopilot(procs, gs, "--controller", "pid", *LONG)
     assert gs.set_pitch(1.0).status == "ok"

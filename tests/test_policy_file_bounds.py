@@ -313,3 +313,13 @@ def test_loaded_weights_are_read_only(tmp_path):
     w, _ = load_policy(tmp_path / "p.safetensors").weights[0]
     with pytest.raises(ValueError):
         w[0, 0] = 1.0
+
+
+@pytest.mark.parametrize("verb", [["train"], ["export", "ckpt.zip"], ["convert-policy", "old.pt"]])
+def test_writing_a_pt_is_refused_in_one_line(tmp_path, verb):
+    """Training, export and conversion write the new format only: ``--out X.pt`` is an error."""
+    r = subprocess.run([sys.executable, "-m", "rlpilot", *verb, "--out", "x.pt"], capture_output=True, text=True,
+                       cwd=tmp_path, timeout=120)
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1, r.stderr
+    assert "expected --out to name a .safetensors policy file" in lines[0] and not (tmp_path / "x.pt").exists()

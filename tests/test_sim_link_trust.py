@@ -19,7 +19,7 @@ import pytest
 
 from rlpilot.link.codec import Encoder
 from rlpilot.link import messages as M
-from tests.support import finish, free_port, local_port_of_sitl, sitl, start_autopilot
+from tests.support import finish, local_port_of_sitl, sitl, start_autopilot
 
 
 @pytest.mark.parametrize("ap_model,sim_model", [("pitch", "longitudinal"), ("longitudinal", "pitch")])

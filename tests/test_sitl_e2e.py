@@ -120,6 +120,7 @@ def test_sitl_resends_ignores_stale_and_clamps_pwm(procs, tmp_path):
     assert np.all(np.abs(np.degrees(tr["elevator_rad"])) <= 15.0 + 1e-9)
 
 
+@pytest.mark.timing
 def test_set_pitch_confirmed_aircraft_converges_and_streams(procs, gs, tmp_path):
     cli_port = free_port()
     ap, port = start_autopilot(procs, gs, "--controller", "pid", "--gcs", gcs_url(gs), "--gcs",
@@ -362,6 +363,7 @@ class Flooder(threading.Thread):
         s.close()
 
 
+@pytest.mark.timing
 def test_garbage_flood_on_every_port_during_a_flight(procs, gs, tmp_path):
     ap, port = start_autopilot(procs, gs, "--controller", "pid", "--trace", str(tmp_path / "ap.npz"),
                                "--stats", str(tmp_path / "ap.json"))

@@ -26,10 +26,9 @@ import logging
 import math
 import time
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable
 
-import numpy as np
 
 from rlpilot.link import messages as M
 from rlpilot.link.codec import Decoder, Encoder
@@ -39,6 +38,7 @@ from rlpilot.link.pwm import PwmMap
 from rlpilot.link.signing import Signing
 from rlpilot.sim.disturbance import NoiseConfig, sensor_noise
 from rlpilot.sim.plant import Plant
+from rlpilot.sim.sitl_stats import SitlStats
 
 log = logging.getLogger("rlpilot.sitl")
 
@@ -63,36 +63,6 @@ class SimFrame:
     alpha_gust_rad: float
     theta_meas_rad: float
     q_meas_rad_s: float
-
-
-@dataclass
-class SitlStats:
-    frames: int = 0
-    resent: int = 0
-    missed: int = 0             # free-running: frames stepped without their own reply
-    stale: int = 0              # replies for another frame than the one awaited (or already used)
-    foreign: int = 0            # datagrams from an address other than the autopilot's
-    pwm_clamped: int = 0
-    trim_holds: int = 0         # free-running: times the elevator went to trim
-    model_refused: bool = False  # the autopilot announced another model: its replies are not flown
-    wall_s: float = 0.0
-    sim_s: float = 0.0
-    jitter_ms: list[float] = field(default_factory=list)  # free-running: send time - schedule
-
-    def speedup(self) -> float:
-        return self.sim_s / self.wall_s if self.wall_s > 0 else 0.0
-
-    def as_dict(self) -> dict:
-        j = np.asarray(self.jitter_ms) if self.jitter_ms else None
-        return {
-            "frames": self.frames, "resent": self.resent, "missed": self.missed, "stale": self.stale,
-            "foreign": self.foreign, "model_refused": self.model_refused,
-            "pwm_clamped": self.pwm_clamped, "trim_holds": self.trim_holds, "wall_s": self.wall_s,
-            "sim_s": self.sim_s, "speedup": self.speedup(),
-            "jitter_p50_ms": None if j is None else float(np.percentile(j, 50)),
-            "jitter_p99_ms": None if j is None else float(np.percentile(j, 99)),
-            "jitter_max_ms": None if j is None else float(j.max()),
-        }
 
 
 class StallError(RuntimeError):
