@@ -73,7 +73,7 @@ def read_small_file(path: str | os.PathLike[str], bound: int, what: str) -> byte
     try:
         fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
     except OSError as exc:
-        raise ValueError(f"expected {what} at {p!r}, cannot open it ({exc.strerror})") from None
+        raise ValueError(f"expected {what} at {p!r}, cannot read it ({exc.strerror})") from None
     try:
         st = os.fstat(fd)
         if not stat.S_ISREG(st.st_mode):

@@ -15,11 +15,11 @@ from rlpilot.link.gcs import GroundStation
 from rlpilot.link.messages import AutopilotVersion, CommandAck, Heartbeat, ParamValue
 from rlpilot.link.trace import read_trace
 
-from ground_rig import params
+from ground_rig import params as param_table
 from support import (BAR_SSE_DEG, RL, MavProxy, finish, free_port, gcs_url, latest_target_deg, sitl, start_autopilot,
                      statustext, wait_for)
 
-N_PARAMS = len(params())  # the autopilot's table (CTRL_BUDGET_* made it 18)
+N_PARAMS = len(param_table())  # the autopilot's table
 #: `param show`'s line (a float), not an echoed command: `param set NAME 3` (an integer) or
 #: `param show NAME` (a line end); MAVProxy's prompt may land in the middle of its output
 #: (seen: "GUIDPTCH_LIM_MAX_DEG 3.0ED>"), so the name is not anchored to a line start.

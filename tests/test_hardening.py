@@ -154,6 +154,8 @@ def test_free_running_sitl_flies_only_fresh_replies_to_its_own_frames():
             except OSError:
                 continue
             for m in dec.decode(data):
+                if type(m).__name__ != "Attitude":   # the model announcement rides along
+                    continue
                 echo = m.time_boot_ms * 1000
                 ap.sendto(enc.servo_output_raw(echo, 1500), addr)
                 if seen:

@@ -163,7 +163,7 @@ def test_a_fifo_a_device_a_directory_or_a_huge_file_is_refused_before_it_is_read
     for path, expected in ((fifo, "got a FIFO; not read"), ("/dev/zero", "got a device; not read"),
                            (tmp_path, "got a directory; not read"),
                            (big, "of at most 1 MiB at " + repr(str(big)) + ", got 3221225472 bytes; not read"),
-                           (tmp_path / "none.parm", "cannot open it (No such file or directory)")):
+                           (tmp_path / "none.parm", "cannot read it (No such file or directory)")):
         with pytest.raises(ValueError) as e:
             Params(SPECS).load(path)
         msg = str(e.value)

@@ -86,7 +86,8 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
                         "(0.1..3600, default 0.5)")
     p.add_argument("--params", metavar="FILE",
                    help="parameter file (MAVProxy's NAME VALUE format): loaded at start over the defaults "
-                        "(flags given explicitly win), every accepted PARAM_SET saved to it at once")
+                        "(flags given explicitly win); accepted PARAM_SETs saved to it atomically, at most "
+                        "once a second and at exit (a failed save is a STATUSTEXT: the values stay in force)")
     p.add_argument("--start-disarmed", action="store_true",
                    help="start disarmed (elevator at level trim until MAV_CMD_COMPONENT_ARM_DISARM arms)")
     p.add_argument("--no-pwm-dither", action="store_true",

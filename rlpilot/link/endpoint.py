@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 from rlpilot.link.codec import Decoder, Encoder
 from rlpilot.link.messages import LinkError, Message
-from rlpilot.link.peers import MAX_PEERS, PEER_EXPIRY_S, PeerTable
+from rlpilot.link.peers import MAX_PEERS, PEER_EXPIRY_S, PeerTable  # noqa: F401 (the limits, re-exported)
 from rlpilot.link.signing import Signing
 
 log = logging.getLogger(__name__)

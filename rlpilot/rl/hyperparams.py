@@ -339,7 +339,9 @@ def resolve_train_config(model: str, preset: str | None, algo: str, hyperparams:
     """What ``rlpilot train`` trains: the preset (``preset``; else the file's ``preset`` if
     it names one; else ``default``), the file's values over it, ``env_kwargs`` over the
     file's, then the ``flags`` that are not None (``timesteps=...``: explicit CLI flags win).
-    The task is built once here, so a bad option fails before training."""
+    The task is built once here, so a bad option fails before training; so does a run that
+    cannot fit in this machine's memory (:mod:`rlpilot.rl.memory_check`)."""
+    from rlpilot.rl.memory_check import check_memory
     from rlpilot.rl.task_options import task_of
     from rlpilot.rl.train_config import PRESETS, get_train_config
     from rlpilot.rl.train_long import LONG_PRESETS, get_long_train_config
@@ -355,6 +357,7 @@ def resolve_train_config(model: str, preset: str | None, algo: str, hyperparams:
     kw = {**cfg.env_kwargs, **normalise_env_kwargs(model, env_kwargs, "--env-kwargs")}
     cfg = dataclasses.replace(cfg, env_kwargs=kw, **{k: v for k, v in flags.items() if v is not None})
     task_of(model, cfg.task, cfg.env_kwargs)
+    check_memory(cfg, model)  # a buffer_size or n_envs this machine cannot hold: one line, nothing allocated
     return cfg
 
 

@@ -374,9 +374,6 @@ def main(args: argparse.Namespace) -> int:
                                    parse_env_kwargs(getattr(args, "env_kwargs", None), kind),
                                    timesteps=args.timesteps, seed=args.seed, n_envs=args.n_envs,
                                    eval_every=args.eval_every)
-        from rlpilot.rl.memory_check import check_memory
-
-        check_memory(cfg, kind)  # a buffer or n_envs this machine cannot hold: one line, before any allocation
     except ValueError as exc:
         raise CliError(str(exc)) from None
     command = "rlpilot train " + " ".join(shlex.quote(a) for a in sys.argv[2:])
