@@ -179,3 +179,18 @@ def test_bad_lines_show_a_bounded_piece_of_what_came(tmp_path):
     f.write_bytes(b"THR_MAX \xff\n")
     with pytest.raises(ValueError, match="expected UTF-8 NAME VALUE lines, got byte 0xff at offset 8"):
         Params(SPECS).load(f)
+
+
+def test_param_error_is_the_common_dialects_message():
+    from pymavlink.dialects.v20 import common
+
+    from rlpilot.link import messages as wire
+    from rlpilot.link.codec import Encoder
+
+    ref = common.MAVLink(None)
+    ref.robust_parsing = True
+    (m,) = ref.parse_buffer(Encoder(1, 1).param_error("THR_MAX", 9, wire.MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE, 255, 190))
+    assert m.get_type() == "PARAM_ERROR" and m.get_msgId() == wire.MSG_PARAM_ERROR == 345
+    assert (m.param_id, m.param_index, m.error, m.target_system, m.target_component) == \
+        ("THR_MAX", 9, common.MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE, 255, 190)
+    assert wire.MAV_PARAM_ERROR_DOES_NOT_EXIST == common.MAV_PARAM_ERROR_DOES_NOT_EXIST

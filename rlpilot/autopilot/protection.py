@@ -45,9 +45,9 @@ THETA_OVERSHOOT_DEG = 0.3  # what the prediction allows beyond the θ envelope
 ALPHA_MARGIN_DEG = 0.3   # how far below the stall limit the prediction stops α
 ALPHA_HOLD_MARGIN_DEG = 1.0  # where the hold law rests α, below the stall limit
 ASSUMED_LAG_S = 0.05     # the servo lag the prediction assumes at least [s]
-#: the hold law's pitch-rate gain [s]: more damping than the LQR's 0.36 s, which limit-cycles
-#: against the rate limit behind a 50 ms servo lag (a sweep of the stick-held and 1 Hz
-#: cases over the perturbed plants: docs/design.md, "MANUAL envelope protection")
+#: the hold law's pitch-rate gain [s]: more damping than the LQR's 0.36 s, which limit-cycled
+#: against the rate limit behind a 50 ms servo lag in a sweep of the stick-held and 1 Hz
+#: cases (not part of the tested claim, which is the nominal aircraft)
 HOLD_KD_S = 0.6
 HOLD_BAND_RAD = math.radians(2.0)  # the hold law bounds the stick within this of its edge
 GRID = 25                # candidates across one frame's rate-limited reach
