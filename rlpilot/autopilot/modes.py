@@ -224,12 +224,7 @@ class ModeManager:
                 f"in a row ({cpu_s * 1e3:.1f} ms)")
         self.late = 0
         if self.mode == GUIDED:
-            self.fault_reason = text
-            self.set_mode(FBWA)
-            name = self.classical.controller.name
-            self.events.append(Event(FALLBACK_ENGAGED, f"{text}: fallback {name} engaged (FBWA)", "critical"))
-            log.error("%s; fallback %s engaged in FBWA", text, name)
-            return self._auto(m)
+            return self._fall_back(m, text, text)
         self.events.append(Event(DEADLINE_MISSED, text, "critical"))
         return cmd
 
@@ -250,11 +245,15 @@ class ModeManager:
 
     def _fault(self, m: Measurement, exc: Exception) -> float:
         reason = str(exc) if isinstance(exc, ControllerFault) else f"{type(exc).__name__}: {exc}"
+        return self._fall_back(m, reason, "policy fault")
+
+    def _fall_back(self, m: Any, reason: str, headline: str) -> Any:
+        """Drop the policy to FBWA (CRITICAL); this frame flies the classical controller."""
         self.fault_reason = reason
         self.set_mode(FBWA)
         name = self.classical.controller.name
-        self.events.append(Event(FALLBACK_ENGAGED, f"policy fault: fallback {name} engaged (FBWA)", "critical"))
-        log.error("policy faulted (%s); fallback %s engaged in FBWA", reason, name)
+        self.events.append(Event(FALLBACK_ENGAGED, f"{headline}: fallback {name} engaged (FBWA)", "critical"))
+        log.error("%s (%s); fallback %s engaged in FBWA", headline, reason, name)
         return self._auto(m)
 
     def _manual(self, m: Any, now: float) -> Any:
