@@ -9,6 +9,8 @@ configuration file read go through (the lowest module: it imports nothing of rlp
 - :func:`read_small_file`: a configuration file read only if it is a regular file of at
   most ``bound`` bytes (a FIFO, ``/dev/zero``, a directory or a huge file is refused
   without being read, and opening it cannot block).
+- :func:`write_atomic`: a file replaced atomically through a unique temp file in its own
+  directory, opened without following links (a planted ``FILE.tmp`` link is irrelevant).
 """
 
 from __future__ import annotations
@@ -104,3 +106,39 @@ def read_small_file(path: str | os.PathLike[str], bound: int, what: str) -> byte
 def _size(n: int) -> str:
     return f"{n >> 20} MiB" if n >= 1 << 20 and not n % (1 << 20) else f"{n >> 10} KiB" if not n % 1024 \
         else f"{n} bytes"
+
+
+def write_atomic(path: "os.PathLike[str] | str", text: str) -> None:
+    """Replace ``path`` with ``text``: a unique temp file in the same directory (mkstemp:
+    O_CREAT|O_EXCL, never through a link), the old file's permissions, fsync, rename, then
+    the directory fsynced. OSError if any step fails (the temp file is removed)."""
+    import tempfile
+
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    try:
+        mode = os.stat(path).st_mode & 0o777
+    except OSError:
+        mode = 0o644
+    fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".tmp", dir=folder)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+            f.flush()
+            os.fchmod(f.fileno(), mode)
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except OSError:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+    try:  # the rename itself survives a power cut once the directory is on disk
+        dfd = os.open(folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+        try:
+            os.fsync(dfd)
+        finally:
+            os.close(dfd)
+    except OSError:
+        pass  # some file systems cannot fsync a directory; the file itself is written

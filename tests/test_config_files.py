@@ -132,3 +132,17 @@ def test_the_estimate_follows_sb3s_buffers():
     check_memory(cfg, "pitch", available=1 << 30)  # fits: no error
     with pytest.raises(ValueError, match=r"KiB needed, 1\.0 KiB available \(MemAvailable\)"):
         check_memory(cfg, "pitch", available=1024)
+
+
+def test_dump_hyperparams_replaces_the_file_atomically_and_never_through_a_planted_link(tmp_path):
+    """A symlink planted at FILE.tmp (the old temp name) is never followed: its target stays."""
+    from rlpilot.rl.hyperparams import dump_hyperparams, resolve_train_config
+
+    target = tmp_path / "precious.txt"
+    target.write_text("keep me\n")
+    out = tmp_path / "hp.yml"
+    (tmp_path / "hp.yml.tmp").symlink_to(target)
+    cfg = resolve_train_config("pitch", "default", "ddpg")
+    dump_hyperparams(cfg, "rlpilot/Pitch-v0", out)
+    assert target.read_text() == "keep me\n" and out.is_file() and not out.is_symlink()
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".hp.yml.")] == []  # no temp left

@@ -302,3 +302,38 @@ def test_a_datagram_of_wrongly_signed_frames_is_cut_at_the_bad_frame_budget():
     assert len(dec.decode(real)) == 1
     before = signing.hashes
     assert dec.decode(real * 32) == [] and signing.hashes == before and c.replayed <= codec.MAX_BAD + 1
+
+
+def test_a_forged_heartbeat_pins_a_free_running_udpin_sitl_to_a_bystander_for_2_s_at_most():
+    """One HEARTBEAT forged with the autopilot's ids from a bystander's port: the sitl
+    streams to it only while it was heard within 2 s, not for good (150 frames = 3 s)."""
+    sim_ep = UdpEndpoint("udpin:127.0.0.1:0")
+    bystander = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    bystander.bind(("127.0.0.1", 0))
+    bystander.settimeout(0.05)
+    try:
+        bystander.sendto(Encoder(1, 1).heartbeat(1, 0), sim_ep.local)
+        cfg = default_config()
+        plant = Plant(cfg)
+        plant.reset(0.0)
+        sim = Simulator(plant, sim_ep, pwm=PwmMap.from_actuator(cfg.actuator), lockstep=False,
+                        status_period_s=100.0)
+        got, stop = [0], threading.Event()
+
+        def count():
+            while not stop.is_set():
+                try:
+                    bystander.recvfrom(65536)
+                    got[0] += 1
+                except OSError:
+                    pass
+
+        t = threading.Thread(target=count, daemon=True)
+        t.start()
+        sim.run(150)
+        stop.set()
+        t.join(2)
+    finally:
+        bystander.close()
+        sim_ep.close()
+    assert 0 < got[0] <= 2.0 / 0.02 + 5, got[0]   # 2 s of frames, not the run's 150

@@ -29,7 +29,6 @@ is not checked (ArduPilot does not either: every value is a float here).
 
 from __future__ import annotations
 
-import logging
 import math
 import time
 from typing import TYPE_CHECKING
@@ -44,7 +43,6 @@ from rlpilot.link.messages import (CommandInt, CommandLong, ManualControl, Param
 if TYPE_CHECKING:  # the ground side owns us; for annotations only
     from rlpilot.autopilot.ground import GcsPort, GroundSide
 
-log = logging.getLogger("rlpilot.autopilot")
 
 #: MAV_CMD_COMPONENT_ARM_DISARM param2 that disarms even in flight (ArduPilot; MAVProxy's `disarm force`)
 FORCE_DISARM = 21196.0
@@ -125,9 +123,8 @@ class CommandHandler:
         svc.speed_goal = active
         if active != speed:
             self.ground.event(Event("speed_clamped", f"speed {speed:.2f} clamped to {active:.2f} m/s", "warning"))
-        else:
-            self.ground.note(f"airspeed target {active:.2f} m/s", "info")
-            log.info("airspeed target %.2f m/s", active)
+        else:  # logged and recorded rate limited per kind (a flood of targets costs a few lines)
+            self.ground.event(Event("speed_target", f"airspeed target {active:.2f} m/s", "info"), statustext=False)
         return M.MAV_RESULT_ACCEPTED
 
     def in_flight(self) -> bool:
@@ -210,7 +207,8 @@ class CommandHandler:
             self.ground.event(Event("param_refused", self.refusal(m.param_id, m.param_value), "warning"),
                               reply=(port, addr))
             return
-        log.info("param %s = %g from %s:%d", m.param_id, prm[m.param_id], addr[0], addr[1])
+        self.ground.event(Event("param_set", f"param {m.param_id} = {prm[m.param_id]:g}", "info"),
+                          statustext=False, detail=f" from {addr[0]}:{addr[1]}")
         now = time.monotonic()
         for p in self.ground.ports:  # every ground station sees the new value
             p.send_all(p.encoder.param_value(m.param_id, prm[m.param_id], i, len(prm)), now)

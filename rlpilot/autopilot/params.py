@@ -29,14 +29,13 @@ import logging
 import math
 import os
 import struct
-import tempfile
 import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterable, Mapping
 
-from rlpilot.errors import bounded_repr, read_small_file
+from rlpilot.errors import bounded_repr, read_small_file, write_atomic
 
 log = logging.getLogger("rlpilot.autopilot")
 
@@ -219,37 +218,10 @@ class Params:
             self._write(self.text(values))
 
     def _write(self, text: str) -> None:
-        path = self.path
-        folder = path.parent
         try:
-            mode = os.stat(path).st_mode & 0o777
-        except OSError:
-            mode = 0o644
-        try:
-            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)  # O_EXCL|O_NOFOLLOW
+            write_atomic(self.path, text)
         except OSError as exc:
-            raise ParamsFileError(path, exc) from None
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8") as f:
-                f.write(text)
-                f.flush()
-                os.fchmod(f.fileno(), mode)
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
-        except OSError as exc:
-            try:
-                os.unlink(tmp)
-            except OSError:
-                pass
-            raise ParamsFileError(path, exc) from None
-        try:  # the rename itself survives a power cut once the directory is on disk
-            dfd = os.open(folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
-            try:
-                os.fsync(dfd)
-            finally:
-                os.close(dfd)
-        except OSError:
-            pass  # some file systems cannot fsync a directory; the file itself is written
+            raise ParamsFileError(self.path, exc) from None
 
     def _save_reporting(self, values: Mapping[str, float]) -> None:
         """Save ``values``; a failure is logged and queued for :meth:`deliver`, never raised."""

@@ -34,7 +34,7 @@ import re
 from pathlib import Path
 from typing import Any
 
-from rlpilot.errors import bounded_repr, read_small_file
+from rlpilot.errors import bounded_repr, read_small_file, write_atomic
 from rlpilot.rl.task_options import load_yaml, normalise_env_kwargs, plain_value, task_presets
 from rlpilot.rl.train_config import ALGOS, TRAIN_PRESETS, TrainConfig
 
@@ -328,9 +328,7 @@ def dump_hyperparams(cfg: TrainConfig, env_id: str, path: str | Path, comment: s
         blocks.append((env_id, new))
     text = _join(blocks)
     p.parent.mkdir(parents=True, exist_ok=True)
-    tmp = p.with_name(p.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    tmp.replace(p)
+    write_atomic(p, text)
     load_hyperparams(p, env_id, cfg.algo)  # what was written reads back
 
 

@@ -349,7 +349,10 @@ class Simulator:
             awaited_echo = (t_ms * 1000) % M.FRAME_ECHO_MODULO
             got_own = False
             prev_meas = self._measure()
-            dest = ep.target if ep.target is not None else self.pinned
+            # udpin: only to an autopilot heard within REPIN_AFTER_S (a forged HEARTBEAT pins a
+            # bystander for 2 s at most, not a 50 Hz stream for good)
+            dest = ep.target if ep.target is not None else (
+                self.pinned if now - self._last_heard <= REPIN_AFTER_S else None)
             if dest is not None:
                 ep.sendto(self._datagram(t_ms, prev_meas), dest)
                 sent.append((k, awaited_echo))
