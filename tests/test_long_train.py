@@ -28,6 +28,9 @@ def cli(capsys, *args):
     return rc, out.out, out.err
 
 
+pytestmark = pytest.mark.slow  # a real (tiny) training run: `make test-all`
+
+
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
     """One tiny run through the CLI (3000 steps: learning starts at 2000)."""

@@ -155,6 +155,7 @@ def _md_rows(path: Path) -> list[list[str]]:
     return [[c.strip() for c in ln.strip("|").split("|")] for ln in lines[1:]]
 
 
+@pytest.mark.slow  # training: `make test-all`
 def test_reproduce_thesis_trains_tabulates_and_tabulates_again_from_the_runs(tmp_path):
     runs, md = tmp_path / "runs", tmp_path / "thesis.md"
     out = _tool("reproduce_thesis.py", "--algos", "ddpg,a2c", "--seeds", "0", "--servo", "ideal",
@@ -184,6 +185,7 @@ def test_reproduce_thesis_trains_tabulates_and_tabulates_again_from_the_runs(tmp
     assert {p: p.stat().st_mtime_ns for p in runs.rglob("train.log")} == logs
 
 
+@pytest.mark.slow  # training: `make test-all`
 def test_compare_algos_draws_the_learning_curves_and_the_final_table(tmp_path):
     runs, png = tmp_path / "runs", tmp_path / "algos.png"
     _tool("compare_algos.py", "--algos", "ddpg,ppo", "--seeds", "0", "--timesteps", "600", "--eval-every", "200",

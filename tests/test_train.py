@@ -175,6 +175,7 @@ def load_policy_meta_for(cfg):
 OTHER = {"actor": "actor_target", "actor_target": "actor"}
 
 
+@pytest.mark.slow  # training: `make test-all`
 def test_stop_at_bar_ends_the_run_at_the_first_evaluation_that_meets_it(tmp_path, monkeypatch):
     from rlpilot.rl import quality
 
@@ -240,6 +241,7 @@ def test_a_ddpg_policy_delay_from_a_hyperparameter_file_updates_the_actor_every_
         resolve_train_config("pitch", None, "sac", str(f))
 
 
+@pytest.mark.slow  # training: `make test-all`
 def test_evaluations_in_a_second_process_give_the_runs_own_results(tmp_path):
     """``eval_workers: 1``: the same evaluations at the same steps, the same best policy and
     checkpoint as in the training loop (the evaluation draws no random numbers); the worker is

@@ -98,6 +98,7 @@ def test_each_evaluation_is_reported_and_the_pruner_ends_the_run():
 
 # -- SQLite, the real CLI ---------------------------------------------------------------------
 
+@pytest.mark.slow  # training: `make test-all`
 def test_a_sqlite_study_records_its_trials_and_writes_the_best_as_a_hyperparameter_file(tmp_path):
     url = f"sqlite:///{tmp_path / 'db' / 'tune.db'}"  # the folder does not exist yet
     r = subprocess.run(tune_cmd("--study", "s", "--storage", url, "--trials", "3", "--timesteps", "2400",
@@ -162,6 +163,7 @@ def pg():
         server.stop()
 
 
+@pytest.mark.slow  # training: `make test-all`
 def test_two_workers_share_a_postgresql_study_and_a_killed_workers_trial_is_failed_and_retried(pg, tmp_path):
     target = 5
     cmd = tune_cmd("--study", "pg", "--storage", pg.url, "--trials", str(target), "--timesteps", "2000",
