@@ -60,7 +60,7 @@ def test_manual_takes_rc_pwm_or_the_stick_and_falls_back_to_level_trim():
     assert m.manual[0] != pytest.approx(math.radians(15.0))
 
 
-def test_manual_beyond_the_envelope_is_flown_back_by_the_classical_controller():
+def test_manual_beyond_the_envelope_protection_pushes_the_nose_back_and_lets_go_inside():
     m = _modes()
     m.reset(TRIM)
     m.set_mode(MANUAL)

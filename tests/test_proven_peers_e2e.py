@@ -75,6 +75,7 @@ def test_a_forged_param_request_list_reflects_a_few_times_its_size_and_no_stream
         g.close()
 
 
+@pytest.mark.timing
 def test_nine_ports_heartbeating_never_evict_the_ground_station_already_there(procs, tmp_path):
     """Before: nine ports sending a HEARTBEAT every 50 ms evicted the real GCS from the
     peer table (8 slots): its ATTITUDE stream fell from 10 Hz to 0.1 Hz."""
