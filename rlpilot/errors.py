@@ -108,8 +108,8 @@ def _size(n: int) -> str:
         else f"{n} bytes"
 
 
-def write_atomic(path: "os.PathLike[str] | str", text: str) -> None:
-    """Replace ``path`` with ``text``: a unique temp file in the same directory (mkstemp:
+def write_atomic(path: "os.PathLike[str] | str", text: "str | bytes") -> None:
+    """Replace ``path`` with ``text`` (UTF-8, or bytes as they are): a unique temp file in the same directory (mkstemp:
     O_CREAT|O_EXCL, never through a link), the old file's permissions, fsync, rename, then
     the directory fsynced. OSError if any step fails (the temp file is removed)."""
     import tempfile
@@ -122,8 +122,8 @@ def write_atomic(path: "os.PathLike[str] | str", text: str) -> None:
         mode = 0o644
     fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".tmp", dir=folder)
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
+        with os.fdopen(fd, "wb") as f:
+            f.write(text.encode("utf-8") if isinstance(text, str) else text)
             f.flush()
             os.fchmod(f.fileno(), mode)
             os.fsync(f.fileno())

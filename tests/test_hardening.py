@@ -337,3 +337,46 @@ def test_a_forged_heartbeat_pins_a_free_running_udpin_sitl_to_a_bystander_for_2_
         bystander.close()
         sim_ep.close()
     assert 0 < got[0] <= 2.0 / 0.02 + 5, got[0]   # 2 s of frames, not the run's 150
+
+
+def test_a_signed_lockstep_sitl_recovers_a_lost_reply_its_resend_is_no_replay():
+    """The first reply is lost: the sitl resends frame 0. Signed, the same bytes again
+    would be a replay and the run would stall; the resend is encoded afresh."""
+    key = passphrase_key("pair")
+    sim_ep = UdpEndpoint("udpin:127.0.0.1:0")
+    ap = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    ap.bind(("127.0.0.1", 0))
+    ap.settimeout(0.2)
+    enc, dec = Encoder(1, 1, Signing.of(key)), Decoder(Signing.of(key))
+    stop, dropped = threading.Event(), [0]
+
+    def autopilot():
+        ap.sendto(enc.heartbeat(1, 0), sim_ep.local)
+        while not stop.is_set():
+            try:
+                data, addr = ap.recvfrom(65536)
+            except OSError:
+                continue
+            for m in dec.decode(data):
+                if type(m).__name__ != "Attitude":
+                    continue
+                if dropped[0] == 0:   # the first frame's reply is lost
+                    dropped[0] += 1
+                    continue
+                ap.sendto(enc.servo_output_raw(m.time_boot_ms * 1000, 1500), addr)
+
+    t = threading.Thread(target=autopilot, daemon=True)
+    t.start()
+    try:
+        cfg = default_config()
+        plant = Plant(cfg)
+        plant.reset(0.0)
+        sim = Simulator(plant, sim_ep, key=key, pwm=PwmMap.from_actuator(cfg.actuator), lockstep=True,
+                        status_period_s=100.0, stall_timeout_s=3.0)
+        st = sim.run(10)
+    finally:
+        stop.set()
+        t.join(2)
+        ap.close()
+        sim_ep.close()
+    assert st.frames == 10 and st.resent >= 1 and dec.counters.replayed == 0

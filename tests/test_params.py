@@ -194,3 +194,14 @@ def test_param_error_is_the_common_dialects_message():
     assert (m.param_id, m.param_index, m.error, m.target_system, m.target_component) == \
         ("THR_MAX", 9, common.MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE, 255, 190)
     assert wire.MAV_PARAM_ERROR_DOES_NOT_EXIST == common.MAV_PARAM_ERROR_DOES_NOT_EXIST
+
+
+def test_a_value_beyond_float32_is_refused_in_one_line_not_a_traceback(tmp_path):
+    from rlpilot.autopilot.params import Params, ParamSpec
+
+    prm = Params([ParamSpec("THR_MAX", 100.0, 0.0, 100.0, "%", "throttle ceiling")])
+    assert "expected 0..100" in prm.check_value("THR_MAX", 1e39)
+    f = tmp_path / "p.parm"
+    f.write_text("THR_MAX 1e39\n")
+    with pytest.raises(ValueError, match="THR_MAX"):
+        prm.load(f)

@@ -176,3 +176,22 @@ def test_protection_stays_out_of_the_way_inside_the_envelope():
     f.fly(6.0, lambda t: trim_x + int(100 * math.sin(2 * math.pi * 0.5 * t)))
     assert np.abs(f.deg("theta")).max() < 8.0
     assert not any(f.acting)
+
+
+@pytest.mark.parametrize("airspeed,alpha", [(math.nan, 0.02), (math.inf, 0.02), (1e6, 0.02), (50.0, math.nan),
+                                            (0.0, 0.02)])
+def test_air_data_that_cannot_be_right_never_drives_the_nose_down(airspeed, alpha):
+    """Finding of the review: NaN/absurd VFR_HUD air data made both edges infeasible and
+    protection stepped the elevator nose down every frame. Now θ is protected on the
+    nominal airspeed's model and the stick flies inside the envelope."""
+    cfg = default_config()
+    elev = ElevatorLimits.from_config(cfg)
+    prot = longitudinal_protection(cfg, elev, lambda: ENVELOPE)
+    prev = 0.0
+    for _ in range(50):   # level, no rate: a neutral stick is nowhere near a limit
+        cmd, acted = prot.limit(0.0, LongMeasurement(0.0, 0.0, airspeed, alpha, 0.0, 50.0), prev)
+        assert cmd == 0.0 and not acted
+    # at the upper edge, full nose-up stick: still bounded, nose down only as much as θ needs
+    cmd, acted = prot.limit(-elev.limit_rad, LongMeasurement(math.radians(10.0), 0.0, airspeed, alpha, 0.0, 50.0),
+                            -0.05)
+    assert acted and -elev.limit_rad < cmd < 0.05

@@ -170,8 +170,12 @@ class AutopilotService:
                 sim.heard(addr, now)
                 self._frame(m, addr, t0_ns)
             elif tm is VfrHud and self.longitudinal:
-                self.hud = m
-                self.watch.hud_seen(now)
+                if math.isfinite(m.airspeed) and math.isfinite(m.climb) and 0.0 <= m.airspeed < 1e3 \
+                        and abs(m.climb) <= m.airspeed + 1e-9:
+                    self.hud = m
+                    self.watch.hud_seen(now)
+                else:  # air data that cannot be right: as if lost (the throttle is held)
+                    self.bad_attitude += 1
             elif tm is NamedValueInt and m.name == M.MODEL_VALUE_NAME:
                 sim.heard(addr, now)
                 self._sim_announced(m.value)

@@ -88,8 +88,12 @@ class ParamsFileError(ValueError):
 
 
 def f32(v: float) -> float:
-    """``v`` as the float32 a PARAM_VALUE carries (what a ground station sees)."""
-    return struct.unpack("<f", struct.pack("<f", v))[0]
+    """``v`` as the float32 a PARAM_VALUE carries (what a ground station sees); beyond
+    float32's range, ±inf (which no range admits)."""
+    try:
+        return struct.unpack("<f", struct.pack("<f", v))[0]
+    except OverflowError:
+        return math.copysign(math.inf, v)
 
 
 class Params:

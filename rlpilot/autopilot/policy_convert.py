@@ -43,6 +43,10 @@ def read_pt(path: str | Path) -> tuple[str, dict[str, np.ndarray], str]:
     ``torch.load(weights_only=True)``; ValueError (one line) for anything else."""
     import torch
 
+    from rlpilot.autopilot.policy_file import MAX_PARAMETERS
+    from rlpilot.autopilot.safetensors_file import MAX_TENSORS
+    from rlpilot.errors import bounded_repr
+
     p = Path(path)
     if not p.is_file():
         raise ValueError(f"expected an old policy file (.pt), got no file at {str(p)!r}")
@@ -60,19 +64,25 @@ def read_pt(path: str | Path) -> tuple[str, dict[str, np.ndarray], str]:
         raise ValueError(f"{p}: expected an old policy file torch.load(weights_only=True) reads, got "
                          f"{type(exc).__name__}{': ' + text.splitlines()[0][:120] if text else ''}") from None
     if not (isinstance(blob, dict) and blob.get("format") == "rlpilot-policy"):
-        got = blob.get("format") if isinstance(blob, dict) else type(blob).__name__
-        raise ValueError(f"{p}: expected format 'rlpilot-policy', got {got!r:.60}")
+        got = bounded_repr(blob.get("format")) if isinstance(blob, dict) else type(blob).__name__
+        raise ValueError(f"{p}: expected format 'rlpilot-policy', got {got}")
     if blob.get("version") != 1:
-        raise ValueError(f"{p}: expected policy format version 1, got {blob.get('version')!r:.40}")
+        raise ValueError(f"{p}: expected policy format version 1, got {bounded_repr(blob.get('version'))}")
     meta, tensors, digest = blob.get("meta"), blob.get("tensors"), blob.get("sha256")
     if not (isinstance(meta, str) and isinstance(tensors, dict) and isinstance(digest, str)):
-        raise ValueError(f"{p}: expected meta (text), tensors (a dict) and sha256 (text), got "
-                         f"{sorted(map(str, blob))}"[:300])
+        raise ValueError(f"{p}: expected meta (text), tensors (a dict) and sha256 (text), got keys "
+                         f"{bounded_repr(list(blob)[:8])}")
+    if len(tensors) > MAX_TENSORS:
+        raise ValueError(f"{p}: expected at most {MAX_TENSORS} tensors, got {len(tensors)}")
     arrays: dict[str, np.ndarray] = {}
+    total = 0
     for name, t in tensors.items():
         if not (isinstance(name, str) and isinstance(t, torch.Tensor) and t.dtype == torch.float32):
-            raise ValueError(f"{p}: expected float32 tensors named by strings, got {name!r:.40}: "
-                             f"{getattr(t, 'dtype', type(t).__name__)}")
+            raise ValueError(f"{p}: expected float32 tensors named by strings, got {bounded_repr(name)}: "
+                             f"{bounded_repr(getattr(t, 'dtype', type(t).__name__))}")
+        total += t.numel()  # before any copy: a stride-0 tensor may claim terabytes
+        if total > MAX_PARAMETERS:
+            raise ValueError(f"{p}: expected at most {MAX_PARAMETERS:,} parameters (MAX_PARAMETERS), got more")
         arrays[name] = t.detach().contiguous().numpy().copy()
     return meta, arrays, digest
 

@@ -146,9 +146,9 @@ class Edge:
 class EnvelopeProtection:
     """Bounds a MANUAL elevator command (see the module docstring).
 
-    ``model(m) -> (predictor, x0, trim_at)``: the prediction model for this frame's
-    measurement, its state, and ``trim_at(name, y) -> elevator`` that holds output ``name``
-    at ``y``; ``edges(m) -> {name: Edge}``; ``kp``, ``kd``: the hold law's gains [rad/rad,
+    ``model(m) -> (predictor, x0, trim_at, values)``: the prediction model for this frame's
+    measurement, its state, ``trim_at(name, y) -> elevator`` that holds output ``name``
+    at ``y``, and each output's value now; ``edges(m) -> {name: Edge}``; ``kp``, ``kd``: the hold law's gains [rad/rad,
     rad/(rad/s)]."""
 
     def __init__(self, limits: ElevatorLimits, model: Callable[[Any], tuple[Predictor, np.ndarray, Callable]],
@@ -161,6 +161,7 @@ class EnvelopeProtection:
         self.last_bounds = (-math.inf, math.inf)
         self.surface: float | None = None   # the lagged surface estimate (None: at the command)
         self._pred: Predictor | None = None
+        self._upper_half = True
 
     def observe(self, command: float) -> None:
         """The command flown this frame, in any mode: keeps the servo-lag estimate current."""
@@ -173,9 +174,11 @@ class EnvelopeProtection:
     def bounds(self, m: Any, previous: float) -> tuple[float, float]:
         """(nose-down bound, nose-up bound) on this frame's elevator [rad]: the command must
         be ≥ the first (it keeps the nose from going too high) and ≤ the second."""
-        pred, x0, trim_at = self.model(m)
+        pred, x0, trim_at, values = self.model(m)
         self._pred = pred
         edges = self.edges(m)
+        th = edges["theta"]
+        self._upper_half = values["theta"] >= 0.5 * (th.lo_rest + th.hi_rest)
         lim = self.limits
         step = lim.max_step_rad
         lo_c, hi_c = max(-lim.limit_rad, previous - step), min(lim.limit_rad, previous + step)
@@ -189,7 +192,7 @@ class EnvelopeProtection:
                 e = edges[out.name]
                 edge = e.hi if sign > 0 else e.lo
                 rest = e.hi_rest if sign > 0 else e.lo_rest
-                y = _value(m, out.name)
+                y = values[out.name]
                 near = (y - rest) * sign > -HOLD_BAND_RAD  # the hold law acts near its edge only
                 hold = trim_at(out.name, rest) + self.kp * (y - rest) + self.kd * q if near else -sign * math.inf
                 feas = _admissible(cands, peak, edge, sign)
@@ -203,13 +206,14 @@ class EnvelopeProtection:
     def limit(self, pilot: float, m: Any, previous: float) -> tuple[float, bool]:
         """The protected command (before the elevator limits) and whether protection acted."""
         down, up = self.bounds(m, previous)
-        cmd = max(min(pilot, up), down)
+        if down > up:  # no command is safe both ways: the edge the aircraft is nearer wins
+            cmd = down if self._upper_half else up
+        else:
+            cmd = max(min(pilot, up), down)
+        if not math.isfinite(cmd):
+            raise ValueError(f"expected a finite protected elevator, got {cmd!r}")
         self.active = cmd != pilot
         return cmd, self.active
-
-
-def _value(m: Any, name: str) -> float:
-    return float(m.theta_rad if name == "theta" else m.alpha_rad)
 
 
 def _recovery(cands: np.ndarray, step: float, limit: float, toward: float, n: int) -> np.ndarray:
@@ -282,7 +286,7 @@ def pitch_protection(cfg: AircraftConfig | None, limits: ElevatorLimits,
     over = math.radians(THETA_OVERSHOOT_DEG)
 
     def model(m):
-        return pred, np.array([m.theta_rad, m.q_rad_s]), trim_at
+        return pred, np.array([m.theta_rad, m.q_rad_s]), trim_at, {"theta": m.theta_rad}
 
     def edges(m):
         lo, hi = pitch_range()
@@ -295,7 +299,10 @@ def longitudinal_protection(cfg: AircraftConfig | None, limits: ElevatorLimits,
                             pitch_range: Callable[[], tuple[float, float]],
                             speeds_m_s=(34.0, 38.0, 42.0, 46.0, 50.0, 55.0, 60.0)) -> EnvelopeProtection:
     """Longitudinal: θ and α, on the model linearised about level trim at the scheduled
-    airspeed nearest the measured one (throttle held where it is over the horizon)."""
+    airspeed nearest the measured one (throttle held where it is over the horizon). Air
+    data that cannot be right (non-finite, airspeed outside half the slowest to twice the
+    fastest schedule point, |α| ≥ 1 rad) is not flown on: θ is protected on the nominal
+    airspeed's model, α not at all, until it is plausible again."""
     from rlpilot.sim.longitudinal import LongParams
     from rlpilot.sim.longitudinal_trim import linearize, trim_arrays
 
@@ -321,10 +328,18 @@ def longitudinal_protection(cfg: AircraftConfig | None, limits: ElevatorLimits,
 
     tt = trim_table(cfg)
 
+    v_lo, v_hi = 0.5 * speeds_m_s[0], 2.0 * speeds_m_s[-1]
+    v_nominal = cfg.flight_condition.airspeed_m_s
+    air = {"known": True}
+
     def model(m):
-        v = m.airspeed_m_s
+        v, a = m.airspeed_m_s, m.alpha_rad
+        air["known"] = math.isfinite(v) and math.isfinite(a) and v_lo <= v <= v_hi and abs(a) < 1.0
+        if not air["known"]:  # no air data to trust (lost, garbage): θ protection on the nominal airspeed
+            v = v_nominal
+            a = float(tt.at(v, m.theta_rad)[2])
         _, t, pred, de_da = min(table, key=lambda r: abs(r[0] - v))
-        u, w = v * math.cos(m.alpha_rad), v * math.sin(m.alpha_rad)
+        u, w = v * math.cos(a), v * math.sin(a)
         x0 = np.array([u - t.u, w - t.w, m.q_rad_s, m.theta_rad - t.theta_rad])
 
         def trim_at(name, y):
@@ -333,10 +348,12 @@ def longitudinal_protection(cfg: AircraftConfig | None, limits: ElevatorLimits,
             de, _thr, alpha = tt.at(v, m.theta_rad)
             return float(de) + de_da * (y - float(alpha))
 
-        return pred, x0, trim_at
+        return pred, x0, trim_at, {"theta": m.theta_rad, "alpha": a}
 
     def edges(m):
         lo, hi = pitch_range()
-        return {"theta": Edge(lo - over, hi + over, lo, hi), "alpha": Edge(-a_edge, a_edge, -a_rest, a_rest)}
+        alpha = Edge(-a_edge, a_edge, -a_rest, a_rest) if air["known"] else \
+            Edge(-math.inf, math.inf, -math.inf, math.inf)
+        return {"theta": Edge(lo - over, hi + over, lo, hi), "alpha": alpha}
 
     return EnvelopeProtection(limits, model, edges, *hold_gains(cfg))

@@ -255,12 +255,12 @@ def read_tensors(f: BinaryIO, h: Header) -> dict[str, np.ndarray]:
 
 def write(path: str | Path, tensors: dict[str, np.ndarray], metadata: dict[str, str]) -> None:
     """Write ``tensors`` (as float32) and ``metadata`` as a safetensors file, atomically
-    (a temporary beside it, then renamed)."""
+    (:func:`rlpilot.errors.write_atomic`: never through a planted link)."""
     from safetensors.numpy import save
+
+    from rlpilot.errors import write_atomic
 
     data = save({k: np.ascontiguousarray(v, dtype=np.float32) for k, v in tensors.items()}, metadata=metadata)
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    tmp = p.with_name(p.name + ".tmp")
-    tmp.write_bytes(data)
-    tmp.replace(p)
+    write_atomic(p, data)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import logging
 import math
+import time
 
 from rlpilot.autopilot.failsafe import Event
 from rlpilot.link import messages as M
@@ -27,6 +28,7 @@ from rlpilot.link.signing import Signing
 log = logging.getLogger("rlpilot.autopilot")
 
 REPIN_AFTER_S = 2.0
+MODEL_LOG_EVERY_S = 5.0
 _NAMES = {v: k for k, v in M.MODEL_IDS.items()}
 
 
@@ -45,6 +47,7 @@ class SimPort:
         self.repins = 0
         self.sim_model: int | None = None   # the announced model id
         self.model_refused = False
+        self._logged = -math.inf
 
     def admits(self, addr, now: float) -> bool:
         """May a datagram from ``addr`` be decoded at all?"""
@@ -72,8 +75,11 @@ class SimPort:
         theirs = _NAMES.get(value, f"unknown ({value})")
         if value != M.MODEL_IDS[ours]:
             self.model_refused = True
-            log.error("the simulator flies the %s model, this autopilot the %s model: its frames are refused "
-                      "(start both with the same --model)", theirs, ours)
+            now = time.monotonic()
+            if now - self._logged >= MODEL_LOG_EVERY_S:  # announcements flipping cost one line per 5 s
+                self._logged = now
+                log.error("the simulator flies the %s model, this autopilot the %s model: its frames are refused "
+                          "(start both with the same --model)", theirs, ours)
             return Event("model_mismatch", f"sim flies {theirs}, autopilot {ours}: frames refused", "critical")
         if self.model_refused:
             self.model_refused = False

@@ -12,11 +12,16 @@ On a *guarded* table (a ground-station port) an address proves itself by a signe
 Until then what may be sent to it (acks, parameter values, requested messages) is paced
 by its credit: ``REPLY_ALLOWANCE`` once, plus ``REPLY_RATIO`` × every byte it sends,
 banked up to ``CREDIT_CAP``. A source address can be forged: so a datagram sent in a
-bystander's name makes us send the bystander at most a few times its size, and never a
-stream. On an unguarded table any valid sender is proven at once.
+bystander's name makes us send the bystander at most a few times its size, and no
+stream: a stream takes a HEARTBEAT at least every ``HEARTBEAT_LAPSE_S``. (Those too can be
+forged, unsigned, by a process that keeps sending them: where local processes are not
+trusted, sign the link or give the autopilot ``--gcs udpout:``.) On an unguarded table
+any valid sender is proven at once.
 
-At most ``MAX_PEERS + MAX_CANDIDATES`` addresses are tracked; a new one evicts the least
-recently heard that holds no slot. All are forgotten after ``PEER_EXPIRY_S`` of silence.
+At most ``MAX_PEERS + MAX_CANDIDATES`` addresses are tracked; a new one evicts, among
+those that hold no slot, one that never sent a HEARTBEAT first (so a flood from many
+ports cannot keep a heartbeating ground station from proving itself), else the least
+recently heard. All are forgotten after ``PEER_EXPIRY_S`` of silence.
 """
 
 from __future__ import annotations
@@ -25,7 +30,7 @@ PEER_EXPIRY_S = 10.0       # an address silent this long is forgotten
 MAX_PEERS = 8              # stream slots (besides the udpout target)
 MAX_CANDIDATES = 64        # addresses tracked that hold no slot
 HEARTBEAT_PROOF_S = 0.9    # HEARTBEATs spanning this long prove an address (a 1 Hz stream, with jitter)
-HEARTBEAT_LAPSE_S = 5.0    # ... and the proof lapses after this long without one
+HEARTBEAT_LAPSE_S = 2.5    # ... and the proof lapses after this long without one (1 Hz, one lost)
 REPLY_RATIO = 4            # an unproven address is sent at most this many bytes per byte it sent,
 REPLY_ALLOWANCE = 64       # plus this once (so that one command gets its ack),
 CREDIT_CAP = 4096          # and never more credit than this is banked
@@ -89,10 +94,10 @@ class PeerTable:
 
     def _evict_candidate(self) -> bool:
         """Forget the least recently heard address that holds no stream slot."""
-        idle = [(p.last, a) for a, p in self._peers.items() if not p.stream]
+        idle = [(p.hb_last is not None, p.last, a) for a, p in self._peers.items() if not p.stream]
         if not idle:
             return False
-        del self._peers[min(idle)[1]]
+        del self._peers[min(idle)[2]]
         return True
 
     def streams(self, now: float) -> list[Address]:

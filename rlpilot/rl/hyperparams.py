@@ -82,14 +82,19 @@ def relevant_fields(algo: str) -> tuple[str, ...]:
 
 
 # -- policy_kwargs -------------------------------------------------------------------------
+MAX_LITERAL_CHARS = 2000   # rl-zoo3's policy_kwargs are a line; the parser's recursion is bounded by this
 
 def literal(text: str) -> Any:
     """``dict(net_arch=dict(pi=[64, 64], qf=[256, 256]))`` -> a dict, without running it:
     only literals, lists, tuples, dicts and ``dict(key=...)`` calls are accepted."""
+    if len(text) > MAX_LITERAL_CHARS:
+        raise ValueError(f"policy_kwargs: expected a literal of at most {MAX_LITERAL_CHARS} characters, got "
+                         f"{len(text)}")
     try:
         node = ast.parse(text.strip(), mode="eval").body
-    except (SyntaxError, ValueError, RecursionError) as exc:  # ValueError: a null byte; RecursionError: nesting
-        raise ValueError(f"policy_kwargs: expected a Python literal, got {bounded_repr(text, 80)} ({exc.msg})") from None
+    except (SyntaxError, ValueError, RecursionError, MemoryError) as exc:  # a null byte; nesting
+        why = getattr(exc, "msg", None) or type(exc).__name__
+        raise ValueError(f"policy_kwargs: expected a Python literal, got {bounded_repr(text, 80)} ({why})") from None
 
     def value(n: ast.AST) -> Any:
         if isinstance(n, ast.Constant) and isinstance(n.value, (int, float, str, bool, type(None))):

@@ -104,6 +104,7 @@ class Simulator:
         self._wall0 = 0.0
         self._next_status = 0.0
         self.peer_model: int | None = None   # the autopilot's announced model id
+        self._model_logged = -math.inf
 
     # -------------------------------------------------------------- the model's side (a subclass flies another)
     def _measure(self) -> tuple:
@@ -128,7 +129,9 @@ class Simulator:
         """The autopilot's model id: another model than ours is refused (one error line)."""
         if value != self.peer_model:
             self.peer_model, ours = value, M.MODEL_IDS[self.MODEL]
-            if value != ours or self.stats.model_refused:
+            now = time.monotonic()
+            if (value != ours or self.stats.model_refused) and now - self._model_logged >= 5.0:
+                self._model_logged = now  # announcements flipping cost one line per 5 s
                 theirs = {v: k for k, v in M.MODEL_IDS.items()}.get(value, f"unknown ({value})")
                 log.log(logging.ERROR if value != ours else logging.WARNING, "sitl: the autopilot flies the %s "
                         "model, this simulator the %s model: %s", theirs, self.MODEL,
@@ -234,8 +237,7 @@ class Simulator:
             t_ms = k * 20 if dt == 0.02 else int(round(k * dt * 1000))
             echo = (t_ms * 1000) % M.FRAME_ECHO_MODULO
             meas = self._measure()
-            buf = self._datagram(t_ms, meas)
-            send(buf, dest)
+            send(self._datagram(t_ms, meas), dest)
             sent_at = time.monotonic()
             waited_since = sent_at
             reply = None
@@ -254,8 +256,8 @@ class Simulator:
                         if st.resent <= 3 or st.resent % 20 == 0:
                             log.warning("no reply to frame %d (t=%d ms) for %.1f s: resending ATTITUDE "
                                         "(%d resends so far)", k, t_ms, now - waited_since, st.resent)
-                        send(buf, dest)
-                        sent_at = now
+                        send(self._datagram(t_ms, meas), dest)  # encoded again: signed, the same
+                        sent_at = now                                # bytes would be a replay
                         self._maybe_status(now)
                         continue
                     got = spinner.recv(ep)  # the reply is ~0.1 ms away: a short spin catches it awake
