@@ -15,7 +15,7 @@ import sys
 from rlpilot.errors import CliError
 
 VERBS: dict[str, tuple[str, str]] = {
-    "sitl": ("rlpilot.sim.sitl", "run the software-in-the-loop simulator process (MAVLink over UDP)"),
+    "sitl": ("rlpilot.sitl.cli", "run the software-in-the-loop simulator process (MAVLink over UDP)"),
     "autopilot": ("rlpilot.autopilot.service", "run the autopilot process: policy (or PID/LQR) behind limits and failsafes"),
     "set-pitch": ("rlpilot.link.gcs", "ground-station helper: set the autopilot's pitch target and wait for confirmation"),
     "set-speed": ("rlpilot.link.set_speed", "ground-station helper: set the longitudinal autopilot's airspeed target and wait for the answer"),
@@ -25,7 +25,7 @@ VERBS: dict[str, tuple[str, str]] = {
     "tune": ("rlpilot.rl.tune", "search reward weights and hyper-parameters with Optuna (SQLite or a shared PostgreSQL study)"),
     "export": ("rlpilot.rl.export_cli", "turn a stable-baselines3 checkpoint (.zip) into an rlpilot policy file (.safetensors)"),
     "convert-policy": ("rlpilot.autopilot.policy_convert", "convert an old policy file (.pt) into a policy file (.safetensors), once"),
-    "trim": ("rlpilot.sim.trim_cli", "longitudinal trim at an airspeed: alpha, pitch, elevator, throttle, modes, holdable pitch"),
+    "trim": ("rlpilot.trim_cli", "longitudinal trim at an airspeed: alpha, pitch, elevator, throttle, modes, holdable pitch"),
 }
 
 
@@ -37,7 +37,8 @@ class _Parser(argparse.ArgumentParser):
 def build_parser(verb: str | None = None) -> argparse.ArgumentParser:
     parser = _Parser(
         prog="rlpilot",
-        description="rlpilot: a reinforcement-learning pitch autopilot you can fly in the loop.",
+        description=("rlpilot: a reinforcement-learning autopilot for pure-pitch and longitudinal "
+                     "flight (pitch and airspeed) you can fly in the loop."),
         epilog="Run 'rlpilot VERB --help' for a verb's options.",
     )
     parser.add_argument("-v", "--verbose", action="store_true", help="log debug messages")

@@ -9,9 +9,10 @@ import math
 import socket
 import time
 
-from rlpilot.autopilot.controllers import FlightComputer, make_controller
+from rlpilot.autopilot.controllers import FlightComputer
 from rlpilot.autopilot.limits import ElevatorLimits
 from rlpilot.autopilot.loop import AutopilotService, ServiceConfig
+from rlpilot.autopilot.make import make_controller
 from rlpilot.autopilot.modes import ModeManager
 from rlpilot.autopilot.service import autopilot_params
 from rlpilot.link.codec import Decoder

@@ -1,8 +1,12 @@
 """The house rules, checked on the source: which package may import what, no private names
-across modules, no cycles between packages, small modules, and light flight processes.
+across modules, no cycles between packages nor between the files of one package, small
+modules, light flight processes, and ``sim`` physics only.
 
-Layering (docs/design.md): cli -> demo -> rl -> evaluate -> autopilot -> sim; link, viz,
-errors and tables at the bottom. Every import counts, also the lazy ones inside functions.
+Layering (docs/design.md): cli -> demo -> rl -> evaluate -> autopilot -> process -> sim;
+sitl (the simulator process) beside autopilot: sitl -> process -> sim, the two never import
+each other; trim_cli (``rlpilot trim``) -> sim; link, viz, errors and tables at the bottom.
+Every import counts, also the lazy ones inside functions; only imports under
+``if TYPE_CHECKING:`` (annotations, never run) do not count for the file-level circles.
 """
 
 from __future__ import annotations
@@ -28,8 +32,11 @@ ALLOWED = {
     "tables": set(),
     "link": BOTTOM,
     "viz": BOTTOM,
-    "sim": BOTTOM | {"link", "viz"},
-    "autopilot": BOTTOM | {"link", "viz", "sim"},
+    "sim": BOTTOM,  # physics only: no link, no viz, no command line
+    "process": BOTTOM | {"link", "viz", "sim"},  # what the sitl and autopilot processes share
+    "sitl": BOTTOM | {"link", "viz", "sim", "process"},  # the simulator process, beside the autopilot
+    "autopilot": BOTTOM | {"link", "viz", "sim", "process"},
+    "trim_cli": BOTTOM | {"sim"},  # rlpilot trim: a verb on the physics
     "evaluate": BOTTOM | {"viz", "autopilot", "sim"},
     "rl": BOTTOM | {"viz", "evaluate", "autopilot", "sim"},
     "demo": BOTTOM | {"link", "viz", "evaluate", "autopilot", "sim"},
@@ -39,7 +46,9 @@ ALLOWED = {
 OWNED = {"pymavlink": "link", "rerun": "viz"}
 #: Third-party packages a package must never import.
 FORBIDDEN = {
-    "sim": {"stable_baselines3", "gymnasium", "torch"},
+    "sim": {"stable_baselines3", "gymnasium", "torch", "argparse"},
+    "process": {"stable_baselines3", "gymnasium", "torch"},
+    "sitl": {"stable_baselines3", "gymnasium", "torch"},
     "autopilot": {"stable_baselines3", "gymnasium"},
     "link": {"stable_baselines3", "gymnasium", "torch"},
 }
@@ -51,6 +60,7 @@ class Import:
     line: int
     target: str  # the imported module, dotted
     names: tuple[str, ...]  # names taken from it (from-imports)
+    typing_only: bool = False  # under `if TYPE_CHECKING:`: for annotations, never run
 
 
 def module_name(path: Path) -> str:
@@ -74,13 +84,26 @@ def modules() -> dict[str, Path]:
 MODULES = modules()
 
 
+def type_checking_imports(tree: ast.AST) -> set[int]:
+    """The ids of the import nodes inside ``if TYPE_CHECKING:`` (or ``typing.TYPE_CHECKING``) bodies."""
+    found = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and (getattr(node.test, "id", None) == "TYPE_CHECKING"
+                                         or getattr(node.test, "attr", None) == "TYPE_CHECKING"):
+            found |= {id(n) for stmt in node.body for n in ast.walk(stmt)
+                      if isinstance(n, (ast.Import, ast.ImportFrom))}
+    return found
+
+
 def imports_of(module: str, path: Path) -> list[Import]:
     tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
     is_pkg = path.name == "__init__.py"
+    typing_only = type_checking_imports(tree)
     out = []
     for node in ast.walk(tree):
+        tc = id(node) in typing_only
         if isinstance(node, ast.Import):
-            out += [Import(module, node.lineno, a.name, ()) for a in node.names]
+            out += [Import(module, node.lineno, a.name, (), tc) for a in node.names]
         elif isinstance(node, ast.ImportFrom):
             if node.level:
                 base = module.split(".")
@@ -93,10 +116,10 @@ def imports_of(module: str, path: Path) -> list[Import]:
             # `from rlpilot import viz` imports the module rlpilot.viz
             subs = [n for n in names if f"{target}.{n}" in MODULES]
             for n in subs:
-                out.append(Import(module, node.lineno, f"{target}.{n}", ()))
+                out.append(Import(module, node.lineno, f"{target}.{n}", (), tc))
             rest = tuple(n for n in names if n not in subs)
             if rest or not subs:
-                out.append(Import(module, node.lineno, target, rest))
+                out.append(Import(module, node.lineno, target, rest, tc))
     return out
 
 
@@ -110,7 +133,7 @@ def where(i: Import) -> str:
 
 def test_the_parser_sees_the_packages_and_their_imports():
     pkgs = {package_of(m) for m in MODULES}
-    assert {"sim", "autopilot", "rl", "evaluate", "link", "viz", "cli", "errors"} <= pkgs
+    assert {"sim", "sitl", "process", "autopilot", "rl", "evaluate", "link", "viz", "cli", "errors"} <= pkgs
     assert any(i.module == "rlpilot.rl.env" and i.target == "rlpilot.sim.plant" for i in INTERNAL)
     assert any(i.target == "pymavlink" or i.target.startswith("pymavlink.") for i in ALL_IMPORTS)
 
@@ -127,8 +150,10 @@ def test_imports_between_packages_point_down():
 
 
 @pytest.mark.parametrize("package,others", [
-    ("sim", ("autopilot", "rl", "evaluate", "cli", "demo")),
-    ("autopilot", ("rl", "evaluate", "cli", "demo")),
+    ("sim", ("autopilot", "sitl", "process", "rl", "evaluate", "cli", "demo", "link", "viz", "trim_cli")),
+    ("process", ("autopilot", "sitl", "rl", "evaluate", "cli", "demo")),
+    ("sitl", ("autopilot", "rl", "evaluate", "cli", "demo")),  # the two processes meet over the wire
+    ("autopilot", ("sitl", "rl", "evaluate", "cli", "demo")),
 ])
 def test_lower_packages_never_import_the_upper_ones(package, others):
     bad = [where(i) for i in INTERNAL if package_of(i.module) == package and package_of(i.target) in others]
@@ -217,6 +242,98 @@ def test_the_cycle_check_finds_a_cycle(tmp_path):
     assert ("a", "b") in edges and ("b", "a") in edges
 
 
+def verb_modules() -> set[str]:
+    """The modules ``rlpilot VERB`` runs (cli.VERBS), and the entry point itself."""
+    from rlpilot.cli import VERBS
+
+    return {m for m, _ in VERBS.values()} | {"rlpilot.cli", "rlpilot.__main__"}
+
+
+def test_sim_is_physics_only():
+    """sim imports neither the link (pymavlink), nor viz (rerun), nor a command line: the
+    simulator process is rlpilot.sitl and ``rlpilot trim`` is rlpilot.trim_cli."""
+    verbs = verb_modules()
+    assert verbs and all(v in MODULES for v in verbs), sorted(v for v in verbs if v not in MODULES)
+    bad = [where(i) for i in ALL_IMPORTS if package_of(i.module) == "sim"
+           and (i.target.split(".")[0] in ("argparse", "pymavlink", "rerun")
+                or any(i.target == m or i.target.startswith(m + ".")
+                       for m in ("rlpilot.link", "rlpilot.viz", *verbs)))]
+    assert not bad, "sim is physics only:\n" + "\n".join(bad)
+    assert not any(m in verbs for m in MODULES if package_of(m) == "sim")
+
+
+def module_of(target: str, mods) -> str | None:
+    """The module an import names: ``rlpilot.sim.plant.Plant`` -> ``rlpilot.sim.plant``."""
+    while target and target not in mods:
+        target = target.rpartition(".")[0]
+    return target or None
+
+
+def file_edges(mods: dict[str, Path]) -> dict[str, set[str]]:
+    """Imports between the files of one package, lazy ones too, ``TYPE_CHECKING`` ones not.
+    A package's ``__init__`` importing its own files is left out: Python runs the
+    ``__init__`` before any of them, so the files' side of that pair is always there."""
+    graph: dict[str, set[str]] = {}
+    for m, p in mods.items():
+        for i in imports_of(m, p):
+            dst = module_of(i.target, mods)
+            if (i.typing_only or dst is None or dst == m or package_of(dst) != package_of(m)
+                    or (p.name == "__init__.py" and dst.startswith(m + "."))):
+                continue
+            graph.setdefault(m, set()).add(dst)
+    return graph
+
+
+def file_cycles(mods: dict[str, Path]) -> list[str]:
+    graph = file_edges(mods)
+    cycles, done = set(), set()
+
+    def visit(node: str, path: list[str]) -> None:
+        for nxt in sorted(graph.get(node, ())):
+            if nxt in path:
+                ring = path[path.index(nxt):]
+                k = ring.index(min(ring))  # one spelling per circle
+                ring = ring[k:] + ring[:k]
+                cycles.add(" -> ".join(ring + [ring[0]]))
+            elif nxt not in done:
+                visit(nxt, path + [nxt])
+        done.add(node)
+
+    for start in sorted(graph):
+        if start not in done:
+            visit(start, [start])
+    return sorted(cycles)
+
+
+def test_no_import_circles_between_the_files_of_a_package():
+    cycles = file_cycles(MODULES)
+    assert not cycles, ("file-level import circles (move the shared piece to where it belongs; "
+                        "imports under TYPE_CHECKING do not count):\n" + "\n".join(cycles))
+
+
+def test_the_file_circle_check_finds_a_circle(tmp_path):
+    """A lazy import closes a circle; a ``TYPE_CHECKING`` one and an ``__init__`` over its
+    own files do not; files of two packages are the package rule's business."""
+    pkg = tmp_path / "rlpilot" / "p"
+    pkg.mkdir(parents=True)
+    files = {
+        "__init__": "from rlpilot.p.a import f\n",
+        "a": "from rlpilot.p.b import g\nfrom rlpilot.p import c\ndef f():\n    return g()\n",
+        "b": "def g():\n    from rlpilot.p.a import f\n    return f\n",
+        "c": "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from rlpilot.p.a import f\n"
+             "from rlpilot.p import x\n",
+        "x": "from rlpilot.q import y\n",
+    }
+    mods = {}
+    for name, text in files.items():
+        (pkg / f"{name}.py").write_text(text)
+        mods["rlpilot.p" if name == "__init__" else f"rlpilot.p.{name}"] = pkg / f"{name}.py"
+    assert file_cycles(mods) == ["rlpilot.p.a -> rlpilot.p.b -> rlpilot.p.a"]
+    assert file_edges(mods)["rlpilot.p.c"] == {"rlpilot.p"}  # `from rlpilot.p import x`: x is no file here
+    (pkg / "b.py").write_text("def g():\n    return 1\n")
+    assert file_cycles(mods) == []
+
+
 def test_no_module_is_over_400_lines():
     long = {m: n for m, p in MODULES.items()
             if (n := len(p.read_text(encoding="utf-8").splitlines())) > MAX_LINES}
@@ -229,8 +346,8 @@ HEAVY = ("gymnasium", "stable_baselines3", "torch")
 @pytest.mark.parametrize("modules_", [
     ("rlpilot",),
     ("rlpilot.autopilot.service",),
-    ("rlpilot.sim.sitl",),
-    ("rlpilot.autopilot.service", "rlpilot.sim.sitl", "rlpilot.link.gcs", "rlpilot.cli"),
+    ("rlpilot.sitl.cli",),
+    ("rlpilot.autopilot.service", "rlpilot.sitl.cli", "rlpilot.link.gcs", "rlpilot.cli"),
 ])
 def test_the_flight_processes_import_no_learning_stack(modules_):
     code = ("import importlib, json, sys\n"

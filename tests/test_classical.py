@@ -10,8 +10,9 @@ import pytest
 
 from rlpilot.autopilot import classical
 from rlpilot.autopilot.classical import LQR, PID, integrate_now, lqr_gain, resolve_design
-from rlpilot.autopilot.controllers import FlightComputer, Measurement, make_controller
+from rlpilot.autopilot.controllers import FlightComputer, Measurement
 from rlpilot.autopilot.limits import ElevatorLimits
+from rlpilot.autopilot.make import make_controller
 from rlpilot.evaluate import run_scenario, summarise
 from rlpilot.evaluate.scenarios import NOMINAL_GOALS_DEG, nominal as nominal_scenario
 

@@ -10,9 +10,10 @@ import time
 
 import pytest
 
-from rlpilot.autopilot.controllers import FlightComputer, Measurement, make_controller
+from rlpilot.autopilot.controllers import FlightComputer, Measurement
 from rlpilot.autopilot.failsafe import Event
 from rlpilot.autopilot.limits import ElevatorLimits
+from rlpilot.autopilot.make import make_controller
 from rlpilot.autopilot.modes import DEADLINE_MISSED, FALLBACK_ENGAGED, FBWA, GUIDED, MANUAL, ModeManager
 
 TRIM = math.radians(2.238)

@@ -1,5 +1,10 @@
 """rl/fused_update.py: the fused TD3/DDPG update is SB3's ``TD3.train`` (with CAPS through
-its optimiser hook), to rounding, from the same random state; and it is what training runs."""
+its optimiser hook), to rounding, from the same random state; and it is what training runs.
+
+This file is what verifies a (torch, stable-baselines3) pair for the fused update: its
+models force ``fused_update = True`` whatever the installed versions, so that it tests the
+fused update on any pair; where it passes, the pair may join ``fused_update.VERIFIED``
+(tests/test_fused_versions.py: what happens on the other pairs)."""
 
 from __future__ import annotations
 
@@ -19,6 +24,7 @@ def _model(cls, caps, batch=64, **kw):
     m = cls("MlpPolicy", env, learning_starts=0, batch_size=batch, buffer_size=4000, seed=1,
             device="cpu", policy_kwargs=dict(net_arch=dict(pi=[16, 16], qf=[32, 32])), **kw)
     m.configure_caps(*caps)
+    m.fused_update = True  # forced: on an unverified pair too (see the docstring)
     # a buffer of real transitions (random actions), some of them terminal
     obs = env.reset()
     rng = np.random.default_rng(0)
@@ -110,6 +116,7 @@ def test_the_fused_update_keeps_adams_fused_kernel_after_a_checkpoint_load(tmp_p
     m.save(tmp_path / "c.zip")
     back = CapsDDPG.load(tmp_path / "c.zip", env=m.get_env(), device="cpu")
     back.replay_buffer = m.replay_buffer
+    back.fused_update = True  # forced, as in _model
     from stable_baselines3.common.logger import Logger
     back.set_logger(Logger(None, []))
     back.train(gradient_steps=2, batch_size=64)

@@ -22,7 +22,7 @@ from rlpilot.link.pwm import PwmMap
 from rlpilot.link.signing import Signing, passphrase_key
 from rlpilot.sim.aircraft import default_config
 from rlpilot.sim.plant import Plant
-from rlpilot.sim.simulator import Simulator
+from rlpilot.sitl.loop import Simulator
 
 KEY = passphrase_key("hardening")
 
@@ -234,7 +234,7 @@ def test_failsafe_timeouts_that_would_flap_are_refused(gcs, att, match):
 def test_a_process_checks_its_output_paths_before_it_flies(tmp_path):
     from rlpilot import cli
     from rlpilot.errors import CliError
-    from rlpilot.sim.process import LinkProcess
+    from rlpilot.process import LinkProcess
 
     for argv, match in ((["--stats", str(tmp_path / "no" / "dir.json")], "existing directory"),
                         (["--stats", str(tmp_path)], "name a file"),

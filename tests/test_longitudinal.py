@@ -299,7 +299,7 @@ def test_the_pitch_flight_processes_do_not_import_numba():
     import subprocess
     import sys
 
-    code = ("import sys, rlpilot, rlpilot.autopilot.service, rlpilot.sim.sitl, rlpilot.sim.plant\n"
+    code = ("import sys, rlpilot, rlpilot.autopilot.service, rlpilot.sitl.cli, rlpilot.sim.plant\n"
             "from rlpilot.sim.plant import Plant; Plant().step(0.0)\n"
             "print('numba' in sys.modules)\n")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)

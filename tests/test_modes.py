@@ -6,8 +6,9 @@ import math
 
 import pytest
 
-from rlpilot.autopilot.controllers import FlightComputer, Measurement, make_controller
+from rlpilot.autopilot.controllers import FlightComputer, Measurement
 from rlpilot.autopilot.limits import ElevatorLimits
+from rlpilot.autopilot.make import make_controller
 from rlpilot.autopilot.modes import FBWA, GUIDED, MANUAL, ModeManager, error_integral, set_error_integral
 from rlpilot.autopilot.params import Params, ParamSpec
 from rlpilot.autopilot.policy_file import PolicyController, load_policy, shipped_policy

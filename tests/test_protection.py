@@ -13,9 +13,10 @@ import numpy as np
 import pytest
 
 from rlpilot.autopilot.classical_long import LongMeasurement, make_long_controller
-from rlpilot.autopilot.controllers import FlightComputer, Measurement, make_controller
+from rlpilot.autopilot.controllers import FlightComputer, Measurement
 from rlpilot.autopilot.frames import LongComputer, LongLimits
 from rlpilot.autopilot.limits import ElevatorLimits, ThrottleLimits
+from rlpilot.autopilot.make import make_controller
 from rlpilot.autopilot.modes import MANUAL, ModeManager
 from rlpilot.autopilot.protection import longitudinal_protection, pitch_protection
 from rlpilot.link.pwm import PwmMap, ThrottlePwm

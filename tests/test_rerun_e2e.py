@@ -340,7 +340,7 @@ def test_bad_rerun_save_path_is_one_line_error(tmp_path):
 
 
 def test_process_modules_do_not_import_rerun_without_a_flag():
-    code = ("import sys, rlpilot.sim.sitl, rlpilot.autopilot.service, rlpilot.demo, "
+    code = ("import sys, rlpilot.sitl.cli, rlpilot.autopilot.service, rlpilot.demo, "
             "rlpilot.evaluate.cli; assert 'rerun' not in sys.modules; print('ok')")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
                          env=ENV)

@@ -5,13 +5,14 @@ A controller maps a :class:`Measurement` (and the previous elevator command) to 
 elevator command [rad]. It may keep state (integrators, observation memory); ``reset``
 clears it. The :class:`FlightComputer` applies :class:`~rlpilot.autopilot.limits.ElevatorLimits`
 to whatever the controller asks for, so no controller can command past the limits.
+The controllers themselves import this interface; :func:`rlpilot.autopilot.make.make_controller`
+builds one by name.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Protocol
 
 from rlpilot.autopilot.limits import ElevatorLimits
@@ -62,28 +63,3 @@ class FlightComputer:
 
 class ControllerFault(RuntimeError):
     """A controller produced NaN/inf or raised: the caller engages its fallback."""
-
-
-CLASSICAL = ("pid", "pid_seed", "lqr")
-
-
-def make_controller(spec: str | Path, limits: ElevatorLimits | None = None, **kwargs) -> Controller:
-    """``pid`` (tuned for the default flight condition), ``pid_seed`` (the thesis' MATLAB
-    gains), ``lqr``, or a path to a policy file."""
-    from rlpilot.autopilot import classical
-
-    name = str(spec)
-    if limits is not None and name in CLASSICAL:
-        kwargs["limits"] = limits
-    if name == "pid":
-        return classical.PID.tuned(**kwargs)
-    if name == "pid_seed":
-        return classical.PID.seed(**kwargs)
-    if name == "lqr":
-        return classical.LQR.design(**kwargs)
-    p = Path(name)
-    if p.suffix in (".safetensors", ".pt") or p.exists():  # a .pt: load_policy names its conversion
-        from rlpilot.autopilot.policy_file import PolicyController, load_policy
-
-        return PolicyController(load_policy(p))
-    raise ValueError(f"expected a controller in {CLASSICAL} or a policy file path, got {name!r}")

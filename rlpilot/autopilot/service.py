@@ -22,9 +22,10 @@ import math
 from functools import partial
 from pathlib import Path
 
-from rlpilot.autopilot.controllers import CLASSICAL, Controller, FlightComputer, make_controller
+from rlpilot.autopilot.controllers import Controller, FlightComputer
 from rlpilot.autopilot.failsafe import Event, check_timeouts
 from rlpilot.autopilot.limits import ElevatorLimits
+from rlpilot.autopilot.make import CLASSICAL, make_controller
 from rlpilot.autopilot.loop import AutopilotService, ServiceConfig
 from rlpilot.autopilot.frames import LongLimits
 from rlpilot.autopilot.long_policy import long_obs_spec
@@ -37,10 +38,10 @@ from rlpilot.errors import CliError
 from rlpilot.link.endpoint import UdpEndpoint, parse_url
 from rlpilot.link.messages import LinkError
 from rlpilot.link.pwm import PwmMap
-from rlpilot.viz.sinks import long_autopilot_frame_sink
-from rlpilot.sim.process import LinkProcess, add_process_arguments, check_number
+from rlpilot.process import LinkProcess, add_process_arguments, check_number
 from rlpilot.sim.aircraft import AircraftConfig
 from rlpilot.sim.dynamics import PlantParams, trim_elevator
+from rlpilot.viz.sinks import long_autopilot_frame_sink
 
 log = logging.getLogger("rlpilot.autopilot")
 
@@ -264,7 +265,7 @@ def main(args: argparse.Namespace) -> int:
         if args.params and Path(args.params).exists():
             params.load(args.params, keep=explicit_params(args, params))
         if args.params:
-            from rlpilot.sim.process import check_output_path
+            from rlpilot.process import check_output_path
 
             check_output_path(args.params, "--params")
             params.save()

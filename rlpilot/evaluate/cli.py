@@ -77,7 +77,7 @@ def _controllers(args: argparse.Namespace) -> list[str]:
 
 
 def _build(spec: str, cfg):
-    from rlpilot.autopilot.controllers import CLASSICAL
+    from rlpilot.autopilot.make import CLASSICAL
     from rlpilot.evaluate.runner import resolve_controller
 
     if spec not in CLASSICAL:

@@ -21,8 +21,9 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from rlpilot.autopilot.controllers import Controller, FlightComputer, Measurement, make_controller
+from rlpilot.autopilot.controllers import Controller, FlightComputer, Measurement
 from rlpilot.autopilot.limits import ElevatorLimits
+from rlpilot.autopilot.make import make_controller
 from rlpilot.evaluate.metrics import StepMetrics, step_metrics
 from rlpilot.evaluate.scenarios import Case, Scenario, get_scenario
 from rlpilot.sim.aircraft import AircraftConfig, default_config

@@ -174,10 +174,6 @@ class UdpEndpoint:
     def fileno(self) -> int:
         return self.sock.fileno()
 
-    @property
-    def local_url(self) -> str:
-        return f"udpin:{self.local[0]}:{self.local[1]}"
-
     def __repr__(self) -> str:
         return f"UdpEndpoint({self.url}, local={self.local[0]}:{self.local[1]})"
 
@@ -310,15 +306,6 @@ class Link:
         if msgs:
             self.endpoint.note_peer(addr)
         return [(m, addr) for m in msgs]
-
-    def receive_until(self, deadline: float) -> list[tuple[Message, Address]]:
-        """Everything that arrives before ``deadline`` (a ``time.monotonic()`` value)."""
-        out: list[tuple[Message, Address]] = []
-        while True:
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                return out
-            out.extend(self.receive(remaining))
 
     def send(self, data: bytes, addr: Address | None = None) -> int:
         if addr is not None:

@@ -23,10 +23,26 @@ state (tests/test_fused_update.py holds it against ``TD3.train`` with CAPS, for 
 ``fused_update = False`` on a model runs SB3's own ``train`` (and CAPS through its optimiser
 hook). Anything else than a plain ``ReplayBuffer`` without VecNormalize (a dict, n-step or
 memory-optimised buffer) falls back to ``ReplayBuffer.sample`` per minibatch.
+
+Only on verified versions. The update calls torch's private kernels (``_fused_adam_``,
+``_foreach_add_``, ``_foreach_lerp_``), reads the optimiser's hook dicts and SB3's private
+``_n_updates`` / ``_update_learning_rate``, and copies the order of ``ReplayBuffer.sample``'s
+draws: any release of either library may change one of them. So :data:`VERIFIED` lists the
+(torch, stable-baselines3) releases (major.minor.patch) on which tests/test_fused_update.py
+passed; the installed ones are read once, at import (``importlib.metadata``). On any other
+pair a model's ``fused_update`` is False (SB3's own ``train``) and one log line says why.
+Setting ``model.fused_update = True`` by hand still forces the fused update (the
+equivalence test does, to verify a pair).
+
+To verify a new pair: install it, run ``pytest tests/test_fused_update.py``; if it passes,
+add the pair to :data:`VERIFIED` (and, to make it the project's, pin it in requirements.txt).
 """
 
 from __future__ import annotations
 
+import importlib.metadata
+import logging
+import re
 from typing import Any
 
 import numpy as np
@@ -34,6 +50,60 @@ import torch as th
 import torch.nn.functional as F
 import torch.optim.optimizer as _optim_mod
 from stable_baselines3.common.buffers import ReplayBuffer
+
+
+log = logging.getLogger(__name__)
+
+#: the (torch, stable-baselines3) releases on which tests/test_fused_update.py passed
+VERIFIED: tuple[tuple[str, str], ...] = (("2.13.0", "2.9.2"),)
+
+
+def release(version: str) -> tuple[int, int, int] | None:
+    """``major.minor.patch`` of a version string (``2.13.0+cpu`` → (2, 13, 0): a local build
+    or a pre-release counts as its release; a missing patch is 0); None for a string that
+    does not start with one."""
+    m = re.match(r"(\d+)\.(\d+)(?:\.(\d+))?", version)
+    return (int(m[1]), int(m[2]), int(m[3] or 0)) if m else None
+
+
+def installed_versions() -> tuple[str, str]:
+    """The installed torch and stable-baselines3 versions ("unknown" where not found)."""
+    found = []
+    for dist in ("torch", "stable-baselines3"):
+        try:
+            found.append(importlib.metadata.version(dist))
+        except importlib.metadata.PackageNotFoundError:
+            found.append("unknown")
+    return found[0], found[1]
+
+
+def off_reason(found: tuple[str, str]) -> str | None:
+    """None where ``found`` (torch, stable-baselines3) is a verified pair, else the line
+    that says why the fused update is off."""
+    have = (release(found[0]), release(found[1]))
+    if None not in have and have in {(release(t), release(s)) for t, s in VERIFIED}:
+        return None
+    verified = ", ".join(f"torch {t} / stable-baselines3 {s}" for t, s in VERIFIED)
+    return f"fused update off: verified on {verified}, found torch {found[0]} / SB3 {found[1]}: SB3's own update"
+
+
+class VersionGate:
+    """Whether the fused update may run with the ``found`` versions; tells why not once."""
+
+    def __init__(self, found: tuple[str, str]):
+        self.found = found
+        self.why_off = off_reason(found)
+        self._told = False
+
+    def allows(self) -> bool:
+        if self.why_off is not None and not self._told:
+            self._told = True
+            log.warning(self.why_off)
+        return self.why_off is None
+
+
+#: the installed versions, checked once at import
+GATE = VersionGate(installed_versions())
 
 
 def _plain_buffer(buf: Any, vec_normalize: Any) -> bool:
@@ -44,6 +114,15 @@ class FusedTD3Mixin:
     """``train()`` for SB3's TD3 and DDPG (with :class:`~rlpilot.rl.caps.CapsMixin`)."""
 
     fused_update: bool = True
+
+    def _setup_model(self) -> None:
+        super()._setup_model()  # type: ignore[misc]
+        if not GATE.allows():  # an unverified torch / SB3 pair: SB3's own train()
+            self.fused_update = False
+
+    def _excluded_save_params(self) -> list[str]:
+        # decided by the versions that load a checkpoint, not by those that saved it
+        return [*super()._excluded_save_params(), "fused_update"]  # type: ignore[misc]
 
     def _fuse_optimisers(self) -> None:
         """Adam's fused kernel (torch's ``fused=True``: one pass over all tensors; on this

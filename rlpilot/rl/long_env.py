@@ -18,9 +18,12 @@ rlpilot.autopilot.limits (``ElevatorLimits``, ``ThrottleLimits``: 0..1 and the r
 | layout | components |
 |---|---|
 | long_default (default) | e/2°, q/(20°/s), I/I_max, e_V/(2 m/s), I_V/I_V_max, (δe_prev − δe_trim)/15°, (throttle_prev − throttle_trim)/0.5, θ_goal/10°, (V_goal − 51 m/s)/9 m/s |
+| long_rel | long_default with the elevator term from the estimated trim: (δe_prev + d − δe_trim(α))/15° (d: the pitching-moment observer's estimate, equivalent elevator; needs α) |
+| long_est (the ``train`` preset's: what ``rlpilot train --model longitudinal`` trains) | long_rel with the throttle term from the estimated trim too: (throttle_prev + d_T − throttle_trim)/0.5 (d_T: the thrust observer's estimate) |
 | long_raw | q [deg/s], e [deg], θ [deg], e_V [m/s], V [m/s], δe_prev [deg], throttle_prev |
 
-e = θ_goal − θ, e_V = V_goal − V; the trim is the nominal model's at the goal pair.
+e = θ_goal − θ, e_V = V_goal − V; the trim is the nominal model's at the goal pair (the
+observers: rlpilot.autopilot.long_dist).
 
 ## Rewards
 A weighted sum of named blocks (rlpilot.rl.long_reward; ``default``: −0.25|e|° − 0.1|e_V| −

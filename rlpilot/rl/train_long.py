@@ -91,8 +91,8 @@ def evaluate_long_model(model: Any, meta: dict[str, Any],
                                                long_off_nominal_penalty, long_score)
     from rlpilot.evaluate.long_runner import run_long_scenario
     from rlpilot.evaluate.runner import jsonable
+    from rlpilot.rl.evaluation import better_candidate
     from rlpilot.rl.export import WHICH, to_policy
-    from rlpilot.rl.train import better_candidate
 
     best = None
     for which in WHICH:

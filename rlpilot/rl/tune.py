@@ -330,7 +330,18 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
+def require_tune_extra() -> None:
+    """A one-line CliError where the ``[tune]`` extra (optuna, SQLAlchemy) is not installed."""
+    try:
+        import optuna  # noqa: F401
+        import sqlalchemy  # noqa: F401
+    except ModuleNotFoundError as exc:
+        raise CliError(f"rlpilot tune needs rlpilot[tune] ({exc.name} is not installed): "
+                       f"pip install 'rlpilot[tune]' (in a checkout: pip install -e '.[tune]')") from None
+
+
 def main(args: argparse.Namespace) -> int:
+    require_tune_extra()
     for name in ("trials", "timesteps", "eval_every", "n_envs", "heartbeat_s", "grace_s"):
         v = getattr(args, name)
         if v is not None and v < 1:

@@ -1,7 +1,10 @@
 """What the two link processes (``rlpilot sitl``, ``rlpilot autopilot``) share around
-their loops (it lives in ``sim`` because both may import it: the autopilot sits above
-the simulator, and both read the aircraft configuration): the common arguments, checks that run before anything flies, the trace,
+their loops: the common arguments, checks that run before anything flies, the trace,
 the Rerun recording, signal handling and the files written at exit.
+
+It sits below both processes (:mod:`rlpilot.sitl` and :mod:`rlpilot.autopilot` import it;
+neither imports the other) and above :mod:`rlpilot.sim` (the aircraft configuration both read),
+:mod:`rlpilot.link` and :mod:`rlpilot.viz`.
 
 Every bad argument or file is a :class:`~rlpilot.errors.CliError` (one line) raised by
 :meth:`LinkProcess.prepare`, before a socket is opened: an unwritable ``--stats`` or

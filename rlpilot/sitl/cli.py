@@ -1,4 +1,4 @@
-"""``rlpilot sitl``: the simulator process (the loop is :mod:`rlpilot.sim.simulator`).
+"""``rlpilot sitl``: the simulator process (the loop is :mod:`rlpilot.sitl.loop`).
 
 The aircraft comes from the aircraft configuration (``--aircraft``, default the shipped
 seed aircraft): its servo, its PWM calibration, its period. It starts trimmed at
@@ -19,11 +19,11 @@ from rlpilot.errors import CliError
 from rlpilot.link.endpoint import UdpEndpoint, parse_url
 from rlpilot.link.messages import LinkError
 from rlpilot.link.pwm import PwmMap
-from rlpilot.sim.process import LinkProcess, add_process_arguments, check_number
+from rlpilot.process import LinkProcess, add_process_arguments, check_number
 from rlpilot.sim.aircraft import AircraftConfig
 from rlpilot.sim.disturbance import GUST_PRESETS, NOISE_PRESETS
 from rlpilot.sim.plant import Plant
-from rlpilot.sim.simulator import Simulator, StallError
+from rlpilot.sitl.loop import Simulator, StallError
 
 log = logging.getLogger("rlpilot.sitl")
 
@@ -146,7 +146,7 @@ def main(args: argparse.Namespace) -> int:
               status=_print)
     if args.model == "longitudinal":
         from rlpilot.link.pwm import ThrottlePwm
-        from rlpilot.sim.long_simulator import LongSimulator
+        from rlpilot.sitl.long_loop import LongSimulator
 
         proc.trace_columns = LONG_TRACE_COLUMNS
         sim = LongSimulator(plant, ep, throttle_pwm=ThrottlePwm.from_throttle(proc.cfg.throttle), **kw)

@@ -38,7 +38,7 @@ from rlpilot.link.pwm import PwmMap
 from rlpilot.link.signing import Signing
 from rlpilot.sim.disturbance import NoiseConfig, sensor_noise
 from rlpilot.sim.plant import Plant
-from rlpilot.sim.sitl_stats import SitlStats
+from rlpilot.sitl.stats import SitlStats
 
 log = logging.getLogger("rlpilot.sitl")
 

@@ -1,6 +1,6 @@
 """The simulator loop for the longitudinal aircraft (``rlpilot sitl --model longitudinal``).
 
-The same loops as :class:`~rlpilot.sim.simulator.Simulator` (lockstep, free-running, who
+The same loops as :class:`~rlpilot.sitl.loop.Simulator` (lockstep, free-running, who
 may answer, the echo check); each frame sends VFR_HUD (true airspeed, groundspeed,
 heading 0, throttle [%], altitude above the start [m], climb [m/s]) and then ATTITUDE,
 which keys the frame, in one datagram; a resend repeats both. The reply's servo2 is the
@@ -17,7 +17,7 @@ from rlpilot.link.messages import ServoOutputRaw
 from rlpilot.link.pwm import ThrottlePwm
 from rlpilot.sim.disturbance import sensor_noise
 from rlpilot.sim.longitudinal import LongPlant
-from rlpilot.sim.simulator import Simulator
+from rlpilot.sitl.loop import Simulator
 
 
 @dataclass(slots=True)

@@ -1,0 +1,8 @@
+"""The simulator process (``rlpilot sitl``): the loop that steps :mod:`rlpilot.sim`'s
+physics and talks MAVLink to the autopilot (:mod:`~rlpilot.sitl.loop`, the longitudinal
+aircraft's frames in :mod:`~rlpilot.sitl.long_loop`), what a run counts
+(:mod:`~rlpilot.sitl.stats`) and its command line (:mod:`~rlpilot.sitl.cli`).
+
+It sits beside :mod:`rlpilot.autopilot`, never importing it (the two processes meet only
+over the wire), and shares their start and end with it through :mod:`rlpilot.process`.
+"""
