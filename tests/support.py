@@ -151,7 +151,8 @@ def latest_target_deg(gs: GroundStation, listen_s: float = 0.35) -> float:
 class MavProxy:
     """MAVProxy on a pseudo-terminal: ``send`` a command line, ``expect`` its output."""
 
-    def __init__(self, procs, master_port: int, tmp: Path, scheme: str = "udpin"):
+    def __init__(self, procs, master_port: int, tmp: Path, scheme: str = "udpin",
+                 modules: str = "param,mode,arm,cmdlong,signing"):
         exe = Path(sys.executable).parent / "mavproxy.py"
         assert exe.exists(), "expected mavproxy.py next to the interpreter (pip install -r requirements.txt)"
         self.fd, slave = pty.openpty()
@@ -159,7 +160,7 @@ class MavProxy:
         self.log = open(log, "wb")
         self.proc = subprocess.Popen([sys.executable, str(exe), "--master", f"{scheme}:127.0.0.1:{master_port}",
                                       "--no-state", "--state-basedir", str(tmp), "--default-modules",
-                                      "param,mode,arm,cmdlong,signing"], stdin=slave, stdout=slave,
+                                      modules], stdin=slave, stdout=slave,
                                      stderr=slave, close_fds=True, env=dict(os.environ, PYTHONUNBUFFERED="1"))
         self.proc.log = log
         procs.procs.append(self.proc)
@@ -203,6 +204,21 @@ class MavProxy:
             if abs(value - want) < 1e-6 or time.monotonic() > deadline:
                 return value
             time.sleep(0.2)
+
+    def read_for(self, seconds: float) -> str:
+        """Everything MAVProxy prints over the next ``seconds`` (kept in ``out``)."""
+        start = len(self.out)
+        end = time.monotonic() + seconds
+        while (left := end - time.monotonic()) > 0:
+            r, _, _ = select.select([self.fd], [], [], min(left, 0.2))
+            if r:
+                try:
+                    data = os.read(self.fd, 65536)
+                except OSError:
+                    data = b""
+                self.log.write(data)
+                self.out += data.decode("utf-8", "replace")
+        return self.out[start:]
 
     def close(self) -> None:
         self.proc.kill()

@@ -107,7 +107,7 @@ def test_randomisation_ranges():
     assert 0.0 <= lag.min() and lag.max() <= 0.05
     goals = np.degrees([e.goal for e in eps])
     vg = np.array([e.v_goal for e in eps])
-    assert -5 <= goals.min() < -4.9 and 4.9 < goals.max() <= 5 and 42 <= vg.min() < 42.2 and 59.8 < vg.max() <= 60
+    assert -8 <= goals.min() < -7.9 and 7.9 < goals.max() <= 8 and 42 <= vg.min() < 42.2 and 59.8 < vg.max() <= 60
     nominal = sample_long_episode(task, (42.0, 60.0), rng, {"theta_goal_deg": 2.0, "v_goal_m_s": 55.0})
     assert (nominal.mass_scale, nominal.thrust_scale, nominal.lag_s, nominal.gust_sigma_m_s) == (1.0, 1.0, 0.0, 0.0)
 

@@ -91,8 +91,8 @@ def test_a_failed_save_in_flight_is_a_statustext_and_the_value_stays_in_force(pr
     ("THR_MAX", 250.0, "THR_MAX 250: not in 0..100"),
 ])
 def test_a_refused_set_is_neither_saved_nor_shown(procs, gs, tmp_path, name, value, text):
-    prm = tmp_path / "ap.parm"
-    ap, _ = start_autopilot(procs, gs, "--controller", "lqr", "--params", str(prm))
+    prm = tmp_path / "ap.parm"  # the throttle parameters: the longitudinal model's
+    ap, _ = start_autopilot(procs, gs, "--controller", "lqr", "--model", "longitudinal", "--params", str(prm))
     gs.send(gs.enc.param_set(name, value))
     seen = []
     gs.handlers.append(seen.append)

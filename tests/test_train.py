@@ -139,13 +139,13 @@ def test_bad_algo_or_preset_is_a_clear_error():
 def test_ema_actor_is_a_moving_average_flown_as_a_candidate_and_not_saved(tmp_path):
     import torch
 
-    from rlpilot.rl.train import _make_callback, evaluate_model, make_model
+    from rlpilot.rl.train import evaluate_model, make_callback, make_model
     from rlpilot.rl.vec_env import PitchVecEnv
 
     cfg = tiny("ddpg", ema_steps=8)  # 2 envs: rate 2/8 per vector step
     env = PitchVecEnv(cfg.n_envs, cfg.task, seed=0)
     model = make_model(cfg, env)
-    cb = _make_callback(cfg, {}, tmp_path, tmp_path / "x.safetensors", {})
+    cb = make_callback(cfg, {}, tmp_path, tmp_path / "x.safetensors", {})
     cb.init_callback(model)
     cb._update_ema()  # the first call copies the actor
     before = [p.detach().clone() for p in model.actor_ema.parameters()]

@@ -2,7 +2,8 @@
 
 - :class:`LinkWatch`: GCS loss (once a GCS HEARTBEAT has been heard, ``gcs_timeout_s``
   without one) and attitude loss (``attitude_timeout_s`` without an ATTITUDE from the
-  simulator). Each returns :class:`Event` objects when a failsafe is entered or left;
+  simulator, once a first frame was answered; VFR_HUD loss likewise: never before the
+  simulator's first frame, whatever came before it). Each returns :class:`Event` objects when a failsafe is entered or left;
   the service acts on them (target back to 0°, STATUSTEXT, HEARTBEAT status).
 - :class:`EventLimiter`: rate limit for the announcements of flapping events.
 - :func:`check_target`: what to do with a requested pitch target (accept, clamp to the
@@ -32,7 +33,8 @@ HUD_REGAINED = "hud_regained"
 @dataclass(frozen=True)
 class Event:
     """Something a pilot must know: ``kind`` (one of the constants above), the
-    STATUSTEXT ``text`` (≤ 50 characters) and its ``severity`` name."""
+    STATUSTEXT ``text`` (over 50 characters it goes in chunks, at most 199) and its
+    ``severity`` name."""
 
     kind: str
     text: str
@@ -96,7 +98,7 @@ class LinkWatch:
 
     def update(self, now: float) -> list[Event]:
         events, self.pending = self.pending, []
-        if (not self.hud_lost and self.last_hud is not None
+        if (not self.hud_lost and self.last_hud is not None and self.last_attitude is not None
                 and now - self.last_hud > self.attitude_timeout_s):
             self.hud_lost = True
             events.append(Event(HUD_LOST, f"VFR_HUD lost {self.attitude_timeout_s:g}s: throttle held",

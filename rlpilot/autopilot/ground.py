@@ -53,7 +53,13 @@ STREAMS = {M.MSG_ATTITUDE: "SR_ATTITUDE_HZ", M.MSG_SERVO_OUTPUT_RAW: "SR_SERVO_H
 MIN_INTERVAL_S = 0.02
 CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
                 | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT)
-SENSORS = 1 | 1 << 10 | 1 << 15  # 3D gyro, attitude stabilisation, pitch (angular rate) control
+#: SYS_STATUS (MAV_SYS_STATUS_SENSOR): the simulator's attitude and rate (3D gyro), the pitch
+#: controller (attitude stabilisation, off in MANUAL), the elevator/throttle outputs (motor outputs)
+GYRO, ATTITUDE_STABILIZATION, MOTOR_OUTPUTS = 1, 1 << 11, 1 << 15
+SENSORS = GYRO | ATTITUDE_STABILIZATION | MOTOR_OUTPUTS
+#: no fence, and so none breached: healthy, never present or enabled (as ArduPilot says it;
+#: MAVProxy's "fence breach" is a fence health bit that is clear)
+GEOFENCE = 1 << 20
 PARAMS_PER_TICK = 4        # PARAM_VALUE per asker and housekeeping tick (20 ms): a list of 16 in 80 ms
 PARAM_VALUE_BYTES = 50     # a PARAM_VALUE frame at most (signed)
 MAX_PARAM_LISTS = 16       # askers served at once (a new one replaces the oldest)
@@ -172,12 +178,11 @@ class GroundSide:
             return
         text = ev.text if not held else f"{ev.text} (+{held} held)"
         log.log(LEVELS.get(ev.severity, logging.INFO), "%s%s", text, detail)
-        if statustext:
-            said = text if len(text.encode("utf-8")) <= M.STATUSTEXT_LEN else ev.text
+        if statustext:  # a long text in chunks (MAVLink 2 STATUSTEXT id and chunk_seq), at most 4
             for p in self.ports:
-                p.send_all(p.encoder.statustext(said, ev.severity), now)
+                p.send_all(p.encoder.statustext(text, ev.severity), now)
             if reply is not None and reply[1] not in reply[0].endpoint.peers(now):
-                reply[0].endpoint.sendto(reply[0].encoder.statustext(said, ev.severity), reply[1])
+                reply[0].endpoint.sendto(reply[0].encoder.statustext(text, ev.severity), reply[1])
         self._sink(text, ev.severity)
 
     def note(self, text: str, severity: str, kind: str = "note") -> None:
@@ -289,8 +294,9 @@ class GroundSide:
         if msg_id == M.MSG_SYS_STATUS:
             healthy = not svc.watch.attitude_lost and svc.last_ms is not None
             dropped = sum(p.decoder.counters.dropped for p in self.ports)
+            enabled = SENSORS if svc.modes.mode != MANUAL else SENSORS & ~ATTITUDE_STABILIZATION
             return enc.sys_status(SENSORS, svc.load_permille(), errors_comm=min(dropped, 65535),
-                                  health=SENSORS if healthy else SENSORS & ~1)
+                                  health=(SENSORS if healthy else SENSORS & ~GYRO) | GEOFENCE, enabled=enabled)
         if msg_id == M.MSG_AUTOPILOT_VERSION:
             return enc.autopilot_version(CAPABILITIES, sw_version())
         if msg_id == M.MSG_HEARTBEAT:

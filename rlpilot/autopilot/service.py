@@ -46,7 +46,8 @@ from rlpilot.viz.sinks import long_autopilot_frame_sink
 log = logging.getLogger("rlpilot.autopilot")
 
 DEFAULT_SIM_URL = "udpin:127.0.0.1:14560"
-DEFAULT_GCS_URL = "udpout:127.0.0.1:14550"
+#: a ground station on 14550 and set-pitch/set-speed on 14551, as ArduPilot's sim_vehicle.py
+DEFAULT_GCS_URLS = ("udpout:127.0.0.1:14550", "udpout:127.0.0.1:14551")
 MODEL_RTOL = 1e-6
 DEFAULT_GCS_TIMEOUT_S = 5.0
 DEFAULT_ATTITUDE_TIMEOUT_S = 0.5
@@ -68,7 +69,8 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sim", default=DEFAULT_SIM_URL, metavar="URL",
                    help=f"simulator link (default {DEFAULT_SIM_URL})")
     p.add_argument("--gcs", action="append", metavar="URL",
-                   help=f"ground-station link, may repeat (default {DEFAULT_GCS_URL})")
+                   help=f"ground-station link, may repeat (default {' and '.join(DEFAULT_GCS_URLS)}: a ground "
+                        "station on 14550, rlpilot set-pitch/set-speed on 14551)")
     p.add_argument("--pitch-limit-deg", type=float, default=None, metavar="L",
                    help="parameters PTCH_LIM_MAX_DEG / PTCH_LIM_MIN_DEG: pitch-target envelope ±L deg, "
                         "targets beyond are clamped (default and maximum: the aircraft's [envelope] "
@@ -150,9 +152,9 @@ def pitch_range(cfg: AircraftConfig, limit_deg: float | None, ctrl: Controller |
 
 
 def autopilot_params(cfg: AircraftConfig, widest: tuple[float, float], start: tuple[float, float],
-                     limits: ElevatorLimits, args: argparse.Namespace) -> Params:
-    """The parameter table: start values from the flags, ranges from the aircraft (and a
-    policy's trained goal range)."""
+                     limits: ElevatorLimits, args: argparse.Namespace, model: str = "pitch") -> Params:
+    """The parameter table of ``model``: start values from the flags, ranges from the aircraft
+    (and a policy's goal range); ARSPD_* and THR_* only where they act (longitudinal)."""
     travel, rate, _ = ElevatorLimits.from_config(cfg).degrees()
     lim, rl, _ = limits.degrees()
     v = cfg.flight_condition.airspeed_m_s
@@ -179,11 +181,24 @@ def autopilot_params(cfg: AircraftConfig, widest: tuple[float, float], start: tu
         ParamSpec("CTRL_BUDGET_MS", 1e3 * BUDGET_S, 0.5, 20.0, "ms", "decision budget (thread CPU time)"),
         ParamSpec("CTRL_BUDGET_N", float(BUDGET_FRAMES), 1.0, 50.0, "frames",
                   "decisions over the budget in a row before a policy is dropped to FBWA"),
-    ] + [ParamSpec(name, hz, 0.0, 50.0, "Hz", f"{what} stream rate (0 = off)")
+    ]
+    if model != "longitudinal":  # pure pitch: airspeed is the flight condition's, no throttle
+        specs = [s for s in specs if not s.name.startswith(("ARSPD_", "THR_"))]
+    specs += [ParamSpec(name, hz, 0.0, 50.0, "Hz", f"{what} stream rate (0 = off)")
          for name, hz, what in (("SR_ATTITUDE_HZ", 10.0, "ATTITUDE"), ("SR_SERVO_HZ", 10.0, "SERVO_OUTPUT_RAW"),
                                 ("SR_ATT_TGT_HZ", 10.0, "ATTITUDE_TARGET"), ("SR_VFR_HUD_HZ", 10.0, "VFR_HUD"),
                                 ("SR_SYS_STAT_HZ", 1.0, "SYS_STATUS"))]
-    return Params(specs, args.params, rules=(Below("THR_MIN", "THR_MAX"),))
+    return Params(specs, args.params, rules=(Below("THR_MIN", "THR_MAX"),))  # (a rule of absent names: none)
+
+
+def limits_in_force(params: Params) -> str:
+    """The start line's limits: the parameters in force (after --params and the flags)."""
+    text = (f"envelope {params['PTCH_LIM_MIN_DEG']:g}..{params['PTCH_LIM_MAX_DEG']:g} deg; elevator "
+            f"±{params['ELEV_LIM_DEG']:g} deg, {params['ELEV_RATE_DEGS']:g} deg/s")
+    if "THR_MAX" in params.specs:
+        text += (f"; throttle {params['THR_MIN']:g}..{params['THR_MAX']:g} %, {params['THR_SLEWRATE']:g} %/s; "
+                 f"airspeed {params['ARSPD_FBW_MIN']:g}..{params['ARSPD_FBW_MAX']:g} m/s")
+    return text
 
 
 def throttle_limits(params: Params, cfg: AircraftConfig):
@@ -236,7 +251,7 @@ def main(args: argparse.Namespace) -> int:
     cfg = proc.cfg
     try:
         sim_url = parse_url(args.sim)
-        gcs_urls = [parse_url(u) for u in (args.gcs or [DEFAULT_GCS_URL])]
+        gcs_urls = [parse_url(u) for u in (args.gcs or DEFAULT_GCS_URLS)]
         limits = ElevatorLimits.from_config(cfg).tightened(args.elevator_limit_deg,
                                                           args.elevator_rate_limit_deg_s)
         check_timeouts(gcs_timeout_s(args), attitude_timeout_s(args))
@@ -261,7 +276,7 @@ def main(args: argparse.Namespace) -> int:
         primary, what = build_controller(args, cfg, limits)
     try:
         widest, start, note = pitch_range(cfg, args.pitch_limit_deg, primary)
-        params = autopilot_params(cfg, widest, start, limits, args)
+        params = autopilot_params(cfg, widest, start, limits, args, model)
         if args.params and Path(args.params).exists():
             params.load(args.params, keep=explicit_params(args, params))
         if args.params:
@@ -323,7 +338,8 @@ def main(args: argparse.Namespace) -> int:
     params.start_writer()  # PARAM_SETs saved at most once a second, off the control path
     for name in ("ELEV_LIM_DEG", "THR_MIN", "FS_GCS_TIMEOUT", "FS_ATT_TIMEOUT", "CTRL_BUDGET_MS",
                  "CTRL_BUDGET_N"):  # what --params loaded
-        apply(name, params[name])
+        if name in params.specs:
+            apply(name, params[name])
     try:
         proc.open_outputs(svc.frame_sinks, lambda f: (
             f.t_s, f.theta_rad, f.q_rad_s, f.theta_goal_rad, f.elevator_cmd_rad, f.pwm_us,
@@ -346,11 +362,9 @@ def main(args: argparse.Namespace) -> int:
                                                   else long_obs_spec(primary.policy).names)))
         svc.event_sinks.append(rec.event_sink())
 
-    lo, hi = params["PTCH_LIM_MIN_DEG"], params["PTCH_LIM_MAX_DEG"]
-    lim_deg, rate_deg, _ = limits.degrees()
-    log.info("autopilot: flying %s (%s) in %s%s (FBWA: %s); sim %s; gcs %s; envelope %g..%g deg; elevator ±%g deg, "
-             "%g deg/s%s", what, model, modes.name, "" if modes.armed else ", disarmed", fbwa, sim_url,
-             ", ".join(str(u) for u in gcs_urls), lo, hi, lim_deg, rate_deg, "; signing on" if proc.signing else "")
+    log.info("autopilot: flying %s (%s) in %s%s (FBWA: %s); sim %s; gcs %s; %s%s", what, model, modes.name,
+             "" if modes.armed else ", disarmed", fbwa, sim_url, ", ".join(str(u) for u in gcs_urls),
+             limits_in_force(params), "; signing on" if proc.signing else "")
     if note:
         log.warning("%s", note)
     if rec is not None:

@@ -34,9 +34,10 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--compare", nargs="+", metavar="NAME|PATH", default=None,
                    help="evaluate several controllers and print them side by side "
                         "(with --controller, that one comes first)")
-    p.add_argument("--model", choices=MODELS, default="pitch",
-                   help="pitch: the pure-pitch thesis model (default); longitudinal: the 3-DOF "
-                        "aircraft with elevator and throttle (controllers pid, lqr)")
+    p.add_argument("--model", choices=MODELS, default=None,
+                   help="pitch: the pure-pitch thesis model; longitudinal: the 3-DOF aircraft with "
+                        "elevator and throttle (controllers pid, lqr); default: the model the policy "
+                        "files fly (their meta), else pitch")
     p.add_argument("--scenario", "-s", choices=SCENARIO_CHOICES + LONG_ONLY_SCENARIOS, default="nominal",
                    help="nominal: the seed's goals from trim; gusty: light turbulence + sensor "
                         "noise; perturbed: ±20%% aero and 50 ms servo lag; turbulent: moderate "
@@ -74,6 +75,41 @@ def _controllers(args: argparse.Namespace) -> list[str]:
         if n not in seen:
             seen.append(n)
     return seen
+
+
+def _file_models(specs: list[str]) -> dict[str, str]:
+    """The model each policy file among ``specs`` flies, from its meta (a file that does not
+    load is left to :func:`_build`, which says why)."""
+    from rlpilot.autopilot.make import CLASSICAL
+    from rlpilot.autopilot.policy_file import load_policy
+
+    out = {}
+    for spec in specs:
+        if spec in CLASSICAL or not Path(spec).is_file():
+            continue
+        try:
+            out[spec] = str(load_policy(spec).meta.get("model", "pitch"))
+        except ValueError:
+            continue
+    return out
+
+
+def resolve_model(args: argparse.Namespace) -> str:
+    """``--model``, else the model the policy files fly (as ``rlpilot autopilot --policy``
+    does), else pitch; a policy file of another model than ``--model``, or files of two
+    models, is a one-line error."""
+    models = _file_models(_controllers(args))
+    if args.model is None:
+        kinds = sorted(set(models.values()))
+        if len(kinds) > 1:
+            raise CliError("expected policy files of one model, got "
+                           + ", ".join(f"{spec} ({m})" for spec, m in models.items()))
+        return kinds[0] if kinds else "pitch"
+    for spec, m in models.items():
+        if m != args.model:
+            raise CliError(f"expected a {args.model} policy file with --model {args.model}, got {spec} "
+                           f"(a {m} policy: leave --model out to fly the file's model)")
+    return args.model
 
 
 def _build(spec: str, cfg):
@@ -147,7 +183,7 @@ def main(args: argparse.Namespace) -> int:
         cfg = load_config(args.aircraft) if args.aircraft else default_config()
     except ConfigError as exc:
         raise CliError(str(exc)) from None
-    if getattr(args, "model", "pitch") == "longitudinal":
+    if resolve_model(args) == "longitudinal":
         from rlpilot.evaluate.long_cli import main_long
 
         return main_long(args, cfg)

@@ -70,6 +70,7 @@ class Encoder:
         self.signing = Signing.of(key)
         self.link_id = link_id & 0xFF
         self.seq = 0
+        self.text_id = 0  # the last chunked STATUSTEXT's id
 
     @property
     def key(self) -> bytes | None:
@@ -118,9 +119,18 @@ class Encoder:
             type_mask))
 
     def statustext(self, text: str, severity: str | int = "info") -> bytes:
+        """One STATUSTEXT frame, or for a text over 50 bytes its MAVLink 2 chunks (one id != 0,
+        chunk_seq 0.., the last shorter than 50 bytes: NUL-terminated), at most
+        ``STATUSTEXT_MAX_CHUNKS`` (the text cut there). Chunks are ASCII (anything else a
+        ``?``): a chunk is 50 bytes and 50 characters, as receivers count (MAVProxy)."""
         sev = M.SEVERITY[severity] if isinstance(severity, str) else int(severity)
-        raw = text.encode("utf-8", "replace")[:M.STATUSTEXT_LEN]
-        return self.frame(M.MSG_STATUSTEXT, P.STATUSTEXT.pack(sev, raw, 0, 0))
+        raw, n = text.encode("utf-8", "replace"), M.STATUSTEXT_LEN
+        if len(raw) <= n:
+            return self.frame(M.MSG_STATUSTEXT, P.STATUSTEXT.pack(sev, raw, 0, 0))
+        raw = text.encode("ascii", "replace")[:n * M.STATUSTEXT_MAX_CHUNKS - 1]
+        self.text_id = self.text_id % 0xFFFF + 1
+        return b"".join(self.frame(M.MSG_STATUSTEXT, P.STATUSTEXT.pack(sev, raw[k * n:(k + 1) * n], self.text_id, k))
+                        for k in range(len(raw) // n + 1))
 
     def named_value_int(self, name: str, value: int, time_boot_ms: int = 0) -> bytes:
         raw = name.encode("ascii", "replace")[:10]
@@ -191,11 +201,12 @@ class Encoder:
         return self.frame(M.MSG_VFR_HUD, P.VFR_HUD.pack(airspeed, groundspeed, alt, climb, heading, throttle))
 
     def sys_status(self, sensors: int, load: int, drop_rate_comm: int = 0, errors_comm: int = 0,
-                   health: int | None = None) -> bytes:
-        """``sensors`` present and enabled; ``health`` (default: all of them healthy)."""
+                   health: int | None = None, enabled: int | None = None) -> bytes:
+        """``sensors`` present; ``enabled`` and ``health`` (default: all of them)."""
         h = sensors if health is None else health
+        on = sensors if enabled is None else enabled
         return self.frame(M.MSG_SYS_STATUS, P.SYS_STATUS.pack(
-            sensors, sensors, h, load, 0, -1, drop_rate_comm, errors_comm, 0, 0, 0, 0, -1, 0, 0, 0))
+            sensors, on, h, load, 0, -1, drop_rate_comm, errors_comm, 0, 0, 0, 0, -1, 0, 0, 0))
 
     def autopilot_version(self, capabilities: int, flight_sw_version: int, uid: int = 0) -> bytes:
         return self.frame(M.MSG_AUTOPILOT_VERSION, P.AUTOPILOT_VERSION.pack(

@@ -1,10 +1,12 @@
 """Ground-station helper: ``rlpilot set-pitch DEG`` and the :class:`GroundStation` it uses
 (also used by ``rlpilot demo`` and the tests).
 
-``set-pitch`` listens where the autopilot streams to (default ``udpin:127.0.0.1:14550``),
-waits for its HEARTBEAT, sends SET_ATTITUDE_TARGET (pitch as a quaternion, attitude-only
-type mask) and waits for the confirming ATTITUDE_TARGET. With ``--gcs udpout:HOST:PORT``
-it talks first instead (to an autopilot that listens with ``--gcs udpin:...``).
+``set-pitch`` listens where the autopilot streams to (default ``udpin:127.0.0.1:14551``:
+the autopilot's second default ``--gcs``, so a ground station such as MAVProxy or
+QGroundControl keeps UDP 14550 at the same time), waits for its HEARTBEAT, sends
+SET_ATTITUDE_TARGET (pitch as a quaternion, attitude-only type mask) and waits for the
+confirming ATTITUDE_TARGET. With ``--gcs udpout:HOST:PORT`` it talks first instead
+(to an autopilot that listens with ``--gcs udpin:...``).
 
 It sends no HEARTBEAT of its own: it is a one-shot command, not a ground station that
 stays connected, so it does not arm the autopilot's GCS-loss failsafe.
@@ -33,7 +35,7 @@ from rlpilot.link.endpoint import Address, Link, parse_url
 
 log = logging.getLogger(__name__)
 
-DEFAULT_URL = "udpin:127.0.0.1:14550"
+DEFAULT_URL = "udpin:127.0.0.1:14551"  # the autopilot streams to 14550 (a GCS) and 14551 (us)
 RESEND_S = 0.5
 MATCH_TOL_RAD = math.radians(0.005)
 
@@ -240,8 +242,9 @@ def main(args: argparse.Namespace) -> int:
     except LinkError as exc:
         hint = ""
         if "in use" in str(exc) and url is not None and url.listens:
-            hint = (f" (a ground station such as MAVProxy or QGroundControl may hold {url.host}:{url.port}; "
-                    f"give the autopilot another --gcs udpout:HOST:PORT and set-pitch --gcs udpin:HOST:PORT)")
+            hint = (f" (a ground station such as MAVProxy or QGroundControl may hold {url.host}:{url.port}, or "
+                    f"another set-pitch; the autopilot streams to 14550 and 14551 by default: give it another "
+                    f"--gcs udpout:HOST:PORT and set-pitch --gcs udpin:HOST:PORT)")
         print(f"rlpilot set-pitch: error: {exc}{hint}", file=sys.stderr)
         return EXIT_USAGE
     try:

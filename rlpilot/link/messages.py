@@ -91,6 +91,7 @@ MSG_PARAM_ERROR = 345  # the answer to a refused PARAM_SET (sent, never decoded)
 PARAM_ID_LEN = 16
 
 STATUSTEXT_LEN = 50
+STATUSTEXT_MAX_CHUNKS = 4  # a long text: at most 4 chunks of one id (199 bytes, the last NUL-terminated)
 FRAME_ECHO_MODULO = 1 << 32
 
 
@@ -161,6 +162,8 @@ class AttitudeTarget(Message):
 class StatusText(Message):
     severity: int = 0
     text: str = ""
+    id: int = 0         # MAVLink 2: chunks of one long text share an id != 0 (0: a text of one frame)
+    chunk_seq: int = 0  # the chunk's index from 0; a chunk shorter than 50 bytes is the last
 
 
 @dataclass(slots=True)

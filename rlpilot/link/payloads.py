@@ -91,8 +91,8 @@ def _attitude_target(p: bytes, s: int, c: int, signed: bool) -> AttitudeTarget:
 
 
 def _statustext(p: bytes, s: int, c: int, signed: bool) -> StatusText:
-    sev, raw, _id, _seq = STATUSTEXT.unpack(p)
-    return StatusText(s, c, signed, sev, text_of(raw))
+    sev, raw, text_id, seq = STATUSTEXT.unpack(p)
+    return StatusText(s, c, signed, sev, text_of(raw), text_id, seq)
 
 
 def _named_value_int(p: bytes, s: int, c: int, signed: bool) -> NamedValueInt:

@@ -7,7 +7,7 @@ imported by ``gymnasium.make``)::
     import gymnasium as gym
     import rlpilot.rl                           # registers rlpilot/Pitch-v0
     env = gym.make("rlpilot/Pitch-v0", task="default")
-    env = gym.make("rlpilot.rl:rlpilot/Pitch-v0")   # the same, without the import
+    env = gym.make("rlpilot:rlpilot/Pitch-v0")      # the same, without the import
 
 The flight computer (``rlpilot autopilot``) and the simulator (``rlpilot sitl``) never
 import this package, so they never pay for gymnasium or stable-baselines3.

@@ -43,7 +43,13 @@ Terminated when |θ| > envelope_deg (10°); truncated after ``episode_steps``.
 ## Arguments
 ``gymnasium.make("rlpilot/Pitch-v0", task="default"|"seed"|TaskConfig, **task_overrides)``.
 ``info`` carries the true state in SI: theta_rad, q_rad_s, elevator_rad, theta_goal_rad,
-elevator_cmd_rad.
+elevator_cmd_rad. Without ``import rlpilot.rl`` first: ``gymnasium.make("rlpilot:rlpilot/Pitch-v0")``.
+The default task (``default``) is the shipped ``ddpg.safetensors``'s.
+
+## Training it with SB3
+Its networks are small: train on one torch thread (``torch.set_num_threads(1)`` before
+``learn``; torch's default, one per core, is several times slower). ``rlpilot train`` and
+``rlpilot tune`` set it from the hyper-parameter ``torch_threads`` (1 in every preset).
 """
 
 from __future__ import annotations

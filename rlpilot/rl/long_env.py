@@ -42,8 +42,13 @@ Terminated when |θ| > envelope_deg (10°) or |α| > the stall limit (``[envelop
 alpha_max_deg``, 12°); truncated after ``episode_steps`` (1000 = 20 s).
 
 ## Arguments
-``gymnasium.make("rlpilot/Longitudinal-v0", task="default"|"default_nominal"|LongTaskConfig,
-aircraft=None, **task_overrides)``. ``info``: theta_rad, q_rad_s, airspeed_m_s, alpha_rad,
+``gymnasium.make("rlpilot/Longitudinal-v0", task="default"|"default_nominal"|"train"|LongTaskConfig,
+aircraft=None, **task_overrides)``. The default task (``default``) has the shipped policy's goal
+range (±8°) and randomisation; the shipped policy trained on ``task="train"``, which adds the
+``long_est`` observation, the ``train`` reward and level starts at 42..56 m/s
+(rl/long_task.py ``TRAIN_ONLY_FIELDS`` says why ``default`` keeps its own). Without
+``import rlpilot.rl`` first: ``gymnasium.make("rlpilot:rlpilot/Longitudinal-v0")``. With SB3:
+one torch thread, as for ``rlpilot/Pitch-v0``. ``info``: theta_rad, q_rad_s, airspeed_m_s, alpha_rad,
 h_m, elevator_rad, throttle, theta_goal_rad, v_goal_m_s, elevator_cmd_rad, throttle_cmd.
 """
 

@@ -23,7 +23,8 @@ class LongTaskConfig:
         action_mode: ``rate`` or ``deflection`` for both actions (autopilot/limits.py
             ``ActionSpec``: elevator as the pitch task, throttle 0..1 alike).
         reward: a preset of rl/long_reward.py or a block expression.
-        goal_range_deg: θ_goal ~ U(range) per episode (inside the pitch envelope).
+        goal_range_deg: θ_goal ~ U(range) per episode (inside the pitch envelope); ±8°, the
+            range the evaluation steps to and the ``train`` preset (the shipped policy's) uses.
         v_goal_range_m_s: V_goal ~ U(range); None = the aircraft's ``[envelope]`` airspeeds.
         start: ``level`` = trimmed level flight at V0 ~ U(V-goal range); ``random`` = trimmed
             at V0 and a flight-path angle ~ U(±start_gamma_deg) (clipped to what the engine holds).
@@ -48,7 +49,7 @@ class LongTaskConfig:
     observation: LongObservationSpec = field(default_factory=LongObservationSpec)
     action_mode: str = "rate"
     reward: str = "default"
-    goal_range_deg: tuple[float, float] = (-5.0, 5.0)
+    goal_range_deg: tuple[float, float] = (-8.0, 8.0)
     v_goal_range_m_s: tuple[float, float] | None = None
     start: str = "random"
     start_gamma_deg: float = 3.0
@@ -89,6 +90,16 @@ class LongTaskConfig:
     def replace(self, **kw: Any) -> "LongTaskConfig":
         return replace_checked(self, kw)
 
+
+#: What the ``train`` preset (the shipped policy's task, ``rlpilot train --model
+#: longitudinal``) sets unlike ``default`` (the env's default task; the goal range and the
+#: randomisation are the same). They are choices of the shipped training (docs/training.md,
+#: "The task"): the ``long_est`` observation (both trim estimators), the ``train`` reward (the
+#: policy bar's precision bonuses) and level starts at 42..56 m/s (what every randomised plant
+#: can hold); ``default`` keeps the plain ``long_default`` observation and ``default`` reward
+#: and starts anywhere in the airspeed envelope, climbing or descending. ``task="train"`` is the
+#: shipped policy's task. tests/test_task_defaults.py keeps this list equal to the presets.
+TRAIN_ONLY_FIELDS = ("observation", "reward", "start", "v_goal_range_m_s")
 
 LONG_TASK_PRESETS: dict[str, LongTaskConfig] = {
     # randomised as the pitch default (±20 % moment coefficients, corners, servo lag, gusts,

@@ -7,6 +7,10 @@ Presets are data (:data:`~rlpilot.rl.train_config.TRAIN_PRESETS`): ``seed`` = th
 ``default`` = the best we know (rate action, integral-aware observation with the elevator
 measured from the estimated trim, domain randomisation, CAPS smoothness in the actor loss
 for the off-policy algorithms).
+
+The periodic evaluation (the SB3 callback, its log lines and checkpoints) is
+:mod:`rlpilot.rl.train_callback`; the batched env runs under SB3's ``VecMonitor`` (the
+``rollout/`` metrics), on ``TrainConfig.torch_threads`` torch threads.
 """
 
 from __future__ import annotations
@@ -14,196 +18,22 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import math
 import shlex
 import sys
 import time
 from pathlib import Path
 from typing import Any, Callable
 
-import numpy as np
-
 from rlpilot.rl.evaluation import better_candidate
 from rlpilot.rl.sb3_models import load_model, lr_schedule, make_model
 from rlpilot.rl.task import TaskConfig
+from rlpilot.rl.train_callback import evaluate_model, fmt, make_callback, show_pitch, snapshot
 from rlpilot.rl.train_config import ALGOS, PRESETS, TRAIN_PRESETS, TrainConfig, get_train_config
 
 log = logging.getLogger(__name__)
 
 __all__ = ["ALGOS", "PRESETS", "TRAIN_PRESETS", "TrainConfig", "better_candidate", "configure_parser", "evaluate_model",
-           "get_train_config", "load_model", "lr_schedule", "main", "make_model", "train"]
-
-# -- evaluation during training --------------------------------------------------------------
-
-def evaluate_model(model: Any, meta: dict[str, Any], scenario: str = "nominal",
-                   off_nominal: tuple[str, ...] | None = ("perturbed", "gusty")
-                   ) -> dict[str, Any]:
-    """Fly the model's deterministic actor through ``scenario``; summary, bar check, score.
-
-    The score is the nominal bar score (rl/quality.py), +1 unless the nominal bar is met;
-    a candidate that meets it is also flown through the ``off_nominal`` scenarios and
-    scores 0.02 × its penalty over all their cases (envelope exits, the share of cases
-    outside the off-nominal bar, the worst settling and SSE beyond it; capped at 20) on top: a checkpoint that
-    meets the nominal bar always ranks above one that does not, and among those the most
-    robust one is kept. (Flying only the nominal scenario otherwise keeps an evaluation
-    cheap enough to run every 1000 steps.)
-
-    For DDPG/TD3 the Polyak-averaged target actor (an exponential moving average of the
-    actor's recent weights, which SB3 keeps anyway) is flown too, and with ``ema_steps``
-    a slower moving average of the actor; the best is reported (``weights``: ``actor``,
-    ``actor_target`` or ``actor_ema``).
-
-    A policy with the rate action is flown through every case at once, all its weights in one
-    batch (:mod:`rlpilot.evaluate.batch`, the runner's figures to float32 rounding); a candidate
-    that meets the bar is flown again by the runner, whose figures it then carries. The
-    flying is :func:`rlpilot.rl.evaluation.evaluate_policies`, on a snapshot of the weights."""
-    from rlpilot.rl.evaluation import evaluate_policies
-
-    return evaluate_policies(snapshot(model, meta), meta, scenario, off_nominal)
-
-
-def snapshot(model: Any, meta: dict[str, Any]) -> dict[str, Any]:
-    """The model's candidate weights as in-memory policy files: actor, and where the model
-    has them, actor_target and actor_ema."""
-    from rlpilot.rl.export import to_policy
-
-    return {w: to_policy(model, meta, w) for w in ("actor", "actor_target", "actor_ema")
-            if w == "actor" or getattr(model, w, None) is not None}
-
-
-def _show_pitch(res: dict[str, Any]) -> str:
-    w = res["summary"]["worst"]
-    return (f"settle {_fmt(w.get('settling_time_s'))} s, overshoot {_fmt(w.get('overshoot_pct'))} %, "
-            f"sse {_fmt(w.get('sse_deg'), 3)} deg, tv {_fmt(w.get('elevator_tv_deg_s'))} deg/s")
-
-
-def _make_callback(cfg: TrainConfig, meta: dict[str, Any], run_dir: Path, out: Path, state: dict,
-                   evaluate=evaluate_model, show=_show_pitch, on_eval=None, pool=None):
-    import copy
-
-    import torch
-    from stable_baselines3.common.callbacks import BaseCallback
-
-    keep_ema = cfg.ema_steps > 0 and cfg.algo in ("ddpg", "td3")
-
-    class StepResponseEval(BaseCallback):
-        """Every ``eval_every`` steps: evaluate, keep the best policy, save a checkpoint; each
-        candidate that meets the bar is also kept as ``RUN/met/STEP.safetensors`` (a few tens of kB; the
-        other weights flown at that step that met it too, as ``RUN/met/STEP-WHICH.safetensors``)."""
-
-        def __init__(self) -> None:
-            super().__init__()
-            self.next_eval = state.get("next_eval", cfg.eval_every)
-
-        def _on_step(self) -> bool:
-            if "refill_until" in state:  # a resume without its replay buffer: no updates yet
-                refill = self.num_timesteps < state["refill_until"]
-                self.model.gradient_steps = 0 if refill else cfg.gradient_steps
-                if not refill:
-                    del state["refill_until"]
-            if keep_ema:
-                self._update_ema()
-            noise = getattr(self.model, "action_noise", None)
-            if cfg.action_noise_final is not None and noise is not None:
-                frac = min(1.0, self.num_timesteps / max(cfg.timesteps, 1))
-                sigma = cfg.action_noise + (cfg.action_noise_final - cfg.action_noise) * frac
-                for n in getattr(noise, "noises", [noise]):  # VectorizedActionNoise or one
-                    n._sigma = np.full_like(n._sigma, sigma)
-            if self.num_timesteps >= self.next_eval:
-                self.next_eval += cfg.eval_every
-                state["next_eval"] = self.next_eval
-                self._evaluate()
-            self.collect()
-            return not (state.get("stop_at_bar") and "bar_met_at" in state)
-
-        def _update_ema(self) -> None:
-            """actor_ema ← actor_ema + r·(actor − actor_ema), r = env steps per call ÷
-            ema_steps: a moving average over the last ~ema_steps steps of training (not
-            in SB3's checkpoint: after --resume it restarts from the actor)."""
-            actor = self.model.actor
-            ema = getattr(self.model, "actor_ema", None)
-            if ema is None:
-                self.model.actor_ema = copy.deepcopy(actor).requires_grad_(False)
-                return
-            rate = min(1.0, self.training_env.num_envs / cfg.ema_steps)
-            with torch.no_grad():
-                for pe, pa in zip(ema.parameters(), actor.parameters()):
-                    pe.lerp_(pa, rate)
-
-        def _evaluate(self) -> None:
-            if pool is None:
-                res = evaluate(self.model, meta)
-                self._consume(self.num_timesteps, res, None)
-                self._save()
-                if on_eval is not None:  # last: what it raises ends the run (optuna.TrialPruned)
-                    on_eval(self.num_timesteps, res)
-                return
-            pool.submit(self.num_timesteps, snapshot(self.model, meta), meta)  # flown beside the learner
-            self._save()
-
-        def collect(self, wait: bool = False) -> None:
-            """The worker's finished evaluations (every pending one with ``wait``), in order."""
-            for step, pols, res in (pool.done(wait) if pool is not None else []):
-                if not (state.get("stop_at_bar") and "bar_met_at" in state):
-                    self._consume(step, res, pols)
-                    self._write_state()
-                    if on_eval is not None:
-                        on_eval(step, res)
-
-        def _export(self, path: Path, m: dict, which: str, pols: dict | None) -> None:
-            from rlpilot.autopilot.policy_file import save_policy
-            from rlpilot.rl.export import export_policy
-
-            if pols is None:
-                export_policy(self.model, path, m, which)
-            else:  # the weights as they were at the evaluated step
-                save_policy(path, pols[which].weights, pols[which].activations, pols[which].output, m)
-
-        def _consume(self, step: int, res: dict, pols: dict | None) -> None:
-            w = res["summary"]["worst"]
-            self.logger.record("eval/score", res["score"])
-            keys = ("settling_time_s", "overshoot_pct", "sse_deg", "elevator_tv_deg_s") \
-                if show is _show_pitch else tuple(w)
-            for k in keys:
-                v = w.get(k)
-                self.logger.record(f"eval/{k}", float("nan") if v is None else v)
-            self.logger.dump(step)  # every evaluation in the CSV and TensorBoard logs
-            best = state.get("best_score", math.inf)
-            log.info("eval @%d (%s): score %.3f %s%s", step, res["weights"], res["score"],
-                     show(res), " (best)" if res["score"] < best else "")
-            wall_s = round(time.perf_counter() - state["t0"] + state.get("wall_before", 0.0), 1)
-            if res["score"] < best:
-                state["best_score"], state["best_step"], state["best_eval"] = res["score"], step, res
-                m = dict(meta, timesteps=step, eval=res["summary"]["worst"],
-                         bar=res["bar"], weights=res["weights"], wall_s=wall_s)
-                if res["bar"]["ok"] and "bar_met_at" not in state:
-                    state["bar_met_at"] = {"timesteps": step, "wall_s": m["wall_s"]}
-                m["bar_met_at"] = state.get("bar_met_at")
-                self._export(out, m, res["weights"], pols)
-            # every candidate that meets the bar (each of the weights flown), for a selection on
-            # other scenarios: STEP.safetensors the best one, STEP-WHICH.safetensors the others
-            for which, r in res.get("met", {}).items():
-                m = dict(meta, timesteps=step, eval=r["summary"]["worst"], bar=r["bar"],
-                         weights=which, bar_met_at=state.get("bar_met_at"), wall_s=wall_s)
-                name = f"{step:07d}" + ("" if which == res["weights"] else f"-{which}")
-                self._export(run_dir / "met" / f"{name}.safetensors", m, which, pols)
-
-        def _save(self) -> None:
-            self.model.save(run_dir / "checkpoint.zip")
-            if hasattr(self.model, "save_replay_buffer"):
-                self.model.save_replay_buffer(run_dir / "replay_buffer.pkl")
-            self._write_state()
-
-        def _write_state(self) -> None:
-            (run_dir / "state.json").write_text(json.dumps(
-                {k: v for k, v in state.items() if k != "t0"}, default=str, indent=1))
-
-    return StepResponseEval()
-
-
-def _fmt(v: Any, nd: int = 2) -> str:
-    return "-" if v is None else f"{v:.{nd}f}"
-
+           "get_train_config", "load_model", "lr_schedule", "main", "make_callback", "make_model", "snapshot", "train"]
 
 # -- the run ------------------------------------------------------------------------------
 
@@ -225,8 +55,9 @@ def train(cfg: TrainConfig, out: str | Path, run_dir: str | Path | None = None,
     """
     import torch
     from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.vec_env import VecMonitor
 
-    from rlpilot.rl.export import export_policy, policy_meta
+    from rlpilot.rl.export import policy_meta
     from rlpilot.rl.hyperparams import ENV_IDS
     from rlpilot.rl.task_options import task_of
     from rlpilot.rl.vec_env import PitchVecEnv
@@ -235,7 +66,7 @@ def train(cfg: TrainConfig, out: str | Path, run_dir: str | Path | None = None,
     out = Path(out)
     run_dir = Path(run_dir) if run_dir else Path("runs") / out.stem
     run_dir.mkdir(parents=True, exist_ok=True)
-    evaluate, show = evaluate_model, _show_pitch
+    evaluate, show = evaluate_model, show_pitch
     if model_kind == "longitudinal":
         from rlpilot.rl import train_long
 
@@ -250,6 +81,8 @@ def train(cfg: TrainConfig, out: str | Path, run_dir: str | Path | None = None,
                            {"train": cfg.to_dict(), "command": command or ""})
     else:
         raise ValueError(f"expected model_kind pitch or longitudinal, got {model_kind!r}")
+    # SB3's rollout/ep_rew_mean and ep_len_mean come from info["episode"], which a Monitor writes
+    env = VecMonitor(env)
     (run_dir / "config.json").write_text(json.dumps({"model": model_kind, "env_id": ENV_IDS[model_kind],
                                                      "command": command or "", "train": cfg.to_dict()}, indent=1))
     state: dict[str, Any] = {}
@@ -288,7 +121,7 @@ def train(cfg: TrainConfig, out: str | Path, run_dir: str | Path | None = None,
         from rlpilot.rl.evaluation import AsyncEvaluator
 
         pool = AsyncEvaluator()
-    cb = _make_callback(cfg, meta, run_dir, out, state, evaluate, show, on_eval, pool)
+    cb = make_callback(cfg, meta, run_dir, out, state, evaluate, show, on_eval, pool)
     start_steps = model.num_timesteps if resume else 0
     remaining = cfg.timesteps - start_steps
     try:
@@ -296,20 +129,13 @@ def train(cfg: TrainConfig, out: str | Path, run_dir: str | Path | None = None,
             model.learn(total_timesteps=remaining, callback=cb, progress_bar=progress_bar,
                         reset_num_timesteps=not resume, log_interval=1 if cfg.algo in ("ppo", "a2c") else 10)
         cb.collect(wait=True)  # the evaluations still in flight
+        wall = time.perf_counter() - state["t0"] + state.get("wall_before", 0.0)
+        final = cb.final_evaluation(model)  # logged and kept as the periodic ones
     finally:
         if pool is not None:
             pool.close()
         model.logger.close()  # the CSV and TensorBoard files, also when on_eval ends the run
-    wall = time.perf_counter() - state["t0"] + state.get("wall_before", 0.0)
     state["wall_s"] = round(wall, 1)
-    final = evaluate(model, meta)
-    if final["score"] < state.get("best_score", math.inf):
-        state["best_score"], state["best_step"], state["best_eval"] = final["score"], model.num_timesteps, final
-        m = dict(meta, timesteps=model.num_timesteps, eval=final["summary"]["worst"], bar=final["bar"],
-                 weights=final["weights"], wall_s=round(wall, 1))
-        export_policy(model, out, m, final["weights"])
-        if final["bar"]["ok"] and "bar_met_at" not in state:
-            state["bar_met_at"] = {"timesteps": model.num_timesteps, "wall_s": round(wall, 1)}
     model.save(ckpt)
     if hasattr(model, "save_replay_buffer"):
         model.save_replay_buffer(run_dir / "replay_buffer.pkl")
@@ -393,7 +219,7 @@ def main(args: argparse.Namespace) -> int:
         return 0
     print(f"wrote {rep['out']}: {rep['algo']}/{rep['preset']}, {rep['timesteps']} steps in "
           f"{rep['wall_s']:.0f} s ({rep['steps_per_s']:.0f} steps/s); best at step {rep['best_step']}: "
-          f"settle {_fmt(b.get('settling_time_s'))} s, overshoot {_fmt(b.get('overshoot_pct'))} %, "
-          f"SSE {_fmt(b.get('sse_deg'), 3)} deg, elevator TV {_fmt(b.get('elevator_tv_deg_s'))} deg/s; "
+          f"settle {fmt(b.get('settling_time_s'))} s, overshoot {fmt(b.get('overshoot_pct'))} %, "
+          f"SSE {fmt(b.get('sse_deg'), 3)} deg, elevator TV {fmt(b.get('elevator_tv_deg_s'))} deg/s; "
           f"quality bar {'met' if rep['bar_ok'] else 'not met'}")
     return 0

@@ -54,6 +54,12 @@ def storage_url(url: str) -> str:
     return u.render_as_string(hide_password=False)
 
 
+def dashboard_command(url: str) -> str:
+    """The optuna-dashboard command line for the study storage ``url``: the URL rlpilot opens
+    (:func:`storage_url`, its driver named), which optuna-dashboard opens too."""
+    return f"optuna-dashboard {storage_url(url)}"
+
+
 def open_storage(url: str, heartbeat_s: int, grace_s: int) -> Any:
     """An Optuna RDB storage with a heartbeat; a trial whose heartbeat is older than
     ``grace_s`` is failed by the next worker that looks, and retried once."""
@@ -365,7 +371,7 @@ def main(args: argparse.Namespace) -> int:
     root = Path(args.run_dir or Path("runs") / "tune" / args.study)
     out = Path(args.out_preset or root / "best.yml")
     print(f"study {args.study}: {counts(study)['COMPLETE']} complete trials of {args.trials}; "
-          f"watch it with: optuna-dashboard {args.storage}", flush=True)
+          f"watch it with: {dashboard_command(args.storage)}", flush=True)
 
     def on_done(st: Any, frozen: Any) -> None:
         if frozen.state.name == "COMPLETE" and st.best_trial.number == frozen.number:
