@@ -39,9 +39,10 @@ def test_round_trip_of_every_contract_message():
     (t,) = dec.decode(enc.set_attitude_target(pitch_to_quaternion(0.05)))
     assert type(t) is SetAttitudeTarget and t.type_mask == 1 | 2 | 4 | 64
     assert quaternion_pitch(t.q) == pytest.approx(0.05, abs=1e-6)
-    (st,) = dec.decode(enc.statustext("x" * 80, "warning"))
+    st, st2 = dec.decode(enc.statustext("x" * 80, "warning"))  # over 50: two chunks of one id
     assert type(st) is StatusText and st.text == "x" * 50 and st.severity == wire.SEVERITY["warning"]
-    assert dec.counters.dropped == 0 and dec.counters.messages == 4
+    assert st.id == st2.id != 0 and (st.chunk_seq, st2.chunk_seq) == (0, 1) and st2.text == "x" * 30
+    assert dec.counters.dropped == 0 and dec.counters.messages == 5
 
 
 def test_frame_echo_wraps_at_32_bits():
