@@ -182,14 +182,18 @@ class MavProxy:
                 return m
             left = deadline - time.monotonic()
             assert left > 0, f"MAVProxy never printed {pattern!r}; it printed:\n{self.out[-3000:]}"
-            r, _, _ = select.select([self.fd], [], [], min(left, 0.2))
-            if r:
-                try:
-                    data = os.read(self.fd, 65536)
-                except OSError:
-                    data = b""
-                self.log.write(data)
-                self.out += data.decode("utf-8", "replace")
+            self._read_some(min(left, 0.2))
+
+    def _read_some(self, timeout_s: float) -> None:
+        """What MAVProxy printed within ``timeout_s``, appended to ``out`` and the log."""
+        r, _, _ = select.select([self.fd], [], [], timeout_s)
+        if r:
+            try:
+                data = os.read(self.fd, 65536)
+            except OSError:
+                data = b""
+            self.log.write(data)
+            self.out += data.decode("utf-8", "replace")
 
     def show_until(self, name: str, pattern: str, want: float, timeout: float = 5.0) -> float:
         """``param show NAME`` until it prints ``want`` (or the deadline), the last value shown.
@@ -210,14 +214,7 @@ class MavProxy:
         start = len(self.out)
         end = time.monotonic() + seconds
         while (left := end - time.monotonic()) > 0:
-            r, _, _ = select.select([self.fd], [], [], min(left, 0.2))
-            if r:
-                try:
-                    data = os.read(self.fd, 65536)
-                except OSError:
-                    data = b""
-                self.log.write(data)
-                self.out += data.decode("utf-8", "replace")
+            self._read_some(min(left, 0.2))
         return self.out[start:]
 
     def close(self) -> None:

@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 from rlpilot.autopilot import policy_file, safetensors_file
-from rlpilot.autopilot.policy_file import PolicyFileError, load_policy, save_policy, write_policy_file
+from rlpilot.autopilot.policy_file import load_policy, save_policy, write_policy_file
+from test_policy_file import refused
 
 ROOT = Path(__file__).resolve().parent.parent
 META = {"algo": "ddpg", "preset": "default",
@@ -26,14 +27,6 @@ META = {"algo": "ddpg", "preset": "default",
 
 def meta_text(layers):
     return json.dumps(dict(META, layers=layers, output="tanh"), sort_keys=True)
-
-
-def refused(path, **kw):
-    with pytest.raises(PolicyFileError) as e:
-        load_policy(path, **kw)
-    msg = str(e.value)
-    assert "\n" not in msg, msg
-    return msg
 
 
 def good(path, hidden=16):
