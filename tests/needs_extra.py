@@ -10,7 +10,8 @@ import re
 #: the top-level modules the tests import from an extra (tests/test_packaging.py holds it
 #: against pyproject.toml)
 EXTRA_OF = {"optuna": "tune", "sqlalchemy": "tune", "alembic": "tune", "psycopg2": "tune",
-            "mavsdk": "gcs", "MAVProxy": "gcs", "jsbsim": "jsbsim", "pytest_timeout": "dev"}
+            "mavsdk": "gcs", "MAVProxy": "gcs", "jsbsim": "jsbsim", "onnx": "onnx", "onnxruntime": "onnx",
+            "pytest_timeout": "dev"}
 
 _MISSING = re.compile(r"No module named '([^']+)'")
 

@@ -80,4 +80,9 @@ def test_rlpilot_tune_without_the_extra_says_which_to_install(tmp_path):
 ])
 def test_the_line_names_the_extra_of_the_missing_module(text, line):
     assert needs_line("tests/t.py", text) == line
-    assert set(EXTRA_OF.values()) <= {"tune", "gcs", "jsbsim", "dev"}
+    import tomllib
+    from pathlib import Path
+
+    declared = tomllib.loads((Path(__file__).parents[1] / "pyproject.toml").read_text())["project"][
+        "optional-dependencies"]
+    assert set(EXTRA_OF.values()) <= set(declared)   # every extra named is one pyproject declares

@@ -25,7 +25,7 @@ from pathlib import Path
 from rlpilot.autopilot.controllers import Controller, FlightComputer
 from rlpilot.autopilot.failsafe import Event, check_timeouts
 from rlpilot.autopilot.limits import ElevatorLimits
-from rlpilot.autopilot.make import CLASSICAL, make_controller
+from rlpilot.autopilot.make import CONTROLLER_HELP, controller_arg, make_controller
 from rlpilot.autopilot.loop import AutopilotService, ServiceConfig
 from rlpilot.autopilot.frames import LongLimits
 from rlpilot.autopilot.long_policy import long_obs_spec
@@ -61,7 +61,7 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     what = p.add_mutually_exclusive_group()
     what.add_argument("--policy", metavar="PATH",
                       help="policy file to fly (default: the shipped ddpg.safetensors)")
-    what.add_argument("--controller", choices=CLASSICAL, help="fly a classical controller instead of a policy")
+    what.add_argument("--controller", type=controller_arg, metavar="{pid,pid_seed,lqr,onnx:FILE}", help=CONTROLLER_HELP)
     p.add_argument("--model", choices=("pitch", "longitudinal"), default=None,
                    help="pitch (the thesis' pure-pitch model) or longitudinal (pitch on the elevator, airspeed "
                         "on the throttle; the sitl must fly the same); default: the policy file's model, "

@@ -15,6 +15,10 @@ flags: ``--model`` (default pitch), ``--algo`` (default: read from the checkpoin
 entry: the policy class; DDPG and TD3 share TD3Policy and are told apart by SB3's DDPG
 settings, policy_delay 1 and no target noise), ``--task``, ``--env-kwargs``. Flags win over
 the config. The checkpoint's observation and action sizes must be the task's.
+
+``rlpilot export POLICY.safetensors --onnx X.onnx``: a policy file's actor alone as ONNX,
+with the policy file's meta and hash inside (:mod:`rlpilot.autopilot.onnx_policy`: the
+observer, action scaling and limits are not in the graph; they come from that meta).
 """
 
 from __future__ import annotations
@@ -39,8 +43,10 @@ DEFAULT_TASK = {"pitch": "default", "longitudinal": "train"}
 
 
 def configure_parser(p: argparse.ArgumentParser) -> None:
-    p.add_argument("checkpoint", help="SB3 checkpoint, e.g. runs/NAME/checkpoint.zip")
-    p.add_argument("--out", required=True, help="policy file to write, e.g. policies/NAME.safetensors")
+    p.add_argument("checkpoint", help="SB3 checkpoint, e.g. runs/NAME/checkpoint.zip (or, with --onnx, a policy file)")
+    p.add_argument("--out", help="policy file to write, e.g. policies/NAME.safetensors")
+    p.add_argument("--onnx", metavar="X.onnx", help="instead: write the actor of the policy file CHECKPOINT as ONNX "
+                                                     "(the observer, scaling and limits stay in its meta)")
     p.add_argument("--model", choices=("pitch", "longitudinal"), default=None,
                    help="pitch (rlpilot/Pitch-v0) or longitudinal (default: the run's config.json, else pitch)")
     p.add_argument("--algo", choices=ALGOS, default=None,
@@ -90,6 +96,11 @@ def export(args: argparse.Namespace) -> str:
     from rlpilot.autopilot.policy_meta import ACTION_DIMS
     from rlpilot.rl.task_options import parse_env_kwargs, task_of
 
+    if args.onnx is not None:
+        return export_onnx(args)
+    if args.out is None:
+        raise ValueError(f"expected --out NAME{SUFFIX} (a checkpoint to a policy file) or --onnx X.onnx (a policy "
+                         "file's actor), got neither")
     ckpt, out = Path(args.checkpoint), Path(args.out)
     if out.suffix != SUFFIX:
         raise ValueError(f"expected --out to name a {SUFFIX} policy file, got {args.out!r}")
@@ -145,6 +156,29 @@ def export(args: argparse.Namespace) -> str:
     return (f"wrote {out}: {model} {algo} {args.weights} of {ckpt} ({steps} steps), task {cfg.task!r}"
             f"{' with ' + json.dumps(cfg.to_dict()['env_kwargs']) if env_kwargs else ''}, observation "
             f"{task.observation.layout} ({want_obs}), sha256 {pol.sha256[:12]}")
+
+
+def export_onnx(args: argparse.Namespace) -> str:
+    """``--onnx``: the policy file's actor as ONNX; returns the line to print."""
+    from rlpilot.autopilot.onnx_policy import load_onnx_policy, policy_meta_text, save_onnx
+    from rlpilot.autopilot.policy_file import SUFFIX, load_policy
+
+    src = Path(args.checkpoint)
+    if args.out is not None:
+        raise ValueError(f"expected --out or --onnx, got both (--out {args.out!r:.60}, --onnx {args.onnx!r:.60})")
+    if src.suffix != SUFFIX:
+        raise ValueError(f"expected a policy file ({SUFFIX}) to export --onnx, got {str(src)!r:.80}: export the "
+                         f"checkpoint to a policy file first (--out NAME{SUFFIX})")
+    pol = load_policy(src)
+    out = save_onnx(pol, args.onnx, policy_meta_text(src))
+    try:
+        load_onnx_policy(out)  # what was written flies
+    except ValueError:
+        out.unlink()
+        raise
+    return (f"wrote {out}: the actor of {src} ({pol.meta.get('model', 'pitch')}, layers "
+            f"{'/'.join(pol.activations)}, output {pol.output}), meta and sha256 {pol.sha256[:12]} in its "
+            "metadata_props; observer, action scaling and limits not in the graph (from the meta)")
 
 
 def _policy_class(data: dict[str, Any]) -> str:
