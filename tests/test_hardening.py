@@ -135,6 +135,20 @@ def test_one_signing_clock_for_all_links_never_repeats_a_timestamp():
     assert all(b > a for a, b in zip(stamps, stamps[1:]))
 
 
+def fake_autopilot(ap, sim_ep, enc, dec, stop, answer) -> None:
+    """A hand-driven autopilot: HEARTBEAT to the sitl, then ``answer(m, addr)`` for each
+    ATTITUDE it sends (the model announcement rides along, ignored) until ``stop``."""
+    ap.sendto(enc.heartbeat(1, 0), sim_ep.local)
+    while not stop.is_set():
+        try:
+            data, addr = ap.recvfrom(65536)
+        except OSError:
+            continue
+        for m in dec.decode(data):
+            if type(m).__name__ == "Attitude":
+                answer(m, addr)
+
+
 def test_free_running_sitl_flies_only_fresh_replies_to_its_own_frames():
     """A fake autopilot answers each frame, and also sends a reply for an older frame and
     one for a frame never sent, both with full nose-down elevator: never flown."""
@@ -145,25 +159,17 @@ def test_free_running_sitl_flies_only_fresh_replies_to_its_own_frames():
     enc, dec = Encoder(1, 1), Decoder()
     stop = threading.Event()
 
-    def autopilot():
-        ap.sendto(enc.heartbeat(1, 0), sim_ep.local)
-        seen = []
-        while not stop.is_set():
-            try:
-                data, addr = ap.recvfrom(65536)
-            except OSError:
-                continue
-            for m in dec.decode(data):
-                if type(m).__name__ != "Attitude":   # the model announcement rides along
-                    continue
-                echo = m.time_boot_ms * 1000
-                ap.sendto(enc.servo_output_raw(echo, 1500), addr)
-                if seen:
-                    ap.sendto(enc.servo_output_raw(seen[0], 1900), addr)       # an old frame again
-                ap.sendto(enc.servo_output_raw(echo + 7000, 1900), addr)       # never sent
-                seen.append(echo)
+    seen = []
 
-    t = threading.Thread(target=autopilot, daemon=True)
+    def answer(m, addr):
+        echo = m.time_boot_ms * 1000
+        ap.sendto(enc.servo_output_raw(echo, 1500), addr)
+        if seen:
+            ap.sendto(enc.servo_output_raw(seen[0], 1900), addr)       # an old frame again
+        ap.sendto(enc.servo_output_raw(echo + 7000, 1900), addr)       # never sent
+        seen.append(echo)
+
+    t = threading.Thread(target=fake_autopilot, args=(ap, sim_ep, enc, dec, stop, answer), daemon=True)
     t.start()
     try:
         cfg = default_config()
@@ -350,22 +356,13 @@ def test_a_signed_lockstep_sitl_recovers_a_lost_reply_its_resend_is_no_replay():
     enc, dec = Encoder(1, 1, Signing.of(key)), Decoder(Signing.of(key))
     stop, dropped = threading.Event(), [0]
 
-    def autopilot():
-        ap.sendto(enc.heartbeat(1, 0), sim_ep.local)
-        while not stop.is_set():
-            try:
-                data, addr = ap.recvfrom(65536)
-            except OSError:
-                continue
-            for m in dec.decode(data):
-                if type(m).__name__ != "Attitude":
-                    continue
-                if dropped[0] == 0:   # the first frame's reply is lost
-                    dropped[0] += 1
-                    continue
-                ap.sendto(enc.servo_output_raw(m.time_boot_ms * 1000, 1500), addr)
+    def answer(m, addr):
+        if dropped[0] == 0:   # the first frame's reply is lost
+            dropped[0] += 1
+            return
+        ap.sendto(enc.servo_output_raw(m.time_boot_ms * 1000, 1500), addr)
 
-    t = threading.Thread(target=autopilot, daemon=True)
+    t = threading.Thread(target=fake_autopilot, args=(ap, sim_ep, enc, dec, stop, answer), daemon=True)
     t.start()
     try:
         cfg = default_config()
