@@ -3,6 +3,9 @@ across modules, no cycles between packages nor between the files of one package,
 modules, light flight processes, and ``sim`` physics only.
 
 Layering (docs/design.md): cli -> demo -> rl -> evaluate -> autopilot -> process -> sim;
+the model packages (rlpilot/models/<name>/) above the engines: they import the engines, no
+engine imports them; the registry (rlpilot/models/__init__.py, ``registry`` here) at the
+bottom, which every package may use to reach a model by name;
 sitl (the simulator process) beside autopilot: sitl -> process -> sim, the two never import
 each other; trim_cli (``rlpilot trim``) -> sim; link, viz, errors and tables at the bottom.
 Every import counts, also the lazy ones inside functions; only imports under
@@ -26,9 +29,12 @@ MAX_LINES = 400
 
 #: What each rlpilot package may import from the others (the root package ``rlpilot`` and
 #: ``__main__`` are the top, with cli). Anything not listed is an upward or sideways arrow.
-BOTTOM = {"errors", "tables"}  # shared exceptions and the one table renderer: import nothing
+BOTTOM = {"errors", "tables", "registry"}  # shared exceptions, the table renderer, the model registry
+ENGINES = {"link", "viz", "sim", "process", "sitl", "autopilot", "trim_cli", "evaluate", "rl"}
 ALLOWED = {
     "errors": set(),
+    "registry": set(),  # rlpilot/models/__init__.py: imports the model packages by name only
+    "models": BOTTOM | ENGINES,  # a model's layers: its pieces of each engine
     "tables": set(),
     "link": BOTTOM,
     "viz": BOTTOM,
@@ -72,8 +78,11 @@ def module_name(path: Path) -> str:
 
 
 def package_of(module: str) -> str:
-    """``rlpilot.sim.plant`` -> ``sim``; ``rlpilot.cli`` -> ``cli``; ``rlpilot`` -> ``rlpilot``."""
+    """``rlpilot.sim.plant`` -> ``sim``; ``rlpilot.cli`` -> ``cli``; ``rlpilot`` -> ``rlpilot``;
+    ``rlpilot.models`` (the registry) -> ``registry``; ``rlpilot.models.pitch.flight`` -> ``models``."""
     parts = module.split(".")
+    if parts[:2] == ["rlpilot", "models"]:
+        return "registry" if len(parts) == 2 else "models"
     return parts[1] if len(parts) > 1 else parts[0]
 
 
@@ -169,6 +178,18 @@ def test_third_party_imports_stay_in_their_package():
             bad.append(f"{where(i)}: only rlpilot.{OWNED[top]} may import {top}")
         if top in FORBIDDEN.get(src, ()):
             bad.append(f"{where(i)}: rlpilot.{src} must not import {top}")
+    assert not bad, "\n".join(bad)
+
+
+def test_no_engine_imports_a_model_package():
+    """Engines reach a model through the registry (``rlpilot.models.get``), by name, never
+    by importing its package: a new model is one package and one registry line."""
+    bad = [where(i) for i in INTERNAL if package_of(i.target) == "models" and package_of(i.module) != "models"]
+    assert not bad, "\n".join(bad)
+
+
+def test_the_registry_imports_nothing_of_rlpilot():
+    bad = [where(i) for i in INTERNAL if package_of(i.module) == "registry"]
     assert not bad, "\n".join(bad)
 
 
