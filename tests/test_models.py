@@ -1,0 +1,38 @@
+"""The model registry (rlpilot/models/__init__.py): models by name, by the simulator
+link's id and by Gymnasium id; one-line errors for what is not there."""
+
+from __future__ import annotations
+
+import pytest
+
+from rlpilot import models
+
+
+def test_the_registry_names_both_models_the_default_first():
+    assert models.names() == ("pitch", "longitudinal")
+    assert models.DEFAULT == "pitch"
+    assert [m.name for m in models.all_models()] == ["pitch", "longitudinal"]
+
+
+def test_a_model_by_name_id_and_env_id():
+    pitch, longi = models.get("pitch"), models.get("longitudinal")
+    assert models.get(pitch) is pitch
+    assert (pitch.n_commands, longi.n_commands) == (1, 2)
+    assert [c.servo for c in longi.commands] == [2, 3]
+    assert models.by_id(1) is pitch and models.by_id(2) is longi and models.by_id(99) is None
+    assert models.by_env_id("rlpilot/Longitudinal-v0") is longi and models.by_env_id("CartPole-v1") is None
+    assert len({m.model_id for m in models.all_models()}) == len(models.names())
+
+
+@pytest.mark.parametrize("bad", ["6dof", "", None, 3, "x" * 500])
+def test_an_unknown_model_is_one_line_naming_the_models(bad):
+    with pytest.raises(ValueError) as e:
+        models.get(bad)
+    msg = str(e.value)
+    assert "\n" not in msg and len(msg) < 120
+    assert "expected a model, one of pitch, longitudinal" in msg
+
+
+def test_an_unknown_layer_is_refused():
+    with pytest.raises(ValueError, match="expected a model layer"):
+        models.get("pitch").layer("os")
