@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: venv demo test test-all test-timing bench clean
+.PHONY: venv demo test test-all test-timing bench docs clean
 
 venv: $(STAMP)
 
@@ -29,10 +29,15 @@ test-timing: venv
 	@set -e; $(BIN)/python -c "while True: pass" & b1=$$!; $(BIN)/python -c "while True: pass" & b2=$$!; \
 	trap 'kill $$b1 $$b2' EXIT; for i in 1 2 3; do $(BIN)/python -m pytest -m timing -q; done
 
+# the documentation site into site/, strictly (every link and anchor must resolve)
+docs: venv
+	$(BIN)/python tools/render_docs.py --check
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet
+
 bench: venv
 	$(BIN)/python tools/bench_sim.py
 	$(BIN)/python tools/bench_link.py
 	$(BIN)/python tools/bench_train.py
 
 clean:
-	rm -rf $(VENV) build *.egg-info .pytest_cache
+	rm -rf $(VENV) build site *.egg-info .pytest_cache

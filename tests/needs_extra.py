@@ -11,7 +11,7 @@ import re
 #: against pyproject.toml)
 EXTRA_OF = {"optuna": "tune", "sqlalchemy": "tune", "alembic": "tune", "psycopg2": "tune",
             "mavsdk": "gcs", "MAVProxy": "gcs", "jsbsim": "jsbsim", "onnx": "onnx", "onnxruntime": "onnx",
-            "pytest_timeout": "dev"}
+            "mkdocs": "docs", "pytest_timeout": "dev"}
 
 _MISSING = re.compile(r"No module named '([^']+)'")
 
