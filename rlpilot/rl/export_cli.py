@@ -47,6 +47,8 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", help="policy file to write, e.g. policies/NAME.safetensors")
     p.add_argument("--onnx", metavar="X.onnx", help="instead: write the actor of the policy file CHECKPOINT as ONNX "
                                                      "(the observer, scaling and limits stay in its meta)")
+    p.add_argument("--c", metavar="DIR", help="instead: write the whole decision step of the policy file CHECKPOINT "
+                                              "(observer, actor, scaling, limits) as C99 into DIR")
     p.add_argument("--model", choices=("pitch", "longitudinal"), default=None,
                    help="pitch (rlpilot/Pitch-v0) or longitudinal (default: the run's config.json, else pitch)")
     p.add_argument("--algo", choices=ALGOS, default=None,
@@ -96,6 +98,10 @@ def export(args: argparse.Namespace) -> str:
     from rlpilot.autopilot.policy_meta import ACTION_DIMS
     from rlpilot.rl.task_options import parse_env_kwargs, task_of
 
+    if args.c is not None:  # rlpilot.autopilot.c_export
+        from rlpilot.autopilot.c_export import export_c
+
+        return export_c(args.checkpoint, args.c, {"--onnx": args.onnx, "--out": args.out})
     if args.onnx is not None:
         return export_onnx(args)
     if args.out is None:
