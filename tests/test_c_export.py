@@ -261,7 +261,7 @@ def test_the_generated_c_allocates_nothing_and_compiles_warning_free(cc, exporte
             text = re.sub(r"/\*.*?\*/", "", (d / f).read_text(), flags=re.S)  # the code, not the comments
             assert not re.search(r"\b(malloc|calloc|realloc|free|alloca|printf|stdio)\b", text), (name, f)
             assert re.findall(r"#include\s*(\S+)", text) == ([] if f == HEADER_NAME else ["<math.h>", '"rlpilot_policy.h"'])
-            assert "static const double W0[" in text or f == HEADER_NAME
+            assert "static const double WT0[" in text or f == HEADER_NAME
         r = subprocess.run([cc, *CFLAGS, "-pedantic", "-Wshadow", "-Wstrict-prototypes", "-Wmissing-prototypes", "-c",
                             str(d / SOURCE_NAME), "-o", str(tmp_path / f"{d.name}.o")], capture_output=True,
                            text=True, timeout=120)

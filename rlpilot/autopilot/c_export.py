@@ -44,7 +44,7 @@ HEADER_NAME, SOURCE_NAME = "rlpilot_policy.h", "rlpilot_policy.c"
 PITCH_LAYOUTS = ("seed", "seed_goal", "seed_qdot", "default", "default_dist", "default_rel")
 LONG_LAYOUTS = ("long_default", "long_rel", "long_est")
 SUPPORTED = PITCH_LAYOUTS + LONG_LAYOUTS
-ACTIVATION_CODE = {"relu": 1, "tanh": 2, "none": 0}
+ACTIVATIONS = ("relu", "tanh", "none")
 DEG = 180.0 / math.pi
 
 
@@ -85,14 +85,17 @@ def check_supported(policy: Any) -> str:
     mode = meta.get("action", {}).get("mode")
     if mode not in ("deflection", "rate"):
         raise CExportError(f"expected action mode deflection or rate for C, got {mode!r:.40}")
-    bad = [a for a in policy.activations if a not in ACTIVATION_CODE]
+    bad = [a for a in policy.activations if a not in ACTIVATIONS]
     if bad or policy.output not in ("tanh", "clip"):
-        raise CExportError(f"expected activations {'/'.join(ACTIVATION_CODE)} and output tanh or clip for C, got "
+        raise CExportError(f"expected activations {'/'.join(ACTIVATIONS)} and output tanh or clip for C, got "
                            f"{'/'.join(policy.activations)} and {policy.output!r:.20}")
     return model
 
 
 def _actor(policy: Any) -> dict[str, str]:
+    """The MLP: each layer's weights stored transposed (``WT{i}[in][out]``), so that the inner
+    loop runs over the outputs (independent sums, which the compiler may vectorise) while each
+    output still sums its inputs in order, then adds its bias."""
     weights, layers = [], []
     n = len(policy.weights)
     width = max(int(w.shape[0]) for w, _ in policy.weights[:-1]) if n > 1 else 0
@@ -100,17 +103,17 @@ def _actor(policy: Any) -> dict[str, str]:
     src = "obs"
     for i, ((w, b), act) in enumerate(zip(policy.weights, policy.activations)):
         out_dim, in_dim = (int(d) for d in w.shape)
-        weights.append(f"static const double W{i}[{out_dim * in_dim}] = {{\n{_array(w)}}};\n"
+        weights.append(f"static const double WT{i}[{in_dim}][{out_dim}] = {{\n{_rows(np.asarray(w).T)}}};\n"
                        f"static const double B{i}[{out_dim}] = {{\n{_array(b)}}};\n")
         dst = "action" if i == n - 1 else bufs[i % 2]
-        layers.append(f"    dense(W{i}, B{i}, {src}, {dst}, {out_dim}, {in_dim}, {ACTIVATION_CODE[act]});\n")
+        f = {"relu": "s < 0.0 ? 0.0 : s", "tanh": "tanh(s)", "none": "s"}[act]
+        layers.append(T.LAYER.substitute(i=i, n_in=in_dim, n_out=out_dim, x=src, y=dst, f=f))
         src = dst
     d_out = int(policy.weights[-1][0].shape[0])
-    fn = "tanh(action[k])" if policy.output == "tanh" else "clipd(action[k], -1.0, 1.0)"
-    layers.append("    {\n        int k;\n        for (k = 0; k < %d; ++k)\n            action[k] = %s;\n    }\n"
-                  % (d_out, fn))
+    fn = "tanh(action[i])" if policy.output == "tanh" else "clipd(action[i], -1.0, 1.0)"
+    layers.append(f"    for (i = 0; i < {d_out}; ++i)\n        action[i] = {fn};\n")
     buffers = "".join(f"    double {b}[{width}];\n" for b in bufs)
-    return {"weights": "".join(weights), "layers": "".join(layers), "buffers": buffers}
+    return {"weights": "".join(weights), "layers": "".join(layers), "buffers": buffers + "    int i, j;\n"}
 
 
 def _pitch_observer(policy: Any, dt: float) -> str:
@@ -236,7 +239,7 @@ def c_sources(policy: Any, source: str = "policy") -> tuple[str, str]:
         raw_thr = "        out.throttle = action[1];\n"
         finite += " && isfinite(action[1])"
     zero = "".join(f"    state->{f} = 0.0;\n" for f in _state_fields(state))
-    source_text = (T.SOURCE_HEAD.substitute(fill, deg=lit(DEG)) + T.DENSE + observer
+    source_text = (T.SOURCE_HEAD.substitute(fill, deg=lit(DEG)) + observer
                    + T.STEP.substitute(actor, zero=zero, finite=finite, raw_throttle=raw_thr, elevator=elev,
                                        limit=lit(elevator.limit_rad), max_step=lit(elevator.max_step_rad),
                                        throttle=thr_code))

@@ -89,19 +89,19 @@ static double clipd(double x, double lo, double hi)
 }
 """)
 
-DENSE = """
-static void dense(const double *w, const double *b, const double *x, double *y, int n_out, int n_in, int act)
-{
-    int i, j;
-    for (i = 0; i < n_out; ++i) {
-        double s = 0.0;
-        for (j = 0; j < n_in; ++j)
-            s += w[i * n_in + j] * x[j];
-        s += b[i];
-        y[i] = act == 1 ? (s < 0.0 ? 0.0 : s) : (act == 2 ? tanh(s) : s);
+LAYER = Template("""\
+    for (i = 0; i < $n_out; ++i)
+        $y[i] = 0.0;
+    for (j = 0; j < $n_in; ++j) {
+        const double xj = $x[j];
+        for (i = 0; i < $n_out; ++i)
+            $y[i] += WT$i[j][i] * xj;
     }
-}
-"""
+    for (i = 0; i < $n_out; ++i) {
+        const double s = $y[i] + B$i[i];
+        $y[i] = $f;
+    }
+""")
 
 TRIM_PITCH = Template("""
 static double nominal_trim(double theta) /* the nominal model's trim elevator [rad] */
