@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
 import shutil
 import subprocess
@@ -184,11 +185,26 @@ def cortex_m4(src: Path, tmp: Path) -> dict:
             "flash_linked": (fw[0] + fw[1]) - (base[0] + base[1]), "ram_linked": (fw[1] + fw[2]) - (base[1] + base[2])}
 
 
+def _cpu() -> str:
+    try:
+        info = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return "unknown"
+    names = re.findall(r"model name\s*:\s*(.+)", info)
+    return f"{names[0] if names else 'unknown'}, {len(names)} logical CPUs"
+
+
+def _version(tool: str) -> str:
+    out = subprocess.run([tool, "--version"], capture_output=True, text=True).stdout
+    return out.splitlines()[0] if out else tool
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--decisions", type=int, default=5000)
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--json", action="store_true", help="print JSON instead of the tables")
+    ap.add_argument("--out", type=Path, help="also write the JSON to this file (e.g. docs/c_export.json)")
     a = ap.parse_args(argv)
     from threadpoolctl import threadpool_limits
 
@@ -202,6 +218,7 @@ def main(argv: list[str] | None = None) -> int:
         print("expected a C compiler `cc` on PATH, got none", file=sys.stderr)
         return 2
     m4 = shutil.which("arm-none-eabi-gcc") is not None
+    load = [round(x, 2) for x in os.getloadavg()]
     rows = []
     with tempfile.TemporaryDirectory() as d, threadpool_limits(1):
         for name in shipped_policies():
@@ -229,8 +246,14 @@ def main(argv: list[str] | None = None) -> int:
             if m4:
                 row["cortex_m4"] = cortex_m4(cdir, tmp)
             rows.append(row)
+    result = {"command": "python tools/bench_c.py " + " ".join(argv if argv is not None else sys.argv[1:]),
+              "cpu": _cpu(), "rows": rows, "cortex_m4_compiler": _version("arm-none-eabi-gcc") if m4 else None,
+              "cc": _version(cc), "load_average_1_5_15_min": {"start": load,
+                                                               "end": [round(x, 2) for x in os.getloadavg()]}}
+    if a.out is not None:
+        a.out.write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
     if a.json:
-        print(json.dumps({"rows": rows, "cortex_m4_compiler": m4}, indent=2))
+        print(json.dumps(result, indent=2))
         return 0
     print(f"{'policy':30s} {'layout':12s} {'params':>7s} {'numpy µs':>9s} {'onnxruntime µs':>15s} {'C -O2 µs':>9s} "
           f"{'max |Δcmd|':>10s}")
@@ -238,7 +261,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{r['policy']:30s} {r['layout']:12s} {r['parameters']:7d} {r['numpy_us']:9.2f} "
               f"{r['onnxruntime_us']:15.2f} {r['c_us']:9.3f} {r['max_abs_diff_rad']:10.1e}")
     print(f"(the whole decision step; best of {a.repeats} x 2 interleaved runs of {rows[0]['decisions']} decisions, "
-          "one thread; C timed in its driver over 20 passes)")
+          f"one thread; C timed in its driver over 20 passes; {result['cpu']}; load average "
+          f"{result['load_average_1_5_15_min']['start'][0]} at the start, {result['load_average_1_5_15_min']['end'][0]} "
+          "at the end)")
     if not m4:
         print("Cortex-M4: arm-none-eabi-gcc is absent (Debian: apt-get install gcc-arm-none-eabi): not measured")
         return 0

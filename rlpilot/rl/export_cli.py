@@ -19,6 +19,9 @@ the config. The checkpoint's observation and action sizes must be the task's.
 ``rlpilot export POLICY.safetensors --onnx X.onnx``: a policy file's actor alone as ONNX,
 with the policy file's meta and hash inside (:mod:`rlpilot.autopilot.onnx_policy`: the
 observer, action scaling and limits are not in the graph; they come from that meta).
+
+``rlpilot export POLICY.safetensors --c DIR``: the whole decision step (observer, actor,
+action scaling, limits) as dependency-free C99 (:mod:`rlpilot.autopilot.c_export`).
 """
 
 from __future__ import annotations
