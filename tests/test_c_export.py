@@ -293,3 +293,13 @@ def test_export_refuses_what_it_cannot_export_in_one_line(exported, tmp_path):
     assert not (tmp_path / "out").exists() and not (tmp_path / "x.onnx").exists()
     with pytest.raises(CExportError, match="long_raw"):
         write_c(raw, tmp_path / "direct")
+
+
+def test_the_docs_example_compiles_against_the_export(cc, exported, tmp_path):
+    text = (ROOT / "docs" / "c_export.md").read_text(encoding="utf-8")
+    example = next(b for b in re.findall(r"```c\n(.*?)```", text, flags=re.S) if "every_20_ms" in b)
+    (tmp_path / "example.c").write_text(example)
+    r = subprocess.run([cc, *CFLAGS, "-pedantic", "-I", str(exported["ddpg.safetensors"]), "-c",
+                        str(tmp_path / "example.c"), "-o", str(tmp_path / "example.o")], capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 0 and r.stderr == "", r.stderr[:2000]

@@ -202,6 +202,14 @@ def _state_fields(text: str) -> list[str]:
     return names
 
 
+def _libm(policy: Any, layout: str) -> list[str]:
+    """What of <math.h> the C uses."""
+    used = ["isfinite"]
+    if "tanh" in policy.activations or policy.output == "tanh":
+        used.append("tanh")
+    return used + (["fabs", "rint", "NAN"] if layout == "long_est" else [])
+
+
 def c_sources(policy: Any, source: str = "policy") -> tuple[str, str]:
     """(header, source) of the C decision step for ``policy`` (a loaded
     :class:`~rlpilot.autopilot.policy_file.Policy`); ``source`` names it in the comments.
@@ -222,7 +230,7 @@ def c_sources(policy: Any, source: str = "policy") -> tuple[str, str]:
     fill = {"source": source, "sha256": policy.sha256, "layout": layout, "model": model, "mode": mode, "dt": lit(dt)}
     header = T.HEADER.substitute(
         fill, layers="/".join(policy.activations) + f" {'x'.join(str(w.shape[0]) for w, _ in policy.weights)}",
-        output=policy.output, libm="tanh, fabs, rint, NAN" if layout == "long_est" else "tanh",
+        output=policy.output, libm=", ".join(_libm(policy, layout)),
         dt_ms=f"{dt * 1000:g}", n_obs=n_obs, n_act=n_act, meas_fields=T.LONG_MEAS if long else T.PITCH_MEAS,
         goal_fields=T.LONG_GOAL if long else T.PITCH_GOAL, cmd_fields=T.LONG_CMD if long else T.PITCH_CMD,
         state_fields=state)
