@@ -101,7 +101,7 @@ def export(args: argparse.Namespace) -> str:
     from rlpilot.autopilot.policy_meta import ACTION_DIMS
     from rlpilot.rl.task_options import parse_env_kwargs, task_of
 
-    if args.c is not None:  # rlpilot.autopilot.c_export
+    if getattr(args, "c", None) is not None:  # rlpilot.autopilot.c_export
         from rlpilot.autopilot.c_export import export_c
 
         return export_c(args.checkpoint, args.c, {"--onnx": args.onnx, "--out": args.out})
