@@ -62,7 +62,8 @@ def exported(tmp_path_factory):
     for name in shipped_policies():
         r = export(shipped_policy(name), d / Path(name).stem)
         assert r.returncode == 0, r.stderr
-        assert r.stdout.startswith(f"wrote {d / Path(name).stem / HEADER_NAME} and ") and "double precision C99" in r.stdout
+        assert r.stdout.startswith(f"wrote {d / Path(name).stem / HEADER_NAME} and ")
+        assert "double precision C99" in r.stdout
         out[name] = d / Path(name).stem
     return out
 
@@ -225,7 +226,8 @@ def test_c_commands_equal_the_python_flight_computers(cc, exported, name, tmp_pa
 def _variant(pol: Policy, layout: str, rng: np.random.Generator, acts=("tanh", "relu"), output="clip",
              mode=None) -> Policy:
     """A policy of another layout (random weights) with the meta of ``pol``."""
-    spec_of = observation.LongObservationSpec if pol.meta.get("model") == "longitudinal" else observation.ObservationSpec
+    long = pol.meta.get("model") == "longitudinal"
+    spec_of = observation.LongObservationSpec if long else observation.ObservationSpec
     spec = spec_of.from_dict(spec_of.from_dict(dict(pol.meta["observation"], layout=layout)).to_dict())
     meta = dict(pol.meta, observation=spec.to_dict(), layers=list(acts) + ["none"], output=output)
     if mode is not None:
@@ -260,7 +262,8 @@ def test_the_generated_c_allocates_nothing_and_compiles_warning_free(cc, exporte
         for f in (HEADER_NAME, SOURCE_NAME):
             text = re.sub(r"/\*.*?\*/", "", (d / f).read_text(), flags=re.S)  # the code, not the comments
             assert not re.search(r"\b(malloc|calloc|realloc|free|alloca|printf|stdio)\b", text), (name, f)
-            assert re.findall(r"#include\s*(\S+)", text) == ([] if f == HEADER_NAME else ["<math.h>", '"rlpilot_policy.h"'])
+            includes = re.findall(r"#include\s*(\S+)", text)
+            assert includes == ([] if f == HEADER_NAME else ["<math.h>", '"rlpilot_policy.h"'])
             assert "static const double WT0[" in text or f == HEADER_NAME
         r = subprocess.run([cc, *CFLAGS, "-pedantic", "-Wshadow", "-Wstrict-prototypes", "-Wmissing-prototypes", "-c",
                             str(d / SOURCE_NAME), "-o", str(tmp_path / f"{d.name}.o")], capture_output=True,

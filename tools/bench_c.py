@@ -73,7 +73,8 @@ int main(void)
     }
 }
 """
-BASELINE = "volatile double in[6];\nvolatile double out[2];\nint main(void)\n{\n    for (;;)\n        out[0] = in[0];\n}\n"
+BASELINE = ("volatile double in[6];\nvolatile double out[2];\n"
+            "int main(void)\n{\n    for (;;)\n        out[0] = in[0];\n}\n")
 
 
 def flight_calls(policy, n: int) -> list:
@@ -262,8 +263,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{r['onnxruntime_us']:15.2f} {r['c_us']:9.3f} {r['max_abs_diff_rad']:10.1e}")
     print(f"(the whole decision step; best of {a.repeats} x 2 interleaved runs of {rows[0]['decisions']} decisions, "
           f"one thread; C timed in its driver over 20 passes; {result['cpu']}; load average "
-          f"{result['load_average_1_5_15_min']['start'][0]} at the start, {result['load_average_1_5_15_min']['end'][0]} "
-          "at the end)")
+          f"{load[0]} at the start, {result['load_average_1_5_15_min']['end'][0]} at the end)")
     if not m4:
         print("Cortex-M4: arm-none-eabi-gcc is absent (Debian: apt-get install gcc-arm-none-eabi): not measured")
         return 0

@@ -80,7 +80,8 @@ def check_supported(policy: Any) -> str:
     model = meta.get("model", "pitch")
     layout = meta.get("observation", {}).get("layout")
     if layout not in (LONG_LAYOUTS if model == "longitudinal" else PITCH_LAYOUTS):
-        raise CExportError(f"expected a policy whose observation layout the C export supports ({', '.join(SUPPORTED)}), "
+        raise CExportError("expected a policy whose observation layout the C export supports "
+                           f"({', '.join(SUPPORTED)}), "
                            f"got {model} layout {layout!r:.40}")
     mode = meta.get("action", {}).get("mode")
     if mode not in ("deflection", "rate"):
