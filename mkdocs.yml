@@ -56,7 +56,9 @@ nav:
   - Training and tuning: training.md
   - Evaluation: evaluation.md
   - Results: results.md
-  - Export (ONNX, C): export.md
+  - Export:
+      - ONNX: export.md
+      - C for a flight computer: c_export.md
   - Rerun traces: viz.md
   - The wire contract: wire.md
   - Design: design.md
