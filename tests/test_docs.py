@@ -69,3 +69,16 @@ def test_the_readme_links_resolve():
     bad = [f"{f}#{a}" if a else f for f, a in local
            if not (ROOT / f).exists() or (a and a not in anchors(ROOT / f))]
     assert not bad, f"README links that do not resolve: {bad}"
+
+
+#: Phrases that date a result by other work instead of by its day (the experiments log
+#: dates every entry; the other pages say what is true now).
+RELATIVE = re.compile(r"\b(since then|this session|previous session|no longer|this release|until now|"
+                      r"at first|the next measurement|before this change|as before|than before)\b", re.I)
+
+
+def test_no_page_dates_a_result_relative_to_other_work():
+    pages = [README, ROOT / "rlpilot" / "link" / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
+    bad = [f"{p.relative_to(ROOT)}:{i}: {m.group(0)!r}" for p in pages
+           for i, line in enumerate(p.read_text(encoding="utf-8").splitlines(), 1) for m in RELATIVE.finditer(line)]
+    assert not bad, "\n".join(bad)

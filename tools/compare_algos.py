@@ -41,9 +41,9 @@ PANELS = (("eval/score", "checkpoint score (log; < 1: nominal bar met)", "log"),
           ("eval/sse_deg", "worst steady-state error (°, log)", "log"))
 NOTES = ("Median [range] over the seeds. Figures of each run's kept policy (the best checkpoint by "
          "the step-response score, rl/quality.py) flown on the nominal scenario (worst case over its "
-         "steps; docs/evaluation.md); off nominal: the 76 perturbed and 19 gusty cases, each within "
+         "steps; [evaluation](evaluation.md)); off nominal: the 76 perturbed and 19 gusty cases, each within "
          "the off-nominal bar (settling <= 1.5 s, SSE <= 0.15°) or not. Wall time: as the runs shared "
-         "the machine (report.json; docs/training.md has the CPU cost per step).",)
+         "the machine (report.json; the CPU cost per step: [experiments log](experiments.md)).",)
 
 
 def final_figures(policy: Path) -> dict[str, float]:

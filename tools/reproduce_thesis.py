@@ -44,14 +44,14 @@ THESIS_ROW = ("thesis: DDPG (§5.4, §6.1)", "ideal", "ideal", "–", "–", "�
               "< 0.3", "not given (only within ±5°)", "not given", "not given (δe chattering 0…5°)", "–")
 NOTES = (
     "Median [range] over the seeds of per-run figures over the thesis' goals −8…4° from trimmed level "
-    "flight, 6 s each (docs/evaluation.md): settling time in the quality bar's band ±max(0.1°, 2 %), "
+    "flight, 6 s each ([evaluation](evaluation.md)): settling time in the quality bar's band ±max(0.1°, 2 %), "
     "median and worst over the goals (\"never\": that goal, or more than half of them for a median, "
     "did not settle), and into ±0.3° (the thesis' precision), median; the steady-state error (mean |e| "
     "over the last second), overshoot and elevator total variation (°/s of elevator travel: the "
     "chattering), worst over the goals. \"Thesis' figure met\": runs with SSE < 0.3° on every goal "
     "within ±5° (15 goals).",
     "",
-    "The thesis tried SAC and A3C only with its earlier state (q, Δθ, θ_goal) and first network "
+    "The thesis tried SAC and A3C only with an intermediate state of its own (q, Δθ, θ_goal) and first network "
     "(§5.1.2–5.1.3: \"the oscillations for the elevator are very high\"); its future work (§6.2.4) asks "
     "for them with the final agent's, which is what these rows are. A2C with 8 environments is "
     "A3C's synchronous form (stable-baselines3 has no A3C).",

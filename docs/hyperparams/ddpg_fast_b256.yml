@@ -1,6 +1,7 @@
 # ddpg_fast_gs2_lr.yml with half the minibatch (256), the exploration noise decayed linearly to 0.05
-# over the 150 000-step budget, and an evaluation every 500 steps (docs/training.md, "Batch 256,
-# decaying noise, evaluations every 500 steps"); measure with
+# over the 150 000-step budget, and an evaluation every 500 steps (its runs of 2026-12-18:
+# docs/experiments.md#2026-12-18-pitch-batch-256-decaying-noise-and-evaluations-beside-the-learner-3-min-met-on-seeds-0-2);
+# measure with
 #   python tools/bench_train.py --to-bar --algos ddpg --hyperparams docs/hyperparams/ddpg_fast_b256.yml --seeds 0 1 2
 rlpilot/Pitch-v0:
   algo: ddpg

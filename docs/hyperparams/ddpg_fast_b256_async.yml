@@ -1,6 +1,7 @@
 # ddpg_fast_b256.yml with its evaluations flown in a second process beside the learner
-# (eval_workers: 1; the same training run, the second core doing the flying; docs/training.md,
-# "Batch 256, decaying noise, evaluations every 500 steps and beside the learner"); measure with
+# (eval_workers: 1; the same training run, the second core doing the flying; its runs of 2026-12-18:
+# docs/experiments.md#2026-12-18-pitch-batch-256-decaying-noise-and-evaluations-beside-the-learner-3-min-met-on-seeds-0-2,
+# the current figures: docs/training.md#headline-figures); measure with
 #   python tools/bench_train.py --to-bar --algos ddpg --hyperparams docs/hyperparams/ddpg_fast_b256_async.yml --seeds 0 1 2
 rlpilot/Pitch-v0:
   algo: ddpg

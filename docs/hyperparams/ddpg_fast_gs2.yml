@@ -1,5 +1,6 @@
 # ddpg_fast.yml with 2 gradient steps per 8 env steps instead of 4 (half the learner's work per
-# env step; docs/training.md, "The fused update"); measure with
+# env step; its runs of 2026-12-18:
+# docs/experiments.md#2026-12-18-pitch-the-fused-update-and-the-batched-evaluation-to-the-whole-envelope-bar); measure with
 #   python tools/bench_train.py --to-bar --hyperparams rlpilot/data/hyperparams/ddpg_fast.yml docs/hyperparams/ddpg_fast_gs2.yml
 rlpilot/Pitch-v0:
   algo: ddpg

@@ -1,6 +1,6 @@
 # ddpg_fast_gs2.yml with the learning rate decayed linearly to 0.2 of its start over the 150 000-step
-# budget (docs/training.md, "The fused update and the batched evaluation": seeds 1 and 2 meet the bar with it,
-# where without the decay they had not by 102 504 steps); measure with
+# budget (2026-12-18: seeds 1 and 2 met the bar with it, where without the decay they had not by 102 504 steps:
+# docs/experiments.md#2026-12-18-pitch-a-decaying-learning-rate-ddpg_fast_gs2_lryml-seeds-0-2); measure with
 #   rlpilot train --hyperparams docs/hyperparams/ddpg_fast_gs2_lr.yml --stop-at-bar --seed S --out runs/x.safetensors
 rlpilot/Pitch-v0:
   algo: ddpg

@@ -1,5 +1,6 @@
 # ddpg_fast_gs2.yml with the learner on two threads (torch.set_num_threads(2)): one training using
-# both cores of a 2-core machine (docs/training.md, "The fused update"); measure with
+# both cores of a 2-core machine (its runs of 2026-12-18:
+# docs/experiments.md#2026-12-18-pitch-the-fused-update-and-the-batched-evaluation-to-the-whole-envelope-bar); measure with
 #   python tools/bench_train.py --to-bar --hyperparams docs/hyperparams/ddpg_fast_gs2.yml docs/hyperparams/ddpg_fast_gs2_t2.yml
 rlpilot/Pitch-v0:
   algo: ddpg

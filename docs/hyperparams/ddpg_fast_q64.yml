@@ -1,4 +1,5 @@
-# ddpg_fast.yml with a 64x64 critic (docs/training.md, "A smaller critic, tried for the 3-minute target")
+# ddpg_fast.yml with a 64x64 critic (2026-12-17:
+# docs/experiments.md#2026-12-17-pitch-a-smaller-critic-tried-for-the-3-minute-target)
 rlpilot/Pitch-v0:
   algo: ddpg
   policy: MlpPolicy

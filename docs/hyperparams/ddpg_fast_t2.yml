@@ -1,5 +1,6 @@
 # ddpg_fast.yml with the learner on two threads (torch.set_num_threads(2)): one training
-# using both cores of a 2-core machine (docs/training.md, "Faster training"); measure with
+# using both cores of a 2-core machine (2026-12-17:
+# docs/experiments.md#2026-12-17-pitch-two-threads-for-one-training); measure with
 #   python tools/bench_train.py --throughput rlpilot/data/hyperparams/ddpg_fast.yml docs/hyperparams/ddpg_fast_t2.yml
 rlpilot/Pitch-v0:
   algo: ddpg

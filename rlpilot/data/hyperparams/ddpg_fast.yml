@@ -1,9 +1,12 @@
 # The default DDPG preset tuned by `rlpilot tune --algo ddpg --study envelope-v1 --storage sqlite:///runs/tune.db --trials 20 --timesteps 50000 --eval-every 2500`
-# (trial 9 of 20, docs/training.md "The study run for real"), with the default budget of 200 000 steps.
-# `python tools/bench_train.py --to-bar --hyperparams rlpilot/data/hyperparams/ddpg_fast.yml` trains it to the whole-envelope
-# quality bar; measured: 4.9 min (57 504 steps) against the default preset's 13.4 min (189 000 steps), in one run.
-# With the fused update (rl/fused_update.py, the same update to rounding) a later run took 9.2 min (96 000 steps):
-# a run to the bar is one draw from a wide spread (docs/training.md, "The fused update and the batched evaluation").
+# (trial 9 of 20, 2026-12-15: docs/experiments.md#2026-12-15-pitch-the-20-trial-rlpilot-tune-study), with the default
+# budget of 200 000 steps. `python tools/bench_train.py --to-bar --hyperparams rlpilot/data/hyperparams/ddpg_fast.yml`
+# trains it to the whole-envelope quality bar, seed 0, on the 2-core x86-64 development machine: 4.9 min (57 504 steps)
+# beside the default preset's 13.4 min (189 000 steps) in the same run, with SB3's own update (2026-12-15:
+# docs/experiments.md#2026-12-15-pitch-the-tuned-preset-against-the-default-to-the-whole-envelope-bar); 9.2 min
+# (96 000 steps) with the fused update (rl/fused_update.py, the same update to rounding; 2026-12-18:
+# docs/experiments.md#2026-12-18-pitch-the-fused-update-and-the-batched-evaluation-to-the-whole-envelope-bar):
+# a run to the bar is one draw from a wide spread.
 # rlpilot train --hyperparams rlpilot/data/hyperparams/ddpg_fast.yml --stop-at-bar --out policies/fast.safetensors
 rlpilot/Pitch-v0:
   algo: ddpg
