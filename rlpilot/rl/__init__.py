@@ -1,11 +1,12 @@
 """The learning task: the Gymnasium env, rewards, task presets, training, export.
 
-Importing this package registers the Gymnasium environments ``rlpilot/Pitch-v0`` and
-``rlpilot/Longitudinal-v0`` (only the registry entries: the env modules themselves are
-imported by ``gymnasium.make``)::
+Importing this package registers every model's Gymnasium environment (``Model.env_id`` of
+the registry, rlpilot/models/: ``rlpilot/Pitch-v0``, ``rlpilot/Longitudinal-v0``), all with
+the entry point :class:`rlpilot.rl.env.AircraftEnv` and the model as its ``model`` kwarg
+(only the registry entries: the env module itself is imported by ``gymnasium.make``)::
 
     import gymnasium as gym
-    import rlpilot.rl                           # registers rlpilot/Pitch-v0
+    import rlpilot.rl                           # registers rlpilot/Pitch-v0, ...
     env = gym.make("rlpilot/Pitch-v0", task="default")
     env = gym.make("rlpilot:rlpilot/Pitch-v0")      # the same, without the import
 
@@ -15,19 +16,19 @@ import this package, so they never pay for gymnasium or stable-baselines3.
 
 from __future__ import annotations
 
-ENV_ID = "rlpilot/Pitch-v0"
-LONG_ENV_ID = "rlpilot/Longitudinal-v0"
+from rlpilot import models
+
+ENTRY_POINT = "rlpilot.rl.env:AircraftEnv"
 
 
 def register_envs() -> None:
-    """Register ``rlpilot/Pitch-v0`` and ``rlpilot/Longitudinal-v0`` with Gymnasium (idempotent)."""
+    """Register each model's env id with Gymnasium (idempotent)."""
     import gymnasium
 
-    if ENV_ID not in gymnasium.registry:
-        gymnasium.register(id=ENV_ID, entry_point="rlpilot.rl.env:PitchEnv", max_episode_steps=None)
-    if LONG_ENV_ID not in gymnasium.registry:
-        gymnasium.register(id=LONG_ENV_ID, entry_point="rlpilot.rl.long_env:LongitudinalEnv",
-                           max_episode_steps=None)
+    for model in models.all_models():
+        if model.env_id not in gymnasium.registry:
+            gymnasium.register(id=model.env_id, entry_point=ENTRY_POINT, kwargs={"model": model.name},
+                               max_episode_steps=None)
 
 
 register_envs()

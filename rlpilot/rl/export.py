@@ -79,12 +79,16 @@ def actor_layers(model: Any, which: str = "actor") -> tuple[list[tuple[np.ndarra
 
 
 def policy_meta(task: TaskConfig, algo: str, preset: str, limits_deg: tuple[float, float, float],
-                extra: dict[str, Any] | None = None) -> dict[str, Any]:
+                extra: dict[str, Any] | None = None, part: dict[str, Any] | None = None) -> dict[str, Any]:
+    """A policy file's meta: ``part`` (the model's own keys: its learning layer's
+    ``meta_part``), algorithm, preset, the task (as JSON has it) and its hash, observation,
+    the elevator action's limits ``limits_deg`` (limit, rate limit, dt), then ``extra``."""
     limit_deg, rate_deg_s, dt_s = limits_deg
     meta = {
+        **(part or {}),
         "algo": algo,
         "preset": preset,
-        "task": task.to_dict(),
+        "task": json.loads(json.dumps(task.to_dict())),
         "observation": task.observation.to_dict(),
         "action": {"mode": task.action_mode, "limit_deg": limit_deg,
                    "rate_limit_deg_s": rate_deg_s, "dt_s": dt_s},
@@ -92,6 +96,14 @@ def policy_meta(task: TaskConfig, algo: str, preset: str, limits_deg: tuple[floa
     meta["task_hash"] = hashlib.sha256(json.dumps(meta["task"], sort_keys=True).encode()).hexdigest()[:16]
     meta.update(extra or {})
     return meta
+
+
+def train_meta(model: Any, task: TaskConfig, cfg: Any, aircraft: Any, command: str | None = None) -> dict[str, Any]:
+    """The meta of a policy file of ``model`` trained with ``cfg`` (a TrainConfig) on ``task``,
+    flying ``aircraft``'s actuators."""
+    act = aircraft.actuator
+    return policy_meta(task, cfg.algo, cfg.preset, (act.limit_deg, act.rate_limit_deg_s, aircraft.timing.dt_s),
+                       {"train": cfg.to_dict(), "command": command or ""}, model.learning.meta_part(task, aircraft))
 
 
 def to_policy(model: Any, meta: dict[str, Any], which: str = "actor") -> Policy:

@@ -32,14 +32,12 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from rlpilot import models
 from rlpilot.rl.export import (POLICY_OF, WHICH, checkpoint_activation, checkpoint_algo, checkpoint_layers,
-                               policy_meta, read_checkpoint, space_size)
+                               read_checkpoint, space_size, train_meta)
 from rlpilot.rl.train_config import ALGOS, TrainConfig
 
 log = logging.getLogger(__name__)
-
-#: the task a model trains on by default (rlpilot train)
-DEFAULT_TASK = {"pitch": "default", "longitudinal": "train"}
 
 
 def configure_parser(p: argparse.ArgumentParser) -> None:
@@ -47,7 +45,7 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", help="policy file to write, e.g. policies/NAME.safetensors")
     p.add_argument("--onnx", metavar="X.onnx", help="instead: write the actor of the policy file CHECKPOINT as ONNX "
                                                      "(the observer, scaling and limits stay in its meta)")
-    p.add_argument("--model", choices=("pitch", "longitudinal"), default=None,
+    p.add_argument("--model", choices=models.names(), default=None,
                    help="pitch (rlpilot/Pitch-v0) or longitudinal (default: the run's config.json, else pitch)")
     p.add_argument("--algo", choices=ALGOS, default=None,
                    help="the checkpoint's algorithm (default: the run's config.json, else read from the checkpoint)")
@@ -73,8 +71,8 @@ def run_config(checkpoint: Path) -> dict[str, Any] | None:
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise ValueError(f"{p}: expected a run's config.json (model, train), got an unreadable one "
                          f"({type(exc).__name__}: {str(exc)[:80]})") from None
-    if model not in DEFAULT_TASK:
-        raise ValueError(f"{p}: expected model pitch or longitudinal, got {model!r:.40}")
+    if model not in models.names():
+        raise ValueError(f"{p}: expected model {' or '.join(models.names())}, got {model!r:.40}")
     if activation not in (None, "relu", "tanh"):
         raise ValueError(f"{p}: expected activation relu or tanh, got {activation!r:.40}")
     return {"model": model, "train": train, "activation": activation}
@@ -93,8 +91,8 @@ def main(args: argparse.Namespace) -> int:
 def export(args: argparse.Namespace) -> str:
     """Do the export; returns the line to print. ValueError (one line) on any problem."""
     from rlpilot.autopilot.policy_file import SUFFIX, load_policy, save_policy
-    from rlpilot.autopilot.policy_meta import ACTION_DIMS
     from rlpilot.rl.task_options import parse_env_kwargs, task_of
+    from rlpilot.sim.aircraft import default_config
 
     if args.onnx is not None:
         return export_onnx(args)
@@ -106,9 +104,10 @@ def export(args: argparse.Namespace) -> str:
         raise ValueError(f"expected --out to name a {SUFFIX} policy file, got {args.out!r}")
     data, state = read_checkpoint(ckpt)
     conf = run_config(ckpt)
-    model = args.model or (conf["model"] if conf else "pitch")
+    model = args.model or (conf["model"] if conf else models.DEFAULT)
+    model_def = models.get(model)
     detected = checkpoint_algo(data)
-    cfg: TrainConfig = conf["train"] if conf else TrainConfig(preset="exported", task=DEFAULT_TASK[model])
+    cfg: TrainConfig = conf["train"] if conf else TrainConfig(preset="exported", task=model_def.learning.TRAIN_TASK)
     algo = args.algo or (cfg.algo if conf else detected)
     if algo is None:
         raise ValueError(f"{ckpt}: cannot tell the algorithm from the checkpoint (policy class "
@@ -123,7 +122,7 @@ def export(args: argparse.Namespace) -> str:
     cfg = dataclasses.replace(cfg, algo=algo, task=args.task or cfg.task, env_kwargs=env_kwargs)
     task = task_of(model, cfg.task, cfg.env_kwargs)
     n_obs, n_act = space_size(data, "observation_space"), space_size(data, "action_space")
-    want_obs, want_act = task.observation.size, ACTION_DIMS[model]
+    want_obs, want_act = task.observation.size, model_def.n_commands
     if (n_obs, n_act) != (want_obs, want_act):
         raise ValueError(f"{ckpt}: observation/action size mismatch: the checkpoint observes {n_obs} and acts on "
                          f"{n_act}; the {model} task {cfg.task!r} observes {want_obs} (layout "
@@ -137,16 +136,7 @@ def export(args: argparse.Namespace) -> str:
     command = "rlpilot export " + " ".join(shlex.quote(a) for a in sys.argv[2:])
     extra = {"train": cfg.to_dict(), "command": command, "weights": args.weights,
              "timesteps": steps, "exported_from": str(ckpt)}
-    if model == "longitudinal":
-        from rlpilot.rl.train_long import long_policy_meta
-
-        meta = dict(long_policy_meta(cfg, command), **extra)
-    else:
-        from rlpilot.sim.aircraft import default_config
-
-        ac = default_config()
-        meta = policy_meta(task, algo, cfg.preset, (ac.actuator.limit_deg, ac.actuator.rate_limit_deg_s,
-                                                    ac.timing.dt_s), extra)
+    meta = dict(train_meta(model_def, task, cfg, default_config(), command), **extra)
     save_policy(out, weights, acts, output, meta)
     try:
         pol = load_policy(out, expect_model=model)  # what was written flies
@@ -176,7 +166,7 @@ def export_onnx(args: argparse.Namespace) -> str:
     except ValueError:
         out.unlink()
         raise
-    return (f"wrote {out}: the actor of {src} ({pol.meta.get('model', 'pitch')}, layers "
+    return (f"wrote {out}: the actor of {src} ({pol.meta.get('model', models.DEFAULT)}, layers "
             f"{'/'.join(pol.activations)}, output {pol.output}), meta and sha256 {pol.sha256[:12]} in its "
             "metadata_props; observer, action scaling and limits not in the graph (from the meta)")
 

@@ -18,7 +18,7 @@ rl-zoo3's names where it has one (``n_timesteps``, ``noise_std``, ``policy_kwarg
 rlpilot's (rl-zoo3 names the file after the algorithm: a file named ``ddpg.yml`` holds DDPG
 hyper-parameters too). ``learning_rate: lin_0.001`` is rl-zoo3's linear decay to 0.
 ``policy_kwargs`` is parsed with :mod:`ast`: literals and ``dict(...)`` only, never run.
-``env_kwargs`` are task options (rl/task.py, rl/long_task.py) over the task preset. Every
+``env_kwargs`` are task options (the model's task, rlpilot/models/<name>/learning.py) over the task preset. Every
 problem is a one-line :class:`ValueError`. The file is read only if it is a regular file of
 at most 1 MiB, as YAML without aliases (:func:`~rlpilot.rl.task_options.load_yaml`: a
 400-byte alias bomb is refused, not expanded), and messages show untrusted values cut
@@ -34,11 +34,13 @@ import re
 from pathlib import Path
 from typing import Any
 
+from rlpilot import models
 from rlpilot.errors import bounded_repr, read_small_file, write_atomic
 from rlpilot.rl.task_options import load_yaml, normalise_env_kwargs, plain_value, task_presets
-from rlpilot.rl.train_config import ALGOS, TRAIN_PRESETS, TrainConfig
+from rlpilot.rl.train_config import ALGOS, TrainConfig
 
-ENV_IDS = {"pitch": "rlpilot/Pitch-v0", "longitudinal": "rlpilot/Longitudinal-v0"}
+#: model name -> its env id (the registry's ``Model.env_id``), and back
+ENV_IDS = {m.name: m.env_id for m in models.all_models()}
 MODEL_OF_ENV = {v: k for k, v in ENV_IDS.items()}
 MAX_FILE_BYTES = 1 << 20
 
@@ -346,17 +348,16 @@ def resolve_train_config(model: str, preset: str | None, algo: str, hyperparams:
     cannot fit in this machine's memory (:mod:`rlpilot.rl.memory_check`)."""
     from rlpilot.rl.memory_check import check_memory
     from rlpilot.rl.task_options import task_of
-    from rlpilot.rl.train_config import PRESETS, get_train_config
-    from rlpilot.rl.train_long import LONG_PRESETS, get_long_train_config
+    from rlpilot.rl.train_config import get_train_config
 
     if model not in ENV_IDS:
-        raise ValueError(f"expected model pitch or longitudinal, got {model!r}")
-    get_cfg, presets = (get_train_config, PRESETS) if model == "pitch" else (get_long_train_config, LONG_PRESETS)
-    get_cfg(preset or "default", algo)  # the preset's and the algorithm's own messages first
+        raise ValueError(f"expected model {' or '.join(ENV_IDS)}, got {model!r}")
+    presets = models.get(model).learning.PRESETS
+    get_train_config(preset or "default", algo, model)  # the preset's and the algorithm's own messages first
     over = load_hyperparams(hyperparams, ENV_IDS[model], algo) if hyperparams else {}
     if preset is None:
         preset = over["preset"] if over.get("preset") in presets else "default"
-    cfg = dataclasses.replace(get_cfg(preset, algo), **over)
+    cfg = dataclasses.replace(get_train_config(preset, algo, model), **over)
     kw = {**cfg.env_kwargs, **normalise_env_kwargs(model, env_kwargs, "--env-kwargs")}
     cfg = dataclasses.replace(cfg, env_kwargs=kw, **{k: v for k, v in flags.items() if v is not None})
     task_of(model, cfg.task, cfg.env_kwargs)
@@ -366,19 +367,17 @@ def resolve_train_config(model: str, preset: str | None, algo: str, hyperparams:
 
 def write_example_files(folder: str | Path | None = None) -> list[Path]:
     """(Re)write the shipped examples ``rlpilot/data/hyperparams/ALGO.yml``: the ``default``
-    presets of both models (run this after changing a default preset)."""
-    from rlpilot.rl.train_long import LONG_TRAIN_PRESETS
-
+    presets of every model (run this after changing a default preset)."""
     folder = Path(folder) if folder else Path(__file__).resolve().parent.parent / "data" / "hyperparams"
     written = []
     for algo in ALGOS:
         p = folder / f"{algo}.yml"
         p.unlink(missing_ok=True)
-        dump_hyperparams(TRAIN_PRESETS[("default", algo)], ENV_IDS["pitch"], p,
-                         f"rlpilot's default {algo} preset (rl-zoo3 format): rlpilot train --hyperparams rlpilot/data/hyperparams/{p.name}\n"
-                         f"pitch: the elevator (rlpilot train --model pitch)")
-        dump_hyperparams(LONG_TRAIN_PRESETS[("default", algo)], ENV_IDS["longitudinal"], p,
-                         "elevator and throttle (rlpilot train --model longitudinal)")
+        head = (f"rlpilot's default {algo} preset (rl-zoo3 format): rlpilot train --hyperparams "
+                f"rlpilot/data/hyperparams/{p.name}\n")
+        for i, model in enumerate(models.all_models()):
+            dump_hyperparams(model.learning.TRAIN_PRESETS[("default", algo)], model.env_id, p,
+                             (head if i == 0 else "") + model.learning.HYPERPARAMS_COMMENT)
         written.append(p)
     return written
 

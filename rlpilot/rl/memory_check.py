@@ -61,13 +61,14 @@ def needed_bytes(cfg: Any, obs_dim: int, act_dim: int) -> list[tuple[str, int]]:
     return [(f"{buf[0]} ({buf[1]})", buf[2]), (f"environments (n_envs {n})", envs)]
 
 
-def check_memory(cfg: Any, model_kind: str, available: int | None = None) -> None:
+def check_memory(cfg: Any, model_kind: Any, available: int | None = None) -> None:
     """ValueError (one line, both numbers) if the run ``cfg`` of ``model_kind`` cannot fit
     in ``available`` bytes (default: what this machine has available now)."""
+    from rlpilot import models
     from rlpilot.rl.task_options import task_of
 
     task = task_of(model_kind, cfg.task, cfg.env_kwargs)
-    obs_dim, act_dim = int(task.observation.size), 2 if model_kind == "longitudinal" else 1
+    obs_dim, act_dim = int(task.observation.size), models.get(model_kind).n_commands
     available = available_bytes() if available is None else available
     if available is None:
         return

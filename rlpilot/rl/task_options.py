@@ -1,6 +1,6 @@
 """Task options over a task preset (rl-zoo3's ``env_kwargs``; ``TrainConfig.env_kwargs``,
 ``rlpilot train --env-kwargs``, hyper-parameter files): option names checked against the
-task of the model (rl/task.py for ``pitch``, rl/long_task.py for ``longitudinal``), YAML
+task of the model (its learning layer's ``Task``, rlpilot/models/<name>/learning.py), YAML
 lists made tuples where the task wants tuples. Every problem is a one-line ValueError.
 
 YAML (here and in hyper-parameter files) is read by :func:`load_yaml`: safe types only,
@@ -13,17 +13,13 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
+from rlpilot import models
 from rlpilot.errors import bounded_repr
 
 
-def task_class(model: str) -> type:
-    if model == "pitch":
-        from rlpilot.rl.task import TaskConfig
-        return TaskConfig
-    if model == "longitudinal":
-        from rlpilot.rl.long_task import LongTaskConfig
-        return LongTaskConfig
-    raise ValueError(f"expected model pitch or longitudinal, got {model!r}")
+def task_class(model: str | models.Model) -> type:
+    """The task class of ``model`` (its learning layer's ``Task``)."""
+    return models.get(model).learning.Task
 
 
 def normalise_env_kwargs(model: str, env_kwargs: Any, where: str = "env_kwargs") -> dict[str, Any]:
@@ -33,11 +29,12 @@ def normalise_env_kwargs(model: str, env_kwargs: Any, where: str = "env_kwargs")
         return {}
     if not isinstance(env_kwargs, dict) or not all(isinstance(k, str) for k in env_kwargs):
         raise ValueError(f"{where}: expected a mapping of task options, got {_show(env_kwargs)}")
+    model = models.get(model)
     fields = {f.name: str(f.type) for f in dataclasses.fields(task_class(model))}
     out = {}
     for k, v in env_kwargs.items():
         if k not in fields:
-            raise ValueError(f"{where}: unknown {model} task option {bounded_repr(k, 40)}; expected one of "
+            raise ValueError(f"{where}: unknown {model.name} task option {bounded_repr(k, 40)}; expected one of "
                              f"{sorted(fields)}")
         out[k] = _typed(v, fields[k], f"{where} {k}")
     return out
@@ -61,30 +58,23 @@ def _typed(v: Any, typ: str, where: str) -> Any:
                      f"got {_show(v)}")
 
 
-def task_presets(model: str) -> list[str]:
-    if model == "pitch":
-        from rlpilot.rl.task import TASK_PRESETS
-        return sorted(TASK_PRESETS)
-    from rlpilot.rl.long_task import LONG_TASK_PRESETS
-    return sorted(LONG_TASK_PRESETS)
+def task_presets(model: str | models.Model) -> list[str]:
+    return sorted(models.get(model).learning.TASK_PRESETS)
 
 
-def task_of(model: str, task: Any, env_kwargs: dict[str, Any] | None = None) -> Any:
-    """The task of ``model`` (``pitch``: rl/task.py, ``longitudinal``: rl/long_task.py):
-    the preset ``task`` (or a task object) with ``env_kwargs`` replaced."""
+def task_of(model: str | models.Model, task: Any, env_kwargs: dict[str, Any] | None = None) -> Any:
+    """The task of ``model`` (its learning layer's ``Task``): the preset ``task`` (default
+    ``default``; or a task object) with ``env_kwargs`` replaced."""
+    model = models.get(model)
     kw = normalise_env_kwargs(model, env_kwargs)
-    if model == "pitch":
-        from rlpilot.rl.task import TaskConfig, get_task
-        base = task if isinstance(task, TaskConfig) else get_task(task)
-    else:
-        from rlpilot.rl.long_task import get_long_task
-        base = get_long_task(task)
+    learning = model.learning
+    base = task if isinstance(task, learning.Task) else learning.get_task(task or "default")
     if isinstance(kw.get("observation"), dict):
         kw["observation"] = type(base.observation).from_dict(kw["observation"])
     try:
         return base.replace(**kw) if kw else base
     except TypeError as exc:  # a value the task's own checks cannot compare
-        raise ValueError(f"env_kwargs {sorted(kw)}: expected values the {model} task takes, got {_first(exc)}") from None
+        raise ValueError(f"env_kwargs {sorted(kw)}: expected values the {model.name} task takes, got {_first(exc)}") from None
 
 
 def plain_value(v: Any) -> Any:
@@ -132,7 +122,7 @@ def _loader() -> Any:
     return _LOADER
 
 
-def parse_env_kwargs(items: list[str] | None, model: str) -> dict[str, Any]:
+def parse_env_kwargs(items: list[str] | None, model: str | models.Model) -> dict[str, Any]:
     """``["goal_range_deg=[-10,10]", "reward=abs_err:0.25"]`` -> task options (YAML values)."""
     out: dict[str, Any] = {}
     for item in items or ():

@@ -3,10 +3,12 @@
 Algorithms: DDPG (as in the thesis), TD3, SAC, PPO, A2C. SB3 has no A3C: A2C with K
 parallel environments (``--n-envs K``) is its synchronous form, which is what we offer.
 
-Presets are data (:data:`~rlpilot.rl.train_config.TRAIN_PRESETS`): ``seed`` = the thesis' final agent (§5.4/§6.1),
-``default`` = the best we know (rate action, integral-aware observation with the elevator
-measured from the estimated trim, domain randomisation, CAPS smoothness in the actor loss
-for the off-policy algorithms).
+One loop for every model (``--model``, the registry of rlpilot/models/): the model's
+learning layer supplies the presets (:func:`~rlpilot.rl.train_config.train_presets`; for the
+pitch model ``seed`` = the thesis' final agent (§5.4/§6.1), ``default`` = the best we know:
+rate action, integral-aware observation with the elevator measured from the estimated trim,
+domain randomisation, CAPS smoothness in the actor loss for the off-policy algorithms), the
+task, the policy file's meta part, the checkpoint ranking and the lines printed.
 
 The periodic evaluation (the SB3 callback, its log lines and checkpoints) is
 :mod:`rlpilot.rl.train_callback`; the batched env runs under SB3's ``VecMonitor`` (the
@@ -24,27 +26,29 @@ import time
 from pathlib import Path
 from typing import Any, Callable
 
+from rlpilot import models
 from rlpilot.rl.evaluation import better_candidate
 from rlpilot.rl.sb3_models import load_model, lr_schedule, make_model
-from rlpilot.rl.task import TaskConfig
-from rlpilot.rl.train_callback import evaluate_model, fmt, make_callback, show_pitch, snapshot
-from rlpilot.rl.train_config import ALGOS, PRESETS, TRAIN_PRESETS, TrainConfig, get_train_config
+from rlpilot.rl.train_callback import evaluate_model, make_callback, snapshot
+from rlpilot.rl.train_config import ALGOS, TrainConfig, get_train_config, train_presets
 
 log = logging.getLogger(__name__)
 
-__all__ = ["ALGOS", "PRESETS", "TRAIN_PRESETS", "TrainConfig", "better_candidate", "configure_parser", "evaluate_model",
-           "get_train_config", "load_model", "lr_schedule", "main", "make_callback", "make_model", "snapshot", "train"]
+__all__ = ["ALGOS", "TrainConfig", "better_candidate", "configure_parser", "evaluate_model",
+           "get_train_config", "load_model", "lr_schedule", "main", "make_callback", "make_model", "snapshot", "train",
+           "train_presets"]
 
 # -- the run ------------------------------------------------------------------------------
 
 def train(cfg: TrainConfig, out: str | Path, run_dir: str | Path | None = None,
           resume: bool = False, progress_bar: bool = True, command: str | None = None,
-          stop_at_bar: bool = False, model_kind: str = "pitch",
+          stop_at_bar: bool = False, model_kind: str | models.Model = models.DEFAULT,
           on_eval: Callable[[int, dict], None] | None = None) -> dict[str, Any]:
     """Train, keep the best checkpoint by the step-response score, export ``out``.
     ``stop_at_bar``: end the run at the first evaluation that meets the quality bar.
-    ``model_kind``: ``pitch`` (rlpilot/Pitch-v0) or ``longitudinal`` (rlpilot/Longitudinal-v0,
-    rl/train_long.py: its env, policy meta and bar; ``cfg`` from its presets).
+    ``model_kind``: the model (a registry name: ``pitch``, rlpilot/Pitch-v0, or
+    ``longitudinal``, rlpilot/Longitudinal-v0; its learning layer gives the task, the policy
+    meta's part, the bar; ``cfg`` from its presets).
     ``on_eval(num_timesteps, res)``: called after every periodic evaluation (``res``: its
     ``score``, ``bar``, ``summary``, ...); an exception it raises ends the run and propagates.
     The task is ``cfg.task`` with ``cfg.env_kwargs`` over it. Writes ``run_dir/config.json``
@@ -57,33 +61,22 @@ def train(cfg: TrainConfig, out: str | Path, run_dir: str | Path | None = None,
     from stable_baselines3.common.logger import configure
     from stable_baselines3.common.vec_env import VecMonitor
 
-    from rlpilot.rl.export import policy_meta
-    from rlpilot.rl.hyperparams import ENV_IDS
+    from rlpilot.rl.export import train_meta
     from rlpilot.rl.task_options import task_of
-    from rlpilot.rl.vec_env import PitchVecEnv
+    from rlpilot.rl.vec_env import AircraftVecEnv
 
+    model_def = models.get(model_kind)
+    learning = model_def.learning
     torch.set_num_threads(cfg.torch_threads)
     out = Path(out)
     run_dir = Path(run_dir) if run_dir else Path("runs") / out.stem
     run_dir.mkdir(parents=True, exist_ok=True)
-    evaluate, show = evaluate_model, show_pitch
-    if model_kind == "longitudinal":
-        from rlpilot.rl import train_long
-
-        env, meta = train_long.make_long_env(cfg), train_long.long_policy_meta(cfg, command)
-        evaluate, show = train_long.evaluate_long_model, train_long.show_long
-    elif model_kind == "pitch":
-        task: TaskConfig = task_of("pitch", cfg.task, cfg.env_kwargs)
-        env = PitchVecEnv(cfg.n_envs, task, seed=cfg.seed * 1000)
-        act = env.aircraft.actuator  # the task's servo (ideal: no rate limit)
-        meta = policy_meta(task, cfg.algo, cfg.preset,
-                           (act.limit_deg, act.rate_limit_deg_s, env.aircraft.timing.dt_s),
-                           {"train": cfg.to_dict(), "command": command or ""})
-    else:
-        raise ValueError(f"expected model_kind pitch or longitudinal, got {model_kind!r}")
+    task = task_of(model_def, cfg.task, cfg.env_kwargs)
+    env = AircraftVecEnv(model_def, cfg.n_envs, task, seed=cfg.seed * 1000)
+    meta = train_meta(model_def, task, cfg, env.aircraft, command)  # the task's servo (ideal: no rate limit)
     # SB3's rollout/ep_rew_mean and ep_len_mean come from info["episode"], which a Monitor writes
     env = VecMonitor(env)
-    (run_dir / "config.json").write_text(json.dumps({"model": model_kind, "env_id": ENV_IDS[model_kind],
+    (run_dir / "config.json").write_text(json.dumps({"model": model_def.name, "env_id": model_def.env_id,
                                                      "command": command or "", "train": cfg.to_dict()}, indent=1))
     state: dict[str, Any] = {}
     ckpt = run_dir / "checkpoint.zip"
@@ -115,13 +108,14 @@ def train(cfg: TrainConfig, out: str | Path, run_dir: str | Path | None = None,
     state["stop_at_bar"] = stop_at_bar
     pool = None
     if cfg.eval_workers:  # evaluations in a second process (rl/evaluation.py)
-        if model_kind != "pitch":
-            raise ValueError(f"expected eval_workers 0 for the {model_kind} model (its evaluation runs "
+        if not learning.EVAL_WORKERS:
+            raise ValueError(f"expected eval_workers 0 for the {model_def.name} model (its evaluation runs "
                              f"in the training loop), got {cfg.eval_workers}")
         from rlpilot.rl.evaluation import AsyncEvaluator
 
         pool = AsyncEvaluator()
-    cb = make_callback(cfg, meta, run_dir, out, state, evaluate, show, on_eval, pool)
+    cb = make_callback(cfg, meta, run_dir, out, state, learning.evaluate, learning.show, on_eval, pool,
+                       learning.LOG_FIGURES)
     start_steps = model.num_timesteps if resume else 0
     remaining = cfg.timesteps - start_steps
     try:
@@ -141,7 +135,7 @@ def train(cfg: TrainConfig, out: str | Path, run_dir: str | Path | None = None,
         model.save_replay_buffer(run_dir / "replay_buffer.pkl")
     steps_done = model.num_timesteps
     report = {
-        "model": model_kind, "algo": cfg.algo, "preset": cfg.preset, "out": str(out), "timesteps": steps_done,
+        "model": model_def.name, "algo": cfg.algo, "preset": cfg.preset, "out": str(out), "timesteps": steps_done,
         "wall_s": round(wall, 1),
         "steps_per_s": round((steps_done - start_steps) / max(time.perf_counter() - state["t0"], 1e-9), 1),
         "best_step": state.get("best_step"), "best_score": state.get("best_score"),
@@ -158,7 +152,7 @@ def train(cfg: TrainConfig, out: str | Path, run_dir: str | Path | None = None,
 # -- CLI ----------------------------------------------------------------------------------
 
 def configure_parser(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--model", choices=("pitch", "longitudinal"), default="pitch",
+    p.add_argument("--model", choices=models.names(), default=models.DEFAULT,
                    help="pitch: rlpilot/Pitch-v0, the elevator (default); longitudinal: "
                         "rlpilot/Longitudinal-v0, elevator and throttle (preset default only)")
     p.add_argument("--algo", default="ddpg", help=f"one of {', '.join(ALGOS)} (default ddpg)")
@@ -194,7 +188,7 @@ def main(args: argparse.Namespace) -> int:
     from rlpilot.rl.hyperparams import resolve_train_config
     from rlpilot.rl.task_options import parse_env_kwargs
 
-    kind = getattr(args, "model", "pitch")
+    kind = getattr(args, "model", models.DEFAULT)
     try:
         cfg = resolve_train_config(kind, getattr(args, "preset", None), args.algo, getattr(args, "hyperparams", None),
                                    parse_env_kwargs(getattr(args, "env_kwargs", None), kind),
@@ -209,17 +203,5 @@ def main(args: argparse.Namespace) -> int:
                     command=command, model_kind=kind)
     except FileNotFoundError as exc:
         raise CliError(str(exc)) from None
-    b = rep["best"]
-    if kind == "longitudinal":
-        from rlpilot.rl.train_long import show_long
-
-        print(f"wrote {rep['out']}: longitudinal {rep['algo']}/{rep['preset']}, {rep['timesteps']} steps in "
-              f"{rep['wall_s']:.0f} s ({rep['steps_per_s']:.0f} steps/s); best at step {rep['best_step']}: "
-              f"{show_long({'summary': {'worst': b}})}; policy bar {'met' if rep['bar_ok'] else 'not met'}")
-        return 0
-    print(f"wrote {rep['out']}: {rep['algo']}/{rep['preset']}, {rep['timesteps']} steps in "
-          f"{rep['wall_s']:.0f} s ({rep['steps_per_s']:.0f} steps/s); best at step {rep['best_step']}: "
-          f"settle {fmt(b.get('settling_time_s'))} s, overshoot {fmt(b.get('overshoot_pct'))} %, "
-          f"SSE {fmt(b.get('sse_deg'), 3)} deg, elevator TV {fmt(b.get('elevator_tv_deg_s'))} deg/s; "
-          f"quality bar {'met' if rep['bar_ok'] else 'not met'}")
+    print(models.get(kind).learning.trained_line(rep))
     return 0

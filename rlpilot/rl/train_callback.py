@@ -19,7 +19,7 @@ from rlpilot.rl.train_config import TrainConfig
 
 log = logging.getLogger("rlpilot.rl.train")  # the run's log lines, as before the split
 
-__all__ = ["evaluate_model", "fmt", "make_callback", "show_pitch", "snapshot"]
+__all__ = ["evaluate_model", "fmt", "make_callback", "snapshot"]
 
 # -- evaluation during training --------------------------------------------------------------
 
@@ -59,14 +59,12 @@ def snapshot(model: Any, meta: dict[str, Any]) -> dict[str, Any]:
             if w == "actor" or getattr(model, w, None) is not None}
 
 
-def show_pitch(res: dict[str, Any]) -> str:
-    w = res["summary"]["worst"]
-    return (f"settle {fmt(w.get('settling_time_s'))} s, overshoot {fmt(w.get('overshoot_pct'))} %, "
-            f"sse {fmt(w.get('sse_deg'), 3)} deg, tv {fmt(w.get('elevator_tv_deg_s'))} deg/s")
-
-
 def make_callback(cfg: TrainConfig, meta: dict[str, Any], run_dir: Path, out: Path, state: dict,
-                  evaluate=evaluate_model, show=show_pitch, on_eval=None, pool=None):
+                  evaluate=evaluate_model, show=None, on_eval=None, pool=None,
+                  figures: tuple[str, ...] | None = None):
+    """The SB3 callback of a run: ``evaluate(model, meta)`` every ``eval_every`` steps
+    (the model's ranking), ``show(res)`` its log line (default: the score alone),
+    ``figures`` the worst-case figures logged (None: every one)."""
     import copy
 
     import torch
@@ -162,8 +160,7 @@ def make_callback(cfg: TrainConfig, meta: dict[str, Any], run_dir: Path, out: Pa
             w = res["summary"]["worst"]
             if not note:  # every periodic evaluation in the CSV and TensorBoard logs
                 self.logger.record("eval/score", res["score"])
-                keys = ("settling_time_s", "overshoot_pct", "sse_deg", "elevator_tv_deg_s") \
-                    if show is show_pitch else tuple(w)
+                keys = figures if figures is not None else tuple(w)
                 for k in keys:
                     v = w.get(k)
                     self.logger.record(f"eval/{k}", float("nan") if v is None else v)
@@ -171,7 +168,7 @@ def make_callback(cfg: TrainConfig, meta: dict[str, Any], run_dir: Path, out: Pa
             best = state.get("best_score", math.inf)
             # the figures shown are the recorded ones (the runner's where the bar is met: rl/evaluation.py)
             log.info("eval @%d (%s%s): score %.3f %s%s", step, res["weights"], f", {note}" if note else "",
-                     res["score"], show(res), " (best)" if res["score"] < best else "")
+                     res["score"], show(res) if show else "", " (best)" if res["score"] < best else "")
             wall_s = round(time.perf_counter() - state["t0"] + state.get("wall_before", 0.0), 1)
             if res["score"] < best:
                 state["best_score"], state["best_step"], state["best_eval"] = res["score"], step, res

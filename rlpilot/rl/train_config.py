@@ -1,6 +1,7 @@
 """Training configuration as data: :class:`TrainConfig` (one docstring per field, stored in
-the policy file) and its presets per algorithm (:data:`TRAIN_PRESETS`): ``seed`` = the
-thesis' final agent (§5.4/§6.1), ``default`` = the best we know."""
+the policy file) and the model's presets per algorithm (:func:`train_presets`, its learning
+layer's ``TRAIN_PRESETS``: for the pitch model ``seed`` = the thesis' final agent
+(§5.4/§6.1), ``default`` = the best we know)."""
 
 from __future__ import annotations
 
@@ -9,8 +10,9 @@ import json
 from dataclasses import dataclass, field
 from typing import Any
 
+from rlpilot import models
+
 ALGOS = ("ddpg", "td3", "sac", "ppo", "a2c")
-PRESETS = ("seed", "default")
 
 
 @dataclass(frozen=True)
@@ -22,9 +24,10 @@ class TrainConfig:
     preset: str = "default"
     """the task/hyper-parameter preset this config came from"""
     task: str = "default"
-    """task preset (rl/task.py): observation, action mode, reward, episodes, randomisation"""
+    """task preset (the model's, rlpilot/models/<name>/learning.py): observation, action mode,
+    reward, episodes, randomisation"""
     env_kwargs: dict[str, Any] = field(default_factory=dict)
-    """task options over the task preset (TaskConfig / LongTaskConfig field names; rl-zoo3's
+    """task options over the task preset (the model's task's field names; rl-zoo3's
     ``env_kwargs``), e.g. ``{"goal_range_deg": (-10.0, 10.0)}``"""
     timesteps: int = 150_000
     """environment steps (summed over the parallel environments)"""
@@ -105,42 +108,24 @@ class TrainConfig:
         return cls(**d)
 
 
-_SEED_COMMON = dict(
-    preset="seed", task="seed", gamma=0.99, learning_rate=1e-4, buffer_size=1_000_000,
-    # §5.4/§6.1: "300 neurons in each layer for the actor and 400 ... in the critic"
-    # (§4.4 says the opposite; we follow the final agent's description).
-    actor_net=(300, 300), critic_net=(400, 400), n_envs=1, batch_size=128,
-    learning_starts=1_000, gradient_steps=1, action_noise=0.1, timesteps=100_000)
-
-# the default preset's off-policy budget. (Linear learning-rate / noise decay,
-# lr_final_fraction=0.1 and action_noise_final=0.05, was tried on three seeds and did
-# worse at 110k steps than constant rates: it is available but off.)
-_DEFAULT_OFF = dict(timesteps=200_000, eval_every=1_000, ema_steps=5_000)
-
-TRAIN_PRESETS: dict[tuple[str, str], TrainConfig] = {
-    ("seed", "ddpg"): TrainConfig(algo="ddpg", **_SEED_COMMON),
-    ("seed", "td3"): TrainConfig(algo="td3", **_SEED_COMMON),
-    ("seed", "sac"): TrainConfig(algo="sac", **_SEED_COMMON),
-    ("seed", "ppo"): TrainConfig(algo="ppo", **{**_SEED_COMMON, "n_envs": 8, "batch_size": 256}),
-    ("seed", "a2c"): TrainConfig(algo="a2c", **{**_SEED_COMMON, "n_envs": 8, "n_steps": 8}),
-    ("default", "ddpg"): TrainConfig(algo="ddpg", caps_lambda_t=0.5, caps_lambda_s=0.5, **_DEFAULT_OFF),
-    ("default", "td3"): TrainConfig(algo="td3", caps_lambda_t=0.5, caps_lambda_s=0.5, **_DEFAULT_OFF),
-    ("default", "sac"): TrainConfig(algo="sac", caps_lambda_t=0.5, caps_lambda_s=0.5, **_DEFAULT_OFF),
-    ("default", "ppo"): TrainConfig(algo="ppo", learning_rate=3e-4, gamma=0.98, n_envs=16,
-                                    n_steps=256, batch_size=512, timesteps=1_000_000),
-    ("default", "a2c"): TrainConfig(algo="a2c", learning_rate=7e-4, gamma=0.98, n_envs=16,
-                                    n_steps=8, timesteps=1_000_000),
-}
+def train_presets(model: str | models.Model = models.DEFAULT) -> dict[tuple[str, str], TrainConfig]:
+    """The model's training presets, (preset, algo) -> TrainConfig (its learning layer's
+    ``TRAIN_PRESETS``)."""
+    return models.get(model).learning.TRAIN_PRESETS
 
 
-def get_train_config(preset: str, algo: str, **overrides: Any) -> TrainConfig:
-    if preset not in PRESETS:
-        raise ValueError(f"expected --preset in {', '.join(PRESETS)}, got {preset!r}")
+def get_train_config(preset: str, algo: str, model: str | models.Model = models.DEFAULT,
+                     **overrides: Any) -> TrainConfig:
+    """The model's preset ``preset`` for ``algo``, with the ``overrides`` that are not None."""
+    learning = models.get(model).learning
+    if preset not in learning.PRESETS:
+        raise ValueError(f"expected --preset in {', '.join(learning.PRESETS)}{learning.PRESET_NOTE}, "
+                         f"got {preset!r}{learning.PRESET_HINT}")
     if algo == "a3c":
         raise ValueError("expected --algo in ddpg, td3, sac, ppo, a2c, got 'a3c': stable-baselines3 "
                          "has no A3C; --algo a2c --n-envs K is its synchronous form")
     if algo not in ALGOS:
         raise ValueError(f"expected --algo in {', '.join(ALGOS)}, got {algo!r}")
-    cfg = TRAIN_PRESETS[(preset, algo)]
+    cfg = learning.TRAIN_PRESETS[(preset, algo)]
     clean = {k: v for k, v in overrides.items() if v is not None}
     return dataclasses.replace(cfg, **clean) if clean else cfg

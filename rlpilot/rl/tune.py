@@ -26,14 +26,18 @@ import warnings
 from pathlib import Path
 from typing import Any
 
+from rlpilot import models
 from rlpilot.errors import CliError
 from rlpilot.rl import tune_space
 
 log = logging.getLogger(__name__)
 
-#: the worst-case figures shown per model (all numeric ones are recorded)
-FIGURES = {"pitch": ("settling_time_s", "overshoot_pct", "sse_deg", "elevator_tv_deg_s"),
-           "longitudinal": ("theta_settle_s", "theta_overshoot_pct", "theta_sse_deg", "elevator_tv_deg_s")}
+
+def figures(model: Any) -> tuple[str, ...]:
+    """The worst-case figures shown for ``model`` (its learning layer's ``TUNE_FIGURES``;
+    all numeric ones are recorded)."""
+    return models.get(model).learning.TUNE_FIGURES
+
 #: the study attributes every worker must agree on (set by the first)
 STUDY_KEYS = ("model", "algo", "preset", "timesteps", "eval_every", "n_envs", "seed")
 MAX_FAILS_IN_A_ROW = 3
@@ -214,18 +218,18 @@ def make_objective(args: argparse.Namespace, cfg: Any, dims: list, root: Path):
 def write_best(study: Any, cfg: Any, model: str, path: Path) -> Any:
     """Write the study's best trial as the model's entry of ``path`` (dump_hyperparams: other
     entries of an existing file stay); the best trial, or None before the first complete one."""
-    from rlpilot.rl.hyperparams import ENV_IDS, dump_hyperparams
+    from rlpilot.rl.hyperparams import dump_hyperparams
 
     try:
         best = study.best_trial
     except ValueError:  # no complete trial yet
         return None
     a = best.user_attrs
-    figs = ", ".join(f"{k} {_fmt(a.get(k))}" for k in FIGURES[model] if k in a) or "figures in the study"
+    figs = ", ".join(f"{k} {_fmt(a.get(k))}" for k in figures(model) if k in a) or "figures in the study"
     comment = (f"rlpilot tune: study {study.study_name}, trial {best.number} (best of "
                f"{counts(study)['COMPLETE']} complete), score {best.value:.4g}; {figs}; "
                f"bar {'met' if a.get('bar_ok') else 'not met'}")
-    dump_hyperparams(tune_space.trial_config(cfg, best.params, model), ENV_IDS[model], path, comment)
+    dump_hyperparams(tune_space.trial_config(cfg, best.params, model), models.get(model).env_id, path, comment)
     return best
 
 
@@ -270,7 +274,7 @@ def _fmt(v: Any, nd: int = 3) -> str:
     return "-" if v is None else (f"{v:.{nd}g}" if isinstance(v, float) else str(v))
 
 
-def summary(study: Any, model: str = "pitch") -> str:
+def summary(study: Any, model: Any = models.DEFAULT) -> str:
     from rlpilot.tables import render
 
     rows = []
@@ -282,7 +286,7 @@ def summary(study: Any, model: str = "pitch") -> str:
         if "pruned_at" in a and t.state.name == "PRUNED":
             note = (note + " " if note else "") + f"pruned at {a['pruned_at']}"
         rows.append([t.number, t.state.name, _fmt(t.value if t.value is not None else a.get("score"), 4),
-                     *(_fmt(a.get(k)) for k in FIGURES[model]), "met" if a.get("bar_ok") else "-",
+                     *(_fmt(a.get(k)) for k in figures(model)), "met" if a.get("bar_ok") else "-",
                      _fmt(p.get("learning_rate")), _fmt(p.get("gamma")), _fmt(p.get("action_noise")),
                      a.get("worker", "-"), note])
     head = ["trial", "state", "score", "settle s", "overshoot %", "SSE deg", "elev TV deg/s", "bar",
@@ -290,7 +294,7 @@ def summary(study: Any, model: str = "pitch") -> str:
     return render(head, rows, align=["right", "left", *["right"] * 10, "left"])
 
 
-def comparison(study: Any, best: Any, model: str = "pitch") -> str | None:
+def comparison(study: Any, best: Any, model: Any = models.DEFAULT) -> str | None:
     """The best trial's figures beside the baseline's (the preset's own values)."""
     from rlpilot.tables import render
 
@@ -298,7 +302,7 @@ def comparison(study: Any, best: Any, model: str = "pitch") -> str | None:
                  if t.user_attrs.get("baseline") and t.state.name in ("COMPLETE", "PRUNED")), None)
     if best is None or base is None:
         return None
-    keys = ["score", *[k for k in FIGURES[model] if k in best.user_attrs or k in base.user_attrs], "bar_ok"]
+    keys = ["score", *[k for k in figures(model) if k in best.user_attrs or k in base.user_attrs], "bar_ok"]
     rows = [[k, _fmt(base.user_attrs.get(k), 4), _fmt(best.user_attrs.get(k), 4)] for k in keys]
     return render(["figure (worst case)", f"preset (trial {base.number})", f"best (trial {best.number})"],
                   rows, align=["left", "right", "right"])
@@ -308,7 +312,7 @@ def comparison(study: Any, best: Any, model: str = "pitch") -> str | None:
 
 def configure_parser(p: argparse.ArgumentParser) -> None:
     p.epilog = "Search space, objective, pruning and many machines: docs/training.md (rlpilot tune)."
-    p.add_argument("--model", choices=("pitch", "longitudinal"), default="pitch", help="the task (default pitch)")
+    p.add_argument("--model", choices=models.names(), default=models.DEFAULT, help="the task (default pitch)")
     p.add_argument("--algo", default="ddpg", help="ddpg, td3, sac, ppo or a2c (default ddpg)")
     p.add_argument("--preset", default="default", help="the training preset searched around (default default)")
     p.add_argument("--study", required=True, help="study name; workers with the same name and storage share it")
@@ -357,12 +361,10 @@ def main(args: argparse.Namespace) -> int:
     if args.grace_s <= args.heartbeat_s:
         raise CliError(f"expected --grace-s > --heartbeat-s, got {args.grace_s} <= {args.heartbeat_s}")
     try:
-        if args.model == "longitudinal":
-            from rlpilot.rl.train_long import get_long_train_config as get_cfg
-        else:
-            from rlpilot.rl.train_config import get_train_config as get_cfg
-        cfg = get_cfg(args.preset, args.algo, timesteps=args.timesteps, seed=args.seed,
-                      n_envs=args.n_envs, eval_every=args.eval_every)
+        from rlpilot.rl.train_config import get_train_config
+
+        cfg = get_train_config(args.preset, args.algo, args.model, timesteps=args.timesteps, seed=args.seed,
+                               n_envs=args.n_envs, eval_every=args.eval_every)
         dims = tune_space.search_space(cfg, args.model)
     except ValueError as exc:
         raise CliError(str(exc)) from None

@@ -22,6 +22,7 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
+from rlpilot import models
 from rlpilot.rl.train_config import TrainConfig
 
 REWARD_PREFIX = "reward."
@@ -58,26 +59,17 @@ def _cat(name: str, value: Any, choices: tuple[Any, ...]) -> Dim:
     return Dim(name, "cat", value, choices=choices if value in choices else tuple(sorted({*choices, value})))
 
 
-def reward_terms(model: str, task: str, env_kwargs: dict[str, Any] | None = None) -> list[tuple[str, float]]:
-    """(``block[@param]``, weight) of the reward the ``task`` preset trains on (degrees)."""
+def reward_terms(model: Any, task: str, env_kwargs: dict[str, Any] | None = None) -> list[tuple[str, float]]:
+    """(``block[@param]``, weight) of the reward the ``task`` preset of ``model`` trains on (degrees)."""
+    learning = models.get(model).learning
     name = (env_kwargs or {}).get("reward")
-    if model == "longitudinal":
-        from rlpilot.rl.long_reward import PARAM_BLOCKS as LONG_PARAMS, get_long_reward
-        from rlpilot.rl.long_task import get_long_task
-
-        spec = get_long_reward(name or get_long_task(task).reward)
-        return [(f"{b}@{p:g}" if b in LONG_PARAMS and p is not None else b, float(w)) for b, w, p in spec.terms]
-    from rlpilot.rl.reward import PARAM_BLOCKS, get_reward
-    from rlpilot.rl.task import get_task
-
-    spec = get_reward(name or get_task(task).reward)
+    spec = learning.get_reward(name or learning.get_task(task).reward)
     if spec.unit != "deg":
         raise ValueError(f"expected a reward in degrees to search, got the {spec.unit} reward of task {task!r}")
-    return [(f"{t.block}@{t.param:g}" if t.block in PARAM_BLOCKS and t.param is not None else t.block, t.weight)
-            for t in spec.terms]
+    return spec.labels()
 
 
-def search_space(cfg: TrainConfig, model: str = "pitch") -> list[Dim]:
+def search_space(cfg: TrainConfig, model: Any = models.DEFAULT) -> list[Dim]:
     """The dimensions around ``cfg`` (a preset's TrainConfig) for ``model``."""
     dims = [Dim(REWARD_PREFIX + label, "log", w, w / REWARD_FACTOR, w * REWARD_FACTOR)
             for label, w in reward_terms(model, cfg.task, getattr(cfg, "env_kwargs", None)) if w > 0]
@@ -103,7 +95,7 @@ def defaults(dims: list[Dim]) -> dict[str, Any]:
     return {d.name: d.default for d in dims}
 
 
-def reward_text(model: str, task: str, params: dict[str, Any], env_kwargs: dict[str, Any] | None = None) -> str:
+def reward_text(model: Any, task: str, params: dict[str, Any], env_kwargs: dict[str, Any] | None = None) -> str:
     """The reward expression with the searched weights of ``params`` (others as they are)."""
     parts = []
     for label, w in reward_terms(model, task, env_kwargs):
@@ -112,7 +104,7 @@ def reward_text(model: str, task: str, params: dict[str, Any], env_kwargs: dict[
     return ",".join(parts)
 
 
-def trial_config(base: TrainConfig, params: dict[str, Any], model: str = "pitch") -> TrainConfig:
+def trial_config(base: TrainConfig, params: dict[str, Any], model: Any = models.DEFAULT) -> TrainConfig:
     """``base`` with the hyper-parameters of ``params`` and the reward as an env override
     (``TrainConfig.env_kwargs["reward"]``)."""
     hp = {k: v for k, v in params.items() if not k.startswith(REWARD_PREFIX)}
