@@ -143,7 +143,7 @@ def where(i: Import) -> str:
 def test_the_parser_sees_the_packages_and_their_imports():
     pkgs = {package_of(m) for m in MODULES}
     assert {"sim", "sitl", "process", "autopilot", "rl", "evaluate", "link", "viz", "cli", "errors"} <= pkgs
-    assert any(i.module == "rlpilot.rl.env" and i.target == "rlpilot.sim.plant" for i in INTERNAL)
+    assert any(i.module == "rlpilot.rl.env" and i.target == "rlpilot.rl.task" for i in INTERNAL)
     assert any(i.target == "pymavlink" or i.target.startswith("pymavlink.") for i in ALL_IMPORTS)
 
 
@@ -399,7 +399,7 @@ def test_gym_make_works_after_import_rlpilot_rl_and_by_module_prefix():
             "print(type(e1.unwrapped).__name__, type(e2.unwrapped).__name__)\n")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert r.returncode == 0, r.stderr[-2000:]
-    assert r.stdout.split() == ["PitchEnv", "PitchEnv"]
+    assert r.stdout.split() == ["AircraftEnv", "AircraftEnv"]
 
 
 def test_import_rlpilot_after_gymnasium_registers_the_env():
@@ -407,4 +407,4 @@ def test_import_rlpilot_after_gymnasium_registers_the_env():
             "print(type(gym.make('rlpilot/Pitch-v0').unwrapped).__name__)\n")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert r.returncode == 0, r.stderr[-2000:]
-    assert r.stdout.strip() == "PitchEnv"
+    assert r.stdout.strip() == "AircraftEnv"

@@ -17,7 +17,7 @@ from rlpilot.errors import bounded_repr
 from rlpilot.rl.hyperparams import load_hyperparams
 from rlpilot.rl.memory_check import check_memory, needed_bytes
 from rlpilot.rl.task_options import parse_env_kwargs
-from rlpilot.rl.train_config import TRAIN_PRESETS
+from rlpilot.models.pitch.learning import TRAIN_PRESETS
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -8,6 +8,7 @@ import dataclasses
 import json
 import subprocess
 import sys
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -16,8 +17,9 @@ import pytest
 from rlpilot.rl.hyperparams import (ENV_IDS, dump_hyperparams, literal, load_hyperparams, relevant_fields,
                                     resolve_train_config, write_example_files)
 from rlpilot.rl.task_options import parse_env_kwargs, task_of
-from rlpilot.rl.train_config import ALGOS, TRAIN_PRESETS, TrainConfig
-from rlpilot.rl.train_long import LONG_TRAIN_PRESETS
+from rlpilot.models.longitudinal.learning import TRAIN_PRESETS as LONG_TRAIN_PRESETS
+from rlpilot.models.pitch.learning import TRAIN_PRESETS
+from rlpilot.rl.train_config import ALGOS, TrainConfig
 
 ROOT = Path(__file__).resolve().parent.parent
 SHIPPED = ROOT / "rlpilot" / "data" / "hyperparams"
@@ -281,9 +283,10 @@ def checkpoints(tmp_path_factory):
     dir) and one DDPG on the longitudinal task."""
     from stable_baselines3 import A2C, DDPG, PPO, SAC, TD3
 
-    from rlpilot.rl.long_vec_env import LongVecEnv
-    from rlpilot.rl.task import get_task
-    from rlpilot.rl.vec_env import PitchVecEnv
+    from rlpilot.models.pitch.learning import get_task
+    from rlpilot.rl.vec_env import AircraftVecEnv
+
+    LongVecEnv, PitchVecEnv = partial(AircraftVecEnv, "longitudinal"), partial(AircraftVecEnv, "pitch")
 
     d = tmp_path_factory.mktemp("sb3")
     env = PitchVecEnv(1, get_task("default"))
@@ -328,7 +331,7 @@ def test_export_reads_the_algorithm_from_any_sb3_checkpoint(checkpoints, algo, t
     assert f"pitch {algo} actor" in text
     pol = load_policy(out, expect_model="pitch")
     assert pol.meta["algo"] == algo and pol.meta["train"]["algo"] == algo  # DDPG and TD3 told apart
-    from rlpilot.rl.task import get_task
+    from rlpilot.models.pitch.learning import get_task
 
     assert pol.meta["observation"]["layout"] == "default_rel"
     assert pol.meta["task"] == json.loads(json.dumps(get_task("default").to_dict()))

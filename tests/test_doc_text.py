@@ -14,8 +14,9 @@ import rlpilot
 from rlpilot import cli
 from rlpilot.autopilot.long_observation import LONG_LAYOUTS
 from rlpilot.autopilot.observation import LAYOUTS
-from rlpilot.rl import env, long_env
-from rlpilot.rl.long_task import LONG_TASK_PRESETS
+from rlpilot.models.longitudinal import learning as long_env
+from rlpilot.models.longitudinal.learning import TASK_PRESETS as LONG_TASK_PRESETS
+from rlpilot.models.pitch import learning as env
 
 
 def documented_layouts(doc: str) -> list[str]:

@@ -1,6 +1,7 @@
 """The Gymnasium task: API conformance, determinism, scenarios, presets, the batched form."""
 
 import math
+from functools import partial
 
 import gymnasium as gym
 import numpy as np
@@ -9,10 +10,13 @@ from gymnasium.utils.env_checker import check_env
 
 import rlpilot  # noqa: F401  (registers the env)
 from rlpilot.autopilot.observation import LAYOUTS, ObservationSpec
-from rlpilot.rl.env import PitchEnv
-from rlpilot.rl.reward import get_reward
-from rlpilot.rl.task import TASK_PRESETS, TaskConfig
-from rlpilot.rl.vec_env import PitchVecEnv
+from rlpilot.models.pitch.learning import TASK_PRESETS, get_reward
+from rlpilot.models.pitch.learning import Task as TaskConfig
+from rlpilot.rl.env import AircraftEnv
+from rlpilot.rl.vec_env import AircraftVecEnv
+
+PitchEnv = partial(AircraftEnv, "pitch")
+PitchVecEnv = partial(AircraftVecEnv, "pitch")
 
 
 @pytest.mark.parametrize("task", sorted(TASK_PRESETS))
@@ -221,7 +225,7 @@ def test_goal_change_sets_the_new_step_for_the_overshoot_blocks():
 
 
 def test_corner_plants_put_every_coefficient_at_the_randomisation_bound():
-    from rlpilot.rl.env import sample_episode
+    from rlpilot.rl.task import sample_episode
 
     task = TASK_PRESETS["default"].replace(aero_corner_prob=0.5)
     eps = [sample_episode(task, np.random.default_rng(i)) for i in range(200)]

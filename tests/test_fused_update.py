@@ -9,14 +9,17 @@ fused update on any pair; where it passes, the pair may join ``fused_update.VERI
 from __future__ import annotations
 
 import copy
+from functools import partial
 
 import numpy as np
 import pytest
 import torch as th
 
 from rlpilot.rl.caps import CapsDDPG, CapsTD3
-from rlpilot.rl.task import TaskConfig
-from rlpilot.rl.vec_env import PitchVecEnv
+from rlpilot.models.pitch.learning import Task as TaskConfig
+from rlpilot.rl.vec_env import AircraftVecEnv
+
+PitchVecEnv = partial(AircraftVecEnv, "pitch")
 
 
 def _model(cls, caps, batch=64, **kw):

@@ -8,6 +8,7 @@ import dataclasses
 import importlib.metadata
 import logging
 import re
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -17,9 +18,11 @@ from stable_baselines3.common.logger import Logger
 
 from rlpilot.rl import fused_update as fu
 from rlpilot.rl.sb3_models import load_model, make_model
-from rlpilot.rl.task import TaskConfig
-from rlpilot.rl.train_config import TRAIN_PRESETS
-from rlpilot.rl.vec_env import PitchVecEnv
+from rlpilot.models.pitch.learning import TRAIN_PRESETS
+from rlpilot.models.pitch.learning import Task as TaskConfig
+from rlpilot.rl.vec_env import AircraftVecEnv
+
+PitchVecEnv = partial(AircraftVecEnv, "pitch")
 
 ROOT = Path(__file__).resolve().parent.parent
 UNVERIFIED = {"torch": "2.14.1+cpu", "stable-baselines3": "2.9.2"}

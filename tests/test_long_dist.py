@@ -5,6 +5,7 @@ aircraft and a batch the same values, and travel in a policy file's meta; the en
 flight computer feed them α."""
 
 import math
+from functools import partial
 
 import numpy as np
 import pytest
@@ -166,11 +167,13 @@ def test_the_spec_round_trips_and_refuses_bad_values_with_one_line():
 def test_the_env_and_its_batched_twin_feed_the_layout(layout):
     """rlpilot/Longitudinal-v0 and its batched twin with ``observation.layout`` an estimated
     layout start at 0 in the elevator term (steady flight), then follow the flight."""
-    from rlpilot.rl.long_env import LongitudinalEnv
-    from rlpilot.rl.long_task import get_long_task
-    from rlpilot.rl.long_vec_env import LongVecEnv
+    from rlpilot.rl.env import AircraftEnv
+    from rlpilot.rl.task_options import task_of
+    from rlpilot.rl.vec_env import AircraftVecEnv
 
-    task = get_long_task("train", {"observation": LongObservationSpec(layout)})
+    LongitudinalEnv, LongVecEnv = partial(AircraftEnv, "longitudinal"), partial(AircraftVecEnv, "longitudinal")
+
+    task = task_of("longitudinal", "train").replace(observation=LongObservationSpec(layout))
     env = LongitudinalEnv(task)
     obs, _ = env.reset(seed=3)
     assert obs.shape == (9,) and obs[ELEV] == 0.0

@@ -4,6 +4,7 @@ batched = scalar, the envelope and stall ends, randomisation ranges, both comman
 from __future__ import annotations
 
 import math
+from functools import partial
 
 import gymnasium as gym
 import numpy as np
@@ -11,9 +12,18 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import rlpilot.rl  # noqa: F401  (registers the envs)
-from rlpilot.rl.long_env import LongitudinalEnv, sample_long_episode
-from rlpilot.rl.long_task import LONG_TASK_PRESETS, LongTaskConfig
-from rlpilot.rl.long_vec_env import LongVecEnv
+from rlpilot.models.longitudinal.learning import TASK_PRESETS as LONG_TASK_PRESETS
+from rlpilot.models.longitudinal.learning import Task as LongTaskConfig
+from rlpilot.rl.env import AircraftEnv
+from rlpilot.rl.task import sample_episode
+from rlpilot.rl.vec_env import AircraftVecEnv
+
+LongitudinalEnv = partial(AircraftEnv, "longitudinal")
+LongVecEnv = partial(AircraftVecEnv, "longitudinal")
+
+
+def sample_long_episode(task, v_range, rng, options=None):
+    return sample_episode(task, rng, options, v_range=v_range)
 
 
 @pytest.mark.parametrize("kw", [{}, {"task": "default_nominal"}, {"action_mode": "deflection"},
@@ -176,20 +186,22 @@ def test_bad_task_values_are_errors():
 def test_the_float_paths_of_reward_and_observer_equal_the_batch_paths():
     from rlpilot.autopilot.long_trim import trim_table
     from rlpilot.autopilot.observation import LongObservationSpec, LongObserver
-    from rlpilot.rl.long_reward import LONG_REWARD_PRESETS, long_reward, long_reward_codes, long_reward_float
+    from rlpilot.models.longitudinal.rewards import REWARD_PRESETS as LONG_REWARD_PRESETS
+    from rlpilot.models.longitudinal.rewards import REWARDS
+    from rlpilot.models.longitudinal.rewards import reward as long_reward
     from rlpilot.sim.aircraft import default_config
 
     rng = np.random.default_rng(4)
     specs = list(LONG_REWARD_PRESETS.values()) + [
-        __import__("rlpilot.rl.long_reward", fromlist=["x"]).LongRewardSpec.parse("throttle_change:2,quad_v_err:1"),
-        __import__("rlpilot.rl.long_reward", fromlist=["x"]).LongRewardSpec.parse("v_sat@1.5:0.3,v_progress:0.2"),
-        __import__("rlpilot.rl.long_reward", fromlist=["x"]).LongRewardSpec.parse("away_rate:0.7,abs_err:1")]
-    for spec in specs:
-        codes = long_reward_codes(spec)
+        REWARDS.parse("throttle_change:2,quad_v_err:1"), REWARDS.parse("v_sat@1.5:0.3,v_progress:0.2"),
+        REWARDS.parse("away_rate:0.7,abs_err:1")]
+    for spec in specs:  # one env's floats and a batch's arrays: the same arithmetic
         for _ in range(200):
             x = rng.normal(0, [0.02, 2.0, 0.2, 0.5, 0.5, 0.5, 0.5, 0.3, 0.3, 2.0])
-            ref = long_reward(spec, x[0], x[1], x[2], (x[3], x[4]), (x[5], x[6]), 0.5 + x[7], 0.5 + x[8], x[9])
-            assert long_reward_float(codes, *x[:7], 0.5 + x[7], 0.5 + x[8], x[9]) == ref
+            xs = [float(v) for v in x]
+            ref = long_reward(spec, xs[0], xs[1], xs[2], (xs[3], xs[4]), (xs[5], xs[6]), 0.5 + xs[7], 0.5 + xs[8],
+                              xs[9])
+            assert isinstance(ref, float)
             batch = long_reward(spec, np.array([x[0]]), np.array([x[1]]), np.array([x[2]]),
                                 (np.array([x[3]]), np.array([x[4]])), (np.array([x[5]]), np.array([x[6]])),
                                 np.array([0.5 + x[7]]), np.array([0.5 + x[8]]), np.array([x[9]]))
@@ -208,7 +220,8 @@ def test_the_float_paths_of_reward_and_observer_equal_the_batch_paths():
 
 
 def test_airspeed_progress_rewards_closing_on_the_goal_and_the_bounded_error_saturates():
-    from rlpilot.rl.long_reward import LongRewardSpec, long_reward
+    from rlpilot.models.longitudinal.rewards import REWARDS as LongRewardSpec
+    from rlpilot.models.longitudinal.rewards import reward as long_reward
 
     prog = LongRewardSpec.parse("v_progress:1")
     args = (0.0, (0.0, 0.0), (0.0, 0.0), 0.5, 0.5)
@@ -229,7 +242,8 @@ def test_airspeed_progress_rewards_closing_on_the_goal_and_the_bounded_error_sat
 
 
 def test_the_rate_away_from_the_pitch_goal_is_penalised_and_closing_on_it_is_not():
-    from rlpilot.rl.long_reward import LongRewardSpec, long_reward, long_reward_codes, long_reward_float
+    from rlpilot.models.longitudinal.rewards import REWARDS as LongRewardSpec
+    from rlpilot.models.longitudinal.rewards import reward as long_reward
 
     away = LongRewardSpec.parse("away_rate:1")
     args = (0.0, (0.0, 0.0), (0.0, 0.0), 0.5, 0.5)
@@ -245,15 +259,14 @@ def test_the_rate_away_from_the_pitch_goal_is_penalised_and_closing_on_it_is_not
     q = np.array([d(2.0), d(-2.0), d(0.3), d(5.0)])
     z = np.zeros(4)
     np.testing.assert_allclose(long_reward(away, e, z, q, (z, z), (z, z), z + 0.5, z + 0.5), [0, -2, -0.3, 0])
-    codes = long_reward_codes(away)
-    assert [long_reward_float(codes, float(a), 0.0, float(b), 0, 0, 0, 0, 0.5, 0.5) for a, b in zip(e, q)] == \
+    assert [long_reward(away, float(a), 0.0, float(b), (0.0, 0.0), (0.0, 0.0), 0.5, 0.5) for a, b in zip(e, q)] == \
         pytest.approx([0, -2, -0.3, 0])
 
 
 def test_holdable_start_takes_for_each_aircraft_the_first_start_its_engine_can_trim():
     import numpy as np
 
-    from rlpilot.rl.long_env import holdable_start
+    from rlpilot.models.longitudinal.learning import holdable_start
     from rlpilot.sim.longitudinal import LongPlant
 
     plant = LongPlant(n=3)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+from functools import partial
 
 import numpy as np
 import pytest
@@ -13,8 +14,13 @@ import pytest
 from rlpilot.autopilot.classical_long import LongMeasurement
 from rlpilot.autopilot.long_policy import LongPolicyController, load_long_policy
 from rlpilot.autopilot.policy_file import PolicyFileError, load_policy, save_policy
-from rlpilot.rl.train_config import TRAIN_PRESETS
-from rlpilot.rl.train_long import LONG_TRAIN_PRESETS, get_long_train_config
+from rlpilot.models.longitudinal.learning import TRAIN_PRESETS as LONG_TRAIN_PRESETS
+from rlpilot.models.pitch.learning import TRAIN_PRESETS
+from rlpilot.rl.train_config import get_train_config
+
+
+def get_long_train_config(preset, algo, **kw):
+    return get_train_config(preset, algo, "longitudinal", **kw)
 
 
 def cli(capsys, *args):
@@ -55,8 +61,8 @@ def trained(tmp_path_factory):
 def test_the_preset_is_data_and_the_pitch_presets_are_untouched():
     cfg = get_long_train_config("default", "ddpg")
     assert cfg.task == "train" and cfg.caps_lambda_t == cfg.caps_lambda_s == 0.5 and cfg.gamma == 0.98
-    from rlpilot.rl.long_reward import LONG_REWARD_PRESETS
-    from rlpilot.rl.long_task import get_long_task
+    from rlpilot.models.longitudinal.learning import get_task as get_long_task
+    from rlpilot.models.longitudinal.rewards import REWARD_PRESETS as LONG_REWARD_PRESETS
 
     blocks = {b for b, _, _ in LONG_REWARD_PRESETS[get_long_task(cfg.task).reward].terms}
     assert {"v_sat", "v_progress", "inside", "v_inside"} <= blocks and "abs_v_err" not in blocks
@@ -105,7 +111,9 @@ def test_the_file_round_trips_and_a_pitch_expectation_refuses_it(trained, tmp_pa
 
 
 def test_the_controller_commands_what_the_env_commands(trained):
-    from rlpilot.rl.long_env import LongitudinalEnv
+    from rlpilot.rl.env import AircraftEnv
+
+    LongitudinalEnv = partial(AircraftEnv, "longitudinal")
 
     out, _ = trained
     pol = load_long_policy(out)
@@ -162,7 +170,7 @@ def test_the_policy_bar_grades_the_baselines():
 
 
 def test_the_training_log_line_says_how_many_off_nominal_cases_are_within():
-    from rlpilot.rl.train_long import show_long
+    from rlpilot.models.longitudinal.learning import show as show_long
 
     worst = {"theta_settle_s": 0.92, "theta_sse_deg": 0.049}
     line = show_long({"summary": {"worst": worst}, "off_nominal_within": "16 of 25"})

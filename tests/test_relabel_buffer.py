@@ -7,12 +7,16 @@ import json
 import pickle
 import subprocess
 import sys
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 
-from rlpilot.rl.long_env import LongitudinalEnv
-from rlpilot.rl.long_reward import LongRewardSpec, long_reward
+from rlpilot.models.longitudinal.rewards import REWARDS as LongRewardSpec
+from rlpilot.models.longitudinal.rewards import reward as long_reward
+from rlpilot.rl.env import AircraftEnv
+
+LongitudinalEnv = partial(AircraftEnv, "longitudinal")
 
 ROOT = Path(__file__).resolve().parent.parent
 

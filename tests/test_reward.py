@@ -5,7 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from rlpilot.rl.reward import BLOCKS, REWARD_PRESETS, RewardInputs, RewardSpec, compute_reward, get_reward
+from rlpilot.models.pitch.rewards import BLOCKS, REWARD_PRESETS, RewardInputs, get_reward
+from rlpilot.models.pitch.rewards import REWARDS as RewardSpec
+from rlpilot.rl.reward import compute_reward
 
 D = math.radians
 

@@ -12,6 +12,7 @@ import logging
 import math
 import subprocess
 import sys
+from functools import partial
 
 import pytest
 
@@ -39,13 +40,16 @@ def tiny_run(tmp_path_factory):
     best: what the run records must be what its log says."""
     import torch
 
+    from rlpilot import models
     from rlpilot.rl import train as train_mod
     from rlpilot.rl.train_config import get_train_config
+
+    learning = models.get("pitch").learning  # the model's checkpoint ranking, which train() calls
 
     cfg = dataclasses.replace(get_train_config("default", "ddpg"), timesteps=300, eval_every=150, n_envs=2,
                               learning_starts=64, batch_size=32, buffer_size=2000, gradient_steps=1,
                               ema_steps=0, torch_threads=2, env_kwargs={"episode_steps": 20})
-    real, seen = train_mod.evaluate_model, []
+    real, seen = learning.evaluate, []
 
     def evaluate(model, meta, *a, **k):
         res = dict(real(model, meta, *a, **k))
@@ -60,7 +64,7 @@ def tiny_run(tmp_path_factory):
     logger.setLevel(logging.INFO)
     try:
         with pytest.MonkeyPatch.context() as mp:
-            mp.setattr(train_mod, "evaluate_model", evaluate)
+            mp.setattr(learning, "evaluate", evaluate)
             rep = train_mod.train(cfg, tmp / "p.safetensors", tmp / "run", progress_bar=False)
     finally:
         logger.removeHandler(handler)
@@ -88,7 +92,7 @@ def test_a_tiny_run_logs_sb3s_rollout_metrics(tiny_run):
 
 
 def test_the_log_line_of_every_evaluation_shows_the_recorded_figures(tiny_run):
-    from rlpilot.rl.train import show_pitch
+    from rlpilot.models.pitch.learning import show as show_pitch
 
     rep, evals, lines = tiny_run["rep"], tiny_run["evals"], tiny_run["lines"]
     assert len(evals) == 3  # at 150, at 300 and after the last update (at 300 too)
@@ -119,7 +123,7 @@ def test_gym_make_with_the_module_prefix_works_in_a_fresh_interpreter(tmp_path):
             "print(type(a.unwrapped).__name__, type(b.unwrapped).__name__, a.spec.id, b.spec.id)\n")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, timeout=120)
     assert r.returncode == 0, r.stderr[-2000:]
-    assert r.stdout.split() == ["PitchEnv", "LongitudinalEnv", "rlpilot/Pitch-v0", "rlpilot/Longitudinal-v0"]
+    assert r.stdout.split() == ["AircraftEnv", "AircraftEnv", "rlpilot/Pitch-v0", "rlpilot/Longitudinal-v0"]
 
 
 # -- rlpilot eval takes the model from the policy file -----------------------------------------
@@ -168,14 +172,19 @@ def _plain(d):
 
 
 def test_the_pitch_envs_default_task_is_the_shipped_policys():
-    from rlpilot.rl.env import PitchEnv
+    from rlpilot.rl.env import AircraftEnv
+
+    PitchEnv = partial(AircraftEnv, "pitch")
 
     assert _plain(PitchEnv().task.to_dict()) == _plain(load_policy(PITCH_POLICY).meta["task"])
 
 
 def test_the_longitudinal_envs_default_goal_range_is_the_shipped_policys_and_only_the_listed_fields_differ():
-    from rlpilot.rl.long_env import LongitudinalEnv
-    from rlpilot.rl.long_task import LONG_TASK_PRESETS, TRAIN_ONLY_FIELDS
+    from rlpilot.models.longitudinal.learning import TASK_PRESETS as LONG_TASK_PRESETS
+    from rlpilot.models.longitudinal.learning import TRAIN_ONLY_FIELDS
+    from rlpilot.rl.env import AircraftEnv
+
+    LongitudinalEnv = partial(AircraftEnv, "longitudinal")
 
     shipped = load_policy(LONG_POLICY).meta
     env = LongitudinalEnv()
@@ -183,7 +192,7 @@ def test_the_longitudinal_envs_default_goal_range_is_the_shipped_policys_and_onl
     assert list(env.task.goal_range_deg) == shipped["task"]["goal_range_deg"] == [-8.0, 8.0]
     default, train = env.task, LONG_TASK_PRESETS["train"]
     differ = {f.name for f in dataclasses.fields(default) if getattr(default, f.name) != getattr(train, f.name)}
-    assert differ == set(TRAIN_ONLY_FIELDS)  # what rl/long_task.py says, and why
+    assert differ == set(TRAIN_ONLY_FIELDS)  # what the longitudinal learning layer says, and why
 
 
 # -- the optuna-dashboard command tune prints ---------------------------------------------------

@@ -8,6 +8,7 @@ import math
 import struct
 import subprocess
 import sys
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -15,12 +16,15 @@ import pytest
 
 from rlpilot.autopilot.policy_file import PolicyFileError, load_policy, save_policy
 from rlpilot.autopilot.policy_meta import MetaError, check_task
-from rlpilot.rl.env import PitchEnv
+from rlpilot.models.pitch.learning import TASK_PRESETS, get_task
+from rlpilot.models.pitch.learning import Task as TaskConfig
+from rlpilot.rl.env import AircraftEnv
 from rlpilot.rl.export import policy_meta
-from rlpilot.rl.task import TASK_PRESETS, TaskConfig, get_task
-from rlpilot.rl.vec_env import PitchVecEnv
+from rlpilot.rl.vec_env import AircraftVecEnv
 from rlpilot.sim.actuator import IDEAL_RATE_LIMIT_DEG_S, with_servo
 from rlpilot.sim.aircraft import default_config
+
+PitchEnv, PitchVecEnv = partial(AircraftEnv, "pitch"), partial(AircraftVecEnv, "pitch")
 
 ROOT = Path(__file__).resolve().parent.parent
 TOOLS = ROOT / "tools"

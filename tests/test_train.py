@@ -2,14 +2,18 @@
 
 import dataclasses
 import json
+from functools import partial
 
 import numpy as np
 import pytest
 
 from rlpilot.autopilot.policy_file import PolicyController, load_policy
-from rlpilot.rl.env import PitchEnv
-from rlpilot.rl.task import get_task
+from rlpilot.models.pitch.learning import get_task
+from rlpilot.rl.env import AircraftEnv
 from rlpilot.rl.train import ALGOS, get_train_config, load_model, train
+from rlpilot.rl.vec_env import AircraftVecEnv
+
+PitchEnv, PitchVecEnv = partial(AircraftEnv, "pitch"), partial(AircraftVecEnv, "pitch")
 
 
 def tiny(algo, preset="default", **kw):
@@ -87,7 +91,6 @@ def test_resume_without_a_replay_buffer_refills_it_before_learning_again(tmp_pat
     after = load_model(refill, tmp_path / "run" / "checkpoint.zip", env=None)
     assert after.num_timesteps >= 480
     assert all(torch.equal(a, b) for a, b in zip(w0, after.actor.parameters()))
-    from rlpilot.rl.vec_env import PitchVecEnv
 
     model = load_model(refill, tmp_path / "run" / "checkpoint.zip", PitchVecEnv(2, cfg.task))
     model.load_replay_buffer(tmp_path / "run" / "replay_buffer.pkl")
@@ -101,7 +104,6 @@ def test_resume_without_a_replay_buffer_refills_it_before_learning_again(tmp_pat
 
 def test_resume_takes_the_configs_learning_rate_and_noise_over_the_checkpoints(tmp_path):
     """``--resume --hyperparams FILE`` goes on with the file's lr and noise (a fine-tuning phase)."""
-    from rlpilot.rl.vec_env import PitchVecEnv
 
     cfg = tiny("ddpg")
     train(cfg, tmp_path / "a.safetensors", tmp_path / "run", progress_bar=False)
@@ -140,7 +142,6 @@ def test_ema_actor_is_a_moving_average_flown_as_a_candidate_and_not_saved(tmp_pa
     import torch
 
     from rlpilot.rl.train import evaluate_model, make_callback, make_model
-    from rlpilot.rl.vec_env import PitchVecEnv
 
     cfg = tiny("ddpg", ema_steps=8)  # 2 envs: rate 2/8 per vector step
     env = PitchVecEnv(cfg.n_envs, cfg.task, seed=0)
@@ -167,7 +168,6 @@ def test_ema_actor_is_a_moving_average_flown_as_a_candidate_and_not_saved(tmp_pa
 
 def load_policy_meta_for(cfg):
     from rlpilot.rl.export import policy_meta
-    from rlpilot.rl.task import get_task
 
     return policy_meta(get_task(cfg.task), cfg.algo, cfg.preset, (15.0, 60.0, 0.02), {})
 
@@ -212,7 +212,6 @@ def test_a_ddpg_policy_delay_from_a_hyperparameter_file_updates_the_actor_every_
     from rlpilot.rl.export import checkpoint_algo, checkpoint_data
     from rlpilot.rl.hyperparams import resolve_train_config
     from rlpilot.rl.sb3_models import make_model
-    from rlpilot.rl.vec_env import PitchVecEnv
 
     f = tmp_path / "pd.yml"
     f.write_text("rlpilot/Pitch-v0:\n  algo: ddpg\n  policy_delay: 2\n  n_timesteps: 320\n")
@@ -265,8 +264,7 @@ def test_evaluations_in_a_second_process_give_the_runs_own_results(tmp_path):
     assert pol1.meta["timesteps"] == pol0.meta["timesteps"] == rep0["best_step"]
     assert not multiprocessing.active_children()
     with pytest.raises(ValueError, match="expected eval_workers 0 for the longitudinal model"):
-        from rlpilot.rl.train_long import get_long_train_config
-        train(dataclasses.replace(get_long_train_config("default", "ddpg"), eval_workers=1),
+        train(dataclasses.replace(get_train_config("default", "ddpg", "longitudinal"), eval_workers=1),
               tmp_path / "l.safetensors", tmp_path / "l", progress_bar=False, model_kind="longitudinal")
     f = tmp_path / "w.yml"
     f.write_text("rlpilot/Pitch-v0:\n  algo: ddpg\n  eval_workers: 2\n")

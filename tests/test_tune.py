@@ -16,7 +16,8 @@ from optuna.trial import TrialState
 
 from rlpilot.rl import tune, tune_space
 from rlpilot.rl.hyperparams import load_hyperparams
-from rlpilot.rl.reward import PARAM_BLOCKS, get_reward
+from rlpilot.models.pitch.learning import get_reward
+from rlpilot.models.pitch.rewards import PARAM_BLOCKS
 from rlpilot.rl.train_config import get_train_config
 
 from pg import PgServer, free_tcp_port

@@ -18,7 +18,7 @@ the training env-steps/s of each file's DDPG preset beside the default's. Peer i
 steps/s, so the table shows how much of the budget is learning; the default DDPG with
 SB3's own ``TD3.train`` beside rl/fused_update.py's (what ``rlpilot train`` runs); and one
 training evaluation flown by the runner beside the batch (evaluate/batch.py). ``--model longitudinal``
-does the same on ``rlpilot/Longitudinal-v0`` (its presets, rl/train_long.py; the bar of
+does the same on ``rlpilot/Longitudinal-v0`` (its presets, rlpilot/models/longitudinal/training.py; the bar of
 issue 12; ``policies/ddpg_longitudinal.safetensors``).
 """
 
@@ -39,23 +39,15 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def _config(model: str, algo: str):
-    if model == "longitudinal":
-        from rlpilot.rl.train_long import get_long_train_config
-
-        return get_long_train_config("default", algo)
     from rlpilot.rl.train import get_train_config
 
-    return get_train_config("default", algo)
+    return get_train_config("default", algo, model)
 
 
 def _env(model: str, n_envs: int, task: str):
-    if model == "longitudinal":
-        from rlpilot.rl.long_vec_env import LongVecEnv
+    from rlpilot.rl.vec_env import AircraftVecEnv
 
-        return LongVecEnv(n_envs, task, seed=0)
-    from rlpilot.rl.vec_env import PitchVecEnv
-
-    return PitchVecEnv(n_envs, task, seed=0)
+    return AircraftVecEnv(model, n_envs, task, seed=0)
 
 
 def steps_per_s(algo: str, steps: int, model: str = "pitch", hyperparams: str | None = None,

@@ -55,7 +55,7 @@ def setup_task(env: Any, model: models.Model | str, task: TaskConfig | str | Non
     """What the scalar and the batched env share: model, task, aircraft, action scaling,
     reward, spaces and the model's own setup (set as attributes of ``env``)."""
     env.model = models.get(model)
-    env.learning = learning = env.model.learning
+    learning = env.model.learning
     env.task = resolve_task(env.model, task, overrides)
     env.aircraft = learning.aircraft_for(env.task, aircraft)
     env.dt = env.aircraft.timing.dt_s
@@ -87,6 +87,11 @@ class AircraftEnv(gym.Env):
     describes its spaces, rewards, starts and ends)."""
 
     metadata = {"render_modes": [], "render_fps": 50}
+
+    @property
+    def learning(self) -> Any:
+        """The model's learning layer (a module: looked up, not held, so the env copies)."""
+        return self.model.learning
 
     def __init__(self, model: models.Model | str = models.DEFAULT, task: TaskConfig | str | None = None,
                  aircraft: AircraftConfig | None = None, render_mode: str | None = None, **task_overrides: Any):

@@ -39,9 +39,8 @@ from rlpilot.errors import bounded_repr, read_small_file, write_atomic
 from rlpilot.rl.task_options import load_yaml, normalise_env_kwargs, plain_value, task_presets
 from rlpilot.rl.train_config import ALGOS, TrainConfig
 
-#: model name -> its env id (the registry's ``Model.env_id``), and back
+#: model name -> its env id (the registry's ``Model.env_id``; back: ``models.by_env_id``)
 ENV_IDS = {m.name: m.env_id for m in models.all_models()}
-MODEL_OF_ENV = {v: k for k, v in ENV_IDS.items()}
 MAX_FILE_BYTES = 1 << 20
 
 ALL = ALGOS
@@ -177,7 +176,7 @@ def _value(field: str, v: Any, typ: str, where: str) -> Any:
 
 def entry_overrides(entry: Any, env_id: str, algo: str, where: str) -> dict[str, Any]:
     """One env id's hyper-parameters (a parsed mapping) -> TrainConfig overrides."""
-    model = MODEL_OF_ENV[env_id]
+    model = models.by_env_id(env_id)
     if entry is None:
         entry = {}
     if not isinstance(entry, dict) or not all(isinstance(k, str) for k in entry):
@@ -216,7 +215,7 @@ def entry_overrides(entry: Any, env_id: str, algo: str, where: str) -> dict[str,
     if "task" in out:
         names = task_presets(model)
         if out["task"] not in names:
-            raise ValueError(f"{where} task: expected a {model} task preset in {names}, got "
+            raise ValueError(f"{where} task: expected a {model.name} task preset in {names}, got "
                              f"{bounded_repr(out['task'], 40)}")
     if out.get("learning_rate") == 0.0:
         raise ValueError(f"{where} learning_rate: expected a number > 0, got 0")
@@ -228,8 +227,8 @@ def load_hyperparams(path: str | Path, env_id: str, algo: str) -> dict[str, Any]
     rl-zoo3 file at ``path``, for ``algo``. One-line ValueError on any problem."""
     if algo not in ALGOS:
         raise ValueError(f"expected algo in {', '.join(ALGOS)}, got {bounded_repr(algo, 20)}")
-    if env_id not in MODEL_OF_ENV:
-        raise ValueError(f"expected an env id in {', '.join(MODEL_OF_ENV)}, got {bounded_repr(env_id, 40)}")
+    if models.by_env_id(env_id) is None:
+        raise ValueError(f"expected an env id in {', '.join(ENV_IDS.values())}, got {bounded_repr(env_id, 40)}")
     p = Path(path)
     raw = read_small_file(p, MAX_FILE_BYTES, "a hyper-parameter file (YAML)")
     try:
@@ -315,11 +314,11 @@ def dump_hyperparams(cfg: TrainConfig, env_id: str, path: str | Path, comment: s
     """Write ``cfg`` as ``env_id``'s entry of the rl-zoo3 file at ``path`` (an existing
     file keeps its other entries; ``comment`` goes above the entry). Only the keys
     ``cfg.algo`` uses are written; load_hyperparams gives them back exactly."""
-    if env_id not in MODEL_OF_ENV:
-        raise ValueError(f"expected an env id in {', '.join(MODEL_OF_ENV)}, got {env_id!r}")
+    if models.by_env_id(env_id) is None:
+        raise ValueError(f"expected an env id in {', '.join(ENV_IDS.values())}, got {env_id!r}")
     if cfg.algo not in ALGOS:
         raise ValueError(f"expected algo in {', '.join(ALGOS)}, got {cfg.algo!r}")
-    normalise_env_kwargs(MODEL_OF_ENV[env_id], cfg.env_kwargs)
+    normalise_env_kwargs(models.by_env_id(env_id), cfg.env_kwargs)
     p = Path(path)
     old = read_small_file(p, MAX_FILE_BYTES, "a hyper-parameter file to add to").decode("utf-8", "replace") \
         if p.is_file() else ""

@@ -67,6 +67,11 @@ class BatchedVecEnv(VecEnv):
 class AircraftVecEnv(BatchedVecEnv):
     """N environments of ``model`` with batched physics."""
 
+    @property
+    def learning(self) -> Any:
+        """The model's learning layer (a module: looked up, not held, so the env copies)."""
+        return self.model.learning
+
     def __init__(self, model: models.Model | str, n_envs: int, task: TaskConfig | str | None = None,
                  aircraft: AircraftConfig | None = None, seed: int = 0, **task_overrides: Any):
         if n_envs < 1:
