@@ -37,15 +37,26 @@ import numpy as np
 from rlpilot import models
 from rlpilot.autopilot.limits import ActionSpec
 from rlpilot.rl.reward import compiled
-from rlpilot.rl.task import Episode, TaskConfig, sample_episode
+from rlpilot.rl.task import RAD, Episode, TaskConfig, sample_episode
 from rlpilot.sim.aircraft import AircraftConfig
 from rlpilot.sim.disturbance import GustConfig, sensor_noise
+
+
+_LEARNING: dict[str, Any] = {}
+
+
+def learning_of(model: models.Model) -> Any:
+    """The model's learning layer, looked up once (``Model.learning`` imports it by name)."""
+    layer = _LEARNING.get(model.name)
+    if layer is None:
+        layer = _LEARNING[model.name] = model.learning
+    return layer
 
 
 def resolve_task(model: models.Model, task: TaskConfig | str | None, overrides: dict[str, Any]) -> TaskConfig:
     """The model's task: ``task`` (a preset name, default ``default``, or a task object)
     with ``overrides`` replaced."""
-    learning = model.learning
+    learning = learning_of(model)
     t = task if isinstance(task, learning.Task) else learning.get_task(task or "default")
     return t.replace(**overrides) if overrides else t
 
@@ -55,7 +66,7 @@ def setup_task(env: Any, model: models.Model | str, task: TaskConfig | str | Non
     """What the scalar and the batched env share: model, task, aircraft, action scaling,
     reward, spaces and the model's own setup (set as attributes of ``env``)."""
     env.model = models.get(model)
-    learning = env.model.learning
+    learning = learning_of(env.model)
     env.task = resolve_task(env.model, task, overrides)
     env.aircraft = learning.aircraft_for(env.task, aircraft)
     env.dt = env.aircraft.timing.dt_s
@@ -65,7 +76,8 @@ def setup_task(env: Any, model: models.Model | str, task: TaskConfig | str | Non
     b = env.task.observation.bound
     env.observation_space = gym.spaces.Box(-b, b, (env.task.observation.size,), np.float32)
     env.action_space = gym.spaces.Box(-1.0, 1.0, (env.model.n_commands,), np.float32)
-    env.env_limit = env.task.envelope_deg * math.pi / 180.0
+    env.env_limit = env.task.envelope_deg * RAD
+    env._advance, env._observe_part, env._info = learning.advance, learning.observe, learning.info  # per step
     learning.setup(env)
 
 
@@ -91,7 +103,7 @@ class AircraftEnv(gym.Env):
     @property
     def learning(self) -> Any:
         """The model's learning layer (a module: looked up, not held, so the env copies)."""
-        return self.model.learning
+        return learning_of(self.model)
 
     def __init__(self, model: models.Model | str = models.DEFAULT, task: TaskConfig | str | None = None,
                  aircraft: AircraftConfig | None = None, render_mode: str | None = None, **task_overrides: Any):
@@ -119,11 +131,11 @@ class AircraftEnv(gym.Env):
         self.action_prev = (0.0,) * self._n
         self.steps = 0
         self.observer.reset()
-        return self._observe(), self.learning.info(self)
+        return self._observe(), self._info(self)
 
     def step(self, action):
         acts = self._actions(action)
-        r, terminated = self.learning.advance(self, acts)
+        r, terminated = self._advance(self, acts)
         self.action_prev = acts
         self.steps += 1
         if terminated:
@@ -131,7 +143,7 @@ class AircraftEnv(gym.Env):
         truncated = self.steps >= self.task.episode_steps
         if self._ep.change_step == self.steps:
             change_goals(self, True)
-        return self._observe(), float(r), bool(terminated), truncated, self.learning.info(self)
+        return self._observe(), float(r), bool(terminated), truncated, self._info(self)
 
     # -- helpers ---------------------------------------------------------------------------
     def _actions(self, action: Any) -> tuple[float, ...]:
@@ -152,4 +164,4 @@ class AircraftEnv(gym.Env):
 
     def _observe(self) -> np.ndarray:
         nt, nq = sensor_noise(self.noise, self.np_random)
-        return self.learning.observe(self, nt, nq)
+        return self._observe_part(self, nt, nq)

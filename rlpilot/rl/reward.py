@@ -10,7 +10,8 @@ A block is a function ``f(x, e, s, p)`` of the model's reward inputs ``x`` (floa
 env, numpy arrays for the batched env), the pitch error ``e = x.err * s`` in the reward's
 angle unit (``s``: 180/π for ``deg``, 1 for ``rad``) and its @parameter ``p`` (its default
 where the text names none, None for a block that takes none). The reward is
-``0 + w₁·f₁ + w₂·f₂ + ...`` in the order written.
+``0 + w₁·f₁ + w₂·f₂ + ...`` in the order written. (``abs`` serves floats and arrays alike:
+numpy's ``abs`` of an array is ``np.abs``.)
 """
 
 from __future__ import annotations
@@ -26,18 +27,10 @@ Block = Callable[[Any, Number, float, "float | None"], Number]
 UNITS = {"deg": 180.0 / math.pi, "rad": 1.0}
 
 
-def absolute(x: Number) -> Number:
-    return np.abs(x) if isinstance(x, np.ndarray) else abs(x)
-
-
 def where(cond: Number, a: Number, b: Number) -> Number:
     if isinstance(cond, np.ndarray):
         return np.where(cond, a, b)
     return a if cond else b
-
-
-def indicator(cond: Number) -> Number:
-    return cond.astype(float) if isinstance(cond, np.ndarray) else (1.0 if cond else 0.0)
 
 
 class Term(NamedTuple):

@@ -17,7 +17,7 @@ import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from rlpilot import models
-from rlpilot.rl.env import change_goals, setup_task
+from rlpilot.rl.env import change_goals, learning_of, setup_task
 from rlpilot.rl.task import TaskConfig, sample_episode
 from rlpilot.sim.aircraft import AircraftConfig
 from rlpilot.sim.disturbance import NoiseConfig, sensor_noise
@@ -70,7 +70,7 @@ class AircraftVecEnv(BatchedVecEnv):
     @property
     def learning(self) -> Any:
         """The model's learning layer (a module: looked up, not held, so the env copies)."""
-        return self.model.learning
+        return learning_of(self.model)
 
     def __init__(self, model: models.Model | str, n_envs: int, task: TaskConfig | str | None = None,
                  aircraft: AircraftConfig | None = None, seed: int = 0, **task_overrides: Any):
@@ -117,7 +117,7 @@ class AircraftVecEnv(BatchedVecEnv):
 
     def _observe(self) -> np.ndarray:
         nt, nq = sensor_noise(self.noise, self.noise_rng, self.num_envs)
-        return self.learning.observe(self, nt, nq)
+        return self._observe_part(self, nt, nq)
 
     # -- VecEnv API -------------------------------------------------------------------------
     def reset(self) -> np.ndarray:
@@ -130,7 +130,7 @@ class AircraftVecEnv(BatchedVecEnv):
     def step_wait(self):
         a = np.clip(np.nan_to_num(self._actions, nan=0.0), -1.0, 1.0)
         acts = tuple(a[:, k].copy() for k in range(self._n))
-        r, terminated = self.learning.advance(self, acts)
+        r, terminated = self._advance(self, acts)
         r = np.broadcast_to(np.asarray(r, dtype=np.float64), (self.num_envs,)).copy()
         self.action_prev = acts
         self.steps += 1

@@ -240,6 +240,13 @@ def make_observer(env: Any, n: int | None) -> LongObserver:
 
 def init_batch(env: Any, n: int) -> None:
     env.cmd, env.thr_cmd = np.zeros(n), np.zeros(n)
+    env.airspeed, env.alpha = np.zeros(n), np.zeros(n)
+
+
+def _flown(env: Any) -> None:
+    """The plant's airspeed and angle of attack, which the step, the observation and the
+    info read (computed once per step)."""
+    env.airspeed, env.alpha = env.plant.airspeed_m_s, env.plant.alpha_rad
 
 
 def start(env: Any, ep: Any) -> None:
@@ -249,6 +256,7 @@ def start(env: Any, ep: Any) -> None:
     p.reset(*holdable_start(p, ep.v0, ep.gamma0))
     de, thr, _ = env.trim.at(float(p.airspeed_m_s), float(p.theta))
     env.cmd, env.thr_cmd = float(de), float(thr)
+    _flown(env)
 
 
 def start_some(env: Any, idx: np.ndarray, eps: list, var: dict[str, list]) -> None:
@@ -261,6 +269,7 @@ def start_some(env: Any, idx: np.ndarray, eps: list, var: dict[str, list]) -> No
     pl.reset_some(idx, v[idx], g[idx], **var)
     de, thr, _ = env.trim.at(pl.airspeed_m_s, pl.theta)
     env.cmd[idx], env.thr_cmd[idx] = de[idx], thr[idx]
+    _flown(env)
 
 
 def advance(env: Any, acts: tuple) -> tuple[Any, Any]:
@@ -272,10 +281,11 @@ def advance(env: Any, acts: tuple) -> tuple[Any, Any]:
     env.cmd = cmd = env.action_spec.to_command(ae, env.cmd, env.limits)
     env.thr_cmd = thr = env.action_spec.to_throttle(at, thr_prev, env.throttle_limits)
     p.step(cmd, thr)
+    _flown(env)
     theta = p.theta
-    r = total(env.reward_plan, RewardInputs(env.goal - theta, env.v_goal - p.airspeed_m_s, p.q, acts,
+    r = total(env.reward_plan, RewardInputs(env.goal - theta, env.v_goal - env.airspeed, p.q, acts,
                                             env.action_prev, thr, thr_prev, v_err_prev, env.dt))
-    terminated = (abs(theta) > env.env_limit) | (abs(p.alpha_rad + p.alpha_gust) > env.alpha_limit)
+    terminated = (abs(theta) > env.env_limit) | (abs(env.alpha + p.alpha_gust) > env.alpha_limit)
     return r, terminated
 
 
@@ -285,14 +295,14 @@ def goals_changed(env: Any, mask: Any) -> None:
 
 def observe(env: Any, nt: Any, nq: Any) -> np.ndarray:
     p = env.plant
-    return env.observer.observe(p.theta + nt, p.q + nq, p.airspeed_m_s, env.goal, env.v_goal,
-                                env.cmd, env.thr_cmd, p.alpha_rad)
+    return env.observer.observe(p.theta + nt, p.q + nq, env.airspeed, env.goal, env.v_goal,
+                                env.cmd, env.thr_cmd, env.alpha)
 
 
 def info(env: Any) -> dict[str, float]:
     p = env.plant
-    return {"theta_rad": float(p.theta), "q_rad_s": float(p.q), "airspeed_m_s": float(p.airspeed_m_s),
-            "alpha_rad": float(p.alpha_rad), "h_m": float(p.h),
+    return {"theta_rad": float(p.theta), "q_rad_s": float(p.q), "airspeed_m_s": float(env.airspeed),
+            "alpha_rad": float(env.alpha), "h_m": float(p.h),
             "elevator_rad": float(p.elevator), "throttle": float(p.throttle),
             "theta_goal_rad": env.goal, "v_goal_m_s": env.v_goal,
             "elevator_cmd_rad": env.cmd, "throttle_cmd": env.thr_cmd}

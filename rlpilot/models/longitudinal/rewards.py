@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from rlpilot.rl.reward import Blocks, absolute, compute_reward, indicator
+from rlpilot.rl.reward import Blocks, compute_reward
 
 Number = Any
 
@@ -66,7 +66,7 @@ def _quad_q(x, e, s, p):
 
 
 def _v_sat(x, e, s, p):
-    return -np.minimum(absolute(x.v_err), p) if isinstance(x.v_err, np.ndarray) else -min(abs(x.v_err), p)
+    return -np.minimum(abs(x.v_err), p) if isinstance(x.v_err, np.ndarray) else -min(abs(x.v_err), p)
 
 
 def _away_rate(x, e, s, p):
@@ -76,19 +76,19 @@ def _away_rate(x, e, s, p):
 
 
 REWARDS = Blocks({
-    "abs_err": lambda x, e, s, p: -absolute(e),
+    "abs_err": lambda x, e, s, p: -abs(e),
     "quad_err": lambda x, e, s, p: -(e * e),
-    "abs_v_err": lambda x, e, s, p: -absolute(x.v_err),
+    "abs_v_err": lambda x, e, s, p: -abs(x.v_err),
     "quad_v_err": lambda x, e, s, p: -(x.v_err * x.v_err),
     "quad_q": _quad_q,
-    "inside": lambda x, e, s, p: indicator(absolute(e) < p),
-    "v_inside": lambda x, e, s, p: indicator(absolute(x.v_err) < p),
+    "inside": lambda x, e, s, p: (abs(e) < p) * 1.0,  # 1.0 or 0.0 (floats or arrays)
+    "v_inside": lambda x, e, s, p: (abs(x.v_err) < p) * 1.0,
     "action_sq": lambda x, e, s, p: -(x.action[0] * x.action[0] + x.action[1] * x.action[1]),
-    "action_change": lambda x, e, s, p: -(absolute(x.action[0] - x.action_prev[0])
-                                          + absolute(x.action[1] - x.action_prev[1])),
-    "throttle_change": lambda x, e, s, p: -absolute(x.throttle_cmd - x.throttle_prev),
+    "action_change": lambda x, e, s, p: -(abs(x.action[0] - x.action_prev[0])
+                                          + abs(x.action[1] - x.action_prev[1])),
+    "throttle_change": lambda x, e, s, p: -abs(x.throttle_cmd - x.throttle_prev),
     "v_sat": _v_sat,
-    "v_progress": lambda x, e, s, p: (absolute(x.v_err_prev) - absolute(x.v_err)) / x.dt,
+    "v_progress": lambda x, e, s, p: (abs(x.v_err_prev) - abs(x.v_err)) / x.dt,
     "away_rate": _away_rate,
 }, {"inside": 0.1, "v_inside": 0.5, "v_sat": 2.0}, "a longitudinal reward block", units=("deg",))
 BLOCKS = REWARDS.names

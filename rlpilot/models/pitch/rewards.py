@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rlpilot.autopilot.classical import SEED_GAINS
-from rlpilot.rl.reward import Blocks, absolute, where
+from rlpilot.rl.reward import Blocks, where
 
 Number = object
 DEG = 180.0 / math.pi
@@ -74,7 +74,7 @@ def _quad_qdot(x, e, s, p):
 def _pid(x, e, s, p):
     kp, ki, kd = SEED_GAINS  # the thesis' PID (autopilot.classical)
     pid = -(kp * x.err + ki * x.err_integral) + kd * x.q
-    return -absolute((pid - x.cmd) * s)
+    return -abs((pid - x.cmd) * s)
 
 
 def _overshoot(x, e, s, p):
@@ -92,16 +92,16 @@ REWARDS = Blocks({
     "quad_err": lambda x, e, s, p: -(e * e),
     "quad_q": _quad_q,
     "quad_qdot": _quad_qdot,
-    "abs_err": lambda x, e, s, p: -absolute(e),
-    "bonus": lambda x, e, s, p: where(absolute(e) < p, p - e * e, 0.0),
-    "penalty": lambda x, e, s, p: where(absolute(e) > p, -(e * e), 0.0),
-    "inside": lambda x, e, s, p: where(absolute(x.err) < math.radians(p), 1.0, 0.0),
-    "elevator_change": lambda x, e, s, p: -absolute((x.cmd - x.cmd_prev) * s),
-    "action_change": lambda x, e, s, p: -absolute(x.action - x.action_prev),
+    "abs_err": lambda x, e, s, p: -abs(e),
+    "bonus": lambda x, e, s, p: where(abs(e) < p, p - e * e, 0.0),
+    "penalty": lambda x, e, s, p: where(abs(e) > p, -(e * e), 0.0),
+    "inside": lambda x, e, s, p: where(abs(x.err) < math.radians(p), 1.0, 0.0),
+    "elevator_change": lambda x, e, s, p: -abs((x.cmd - x.cmd_prev) * s),
+    "action_change": lambda x, e, s, p: -abs(x.action - x.action_prev),
     "action_sq": lambda x, e, s, p: -(x.action * x.action),
     "pid": _pid,
     "gaussian": lambda x, e, s, p: np.exp(-(e * e)) if isinstance(e, np.ndarray) else math.exp(-(e * e)),
-    "integral": lambda x, e, s, p: -absolute(0.5 * (e + x.err_prev * s) * x.dt),
+    "integral": lambda x, e, s, p: -abs(0.5 * (e + x.err_prev * s) * x.dt),
     "overshoot": _overshoot,
     "overshoot_rel": _overshoot_rel,
 }, {"bonus": 1.0, "penalty": 3.0, "inside": 0.1, "overshoot_rel": 0.5})
