@@ -37,7 +37,7 @@ import numpy as np
 from rlpilot import models
 from rlpilot.autopilot.limits import ActionSpec
 from rlpilot.rl.reward import compiled
-from rlpilot.rl.task import RAD, Episode, TaskConfig, sample_episode
+from rlpilot.rl.task import RAD, Episode, TaskConfig, model_task, sample_episode
 from rlpilot.sim.aircraft import AircraftConfig
 from rlpilot.sim.disturbance import GustConfig, sensor_noise
 
@@ -53,21 +53,15 @@ def learning_of(model: models.Model) -> Any:
     return layer
 
 
-def resolve_task(model: models.Model, task: TaskConfig | str | None, overrides: dict[str, Any]) -> TaskConfig:
-    """The model's task: ``task`` (a preset name, default ``default``, or a task object)
-    with ``overrides`` replaced."""
-    learning = learning_of(model)
-    t = task if isinstance(task, learning.Task) else learning.get_task(task or "default")
-    return t.replace(**overrides) if overrides else t
-
-
 def setup_task(env: Any, model: models.Model | str, task: TaskConfig | str | None,
                aircraft: AircraftConfig | None, overrides: dict[str, Any]) -> None:
     """What the scalar and the batched env share: model, task, aircraft, action scaling,
     reward, spaces and the model's own setup (set as attributes of ``env``)."""
     env.model = models.get(model)
     learning = learning_of(env.model)
-    env.task = resolve_task(env.model, task, overrides)
+    env.task = model_task(env.model, task)
+    if overrides:
+        env.task = env.task.replace(**overrides)
     env.aircraft = learning.aircraft_for(env.task, aircraft)
     env.dt = env.aircraft.timing.dt_s
     env.action_spec = ActionSpec(env.task.action_mode)

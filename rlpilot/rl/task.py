@@ -21,6 +21,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from rlpilot import models
 from rlpilot.autopilot.limits import ACTION_MODES
 from rlpilot.sim.disturbance import NoiseConfig, draw_aero_corner, draw_aero_scale
 
@@ -141,6 +142,13 @@ class TaskConfig:
             if isinstance(v, list) and str(fields[k].type).startswith("tuple"):
                 d[k] = tuple(v)
         return cls(**d)
+
+
+def model_task(model: models.Model | str, task: "TaskConfig | str | None" = None) -> "TaskConfig":
+    """The task of ``model``: its preset ``task`` (default ``default``), or ``task`` itself
+    if it is one of the model's task objects."""
+    learning = models.get(model).learning
+    return task if isinstance(task, learning.Task) else learning.get_task(task or "default")
 
 
 @dataclass

@@ -15,6 +15,7 @@ from typing import Any
 
 from rlpilot import models
 from rlpilot.errors import bounded_repr
+from rlpilot.rl.task import model_task
 
 
 def task_class(model: str | models.Model) -> type:
@@ -67,8 +68,7 @@ def task_of(model: str | models.Model, task: Any, env_kwargs: dict[str, Any] | N
     ``default``; or a task object) with ``env_kwargs`` replaced."""
     model = models.get(model)
     kw = normalise_env_kwargs(model, env_kwargs)
-    learning = model.learning
-    base = task if isinstance(task, learning.Task) else learning.get_task(task or "default")
+    base = model_task(model, task)
     if isinstance(kw.get("observation"), dict):
         kw["observation"] = type(base.observation).from_dict(kw["observation"])
     try:
