@@ -150,11 +150,13 @@ class AircraftEnv(gym.Env):
             if flat.size != n and not (n == 1 and flat.size > 1):
                 raise ValueError(f"expected {n} finite actions in [-1, 1], got {action!r}")
             acts = [float(flat[i]) for i in range(n)]
+        out = []
         for a in acts:
             if not math.isfinite(a):
                 raise ValueError(f"expected a finite action in [-1, 1], got {a!r}" if n == 1 else
                                  f"expected {n} finite actions in [-1, 1], got {action!r}")
-        return tuple(-1.0 if a < -1.0 else (1.0 if a > 1.0 else a) for a in acts)
+            out.append(-1.0 if a < -1.0 else (1.0 if a > 1.0 else a))
+        return tuple(out)
 
     def _observe(self) -> np.ndarray:
         nt, nq = sensor_noise(self.noise, self.np_random)
