@@ -1,8 +1,7 @@
 """The Gymnasium env of every model: ``rlpilot/Pitch-v0``, ``rlpilot/Longitudinal-v0``, ...
 
-One class, :class:`AircraftEnv`, takes a model (``rlpilot.models.get(name)``) and flies it
-with the model's learning layer (``rlpilot/models/<name>/learning.py``: its task, plant,
-observer, reward inputs, termination and info; its module docstring is the env's full
+:class:`AircraftEnv` takes a model (``rlpilot.models.get(name)``) and flies it with the
+model's learning layer (``rlpilot/models/<name>/learning.py``, whose docstring is the env's
 description: spaces, rewards, starting state, episode end). ``rlpilot.rl`` registers each
 model's ``env_id`` with ``kwargs={"model": name}``::
 
@@ -11,19 +10,14 @@ model's ``env_id`` with ``kwargs={"model": name}``::
     env = gym.make("rlpilot/Pitch-v0", task="default")
     env = gym.make("rlpilot:rlpilot/Longitudinal-v0", task="train")   # without the import
 
-What the env does itself, the same for every model: the task (a preset name or a task
-object, with overrides), the aircraft, the action spec and the reward, the spaces (one
-action in [-1, 1] per command channel), the episode draws (:func:`rlpilot.rl.task.sample_episode`
-from the env's generator), the action checks and clipping, the terminal penalty, the
-truncation after ``episode_steps`` and the mid-episode goal change. The batched
-:class:`rlpilot.rl.vec_env.AircraftVecEnv` does the same over N aircraft; the scalar env
-steps the model's one-aircraft plant on Python floats (the batch of one would be a few
-times slower and round differently), the model's step functions being the same code for
-both (they are written for floats and arrays alike).
-
-Training it with SB3: its networks are small, so train on one torch thread
-(``torch.set_num_threads(1)`` before ``learn``); ``rlpilot train`` and ``rlpilot tune`` set
-it from the hyper-parameter ``torch_threads`` (1 in every preset).
+The env itself, for every model: the task (a preset name or task object, with overrides),
+the action spec and the reward, the spaces (one action in [-1, 1] per command channel), the
+episode draws (:func:`rlpilot.rl.task.sample_episode`), the action checks, the terminal
+penalty, the truncation and the mid-episode goal change. The batched
+:class:`rlpilot.rl.vec_env.AircraftVecEnv` does the same over N aircraft; this one steps the
+model's one-aircraft plant on Python floats (a batch of one is several times slower and
+rounds otherwise), through the same model functions (written for floats and arrays alike).
+With SB3, train on one torch thread (``torch_threads``, 1 in every preset).
 """
 
 from __future__ import annotations

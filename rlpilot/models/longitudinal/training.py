@@ -65,13 +65,10 @@ def evaluate(model: Any, meta: dict[str, Any],
     from rlpilot.evaluate.long_runner import run_long_scenario
     from rlpilot.evaluate.runner import jsonable
     from rlpilot.rl.evaluation import better_candidate
-    from rlpilot.rl.export import WHICH, to_policy
+    from rlpilot.rl.train_callback import snapshot
 
     best = None
-    for which in WHICH:
-        if which != "actor" and getattr(model, which, None) is None:
-            continue
-        pol = to_policy(model, meta, which)
+    for which, pol in snapshot(model, meta).items():
         c = check_long(run_long_scenario(LongPolicyController(pol), "nominal", keep_traces=False))
         score = long_score(c) + (0.0 if c["ok"] else 1.0)
         off = within = None

@@ -56,9 +56,7 @@ def meta_part(task: Any, aircraft: Any) -> dict[str, Any]:
     return {}
 
 
-def evaluate(model: Any, meta: dict[str, Any]) -> dict[str, Any]:
-    """The checkpoint ranking (rl/train_callback.py ``evaluate_model``)."""
-    return evaluate_model(model, meta)
+evaluate = evaluate_model  # the checkpoint ranking (rl/train_callback.py)
 
 
 def show(res: dict[str, Any]) -> str:
