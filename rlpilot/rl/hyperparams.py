@@ -18,7 +18,7 @@ rl-zoo3's names where it has one (``n_timesteps``, ``noise_std``, ``policy_kwarg
 rlpilot's (rl-zoo3 names the file after the algorithm: a file named ``ddpg.yml`` holds DDPG
 hyper-parameters too). ``learning_rate: lin_0.001`` is rl-zoo3's linear decay to 0.
 ``policy_kwargs`` is parsed with :mod:`ast`: literals and ``dict(...)`` only, never run.
-``env_kwargs`` are task options (rl/task.py, rl/long_task.py) over the task preset. Every
+``env_kwargs`` are task options (the model's task, rlpilot/models/<name>/learning.py) over the task preset. Every
 problem is a one-line :class:`ValueError`. The file is read only if it is a regular file of
 at most 1 MiB, as YAML without aliases (:func:`~rlpilot.rl.task_options.load_yaml`: a
 400-byte alias bomb is refused, not expanded), and messages show untrusted values cut
@@ -34,12 +34,13 @@ import re
 from pathlib import Path
 from typing import Any
 
+from rlpilot import models
 from rlpilot.errors import bounded_repr, read_small_file, write_atomic
 from rlpilot.rl.task_options import load_yaml, normalise_env_kwargs, plain_value, task_presets
-from rlpilot.rl.train_config import ALGOS, TRAIN_PRESETS, TrainConfig
+from rlpilot.rl.train_config import ALGOS, TrainConfig
 
-ENV_IDS = {"pitch": "rlpilot/Pitch-v0", "longitudinal": "rlpilot/Longitudinal-v0"}
-MODEL_OF_ENV = {v: k for k, v in ENV_IDS.items()}
+#: model name -> its env id (the registry's ``Model.env_id``; back: ``models.by_env_id``)
+ENV_IDS = {m.name: m.env_id for m in models.all_models()}
 MAX_FILE_BYTES = 1 << 20
 
 ALL = ALGOS
@@ -175,7 +176,7 @@ def _value(field: str, v: Any, typ: str, where: str) -> Any:
 
 def entry_overrides(entry: Any, env_id: str, algo: str, where: str) -> dict[str, Any]:
     """One env id's hyper-parameters (a parsed mapping) -> TrainConfig overrides."""
-    model = MODEL_OF_ENV[env_id]
+    model = models.by_env_id(env_id)
     if entry is None:
         entry = {}
     if not isinstance(entry, dict) or not all(isinstance(k, str) for k in entry):
@@ -214,7 +215,7 @@ def entry_overrides(entry: Any, env_id: str, algo: str, where: str) -> dict[str,
     if "task" in out:
         names = task_presets(model)
         if out["task"] not in names:
-            raise ValueError(f"{where} task: expected a {model} task preset in {names}, got "
+            raise ValueError(f"{where} task: expected a {model.name} task preset in {names}, got "
                              f"{bounded_repr(out['task'], 40)}")
     if out.get("learning_rate") == 0.0:
         raise ValueError(f"{where} learning_rate: expected a number > 0, got 0")
@@ -226,8 +227,8 @@ def load_hyperparams(path: str | Path, env_id: str, algo: str) -> dict[str, Any]
     rl-zoo3 file at ``path``, for ``algo``. One-line ValueError on any problem."""
     if algo not in ALGOS:
         raise ValueError(f"expected algo in {', '.join(ALGOS)}, got {bounded_repr(algo, 20)}")
-    if env_id not in MODEL_OF_ENV:
-        raise ValueError(f"expected an env id in {', '.join(MODEL_OF_ENV)}, got {bounded_repr(env_id, 40)}")
+    if models.by_env_id(env_id) is None:
+        raise ValueError(f"expected an env id in {', '.join(ENV_IDS.values())}, got {bounded_repr(env_id, 40)}")
     p = Path(path)
     raw = read_small_file(p, MAX_FILE_BYTES, "a hyper-parameter file (YAML)")
     try:
@@ -313,11 +314,11 @@ def dump_hyperparams(cfg: TrainConfig, env_id: str, path: str | Path, comment: s
     """Write ``cfg`` as ``env_id``'s entry of the rl-zoo3 file at ``path`` (an existing
     file keeps its other entries; ``comment`` goes above the entry). Only the keys
     ``cfg.algo`` uses are written; load_hyperparams gives them back exactly."""
-    if env_id not in MODEL_OF_ENV:
-        raise ValueError(f"expected an env id in {', '.join(MODEL_OF_ENV)}, got {env_id!r}")
+    if models.by_env_id(env_id) is None:
+        raise ValueError(f"expected an env id in {', '.join(ENV_IDS.values())}, got {env_id!r}")
     if cfg.algo not in ALGOS:
         raise ValueError(f"expected algo in {', '.join(ALGOS)}, got {cfg.algo!r}")
-    normalise_env_kwargs(MODEL_OF_ENV[env_id], cfg.env_kwargs)
+    normalise_env_kwargs(models.by_env_id(env_id), cfg.env_kwargs)
     p = Path(path)
     old = read_small_file(p, MAX_FILE_BYTES, "a hyper-parameter file to add to").decode("utf-8", "replace") \
         if p.is_file() else ""
@@ -346,17 +347,16 @@ def resolve_train_config(model: str, preset: str | None, algo: str, hyperparams:
     cannot fit in this machine's memory (:mod:`rlpilot.rl.memory_check`)."""
     from rlpilot.rl.memory_check import check_memory
     from rlpilot.rl.task_options import task_of
-    from rlpilot.rl.train_config import PRESETS, get_train_config
-    from rlpilot.rl.train_long import LONG_PRESETS, get_long_train_config
+    from rlpilot.rl.train_config import get_train_config
 
     if model not in ENV_IDS:
-        raise ValueError(f"expected model pitch or longitudinal, got {model!r}")
-    get_cfg, presets = (get_train_config, PRESETS) if model == "pitch" else (get_long_train_config, LONG_PRESETS)
-    get_cfg(preset or "default", algo)  # the preset's and the algorithm's own messages first
+        raise ValueError(f"expected model {' or '.join(ENV_IDS)}, got {model!r}")
+    presets = models.get(model).learning.PRESETS
+    get_train_config(preset or "default", algo, model)  # the preset's and the algorithm's own messages first
     over = load_hyperparams(hyperparams, ENV_IDS[model], algo) if hyperparams else {}
     if preset is None:
         preset = over["preset"] if over.get("preset") in presets else "default"
-    cfg = dataclasses.replace(get_cfg(preset, algo), **over)
+    cfg = dataclasses.replace(get_train_config(preset, algo, model), **over)
     kw = {**cfg.env_kwargs, **normalise_env_kwargs(model, env_kwargs, "--env-kwargs")}
     cfg = dataclasses.replace(cfg, env_kwargs=kw, **{k: v for k, v in flags.items() if v is not None})
     task_of(model, cfg.task, cfg.env_kwargs)
@@ -366,19 +366,17 @@ def resolve_train_config(model: str, preset: str | None, algo: str, hyperparams:
 
 def write_example_files(folder: str | Path | None = None) -> list[Path]:
     """(Re)write the shipped examples ``rlpilot/data/hyperparams/ALGO.yml``: the ``default``
-    presets of both models (run this after changing a default preset)."""
-    from rlpilot.rl.train_long import LONG_TRAIN_PRESETS
-
+    presets of every model (run this after changing a default preset)."""
     folder = Path(folder) if folder else Path(__file__).resolve().parent.parent / "data" / "hyperparams"
     written = []
     for algo in ALGOS:
         p = folder / f"{algo}.yml"
         p.unlink(missing_ok=True)
-        dump_hyperparams(TRAIN_PRESETS[("default", algo)], ENV_IDS["pitch"], p,
-                         f"rlpilot's default {algo} preset (rl-zoo3 format): rlpilot train --hyperparams rlpilot/data/hyperparams/{p.name}\n"
-                         f"pitch: the elevator (rlpilot train --model pitch)")
-        dump_hyperparams(LONG_TRAIN_PRESETS[("default", algo)], ENV_IDS["longitudinal"], p,
-                         "elevator and throttle (rlpilot train --model longitudinal)")
+        head = (f"rlpilot's default {algo} preset (rl-zoo3 format): rlpilot train --hyperparams "
+                f"rlpilot/data/hyperparams/{p.name}\n")
+        for i, model in enumerate(models.all_models()):
+            dump_hyperparams(model.learning.TRAIN_PRESETS[("default", algo)], model.env_id, p,
+                             (head if i == 0 else "") + model.learning.HYPERPARAMS_COMMENT)
         written.append(p)
     return written
 
