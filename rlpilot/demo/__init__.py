@@ -26,9 +26,9 @@ import sys
 import time
 from pathlib import Path
 
-from rlpilot import viz
+from rlpilot import models, viz
 from rlpilot.demo.flight import Flight, fly_schedule, free_udp_port, merge_traces, rlpilot_cmd, stop_process, tail
-from rlpilot.demo.report import figure_rows, format_table, plot, speed_table, step_table
+from rlpilot.demo.report import figure_rows, format_table, plot, step_table
 from rlpilot.errors import CliError
 
 __all__ = ["Flight", "configure_parser", "figure_rows", "fly_schedule", "format_table", "free_udp_port",
@@ -36,9 +36,6 @@ __all__ = ["Flight", "configure_parser", "figure_rows", "fly_schedule", "format_
 
 log = logging.getLogger("rlpilot.demo")
 
-DEFAULT_STEPS = "0,3,-5,6,0"
-#: longitudinal: a pitch step at constant airspeed, back, a speed change at constant pitch, both
-LONG_STEPS, LONG_SPEEDS, LONG_HOLD_S = "0,3,0,0,2", "50,50,50,45,50", 12.0
 STARTUP_TIMEOUT_S = 60.0
 
 
@@ -50,14 +47,20 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
                    help="where the traces, stats and process logs go (default out/demo)")
     p.add_argument("--png", default=None, metavar="PATH",
                    help="the figure (default demo.png; with --out: DIR/demo.png)")
-    p.add_argument("--model", choices=("pitch", "longitudinal"), default="pitch",
+    ev = {m.name: m.evaluation for m in models.all_models()}
+    first, *others = ev
+    p.add_argument("--model", choices=models.names(), default=models.DEFAULT,
                    help="pitch (default) or longitudinal: pitch and airspeed targets, elevator and throttle")
     p.add_argument("--steps", default=None, metavar="DEG,DEG,...",
-                   help=f"pitch targets in order [deg] (default {DEFAULT_STEPS}; longitudinal {LONG_STEPS})")
+                   help=f"pitch targets in order [deg] (default {ev[first].DEMO_STEPS}; "
+                        + "; ".join(f"{m} {ev[m].DEMO_STEPS}" for m in others) + ")")
+    speeds = [(m, e.DEMO_SPEEDS) for m, e in ev.items() if e.DEMO_SPEEDS]
     p.add_argument("--speeds", default=None, metavar="M_S,M_S,...",
-                   help=f"longitudinal: the airspeed target of each step [m/s] (default {LONG_SPEEDS})")
+                   help=", ".join(m for m, _ in speeds) + ": the airspeed target of each step [m/s] (default "
+                        + ", ".join(v for _, v in speeds) + ")")
     p.add_argument("--hold-s", type=float, default=None, metavar="S",
-                   help=f"simulated seconds to hold each target (default 4; longitudinal {LONG_HOLD_S:g})")
+                   help=f"simulated seconds to hold each target (default {ev[first].DEMO_HOLD_S:g}; "
+                        + "; ".join(f"{m} {ev[m].DEMO_HOLD_S:g}" for m in others) + ")")
     p.add_argument("--speedup", type=float, default=4.0, metavar="X",
                    help="lockstep pacing, X times real time (default 4)")
     p.add_argument("--check", action="store_true",
@@ -65,28 +68,13 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     viz.add_rerun_arguments(p)
 
 
-def default_policy_path() -> Path | None:
-    """The policy ``rlpilot autopilot`` flies by default (shipped with the package); None
-    if this installation has none."""
-    from rlpilot.autopilot.policy_file import PolicyFileError, shipped_policy
-
-    try:
-        return shipped_policy()
-    except PolicyFileError:
-        return None
+def default_policy_path(model: str = models.DEFAULT) -> Path | None:
+    """The policy ``rlpilot autopilot`` flies by default for ``model`` (shipped with the
+    package); None if this installation has none."""
+    return models.get(model).evaluation.demo_policy()
 
 
 def _what_flies(args) -> tuple[list[str], str]:
-    if getattr(args, "model", "pitch") == "longitudinal" and not (args.controller or args.policy):
-        from rlpilot.autopilot.policy_file import shipped_long_policy
-
-        long_policy = shipped_long_policy()
-        if long_policy is not None:
-            return ["--policy", str(long_policy)], f"policy {long_policy.name}"
-        print("note: no longitudinal policy is shipped yet: flying the longitudinal LQR", flush=True)
-        return ["--controller", "lqr"], "lqr (longitudinal)"
-    default_policy = default_policy_path()
-
     if args.controller:
         return ["--controller", args.controller], args.controller
     if args.policy:
@@ -100,11 +88,13 @@ def _what_flies(args) -> tuple[list[str], str]:
         except PolicyFileError as exc:
             raise CliError(str(exc)) from None
         return ["--policy", str(p.resolve())], f"policy {p}"
-    if default_policy is not None and default_policy.is_file():
+    ev = models.get(args.model).evaluation
+    default_policy = ev.demo_policy()
+    if default_policy is not None:
         return ["--policy", str(default_policy)], f"policy {default_policy.name}"
-    print(f"note: the shipped policy {default_policy or 'ddpg.safetensors'} does not exist yet: flying the LQR instead",
-          flush=True)
-    return ["--controller", "lqr"], "lqr (no shipped policy yet)"
+    note, what = ev.demo_fallback()
+    print(note, flush=True)
+    return ["--controller", "lqr"], what
 
 
 def new_link_key(out: Path) -> Path:
@@ -125,9 +115,10 @@ def main(args: argparse.Namespace) -> int:
     from rlpilot.link.signing import load_signing_key
     from rlpilot.link.trace import read_trace
 
-    long_model = args.model == "longitudinal"
-    args.steps = args.steps or (LONG_STEPS if long_model else DEFAULT_STEPS)
-    args.hold_s = args.hold_s if args.hold_s is not None else (LONG_HOLD_S if long_model else 4.0)
+    model = models.get(args.model)
+    ev = model.evaluation
+    args.steps = args.steps or ev.DEMO_STEPS
+    args.hold_s = args.hold_s if args.hold_s is not None else ev.DEMO_HOLD_S
     try:
         steps = [float(s) for s in args.steps.split(",") if s.strip()]
     except ValueError:
@@ -135,8 +126,8 @@ def main(args: argparse.Namespace) -> int:
     if not steps or not all(math.isfinite(s) for s in steps):
         raise CliError(f"expected --steps as comma-separated finite degrees, got {args.steps!r}")
     speeds = None
-    if long_model:
-        text = args.speeds or (LONG_SPEEDS if args.steps == LONG_STEPS else ",".join(["50"] * len(steps)))
+    if ev.DEMO_SPEEDS:
+        text = args.speeds or (ev.DEMO_SPEEDS if args.steps == ev.DEMO_STEPS else ",".join(["50"] * len(steps)))
         try:
             speeds = [float(s) for s in text.split(",") if s.strip()]
         except ValueError:
@@ -145,7 +136,8 @@ def main(args: argparse.Namespace) -> int:
             raise CliError(f"expected --speeds as {len(steps)} comma-separated airspeeds > 0 m/s (one per "
                            f"step), got {text!r}")
     elif args.speeds:
-        raise CliError(f"expected --speeds with --model longitudinal only, got {args.speeds!r}")
+        with_speeds = [m.name for m in models.all_models() if m.evaluation.DEMO_SPEEDS]
+        raise CliError(f"expected --speeds with --model {' or '.join(with_speeds)} only, got {args.speeds!r}")
     if not (args.hold_s >= 1.5 and math.isfinite(args.hold_s)):
         raise CliError(f"expected --hold-s >= 1.5 (room to settle and measure), got {args.hold_s!r}")
     if not (args.speedup > 0 and math.isfinite(args.speedup)):
@@ -163,10 +155,11 @@ def main(args: argparse.Namespace) -> int:
     for name in ("sitl.npz", "autopilot.npz", *(p.name for p in parts.values())):
         (out / name).unlink(missing_ok=True)
     rec, rerun_sim, rerun_ap = _open_rerun(args, parts)
-    if long_model:
-        fly_args = fly_args + ["--model", "longitudinal"]
+    model_args = [] if model.name == models.DEFAULT else ["--model", model.name]
+    fly_args = fly_args + model_args
     if rec is not None:  # demo knows both sides: no gusts, a policy unless --controller/lqr
-        rec.set_layout(gusts=False, policy=fly_args[0] == "--policy", figures=True, longitudinal=long_model)
+        rec.set_layout(gusts=False, policy=fly_args[0] == "--policy", figures=True,
+                       longitudinal=model.n_commands > 1)
 
     key_file = new_link_key(out)  # the pair (and the demo's GCS) sign: no local process can fly them
     try:
@@ -183,7 +176,7 @@ def main(args: argparse.Namespace) -> int:
                           f"{args.speedup:g}", "--trace", str(out / "sitl.npz"), "--stats",
                           str(out / "sitl.json"), "--stall-timeout-s", "10", "--status-s", "2",
                           "--signing-key", str(key_file),
-                          *(["--model", "longitudinal"] if long_model else []), *rerun_sim)
+                          *model_args, *rerun_sim)
     ap = sim = None
     ap_log = open(out / "autopilot.log", "w", encoding="utf-8")
     sim_log = open(out / "sitl.log", "w", encoding="utf-8")
@@ -221,20 +214,19 @@ def main(args: argparse.Namespace) -> int:
 
     flight = merge_traces(read_trace(out / "sitl.npz"), read_trace(out / "autopilot.npz"))
     rows = step_table(flight)
-    table, ok = format_table(rows)
+    table, ok = format_table(rows, ev.DEMO_BAR)
     print(f"\nstep response over MAVLink ({what}; {flight.t_s[-1] + 0.02:.1f} s simulated, "
           f"{len(flight.t_s)} frames):")
     print(table)
-    if long_model:
-        speed_text, speed_ok = speed_table(flight)
-        print(speed_text)
-        ok = ok and speed_ok
+    for extra, extra_ok in ev.demo_tables(flight):
+        print(extra)
+        ok = ok and extra_ok
     png = Path(args.png) if args.png else (out / "demo.png" if out_given else Path("demo.png"))
     png.parent.mkdir(parents=True, exist_ok=True)
     plot(flight, png, f"rlpilot demo: {what}, SITL lockstep over MAVLink")
     print(f"wrote {png} (traces and logs in {out}/)")
     if rec is not None:
-        rec.log_figures(figure_rows(rows), title=f"Step response over MAVLink: {what} "
+        rec.log_figures(figure_rows(rows, ev.DEMO_BAR), title=f"Step response over MAVLink: {what} "
                                                  f"(quality bar {'met' if ok else 'NOT met'})")
         rec.close()
     if args.rerun_save:

@@ -1,5 +1,6 @@
 """What ``rlpilot demo`` reports: the step-response table of the flown trace against the
-quality bar (text, and rows for Rerun's figures document) and the figure."""
+model's quality bar (text, and rows for Rerun's figures document) and the figure; a model's
+own tables (the longitudinal airspeed steps) are its evaluation layer's ``demo_tables``."""
 
 from __future__ import annotations
 
@@ -10,7 +11,6 @@ import numpy as np
 
 from rlpilot.demo.flight import Flight
 from rlpilot.evaluate.metrics import step_metrics
-from rlpilot.evaluate.quality import Bar
 from rlpilot.tables import render
 
 
@@ -36,46 +36,15 @@ def step_table(f: Flight):
     return rows
 
 
-def speed_table(f: Flight) -> tuple[str, bool]:
-    """The airspeed steps of a longitudinal flight: settling into ±0.5 m/s against the
-    physical bound (throttle at its limit, pitch held) and the error over the last second."""
-    from rlpilot.sim.longitudinal import speed_change_time_s
-
-    g = f.airspeed_goal_m_s
-    changes = np.flatnonzero(np.abs(np.diff(g)) > 1e-9) + 1
-    bounds = list(changes) + [len(f.t_s)]
-    cells, all_ok = [], True
-    for i, start in enumerate(changes):
-        sl = slice(start, bounds[i + 1])
-        v, goal = f.airspeed_m_s[sl], float(g[start])
-        out = np.flatnonzero(np.abs(v - goal) > 0.5)
-        settle = (out[-1] + 1) * 0.02 if out.size else 0.0
-        held = float(f.theta_goal_rad[sl][-1])  # the pitch held (set with it, or before)
-        try:
-            bound = speed_change_time_s(None, float(f.airspeed_m_s[start]), goal, theta_rad=held)
-        except ValueError:
-            bound = math.nan
-        n1 = min(50, v.size)
-        sse = float(np.abs(v[-n1:] - goal).max())
-        ok = out.size < v.size - n1 and settle <= 1.3 * bound and sse <= 0.2
-        all_ok &= ok
-        cells.append((f"{float(g[start - 1]):.1f} -> {goal:.1f}", f"{float(f.t_s[start]):.2f}", f"{settle:.2f}",
-                      f"{bound:.2f}", f"{sse:.3f}", f"{math.degrees(held):.1f}", "ok" if ok else "MISSED"))
-    table = render(("airspeed [m/s]", "at [s]", "settle [s]", "bound [s]", "sse [m/s]", "pitch [deg]", "bar"),
-                   cells, align=["right"] * 6 + ["left"])
-    table += ("\nairspeed bar: settle (±0.5 m/s) within 1.3 x the bound (throttle at its limit, pitch held), "
-              f"error <= 0.2 m/s over the last second: {'met' if all_ok else 'NOT met'}")
-    return table, all_ok
-
-
-def step_ok(m, bar: Bar = Bar()) -> bool:
-    """A flown step within the nominal bar: settled in time, overshoot and SSE within it."""
+def step_ok(m, bar) -> bool:
+    """A flown step within the model's nominal bar (``model.evaluation.DEMO_BAR``: settle_s,
+    overshoot_pct, sse_deg): settled in time, overshoot and SSE within it."""
     settle = m.settling_time_s
     return (settle is not None and settle <= bar.settle_s and (m.overshoot_pct or 0.0) <= bar.overshoot_pct
             and m.sse_deg <= bar.sse_deg)
 
 
-def format_table(rows, bar: Bar = Bar()) -> tuple[str, bool]:
+def format_table(rows, bar) -> tuple[str, bool]:
     """The step table as text, and whether every step is within the bar."""
     fmt = (lambda v, spec: "-" if v is None else format(v, spec))
     cells, all_ok = [], True
@@ -120,12 +89,12 @@ def plot(f: Flight, path: Path, title: str) -> None:
     plt.close(fig)
 
 
-def figure_rows(rows) -> list[dict]:
+def figure_rows(rows, bar) -> list[dict]:
     """The step table as rows for ``Recorder.log_figures``."""
     out = []
     for a, b, t0, m in rows:
         settle = m.settling_time_s
-        ok = step_ok(m)
+        ok = step_ok(m, bar)
         nan = float("nan")
         out.append({"step [deg]": f"{a:+.1f} → {b:+.1f}", "at [s]": t0,
                     "rise [s]": nan if m.rise_time_s is None else m.rise_time_s,

@@ -91,13 +91,10 @@ def rise_time(t: np.ndarray, theta: np.ndarray, goal: float, theta0: float | Non
     return t90 - t10
 
 
-def settling_time(t: np.ndarray, theta: np.ndarray, goal: float, theta0: float | None = None
-                  ) -> float | None:
-    """Time [s] from ``t[0]`` after which |theta - goal| stays within the band; None if
-    outside it at the end."""
-    theta0 = float(theta[0]) if theta0 is None else theta0
-    band = settle_band_rad(goal - theta0)
-    err = np.abs(np.asarray(theta) - goal)
+def band_settling_time(t: np.ndarray, y: np.ndarray, goal: float, band: float) -> float | None:
+    """Time [s] from ``t[0]`` after which |y − goal| stays within ``band`` (interpolated
+    crossing of the band's edge); 0 if never outside; None if outside at the end."""
+    err = np.abs(np.asarray(y, dtype=float) - goal)
     outside = np.flatnonzero(err > band)
     if outside.size == 0:
         return 0.0
@@ -107,6 +104,19 @@ def settling_time(t: np.ndarray, theta: np.ndarray, goal: float, theta0: float |
     e0, e1 = err[i], err[i + 1]  # e0 > band >= e1: interpolate the band crossing
     frac = (e0 - band) / (e0 - e1) if e0 != e1 else 1.0
     return float(t[i] + frac * (t[i + 1] - t[i]) - t[0])
+
+
+def settling_time(t: np.ndarray, theta: np.ndarray, goal: float, theta0: float | None = None
+                  ) -> float | None:
+    """Time [s] from ``t[0]`` after which |theta - goal| stays within the band; None if
+    outside it at the end."""
+    theta0 = float(theta[0]) if theta0 is None else theta0
+    return band_settling_time(t, theta, goal, settle_band_rad(goal - theta0))
+
+
+def within(value: float | None, limit: float) -> bool:
+    """``value <= limit`` with None (never settled / not applicable) failing."""
+    return value is not None and math.isfinite(value) and value <= limit
 
 
 def overshoot_pct(theta: np.ndarray, goal: float, theta0: float | None = None) -> float | None:

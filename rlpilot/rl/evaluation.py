@@ -2,9 +2,11 @@
 second process beside the learner (``TrainConfig.eval_workers``).
 
 :func:`evaluate_policies` is the evaluation itself, on in-memory policy files (numpy, no
-torch): each weight set (actor, target actor, moving average) through the nominal scenario,
-its bar check and score (rl/quality.py), off-nominal flights for a candidate that meets
-the bar. :func:`rlpilot.rl.train.evaluate_model` snapshots a model's weights and calls it.
+torch), for any model (the policy's meta names it): each weight set (actor, target actor,
+moving average) through the model's nominal scenario, its bar check and score (the model's
+evaluation layer: ``rank``), off-nominal flights for a candidate that meets the bar
+(``rank_off_nominal``). :func:`rlpilot.rl.train.evaluate_model` snapshots a model's weights
+and calls it.
 
 Why a second process: on a 2-core machine a one-thread learner leaves a core idle, and an
 evaluation every 500 steps (0.1 s of flying and writing) cost a fast preset up to a sixth of
@@ -39,50 +41,34 @@ def better_candidate(best: dict[str, Any] | None, res: dict[str, Any]) -> dict[s
 def evaluate_policies(pols: dict[str, Any], meta: dict[str, Any], scenario: str = "nominal",
                       off_nominal: tuple[str, ...] | None = ("perturbed", "gusty")) -> dict[str, Any]:
     """Fly each of ``pols`` (weights name -> :class:`~rlpilot.autopilot.policy_file.Policy`,
-    one actor's weights) through ``scenario``; the best candidate (see
-    :func:`rlpilot.rl.train.evaluate_model` for the score and the flights)."""
-    from rlpilot.autopilot.policy_file import PolicyController
-    from rlpilot.evaluate.batch import batchable, run_scenario_batch_many
-    from rlpilot.evaluate.runner import jsonable, run_scenario, summarise
-    from rlpilot.evaluate.scenarios import get_scenario
-    from rlpilot.rl import quality
-    from rlpilot.sim.actuator import with_servo
-    from rlpilot.sim.aircraft import default_config
+    one actor's weights) through ``scenario`` of the model ``meta`` names; the best candidate.
 
-    cfg = with_servo(default_config(), meta.get("task", {}).get("servo", "real"))  # the task's servo
-    sc = get_scenario(scenario)
-    names = list(pols)
-    # every case of every weight at once (evaluate/batch.py) for a rate-action policy; the runner
-    # where the bar is met (it decides), and for a deflection action, which chatters bang-bang
-    # and grows a float32 rounding into another flight
-    fast = all(batchable(c) for c in sc.cases) and pols[names[0]].action_spec.mode == "rate"
-    flown = dict(zip(names, run_scenario_batch_many([pols[w] for w in names], sc, cfg))) if fast else {}
+    The score is the model's bar score, +1 unless the nominal bar is met; a candidate that
+    meets it is also flown through the ``off_nominal`` scenarios and scores 0.02 × its
+    off-nominal penalty (capped at 20) on top (:func:`rlpilot.rl.train.evaluate_model`)."""
+    from rlpilot import models
+
+    ev = models.get(meta.get("model", models.DEFAULT)).evaluation
+    cfg = ev.ranking_aircraft(meta)
+    flown = ev.prefly(pols, scenario, cfg)
     best = None
-    for which in names:
-        pol = pols[which]
-        s = summarise(flown[which] if fast else run_scenario(PolicyController(pol), sc, cfg, keep_traces=False))
-        bar = quality.check(s)
-        if fast and bar["ok"]:
-            s = summarise(run_scenario(PolicyController(pol), sc, cfg, keep_traces=False))
-            bar = quality.check(s)
-        score = quality.score(s) + (0.0 if bar["ok"] else 1.0)  # meeting the bar ranks first
-        off = None
+    for which, pol in pols.items():
+        summary, bar, score = ev.rank(pol, scenario, cfg, flown.get(which))
+        score += 0.0 if bar["ok"] else 1.0  # meeting the bar ranks first
+        off = dict.fromkeys(ev.OFF_NOMINAL_FIELDS)
         if off_nominal and bar["ok"]:
-            off_flown = [r for name in off_nominal for r in run_scenario(PolicyController(pol), name, cfg)]
-            off = quality.off_nominal_penalty(off_flown)
-            score += 0.02 * min(off, 20.0)
-        res = {"summary": jsonable(s), "score": score, "bar": jsonable(bar),
-               "weights": which, "off_nominal_penalty": off}
-        best = better_candidate(best, res)
+            off = ev.rank_off_nominal(pol, off_nominal, cfg)
+            score += 0.02 * min(off["off_nominal_penalty"], 20.0)
+        best = better_candidate(best, {"summary": summary, "score": score, "bar": bar, "weights": which, **off})
     return best
 
 
-def _ready() -> bool:
-    """The worker's first task: import what an evaluation needs, fly the LQR once (the bar's
-    elevator-travel reference, cached per process)."""
-    from rlpilot.rl.quality import lqr_tv
+def _ready(model: str | None = None) -> bool:
+    """The worker's first task: import what an evaluation needs, fly the model's reference
+    controller once (the bar's travel reference, cached per process)."""
+    from rlpilot import models
 
-    return lqr_tv() > 0
+    return models.get(model or models.DEFAULT).evaluation.warm()
 
 
 class AsyncEvaluator:
@@ -93,10 +79,10 @@ class AsyncEvaluator:
     ``(step, pols, result)`` at the head of the queue (all of them with ``wait=True``);
     ``close()`` stops the worker. An exception raised in the worker is raised by ``done``."""
 
-    def __init__(self) -> None:
+    def __init__(self, model: str | None = None) -> None:
         self._pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
         self._queue: deque[tuple[int, dict[str, Any], Future]] = deque()
-        self._warm = self._pool.submit(_ready)
+        self._warm = self._pool.submit(_ready, model)
 
     def submit(self, step: int, pols: dict[str, Any], meta: dict[str, Any],
                off_nominal: tuple[str, ...] | None = ("perturbed", "gusty")) -> None:

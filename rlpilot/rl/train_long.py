@@ -8,7 +8,7 @@ the checkpoint ranking, ``--resume``, ``--stop-at-bar``, the export).
 - the batched env (:class:`~rlpilot.rl.long_vec_env.LongVecEnv`);
 - the policy file's meta: ``"model": "longitudinal"``, the ``long_*`` observation layout,
   the elevator block ``action`` and the ``throttle`` block;
-- the checkpoint ranking: the policy bar of issue 12 (:mod:`rlpilot.evaluate.long_quality`)
+- the checkpoint ranking: the policy bar of issue 12 (rlpilot/models/longitudinal/bar.py)
   on the longitudinal ``nominal`` scenario, and for a candidate that meets it the
   off-nominal bar on ``perturbed`` and ``gusty``.
 """
@@ -86,33 +86,10 @@ def evaluate_long_model(model: Any, meta: dict[str, Any],
     (actor, target actor, moving average) flies the longitudinal ``nominal`` scenario; the
     score is the policy bar's (0 = met), +1 unless met; a candidate that meets it also
     flies ``off_nominal`` and scores 0.02 × its off-nominal penalty on top."""
-    from rlpilot.autopilot.long_policy import LongPolicyController
-    from rlpilot.evaluate.long_quality import (check_long, long_off_nominal_failures,
-                                               long_off_nominal_penalty, long_score)
-    from rlpilot.evaluate.long_runner import run_long_scenario
-    from rlpilot.evaluate.runner import jsonable
-    from rlpilot.rl.evaluation import better_candidate
-    from rlpilot.rl.export import WHICH, to_policy
+    from rlpilot.rl.evaluation import evaluate_policies
+    from rlpilot.rl.train_callback import snapshot
 
-    best = None
-    for which in WHICH:
-        if which != "actor" and getattr(model, which, None) is None:
-            continue
-        pol = to_policy(model, meta, which)
-        c = check_long(run_long_scenario(LongPolicyController(pol), "nominal", keep_traces=False))
-        score = long_score(c) + (0.0 if c["ok"] else 1.0)
-        off = within = None
-        if off_nominal and c["ok"]:
-            flown = [r for sc in off_nominal for r in run_long_scenario(LongPolicyController(pol), sc)]
-            off = long_off_nominal_penalty(flown)
-            score += 0.02 * min(off, 20.0)
-            within = f"{len(flown) - long_off_nominal_failures(flown)} of {len(flown)}"
-        items = {k: v for k, v in c.items() if isinstance(v, dict)}
-        res = {"summary": {"worst": jsonable({k: v["value"] for k, v in items.items()})}, "score": score,
-               "bar": jsonable({"ok": c["ok"], **items}), "weights": which, "off_nominal_penalty": off,
-               "off_nominal_within": within}
-        best = better_candidate(best, res)
-    return best
+    return evaluate_policies(snapshot(model, meta), meta, "nominal", off_nominal)
 
 
 def show_long(res: dict[str, Any]) -> str:

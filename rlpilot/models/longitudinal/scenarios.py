@@ -1,4 +1,4 @@
-"""Longitudinal evaluation scenarios (``rlpilot eval --model longitudinal``).
+"""The longitudinal model's evaluation scenarios (``rlpilot eval --model longitudinal``).
 
 Every case starts in trimmed level flight (γ = 0) at ``v0_m_s`` on the plant being flown,
 the flight computer's previous commands at the nominal model's trim, and flies a sequence
@@ -13,7 +13,7 @@ of segments, each with one constant goal pair (θ_goal, V_goal):
 ``nominal``   ``pitch`` and ``airspeed`` together (the LQR acceptance, the default)
 ``combined``  both goals at once: (+2°, 55 m/s), (−3°, 45 m/s) from 50 m/s, and back
               to level trim at 50 m/s, 40 s a segment — 2 cases
-``perturbed`` four plants (:data:`LONG_PERTURBATIONS`: mass ±10 %, thrust ±15 %, moment
+``perturbed`` four plants (:data:`PERTURBATIONS`: mass ±10 %, thrust ±15 %, moment
               coefficients ±20 %) with a 50 ms servo lag, each flying the pitch steps
               ±2, ±4° and the 50 → 55 → 45 → 50 m/s sequence — 20 cases
 ``gusty``     light vertical turbulence (σ_w = 0.77 m/s) and low sensor noise on θ, q
@@ -27,10 +27,13 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from rlpilot.evaluate.scenarios import NOMINAL_GOALS_DEG, PERTURBED_LAG_S
 from rlpilot.sim.disturbance import (GUST_PRESETS, NOISE_PRESETS, GustConfig, NoiseConfig,
                                      draw_aero_scale)
 
+#: The pitch goals of the pure-pitch task (its off-nominal scenarios' list) [deg].
+NOMINAL_GOALS_DEG = (-8.0, -7.0, -5.0, -4.0, -3.0, -2.0, -1.5, -1.0, -0.5, 0.0,
+                     0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 8.0)
+PERTURBED_LAG_S = 0.05
 PITCH_SEGMENT_S = 10.0
 SPEED_SEGMENT_S = 40.0
 V_PITCH_M_S = 50.0
@@ -40,12 +43,12 @@ ACCEPTANCE_SEQUENCE = "speed 50-55-45-50"
 COMBINED = (("combined up-fast", 50.0, ((2.0, 55.0), (0.0, 50.0))),
             ("combined down-slow", 50.0, ((-3.0, 45.0), (0.0, 50.0))))
 OFF_NOMINAL_PITCH_DEG = (-4.0, -2.0, 2.0, 4.0)
-LONG_SEED = 20241
+PERTURBED_SEED = 20241
 GUSTY_SEED = 7100
 
 
 def _draws(k: int) -> list[tuple[tuple[float, ...], float, float]]:
-    rng = np.random.default_rng(LONG_SEED)
+    rng = np.random.default_rng(PERTURBED_SEED)
     out = []
     for _ in range(k):
         aero = tuple(round(v, 4) for v in draw_aero_scale(rng, 20.0))
@@ -57,7 +60,7 @@ def _draws(k: int) -> list[tuple[tuple[float, ...], float, float]]:
 #: ``heavy-weak`` the soft moment corner of the pitch task, 10 % heavier, 15 % less thrust
 #: (the slowest climb and the longest speed changes); ``light-strong`` the stiff corner,
 #: 10 % lighter, 15 % more thrust; then two seeded uniform draws.
-LONG_PERTURBATIONS: tuple[tuple[str, tuple[float, ...], float, float], ...] = (
+PERTURBATIONS: tuple[tuple[str, tuple[float, ...], float, float], ...] = (
     ("heavy-weak", (1.2, 0.8, 0.8, 0.8), 1.1, 0.85),
     ("light-strong", (0.8, 1.2, 0.8, 1.2), 0.9, 1.15),
     *((f"draw{i}", *d) for i, d in enumerate(_draws(2))),
@@ -65,7 +68,7 @@ LONG_PERTURBATIONS: tuple[tuple[str, tuple[float, ...], float, float], ...] = (
 
 
 @dataclass(frozen=True)
-class LongCase:
+class Case:
     """One flight: the start airspeed, the goal pairs of its segments (θ_goal [deg] or
     None = the start's trim pitch; V_goal [m/s]) and the plant's variations."""
 
@@ -88,75 +91,75 @@ class LongCase:
 
 
 @dataclass(frozen=True)
-class LongScenario:
+class Scenario:
     name: str
     description: str
-    cases: tuple[LongCase, ...]
+    cases: tuple[Case, ...]
 
 
-def pitch_cases(goals=NOMINAL_GOALS_DEG, **kw) -> list[LongCase]:
-    return [LongCase(f"pitch {g:+g}", V_PITCH_M_S,
+def pitch_cases(goals=NOMINAL_GOALS_DEG, **kw) -> list[Case]:
+    return [Case(f"pitch {g:+g}", V_PITCH_M_S,
                      ((g, V_PITCH_M_S),), PITCH_SEGMENT_S, "pitch", **kw) for g in goals]
 
 
-def speed_cases(sequences=SPEED_SEQUENCES, **kw) -> list[LongCase]:
-    return [LongCase("speed " + "-".join(f"{v:g}" for v in seq), seq[0],
+def speed_cases(sequences=SPEED_SEQUENCES, **kw) -> list[Case]:
+    return [Case("speed " + "-".join(f"{v:g}" for v in seq), seq[0],
                      tuple((None, v) for v in seq[1:]), SPEED_SEGMENT_S, "airspeed", **kw)
             for seq in sequences]
 
 
-def pitch() -> LongScenario:
-    return LongScenario("pitch", "pitch steps from level trim at 50 m/s, V_goal 50 m/s, nominal plant",
+def pitch() -> Scenario:
+    return Scenario("pitch", "pitch steps from level trim at 50 m/s, V_goal 50 m/s, nominal plant",
                         tuple(pitch_cases()))
 
 
-def airspeed() -> LongScenario:
-    return LongScenario("airspeed", "airspeed steps at the start's trim pitch, nominal plant",
+def airspeed() -> Scenario:
+    return Scenario("airspeed", "airspeed steps at the start's trim pitch, nominal plant",
                         tuple(speed_cases()))
 
 
-def nominal() -> LongScenario:
-    return LongScenario("nominal", "pitch steps and airspeed steps, nominal plant (the LQR acceptance)",
+def nominal() -> Scenario:
+    return Scenario("nominal", "pitch steps and airspeed steps, nominal plant (the LQR acceptance)",
                         pitch().cases + airspeed().cases)
 
 
-def combined() -> LongScenario:
-    return LongScenario("combined", "pitch and airspeed goals changed together, nominal plant",
-                        tuple(LongCase(label, v0, segs, SPEED_SEGMENT_S, "combined")
+def combined() -> Scenario:
+    return Scenario("combined", "pitch and airspeed goals changed together, nominal plant",
+                        tuple(Case(label, v0, segs, SPEED_SEGMENT_S, "combined")
                               for label, v0, segs in COMBINED))
 
 
-def off_nominal_cases(**kw) -> list[LongCase]:
+def off_nominal_cases(**kw) -> list[Case]:
     return (pitch_cases(OFF_NOMINAL_PITCH_DEG, **kw)
             + speed_cases((SPEED_SEQUENCES[1],), **kw))
 
 
-def perturbed(lag_s: float = PERTURBED_LAG_S) -> LongScenario:
+def perturbed(lag_s: float = PERTURBED_LAG_S) -> Scenario:
     cases = [replace(c, label=f"{c.label} ({label})")
-             for label, aero, mass, thrust in LONG_PERTURBATIONS
+             for label, aero, mass, thrust in PERTURBATIONS
              for c in off_nominal_cases(aero_scale=aero, mass_scale=mass, thrust_scale=thrust, lag_s=lag_s)]
-    return LongScenario("perturbed", f"{len(LONG_PERTURBATIONS)} plants: mass ±10 %, thrust ±15 %, "
+    return Scenario("perturbed", f"{len(PERTURBATIONS)} plants: mass ±10 %, thrust ±15 %, "
                         f"moment coefficients ±20 %, {lag_s * 1000:.0f} ms servo lag", tuple(cases))
 
 
-def gusty(gust: str = "light", noise: str = "low") -> LongScenario:
+def gusty(gust: str = "light", noise: str = "low") -> Scenario:
     g, n = GUST_PRESETS[gust], NOISE_PRESETS[noise]
     cases = [replace(c, gust=g, noise=n, seed=GUSTY_SEED + i) for i, c in enumerate(off_nominal_cases())]
-    return LongScenario("gusty", f"{gust} vertical turbulence (sigma {g.sigma_m_s} m/s) and {noise} "
+    return Scenario("gusty", f"{gust} vertical turbulence (sigma {g.sigma_m_s} m/s) and {noise} "
                         f"sensor noise ({n.theta_deg} deg, {n.q_deg_s} deg/s), seeded", tuple(cases))
 
 
-LONG_SCENARIOS = {"nominal": nominal, "pitch": pitch, "airspeed": airspeed, "combined": combined,
+SCENARIOS = {"nominal": nominal, "pitch": pitch, "airspeed": airspeed, "combined": combined,
                   "perturbed": perturbed, "gusty": gusty}
 #: What ``--scenario all`` flies (``nominal`` is ``pitch`` + ``airspeed``).
-LONG_ALL = ("nominal", "combined", "perturbed", "gusty")
+ALL = ("nominal", "combined", "perturbed", "gusty")
 
 
-def get_long_scenario(name: str | LongScenario) -> LongScenario:
-    if isinstance(name, LongScenario):
+def get_scenario(name: str | Scenario) -> Scenario:
+    if isinstance(name, Scenario):
         return name
     try:
-        return LONG_SCENARIOS[name]()
+        return SCENARIOS[name]()
     except KeyError:
-        raise ValueError(f"expected a longitudinal scenario in {', '.join(LONG_SCENARIOS)}, "
+        raise ValueError(f"expected a longitudinal scenario in {', '.join(SCENARIOS)}, "
                          f"got {name!r}") from None
