@@ -15,9 +15,20 @@ import time
 from pathlib import Path
 
 from rlpilot.demo import stop_process
+from rlpilot.evaluate import run_scenario, simulate
 from rlpilot.link.codec import Decoder
 from rlpilot.link.gcs import GroundStation
 from rlpilot.link.messages import AttitudeTarget, Heartbeat, ServoOutputRaw, StatusText, quaternion_pitch
+
+def run_long(*args, **kwargs):
+    """``rlpilot.evaluate.run_scenario`` for the longitudinal model."""
+    return run_scenario(*args, model="longitudinal", **kwargs)
+
+
+def simulate_long(*args, **kwargs):
+    """``rlpilot.evaluate.simulate`` for the longitudinal model."""
+    return simulate(*args, model="longitudinal", **kwargs)
+
 
 #: the rlpilot CLI in a child interpreter (the venv's, whatever the PATH)
 RL = [sys.executable, "-c", "import sys; from rlpilot.cli import main; sys.exit(main())"]

@@ -10,9 +10,9 @@ import pytest
 
 from rlpilot.autopilot.policy_file import PolicyController, load_policy, shipped_policy
 from rlpilot.evaluate.batch import batchable, run_scenario_batch, simulate_batch
-from rlpilot.evaluate.runner import run_scenario, simulate, summarise
-from rlpilot.evaluate.scenarios import Case, Scenario, get_scenario
-from rlpilot.rl import quality
+from rlpilot.evaluate import run_scenario, simulate, summarise
+from rlpilot.models.pitch import bar as quality
+from rlpilot.models.pitch.scenarios import Case, Scenario, get_scenario
 from rlpilot.sim.actuator import with_servo
 from rlpilot.sim.aircraft import default_config
 

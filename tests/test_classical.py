@@ -14,7 +14,7 @@ from rlpilot.autopilot.controllers import FlightComputer, Measurement
 from rlpilot.autopilot.limits import ElevatorLimits
 from rlpilot.autopilot.make import make_controller
 from rlpilot.evaluate import run_scenario, summarise
-from rlpilot.evaluate.scenarios import NOMINAL_GOALS_DEG, nominal as nominal_scenario
+from rlpilot.models.pitch.scenarios import NOMINAL_GOALS_DEG, nominal as nominal_scenario
 
 #: The baselines' own bars are on the seed's goals (and +5°, +8°) from level flight; the
 #: whole-envelope nominal scenario adds steps of up to 20° (test_lqr_across_the_envelope).

@@ -17,8 +17,8 @@ from rlpilot import evaluate
 from rlpilot.autopilot.limits import ActionSpec
 from rlpilot.autopilot.observation import ObservationSpec
 from rlpilot.autopilot.policy_file import Policy, PolicyController
-from rlpilot.evaluate import metrics, report
-from rlpilot.evaluate.scenarios import NOMINAL_GOALS_DEG, PERTURBATIONS, SEED_GOALS_DEG
+from rlpilot.evaluate import metrics, report, step_report
+from rlpilot.models.pitch.scenarios import NOMINAL_GOALS_DEG, PERTURBATIONS, SEED_GOALS_DEG
 
 DEG = math.pi / 180.0
 RLPILOT = Path(sys.executable).with_name("rlpilot")
@@ -211,16 +211,16 @@ def test_summarise_worst_case_and_per_goal():
 def test_report_tables_and_png(tmp_path):
     lqr = evaluate.run_scenario("lqr", "nominal")
     pid = evaluate.run_scenario("pid", "nominal")
-    text = report.format_results(lqr)
+    text = step_report.format_results(lqr)
     assert text.splitlines()[0].startswith("lqr - nominal (33 cases")
     assert "-10 -> 10" in text  # the steps between two goals have their own rows
     assert any(line.lstrip().startswith("worst") for line in text.splitlines())
     assert "     -" in text  # the 0 deg step has no rise time
-    cmp = report.format_compare([evaluate.summarise(pid), evaluate.summarise(lqr)])
+    cmp = step_report.format_compare([evaluate.summarise(pid), evaluate.summarise(lqr)])
     assert "pid settle s" in cmp and "lqr SSE deg" in cmp
-    png = report.plot_results(lqr, tmp_path / "lqr.png")
+    png = step_report.plot_results(lqr, tmp_path / "lqr.png")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    both = report.plot_compare({"pid": pid, "lqr": lqr}, tmp_path / "cmp.png")
+    both = step_report.plot_compare({"pid": pid, "lqr": lqr}, tmp_path / "cmp.png")
     assert both.stat().st_size > 10_000
 
 

@@ -14,9 +14,9 @@ from rlpilot.autopilot.classical_long import (LQR_SCHEDULE_M_S, LongFlightComput
                                               long_design, lqr_gains, make_long_controller)
 from rlpilot.autopilot.classical import discretise
 from rlpilot.autopilot.limits import ActionSpec, ElevatorLimits, ThrottleLimits
-from rlpilot.evaluate.long_report import acceptance, holdable_deg
-from rlpilot.evaluate.long_runner import run_long_scenario
-from rlpilot.evaluate.long_scenarios import ACCEPTANCE_SEQUENCE, LongScenario, pitch_cases, speed_cases, SPEED_SEQUENCES
+from rlpilot.models.longitudinal.bar import acceptance, holdable_deg
+from rlpilot.models.longitudinal.scenarios import ACCEPTANCE_SEQUENCE, SPEED_SEQUENCES, Scenario, pitch_cases, speed_cases
+from support import run_long
 
 
 def test_throttle_limits_saturate_and_rate_limit():
@@ -67,18 +67,18 @@ def test_flight_computer_holds_trim_and_limits_both_commands():
         make_long_controller("mpc")
 
 
-def subset() -> LongScenario:
+def subset() -> Scenario:
     """The representative subset: the holdable range's edges (floored to 0.5°), ±4°, a small
     step, and the acceptance's airspeed sequence."""
     lo, hi = holdable_deg()
     goals = (math.ceil(lo * 2) / 2, -4.0, -1.0, 0.5, 4.0, math.floor(hi * 2) / 2)
-    return LongScenario("nominal", "acceptance subset",
+    return Scenario("nominal", "acceptance subset",
                         tuple(pitch_cases(goals)) + tuple(speed_cases((SPEED_SEQUENCES[1],))))
 
 
 @pytest.mark.parametrize("controller", ["lqr", "pid"])
 def test_acceptance_on_a_representative_subset(controller):
-    res = run_long_scenario(controller, subset())
+    res = run_long(controller, subset())
     bar = acceptance(res)
     assert len(bar["pitch"]) == 6 and len(bar["airspeed"]) == 3, bar["text"]
     assert bar["ok"], bar["text"]
@@ -90,8 +90,8 @@ def test_acceptance_on_a_representative_subset(controller):
 def test_lqr_acceptance_over_the_whole_holdable_range():
     lo, hi = holdable_deg()
     goals = [g / 4 for g in range(math.ceil(lo * 4), math.floor(hi * 4) + 1)]
-    sc = LongScenario("nominal", "every 0.25 deg", tuple(pitch_cases(goals)) + tuple(speed_cases()))
-    bar = acceptance(run_long_scenario("lqr", sc))
+    sc = Scenario("nominal", "every 0.25 deg", tuple(pitch_cases(goals)) + tuple(speed_cases()))
+    bar = acceptance(run_long("lqr", sc))
     from rlpilot.sim.longitudinal import trim
 
     theta0 = math.degrees(trim(None, 50.0).theta_rad)  # a goal within 0.05 deg of it is no step

@@ -10,8 +10,9 @@ import math
 import numpy as np
 import pytest
 
-from rlpilot.evaluate.long_metrics import band_settling_time, segment_metrics
-from rlpilot.evaluate.long_scenarios import LONG_PERTURBATIONS, get_long_scenario
+from rlpilot.evaluate.metrics import band_settling_time
+from rlpilot.models.longitudinal.scenarios import PERTURBATIONS, get_scenario
+from rlpilot.models.longitudinal.segments import segment_metrics
 
 
 def test_segment_figures_of_a_first_order_airspeed_step():
@@ -32,16 +33,16 @@ def test_segment_figures_of_a_first_order_airspeed_step():
 
 
 def test_scenarios():
-    nom = get_long_scenario("nominal")
+    nom = get_scenario("nominal")
     assert [c.label for c in nom.cases if c.kind == "airspeed"] == ["speed 45-55-45", "speed 50-55-45-50"]
     assert len([c for c in nom.cases if c.kind == "pitch"]) == 19
-    per = get_long_scenario("perturbed")
-    assert len(per.cases) == 5 * len(LONG_PERTURBATIONS)
+    per = get_scenario("perturbed")
+    assert len(per.cases) == 5 * len(PERTURBATIONS)
     assert {c.mass_scale for c in per.cases} >= {1.1, 0.9} and {c.thrust_scale for c in per.cases} >= {0.85, 1.15}
     assert all(c.lag_s == 0.05 for c in per.cases)
-    assert all(c.gust.sigma_m_s > 0 and c.noise.enabled for c in get_long_scenario("gusty").cases)
+    assert all(c.gust.sigma_m_s > 0 and c.noise.enabled for c in get_scenario("gusty").cases)
     with pytest.raises(ValueError, match="expected a longitudinal scenario in nominal, pitch, airspeed"):
-        get_long_scenario("windy")
+        get_scenario("windy")
 
 
 def eval_main(capsys, *args):
@@ -96,25 +97,24 @@ def test_the_off_nominal_airspeed_sse_is_not_barred_beyond_the_plants_holdable_p
     of pitch (the shipped aircraft: 5.5°): on its +4° step the LQR sits at full throttle and
     still loses airspeed, so that step's airspeed SSE is reported, not barred; its pitch
     figures and every other step's airspeed SSE still count."""
-    from rlpilot.evaluate.long_quality import (LongBar, beyond_holdable, describe_long,
-                                               long_off_nominal_failures)
-    from rlpilot.evaluate.long_runner import run_long_scenario
+    from rlpilot.models.longitudinal.bar import Bar, beyond_holdable, describe, off_nominal_failures
+    from support import run_long
     from rlpilot.sim.longitudinal_trim import holdable_pitch_range
 
-    aero, mass, thrust = next((a, m, t) for label, a, m, t in LONG_PERTURBATIONS if label == "heavy-weak")
+    aero, mass, thrust = next((a, m, t) for label, a, m, t in PERTURBATIONS if label == "heavy-weak")
     hi = math.degrees(holdable_pitch_range(None, 50.0, aero, mass, thrust)[1])
     assert 3.0 < hi < 4.0 < math.degrees(holdable_pitch_range(None, 50.0)[1])
-    res = run_long_scenario("lqr", "perturbed", keep_traces=True)
+    res = run_long("lqr", "perturbed", keep_traces=True)
     beyond = beyond_holdable(res)
     assert [c for c, _ in beyond] == ["pitch +4 (heavy-weak)"] and beyond[0][1] > 0.5
     seg = next(r for r in res if r.case.label == "pitch +4 (heavy-weak)").segments[0]
     assert seg.throttle_max == pytest.approx(1.0)
     # the LQR misses that case on its pitch settling anyway (12 of 20); a tighter airspeed
     # bar still counts the other steps' airspeed SSE
-    assert long_off_nominal_failures(res) == 12
-    assert long_off_nominal_failures(res, LongBar(off_v_sse_m_s=0.01)) > 12
+    assert off_nominal_failures(res) == 12
+    assert off_nominal_failures(res, Bar(off_v_sse_m_s=0.01)) > 12
     assert "beyond the plant's holdable pitch (airspeed SSE reported, not barred): pitch +4 (heavy-weak)" \
-        in describe_long(res, "perturbed")["text"]
+        in describe(res, "perturbed")["text"]
 
 
 def test_the_holdable_range_is_the_flown_aircrafts():
@@ -122,12 +122,12 @@ def test_the_holdable_range_is_the_flown_aircrafts():
     holds 50 m/s at +4° too, and nothing is left beyond its holdable pitch."""
     from dataclasses import replace
 
-    from rlpilot.evaluate.long_quality import beyond_holdable
-    from rlpilot.evaluate.long_runner import run_long_scenario
+    from rlpilot.models.longitudinal.bar import beyond_holdable
+    from support import run_long
     from rlpilot.sim.aircraft import default_config
 
     cfg = default_config()
     strong = replace(cfg, propulsion=replace(cfg.propulsion, max_power_w=1.5 * cfg.propulsion.max_power_w))
-    res = run_long_scenario("lqr", "perturbed", keep_traces=False)
+    res = run_long("lqr", "perturbed", keep_traces=False)
     assert [c for c, _ in beyond_holdable(res)] == ["pitch +4 (heavy-weak)"]
     assert beyond_holdable(res, strong) == []

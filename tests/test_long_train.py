@@ -150,15 +150,15 @@ def test_eval_refuses_a_pitch_policy_for_the_longitudinal_model(capsys):
 
 
 def test_the_policy_bar_grades_the_baselines():
-    from rlpilot.evaluate.long_quality import check_long, long_score
-    from rlpilot.evaluate.long_runner import run_long_scenario
+    from rlpilot.models.longitudinal.bar import check, score
+    from support import run_long
 
-    c = check_long(run_long_scenario("lqr", "nominal", keep_traces=False))
+    c = check(run_long("lqr", "nominal", keep_traces=False))
     # the LQR is its own travel reference and holds the holdable range, but trades pitch
     # for airspeed beyond it (+8°: SSE 0.066°)
     assert c["elevator_tv_deg_s"]["ok"] and c["throttle_tv_per_s"]["ok"] and c["v_dev_max_m_s"]["ok"]
     assert not c["theta_sse_deg"]["ok"] and not c["ok"] and "theta_sse_deg" in c["text"]
-    assert 0 < long_score(c) < 1 and math.isfinite(long_score(c))
+    assert 0 < score(c) < 1 and math.isfinite(score(c))
 
 
 def test_the_training_log_line_says_how_many_off_nominal_cases_are_within():

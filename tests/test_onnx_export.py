@@ -18,10 +18,8 @@ from rlpilot.autopilot.make import make_controller
 from rlpilot.autopilot.onnx_policy import META_KEY, HASH_KEY, load_onnx_policy, policy_meta_text
 from rlpilot.autopilot.policy_file import PolicyController, PolicyFileError, load_policy, shipped_policies, shipped_policy
 from rlpilot.errors import CliError
-from rlpilot.evaluate.long_runner import simulate_long
-from rlpilot.evaluate.long_scenarios import get_long_scenario
-from rlpilot.evaluate.runner import simulate
-from rlpilot.evaluate.scenarios import get_scenario
+from rlpilot.evaluate import get_scenario, simulate
+from support import simulate_long
 from rlpilot.link.gcs import GroundStation
 from rlpilot.link.trace import read_trace
 
@@ -82,7 +80,7 @@ def recorded_flights(name: str):
     pol = load_policy(shipped_policy(name))
     long = pol.meta.get("model") == "longitudinal"
     rec = Recorder(LongPolicyController(pol) if long else PolicyController(pol))
-    cases = ([c for s in ("combined", "nominal") for c in get_long_scenario(s).cases] if long else
+    cases = ([c for s in ("combined", "nominal") for c in get_scenario(s, "longitudinal").cases] if long else
              [c for s in ("turbulent", "perturbed", "gusty", "nominal") for c in get_scenario(s).cases])
     for case in cases * 10:
         rec.reset()

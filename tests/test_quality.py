@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from rlpilot.evaluate.metrics import StepMetrics
-from rlpilot.evaluate.runner import StepResult, Trace
-from rlpilot.evaluate.scenarios import Case
-from rlpilot.rl import quality
+from rlpilot.evaluate.steps import StepResult, Trace
+from rlpilot.models.pitch import bar as quality
+from rlpilot.models.pitch.scenarios import Case
 
 
 def result(settle, sse, theta_max_deg=1.0):
@@ -42,10 +42,10 @@ def test_off_nominal_penalty_is_graded_by_the_failing_fraction():
 def test_describe_holds_gusty_and_perturbed_to_the_bar_but_only_reports_turbulent():
     rs = [result(1.0, 0.01), result(1.6, 0.01), result(1.0, 0.01, theta_max_deg=11.0)]
     for sc in ("gusty", "perturbed"):
-        d = quality.describe({}, rs, sc)
+        d = quality.describe(rs, sc)
         assert d["ok"] is False and d["failing"] == 1 and d["envelope_exits"] == 1
         assert "not met: 2 of 3 cases within, 1 left the envelope" in d["text"]
-    assert quality.describe({}, rs[:1], "gusty")["ok"] is True
-    t = quality.describe({}, rs, "turbulent")
+    assert quality.describe(rs[:1], "gusty")["ok"] is True
+    t = quality.describe(rs, "turbulent")
     assert t["ok"] is None and t["failing"] == 1
     assert t["text"].startswith("off-nominal bar: not applied to moderate turbulence (2 of 3")

@@ -1,5 +1,5 @@
 """The shipped longitudinal policy (``ddpg_longitudinal.safetensors``, package data) flies the
-longitudinal policy bar on the nominal scenario (rlpilot.evaluate.long_quality.check_long),
+longitudinal policy bar on the nominal scenario (rlpilot/models/longitudinal/bar.py, check),
 off-nominal what the README reports for it, and the demo's schedules within the demo's
 bars, deterministically."""
 
@@ -13,9 +13,8 @@ import pytest
 
 from rlpilot.autopilot.long_policy import LongPolicyController, load_long_policy
 from rlpilot.autopilot.policy_file import LONG_POLICY_NAME, shipped_long_policy, shipped_policy
-from rlpilot.evaluate.long_quality import (beyond_holdable, check_long, envelope_exits,
-                                           long_off_nominal_failures)
-from rlpilot.evaluate.long_runner import run_long_scenario
+from rlpilot.models.longitudinal.bar import beyond_holdable, check, envelope_exits, off_nominal_failures
+from support import run_long
 
 ROOT = Path(__file__).resolve().parent.parent
 POLICY = shipped_policy(LONG_POLICY_NAME)
@@ -47,7 +46,7 @@ def test_the_shipped_longitudinal_policy_is_a_default_preset_ddpg_trained_by_the
 
 
 def test_the_shipped_longitudinal_policy_meets_the_nominal_bar():
-    c = check_long(run_long_scenario(_ctl(), "nominal", keep_traces=False))
+    c = check(run_long(_ctl(), "nominal", keep_traces=False))
     assert c["ok"], c["text"]
 
 
@@ -56,12 +55,12 @@ def test_the_shipped_longitudinal_policy_off_nominal_is_what_the_readme_reports_
     SSE of the one pitch step beyond its plant's holdable pitch reported, not barred), none
     leaves the envelope, and the LQR misses more."""
     for scenario, misses in OFF_NOMINAL_MISSES.items():
-        res = run_long_scenario(_ctl(), scenario, keep_traces=True)
+        res = run_long(_ctl(), scenario, keep_traces=True)
         assert envelope_exits(res) == 0, scenario
-        assert [r.case.label for r in res if long_off_nominal_failures([r]) == 1] == misses, scenario
+        assert [r.case.label for r in res if off_nominal_failures([r]) == 1] == misses, scenario
         assert [c for c, _ in beyond_holdable(res)] == (["pitch +4 (heavy-weak)"] if scenario == "perturbed" else [])
-        lqr = run_long_scenario("lqr", scenario, keep_traces=False)
-        assert long_off_nominal_failures(lqr) == {"perturbed": 12, "gusty": 5}[scenario]
+        lqr = run_long("lqr", scenario, keep_traces=False)
+        assert off_nominal_failures(lqr) == {"perturbed": 12, "gusty": 5}[scenario]
 
 
 def test_the_shipped_longitudinal_policy_flies_the_demo_schedules_within_the_demos_bars():
@@ -107,7 +106,7 @@ def test_the_kept_seed_checkpoints_meet_the_nominal_bar_too(name):
     seed, reward, step = SEEDS[name]
     assert pol.meta["train"]["seed"] == seed and pol.meta["task"]["reward"] == reward
     assert pol.meta["timesteps"] == step and pol.meta["command"].startswith("rlpilot train --model longitudinal")
-    c = check_long(run_long_scenario(LongPolicyController(pol), "nominal", keep_traces=False))
+    c = check(run_long(LongPolicyController(pol), "nominal", keep_traces=False))
     assert c["ok"], c["text"]
 
 
@@ -121,10 +120,10 @@ def test_the_estimated_trim_file_meets_the_off_nominal_bar_on_every_case():
     pol = load_long_policy(ROOT / "docs" / "seeds" / "ddpg_longitudinal_est_s2_700k.safetensors")
     assert pol.meta["relayout"] == {"from_sha256": rel.sha256, "from_layout": "long_rel"}
     assert pol.meta["observation"]["layout"] == "long_est" and pol.meta["observation"]["dist_tau_s"] == 0.08
-    c = check_long(run_long_scenario(LongPolicyController(pol), "nominal", keep_traces=False))
+    c = check(run_long(LongPolicyController(pol), "nominal", keep_traces=False))
     assert c["ok"], c["text"]
-    res = {s: run_long_scenario(LongPolicyController(pol), s, keep_traces=True) for s in ("perturbed", "gusty")}
+    res = {s: run_long(LongPolicyController(pol), s, keep_traces=True) for s in ("perturbed", "gusty")}
     for scenario, r in res.items():
-        assert envelope_exits(r) == 0 and long_off_nominal_failures(r) == 0, scenario
+        assert envelope_exits(r) == 0 and off_nominal_failures(r) == 0, scenario
     assert [c for c, _ in beyond_holdable(res["perturbed"])] == ["pitch +4 (heavy-weak)"]
     assert beyond_holdable(res["gusty"]) == []

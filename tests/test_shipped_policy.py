@@ -1,4 +1,4 @@
-"""The shipped policies fly, deterministically, to the quality bar (rlpilot.evaluate.quality:
+"""The shipped policies fly, deterministically, to the quality bar (rlpilot/models/pitch/bar.py:
 settling ≤ 1.5 s, overshoot ≤ 5 %, steady-state error ≤ 0.05°, …, on the nominal scenario;
 settling and SSE per case off-nominal), loaded from the package as an installed autopilot
 finds them."""
@@ -6,8 +6,8 @@ finds them."""
 import pytest
 
 from rlpilot.autopilot.policy_file import PolicyController, load_policy, shipped_policy
-from rlpilot.evaluate import quality
-from rlpilot.evaluate.runner import run_scenario, summarise
+from rlpilot.evaluate import run_scenario, summarise
+from rlpilot.models.pitch import bar as quality
 
 DDPG = shipped_policy("ddpg.safetensors")
 SEED = shipped_policy("ddpg_seed.safetensors")
@@ -38,7 +38,7 @@ def test_shipped_ddpg_meets_the_nominal_quality_bar():
 
 def test_shipped_ddpg_flies_goals_and_steps_the_scenario_does_not_list():
     """Between the listed cases: a +-10 deg policy, not a lookup of the scenario's goals."""
-    from rlpilot.evaluate.scenarios import Case, Scenario
+    from rlpilot.models.pitch.scenarios import Case, Scenario
 
     cases = tuple(Case(g, label=f"from {t0:g}", theta0_deg=t0)
                   for t0, g in ((0.0, 9.5), (0.0, -9.5), (-7.0, 6.0), (6.5, -9.0), (3.0, 9.75), (-2.0, -6.25)))
@@ -59,7 +59,7 @@ def test_shipped_ddpg_meets_the_off_nominal_bar(scenario):
     missing = [(r.case.label, r.goal_deg, r.metrics.settling_time_s) for r in results
                if not (r.metrics.settling_time_s is not None and r.metrics.settling_time_s <= 1.5)]
     assert quality.off_nominal_failures(results) == len(missing) <= OFF_NOMINAL_MISSES[scenario], missing
-    assert quality.describe({}, results, scenario)["ok"] is (not missing)
+    assert quality.describe(results, scenario)["ok"] is (not missing)
 
 
 def test_shipped_ddpg_in_moderate_turbulence_stays_in_the_envelope_and_rejects_gusts():

@@ -170,7 +170,7 @@ def test_reproduce_thesis_trains_tabulates_and_tabulates_again_from_the_runs(tmp
     # the file names the limits it trained behind, and training ranked it on the ideal servo
     assert pol.meta["action"]["rate_limit_deg_s"] == IDEAL_RATE_LIMIT_DEG_S
     from rlpilot.autopilot.policy_file import PolicyController
-    from rlpilot.evaluate.runner import run_scenario, summarise
+    from rlpilot.evaluate import run_scenario, summarise
 
     flown = {sv: summarise(run_scenario(PolicyController(pol), "nominal", with_servo(default_config(), sv),
                                         keep_traces=False))["worst"] for sv in ("ideal", "real")}
@@ -196,7 +196,7 @@ def test_compare_algos_draws_the_learning_curves_and_the_final_table(tmp_path):
     assert (w, h) == (1200, 800)
     rows = _md_rows(png.with_suffix(".md"))
     assert [r[0] for r in rows] == ["ddpg", "ppo"] and all(r[1] == "1" for r in rows)
-    from rlpilot.evaluate.scenarios import get_scenario
+    from rlpilot.models.pitch.scenarios import get_scenario
 
     off = sum(len(get_scenario(sc).cases) for sc in ("perturbed", "gusty"))
     assert rows[0][2] == "600" and int(rows[1][2]) >= 600 and rows[0][-1].endswith(f"of {off}")

@@ -177,7 +177,7 @@ OTHER = {"actor": "actor_target", "actor_target": "actor"}
 
 @pytest.mark.slow  # training: `make test-all`
 def test_stop_at_bar_ends_the_run_at_the_first_evaluation_that_meets_it(tmp_path, monkeypatch):
-    from rlpilot.rl import quality
+    from rlpilot.models.pitch import bar as quality
 
     cfg = tiny("ddpg", timesteps=480, eval_every=160, ema_steps=0)  # two candidates per evaluation
     monkeypatch.setattr(quality, "check", lambda summary, bar=None, scenario="nominal": {"ok": True})

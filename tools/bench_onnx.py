@@ -40,20 +40,14 @@ def observations(policy, n: int) -> np.ndarray:
     long = policy.meta.get("model") == "longitudinal"
     ctrl = LongPolicyController(policy) if long else PolicyController(policy)
     ctrl.policy = Tap()
-    if long:
-        from rlpilot.evaluate.long_runner import simulate_long
-        from rlpilot.evaluate.long_scenarios import get_long_scenario
+    from rlpilot.evaluate import get_scenario, simulate
 
-        cases = get_long_scenario("nominal").cases
-    else:
-        from rlpilot.evaluate.runner import simulate
-        from rlpilot.evaluate.scenarios import get_scenario
-
-        cases = get_scenario("nominal").cases
+    model = policy.meta.get("model", "pitch")
+    cases = get_scenario("nominal", model).cases
     while len(seen) < n:
         for case in cases:
             ctrl.reset()
-            (simulate_long if long else simulate)(ctrl, case)
+            simulate(ctrl, case, model=model)
     return np.array(seen[:n])
 
 

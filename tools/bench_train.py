@@ -96,7 +96,7 @@ def evaluation_s(repeat: int = 3) -> tuple[float, float]:
     (evaluate/batch.py, every case at once); the best of ``repeat``."""
     from rlpilot.autopilot.policy_file import PolicyController, load_policy
     from rlpilot.evaluate.batch import run_scenario_batch
-    from rlpilot.evaluate.runner import run_scenario, summarise
+    from rlpilot.evaluate import run_scenario, summarise
 
     pol = load_policy(ROOT / "policies" / "ddpg.safetensors")
     out = []

@@ -40,7 +40,7 @@ PANELS = (("eval/score", "checkpoint score (log; < 1: nominal bar met)", "log"),
           ("eval/overshoot_pct", "worst overshoot (%, log)", "log"),
           ("eval/sse_deg", "worst steady-state error (°, log)", "log"))
 NOTES = ("Median [range] over the seeds. Figures of each run's kept policy (the best checkpoint by "
-         "the step-response score, rl/quality.py) flown on the nominal scenario (worst case over its "
+         "the step-response score, rlpilot/models/pitch/bar.py) flown on the nominal scenario (worst case over its "
          "steps; docs/evaluation.md); off nominal: the 76 perturbed and 19 gusty cases, each within "
          "the off-nominal bar (settling <= 1.5 s, SSE <= 0.15°) or not. Wall time: as the runs shared "
          "the machine (report.json; docs/training.md has the CPU cost per step).",)
@@ -48,8 +48,8 @@ NOTES = ("Median [range] over the seeds. Figures of each run's kept policy (the 
 
 def final_figures(policy: Path) -> dict[str, float]:
     from rlpilot.autopilot.policy_file import PolicyController, load_policy
-    from rlpilot.evaluate import quality
-    from rlpilot.evaluate.runner import run_scenario, summarise
+    from rlpilot.evaluate import run_scenario, summarise
+    from rlpilot.models.pitch import bar as quality
 
     pol = load_policy(policy)
     s = summarise(run_scenario(PolicyController(pol), "nominal", keep_traces=False))

@@ -9,7 +9,7 @@ estimator's time constant) is chosen on them. This flies the same cases (the pit
 as the scenario draws its own (moment coefficients ±20 %, mass ±10 %, thrust ±15 %, the
 50 ms servo lag) and in light turbulence with ``M`` fresh gust seeds, and prints, per
 controller (a baseline name or a longitudinal policy file), how many cases meet the
-off-nominal bar (rlpilot.evaluate.long_quality), the envelope exits, and the pitch steps
+off-nominal bar (rlpilot/models/longitudinal/bar.py), the envelope exits, and the pitch steps
 beyond their plant's holdable pitch (airspeed SSE reported, not barred).
 """
 
@@ -28,8 +28,7 @@ sys.path.insert(0, str(ROOT))
 
 
 def fresh_scenarios(seed: int, plants: int, gusts: int):
-    from rlpilot.evaluate.long_scenarios import LongScenario, off_nominal_cases
-    from rlpilot.evaluate.scenarios import PERTURBED_LAG_S
+    from rlpilot.models.longitudinal.scenarios import PERTURBED_LAG_S, Scenario, off_nominal_cases
     from rlpilot.sim.disturbance import GUST_PRESETS, NOISE_PRESETS, draw_aero_scale
 
     rng = np.random.default_rng(seed)
@@ -43,20 +42,20 @@ def fresh_scenarios(seed: int, plants: int, gusts: int):
     g, n = GUST_PRESETS["light"], NOISE_PRESETS["low"]
     gusty = [replace(c, label=f"{c.label} (gust seed {seed * 1000 + j})", gust=g, noise=n, seed=seed * 1000 + j)
              for j in range(gusts) for c in off_nominal_cases()]
-    return (LongScenario("perturbed-fresh", f"{plants} fresh plants, seed {seed}", tuple(cases)),
-            LongScenario("gusty-fresh", f"{gusts} fresh gust seeds per case, seed {seed}", tuple(gusty)))
+    return (Scenario("perturbed-fresh", f"{plants} fresh plants, seed {seed}", tuple(cases)),
+            Scenario("gusty-fresh", f"{gusts} fresh gust seeds per case, seed {seed}", tuple(gusty)))
 
 
 def measure(spec: str, scenarios) -> dict:
     from rlpilot.autopilot.long_policy import LongPolicyController, load_long_policy
-    from rlpilot.evaluate.long_quality import beyond_holdable, envelope_exits, long_off_nominal_failures
-    from rlpilot.evaluate.long_runner import run_long_scenario
+    from rlpilot.evaluate import run_scenario
+    from rlpilot.models.longitudinal.bar import beyond_holdable, envelope_exits, off_nominal_failures
 
     out = {}
     for sc in scenarios:
         ctl = spec if spec in ("pid", "lqr") else LongPolicyController(load_long_policy(spec))
-        res = run_long_scenario(ctl, sc, keep_traces=True)
-        out[sc.name] = {"cases": len(res), "within": len(res) - long_off_nominal_failures(res),
+        res = run_scenario(ctl, sc, keep_traces=True, model="longitudinal")
+        out[sc.name] = {"cases": len(res), "within": len(res) - off_nominal_failures(res),
                         "exits": envelope_exits(res), "beyond_holdable": len(beyond_holdable(res))}
     return out
 

@@ -47,21 +47,23 @@ DEMO_SCHEDULES = {"default": None,  # the demo's own defaults (rlpilot.demo)
 
 def demo_case(name: str = "default"):
     """A demo schedule (:data:`DEMO_SCHEDULES`) as an evaluation case (nominal plant)."""
-    from rlpilot.demo import LONG_HOLD_S, LONG_SPEEDS, LONG_STEPS
-    from rlpilot.evaluate.long_scenarios import LongCase
+    from rlpilot.models import get
 
-    steps_text, speeds_text, hold = DEMO_SCHEDULES[name] or (LONG_STEPS, LONG_SPEEDS, LONG_HOLD_S)
+    ev = get("longitudinal").evaluation
+    steps_text, speeds_text, hold = DEMO_SCHEDULES[name] or (ev.DEMO_STEPS, ev.DEMO_SPEEDS, ev.DEMO_HOLD_S)
     steps = [float(s) for s in steps_text.split(",")]
     speeds = [float(s) for s in speeds_text.split(",")]
-    return LongCase(f"demo {name}", speeds[0], tuple(zip(steps, speeds)), hold, "combined")
+    from rlpilot.models.longitudinal.scenarios import Case
+
+    return Case(f"demo {name}", speeds[0], tuple(zip(steps, speeds)), hold, "combined")
 
 
 def demo_flight(controller, name: str = "default"):
     """A demo schedule flown in simulation, as the demo's :class:`Flight`."""
     from rlpilot.demo.flight import Flight
-    from rlpilot.evaluate.long_runner import resolve_long_controller, simulate_long
+    from rlpilot.evaluate import resolve_controller, simulate
 
-    tr = simulate_long(resolve_long_controller(controller), demo_case(name))
+    tr = simulate(resolve_controller(controller, model="longitudinal"), demo_case(name), model="longitudinal")
     n = len(tr.theta_goal_rad)  # the frames; the states have one more sample
     return Flight(tr.t_s[:n], tr.theta_rad[:n], tr.q_rad_s[:n], tr.elevator_rad[:n], tr.elevator_cmd_rad,
                   tr.theta_goal_rad, tr.airspeed_m_s[:n], tr.v_goal_m_s)
@@ -69,14 +71,17 @@ def demo_flight(controller, name: str = "default"):
 
 def judge_demo(controller, name: str = "default") -> dict:
     """The demo's two bars on a simulated schedule: pitch steps, airspeed changes."""
-    from rlpilot.demo.report import format_table, speed_table, step_table
+    from rlpilot.demo.report import format_table, step_table
+    from rlpilot.models import get
+
+    ev = get("longitudinal").evaluation
 
     if hasattr(controller, "reset"):
         controller.reset()
     f = demo_flight(controller, name)
     rows = step_table(f)
-    _, pitch_ok = format_table(rows)
-    _, speed_ok = speed_table(f)
+    _, pitch_ok = format_table(rows, ev.DEMO_BAR)
+    ((_, speed_ok),) = ev.demo_tables(f)
     g = f.airspeed_goal_m_s
     last = np.flatnonzero(np.abs(np.diff(g)) > 1e-9)[-1] + 1
     n1 = min(50, len(g) - last)
@@ -88,18 +93,18 @@ def judge_demo(controller, name: str = "default") -> dict:
 def judge(path: str) -> dict:
     """Every bar for one policy file (``path``), as a dict of figures and booleans."""
     from rlpilot.autopilot.long_policy import LongPolicyController, load_long_policy
-    from rlpilot.evaluate.long_quality import check_long, envelope_exits, long_off_nominal_failures
-    from rlpilot.evaluate.long_runner import run_long_scenario
+    from rlpilot.evaluate import run_scenario
+    from rlpilot.models.longitudinal.bar import check, envelope_exits, off_nominal_failures
 
     pol = load_long_policy(path)
     ctl = LongPolicyController(pol)
     out: dict = {"file": str(path), "timesteps": pol.meta.get("timesteps")}
-    c = check_long(run_long_scenario(ctl, "nominal", keep_traces=False))
+    c = check(run_scenario(ctl, "nominal", keep_traces=False, model="longitudinal"))
     out["nominal_ok"] = bool(c["ok"])
     out["nominal_missed"] = [k for k, v in c.items() if isinstance(v, dict) and not v["ok"]]
     for sc in ("perturbed", "gusty"):
-        res = run_long_scenario(ctl, sc, keep_traces=False)
-        fails, exits = long_off_nominal_failures(res), envelope_exits(res)
+        res = run_scenario(ctl, sc, keep_traces=False, model="longitudinal")
+        fails, exits = off_nominal_failures(res), envelope_exits(res)
         out[sc] = {"within": len(res) - fails, "cases": len(res), "exits": exits}
     out["demo"] = {name: judge_demo(ctl, name) for name in DEMO_SCHEDULES}
     out["all"] = bool(out["nominal_ok"] and all(out[s]["within"] == out[s]["cases"] and out[s]["exits"] == 0

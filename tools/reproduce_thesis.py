@@ -59,7 +59,7 @@ NOTES = (
 
 
 def thesis_scenario():
-    from rlpilot.evaluate.scenarios import SEED_GOALS_DEG, Case, Scenario
+    from rlpilot.models.pitch.scenarios import SEED_GOALS_DEG, Case, Scenario
 
     return Scenario("thesis", "the thesis' goals from trimmed level flight",
                     tuple(Case(g) for g in SEED_GOALS_DEG))

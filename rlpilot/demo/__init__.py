@@ -88,11 +88,12 @@ def _what_flies(args) -> tuple[list[str], str]:
         except PolicyFileError as exc:
             raise CliError(str(exc)) from None
         return ["--policy", str(p.resolve())], f"policy {p}"
-    ev = models.get(args.model).evaluation
-    default_policy = ev.demo_policy()
-    if default_policy is not None:
+    model = getattr(args, "model", models.DEFAULT)
+    default_policy = default_policy_path() if model == models.DEFAULT else default_policy_path(model)
+    if default_policy is not None and default_policy.is_file():
         return ["--policy", str(default_policy)], f"policy {default_policy.name}"
-    note, what = ev.demo_fallback()
+    ev = models.get(model).evaluation
+    note, what = ev.demo_fallback(default_policy)
     print(note, flush=True)
     return ["--controller", "lqr"], what
 

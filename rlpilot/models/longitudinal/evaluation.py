@@ -222,7 +222,7 @@ def _controller(pol):
 
 
 def rank(pol, scenario: str, cfg, flown=None):
-    c = check(runner.run_scenario(_controller(pol), scenario, cfg, keep_traces=False, model=NAME))
+    c = bar.check(runner.run_scenario(_controller(pol), scenario, cfg, keep_traces=False, model=NAME))
     figures = {k: v for k, v in c.items() if isinstance(v, dict)}
     return ({"worst": jsonable({k: v["value"] for k, v in figures.items()})},
             jsonable({"ok": c["ok"], **figures}), bar.score(c))
@@ -250,7 +250,7 @@ def demo_policy() -> Path | None:
     return shipped_long_policy()
 
 
-def demo_fallback() -> tuple[str, str]:
+def demo_fallback(path: Path | None) -> tuple[str, str]:
     return "note: no longitudinal policy is shipped yet: flying the longitudinal LQR", "lqr (longitudinal)"
 
 

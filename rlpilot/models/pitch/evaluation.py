@@ -195,10 +195,10 @@ def rank(pol, scenario: str, cfg, flown=None):
     are flown again by the runner where they meet the bar (the runner's decide)."""
     fly = lambda: runner.run_scenario(_controller(pol), get_scenario(scenario), cfg, keep_traces=False)  # noqa: E731
     s = summarise(flown if flown is not None else fly())
-    c = check(s)
+    c = bar.check(s)
     if flown is not None and c["ok"]:
         s = summarise(fly())
-        c = check(s)
+        c = bar.check(s)
     return jsonable(s), jsonable(c), bar.score(s)
 
 
@@ -223,15 +223,14 @@ def demo_policy() -> Path | None:
     from rlpilot.autopilot.policy_file import PolicyFileError, shipped_policy
 
     try:
-        p = shipped_policy()
+        return shipped_policy()
     except PolicyFileError:
         return None
-    return p if p.is_file() else None
 
 
-def demo_fallback() -> tuple[str, str]:
-    """(the note, what flies) where no policy is shipped: the LQR."""
-    return ("note: the shipped policy ddpg.safetensors does not exist yet: flying the LQR instead",
+def demo_fallback(path: Path | None) -> tuple[str, str]:
+    """(the note, what flies) where the policy at ``path`` is missing: the LQR."""
+    return (f"note: the shipped policy {path or 'ddpg.safetensors'} does not exist yet: flying the LQR instead",
             "lqr (no shipped policy yet)")
 
 
