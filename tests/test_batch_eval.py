@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from rlpilot.autopilot.policy_file import PolicyController, load_policy, shipped_policy
-from rlpilot.evaluate.batch import batchable, run_scenario_batch, simulate_batch
+from rlpilot.models.pitch.batch import batchable, run_scenario_batch, simulate_batch
 from rlpilot.evaluate import run_scenario, simulate, summarise
 from rlpilot.models.pitch import bar as quality
 from rlpilot.models.pitch.scenarios import Case, Scenario, get_scenario
@@ -78,7 +78,7 @@ def test_training_flies_a_chattering_policy_through_the_runner(monkeypatch):
     """The thesis' policy (a deflection action, bang-bang) grows a float32 rounding into
     another flight (0.05 rad apart within 6 s), so training's evaluation flies it, and any
     policy with that action, through the runner; a rate-action policy goes through the batch."""
-    import rlpilot.evaluate.batch as batch_mod
+    import rlpilot.models.pitch.batch as batch_mod
     from rlpilot.rl import train as train_mod
 
     seed = load_policy(shipped_policy("ddpg_seed.safetensors"))
@@ -109,7 +109,7 @@ def test_training_flies_a_chattering_policy_through_the_runner(monkeypatch):
 def test_several_weights_in_one_batch_fly_as_each_alone():
     """simulate_batch_many: each policy's flights are the ones it flies alone, bit for bit;
     policies that observe or act differently are refused."""
-    from rlpilot.evaluate.batch import run_scenario_batch_many, simulate_batch_many
+    from rlpilot.models.pitch.batch import run_scenario_batch_many, simulate_batch_many
 
     pol = load_policy(shipped_policy("ddpg.safetensors"))
     rng = np.random.default_rng(3)

@@ -17,7 +17,7 @@ prints how many met it, the median and the worst; ``--max-steps`` caps every suc
 the training env-steps/s of each file's DDPG preset beside the default's. Peer in the same run: the raw batched environment's
 steps/s, so the table shows how much of the budget is learning; the default DDPG with
 SB3's own ``TD3.train`` beside rl/fused_update.py's (what ``rlpilot train`` runs); and one
-training evaluation flown by the runner beside the batch (evaluate/batch.py). ``--model longitudinal``
+training evaluation flown by the runner beside the batch (models/pitch/batch.py). ``--model longitudinal``
 does the same on ``rlpilot/Longitudinal-v0`` (its presets, rl/train_long.py; the bar of
 issue 12; ``policies/ddpg_longitudinal.safetensors``).
 """
@@ -93,9 +93,9 @@ def steps_per_s(algo: str, steps: int, model: str = "pitch", hyperparams: str | 
 def evaluation_s(repeat: int = 3) -> tuple[float, float]:
     """Seconds per flight of policies/ddpg.safetensors through the nominal scenario, as training's
     evaluation flies one candidate: the runner (one case at a time, the peer) and the batch
-    (evaluate/batch.py, every case at once); the best of ``repeat``."""
+    (models/pitch/batch.py, every case at once); the best of ``repeat``."""
     from rlpilot.autopilot.policy_file import PolicyController, load_policy
-    from rlpilot.evaluate.batch import run_scenario_batch
+    from rlpilot.models.pitch.batch import run_scenario_batch
     from rlpilot.evaluate import run_scenario, summarise
 
     pol = load_policy(ROOT / "policies" / "ddpg.safetensors")

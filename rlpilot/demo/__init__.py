@@ -70,8 +70,11 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
 
 def default_policy_path(model: str = models.DEFAULT) -> Path | None:
     """The policy ``rlpilot autopilot`` flies by default for ``model`` (shipped with the
-    package); None if this installation has none."""
-    return models.get(model).evaluation.demo_policy()
+    package: its evaluation layer's ``DEMO_POLICY``); None if this installation has none."""
+    from rlpilot.autopilot.policy_file import shipped_policies, shipped_policy
+
+    name = models.get(model).evaluation.DEMO_POLICY
+    return shipped_policy(name) if name in shipped_policies() else None
 
 
 def _what_flies(args) -> tuple[list[str], str]:
@@ -93,8 +96,8 @@ def _what_flies(args) -> tuple[list[str], str]:
     if default_policy is not None and default_policy.is_file():
         return ["--policy", str(default_policy)], f"policy {default_policy.name}"
     ev = models.get(model).evaluation
-    note, what = ev.demo_fallback(default_policy)
-    print(note, flush=True)
+    note, what = ev.DEMO_FALLBACK
+    print(note.format(path=default_policy or ev.DEMO_POLICY), flush=True)
     return ["--controller", "lqr"], what
 
 

@@ -116,6 +116,22 @@ def resolve_model(args: argparse.Namespace) -> str:
     return args.model
 
 
+def _build(ev, spec: str, cfg):
+    """``ev``'s controller ``spec``: one of its names, or a policy file (one-line errors)."""
+    from rlpilot.evaluate.runner import is_path
+
+    if spec not in ev.CONTROLLERS:
+        p = Path(spec)
+        if not is_path(spec) and not p.exists():
+            raise CliError(ev.UNKNOWN_CONTROLLER.format(names=", ".join(ev.CONTROLLERS), spec=spec))
+        if not p.is_file():
+            raise CliError(f"expected a policy file, got no file at {spec!r}")
+    try:
+        return ev.resolve_controller(spec, cfg)
+    except ValueError as exc:  # PolicyFileError and friends: one line already
+        raise CliError(str(exc).splitlines()[0]) from None
+
+
 def _wrote(png, payload: dict, text: list, as_json: bool) -> None:
     """Record a written PNG in the JSON payload and, for text output, say so."""
     payload["plots"].append(str(png))
@@ -127,7 +143,7 @@ def _wrote(png, payload: dict, text: list, as_json: bool) -> None:
 def main(args: argparse.Namespace) -> int:
     from rlpilot import viz
     from rlpilot.evaluate import report
-    from rlpilot.evaluate.runner import run_scenario
+    from rlpilot.evaluate.runner import jsonable, run_scenario
     from rlpilot.sim.aircraft import ConfigError, default_config, load_config
 
     try:
@@ -138,13 +154,13 @@ def main(args: argparse.Namespace) -> int:
     ev = model.evaluation
     if ev.log_rerun is None and viz.rerun_requested(args):
         for spec in _controllers(args):
-            ev.build_controller(spec, cfg)  # a controller's error first
+            _build(ev, spec, cfg)  # a controller's error first
         raise CliError(f"expected no --rerun-* flag with --model {model.name} (Rerun logs the "
                        f"{models.DEFAULT} model only)")
     if args.scenario != "all" and args.scenario not in ev.SCENARIOS:
         raise CliError(ev.scenario_error(args.scenario))
     specs = _controllers(args)
-    ctls = [ev.build_controller(spec, cfg) for spec in specs]
+    ctls = [_build(ev, spec, cfg) for spec in specs]
     flights, payload = ev.flights(args, specs, ctls, cfg)
     labels = [label for label, _, _ in flights]
     scenarios = list(ev.ALL) if args.scenario == "all" else [args.scenario]
@@ -169,7 +185,8 @@ def main(args: argparse.Namespace) -> int:
             if rec is not None:
                 t_offset = max(t_offset, ev.log_rerun(rec, overlay, label, sc, results, summaries[-1],
                                                       sc_t0, first=len(summaries) == 1))
-            payload["scenarios"].setdefault(sc, {})[label] = ev.results_json(results)
+            detail = {ev.DETAIL: [r.to_dict() for r in results]}  # the summary, then one record per case
+            payload["scenarios"].setdefault(sc, {})[label] = jsonable({**summaries[-1], **detail})
             lines, entries = ev.report(results, summaries[-1], sc, label, cfg)
             for path, value in entries:
                 node = payload

@@ -8,7 +8,7 @@ for training's checkpoint ranking, :mod:`rlpilot.rl.evaluation`). They are built
   the bar's limit on a policy's), flown once per process;
 - :func:`items` and :func:`verdict`: per-figure pass/fail against limits, and one line;
 - :func:`envelope_exits` and :func:`off_nominal`: the off-nominal bar's counts and line;
-- :func:`describe`: the bar of any model's results on a scenario (``rlpilot eval``).
+- :func:`capped_excess`: a figure's excess over its limit for a ranking score.
 """
 
 from __future__ import annotations
@@ -17,7 +17,6 @@ import math
 from functools import lru_cache
 from typing import Any, Callable, Sequence
 
-from rlpilot import models
 from rlpilot.evaluate.metrics import within
 from rlpilot.evaluate.runner import run_scenario
 
@@ -61,10 +60,3 @@ def off_nominal(results: Sequence, failures: Callable[[Sequence], int], title: s
 def capped_excess(value: float | None, limit: float) -> float:
     """``value / limit`` with a None or non-finite value (never settled) as 1000, capped there."""
     return 1e3 if value is None or not math.isfinite(value) else min(value / limit, 1e3)
-
-
-def describe(results: Sequence, scenario: str, model: str | models.Model = models.DEFAULT,
-             cfg=None) -> dict[str, Any]:
-    """The bar of ``model`` that applies to ``scenario``, as ``{"ok", "text", ...}`` (``ok``
-    None where none applies)."""
-    return models.get(model).evaluation.describe(results, scenario, cfg=cfg)

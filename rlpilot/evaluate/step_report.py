@@ -13,7 +13,6 @@ from typing import Any, Sequence
 
 from rlpilot.evaluate.metrics import DEG
 from rlpilot.evaluate.report import pyplot, save_figure
-from rlpilot.evaluate.runner import jsonable
 from rlpilot.evaluate.steps import StepResult, summarise
 from rlpilot.tables import render
 
@@ -85,13 +84,6 @@ def format_compare(summaries: Sequence[dict[str, Any]], duration_s: float | None
                     + [fmt(s["per_goal"][i]["sse_deg"], "{:.4f}") for s in summaries])
     out.append(render(header, rows))
     return "\n".join(out)
-
-
-def results_json(results: Sequence[StepResult]) -> dict[str, Any]:
-    """Summary plus one record per case, strict-JSON-safe (non-finite -> null)."""
-    s = summarise(results)
-    s["steps"] = [r.to_dict() for r in results]
-    return jsonable(s)
 
 
 def plot_results(results: Sequence[StepResult], path: str | Path, title: str | None = None) -> Path:

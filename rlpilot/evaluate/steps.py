@@ -15,9 +15,7 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from rlpilot.autopilot.limits import ElevatorLimits
 from rlpilot.evaluate.metrics import StepMetrics, step_metrics
-from rlpilot.sim.aircraft import AircraftConfig
 
 #: Figures reported per step, with the direction that is "worse" (all: larger).
 FIGURES = ("rise_time_s", "settling_time_s", "overshoot_pct", "sse_deg",
@@ -61,14 +59,7 @@ class StepResult:
                 **self.metrics.to_dict()}
 
 
-def limits_for(cfg: AircraftConfig) -> ElevatorLimits:
-    """The flight computer's command limits: the aircraft's servo limits at its period."""
-    a = cfg.actuator
-    return ElevatorLimits.from_degrees(a.limit_deg, a.rate_limit_deg_s, cfg.timing.dt_s)
-
-
-def step_results(name: str, sc, traces: Sequence[Trace], keep_traces: bool = True,
-                 cfg: AircraftConfig | None = None) -> list[StepResult]:
+def step_results(name: str, sc, traces: Sequence[Trace], keep_traces: bool = True) -> list[StepResult]:
     """One :class:`StepResult` per case of ``sc`` from its flown ``traces`` (in case order)."""
     out = []
     for case, tr in zip(sc.cases, traces):

@@ -41,34 +41,46 @@ def better_candidate(best: dict[str, Any] | None, res: dict[str, Any]) -> dict[s
 def evaluate_policies(pols: dict[str, Any], meta: dict[str, Any], scenario: str = "nominal",
                       off_nominal: tuple[str, ...] | None = ("perturbed", "gusty")) -> dict[str, Any]:
     """Fly each of ``pols`` (weights name -> :class:`~rlpilot.autopilot.policy_file.Policy`,
-    one actor's weights) through ``scenario`` of the model ``meta`` names; the best candidate.
+    one actor's weights) through ``scenario`` of the model ``meta`` names, on the shipped
+    aircraft with the task's servo; the best candidate.
 
     The score is the model's bar score, +1 unless the nominal bar is met; a candidate that
     meets it is also flown through the ``off_nominal`` scenarios and scores 0.02 × its
     off-nominal penalty (capped at 20) on top (:func:`rlpilot.rl.train.evaluate_model`)."""
     from rlpilot import models
+    from rlpilot.evaluate.runner import run_scenario
+    from rlpilot.sim.actuator import with_servo
+    from rlpilot.sim.aircraft import default_config
 
-    ev = models.get(meta.get("model", models.DEFAULT)).evaluation
-    cfg = ev.ranking_aircraft(meta)
+    model = models.get(meta.get("model", models.DEFAULT))
+    ev = model.evaluation
+    cfg = with_servo(default_config(), meta.get("task", {}).get("servo", "real"))
     flown = ev.prefly(pols, scenario, cfg)
     best = None
     for which, pol in pols.items():
         summary, bar, score = ev.rank(pol, scenario, cfg, flown.get(which))
         score += 0.0 if bar["ok"] else 1.0  # meeting the bar ranks first
-        off = dict.fromkeys(ev.OFF_NOMINAL_FIELDS)
+        off = within = None
         if off_nominal and bar["ok"]:
-            off = ev.rank_off_nominal(pol, off_nominal, cfg)
-            score += 0.02 * min(off["off_nominal_penalty"], 20.0)
-        best = better_candidate(best, {"summary": summary, "score": score, "bar": bar, "weights": which, **off})
+            off_flown = [r for name in off_nominal
+                         for r in run_scenario(ev.policy_controller(pol), name, cfg, model=model)]
+            off = ev.off_nominal_penalty(off_flown)
+            score += 0.02 * min(off, 20.0)
+            within = f"{len(off_flown) - ev.off_nominal_failures(off_flown)} of {len(off_flown)}"
+        res = {"summary": summary, "score": score, "bar": bar, "weights": which, "off_nominal_penalty": off}
+        if ev.OFF_NOMINAL_WITHIN:
+            res["off_nominal_within"] = within
+        best = better_candidate(best, res)
     return best
 
 
 def _ready(model: str | None = None) -> bool:
-    """The worker's first task: import what an evaluation needs, fly the model's reference
-    controller once (the bar's travel reference, cached per process)."""
+    """The worker's first task: import what an evaluation needs, fly the model's LQR once
+    (the bar's travel reference, cached per process)."""
     from rlpilot import models
+    from rlpilot.evaluate.quality import baseline
 
-    return models.get(model or models.DEFAULT).evaluation.warm()
+    return len(baseline(models.get(model or models.DEFAULT).name)) > 0
 
 
 class AsyncEvaluator:

@@ -23,12 +23,11 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from rlpilot.errors import CliError
 from rlpilot.evaluate import runner
 from rlpilot.evaluate.metrics import DEG
 from rlpilot.evaluate.report import cell as _f
 from rlpilot.evaluate.report import pyplot, save_figure
-from rlpilot.evaluate.runner import Flight, check_controller, is_path, jsonable
+from rlpilot.evaluate.runner import Flight, check_controller, jsonable
 from rlpilot.models.longitudinal import bar
 from rlpilot.models.longitudinal.scenarios import ALL, SCENARIOS, get_scenario
 from rlpilot.models.longitudinal.segments import Result, Trace, segments_of, summarise, trace_segments
@@ -36,9 +35,10 @@ from rlpilot.tables import render
 
 NAME = "longitudinal"
 CONTROLLERS = ("pid", "lqr")
+UNKNOWN_CONTROLLER = "expected a longitudinal controller in {names}, got {spec!r} (or a policy file path)"
 PLOT_PREFIX = "long_"
+DETAIL = "cases_detail"  # the JSON's per-case records
 KEEP_TRACES = True  # the policy bar counts envelope exits on the traces
-Bar, describe, check = bar.Bar, bar.describe, bar.check
 __all__ = ["ALL", "SCENARIOS", "get_scenario", "summarise"]
 
 
@@ -47,26 +47,16 @@ def scenario_error(name: str) -> str:
 
 
 def resolve_controller(controller, cfg=None):
-    from rlpilot.autopilot.classical_long import make_long_controller
+    """A controller object, or one built by name (``pid``, ``lqr``) or from a policy file."""
+    if not isinstance(controller, (str, Path)):
+        return check_controller(controller, "LongController")
+    if str(controller) in CONTROLLERS:
+        from rlpilot.autopilot.classical_long import make_long_controller
 
-    return make_long_controller(controller, cfg) if isinstance(controller, str) else \
-        check_controller(controller, "LongController")
-
-
-def build_controller(spec: str, cfg):
-    """A baseline name, or a longitudinal policy file flown by LongPolicyController."""
-    if spec in CONTROLLERS:
-        return spec
-    p = Path(spec)
-    if not (is_path(spec) or p.exists()):
-        raise CliError(f"expected a longitudinal controller in {', '.join(CONTROLLERS)}, got {spec!r} "
-                       f"(or a policy file path)")
+        return make_long_controller(str(controller), cfg)
     from rlpilot.autopilot.long_policy import LongPolicyController, load_long_policy
 
-    try:
-        return LongPolicyController(load_long_policy(p), cfg)
-    except ValueError as exc:  # PolicyFileError: one line already
-        raise CliError(str(exc).splitlines()[0]) from None
+    return LongPolicyController(load_long_policy(controller), cfg)
 
 
 def start(controller, case, cfg, duration_s, gust_rng) -> Flight:
@@ -149,12 +139,6 @@ def compare_text(summaries: Sequence[dict[str, Any]], scenario: str) -> str:
     return f"comparison - {summaries[0]['scenario']} (worst case)\n" + render(["figure"] + names, rows, align="left")
 
 
-def results_json(results: Sequence[Result]) -> dict[str, Any]:
-    s = summarise(results)
-    s["cases_detail"] = [r.to_dict() for r in results]
-    return jsonable(s)
-
-
 def plot_results(results: Sequence[Result], path: str | Path) -> Path:
     """θ, V, h, the elevator and the throttle against time, one line per case."""
     rs = [r for r in results if r.trace is not None]
@@ -195,7 +179,7 @@ def report(results, summary, scenario: str, label: str, cfg):
         acc = bar.acceptance(results, cfg)
         entries.append((("bar", label), acc))
         lines += [acc["text"], ""]
-    pbar = describe(results, scenario, cfg=cfg)
+    pbar = bar.describe(results, scenario, cfg=cfg)
     if pbar["ok"] is not None:
         entries.append((("policy_bar", scenario, label), pbar))
         lines += [pbar["text"], ""]
@@ -204,54 +188,34 @@ def report(results, summary, scenario: str, label: str, cfg):
 
 # -- training's ranking of candidate weights (rlpilot/rl/evaluation.py) --------------------
 
-OFF_NOMINAL_FIELDS = ("off_nominal_penalty", "off_nominal_within")
-
-
-def ranking_aircraft(meta: dict[str, Any]):
-    return None  # the shipped aircraft (the bar's LQR reference cached for it)
+OFF_NOMINAL_WITHIN = True  # the ranking's record: the penalty and "N of M" cases within
+off_nominal_penalty, off_nominal_failures = bar.off_nominal_penalty, bar.off_nominal_failures
 
 
 def prefly(pols, scenario: str, cfg) -> dict[str, Any]:
-    return {}
+    return {}  # no batch: each candidate by the runner
 
 
-def _controller(pol):
+def policy_controller(pol):
     from rlpilot.autopilot.long_policy import LongPolicyController
 
     return LongPolicyController(pol)
 
 
 def rank(pol, scenario: str, cfg, flown=None):
-    c = bar.check(runner.run_scenario(_controller(pol), scenario, cfg, keep_traces=False, model=NAME))
+    """(summary: the bar's values as the worst figures, bar check, score) of one candidate."""
+    c = bar.check(runner.run_scenario(policy_controller(pol), scenario, cfg, keep_traces=False, model=NAME))
     figures = {k: v for k, v in c.items() if isinstance(v, dict)}
     return ({"worst": jsonable({k: v["value"] for k, v in figures.items()})},
             jsonable({"ok": c["ok"], **figures}), bar.score(c))
 
 
-def rank_off_nominal(pol, scenarios, cfg) -> dict[str, Any]:
-    flown = [r for sc in scenarios for r in runner.run_scenario(_controller(pol), sc, cfg, model=NAME)]
-    return {"off_nominal_penalty": bar.off_nominal_penalty(flown),
-            "off_nominal_within": f"{len(flown) - bar.off_nominal_failures(flown)} of {len(flown)}"}
-
-
-def warm() -> bool:
-    return bar.lqr_travel()[0] > 0
-
-
 # -- rlpilot demo: a pitch step at constant airspeed, back, a speed change at constant pitch, both
 
 DEMO_STEPS, DEMO_SPEEDS, DEMO_HOLD_S = "0,3,0,0,2", "50,50,50,45,50", 12.0
-DEMO_BAR = Bar()
-
-
-def demo_policy() -> Path | None:
-    from rlpilot.autopilot.policy_file import shipped_long_policy
-
-    return shipped_long_policy()
-
-
-def demo_fallback(path: Path | None) -> tuple[str, str]:
-    return "note: no longitudinal policy is shipped yet: flying the longitudinal LQR", "lqr (longitudinal)"
+DEMO_BAR = bar.Bar()
+DEMO_POLICY = "ddpg_longitudinal.safetensors"
+DEMO_FALLBACK = ("note: no longitudinal policy is shipped yet: flying the longitudinal LQR", "lqr (longitudinal)")
 
 
 def demo_tables(f) -> list[tuple[str, bool]]:

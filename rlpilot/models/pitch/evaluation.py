@@ -1,25 +1,25 @@
-"""Pure pitch, the evaluation layer: what the evaluation engines (``rlpilot eval``, training's
-evaluation, the demo's report) need of this model. Every model's layer provides the same
-names:
+"""Pure pitch, the evaluation layer: what the evaluation engines need of this model. Every
+model's layer provides the same names, each engine using its share:
 
-- scenarios: :data:`SCENARIOS` (name -> factory), :data:`ALL` (what ``--scenario all``
-  flies), :func:`get_scenario`, :func:`scenario_error` (the one line for another model's);
-- controllers: :data:`CONTROLLERS` (the classical ones, by name), :func:`resolve_controller`,
-  :func:`build_controller` (the command line's, one-line errors);
-- the rollout: :func:`start` (one case's :class:`~rlpilot.evaluate.runner.Flight`: the plant,
-  the flight computer, a frame's measurement) and :func:`results` (traces -> results);
-- figures and report: :func:`summarise`, :func:`results_json`, :func:`flights` (each
-  controller's label, aircraft and note), :func:`report` (a result's table and bars),
-  :func:`format_compare`, :func:`plot_results`, :func:`plot_compare` (or None),
+- the rollout (rlpilot/evaluate/runner.py): :func:`resolve_controller`, :func:`get_scenario`,
+  :func:`start` (one case's :class:`~rlpilot.evaluate.runner.Flight`: the plant, the flight
+  computer, what a frame measures and logs) and :func:`results` (traces -> results);
+- ``rlpilot eval`` (rlpilot/evaluate/cli.py): :data:`SCENARIOS` (name -> factory), :data:`ALL`
+  (``--scenario all``), :func:`scenario_error`, :data:`CONTROLLERS` (by name) and
+  :data:`UNKNOWN_CONTROLLER`, :func:`flights` (each controller's label, aircraft and note, the
+  JSON's head), :func:`summarise`, :data:`DETAIL`, :func:`report` (a controller's tables and
+  bars), :func:`compare_text`, :func:`plot_results`, :func:`plot_compare` (or None),
   :data:`PLOT_PREFIX`, :data:`KEEP_TRACES`, :func:`log_rerun` (or None: no Rerun log);
-- the bar: :func:`describe` (rlpilot/models/pitch/bar.py); training's ranking:
-  :func:`ranking_aircraft`, :func:`prefly`, :func:`rank`, :func:`rank_off_nominal`,
-  :func:`warm`;
-- the demo: :data:`DEMO_STEPS`, :data:`DEMO_SPEEDS` (None: no airspeed targets),
-  :data:`DEMO_HOLD_S`, :data:`DEMO_BAR`, :func:`demo_policy`, :func:`demo_fallback`,
+- training's ranking (rlpilot/rl/evaluation.py): :func:`prefly`, :func:`rank`,
+  :func:`policy_controller`, :func:`off_nominal_penalty`, :func:`off_nominal_failures`,
+  :data:`OFF_NOMINAL_WITHIN`;
+- ``rlpilot demo``: :data:`DEMO_STEPS`, :data:`DEMO_SPEEDS` (None: no airspeed targets),
+  :data:`DEMO_HOLD_S`, :data:`DEMO_BAR`, :data:`DEMO_POLICY`, :data:`DEMO_FALLBACK`,
   :func:`demo_tables`.
 
-The step-response figures are the family of :mod:`rlpilot.evaluate.steps`.
+Pure pitch flies the step-response family (:mod:`rlpilot.evaluate.steps`,
+:mod:`rlpilot.evaluate.step_report`); its scenarios are ``scenarios.py``, its bar ``bar.py``,
+its batched evaluation ``batch.py``.
 """
 
 from __future__ import annotations
@@ -28,21 +28,21 @@ import math
 from pathlib import Path
 from typing import Any
 
-from rlpilot.errors import CliError
 from rlpilot.evaluate import runner, step_report
-from rlpilot.evaluate.runner import Flight, check_controller, is_path, jsonable
-from rlpilot.evaluate.steps import Trace, limits_for, step_results, summarise
+from rlpilot.evaluate.runner import Flight, check_controller, jsonable
+from rlpilot.evaluate.steps import Trace, step_results, summarise
 from rlpilot.models.pitch import bar
+from rlpilot.models.pitch.batch import limits_for
 from rlpilot.models.pitch.scenarios import SCENARIOS, Scenario, get_scenario
 from rlpilot.sim.aircraft import default_config
 
 NAME = "pitch"
 ALL = tuple(SCENARIOS)
 CONTROLLERS = ("pid", "pid_seed", "lqr")
+UNKNOWN_CONTROLLER = "expected a controller in {names} or a policy file path, got {spec!r}"
 PLOT_PREFIX = ""
 KEEP_TRACES = False  # the bar's envelope count reads the traces flown for the figures
-Bar, describe, check = bar.Bar, bar.describe, bar.check
-results_json, format_compare = step_report.results_json, step_report.format_compare
+DETAIL = "steps"  # the JSON's per-case records
 plot_results, plot_compare = step_report.plot_results, step_report.plot_compare
 
 
@@ -62,21 +62,6 @@ def resolve_controller(controller, cfg=None):
             return make_controller(name, cfg=cfg or default_config())
         return make_controller(name)
     return check_controller(controller)
-
-
-def build_controller(spec: str, cfg):
-    """``rlpilot eval``'s controller: a name, or a policy file (one-line errors)."""
-    if spec not in CONTROLLERS:
-        p = Path(spec)
-        if not is_path(spec) and not p.exists():
-            raise CliError(f"expected a controller in {', '.join(CONTROLLERS)} or a policy file path, "
-                           f"got {spec!r}")
-        if not p.is_file():
-            raise CliError(f"expected a policy file, got no file at {spec!r}")
-    try:
-        return resolve_controller(spec, cfg)
-    except ValueError as exc:  # PolicyFileError and friends: one line already
-        raise CliError(str(exc).splitlines()[0]) from None
 
 
 def start(controller, case, cfg, duration_s, gust_rng) -> Flight:
@@ -130,12 +115,12 @@ def flights(args, specs, ctls, cfg):
 
 def report(results, summary, scenario: str, label: str, cfg):
     """(text lines, JSON entries (key path, value)) of one controller's results."""
-    b = describe(results, scenario, summary=summary)  # the baselines are measured against it too
+    b = bar.describe(results, scenario, summary=summary)  # the baselines are measured against it too
     return [step_report.format_results(results), b["text"], ""], [(("bar", scenario, label), b)]
 
 
 def compare_text(summaries, scenario: str) -> str:
-    return format_compare(summaries, duration_s=get_scenario(scenario).duration_s)
+    return step_report.format_compare(summaries, duration_s=get_scenario(scenario).duration_s)
 
 
 def log_rerun(rec, overlay, label: str, scenario: str, results, summary: dict, t0: float,
@@ -162,21 +147,15 @@ def log_rerun(rec, overlay, label: str, scenario: str, results, summary: dict, t
 
 # -- training's ranking of candidate weights (rlpilot/rl/evaluation.py) --------------------
 
-OFF_NOMINAL_FIELDS = ("off_nominal_penalty",)
-
-
-def ranking_aircraft(meta: dict[str, Any]):
-    """The aircraft a candidate flies: the shipped one with its task's servo."""
-    from rlpilot.sim.actuator import with_servo
-
-    return with_servo(default_config(), meta.get("task", {}).get("servo", "real"))
+OFF_NOMINAL_WITHIN = False  # the ranking's record: the penalty only
+off_nominal_penalty, off_nominal_failures = bar.off_nominal_penalty, bar.off_nominal_failures
 
 
 def prefly(pols: dict[str, Any], scenario: str, cfg) -> dict[str, Any]:
-    """Every case of every weight at once (evaluate/batch.py) for a rate-action policy; {}
-    for a deflection action, which chatters bang-bang and grows a float32 rounding into
+    """Every case of every weight at once (models/pitch/batch.py) for a rate-action policy;
+    {} for a deflection action, which chatters bang-bang and grows a float32 rounding into
     another flight (the runner flies it)."""
-    from rlpilot.evaluate.batch import batchable, run_scenario_batch_many
+    from rlpilot.models.pitch.batch import batchable, run_scenario_batch_many
 
     sc, names = get_scenario(scenario), list(pols)
     if not (all(batchable(c) for c in sc.cases) and pols[names[0]].action_spec.mode == "rate"):
@@ -184,7 +163,7 @@ def prefly(pols: dict[str, Any], scenario: str, cfg) -> dict[str, Any]:
     return dict(zip(names, run_scenario_batch_many([pols[w] for w in names], sc, cfg)))
 
 
-def _controller(pol):
+def policy_controller(pol):
     from rlpilot.autopilot.policy_file import PolicyController
 
     return PolicyController(pol)
@@ -193,7 +172,7 @@ def _controller(pol):
 def rank(pol, scenario: str, cfg, flown=None):
     """(summary, bar check, score) of one candidate on ``scenario``; batch figures (``flown``)
     are flown again by the runner where they meet the bar (the runner's decide)."""
-    fly = lambda: runner.run_scenario(_controller(pol), get_scenario(scenario), cfg, keep_traces=False)  # noqa: E731
+    fly = lambda: runner.run_scenario(policy_controller(pol), get_scenario(scenario), cfg, keep_traces=False)  # noqa: E731
     s = summarise(flown if flown is not None else fly())
     c = bar.check(s)
     if flown is not None and c["ok"]:
@@ -202,36 +181,13 @@ def rank(pol, scenario: str, cfg, flown=None):
     return jsonable(s), jsonable(c), bar.score(s)
 
 
-def rank_off_nominal(pol, scenarios, cfg) -> dict[str, Any]:
-    flown = [r for name in scenarios for r in runner.run_scenario(_controller(pol), name, cfg)]
-    return {"off_nominal_penalty": bar.off_nominal_penalty(flown)}
-
-
-def warm() -> bool:
-    """Fly the LQR once (the bar's elevator-travel reference, cached per process)."""
-    return bar.lqr_tv() > 0
-
-
 # -- rlpilot demo ----------------------------------------------------------------------------
 
 DEMO_STEPS, DEMO_SPEEDS, DEMO_HOLD_S = "0,3,-5,6,0", None, 4.0
-DEMO_BAR = Bar()
-
-
-def demo_policy() -> Path | None:
-    """The policy the demo flies by default: the shipped one; None where it is missing."""
-    from rlpilot.autopilot.policy_file import PolicyFileError, shipped_policy
-
-    try:
-        return shipped_policy()
-    except PolicyFileError:
-        return None
-
-
-def demo_fallback(path: Path | None) -> tuple[str, str]:
-    """(the note, what flies) where the policy at ``path`` is missing: the LQR."""
-    return (f"note: the shipped policy {path or 'ddpg.safetensors'} does not exist yet: flying the LQR instead",
-            "lqr (no shipped policy yet)")
+DEMO_BAR = bar.Bar()
+DEMO_POLICY = "ddpg.safetensors"  # shipped (rlpilot/data/policies); where missing, the LQR flies:
+DEMO_FALLBACK = ("note: the shipped policy {path} does not exist yet: flying the LQR instead",
+                 "lqr (no shipped policy yet)")
 
 
 def demo_tables(flight) -> list[tuple[str, bool]]:

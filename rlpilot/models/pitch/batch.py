@@ -1,4 +1,5 @@
-"""A policy flown through every case of a scenario at once: the runner's frame, batched.
+"""Pure pitch: a policy flown through every case of a scenario at once, the runner's frame
+batched (training's evaluation of rate-action policies: ``prefly`` of the evaluation layer).
 
 :func:`rlpilot.evaluate.runner.simulate` flies one case at a time in Python floats, which
 is what the autopilot does and what ``rlpilot eval`` reports. Training evaluates a
@@ -21,33 +22,39 @@ a figure decides something (a checkpoint meeting the bar), training flies the ru
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from typing import Sequence
 
 import numpy as np
 
-from rlpilot import models
 from rlpilot.autopilot.controllers import ControllerFault
+from rlpilot.autopilot.limits import ElevatorLimits
 from rlpilot.autopilot.observation import Observer
-from rlpilot.evaluate.runner import get_scenario
-from rlpilot.evaluate.steps import StepResult, Trace, limits_for, step_results
+from rlpilot.evaluate.steps import StepResult, Trace, step_results
+from rlpilot.models.pitch.scenarios import Case, Scenario, get_scenario
 from rlpilot.sim.aircraft import AircraftConfig, default_config
 from rlpilot.sim.dynamics import nominal_trim
 from rlpilot.sim.plant import Plant
 
 
-def batchable(case: Any) -> bool:
+def limits_for(cfg: AircraftConfig) -> ElevatorLimits:
+    """The flight computer's command limits: the aircraft's servo limits at its period."""
+    a = cfg.actuator
+    return ElevatorLimits.from_degrees(a.limit_deg, a.rate_limit_deg_s, cfg.timing.dt_s)
+
+
+def batchable(case: Case) -> bool:
     """True where :func:`simulate_batch` flies ``case`` as the runner does: no gusts, no noise."""
     return not case.gust.enabled and not case.noise.enabled
 
 
-def simulate_batch(policy, cases: Sequence[Any], cfg: AircraftConfig | None = None,
+def simulate_batch(policy, cases: Sequence[Case], cfg: AircraftConfig | None = None,
                    duration_s: float = 6.0) -> list[Trace]:
     """Fly every case with ``policy`` (a :class:`~rlpilot.autopilot.policy_file.Policy`)
     behind the aircraft's limits, as :func:`~rlpilot.evaluate.runner.simulate` does each."""
     return simulate_batch_many([policy], cases, cfg, duration_s)[0]
 
 
-def simulate_batch_many(policies: Sequence, cases: Sequence[Any], cfg: AircraftConfig | None = None,
+def simulate_batch_many(policies: Sequence, cases: Sequence[Case], cfg: AircraftConfig | None = None,
                         duration_s: float = 6.0) -> list[list[Trace]]:
     """Fly every case with each of ``policies`` (weights of one actor: the same observation,
     action and limits) in one batch of ``len(policies) × len(cases)`` aircraft: one plant,
@@ -103,23 +110,21 @@ def simulate_batch_many(policies: Sequence, cases: Sequence[Any], cfg: AircraftC
                    raw_hist[:, i].copy(), float(goal[i])) for i in range(r.start, r.stop)] for r in rows]
 
 
-def run_scenario_batch(policy, scenario: Any = "nominal", cfg: AircraftConfig | None = None,
-                       keep_traces: bool = False, name: str | None = None,
-                       model: str | models.Model = models.DEFAULT) -> list[StepResult]:
+def run_scenario_batch(policy, scenario: str | Scenario = "nominal", cfg: AircraftConfig | None = None,
+                       keep_traces: bool = False, name: str | None = None) -> list[StepResult]:
     """:func:`~rlpilot.evaluate.runner.run_scenario` for a policy, every case in one batch
     (every case must be :func:`batchable`)."""
-    sc = get_scenario(scenario, model)
+    sc = get_scenario(scenario)
     traces = simulate_batch(policy, sc.cases, cfg, sc.duration_s)
     label = name or f"policy:{policy.meta.get('algo', '?')}/{policy.meta.get('preset', '?')}"
     return step_results(label, sc, traces, keep_traces)
 
 
-def run_scenario_batch_many(policies: Sequence, scenario: Any = "nominal",
-                            cfg: AircraftConfig | None = None,
-                            model: str | models.Model = models.DEFAULT) -> list[list[StepResult]]:
+def run_scenario_batch_many(policies: Sequence, scenario: str | Scenario = "nominal",
+                            cfg: AircraftConfig | None = None) -> list[list[StepResult]]:
     """:func:`run_scenario_batch` for each of ``policies``, all flown in one batch
     (:func:`simulate_batch_many`): one list of step results per policy."""
-    sc = get_scenario(scenario, model)
+    sc = get_scenario(scenario)
     flown = simulate_batch_many(policies, sc.cases, cfg, sc.duration_s)
     return [step_results(f"policy:{p.meta.get('algo', '?')}/{p.meta.get('preset', '?')}", sc, traces, False)
             for p, traces in zip(policies, flown)]
