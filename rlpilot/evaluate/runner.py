@@ -66,6 +66,17 @@ def get_scenario(name: Any, model: str | models.Model = models.DEFAULT) -> Any:
     return models.get(model).evaluation.get_scenario(name)
 
 
+def pick_scenario(scenarios: dict[str, Callable[[], Any]], name: Any, cls: type, what: str = "a scenario") -> Any:
+    """``name`` itself where it is a ``cls`` (a scenario object), else the scenario the factory
+    ``scenarios[name]`` makes; a one-line ValueError names the ones there are."""
+    if isinstance(name, cls):
+        return name
+    try:
+        return scenarios[name]()
+    except KeyError:
+        raise ValueError(f"expected {what} in {', '.join(scenarios)}, got {name!r}") from None
+
+
 def simulate(controller: Any, case: Any, cfg: AircraftConfig | None = None,
              duration_s: float | None = None, model: str | models.Model = models.DEFAULT) -> Any:
     """Fly ``case`` with ``controller`` behind the aircraft's limits (for ``duration_s``

@@ -27,6 +27,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from rlpilot.evaluate.runner import pick_scenario
 from rlpilot.sim.disturbance import (GUST_PRESETS, NOISE_PRESETS, GustConfig, NoiseConfig,
                                      draw_aero_scale)
 
@@ -150,16 +151,11 @@ def gusty(gust: str = "light", noise: str = "low") -> Scenario:
 
 
 SCENARIOS = {"nominal": nominal, "pitch": pitch, "airspeed": airspeed, "combined": combined,
-                  "perturbed": perturbed, "gusty": gusty}
+             "perturbed": perturbed, "gusty": gusty}
 #: What ``--scenario all`` flies (``nominal`` is ``pitch`` + ``airspeed``).
 ALL = ("nominal", "combined", "perturbed", "gusty")
 
 
 def get_scenario(name: str | Scenario) -> Scenario:
-    if isinstance(name, Scenario):
-        return name
-    try:
-        return SCENARIOS[name]()
-    except KeyError:
-        raise ValueError(f"expected a longitudinal scenario in {', '.join(SCENARIOS)}, "
-                         f"got {name!r}") from None
+    """The scenario called ``name`` (one of :data:`SCENARIOS`), or ``name`` itself."""
+    return pick_scenario(SCENARIOS, name, Scenario, "a longitudinal scenario")

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from rlpilot.evaluate.runner import pick_scenario
 from rlpilot.sim.disturbance import (GUST_PRESETS, NOISE_PRESETS, GustConfig, NoiseConfig,
                                      draw_aero_scale)
 
@@ -137,9 +138,4 @@ SCENARIOS = {"nominal": nominal, "gusty": gusty, "perturbed": perturbed, "turbul
 
 def get_scenario(name: str | Scenario) -> Scenario:
     """The scenario called ``name`` (one of :data:`SCENARIOS`), or ``name`` itself."""
-    if isinstance(name, Scenario):
-        return name
-    try:
-        return SCENARIOS[name]()
-    except KeyError:
-        raise ValueError(f"expected a scenario in {', '.join(SCENARIOS)}, got {name!r}") from None
+    return pick_scenario(SCENARIOS, name, Scenario)
