@@ -172,7 +172,7 @@ def policy_controller(pol):
 def rank(pol, scenario: str, cfg, flown=None):
     """(summary, bar check, score) of one candidate on ``scenario``; batch figures (``flown``)
     are flown again by the runner where they meet the bar (the runner's decide)."""
-    fly = lambda: runner.run_scenario(policy_controller(pol), get_scenario(scenario), cfg, keep_traces=False)  # noqa: E731
+    fly = lambda: runner.run_scenario(policy_controller(pol), get_scenario(scenario), cfg, False, NAME)  # noqa: E731
     s = summarise(flown if flown is not None else fly())
     c = bar.check(s)
     if flown is not None and c["ok"]:
