@@ -32,7 +32,6 @@ from rlpilot.evaluate import runner, step_report
 from rlpilot.evaluate.runner import Flight, check_controller, jsonable
 from rlpilot.evaluate.steps import Trace, step_results, summarise
 from rlpilot.models.pitch import bar
-from rlpilot.models.pitch.batch import limits_for
 from rlpilot.models.pitch.scenarios import SCENARIOS, Scenario, get_scenario
 from rlpilot.sim.aircraft import default_config
 
@@ -68,6 +67,7 @@ def start(controller, case, cfg, duration_s, gust_rng) -> Flight:
     """The case on the scalar plant: started trimmed at ``theta0`` (the servo at the true
     plant's trim), the flight computer's previous command at the nominal model's (as in flight)."""
     from rlpilot.autopilot.controllers import FlightComputer, Measurement
+    from rlpilot.models.pitch.batch import limits_for
     from rlpilot.sim.dynamics import nominal_trim
     from rlpilot.sim.plant import Plant
 
