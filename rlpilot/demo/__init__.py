@@ -40,15 +40,16 @@ STARTUP_TIMEOUT_S = 60.0
 
 
 def configure_parser(p: argparse.ArgumentParser) -> None:
+    ev = {m.name: m.evaluation for m in models.all_models()}
+    first, *others = ev
+    classical = list(dict.fromkeys(n for e in ev.values() for n in e.CONTROLLERS))
     what = p.add_mutually_exclusive_group()
     what.add_argument("--policy", metavar="PATH", help="policy file to fly (default: policies/ddpg.safetensors)")
-    what.add_argument("--controller", choices=("pid", "pid_seed", "lqr"), help="fly a classical controller")
+    what.add_argument("--controller", choices=classical, help="fly a classical controller")
     p.add_argument("--out", default="out/demo", metavar="DIR",
                    help="where the traces, stats and process logs go (default out/demo)")
     p.add_argument("--png", default=None, metavar="PATH",
                    help="the figure (default demo.png; with --out: DIR/demo.png)")
-    ev = {m.name: m.evaluation for m in models.all_models()}
-    first, *others = ev
     p.add_argument("--model", choices=models.names(), default=models.DEFAULT,
                    help="pitch (default) or longitudinal: pitch and airspeed targets, elevator and throttle")
     p.add_argument("--steps", default=None, metavar="DEG,DEG,...",
@@ -98,7 +99,7 @@ def _what_flies(args) -> tuple[list[str], str]:
     ev = models.get(model).evaluation
     note, what = ev.DEMO_FALLBACK
     print(note.format(path=default_policy or ev.DEMO_POLICY), flush=True)
-    return ["--controller", "lqr"], what
+    return ["--controller", ev.DEFAULT_CONTROLLER], what
 
 
 def new_link_key(out: Path) -> Path:

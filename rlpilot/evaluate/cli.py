@@ -70,10 +70,10 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
                 "figures/step_response/<controller>.")
 
 
-def _controllers(args: argparse.Namespace) -> list[str]:
+def _controllers(args: argparse.Namespace, default: str = "lqr") -> list[str]:
     names = ([args.controller] if args.controller else []) + list(args.compare or [])
     if not names:
-        names = ["lqr"]
+        names = [default]
     seen: list[str] = []
     for n in names:
         if n not in seen:
@@ -153,13 +153,14 @@ def main(args: argparse.Namespace) -> int:
     model = models.get(resolve_model(args))
     ev = model.evaluation
     if ev.log_rerun is None and viz.rerun_requested(args):
-        for spec in _controllers(args):
+        for spec in _controllers(args, ev.DEFAULT_CONTROLLER):
             _build(ev, spec, cfg)  # a controller's error first
         raise CliError(f"expected no --rerun-* flag with --model {model.name} (Rerun logs the "
                        f"{models.DEFAULT} model only)")
     if args.scenario != "all" and args.scenario not in ev.SCENARIOS:
-        raise CliError(ev.scenario_error(args.scenario))
-    specs = _controllers(args)
+        owner = next(m.name for m in models.all_models() if args.scenario in m.evaluation.SCENARIOS)
+        raise CliError(ev.scenario_error(args.scenario, owner))
+    specs = _controllers(args, ev.DEFAULT_CONTROLLER)
     ctls = [_build(ev, spec, cfg) for spec in specs]
     flights, payload = ev.flights(args, specs, ctls, cfg)
     labels = [label for label, _, _ in flights]

@@ -35,6 +35,7 @@ from rlpilot.tables import render
 
 NAME = "longitudinal"
 CONTROLLERS = ("pid", "lqr")
+DEFAULT_CONTROLLER = "lqr"
 UNKNOWN_CONTROLLER = "expected a longitudinal controller in {names}, got {spec!r} (or a policy file path)"
 PLOT_PREFIX = "long_"
 DETAIL = "cases_detail"  # the JSON's per-case records
@@ -42,7 +43,7 @@ KEEP_TRACES = True  # the policy bar counts envelope exits on the traces
 __all__ = ["ALL", "SCENARIOS", "get_scenario", "summarise"]
 
 
-def scenario_error(name: str) -> str:
+def scenario_error(name: str, owner: str) -> str:
     return f"expected a longitudinal scenario in {', '.join(SCENARIOS)} or all, got {name!r}"
 
 

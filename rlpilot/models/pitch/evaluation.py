@@ -5,8 +5,8 @@ model's layer provides the same names, each engine using its share:
   :func:`start` (one case's :class:`~rlpilot.evaluate.runner.Flight`: the plant, the flight
   computer, what a frame measures and logs) and :func:`results` (traces -> results);
 - ``rlpilot eval`` (rlpilot/evaluate/cli.py): :data:`SCENARIOS` (name -> factory), :data:`ALL`
-  (``--scenario all``), :func:`scenario_error`, :data:`CONTROLLERS` (by name) and
-  :data:`UNKNOWN_CONTROLLER`, :func:`flights` (each controller's label, aircraft and note, the
+  (``--scenario all``), :func:`scenario_error`, :data:`CONTROLLERS` (by name),
+  :data:`DEFAULT_CONTROLLER`, :data:`UNKNOWN_CONTROLLER`, :func:`flights` (each controller's label, aircraft and note, the
   JSON's head), :func:`summarise`, :data:`DETAIL`, :func:`report` (a controller's tables and
   bars), :func:`compare_text`, :func:`plot_results`, :func:`plot_compare` (or None),
   :data:`PLOT_PREFIX`, :data:`KEEP_TRACES`, :func:`log_rerun` (or None: no Rerun log);
@@ -38,6 +38,7 @@ from rlpilot.sim.aircraft import default_config
 NAME = "pitch"
 ALL = tuple(SCENARIOS)
 CONTROLLERS = ("pid", "pid_seed", "lqr")
+DEFAULT_CONTROLLER = "lqr"  # flown without --controller; the demo's where no policy is shipped
 UNKNOWN_CONTROLLER = "expected a controller in {names} or a policy file path, got {spec!r}"
 PLOT_PREFIX = ""
 KEEP_TRACES = False  # the bar's envelope count reads the traces flown for the figures
@@ -45,9 +46,10 @@ DETAIL = "steps"  # the JSON's per-case records
 plot_results, plot_compare = step_report.plot_results, step_report.plot_compare
 
 
-def scenario_error(name: str) -> str:
+def scenario_error(name: str, owner: str) -> str:
+    """The one line for ``--scenario name`` of the model ``owner``."""
     return (f"expected --scenario in {', '.join(ALL + ('all',))} for --model {NAME}, got "
-            f"{name!r} (a --model longitudinal scenario)")
+            f"{name!r} (a --model {owner} scenario)")
 
 
 def resolve_controller(controller, cfg=None):
