@@ -40,7 +40,7 @@ UNKNOWN_CONTROLLER = "expected a longitudinal controller in {names}, got {spec!r
 PLOT_PREFIX = "long_"
 DETAIL = "cases_detail"  # the JSON's per-case records
 KEEP_TRACES = True  # the policy bar counts envelope exits on the traces
-__all__ = ["ALL", "SCENARIOS", "get_scenario", "summarise"]
+# ALL, SCENARIOS, get_scenario (scenarios.py) and summarise (segments.py): layer names too
 
 
 def scenario_error(name: str, owner: str) -> str:
