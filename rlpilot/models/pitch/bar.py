@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any
 
 from rlpilot.evaluate import quality
@@ -35,6 +36,7 @@ class Bar:
     """off-nominal steady-state error bar"""
 
 
+@lru_cache(maxsize=4)
 def lqr_tv(scenario: str = "nominal") -> float:
     """Worst elevator total variation [deg/s] of the LQR baseline on ``scenario``."""
     return float(summarise(quality.baseline(MODEL, scenario))["worst"]["elevator_tv_deg_s"])
