@@ -1,4 +1,5 @@
-"""A policy flown through every case of a scenario at once: the runner's frame, batched.
+"""Pure pitch: a policy flown through every case of a scenario at once, the runner's frame
+batched (training's evaluation of rate-action policies: ``prefly`` of the evaluation layer).
 
 :func:`rlpilot.evaluate.runner.simulate` flies one case at a time in Python floats, which
 is what the autopilot does and what ``rlpilot eval`` reports. Training evaluates a
@@ -26,12 +27,19 @@ from typing import Sequence
 import numpy as np
 
 from rlpilot.autopilot.controllers import ControllerFault
+from rlpilot.autopilot.limits import ElevatorLimits
 from rlpilot.autopilot.observation import Observer
-from rlpilot.evaluate.runner import StepResult, Trace, limits_for, step_results
-from rlpilot.evaluate.scenarios import Case, Scenario, get_scenario
+from rlpilot.evaluate.steps import StepResult, Trace, step_results
+from rlpilot.models.pitch.scenarios import Case, Scenario, get_scenario
 from rlpilot.sim.aircraft import AircraftConfig, default_config
 from rlpilot.sim.dynamics import nominal_trim
 from rlpilot.sim.plant import Plant
+
+
+def limits_for(cfg: AircraftConfig) -> ElevatorLimits:
+    """The flight computer's command limits: the aircraft's servo limits at its period."""
+    a = cfg.actuator
+    return ElevatorLimits.from_degrees(a.limit_deg, a.rate_limit_deg_s, cfg.timing.dt_s)
 
 
 def batchable(case: Case) -> bool:
