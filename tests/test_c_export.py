@@ -26,10 +26,8 @@ from rlpilot.autopilot.c_export import CExportError, HEADER_NAME, SOURCE_NAME, w
 from rlpilot.autopilot.long_policy import LongPolicyController
 from rlpilot.autopilot.policy_file import Policy, PolicyController, load_policy, save_policy, shipped_policies, \
     shipped_policy
-from rlpilot.evaluate.long_runner import simulate_long
-from rlpilot.evaluate.long_scenarios import get_long_scenario
+from rlpilot import models
 from rlpilot.evaluate.runner import simulate
-from rlpilot.evaluate.scenarios import get_scenario
 
 from support import ENV, RL
 
@@ -100,11 +98,12 @@ def recorded_flights(name: str) -> list:
         pol = load_policy(shipped_policy(name))
         long = pol.meta.get("model") == "longitudinal"
         rec = Recorder(LongPolicyController(pol) if long else PolicyController(pol))
-        cases = ([c for s in ("combined", "nominal") for c in get_long_scenario(s).cases] if long else
-                 [c for s in ("turbulent", "perturbed", "gusty", "nominal") for c in get_scenario(s).cases])
+        model = models.get("longitudinal" if long else "pitch")
+        names = ("combined", "nominal") if long else ("turbulent", "perturbed", "gusty", "nominal")
+        cases = [c for s in names for c in model.evaluation.get_scenario(s).cases]
         for case in cases * 10:
             rec.reset()
-            simulate_long(rec, case) if long else simulate(rec, case)
+            simulate(rec, case, model=model)
             if len(rec.calls) - rec.calls.count(None) >= FRAMES:
                 break
         assert len(rec.calls) - rec.calls.count(None) >= FRAMES

@@ -154,7 +154,8 @@ def test_eval_refuses_a_pitch_policy_for_the_longitudinal_model(capsys):
     from rlpilot.autopilot.policy_file import shipped_policy
 
     rc, _, err = cli(capsys, "eval", "--model", "longitudinal", "-c", str(shipped_policy()), "--no-plot")
-    assert rc == 2 and "expected a longitudinal policy, got a pitch policy" in err and err.count("\n") == 1
+    assert rc == 2 and "expected a longitudinal policy file with --model longitudinal" in err \
+        and "(a pitch policy: leave --model out" in err and err.count("\n") == 1
 
 
 def test_the_policy_bar_grades_the_baselines():

@@ -98,12 +98,14 @@ def flight_calls(policy, n: int) -> list:
             calls.append((m, previous))
             return inner.command(m, previous)
 
-    if long:
-        from rlpilot.evaluate.long_runner import simulate_long as sim
-        from rlpilot.evaluate.long_scenarios import get_long_scenario as scenario
-    else:
-        from rlpilot.evaluate.runner import simulate as sim
-        from rlpilot.evaluate.scenarios import get_scenario as scenario
+    from rlpilot import models
+    from rlpilot.evaluate.runner import simulate
+
+    model = models.get("longitudinal" if long else "pitch")
+    scenario = model.evaluation.get_scenario
+
+    def sim(controller, case):
+        return simulate(controller, case, model=model)
     rec = Rec()
     while len(calls) - calls.count(None) < n:
         for case in scenario("nominal").cases:

@@ -5,7 +5,7 @@ names as the pitch model's, rlpilot/models/pitch/training.py):
   ``train`` (the pitch default's hyper-parameters; the task's observation, reward,
   randomisation and goals are the task's);
 - the policy file's meta part: ``"model": "longitudinal"`` and the ``throttle`` block;
-- the checkpoint ranking: the policy bar of issue 12 (:mod:`rlpilot.evaluate.long_quality`)
+- the checkpoint ranking: the policy bar of issue 12 (:mod:`rlpilot.models.longitudinal.bar`)
   on the longitudinal ``nominal`` scenario, and for a candidate that meets it the
   off-nominal bar on ``perturbed`` and ``gusty``.
 """
@@ -15,6 +15,7 @@ from __future__ import annotations
 from typing import Any
 
 from rlpilot.rl.train_config import TrainConfig
+from rlpilot.rl.train_callback import evaluate_model
 
 PRESETS = ("default",)
 PRESET_NOTE = " for --model longitudinal"
@@ -53,36 +54,7 @@ def meta_part(task: Any, aircraft: Any) -> dict[str, Any]:
                                                   "rate_limit_per_s": thr.rate_limit_per_s, "dt_s": thr.dt_s}}
 
 
-def evaluate(model: Any, meta: dict[str, Any],
-             off_nominal: tuple[str, ...] | None = ("perturbed", "gusty")) -> dict[str, Any]:
-    """As :func:`rlpilot.rl.train_callback.evaluate_model` for a longitudinal model: each
-    candidate (actor, target actor, moving average) flies the longitudinal ``nominal``
-    scenario; the score is the policy bar's (0 = met), +1 unless met; a candidate that
-    meets it also flies ``off_nominal`` and scores 0.02 × its off-nominal penalty on top."""
-    from rlpilot.autopilot.long_policy import LongPolicyController
-    from rlpilot.evaluate.long_quality import (check_long, long_off_nominal_failures,
-                                               long_off_nominal_penalty, long_score)
-    from rlpilot.evaluate.long_runner import run_long_scenario
-    from rlpilot.evaluate.runner import jsonable
-    from rlpilot.rl.evaluation import better_candidate
-    from rlpilot.rl.train_callback import snapshot
-
-    best = None
-    for which, pol in snapshot(model, meta).items():
-        c = check_long(run_long_scenario(LongPolicyController(pol), "nominal", keep_traces=False))
-        score = long_score(c) + (0.0 if c["ok"] else 1.0)
-        off = within = None
-        if off_nominal and c["ok"]:
-            flown = [r for sc in off_nominal for r in run_long_scenario(LongPolicyController(pol), sc)]
-            off = long_off_nominal_penalty(flown)
-            score += 0.02 * min(off, 20.0)
-            within = f"{len(flown) - long_off_nominal_failures(flown)} of {len(flown)}"
-        items = {k: v for k, v in c.items() if isinstance(v, dict)}
-        res = {"summary": {"worst": jsonable({k: v["value"] for k, v in items.items()})}, "score": score,
-               "bar": jsonable({"ok": c["ok"], **items}), "weights": which, "off_nominal_penalty": off,
-               "off_nominal_within": within}
-        best = better_candidate(best, res)
-    return best
+evaluate = evaluate_model  # the checkpoint ranking (rl/train_callback.py: the model's bar, then off nominal)
 
 
 def show(res: dict[str, Any]) -> str:
