@@ -1,4 +1,5 @@
-"""The elevator servo: position saturation, rate limit and an optional first-order lag.
+"""The elevator servo: position saturation, rate limit and an optional first-order lag; the
+throttle actuator (longitudinal model) likewise, saturated to 0..1.
 
 Works on floats and numpy arrays alike (same operations, bit-identical results).
 
@@ -17,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from rlpilot.sim.aircraft import Actuator, AircraftConfig
+from rlpilot.sim.aircraft import Actuator, AircraftConfig, Throttle
 
 Number = Any
 
@@ -70,12 +71,7 @@ class ServoParams:
 
     @classmethod
     def from_actuator(cls, act: Actuator, h: float, lag_s: Number | None = None) -> "ServoParams":
-        tau = act.lag_s if lag_s is None else lag_s
-        if isinstance(tau, np.ndarray):
-            gain = np.where(tau > 0, -np.expm1(-h / np.maximum(tau, 1e-12)), 1.0)
-        else:
-            gain = -math.expm1(-h / tau) if tau > 0 else 1.0
-        return cls(act.limit_rad, act.rate_limit_rad_s * h, gain)
+        return cls(act.limit_rad, act.rate_limit_rad_s * h, _lag_gain(h, act.lag_s if lag_s is None else lag_s))
 
 
 def servo_step(position: Number, command: Number, sp: ServoParams) -> Number:
@@ -88,3 +84,30 @@ def servo_step(position: Number, command: Number, sp: ServoParams) -> Number:
     target = clip(command, -sp.limit_rad, sp.limit_rad)
     move = (target - position) * sp.lag_gain
     return position + clip(move, -sp.max_step_rad, sp.max_step_rad)
+
+
+def _lag_gain(h: float, tau: Number) -> Number:
+    """1 - exp(-h/tau) per substep ``h`` (1 without lag); an array for a batch."""
+    if isinstance(tau, np.ndarray):
+        return np.where(tau > 0, -np.expm1(-h / np.maximum(tau, 1e-12)), 1.0)
+    return -math.expm1(-h / tau) if tau > 0 else 1.0
+
+
+@dataclass(frozen=True)
+class ThrottleParams:
+    """Throttle actuator constants for one physics substep ``h``: ``max_step`` = rate limit x h,
+    ``lag_gain`` = 1 - exp(-h/tau) (1 without lag; an array for a batch)."""
+
+    max_step: float
+    lag_gain: Number
+
+    @classmethod
+    def from_config(cls, thr: Throttle, h: float, lag_s: Number | None = None) -> "ThrottleParams":
+        return cls(thr.rate_limit_per_s * h, _lag_gain(h, thr.lag_s if lag_s is None else lag_s))
+
+
+def throttle_step(position: Number, command: Number, tp: ThrottleParams) -> Number:
+    """Advance the throttle one substep toward ``command`` (saturated to 0..1 first; the lag's
+    share of the gap, clipped to the rate limit: never outside 0..1, never faster)."""
+    target = clip(command, 0.0, 1.0)
+    return position + clip((target - position) * tp.lag_gain, -tp.max_step, tp.max_step)

@@ -1,4 +1,5 @@
-"""Longitudinal (3-DOF) equations of motion of the seed's aircraft: parameters and the ODE.
+"""Longitudinal (3-DOF) equations of motion of the seed's aircraft: parameters, the ODE and
+the one kernel that integrates it (numba), for one aircraft or a batch.
 
 Axes and signs (body axes, SI, radians): ``u`` forward and ``w`` down along the body x/z
 axes [m/s]; pitch ``theta`` and pitch rate ``q`` positive nose up; elevator ``de`` positive
@@ -27,10 +28,13 @@ with the aspect ratio gives the induced drag ``CL²/(π e AR)`` (the thesis' eq.
 enters as an angle-of-attack disturbance (``alpha_gust = w_g/V_ref``, as in pure pitch):
 it rotates the aerodynamic forces with the total alpha; airspeed is the inertial one.
 
-Everything is plain arithmetic (``+ - * /``, ``sqrt``) so it runs unchanged on Python floats
-(one aircraft) and numpy arrays (a batch) with bit-identical results: the arctangent, sine
-and cosine are Cephes' polynomials (:func:`atan_`, :func:`sincos`), not libm/SIMD calls,
-which differ in the last bit between ``math`` and numpy on some CPUs.
+The kernel: :func:`step` advances a batch held in a (8, n) state array (:data:`STATE`) by
+one control period, RK4 over :func:`rates`, written once; one aircraft is a batch of one
+(:func:`step_one`). It is compiled by numba without fastmath (no reassociation, no fused
+multiply-add), so its bits do not depend on the batch size. Its arctangent, sine and cosine
+are Cephes' polynomials (:func:`atan2_`, :func:`sincos`, branch-free) rather than libm calls:
+inlined, they let the compiler run the batch's aircraft side by side in SIMD lanes, which a
+call into libm forbids. :data:`CONSTS` names the per-aircraft constants (a (K, n) array).
 """
 
 from __future__ import annotations
@@ -39,93 +43,64 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+import numba
 import numpy as np
 
 from rlpilot.sim.aircraft import AircraftConfig, default_config
 
 Number = Any
+jit = numba.njit(cache=True, fastmath=False, error_model="numpy", inline="always")
+kernel = numba.njit(cache=True, fastmath=False, error_model="numpy")
 
-# --- Cephes' double-precision atan and sin/cos (about 1 ulp), arithmetic only ---------------
-_AP = (-8.750608600031904122785e-1, -1.615753718733365076637e1, -7.500855792314704667340e1,
-       -1.228866684490136173410e2, -6.485021904942025371773e1)
-_AQ = (2.485846490142306297962e1, 1.650270098316988542046e2, 4.328810604912902668951e2,
-       4.853903996359136964868e2, 1.945506571482613964425e2)
-_T3P8 = 2.41421356237309504880
-_MOREBITS = 6.123233995736765886130e-17
-_SIN = (1.58962301576546568060e-10, -2.50507477628578072866e-8, 2.75573136213857245213e-6,
-        -1.98412698295895385996e-4, 8.33333333332211858878e-3, -1.66666666666666307295e-1)
-_COS = (-1.13585365213876817300e-11, 2.08757008419747316778e-9, -2.75573141792967388112e-7,
-        2.48015872888517045348e-5, -1.38888888888730564116e-3, 4.16666666666665929218e-2)
-_DP1, _DP2, _DP3 = 7.85398125648498535156e-1, 3.77489470793079817668e-8, 2.69515142907905952645e-15
-_PIO4 = math.pi / 4.0
-#: The constants above by name, for the fused step (:mod:`rlpilot.sim.longitudinal_fused`).
-CEPHES = {"atan_p": _AP, "atan_q": _AQ, "tan_3pi_8": _T3P8, "morebits": _MOREBITS, "sin": _SIN,
-          "cos": _COS, "pi_4_parts": (_DP1, _DP2, _DP3), "pi_4": _PIO4}
+# --- Cephes' double-precision atan and sin/cos (about 1 ulp) ----------------------------------
+A0, A1, A2, A3, A4 = (-8.750608600031904122785e-1, -1.615753718733365076637e1, -7.500855792314704667340e1,
+                      -1.228866684490136173410e2, -6.485021904942025371773e1)
+B0, B1, B2, B3, B4 = (2.485846490142306297962e1, 1.650270098316988542046e2, 4.328810604912902668951e2,
+                      4.853903996359136964868e2, 1.945506571482613964425e2)
+S0, S1, S2, S3, S4, S5 = (1.58962301576546568060e-10, -2.50507477628578072866e-8, 2.75573136213857245213e-6,
+                          -1.98412698295895385996e-4, 8.33333333332211858878e-3, -1.66666666666666307295e-1)
+C0, C1, C2, C3, C4, C5 = (-1.13585365213876817300e-11, 2.08757008419747316778e-9, -2.75573141792967388112e-7,
+                          2.48015872888517045348e-5, -1.38888888888730564116e-3, 4.16666666666665929218e-2)
+D1, D2, D3 = 2 * 7.85398125648498535156e-1, 2 * 3.77489470793079817668e-8, 2 * 2.69515142907905952645e-15
+T3P8, MB, HMB = 2.41421356237309504880, 6.123233995736765886130e-17, 0.5 * 6.123233995736765886130e-17
+PI, HALF_PI, PI_4, TWO_OVER_PI = math.pi, math.pi / 2, math.pi / 4.0, 2.0 / math.pi
 
 
-def _atan_core(x: Number) -> Number:
-    z = x * x
-    p = (((_AP[0] * z + _AP[1]) * z + _AP[2]) * z + _AP[3]) * z + _AP[4]
-    q = ((((z + _AQ[0]) * z + _AQ[1]) * z + _AQ[2]) * z + _AQ[3]) * z + _AQ[4]
-    return x * (z * p / q) + x
+@jit
+def atan2_(y: float, x: float) -> float:
+    """atan2(y, x) [rad] for x != 0 (the aircraft's alpha: ``x = u``): Cephes' atan of y/x
+    (the two reduced ranges share one division), then the quadrant."""
+    xa = y / x
+    aa = abs(xa)
+    direct = -0.66 <= xa <= 0.66
+    big = aa > T3P8
+    r = (xa if direct else (-1.0 if big else aa - 1.0)) / (1.0 if direct else (aa if big else aa + 1.0))
+    zt = r * r
+    pp = (((A0 * zt + A1) * zt + A2) * zt + A3) * zt + A4
+    qp = ((((zt + B0) * zt + B1) * zt + B2) * zt + B3) * zt + B4
+    core = r * (zt * pp / qp) + r
+    red = (HALF_PI if big else PI_4) + (core + (MB if big else HMB))
+    a = core if direct else (-red if xa < 0 else red)
+    return a if not x < 0 else (a - PI if y < 0 else a + PI)
 
 
-def _atan_reduced(x: Number) -> Number:
-    """atan for |x| > 0.66 (Cephes' range reduction)."""
-    a = abs(x)
-    big = a > _T3P8
-    if isinstance(a, np.ndarray):
-        arg = np.where(big, -1.0 / a, (a - 1.0) / (a + 1.0))
-        y = np.where(big, math.pi / 2, _PIO4) + (_atan_core(arg) + np.where(big, _MOREBITS, 0.5 * _MOREBITS))
-        return np.where(x < 0, -y, y)
-    if big:
-        y = math.pi / 2 + (_atan_core(-1.0 / a) + _MOREBITS)
-    else:
-        y = _PIO4 + (_atan_core((a - 1.0) / (a + 1.0)) + 0.5 * _MOREBITS)
-    return -y if x < 0 else y
-
-
-def atan_(x: Number) -> Number:
-    """arctan(x) [rad], floats or arrays, the same bits for both."""
-    if isinstance(x, np.ndarray):
-        direct = _atan_core(x)
-        far = np.abs(x) > 0.66
-        return np.where(far, _atan_reduced(x), direct) if far.any() else direct
-    return _atan_core(x) if -0.66 <= x <= 0.66 else _atan_reduced(x)
-
-
-def atan2_(y: Number, x: Number) -> Number:
-    """atan2(y, x) [rad] for x != 0 (the aircraft's alpha: ``x = u``)."""
-    a = atan_(y / x)
-    if isinstance(a, np.ndarray):
-        return np.where(x < 0, np.where(y < 0, a - math.pi, a + math.pi), a) if (x < 0).any() else a
-    if x < 0:
-        return a - math.pi if y < 0 else a + math.pi
-    return a
-
-
-def _sincos_core(r: Number) -> tuple[Number, Number]:
+@jit
+def sincos(x: float) -> tuple[float, float]:
+    """(sin x, cos x): Cephes' polynomials, reduced by multiples of π/2 beyond π/4."""
+    inside = -PI_4 <= x <= PI_4
+    kf = 0.0 if inside else np.rint(x * TWO_OVER_PI)
+    r = x if inside else ((x - kf * D1) - kf * D2) - kf * D3
+    k = int(kf) & 3
     zz = r * r
-    ps = ((((_SIN[0] * zz + _SIN[1]) * zz + _SIN[2]) * zz + _SIN[3]) * zz + _SIN[4]) * zz + _SIN[5]
-    pc = ((((_COS[0] * zz + _COS[1]) * zz + _COS[2]) * zz + _COS[3]) * zz + _COS[4]) * zz + _COS[5]
-    return r + r * zz * ps, 1.0 - 0.5 * zz + zz * zz * pc
+    sn = r + r * zz * (((((S0 * zz + S1) * zz + S2) * zz + S3) * zz + S4) * zz + S5)
+    cs = 1.0 - 0.5 * zz + zz * zz * (((((C0 * zz + C1) * zz + C2) * zz + C3) * zz + C4) * zz + C5)
+    a = sn if k & 1 == 0 else cs  # quadrant k: (sn, cs), (cs, -sn), (-sn, -cs), (-cs, sn)
+    b = cs if k & 1 == 0 else sn
+    return (a if k & 2 == 0 else -a), (b if (k + 1) & 2 == 0 else -b)
 
 
-def sincos(x: Number) -> tuple[Number, Number]:
-    """(sin x, cos x), floats or arrays, the same bits for both (reduced by multiples of π/2)."""
-    if isinstance(x, np.ndarray):
-        if (np.abs(x) <= _PIO4).all():
-            return _sincos_core(x)
-        k = np.rint(x * (2.0 / math.pi))
-        s, c = _sincos_core(((x - k * (2 * _DP1)) - k * (2 * _DP2)) - k * (2 * _DP3))
-        m = k.astype(np.int64) & 3
-        return (np.select([m == 0, m == 1, m == 2], [s, c, -s], -c),
-                np.select([m == 0, m == 1, m == 2], [c, -s, -c], s))
-    if -_PIO4 <= x <= _PIO4:
-        return _sincos_core(x)
-    k = float(round(x * (2.0 / math.pi)))
-    s, c = _sincos_core(((x - k * (2 * _DP1)) - k * (2 * _DP2)) - k * (2 * _DP3))
-    return ((s, c), (c, -s), (-s, -c), (-c, s))[int(k) & 3]
+def abs_(x: Number) -> Number:
+    return np.abs(x) if isinstance(x, np.ndarray) else abs(x)
 
 
 # --- parameters -----------------------------------------------------------------------------
@@ -189,80 +164,214 @@ class LongParams:
                    cm[0], cm[1], cm[2], cm[3], power, pr.min_speed_m_s)
 
 
-def thrust_n(throttle: Number, airspeed_m_s: Number, p: LongParams) -> Number:
-    """Propeller thrust [N]: ``throttle * power_w / max(V, min_speed_m_s)``."""
-    v = airspeed_m_s
-    if isinstance(v, np.ndarray) or isinstance(p.min_speed_m_s, np.ndarray):
-        return throttle * p.power_w / np.maximum(v, p.min_speed_m_s)
-    return throttle * p.power_w / (v if v > p.min_speed_m_s else p.min_speed_m_s)
+#: The kernel's per-aircraft constants, the rows of the (len(CONSTS), n) array of :func:`consts`.
+CONSTS = ("half_chord_m", "kv_coef", "gravity_m_s2", "pitch_coef", "cl0", "cl_alpha", "cl_q", "cl_de",
+          "cd0", "cd_alpha", "k_induced", "cd_de", "cm0", "cm_alpha", "cm_q", "cm_de", "power_w",
+          "inv_mass", "min_speed_m_s", "servo_limit", "servo_step", "servo_gain", "thr_step", "thr_gain",
+          "mass_kg", "half_rho_s")
+#: The rows of the kernel's (8, n) state array.
+STATE = ("u", "w", "q", "theta", "x", "h", "elevator", "throttle")
+K = len(CONSTS)
 
 
-def abs_(x: Number) -> Number:
-    return np.abs(x) if isinstance(x, np.ndarray) else abs(x)
+def consts(p: LongParams, sp: Any = None, tp: Any = None, n: int | None = None) -> np.ndarray:
+    """The :data:`CONSTS` of LongParams ``p``, ServoParams ``sp`` and ThrottleParams ``tp``
+    (None: no actuators, for the ODE alone) as a C-contiguous (len(CONSTS), n) float64 array
+    (``n`` None: one aircraft, n = 1)."""
+    act = (sp.limit_rad, sp.max_step_rad, sp.lag_gain, tp.max_step, tp.lag_gain) if sp is not None else (0.0,) * 5
+    vals = (p.half_chord_m, p.half_rho_s / p.mass_kg, p.gravity_m_s2, p.pitch_coef, p.cl0,
+            p.cl_alpha, p.cl_q, p.cl_de, p.cd0, p.cd_alpha, p.k_induced, p.cd_de, p.cm0, p.cm_alpha,
+            p.cm_q, p.cm_de, p.power_w, 1.0 / p.mass_kg, p.min_speed_m_s) + act + (p.mass_kg, p.half_rho_s)
+    shape = (1 if n is None else n,)
+    return np.ascontiguousarray(np.stack([np.broadcast_to(np.asarray(v, dtype=np.float64), shape) for v in vals]))
 
 
-def body_rates(u: Number, w: Number, q: Number, theta: Number, cl_b: Number, cd_b: Number,
-               cm_b: Number, p: LongParams, alpha_gust: Number, gust_sc: tuple[Number, Number] | None,
-               thrust_acc: Number | None, power_acc: Number) -> tuple[Number, ...]:
-    """The ODE's core, with the elevator folded into ``cl_b = cl0 + cl_de de``, ``cd_b = cd0 +
-    cd_de |de|``, ``cm_b = cm0 + cm_de de`` and ``gust_sc = gust_sincos(alpha_gust)`` (None: no gust). Thrust per
-    unit mass is ``thrust_acc`` [m/s²] or, if that is None, ``power_acc / max(V, V_min)`` with
-    ``power_acc = throttle P eta / m``."""
+# --- the ODE and its integration -----------------------------------------------------------
+@jit
+def constants(a: np.ndarray, b: int, st: int) -> tuple:
+    """The :data:`CONSTS` of one aircraft as a tuple, read from ``a[b + r * st]`` (r = row)."""
+    return (a[b], a[b + st], a[b + 2 * st], a[b + 3 * st], a[b + 4 * st], a[b + 5 * st], a[b + 6 * st],
+            a[b + 7 * st], a[b + 8 * st], a[b + 9 * st], a[b + 10 * st], a[b + 11 * st], a[b + 12 * st],
+            a[b + 13 * st], a[b + 14 * st], a[b + 15 * st], a[b + 16 * st], a[b + 17 * st], a[b + 18 * st],
+            a[b + 19 * st], a[b + 20 * st], a[b + 21 * st], a[b + 22 * st], a[b + 23 * st], a[b + 24 * st],
+            a[b + 25 * st])
+
+
+@jit
+def rates(u: float, w: float, q: float, th: float, clb: float, cdb: float, cmb: float, pa: float,
+          ag: float, sg: float, cg: float, k: tuple) -> tuple:
+    """d/dt (u, w, q, theta, x, h) with the elevator folded into ``clb = cl0 + cl_de de``,
+    ``cdb = cd0 + cd_de |de|``, ``cmb = cm0 + cm_de de``, the engine into ``pa = throttle P
+    eta / m`` (thrust per mass = pa / max(V, V_min)), the gust ``ag`` (``sg, cg`` = its sin,
+    cos) and the aircraft's :func:`constants` ``k``."""
     v2 = u * u + w * w
-    if isinstance(v2, np.ndarray):
-        v = np.sqrt(v2)
-        if thrust_acc is None:
-            thrust_acc = power_acc / np.maximum(v, p.min_speed_m_s)
-    else:
-        v = math.sqrt(v2)
-        if thrust_acc is None:
-            thrust_acc = power_acc / (v if v > p.min_speed_m_s else p.min_speed_m_s)
-    alpha = atan2_(w, u) if gust_sc is None else atan2_(w, u) + alpha_gust
-    qhat = q * p.half_chord_m / v
-    cl = cl_b + p.cl_alpha * alpha + p.cl_q * qhat
-    cd = cd_b + p.cd_alpha * alpha + p.k_induced * cl * cl
-    cm = cm_b + p.cm_alpha * alpha + p.cm_q * qhat
-    st, ct = sincos(theta)
-    g = p.gravity_m_s2
-    # V sin(alpha), V cos(alpha) of the total alpha (body alpha rotated by the gust's; with
-    # no gust, gust_sc None, exactly w and u: w*1 + u*0 = w)
-    if gust_sc is None:
-        vs, vc = w, u
-    else:
-        sg, cg = gust_sc
-        vs = w * cg + u * sg
-        vc = u * cg - w * sg
+    v = math.sqrt(v2)
+    ta = pa / (v if v > k[18] else k[18])
+    al = atan2_(w, u) + ag
+    vs = w * cg + u * sg  # V sin(alpha), V cos(alpha) of the total alpha (no gust: w, u)
+    vc = u * cg - w * sg
+    qh = q * k[0] / v
+    cl = clb + k[5] * al + k[6] * qh
+    cd = cdb + k[9] * al + k[10] * cl * cl
+    cm = cmb + k[13] * al + k[14] * qh
+    sn, cs = sincos(th)
+    g = k[2]
     # (L sin a - D cos a)/m = (rho S/2m) V (CL V sin a - CD V cos a), the z force likewise
-    kv = p.half_rho_s / p.mass_kg * v
-    du = kv * (cl * vs - cd * vc) + thrust_acc - g * st - q * w
-    dw = g * ct + q * u - kv * (cl * vc + cd * vs)
-    dq = p.pitch_coef * v2 * cm
-    return du, dw, dq, q, u * ct + w * st, u * st - w * ct
+    kv = k[1] * v
+    return (kv * (cl * vs - cd * vc) + ta - g * sn - q * w, g * cs + q * u - kv * (cl * vc + cd * vs),
+            k[3] * v2 * cm, q, u * cs + w * sn, u * sn - w * cs)
 
 
-def gust_sincos(alpha_gust: Number) -> tuple[Number, Number] | None:
-    """``sincos(alpha_gust)``, or None when every gust is 0 (the rotation is then skipped)."""
-    if isinstance(alpha_gust, np.ndarray):
-        return sincos(alpha_gust) if alpha_gust.any() else None
-    return sincos(alpha_gust) if alpha_gust != 0.0 else None
+@jit
+def clip(x: float, lo: float, hi: float) -> float:
+    """``min(max(x, lo), hi)``, NaN passing through."""
+    return x if x != x else (lo if x < lo else (hi if x > hi else x))
 
 
-def long_derivatives(u: Number, w: Number, q: Number, theta: Number, elevator: Number,
-                     throttle_thrust_n: Number, p: LongParams,
-                     alpha_gust: Number = 0.0) -> tuple[Number, ...]:
-    """d/dt (u, w, q, theta, x, h) for elevator [rad] and thrust [N] (see the module docstring
-    for axes, signs and the equations). A pure function of floats or arrays."""
-    de = elevator
-    return body_rates(u, w, q, theta, p.cl0 + p.cl_de * de, p.cd0 + p.cd_de * abs_(de),
-                      p.cm0 + p.cm_de * de, p, alpha_gust, gust_sincos(alpha_gust),
-                      throttle_thrust_n / p.mass_kg, 0.0)
+@jit
+def substep(u: float, w: float, q: float, th: float, x: float, z: float, de: float, thr: float,
+            t: float, tt: float, ag: float, sg: float, cg: float, k: tuple, h: float) -> tuple:
+    """One RK4 step of ``h`` of one aircraft: both actuators first move toward their saturated
+    commands (``t`` elevator, ``tt`` throttle: the lag's share of the gap, clipped to the rate
+    limit), then the body is integrated with them held; the thrust follows the airspeed inside
+    the stages. Returns the new (u, w, q, theta, x, h, elevator, throttle)."""
+    de = de + clip((t - de) * k[21], -k[20], k[20])
+    thr = thr + clip((tt - thr) * k[23], -k[22], k[22])
+    clb, cdb, cmb, pa = k[4] + k[7] * de, k[8] + k[11] * abs(de), k[12] + k[15] * de, thr * k[16] * k[17]
+    hh = 0.5 * h
+    h6 = h / 6.0
+    k1 = rates(u, w, q, th, clb, cdb, cmb, pa, ag, sg, cg, k)
+    k2 = rates(u + hh * k1[0], w + hh * k1[1], q + hh * k1[2], th + hh * k1[3], clb, cdb, cmb, pa, ag, sg, cg, k)
+    k3 = rates(u + hh * k2[0], w + hh * k2[1], q + hh * k2[2], th + hh * k2[3], clb, cdb, cmb, pa, ag, sg, cg, k)
+    k4 = rates(u + h * k3[0], w + h * k3[1], q + h * k3[2], th + h * k3[3], clb, cdb, cmb, pa, ag, sg, cg, k)
+    return (u + h6 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]), w + h6 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
+            q + h6 * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]), th + h6 * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
+            x + h6 * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]), z + h6 * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]),
+            de, thr)
 
 
-def long_rates(u: Number, w: Number, q: Number, theta: Number, elevator: Number,
-               throttle: Number, p: LongParams, alpha_gust: Number = 0.0) -> tuple[Number, ...]:
-    """As :func:`long_derivatives` with the throttle (0..1) instead of the thrust: the thrust
-    is :func:`thrust_n` at this state's airspeed (what the plant integrates)."""
-    de = elevator
-    return body_rates(u, w, q, theta, p.cl0 + p.cl_de * de, p.cd0 + p.cd_de * abs_(de),
-                      p.cm0 + p.cm_de * de, p, alpha_gust, gust_sincos(alpha_gust), None,
-                      throttle * p.power_w / p.mass_kg)
+BLOCK = 64  # aircraft per block of :func:`step`: its work array stays in the L1 cache
+
+
+@kernel
+def step(s: np.ndarray, c: np.ndarray, cmd: np.ndarray, h: float, substeps: int) -> None:
+    """One control period of every aircraft, in place: ``s`` (8, n) its :data:`STATE`, ``c``
+    (K, n) its :data:`CONSTS`, ``cmd`` (5, n) its elevator and throttle commands and its gust
+    (alpha, sin, cos), held over the period: ``substeps`` :func:`substep` of ``h``.
+
+    For the compiler: blocks of :data:`BLOCK` aircraft are copied into one work array whose
+    rows lie a constant distance apart, so that the loop over a block's aircraft (innermost)
+    has no aliasing to check at run time and runs its aircraft side by side in SIMD lanes."""
+    n = s.shape[1]
+    B = BLOCK
+    R = 8 + K  # the work array's rows: state, constants, then the 5 commands
+    wk = np.empty((R + 5) * B)
+    for b0 in range(0, n, B):
+        m = min(B, n - b0)
+        for j in range(m):
+            for r in range(8):
+                wk[r * B + j] = s[r, b0 + j]
+            for r in range(K):
+                wk[(8 + r) * B + j] = c[r, b0 + j]
+            wk[R * B + j] = clip(cmd[0, b0 + j], -c[19, b0 + j], c[19, b0 + j])
+            wk[(R + 1) * B + j] = clip(cmd[1, b0 + j], 0.0, 1.0)
+            for r in range(2, 5):
+                wk[(R + r) * B + j] = cmd[r, b0 + j]
+        for _ in range(substeps):
+            for j in range(m):
+                y = substep(wk[j], wk[B + j], wk[2 * B + j], wk[3 * B + j], wk[4 * B + j], wk[5 * B + j],
+                            wk[6 * B + j], wk[7 * B + j], wk[R * B + j], wk[(R + 1) * B + j],
+                            wk[(R + 2) * B + j], wk[(R + 3) * B + j], wk[(R + 4) * B + j],
+                            constants(wk, 8 * B + j, B), h)
+                wk[j], wk[B + j], wk[2 * B + j], wk[3 * B + j] = y[0], y[1], y[2], y[3]
+                wk[4 * B + j], wk[5 * B + j], wk[6 * B + j], wk[7 * B + j] = y[4], y[5], y[6], y[7]
+        for j in range(m):
+            for r in range(8):
+                s[r, b0 + j] = wk[r * B + j]
+
+
+@kernel
+def step_one(u: float, w: float, q: float, th: float, x: float, z: float, de: float, thr: float,
+             de_cmd: float, thr_cmd: float, ag: float, sg: float, cg: float, c: np.ndarray, h: float,
+             substeps: int) -> tuple:
+    """:func:`step` for one aircraft held in floats (``c``: its (K,) :data:`CONSTS`), the same
+    :func:`substep` without the batch's copies: (u, w, q, theta, x, h, elevator, throttle,
+    alpha), alpha = ``atan2_(w, u)`` of the new state."""
+    k = constants(c, 0, 1)
+    t, tt = clip(de_cmd, -k[19], k[19]), clip(thr_cmd, 0.0, 1.0)
+    for _ in range(substeps):
+        u, w, q, th, x, z, de, thr = substep(u, w, q, th, x, z, de, thr, t, tt, ag, sg, cg, k, h)
+    return u, w, q, th, x, z, de, thr, atan2_(w, u)
+
+
+@kernel
+def trim_solve(c: np.ndarray, v: np.ndarray, gamma: np.ndarray, iterations: int) -> np.ndarray:
+    """The trim of each aircraft (``c`` (K, n), airspeed ``v`` and flight-path angle ``gamma``
+    (n,)) by the fixed-point iteration of :mod:`rlpilot.sim.longitudinal_trim`: (6, n) rows
+    alpha, elevator, throttle, thrust, cos alpha, sin alpha."""
+    n = v.shape[0]
+    out = np.empty((6, n))
+    for i in range(n):
+        k = constants(c[:, i], 0, 1)
+        cl0, cla, clde, cd0, cda, kin, cdde, cm0, cma, cmde = (k[4], k[5], k[7], k[8], k[9], k[10], k[11],
+                                                               k[12], k[13], k[15])
+        vi = v[i]
+        weight = k[24] * k[2]
+        qs = k[25] * vi * vi
+        sg, cg = sincos(gamma[i])
+        a, b = cl0 - clde * cm0 / cmde, cla - clde * cma / cmde
+        alpha = 0.0 * qs
+        for it in range(iterations + 1):
+            de = -(cm0 + cma * alpha) / cmde
+            cl = cl0 + cla * alpha + clde * de
+            drag = qs * (cd0 + cda * alpha + kin * cl * cl + cdde * abs(de))
+            sa, ca = sincos(alpha)
+            thrust = (drag + weight * sg) / ca
+            if it == iterations:
+                vm = vi if vi > k[18] else k[18]
+                out[0, i], out[1, i], out[2, i] = alpha, de, thrust / (1.0 * k[16] / vm)
+                out[3, i], out[4, i], out[5, i] = thrust, ca, sa
+            else:
+                alpha = ((weight * cg - thrust * sa) / qs - a) / b
+    return out
+
+
+@kernel
+def derivatives_one(c: np.ndarray, u: float, w: float, q: float, th: float, de: float, thr: float,
+                    ag: float) -> tuple:
+    """:func:`rates` at an elevator and throttle (``c``: the (K,) :data:`CONSTS`)."""
+    k = constants(c, 0, 1)
+    sg, cg = sincos(ag)
+    return rates(u, w, q, th, k[4] + k[7] * de, k[8] + k[11] * abs(de), k[12] + k[15] * de,
+                 thr * k[16] / k[24], ag, sg, cg, k)
+
+
+@jit
+def _held_pitch_rates(u: float, w: float, theta: float, pa: float, k: tuple) -> tuple:
+    """(u', w') at pitch ``theta`` held (q = 0), the elevator holding Cm = 0 at this alpha."""
+    de = -(k[12] + k[13] * atan2_(w, u)) / k[15]
+    r = rates(u, w, 0.0, theta, k[4] + k[7] * de, k[8] + k[11] * abs(de), k[12] + k[15] * de, pa, 0.0, 0.0, 1.0, k)
+    return r[0], r[1]
+
+
+@kernel
+def speed_change_steps(c: np.ndarray, u: float, w: float, thr: float, theta: float, cmd: float,
+                       v_to: float, gain: float, step_max: float, h: float, substeps: int,
+                       periods: int) -> int:
+    """Control periods until the airspeed is within 0.5 m/s of ``v_to`` with the pitch held at
+    ``theta`` and the throttle driven toward ``cmd`` (its rate limit ``step_max`` and lag
+    ``gain`` per substep ``h``); -1 if not within ``periods``."""
+    k = constants(c, 0, 1)
+    for p in range(periods):
+        if abs(math.sqrt(u * u + w * w) - v_to) <= 0.5:
+            return p
+        for _ in range(substeps):
+            thr += min(max((cmd - thr) * gain, -step_max), step_max)
+            pa = thr * k[16] / k[24]
+            k1 = _held_pitch_rates(u, w, theta, pa, k)
+            k2 = _held_pitch_rates(u + 0.5 * h * k1[0], w + 0.5 * h * k1[1], theta, pa, k)
+            k3 = _held_pitch_rates(u + 0.5 * h * k2[0], w + 0.5 * h * k2[1], theta, pa, k)
+            k4 = _held_pitch_rates(u + h * k3[0], w + h * k3[1], theta, pa, k)
+            u += h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+            w += h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+    return -1

@@ -1,7 +1,9 @@
 """Trim, linearisation, modes and the engine's bounds of the longitudinal model.
 
 - :func:`trim`: airspeed and flight-path angle -> alpha, theta, elevator, throttle (q = 0,
-  no gust); :func:`trim_arrays` is the same solver on arrays (a batch's per-aircraft trims).
+  no gust), checked; :func:`trim_arrays` the solver (:func:`~rlpilot.sim.longitudinal_model.trim_solve`,
+  compiled) on floats or arrays of any shape (a batch's per-aircraft trims), unchecked.
+- :func:`derivatives`: the ODE at a state, elevator and throttle; :func:`thrust_n`.
 - :func:`linearize`: (A, B) at a trim for states [u, w, q, theta], inputs [elevator, throttle]
   (x and h do not feed back: rho is constant); :func:`modes`: short period and phugoid.
 - :func:`holdable_pitch_range`: the steady pitch the engine holds at constant airspeed.
@@ -25,15 +27,15 @@ from typing import Any
 import numpy as np
 
 from rlpilot.sim.aircraft import AircraftConfig, default_config
-from rlpilot.sim.longitudinal_model import (LongParams, abs_, atan2_, long_rates, sincos,
-                                            thrust_n)
+from rlpilot.sim.longitudinal_model import (LongParams, atan2_, consts, derivatives_one, sincos,
+                                            speed_change_steps, trim_solve)
 
 Number = Any
 TRIM_ITERATIONS = 40
 
 
 @dataclass(frozen=True)
-class LongTrim:
+class Trim:
     """A steady, wings-level flight condition (SI, rad): q = 0, no gust."""
 
     airspeed_m_s: Number
@@ -47,42 +49,47 @@ class LongTrim:
     w: Number
 
 
-def _aero_at(alpha: Number, p: LongParams, qs: Number) -> tuple[Number, Number, Number]:
-    """(elevator with Cm = 0 at q = 0, lift [N], drag [N]) at ``alpha``."""
-    de = -(p.cm0 + p.cm_alpha * alpha) / p.cm_de
-    cl = p.cl0 + p.cl_alpha * alpha + p.cl_de * de
-    cd = p.cd0 + p.cd_alpha * alpha + p.k_induced * cl * cl + p.cd_de * abs_(de)
-    return de, qs * cl, qs * cd
-
-
-def _lift_slope(p: LongParams) -> tuple[Number, Number]:
-    """CL = a + b alpha with the elevator at its moment trim."""
-    return p.cl0 - p.cl_de * p.cm0 / p.cm_de, p.cl_alpha - p.cl_de * p.cm_alpha / p.cm_de
-
-
-def trim_arrays(p: LongParams, airspeed_m_s: Number, gamma_rad: Number) -> LongTrim:
-    """The trim on floats or arrays, unchecked (throttle may fall outside 0..1)."""
+def thrust_n(throttle: Number, airspeed_m_s: Number, p: LongParams) -> Number:
+    """Propeller thrust [N]: ``throttle * power_w / max(V, min_speed_m_s)``."""
     v = airspeed_m_s
-    weight = p.mass_kg * p.gravity_m_s2
-    qs = p.half_rho_s * v * v
-    sg, cg = sincos(gamma_rad)
-    a, b = _lift_slope(p)
-    alpha = 0.0 * qs
-    for _ in range(TRIM_ITERATIONS):
-        _, _, drag = _aero_at(alpha, p, qs)
-        sa, ca = sincos(alpha)
-        thrust = (drag + weight * sg) / ca
-        alpha = ((weight * cg - thrust * sa) / qs - a) / b
-    de, _, drag = _aero_at(alpha, p, qs)
-    sa, ca = sincos(alpha)
-    thrust = (drag + weight * sg) / ca
-    throttle = thrust / thrust_n(1.0, v, p)
-    return LongTrim(v, gamma_rad, alpha, alpha + gamma_rad, de, throttle, thrust, v * ca, v * sa)
+    if isinstance(v, np.ndarray) or isinstance(p.min_speed_m_s, np.ndarray):
+        return throttle * p.power_w / np.maximum(v, p.min_speed_m_s)
+    return throttle * p.power_w / (v if v > p.min_speed_m_s else p.min_speed_m_s)
+
+
+def derivatives(u: float, w: float, q: float, theta: float, elevator: float, throttle: float,
+                p: LongParams, alpha_gust: float = 0.0) -> tuple[float, ...]:
+    """d/dt (u, w, q, theta, x, h) of one aircraft (floats; ``p`` of one aircraft) for the
+    elevator [rad] and throttle (0..1; the thrust at this state's airspeed), as the kernel
+    integrates them (the module docstring of :mod:`rlpilot.sim.longitudinal_model`)."""
+    return derivatives_one(consts(p)[:, 0].copy(), float(u), float(w), float(q), float(theta),
+                           float(elevator), float(throttle), float(alpha_gust))
+
+
+def trim_arrays(p: LongParams, airspeed_m_s: Number, gamma_rad: Number) -> Trim:
+    """The trim on floats or arrays (broadcast together with ``p``'s fields; any shape),
+    unchecked (the throttle may fall outside 0..1)."""
+    v, g = airspeed_m_s, gamma_rad
+    scalar = all(np.ndim(x) == 0 for x in (v, g, *p.__dict__.values()))
+    shape = np.broadcast_shapes(np.shape(v), np.shape(g), *(np.shape(x) for x in p.__dict__.values()))
+    n = math.prod(shape)
+    vv = np.ascontiguousarray(np.broadcast_to(np.asarray(v, dtype=np.float64), shape).reshape(n))
+    gg = np.ascontiguousarray(np.broadcast_to(np.asarray(g, dtype=np.float64), shape).reshape(n))
+    pp = LongParams(*(np.broadcast_to(np.asarray(x, dtype=np.float64), shape).reshape(n)
+                      for x in p.__dict__.values()))
+    al, de, thr, thrust, ca, sa = trim_solve(consts(pp, n=n), vv, gg, TRIM_ITERATIONS)
+    if scalar:
+        v, g = float(v), float(g)
+        al, de, thr, thrust, ca, sa = (float(x[0]) for x in (al, de, thr, thrust, ca, sa))
+    else:
+        al, de, thr, thrust, ca, sa = (x.reshape(shape) for x in (al, de, thr, thrust, ca, sa))
+        v, g = vv.reshape(shape), gg.reshape(shape)
+    return Trim(v, g, al, al + g, de, thr, thrust, v * ca, v * sa)
 
 
 def trim(cfg: AircraftConfig | None = None, airspeed_m_s: float | None = None,
          gamma_rad: float = 0.0, params: LongParams | None = None,
-         unchecked: LongTrim | None = None) -> LongTrim:
+         unchecked: Trim | None = None) -> Trim:
     """Trim at ``airspeed_m_s`` (default: the config's) and flight-path angle ``gamma_rad``
     (positive climbing). ValueError if the throttle needed is outside 0..1 or the elevator
     outside the servo's limits. ``unchecked``: :func:`trim_arrays` of these very inputs,
@@ -118,7 +125,7 @@ def _cond(v: Number, gamma: Number) -> str:
     return "one of the requested airspeeds/flight-path angles"
 
 
-def linearize(cfg: AircraftConfig | None = None, trim: LongTrim | None = None,
+def linearize(cfg: AircraftConfig | None = None, trim: Trim | None = None,
               params: LongParams | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(A, B) of x' = A x + B u at ``trim`` (default: level at the config's airspeed), states
     x = [u, w, q, theta] (m/s, m/s, rad/s, rad), inputs [elevator_rad, throttle] (thrust
@@ -130,8 +137,7 @@ def linearize(cfg: AircraftConfig | None = None, trim: LongTrim | None = None,
     u0 = np.array([t.elevator_rad, t.throttle], dtype=float)
 
     def f(x: np.ndarray, uu: np.ndarray) -> np.ndarray:
-        return np.array(long_rates(float(x[0]), float(x[1]), float(x[2]), float(x[3]),
-                                   float(uu[0]), float(uu[1]), p)[:4])
+        return np.array(derivatives(x[0], x[1], x[2], x[3], uu[0], uu[1], p)[:4])
 
     a = np.zeros((4, 4))
     b = np.zeros((4, 2))
@@ -147,7 +153,7 @@ def linearize(cfg: AircraftConfig | None = None, trim: LongTrim | None = None,
 
 
 @dataclass(frozen=True)
-class LongModes:
+class Modes:
     """The two longitudinal oscillations: natural frequency [rad/s], damping ratio, period [s]
     (the damped period 2 pi / (wn sqrt(1 - zeta²)); inf if not oscillatory)."""
 
@@ -167,27 +173,31 @@ def _pair(l1: complex, l2: complex) -> tuple[float, float, float]:
     return wn, zeta, (2 * math.pi / wd if wd > 0 else math.inf)
 
 
-def modes(a: np.ndarray) -> LongModes:
+def modes(a: np.ndarray) -> Modes:
     """Short period (the fast pair) and phugoid (the slow pair) of a 4x4 longitudinal A."""
     a = np.asarray(a, dtype=float)
     if a.shape != (4, 4):
         raise ValueError(f"expected a 4x4 state matrix [u, w, q, theta], got shape {a.shape}")
     lam = sorted(np.linalg.eigvals(a), key=abs)
     ph, sp = _pair(lam[0], lam[1]), _pair(lam[2], lam[3])
-    return LongModes(*sp, *ph, tuple(complex(x) for x in lam))
+    return Modes(*sp, *ph, tuple(complex(x) for x in lam))
 
 
-def steady_at_throttle(p: LongParams, airspeed_m_s: Number, throttle: Number) -> tuple[Number, Number]:
-    """(gamma, alpha) [rad] of the steady flight at ``airspeed_m_s`` with ``throttle`` fixed."""
+def steady_at_throttle(p: LongParams, airspeed_m_s: float, throttle: float) -> tuple[float, float]:
+    """(gamma, alpha) [rad] of the steady flight at ``airspeed_m_s`` with ``throttle`` fixed
+    (one aircraft, floats)."""
     v = airspeed_m_s
     weight = p.mass_kg * p.gravity_m_s2
     qs = p.half_rho_s * v * v
     thrust = thrust_n(throttle, v, p)
-    a, b = _lift_slope(p)
+    a = p.cl0 - p.cl_de * p.cm0 / p.cm_de  # CL = a + b alpha with the elevator at its moment trim
+    b = p.cl_alpha - p.cl_de * p.cm_alpha / p.cm_de
     alpha = 0.0 * qs
     gamma = 0.0 * qs
     for _ in range(TRIM_ITERATIONS):
-        _, _, drag = _aero_at(alpha, p, qs)
+        de = -(p.cm0 + p.cm_alpha * alpha) / p.cm_de
+        cl = p.cl0 + p.cl_alpha * alpha + p.cl_de * de
+        drag = qs * (p.cd0 + p.cd_alpha * alpha + p.k_induced * cl * cl + p.cd_de * abs(de))
         sa, ca = sincos(alpha)
         sgm = (thrust * ca - drag) / weight
         cgm = (1.0 - sgm * sgm) ** 0.5
@@ -228,22 +238,6 @@ def speed_change_time_s(cfg: AircraftConfig | None, v_from_m_s: float, v_to_m_s:
     tl = cfg.throttle
     gain = -math.expm1(-h / tl.lag_s) if tl.lag_s > 0 else 1.0
     step_max = tl.rate_limit_per_s * h
-    u, w, thr = float(t0.u), float(t0.w), float(t0.throttle)
-
-    def rates(u: float, w: float) -> tuple[float, float]:
-        de = -(p.cm0 + p.cm_alpha * atan2_(w, u)) / p.cm_de
-        du, dw = long_rates(u, w, 0.0, theta, de, thr, p)[:2]
-        return du, dw
-
-    for k in range(int(round(max_time_s / dt))):
-        if abs(math.sqrt(u * u + w * w) - v_to_m_s) <= 0.5:
-            return k * dt
-        for _ in range(n):
-            thr += min(max((cmd - thr) * gain, -step_max), step_max)
-            k1 = rates(u, w)
-            k2 = rates(u + 0.5 * h * k1[0], w + 0.5 * h * k1[1])
-            k3 = rates(u + 0.5 * h * k2[0], w + 0.5 * h * k2[1])
-            k4 = rates(u + h * k3[0], w + h * k3[1])
-            u += h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-            w += h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
-    return math.inf
+    steps = speed_change_steps(consts(p)[:, 0].copy(), float(t0.u), float(t0.w), float(t0.throttle), theta,
+                               cmd, float(v_to_m_s), gain, step_max, h, n, int(round(max_time_s / dt)))
+    return math.inf if steps < 0 else steps * dt
