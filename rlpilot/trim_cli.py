@@ -1,4 +1,5 @@
-"""``rlpilot trim``: the longitudinal trim, linear modes and the engine's bounds.
+"""``rlpilot trim``: the longitudinal trim, linear modes and the engine's bounds (the rows are
+the model's, :func:`trim_model`'s physics layer ``trim_rows``).
 
     rlpilot trim --airspeed 50 [--gamma-deg 0] [--aircraft FILE]
     rlpilot trim --table            # level flight at 42, 50 and 60 m/s, side by side
@@ -26,29 +27,12 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
                    help=f"level flight at {', '.join(f'{v:g}' for v in TABLE_AIRSPEEDS)} m/s")
 
 
-def rows_for(cfg, airspeed: float, gamma_rad: float) -> list[tuple[str, str]]:
-    """(quantity, value) rows of one trim: attitude, controls, modes, bounds."""
-    from rlpilot.sim.longitudinal import holdable_pitch_range, linearize, modes, trim
+def trim_model():
+    """The model ``rlpilot trim`` tabulates: the first whose physics layer has ``trim_rows``
+    (a trim at an airspeed and a flight-path angle; pure pitch has none)."""
+    from rlpilot import models
 
-    t = trim(cfg, airspeed, gamma_rad)
-    m = modes(linearize(cfg, t)[0])
-    lo, hi = holdable_pitch_range(cfg, airspeed)
-    return [
-        ("airspeed (m/s)", f"{t.airspeed_m_s:.2f}"),
-        ("flight-path angle γ (deg)", f"{math.degrees(t.gamma_rad):.3f}"),
-        ("angle of attack α (deg)", f"{math.degrees(t.alpha_rad):.3f}"),
-        ("pitch θ (deg)", f"{math.degrees(t.theta_rad):.3f}"),
-        ("elevator δe (deg)", f"{math.degrees(t.elevator_rad):.3f}"),
-        ("throttle (0..1)", f"{t.throttle:.4f}"),
-        ("thrust (N)", f"{t.thrust_n:.1f}"),
-        ("short period ωn (rad/s)", f"{m.short_period_wn:.3f}"),
-        ("short period ζ", f"{m.short_period_zeta:.3f}"),
-        ("phugoid ωn (rad/s)", f"{m.phugoid_wn:.4f}"),
-        ("phugoid ζ", f"{m.phugoid_zeta:.4f}"),
-        ("phugoid period (s)", f"{m.phugoid_period_s:.2f}"),
-        ("holdable θ: idle descent (deg)", f"{math.degrees(lo):.2f}"),
-        ("holdable θ: full-throttle climb (deg)", f"{math.degrees(hi):.2f}"),
-    ]
+    return next(m for m in models.all_models() if hasattr(m.physics, "trim_rows"))
 
 
 def main(args: argparse.Namespace) -> int:
@@ -67,6 +51,7 @@ def main(args: argparse.Namespace) -> int:
         raise CliError(f"expected --gamma-deg in -30..30, got {args.gamma_deg:g}")
     speeds = TABLE_AIRSPEEDS if args.table else (
         cfg.flight_condition.airspeed_m_s if args.airspeed is None else args.airspeed,)
+    rows_for = trim_model().physics.trim_rows
     try:
         columns = [rows_for(cfg, v, math.radians(args.gamma_deg)) for v in speeds]
     except ValueError as exc:

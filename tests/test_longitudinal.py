@@ -1,6 +1,7 @@
 """The longitudinal model: trim (it stays trimmed), the linear model's modes against the
-nonlinear response, one aircraft = a batch bit for bit, the actuators' limits, the engine's
-bounds (holdable pitch, speed-change time) and the ``rlpilot trim`` command."""
+nonlinear response, one aircraft = a batch bit for bit (the one kernel), the actuators'
+limits, the engine's bounds (holdable pitch, speed-change time) and the ``rlpilot trim``
+command."""
 
 import math
 
@@ -11,9 +12,9 @@ from scipy.optimize import curve_fit
 from rlpilot.cli import main as cli_main
 from rlpilot.sim.aircraft import default_config
 from rlpilot.sim.disturbance import GustConfig
-from rlpilot.sim.longitudinal import (LongParams, LongPlant, holdable_pitch_range, linearize,
-                                      long_derivatives, long_rates, modes, speed_change_time_s,
-                                      thrust_n, trim)
+from rlpilot.sim.longitudinal import (LongParams, LongPlant, derivatives, holdable_pitch_range,
+                                      linearize, modes, speed_change_time_s, thrust_n, trim,
+                                      trim_arrays)
 
 RAD = math.pi / 180
 
@@ -38,7 +39,7 @@ def test_the_trim_balances_every_force_and_moment_and_matches_the_reference_mode
     p = LongParams.from_config()
     for v in (42.0, 50.0, 60.0):
         t = trim(airspeed_m_s=v)
-        d = long_derivatives(t.u, t.w, 0.0, t.theta_rad, t.elevator_rad, t.thrust_n, p)
+        d = derivatives(t.u, t.w, 0.0, t.theta_rad, t.elevator_rad, t.throttle, p)
         assert max(abs(x) for x in d[:3]) < 1e-9 and d[3] == 0.0 and abs(d[5]) < 1e-9
         assert thrust_n(t.throttle, v, p) == pytest.approx(t.thrust_n, rel=1e-12)
     t = trim()  # the independent model of findings: alpha -0.28 deg, elevator +2.36 deg at 50 m/s
@@ -130,18 +131,6 @@ def test_one_aircraft_and_a_batch_agree_bit_for_bit():
     assert all(type(p.theta) is float and type(p.h) is float for p in ones)
 
 
-def test_long_derivatives_on_floats_and_arrays_are_the_same_bits():
-    p = LongParams.from_config()
-    rng = np.random.default_rng(1)
-    u, w, q, th = rng.uniform(30, 70, 50), rng.uniform(-8, 8, 50), rng.uniform(-1, 1, 50), rng.uniform(-3, 3, 50)
-    de, t, g = rng.uniform(-0.3, 0.3, 50), rng.uniform(0, 3000, 50), rng.uniform(-0.1, 0.1, 50)
-    arr = long_derivatives(u, w, q, th, de, t, p, g)
-    for i in range(50):
-        one = long_derivatives(float(u[i]), float(w[i]), float(q[i]), float(th[i]), float(de[i]),
-                               float(t[i]), p, float(g[i]))
-        assert all(a[i] == b for a, b in zip(arr, one))
-
-
 def test_reset_some_retrims_only_the_chosen_aircraft():
     batch = LongPlant(n=3)
     batch.reset(np.array([45.0, 50.0, 55.0]))
@@ -203,11 +192,12 @@ def test_speed_change_times_are_finite_and_physically_plausible():
     assert speed_change_time_s(cfg, 50.0, 100.0, max_time_s=60.0) == math.inf
 
 
-def test_long_rates_is_long_derivatives_with_the_throttles_thrust():
+def test_the_thrust_is_the_throttles_at_the_states_airspeed():
     p = LongParams.from_config()
-    a = long_rates(50.0, 1.0, 0.1, 0.05, 0.03, 0.6, p, 0.01)
-    b = long_derivatives(50.0, 1.0, 0.1, 0.05, 0.03, thrust_n(0.6, math.hypot(50.0, 1.0), p), p, 0.01)
-    assert a == pytest.approx(b, rel=1e-12, abs=1e-12)
+    a = derivatives(50.0, 1.0, 0.1, 0.05, 0.03, 0.6, p, 0.01)
+    b = derivatives(50.0, 1.0, 0.1, 0.05, 0.03, 0.0, p, 0.01)
+    assert a[0] - b[0] == pytest.approx(thrust_n(0.6, math.hypot(50.0, 1.0), p) / p.mass_kg, rel=1e-12)
+    assert a[1:] == b[1:]
 
 
 def test_rlpilot_trim_prints_the_table_and_refuses_bad_input(capsys):
@@ -222,77 +212,41 @@ def test_rlpilot_trim_prints_the_table_and_refuses_bad_input(capsys):
     assert "expected --airspeed in (0, 150]" in capsys.readouterr().err
 
 
-# --- the fused and compiled kernels: the same bits as the generic step ---------------------
-def _kernels():
-    from rlpilot.sim.longitudinal_fused import jit_kernels
-
-    return ["fused"] + (["jit"] if jit_kernels() is not None else [])
-
-
-@pytest.mark.parametrize("kernel", _kernels())
+# --- the one kernel: a batch of one is one aircraft ------------------------------------------
 @pytest.mark.parametrize("gust", [0.0, 1.5])
-def test_fused_and_compiled_kernels_equal_the_generic_step_bit_for_bit(kernel, gust):
+def test_a_batch_of_one_is_one_aircraft_bit_for_bit(gust):
     rng = np.random.default_rng(7)
-    n = 5
-    kw = dict(aero_scale=rng.uniform(0.8, 1.2, (n, 4)), mass_scale=rng.uniform(0.9, 1.1, n),
-              thrust_scale=rng.uniform(0.85, 1.15, n), lag_s=np.array([0.0, 0.05, 0.02, 0.0, 0.01]),
-              throttle_lag_s=np.array([0.3, 0.0, 0.5, 0.1, 0.2]), gust=GustConfig(gust))
-    ref = LongPlant(n=n, rng=np.random.default_rng(0), kernel="generic", **kw)
-    fast = LongPlant(n=n, rng=np.random.default_rng(0), kernel=kernel, **kw)
-    speeds, gammas = np.array([42.0, 50.0, 55.0, 60.0, 47.0]), np.array([0.0, 0.03, -0.04, 0.0, 0.01])
-    ref.reset(speeds, gammas)
-    fast.reset(speeds, gammas)
-    ones = [LongPlant(kernel=kernel, **{k: (tuple(v[i]) if k == "aero_scale" else float(v[i]))
-                                        for k, v in kw.items() if k != "gust"}) for i in range(n)]
-    gen = [LongPlant(kernel="generic", **{k: (tuple(v[i]) if k == "aero_scale" else float(v[i]))
-                                          for k, v in kw.items() if k != "gust"}) for i in range(n)]
-    for p in ones + gen:
-        i = (ones + gen).index(p) % n
-        p.reset(float(speeds[i]), float(gammas[i]))
-    names = ("u", "w", "q", "theta", "x", "h", "elevator", "throttle")
+    kw = dict(aero_scale=(0.9, 1.1, 1.05, 0.95), mass_scale=1.05, thrust_scale=0.9, lag_s=0.02,
+              throttle_lag_s=0.2, gust=GustConfig(gust))
+    one = LongPlant(rng=np.random.default_rng(0), **kw)
+    batch = LongPlant(n=1, rng=np.random.default_rng(0), **kw)
+    one.reset(47.0, 0.01)
+    batch.reset(47.0, 0.01)
+    names = ("u", "w", "q", "theta", "x", "h", "elevator", "throttle", "alpha_rad", "climb_m_s")
     for k in range(300):
-        de = rng.uniform(-0.2, 0.2, n)  # beyond the servo's limits and rate, and the throttle's
-        thr = rng.uniform(-0.5, 1.5, n)
-        ga = ref.alpha_gust
-        for i in range(n):
-            for p in (ones[i], gen[i]):
-                p.alpha_gust = float(ga[i]) if isinstance(ga, np.ndarray) else ga
-                p.step(float(de[i]), float(thr[i]))
-        ref.step(de, thr)
-        fast.step(de, thr)
+        de, thr = float(rng.uniform(-0.2, 0.2)), float(rng.uniform(-0.5, 1.5))
+        one.alpha_gust = float(batch.alpha_gust[0])
+        one.step(de, thr)
+        batch.step(np.array([de]), np.array([thr]))
         for name in names:
-            assert np.array_equal(getattr(fast, name), getattr(ref, name)), (k, name)
-            for i in range(n):
-                assert getattr(ones[i], name) == getattr(ref, name)[i] == getattr(gen[i], name), (k, i, name)
-        for i in range(n):  # the alpha the kernel hands back is atan2_(w, u)
-            assert ones[i].alpha_rad == gen[i].alpha_rad == float(ref.alpha_rad[i])
-    assert all(type(p.u) is float and type(p.throttle) is float for p in ones)
-    assert fast.kernel == kernel and ones[0].kernel == kernel
+            assert getattr(one, name) == getattr(batch, name)[0], (k, name)
+    assert all(type(getattr(one, name)) is float for name in names)
 
 
-@pytest.mark.parametrize("kernel", _kernels())
-def test_the_fast_scalar_trim_is_trim_arrays_bit_for_bit(kernel):
-    from rlpilot.sim.longitudinal import trim_arrays
-
+def test_one_aircrafts_trim_is_its_row_of_a_batchs_trim_and_is_remembered():
     rng = np.random.default_rng(2)
-    for _ in range(50):
-        p = LongPlant(kernel=kernel, aero_scale=tuple(rng.uniform(0.8, 1.2, 4)),
-                      mass_scale=float(rng.uniform(0.9, 1.1)), thrust_scale=float(rng.uniform(0.85, 1.15)))
-        v, g = float(rng.uniform(40, 62)), float(rng.uniform(-0.08, 0.08))
-        assert p._trim_arrays(v, g) == trim_arrays(p.params, v, g)
-        assert p._trim_arrays(v, g) is p._trim_arrays(v, g)  # remembered
-
-
-def test_kernel_names_and_jit_without_numba_are_one_line_errors(monkeypatch):
-    with pytest.raises(ValueError, match="expected kernel in"):
-        LongPlant(kernel="fast")
-    monkeypatch.setenv("RLPILOT_NO_JIT", "1")
-    from rlpilot.sim import longitudinal_fused
-
-    monkeypatch.setattr(longitudinal_fused, "_KERNELS", [])
-    with pytest.raises(ValueError, match="needs numba"):
-        LongPlant(kernel="jit")
-    assert LongPlant().kernel == "fused"  # auto falls back to the Python fused step
+    aero, mass = rng.uniform(0.8, 1.2, (50, 4)), rng.uniform(0.9, 1.1, 50)
+    v, g = rng.uniform(40, 62, 50), rng.uniform(-0.08, 0.08, 50)
+    batch = trim_arrays(LongParams.from_config(None, aero, mass), v, g)
+    for i in range(50):
+        p = LongPlant(aero_scale=tuple(aero[i]), mass_scale=float(mass[i]))
+        t = p._trim_arrays(float(v[i]), float(g[i]))
+        assert (t.alpha_rad, t.elevator_rad, t.throttle, t.u, t.w) == tuple(
+            float(x[i]) for x in (batch.alpha_rad, batch.elevator_rad, batch.throttle, batch.u, batch.w))
+        assert type(t.throttle) is float and t is p._trim_arrays(float(v[i]), float(g[i]))  # remembered
+    grid = trim_arrays(LongParams.from_config(), v[:5, None] + 0.0 * g[None, :3], g[None, :3])
+    assert grid.throttle.shape == (5, 3) and grid.throttle[2, 1] == trim_arrays(
+        LongParams.from_config(), float(v[2]), float(g[1])).throttle
 
 
 def test_the_pitch_flight_processes_do_not_import_numba():

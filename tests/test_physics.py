@@ -240,14 +240,21 @@ def test_partial_config_overrides_keep_defaults():
     assert cfg.aero == default_config().aero and cfg.pitch_damping is False
 
 
-# -- the fused RK4 of sim/plant.py agrees with the generic rk4(derivatives, ...) ------------
+# -- the one RK4 of sim/plant.py (stages written out) is the textbook RK4 of derivatives() --
 
-def _generic_rk4(f, theta, q, de, p, alpha_gust, h):
-    """dynamics.rk4 behind a different function object: step_physics then takes its generic
-    path (servo_step + integrator(derivatives, ...)) instead of the fused one."""
-    from rlpilot.sim.dynamics import rk4
+def _textbook_step(theta, q, elev, cmd, p, sp, gust, h, substeps):
+    """servo_step, then classical RK4 of dynamics.derivatives, per substep (the reference)."""
+    from rlpilot.sim.dynamics import derivatives
 
-    return rk4(f, theta, q, de, p, alpha_gust, h)
+    for _ in range(substeps):
+        elev = servo_step(elev, cmd, sp)
+        k1 = derivatives(theta, q, elev, p, gust)
+        k2 = derivatives(theta + 0.5 * h * k1[0], q + 0.5 * h * k1[1], elev, p, gust)
+        k3 = derivatives(theta + 0.5 * h * k2[0], q + 0.5 * h * k2[1], elev, p, gust)
+        k4 = derivatives(theta + h * k3[0], q + h * k3[1], elev, p, gust)
+        theta = theta + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+        q = q + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+    return theta, q, elev
 
 
 def _random_case(rng, n=None):
@@ -263,7 +270,7 @@ def _random_case(rng, n=None):
 
 
 @pytest.mark.parametrize("n", [None, 64])
-def test_fused_rk4_agrees_with_the_generic_rk4_on_random_states(n):
+def test_the_kernel_is_the_textbook_rk4_on_random_states(n):
     from rlpilot.sim.plant import step_physics
 
     rng = np.random.default_rng(2024)
@@ -272,12 +279,12 @@ def test_fused_rk4_agrees_with_the_generic_rk4_on_random_states(n):
         substeps = int(rng.integers(1, 5))
         h = 0.02 / substeps
         fused = step_physics(theta, q, elev, cmd, p, sp, gust, h, substeps)
-        generic = step_physics(theta, q, elev, cmd, p, sp, gust, h, substeps, _generic_rk4)
+        generic = _textbook_step(theta, q, elev, cmd, p, sp, gust, h, substeps)
         for a, b in zip(fused, generic):
             assert np.allclose(a, b, rtol=1e-12, atol=1e-12), (a, b)
 
 
-def test_fused_rk4_batch_is_the_scalar_fused_rk4_bit_for_bit():
+def test_the_kernel_on_a_batch_is_the_kernel_on_each_aircraft_bit_for_bit():
     from rlpilot.sim.plant import step_physics
 
     rng = np.random.default_rng(7)

@@ -133,10 +133,8 @@ def run(steps: int = 20_000, repeats: int = 3, model: str = "pitch") -> dict:
         "numpy": np.__version__,
     }
     if model != "pitch":  # the pitch JSON keeps exactly its keys
-        from rlpilot.sim.longitudinal import LongPlant
-
         out["model"] = model
-        out["kernel"] = LongPlant().kernel  # jit (numba) or fused (its Python fallback)
+        out["kernel"] = "numba"  # rlpilot/sim/longitudinal_model.py, compiled (one aircraft = a batch of one)
     return out
 
 
@@ -154,7 +152,7 @@ def format_table(r: dict) -> str:
     from rlpilot.tables import render
 
     lines = [render(["measurement", "result"], rows, align="left")]
-    kernel = f", LongPlant kernel {r['kernel']}" if "kernel" in r else ""
+    kernel = f", LongPlant kernel {r['kernel']}" if "kernel" in r else ""  # before: jit or fused
     lines.append(f"(best of {r['repeats']} runs of {r['steps']:,} steps; python {r['python']}, "
                  f"numpy {r['numpy']}{kernel})")
     return "\n".join(lines)

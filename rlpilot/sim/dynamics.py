@@ -1,4 +1,5 @@
-"""Pure-pitch dynamics of the seed's aircraft: the ODE, the integrator, one and N aircraft.
+"""Pure-pitch dynamics of the seed's aircraft: the ODE, its trim and its linear model (the
+integration, RK4 written once for one and N aircraft, is :func:`rlpilot.sim.plant.step_physics`).
 
 Model (seed eq. 2.7, 2.10-2.12, with the Cmq term of Table 2.2)::
 
@@ -10,8 +11,7 @@ Model (seed eq. 2.7, 2.10-2.12, with the Cmq term of Table 2.2)::
 ``pitch_damping=False`` (the thesis' exact eq. 2.10) drops the ``cm_q`` term.
 
 Every function here is written with plain arithmetic so it runs unchanged on Python
-floats (one aircraft, fast) and on numpy arrays (a batch of N aircraft): batched and
-scalar stepping agree to the last bit because they execute the same operations.
+floats (one aircraft, fast) and on numpy arrays (a batch of N aircraft).
 """
 
 from __future__ import annotations
@@ -75,32 +75,6 @@ def derivatives(theta: Number, q: Number, de: Number, p: PlantParams,
     alpha = theta + alpha_gust
     cm = p.cm0 + p.cm_alpha * alpha + p.cm_q_eff * q + p.cm_de * de
     return q, p.k_per_s2 * cm
-
-
-Derivatives = Callable[..., tuple[Number, Number]]
-
-
-def rk4(f: Derivatives, theta: Number, q: Number, de: Number, p: PlantParams,
-        alpha_gust: Number, h: float) -> tuple[Number, Number]:
-    """One classical Runge-Kutta step of size ``h`` with ``de`` and the gust held."""
-    k1t, k1q = f(theta, q, de, p, alpha_gust)
-    hh = 0.5 * h
-    k2t, k2q = f(theta + hh * k1t, q + hh * k1q, de, p, alpha_gust)
-    k3t, k3q = f(theta + hh * k2t, q + hh * k2q, de, p, alpha_gust)
-    k4t, k4q = f(theta + h * k3t, q + h * k3q, de, p, alpha_gust)
-    h6 = h / 6.0
-    return (theta + h6 * (k1t + 2.0 * k2t + 2.0 * k3t + k4t),
-            q + h6 * (k1q + 2.0 * k2q + 2.0 * k3q + k4q))
-
-
-def euler(f: Derivatives, theta: Number, q: Number, de: Number, p: PlantParams,
-          alpha_gust: Number, h: float) -> tuple[Number, Number]:
-    """Forward Euler (for comparison only)."""
-    dt_, dq_ = f(theta, q, de, p, alpha_gust)
-    return theta + h * dt_, q + h * dq_
-
-
-INTEGRATORS = {"rk4": rk4, "euler": euler}
 
 
 def trim_elevator(theta: Number, p: PlantParams) -> Number:

@@ -2,40 +2,34 @@
 
 One class serves one aircraft (``n=None``: Python floats, fast for a single env or the
 SITL process) and a batch (``n=N``: numpy arrays, for vectorised training and the
-benchmark). Both call the same :func:`step_physics`, so they agree exactly.
+benchmark). Both run the one kernel, :func:`step_physics`: the same operations, the same bits.
 """
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
 
-from rlpilot.sim.actuator import ServoParams, clip, servo_step
+from rlpilot.sim.actuator import ServoParams, clip
 from rlpilot.sim.aircraft import AircraftConfig, default_config
 from rlpilot.sim.disturbance import GustConfig, GustProcess
-from rlpilot.sim.dynamics import INTEGRATORS, PlantParams, derivatives, rk4, trim_elevator
+from rlpilot.sim.dynamics import PlantParams, derivatives, trim_elevator
 
 Number = Any
 
 
 def step_physics(theta: Number, q: Number, elevator: Number, command: Number,
                  p: PlantParams, sp: ServoParams, alpha_gust: Number, h: float,
-                 substeps: int, integrator=rk4) -> tuple[Number, Number, Number]:
-    """Advance (theta, q, elevator position) by ``substeps`` physics steps of size ``h``.
+                 substeps: int) -> tuple[Number, Number, Number]:
+    """Advance (theta, q, elevator position) by ``substeps`` RK4 steps of size ``h``: the one
+    integrator of the pure-pitch model, on floats (one aircraft) or arrays (a batch).
 
-    Each substep first moves the servo toward ``command``, then integrates the rigid body
-    with that elevator position held (zero-order hold within the substep).
+    Each substep first moves the servo toward ``command`` (:func:`~rlpilot.sim.actuator.servo_step`
+    unrolled), then integrates the rigid body with that elevator position held (zero-order
+    hold within the substep). The moment is linear, ``q_dot = k*(c + ca*theta + cq*q)`` with
+    ``c = cm0 + ca*alpha_gust + cm_de*de``, so the stages are written out with it.
     """
-    if integrator is not rk4:
-        for _ in range(substeps):
-            elevator = servo_step(elevator, command, sp)
-            theta, q = integrator(derivatives, theta, q, elevator, p, alpha_gust, h)
-        return theta, q, elevator
-    # RK4 fused with the pitch ODE and the servo: the same arithmetic as
-    # servo_step + rk4(derivatives, ...) with the calls unrolled (a test checks they agree).
-    # The moment is linear: q_dot = k*(c + ca*theta + cq*q), c = cm0 + ca*alpha_gust + cm_de*de.
     k, ca, cq, cde = p.k_per_s2, p.cm_alpha, p.cm_q_eff, p.cm_de
     hh = 0.5 * h
     h6 = h / 6.0
@@ -70,14 +64,12 @@ class Plant:
 
     def __init__(self, cfg: AircraftConfig | None = None, n: int | None = None,
                  aero_scale: Number = 1.0, lag_s: Number | None = None,
-                 gust: GustConfig | None = None, rng: np.random.Generator | None = None,
-                 integrator: str = "rk4"):
+                 gust: GustConfig | None = None, rng: np.random.Generator | None = None):
         self.cfg = cfg or default_config()
         self.n = n
         self.dt = self.cfg.timing.dt_s
         self.substeps = self.cfg.timing.physics_substeps
         self.h = self.dt / self.substeps
-        self.integrator = INTEGRATORS[integrator]
         self.rng = rng if rng is not None else np.random.default_rng()
         self.configure(aero_scale=aero_scale, lag_s=lag_s, gust=gust)
         self.reset()
@@ -152,14 +144,10 @@ class Plant:
         """Fly one control period with elevator ``command`` [rad] (saturated by the servo)."""
         self.theta, self.q, self.elevator = step_physics(
             self.theta, self.q, self.elevator, command, self.params, self.servo,
-            self.alpha_gust, self.h, self.substeps, self.integrator)
+            self.alpha_gust, self.h, self.substeps)
         self.alpha_gust = self.gust.advance()
         self.steps += 1
 
     def q_dot(self) -> Number:
         """Current pitch acceleration [rad/s^2]."""
         return derivatives(self.theta, self.q, self.elevator, self.params, self.alpha_gust)[1]
-
-
-def rad(deg: float) -> float:
-    return math.radians(deg)
