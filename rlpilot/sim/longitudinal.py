@@ -21,10 +21,10 @@ import numpy as np
 from rlpilot.sim.actuator import ServoParams, ThrottleParams, throttle_step
 from rlpilot.sim.aircraft import AircraftConfig, default_config
 from rlpilot.sim.disturbance import GustConfig, GustProcess
-from rlpilot.sim.longitudinal_model import LongParams, atan2_, consts, kernel, sincos, step, step_one
-from rlpilot.sim.longitudinal_trim import (Modes, Trim, derivatives, holdable_pitch_range, linearize, modes,
-                                           speed_change_time_s, steady_at_throttle, thrust_n, trim,
-                                           trim_arrays)
+from rlpilot.sim.longitudinal_model import LongParams, atan2_, consts, kernel, sincos, step, step_one, trim_one
+from rlpilot.sim.longitudinal_trim import (TRIM_ITERATIONS, Modes, Trim, derivatives, holdable_pitch_range,
+                                           linearize, modes, speed_change_time_s, steady_at_throttle,
+                                           thrust_n, trim, trim_arrays)
 
 __all__ = ["LongParams", "LongPlant", "Trim", "Modes", "ThrottleParams", "derivatives", "thrust_n",
            "trim", "trim_arrays", "linearize", "modes", "holdable_pitch_range", "speed_change_time_s",
@@ -124,7 +124,8 @@ class LongPlant:
         if t is None:
             if len(memo) > 8:
                 memo.clear()
-            t = memo[(v, gamma_rad)] = trim_arrays(self.params, v, gamma_rad)
+            al, de, thr, thrust, ca, sa = trim_one(self._consts, v, gamma_rad, TRIM_ITERATIONS)  # = trim_arrays
+            t = memo[(v, gamma_rad)] = Trim(v, gamma_rad, al, al + gamma_rad, de, thr, thrust, v * ca, v * sa)
         return t
 
     def _trimmed(self, airspeed_m_s: Number, gamma_rad: Number) -> Trim:

@@ -182,6 +182,8 @@ def consts(p: LongParams, sp: Any = None, tp: Any = None, n: int | None = None) 
     vals = (p.half_chord_m, p.half_rho_s / p.mass_kg, p.gravity_m_s2, p.pitch_coef, p.cl0,
             p.cl_alpha, p.cl_q, p.cl_de, p.cd0, p.cd_alpha, p.k_induced, p.cd_de, p.cm0, p.cm_alpha,
             p.cm_q, p.cm_de, p.power_w, 1.0 / p.mass_kg, p.min_speed_m_s) + act + (p.mass_kg, p.half_rho_s)
+    if n is None and not any(isinstance(v, np.ndarray) for v in vals):
+        return np.array(vals, dtype=np.float64)[:, None]
     shape = (1 if n is None else n,)
     return np.ascontiguousarray(np.stack([np.broadcast_to(np.asarray(v, dtype=np.float64), shape) for v in vals]))
 
@@ -304,36 +306,45 @@ def step_one(u: float, w: float, q: float, th: float, x: float, z: float, de: fl
     return u, w, q, th, x, z, de, thr, atan2_(w, u)
 
 
+@jit
+def _trim(k: tuple, v: float, gamma: float, iterations: int) -> tuple:
+    """The trim of one aircraft (its :func:`constants` ``k``) at airspeed ``v`` and flight-path
+    angle ``gamma`` by the fixed-point iteration of :mod:`rlpilot.sim.longitudinal_trim`:
+    (alpha, elevator, throttle, thrust, cos alpha, sin alpha)."""
+    cl0, cla, clde, cd0, cda, kin, cdde, cm0, cma, cmde = k[4], k[5], k[7], k[8], k[9], k[10], k[11], k[12], k[13], k[15]
+    weight = k[24] * k[2]
+    qs = k[25] * v * v
+    sg, cg = sincos(gamma)
+    a, b = cl0 - clde * cm0 / cmde, cla - clde * cma / cmde
+    alpha = 0.0 * qs
+    for _ in range(iterations):
+        de = -(cm0 + cma * alpha) / cmde
+        cl = cl0 + cla * alpha + clde * de
+        drag = qs * (cd0 + cda * alpha + kin * cl * cl + cdde * abs(de))
+        sa, ca = sincos(alpha)
+        alpha = ((weight * cg - (drag + weight * sg) / ca * sa) / qs - a) / b
+    de = -(cm0 + cma * alpha) / cmde
+    cl = cl0 + cla * alpha + clde * de
+    drag = qs * (cd0 + cda * alpha + kin * cl * cl + cdde * abs(de))
+    sa, ca = sincos(alpha)
+    thrust = (drag + weight * sg) / ca
+    return alpha, de, thrust / (1.0 * k[16] / (v if v > k[18] else k[18])), thrust, ca, sa
+
+
 @kernel
 def trim_solve(c: np.ndarray, v: np.ndarray, gamma: np.ndarray, iterations: int) -> np.ndarray:
-    """The trim of each aircraft (``c`` (K, n), airspeed ``v`` and flight-path angle ``gamma``
-    (n,)) by the fixed-point iteration of :mod:`rlpilot.sim.longitudinal_trim`: (6, n) rows
-    alpha, elevator, throttle, thrust, cos alpha, sin alpha."""
-    n = v.shape[0]
-    out = np.empty((6, n))
-    for i in range(n):
-        k = constants(c[:, i], 0, 1)
-        cl0, cla, clde, cd0, cda, kin, cdde, cm0, cma, cmde = (k[4], k[5], k[7], k[8], k[9], k[10], k[11],
-                                                               k[12], k[13], k[15])
-        vi = v[i]
-        weight = k[24] * k[2]
-        qs = k[25] * vi * vi
-        sg, cg = sincos(gamma[i])
-        a, b = cl0 - clde * cm0 / cmde, cla - clde * cma / cmde
-        alpha = 0.0 * qs
-        for it in range(iterations + 1):
-            de = -(cm0 + cma * alpha) / cmde
-            cl = cl0 + cla * alpha + clde * de
-            drag = qs * (cd0 + cda * alpha + kin * cl * cl + cdde * abs(de))
-            sa, ca = sincos(alpha)
-            thrust = (drag + weight * sg) / ca
-            if it == iterations:
-                vm = vi if vi > k[18] else k[18]
-                out[0, i], out[1, i], out[2, i] = alpha, de, thrust / (1.0 * k[16] / vm)
-                out[3, i], out[4, i], out[5, i] = thrust, ca, sa
-            else:
-                alpha = ((weight * cg - thrust * sa) / qs - a) / b
+    """:func:`_trim` of each aircraft (``c`` (K, n), ``v`` and ``gamma`` (n,)): (6, n)."""
+    out = np.empty((6, v.shape[0]))
+    for i in range(v.shape[0]):
+        out[0, i], out[1, i], out[2, i], out[3, i], out[4, i], out[5, i] = _trim(
+            constants(c[:, i], 0, 1), v[i], gamma[i], iterations)
     return out
+
+
+@kernel
+def trim_one(c: np.ndarray, v: float, gamma: float, iterations: int) -> tuple:
+    """:func:`_trim` of one aircraft (``c``: its (K,) :data:`CONSTS`)."""
+    return _trim(constants(c, 0, 1), v, gamma, iterations)
 
 
 @kernel

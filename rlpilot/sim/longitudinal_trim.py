@@ -28,7 +28,7 @@ import numpy as np
 
 from rlpilot.sim.aircraft import AircraftConfig, default_config
 from rlpilot.sim.longitudinal_model import (LongParams, atan2_, consts, derivatives_one, sincos,
-                                            speed_change_steps, trim_solve)
+                                            speed_change_steps, trim_one, trim_solve)
 
 Number = Any
 TRIM_ITERATIONS = 40
@@ -69,21 +69,18 @@ def derivatives(u: float, w: float, q: float, theta: float, elevator: float, thr
 def trim_arrays(p: LongParams, airspeed_m_s: Number, gamma_rad: Number) -> Trim:
     """The trim on floats or arrays (broadcast together with ``p``'s fields; any shape),
     unchecked (the throttle may fall outside 0..1)."""
-    v, g = airspeed_m_s, gamma_rad
-    scalar = all(np.ndim(x) == 0 for x in (v, g, *p.__dict__.values()))
-    shape = np.broadcast_shapes(np.shape(v), np.shape(g), *(np.shape(x) for x in p.__dict__.values()))
-    n = math.prod(shape)
-    vv = np.ascontiguousarray(np.broadcast_to(np.asarray(v, dtype=np.float64), shape).reshape(n))
-    gg = np.ascontiguousarray(np.broadcast_to(np.asarray(g, dtype=np.float64), shape).reshape(n))
-    pp = LongParams(*(np.broadcast_to(np.asarray(x, dtype=np.float64), shape).reshape(n)
-                      for x in p.__dict__.values()))
-    al, de, thr, thrust, ca, sa = trim_solve(consts(pp, n=n), vv, gg, TRIM_ITERATIONS)
-    if scalar:
+    v, g, fields = airspeed_m_s, gamma_rad, p.__dict__.values()
+    if not any(isinstance(x, np.ndarray) for x in (v, g, *fields)):  # one aircraft: floats
         v, g = float(v), float(g)
-        al, de, thr, thrust, ca, sa = (float(x[0]) for x in (al, de, thr, thrust, ca, sa))
-    else:
-        al, de, thr, thrust, ca, sa = (x.reshape(shape) for x in (al, de, thr, thrust, ca, sa))
-        v, g = vv.reshape(shape), gg.reshape(shape)
+        al, de, thr, thrust, ca, sa = trim_one(consts(p)[:, 0].copy(), v, g, TRIM_ITERATIONS)
+        return Trim(v, g, al, al + g, de, thr, thrust, v * ca, v * sa)
+    shape = np.broadcast_shapes(np.shape(v), np.shape(g), *(np.shape(x) for x in fields))
+    n = math.prod(shape)
+    flat = [np.broadcast_to(np.asarray(x, dtype=np.float64), shape).reshape(n) for x in (v, g, *fields)]
+    out = trim_solve(consts(LongParams(*flat[2:]), n=n), np.ascontiguousarray(flat[0]),
+                     np.ascontiguousarray(flat[1]), TRIM_ITERATIONS)
+    al, de, thr, thrust, ca, sa = (x.reshape(shape) for x in out)
+    v, g = flat[0].reshape(shape), flat[1].reshape(shape)
     return Trim(v, g, al, al + g, de, thr, thrust, v * ca, v * sa)
 
 
