@@ -21,10 +21,10 @@ import numpy as np
 from rlpilot.sim.actuator import ServoParams, ThrottleParams, throttle_step
 from rlpilot.sim.aircraft import AircraftConfig, default_config
 from rlpilot.sim.disturbance import GustConfig, GustProcess
-from rlpilot.sim.longitudinal_model import LongParams, atan2_, consts, kernel, sincos, step, step_one, trim_one
+from rlpilot.sim.longitudinal_model import LongParams, atan2_, consts, sincos, step, step_one
 from rlpilot.sim.longitudinal_trim import (TRIM_ITERATIONS, Modes, Trim, derivatives, holdable_pitch_range,
                                            linearize, modes, speed_change_time_s, steady_at_throttle,
-                                           thrust_n, trim, trim_arrays)
+                                           thrust_n, trim, trim_arrays, trim_one)
 
 __all__ = ["LongParams", "LongPlant", "Trim", "Modes", "ThrottleParams", "derivatives", "thrust_n",
            "trim", "trim_arrays", "linearize", "modes", "holdable_pitch_range", "speed_change_time_s",
@@ -32,22 +32,6 @@ __all__ = ["LongParams", "LongPlant", "Trim", "Modes", "ThrottleParams", "deriva
 
 Number = Any
 NAMES = ("u", "w", "q", "theta", "x", "h", "elevator", "throttle")  # the kernel's STATE rows
-
-
-@kernel
-def _atan2_many(y: np.ndarray, x: np.ndarray) -> np.ndarray:
-    out = np.empty(y.shape[0])
-    for i in range(y.shape[0]):
-        out[i] = atan2_(y[i], x[i])
-    return out
-
-
-@kernel
-def _sincos_many(x: np.ndarray) -> np.ndarray:
-    out = np.empty((2, x.shape[0]))
-    for i in range(x.shape[0]):
-        out[0, i], out[1, i] = sincos(x[i])
-    return out
 
 
 def _vec(value: Any, n: int) -> np.ndarray:
@@ -194,7 +178,7 @@ class LongPlant:
         else:
             g = self._gust = np.empty((3, self.n))
             g[0] = value
-            g[1:] = _sincos_many(g[0]) if g[0].any() else ((0.0,), (1.0,))
+            g[1:] = sincos(g[0]) if g[0].any() else ((0.0,), (1.0,))
 
     @property
     def time_s(self) -> float:
@@ -209,7 +193,7 @@ class LongPlant:
     def alpha_rad(self) -> Number:
         """Body angle of attack atan2(w, u) [rad] (the gust's ``alpha_gust`` not included)."""
         if self.n is not None:
-            return _atan2_many(np.asarray(self.w, dtype=float), np.asarray(self.u, dtype=float))
+            return atan2_(np.asarray(self.w, dtype=float), np.asarray(self.u, dtype=float))
         a = self._alpha  # the step's, while u and w are the step's
         return a[2] if a is not None and a[0] == self.u and a[1] == self.w else atan2_(self.w, self.u)
 
@@ -221,7 +205,7 @@ class LongPlant:
     @property
     def climb_m_s(self) -> Number:
         """Rate of climb dh/dt [m/s]."""
-        st, ct = sincos(self.theta) if self.n is None else _sincos_many(np.asarray(self.theta, dtype=float))
+        st, ct = sincos(self.theta if self.n is None else np.asarray(self.theta, dtype=float))
         return self.u * st - self.w * ct
 
     def step(self, elevator_cmd_rad: Number, throttle_cmd: Number) -> None:

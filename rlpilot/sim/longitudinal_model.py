@@ -32,7 +32,8 @@ The kernel: :func:`step` advances a batch held in a (8, n) state array (:data:`S
 one control period, RK4 over :func:`rates`, written once; one aircraft is a batch of one
 (:func:`step_one`). It is compiled by numba without fastmath (no reassociation, no fused
 multiply-add), so its bits do not depend on the batch size. Its arctangent, sine and cosine
-are Cephes' polynomials (:func:`atan2_`, :func:`sincos`, branch-free) rather than libm calls:
+are Cephes' polynomials (:func:`cephes_atan2`, :func:`cephes_sincos`, branch-free; for
+Python's floats and arrays :func:`atan2_`, :func:`sincos`) rather than libm calls:
 inlined, they let the compiler run the batch's aircraft side by side in SIMD lanes, which a
 call into libm forbids. :data:`CONSTS` names the per-aircraft constants (a (K, n) array).
 """
@@ -67,7 +68,7 @@ PI, HALF_PI, PI_4, TWO_OVER_PI = math.pi, math.pi / 2, math.pi / 4.0, 2.0 / math
 
 
 @jit
-def atan2_(y: float, x: float) -> float:
+def cephes_atan2(y: float, x: float) -> float:
     """atan2(y, x) [rad] for x != 0 (the aircraft's alpha: ``x = u``): Cephes' atan of y/x
     (the two reduced ranges share one division), then the quadrant."""
     xa = y / x
@@ -85,7 +86,7 @@ def atan2_(y: float, x: float) -> float:
 
 
 @jit
-def sincos(x: float) -> tuple[float, float]:
+def cephes_sincos(x: float) -> tuple[float, float]:
     """(sin x, cos x): Cephes' polynomials, reduced by multiples of π/2 beyond π/4."""
     inside = -PI_4 <= x <= PI_4
     kf = 0.0 if inside else np.rint(x * TWO_OVER_PI)
@@ -97,6 +98,38 @@ def sincos(x: float) -> tuple[float, float]:
     a = sn if k & 1 == 0 else cs  # quadrant k: (sn, cs), (cs, -sn), (-sn, -cs), (-cs, sn)
     b = cs if k & 1 == 0 else sn
     return (a if k & 2 == 0 else -a), (b if (k + 1) & 2 == 0 else -b)
+
+
+@kernel
+def _trig_many(f: int, y: np.ndarray, x: np.ndarray) -> np.ndarray:
+    out = np.empty((2, y.shape[0]))
+    for i in range(y.shape[0]):
+        if f == 0:
+            out[0, i] = cephes_atan2(y[i], x[i])
+        else:
+            out[0, i], out[1, i] = cephes_sincos(y[i])
+    return out
+
+
+def _many(f: int, y: Any, x: Any = 0.0) -> np.ndarray:
+    y, x = np.broadcast_arrays(np.asarray(y, dtype=np.float64), np.asarray(x, dtype=np.float64))
+    out = _trig_many(f, np.ascontiguousarray(y).reshape(-1), np.ascontiguousarray(x).reshape(-1))
+    return out.reshape((2,) + y.shape)
+
+
+def atan2_(y: Number, x: Number) -> Number:
+    """:func:`cephes_atan2` of floats (a float) or arrays (elementwise)."""
+    if isinstance(y, np.ndarray) or isinstance(x, np.ndarray):
+        return _many(0, y, x)[0]
+    return cephes_atan2(float(y), float(x))
+
+
+def sincos(x: Number) -> tuple[Number, Number]:
+    """:func:`cephes_sincos` of a float (two floats) or an array (two arrays, elementwise)."""
+    if isinstance(x, np.ndarray):
+        s, c = _many(1, x)
+        return s, c
+    return cephes_sincos(float(x))
 
 
 def abs_(x: Number) -> Number:
@@ -209,14 +242,14 @@ def rates(u: float, w: float, q: float, th: float, clb: float, cdb: float, cmb: 
     v2 = u * u + w * w
     v = math.sqrt(v2)
     ta = pa / (v if v > k[18] else k[18])
-    al = atan2_(w, u) + ag
+    al = cephes_atan2(w, u) + ag
     vs = w * cg + u * sg  # V sin(alpha), V cos(alpha) of the total alpha (no gust: w, u)
     vc = u * cg - w * sg
     qh = q * k[0] / v
     cl = clb + k[5] * al + k[6] * qh
     cd = cdb + k[9] * al + k[10] * cl * cl
     cm = cmb + k[13] * al + k[14] * qh
-    sn, cs = sincos(th)
+    sn, cs = cephes_sincos(th)
     g = k[2]
     # (L sin a - D cos a)/m = (rho S/2m) V (CL V sin a - CD V cos a), the z force likewise
     kv = k[1] * v
@@ -303,86 +336,4 @@ def step_one(u: float, w: float, q: float, th: float, x: float, z: float, de: fl
     t, tt = clip(de_cmd, -k[19], k[19]), clip(thr_cmd, 0.0, 1.0)
     for _ in range(substeps):
         u, w, q, th, x, z, de, thr = substep(u, w, q, th, x, z, de, thr, t, tt, ag, sg, cg, k, h)
-    return u, w, q, th, x, z, de, thr, atan2_(w, u)
-
-
-@jit
-def _trim(k: tuple, v: float, gamma: float, iterations: int) -> tuple:
-    """The trim of one aircraft (its :func:`constants` ``k``) at airspeed ``v`` and flight-path
-    angle ``gamma`` by the fixed-point iteration of :mod:`rlpilot.sim.longitudinal_trim`:
-    (alpha, elevator, throttle, thrust, cos alpha, sin alpha)."""
-    cl0, cla, clde, cd0, cda, kin, cdde, cm0, cma, cmde = k[4], k[5], k[7], k[8], k[9], k[10], k[11], k[12], k[13], k[15]
-    weight = k[24] * k[2]
-    qs = k[25] * v * v
-    sg, cg = sincos(gamma)
-    a, b = cl0 - clde * cm0 / cmde, cla - clde * cma / cmde
-    alpha = 0.0 * qs
-    for _ in range(iterations):
-        de = -(cm0 + cma * alpha) / cmde
-        cl = cl0 + cla * alpha + clde * de
-        drag = qs * (cd0 + cda * alpha + kin * cl * cl + cdde * abs(de))
-        sa, ca = sincos(alpha)
-        alpha = ((weight * cg - (drag + weight * sg) / ca * sa) / qs - a) / b
-    de = -(cm0 + cma * alpha) / cmde
-    cl = cl0 + cla * alpha + clde * de
-    drag = qs * (cd0 + cda * alpha + kin * cl * cl + cdde * abs(de))
-    sa, ca = sincos(alpha)
-    thrust = (drag + weight * sg) / ca
-    return alpha, de, thrust / (1.0 * k[16] / (v if v > k[18] else k[18])), thrust, ca, sa
-
-
-@kernel
-def trim_solve(c: np.ndarray, v: np.ndarray, gamma: np.ndarray, iterations: int) -> np.ndarray:
-    """:func:`_trim` of each aircraft (``c`` (K, n), ``v`` and ``gamma`` (n,)): (6, n)."""
-    out = np.empty((6, v.shape[0]))
-    for i in range(v.shape[0]):
-        out[0, i], out[1, i], out[2, i], out[3, i], out[4, i], out[5, i] = _trim(
-            constants(c[:, i], 0, 1), v[i], gamma[i], iterations)
-    return out
-
-
-@kernel
-def trim_one(c: np.ndarray, v: float, gamma: float, iterations: int) -> tuple:
-    """:func:`_trim` of one aircraft (``c``: its (K,) :data:`CONSTS`)."""
-    return _trim(constants(c, 0, 1), v, gamma, iterations)
-
-
-@kernel
-def derivatives_one(c: np.ndarray, u: float, w: float, q: float, th: float, de: float, thr: float,
-                    ag: float) -> tuple:
-    """:func:`rates` at an elevator and throttle (``c``: the (K,) :data:`CONSTS`)."""
-    k = constants(c, 0, 1)
-    sg, cg = sincos(ag)
-    return rates(u, w, q, th, k[4] + k[7] * de, k[8] + k[11] * abs(de), k[12] + k[15] * de,
-                 thr * k[16] / k[24], ag, sg, cg, k)
-
-
-@jit
-def _held_pitch_rates(u: float, w: float, theta: float, pa: float, k: tuple) -> tuple:
-    """(u', w') at pitch ``theta`` held (q = 0), the elevator holding Cm = 0 at this alpha."""
-    de = -(k[12] + k[13] * atan2_(w, u)) / k[15]
-    r = rates(u, w, 0.0, theta, k[4] + k[7] * de, k[8] + k[11] * abs(de), k[12] + k[15] * de, pa, 0.0, 0.0, 1.0, k)
-    return r[0], r[1]
-
-
-@kernel
-def speed_change_steps(c: np.ndarray, u: float, w: float, thr: float, theta: float, cmd: float,
-                       v_to: float, gain: float, step_max: float, h: float, substeps: int,
-                       periods: int) -> int:
-    """Control periods until the airspeed is within 0.5 m/s of ``v_to`` with the pitch held at
-    ``theta`` and the throttle driven toward ``cmd`` (its rate limit ``step_max`` and lag
-    ``gain`` per substep ``h``); -1 if not within ``periods``."""
-    k = constants(c, 0, 1)
-    for p in range(periods):
-        if abs(math.sqrt(u * u + w * w) - v_to) <= 0.5:
-            return p
-        for _ in range(substeps):
-            thr += min(max((cmd - thr) * gain, -step_max), step_max)
-            pa = thr * k[16] / k[24]
-            k1 = _held_pitch_rates(u, w, theta, pa, k)
-            k2 = _held_pitch_rates(u + 0.5 * h * k1[0], w + 0.5 * h * k1[1], theta, pa, k)
-            k3 = _held_pitch_rates(u + 0.5 * h * k2[0], w + 0.5 * h * k2[1], theta, pa, k)
-            k4 = _held_pitch_rates(u + h * k3[0], w + h * k3[1], theta, pa, k)
-            u += h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-            w += h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
-    return -1
+    return u, w, q, th, x, z, de, thr, cephes_atan2(w, u)

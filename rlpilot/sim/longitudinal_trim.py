@@ -27,8 +27,8 @@ from typing import Any
 import numpy as np
 
 from rlpilot.sim.aircraft import AircraftConfig, default_config
-from rlpilot.sim.longitudinal_model import (LongParams, atan2_, consts, derivatives_one, sincos,
-                                            speed_change_steps, trim_one, trim_solve)
+from rlpilot.sim.longitudinal_model import (LongParams, atan2_, cephes_atan2, cephes_sincos, consts,
+                                            constants, jit, kernel, rates, sincos)
 
 Number = Any
 TRIM_ITERATIONS = 40
@@ -47,6 +47,89 @@ class Trim:
     thrust_n: Number
     u: Number
     w: Number
+
+
+# --- compiled: the trim solver, the ODE at one state, the speed change --------------------------
+@jit
+def _trim(k: tuple, v: float, gamma: float, iterations: int) -> tuple:
+    """The trim of one aircraft (its :func:`constants` ``k``) at airspeed ``v`` and flight-path
+    angle ``gamma`` by the fixed-point iteration of :mod:`rlpilot.sim.longitudinal_trim`:
+    (alpha, elevator, throttle, thrust, cos alpha, sin alpha)."""
+    cl0, cla, clde, cd0, cda, kin, cdde, cm0, cma, cmde = k[4], k[5], k[7], k[8], k[9], k[10], k[11], k[12], k[13], k[15]
+    weight = k[24] * k[2]
+    qs = k[25] * v * v
+    sg, cg = cephes_sincos(gamma)
+    a, b = cl0 - clde * cm0 / cmde, cla - clde * cma / cmde
+    alpha = 0.0 * qs
+    for _ in range(iterations):
+        de = -(cm0 + cma * alpha) / cmde
+        cl = cl0 + cla * alpha + clde * de
+        drag = qs * (cd0 + cda * alpha + kin * cl * cl + cdde * abs(de))
+        sa, ca = cephes_sincos(alpha)
+        alpha = ((weight * cg - (drag + weight * sg) / ca * sa) / qs - a) / b
+    de = -(cm0 + cma * alpha) / cmde
+    cl = cl0 + cla * alpha + clde * de
+    drag = qs * (cd0 + cda * alpha + kin * cl * cl + cdde * abs(de))
+    sa, ca = cephes_sincos(alpha)
+    thrust = (drag + weight * sg) / ca
+    return alpha, de, thrust / (1.0 * k[16] / (v if v > k[18] else k[18])), thrust, ca, sa
+
+
+@kernel
+def trim_solve(c: np.ndarray, v: np.ndarray, gamma: np.ndarray, iterations: int) -> np.ndarray:
+    """:func:`_trim` of each aircraft (``c`` (K, n), ``v`` and ``gamma`` (n,)): (6, n)."""
+    out = np.empty((6, v.shape[0]))
+    for i in range(v.shape[0]):
+        out[0, i], out[1, i], out[2, i], out[3, i], out[4, i], out[5, i] = _trim(
+            constants(c[:, i], 0, 1), v[i], gamma[i], iterations)
+    return out
+
+
+@kernel
+def trim_one(c: np.ndarray, v: float, gamma: float, iterations: int) -> tuple:
+    """:func:`_trim` of one aircraft (``c``: its (K,) :data:`CONSTS`)."""
+    return _trim(constants(c, 0, 1), v, gamma, iterations)
+
+
+@kernel
+def derivatives_one(c: np.ndarray, u: float, w: float, q: float, th: float, de: float, thr: float,
+                    ag: float) -> tuple:
+    """:func:`rates` at an elevator and throttle (``c``: the (K,) :data:`CONSTS`)."""
+    k = constants(c, 0, 1)
+    sg, cg = cephes_sincos(ag)
+    return rates(u, w, q, th, k[4] + k[7] * de, k[8] + k[11] * abs(de), k[12] + k[15] * de,
+                 thr * k[16] / k[24], ag, sg, cg, k)
+
+
+@jit
+def _held_pitch_rates(u: float, w: float, theta: float, pa: float, k: tuple) -> tuple:
+    """(u', w') at pitch ``theta`` held (q = 0), the elevator holding Cm = 0 at this alpha."""
+    de = -(k[12] + k[13] * cephes_atan2(w, u)) / k[15]
+    r = rates(u, w, 0.0, theta, k[4] + k[7] * de, k[8] + k[11] * abs(de), k[12] + k[15] * de, pa, 0.0, 0.0, 1.0, k)
+    return r[0], r[1]
+
+
+@kernel
+def speed_change_steps(c: np.ndarray, u: float, w: float, thr: float, theta: float, cmd: float,
+                       v_to: float, gain: float, step_max: float, h: float, substeps: int,
+                       periods: int) -> int:
+    """Control periods until the airspeed is within 0.5 m/s of ``v_to`` with the pitch held at
+    ``theta`` and the throttle driven toward ``cmd`` (its rate limit ``step_max`` and lag
+    ``gain`` per substep ``h``); -1 if not within ``periods``."""
+    k = constants(c, 0, 1)
+    for p in range(periods):
+        if abs(math.sqrt(u * u + w * w) - v_to) <= 0.5:
+            return p
+        for _ in range(substeps):
+            thr += min(max((cmd - thr) * gain, -step_max), step_max)
+            pa = thr * k[16] / k[24]
+            k1 = _held_pitch_rates(u, w, theta, pa, k)
+            k2 = _held_pitch_rates(u + 0.5 * h * k1[0], w + 0.5 * h * k1[1], theta, pa, k)
+            k3 = _held_pitch_rates(u + 0.5 * h * k2[0], w + 0.5 * h * k2[1], theta, pa, k)
+            k4 = _held_pitch_rates(u + h * k3[0], w + h * k3[1], theta, pa, k)
+            u += h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+            w += h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+    return -1
 
 
 def thrust_n(throttle: Number, airspeed_m_s: Number, p: LongParams) -> Number:
