@@ -50,7 +50,8 @@ import numpy as np
 from rlpilot.sim.aircraft import AircraftConfig, default_config
 
 Number = Any
-jit = numba.njit(cache=True, fastmath=False, error_model="numpy", inline="always")
+jit = numba.njit(cache=True, fastmath=False, error_model="numpy")
+inlined = numba.njit(cache=True, fastmath=False, error_model="numpy", inline="always")
 kernel = numba.njit(cache=True, fastmath=False, error_model="numpy")
 
 # --- Cephes' double-precision atan and sin/cos (about 1 ulp) ----------------------------------
@@ -232,7 +233,7 @@ def constants(a: np.ndarray, b: int, st: int) -> tuple:
             a[b + 25 * st])
 
 
-@jit
+@inlined
 def rates(u: float, w: float, q: float, th: float, clb: float, cdb: float, cmb: float, pa: float,
           ag: float, sg: float, cg: float, k: tuple) -> tuple:
     """d/dt (u, w, q, theta, x, h) with the elevator folded into ``clb = cl0 + cl_de de``,
@@ -263,7 +264,7 @@ def clip(x: float, lo: float, hi: float) -> float:
     return x if x != x else (lo if x < lo else (hi if x > hi else x))
 
 
-@jit
+@inlined
 def substep(u: float, w: float, q: float, th: float, x: float, z: float, de: float, thr: float,
             t: float, tt: float, ag: float, sg: float, cg: float, k: tuple, h: float) -> tuple:
     """One RK4 step of ``h`` of one aircraft: both actuators first move toward their saturated
