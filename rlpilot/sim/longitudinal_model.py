@@ -51,8 +51,7 @@ from rlpilot.sim.aircraft import AircraftConfig, default_config
 
 Number = Any
 jit = numba.njit(cache=True, fastmath=False, error_model="numpy")
-inlined = numba.njit(cache=True, fastmath=False, error_model="numpy", inline="always")
-kernel = numba.njit(cache=True, fastmath=False, error_model="numpy")
+inlined = numba.njit(cache=True, fastmath=False, error_model="numpy", inline="always")  # for the SIMD loop
 
 # --- Cephes' double-precision atan and sin/cos (about 1 ulp) ----------------------------------
 A0, A1, A2, A3, A4 = (-8.750608600031904122785e-1, -1.615753718733365076637e1, -7.500855792314704667340e1,
@@ -101,7 +100,7 @@ def cephes_sincos(x: float) -> tuple[float, float]:
     return (a if k & 2 == 0 else -a), (b if (k + 1) & 2 == 0 else -b)
 
 
-@kernel
+@jit
 def _trig_many(f: int, y: np.ndarray, x: np.ndarray) -> np.ndarray:
     out = np.empty((2, y.shape[0]))
     for i in range(y.shape[0]):
@@ -289,7 +288,7 @@ def substep(u: float, w: float, q: float, th: float, x: float, z: float, de: flo
 BLOCK = 64  # aircraft per block of :func:`step`: its work array stays in the L1 cache
 
 
-@kernel
+@jit
 def step(s: np.ndarray, c: np.ndarray, cmd: np.ndarray, h: float, substeps: int) -> None:
     """One control period of every aircraft, in place: ``s`` (8, n) its :data:`STATE`, ``c``
     (K, n) its :data:`CONSTS`, ``cmd`` (5, n) its elevator and throttle commands and its gust
@@ -326,7 +325,7 @@ def step(s: np.ndarray, c: np.ndarray, cmd: np.ndarray, h: float, substeps: int)
                 s[r, b0 + j] = wk[r * B + j]
 
 
-@kernel
+@jit
 def step_one(u: float, w: float, q: float, th: float, x: float, z: float, de: float, thr: float,
              de_cmd: float, thr_cmd: float, ag: float, sg: float, cg: float, c: np.ndarray, h: float,
              substeps: int) -> tuple:

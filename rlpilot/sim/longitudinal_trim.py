@@ -28,7 +28,7 @@ import numpy as np
 
 from rlpilot.sim.aircraft import AircraftConfig, default_config
 from rlpilot.sim.longitudinal_model import (LongParams, atan2_, cephes_atan2, cephes_sincos, consts,
-                                            constants, jit, kernel, rates, sincos)
+                                            constants, jit, rates, sincos)
 
 Number = Any
 TRIM_ITERATIONS = 40
@@ -75,7 +75,7 @@ def _trim(k: tuple, v: float, gamma: float, iterations: int) -> tuple:
     return alpha, de, thrust / (1.0 * k[16] / (v if v > k[18] else k[18])), thrust, ca, sa
 
 
-@kernel
+@jit
 def trim_solve(c: np.ndarray, v: np.ndarray, gamma: np.ndarray, iterations: int) -> np.ndarray:
     """:func:`_trim` of each aircraft (``c`` (K, n), ``v`` and ``gamma`` (n,)): (6, n)."""
     out = np.empty((6, v.shape[0]))
@@ -85,13 +85,13 @@ def trim_solve(c: np.ndarray, v: np.ndarray, gamma: np.ndarray, iterations: int)
     return out
 
 
-@kernel
+@jit
 def trim_one(c: np.ndarray, v: float, gamma: float, iterations: int) -> tuple:
     """:func:`_trim` of one aircraft (``c``: its (K,) :data:`CONSTS`)."""
     return _trim(constants(c, 0, 1), v, gamma, iterations)
 
 
-@kernel
+@jit
 def derivatives_one(c: np.ndarray, u: float, w: float, q: float, th: float, de: float, thr: float,
                     ag: float) -> tuple:
     """:func:`rates` at an elevator and throttle (``c``: the (K,) :data:`CONSTS`)."""
@@ -109,7 +109,7 @@ def _held_pitch_rates(u: float, w: float, theta: float, pa: float, k: tuple) -> 
     return r[0], r[1]
 
 
-@kernel
+@jit
 def speed_change_steps(c: np.ndarray, u: float, w: float, thr: float, theta: float, cmd: float,
                        v_to: float, gain: float, step_max: float, h: float, substeps: int,
                        periods: int) -> int:
