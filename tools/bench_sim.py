@@ -14,8 +14,9 @@ Measures, in one process and interleaved so both see the same machine load:
 - ``pendulum_step_us``: the same loop on ``gymnasium.make("Pendulum-v1")`` with the same
   (default) wrappers;
 - ``plant_step_us``: one scalar ``Plant.step`` (physics alone: servo + 4 RK4 substeps);
-- ``batched_steps_per_s``: aircraft-steps per second of ``Plant(n=N).step`` (numpy),
-  the best over the batch sizes, with each size in ``batched``.
+- ``batched_steps_per_s``: aircraft-steps per second of ``Plant(n=N).step`` (numpy; the
+  longitudinal model: its numba kernel), the best over the batch sizes, with each size in
+  ``batched``. The plants come from the models' physics layers (``make_plant``).
 
 Each figure is the best (fastest) of ``--repeats`` runs: the least disturbed by other
 processes on a shared machine. ``--json`` prints one JSON object on the last line.
@@ -46,21 +47,24 @@ def _time_env(env, actions: np.ndarray) -> float:
     return (time.perf_counter() - t0) / len(actions)
 
 
+def _make(model: str, **kw):
+    """The model's plant, from its physics layer (rlpilot/models/<name>/physics.py)."""
+    from rlpilot import models
+
+    return models.get(model).physics.make_plant(**kw)
+
+
 def _time_plant(steps: int, model: str = "pitch") -> float:
     cmds = [float(c) for c in np.random.default_rng(0).uniform(-0.2, 0.2, steps)]
     if model == "longitudinal":
-        from rlpilot.sim.longitudinal import LongPlant
-
-        plant = LongPlant()
+        plant = _make(model)
         plant.reset()
         de, step = plant.elevator, plant.step
         t0 = time.perf_counter()
         for c in cmds:
             step(de + 0.05 * c, 0.5 + c)
         return (time.perf_counter() - t0) / steps
-    from rlpilot.sim.plant import Plant
-
-    plant = Plant()
+    plant = _make(model)
     plant.reset(0.0, 0.0)
     step = plant.step
     t0 = time.perf_counter()
@@ -73,9 +77,7 @@ def _time_batched(n: int, frames: int, model: str = "pitch") -> float:
     """Aircraft-steps per second for a batch of ``n``."""
     rng = np.random.default_rng(1)
     if model == "longitudinal":
-        from rlpilot.sim.longitudinal import LongPlant
-
-        plant = LongPlant(n=n, aero_scale=1.0 + rng.uniform(-0.1, 0.1, (n, 4)), rng=rng)
+        plant = _make(model, n=n, aero_scale=1.0 + rng.uniform(-0.1, 0.1, (n, 4)), rng=rng)
         plant.reset()
         de, thr = plant.elevator + rng.uniform(-0.01, 0.01, n), rng.uniform(0.4, 0.6, n)
         plant.step(de, thr)
@@ -83,9 +85,7 @@ def _time_batched(n: int, frames: int, model: str = "pitch") -> float:
         for _ in range(frames):
             plant.step(de, thr)
         return n * frames / (time.perf_counter() - t0)
-    from rlpilot.sim.plant import Plant
-
-    plant = Plant(n=n, aero_scale=1.0 + rng.uniform(-0.1, 0.1, (n, 4)), rng=rng)
+    plant = _make(model, n=n, aero_scale=1.0 + rng.uniform(-0.1, 0.1, (n, 4)), rng=rng)
     plant.reset(0.0, 0.0)
     cmd = rng.uniform(-0.2, 0.2, n)
     plant.step(cmd)  # warm up
