@@ -21,7 +21,7 @@ import numpy as np
 from rlpilot.sim.actuator import ServoParams, ThrottleParams, throttle_step
 from rlpilot.sim.aircraft import AircraftConfig, default_config
 from rlpilot.sim.disturbance import GustConfig, GustProcess
-from rlpilot.sim.longitudinal_model import LongParams, atan2_, consts, sincos, step, step_one
+from rlpilot.sim.longitudinal_model import STATE, LongParams, atan2_, consts, sincos, step, step_one
 from rlpilot.sim.longitudinal_trim import (TRIM_ITERATIONS, Modes, Trim, derivatives, holdable_pitch_range,
                                            linearize, modes, speed_change_time_s, steady_at_throttle,
                                            thrust_n, trim, trim_arrays, trim_one)
@@ -31,7 +31,6 @@ __all__ = ["LongParams", "LongPlant", "Trim", "Modes", "ThrottleParams", "deriva
            "steady_at_throttle", "throttle_step", "sincos", "atan2_"]
 
 Number = Any
-NAMES = ("u", "w", "q", "theta", "x", "h", "elevator", "throttle")  # the kernel's STATE rows
 
 
 def _vec(value: Any, n: int) -> np.ndarray:
@@ -220,7 +219,7 @@ class LongPlant:
             self._alpha = (self.u, self.w, alpha)
         else:
             n = self.n
-            s = np.stack([getattr(self, k) for k in NAMES]).astype(np.float64, copy=False)
+            s = np.stack([getattr(self, k) for k in STATE]).astype(np.float64, copy=False)
             cmd = np.empty((5, n))
             cmd[0], cmd[1], cmd[2:] = elevator_cmd_rad, throttle_cmd, self._gust
             step(s, self._consts, cmd, self.h_step, self.substeps)
