@@ -65,6 +65,9 @@ C0, C1, C2, C3, C4, C5 = (-1.13585365213876817300e-11, 2.08757008419747316778e-9
 D1, D2, D3 = 2 * 7.85398125648498535156e-1, 2 * 3.77489470793079817668e-8, 2 * 2.69515142907905952645e-15
 T3P8, MB, HMB = 2.41421356237309504880, 6.123233995736765886130e-17, 0.5 * 6.123233995736765886130e-17
 PI, HALF_PI, PI_4, TWO_OVER_PI = math.pi, math.pi / 2, math.pi / 4.0, 2.0 / math.pi
+#: The sine and cosine constants by name, for code written from them elsewhere (the C export).
+CEPHES = {"sin": (S0, S1, S2, S3, S4, S5), "cos": (C0, C1, C2, C3, C4, C5), "pi_4": PI_4,
+          "pi_4_parts": (0.5 * D1, 0.5 * D2, 0.5 * D3)}
 
 
 @jit
