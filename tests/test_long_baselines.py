@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from rlpilot.autopilot.classical_long import (LQR_SCHEDULE_M_S, LongFlightComputer, LongLQR, LongMeasurement,
+from rlpilot.autopilot.classical_speed import (LQR_SCHEDULE_M_S, LongFlightComputer, LongLQR, LongMeasurement,
                                               long_design, lqr_gains, make_long_controller)
 from rlpilot.autopilot.classical import discretise
 from rlpilot.autopilot.limits import ActionSpec, ElevatorLimits, ThrottleLimits

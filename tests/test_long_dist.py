@@ -9,9 +9,9 @@ import math
 import numpy as np
 import pytest
 
-from rlpilot.autopilot.long_dist import MomentObserver, ThrustObserver, long_axial_model, long_nominal_model
-from rlpilot.autopilot.long_observation import LONG_LAYOUTS, LongObservationSpec, LongObserver
-from rlpilot.autopilot.long_trim import trim_table
+from rlpilot.autopilot.disturbance import MomentObserver, ThrustObserver, long_axial_model, long_nominal_model
+from rlpilot.autopilot.observation_speed import LONG_LAYOUTS, LongObservationSpec, LongObserver
+from rlpilot.autopilot.trim_table import trim_table
 from rlpilot.sim.aircraft import default_config
 from rlpilot.sim.longitudinal import LongPlant
 

@@ -174,7 +174,7 @@ def test_bad_task_values_are_errors():
 
 
 def test_the_float_paths_of_reward_and_observer_equal_the_batch_paths():
-    from rlpilot.autopilot.long_trim import trim_table
+    from rlpilot.autopilot.trim_table import trim_table
     from rlpilot.autopilot.observation import LongObservationSpec, LongObserver
     from rlpilot.rl.long_reward import LONG_REWARD_PRESETS, long_reward, long_reward_codes, long_reward_float
     from rlpilot.sim.aircraft import default_config

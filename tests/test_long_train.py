@@ -10,8 +10,8 @@ import math
 import numpy as np
 import pytest
 
-from rlpilot.autopilot.classical_long import LongMeasurement
-from rlpilot.autopilot.long_policy import LongPolicyController, load_long_policy
+from rlpilot.autopilot.classical_speed import LongMeasurement
+from rlpilot.autopilot.policy_speed import LongPolicyController, load_long_policy
 from rlpilot.autopilot.policy_file import PolicyFileError, load_policy, save_policy
 from rlpilot.rl.train_config import TRAIN_PRESETS
 from rlpilot.rl.train_long import LONG_TRAIN_PRESETS, get_long_train_config

@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from rlpilot.autopilot.classical_long import LongMeasurement, make_long_controller
+from rlpilot.autopilot.classical_speed import LongMeasurement, make_long_controller
 from rlpilot.autopilot.controllers import FlightComputer, Measurement
 from rlpilot.autopilot.frames import LongComputer, LongLimits
 from rlpilot.autopilot.limits import ElevatorLimits, ThrottleLimits

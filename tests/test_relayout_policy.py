@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rlpilot.autopilot.long_policy import LongPolicyController, load_long_policy
+from rlpilot.autopilot.policy_speed import LongPolicyController, load_long_policy
 from rlpilot.autopilot.policy_file import shipped_policy
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from rlpilot.autopilot.long_policy import LongPolicyController, load_long_policy
+from rlpilot.autopilot.policy_speed import LongPolicyController, load_long_policy
 from rlpilot.autopilot.policy_file import LONG_POLICY_NAME, shipped_long_policy, shipped_policy
 from rlpilot.evaluate.long_quality import (beyond_holdable, check_long, envelope_exits,
                                            long_off_nominal_failures)

@@ -39,8 +39,8 @@ def frames(n: int, seed: int = 0) -> list[tuple[float, ...]]:
 
 
 def time_layout(layout: str, stream: list[tuple[float, ...]]) -> float:
-    from rlpilot.autopilot.long_observation import LongObservationSpec, LongObserver
-    from rlpilot.autopilot.long_trim import trim_table
+    from rlpilot.autopilot.observation_speed import LongObservationSpec, LongObserver
+    from rlpilot.autopilot.trim_table import trim_table
 
     obs = LongObserver(LongObservationSpec(layout), trim_table())
     goal, vg = math.radians(2.0), 52.0
@@ -52,7 +52,7 @@ def time_layout(layout: str, stream: list[tuple[float, ...]]) -> float:
 
 
 def time_actor(stream_len: int) -> float:
-    from rlpilot.autopilot.long_policy import load_long_policy
+    from rlpilot.autopilot.policy_speed import load_long_policy
     from rlpilot.autopilot.policy_file import LONG_POLICY_NAME, shipped_policy
 
     pol = load_long_policy(shipped_policy(LONG_POLICY_NAME))

@@ -48,7 +48,7 @@ def fresh_scenarios(seed: int, plants: int, gusts: int):
 
 
 def measure(spec: str, scenarios) -> dict:
-    from rlpilot.autopilot.long_policy import LongPolicyController, load_long_policy
+    from rlpilot.autopilot.policy_speed import LongPolicyController, load_long_policy
     from rlpilot.evaluate.long_quality import beyond_holdable, envelope_exits, long_off_nominal_failures
     from rlpilot.evaluate.long_runner import run_long_scenario
 

@@ -87,7 +87,7 @@ def judge_demo(controller, name: str = "default") -> dict:
 
 def judge(path: str) -> dict:
     """Every bar for one policy file (``path``), as a dict of figures and booleans."""
-    from rlpilot.autopilot.long_policy import LongPolicyController, load_long_policy
+    from rlpilot.autopilot.policy_speed import LongPolicyController, load_long_policy
     from rlpilot.evaluate.long_quality import check_long, envelope_exits, long_off_nominal_failures
     from rlpilot.evaluate.long_runner import run_long_scenario
 

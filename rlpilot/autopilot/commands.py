@@ -104,7 +104,7 @@ class CommandHandler:
         elif c == M.MAV_CMD_SET_MESSAGE_INTERVAL:
             ok = math.isfinite(p[0]) and math.isfinite(p[1]) and g.set_interval(int(p[0]), p[1])
             self.ack(port, m, c, M.MAV_RESULT_ACCEPTED if ok else M.MAV_RESULT_DENIED, addr)
-        elif c == M.MAV_CMD_DO_CHANGE_SPEED and self.svc.longitudinal:
+        elif c == M.MAV_CMD_DO_CHANGE_SPEED and self.svc.air_data:
             self.ack(port, m, c, self.change_speed(p[0], p[1]), addr)
         else:  # DO_CHANGE_SPEED on the pure-pitch model (it flies the flight condition's airspeed)
             self.ack(port, m, c, M.MAV_RESULT_UNSUPPORTED, addr)
@@ -233,12 +233,12 @@ class CommandHandler:
         now = time.monotonic()
         if 0 < ch2 < 65535:
             self.svc.modes.manual_elevator_pwm(ch2, now)
-        if 0 < ch3 < 65535 and self.svc.longitudinal:
+        if 0 < ch3 < 65535 and self.svc.air_data:
             self.svc.modes.manual_throttle_pwm(ch3, now)
 
     def manual_control(self, port: "GcsPort", m: ManualControl, addr) -> None:
         if m.target in (0, M.AUTOPILOT_SYSTEM):
-            self.svc.modes.manual_stick(m.x, time.monotonic(), m.z if self.svc.longitudinal else None)
+            self.svc.modes.manual_stick(m.x, time.monotonic(), m.z if self.svc.air_data else None)
 
 
 def _for_us(m) -> bool:

@@ -1,32 +1,39 @@
-"""What one simulator frame is for the flight computer, per model.
+"""What one simulator frame is for the flight computer: the frame kinds a model's flight
+layer (``rlpilot/models/<name>/flight.py``) picks from, as ArduPilot's one vehicle loop
+flies many frame types.
 
-- :class:`PitchFrames` (pure pitch): the measurement is θ, q and the pitch goal; the
+- :class:`AttitudeFrames`: ATTITUDE in; the measurement is θ, q and the pitch goal; the
   command one elevator [rad] on servo 2.
-- :class:`LongFrames` (longitudinal): the frame's VFR_HUD (sent before its ATTITUDE) adds
-  the airspeed and the climb rate; α is θ − γ with γ = asin(climb / V) (still air); the
+- :class:`AirDataFrames`: the frame's VFR_HUD (sent before its ATTITUDE) adds the
+  airspeed and the climb rate; α is θ − γ with γ = asin(climb / V) (still air); the
   command is (elevator [rad], throttle 0..1) on servos 2 and 3, behind both limits
-  (:class:`LongLimits`, :class:`LongComputer`).
+  (:class:`~rlpilot.autopilot.limits.ElevatorThrottleLimits`). While VFR_HUD is lost the
+  throttle is held at the last trim value (rate limited).
 
 Both give the initial command of a new flight (the nominal model's trim, which is all the
-autopilot knows) and turn a command into PWM.
+autopilot knows), the frame's command, its PWM and what the frame record keeps of it.
+``air_data`` says whether the frame takes VFR_HUD in (and so flies an airspeed goal, the
+throttle on servo 3, MAV_CMD_DO_CHANGE_SPEED and the throttle stick).
 """
 
 from __future__ import annotations
 
 import math
-from typing import Callable
+import time
+from typing import Any, Callable
 
-from rlpilot.autopilot.classical_long import LongFlightComputer, LongMeasurement
 from rlpilot.autopilot.controllers import Measurement
-from rlpilot.autopilot.limits import ElevatorLimits, ThrottleLimits
+from rlpilot.autopilot.classical_speed import LongMeasurement
 from rlpilot.link.messages import Attitude, VfrHud
 from rlpilot.link.pwm import PwmQuantizer, ThrottlePwm
 
+NO_AIR_DATA = ()
 
-class PitchFrames:
-    """The pure-pitch frame: ATTITUDE in, servo2 out."""
 
-    two_channels = False
+class AttitudeFrames:
+    """ATTITUDE in, servo2 out."""
+
+    air_data = False
 
     def __init__(self, quant: PwmQuantizer, trim: Callable[[float], float]):
         self.quant = quant
@@ -38,53 +45,24 @@ class PitchFrames:
     def initial(self, att: Attitude, hud: VfrHud | None) -> float:
         return self.trim(att.pitch)
 
+    def command(self, svc: Any, att: Attitude, hud: VfrHud | None) -> float:
+        return svc.modes.step(Measurement(att.pitch, att.pitchspeed, svc.goal), time.monotonic())
+
     def pwm(self, cmd: float) -> tuple[int, int]:
         return self.quant(cmd), 0
+
+    def record(self, cmd: float, hud: VfrHud | None, speed_goal: float) -> tuple[float, tuple]:
+        """(the elevator command, the frame record's air-data fields) of a frame."""
+        return cmd, NO_AIR_DATA
 
     def reset(self) -> None:
         self.quant.reset()
 
 
-class LongLimits:
-    """The elevator's and the throttle's limits, applied to (elevator, throttle) pairs."""
+class AirDataFrames:
+    """VFR_HUD + ATTITUDE in, servo2 + servo3 out."""
 
-    def __init__(self, elevator: ElevatorLimits, throttle: ThrottleLimits):
-        self.elevator = elevator
-        self.throttle = throttle
-
-    @property
-    def limit_rad(self) -> float:
-        return self.elevator.limit_rad
-
-    def apply(self, command: tuple[float, float], previous: tuple[float, float]) -> tuple[float, float]:
-        return (float(self.elevator.apply(command[0], previous[0])),
-                float(self.throttle.apply(command[1], previous[1])))
-
-
-class LongComputer(LongFlightComputer):
-    """A longitudinal controller behind both limits, as the mode manager sees computers."""
-
-    def __init__(self, controller, limits: LongLimits):
-        super().__init__(controller, limits.elevator, limits.throttle)
-        self._limits = limits
-
-    @property
-    def limits(self) -> LongLimits:
-        return self._limits
-
-    @limits.setter
-    def limits(self, value: LongLimits) -> None:
-        self._limits = value
-        self.elevator_limits, self.throttle_limits = value.elevator, value.throttle
-
-    def reset(self, initial: tuple[float, float]) -> None:  # type: ignore[override]
-        super().reset(*initial)
-
-
-class LongFrames:
-    """The longitudinal frame: VFR_HUD + ATTITUDE in, servo2 + servo3 out."""
-
-    two_channels = True
+    air_data = True
 
     def __init__(self, quant: PwmQuantizer, throttle_pwm: ThrottlePwm, trim_at: Callable):
         self.quant = quant
@@ -106,8 +84,23 @@ class LongFrames:
         de, thr, _alpha = self.trim_at(v, att.pitch)
         return float(de), min(max(float(thr), 0.0), 1.0)
 
+    def command(self, svc: Any, att: Attitude, hud: VfrHud | None) -> tuple[float, float]:
+        """The frame's (elevator, throttle); while VFR_HUD is lost the airspeed is unknown:
+        the throttle is held at the last trim value (rate limited)."""
+        modes = svc.modes
+        cmd = modes.step(self.measurement(att, hud, svc.goal, svc.speed_goal), time.monotonic())
+        if svc.watch.hud_lost:
+            cmd = modes.limits.apply((cmd[0], svc.hold_throttle), modes.previous)
+            modes.previous = cmd
+        elif hud is not None:
+            svc.hold_throttle = self.initial(att, hud)[1]
+        return cmd
+
     def pwm(self, cmd: tuple[float, float]) -> tuple[int, int]:
         return self.quant(cmd[0]), self.throttle_pwm.to_pwm(cmd[1])
+
+    def record(self, cmd: tuple[float, float], hud: VfrHud | None, speed_goal: float) -> tuple[float, tuple]:
+        return cmd[0], (math.nan if hud is None else hud.airspeed, speed_goal, cmd[1])
 
     def reset(self) -> None:
         self.quant.reset()

@@ -289,7 +289,7 @@ class GroundSide:
             if h is None:  # pure pitch (or no frame yet): the flight condition's airspeed
                 v = svc.airspeed_m_s
                 return enc.vfr_hud(v, v, 0, 0, 0.0, 0.0)
-            thr = int(round(100 * svc.last_cmd[1])) if svc.longitudinal else h.throttle
+            thr = int(round(100 * svc.last_cmd[1]))  # a frame with VFR_HUD flies the throttle
             return enc.vfr_hud(h.airspeed, h.groundspeed, h.heading, thr, h.alt, h.climb)
         if msg_id == M.MSG_SYS_STATUS:
             healthy = not svc.watch.attitude_lost and svc.last_ms is not None

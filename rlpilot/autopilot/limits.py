@@ -117,6 +117,22 @@ class ThrottleLimits:
         return clip(c, previous - step, previous + step)
 
 
+class LongLimits:
+    """The elevator's and the throttle's limits, applied to (elevator, throttle) pairs."""
+
+    def __init__(self, elevator: ElevatorLimits, throttle: ThrottleLimits):
+        self.elevator = elevator
+        self.throttle = throttle
+
+    @property
+    def limit_rad(self) -> float:
+        return self.elevator.limit_rad
+
+    def apply(self, command: tuple[float, float], previous: tuple[float, float]) -> tuple[float, float]:
+        return (float(self.elevator.apply(command[0], previous[0])),
+                float(self.throttle.apply(command[1], previous[1])))
+
+
 @dataclass(frozen=True)
 class ActionSpec:
     """How a policy action in [-1, 1] becomes an elevator command.

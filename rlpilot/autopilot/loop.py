@@ -34,9 +34,9 @@ from typing import Callable
 
 import numpy as np
 
-from rlpilot.autopilot.controllers import Measurement
 from rlpilot.autopilot.failsafe import GCS_LOST, Event, EventLimiter, LinkWatch
-from rlpilot.autopilot.frames import PitchFrames
+from rlpilot import models
+from rlpilot.autopilot.frames import AttitudeFrames
 from rlpilot.autopilot.ground import GroundSide
 from rlpilot.autopilot.modes import ModeManager
 from rlpilot.autopilot.params import Params
@@ -89,7 +89,7 @@ class AutopilotService:
 
     def __init__(self, modes: ModeManager, params: Params, sim: UdpEndpoint, gcs: list[UdpEndpoint],
                  cfg: ServiceConfig = ServiceConfig(), trim: Callable[[float], float] | None = None,
-                 frames=None):
+                 frames=None, model: models.Model | None = None):
         self.modes = modes
         self.params = params
         self.cfg = cfg
@@ -100,9 +100,11 @@ class AutopilotService:
         self.airspeed_m_s = cfg.airspeed_m_s
         self._load = (time.monotonic(), time.process_time(), 0)
         self.quant = PwmQuantizer(cfg.pwm, cfg.pwm_error_feedback)
-        #: what a frame is (pure pitch, or longitudinal with VFR_HUD and the throttle)
-        self.frame_model = frames if frames is not None else PitchFrames(self.quant, self.trim)
-        self.longitudinal = self.frame_model.two_channels
+        #: the model flown (announced on the simulator link) and what a frame is for it
+        #: (rlpilot.autopilot.frames: ATTITUDE alone, or with VFR_HUD and the throttle)
+        self.model = model if model is not None else models.get(models.DEFAULT)
+        self.frame_model = frames if frames is not None else AttitudeFrames(self.quant, self.trim)
+        self.air_data = self.frame_model.air_data
         self.speed_goal = cfg.airspeed_m_s
         self.hud: VfrHud | None = None        # the last VFR_HUD from the simulator
         self.frame_hud: VfrHud | None = None  # the one the last frame flew with
@@ -169,7 +171,7 @@ class AutopilotService:
             elif tm is Attitude:
                 sim.heard(addr, now)
                 self._frame(m, addr, t0_ns)
-            elif tm is VfrHud and self.longitudinal:
+            elif tm is VfrHud and self.air_data:
                 if math.isfinite(m.airspeed) and math.isfinite(m.climb) and 0.0 <= m.airspeed < 1e3 \
                         and abs(m.climb) <= m.airspeed + 1e-9:
                     self.hud = m
@@ -181,10 +183,6 @@ class AutopilotService:
                 self._sim_announced(m.value)
             else:
                 sim.not_sim += 1
-
-    @property
-    def model(self) -> str:
-        return "longitudinal" if self.longitudinal else "pitch"
 
     def _sim_announced(self, value: int) -> None:
         ev = self.sim.announced(value, self.model)
@@ -228,14 +226,10 @@ class AutopilotService:
             frames.reset()
             if last is not None:
                 self.restarts += 1
-        if self.longitudinal:
-            cmd = self._long_command(m, hud)
-            pwm, pwm3 = frames.pwm(cmd)
-        else:
-            cmd = modes.step(Measurement(theta, q, self.goal), time.monotonic())
-            pwm, pwm3 = self.quant(cmd), 0
+        cmd = frames.command(self, m, hud)
+        pwm, pwm3 = frames.pwm(cmd)
         reply = enc.servo_output_raw(t_ms * 1000, pwm, pwm3)
-        ep.sendto(reply + enc.model(self.model, t_ms) if new_flight else reply, addr)
+        ep.sendto(reply + enc.model(self.model.model_id, t_ms) if new_flight else reply, addr)
         lat = time.perf_counter_ns() - t0_ns
         # ---- bookkeeping after the answer is on its way
         self.latency_ns[self.latency_n & (LATENCY_RING - 1)] = lat
@@ -255,26 +249,11 @@ class AutopilotService:
             name = modes.name
             obs = getattr(modes.learned.controller, "last_obs", None) \
                 if name == "GUIDED" and modes.armed else None
-            if self.longitudinal:
-                f = ApFrame(t_ms * 1e-3, theta, q, self.goal, cmd[0], pwm, modes.last_raw, lat * 1e-6, name,
-                            modes.armed, obs, math.nan if hud is None else hud.airspeed, self.speed_goal, cmd[1])
-            else:
-                f = ApFrame(t_ms * 1e-3, theta, q, self.goal, cmd, pwm, modes.last_raw, lat * 1e-6, name,
-                            modes.armed, obs)
+            elevator, air = frames.record(cmd, hud, self.speed_goal)
+            f = ApFrame(t_ms * 1e-3, theta, q, self.goal, elevator, pwm, modes.last_raw, lat * 1e-6, name,
+                        modes.armed, obs, *air)
             for sink in self.frame_sinks:
                 sink(f)
-
-    def _long_command(self, att: Attitude, hud: VfrHud | None) -> tuple[float, float]:
-        """The longitudinal frame's (elevator, throttle); while VFR_HUD is lost the airspeed
-        is unknown: the throttle is held at the last trim value (rate limited)."""
-        modes = self.modes
-        cmd = modes.step(self.frame_model.measurement(att, hud, self.goal, self.speed_goal), time.monotonic())
-        if self.watch.hud_lost:
-            cmd = modes.limits.apply((cmd[0], self.hold_throttle), modes.previous)
-            modes.previous = cmd
-        elif hud is not None:
-            self.hold_throttle = self.frame_model.initial(att, hud)[1]
-        return cmd
 
     def _attitude_seen(self) -> None:
         w = self.watch
@@ -308,7 +287,7 @@ class AutopilotService:
         self.ground.heartbeats(now, status)
         sim = self.sim
         if sim.pinned is not None:
-            sim.ep.sendto(self.ground.heartbeat(sim.enc, status) + sim.enc.model(self.model), sim.pinned)
+            sim.ep.sendto(self.ground.heartbeat(sim.enc, status) + sim.enc.model(self.model.model_id), sim.pinned)
 
     # ------------------------------------------------------------------ loop
     def run(self, run_time_s: float | None = None) -> None:

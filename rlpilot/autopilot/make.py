@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from rlpilot import models
 from rlpilot.autopilot.controllers import Controller
 from rlpilot.autopilot.limits import ElevatorLimits
 
@@ -38,7 +39,8 @@ def onnx_controller(path: Path, cfg=None) -> Controller:
     from rlpilot.autopilot.onnx_policy import load_onnx_policy
     from rlpilot.autopilot.policy_file import PolicyController, PolicyFileError
 
-    policy = load_onnx_policy(path, None if cfg is None else ElevatorLimits.from_config(cfg), "pitch")
+    # the controllers built here fly the elevator alone: the default (pure-pitch) model's policies
+    policy = load_onnx_policy(path, None if cfg is None else ElevatorLimits.from_config(cfg), models.DEFAULT)
     model = policy.obs_spec.model
     if cfg is not None and model is not None:
         import math

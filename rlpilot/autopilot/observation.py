@@ -42,7 +42,7 @@ without waiting for the error to build up.
 All code is plain arithmetic on floats or numpy arrays (one aircraft or a batch).
 
 Longitudinal layouts (``long_*``, the task ``rlpilot/Longitudinal-v0``): see
-:mod:`rlpilot.autopilot.long_observation`; its names are importable from here too.
+:mod:`rlpilot.autopilot.observation_speed`; its names are importable from here too.
 """
 
 from __future__ import annotations
@@ -53,12 +53,12 @@ from typing import Any
 
 import numpy as np
 
-from rlpilot.autopilot.long_observation import LONG_LAYOUTS, LongObservationSpec, LongObserver
+from rlpilot.autopilot.observation_speed import LONG_LAYOUTS, LongObservationSpec, LongObserver
 from rlpilot.sim.actuator import clip
 from rlpilot.sim.dynamics import PlantParams, trim_elevator
 
 __all__ = ["LAYOUTS", "MODEL_LAYOUTS", "ObservationSpec", "Observer", "nominal_model", "LONG_LAYOUTS",
-           "LongObservationSpec", "LongObserver"]
+           "LongObservationSpec", "LongObserver", "flies_airspeed", "spec_class"]
 
 Number = Any
 
@@ -81,6 +81,17 @@ def nominal_model() -> tuple[float, float, float, float, float]:
     return (float(p.k_per_s2), float(p.cm0), float(p.cm_alpha), float(p.cm_q_eff), float(p.cm_de))
 
 DEG = 180.0 / math.pi
+
+
+def flies_airspeed(model) -> bool:
+    """Whether ``model`` (an :class:`rlpilot.models.Model`) commands a throttle, and so flies
+    an airspeed goal: its policies see the pitch-and-airspeed layouts and carry a throttle block."""
+    return any(c.name == "throttle" for c in model.commands)
+
+
+def spec_class(model) -> type:
+    """The observation spec class of ``model``'s policies."""
+    return LongObservationSpec if flies_airspeed(model) else ObservationSpec
 
 
 @dataclass(frozen=True)

@@ -35,8 +35,9 @@ from typing import Any
 
 import numpy as np
 
+from rlpilot import models
 from rlpilot.autopilot.limits import ElevatorLimits
-from rlpilot.autopilot.observation import LongObservationSpec, ObservationSpec
+from rlpilot.autopilot.observation import spec_class
 from rlpilot.autopilot import safetensors_file as st
 from rlpilot.autopilot.policy_file import (MAX_MACS, MAX_PARAMETERS, Policy, PolicyFileError, content_hash)
 from rlpilot.autopilot.policy_meta import ACTION_DIMS, MAX_WIDTH, check_meta, model_of, parse_meta
@@ -190,7 +191,7 @@ def load_onnx_policy(path: str | Path, expect_limits: ElevatorLimits | None = No
         meta = parse_meta(meta_text)
         check_meta(meta)
         model_name = model_of(meta)
-        obs = (LongObservationSpec if model_name == "longitudinal" else ObservationSpec).from_dict(meta["observation"])
+        obs = spec_class(models.get(model_name)).from_dict(meta["observation"])
     except ValueError as exc:
         raise PolicyFileError(f"{p}: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}") from None
     if expect_model is not None and model_name != expect_model:

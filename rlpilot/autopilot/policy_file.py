@@ -43,9 +43,10 @@ from typing import Any
 
 import numpy as np
 
+from rlpilot import models
 from rlpilot.autopilot.controllers import Measurement
 from rlpilot.autopilot.limits import ActionSpec, ElevatorLimits
-from rlpilot.autopilot.observation import LongObservationSpec, ObservationSpec, Observer
+from rlpilot.autopilot.observation import LongObservationSpec, ObservationSpec, Observer, spec_class
 from rlpilot.autopilot import safetensors_file as st
 from rlpilot.autopilot.policy_meta import (ACTION_DIMS, ACTIVATIONS, MAX_WIDTH, OUTPUTS, check_meta,
                                            model_of, parse_meta)
@@ -260,7 +261,7 @@ def _meta_of(p: Path, meta_text: str) -> tuple[dict[str, Any], str, ObservationS
         meta = parse_meta(meta_text)
         check_meta(meta)
         model = model_of(meta)
-        obs = (LongObservationSpec if model == "longitudinal" else ObservationSpec).from_dict(meta["observation"])
+        obs = spec_class(models.get(model)).from_dict(meta["observation"])
     except ValueError as exc:  # MetaError, or the spec's own checks
         raise PolicyFileError(f"{p}: {exc}") from None
     return meta, model, obs

@@ -15,17 +15,19 @@ import json
 import math
 from typing import Any
 
+from rlpilot import models
 from rlpilot.autopilot.limits import ACTION_MODES
-from rlpilot.autopilot.observation import LAYOUTS, LONG_LAYOUTS
+from rlpilot.autopilot.observation import LAYOUTS, LONG_LAYOUTS, flies_airspeed
 from rlpilot.sim.actuator import SERVOS
 from rlpilot.sim.aircraft import Actuator, ConfigError, Rule, Throttle, Timing, rule_of
 
 ACTIVATIONS = ("relu", "tanh", "none")
-#: What a policy file flies: ``pitch`` (the elevator; a file without ``model`` is one) or
-#: ``longitudinal`` (elevator and throttle: the ``long_*`` layouts, a ``throttle`` block).
-MODELS = ("pitch", "longitudinal")
-#: Outputs (actions) of each model's actor.
-ACTION_DIMS = {"pitch": 1, "longitudinal": 2}
+#: What a policy file flies: a registered model (``rlpilot.models``; a file without ``model``
+#: flies the default one, the pure-pitch model, as every file did before there were two). A
+#: model with a throttle flies the ``long_*`` layouts and carries a ``throttle`` block.
+MODELS = models.names()
+#: Outputs (actions) of each model's actor: one per command channel.
+ACTION_DIMS = {m.name: m.n_commands for m in models.all_models()}
 OUTPUTS = ("tanh", "clip")
 #: Most layers and widest layer an actor may have (the shipped ones: 3 layers, 300 wide);
 #: its size and cost per decision are bounded too (policy_file.MAX_PARAMETERS, MAX_MACS).
@@ -195,7 +197,7 @@ def check_long_observation(obs: Any, where: str = "meta observation") -> None:
 
 def _check_axial(model: Any, where: str) -> None:
     """The thrust observer's nominal aircraft: 15 numbers, ρS/2, mass, power and the throttle
-    rate > 0, the throttle lag >= 0 (rlpilot.autopilot.long_dist)."""
+    rate > 0, the throttle lag >= 0 (rlpilot.autopilot.disturbance)."""
     if not (isinstance(model, list) and len(model) == 15):
         raise MetaError(f"{where}: expected 15 numbers (rho_s/2, mass, g, cl0, cl_alpha, cl_q_c, cl_de, cd0, "
                         f"cd_alpha, k_induced, cd_de, power, v_min, throttle rate, throttle lag), got {_show(model)}")
@@ -215,8 +217,8 @@ def check_throttle(block: Any, where: str = "meta throttle") -> None:
 
 
 def model_of(meta: dict[str, Any]) -> str:
-    """The model a (checked) meta flies: ``pitch`` unless it says ``longitudinal``."""
-    return _str(meta.get("model", "pitch"), "meta model", MODELS)
+    """The model a (checked) meta flies: the default (``pitch``) unless it names another."""
+    return _str(meta.get("model", models.DEFAULT), "meta model", MODELS)
 
 
 def check_action(action: Any, where: str = "meta action") -> None:
@@ -262,7 +264,7 @@ def check_meta(meta: dict[str, Any]) -> None:
     for key in ("algo", "preset", "command", "weights", "task_hash"):
         if key in meta:  # a training command names paths: longer
             _str(meta[key], f"meta {key}", max_len=2000 if key == "command" else 200)
-    if model_of(meta) == "longitudinal":
+    if flies_airspeed(models.get(model_of(meta))):
         check_long_observation(meta.get("observation"))
         check_action(meta.get("action"))
         check_throttle(meta.get("throttle"))

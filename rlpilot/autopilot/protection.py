@@ -324,7 +324,7 @@ def longitudinal_protection(cfg: AircraftConfig | None, limits: ElevatorLimits,
         pred = Predictor(ad, bd, -bd.ravel() * float(t.elevator_rad), outs, steps, **_servo(cfg))
         de_da = -a[2, 1] * v / b[2, 0]  # dδ/dα holding q' = 0: -(∂q'/∂α)/(∂q'/∂δ), α ≈ w/V
         table.append((v, t, pred, de_da))
-    from rlpilot.autopilot.long_trim import trim_table
+    from rlpilot.autopilot.trim_table import trim_table
 
     tt = trim_table(cfg)
 

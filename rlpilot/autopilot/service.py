@@ -19,42 +19,38 @@ from __future__ import annotations
 import argparse
 import logging
 import math
-from functools import partial
 from pathlib import Path
 
-from rlpilot.autopilot.controllers import Controller, FlightComputer
+from rlpilot import models
+from rlpilot.autopilot.controllers import Controller
 from rlpilot.autopilot.failsafe import Event, check_timeouts
 from rlpilot.autopilot.limits import ElevatorLimits
-from rlpilot.autopilot.make import CONTROLLER_HELP, controller_arg, make_controller
+from rlpilot.autopilot.make import CONTROLLER_HELP, controller_arg
 from rlpilot.autopilot.loop import AutopilotService, ServiceConfig
-from rlpilot.autopilot.frames import LongLimits
-from rlpilot.autopilot.long_policy import long_obs_spec
-from rlpilot.autopilot.long_service import LONG_TRACE_COLUMNS, long_setup, policy_model
-from rlpilot.autopilot.modes import BUDGET_FRAMES, BUDGET_S, NAMES, ModeManager
-from rlpilot.autopilot.params import Below, Params, ParamSpec
-from rlpilot.autopilot.policy_file import (PolicyController, PolicyFileError, load_policy, shipped_long_policy,
-                                           shipped_policy)
+from rlpilot.autopilot.modes import BUDGET_FRAMES, BUDGET_S, NAMES
+from rlpilot.autopilot.params import Params, ParamSpec
+from rlpilot.autopilot.vehicle import policy_model
 from rlpilot.errors import CliError
 from rlpilot.link.endpoint import UdpEndpoint, parse_url
 from rlpilot.link.messages import LinkError
 from rlpilot.link.pwm import PwmMap
 from rlpilot.process import LinkProcess, add_process_arguments, check_number
 from rlpilot.sim.aircraft import AircraftConfig
-from rlpilot.sim.dynamics import PlantParams, trim_elevator
-from rlpilot.viz.sinks import long_autopilot_frame_sink
 
 log = logging.getLogger("rlpilot.autopilot")
 
 DEFAULT_SIM_URL = "udpin:127.0.0.1:14560"
 #: a ground station on 14550 and set-pitch/set-speed on 14551, as ArduPilot's sim_vehicle.py
 DEFAULT_GCS_URLS = ("udpout:127.0.0.1:14550", "udpout:127.0.0.1:14551")
-MODEL_RTOL = 1e-6
 DEFAULT_GCS_TIMEOUT_S = 5.0
 DEFAULT_ATTITUDE_TIMEOUT_S = 0.5
 
 TRACE_COLUMNS = ("t_s", "theta_rad", "q_rad_s", "theta_goal_rad", "elevator_cmd_rad", "pwm_us",
                  "policy_raw", "latency_ms", "mode", "armed")
 MODE_NUMBER = {v: k for k, v in NAMES.items()}
+#: the parameters that change the limits the computers fly behind (the model's flight layer
+#: builds them: ``limits``); THR_* exist only where the model has a throttle
+LIMIT_PARAMS = ("ELEV_LIM_DEG", "ELEV_RATE_DEGS", "THR_MIN", "THR_MAX", "THR_SLEWRATE")
 
 
 def configure_parser(p: argparse.ArgumentParser) -> None:
@@ -62,7 +58,7 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     what.add_argument("--policy", metavar="PATH",
                       help="policy file to fly (default: the shipped ddpg.safetensors)")
     what.add_argument("--controller", type=controller_arg, metavar="{pid,pid_seed,lqr,onnx:FILE}", help=CONTROLLER_HELP)
-    p.add_argument("--model", choices=("pitch", "longitudinal"), default=None,
+    p.add_argument("--model", choices=models.names(), default=None,
                    help="pitch (the thesis' pure-pitch model) or longitudinal (pitch on the elevator, airspeed "
                         "on the throttle; the sitl must fly the same); default: the policy file's model, "
                         "else pitch")
@@ -104,29 +100,10 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
                 "wall_time timelines; give the sitl the same --recording-id for one recording (docs/viz.md).")
 
 
-def nominal_model_of(cfg: AircraftConfig) -> tuple[float, ...]:
-    """(k, cm0, cm_alpha, cm_q_eff, cm_de) of ``cfg``'s nominal plant (the observer's model)."""
-    p = PlantParams.from_config(cfg)
-    return (float(p.k_per_s2), float(p.cm0), float(p.cm_alpha), float(p.cm_q_eff), float(p.cm_de))
-
-
-def load_flyable_policy(path: Path, cfg: AircraftConfig) -> PolicyController:
-    """The policy at ``path`` if it fits ``cfg`` (CliError showing both sides if not)."""
-    try:
-        policy = load_policy(path, expect_limits=ElevatorLimits.from_config(cfg), expect_model="pitch")
-    except PolicyFileError as exc:
-        raise CliError(str(exc)) from None
-    model = policy.obs_spec.model
-    if model is not None:
-        ours = nominal_model_of(cfg)
-        if not all(math.isclose(a, b, rel_tol=MODEL_RTOL, abs_tol=1e-12) for a, b in zip(model, ours)):
-            raise CliError(f"{path}: observer model mismatch: the aircraft has (k, cm0, cm_alpha, cm_q_eff, "
-                           f"cm_de) = {_fmt_tuple(ours)}, the policy has {_fmt_tuple(model)}")
-    return PolicyController(policy)
-
-
-def _fmt_tuple(v) -> str:
-    return "(" + ", ".join(f"{x:.6g}" for x in v) + ")"
+def load_flyable_policy(path: Path, cfg: AircraftConfig, model: str | models.Model = models.DEFAULT):
+    """The policy at ``path`` as ``model``'s controller, if it fits ``cfg`` (CliError
+    showing both sides if not)."""
+    return models.get(model).flight.flyable_policy(path, cfg)
 
 
 def pitch_range(cfg: AircraftConfig, limit_deg: float | None, ctrl: Controller | None
@@ -152,13 +129,14 @@ def pitch_range(cfg: AircraftConfig, limit_deg: float | None, ctrl: Controller |
 
 
 def autopilot_params(cfg: AircraftConfig, widest: tuple[float, float], start: tuple[float, float],
-                     limits: ElevatorLimits, args: argparse.Namespace, model: str = "pitch") -> Params:
+                     limits: ElevatorLimits, args: argparse.Namespace,
+                     model: str | models.Model = models.DEFAULT) -> Params:
     """The parameter table of ``model``: start values from the flags, ranges from the aircraft
-    (and a policy's goal range); ARSPD_* and THR_* only where they act (longitudinal)."""
+    (and a policy's goal range); the model's own (ARSPD_*, THR_* where they act) from its
+    flight layer."""
+    flight = models.get(model).flight
     travel, rate, _ = ElevatorLimits.from_config(cfg).degrees()
     lim, rl, _ = limits.degrees()
-    v = cfg.flight_condition.airspeed_m_s
-    env = cfg.envelope
     specs = [
         ParamSpec("PTCH_LIM_MAX_DEG", start[1], 0.5, widest[1], "deg", "largest nose-up pitch target",
                   "--pitch-limit-deg"),
@@ -170,45 +148,23 @@ def autopilot_params(cfg: AircraftConfig, widest: tuple[float, float], start: tu
         ParamSpec("FS_GCS_TIMEOUT", gcs_timeout_s(args), 1.0, 3600.0, "s", "GCS-loss failsafe", "--gcs-timeout-s"),
         ParamSpec("FS_ATT_TIMEOUT", attitude_timeout_s(args), 0.1, 3600.0, "s", "attitude-loss failsafe",
                   "--attitude-timeout-s"),
-        ParamSpec("ARSPD_FBW_MIN", min(env.airspeed_min_m_s, v), min(env.airspeed_min_m_s, v), v, "m/s",
-                  "airspeed envelope, low end (longitudinal)"),
-        ParamSpec("ARSPD_FBW_MAX", max(env.airspeed_max_m_s, v), v, max(env.airspeed_max_m_s, v), "m/s",
-                  "airspeed envelope, high end (longitudinal)"),
-        ParamSpec("THR_MIN", 0.0, 0.0, 100.0, "%", "throttle command floor (longitudinal)"),
-        ParamSpec("THR_MAX", 100.0, 0.0, 100.0, "%", "throttle command ceiling (longitudinal)"),
-        ParamSpec("THR_SLEWRATE", 100.0 * cfg.throttle.rate_limit_per_s, 1.0, 100.0 * cfg.throttle.rate_limit_per_s,
-                  "%/s", "throttle command rate limit (longitudinal)"),
+        *flight.param_specs(cfg),
         ParamSpec("CTRL_BUDGET_MS", 1e3 * BUDGET_S, 0.5, 20.0, "ms", "decision budget (thread CPU time)"),
         ParamSpec("CTRL_BUDGET_N", float(BUDGET_FRAMES), 1.0, 50.0, "frames",
                   "decisions over the budget in a row before a policy is dropped to FBWA"),
     ]
-    if model != "longitudinal":  # pure pitch: airspeed is the flight condition's, no throttle
-        specs = [s for s in specs if not s.name.startswith(("ARSPD_", "THR_"))]
     specs += [ParamSpec(name, hz, 0.0, 50.0, "Hz", f"{what} stream rate (0 = off)")
          for name, hz, what in (("SR_ATTITUDE_HZ", 10.0, "ATTITUDE"), ("SR_SERVO_HZ", 10.0, "SERVO_OUTPUT_RAW"),
                                 ("SR_ATT_TGT_HZ", 10.0, "ATTITUDE_TARGET"), ("SR_VFR_HUD_HZ", 10.0, "VFR_HUD"),
                                 ("SR_SYS_STAT_HZ", 1.0, "SYS_STATUS"))]
-    return Params(specs, args.params, rules=(Below("THR_MIN", "THR_MAX"),))  # (a rule of absent names: none)
+    return Params(specs, args.params, rules=flight.PARAM_RULES)
 
 
-def limits_in_force(params: Params) -> str:
+def limits_in_force(params: Params, model: str | models.Model = models.DEFAULT) -> str:
     """The start line's limits: the parameters in force (after --params and the flags)."""
-    text = (f"envelope {params['PTCH_LIM_MIN_DEG']:g}..{params['PTCH_LIM_MAX_DEG']:g} deg; elevator "
-            f"±{params['ELEV_LIM_DEG']:g} deg, {params['ELEV_RATE_DEGS']:g} deg/s")
-    if "THR_MAX" in params.specs:
-        text += (f"; throttle {params['THR_MIN']:g}..{params['THR_MAX']:g} %, {params['THR_SLEWRATE']:g} %/s; "
-                 f"airspeed {params['ARSPD_FBW_MIN']:g}..{params['ARSPD_FBW_MAX']:g} m/s")
-    return text
-
-
-def throttle_limits(params: Params, cfg: AircraftConfig):
-    """The THR_* parameters as ThrottleLimits (None while THR_MIN is not below THR_MAX)."""
-    from rlpilot.autopilot.limits import ThrottleLimits
-
-    lo, hi = params["THR_MIN"] / 100.0, params["THR_MAX"] / 100.0
-    if not lo < hi:
-        return None
-    return ThrottleLimits(lo, hi, params["THR_SLEWRATE"] / 100.0, cfg.timing.dt_s)
+    return (f"envelope {params['PTCH_LIM_MIN_DEG']:g}..{params['PTCH_LIM_MAX_DEG']:g} deg; elevator "
+            f"±{params['ELEV_LIM_DEG']:g} deg, {params['ELEV_RATE_DEGS']:g} deg/s"
+            + models.get(model).flight.limits_text(params))
 
 
 def gcs_timeout_s(args: argparse.Namespace) -> float:
@@ -229,22 +185,6 @@ def explicit_params(args: argparse.Namespace, params: Params) -> frozenset[str]:
     return frozenset(n for n, spec in params.specs.items() if spec.flag in given)
 
 
-def build_controller(args: argparse.Namespace, cfg: AircraftConfig, limits: ElevatorLimits
-                     ) -> tuple[Controller, str]:
-    """The primary controller and a one-line description of what flies."""
-    if args.controller:
-        return make_controller(args.controller, limits, cfg=cfg), args.controller
-    if args.policy:
-        path = Path(args.policy)
-    else:
-        try:
-            path = shipped_policy()
-        except PolicyFileError as exc:
-            raise CliError(f"expected the shipped policy ddpg.safetensors, got none ({exc}); train one, or fly "
-                           f"--policy PATH or --controller lqr") from None
-    return load_flyable_policy(path, cfg), f"policy {path}"
-
-
 def main(args: argparse.Namespace) -> int:
     proc = LinkProcess(args, "autopilot", TRACE_COLUMNS)
     proc.prepare()
@@ -261,21 +201,16 @@ def main(args: argparse.Namespace) -> int:
     except (LinkError, ValueError) as exc:
         raise CliError(str(exc)) from None
     policy_path = None if args.controller else (Path(args.policy) if args.policy else None)
-    model = args.model or (policy_model(policy_path) if policy_path is not None else "pitch")
-    if model == "longitudinal" and not args.controller and policy_path is None:
-        policy_path = shipped_long_policy()
-        if policy_path is None:
-            raise CliError("expected --policy PATH (a longitudinal policy) or --controller lqr|pid with --model "
-                           "longitudinal, got neither (this installation ships no ddpg_longitudinal.safetensors)")
+    model = models.get(args.model) if args.model else (
+        policy_model(policy_path) if policy_path is not None else models.get(models.DEFAULT))
+    fl = model.flight
+    if not args.controller and policy_path is None:
+        policy_path = fl.default_policy()
     envelope = (lambda: (math.radians(params["PTCH_LIM_MIN_DEG"]), math.radians(params["PTCH_LIM_MAX_DEG"])))
-    frames = setup = None
-    if model == "longitudinal":
-        setup = long_setup(args, cfg, limits, pwm, policy_path, envelope)
-        primary, what = setup.policy, setup.what
-    else:
-        primary, what = build_controller(args, cfg, limits)
+    flight = fl.fly(args, cfg, limits, pwm, policy_path, envelope)
+    modes, what, fbwa = flight.modes, flight.what, flight.fbwa
     try:
-        widest, start, note = pitch_range(cfg, args.pitch_limit_deg, primary)
+        widest, start, note = pitch_range(cfg, args.pitch_limit_deg, flight.primary)
         params = autopilot_params(cfg, widest, start, limits, args, model)
         if args.params and Path(args.params).exists():
             params.load(args.params, keep=explicit_params(args, params))
@@ -287,18 +222,7 @@ def main(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise CliError(str(exc)) from None
     scfg = ServiceConfig(pwm, not args.no_pwm_dither, proc.signing, cfg.flight_condition.airspeed_m_s)
-    params_trim = PlantParams.from_config(cfg)
-    if setup is not None:
-        modes, frames, fbwa = setup.modes, setup.frames, setup.fbwa
-        proc.trace_columns = LONG_TRACE_COLUMNS
-    else:
-        classical = make_controller("lqr", limits, cfg=cfg) if not args.controller else primary
-        fbwa = classical.name
-        learned = None if args.controller else FlightComputer(primary, limits)
-        from rlpilot.autopilot.protection import pitch_protection
-
-        modes = ModeManager(FlightComputer(classical, limits), learned, pwm, float(trim_elevator(0.0, params_trim)),
-                            envelope, armed=not args.start_disarmed, protection=pitch_protection(cfg, limits, envelope))
+    proc.trace_columns = TRACE_COLUMNS + fl.TRACE_COLUMNS
     aircraft_limits = ElevatorLimits.from_config(cfg)
 
     endpoints: list[UdpEndpoint] = []
@@ -310,19 +234,14 @@ def main(args: argparse.Namespace) -> int:
             ep.close()
         raise CliError(str(exc)) from None
     limit_blas_threads(1)
-    svc = AutopilotService(modes, params, endpoints[0], endpoints[1:], scfg,
-                           trim=lambda th: float(trim_elevator(th, params_trim)), frames=frames)
+    svc = AutopilotService(modes, params, endpoints[0], endpoints[1:], scfg, frames=flight.frames, model=model)
 
     def apply(name: str, value: float) -> None:  # a parameter set by a ground station takes effect
-        if name in ("ELEV_LIM_DEG", "ELEV_RATE_DEGS"):
-            elev = aircraft_limits.tightened(params["ELEV_LIM_DEG"], params["ELEV_RATE_DEGS"])
-            modes.set_limits(elev if frames is None else LongLimits(elev, modes.limits.throttle))
-        elif name in ("THR_MIN", "THR_MAX", "THR_SLEWRATE") and frames is not None:
-            thr = throttle_limits(params, cfg)
-            if thr is None:  # THR_MIN >= THR_MAX: keep the limits flying now, say so
-                svc.ground.event(Event("param_refused", "THR_MIN must stay below THR_MAX", "warning"))
-            else:
-                modes.set_limits(LongLimits(modes.limits.elevator, thr))
+        if name in LIMIT_PARAMS:
+            try:
+                modes.set_limits(fl.limits(name, params, modes.limits, aircraft_limits, cfg))
+            except ValueError as exc:  # (THR_MIN >= THR_MAX): keep the limits flying now, say so
+                svc.ground.event(Event("param_refused", str(exc), "warning"))
         elif name == "CTRL_BUDGET_MS":
             modes.budget_s = 1e-3 * value
         elif name == "CTRL_BUDGET_N":
@@ -340,12 +259,12 @@ def main(args: argparse.Namespace) -> int:
                  "CTRL_BUDGET_N"):  # what --params loaded
         if name in params.specs:
             apply(name, params[name])
+    extra = (lambda f: tuple(getattr(f, c) for c in fl.TRACE_COLUMNS))
     try:
         proc.open_outputs(svc.frame_sinks, lambda f: (
             f.t_s, f.theta_rad, f.q_rad_s, f.theta_goal_rad, f.elevator_cmd_rad, f.pwm_us,
             f.policy_raw if isinstance(f.policy_raw, float) else f.policy_raw[0], f.latency_ms,
-            float(MODE_NUMBER[f.mode]), float(f.armed)) + ((f.airspeed_m_s, f.airspeed_goal_m_s, f.throttle_cmd)
-                                                          if frames is not None else ()))
+            float(MODE_NUMBER[f.mode]), float(f.armed)) + extra(f))
     except CliError:
         svc.close()
         raise
@@ -353,18 +272,16 @@ def main(args: argparse.Namespace) -> int:
     if rec is not None:
         # policy_raw is the actor's output only while a policy flies (PID/LQR: absent)
         # the layout: the policy's panels only with a policy (the sitl's side: no gusts, its default)
-        rec.set_layout(policy=not args.controller, longitudinal=frames is not None)
-        make_sink = rec.autopilot_frame_sink if frames is None else partial(long_autopilot_frame_sink, rec)
-        svc.frame_sinks.append(make_sink(
+        rec.set_layout(policy=not args.controller, airspeed=fl.AIR_DATA)
+        svc.frame_sinks.append(rec.autopilot_frame_sink(
             policy_modes=() if args.controller else ("GUIDED",),
             mode_labels={"GUIDED": f"GUIDED: {what}", "FBWA": f"FBWA: {fbwa}", "MANUAL": "MANUAL"},
-            obs_names=() if args.controller else (primary.policy.obs_spec.names if frames is None
-                                                  else long_obs_spec(primary.policy).names)))
+            obs_names=flight.obs_names, airspeed=fl.AIR_DATA))
         svc.event_sinks.append(rec.event_sink())
 
-    log.info("autopilot: flying %s (%s) in %s%s (FBWA: %s); sim %s; gcs %s; %s%s", what, model, modes.name,
+    log.info("autopilot: flying %s (%s) in %s%s (FBWA: %s); sim %s; gcs %s; %s%s", what, model.name, modes.name,
              "" if modes.armed else ", disarmed", fbwa, sim_url, ", ".join(str(u) for u in gcs_urls),
-             limits_in_force(params), "; signing on" if proc.signing else "")
+             limits_in_force(params, model), "; signing on" if proc.signing else "")
     if note:
         log.warning("%s", note)
     if rec is not None:

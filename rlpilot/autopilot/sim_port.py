@@ -19,7 +19,9 @@ import logging
 import math
 import time
 
+from rlpilot import models
 from rlpilot.autopilot.failsafe import Event
+from rlpilot.models import Model
 from rlpilot.link import messages as M
 from rlpilot.link.codec import Decoder, Encoder
 from rlpilot.link.endpoint import UdpEndpoint
@@ -29,7 +31,6 @@ log = logging.getLogger("rlpilot.autopilot")
 
 REPIN_AFTER_S = 2.0
 MODEL_LOG_EVERY_S = 5.0
-_NAMES = {v: k for k, v in M.MODEL_IDS.items()}
 
 
 class SimPort:
@@ -66,14 +67,16 @@ class SimPort:
             self.pinned = addr
         self.last_heard = now
 
-    def announced(self, value: int, ours: str) -> Event | None:
+    def announced(self, value: int, model: Model) -> Event | None:
         """The simulator announced model id ``value``: refuse its frames while it is not
         ``ours``; the event to tell, on a change."""
         if value == self.sim_model:
             return None
         self.sim_model = value
-        theirs = _NAMES.get(value, f"unknown ({value})")
-        if value != M.MODEL_IDS[ours]:
+        ours = model.name
+        known = models.by_id(value)
+        theirs = f"unknown ({value})" if known is None else known.name
+        if value != model.model_id:
             self.model_refused = True
             now = time.monotonic()
             if now - self._logged >= MODEL_LOG_EVERY_S:  # announcements flipping cost one line per 5 s

@@ -21,7 +21,7 @@ def _build_long(spec: str, cfg):
     if not (p.suffix in (".safetensors", ".pt") or "/" in spec or "\\" in spec or p.exists()):
         raise CliError(f"expected a longitudinal controller in {', '.join(LONG_CONTROLLERS)}, got {spec!r} "
                        f"(or a policy file path)")
-    from rlpilot.autopilot.long_policy import LongPolicyController, load_long_policy
+    from rlpilot.autopilot.policy_speed import LongPolicyController, load_long_policy
 
     try:
         return LongPolicyController(load_long_policy(p), cfg)

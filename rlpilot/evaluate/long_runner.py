@@ -20,10 +20,10 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from rlpilot.autopilot.classical_long import (LongController, LongFlightComputer, LongMeasurement,
+from rlpilot.autopilot.classical_speed import (LongController, LongFlightComputer, LongMeasurement,
                                               make_long_controller)
 from rlpilot.autopilot.limits import ElevatorLimits, ThrottleLimits
-from rlpilot.autopilot.long_trim import trim_table
+from rlpilot.autopilot.trim_table import trim_table
 from rlpilot.evaluate.long_metrics import SegmentMetrics, segment_metrics
 from rlpilot.evaluate.long_scenarios import LongCase, LongScenario, get_long_scenario
 from rlpilot.sim.aircraft import AircraftConfig, default_config

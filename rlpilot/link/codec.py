@@ -136,9 +136,10 @@ class Encoder:
         raw = name.encode("ascii", "replace")[:10]
         return self.frame(M.MSG_NAMED_VALUE_INT, P.NAMED_VALUE_INT.pack(time_boot_ms & 0xFFFFFFFF, int(value), raw))
 
-    def model(self, model: str, time_boot_ms: int = 0) -> bytes:
-        """The simulator link's model announcement (NAMED_VALUE_INT ``RLP_MODEL``)."""
-        return self.named_value_int(M.MODEL_VALUE_NAME, M.MODEL_IDS[model], time_boot_ms)
+    def model(self, model_id: int, time_boot_ms: int = 0) -> bytes:
+        """The simulator link's model announcement (NAMED_VALUE_INT ``RLP_MODEL``): the
+        model's id (``rlpilot.models.Model.model_id``)."""
+        return self.named_value_int(M.MODEL_VALUE_NAME, model_id, time_boot_ms)
 
     def command_long(self, command: int, params=(0.0,) * 7, target_system: int = M.AUTOPILOT_SYSTEM,
                      target_component: int = M.AUTOPILOT_COMPONENT, confirmation: int = 0) -> bytes:

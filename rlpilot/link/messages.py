@@ -283,10 +283,9 @@ class NamedValueInt(Message):
     value: int = 0
 
 
-#: the simulator link's model announcement (NAMED_VALUE_INT, both ways): name and the
-#: value of each model (rlpilot/link/README.md, "The model announced")
+#: the simulator link's model announcement (NAMED_VALUE_INT, both ways): its name; the value
+#: is the model's id, ``rlpilot.models.get(name).model_id`` (rlpilot/link/README.md, "The model announced")
 MODEL_VALUE_NAME = "RLP_MODEL"
-MODEL_IDS = {"pitch": 1, "longitudinal": 2}
 
 
 @dataclass(slots=True)

@@ -23,7 +23,7 @@ rlpilot.autopilot.limits (``ElevatorLimits``, ``ThrottleLimits``: 0..1 and the r
 | long_raw | q [deg/s], e [deg], θ [deg], e_V [m/s], V [m/s], δe_prev [deg], throttle_prev |
 
 e = θ_goal − θ, e_V = V_goal − V; the trim is the nominal model's at the goal pair (the
-observers: rlpilot.autopilot.long_dist).
+observers: rlpilot.autopilot.disturbance).
 
 ## Rewards
 A weighted sum of named blocks (rlpilot.rl.long_reward; ``default``: −0.25|e|° − 0.1|e_V| −
@@ -62,7 +62,7 @@ import gymnasium as gym
 import numpy as np
 
 from rlpilot.autopilot.limits import ActionSpec, ElevatorLimits, ThrottleLimits
-from rlpilot.autopilot.long_trim import trim_table
+from rlpilot.autopilot.trim_table import trim_table
 from rlpilot.autopilot.observation import LongObserver
 from rlpilot.rl.long_reward import get_long_reward, long_reward_codes, long_reward_float
 from rlpilot.rl.long_task import LongTaskConfig, get_long_task

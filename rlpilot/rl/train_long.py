@@ -86,7 +86,7 @@ def evaluate_long_model(model: Any, meta: dict[str, Any],
     (actor, target actor, moving average) flies the longitudinal ``nominal`` scenario; the
     score is the policy bar's (0 = met), +1 unless met; a candidate that meets it also
     flies ``off_nominal`` and scores 0.02 × its off-nominal penalty on top."""
-    from rlpilot.autopilot.long_policy import LongPolicyController
+    from rlpilot.autopilot.policy_speed import LongPolicyController
     from rlpilot.evaluate.long_quality import (check_long, long_off_nominal_failures,
                                                long_off_nominal_penalty, long_score)
     from rlpilot.evaluate.long_runner import run_long_scenario

@@ -11,10 +11,12 @@ from __future__ import annotations
 import argparse
 import logging
 import math
+import operator
 import sys
 
 import numpy as np
 
+from rlpilot import models
 from rlpilot.errors import CliError
 from rlpilot.link.endpoint import UdpEndpoint, parse_url
 from rlpilot.link.messages import LinkError
@@ -22,8 +24,7 @@ from rlpilot.link.pwm import PwmMap
 from rlpilot.process import LinkProcess, add_process_arguments, check_number
 from rlpilot.sim.aircraft import AircraftConfig
 from rlpilot.sim.disturbance import GUST_PRESETS, NOISE_PRESETS
-from rlpilot.sim.plant import Plant
-from rlpilot.sitl.loop import Simulator, StallError
+from rlpilot.sitl.loop import StallError
 
 log = logging.getLogger("rlpilot.sitl")
 
@@ -32,15 +33,12 @@ MAX_DURATION_S = 1e7       # 116 days of simulated time
 MAX_SPEEDUP = 1e4
 TRACE_COLUMNS = ("t_s", "theta_rad", "q_rad_s", "elevator_rad", "elevator_cmd_rad", "alpha_gust_rad",
                  "theta_meas_rad", "q_meas_rad_s")
-LONG_TRACE_COLUMNS = TRACE_COLUMNS + ("airspeed_m_s", "alpha_rad", "alt_m", "climb_m_s", "throttle",
-                                      "throttle_cmd")
-MODELS = ("pitch", "longitudinal")
 
 
 def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--autopilot", default=DEFAULT_AUTOPILOT_URL, metavar="URL",
                    help=f"autopilot link (default {DEFAULT_AUTOPILOT_URL})")
-    p.add_argument("--model", choices=MODELS, default="pitch",
+    p.add_argument("--model", choices=models.names(), default=models.DEFAULT,
                    help="pitch: the thesis' pure-pitch model (default); longitudinal: 3 DOF with throttle "
                         "(VFR_HUD + ATTITUDE each frame, servo3 = throttle)")
     p.add_argument("--initial-airspeed-m-s", type=float, default=None, metavar="V",
@@ -95,28 +93,9 @@ def build_plant(args: argparse.Namespace, cfg: AircraftConfig):
     if lag is not None:
         check_number("--servo-lag-s", lag, 0.0, 10.0)
     check_number("--initial-pitch-deg", args.initial_pitch_deg, -45.0, 45.0)
-    if args.model == "longitudinal":
-        from rlpilot.sim.longitudinal import LongPlant
-
-        if args.initial_pitch_deg != 0.0:
-            raise ValueError("expected no --initial-pitch-deg with --model longitudinal (it starts in level "
-                             "trim at --initial-airspeed-m-s), got "
-                             f"{args.initial_pitch_deg:g}")
-        env = cfg.envelope
-        v = cfg.flight_condition.airspeed_m_s if args.initial_airspeed_m_s is None else check_number(
-            "--initial-airspeed-m-s (the aircraft's airspeed envelope)", args.initial_airspeed_m_s,
-            env.airspeed_min_m_s, env.airspeed_max_m_s)
-        plant = LongPlant(cfg, aero_scale=parse_aero_scale(args.aero_scale), lag_s=lag,
-                          gust=GUST_PRESETS[args.gusts], rng=np.random.default_rng(args.seed))
-        plant.reset(v)
-        return plant
-    if args.initial_airspeed_m_s is not None:
-        raise ValueError(f"expected --initial-airspeed-m-s with --model longitudinal only, got "
-                         f"{args.initial_airspeed_m_s:g} with --model pitch")
-    plant = Plant(cfg, aero_scale=parse_aero_scale(args.aero_scale), lag_s=lag,
-                  gust=GUST_PRESETS[args.gusts], rng=np.random.default_rng(args.seed))
-    plant.reset(math.radians(args.initial_pitch_deg))
-    return plant
+    return models.get(args.model).flight.sim_plant(
+        args, cfg, aero_scale=parse_aero_scale(args.aero_scale), lag_s=lag, gust=GUST_PRESETS[args.gusts],
+        rng=np.random.default_rng(args.seed))
 
 
 def main(args: argparse.Namespace) -> int:
@@ -144,19 +123,11 @@ def main(args: argparse.Namespace) -> int:
     kw = dict(key=proc.signing, noise=NOISE_PRESETS[args.noise], pwm=pwm, lockstep=not args.no_lockstep,
               speedup=args.speedup, status_period_s=args.status_s, stall_timeout_s=args.stall_timeout_s,
               status=_print)
-    if args.model == "longitudinal":
-        from rlpilot.link.pwm import ThrottlePwm
-        from rlpilot.sitl.long_loop import LongSimulator
-
-        proc.trace_columns = LONG_TRACE_COLUMNS
-        sim = LongSimulator(plant, ep, throttle_pwm=ThrottlePwm.from_throttle(proc.cfg.throttle), **kw)
-        row = (lambda f: (f.t_s, f.theta_rad, f.q_rad_s, f.elevator_rad, f.elevator_cmd_rad, f.alpha_gust_rad,
-                          f.theta_meas_rad, f.q_meas_rad_s, f.airspeed_m_s, f.alpha_rad, f.alt_m, f.climb_m_s,
-                          f.throttle, f.throttle_cmd))
-    else:
-        sim = Simulator(plant, ep, **kw)
-        row = (lambda f: (f.t_s, f.theta_rad, f.q_rad_s, f.elevator_rad, f.elevator_cmd_rad, f.alpha_gust_rad,
-                          f.theta_meas_rad, f.q_meas_rad_s))
+    model = models.get(args.model)
+    fl = model.flight
+    proc.trace_columns = TRACE_COLUMNS + fl.SIM_TRACE_COLUMNS
+    sim = fl.simulator(proc.cfg)(plant, ep, model=model, **kw)
+    row = operator.attrgetter(*proc.trace_columns)
     try:
         proc.open_outputs(sim.frame_sinks, row)
     except CliError:
@@ -166,13 +137,8 @@ def main(args: argparse.Namespace) -> int:
     if rec is not None:
         # the layout: the gust panel only with gusts (the autopilot's side: a policy, its default)
         gusts = args.gusts != "off"
-        rec.set_layout(gusts=gusts, longitudinal=args.model == "longitudinal")
-        if args.model == "longitudinal":
-            from rlpilot.viz.sinks import long_sim_frame_sink
-
-            sim.frame_sinks.append(long_sim_frame_sink(rec, gusts))
-        else:
-            sim.frame_sinks.append(rec.sim_frame_sink(gusts=gusts))
+        rec.set_layout(gusts=gusts, airspeed=fl.AIR_DATA)
+        sim.frame_sinks.append(rec.sim_frame_sink(gusts=gusts, airspeed=fl.AIR_DATA))
     n = None if args.duration is None else int(round(args.duration / plant.dt))
     mode = "lockstep" + (f" at {args.speedup:g}x" if args.speedup > 0 else " as fast as possible") \
         if not args.no_lockstep else "free-running (real time)"

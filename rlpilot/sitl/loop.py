@@ -30,6 +30,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 
+from rlpilot import models
 from rlpilot.link import messages as M
 from rlpilot.link.codec import Decoder, Encoder
 from rlpilot.link.endpoint import Spinner, UdpEndpoint, spin_budget_s
@@ -75,16 +76,17 @@ class Simulator:
     The link's model announcement (NAMED_VALUE_INT ``RLP_MODEL``) goes in front of every
     frame of the first second and of every whole second after it; an autopilot announcing
     another model is refused in one error line (its replies are not flown: it refuses our
-    frames too, so a lockstep run waits)."""
+    frames too, so a lockstep run waits). ``model``: the one flown (default: the default
+    model); a model with other frames flies a subclass (:mod:`rlpilot.sitl.air_data`)."""
 
-    MODEL = "pitch"
-
-    def __init__(self, plant: Plant, endpoint: UdpEndpoint, *, key: "bytes | Signing | None" = None,
+    def __init__(self, plant: Plant, endpoint: UdpEndpoint, *, model: models.Model | None = None,
+                 key: "bytes | Signing | None" = None,
                  noise: NoiseConfig = NoiseConfig(), pwm: PwmMap = PwmMap(), lockstep: bool = True,
                  speedup: float = 0.0, status_period_s: float = 5.0, stall_timeout_s: float | None = None,
                  status: Callable[[str], None] | None = None):
         self.plant = plant
         self.ep = endpoint
+        self.model = model if model is not None else models.get(models.DEFAULT)
         signing = Signing.of(key)
         self.enc = Encoder(M.SIM_SYSTEM, M.SIM_COMPONENT, signing)
         self.dec = Decoder(signing, v1=False, own=(M.SIM_SYSTEM, M.SIM_COMPONENT), max_frames=4)
@@ -122,19 +124,20 @@ class Simulator:
     def _datagram(self, t_ms: int, meas: tuple) -> bytes:
         """The frame's datagram, behind the model announcement where it is due."""
         if t_ms < ANNOUNCE_FOR_MS or t_ms % 1000 == 0:  # encoded first: signed timestamps rise in order
-            return self.enc.model(self.MODEL, t_ms) + self._encode(t_ms, meas)
+            return self.enc.model(self.model.model_id, t_ms) + self._encode(t_ms, meas)
         return self._encode(t_ms, meas)
 
     def _peer_announced(self, value: int) -> None:
         """The autopilot's model id: another model than ours is refused (one error line)."""
         if value != self.peer_model:
-            self.peer_model, ours = value, M.MODEL_IDS[self.MODEL]
+            self.peer_model, ours = value, self.model.model_id
             now = time.monotonic()
             if (value != ours or self.stats.model_refused) and now - self._model_logged >= 5.0:
                 self._model_logged = now  # announcements flipping cost one line per 5 s
-                theirs = {v: k for k, v in M.MODEL_IDS.items()}.get(value, f"unknown ({value})")
+                known = models.by_id(value)
+                theirs = f"unknown ({value})" if known is None else known.name
                 log.log(logging.ERROR if value != ours else logging.WARNING, "sitl: the autopilot flies the %s "
-                        "model, this simulator the %s model: %s", theirs, self.MODEL,
+                        "model, this simulator the %s model: %s", theirs, self.model.name,
                         "refused (start both with the same --model)" if value != ours else "accepted")
             self.stats.model_refused = value != ours
 

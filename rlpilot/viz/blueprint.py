@@ -54,7 +54,7 @@ def series_view(name: str, *paths: str, y_range: tuple[float, float] | None = No
 
 
 def default_blueprint(*, gusts: bool = False, policy: bool = True,
-                      figures: bool = False, longitudinal: bool = False) -> rrb.Blueprint:
+                      figures: bool = False, airspeed: bool = False) -> rrb.Blueprint:
     """The layout of a flight: what the pilot sees (pitch, tracking error, pitch rate,
     elevator, mode and arming, latency, events) plus the panels this flight has."""
     left = [
@@ -65,7 +65,7 @@ def default_blueprint(*, gusts: bool = False, policy: bool = True,
         series_view("Elevator: command vs servo (deg)", _v.AP_ELEVATOR_CMD, _v.SIM_ELEVATOR),
     ]
     rows = [3, 2, 2, 2]
-    if longitudinal:
+    if airspeed:  # a model with air data (VFR_HUD) and a throttle
         left += [series_view("Airspeed: truth, received, goal (m/s)", _v.SIM_AIRSPEED, _v.AP_AIRSPEED_MEAS,
                              _v.AP_AIRSPEED_GOAL),
                  series_view("Throttle: command vs engine (%)", _v.AP_THROTTLE_CMD, _v.SIM_THROTTLE),

@@ -144,14 +144,15 @@ class Recorder:
 
     # -- layout ------------------------------------------------------------------------------
     def set_layout(self, *, gusts: bool = False, policy: bool = True, figures: bool = False,
-                   longitudinal: bool = False) -> None:
+                   airspeed: bool = False, longitudinal: bool = False) -> None:
         """Send the default layout with the panels this flight has (no empty ones): the gust
         panel with ``gusts``, the policy's inputs and raw output with ``policy``, the
-        step-response table with ``figures``. A process knows its own side; for the other
-        it assumes the other process's default (the sitl flies no gusts, the autopilot a
-        policy). Nothing is sent where another process sends the layout (--rerun-no-blueprint)."""
+        step-response table with ``figures``, the airspeed, throttle and altitude panels with
+        ``airspeed`` (a model with air data; ``longitudinal``: its old name, still passed by
+        rlpilot.demo). A process knows its own side; for the other it assumes the other
+        process's default (the sitl flies no gusts, the autopilot a policy). Nothing is sent where another process sends the layout (--rerun-no-blueprint)."""
         self.send_blueprint(default_blueprint(gusts=gusts, policy=policy, figures=figures,
-                                              longitudinal=longitudinal))
+                                              airspeed=airspeed or longitudinal))
 
     def send_blueprint(self, blueprint: Any) -> None:
         """Send ``blueprint`` as the active and default layout (unless blueprints are off)."""
@@ -297,17 +298,16 @@ class Recorder:
         self.flush_buffers()
 
     # -- adapters for the processes' per-frame hooks (duck-typed: viz imports neither) ------
-    def sim_frame_sink(self, gusts: bool) -> Callable[[Any], None]:
-        """A callable for ``Simulator.frame_sinks`` (:func:`rlpilot.viz.sinks.sim_frame_sink`)."""
-        return _sinks.sim_frame_sink(self, gusts)
+    def sim_frame_sink(self, gusts: bool, airspeed: bool = False) -> Callable[[Any], None]:
+        """A callable for ``Simulator.frame_sinks`` (:mod:`rlpilot.viz.sinks`)."""
+        return (_sinks.airspeed_sim_frame_sink if airspeed else _sinks.sim_frame_sink)(self, gusts)
 
     def autopilot_frame_sink(self, *, policy_modes: Iterable[str] | None = None,
                              mode_labels: Mapping[str, str] | None = None,
-                             obs_names: Sequence[str] | None = None) -> Callable[[Any], None]:
-        """A callable for ``AutopilotService.frame_sinks``
-        (:func:`rlpilot.viz.sinks.autopilot_frame_sink`)."""
-        return _sinks.autopilot_frame_sink(self, policy_modes=policy_modes,
-                                           mode_labels=mode_labels, obs_names=obs_names)
+                             obs_names: Sequence[str] | None = None, airspeed: bool = False) -> Callable[[Any], None]:
+        """A callable for ``AutopilotService.frame_sinks`` (:mod:`rlpilot.viz.sinks`)."""
+        make = _sinks.airspeed_autopilot_frame_sink if airspeed else _sinks.autopilot_frame_sink
+        return make(self, policy_modes=policy_modes, mode_labels=mode_labels, obs_names=obs_names)
 
     def eval_overlay(self, controllers: Sequence[str]) -> Any:
         """eval's overlay (:class:`rlpilot.viz.overlay.EvalOverlay`): sends its layout."""

@@ -65,8 +65,8 @@ def autopilot_frame_sink(rec: Recorder, *, policy_modes: Iterable[str] | None = 
 _DEG = 57.29577951308232
 
 
-def long_sim_frame_sink(rec: Recorder, gusts: bool) -> Callable[[Any], None]:
-    """:func:`sim_frame_sink` plus the longitudinal truth: airspeed, altitude, climb, α,
+def airspeed_sim_frame_sink(rec: Recorder, gusts: bool) -> Callable[[Any], None]:
+    """:func:`sim_frame_sink` plus the air-data truth (a model with a throttle): airspeed, altitude, climb, α,
     the engine's throttle (a frame with ``airspeed_m_s``, ``alt_m``, ``climb_m_s``,
     ``alpha_rad`` and ``throttle``)."""
     base = sim_frame_sink(rec, gusts)
@@ -86,7 +86,7 @@ def long_sim_frame_sink(rec: Recorder, gusts: bool) -> Callable[[Any], None]:
     return sink
 
 
-def long_autopilot_frame_sink(rec: Recorder, **kwargs: Any) -> Callable[[Any], None]:
+def airspeed_autopilot_frame_sink(rec: Recorder, **kwargs: Any) -> Callable[[Any], None]:
     """:func:`autopilot_frame_sink` plus the airspeed goal, the airspeed as received and the
     throttle command (a frame with ``airspeed_goal_m_s``, ``airspeed_m_s``, ``throttle_cmd``)."""
     base = autopilot_frame_sink(rec, **kwargs)

@@ -24,8 +24,8 @@ from typing import Any, Protocol
 import numpy as np
 
 from rlpilot.autopilot.classical import discretise, dlqr, integrate_now
-from rlpilot.autopilot.limits import ElevatorLimits, ThrottleLimits
-from rlpilot.autopilot.long_trim import TrimTable, trim_table
+from rlpilot.autopilot.limits import ElevatorLimits, LongLimits, ThrottleLimits
+from rlpilot.autopilot.trim_table import TrimTable, trim_table
 from rlpilot.sim.aircraft import AircraftConfig, default_config
 
 LONG_CLASSICAL = ("pid", "lqr")
@@ -107,6 +107,26 @@ class LongFlightComputer:
         out = (float(self.elevator_limits.apply(de, pe)), float(self.throttle_limits.apply(thr, pt)))
         self.previous = out
         return out
+
+
+class LongComputer(LongFlightComputer):
+    """A longitudinal controller behind both limits, as the mode manager sees computers."""
+
+    def __init__(self, controller, limits: LongLimits):
+        super().__init__(controller, limits.elevator, limits.throttle)
+        self._limits = limits
+
+    @property
+    def limits(self) -> LongLimits:
+        return self._limits
+
+    @limits.setter
+    def limits(self, value: LongLimits) -> None:
+        self._limits = value
+        self.elevator_limits, self.throttle_limits = value.elevator, value.throttle
+
+    def reset(self, initial: tuple[float, float]) -> None:  # type: ignore[override]
+        super().reset(*initial)
 
 
 def _gate(raw: float, limited: float, push: float) -> bool:

@@ -2,7 +2,7 @@
 
 Layouts (:class:`LongObservationSpec`, :class:`LongObserver`; the pitch layouts are
 :mod:`rlpilot.autopilot.observation`, which re-exports these names); e_V = V_goal − V, "trim" = the nominal model's trim at the goal
-pair (V_goal, θ_goal), :mod:`rlpilot.autopilot.long_trim`):
+pair (V_goal, θ_goal), :mod:`rlpilot.autopilot.trim_table`):
 
 ================  ===============================================================
 ``long_default``  (e/2°, q/(20°/s), I/I_max, e_V/(2 m/s), I_V/I_V_max,
@@ -10,11 +10,11 @@ pair (V_goal, θ_goal), :mod:`rlpilot.autopilot.long_trim`):
                   θ_goal/10°, (V_goal − 51 m/s)/9 m/s) — 9 components, clipped to ±5
 ``long_rel``      ``long_default`` with the elevator term measured from the *estimated*
                   trim of the aircraft being flown, (δe_prev + d − δe_trim(α))/15°: a
-                  pitching-moment disturbance observer (:mod:`rlpilot.autopilot.long_dist`),
+                  pitching-moment disturbance observer (:mod:`rlpilot.autopilot.disturbance`),
                   0 in steady flight on any plant; needs α
 ``long_est``      ``long_rel`` with the throttle term measured from the estimated trim
                   too, (throttle_prev + d_T − throttle_trim)/0.5: an axial-force (thrust)
-                  disturbance observer (:class:`~rlpilot.autopilot.long_dist.ThrustObserver`)
+                  disturbance observer (:class:`~rlpilot.autopilot.disturbance.ThrustObserver`)
                   beside the moment one: the engine's (and drag's) trim error taken
                   out (a mass change leaves a little, see the module); needs α
 ``long_raw``      (q [deg/s], e [deg], θ [deg], e_V [m/s], V [m/s], δe_prev [deg],
@@ -89,7 +89,7 @@ class LongObservationSpec:
         if bad:
             raise ValueError(f"expected observation {bad[0][0]} > 0 (finite), got {bad[0][1]!r}")
         if self.layout == "long_est":
-            from rlpilot.autopilot.long_dist import long_axial_model
+            from rlpilot.autopilot.disturbance import long_axial_model
 
             m = long_axial_model() if self.axial_model is None else self.axial_model
             ok = isinstance(m, (list, tuple)) and len(m) == 15 and all(
@@ -99,7 +99,7 @@ class LongObservationSpec:
                                  f"mass > 0, ..., power > 0, ..., rate > 0, lag >= 0), got {self.axial_model!r:.80}")
             object.__setattr__(self, "axial_model", tuple(float(v) for v in m))
         if self.layout in ESTIMATED:
-            from rlpilot.autopilot.long_dist import long_nominal_model
+            from rlpilot.autopilot.disturbance import long_nominal_model
 
             m = long_nominal_model() if self.model is None else self.model
             ok = isinstance(m, (list, tuple)) and len(m) == 5 and all(
@@ -138,7 +138,7 @@ class LongObservationSpec:
 
 class LongObserver:
     """Longitudinal observations and their memory (the two error integrals). ``trim`` is
-    a :class:`~rlpilot.autopilot.long_trim.TrimTable` (the nominal model's); call
+    a :class:`~rlpilot.autopilot.trim_table.TrimTable` (the nominal model's); call
     :meth:`reset` at the start of a flight and :meth:`observe` once per frame."""
 
     def __init__(self, spec: LongObservationSpec, trim: Any, dt_s: float = 0.02, n: int | None = None):
@@ -146,7 +146,7 @@ class LongObserver:
         self._goals: tuple | None = None
         self.moment = self.thrust = None
         if spec.layout in ESTIMATED:
-            from rlpilot.autopilot.long_dist import MomentObserver, ThrustObserver
+            from rlpilot.autopilot.disturbance import MomentObserver, ThrustObserver
 
             self.moment = MomentObserver(spec.model, spec.dist_tau_s, dt_s, n)
             if spec.layout == "long_est":

@@ -1,4 +1,5 @@
-"""The simulator loop for the longitudinal aircraft (``rlpilot sitl --model longitudinal``).
+"""The simulator loop's air-data frames: an aircraft with airspeed and a throttle (the
+longitudinal model, ``rlpilot sitl --model longitudinal``).
 
 The same loops as :class:`~rlpilot.sitl.loop.Simulator` (lockstep, free-running, who
 may answer, the echo check); each frame sends VFR_HUD (true airspeed, groundspeed,
@@ -12,17 +13,20 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from rlpilot.link.messages import ServoOutputRaw
 from rlpilot.link.pwm import ThrottlePwm
 from rlpilot.sim.disturbance import sensor_noise
-from rlpilot.sim.longitudinal import LongPlant
 from rlpilot.sitl.loop import Simulator
+
+if TYPE_CHECKING:  # pragma: no cover
+    from rlpilot.sim.longitudinal import LongPlant
 
 
 @dataclass(slots=True)
-class LongSimFrame:
-    """One simulated frame of the longitudinal aircraft: truth, what was sent, the command."""
+class AirDataSimFrame:
+    """One simulated frame of an aircraft with air data: truth, what was sent, the command."""
 
     k: int
     t_s: float
@@ -41,10 +45,9 @@ class LongSimFrame:
     throttle_cmd: float
 
 
-class LongSimulator(Simulator):
-    """:class:`Simulator` flying a :class:`~rlpilot.sim.longitudinal.LongPlant`."""
-
-    MODEL = "longitudinal"
+class AirDataSimulator(Simulator):
+    """:class:`Simulator` flying a plant with airspeed and a throttle (a
+    :class:`~rlpilot.sim.longitudinal.LongPlant`): VFR_HUD + ATTITUDE out, servos 2 and 3 in."""
 
     def __init__(self, plant: LongPlant, endpoint, *, throttle_pwm: ThrottlePwm = ThrottlePwm(), **kwargs):
         super().__init__(plant, endpoint, **kwargs)
@@ -81,7 +84,7 @@ class LongSimulator(Simulator):
         p = self.plant
         de, thr = cmd
         if self.frame_sinks:
-            f = LongSimFrame(k, k * self.dt, p.theta, p.q, p.elevator, de, p.alpha_gust, meas[0], meas[1],
+            f = AirDataSimFrame(k, k * self.dt, p.theta, p.q, p.elevator, de, p.alpha_gust, meas[0], meas[1],
                              float(p.airspeed_m_s), float(p.alpha_rad), float(p.h) - self.h0,
                              float(p.climb_m_s), float(p.throttle), thr)
             for sink in self.frame_sinks:

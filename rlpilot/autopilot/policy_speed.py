@@ -4,7 +4,7 @@ A longitudinal policy file (``"model": "longitudinal"`` in its meta) carries the
 ``long_*`` observation layout (:class:`~rlpilot.autopilot.observation.LongObservationSpec`),
 the elevator block ``action`` (mode, limit, rate, dt, as a pitch policy) and the
 ``throttle`` block (low, high, rate_limit_per_s, dt_s). :class:`LongPolicyController` is a
-:class:`~rlpilot.autopilot.classical_long.LongController`: the same observer (with the
+:class:`~rlpilot.autopilot.classical_speed.LongController`: the same observer (with the
 nominal trim table of the aircraft) and action scaling as ``rlpilot/Longitudinal-v0``.
 """
 
@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from rlpilot.autopilot.classical_long import LongMeasurement
+from rlpilot.autopilot.classical_speed import LongMeasurement
 from rlpilot.autopilot.limits import ActionSpec, ElevatorLimits, ThrottleLimits
-from rlpilot.autopilot.long_trim import trim_table
+from rlpilot.autopilot.trim_table import trim_table
 from rlpilot.autopilot.observation import LongObservationSpec, LongObserver
 from rlpilot.autopilot.policy_file import Policy, load_policy
 from rlpilot.sim.aircraft import AircraftConfig

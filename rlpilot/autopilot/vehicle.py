@@ -1,0 +1,57 @@
+"""What a model's flight layer gives the autopilot: one vehicle loop, many frame types.
+
+As ArduPilot flies every frame type with one vehicle loop, ``rlpilot autopilot`` is one
+service (:mod:`rlpilot.autopilot.service`, :mod:`rlpilot.autopilot.loop`) and a model
+plugs its pieces in through its flight layer, ``rlpilot/models/<name>/flight.py``
+(reached as ``rlpilot.models.get(name).flight``), which defines:
+
+==========================  ==========================================================
+``AIR_DATA``                the frames take VFR_HUD in (airspeed goal, throttle on
+                            servo 3, DO_CHANGE_SPEED, the throttle stick, the airspeed
+                            panels of the recording)
+``CLASSICAL``               the ``--controller`` names it flies
+``TRACE_COLUMNS``           the autopilot trace's columns it adds (:class:`~rlpilot.autopilot.loop.ApFrame` fields)
+``SIM_TRACE_COLUMNS``       the simulator trace's columns it adds (its frame's fields)
+``param_specs(cfg)``        the parameters it adds (:class:`~rlpilot.autopilot.params.ParamSpec`)
+``limits_text(params)``     what the start line adds to the limits in force
+``limits(name, params, current, aircraft, cfg)``  the limits once parameter ``name`` is
+                            set (ValueError: refused, the limits flying now stay)
+``default_policy()``        the policy flown when none is named (CliError: none)
+``flyable_policy(path, cfg)``  a policy controller, if the file fits the aircraft
+``fly(args, cfg, limits, pwm, policy_path, envelope)``  the :class:`Flight`
+``sim_plant(args, cfg, **kw)``, ``simulator(cfg)``  the simulator's plant and loop
+==========================  ==========================================================
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from rlpilot.autopilot.modes import ModeManager
+from rlpilot.errors import CliError
+
+
+@dataclass
+class Flight:
+    """What flies: the mode manager over the computers, the frames, and how to name them."""
+
+    modes: ModeManager
+    frames: Any            # rlpilot.autopilot.frames: AttitudeFrames, AirDataFrames
+    what: str              # what flies, one line
+    fbwa: str              # the classical controller's name
+    primary: Any           # the controller GUIDED flies (a policy's: its goal range), or the classical one
+    obs_names: tuple[str, ...] = ()  # the policy's observation components (none without a policy)
+
+
+def policy_model(path: Path):
+    """The model a policy file flies (the default model for files from before there were two)."""
+    from rlpilot import models
+    from rlpilot.autopilot.policy_file import PolicyFileError, load_policy
+    from rlpilot.autopilot.policy_meta import model_of
+
+    try:
+        return models.get(model_of(load_policy(path).meta))
+    except PolicyFileError as exc:
+        raise CliError(str(exc)) from None

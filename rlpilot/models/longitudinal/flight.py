@@ -1,0 +1,160 @@
+"""The longitudinal model's flight layer: pitch on the elevator, airspeed on the throttle.
+
+The names the flight engines read are listed in :mod:`rlpilot.autopilot.vehicle` (the
+pure-pitch model's ``flight.py`` has the same ones). This model's:
+
+- ``AIR_DATA``: True: VFR_HUD + ATTITUDE in, servos 2 and 3 out
+  (:class:`~rlpilot.autopilot.frames.AirDataFrames`; the simulator:
+  :class:`~rlpilot.sitl.air_data.AirDataSimulator`);
+- the two-output computers behind both limits (the aircraft's elevator limits, tightened
+  by the flags, and its throttle limits, the THR_* parameters);
+- the trims: level flight at the flight condition's airspeed; disarmed: throttle 0 %;
+- the parameters ARSPD_FBW_MIN/MAX (the DO_CHANGE_SPEED range) and THR_MIN/MAX/SLEWRATE;
+- FBWA: the longitudinal LQR unless ``--controller pid``; the shipped policy
+  ``ddpg_longitudinal.safetensors`` where the installation has it.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from rlpilot.autopilot.classical_speed import LONG_CLASSICAL, LongComputer, make_long_controller
+from rlpilot.autopilot.frames import AirDataFrames
+from rlpilot.autopilot.limits import ElevatorLimits, LongLimits, ThrottleLimits
+from rlpilot.autopilot.modes import ModeManager
+from rlpilot.autopilot.params import Below, ParamSpec
+from rlpilot.autopilot.policy_file import PolicyFileError, load_policy, shipped_long_policy
+from rlpilot.autopilot.policy_speed import LongPolicyController, long_limits, long_obs_spec
+from rlpilot.autopilot.trim_table import trim_table
+from rlpilot.autopilot.vehicle import Flight
+from rlpilot.errors import CliError
+from rlpilot.link.pwm import PwmQuantizer, ThrottlePwm
+from rlpilot.models.longitudinal import MODEL
+from rlpilot.sim.aircraft import AircraftConfig
+
+AIR_DATA = True
+CLASSICAL = LONG_CLASSICAL
+TRACE_COLUMNS = ("airspeed_m_s", "airspeed_goal_m_s", "throttle_cmd")
+SIM_TRACE_COLUMNS = ("airspeed_m_s", "alpha_rad", "alt_m", "climb_m_s", "throttle", "throttle_cmd")
+PARAM_RULES = (Below("THR_MIN", "THR_MAX"),)
+__all__ = ["AIR_DATA", "CLASSICAL", "TRACE_COLUMNS", "SIM_TRACE_COLUMNS", "PARAM_RULES", "param_specs",
+           "limits_text", "limits", "default_policy", "flyable_policy", "fly", "sim_plant", "simulator"]
+
+
+def param_specs(cfg: AircraftConfig) -> tuple[ParamSpec, ...]:
+    """The airspeed envelope (what DO_CHANGE_SPEED is clamped to) and the throttle limits."""
+    v = cfg.flight_condition.airspeed_m_s
+    env = cfg.envelope
+    return (
+        ParamSpec("ARSPD_FBW_MIN", min(env.airspeed_min_m_s, v), min(env.airspeed_min_m_s, v), v, "m/s",
+                  "airspeed envelope, low end (longitudinal)"),
+        ParamSpec("ARSPD_FBW_MAX", max(env.airspeed_max_m_s, v), v, max(env.airspeed_max_m_s, v), "m/s",
+                  "airspeed envelope, high end (longitudinal)"),
+        ParamSpec("THR_MIN", 0.0, 0.0, 100.0, "%", "throttle command floor (longitudinal)"),
+        ParamSpec("THR_MAX", 100.0, 0.0, 100.0, "%", "throttle command ceiling (longitudinal)"),
+        ParamSpec("THR_SLEWRATE", 100.0 * cfg.throttle.rate_limit_per_s, 1.0, 100.0 * cfg.throttle.rate_limit_per_s,
+                  "%/s", "throttle command rate limit (longitudinal)"),
+    )
+
+
+def limits_text(params) -> str:
+    return (f"; throttle {params['THR_MIN']:g}..{params['THR_MAX']:g} %, {params['THR_SLEWRATE']:g} %/s; "
+            f"airspeed {params['ARSPD_FBW_MIN']:g}..{params['ARSPD_FBW_MAX']:g} m/s")
+
+
+def throttle_limits(params, cfg: AircraftConfig) -> ThrottleLimits | None:
+    """The THR_* parameters as ThrottleLimits (None while THR_MIN is not below THR_MAX)."""
+    lo, hi = params["THR_MIN"] / 100.0, params["THR_MAX"] / 100.0
+    if not lo < hi:
+        return None
+    return ThrottleLimits(lo, hi, params["THR_SLEWRATE"] / 100.0, cfg.timing.dt_s)
+
+
+def limits(name: str, params, current: LongLimits, aircraft: ElevatorLimits, cfg: AircraftConfig) -> LongLimits:
+    """Both limits once ``name`` (ELEV_* or THR_*) is set; THR_MIN >= THR_MAX is refused."""
+    if name.startswith("ELEV_"):
+        return LongLimits(aircraft.tightened(params["ELEV_LIM_DEG"], params["ELEV_RATE_DEGS"]), current.throttle)
+    thr = throttle_limits(params, cfg)
+    if thr is None:
+        raise ValueError("THR_MIN must stay below THR_MAX")
+    return LongLimits(current.elevator, thr)
+
+
+def default_policy() -> Path:
+    path = shipped_long_policy()
+    if path is None:
+        raise CliError("expected --policy PATH (a longitudinal policy) or --controller lqr|pid with --model "
+                       "longitudinal, got neither (this installation ships no ddpg_longitudinal.safetensors)")
+    return path
+
+
+def flyable_policy(path: Path, cfg: AircraftConfig) -> LongPolicyController:
+    """The longitudinal policy at ``path`` if its limits are the aircraft's (CliError, one
+    line showing both sides, if not)."""
+    try:
+        policy = load_policy(path, expect_model=MODEL.name, expect_limits=ElevatorLimits.from_config(cfg))
+    except PolicyFileError as exc:
+        raise CliError(str(exc)) from None
+    _, thr = long_limits(policy)
+    ours = ThrottleLimits.from_config(cfg)
+    if not all(math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12) for a, b in
+               ((thr.low, ours.low), (thr.high, ours.high), (thr.rate_limit_per_s, ours.rate_limit_per_s),
+                (thr.dt_s, ours.dt_s))):
+        raise CliError(f"{path}: throttle limits mismatch: the aircraft has {ours.low:g}..{ours.high:g}, "
+                       f"{ours.rate_limit_per_s:g}/s, dt {ours.dt_s:g} s; the policy has {thr.low:g}..{thr.high:g}, "
+                       f"{thr.rate_limit_per_s:g}/s, dt {thr.dt_s:g} s")
+    return LongPolicyController(policy, cfg)
+
+
+def fly(args, cfg: AircraftConfig, lim: ElevatorLimits, pwm, policy_path: Path | None, envelope) -> Flight:
+    """The two-output computers behind both limits, the mode manager and the frames."""
+    from rlpilot.autopilot.protection import longitudinal_protection
+    from rlpilot.sim.longitudinal import trim
+
+    if args.controller and args.controller not in LONG_CLASSICAL:
+        raise CliError(f"expected --controller in {', '.join(LONG_CLASSICAL)} with --model longitudinal, "
+                       f"got {args.controller!r}")
+    both = LongLimits(lim, ThrottleLimits.from_config(cfg))
+    fbwa_name = args.controller or "lqr"
+    classical = LongComputer(make_long_controller(fbwa_name, cfg), both)
+    policy = None if args.controller else flyable_policy(policy_path, cfg)
+    learned = None if policy is None else LongComputer(policy, both)
+    level = trim(cfg, cfg.flight_condition.airspeed_m_s)
+    level_cmd = (float(level.elevator_rad), float(level.throttle))
+    throttle_pwm = ThrottlePwm.from_throttle(cfg.throttle)
+    modes = ModeManager(classical, learned, pwm, level_cmd, envelope, armed=not args.start_disarmed,
+                        disarmed_command=(level_cmd[0], 0.0), throttle_pwm=throttle_pwm,
+                        protection=longitudinal_protection(cfg, lim, envelope))
+    frames = AirDataFrames(PwmQuantizer(pwm, not args.no_pwm_dither), throttle_pwm, trim_table(cfg).at)
+    what = fbwa_name if policy is None else f"policy {policy_path}"
+    obs = () if policy is None else long_obs_spec(policy.policy).names
+    return Flight(modes, frames, what, fbwa_name, policy, obs)
+
+
+def sim_plant(args, cfg: AircraftConfig, **kw):
+    """The simulator's plant, trimmed in level flight at ``--initial-airspeed-m-s``."""
+    from rlpilot.process import check_number
+    from rlpilot.sim.longitudinal import LongPlant
+
+    if args.initial_pitch_deg != 0.0:
+        raise ValueError("expected no --initial-pitch-deg with --model longitudinal (it starts in level "
+                         "trim at --initial-airspeed-m-s), got "
+                         f"{args.initial_pitch_deg:g}")
+    env = cfg.envelope
+    v = cfg.flight_condition.airspeed_m_s if args.initial_airspeed_m_s is None else check_number(
+        "--initial-airspeed-m-s (the aircraft's airspeed envelope)", args.initial_airspeed_m_s,
+        env.airspeed_min_m_s, env.airspeed_max_m_s)
+    plant = LongPlant(cfg, **kw)
+    plant.reset(v)
+    return plant
+
+
+def simulator(cfg: AircraftConfig):
+    """The simulator loop (called with the plant, the endpoint and its options): VFR_HUD +
+    ATTITUDE out, servos 2 and 3 in (the throttle's PWM map: the aircraft's)."""
+    from functools import partial
+
+    from rlpilot.sitl.air_data import AirDataSimulator
+
+    return partial(AirDataSimulator, throttle_pwm=ThrottlePwm.from_throttle(cfg.throttle))

@@ -1,0 +1,125 @@
+"""The pure-pitch model's flight layer: what ``rlpilot autopilot`` and ``rlpilot sitl`` fly.
+
+The flight engines read a flight layer through these names only (the longitudinal
+model's ``flight.py`` has the same ones; :mod:`rlpilot.autopilot.vehicle` documents
+them):
+
+- ``AIR_DATA``: False: ATTITUDE in and servo 2 out (:class:`~rlpilot.autopilot.frames.AttitudeFrames`),
+  no VFR_HUD, no airspeed goal, no throttle;
+- ``CLASSICAL``: the ``--controller`` names (and ``onnx:FILE``);
+- ``TRACE_COLUMNS`` / ``SIM_TRACE_COLUMNS``: the columns the two processes' traces add
+  for this model (none);
+- :func:`param_specs`: the parameters this model adds (none: no ARSPD_*/THR_*);
+- :func:`default_policy`, :func:`flyable_policy`, :func:`fly`: what the autopilot flies
+  (the shipped ``ddpg.safetensors`` unless told otherwise; FBWA: the LQR);
+- :func:`sim_plant`, :func:`simulator`: the simulator's plant and loop (its frames).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from rlpilot.autopilot.controllers import FlightComputer
+from rlpilot.autopilot.frames import AttitudeFrames
+from rlpilot.autopilot.limits import ElevatorLimits
+from rlpilot.autopilot.make import CLASSICAL, make_controller
+from rlpilot.autopilot.modes import ModeManager
+from rlpilot.autopilot.policy_file import PolicyController, PolicyFileError, load_policy, shipped_policy
+from rlpilot.autopilot.vehicle import Flight
+from rlpilot.errors import CliError
+from rlpilot.models.pitch import MODEL
+from rlpilot.link.pwm import PwmQuantizer
+from rlpilot.sim.aircraft import AircraftConfig
+from rlpilot.sim.dynamics import PlantParams, trim_elevator
+
+AIR_DATA = False
+MODEL_RTOL = 1e-6
+TRACE_COLUMNS: tuple[str, ...] = ()
+SIM_TRACE_COLUMNS: tuple[str, ...] = ()
+SHIPPED_POLICY = "ddpg.safetensors"
+PARAM_RULES: tuple = ()
+__all__ = ["AIR_DATA", "CLASSICAL", "TRACE_COLUMNS", "SIM_TRACE_COLUMNS", "PARAM_RULES", "simulator", "param_specs",
+           "limits_text", "limits", "default_policy", "flyable_policy", "fly", "sim_plant"]
+
+
+def param_specs(cfg: AircraftConfig) -> tuple:
+    """Pure pitch adds no parameter: airspeed is the flight condition's, no throttle."""
+    return ()
+
+
+def limits_text(params) -> str:
+    return ""
+
+
+def limits(name: str, params, current, aircraft: ElevatorLimits, cfg: AircraftConfig):
+    """The limits after the parameter ``name`` was set (ELEV_LIM_DEG, ELEV_RATE_DEGS)."""
+    return aircraft.tightened(params["ELEV_LIM_DEG"], params["ELEV_RATE_DEGS"])
+
+
+def nominal_model_of(cfg: AircraftConfig) -> tuple[float, ...]:
+    """(k, cm0, cm_alpha, cm_q_eff, cm_de) of ``cfg``'s nominal plant (the observer's model)."""
+    p = PlantParams.from_config(cfg)
+    return (float(p.k_per_s2), float(p.cm0), float(p.cm_alpha), float(p.cm_q_eff), float(p.cm_de))
+
+
+def default_policy() -> Path:
+    try:
+        return shipped_policy(SHIPPED_POLICY)
+    except PolicyFileError as exc:
+        raise CliError(f"expected the shipped policy {SHIPPED_POLICY}, got none ({exc}); train one, or fly "
+                       f"--policy PATH or --controller lqr") from None
+
+
+def flyable_policy(path: Path, cfg: AircraftConfig) -> PolicyController:
+    """The policy at ``path`` if it fits ``cfg`` (CliError showing both sides if not)."""
+    try:
+        policy = load_policy(path, expect_limits=ElevatorLimits.from_config(cfg), expect_model=MODEL.name)
+    except PolicyFileError as exc:
+        raise CliError(str(exc)) from None
+    model = policy.obs_spec.model
+    if model is not None:
+        ours = nominal_model_of(cfg)
+        if not all(math.isclose(a, b, rel_tol=MODEL_RTOL, abs_tol=1e-12) for a, b in zip(model, ours)):
+            show = (lambda v: "(" + ", ".join(f"{x:.6g}" for x in v) + ")")
+            raise CliError(f"{path}: observer model mismatch: the aircraft has (k, cm0, cm_alpha, cm_q_eff, "
+                           f"cm_de) = {show(ours)}, the policy has {show(model)}")
+    return PolicyController(policy)
+
+
+def fly(args, cfg: AircraftConfig, lim: ElevatorLimits, pwm, policy_path: Path | None, envelope) -> Flight:
+    """The mode manager (GUIDED: the policy; FBWA: the LQR, or ``--controller``), the frames."""
+    from rlpilot.autopilot.protection import pitch_protection
+
+    if args.controller:
+        primary, what = make_controller(args.controller, lim, cfg=cfg), args.controller
+    else:
+        primary, what = flyable_policy(policy_path, cfg), f"policy {policy_path}"
+    classical = make_controller("lqr", lim, cfg=cfg) if not args.controller else primary
+    learned = None if args.controller else FlightComputer(primary, lim)
+    p = PlantParams.from_config(cfg)
+    modes = ModeManager(FlightComputer(classical, lim), learned, pwm, float(trim_elevator(0.0, p)), envelope,
+                        armed=not args.start_disarmed, protection=pitch_protection(cfg, lim, envelope))
+    frames = AttitudeFrames(PwmQuantizer(pwm, not args.no_pwm_dither), lambda th: float(trim_elevator(th, p)))
+    obs = () if args.controller else primary.policy.obs_spec.names
+    return Flight(modes, frames, what, classical.name, primary, obs)
+
+
+def sim_plant(args, cfg: AircraftConfig, **kw):
+    """The simulator's plant, trimmed at ``--initial-pitch-deg``."""
+    from rlpilot.sim.plant import Plant
+
+    if args.initial_airspeed_m_s is not None:
+        raise ValueError(f"expected --initial-airspeed-m-s with --model longitudinal only, got "
+                         f"{args.initial_airspeed_m_s:g} with --model pitch")
+    plant = Plant(cfg, **kw)
+    plant.reset(math.radians(args.initial_pitch_deg))
+    return plant
+
+
+def simulator(cfg: AircraftConfig):
+    """The simulator loop (a class, called with the plant, the endpoint and its options):
+    ATTITUDE out, servo2 in."""
+    from rlpilot.sitl.loop import Simulator
+
+    return Simulator
