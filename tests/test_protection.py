@@ -14,7 +14,8 @@ import pytest
 
 from rlpilot.autopilot.classical_speed import LongMeasurement, make_long_controller
 from rlpilot.autopilot.controllers import FlightComputer, Measurement
-from rlpilot.autopilot.frames import LongComputer, LongLimits
+from rlpilot.autopilot.classical_speed import LongComputer
+from rlpilot.autopilot.limits import LongLimits
 from rlpilot.autopilot.limits import ElevatorLimits, ThrottleLimits
 from rlpilot.autopilot.make import make_controller
 from rlpilot.autopilot.modes import MANUAL, ModeManager
