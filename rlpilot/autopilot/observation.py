@@ -53,7 +53,7 @@ from typing import Any
 
 import numpy as np
 
-from rlpilot.autopilot.observation_speed import LONG_LAYOUTS, LongObservationSpec, LongObserver
+from rlpilot.autopilot.observation_speed import LONG_LAYOUTS, KeyedSpec, LongObservationSpec, LongObserver
 from rlpilot.sim.actuator import clip
 from rlpilot.sim.dynamics import PlantParams, trim_elevator
 
@@ -95,7 +95,7 @@ def spec_class(model) -> type:
 
 
 @dataclass(frozen=True)
-class ObservationSpec:
+class ObservationSpec(KeyedSpec):
     """An observation layout and its scaling (stored in the policy file)."""
 
     layout: str = "default"
@@ -147,13 +147,6 @@ class ObservationSpec:
             d["model"] = list(self.model)
         return d
 
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "ObservationSpec":
-        known = set(cls.__dataclass_fields__)
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise ValueError(f"observation spec: unknown key {unknown[0]!r}; expected {sorted(known)}")
-        return cls(**d)
 
 
 class Observer:

@@ -57,8 +57,20 @@ LONG_LAYOUTS = {
 ESTIMATED = ("long_rel", "long_est")
 
 
+class KeyedSpec:
+    """A spec read back from its dict (a policy file's meta): unknown keys refused."""
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]):
+        known = set(cls.__dataclass_fields__)
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ValueError(f"observation spec: unknown key {unknown[0]!r}; expected {sorted(known)}")
+        return cls(**d)
+
+
 @dataclass(frozen=True)
-class LongObservationSpec:
+class LongObservationSpec(KeyedSpec):
     """A longitudinal observation layout and its scaling (module docstring)."""
 
     layout: str = "long_default"
@@ -127,13 +139,6 @@ class LongObservationSpec:
             d["axial_model"] = list(self.axial_model)
         return d
 
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "LongObservationSpec":
-        known = set(cls.__dataclass_fields__)
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise ValueError(f"observation spec: unknown key {unknown[0]!r}; expected {sorted(known)}")
-        return cls(**d)
 
 
 class LongObserver:

@@ -1,6 +1,7 @@
-"""Flying a longitudinal policy file: two outputs (elevator, throttle) behind both limits.
+"""Flying a policy file of a model with a throttle (the longitudinal one): two outputs
+(elevator, throttle) behind both limits.
 
-A longitudinal policy file (``"model": "longitudinal"`` in its meta) carries the
+Such a file (its meta's ``model`` a model with a throttle channel) carries the
 ``long_*`` observation layout (:class:`~rlpilot.autopilot.observation.LongObservationSpec`),
 the elevator block ``action`` (mode, limit, rate, dt, as a pitch policy) and the
 ``throttle`` block (low, high, rate_limit_per_s, dt_s). :class:`LongPolicyController` is a
@@ -12,14 +13,20 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+
+from rlpilot import models
 from rlpilot.autopilot.classical_speed import LongMeasurement
 from rlpilot.autopilot.limits import ActionSpec, ElevatorLimits, ThrottleLimits
 from rlpilot.autopilot.trim_table import trim_table
-from rlpilot.autopilot.observation import LongObservationSpec, LongObserver
+from rlpilot.autopilot.observation import LongObservationSpec, LongObserver, flies_airspeed
 from rlpilot.autopilot.policy_file import Policy, load_policy
 from rlpilot.sim.aircraft import AircraftConfig
 
-LONG_MODEL = "longitudinal"
+
+def airspeed_model() -> str:
+    """The registered model whose policies this module flies: the one with a throttle."""
+    (name,) = [m.name for m in models.all_models() if flies_airspeed(m)]
+    return name
 
 
 def long_obs_spec(policy: Policy) -> LongObservationSpec:
@@ -35,15 +42,16 @@ def long_limits(policy: Policy) -> tuple[ElevatorLimits, ThrottleLimits]:
 
 def load_long_policy(path: str | Path) -> Policy:
     """:func:`~rlpilot.autopilot.policy_file.load_policy` expecting a longitudinal policy."""
-    return load_policy(path, expect_model=LONG_MODEL)
+    return load_policy(path, expect_model=airspeed_model())
 
 
 class LongPolicyController:
     """Flies a longitudinal :class:`Policy`: ``command(m, previous) -> (elevator, throttle)``."""
 
     def __init__(self, policy: Policy, cfg: AircraftConfig | None = None):
-        if policy.meta.get("model") != LONG_MODEL:
-            raise ValueError(f"expected a longitudinal policy, got model {policy.meta.get('model', 'pitch')!r:.40}")
+        model = policy.meta.get("model", models.DEFAULT)
+        if not (model in models.names() and flies_airspeed(models.get(model))):
+            raise ValueError(f"expected a longitudinal policy, got model {model!r:.40}")
         self.policy = policy
         self.name = f"policy:{policy.meta.get('algo', '?')}/{policy.meta.get('preset', '?')}"
         self.elevator_limits, self.throttle_limits = long_limits(policy)
