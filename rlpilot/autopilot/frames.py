@@ -39,9 +39,6 @@ class AttitudeFrames:
         self.quant = quant
         self.trim = trim
 
-    def measurement(self, att: Attitude, hud: VfrHud | None, goal: float, speed_goal: float) -> Measurement:
-        return Measurement(att.pitch, att.pitchspeed, goal)
-
     def initial(self, att: Attitude, hud: VfrHud | None) -> float:
         return self.trim(att.pitch)
 

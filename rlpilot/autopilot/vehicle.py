@@ -3,24 +3,15 @@
 As ArduPilot flies every frame type with one vehicle loop, ``rlpilot autopilot`` is one
 service (:mod:`rlpilot.autopilot.service`, :mod:`rlpilot.autopilot.loop`) and a model
 plugs its pieces in through its flight layer, ``rlpilot/models/<name>/flight.py``
-(reached as ``rlpilot.models.get(name).flight``), which defines:
-
-==========================  ==========================================================
-``AIR_DATA``                the frames take VFR_HUD in (airspeed goal, throttle on
-                            servo 3, DO_CHANGE_SPEED, the throttle stick, the airspeed
-                            panels of the recording)
-``CLASSICAL``               the ``--controller`` names it flies
-``TRACE_COLUMNS``           the autopilot trace's columns it adds (:class:`~rlpilot.autopilot.loop.ApFrame` fields)
-``SIM_TRACE_COLUMNS``       the simulator trace's columns it adds (its frame's fields)
-``param_specs(cfg)``        the parameters it adds (:class:`~rlpilot.autopilot.params.ParamSpec`)
-``limits_text(params)``     what the start line adds to the limits in force
-``limits(name, params, current, aircraft, cfg)``  the limits once parameter ``name`` is
-                            set (ValueError: refused, the limits flying now stay)
-``default_policy()``        the policy flown when none is named (CliError: none)
-``flyable_policy(path, cfg)``  a policy controller, if the file fits the aircraft
-``fly(args, cfg, limits, pwm, policy_path, envelope)``  the :class:`Flight`
-``sim_plant(args, cfg, **kw)``, ``simulator(cfg)``  the simulator's plant and loop
-==========================  ==========================================================
+(reached as ``rlpilot.models.get(name).flight``; the pure-pitch one is the example):
+``AIR_DATA`` (the frames take VFR_HUD in: an airspeed goal, the throttle on servo 3,
+DO_CHANGE_SPEED, the throttle stick, the airspeed panels), ``CLASSICAL`` (the
+``--controller`` names), ``TRACE_COLUMNS`` / ``SIM_TRACE_COLUMNS`` (the trace columns it
+adds: frame fields), ``param_specs(cfg)`` and ``PARAM_RULES`` (the parameters it adds),
+``limits_text(params)`` (the start line's part), ``limits(name, params, current, aircraft,
+cfg)`` (the limits once a parameter is set; ValueError: refused), ``default_policy()``,
+``flyable_policy(path, cfg)``, ``fly(...)`` (the :class:`Flight`), ``sim_plant(args, cfg,
+**kw)`` and ``simulator(cfg)`` (the simulator's plant and loop).
 """
 
 from __future__ import annotations

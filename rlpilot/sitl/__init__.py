@@ -1,6 +1,6 @@
 """The simulator process (``rlpilot sitl``): the loop that steps :mod:`rlpilot.sim`'s
-physics and talks MAVLink to the autopilot (:mod:`~rlpilot.sitl.loop`, the longitudinal
-aircraft's frames in :mod:`~rlpilot.sitl.long_loop`), what a run counts
+physics and talks MAVLink to the autopilot (:mod:`~rlpilot.sitl.loop`, the frames of a
+model with air data in :mod:`~rlpilot.sitl.air_data`; the model's flight layer picks), what a run counts
 (:mod:`~rlpilot.sitl.stats`) and its command line (:mod:`~rlpilot.sitl.cli`).
 
 It sits beside :mod:`rlpilot.autopilot`, never importing it (the two processes meet only

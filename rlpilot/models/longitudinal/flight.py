@@ -38,8 +38,6 @@ CLASSICAL = LONG_CLASSICAL
 TRACE_COLUMNS = ("airspeed_m_s", "airspeed_goal_m_s", "throttle_cmd")
 SIM_TRACE_COLUMNS = ("airspeed_m_s", "alpha_rad", "alt_m", "climb_m_s", "throttle", "throttle_cmd")
 PARAM_RULES = (Below("THR_MIN", "THR_MAX"),)
-__all__ = ["AIR_DATA", "CLASSICAL", "TRACE_COLUMNS", "SIM_TRACE_COLUMNS", "PARAM_RULES", "param_specs",
-           "limits_text", "limits", "default_policy", "flyable_policy", "fly", "sim_plant", "simulator"]
 
 
 def param_specs(cfg: AircraftConfig) -> tuple[ParamSpec, ...]:

@@ -1,18 +1,10 @@
 """The pure-pitch model's flight layer: what ``rlpilot autopilot`` and ``rlpilot sitl`` fly.
 
-The flight engines read a flight layer through these names only (the longitudinal
-model's ``flight.py`` has the same ones; :mod:`rlpilot.autopilot.vehicle` documents
-them):
-
-- ``AIR_DATA``: False: ATTITUDE in and servo 2 out (:class:`~rlpilot.autopilot.frames.AttitudeFrames`),
-  no VFR_HUD, no airspeed goal, no throttle;
-- ``CLASSICAL``: the ``--controller`` names (and ``onnx:FILE``);
-- ``TRACE_COLUMNS`` / ``SIM_TRACE_COLUMNS``: the columns the two processes' traces add
-  for this model (none);
-- :func:`param_specs`: the parameters this model adds (none: no ARSPD_*/THR_*);
-- :func:`default_policy`, :func:`flyable_policy`, :func:`fly`: what the autopilot flies
-  (the shipped ``ddpg.safetensors`` unless told otherwise; FBWA: the LQR);
-- :func:`sim_plant`, :func:`simulator`: the simulator's plant and loop (its frames).
+The names the flight engines read are listed in :mod:`rlpilot.autopilot.vehicle`. This
+model: ATTITUDE in, servo 2 out (:class:`~rlpilot.autopilot.frames.AttitudeFrames`, the
+simulator :class:`~rlpilot.sitl.loop.Simulator`), no VFR_HUD, airspeed goal or throttle,
+so no parameter of its own (no ARSPD_*/THR_*); GUIDED flies the shipped
+``ddpg.safetensors`` unless told otherwise, FBWA the LQR (or ``--controller``).
 """
 
 from __future__ import annotations
@@ -39,8 +31,6 @@ TRACE_COLUMNS: tuple[str, ...] = ()
 SIM_TRACE_COLUMNS: tuple[str, ...] = ()
 SHIPPED_POLICY = "ddpg.safetensors"
 PARAM_RULES: tuple = ()
-__all__ = ["AIR_DATA", "CLASSICAL", "TRACE_COLUMNS", "SIM_TRACE_COLUMNS", "PARAM_RULES", "simulator", "param_specs",
-           "limits_text", "limits", "default_policy", "flyable_policy", "fly", "sim_plant"]
 
 
 def param_specs(cfg: AircraftConfig) -> tuple:
