@@ -12,7 +12,7 @@ import pytest
 
 import rlpilot
 from rlpilot import cli
-from rlpilot.autopilot.observation_speed import LONG_LAYOUTS
+from rlpilot.autopilot.observation import LONG_LAYOUTS
 from rlpilot.autopilot.observation import LAYOUTS
 from rlpilot.rl import env, long_env
 from rlpilot.rl.long_task import LONG_TASK_PRESETS

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from rlpilot.autopilot.disturbance import MomentObserver, ThrustObserver, long_axial_model, long_nominal_model
-from rlpilot.autopilot.observation_speed import LONG_LAYOUTS, LongObservationSpec, LongObserver
+from rlpilot.autopilot.observation import LONG_LAYOUTS, LongObservationSpec, LongObserver
 from rlpilot.autopilot.trim_table import trim_table
 from rlpilot.sim.aircraft import default_config
 from rlpilot.sim.longitudinal import LongPlant

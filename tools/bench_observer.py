@@ -39,7 +39,7 @@ def frames(n: int, seed: int = 0) -> list[tuple[float, ...]]:
 
 
 def time_layout(layout: str, stream: list[tuple[float, ...]]) -> float:
-    from rlpilot.autopilot.observation_speed import LongObservationSpec, LongObserver
+    from rlpilot.autopilot.observation import LongObservationSpec, LongObserver
     from rlpilot.autopilot.trim_table import trim_table
 
     obs = LongObserver(LongObservationSpec(layout), trim_table())

@@ -36,7 +36,7 @@ def parse_bonus(text: str) -> tuple[str, float, float]:
 
 def relabel(run_dir: Path, bonuses: list[tuple[str, float, float]]) -> dict[str, float]:
     """Add each bonus to the buffer's rewards; returns the share of transitions each pays."""
-    from rlpilot.autopilot.observation_speed import LongObservationSpec
+    from rlpilot.autopilot.observation import LongObservationSpec
 
     cfg = json.loads((run_dir / "config.json").read_text())
     if cfg.get("model") != "longitudinal" or "observation" in (cfg["train"].get("env_kwargs") or {}):

@@ -26,7 +26,7 @@ sys.path.insert(0, str(ROOT))
 
 def relayout(src: Path, layout: str, out: Path, dist_tau_s: float | None = None,
              thrust_tau_s: float | None = None) -> str:
-    from rlpilot.autopilot.observation_speed import LongObservationSpec
+    from rlpilot.autopilot.observation import LongObservationSpec
     from rlpilot.autopilot.policy_speed import load_long_policy
     from rlpilot.autopilot.policy_file import save_policy
 

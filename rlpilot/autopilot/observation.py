@@ -1,19 +1,9 @@
-"""Observation layouts, shared by the training env and the autopilot process.
+"""The observers: observations and their memory, one aircraft (floats) or a batch (numpy
+arrays) with the same values, for the training envs and the autopilot process alike.
 
-The tracking error is ``e = theta_goal - theta`` (positive: the nose must come up).
-Layouts (angles in degrees where the seed used degrees):
-
-==============  ================================================================
-``seed``        (q [deg/s], e [deg], theta [deg]) — the thesis' final state (§5.4)
-``seed_goal``   (q [deg/s], e [deg], theta_goal [deg]) — its first state (§5)
-``seed_qdot``   (q [deg/s], e [deg], q_dot [deg/s^2]) — its second state (§5.2)
-``default``     (e/2°, q/(20°/s), I/I_max, previous command/limit, theta_goal/10°)
-``default_dist`` ``default`` plus d/1°: a low-passed estimate of the pitching-moment
-                disturbance, in degrees of equivalent elevator (see below)
-``default_rel``  ``default`` with the previous command replaced by its distance from the
-                estimated trim of the aircraft being flown, (δe + d - δe_trim(θ))/15°,
-                δe_trim the nominal model's: 0 in steady flight on any plant
-==============  ================================================================
+The layouts and their specs are :mod:`rlpilot.autopilot.layouts` (their names are
+importable from here too): :class:`Observer` builds the layouts of a model with the
+elevator alone, :class:`LongObserver` those of a model with a throttle.
 
 ``I`` is the integral of the error [deg·s], integrated only while |e| < ``int_band_deg``
 (conditional integration, so a large step does not wind it up) and clipped to
@@ -41,19 +31,19 @@ without waiting for the error to build up.
 
 All code is plain arithmetic on floats or numpy arrays (one aircraft or a batch).
 
-Longitudinal layouts (``long_*``, the task ``rlpilot/Longitudinal-v0``): see
-:mod:`rlpilot.autopilot.observation_speed`; its names are importable from here too.
+``I_V`` is the airspeed-error integral [m/s·s], integrated only while |e_V| <
+``v_int_band_m_s`` and clipped to ±``v_int_max_m_s_s`` (as ``I`` for the pitch error).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
 
-from rlpilot.autopilot.observation_speed import LONG_LAYOUTS, KeyedSpec, LongObservationSpec, LongObserver
+from rlpilot.autopilot.layouts import (ESTIMATED, LAYOUTS, LONG_LAYOUTS, MODEL_LAYOUTS, LongObservationSpec,
+                                       ObservationSpec, flies_airspeed, nominal_model, spec_class)
 from rlpilot.sim.actuator import clip
 from rlpilot.sim.dynamics import PlantParams, trim_elevator
 
@@ -61,92 +51,7 @@ __all__ = ["LAYOUTS", "MODEL_LAYOUTS", "ObservationSpec", "Observer", "nominal_m
            "LongObservationSpec", "LongObserver", "flies_airspeed", "spec_class"]
 
 Number = Any
-
-LAYOUTS = {
-    "seed": ("q_deg_s", "err_deg", "theta_deg"),
-    "seed_goal": ("q_deg_s", "err_deg", "theta_goal_deg"),
-    "seed_qdot": ("q_deg_s", "err_deg", "q_dot_deg_s2"),
-    "default": ("err_scaled", "q_scaled", "integral_scaled", "cmd_prev_scaled", "goal_scaled"),
-    "default_dist": ("err_scaled", "q_scaled", "integral_scaled", "cmd_prev_scaled", "goal_scaled",
-                     "dist_scaled"),
-    "default_rel": ("err_scaled", "q_scaled", "integral_scaled", "trim_rel_scaled", "goal_scaled"),
-}
-#: Layouts that carry the disturbance estimate (and so a nominal model).
-MODEL_LAYOUTS = ("default_dist", "default_rel")
-
-
-def nominal_model() -> tuple[float, float, float, float, float]:
-    """(k [1/s^2], cm0, cm_alpha, cm_q_eff, cm_de) of the shipped aircraft."""
-    p = PlantParams.from_config()
-    return (float(p.k_per_s2), float(p.cm0), float(p.cm_alpha), float(p.cm_q_eff), float(p.cm_de))
-
 DEG = 180.0 / math.pi
-
-
-def flies_airspeed(model) -> bool:
-    """Whether ``model`` (an :class:`rlpilot.models.Model`) commands a throttle, and so flies
-    an airspeed goal: its policies see the pitch-and-airspeed layouts and carry a throttle block."""
-    return any(c.name == "throttle" for c in model.commands)
-
-
-def spec_class(model) -> type:
-    """The observation spec class of ``model``'s policies."""
-    return LongObservationSpec if flies_airspeed(model) else ObservationSpec
-
-
-@dataclass(frozen=True)
-class ObservationSpec(KeyedSpec):
-    """An observation layout and its scaling (stored in the policy file)."""
-
-    layout: str = "default"
-    err_scale_deg: float = 2.0
-    q_scale_deg_s: float = 20.0
-    goal_scale_deg: float = 10.0
-    cmd_scale_deg: float = 15.0
-    int_max_deg_s: float = 3.0
-    int_band_deg: float = 1.0
-    clip: float = 5.0
-    dist_scale_deg: float = 1.0
-    dist_tau_s: float = 0.1
-    dist_lag_s: float = 0.0
-    model: tuple[float, float, float, float, float] | None = None
-
-    def __post_init__(self) -> None:
-        if self.layout not in LAYOUTS:
-            raise ValueError(f"expected observation layout in {sorted(LAYOUTS)}, got {self.layout!r}")
-        if self.layout in MODEL_LAYOUTS:
-            model = nominal_model() if self.model is None else tuple(float(v) for v in self.model)
-            if len(model) != 5 or not all(math.isfinite(v) for v in model) or model[0] <= 0 \
-                    or model[4] == 0:
-                raise ValueError("expected model = (k > 0, cm0, cm_alpha, cm_q_eff, cm_de != 0), "
-                                 f"got {self.model!r}")
-            object.__setattr__(self, "model", model)
-        if not (self.dist_tau_s >= 0 and self.dist_lag_s >= 0 and self.dist_scale_deg > 0):
-            raise ValueError(f"expected dist_tau_s >= 0, dist_lag_s >= 0 and dist_scale_deg > 0, "
-                             f"got {self.dist_tau_s!r}, {self.dist_lag_s!r}, {self.dist_scale_deg!r}")
-
-    @property
-    def names(self) -> tuple[str, ...]:
-        return LAYOUTS[self.layout]
-
-    @property
-    def size(self) -> int:
-        return len(self.names)
-
-    @property
-    def bound(self) -> float:
-        """Observation space bound (every component lies in ±bound)."""
-        return self.clip if self.layout.startswith("default") else 1000.0
-
-    def to_dict(self) -> dict[str, Any]:
-        d = asdict(self)
-        if self.layout not in MODEL_LAYOUTS:  # the layouts without an estimator keep the
-            for k in ("dist_scale_deg", "dist_tau_s", "dist_lag_s", "model"):  # keys they always had
-                d.pop(k)
-        else:
-            d["model"] = list(self.model)
-        return d
-
 
 
 class Observer:
@@ -285,3 +190,122 @@ class Observer:
             steady = self._nominal_trim(theta) - cmd_prev if rel else 0.0
             self.dist = np.where(fresh, steady, self.dist)
 
+
+class LongObserver:
+    """Longitudinal observations and their memory (the two error integrals). ``trim`` is
+    a :class:`~rlpilot.autopilot.trim_table.TrimTable` (the nominal model's); call
+    :meth:`reset` at the start of a flight and :meth:`observe` once per frame."""
+
+    def __init__(self, spec: LongObservationSpec, trim: Any, dt_s: float = 0.02, n: int | None = None):
+        self.spec, self.trim, self.dt, self.n = spec, trim, dt_s, n
+        self._goals: tuple | None = None
+        self.moment = self.thrust = None
+        if spec.layout in ESTIMATED:
+            from rlpilot.autopilot.disturbance import MomentObserver, ThrustObserver
+
+            self.moment = MomentObserver(spec.model, spec.dist_tau_s, dt_s, n)
+            if spec.layout == "long_est":
+                self.thrust = ThrustObserver(spec.axial_model, spec.thrust_tau_s, dt_s, n)
+        self.reset()
+
+    def reset(self, mask: Any = None) -> None:
+        """Forget both integrals and the disturbance estimate (all, or where ``mask`` is True)."""
+        if self.moment is not None:
+            self.moment.reset(mask)
+        if self.thrust is not None:
+            self.thrust.reset(mask)
+        if self.n is None or mask is None:
+            self.integral, self.v_integral = (0.0, 0.0) if self.n is None else (np.zeros(self.n),) * 2
+        else:
+            self.integral = np.where(mask, 0.0, self.integral)
+            self.v_integral = np.where(mask, 0.0, self.v_integral)
+
+    def trim_at(self, v_goal: Number, theta_goal: Number) -> tuple[Number, Number]:
+        """(elevator [rad], throttle) of the nominal trim at the goals (cached for one
+        aircraft while the goals stay the same)."""
+        if self.n is None:
+            if self._goals is None or self._goals[:2] != (v_goal, theta_goal):
+                de, thr, _ = self.trim.at(v_goal, theta_goal)
+                self._goals = (v_goal, theta_goal, float(de), float(thr))
+            return self._goals[2], self._goals[3]
+        de, thr, _ = self.trim.at(v_goal, theta_goal)
+        return de, thr
+
+    def observe(self, theta: Number, q: Number, airspeed: Number, theta_goal: Number, v_goal: Number,
+                elevator_prev: Number, throttle_prev: Number, alpha: Number | None = None) -> np.ndarray:
+        """Observation for measured θ [rad], q [rad/s], V [m/s], the goals [rad, m/s] and
+        the previous commands (elevator [rad], throttle); advances the integrals (and, for
+        ``long_rel`` and ``long_est``, the disturbance estimates, which need the estimated α [rad])."""
+        s = self.spec
+        if self.moment is not None and alpha is None:
+            raise ValueError(f"expected alpha (the estimated angle of attack) for the {s.layout} layout, got None")
+        err_deg = (theta_goal - theta) * DEG
+        v_err = v_goal - airspeed
+        if self.n is None and s.layout != "long_raw":  # the hot path: floats, no clip() calls
+            return self._observe_float(s, err_deg, v_err, theta, q, theta_goal, v_goal, elevator_prev,
+                                       throttle_prev, airspeed, alpha)
+        if self.n is None:
+            if -s.int_band_deg < err_deg < s.int_band_deg:
+                self.integral = clip(self.integral + err_deg * self.dt, -s.int_max_deg_s, s.int_max_deg_s)
+            if -s.v_int_band_m_s < v_err < s.v_int_band_m_s:
+                self.v_integral = clip(self.v_integral + v_err * self.dt, -s.v_int_max_m_s_s,
+                                       s.v_int_max_m_s_s)
+        else:
+            self.integral = np.where(np.abs(err_deg) < s.int_band_deg, clip(
+                self.integral + err_deg * self.dt, -s.int_max_deg_s, s.int_max_deg_s), self.integral)
+            self.v_integral = np.where(np.abs(v_err) < s.v_int_band_m_s, clip(
+                self.v_integral + v_err * self.dt, -s.v_int_max_m_s_s, s.v_int_max_m_s_s), self.v_integral)
+        if s.layout == "long_raw":
+            vals = (q * DEG, err_deg, theta * DEG, v_err, airspeed, elevator_prev * DEG, throttle_prev)
+        else:
+            c = s.clip
+            de_trim, thr_trim = self.trim_at(v_goal, theta_goal)
+            de_rel = (elevator_prev - de_trim if self.moment is None
+                      else self.moment.update(q, airspeed, alpha, elevator_prev))
+            thr_est = (throttle_prev if self.thrust is None
+                       else self.thrust.update(theta, q, airspeed, alpha, elevator_prev, throttle_prev))
+            vals = (clip(err_deg / s.err_scale_deg, -c, c),
+                    clip(q * DEG / s.q_scale_deg_s, -c, c),
+                    self.integral / s.int_max_deg_s,
+                    clip(v_err / s.v_err_scale_m_s, -c, c),
+                    self.v_integral / s.v_int_max_m_s_s,
+                    clip(de_rel * DEG / s.cmd_scale_deg, -c, c),
+                    clip((thr_est - thr_trim) / s.throttle_scale, -c, c),
+                    theta_goal * DEG / s.goal_scale_deg,
+                    (v_goal - s.v_goal_mid_m_s) / s.v_goal_scale_m_s)
+        if self.n is None:
+            return np.array(vals, dtype=np.float32)
+        return np.stack(np.broadcast_arrays(*vals), axis=1).astype(np.float32)
+
+    def _observe_float(self, s: LongObservationSpec, err_deg: float, v_err: float, theta: float, q: float,
+                       theta_goal: float, v_goal: float, elevator_prev: float,
+                       throttle_prev: float, airspeed: float, alpha: float | None) -> np.ndarray:
+        """The scaled layouts for one aircraft: the batch path's arithmetic on floats."""
+        if -s.int_band_deg < err_deg < s.int_band_deg:
+            i, m = self.integral + err_deg * self.dt, s.int_max_deg_s
+            self.integral = i if i != i else (-m if i < -m else (m if i > m else i))
+        if -s.v_int_band_m_s < v_err < s.v_int_band_m_s:
+            i, m = self.v_integral + v_err * self.dt, s.v_int_max_m_s_s
+            self.v_integral = i if i != i else (-m if i < -m else (m if i > m else i))
+        g = self._goals
+        if g is None or g[0] != v_goal or g[1] != theta_goal:
+            self.trim_at(v_goal, theta_goal)
+            g = self._goals
+        c = s.clip
+        a = err_deg / s.err_scale_deg
+        a = a if a != a else (-c if a < -c else (c if a > c else a))
+        b = q * DEG / s.q_scale_deg_s
+        b = b if b != b else (-c if b < -c else (c if b > c else b))
+        d = v_err / s.v_err_scale_m_s
+        d = d if d != d else (-c if d < -c else (c if d > c else d))
+        rel = (elevator_prev - g[2] if self.moment is None
+               else self.moment.update(q, airspeed, alpha, elevator_prev))
+        e = rel * DEG / s.cmd_scale_deg
+        e = e if e != e else (-c if e < -c else (c if e > c else e))
+        thr = (throttle_prev if self.thrust is None
+               else self.thrust.update(theta, q, airspeed, alpha, elevator_prev, throttle_prev))
+        f = (thr - g[3]) / s.throttle_scale
+        f = f if f != f else (-c if f < -c else (c if f > c else f))
+        return np.array((a, b, self.integral / s.int_max_deg_s, d, self.v_integral / s.v_int_max_m_s_s,
+                         e, f, theta_goal * DEG / s.goal_scale_deg,
+                         (v_goal - s.v_goal_mid_m_s) / s.v_goal_scale_m_s), dtype=np.float32)

@@ -17,7 +17,7 @@ from typing import Any
 
 from rlpilot import models
 from rlpilot.autopilot.limits import ACTION_MODES
-from rlpilot.autopilot.observation import LAYOUTS, LONG_LAYOUTS, flies_airspeed
+from rlpilot.autopilot.layouts import LAYOUTS, LONG_LAYOUTS, flies_airspeed
 from rlpilot.sim.actuator import SERVOS
 from rlpilot.sim.aircraft import Actuator, ConfigError, Rule, Throttle, Timing, rule_of
 

@@ -17,7 +17,6 @@ from typing import TYPE_CHECKING
 
 from rlpilot.link.messages import ServoOutputRaw
 from rlpilot.link.pwm import ThrottlePwm
-from rlpilot.sim.disturbance import sensor_noise
 from rlpilot.sitl.loop import Simulator
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -56,12 +55,9 @@ class AirDataSimulator(Simulator):
         self.throttle_clamped = 0
 
     def _measure(self) -> tuple:
-        p = self.plant
-        theta, q = p.theta, p.q
-        if self.noise.enabled:
-            nt, nq = sensor_noise(self.noise, p.rng)
-            theta, q = theta + nt, q + nq
-        return theta, q, float(p.airspeed_m_s), float(p.h) - self.h0, float(p.climb_m_s), float(p.throttle)
+        p = self.plant  # (θ, q) as measured, then the air data (truth)
+        return (*super()._measure(), float(p.airspeed_m_s), float(p.h) - self.h0, float(p.climb_m_s),
+                float(p.throttle))
 
     def _encode(self, t_ms: int, meas: tuple) -> bytes:
         theta, q, v, alt, climb, thr = meas

@@ -15,7 +15,8 @@ from pathlib import Path
 from rlpilot.autopilot.controllers import FlightComputer
 from rlpilot.autopilot.frames import AttitudeFrames
 from rlpilot.autopilot.limits import ElevatorLimits
-from rlpilot.autopilot.make import CLASSICAL, make_controller
+from rlpilot.autopilot.make import make_controller
+from rlpilot.autopilot import make
 from rlpilot.autopilot.modes import ModeManager
 from rlpilot.autopilot.policy_file import PolicyController, PolicyFileError, load_policy, shipped_policy
 from rlpilot.autopilot.vehicle import Flight
@@ -26,6 +27,7 @@ from rlpilot.sim.aircraft import AircraftConfig
 from rlpilot.sim.dynamics import PlantParams, trim_elevator
 
 AIR_DATA = False
+CLASSICAL = make.CLASSICAL  # and onnx:FILE
 MODEL_RTOL = 1e-6
 TRACE_COLUMNS: tuple[str, ...] = ()
 SIM_TRACE_COLUMNS: tuple[str, ...] = ()
