@@ -12,11 +12,9 @@ import math
 import numpy as np
 import pytest
 
-from rlpilot.autopilot.classical_speed import LongMeasurement, make_long_controller
+from rlpilot.autopilot.classical_speed import LongComputer, LongMeasurement, make_long_controller
 from rlpilot.autopilot.controllers import FlightComputer, Measurement
-from rlpilot.autopilot.classical_speed import LongComputer
-from rlpilot.autopilot.limits import LongLimits
-from rlpilot.autopilot.limits import ElevatorLimits, ThrottleLimits
+from rlpilot.autopilot.limits import ElevatorLimits, LongLimits, ThrottleLimits
 from rlpilot.autopilot.make import make_controller
 from rlpilot.autopilot.modes import MANUAL, ModeManager
 from rlpilot.autopilot.protection import longitudinal_protection, pitch_protection
