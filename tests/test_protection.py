@@ -17,13 +17,15 @@ from rlpilot.autopilot.controllers import FlightComputer, Measurement
 from rlpilot.autopilot.limits import ElevatorLimits, LongLimits, ThrottleLimits
 from rlpilot.autopilot.make import make_controller
 from rlpilot.autopilot.modes import MANUAL, ModeManager
-from rlpilot.autopilot.protection import longitudinal_protection, pitch_protection
+from rlpilot import models
 from rlpilot.link.pwm import PwmMap, ThrottlePwm
 from rlpilot.sim.aircraft import default_config
 from rlpilot.sim.dynamics import PlantParams, trim_elevator
 from rlpilot.sim.longitudinal import LongPlant, trim
 from rlpilot.sim.plant import Plant
 
+pitch_protection = models.get("pitch").flight.protection  # each model's flight layer builds its own
+longitudinal_protection = models.get("longitudinal").flight.protection
 DT = 0.02
 ENV_DEG = 10.0
 ENVELOPE = (math.radians(-ENV_DEG), math.radians(ENV_DEG))

@@ -110,9 +110,10 @@ class ModeManager:
         self.events: list[Event] = []
         self.last_raw = 0.0
         if protection is None:
-            from rlpilot.autopilot.protection import pitch_protection
+            from rlpilot import models  # the default model's (pure pitch)
 
-            protection = pitch_protection(None, getattr(classical.limits, "elevator", classical.limits), pitch_range)
+            protection = models.get(models.DEFAULT).flight.protection(
+                None, getattr(classical.limits, "elevator", classical.limits), pitch_range)
         self.protection = protection
         self.budget_s = float(budget_s)
         self.budget_frames = int(budget_frames)

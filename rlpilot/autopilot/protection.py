@@ -27,6 +27,9 @@ No state, no latch: a stick command away from the limit is inside both bounds an
 at once (behind the rate limit); protection intervenes in exactly the frames where the
 pilot's command lies beyond a bound. Where the two edges' bounds cross (a state no stick
 input can make safe both ways), the nose-down bound wins.
+
+The engine is model-free: each model's flight layer (``rlpilot/models/<name>/flight.py``,
+``protection``) builds its predictors, outputs and edges from these pieces.
 """
 
 from __future__ import annotations
@@ -38,7 +41,7 @@ from typing import Any, Callable
 import numpy as np
 
 from rlpilot.autopilot.limits import ElevatorLimits
-from rlpilot.sim.aircraft import AircraftConfig, default_config
+from rlpilot.sim.aircraft import AircraftConfig
 
 HORIZON_S = 1.5          # long enough to stop from full authority at the rate limit
 THETA_OVERSHOOT_DEG = 0.3  # what the prediction allows beyond the θ envelope
@@ -246,8 +249,9 @@ def _admissible(cands: np.ndarray, peak: np.ndarray, edge: float, sign: float) -
     return float(a + (b - a) * (edge - pa) / (pb - pa))
 
 
-# ---------------------------------------------------------------------- the two models
-def _discrete(a: np.ndarray, b: np.ndarray, c: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+# ---------------------------------------------------------------------- for the models' protections
+#: (each model's flight layer builds its own: ``rlpilot/models/<name>/flight.py`` ``protection``)
+def discrete_model(a: np.ndarray, b: np.ndarray, c: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """ZOH of x' = A x + B u + c (c as a second, constant input)."""
     from rlpilot.autopilot.classical import discretise
 
@@ -255,7 +259,7 @@ def _discrete(a: np.ndarray, b: np.ndarray, c: np.ndarray, dt: float) -> tuple[n
     return ad, bd[:, :1], bd[:, 1]
 
 
-def _servo(cfg: AircraftConfig) -> dict[str, float]:
+def assumed_servo(cfg: AircraftConfig) -> dict[str, float]:
     """The servo as the prediction assumes it: the aircraft's rate limit and substeps, and
     a lag of at least :data:`ASSUMED_LAG_S` (the flight computer cannot know the servo's)."""
     act = cfg.actuator
@@ -269,91 +273,3 @@ def hold_gains(cfg: AircraftConfig | None = None) -> tuple[float, float]:
     from rlpilot.autopilot.classical import LQR
 
     return -float(LQR.design(cfg).gain[0]), HOLD_KD_S
-
-
-def pitch_protection(cfg: AircraftConfig | None, limits: ElevatorLimits,
-                     pitch_range: Callable[[], tuple[float, float]]) -> EnvelopeProtection:
-    """Pure pitch: θ only (α = θ in this model); the model is exact (linear)."""
-    from rlpilot.sim.dynamics import PlantParams, linearised, trim_elevator
-
-    cfg = cfg or default_config()
-    p = PlantParams.from_config(cfg)
-    a, b, c = linearised(p)
-    ad, bd, dd = _discrete(a, b, c, cfg.timing.dt_s)
-    steps = int(round(HORIZON_S / cfg.timing.dt_s))
-    pred = Predictor(ad, bd, dd, [Output("theta", np.array([1.0, 0.0]), 0.0)], steps, **_servo(cfg))
-    trim_at = (lambda name, y: float(trim_elevator(y, p)))
-    over = math.radians(THETA_OVERSHOOT_DEG)
-
-    def model(m):
-        return pred, np.array([m.theta_rad, m.q_rad_s]), trim_at, {"theta": m.theta_rad}
-
-    def edges(m):
-        lo, hi = pitch_range()
-        return {"theta": Edge(lo - over, hi + over, lo, hi)}
-
-    return EnvelopeProtection(limits, model, edges, *hold_gains(cfg))
-
-
-def longitudinal_protection(cfg: AircraftConfig | None, limits: ElevatorLimits,
-                            pitch_range: Callable[[], tuple[float, float]],
-                            speeds_m_s=(34.0, 38.0, 42.0, 46.0, 50.0, 55.0, 60.0)) -> EnvelopeProtection:
-    """Longitudinal: θ and α, on the model linearised about level trim at the scheduled
-    airspeed nearest the measured one (throttle held where it is over the horizon). Air
-    data that cannot be right (non-finite, airspeed outside half the slowest to twice the
-    fastest schedule point, |α| ≥ 1 rad) is not flown on: θ is protected on the nominal
-    airspeed's model, α not at all, until it is plausible again."""
-    from rlpilot.sim.longitudinal import LongParams
-    from rlpilot.sim.longitudinal_trim import linearize, trim_arrays
-
-    cfg = cfg or default_config()
-    dt = cfg.timing.dt_s
-    steps = int(round(HORIZON_S / dt))
-    alpha_max = math.radians(cfg.envelope.alpha_max_deg)
-    over = math.radians(THETA_OVERSHOOT_DEG)
-    a_edge, a_rest = alpha_max - math.radians(ALPHA_MARGIN_DEG), alpha_max - math.radians(ALPHA_HOLD_MARGIN_DEG)
-    table = []
-    for v in speeds_m_s:
-        t = trim_arrays(LongParams.from_config(cfg), v, 0.0)  # the throttle may be past 1: a model only
-        a, b = linearize(cfg, t)
-        ad, bd, _ = _discrete(a, b[:, :1], np.zeros(4), dt)
-        ca, sa = math.cos(t.alpha_rad), math.sin(t.alpha_rad)
-        outs = [Output("theta", np.array([0.0, 0.0, 0.0, 1.0]), float(t.theta_rad)),
-                Output("alpha", np.array([-sa, ca, 0.0, 0.0]) / v, float(t.alpha_rad))]
-        # elevator deviations: the predictor's input is δ - δ*, so shift by δ* (d = -B δ*)
-        pred = Predictor(ad, bd, -bd.ravel() * float(t.elevator_rad), outs, steps, **_servo(cfg))
-        de_da = -a[2, 1] * v / b[2, 0]  # dδ/dα holding q' = 0: -(∂q'/∂α)/(∂q'/∂δ), α ≈ w/V
-        table.append((v, t, pred, de_da))
-    from rlpilot.autopilot.trim_table import trim_table
-
-    tt = trim_table(cfg)
-
-    v_lo, v_hi = 0.5 * speeds_m_s[0], 2.0 * speeds_m_s[-1]
-    v_nominal = cfg.flight_condition.airspeed_m_s
-    air = {"known": True}
-
-    def model(m):
-        v, a = m.airspeed_m_s, m.alpha_rad
-        air["known"] = math.isfinite(v) and math.isfinite(a) and v_lo <= v <= v_hi and abs(a) < 1.0
-        if not air["known"]:  # no air data to trust (lost, garbage): θ protection on the nominal airspeed
-            v = v_nominal
-            a = float(tt.at(v, m.theta_rad)[2])
-        _, t, pred, de_da = min(table, key=lambda r: abs(r[0] - v))
-        u, w = v * math.cos(a), v * math.sin(a)
-        x0 = np.array([u - t.u, w - t.w, m.q_rad_s, m.theta_rad - t.theta_rad])
-
-        def trim_at(name, y):
-            if name == "theta":
-                return float(tt.at(v, y)[0])
-            de, _thr, alpha = tt.at(v, m.theta_rad)
-            return float(de) + de_da * (y - float(alpha))
-
-        return pred, x0, trim_at, {"theta": m.theta_rad, "alpha": a}
-
-    def edges(m):
-        lo, hi = pitch_range()
-        alpha = Edge(-a_edge, a_edge, -a_rest, a_rest) if air["known"] else \
-            Edge(-math.inf, math.inf, -math.inf, math.inf)
-        return {"theta": Edge(lo - over, hi + over, lo, hi), "alpha": alpha}
-
-    return EnvelopeProtection(limits, model, edges, *hold_gains(cfg))

@@ -18,7 +18,11 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Callable
 
+import numpy as np
+
+from rlpilot.autopilot import protection as P
 from rlpilot.autopilot.classical_speed import LONG_CLASSICAL, LongComputer, make_long_controller
 from rlpilot.autopilot.frames import AirDataFrames
 from rlpilot.autopilot.limits import ElevatorLimits, LongLimits, ThrottleLimits
@@ -31,7 +35,7 @@ from rlpilot.autopilot.vehicle import Flight
 from rlpilot.errors import CliError
 from rlpilot.link.pwm import PwmQuantizer, ThrottlePwm
 from rlpilot.models.longitudinal import MODEL
-from rlpilot.sim.aircraft import AircraftConfig
+from rlpilot.sim.aircraft import AircraftConfig, default_config
 
 AIR_DATA = True
 CLASSICAL = LONG_CLASSICAL
@@ -107,7 +111,6 @@ def flyable_policy(path: Path, cfg: AircraftConfig) -> LongPolicyController:
 
 def fly(args, cfg: AircraftConfig, lim: ElevatorLimits, pwm, policy_path: Path | None, envelope) -> Flight:
     """The two-output computers behind both limits, the mode manager and the frames."""
-    from rlpilot.autopilot.protection import longitudinal_protection
     from rlpilot.sim.longitudinal import trim
 
     if args.controller and args.controller not in LONG_CLASSICAL:
@@ -123,11 +126,72 @@ def fly(args, cfg: AircraftConfig, lim: ElevatorLimits, pwm, policy_path: Path |
     throttle_pwm = ThrottlePwm.from_throttle(cfg.throttle)
     modes = ModeManager(classical, learned, pwm, level_cmd, envelope, armed=not args.start_disarmed,
                         disarmed_command=(level_cmd[0], 0.0), throttle_pwm=throttle_pwm,
-                        protection=longitudinal_protection(cfg, lim, envelope))
+                        protection=protection(cfg, lim, envelope))
     frames = AirDataFrames(PwmQuantizer(pwm, not args.no_pwm_dither), throttle_pwm, trim_table(cfg).at)
     what = fbwa_name if policy is None else f"policy {policy_path}"
     obs = () if policy is None else long_obs_spec(policy.policy).names
     return Flight(modes, frames, what, fbwa_name, policy, obs)
+
+
+def protection(cfg: AircraftConfig | None, limits: ElevatorLimits, pitch_range: Callable[[], tuple[float, float]],
+               speeds_m_s=(34.0, 38.0, 42.0, 46.0, 50.0, 55.0, 60.0)) -> P.EnvelopeProtection:
+    """MANUAL's envelope protection (:mod:`rlpilot.autopilot.protection`): θ and α, on the
+    model linearised about level trim at the scheduled airspeed nearest the measured one (throttle held where it is over the horizon). Air
+    data that cannot be right (non-finite, airspeed outside half the slowest to twice the
+    fastest schedule point, |α| ≥ 1 rad) is not flown on: θ is protected on the nominal
+    airspeed's model, α not at all, until it is plausible again."""
+    from rlpilot.sim.longitudinal import LongParams
+    from rlpilot.sim.longitudinal_trim import linearize, trim_arrays
+
+    cfg = cfg or default_config()
+    dt = cfg.timing.dt_s
+    steps = int(round(P.HORIZON_S / dt))
+    alpha_max = math.radians(cfg.envelope.alpha_max_deg)
+    over = math.radians(P.THETA_OVERSHOOT_DEG)
+    a_edge, a_rest = alpha_max - math.radians(P.ALPHA_MARGIN_DEG), alpha_max - math.radians(P.ALPHA_HOLD_MARGIN_DEG)
+    table = []
+    for v in speeds_m_s:
+        t = trim_arrays(LongParams.from_config(cfg), v, 0.0)  # the throttle may be past 1: a model only
+        a, b = linearize(cfg, t)
+        ad, bd, _ = P.discrete_model(a, b[:, :1], np.zeros(4), dt)
+        ca, sa = math.cos(t.alpha_rad), math.sin(t.alpha_rad)
+        outs = [P.Output("theta", np.array([0.0, 0.0, 0.0, 1.0]), float(t.theta_rad)),
+                P.Output("alpha", np.array([-sa, ca, 0.0, 0.0]) / v, float(t.alpha_rad))]
+        # elevator deviations: the predictor's input is δ - δ*, so shift by δ* (d = -B δ*)
+        pred = P.Predictor(ad, bd, -bd.ravel() * float(t.elevator_rad), outs, steps, **P.assumed_servo(cfg))
+        de_da = -a[2, 1] * v / b[2, 0]  # dδ/dα holding q' = 0: -(∂q'/∂α)/(∂q'/∂δ), α ≈ w/V
+        table.append((v, t, pred, de_da))
+    tt = trim_table(cfg)
+
+    v_lo, v_hi = 0.5 * speeds_m_s[0], 2.0 * speeds_m_s[-1]
+    v_nominal = cfg.flight_condition.airspeed_m_s
+    air = {"known": True}
+
+    def model(m):
+        v, a = m.airspeed_m_s, m.alpha_rad
+        air["known"] = math.isfinite(v) and math.isfinite(a) and v_lo <= v <= v_hi and abs(a) < 1.0
+        if not air["known"]:  # no air data to trust (lost, garbage): θ protection on the nominal airspeed
+            v = v_nominal
+            a = float(tt.at(v, m.theta_rad)[2])
+        _, t, pred, de_da = min(table, key=lambda r: abs(r[0] - v))
+        u, w = v * math.cos(a), v * math.sin(a)
+        x0 = np.array([u - t.u, w - t.w, m.q_rad_s, m.theta_rad - t.theta_rad])
+
+        def trim_at(name, y):
+            if name == "theta":
+                return float(tt.at(v, y)[0])
+            de, _thr, alpha = tt.at(v, m.theta_rad)
+            return float(de) + de_da * (y - float(alpha))
+
+        return pred, x0, trim_at, {"theta": m.theta_rad, "alpha": a}
+
+    def edges(m):
+        lo, hi = pitch_range()
+        alpha = P.Edge(-a_edge, a_edge, -a_rest, a_rest) if air["known"] else \
+            P.Edge(-math.inf, math.inf, -math.inf, math.inf)
+        return {"theta": P.Edge(lo - over, hi + over, lo, hi), "alpha": alpha}
+
+    return P.EnvelopeProtection(limits, model, edges, *P.hold_gains(cfg))
 
 
 def sim_plant(args, cfg: AircraftConfig, **kw):

@@ -11,7 +11,11 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Callable
 
+import numpy as np
+
+from rlpilot.autopilot import protection as P
 from rlpilot.autopilot.controllers import FlightComputer
 from rlpilot.autopilot.frames import AttitudeFrames
 from rlpilot.autopilot.limits import ElevatorLimits
@@ -23,7 +27,7 @@ from rlpilot.autopilot.vehicle import Flight
 from rlpilot.errors import CliError
 from rlpilot.models.pitch import MODEL
 from rlpilot.link.pwm import PwmQuantizer
-from rlpilot.sim.aircraft import AircraftConfig
+from rlpilot.sim.aircraft import AircraftConfig, default_config
 from rlpilot.sim.dynamics import PlantParams, trim_elevator
 
 AIR_DATA = False
@@ -81,8 +85,6 @@ def flyable_policy(path: Path, cfg: AircraftConfig) -> PolicyController:
 
 def fly(args, cfg: AircraftConfig, lim: ElevatorLimits, pwm, policy_path: Path | None, envelope) -> Flight:
     """The mode manager (GUIDED: the policy; FBWA: the LQR, or ``--controller``), the frames."""
-    from rlpilot.autopilot.protection import pitch_protection
-
     if args.controller:
         primary, what = make_controller(args.controller, lim, cfg=cfg), args.controller
     else:
@@ -91,10 +93,35 @@ def fly(args, cfg: AircraftConfig, lim: ElevatorLimits, pwm, policy_path: Path |
     learned = None if args.controller else FlightComputer(primary, lim)
     p = PlantParams.from_config(cfg)
     modes = ModeManager(FlightComputer(classical, lim), learned, pwm, float(trim_elevator(0.0, p)), envelope,
-                        armed=not args.start_disarmed, protection=pitch_protection(cfg, lim, envelope))
+                        armed=not args.start_disarmed, protection=protection(cfg, lim, envelope))
     frames = AttitudeFrames(PwmQuantizer(pwm, not args.no_pwm_dither), lambda th: float(trim_elevator(th, p)))
     obs = () if args.controller else primary.policy.obs_spec.names
     return Flight(modes, frames, what, classical.name, primary, obs)
+
+
+def protection(cfg: AircraftConfig | None, limits: ElevatorLimits, pitch_range: Callable[[], tuple[float, float]]
+               ) -> P.EnvelopeProtection:
+    """MANUAL's envelope protection (:mod:`rlpilot.autopilot.protection`)."""
+    # pure pitch: θ only (α = θ in this model); the model is exact (linear)
+    from rlpilot.sim.dynamics import linearised
+
+    cfg = cfg or default_config()
+    p = PlantParams.from_config(cfg)
+    a, b, c = linearised(p)
+    ad, bd, dd = P.discrete_model(a, b, c, cfg.timing.dt_s)
+    steps = int(round(P.HORIZON_S / cfg.timing.dt_s))
+    pred = P.Predictor(ad, bd, dd, [P.Output("theta", np.array([1.0, 0.0]), 0.0)], steps, **P.assumed_servo(cfg))
+    trim_at = (lambda name, y: float(trim_elevator(y, p)))
+    over = math.radians(P.THETA_OVERSHOOT_DEG)
+
+    def model(m):
+        return pred, np.array([m.theta_rad, m.q_rad_s]), trim_at, {"theta": m.theta_rad}
+
+    def edges(m):
+        lo, hi = pitch_range()
+        return {"theta": P.Edge(lo - over, hi + over, lo, hi)}
+
+    return P.EnvelopeProtection(limits, model, edges, *P.hold_gains(cfg))
 
 
 def sim_plant(args, cfg: AircraftConfig, **kw):
