@@ -69,8 +69,20 @@ def nominal_model() -> tuple[float, float, float, float, float]:
     p = PlantParams.from_config()
     return (float(p.k_per_s2), float(p.cm0), float(p.cm_alpha), float(p.cm_q_eff), float(p.cm_de))
 
+
+@dataclass(frozen=True)
 class KeyedSpec:
-    """A spec read back from its dict (a policy file's meta): unknown keys refused."""
+    """What the specs of every layout family have first (the layout and the pitch error's
+    scales, in this order: a file's meta keeps it), read back from a policy file's meta
+    with unknown keys refused."""
+
+    layout: str = "default"
+    err_scale_deg: float = 2.0
+    q_scale_deg_s: float = 20.0
+    goal_scale_deg: float = 10.0
+    cmd_scale_deg: float = 15.0
+    int_max_deg_s: float = 3.0
+    int_band_deg: float = 1.0
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]):
@@ -96,13 +108,6 @@ def spec_class(model) -> type:
 class ObservationSpec(KeyedSpec):
     """An observation layout and its scaling (stored in the policy file)."""
 
-    layout: str = "default"
-    err_scale_deg: float = 2.0
-    q_scale_deg_s: float = 20.0
-    goal_scale_deg: float = 10.0
-    cmd_scale_deg: float = 15.0
-    int_max_deg_s: float = 3.0
-    int_band_deg: float = 1.0
     clip: float = 5.0
     dist_scale_deg: float = 1.0
     dist_tau_s: float = 0.1
@@ -165,13 +170,7 @@ ESTIMATED = ("long_rel", "long_est")
 class LongObservationSpec(KeyedSpec):
     """A longitudinal observation layout and its scaling (module docstring)."""
 
-    layout: str = "long_default"
-    err_scale_deg: float = 2.0
-    q_scale_deg_s: float = 20.0
-    goal_scale_deg: float = 10.0
-    cmd_scale_deg: float = 15.0
-    int_max_deg_s: float = 3.0
-    int_band_deg: float = 1.0
+    layout: str = "long_default"  # (the fields of KeyedSpec come first, this default aside)
     v_err_scale_m_s: float = 2.0
     v_int_max_m_s_s: float = 5.0
     v_int_band_m_s: float = 2.0
