@@ -5,8 +5,7 @@ service (:mod:`rlpilot.autopilot.service`, :mod:`rlpilot.autopilot.loop`) and a 
 plugs its pieces in through its flight layer, ``rlpilot/models/<name>/flight.py``
 (reached as ``rlpilot.models.get(name).flight``; the pure-pitch one is the example):
 ``AIR_DATA`` (the frames take VFR_HUD in: an airspeed goal, the throttle on servo 3,
-DO_CHANGE_SPEED, the throttle stick, the airspeed panels), ``CLASSICAL`` (the
-``--controller`` names), ``TRACE_COLUMNS`` / ``SIM_TRACE_COLUMNS`` (the trace columns it
+DO_CHANGE_SPEED, the throttle stick, the airspeed panels), ``TRACE_COLUMNS`` / ``SIM_TRACE_COLUMNS`` (the trace columns it
 adds: frame fields), ``param_specs(cfg)`` and ``PARAM_RULES`` (the parameters it adds),
 ``limits_text(params)`` (the start line's part), ``limits(name, params, current, aircraft,
 cfg)`` (the limits once a parameter is set; ValueError: refused), ``default_policy()``,

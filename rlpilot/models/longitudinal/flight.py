@@ -18,27 +18,23 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
-import numpy as np
-
-from rlpilot.autopilot import protection as P
-from rlpilot.autopilot.classical_speed import LONG_CLASSICAL, LongComputer, make_long_controller
-from rlpilot.autopilot.frames import AirDataFrames
-from rlpilot.autopilot.limits import ElevatorLimits, LongLimits, ThrottleLimits
-from rlpilot.autopilot.modes import ModeManager
 from rlpilot.autopilot.params import Below, ParamSpec
-from rlpilot.autopilot.policy_file import PolicyFileError, load_policy, shipped_long_policy
-from rlpilot.autopilot.policy_speed import LongPolicyController, long_limits, long_obs_spec
-from rlpilot.autopilot.trim_table import trim_table
-from rlpilot.autopilot.vehicle import Flight
 from rlpilot.errors import CliError
-from rlpilot.link.pwm import PwmQuantizer, ThrottlePwm
 from rlpilot.models.longitudinal import MODEL
 from rlpilot.sim.aircraft import AircraftConfig, default_config
 
+if TYPE_CHECKING:  # pragma: no cover
+    from rlpilot.autopilot.limits import ElevatorLimits, LongLimits, ThrottleLimits
+    from rlpilot.autopilot.policy_speed import LongPolicyController
+    from rlpilot.autopilot.protection import EnvelopeProtection
+    from rlpilot.autopilot.vehicle import Flight
+
+# the autopilot's pieces are imported where they are used: the simulator process reads this
+# layer too (its plant and loop) and starts without them
+
 AIR_DATA = True
-CLASSICAL = LONG_CLASSICAL
 TRACE_COLUMNS = ("airspeed_m_s", "airspeed_goal_m_s", "throttle_cmd")
 SIM_TRACE_COLUMNS = ("airspeed_m_s", "alpha_rad", "alt_m", "climb_m_s", "throttle", "throttle_cmd")
 PARAM_RULES = (Below("THR_MIN", "THR_MAX"),)
@@ -67,6 +63,8 @@ def limits_text(params) -> str:
 
 def throttle_limits(params, cfg: AircraftConfig) -> ThrottleLimits | None:
     """The THR_* parameters as ThrottleLimits (None while THR_MIN is not below THR_MAX)."""
+    from rlpilot.autopilot.limits import ThrottleLimits
+
     lo, hi = params["THR_MIN"] / 100.0, params["THR_MAX"] / 100.0
     if not lo < hi:
         return None
@@ -75,6 +73,8 @@ def throttle_limits(params, cfg: AircraftConfig) -> ThrottleLimits | None:
 
 def limits(name: str, params, current: LongLimits, aircraft: ElevatorLimits, cfg: AircraftConfig) -> LongLimits:
     """Both limits once ``name`` (ELEV_* or THR_*) is set; THR_MIN >= THR_MAX is refused."""
+    from rlpilot.autopilot.limits import LongLimits
+
     if name.startswith("ELEV_"):
         return LongLimits(aircraft.tightened(params["ELEV_LIM_DEG"], params["ELEV_RATE_DEGS"]), current.throttle)
     thr = throttle_limits(params, cfg)
@@ -84,6 +84,8 @@ def limits(name: str, params, current: LongLimits, aircraft: ElevatorLimits, cfg
 
 
 def default_policy() -> Path:
+    from rlpilot.autopilot.policy_file import shipped_long_policy
+
     path = shipped_long_policy()
     if path is None:
         raise CliError("expected --policy PATH (a longitudinal policy) or --controller lqr|pid with --model "
@@ -94,6 +96,10 @@ def default_policy() -> Path:
 def flyable_policy(path: Path, cfg: AircraftConfig) -> LongPolicyController:
     """The longitudinal policy at ``path`` if its limits are the aircraft's (CliError, one
     line showing both sides, if not)."""
+    from rlpilot.autopilot.limits import ElevatorLimits, ThrottleLimits
+    from rlpilot.autopilot.policy_file import PolicyFileError, load_policy
+    from rlpilot.autopilot.policy_speed import LongPolicyController, long_limits
+
     try:
         policy = load_policy(path, expect_model=MODEL.name, expect_limits=ElevatorLimits.from_config(cfg))
     except PolicyFileError as exc:
@@ -111,6 +117,14 @@ def flyable_policy(path: Path, cfg: AircraftConfig) -> LongPolicyController:
 
 def fly(args, cfg: AircraftConfig, lim: ElevatorLimits, pwm, policy_path: Path | None, envelope) -> Flight:
     """The two-output computers behind both limits, the mode manager and the frames."""
+    from rlpilot.autopilot.classical_speed import LONG_CLASSICAL, LongComputer, make_long_controller
+    from rlpilot.autopilot.frames import AirDataFrames
+    from rlpilot.autopilot.limits import LongLimits, ThrottleLimits
+    from rlpilot.autopilot.modes import ModeManager
+    from rlpilot.autopilot.policy_speed import long_obs_spec
+    from rlpilot.autopilot.trim_table import trim_table
+    from rlpilot.autopilot.vehicle import Flight
+    from rlpilot.link.pwm import PwmQuantizer, ThrottlePwm
     from rlpilot.sim.longitudinal import trim
 
     if args.controller and args.controller not in LONG_CLASSICAL:
@@ -134,12 +148,16 @@ def fly(args, cfg: AircraftConfig, lim: ElevatorLimits, pwm, policy_path: Path |
 
 
 def protection(cfg: AircraftConfig | None, limits: ElevatorLimits, pitch_range: Callable[[], tuple[float, float]],
-               speeds_m_s=(34.0, 38.0, 42.0, 46.0, 50.0, 55.0, 60.0)) -> P.EnvelopeProtection:
+               speeds_m_s=(34.0, 38.0, 42.0, 46.0, 50.0, 55.0, 60.0)) -> EnvelopeProtection:
     """MANUAL's envelope protection (:mod:`rlpilot.autopilot.protection`): θ and α, on the
     model linearised about level trim at the scheduled airspeed nearest the measured one (throttle held where it is over the horizon). Air
     data that cannot be right (non-finite, airspeed outside half the slowest to twice the
     fastest schedule point, |α| ≥ 1 rad) is not flown on: θ is protected on the nominal
     airspeed's model, α not at all, until it is plausible again."""
+    import numpy as np
+
+    from rlpilot.autopilot import protection as P
+    from rlpilot.autopilot.trim_table import trim_table
     from rlpilot.sim.longitudinal import LongParams
     from rlpilot.sim.longitudinal_trim import linearize, trim_arrays
 
@@ -217,6 +235,7 @@ def simulator(cfg: AircraftConfig):
     ATTITUDE out, servos 2 and 3 in (the throttle's PWM map: the aircraft's)."""
     from functools import partial
 
+    from rlpilot.link.pwm import ThrottlePwm
     from rlpilot.sitl.air_data import AirDataSimulator
 
     return partial(AirDataSimulator, throttle_pwm=ThrottlePwm.from_throttle(cfg.throttle))

@@ -11,27 +11,22 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
-import numpy as np
-
-from rlpilot.autopilot import protection as P
-from rlpilot.autopilot.controllers import FlightComputer
-from rlpilot.autopilot.frames import AttitudeFrames
-from rlpilot.autopilot.limits import ElevatorLimits
-from rlpilot.autopilot.make import make_controller
-from rlpilot.autopilot import make
-from rlpilot.autopilot.modes import ModeManager
-from rlpilot.autopilot.policy_file import PolicyController, PolicyFileError, load_policy, shipped_policy
-from rlpilot.autopilot.vehicle import Flight
 from rlpilot.errors import CliError
 from rlpilot.models.pitch import MODEL
-from rlpilot.link.pwm import PwmQuantizer
 from rlpilot.sim.aircraft import AircraftConfig, default_config
-from rlpilot.sim.dynamics import PlantParams, trim_elevator
+
+if TYPE_CHECKING:  # pragma: no cover
+    from rlpilot.autopilot.limits import ElevatorLimits
+    from rlpilot.autopilot.policy_file import PolicyController
+    from rlpilot.autopilot.protection import EnvelopeProtection
+    from rlpilot.autopilot.vehicle import Flight
+
+# the autopilot's pieces are imported where they are used: the simulator process reads this
+# layer too (its plant and loop) and starts without them
 
 AIR_DATA = False
-CLASSICAL = make.CLASSICAL  # and onnx:FILE
 MODEL_RTOL = 1e-6
 TRACE_COLUMNS: tuple[str, ...] = ()
 SIM_TRACE_COLUMNS: tuple[str, ...] = ()
@@ -55,11 +50,15 @@ def limits(name: str, params, current, aircraft: ElevatorLimits, cfg: AircraftCo
 
 def nominal_model_of(cfg: AircraftConfig) -> tuple[float, ...]:
     """(k, cm0, cm_alpha, cm_q_eff, cm_de) of ``cfg``'s nominal plant (the observer's model)."""
+    from rlpilot.sim.dynamics import PlantParams
+
     p = PlantParams.from_config(cfg)
     return (float(p.k_per_s2), float(p.cm0), float(p.cm_alpha), float(p.cm_q_eff), float(p.cm_de))
 
 
 def default_policy() -> Path:
+    from rlpilot.autopilot.policy_file import PolicyFileError, shipped_policy
+
     try:
         return shipped_policy(SHIPPED_POLICY)
     except PolicyFileError as exc:
@@ -69,6 +68,9 @@ def default_policy() -> Path:
 
 def flyable_policy(path: Path, cfg: AircraftConfig) -> PolicyController:
     """The policy at ``path`` if it fits ``cfg`` (CliError showing both sides if not)."""
+    from rlpilot.autopilot.limits import ElevatorLimits
+    from rlpilot.autopilot.policy_file import PolicyController, PolicyFileError, load_policy
+
     try:
         policy = load_policy(path, expect_limits=ElevatorLimits.from_config(cfg), expect_model=MODEL.name)
     except PolicyFileError as exc:
@@ -85,6 +87,14 @@ def flyable_policy(path: Path, cfg: AircraftConfig) -> PolicyController:
 
 def fly(args, cfg: AircraftConfig, lim: ElevatorLimits, pwm, policy_path: Path | None, envelope) -> Flight:
     """The mode manager (GUIDED: the policy; FBWA: the LQR, or ``--controller``), the frames."""
+    from rlpilot.autopilot.controllers import FlightComputer
+    from rlpilot.autopilot.frames import AttitudeFrames
+    from rlpilot.autopilot.make import make_controller
+    from rlpilot.autopilot.modes import ModeManager
+    from rlpilot.autopilot.vehicle import Flight
+    from rlpilot.link.pwm import PwmQuantizer
+    from rlpilot.sim.dynamics import PlantParams, trim_elevator
+
     if args.controller:
         primary, what = make_controller(args.controller, lim, cfg=cfg), args.controller
     else:
@@ -100,10 +110,13 @@ def fly(args, cfg: AircraftConfig, lim: ElevatorLimits, pwm, policy_path: Path |
 
 
 def protection(cfg: AircraftConfig | None, limits: ElevatorLimits, pitch_range: Callable[[], tuple[float, float]]
-               ) -> P.EnvelopeProtection:
+               ) -> EnvelopeProtection:
     """MANUAL's envelope protection (:mod:`rlpilot.autopilot.protection`)."""
     # pure pitch: θ only (α = θ in this model); the model is exact (linear)
-    from rlpilot.sim.dynamics import linearised
+    import numpy as np
+
+    from rlpilot.autopilot import protection as P
+    from rlpilot.sim.dynamics import PlantParams, linearised, trim_elevator
 
     cfg = cfg or default_config()
     p = PlantParams.from_config(cfg)
