@@ -512,9 +512,9 @@ def test_autopilot_without_the_shipped_policy_says_so(monkeypatch, tmp_path):
     def missing(name="ddpg.safetensors"):
         raise PolicyFileError(f"expected a shipped policy in (none), got {name!r}")
 
-    from rlpilot import models
+    from rlpilot.autopilot import policy_file
 
-    monkeypatch.setattr(models.get("pitch").flight, "shipped_policy", missing)  # the pure-pitch flight layer's
+    monkeypatch.setattr(policy_file, "shipped_policy", missing)  # read by the pure-pitch flight layer
     args = cli.build_parser("autopilot").parse_args(["autopilot"])
     with pytest.raises(cli.CliError, match="expected the shipped policy ddpg.safetensors, got none"):
         service.main(args)
