@@ -10,7 +10,7 @@ adds: frame fields), ``param_specs(cfg)`` and ``PARAM_RULES`` (the parameters it
 ``limits_text(params)`` (the start line's part), ``limits(name, params, current, aircraft,
 cfg)`` (the limits once a parameter is set; ValueError: refused), ``default_policy()``,
 ``flyable_policy(path, cfg)``, ``fly(...)`` (the :class:`Flight`), ``sim_plant(args, cfg,
-**kw)`` and ``simulator(cfg)`` (the simulator's plant and loop).
+options)`` and ``simulator(cfg)`` (the simulator's plant and loop).
 """
 
 from __future__ import annotations

@@ -93,9 +93,9 @@ def build_plant(args: argparse.Namespace, cfg: AircraftConfig):
     if lag is not None:
         check_number("--servo-lag-s", lag, 0.0, 10.0)
     check_number("--initial-pitch-deg", args.initial_pitch_deg, -45.0, 45.0)
-    return models.get(args.model).flight.sim_plant(
-        args, cfg, aero_scale=parse_aero_scale(args.aero_scale), lag_s=lag, gust=GUST_PRESETS[args.gusts],
-        rng=np.random.default_rng(args.seed))
+    return models.get(args.model).flight.sim_plant(args, cfg, lambda: dict(  # after the model's own checks
+        aero_scale=parse_aero_scale(args.aero_scale), lag_s=lag, gust=GUST_PRESETS[args.gusts],
+        rng=np.random.default_rng(args.seed)))
 
 
 def main(args: argparse.Namespace) -> int:

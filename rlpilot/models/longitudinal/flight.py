@@ -212,7 +212,7 @@ def protection(cfg: AircraftConfig | None, limits: ElevatorLimits, pitch_range: 
     return P.EnvelopeProtection(limits, model, edges, *P.hold_gains(cfg))
 
 
-def sim_plant(args, cfg: AircraftConfig, **kw):
+def sim_plant(args, cfg: AircraftConfig, options: Callable[[], dict]):
     """The simulator's plant, trimmed in level flight at ``--initial-airspeed-m-s``."""
     from rlpilot.process import check_number
     from rlpilot.sim.longitudinal import LongPlant
@@ -225,7 +225,7 @@ def sim_plant(args, cfg: AircraftConfig, **kw):
     v = cfg.flight_condition.airspeed_m_s if args.initial_airspeed_m_s is None else check_number(
         "--initial-airspeed-m-s (the aircraft's airspeed envelope)", args.initial_airspeed_m_s,
         env.airspeed_min_m_s, env.airspeed_max_m_s)
-    plant = LongPlant(cfg, **kw)
+    plant = LongPlant(cfg, **options())
     plant.reset(v)
     return plant
 

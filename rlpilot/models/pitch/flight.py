@@ -137,14 +137,14 @@ def protection(cfg: AircraftConfig | None, limits: ElevatorLimits, pitch_range: 
     return P.EnvelopeProtection(limits, model, edges, *P.hold_gains(cfg))
 
 
-def sim_plant(args, cfg: AircraftConfig, **kw):
+def sim_plant(args, cfg: AircraftConfig, options: Callable[[], dict]):
     """The simulator's plant, trimmed at ``--initial-pitch-deg``."""
     from rlpilot.sim.plant import Plant
 
     if args.initial_airspeed_m_s is not None:
         raise ValueError(f"expected --initial-airspeed-m-s with --model longitudinal only, got "
                          f"{args.initial_airspeed_m_s:g} with --model pitch")
-    plant = Plant(cfg, **kw)
+    plant = Plant(cfg, **options())
     plant.reset(math.radians(args.initial_pitch_deg))
     return plant
 
