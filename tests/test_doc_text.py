@@ -12,7 +12,7 @@ import pytest
 
 import rlpilot
 from rlpilot import cli
-from rlpilot.autopilot.long_observation import LONG_LAYOUTS
+from rlpilot.autopilot.observation import LONG_LAYOUTS
 from rlpilot.autopilot.observation import LAYOUTS
 from rlpilot.models.longitudinal import learning as long_env
 from rlpilot.models.longitudinal.learning import TASK_PRESETS as LONG_TASK_PRESETS

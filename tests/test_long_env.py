@@ -184,7 +184,7 @@ def test_bad_task_values_are_errors():
 
 
 def test_the_float_paths_of_reward_and_observer_equal_the_batch_paths():
-    from rlpilot.autopilot.long_trim import trim_table
+    from rlpilot.autopilot.trim_table import trim_table
     from rlpilot.autopilot.observation import LongObservationSpec, LongObserver
     from rlpilot.models.longitudinal.rewards import REWARD_PRESETS as LONG_REWARD_PRESETS
     from rlpilot.models.longitudinal.rewards import REWARDS

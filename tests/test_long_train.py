@@ -11,8 +11,8 @@ from functools import partial
 import numpy as np
 import pytest
 
-from rlpilot.autopilot.classical_long import LongMeasurement
-from rlpilot.autopilot.long_policy import LongPolicyController, load_long_policy
+from rlpilot.autopilot.classical_speed import LongMeasurement
+from rlpilot.autopilot.policy_speed import LongPolicyController, load_long_policy
 from rlpilot.autopilot.policy_file import PolicyFileError, load_policy, save_policy
 from rlpilot.models.longitudinal.learning import TRAIN_PRESETS as LONG_TRAIN_PRESETS
 from rlpilot.models.pitch.learning import TRAIN_PRESETS

@@ -80,7 +80,7 @@ BASELINE = ("volatile double in[6];\nvolatile double out[2];\n"
 def flight_calls(policy, n: int) -> list:
     """``n`` decisions of the policy's flight computer in the nominal scenario: (measurement,
     previous), None where a flight starts."""
-    from rlpilot.autopilot.long_policy import LongPolicyController
+    from rlpilot.autopilot.policy_speed import LongPolicyController
     from rlpilot.autopilot.policy_file import PolicyController
 
     long = policy.meta.get("model") == "longitudinal"
@@ -212,7 +212,7 @@ def main(argv: list[str] | None = None) -> int:
     from threadpoolctl import threadpool_limits
 
     from rlpilot.autopilot.c_export import write_c
-    from rlpilot.autopilot.long_policy import LongPolicyController
+    from rlpilot.autopilot.policy_speed import LongPolicyController
     from rlpilot.autopilot.onnx_policy import load_onnx_policy, policy_meta_text, save_onnx
     from rlpilot.autopilot.policy_file import PolicyController, load_policy, shipped_policies, shipped_policy
 

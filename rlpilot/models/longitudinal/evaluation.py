@@ -52,10 +52,10 @@ def resolve_controller(controller, cfg=None):
     if not isinstance(controller, (str, Path)):
         return check_controller(controller, "LongController")
     if str(controller) in CONTROLLERS:
-        from rlpilot.autopilot.classical_long import make_long_controller
+        from rlpilot.autopilot.classical_speed import make_long_controller
 
         return make_long_controller(str(controller), cfg)
-    from rlpilot.autopilot.long_policy import LongPolicyController, load_long_policy
+    from rlpilot.autopilot.policy_speed import LongPolicyController, load_long_policy
 
     return LongPolicyController(load_long_policy(controller), cfg)
 
@@ -63,9 +63,9 @@ def resolve_controller(controller, cfg=None):
 def start(controller, case, cfg, duration_s, gust_rng) -> Flight:
     """The case behind the aircraft's elevator and throttle limits (``duration_s``: the
     case's own, its segments)."""
-    from rlpilot.autopilot.classical_long import LongFlightComputer, LongMeasurement
+    from rlpilot.autopilot.classical_speed import LongFlightComputer, LongMeasurement
     from rlpilot.autopilot.limits import ElevatorLimits, ThrottleLimits
-    from rlpilot.autopilot.long_trim import trim_table
+    from rlpilot.autopilot.trim_table import trim_table
     from rlpilot.sim.longitudinal import LongPlant
 
     plant = LongPlant(cfg, aero_scale=case.aero_scale, mass_scale=case.mass_scale,
@@ -198,7 +198,7 @@ def prefly(pols, scenario: str, cfg) -> dict[str, Any]:
 
 
 def policy_controller(pol):
-    from rlpilot.autopilot.long_policy import LongPolicyController
+    from rlpilot.autopilot.policy_speed import LongPolicyController
 
     return LongPolicyController(pol)
 

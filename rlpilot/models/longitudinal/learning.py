@@ -60,7 +60,7 @@ from typing import Any
 import numpy as np
 
 from rlpilot.autopilot.limits import ElevatorLimits, ThrottleLimits
-from rlpilot.autopilot.long_trim import trim_table
+from rlpilot.autopilot.trim_table import trim_table
 from rlpilot.autopilot.observation import LongObservationSpec, LongObserver
 from rlpilot.models.longitudinal.rewards import RewardInputs, get_reward
 from rlpilot.rl.reward import total
