@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rlpilot.autopilot import long_observation, observation
+from rlpilot.autopilot import observation
 from rlpilot.autopilot.c_export import CExportError, HEADER_NAME, SOURCE_NAME, write_c
 from rlpilot.autopilot.policy_speed import LongPolicyController
 from rlpilot.autopilot.policy_file import Policy, PolicyController, load_policy, save_policy, shipped_policies, \
@@ -161,12 +161,12 @@ class _Float64Numpy:
 
 @contextmanager
 def float64_observations():
-    saved = observation.np, long_observation.np
-    observation.np = long_observation.np = _Float64Numpy()
+    saved = observation.np
+    observation.np = _Float64Numpy()
     try:
         yield
     finally:
-        observation.np, long_observation.np = saved
+        observation.np = saved
 
 
 def python_commands(pol: Policy, calls: list, double: bool) -> np.ndarray:
