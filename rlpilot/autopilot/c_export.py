@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from rlpilot import models
 from rlpilot.autopilot import c_template as T
 
 HEADER_NAME, SOURCE_NAME = "rlpilot_policy.h", "rlpilot_policy.c"
@@ -74,12 +75,15 @@ def _rows(table: np.ndarray) -> str:
 
 
 def check_supported(policy: Any) -> str:
-    """The policy's model (``pitch`` or ``longitudinal``) if the C export supports its
-    observer, action and actor; :class:`CExportError` (one line) otherwise."""
+    """The policy's model name if the C export supports its observer, action and actor
+    (the elevator alone, or elevator and throttle with an airspeed goal);
+    :class:`CExportError` (one line) otherwise."""
+    from rlpilot.autopilot.layouts import flies_airspeed
+
     meta = policy.meta
-    model = meta.get("model", "pitch")
+    model = str(meta.get("model", models.DEFAULT))
     layout = meta.get("observation", {}).get("layout")
-    if layout not in (LONG_LAYOUTS if model == "longitudinal" else PITCH_LAYOUTS):
+    if layout not in (LONG_LAYOUTS if flies_airspeed(models.get(model)) else PITCH_LAYOUTS):
         raise CExportError("expected a policy whose observation layout the C export supports "
                            f"({', '.join(SUPPORTED)}), "
                            f"got {model} layout {layout!r:.40}")
@@ -217,8 +221,10 @@ def c_sources(policy: Any, source: str = "policy") -> tuple[str, str]:
     :class:`CExportError` (one line) for a policy it does not support."""
     from rlpilot.autopilot.policy_speed import long_limits
 
+    from rlpilot.autopilot.layouts import flies_airspeed
+
     model = check_supported(policy)
-    long = model == "longitudinal"
+    long = flies_airspeed(models.get(model))
     if long:
         elevator, throttle = long_limits(policy)
     else:

@@ -17,7 +17,8 @@ and no engine imports a model package (``tests/test_architecture.py``). This mod
 imports nothing of rlpilot's, so every package may use it.
 
 Adding a model: write ``rlpilot/models/<name>/`` (its ``__init__`` defines ``MODEL``) and
-add one line to :data:`REGISTRY` (docs/design.md, "Adding a model").
+add one line to :data:`REGISTRY` (docs/design.md, "Adding a model"); a model kept outside
+rlpilot is added at run time with :func:`register`.
 """
 
 from __future__ import annotations
@@ -92,6 +93,16 @@ class Model:
     @property
     def flight(self) -> ModuleType:
         return self.layer("flight")
+
+
+def register(name: str, package: str) -> None:
+    """Add the model ``name`` defined by ``package`` (its ``__init__`` defines ``MODEL``),
+    e.g. a model kept outside rlpilot; a one-line ValueError for a name already taken."""
+    if not isinstance(name, str) or not name.isidentifier() and not name.replace("-", "").isalnum():
+        raise ValueError(f"expected a model name (letters, digits), got {name!r:.40}")
+    if name in REGISTRY and REGISTRY[name] != package:
+        raise ValueError(f"expected a new model name, got {name!r}: already {REGISTRY[name]}")
+    REGISTRY[name] = package
 
 
 def names() -> tuple[str, ...]:
