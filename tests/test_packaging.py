@@ -48,7 +48,8 @@ def extra_closure(extra: str) -> set[str]:
 def third_party_imports(folder: str) -> dict[str, set[str]]:
     """Top-level module -> the files that import it (every import statement, lazy ones in
     functions too), leaving out the standard library and the repository's own modules."""
-    local = {"rlpilot", "tests", "__future__"} | {p.stem for d in ("tests", "tools") for p in (ROOT / d).glob("*.py")}
+    local = ({"rlpilot", "tests", "__future__"} | {p.stem for d in ("tests", "tools") for p in (ROOT / d).glob("*.py")}
+             | {p.name for p in (ROOT / "tests").iterdir() if (p / "__init__.py").exists()})
     out: dict[str, set[str]] = {}
     for path in sorted((ROOT / folder).rglob("*.py")):
         for node in ast.walk(ast.parse(path.read_text(), str(path))):
