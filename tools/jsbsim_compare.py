@@ -4,7 +4,8 @@ Usage::
 
     python tools/jsbsim_compare.py [--aircraft FILE] [--png docs/jsbsim.png] [--json] [--seconds 20]
 
-Writes the seed aircraft (``rlpilot/data/aircraft.toml``) as a JSBSim aircraft XML, flies the
+Writes the seed aircraft (``rlpilot/data/aircraft.toml``) as a JSBSim aircraft XML
+(:func:`rlpilot.sim.sixdof.seed_xml.aircraft_xml`, shared with the 6-DOF model), flies the
 same open-loop elevator doublet (±1° about trim, 1-3 s) and throttle doublet (±0.2 about trim,
 6-12 s) from the same level trim in both, and prints the largest differences in pitch,
 airspeed and altitude (``tests/test_jsbsim.py`` holds the targets: 0.25°, 0.5 m/s, 3 m).
@@ -45,88 +46,9 @@ import numpy as np
 from rlpilot.sim.actuator import ServoParams, servo_step
 from rlpilot.sim.aircraft import AircraftConfig, default_config, load_config
 from rlpilot.sim.longitudinal import LongPlant, ThrottleParams, throttle_step, trim
+from rlpilot.sim.sixdof.seed_xml import FT, LBF, SLUG, START_ALT_M, aircraft_xml  # the one generator
 
-FT = 0.3048                      # m per ft
-LBF = 4.4482216152605            # N per lbf
-SLUG = 14.59390293720636         # kg per slug
-SLUG_FT2 = SLUG * FT * FT        # kg m^2 per slug ft^2
-RADIUS_M = 1.0e8                 # the flat planet's radius
-START_ALT_M = 1000.0
 JSB_STEPS_PER_SUBSTEP = 16
-
-
-def aircraft_xml(cfg: AircraftConfig) -> str:
-    """The seed aircraft as a JSBSim aircraft file (English units, as JSBSim's own)."""
-    af, ae, fc, pr = cfg.airframe, cfg.aero, cfg.flight_condition, cfg.propulsion
-    gm = fc.gravity_m_s2 * (RADIUS_M + START_ALT_M) ** 2
-    cmq = ae.cm_q if cfg.pitch_damping else 0.0
-    k = 1.0 / (math.pi * ae.oswald_e * af.aspect_ratio)
-    power_ftlbf_s = pr.max_power_w * pr.propeller_efficiency / (LBF * FT)
-    cl = f"""<sum><value>{ae.cl0!r}</value>
-            <product><value>{ae.cl_alpha!r}</value><property>aero/alpha-rad</property></product>
-            <product><value>{ae.cl_q!r}</value><property>velocities/q-rad_sec</property><property>aero/ci2vel</property></product>
-            <product><value>{ae.cl_de!r}</value><property>fcs/elevator-pos-rad</property></product></sum>"""
-    return f"""<?xml version="1.0"?>
-<fdm_config name="seed" version="2.0" release="ALPHA">
-  <fileheader><author>rlpilot tools/jsbsim_compare.py</author><description>the seed thesis' aircraft</description></fileheader>
-  <planet name="flat">
-    <semimajor_axis unit="M">{RADIUS_M!r}</semimajor_axis>
-    <semiminor_axis unit="M">{RADIUS_M!r}</semiminor_axis>
-    <rotation_rate unit="RAD/SEC">0.0</rotation_rate>
-    <GM unit="FT3/SEC2">{gm / FT**3!r}</GM>
-    <J2>0.0</J2>
-  </planet>
-  <metrics>
-    <wingarea unit="M2">{af.wing_area_m2!r}</wingarea>
-    <wingspan unit="M">{af.span_m!r}</wingspan>
-    <chord unit="M">{af.mac_m!r}</chord>
-    <location name="AERORP" unit="M"><x>0</x><y>0</y><z>0</z></location>
-    <location name="EYEPOINT" unit="M"><x>0</x><y>0</y><z>0</z></location>
-    <location name="VRP" unit="M"><x>0</x><y>0</y><z>0</z></location>
-  </metrics>
-  <mass_balance>
-    <ixx unit="SLUG*FT2">{af.ixx_kg_m2 / SLUG_FT2!r}</ixx>
-    <iyy unit="SLUG*FT2">{af.iyy_kg_m2 / SLUG_FT2!r}</iyy>
-    <izz unit="SLUG*FT2">{af.izz_kg_m2 / SLUG_FT2!r}</izz>
-    <ixz unit="SLUG*FT2">0</ixz>
-    <emptywt unit="KG">{af.mass_kg!r}</emptywt>
-    <location name="CG" unit="M"><x>0</x><y>0</y><z>0</z></location>
-  </mass_balance>
-  <ground_reactions/>
-  <external_reactions>
-    <property>rlpilot/throttle</property>
-    <force name="thrust" frame="BODY">
-      <function><product><property>rlpilot/throttle</property><value>{power_ftlbf_s!r}</value>
-        <quotient><value>1.0</value><max><property>velocities/vt-fps</property><value>{pr.min_speed_m_s / FT!r}</value></max></quotient>
-      </product></function>
-      <location unit="M"><x>0</x><y>0</y><z>0</z></location>
-      <direction><x>1</x><y>0</y><z>0</z></direction>
-    </force>
-  </external_reactions>
-  <aerodynamics>
-    <axis name="LIFT">
-      <function name="aero/force/lift"><product><property>aero/qbar-psf</property><property>metrics/Sw-sqft</property>
-        {cl}</product></function>
-    </axis>
-    <axis name="DRAG">
-      <function name="aero/force/drag"><product><property>aero/qbar-psf</property><property>metrics/Sw-sqft</property>
-        <sum><value>{ae.cd0!r}</value>
-          <product><value>{ae.cd_alpha!r}</value><property>aero/alpha-rad</property></product>
-          <product><value>{k!r}</value>{cl}{cl}</product>
-          <product><value>{ae.cd_de!r}</value><abs><property>fcs/elevator-pos-rad</property></abs></product></sum>
-      </product></function>
-    </axis>
-    <axis name="PITCH">
-      <function name="aero/moment/pitch"><product><property>aero/qbar-psf</property><property>metrics/Sw-sqft</property><property>metrics/cbarw-ft</property>
-        <sum><value>{ae.cm0!r}</value>
-          <product><value>{ae.cm_alpha!r}</value><property>aero/alpha-rad</property></product>
-          <product><value>{cmq!r}</value><property>velocities/q-rad_sec</property><property>aero/ci2vel</property></product>
-          <product><value>{ae.cm_de!r}</value><property>fcs/elevator-pos-rad</property></product></sum>
-      </product></function>
-    </axis>
-  </aerodynamics>
-</fdm_config>
-"""
 
 
 @dataclass(frozen=True)

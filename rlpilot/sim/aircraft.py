@@ -27,86 +27,23 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+from rlpilot.sim.rules import FINITE, POSITIVE, PWM_US, ConfigError, Rule, rule_of
+from rlpilot.sim.rules import ruled as _f
+
+__all__ = ["ConfigError", "Rule", "rule_of", "FINITE", "POSITIVE", "PWM_US", "AircraftConfig",
+           "Airframe", "Aero", "Lateral", "FlightCondition", "Actuator", "Envelope", "Timing",
+           "Propulsion", "Throttle", "config_from_dict", "load_config", "default_config", "DATA_FILE"]
+
 DATA_FILE = Path(__file__).resolve().parent.parent / "data" / "aircraft.toml"
 #: Largest aircraft file read (the shipped one is 2 KB).
 MAX_FILE_BYTES = 1 << 20
 
 
-class ConfigError(ValueError):
-    """A parameter file or override that does not fit the expected schema."""
-
-
-@dataclass(frozen=True)
-class Rule:
-    """The accepted values of one field: its kind and an optional range.
-
-    ``lo``/``hi`` are inclusive bounds unless ``lo_open`` (then ``v > lo``); ``nonzero``
-    refuses 0. Non-finite numbers are always refused."""
-
-    kind: str = "float"  # float | int | bool
-    lo: float | None = None
-    hi: float | None = None
-    lo_open: bool = False
-    nonzero: bool = False
-
-    def expected(self) -> str:
-        if self.kind == "bool":
-            return "true or false"
-        noun = "an integer" if self.kind == "int" else "a number"
-        if self.lo is not None and self.hi is not None:
-            if self.kind == "int":
-                return f"{noun} in {self.lo:g}..{self.hi:g}"
-            return f"{noun} in {'(' if self.lo_open else '['}{self.lo:g}, {self.hi:g}]"
-        if self.lo == 0 and self.lo_open:
-            return "a positive number" if self.kind == "float" else "a positive integer"
-        if self.lo is not None:
-            return f"{noun} >= {self.lo:g}"
-        if self.nonzero:
-            return f"{noun} other than 0"
-        return "a finite number"
-
-    def check(self, value: Any, where: str) -> Any:
-        """``value`` converted to the field's type, or a :class:`ConfigError`."""
-        if self.kind == "bool":
-            if not isinstance(value, bool):
-                raise ConfigError(f"{where}: expected true or false, got {value!r:.60}")
-            return value
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{where}: expected {'an integer' if self.kind == 'int' else 'a number'}"
-                              f", got {value!r:.60}")
-        if not math.isfinite(value):
-            raise ConfigError(f"{where}: expected a finite number, got {value!r}")
-        came = value
-        if self.kind == "int":
-            if int(value) != value:
-                raise ConfigError(f"{where}: expected {self.expected()}, got {came!r}")
-            value = int(value)
-        else:
-            value = float(value)
-        ok = ((self.lo is None or (value > self.lo if self.lo_open else value >= self.lo))
-              and (self.hi is None or value <= self.hi) and not (self.nonzero and value == 0))
-        if not ok:
-            raise ConfigError(f"{where}: expected {self.expected()}, got {came!r}")
-        return value
-
-
-FINITE = Rule()
-POSITIVE = Rule(lo=0.0, lo_open=True)
-PWM_US = Rule("int", 800, 2200)
-
-
-def _f(default: Any, rule: Rule = FINITE) -> Any:
-    return field(default=default, metadata={"rule": rule})
-
-
-def rule_of(cls: type, name: str) -> Rule:
-    """The :class:`Rule` of field ``name`` of section class ``cls`` (for other checkers)."""
-    return {f.name: f for f in fields(cls)}[name].metadata.get("rule", FINITE)
-
-
 @dataclass(frozen=True)
 class Airframe:
-    """Mass, inertia and geometry (seed Table 2.1). Everything but ``ixz`` is > 0."""
+    """Mass, inertia and geometry (seed Table 2.1). Everything but ``ixz`` is > 0. ``ixz_kg_m2``
+    is the product of inertia ∫xz dm in body axes (Etkin's and Nelson's sign: the inertia
+    tensor holds −Ixz off the diagonal); the 6-DOF model flies it, the 3-DOF ones need none."""
 
     mac_m: float = _f(1.211, POSITIVE)
     span_m: float = _f(15.47, POSITIVE)
@@ -136,6 +73,32 @@ class Aero:
     cm_alpha: float = _f(-0.529)
     cm_q: float = _f(-5.8)
     cm_de: float = _f(-1.28, Rule(nonzero=True))
+
+
+@dataclass(frozen=True)
+class Lateral:
+    """Lateral-directional aerodynamics (the 6-DOF model; the thesis gives none: the source of
+    each value is written beside it in aircraft.toml). Per radian of sideslip β (positive: wind
+    from the right), aileron δa (positive rolls right: right aileron up) and rudder δr (positive:
+    trailing edge left, nose left), as JSBSim's FCS; ``cl_p``, ``cl_r``, ``cn_p``, ``cn_r`` per
+    unit p·b/(2V) and r·b/(2V). The ranges keep the stabilising signs: ``cy_beta`` in [-2, 0],
+    ``cl_beta`` in [-0.5, 0.5], ``cl_p`` in [-2, 0) (roll damping), ``cl_r``, ``cn_p`` in [-1, 1],
+    ``cn_beta`` in [0, 1] (weathercock stability), ``cn_r`` in [-2, 0) (yaw damping), ``cl_da``
+    in (0, 1], ``cn_dr`` in [-1, 0) (the controls' signs), ``cy_dr``, ``cl_dr``, ``cn_da`` in
+    [-1, 1]."""
+
+    cy_beta: float = _f(-0.564, Rule(lo=-2.0, hi=0.0))
+    cy_dr: float = _f(0.157, Rule(lo=-1.0, hi=1.0))
+    cl_beta: float = _f(-0.074, Rule(lo=-0.5, hi=0.5))
+    cl_p: float = _f(-0.41, Rule(lo=-2.0, hi=0.0, nonzero=True))
+    cl_r: float = _f(0.107, Rule(lo=-1.0, hi=1.0))
+    cl_da: float = _f(0.134, Rule(lo=0.0, hi=1.0, lo_open=True))
+    cl_dr: float = _f(0.107, Rule(lo=-1.0, hi=1.0))
+    cn_beta: float = _f(0.071, Rule(lo=0.0, hi=1.0))
+    cn_p: float = _f(-0.0575, Rule(lo=-1.0, hi=1.0))
+    cn_r: float = _f(-0.125, Rule(lo=-2.0, hi=0.0, nonzero=True))
+    cn_da: float = _f(0.0035, Rule(lo=-1.0, hi=1.0))
+    cn_dr: float = _f(-0.072, Rule(lo=-1.0, hi=0.0, nonzero=True))
 
 
 @dataclass(frozen=True)
@@ -253,7 +216,8 @@ class Timing:
 @dataclass(frozen=True)
 class AircraftConfig:
     """Everything the simulator and the flight computer need. ``pitch_damping`` False
-    gives the thesis' exact model (eq. 2.10-2.12: no Cmq term)."""
+    gives the thesis' exact model (eq. 2.10-2.12: no Cmq term). ``lateral``, ``aileron`` and
+    ``rudder`` (:class:`Actuator` tables: travel, rate, lag, PWM) are the 6-DOF model's."""
 
     airframe: Airframe = field(default_factory=Airframe)
     aero: Aero = field(default_factory=Aero)
@@ -263,6 +227,9 @@ class AircraftConfig:
     timing: Timing = field(default_factory=Timing)
     propulsion: Propulsion = field(default_factory=Propulsion)
     throttle: Throttle = field(default_factory=Throttle)
+    lateral: Lateral = field(default_factory=Lateral)
+    aileron: Actuator = field(default_factory=lambda: Actuator(limit_deg=20.0))
+    rudder: Actuator = field(default_factory=lambda: Actuator(limit_deg=25.0))
     pitch_damping: bool = True
 
     def replace(self, **sections: Any) -> "AircraftConfig":
@@ -295,6 +262,9 @@ _SECTIONS: dict[str, type] = {
     "timing": Timing,
     "propulsion": Propulsion,
     "throttle": Throttle,
+    "lateral": Lateral,
+    "aileron": Actuator,
+    "rudder": Actuator,
 }
 
 
@@ -318,13 +288,16 @@ def _build(cls: type, values: dict[str, Any], section: str, base: Any = None) ->
 
 def _cross_check(obj: Any, section: str) -> None:
     """Checks that involve more than one field of a section."""
-    if section == "actuator" and not obj.pwm_min_us < obj.pwm_trim_us < obj.pwm_max_us:
-        raise ConfigError(f"[actuator] pwm_min_us, pwm_trim_us, pwm_max_us: expected "
+    if section in ("actuator", "aileron", "rudder") and not obj.pwm_min_us < obj.pwm_trim_us < obj.pwm_max_us:
+        raise ConfigError(f"[{section}] pwm_min_us, pwm_trim_us, pwm_max_us: expected "
                           f"min < trim < max, got {obj.pwm_min_us}, {obj.pwm_trim_us}, "
                           f"{obj.pwm_max_us}")
     if section == "envelope" and not obj.airspeed_min_m_s < obj.airspeed_max_m_s:
         raise ConfigError(f"[envelope] airspeed_min_m_s, airspeed_max_m_s: expected min < max, "
                           f"got {obj.airspeed_min_m_s:g}, {obj.airspeed_max_m_s:g}")
+
+
+_BASE = AircraftConfig()  # each section's defaults (aileron and rudder differ from Actuator's)
 
 
 def config_from_dict(data: dict[str, Any]) -> AircraftConfig:
@@ -337,7 +310,7 @@ def config_from_dict(data: dict[str, Any]) -> AircraftConfig:
         if name in data:
             if not isinstance(data[name], dict):
                 raise ConfigError(f"[{name}]: expected a table, got {data[name]!r:.60}")
-            kwargs[name] = _build(cls, data[name], name)
+            kwargs[name] = _build(cls, data[name], name, base=getattr(_BASE, name))
     if "pitch_damping" in data:
         kwargs["pitch_damping"] = Rule("bool").check(data["pitch_damping"], "pitch_damping")
     return AircraftConfig(**kwargs)
