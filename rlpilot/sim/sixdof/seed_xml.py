@@ -9,7 +9,7 @@ One generator for both uses (English units, as JSBSim's own files):
   moments in stability axes), the product of inertia ``ixz`` (+∫xz dm,
   ``negated_crossproduct_inertia="false"``) and a flight control system that turns JSBSim's
   normalised commands into surface angles: ``fcs/elevator-pos-rad = fcs/elevator-cmd-norm ×
-  [actuator] limit``, aileron and rudder likewise with ``[aileron]`` and ``[rudder]`` limits
+  [actuator] limit``, ``fcs/left-aileron-pos-rad`` and ``fcs/rudder-pos-rad`` likewise with ``[aileron]`` and ``[rudder]`` limits
   (rlpilot's actuator, upstream, saturates, rate-limits and lags); ``fcs/throttle-cmd-norm``
   drives the thrust.
 
@@ -56,7 +56,7 @@ def _lateral_axes(cfg: AircraftConfig) -> str:
     beta = "<property>aero/beta-rad</property>"
     p = "<property>velocities/p-aero-rad_sec</property><property>aero/bi2vel</property>"
     r = "<property>velocities/r-aero-rad_sec</property><property>aero/bi2vel</property>"
-    da, dr = "<property>fcs/aileron-pos-rad</property>", "<property>fcs/rudder-pos-rad</property>"
+    da, dr = "<property>fcs/left-aileron-pos-rad</property>", "<property>fcs/rudder-pos-rad</property>"
     qsb = "<property>aero/qbar-psf</property><property>metrics/Sw-sqft</property><property>metrics/bw-ft</property>"
 
     def terms(*pairs: tuple[float, str]) -> str:
@@ -83,7 +83,7 @@ def _fcs(cfg: AircraftConfig) -> str:
     for name, act in (("elevator", cfg.actuator), ("aileron", cfg.aileron), ("rudder", cfg.rudder)):
         out.append(f"""    <channel name="{name}">
       <pure_gain name="fcs/{name}-rlpilot"><input>fcs/{name}-cmd-norm</input><gain>{act.limit_rad!r}</gain>
-        <output>fcs/{name}-pos-rad</output></pure_gain>
+        <output>fcs/{"left-aileron" if name == "aileron" else name}-pos-rad</output></pure_gain>
     </channel>
 """)
     return '  <flight_control name="rlpilot">\n' + "".join(out) + "  </flight_control>\n"
