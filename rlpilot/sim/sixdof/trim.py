@@ -122,10 +122,11 @@ def _check_controls(v: float, bank: float, controls: tuple[float, ...]) -> None:
 
 def trim_jsbsim(fdm: Any, settings: Settings, airspeed_m_s: float, bank_rad: float = 0.0) -> Trim:
     """JSBSim's own trim of a shipped aircraft (module docstring); ValueError if it fails."""
+    # the flight-path angle last: setting an attitude or sideslip after it would move it
     for key, value in (("ic/h-sl-ft", settings.altitude_m / FT), ("ic/lat-geod-deg", 0.0), ("ic/long-gc-deg", 0.0),
-                       ("ic/vt-fps", airspeed_m_s / FT), ("ic/psi-true-deg", 0.0), ("ic/gamma-deg", 0.0),
-                       ("ic/beta-rad", 0.0), ("ic/phi-rad", bank_rad), ("ic/p-rad_sec", 0.0),
-                       ("ic/q-rad_sec", 0.0), ("ic/r-rad_sec", 0.0)):
+                       ("ic/psi-true-deg", 0.0), ("ic/phi-rad", bank_rad), ("ic/beta-rad", 0.0),
+                       ("ic/alpha-rad", 0.0), ("ic/p-rad_sec", 0.0), ("ic/q-rad_sec", 0.0), ("ic/r-rad_sec", 0.0),
+                       ("ic/vt-fps", airspeed_m_s / FT), ("ic/gamma-deg", 0.0)):
         fdm[key] = value
     for axis in ("pitch", "roll", "yaw"):
         fdm[f"fcs/{axis}-trim-cmd-norm"] = 0.0
@@ -146,6 +147,10 @@ def trim_jsbsim(fdm: Any, settings: Settings, airspeed_m_s: float, bank_rad: flo
             fdm[FCS_INPUT[name]] = c
         folded.append(float(c))
     _check_controls(airspeed_m_s, bank_rad, folded)
+    climb = fdm["velocities/v-down-fps"] * FT
+    if abs(climb) > 1e-3 * airspeed_m_s:
+        raise ValueError(f"expected JSBSim's trim of {fdm.get_model_name()} to fly level at V = {airspeed_m_s:g} m/s, "
+                         f"got a vertical speed of {-climb:.3f} m/s")
     return Trim(airspeed_m_s, bank_rad, fdm["aero/alpha-rad"], fdm["aero/beta-rad"], fdm["attitude/theta-rad"],
                 fdm["velocities/psidot-rad_sec"], tuple(folded), "jsbsim")
 
