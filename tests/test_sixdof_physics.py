@@ -153,24 +153,21 @@ def test_the_actuators_keep_their_limits_and_feed_the_fcs():
 
 
 def test_turbulence_is_ordered_and_seeded():
-    """JSBSim's Milspec Dryden turbulence: severe > moderate > light, the same seed the same gusts."""
-    plant = plant_of("jsbsim:c172p")
-    sig = {}
-    for level, seed in (("light", 1), ("moderate", 1), ("severe", 1), ("severe", 2)):
-        tr = plant.reset(50.0, turbulence=level, seed=seed)
-        north = []
+    """JSBSim's Milspec Dryden turbulence: severe > moderate > light; a fresh plant with the
+    same seed flies the same gusts, another seed others. (A reset re-seeds, but JSBSim keeps the
+    Dryden filters' state across run_ic(): a reset's gusts start where the last flight left them.)"""
+    def gusts(level: str, seed: int) -> np.ndarray:
+        plant = plant_of("jsbsim:c172p", turbulence=level, seed=seed)
+        out = []
         for _ in range(250):
-            plant.step(*tr.controls)
-            north.append(plant.fdm["atmosphere/turb-north-fps"] * 0.3048)
-        sig[(level, seed)] = np.array(north)
+            plant.step(*plant.trim.controls)
+            out.append(plant.fdm["atmosphere/turb-north-fps"] * 0.3048)
+        return np.array(out)
+
+    sig = {k: gusts(*k) for k in (("light", 1), ("moderate", 1), ("severe", 1), ("severe", 2))}
     s = {k: float(np.std(v)) for k, v in sig.items()}
     assert s[("light", 1)] < s[("moderate", 1)] < s[("severe", 1)]
-    plant.reset(50.0, turbulence="severe", seed=1)
-    again = []
-    for _ in range(250):
-        plant.step(*plant.trim.controls)
-        again.append(plant.fdm["atmosphere/turb-north-fps"] * 0.3048)
-    assert np.array_equal(np.array(again), sig[("severe", 1)])
+    assert np.array_equal(gusts("severe", 1), sig[("severe", 1)])
     assert not np.array_equal(sig[("severe", 2)], sig[("severe", 1)])
 
 
