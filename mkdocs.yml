@@ -53,6 +53,7 @@ nav:
   - Models:
       - Pure pitch: pitch.md
       - Longitudinal: longitudinal.md
+      - Six degrees of freedom (JSBSim): sixdof.md
   - Training and tuning: training.md
   - Evaluation: evaluation.md
   - Results: results.md
