@@ -119,9 +119,9 @@ def test_the_modes_of_c172p_are_jsbsims_own_linearisation():
 
 
 def test_the_modes_table_covers_three_airspeeds_level_and_turning():
-    from rlpilot.models.sixdof.physics import table_rows
+    from rlpilot.models.sixdof.physics import make_plant, table_rows
 
-    plant_of("seed")  # the extra
+    assert make_plant("seed").trim.airspeed_m_s == 50.0  # (and the extra is there)
     headers, rows = table_rows("seed")
     assert len(headers) == 7 and "60 m/s, φ 30°" in headers
     names = [r[0] for r in rows]
@@ -195,6 +195,17 @@ def test_the_lateral_section_is_checked(tmp_path):
         assert expected in str(e.value), str(e.value)
     f.write_text("[rudder]\nrate_limit_deg_s = 90\n")
     assert load_config(f).rudder.limit_deg == 25.0  # the section's defaults, not the elevator's
+
+
+def test_the_earth_does_not_rotate():
+    """Inertial and earth-relative body rates are the same (JSBSim's default earth rotates:
+    they differ by Ω sin(latitude), 5.2e-5 rad/s at 45°)."""
+    plant = plant_of("jsbsim:c172p")
+    plant.fdm["ic/lat-geod-deg"] = 45.0
+    plant.fdm.run_ic()
+    for axis in "pqr":
+        assert plant.fdm[f"velocities/{axis}i-rad_sec"] == plant.fdm[f"velocities/{axis}-rad_sec"]
+    assert plant.fdm["simulation/gravity-model"] == 1
 
 
 def test_an_unknown_aircraft_is_a_one_line_error():

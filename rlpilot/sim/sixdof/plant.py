@@ -1,12 +1,13 @@
 """The 6-DOF plant: one JSBSim aircraft behind rlpilot's four actuators, stepped per control
-period (0.02 s: ``cfg.timing.physics_substeps`` actuator substeps, each held over
-``JSB_DT_S`` steps of JSBSim, 6 per period at 1/300 s).
+period (0.02 s: ``cfg.timing.physics_substeps`` actuator substeps of 0.01 s, each held over
+3 JSBSim steps of 1/300 s).
 
-JSBSim's ``run()`` integrates first and computes the forces after, so the actuator positions of
-a substep must be in the FCS before the call that ends the previous one: the plant sets the next
-substep's positions before the last JSBSim step of each substep, and, at the start of a control
-period whose first positions differ from the last ones, recomputes the forces once with
-integration suspended. Units out: SI and radians; body axes, x forward, y right, z down.
+Each substep, rlpilot's actuators move first and their positions go into the FCS inputs;
+then JSBSim steps with them held. JSBSim's ``run()`` integrates first and computes the forces
+after, so a position acts from the second JSBSim step of its substep on (1/300 s late):
+against the exact timing (positions set one JSBSim step ahead) that moved the 6-DOF/3-DOF
+consistency by 0.0001°, against a difference that halves with JSBSim's step (0.017° at
+1/300 s, 0.008° at 1/600 s, 0.004° at 1/1200 s). Units out: SI and radians; body axes, x forward, y right, z down.
 """
 
 from __future__ import annotations
@@ -71,7 +72,6 @@ class SixDofPlant:
                        self.settings.seed if seed is None else seed)
         self.actuators.reset(self.trim.controls)
         self._set_inputs(self.trim.controls)
-        self._applied = list(self.trim.controls)
         self.steps = 0
         return self.trim
 
@@ -83,20 +83,11 @@ class SixDofPlant:
     def step(self, aileron: float, elevator: float, throttle: float, rudder: float) -> None:
         """Fly one control period with these commands (norms; module docstring for the timing)."""
         cmds = (aileron, elevator, throttle, rudder)
-        positions = [self.actuators.step(cmds) for _ in range(self.substeps)]
-        fdm, run = self.fdm, self.fdm.run
-        if positions[0] != self._applied:  # the forces of the first step must see them
-            self._set_inputs(positions[0])
-            fdm.suspend_integration()
-            run()
-            fdm.resume_integration()
-        last = self.jsb_per_substep - 1
-        for i in range(self.substeps):
-            for j in range(self.jsb_per_substep):
-                if j == last and i + 1 < self.substeps:
-                    self._set_inputs(positions[i + 1])
+        run = self.fdm.run
+        for _ in range(self.substeps):
+            self._set_inputs(self.actuators.step(cmds))
+            for _ in range(self.jsb_per_substep):
                 run()
-        self._applied = positions[-1]
         self.steps += 1
 
     @property
