@@ -21,7 +21,8 @@ from needs_extra import EXTRA_OF
 ROOT = Path(__file__).resolve().parent.parent
 PROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
 #: the files of rlpilot/ that may import an extra's packages (the verb that needs it says so)
-EXTRA_FILES = {"tune": {"rlpilot/rl/tune.py"}, "onnx": {"rlpilot/autopilot/onnx_policy.py"}}
+EXTRA_FILES = {"tune": {"rlpilot/rl/tune.py"}, "onnx": {"rlpilot/autopilot/onnx_policy.py"},
+               "jsbsim": {"rlpilot/sim/sixdof/fdm.py"}}  # the 6-DOF model: jsbsim imported in one file
 #: import name -> distribution where they differ, for a module not installed here
 NOT_INSTALLED_NAMES = {"yaml": "pyyaml", "psycopg2": "psycopg2-binary", "pytest_timeout": "pytest-timeout",
                        "rerun": "rerun-sdk", "stable_baselines3": "stable-baselines3"}

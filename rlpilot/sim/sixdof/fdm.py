@@ -85,14 +85,25 @@ class Settings:
 COMPARABLE = Settings(planet="flat", atmosphere="constant", altitude_m=1000.0)
 
 
+def jsbsim_module() -> Any:
+    """The ``jsbsim`` package; without it, ModuleNotFoundError naming the extra."""
+    try:
+        import jsbsim
+    except ModuleNotFoundError as exc:
+        if exc.name != "jsbsim":
+            raise
+        raise ModuleNotFoundError("No module named 'jsbsim': the 6-DOF model needs rlpilot[jsbsim] "
+                                  "(pip install -e '.[jsbsim]')", name="jsbsim") from None
+    return jsbsim
+
+
 def is_jsbsim(aircraft: str) -> bool:
     return aircraft.startswith(PREFIX)
 
 
 def shipped_aircraft() -> list[str]:
     """The aircraft folders of the installed ``jsbsim`` wheel that hold ``NAME/NAME.xml``."""
-    import jsbsim
-
+    jsbsim = jsbsim_module()
     root = Path(jsbsim.get_default_root_dir()) / "aircraft"
     return sorted(p.name for p in root.iterdir() if (p / f"{p.name}.xml").is_file())
 
@@ -121,8 +132,7 @@ def new_fdm(aircraft: str, cfg: AircraftConfig, settings: Settings) -> Any:
     condition yet). ValueError for an aircraft that is neither ``seed`` nor a shipped one."""
     settings.check(cfg.timing.dt_s)
     with quiet():
-        import jsbsim
-
+        jsbsim = jsbsim_module()
         with tempfile.TemporaryDirectory() as root:
             planet = Path(root) / "planet.xml"
             planet.write_text(STILL_EARTH_XML if settings.planet == "still"
