@@ -121,12 +121,32 @@ def test_the_modes_of_c172p_are_jsbsims_own_linearisation():
 def test_the_modes_table_covers_three_airspeeds_level_and_turning():
     from rlpilot.models.sixdof.physics import make_plant, table_rows
 
-    assert make_plant("seed").trim.airspeed_m_s == 50.0  # (and the extra is there)
+    assert make_plant(aircraft="seed").trim.airspeed_m_s == 50.0  # (and the extra is there)
     headers, rows = table_rows("seed")
     assert len(headers) == 7 and "60 m/s, φ 30°" in headers
     names = [r[0] for r in rows]
     for mode in ("short period ωn", "phugoid ζ", "roll subsidence τ", "spiral τ", "Dutch roll ζ"):
         assert any(n.startswith(mode) for n in names), mode
+
+
+def test_the_physics_layer_offers_the_plant_trim_linear_model_and_rows():
+    import jsbsim  # noqa: F401
+
+    from rlpilot.models.sixdof import MODEL, physics
+
+    assert [c.servo for c in MODEL.commands] == [1, 2, 3, 4] and MODEL.model_id == 3
+    with pytest.raises(ValueError, match="one aircraft per FGFDMExec"):
+        physics.make_plant(n=4)
+    plant = physics.make_plant(aircraft="jsbsim:c172p")
+    assert isinstance(plant, physics.Plant) and physics.VARIATIONS == ()
+    t = physics.trim(plant, 45.0, math.radians(30.0))
+    a, b = physics.linearise(plant, t)
+    assert physics.modes(a).dutch_roll_wn > 1.0 and b.shape == (8, 4)
+    assert math.degrees(plant.phi) == pytest.approx(30.0, abs=1e-6)  # left at the trim
+    rows = dict(physics.trim_rows(default_config(), 50.0))
+    assert float(rows["throttle"]) == pytest.approx(0.4726, abs=1e-3)  # the seed, level at 50 m/s
+    with pytest.raises(ValueError, match="level flight"):
+        physics.trim_rows(default_config(), 50.0, 0.05)
 
 
 def test_the_actuators_keep_their_limits_and_feed_the_fcs():

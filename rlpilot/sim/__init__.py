@@ -1,6 +1,5 @@
 """Physics only: aircraft parameters, the pure-pitch and longitudinal dynamics and their
-trim, the elevator and throttle actuators, disturbances; six degrees of freedom on JSBSim
-(:mod:`rlpilot.sim.sixdof`, the ``jsbsim`` extra).
+trim, the elevator and throttle actuators, disturbances.
 
 Nothing in here imports the autopilot, the RL code, the link (pymavlink), viz (rerun) or a
 command line: the simulator process is :mod:`rlpilot.sitl`, ``rlpilot trim`` is

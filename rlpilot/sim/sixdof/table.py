@@ -28,12 +28,13 @@ def trim_and_modes(plant: SixDofPlant, airspeed_m_s: float, bank_deg: float = 0.
 
 
 def table_rows(aircraft: str, airspeeds: tuple[float, ...] | None = None,
-               cfg: AircraftConfig | None = None) -> tuple[list[str], list[list[str]]]:
+               cfg: AircraftConfig | None = None,
+               banks_deg: tuple[float, ...] = TABLE_BANKS_DEG) -> tuple[list[str], list[list[str]]]:
     """(headers, rows) of the trim and modes of ``aircraft`` at three airspeeds, level and in
     a 30° turn: what ``rlpilot trim --model 6dof`` prints."""
     plant = SixDofPlant(aircraft, cfg, Settings())
     speeds = airspeeds or TABLE_AIRSPEEDS.get(aircraft, (plant.default_airspeed(),))
-    cols = [(v, b, *trim_and_modes(plant, v, b)) for v in speeds for b in TABLE_BANKS_DEG]
+    cols = [(v, b, *trim_and_modes(plant, v, b)) for v in speeds for b in banks_deg]
     headers = ["quantity"] + [f"{v:g} m/s, φ {b:g}°" for v, b, _, _ in cols]
     quantities = [
         ("α (deg)", lambda t, m: f"{math.degrees(t.alpha_rad):.2f}"),
