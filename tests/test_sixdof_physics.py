@@ -239,3 +239,41 @@ def test_an_unknown_aircraft_is_a_one_line_error():
             new_fdm(name, default_config(), Settings())
     with pytest.raises(ValueError, match="divides the control period"):
         Settings(jsb_dt_s=1 / 120).check(0.02)
+
+
+@pytest.mark.parametrize("aircraft", ["seed", "jsbsim:c172p", "jsbsim:J3Cub"])
+def test_the_four_commands_have_jsbsims_signs_on_every_aircraft(aircraft):
+    """+0.1 norm for 0.5 s about trim: aileron rolls right, elevator pitches down, throttle
+    speeds up, rudder yaws left (sideslip from the right)."""
+    plant = plant_of(aircraft)
+    moved = []
+    for ch in range(4):
+        t = plant.reset()
+        c = list(t.controls)
+        c[ch] += 0.1
+        for _ in range(25):
+            plant.step(*c)
+        moved.append((plant.phi, plant.theta - t.theta_rad, plant.airspeed_m_s - t.airspeed_m_s, plant.r, plant.beta))
+    assert moved[0][0] > math.radians(1.0)
+    assert moved[1][1] < -math.radians(0.5)
+    assert moved[2][2] > 0.0
+    assert moved[3][3] < -math.radians(1.0) and moved[3][4] > math.radians(0.5)
+
+
+@pytest.mark.slow
+def test_the_turbulence_sigmas_are_the_documented_ones():
+    """tools/sixdof_table.py's σ_u, σ_v, σ_w (c172p, 4,000 ft, 50 m/s), 300 s per level: within
+    25 % of docs/sixdof.md's table (the same seed gives the same figures)."""
+    import importlib.util
+    from pathlib import Path
+
+    plant_of("seed")  # the extra
+    path = Path(__file__).resolve().parent.parent / "tools" / "sixdof_table.py"
+    spec = importlib.util.spec_from_file_location("sixdof_table", path)
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    sig = tool.sigmas(300.0)
+    documented = {"light": (2.02, 2.39, 2.49), "moderate": (2.88, 3.39, 3.54), "severe": (5.43, 6.09, 6.34)}
+    assert sig["none"] == (0.0, 0.0, 0.0)
+    for level, want in documented.items():
+        assert np.allclose(sig[level], want, rtol=0.25), (level, sig[level])
