@@ -38,7 +38,7 @@ trim error, which only the slow airspeed-error integral takes out. A mass or mom
 moves the plant's α at the goal pitch, and the trim at the goals is the nominal
 aircraft's, at its own α: there the term is off by that difference (up to 0.02 of full
 throttle on the corner plants of the perturbed scenario, against 0.09–0.135 for
-``long_default``; tests/test_long_dist.py). ``axial_model =
+``long_default``; tests/test_longitudinal_observers.py). ``axial_model =
 (ρS/2, m, g, cl0, cl_α, cl_q·c/2, cl_δe, cd0, cd_α, k_induced, cd_δe, P·η, V_min,
 throttle rate limit [1/s], throttle lag [s])`` is the shipped aircraft's.
 

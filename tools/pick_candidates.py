@@ -1,6 +1,6 @@
 """Which longitudinal policy files meet every bar: nominal, off-nominal, and the demo.
 
-    python tools/pick_long.py FILE_OR_DIR ... [--jobs N] [--json]
+    python tools/pick_candidates.py FILE_OR_DIR ... [--jobs N] [--json]
 
 Training keeps the candidate with the best score on the nominal scenario (plus a share of
 its off-nominal penalty) and, beside it, every candidate that met the nominal bar as
@@ -12,7 +12,7 @@ it). This flies each file given (a directory: its ``*.safetensors``) on
 - three demo schedules (:data:`DEMO_SCHEDULES`): the one ``rlpilot demo --model
   longitudinal`` flies by default (pitch 0, 3, 0, 0, 2° at 50, 50, 50, 45, 50 m/s, 12 s
   each) and a shorter one whose speed changes both come with a pitch change (0, 3, 0, 2° at
-  50, 50, 45, 50 m/s, 10 s each: what tests/test_long_link_e2e.py flies over MAVLink), and
+  50, 50, 45, 50 m/s, 10 s each: what tests/test_longitudinal_link_e2e.py flies over MAVLink), and
   a speed change while holding a climb (0, 2, 2° at 50, 50, 54 m/s, 30 s each: the e2e test's
   ``set-pitch 2``, ``set-speed 54``),
   simulated here without the link, judged as the demo judges them (``rlpilot.demo.report``:
@@ -41,7 +41,7 @@ sys.path.insert(0, str(ROOT))
 #: name -> (pitch targets [deg], airspeed targets [m/s], hold [s]), as ``rlpilot demo`` takes them.
 DEMO_SCHEDULES = {"default": None,  # the demo's own defaults (rlpilot.demo)
                   "combined": ("0,3,0,2", "50,50,45,50", 10.0),
-                  # holding a climb, a speed change (tests/test_long_link_e2e.py's set-pitch 2, set-speed 54)
+                  # holding a climb, a speed change (tests/test_longitudinal_link_e2e.py's set-pitch 2, set-speed 54)
                   "climb": ("0,2,2", "50,50,54", 30.0)}
 
 
@@ -122,9 +122,9 @@ def files_of(args: list[str]) -> list[Path]:
         elif p.is_file():
             out.append(p)
         else:
-            raise SystemExit(f"pick_long: expected a policy file or a directory of them, got {a!r} (no such path)")
+            raise SystemExit(f"pick_candidates: expected a policy file or a directory of them, got {a!r} (no such path)")
     if not out:
-        raise SystemExit(f"pick_long: expected at least one .safetensors file, got none in {' '.join(args)}")
+        raise SystemExit(f"pick_candidates: expected at least one .safetensors file, got none in {' '.join(args)}")
     return out
 
 

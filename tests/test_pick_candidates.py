@@ -1,4 +1,4 @@
-"""tools/pick_long.py: every bar for longitudinal policy files, the demo's schedule flown as
+"""tools/pick_candidates.py: every bar for longitudinal policy files, the demo's schedule flown as
 the demo flies and judges it; bad arguments are one-line errors."""
 
 import json
@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-TOOL = ROOT / "tools" / "pick_long.py"
+TOOL = ROOT / "tools" / "pick_candidates.py"
 SEEDS = ROOT / "docs" / "seeds"
 sys.path.insert(0, str(ROOT / "tools"))
 
@@ -19,7 +19,7 @@ def run(*args):
 
 
 def test_the_demo_case_is_the_demos_default_schedule():
-    from pick_long import demo_case, demo_flight
+    from pick_candidates import demo_case, demo_flight
 
     c = demo_case()
     assert c.segments == ((0.0, 50.0), (3.0, 50.0), (0.0, 50.0), (0.0, 45.0), (2.0, 50.0)) and c.segment_s == 12.0
@@ -38,7 +38,7 @@ def test_the_demo_case_is_the_demos_default_schedule():
 def test_the_simulated_demo_tells_the_seed_files_apart_as_the_flown_demo_did():
     # over MAVLink (docs/training.md, "Both trims estimated"): s2 670k misses the combined
     # step's airspeed bar by 0.08 m/s, s3 660k meets both bars
-    from pick_long import judge_demo
+    from pick_candidates import judge_demo
 
     from rlpilot.autopilot.policy_speed import LongPolicyController, load_long_policy
 

@@ -64,10 +64,10 @@ def test_the_shipped_longitudinal_policy_off_nominal_is_what_the_readme_reports_
 
 
 def test_the_shipped_longitudinal_policy_flies_the_demo_schedules_within_the_demos_bars():
-    """The default demo schedule and the e2e test's (tools/pick_long.py, simulated as the demo
-    flies it, judged by the demo's own tables); over MAVLink: tests/test_long_link_e2e.py."""
+    """The default demo schedule and the e2e test's (tools/pick_candidates.py, simulated as the demo
+    flies it, judged by the demo's own tables); over MAVLink: tests/test_longitudinal_link_e2e.py."""
     sys.path.insert(0, str(ROOT / "tools"))
-    from pick_long import DEMO_SCHEDULES, judge_demo
+    from pick_candidates import DEMO_SCHEDULES, judge_demo
 
     for name in DEMO_SCHEDULES:
         d = judge_demo(_ctl(), name)
