@@ -1,0 +1,124 @@
+"""The classical baselines for a batch of ``n`` aircraft: :class:`BatchPID` and
+:class:`BatchLQR`, the vectorised :class:`~rlpilot.autopilot.classical.PID` and
+:class:`~rlpilot.autopilot.classical.LQR`.
+
+Each one flies ``n`` aircraft with the gains, design (nominal plant, period, limits) and
+options of one scalar controller (:func:`batch_controller` copies them from a
+:class:`PID` built by ``PID.tuned``/``PID.seed`` or an :class:`LQR` from ``LQR.design``),
+its integrator an ``(n,)`` array. The arithmetic is the scalar one, operation for
+operation (numpy's elementwise IEEE operations on float64 arrays are Python's on floats),
+so row ``i`` of the batch gives the command the scalar controller gives aircraft ``i``:
+tests/test_montecarlo.py holds them equal to 1e-12 (they agree to the bit).
+
+``command(theta, q, goal, previous)`` takes the measured pitch [rad], pitch rate [rad/s],
+the goal [rad] and the flight computer's previous command [rad] (arrays of ``n``) and
+returns the command before the flight computer's limits, as the scalar ``command`` does.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from rlpilot.autopilot.classical import LQR, PID, Design
+from rlpilot.sim.dynamics import trim_elevator
+
+
+def integrate_mask(error_rad: np.ndarray, q_rad_s: np.ndarray, band_rad: float,
+                   closing_time_s: float) -> np.ndarray:
+    """:func:`~rlpilot.autopilot.classical.integrate_now` for arrays: True where
+    ``|e| < band`` and closing ``e`` at the current pitch rate takes at least
+    ``closing_time_s``."""
+    ae = np.abs(error_rad)
+    closing = np.where(error_rad > 0, q_rad_s, -q_rad_s)
+    return (ae < band_rad) & (closing * closing_time_s <= ae)
+
+
+class BatchPID:
+    """:class:`~rlpilot.autopilot.classical.PID` for ``n`` aircraft (same gains and options)."""
+
+    def __init__(self, pid: PID, n: int):
+        self.kp, self.ki, self.kd = pid.kp, pid.ki, pid.kd
+        self.design: Design = pid.design
+        self.anti_windup = pid.anti_windup
+        self.tracking_time_s = pid.tracking_time_s
+        self.integral_band_rad = pid.integral_band_rad
+        self.closing_time_s = pid.closing_time_s
+        self.feedforward = pid.feedforward
+        self.name = pid.name
+        self.n = int(n)
+        self.reset()
+
+    def reset(self) -> None:
+        """Clear every integrator."""
+        self.integral = np.zeros(self.n)
+        self.last_raw = np.zeros(self.n)
+
+    def command(self, theta: np.ndarray, q: np.ndarray, goal: np.ndarray, previous: np.ndarray
+                ) -> np.ndarray:
+        """Elevator commands [rad] (before limits), one per aircraft."""
+        d = self.design
+        e = goal - theta
+        ff = trim_elevator(goal, d.params) if self.feedforward else 0.0
+        base = ff - self.kp * e + self.kd * q
+        raw = base - self.ki * self.integral
+        if self.ki > 0:
+            gate = integrate_mask(e, q, self.integral_band_rad, self.closing_time_s)
+            if self.anti_windup == "back_calculation":
+                lim = d.limits.apply(raw, previous)
+                new = self.integral + d.dt_s * (e + (raw - lim) / (self.ki * self.tracking_time_s))
+            else:
+                new = self.integral + e * d.dt_s
+                if self.anti_windup == "clamp":
+                    lim = d.limits.apply(raw, previous)
+                    new = np.where((lim != raw) & ((raw - lim) * e < 0), self.integral, new)
+            self.integral = np.where(gate, new, self.integral)
+        self.last_raw = raw
+        return raw
+
+
+class BatchLQR:
+    """:class:`~rlpilot.autopilot.classical.LQR` for ``n`` aircraft (same gain and options)."""
+
+    def __init__(self, lqr: LQR, n: int):
+        self.k_theta, self.k_q, self.k_int = lqr.k_theta, lqr.k_q, lqr.k_int
+        self.design: Design = lqr.design
+        self.integral_band_rad = lqr.integral_band_rad
+        self.integral_limit_rad = lqr.integral_limit_rad
+        self.closing_time_s = lqr.closing_time_s
+        self.name = lqr.name
+        self.n = int(n)
+        self.reset()
+
+    def reset(self) -> None:
+        """Clear every integrator."""
+        self.integral = np.zeros(self.n)
+        self.last_raw = np.zeros(self.n)
+
+    def command(self, theta: np.ndarray, q: np.ndarray, goal: np.ndarray, previous: np.ndarray
+                ) -> np.ndarray:
+        """Elevator commands [rad] (before limits), one per aircraft."""
+        d = self.design
+        x0 = theta - goal
+        ff = trim_elevator(goal, d.params)
+        raw = ff - self.k_theta * x0 - self.k_q * q - self.k_int * self.integral
+        if self.k_int != 0.0:
+            gate = integrate_mask(-x0, q, self.integral_band_rad, self.closing_time_s)
+            lim = d.limits.apply(raw, previous)
+            pushes = (lim != raw) & ((raw - lim) * (-self.k_int * x0) > 0)
+            cap = self.integral_limit_rad / abs(self.k_int)
+            new = np.minimum(np.maximum(self.integral + x0 * d.dt_s, -cap), cap)
+            self.integral = np.where(gate & ~pushes, new, self.integral)
+        self.last_raw = raw
+        return raw
+
+
+def batch_controller(controller: Any, n: int) -> BatchPID | BatchLQR:
+    """The batched twin of a scalar :class:`PID` or :class:`LQR` for ``n`` aircraft."""
+    if isinstance(controller, PID):
+        return BatchPID(controller, n)
+    if isinstance(controller, LQR):
+        return BatchLQR(controller, n)
+    raise TypeError(f"expected a PID or an LQR to batch, got {type(controller).__name__}")
+

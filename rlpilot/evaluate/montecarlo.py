@@ -1,0 +1,193 @@
+"""``rlpilot eval --monte-carlo N``: every controller over N drawn plants, as a distribution.
+
+N plants are drawn from the training uncertainty (:mod:`rlpilot.evaluate.mc_plants`);
+each flies the 33 steps of the ``nominal`` scenario calm and in light turbulence with
+sensor noise; every controller flies every plant in one batch (:mod:`rlpilot.evaluate.mc_fly`),
+``chunk`` plants at a time (only the figures are kept). A plant's figure is its worst
+step's (as ``rlpilot eval`` reports a scenario's worst case): settling (inf: a step that
+never settles), overshoot (over the non-zero steps), SSE and elevator travel (TV). A plant
+is *within the bar* when every step meets the off-nominal bar of
+:mod:`rlpilot.evaluate.quality` (settling <= 1.5 s, SSE <= 0.15°) and the aircraft stays
+inside the ±10° envelope (:func:`inside_envelope`).
+
+Statistics (:func:`statistics`) over the plants: p50, p95, p99 (the empirical quantile,
+numpy's ``inverted_cdf``: a value some plant flew; never-settled counts as inf) and the
+worst, each percentile and the share within the bar with a bootstrap 95 % interval
+(plants resampled with replacement, :data:`BOOTSTRAP` times, seeded), and the worst
+plant's index and step, to be flown again with ``--monte-carlo-case``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any, Sequence
+
+import numpy as np
+
+from rlpilot.evaluate.mc_fly import ROW_FIGURES, figures, fly, rows_for, turbulence_streams
+from rlpilot.evaluate.mc_plants import COLUMNS, GUST, NOISE, Distribution, draw_plants, steps
+from rlpilot.evaluate.quality import Bar
+from rlpilot.evaluate.scenarios import DURATION_S
+from rlpilot.sim.aircraft import AircraftConfig
+
+#: The figures reported per controller (a plant's: its worst step's).
+FIGURES = ("settling_time_s", "overshoot_pct", "sse_deg", "elevator_tv_deg_s")
+PERCENTILES = (50.0, 95.0, 99.0)
+BOOTSTRAP = 1000
+CONFIDENCE = 0.95
+ENVELOPE_DEG = 10.0
+#: Plants per batch: ``chunk × 33 steps × controllers`` aircraft (memory: two traces of
+#: 301 frames each, float64: ~1.6 kB per aircraft).
+CHUNK = 300
+
+
+def inside_envelope(max_abs_theta_deg: np.ndarray, step_deg: np.ndarray) -> np.ndarray:
+    """Whether a flight stayed inside the ±10° envelope, to the step's settling band
+    (max(0.1°, 2 % of the step)): the nominal steps start at and go to the envelope's
+    edge, where the fixed scenarios' strict ``|theta| < 10°`` (rlpilot/evaluate/quality.py,
+    whose goals stop at 8°) would fail every step from ±10° at its first frame."""
+    return max_abs_theta_deg <= ENVELOPE_DEG + np.maximum(0.1, 0.02 * np.abs(step_deg))
+
+
+def _per_plant(rowfig: dict[str, np.ndarray], n_plants: int, n_steps: int, bar: Bar,
+               step_deg: np.ndarray) -> dict[str, np.ndarray]:
+    """A plant's figures (its worst step's), which step it was, and whether it is within the bar."""
+    out: dict[str, np.ndarray] = {}
+    for f in FIGURES:
+        v = rowfig[f].reshape(n_plants, n_steps)
+        key = np.where(np.isnan(v), -np.inf, v)
+        j = np.argmax(key, axis=1)
+        out[f] = key[np.arange(n_plants), j]
+        out[f + ":step"] = j
+    miss = {"settling": ~(rowfig["settling_time_s"] <= bar.off_settle_s),
+            "sse": ~(rowfig["sse_deg"] <= bar.off_sse_deg),
+            "envelope": ~inside_envelope(rowfig["max_abs_theta_deg"], np.tile(step_deg, n_plants))}
+    for k, m in miss.items():
+        out["misses:" + k] = m.reshape(n_plants, n_steps).any(axis=1)
+    out["within_bar"] = ~(out["misses:settling"] | out["misses:sse"] | out["misses:envelope"])
+    out["max_abs_theta_deg"] = rowfig["max_abs_theta_deg"].reshape(n_plants, n_steps).max(axis=1)
+    return out
+
+
+def run(controllers: Sequence[Any], labels: Sequence[str], n: int, seed: int = 0,
+        dist: Distribution = Distribution(), cfg: AircraftConfig | None = None,
+        columns: Sequence[str] = COLUMNS, chunk: int = CHUNK, bar: Bar = Bar()) -> dict[str, Any]:
+    """Fly ``n`` plants of master seed ``seed`` with every controller (scalar controllers,
+    flown as their batched twins). Returns ``{"plants", "raw": {column: {label: {figure:
+    (n,) array, figure+":step", "within_bar"}}}, "seconds"}``."""
+    from rlpilot.sim.aircraft import default_config
+
+    cfg = cfg or default_config()
+    cases = steps()
+    step_deg = np.array([c.goal_deg - c.theta0_deg for c in cases])
+    plants = draw_plants(n, seed, dist)
+    parts: dict[str, dict[str, list[dict[str, np.ndarray]]]] = {c: {lb: [] for lb in labels} for c in columns}
+    frames = int(round(DURATION_S / cfg.timing.dt_s))
+    t = np.arange(frames + 1) * cfg.timing.dt_s
+    t0 = time.perf_counter()
+    for start in range(0, n, chunk):
+        part = plants.take(slice(start, start + chunk))
+        rows = rows_for(part.aero_scale, part.lag_s, cases)
+        for column in columns:
+            turb = (turbulence_streams(part.turbulence_seed, frames, GUST, NOISE)
+                    if column == "turbulent" else None)
+            theta, elev = fly(controllers, rows, cfg, DURATION_S, turb)
+            r = len(rows)
+            for k, label in enumerate(labels):
+                blk = slice(k * r, (k + 1) * r)
+                rowfig = figures(t, theta[:, blk], elev[:, blk], rows.goal, rows.theta0)
+                parts[column][label].append(_per_plant(rowfig, len(part), len(cases), bar, step_deg))
+            del theta, elev
+    raw = {c: {lb: {key: np.concatenate([p[key] for p in parts[c][lb]]) for key in parts[c][lb][0]}
+               for lb in labels} for c in columns}
+    return {"plants": plants, "raw": raw, "seconds": time.perf_counter() - t0, "steps": cases}
+
+
+def quantile(values: np.ndarray, pct: float) -> float:
+    """The empirical ``pct`` percentile (numpy's ``inverted_cdf``: a value of the sample)."""
+    return float(np.percentile(values, pct, method="inverted_cdf"))
+
+
+def _bootstrap_ranks(n: int, rng: np.random.Generator, b: int) -> np.ndarray:
+    """``b`` resamples of ``n`` plants, each as its sorted ranks (ranks into a sorted sample:
+    the k-th smallest of a resample is ``sorted[ranks[:, k-1]]``)."""
+    return np.sort(rng.integers(0, n, (b, n), dtype=np.int32), axis=1)
+
+
+def statistics(raw: dict[str, np.ndarray], ranks: np.ndarray, rng: np.random.Generator) -> dict[str, Any]:
+    """One controller's distribution in one column: per figure p50/p95/p99/worst with the
+    bootstraps' intervals, the worst plant and step; the share within the bar with its interval."""
+    n = len(raw["within_bar"])
+    lo_q, hi_q = 100 * (1 - CONFIDENCE) / 2, 100 * (1 + CONFIDENCE) / 2
+    out: dict[str, Any] = {}
+    for f in FIGURES:
+        v = raw[f]
+        srt = np.sort(v)
+        row: dict[str, Any] = {}
+        for p in PERCENTILES:
+            k = max(1, math.ceil(p / 100.0 * n))  # inverted_cdf: the k-th smallest
+            boot = srt[ranks[:, k - 1]]
+            row[f"p{p:g}"] = quantile(v, p)
+            row[f"p{p:g}_ci"] = [quantile(boot, lo_q), quantile(boot, hi_q)]
+        worst = int(np.argmax(v))
+        row["worst"] = float(v[worst])
+        row["worst_plant"] = worst
+        row["worst_step"] = int(raw[f + ":step"][worst])
+        row["unsettled"] = int(np.isinf(v).sum()) if f == "settling_time_s" else None
+        out[f] = row
+    share = float(np.mean(raw["within_bar"]))
+    boot = rng.binomial(n, share, ranks.shape[0]) / n
+    out["within_bar"] = {"share": share, "ci": [quantile(boot, lo_q), quantile(boot, hi_q)],
+                         "plants": int(raw["within_bar"].sum()), "of": n,
+                         "missing": {k: float(np.mean(raw["misses:" + k])) for k in ("settling", "sse", "envelope")}}
+    return out
+
+
+def summary(result: dict[str, Any], dist: Distribution, seed: int, bootstrap: int = BOOTSTRAP,
+            bar: Bar = Bar()) -> dict[str, Any]:
+    """The JSON document of a run: the distribution, the steps, per column and controller
+    the statistics, the worst cases with their seeds."""
+    plants = result["plants"]
+    n = len(plants)
+    rng = np.random.default_rng([int(seed), 29])
+    ranks = _bootstrap_ranks(n, rng, bootstrap)
+    cases = result["steps"]
+    cols: dict[str, Any] = {}
+    for column, by_label in result["raw"].items():
+        cols[column] = {}
+        for label, raw in by_label.items():
+            st = statistics(raw, ranks, rng)
+            for f in FIGURES:
+                row = st[f]
+                i, c = row["worst_plant"], cases[row["worst_step"]]
+                row["worst_case"] = {"plant": int(plants.index[i]), "seed": plants.seed,
+                                     "corner": bool(plants.corner[i]),
+                                     "aero_scale": [float(x) for x in plants.aero_scale[i]],
+                                     "lag_s": float(plants.lag_s[i]),
+                                     "step": f"{c.theta0_deg:g} -> {c.goal_deg:g} deg",
+                                     "fly_again": f"rlpilot eval --monte-carlo-case {int(plants.index[i])} "
+                                                  f"--seed {plants.seed} --stress {dist.stress:g}"
+                                                  + (" --turbulent" if column == "turbulent" else "")}
+            cols[column][label] = st
+    return {
+        "model": "pitch",
+        "plants": n,
+        "seed": int(seed),
+        "distribution": dist.to_dict(),
+        "steps": [{"from_deg": c.theta0_deg, "goal_deg": c.goal_deg} for c in cases],
+        "columns": {"calm": "no gusts, no sensor noise",
+                    "turbulent": f"light turbulence (sigma_w {GUST.sigma_m_s} m/s) and low sensor noise "
+                                 f"({NOISE.theta_deg} deg, {NOISE.q_deg_s} deg/s)"},
+        "figure_of_a_plant": "its worst step's (settling: inf = a step never settled, null in JSON)",
+        "percentiles": "empirical (numpy percentile, method inverted_cdf)",
+        "bootstrap": {"resamples": bootstrap, "confidence": CONFIDENCE, "over": "plants"},
+        "bar": {"settling_s": bar.off_settle_s, "sse_deg": bar.off_sse_deg, "envelope_deg": ENVELOPE_DEG,
+                "text": f"every step: settling <= {bar.off_settle_s:g} s, SSE <= {bar.off_sse_deg:g} deg, "
+                        f"inside ±{ENVELOPE_DEG:g} deg (a step to the edge: + its settling band)"},
+        "seconds": result["seconds"],
+        "results": cols,
+    }
+
+
+__all__ = ["FIGURES", "ROW_FIGURES", "inside_envelope", "quantile", "run", "statistics", "summary"]
