@@ -57,7 +57,9 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
                    help="print one JSON object (summaries, per-goal and per-case figures, "
                         "PNG paths) instead of the tables")
     from rlpilot import viz
+    from rlpilot.evaluate.mc_cli import add_arguments as add_monte_carlo_arguments
 
+    add_monte_carlo_arguments(p)  # issue 29: --monte-carlo N, --seed, --stress, --monte-carlo-case
     viz.add_rerun_arguments(p)
     p.epilog = ("With a --rerun-* flag the flights are also logged to Rerun, the controllers "
                 "overlaid (eval/<controller>/theta_deg, .../tracking_error_deg, .../elevator_deg, "
@@ -183,6 +185,10 @@ def main(args: argparse.Namespace) -> int:
         cfg = load_config(args.aircraft) if args.aircraft else default_config()
     except ConfigError as exc:
         raise CliError(str(exc)) from None
+    if args.monte_carlo is not None or args.monte_carlo_case is not None:  # issue 29: evaluate/mc_cli.py
+        from rlpilot.evaluate.mc_cli import main_mc
+
+        return main_mc(args, cfg, resolve_model(args))
     if resolve_model(args) == "longitudinal":
         from rlpilot.evaluate.long_cli import main_long
 
