@@ -29,6 +29,7 @@ from rlpilot.evaluate.runner import limits_for
 from rlpilot.sim.aircraft import AircraftConfig
 from rlpilot.sim.disturbance import GustConfig, NoiseConfig
 from rlpilot.sim.dynamics import nominal_trim
+from rlpilot.sim.pitch_kernel import CompiledStep
 from rlpilot.sim.plant import Plant
 
 #: The figures :func:`figures` gives per row (``max_abs_theta_deg``: for the envelope).
@@ -36,17 +37,35 @@ ROW_FIGURES = ("settling_time_s", "overshoot_pct", "sse_deg", "elevator_tv_deg_s
 
 
 class PolicyRows:
-    """A policy flying ``n`` aircraft: its observer batched, its network's forward pass on
-    preallocated float32 buffers (the arithmetic of :meth:`Policy.act`), the action
-    scaled and limited as :class:`~rlpilot.autopilot.policy_file.PolicyController` does."""
+    """A policy flying ``n`` aircraft: its observer batched, its network's forward pass
+    (:meth:`Policy.act`'s layers) as float32 matrix products with the bias folded in (each
+    layer's input carries a constant 1), block by block of :data:`BLOCK` rows (to stay in
+    cache); the action scaled and limited as
+    :class:`~rlpilot.autopilot.policy_file.PolicyController` does. The products sum in
+    another order than ``act``'s: the actions agree to float32 rounding."""
+
+    BLOCK = 2048
 
     def __init__(self, policy: Any, n: int):
         self.policy = policy
         self.n = n
         self.observer = Observer(policy.obs_spec, policy.limits.dt_s, n=n)
         self.action, self.limits = policy.action_spec, policy.limits
-        self.layers = [(np.ascontiguousarray(w.T), b.astype(np.float32), act, np.empty((n, w.shape[0]), np.float32))
-                       for (w, b), act in zip(policy.weights, policy.activations)]
+        self.layers = []
+        last = len(policy.weights) - 1
+        for i, ((w, b), act) in enumerate(zip(policy.weights, policy.activations)):
+            out, inp = w.shape
+            keep = i < last  # a hidden layer passes the constant 1 on to the next
+            aug = np.zeros((inp + 1, out + keep), np.float32)
+            aug[:inp, :out] = w.T
+            aug[inp, :out] = b
+            if keep:
+                aug[inp, out] = 1.0
+            self.layers.append((aug, act, out))
+        m = min(n, self.BLOCK)
+        self.bufs = [np.empty((m, a.shape[0]), np.float32) for a, _, _ in self.layers] + \
+            [np.empty((m, self.layers[-1][0].shape[1]), np.float32)]
+        self.bufs[0][:, -1] = 1.0
         self.output = policy.output
         self.reset()
 
@@ -56,17 +75,22 @@ class PolicyRows:
 
     def forward(self, obs: np.ndarray) -> np.ndarray:
         """Actions in [-1, 1], float64, for ``obs`` (n, d)."""
-        x = obs
-        for wt, b, act, buf in self.layers:
-            np.matmul(x, wt, out=buf)
-            np.add(buf, b, out=buf)
-            if act == "relu":
-                np.maximum(buf, 0.0, out=buf)
-            elif act == "tanh":
-                np.tanh(buf, out=buf)
-            x = buf
-        y = np.tanh(x[:, 0]) if self.output == "tanh" else np.clip(x[:, 0], -1.0, 1.0)
-        return y.astype(np.float64)
+        out = np.empty(len(obs))
+        d = obs.shape[1]
+        for s in range(0, len(obs), self.BLOCK):
+            m = min(self.BLOCK, len(obs) - s)
+            x = self.bufs[0][:m]
+            x[:, :d] = obs[s:s + m]
+            for (aug, act, k), y in zip(self.layers, self.bufs[1:]):
+                y = y[:m]
+                np.matmul(x, aug, out=y)
+                if act == "relu":
+                    np.maximum(y, 0.0, out=y)  # the constant 1 stays 1
+                elif act == "tanh":
+                    y[:, :k] = np.tanh(y[:, :k])
+                x = y
+            out[s:s + m] = np.tanh(x[:, 0]) if self.output == "tanh" else np.clip(x[:, 0], -1.0, 1.0)
+        return out
 
     def command(self, theta: np.ndarray, q: np.ndarray, goal: np.ndarray, previous: np.ndarray) -> np.ndarray:
         obs = self.observer.observe(theta, q, goal, previous)
@@ -148,6 +172,7 @@ def fly(controllers: Sequence[Any], rows: Rows, cfg: AircraftConfig, duration_s:
     tile = (lambda a: np.tile(a, k))
     plant.reset_some(np.arange(n), tile(rows.theta0), tile(rows.q0),
                      aero_scale=np.tile(rows.aero_scale, (k, 1)), lag_s=tile(rows.lag_s))
+    step = CompiledStep(plant)
     ctls = [batched(c, r) for c in controllers]
     fc_limits = limits_for(cfg)
     prev = np.asarray(nominal_trim(cfg)(tile(rows.theta0)), dtype=float)
@@ -179,9 +204,7 @@ def fly(controllers: Sequence[Any], rows: Rows, cfg: AircraftConfig, duration_s:
         if not np.isfinite(raw).all():
             raise ControllerFault(f"a controller returned a non-finite command at frame {f}")
         prev = fc_limits.apply(raw, prev)
-        if gusty:
-            plant.alpha_gust = (w / v)[src]
-        plant.step(prev)
+        step(prev, (w / v)[src] if gusty else None)
         if gusty and f + 1 < frames:
             w = a * w + b * turbulence.gust_normals[f + 1]
     theta[frames], elev[frames] = plant.theta, plant.elevator

@@ -70,37 +70,68 @@ def _per_plant(rowfig: dict[str, np.ndarray], n_plants: int, n_steps: int, bar: 
     return out
 
 
+#: What the forked workers fly (set by :func:`run` before the pool forks).
+_JOB: dict[str, Any] = {}
+
+
+def _fly_part(task: tuple[int, str]) -> dict[str, dict[str, np.ndarray]]:
+    """One chunk of plants in one column, every controller: per label the per-plant figures."""
+    from threadpoolctl import threadpool_limits
+
+    start, column = task
+    job = _JOB
+    part = job["plants"].take(slice(start, start + job["chunk"]))
+    cases, cfg, frames = job["cases"], job["cfg"], job["frames"]
+    rows = rows_for(part.aero_scale, part.lag_s, cases)
+    turb = turbulence_streams(part.turbulence_seed, frames, GUST, NOISE) if column == "turbulent" else None
+    with threadpool_limits(limits=1, user_api="blas"):  # one BLAS thread: the same sums in every worker
+        theta, elev = fly(job["controllers"], rows, cfg, DURATION_S, turb)
+    t = np.arange(frames + 1) * cfg.timing.dt_s
+    r = len(rows)
+    out = {}
+    for k, label in enumerate(job["labels"]):
+        blk = slice(k * r, (k + 1) * r)
+        rowfig = figures(t, theta[:, blk], elev[:, blk], rows.goal, rows.theta0)
+        out[label] = _per_plant(rowfig, len(part), len(cases), job["bar"], job["step_deg"])
+    return out
+
+
 def run(controllers: Sequence[Any], labels: Sequence[str], n: int, seed: int = 0,
         dist: Distribution = Distribution(), cfg: AircraftConfig | None = None,
-        columns: Sequence[str] = COLUMNS, chunk: int = CHUNK, bar: Bar = Bar()) -> dict[str, Any]:
+        columns: Sequence[str] = COLUMNS, chunk: int = CHUNK, bar: Bar = Bar(),
+        workers: int | None = None) -> dict[str, Any]:
     """Fly ``n`` plants of master seed ``seed`` with every controller (scalar controllers,
-    flown as their batched twins). Returns ``{"plants", "raw": {column: {label: {figure:
-    (n,) array, figure+":step", "within_bar"}}}, "seconds"}``."""
+    flown as their batched twins), ``chunk`` plants per batch, on ``workers`` processes
+    (default: up to 2 where the CPUs allow; the figures do not depend on it). Returns
+    ``{"plants", "raw": {column: {label: {figure: (n,) array, figure+":step",
+    "within_bar", "misses:..."}}}, "seconds", "steps"}``."""
+    import os
+
     from rlpilot.sim.aircraft import default_config
 
     cfg = cfg or default_config()
     cases = steps()
-    step_deg = np.array([c.goal_deg - c.theta0_deg for c in cases])
-    plants = draw_plants(n, seed, dist)
-    parts: dict[str, dict[str, list[dict[str, np.ndarray]]]] = {c: {lb: [] for lb in labels} for c in columns}
-    frames = int(round(DURATION_S / cfg.timing.dt_s))
-    t = np.arange(frames + 1) * cfg.timing.dt_s
     t0 = time.perf_counter()
-    for start in range(0, n, chunk):
-        part = plants.take(slice(start, start + chunk))
-        rows = rows_for(part.aero_scale, part.lag_s, cases)
-        for column in columns:
-            turb = (turbulence_streams(part.turbulence_seed, frames, GUST, NOISE)
-                    if column == "turbulent" else None)
-            theta, elev = fly(controllers, rows, cfg, DURATION_S, turb)
-            r = len(rows)
-            for k, label in enumerate(labels):
-                blk = slice(k * r, (k + 1) * r)
-                rowfig = figures(t, theta[:, blk], elev[:, blk], rows.goal, rows.theta0)
-                parts[column][label].append(_per_plant(rowfig, len(part), len(cases), bar, step_deg))
-            del theta, elev
-    raw = {c: {lb: {key: np.concatenate([p[key] for p in parts[c][lb]]) for key in parts[c][lb][0]}
-               for lb in labels} for c in columns}
+    plants = draw_plants(n, seed, dist)
+    _JOB.clear()
+    _JOB.update(plants=plants, chunk=chunk, cases=cases, cfg=cfg, frames=int(round(DURATION_S / cfg.timing.dt_s)),
+                controllers=list(controllers), labels=list(labels), bar=bar,
+                step_deg=np.array([c.goal_deg - c.theta0_deg for c in cases]))
+    tasks = [(start, column) for start in range(0, n, chunk) for column in columns]
+    workers = min(2, os.cpu_count() or 1) if workers is None else workers
+    if workers > 1 and len(tasks) > 1:
+        import multiprocessing
+
+        with multiprocessing.get_context("fork").Pool(min(workers, len(tasks))) as pool:
+            done = pool.map(_fly_part, tasks, chunksize=1)
+    else:
+        done = [_fly_part(t) for t in tasks]
+    _JOB.clear()
+    raw = {}
+    for column in columns:
+        mine = [d for (_, c), d in zip(tasks, done) if c == column]
+        raw[column] = {lb: {key: np.concatenate([d[lb][key] for d in mine]) for key in mine[0][lb]}
+                       for lb in labels}
     return {"plants": plants, "raw": raw, "seconds": time.perf_counter() - t0, "steps": cases}
 
 
