@@ -55,6 +55,7 @@ nav:
       - Longitudinal: longitudinal.md
   - Training and tuning: training.md
   - Evaluation: evaluation.md
+  - Monte-Carlo: montecarlo.md
   - Results: results.md
   - Export (ONNX, C): export.md
   - Rerun traces: viz.md

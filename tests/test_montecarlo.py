@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -253,3 +254,82 @@ def test_plot_cdfs_draws_every_controller(tmp_path, flown):
     assert path.stat().st_size > 1000
     heads, rows = mc_report.table_rows(montecarlo.summary(res, Distribution(), 11, bootstrap=50), "calm")
     assert len(rows) == 3 * len(montecarlo.FIGURES) and len(heads) == len(rows[0])
+
+
+def test_the_compiled_step_is_the_plants_own_to_the_bit():
+    """CompiledStep (numba where installed) against Plant.step on perturbed plants with
+    lags, saturating commands and gusts."""
+    from rlpilot.sim.pitch_kernel import CompiledStep
+    from rlpilot.sim.plant import Plant
+
+    rng = np.random.default_rng(1)
+    n = 64
+    plants = draw_plants(n, 9, Distribution(stress=2.0))
+    a, b = Plant(CFG, n=n), Plant(CFG, n=n)
+    for p in (a, b):
+        p.reset_some(np.arange(n), np.radians(rng.uniform(-10, 10, n)) * 0 + 0.1, np.zeros(n),
+                     aero_scale=plants.aero_scale, lag_s=plants.lag_s)
+    step = CompiledStep(b)
+    for _ in range(100):
+        cmd, gust = np.radians(rng.uniform(-20, 20, n)), rng.normal(0, 0.01, n)
+        a.alpha_gust = gust
+        a.step(cmd)
+        step(cmd, gust)
+        assert np.array_equal(a.theta, b.theta) and np.array_equal(a.q, b.q) and np.array_equal(a.elevator, b.elevator)
+    assert a.steps == b.steps == 100
+
+
+def test_workers_do_not_change_the_figures():
+    ctls = [resolve_controller("lqr", CFG), resolve_controller(str(shipped_policy()), CFG)]
+    one = montecarlo.run(ctls, ["lqr", "ddpg"], 4, seed=2, chunk=2, workers=1)
+    two = montecarlo.run(ctls, ["lqr", "ddpg"], 4, seed=2, chunk=2, workers=2)
+    for column, by_label in one["raw"].items():
+        for label, raw in by_label.items():
+            for key, v in raw.items():
+                assert np.array_equal(v, two["raw"][column][label][key]), (column, label, key)
+
+
+def test_the_markdown_tables_render_from_the_json(tmp_path, flown):
+    import subprocess
+    import sys
+
+    from rlpilot.evaluate.runner import jsonable
+
+    _, res = flown
+    path = tmp_path / "m.json"
+    path.write_text(json.dumps(jsonable(montecarlo.summary(res, Distribution(), 11, bootstrap=50))))
+    out = subprocess.run([sys.executable, "tools/render_montecarlo.py", str(path)], check=True, capture_output=True,
+                         text=True, cwd=Path(__file__).resolve().parent.parent).stdout
+    assert out.count("| ddpg | settling [s] |") == 2 and "share within the bar" in out
+
+
+#: issue 29's acceptance: the shipped pure-pitch policy on a fixed 1,000-plant sample (seed 29),
+#: held below what it measured on 2026-12-22 (calm: 49.8 % within the bar, p50 settling
+#: 0.984 s, p95 SSE 0.090°, p50 TV 5.31°/s; turbulent: 45.5 %, p50 settling 1.00 s), the
+#: LQR and the PID beside it (0.0 % within in both columns: they leave the envelope on the
+#: 20° steps and limit-cycle on the stiff corners).
+DIST_BAR = {"calm": {"share": 0.45, "settling_p50": 1.05, "sse_p95": 0.12, "tv_p50": 6.0},
+            "turbulent": {"share": 0.40, "settling_p50": 1.10, "sse_p95": 0.12, "tv_p50": 9.5}}
+
+
+@pytest.mark.slow
+def test_the_shipped_policy_meets_the_distribution_bar_on_1000_plants(capsys):
+    """~45 s on the 2-core machine under load (2 workers): 1,000 plants × 33 steps × 3
+    controllers × 2 columns. The policy within its bar, and better than the LQR and the PID
+    at p50 on every figure in both columns."""
+    specs = ["pid", "lqr", str(shipped_policy())]
+    res = montecarlo.run([resolve_controller(s, CFG) for s in specs], ["pid", "lqr", "ddpg"], 1000, seed=29)
+    doc = montecarlo.summary(res, Distribution(), 29)
+    with capsys.disabled():
+        print("\n" + mc_report.format_text(doc))
+    for column, bar in DIST_BAR.items():
+        st = doc["results"][column]
+        pol = st["ddpg"]
+        assert pol["within_bar"]["share"] >= bar["share"], column
+        assert pol["settling_time_s"]["p50"] <= bar["settling_p50"], column
+        assert pol["sse_deg"]["p95"] <= bar["sse_p95"], column
+        assert pol["elevator_tv_deg_s"]["p50"] <= bar["tv_p50"], column
+        for base in ("pid", "lqr"):
+            assert st[base]["within_bar"]["share"] <= pol["within_bar"]["share"], (column, base)
+            for f in montecarlo.FIGURES:
+                assert pol[f]["p50"] < st[base][f]["p50"], (column, base, f)

@@ -103,3 +103,18 @@ def plot_cdfs(raw: dict[str, dict[str, dict[str, np.ndarray]]], path: str | Path
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return path
+
+
+def markdown(doc: dict[str, Any]) -> str:
+    """The run's tables in GitHub markdown (docs/montecarlo.md): per column the percentiles
+    and the share within the bar."""
+    out = []
+    for column, what in doc["columns"].items():
+        if column not in doc["results"]:
+            continue
+        for title, (heads, rows) in ((f"{column} ({what}): percentiles over the plants", table_rows(doc, column)),
+                                     (f"{column}: share within the bar", bar_rows(doc, column))):
+            out += [f"**{title}**", "", "| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
+            out += ["| " + " | ".join(r) + " |" for r in rows]
+            out.append("")
+    return "\n".join(out).rstrip() + "\n"

@@ -39,7 +39,7 @@ CONFIDENCE = 0.95
 ENVELOPE_DEG = 10.0
 #: Plants per batch: ``chunk × 33 steps × controllers`` aircraft (memory: two traces of
 #: 301 frames each, float64: ~1.6 kB per aircraft).
-CHUNK = 300
+CHUNK = 100
 
 
 def inside_envelope(max_abs_theta_deg: np.ndarray, step_deg: np.ndarray) -> np.ndarray:

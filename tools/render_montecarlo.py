@@ -1,0 +1,28 @@
+"""Print a Monte-Carlo JSON's tables in markdown (the tables of docs/montecarlo.md).
+
+Usage::
+
+    python tools/render_montecarlo.py docs/montecarlo/montecarlo_pitch.json
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+
+def main(argv: list[str] | None = None) -> int:
+    from rlpilot.evaluate.mc_report import markdown
+
+    args = sys.argv[1:] if argv is None else argv
+    if len(args) != 1:
+        print(__doc__.strip(), file=sys.stderr)
+        return 2
+    doc = json.loads(Path(args[0]).read_text(encoding="utf-8"))
+    sys.stdout.write(markdown(doc))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
