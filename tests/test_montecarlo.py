@@ -333,3 +333,17 @@ def test_the_shipped_policy_meets_the_distribution_bar_on_1000_plants(capsys):
             assert st[base]["within_bar"]["share"] <= pol["within_bar"]["share"], (column, base)
             for f in montecarlo.FIGURES:
                 assert pol[f]["p50"] < st[base][f]["p50"], (column, base, f)
+
+
+def test_identical_corner_plants_fly_once_and_map_back():
+    """Calm, the corner plants (16 sign patterns at one lag) fly once each; every plant gets
+    its own figures back (the runner's), corner or not."""
+    plants = draw_plants(24, 0)
+    assert plants.corner.sum() >= 3
+    lqr = resolve_controller("lqr", CFG)
+    res = montecarlo.run([lqr], ["lqr"], 24, seed=0, columns=("calm",), workers=1)
+    picks = list(np.flatnonzero(plants.corner)[:3]) + list(np.flatnonzero(~plants.corner)[:2])
+    for i in picks:
+        ref = _worst(run_scenario(lqr, plant_scenario(0, int(i)), CFG, keep_traces=False))
+        for f, v in ref.items():
+            assert _close(float(res["raw"]["calm"]["lqr"][f][i]), v, 1e-9), (i, f)

@@ -80,7 +80,7 @@ def _fly_part(task: tuple[int, str]) -> dict[str, dict[str, np.ndarray]]:
 
     start, column = task
     job = _JOB
-    part = job["plants"].take(slice(start, start + job["chunk"]))
+    part = job["plants"][column].take(slice(start, start + job["chunk"]))
     cases, cfg, frames = job["cases"], job["cfg"], job["frames"]
     rows = rows_for(part.aero_scale, part.lag_s, cases)
     turb = turbulence_streams(part.turbulence_seed, frames, GUST, NOISE) if column == "turbulent" else None
@@ -113,11 +113,19 @@ def run(controllers: Sequence[Any], labels: Sequence[str], n: int, seed: int = 0
     cases = steps()
     t0 = time.perf_counter()
     plants = draw_plants(n, seed, dist)
+    # calm, identical plants fly identically: the corners (16 sign patterns at one lag) once each
+    key = np.column_stack([plants.aero_scale, plants.lag_s])
+    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    order = np.argsort(first)  # the unique plants in draw order
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    calm = (plants.take(np.sort(first)), rank[inverse.ravel()])
+    flown = {c: calm[0] if c == "calm" else plants for c in columns}
     _JOB.clear()
-    _JOB.update(plants=plants, chunk=chunk, cases=cases, cfg=cfg, frames=int(round(DURATION_S / cfg.timing.dt_s)),
+    _JOB.update(plants=flown, chunk=chunk, cases=cases, cfg=cfg, frames=int(round(DURATION_S / cfg.timing.dt_s)),
                 controllers=list(controllers), labels=list(labels), bar=bar,
                 step_deg=np.array([c.goal_deg - c.theta0_deg for c in cases]))
-    tasks = [(start, column) for start in range(0, n, chunk) for column in columns]
+    tasks = [(start, column) for column in columns for start in range(0, len(flown[column]), chunk)]
     workers = min(2, os.cpu_count() or 1) if workers is None else workers
     if workers > 1 and len(tasks) > 1:
         import multiprocessing
@@ -130,7 +138,8 @@ def run(controllers: Sequence[Any], labels: Sequence[str], n: int, seed: int = 0
     raw = {}
     for column in columns:
         mine = [d for (_, c), d in zip(tasks, done) if c == column]
-        raw[column] = {lb: {key: np.concatenate([d[lb][key] for d in mine]) for key in mine[0][lb]}
+        back = calm[1] if column == "calm" else slice(None)
+        raw[column] = {lb: {k: np.concatenate([d[lb][k] for d in mine])[back] for k in mine[0][lb]}
                        for lb in labels}
     return {"plants": plants, "raw": raw, "seconds": time.perf_counter() - t0, "steps": cases}
 
