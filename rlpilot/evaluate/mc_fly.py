@@ -44,7 +44,7 @@ class PolicyRows:
     :class:`~rlpilot.autopilot.policy_file.PolicyController` does. The products sum in
     another order than ``act``'s: the actions agree to float32 rounding."""
 
-    BLOCK = 2048
+    BLOCK = 1024
 
     def __init__(self, policy: Any, n: int):
         self.policy = policy
