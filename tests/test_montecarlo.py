@@ -37,14 +37,16 @@ def _scalar_pair(kind: str):
     return LQR.design(CFG)
 
 
+@pytest.mark.parametrize("compiled", [True, False])
 @pytest.mark.parametrize("kind", ["pid", "pid_seed", "pid_back", "pid_none", "lqr"])
-def test_batched_classical_equals_the_scalar_controller(kind):
+def test_batched_classical_equals_the_scalar_controller(kind, compiled):
     """Random measurements (errors inside and outside the integration band, commands into
-    the limits) for 40 aircraft over 200 frames: every command and integrator to 1e-12."""
+    the limits) for 40 aircraft over 200 frames: every command and integrator to 1e-12,
+    compiled (numba) and as numpy array operations."""
     rng = np.random.default_rng(5)
     n, frames = 40, 200
     scalars = [_scalar_pair(kind) for _ in range(n)]
-    batch = batch_controller(_scalar_pair(kind), n)
+    batch = batch_controller(_scalar_pair(kind), n, compiled=compiled)
     assert isinstance(batch, BatchLQR if kind == "lqr" else BatchPID)
     goal = np.radians(rng.uniform(-10, 10, n))
     theta = goal + np.radians(rng.uniform(-3, 3, n))

@@ -8,7 +8,9 @@ options of one scalar controller (:func:`batch_controller` copies them from a
 its integrator an ``(n,)`` array. The arithmetic is the scalar one, operation for
 operation (numpy's elementwise IEEE operations on float64 arrays are Python's on floats),
 so row ``i`` of the batch gives the command the scalar controller gives aircraft ``i``:
-tests/test_montecarlo.py holds them equal to 1e-12 (they agree to the bit).
+tests/test_montecarlo.py holds them equal to 1e-12 (they agree to the bit). Where numba is
+installed (and ``RLPILOT_NO_JIT`` is not set) the same arithmetic runs as a compiled loop
+over the aircraft (:func:`pid_rows`, :func:`lqr_rows`), else as numpy array operations.
 
 ``command(theta, q, goal, previous)`` takes the measured pitch [rad], pitch rate [rad/s],
 the goal [rad] and the flight computer's previous command [rad] (arrays of ``n``) and
@@ -17,6 +19,7 @@ returns the command before the flight computer's limits, as the scalar ``command
 
 from __future__ import annotations
 
+import os
 from typing import Any
 
 import numpy as np
@@ -35,10 +38,79 @@ def integrate_mask(error_rad: np.ndarray, q_rad_s: np.ndarray, band_rad: float,
     return (ae < band_rad) & (closing * closing_time_s <= ae)
 
 
+AW_MODES = {"clamp": 0, "back_calculation": 1, "none": 2}
+
+
+def pid_rows(theta, q, goal, prev, integral, out, kp, ki, kd, cm0, cma, cmde, ff_on, band, closing_t,
+             mode, tt, dt, lim, step):
+    """:meth:`BatchPID.command`'s arithmetic, one aircraft at a time (compiled by numba);
+    ``integral`` is advanced in place, the raw commands written to ``out``."""
+    for i in range(theta.shape[0]):
+        e = goal[i] - theta[i]
+        ff = -(cm0 + cma * goal[i]) / cmde if ff_on else 0.0
+        base = ff - kp * e + kd * q[i]
+        raw = base - ki * integral[i]
+        if ki > 0:
+            ae = abs(e)
+            closing = q[i] if e > 0 else -q[i]
+            if ae < band and closing * closing_t <= ae:
+                c = min(max(raw, -lim), lim)
+                lo = min(max(c, prev[i] - step), prev[i] + step)
+                if mode == 1:
+                    integral[i] = integral[i] + dt * (e + (raw - lo) / (ki * tt))
+                else:
+                    new = integral[i] + e * dt
+                    if mode == 0 and lo != raw and (raw - lo) * e < 0:
+                        new = integral[i]
+                    integral[i] = new
+        out[i] = raw
+
+
+def lqr_rows(theta, q, goal, prev, integral, out, kt, kq, ki, cm0, cma, cmde, band, closing_t, cap, dt, lim, step):
+    """:meth:`BatchLQR.command`'s arithmetic, one aircraft at a time (compiled by numba)."""
+    for i in range(theta.shape[0]):
+        x0 = theta[i] - goal[i]
+        ff = -(cm0 + cma * goal[i]) / cmde
+        raw = ff - kt * x0 - kq * q[i] - ki * integral[i]
+        if ki != 0.0:
+            e = -x0
+            ae = abs(e)
+            closing = q[i] if e > 0 else -q[i]
+            c = min(max(raw, -lim), lim)
+            lo = min(max(c, prev[i] - step), prev[i] + step)
+            pushes = lo != raw and (raw - lo) * (-ki * x0) > 0
+            if ae < band and closing * closing_t <= ae and not pushes:
+                integral[i] = min(max(integral[i] + x0 * dt, -cap), cap)
+        out[i] = raw
+
+
+_KERNELS: list = []
+
+
+def kernels():
+    """(pid_rows, lqr_rows) compiled by numba, or None (no numba, or ``RLPILOT_NO_JIT=1``)."""
+    if not _KERNELS:
+        found = None
+        if os.environ.get("RLPILOT_NO_JIT", "") not in ("1", "true", "yes"):
+            try:
+                import numba
+            except ImportError:
+                numba = None
+            if numba is not None:
+                jit = numba.njit(cache=True, fastmath=False, error_model="numpy")
+                found = (jit(pid_rows), jit(lqr_rows))
+        _KERNELS.append(found)
+    return _KERNELS[0]
+
+
+def _f64(x) -> np.ndarray:
+    return np.ascontiguousarray(x, dtype=float)
+
+
 class BatchPID:
     """:class:`~rlpilot.autopilot.classical.PID` for ``n`` aircraft (same gains and options)."""
 
-    def __init__(self, pid: PID, n: int):
+    def __init__(self, pid: PID, n: int, compiled: bool = True):
         self.kp, self.ki, self.kd = pid.kp, pid.ki, pid.kd
         self.design: Design = pid.design
         self.anti_windup = pid.anti_windup
@@ -48,6 +120,7 @@ class BatchPID:
         self.feedforward = pid.feedforward
         self.name = pid.name
         self.n = int(n)
+        self.compiled = compiled
         self.reset()
 
     def reset(self) -> None:
@@ -59,6 +132,16 @@ class BatchPID:
                 ) -> np.ndarray:
         """Elevator commands [rad] (before limits), one per aircraft."""
         d = self.design
+        k = kernels() if self.compiled else None
+        if k is not None:
+            p, lim = d.params, d.limits
+            raw = np.empty(self.n)
+            k[0](_f64(theta), _f64(q), _f64(goal), _f64(prev_or(previous, self.n)), self.integral, raw, self.kp,
+                 self.ki, self.kd, float(p.cm0), float(p.cm_alpha), float(p.cm_de), bool(self.feedforward),
+                 self.integral_band_rad, self.closing_time_s, AW_MODES[self.anti_windup], self.tracking_time_s,
+                 float(d.dt_s), float(lim.limit_rad), float(lim.max_step_rad))
+            self.last_raw = raw
+            return raw
         e = goal - theta
         ff = trim_elevator(goal, d.params) if self.feedforward else 0.0
         base = ff - self.kp * e + self.kd * q
@@ -81,7 +164,7 @@ class BatchPID:
 class BatchLQR:
     """:class:`~rlpilot.autopilot.classical.LQR` for ``n`` aircraft (same gain and options)."""
 
-    def __init__(self, lqr: LQR, n: int):
+    def __init__(self, lqr: LQR, n: int, compiled: bool = True):
         self.k_theta, self.k_q, self.k_int = lqr.k_theta, lqr.k_q, lqr.k_int
         self.design: Design = lqr.design
         self.integral_band_rad = lqr.integral_band_rad
@@ -89,6 +172,7 @@ class BatchLQR:
         self.closing_time_s = lqr.closing_time_s
         self.name = lqr.name
         self.n = int(n)
+        self.compiled = compiled
         self.reset()
 
     def reset(self) -> None:
@@ -100,6 +184,17 @@ class BatchLQR:
                 ) -> np.ndarray:
         """Elevator commands [rad] (before limits), one per aircraft."""
         d = self.design
+        k = kernels() if self.compiled else None
+        if k is not None:
+            p, lim = d.params, d.limits
+            raw = np.empty(self.n)
+            cap = self.integral_limit_rad / abs(self.k_int) if self.k_int != 0.0 else 0.0
+            k[1](_f64(theta), _f64(q), _f64(goal), _f64(prev_or(previous, self.n)), self.integral, raw,
+                 self.k_theta, self.k_q, self.k_int, float(p.cm0), float(p.cm_alpha), float(p.cm_de),
+                 self.integral_band_rad, self.closing_time_s, cap, float(d.dt_s), float(lim.limit_rad),
+                 float(lim.max_step_rad))
+            self.last_raw = raw
+            return raw
         x0 = theta - goal
         ff = trim_elevator(goal, d.params)
         raw = ff - self.k_theta * x0 - self.k_q * q - self.k_int * self.integral
@@ -114,11 +209,17 @@ class BatchLQR:
         return raw
 
 
-def batch_controller(controller: Any, n: int) -> BatchPID | BatchLQR:
-    """The batched twin of a scalar :class:`PID` or :class:`LQR` for ``n`` aircraft."""
+def prev_or(previous: Any, n: int) -> np.ndarray:
+    """The previous commands as ``n`` floats (a scalar broadcast)."""
+    return np.broadcast_to(np.asarray(previous, dtype=float), (n,))
+
+
+def batch_controller(controller: Any, n: int, compiled: bool = True) -> BatchPID | BatchLQR:
+    """The batched twin of a scalar :class:`PID` or :class:`LQR` for ``n`` aircraft
+    (``compiled``: numba's loop where it is there, else numpy's array operations)."""
     if isinstance(controller, PID):
-        return BatchPID(controller, n)
+        return BatchPID(controller, n, compiled)
     if isinstance(controller, LQR):
-        return BatchLQR(controller, n)
+        return BatchLQR(controller, n, compiled)
     raise TypeError(f"expected a PID or an LQR to batch, got {type(controller).__name__}")
 
