@@ -49,7 +49,8 @@ def bench(n: int, seed: int = 0, repeats: int = 1) -> dict:
                               "--no-plot", "--out", tmp], env))
             flying.append(json.loads((Path(tmp) / "montecarlo_pitch.json").read_text())["seconds"])
     steps = n * STEPS * FRAMES * len(CONTROLLERS) * COLUMNS
-    return {"n": n, "peer_eval_all_s": min(peer), "montecarlo_pitch_s": min(mc), "montecarlo_pitch_flying_s": min(flying),
+    return {"n": n, "peer_eval_all_s": min(peer), "montecarlo_pitch_s": min(mc),
+            "montecarlo_pitch_flying_s": min(flying),
             "aircraft_steps": steps, "aircraft_steps_per_s": steps / min(flying),
             "montecarlo_longitudinal_s": None, "cpus": os.cpu_count(), "machine": platform.machine(),
             "load_average": os.getloadavg()}

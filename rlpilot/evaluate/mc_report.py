@@ -65,7 +65,8 @@ def format_text(doc: dict[str, Any]) -> str:
         out.append(render(*table_rows(doc, column), align=["left", "left"] + ["right"] * 5,
                           title=f"{column}: {what}; a plant's figure is its worst step's"))
         out.append("")
-        out.append(render(*bar_rows(doc, column), align=["left"] + ["right"] * 5, title=f"{column}: share within the bar"))
+        out.append(render(*bar_rows(doc, column), align=["left"] + ["right"] * 5,
+                          title=f"{column}: share within the bar"))
         out.append("")
     return "\n".join(out).rstrip()
 
