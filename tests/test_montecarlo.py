@@ -349,3 +349,15 @@ def test_identical_corner_plants_fly_once_and_map_back():
         ref = _worst(run_scenario(lqr, plant_scenario(0, int(i)), CFG, keep_traces=False))
         for f, v in ref.items():
             assert _close(float(res["raw"]["calm"]["lqr"][f][i]), v, 1e-9), (i, f)
+
+
+@pytest.mark.slow
+def test_the_bench_prints_the_monte_carlo_beside_its_peer():
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "tools/bench_montecarlo.py", "--n", "2", "--json"], check=True,
+                         capture_output=True, text=True, cwd=Path(__file__).resolve().parent.parent).stdout
+    r = json.loads(out.strip().splitlines()[-1])
+    assert r["n"] == 2 and r["montecarlo_pitch_s"] > 0 and r["peer_eval_all_s"] > 0
+    assert "not built" in out
