@@ -361,3 +361,31 @@ def test_the_bench_prints_the_monte_carlo_beside_its_peer():
     r = json.loads(out.strip().splitlines()[-1])
     assert r["n"] == 2 and r["montecarlo_pitch_s"] > 0 and r["peer_eval_all_s"] > 0
     assert "not built" in out
+
+
+def test_the_compiled_observer_is_the_observers_to_the_bit():
+    """RelObserver (numba) against the batched Observer over 300 frames of random flight,
+    the first frame (a fresh estimate) included, and after a reset."""
+    from rlpilot.autopilot.observation import Observer
+    from rlpilot.autopilot.policy_file import load_policy
+    from rlpilot.evaluate.mc_observe import rel_observer
+
+    pol = load_policy(shipped_policy())
+    n = 50
+    fast = rel_observer(pol.obs_spec, pol.limits.dt_s, n)
+    if fast is None:
+        pytest.skip("numba is not installed")
+    ref = Observer(pol.obs_spec, pol.limits.dt_s, n=n)
+    rng = np.random.default_rng(3)
+    out = np.empty((n, 6), np.float32)
+    for rep in range(2):
+        ref.reset()
+        fast.reset()
+        theta, q = np.radians(rng.uniform(-10, 10, n)), np.zeros(n)
+        goal, cmd = np.radians(rng.uniform(-10, 10, n)), np.radians(rng.uniform(-5, 5, n))
+        for _ in range(300):
+            fast.observe_into(out, theta, q, goal, cmd)
+            assert np.array_equal(out[:, :5], ref.observe(theta, q, goal, cmd))
+            q = q + np.radians(rng.normal(0, 3, n))
+            theta = theta + q * 0.02
+            cmd = cmd + np.radians(rng.normal(0, 0.5, n))

@@ -24,6 +24,7 @@ import numpy as np
 from rlpilot.autopilot.classical_batch import batch_controller
 from rlpilot.autopilot.controllers import ControllerFault
 from rlpilot.autopilot.observation import Observer
+from rlpilot.evaluate.mc_observe import rel_observer
 from rlpilot.evaluate.metrics import BAND_FRACTION, BAND_MIN_DEG, DEG, SSE_WINDOW_S, ZERO_STEP_RAD
 from rlpilot.evaluate.runner import limits_for
 from rlpilot.sim.aircraft import AircraftConfig
@@ -42,11 +43,13 @@ class PolicyRows:
     layer's input carries a constant 1), block by block of :data:`BLOCK` rows (to stay in
     cache); the action scaled and limited as
     :class:`~rlpilot.autopilot.policy_file.PolicyController` does. The products sum in
-    another order than ``act``'s: the actions agree to float32 rounding."""
+    another order than ``act``'s: the actions agree to float32 rounding. ``compiled``:
+    the ``default_rel`` observer as a numba loop (:mod:`rlpilot.evaluate.mc_observe`)
+    where numba is there, else the batched :class:`Observer`."""
 
     BLOCK = 1024
 
-    def __init__(self, policy: Any, n: int):
+    def __init__(self, policy: Any, n: int, compiled: bool = True):
         self.policy = policy
         self.n = n
         self.observer = Observer(policy.obs_spec, policy.limits.dt_s, n=n)
@@ -67,11 +70,30 @@ class PolicyRows:
             [np.empty((m, self.layers[-1][0].shape[1]), np.float32)]
         self.bufs[0][:, -1] = 1.0
         self.output = policy.output
+        self.fast = rel_observer(policy.obs_spec, policy.limits.dt_s, n) if compiled else None
+        if self.fast is not None:
+            self.x_full = np.empty((n, policy.obs_spec.size + 1), np.float32)
+            self.x_full[:, -1] = 1.0
         self.reset()
 
     def reset(self) -> None:
         """Start every aircraft's observer afresh."""
         self.observer.reset()
+        if self.fast is not None:
+            self.fast.reset()
+
+    def _layers(self, x: np.ndarray, out: np.ndarray) -> None:
+        """The network on one block ``x`` (its last column the constant 1) into ``out``."""
+        m = len(x)
+        for (aug, act, k), y in zip(self.layers, self.bufs[1:]):
+            y = y[:m]
+            np.matmul(x, aug, out=y)
+            if act == "relu":
+                np.maximum(y, 0.0, out=y)  # the constant 1 stays 1
+            elif act == "tanh":
+                y[:, :k] = np.tanh(y[:, :k])
+            x = y
+        out[:] = np.tanh(x[:, 0]) if self.output == "tanh" else np.clip(x[:, 0], -1.0, 1.0)
 
     def forward(self, obs: np.ndarray) -> np.ndarray:
         """Actions in [-1, 1], float64, for ``obs`` (n, d)."""
@@ -81,20 +103,17 @@ class PolicyRows:
             m = min(self.BLOCK, len(obs) - s)
             x = self.bufs[0][:m]
             x[:, :d] = obs[s:s + m]
-            for (aug, act, k), y in zip(self.layers, self.bufs[1:]):
-                y = y[:m]
-                np.matmul(x, aug, out=y)
-                if act == "relu":
-                    np.maximum(y, 0.0, out=y)  # the constant 1 stays 1
-                elif act == "tanh":
-                    y[:, :k] = np.tanh(y[:, :k])
-                x = y
-            out[s:s + m] = np.tanh(x[:, 0]) if self.output == "tanh" else np.clip(x[:, 0], -1.0, 1.0)
+            self._layers(x, out[s:s + m])
         return out
 
     def command(self, theta: np.ndarray, q: np.ndarray, goal: np.ndarray, previous: np.ndarray) -> np.ndarray:
-        obs = self.observer.observe(theta, q, goal, previous)
-        a = self.forward(obs)
+        if self.fast is not None:  # the compiled observer writes the network's input itself
+            self.fast.observe_into(self.x_full, theta, q, goal, previous)
+            a = np.empty(self.n)
+            for s in range(0, self.n, self.BLOCK):
+                self._layers(self.x_full[s:s + self.BLOCK], a[s:s + self.BLOCK])
+        else:
+            a = self.forward(self.observer.observe(theta, q, goal, previous))
         if not np.isfinite(a).all():
             raise ControllerFault("policy returned a non-finite command")
         return self.action.to_command(a, previous, self.limits)
