@@ -316,7 +316,7 @@ DIST_BAR = {"calm": {"share": 0.45, "settling_p50": 1.05, "sse_p95": 0.12, "tv_p
 
 @pytest.mark.slow
 def test_the_shipped_policy_meets_the_distribution_bar_on_1000_plants(capsys):
-    """~45 s on the 2-core machine under load (2 workers): 1,000 plants × 33 steps × 3
+    """6 s (load ~1) to 57 s (load ~5) on the 2-core machine (2 workers): 1,000 plants × 33 steps × 3
     controllers × 2 columns. The policy within its bar, and better than the LQR and the PID
     at p50 on every figure in both columns."""
     specs = ["pid", "lqr", str(shipped_policy())]
