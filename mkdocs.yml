@@ -56,6 +56,7 @@ nav:
       - Six degrees of freedom (JSBSim): sixdof.md
   - Training and tuning: training.md
   - Evaluation: evaluation.md
+  - Monte-Carlo: montecarlo.md
   - Results: results.md
   - Export:
       - ONNX: export.md

@@ -151,8 +151,38 @@ def headline(results: dict) -> list[str]:
     return rows
 
 
+MONTE_CARLO = ROOT / "docs" / "montecarlo" / "montecarlo_pitch.json"  # rlpilot eval --monte-carlo 10000 ...
+
+
+def _mc(v) -> str:
+    return "never" if v is None else f"{v:.3g}"
+
+
+def montecarlo_pitch(doc: dict) -> list[str]:
+    """docs/montecarlo.md's tables: every column's percentiles and shares (the pitch model's report)."""
+    from rlpilot import models
+
+    return models.get("pitch").evaluation.monte_carlo_markdown(doc).rstrip("\n").split("\n")
+
+
+def montecarlo_headline(doc: dict) -> list[str]:
+    """The README's: p50 / p95 / worst of the calm column, and the share within the bar."""
+    calm, names = doc["results"]["calm"], list(doc["results"]["calm"])
+    rows = [f"| pure pitch, {doc['plants']:,} plants | " + " | ".join(f"`{n}`" for n in names) + " |",
+            "|---" * (len(names) + 1) + "|"]
+    for label, key in (("settling (s)", "settling_time_s"), ("overshoot (%)", "overshoot_pct"),
+                       ("steady-state error (°)", "sse_deg"), ("elevator travel, TV (°/s)", "elevator_tv_deg_s")):
+        rows.append(f"| {label} | " + " | ".join(" / ".join(_mc(calm[n][key][p]) for p in ("p50", "p95", "worst"))
+                                                for n in names) + " |")
+    rows.append("| within the off-nominal bar | " + " | ".join(f"{100 * calm[n]['within_bar']['share']:.1f} %"
+                                                              for n in names) + " |")
+    return rows
+
+
 #: table name -> (result file, renderer)
 TABLES = {
+    "montecarlo-pitch": (MONTE_CARLO, montecarlo_pitch),
+    "montecarlo-headline": (MONTE_CARLO, montecarlo_headline),
     "headline": (None, headline),
     "eval-pitch-nominal": ("eval_pitch.json", pitch_nominal),
     "eval-pitch-off-nominal": ("eval_pitch.json", pitch_off_nominal),
@@ -163,6 +193,11 @@ BLOCK = re.compile(r"(<!-- generated: (?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- 
 
 def render(name: str) -> str:
     file, fn = TABLES[name]
+    if isinstance(file, Path):  # a result file elsewhere (the Monte-Carlo's, beside its PNG)
+        return "\n".join(fn(json.loads(file.read_text(encoding="utf-8")))
+                         + ["", f"Rendered by `python tools/render_docs.py` from {file.relative_to(ROOT)}, measured by "
+                                "`rlpilot eval --monte-carlo 10000 --compare pid lqr policies/ddpg.safetensors "
+                                "--out docs/montecarlo`."]) + "\n"
     if file is None:  # every result file
         return "\n".join(fn({f: json.loads((RESULTS / f).read_text(encoding="utf-8")) for f in MEASURE})
                          + ["", "Rendered by `python tools/render_docs.py` from docs/results/*.json."]) + "\n"

@@ -62,6 +62,7 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
                         "PNG paths) instead of the tables")
     from rlpilot import viz
 
+    add_monte_carlo_arguments(p)
     viz.add_rerun_arguments(p)
     p.epilog = ("With a --rerun-* flag the flights are also logged to Rerun, the controllers "
                 "overlaid (eval/<controller>/theta_deg, .../tracking_error_deg, .../elevator_deg, "
@@ -140,6 +141,24 @@ def _wrote(png, payload: dict, text: list, as_json: bool) -> None:
         text.append("")
 
 
+def add_monte_carlo_arguments(p: argparse.ArgumentParser) -> None:
+    """The Monte-Carlo options of ``rlpilot eval``."""
+    g = p.add_argument_group("Monte-Carlo (pure pitch so far; docs/montecarlo.md)")
+    g.add_argument("--monte-carlo", type=int, metavar="N", default=None,
+                   help="fly N plants drawn from the training uncertainty (coefficients ±20 %%, 25 %% corners, "
+                        "servo lag 0-50 ms), each through the nominal scenario's 33 steps, calm and in light "
+                        "turbulence with sensor noise; report p50/p95/p99/worst with bootstrap intervals")
+    g.add_argument("--seed", type=int, default=0, help="master seed of the plant draws (default 0)")
+    g.add_argument("--stress", type=float, default=1.0, metavar="K",
+                   help="widen every range K times beyond training (default 1; K x 20 %% < 100 %%)")
+    g.add_argument("--monte-carlo-case", type=int, metavar="I", default=None,
+                   help="fly plant I of --seed/--stress again through the normal runner (the worst case's "
+                        "index is in the JSON)")
+    g.add_argument("--turbulent", action="store_true",
+                   help="with --monte-carlo-case: in the turbulent column's gusts and noise")
+
+
+
 def main(args: argparse.Namespace) -> int:
     from rlpilot import viz
     from rlpilot.evaluate import report
@@ -150,6 +169,13 @@ def main(args: argparse.Namespace) -> int:
         cfg = load_config(args.aircraft) if args.aircraft else default_config()
     except ConfigError as exc:
         raise CliError(str(exc)) from None
+    if args.monte_carlo is not None or args.monte_carlo_case is not None:  # the model's Monte-Carlo
+        model = models.get(resolve_model(args))
+        built_for = [m.name for m in models.all_models() if m.evaluation.monte_carlo is not None]
+        if model.evaluation.monte_carlo is None:
+            raise CliError(f"expected --model {' or '.join(built_for)} with --monte-carlo (not built yet for the "
+                           f"others), got {model.name}")
+        return model.evaluation.monte_carlo(args, cfg)
     model = models.get(resolve_model(args))
     ev = model.evaluation
     if ev.log_rerun is None and viz.rerun_requested(args):

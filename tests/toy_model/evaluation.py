@@ -9,6 +9,7 @@ from toy_model import slow
 NAME = "toy"
 BAR = pitch_bar.Bar(settle_s=2.0, settle_5deg_s=1.5, overshoot_pct=10.0, tv_factor_vs_lqr=3.0)
 DEMO_BAR = BAR
+monte_carlo = None  # the Monte-Carlo flies the pure-pitch servo
 
 
 def flights(args, specs, ctls, cfg):

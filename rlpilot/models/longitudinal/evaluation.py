@@ -39,6 +39,7 @@ DEFAULT_CONTROLLER = "lqr"
 UNKNOWN_CONTROLLER = "expected a longitudinal controller in {names}, got {spec!r} (or a policy file path)"
 PLOT_PREFIX = "long_"
 DETAIL = "cases_detail"  # the JSON's per-case records
+monte_carlo = None  # rlpilot eval --monte-carlo: not built for this model yet
 KEEP_TRACES = True  # the policy bar counts envelope exits on the traces
 # ALL, SCENARIOS, get_scenario (scenarios.py) and summarise (segments.py): layer names too
 

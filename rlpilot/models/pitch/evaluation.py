@@ -92,6 +92,20 @@ def start(controller, case, cfg, duration_s, gust_rng) -> Flight:
                   lambda: (plant.theta, plant.q, plant.elevator), frame, plant.step, finish)
 
 
+def monte_carlo(args, cfg) -> int:
+    """``rlpilot eval --monte-carlo N`` / ``--monte-carlo-case I`` (mc_cli.py, montecarlo.py)."""
+    from rlpilot.models.pitch.mc_cli import main_mc
+
+    return main_mc(args, cfg)
+
+
+def monte_carlo_markdown(doc: dict) -> str:
+    """A ``--monte-carlo`` JSON's tables in markdown (docs/montecarlo.md)."""
+    from rlpilot.models.pitch.mc_report import markdown
+
+    return markdown(doc)
+
+
 def results(name: str, sc: Scenario, traces, keep_traces: bool = True, cfg=None):
     return step_results(name, sc, traces, keep_traces)
 
