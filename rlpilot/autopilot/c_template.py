@@ -1,7 +1,7 @@
 """The C text of ``rlpilot export POLICY --c DIR`` (:mod:`rlpilot.autopilot.c_export` fills
 it in): ``string.Template`` pieces, ``$name`` the generator's. Each piece is the C
 transliteration of the Python flight computer's arithmetic, operation for operation and in
-the same order (observation.py, long_observation.py, long_dist.py, long_trim.py, limits.py,
+the same order (layouts.py, observation.py, disturbance.py, trim_table.py, limits.py,
 policy_file.py), so that in double precision the two agree to rounding."""
 
 from __future__ import annotations

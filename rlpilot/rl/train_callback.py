@@ -28,7 +28,7 @@ def evaluate_model(model: Any, meta: dict[str, Any], scenario: str = "nominal",
                    ) -> dict[str, Any]:
     """Fly the model's deterministic actor through ``scenario``; summary, bar check, score.
 
-    The score is the nominal bar score (rl/quality.py), +1 unless the nominal bar is met;
+    The score is the nominal bar score (models/pitch/bar.py), +1 unless the nominal bar is met;
     a candidate that meets it is also flown through the ``off_nominal`` scenarios and
     scores 0.02 × its penalty over all their cases (envelope exits, the share of cases
     outside the off-nominal bar, the worst settling and SSE beyond it; capped at 20) on top: a checkpoint that

@@ -3,7 +3,7 @@
 Each trial trains the preset with reward weights and hyper-parameters drawn from
 :mod:`rlpilot.rl.tune_space` (the preset's own values first: the baseline trial), is scored
 by the periodic step-response evaluations of training (the checkpoint score of
-rl/quality.py: lower is better, nominal bar first, then off-nominal failures), reports each
+models/pitch/bar.py: lower is better, nominal bar first, then off-nominal failures), reports each
 evaluation to a median pruner, and records its figures as user attributes. The best trial
 is written as a hyper-parameter file for ``rlpilot train --hyperparams FILE``.
 
