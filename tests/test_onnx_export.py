@@ -168,26 +168,32 @@ def test_export_refuses_what_it_cannot_export(tmp_path):
     assert not (tmp_path / "x.onnx").exists()
 
 
-def test_autopilot_flies_the_onnx_actor_in_a_lockstep_sitl_flight(exported, procs, tmp_path):
+@pytest.mark.parametrize("model,policy,goal", [("pitch", "ddpg.safetensors", 3.0),
+                                               ("longitudinal", "ddpg_longitudinal.safetensors", 2.0)])
+def test_autopilot_flies_the_onnx_actor_in_a_lockstep_sitl_flight(exported, procs, tmp_path, model, policy, goal):
+    """The exported file is complete: the autopilot flies it in lockstep (the simulator waits
+    for each reply, so the flight is the same on a busy machine) and holds the goal set
+    over the GCS link; 10 s simulated, the goal set after 0.5 s."""
     from rlpilot.link.messages import Attitude
 
     gs = GroundStation("udpin:127.0.0.1:0")
+    flag = [] if model == "pitch" else ["--model", model]
     try:
         cli_port = free_port()
-        ap, port = start_autopilot(procs, gs, "--controller", f"onnx:{exported['ddpg.safetensors']}", "--gcs",
+        ap, port = start_autopilot(procs, gs, *flag, "--controller", f"onnx:{exported[policy]}", "--gcs",
                                    f"udpout:127.0.0.1:{gs.link.endpoint.local[1]}", "--gcs",
                                    f"udpout:127.0.0.1:{cli_port}")
-        s = sitl(procs, "sitl", port, "--speedup", "4", "--duration", "5", tmp=tmp_path)
+        s = sitl(procs, "sitl", port, *flag, "--speedup", "2", "--duration", "10", tmp=tmp_path)
         wait_for(gs, lambda m: type(m) is Attitude and m.time_boot_ms >= 500, 30, "sim time 0.5 s")
-        out = subprocess.run(RL + ["set-pitch", "3", "--gcs", f"udpin:127.0.0.1:{cli_port}", "--timeout-s", "5"],
-                             capture_output=True, text=True, timeout=60, env=ENV)
+        out = subprocess.run(RL + ["set-pitch", f"{goal:g}", "--gcs", f"udpin:127.0.0.1:{cli_port}", "--timeout-s",
+                                   "5"], capture_output=True, text=True, timeout=60, env=ENV)
         assert out.returncode == 0, out.stderr
         assert finish(s) == 0
         assert procs.stop(ap) == 0
     finally:
         gs.close()
     st = json.loads((tmp_path / "sitl.json").read_text())
-    assert st["frames"] == 250 and st["resent"] == 0  # 5 s at 50 Hz, lockstep
+    assert st["frames"] == 500 and st["resent"] == 0  # 10 s at 50 Hz, lockstep
     tr = read_trace(tmp_path / "sitl.npz")
-    assert abs(np.degrees(tr["theta_rad"][-50:]) - 3.0).max() < BAR_SSE_DEG
-    assert "flying onnx:" in ap.log.read_text()
+    assert abs(np.degrees(tr["theta_rad"][-50:]) - goal).max() < BAR_SSE_DEG
+    assert f"flying onnx:{exported[policy]}" in ap.log.read_text()

@@ -94,14 +94,22 @@ def default_policy() -> Path:
 
 
 def flyable_policy(path: Path, cfg: AircraftConfig) -> LongPolicyController:
-    """The longitudinal policy at ``path`` if its limits are the aircraft's (CliError, one
-    line showing both sides, if not)."""
+    """The longitudinal policy at ``path`` (a policy file, or ``onnx:FILE.onnx``: the exported
+    actor, run by onnxruntime) if its limits are the aircraft's (CliError, one line showing
+    both sides, if not)."""
     from rlpilot.autopilot.limits import ElevatorLimits, ThrottleLimits
+    from rlpilot.autopilot.make import ONNX_PREFIX
     from rlpilot.autopilot.policy_file import PolicyFileError, load_policy
     from rlpilot.autopilot.policy_speed import LongPolicyController, long_limits
 
     try:
-        policy = load_policy(path, expect_model=MODEL.name, expect_limits=ElevatorLimits.from_config(cfg))
+        if str(path).startswith(ONNX_PREFIX):
+            from rlpilot.autopilot.onnx_policy import load_onnx_policy
+
+            path = Path(str(path)[len(ONNX_PREFIX):])
+            policy = load_onnx_policy(path, ElevatorLimits.from_config(cfg), MODEL.name)
+        else:
+            policy = load_policy(path, expect_model=MODEL.name, expect_limits=ElevatorLimits.from_config(cfg))
     except PolicyFileError as exc:
         raise CliError(str(exc)) from None
     _, thr = long_limits(policy)
@@ -127,13 +135,18 @@ def fly(args, cfg: AircraftConfig, lim: ElevatorLimits, pwm, policy_path: Path |
     from rlpilot.link.pwm import PwmQuantizer, ThrottlePwm
     from rlpilot.sim.longitudinal import trim
 
-    if args.controller and args.controller not in LONG_CLASSICAL:
-        raise CliError(f"expected --controller in {', '.join(LONG_CLASSICAL)} with --model longitudinal, "
-                       f"got {args.controller!r}")
+    from rlpilot.autopilot.make import ONNX_PREFIX
+
+    onnx = bool(args.controller) and args.controller.startswith(ONNX_PREFIX)
+    if args.controller and not onnx and args.controller not in LONG_CLASSICAL:
+        raise CliError(f"expected --controller in {', '.join(LONG_CLASSICAL)} or onnx:FILE.onnx with --model "
+                       f"longitudinal, got {args.controller!r}")
     both = LongLimits(lim, ThrottleLimits.from_config(cfg))
-    fbwa_name = args.controller or "lqr"
+    fbwa_name = "lqr" if onnx or not args.controller else args.controller
     classical = LongComputer(make_long_controller(fbwa_name, cfg), both)
-    policy = None if args.controller else flyable_policy(policy_path, cfg)
+    policy = flyable_policy(args.controller if onnx else policy_path, cfg) if onnx or not args.controller else None
+    if onnx:
+        policy.name = f"onnx:{policy.name}"
     learned = None if policy is None else LongComputer(policy, both)
     level = trim(cfg, cfg.flight_condition.airspeed_m_s)
     level_cmd = (float(level.elevator_rad), float(level.throttle))
@@ -142,7 +155,7 @@ def fly(args, cfg: AircraftConfig, lim: ElevatorLimits, pwm, policy_path: Path |
                         disarmed_command=(level_cmd[0], 0.0), throttle_pwm=throttle_pwm,
                         protection=protection(cfg, lim, envelope))
     frames = AirDataFrames(PwmQuantizer(pwm, not args.no_pwm_dither), throttle_pwm, trim_table(cfg).at)
-    what = fbwa_name if policy is None else f"policy {policy_path}"
+    what = args.controller if onnx else (fbwa_name if policy is None else f"policy {policy_path}")
     obs = () if policy is None else long_obs_spec(policy.policy).names
     return Flight(modes, frames, what, fbwa_name, policy, obs)
 

@@ -277,7 +277,7 @@ def advance(env: Any, acts: tuple) -> tuple[Any, Any]:
     ae, at = acts
     p = env.plant
     thr_prev = env.thr_cmd
-    v_err_prev = env.v_goal - p.airspeed_m_s
+    v_err_prev = env.v_goal - env.airspeed  # the airspeed the last step (or the reset) left
     env.cmd = cmd = env.action_spec.to_command(ae, env.cmd, env.limits)
     env.thr_cmd = thr = env.action_spec.to_throttle(at, thr_prev, env.throttle_limits)
     p.step(cmd, thr)

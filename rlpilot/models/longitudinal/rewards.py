@@ -43,7 +43,7 @@ from rlpilot.rl.reward import Blocks, compute_reward
 Number = Any
 
 
-@dataclass
+@dataclass(slots=True)
 class RewardInputs:
     """What a block reads (floats or arrays): errors after the step, the raw actions of this
     and the previous step (elevator, throttle), the throttle commands of this and the

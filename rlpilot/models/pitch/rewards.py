@@ -43,7 +43,7 @@ Number = object
 DEG = 180.0 / math.pi
 
 
-@dataclass
+@dataclass(slots=True)
 class RewardInputs:
     """Everything a block may read, SI units (floats or arrays)."""
 
