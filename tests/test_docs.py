@@ -27,7 +27,8 @@ def test_the_site_builds_strictly(tmp_path):
                        env=dict(os.environ, NO_MKDOCS_2_WARNING="1"))
     assert r.returncode == 0, r.stderr[-3000:]
     api = (tmp_path / "site" / "api" / "index.html").read_text(encoding="utf-8")
-    assert "by_id" in api and "load_policy" in api  # the docstrings were read
+    for name in ("by_id", "register", "load_policy", "run_scenario", "summarise"):  # the docstrings were read
+        assert f'id="rlpilot.' in api and name in api, name
     wire = (tmp_path / "site" / "wire" / "index.html").read_text(encoding="utf-8")
     assert "Who is who" in wire and "The simulator link" in wire  # rlpilot/link/README.md, included
 

@@ -252,6 +252,7 @@ def test_demo_flies_the_longitudinal_schedule_and_reports_pitch_and_airspeed(tmp
     text = out.stdout
     assert "set-speed 45 m/s -> airspeed target 45.00 m/s active" in text
     assert re.search(r"\+0\.0 ->  \+3\.0 .* ok", text) and re.search(r"50\.0 -> 45\.0 .* ok", text), text
-    assert "airspeed bar: " in text and (tmp_path / "demo.png").exists()
+    assert "airspeed bar: " in text and (tmp_path / "demo_longitudinal.png").exists()
+    assert not (tmp_path / "demo.png").exists()  # the pure-pitch demo's figure is its own
     assert "demo: flying policy ddpg_longitudinal.safetensors" in text
     assert re.search(r"45\.0 -> 50\.0 .* ok", text) and re.search(r"\+0\.0 ->  \+2\.0 .* ok", text), text

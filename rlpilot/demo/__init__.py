@@ -49,7 +49,8 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="out/demo", metavar="DIR",
                    help="where the traces, stats and process logs go (default out/demo)")
     p.add_argument("--png", default=None, metavar="PATH",
-                   help="the figure (default demo.png; with --out: DIR/demo.png)")
+                   help="the figure (default demo.png, demo_longitudinal.png with --model longitudinal; "
+                        "with --out: in DIR)")
     p.add_argument("--model", choices=models.names(), default=models.DEFAULT,
                    help="pitch (default) or longitudinal: pitch and airspeed targets, elevator and throttle")
     p.add_argument("--steps", default=None, metavar="DEG,DEG,...",
@@ -226,7 +227,7 @@ def main(args: argparse.Namespace) -> int:
     for extra, extra_ok in ev.demo_tables(flight):
         print(extra)
         ok = ok and extra_ok
-    png = Path(args.png) if args.png else (out / "demo.png" if out_given else Path("demo.png"))
+    png = Path(args.png) if args.png else (out / ev.DEMO_PNG if out_given else Path(ev.DEMO_PNG))
     png.parent.mkdir(parents=True, exist_ok=True)
     plot(flight, png, f"rlpilot demo: {what}, SITL lockstep over MAVLink")
     print(f"wrote {png} (traces and logs in {out}/)")

@@ -14,7 +14,7 @@ model's layer provides the same names, each engine using its share:
   :func:`policy_controller`, :func:`off_nominal_penalty`, :func:`off_nominal_failures`,
   :data:`OFF_NOMINAL_WITHIN`;
 - ``rlpilot demo``: :data:`DEMO_STEPS`, :data:`DEMO_SPEEDS` (None: no airspeed targets),
-  :data:`DEMO_HOLD_S`, :data:`DEMO_BAR`, :data:`DEMO_POLICY`, :data:`DEMO_FALLBACK`,
+  :data:`DEMO_HOLD_S`, :data:`DEMO_BAR`, :data:`DEMO_PNG`, :data:`DEMO_POLICY`, :data:`DEMO_FALLBACK`,
   :func:`demo_tables`.
 
 Pure pitch flies the step-response family (:mod:`rlpilot.evaluate.steps`,
@@ -201,6 +201,7 @@ def rank(pol, scenario: str, cfg, flown=None):
 
 DEMO_STEPS, DEMO_SPEEDS, DEMO_HOLD_S = "0,3,-5,6,0", None, 4.0
 DEMO_BAR = bar.Bar()
+DEMO_PNG = "demo.png"  # the demo's figure (each model its own file)
 DEMO_POLICY = "ddpg.safetensors"  # shipped (rlpilot/data/policies); where missing, the LQR flies:
 DEMO_FALLBACK = ("note: the shipped policy {path} does not exist yet: flying the LQR instead",
                  "lqr (no shipped policy yet)")
