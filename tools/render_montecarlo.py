@@ -13,14 +13,14 @@ from pathlib import Path
 
 
 def main(argv: list[str] | None = None) -> int:
-    from rlpilot.models.pitch.mc_report import markdown
+    from rlpilot import models
 
     args = sys.argv[1:] if argv is None else argv
     if len(args) != 1:
         print(__doc__.strip(), file=sys.stderr)
         return 2
     doc = json.loads(Path(args[0]).read_text(encoding="utf-8"))
-    sys.stdout.write(markdown(doc))
+    sys.stdout.write(models.get(doc.get("model", "pitch")).evaluation.monte_carlo_markdown(doc))
     return 0
 
 

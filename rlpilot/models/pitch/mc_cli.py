@@ -14,7 +14,6 @@ hands over to the evaluation layer's ``monte_carlo``, :func:`main_mc`, when eith
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 from typing import Any
@@ -25,12 +24,10 @@ CLASSICAL = ("pid", "pid_seed", "lqr")
 
 
 def _specs(args: argparse.Namespace) -> list[str]:
-    names = ([args.controller] if args.controller else []) + list(args.compare or [])
-    if not names:
-        from rlpilot.autopilot.policy_file import shipped_policy
+    from rlpilot.autopilot.policy_file import shipped_policy
+    from rlpilot.evaluate.montecarlo import specs
 
-        names = ["pid", "lqr", str(shipped_policy())]
-    return list(dict.fromkeys(names))
+    return specs(args, shipped_policy)
 
 
 def build(specs: list[str], cfg) -> list[tuple[str, Any, Any]]:
@@ -77,9 +74,9 @@ def fly_all(built: list[tuple[str, Any, Any]], n: int, seed: int, dist) -> dict[
 
 def main_mc(args: argparse.Namespace, cfg) -> int:
     """Run ``--monte-carlo`` or ``--monte-carlo-case``."""
-    from rlpilot.models.pitch import mc_report, montecarlo
+    from rlpilot.evaluate.montecarlo import write_run
+    from rlpilot.models.pitch import montecarlo
     from rlpilot.models.pitch.mc_plants import Distribution
-    from rlpilot.evaluate.report import dumps
 
     try:
         dist = Distribution(stress=args.stress)
@@ -93,19 +90,7 @@ def main_mc(args: argparse.Namespace, cfg) -> int:
     res = fly_all(built, args.monte_carlo, args.seed, dist)
     doc = montecarlo.summary(res, dist, args.seed)
     doc["controllers"] = [lb for lb, _, _ in built]
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    doc["json"] = str(out / "montecarlo_pitch.json")
-    if not args.no_plot:
-        doc["png"] = str(mc_report.plot_cdfs(res["raw"], out / "montecarlo_pitch.png"))
-    text = dumps(doc)
-    Path(doc["json"]).write_text(json.dumps(json.loads(text), indent=1) + "\n", encoding="utf-8")
-    if args.json:
-        sys.stdout.write(text + "\n")
-    else:
-        sys.stdout.write(mc_report.format_text(doc) + f"\nwrote {doc['json']}"
-                         + (f"\nwrote {doc['png']}" if "png" in doc else "") + "\n")
-    return 0
+    return write_run(args, doc, res["raw"], "montecarlo_pitch", montecarlo.FIGURE_SET)
 
 
 def _case(args: argparse.Namespace, built, dist) -> int:

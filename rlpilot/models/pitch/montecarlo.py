@@ -20,12 +20,13 @@ plant's index and step, to be flown again with ``--monte-carlo-case``.
 from __future__ import annotations
 
 
-import math
 import time
 from typing import Any, Sequence
 
 import numpy as np
 
+from rlpilot.evaluate import montecarlo as mc
+from rlpilot.evaluate.montecarlo import BOOTSTRAP, CONFIDENCE, PERCENTILES, bootstrap_ranks, quantile
 from rlpilot.models.pitch.mc_fly import ROW_FIGURES, figures, fly, rows_for, turbulence_streams
 from rlpilot.models.pitch.mc_plants import COLUMNS, GUST, NOISE, Distribution, draw_plants, steps
 from rlpilot.models.pitch.bar import Bar
@@ -34,9 +35,12 @@ from rlpilot.sim.aircraft import AircraftConfig
 
 #: The figures reported per controller (a plant's: its worst step's).
 FIGURES = ("settling_time_s", "overshoot_pct", "sse_deg", "elevator_tv_deg_s")
-PERCENTILES = (50.0, 95.0, 99.0)
-BOOTSTRAP = 1000
-CONFIDENCE = 0.95
+FIGURE_SET = mc.FigureSet(
+    "pure pitch", FIGURES,
+    {"settling_time_s": ("settling", "s"), "overshoot_pct": ("overshoot", "%"),
+     "sse_deg": ("SSE", "deg"), "elevator_tv_deg_s": ("TV", "deg/s")},
+    ("settling", "sse", "envelope"), ("miss settling", "miss SSE", "miss envelope"), "settling_time_s",
+    symlog={"overshoot_pct": 0.5, "sse_deg": 0.01})
 ENVELOPE_DEG = 10.0
 #: Plants per batch: ``chunk × 33 steps × controllers`` aircraft (memory: two traces of
 #: 301 frames each, float64: ~1.6 kB per aircraft).
@@ -145,44 +149,13 @@ def run(controllers: Sequence[Any], labels: Sequence[str], n: int, seed: int = 0
     return {"plants": plants, "raw": raw, "seconds": time.perf_counter() - t0, "steps": cases}
 
 
-def quantile(values: np.ndarray, pct: float) -> float:
-    """The empirical ``pct`` percentile (numpy's ``inverted_cdf``: a value of the sample)."""
-    return float(np.percentile(values, pct, method="inverted_cdf"))
-
-
 def _bootstrap_ranks(n: int, rng: np.random.Generator, b: int) -> np.ndarray:
-    """``b`` resamples of ``n`` plants, each as its sorted ranks (ranks into a sorted sample:
-    the k-th smallest of a resample is ``sorted[ranks[:, k-1]]``)."""
-    return np.sort(rng.integers(0, n, (b, n), dtype=np.int32), axis=1)
+    return bootstrap_ranks(n, rng, b)
 
 
 def statistics(raw: dict[str, np.ndarray], ranks: np.ndarray, rng: np.random.Generator) -> dict[str, Any]:
-    """One controller's distribution in one column: per figure p50/p95/p99/worst with the
-    bootstraps' intervals, the worst plant and step; the share within the bar with its interval."""
-    n = len(raw["within_bar"])
-    lo_q, hi_q = 100 * (1 - CONFIDENCE) / 2, 100 * (1 + CONFIDENCE) / 2
-    out: dict[str, Any] = {}
-    for f in FIGURES:
-        v = raw[f]
-        srt = np.sort(v)
-        row: dict[str, Any] = {}
-        for p in PERCENTILES:
-            k = max(1, math.ceil(p / 100.0 * n))  # inverted_cdf: the k-th smallest
-            boot = srt[ranks[:, k - 1]]
-            row[f"p{p:g}"] = quantile(v, p)
-            row[f"p{p:g}_ci"] = [quantile(boot, lo_q), quantile(boot, hi_q)]
-        worst = int(np.argmax(v))
-        row["worst"] = float(v[worst])
-        row["worst_plant"] = worst
-        row["worst_step"] = int(raw[f + ":step"][worst])
-        row["unsettled"] = int(np.isinf(v).sum()) if f == "settling_time_s" else None
-        out[f] = row
-    share = float(np.mean(raw["within_bar"]))
-    boot = rng.binomial(n, share, ranks.shape[0]) / n
-    out["within_bar"] = {"share": share, "ci": [quantile(boot, lo_q), quantile(boot, hi_q)],
-                         "plants": int(raw["within_bar"].sum()), "of": n,
-                         "missing": {k: float(np.mean(raw["misses:" + k])) for k in ("settling", "sse", "envelope")}}
-    return out
+    """One controller's distribution in one column (:func:`rlpilot.evaluate.montecarlo.statistics`)."""
+    return mc.statistics(raw, ranks, rng, FIGURE_SET)
 
 
 def summary(result: dict[str, Any], dist: Distribution, seed: int, bootstrap: int = BOOTSTRAP,
@@ -191,26 +164,18 @@ def summary(result: dict[str, Any], dist: Distribution, seed: int, bootstrap: in
     the statistics, the worst cases with their seeds."""
     plants = result["plants"]
     n = len(plants)
-    rng = np.random.default_rng([int(seed), 29])
-    ranks = _bootstrap_ranks(n, rng, bootstrap)
     cases = result["steps"]
-    cols: dict[str, Any] = {}
-    for column, by_label in result["raw"].items():
-        cols[column] = {}
-        for label, raw in by_label.items():
-            st = statistics(raw, ranks, rng)
-            for f in FIGURES:
-                row = st[f]
-                i, c = row["worst_plant"], cases[row["worst_step"]]
-                row["worst_case"] = {"plant": int(plants.index[i]), "seed": plants.seed,
-                                     "corner": bool(plants.corner[i]),
-                                     "aero_scale": [float(x) for x in plants.aero_scale[i]],
-                                     "lag_s": float(plants.lag_s[i]),
-                                     "step": f"{c.theta0_deg:g} -> {c.goal_deg:g} deg",
-                                     "fly_again": f"rlpilot eval --monte-carlo-case {int(plants.index[i])} "
-                                                  f"--seed {plants.seed} --stress {dist.stress:g}"
-                                                  + (" --turbulent" if column == "turbulent" else "")}
-            cols[column][label] = st
+
+    def worst_case(column: str, i: int, step: int) -> dict[str, Any]:
+        c = cases[step]
+        return {"plant": int(plants.index[i]), "seed": plants.seed, "corner": bool(plants.corner[i]),
+                "aero_scale": [float(x) for x in plants.aero_scale[i]], "lag_s": float(plants.lag_s[i]),
+                "step": f"{c.theta0_deg:g} -> {c.goal_deg:g} deg",
+                "fly_again": f"rlpilot eval --monte-carlo-case {int(plants.index[i])} "
+                             f"--seed {plants.seed} --stress {dist.stress:g}"
+                             + (" --turbulent" if column == "turbulent" else "")}
+
+    cols = mc.column_statistics(result["raw"], n, seed, bootstrap, FIGURE_SET, worst_case)
     return {
         "model": "pitch",
         "plants": n,
@@ -231,4 +196,4 @@ def summary(result: dict[str, Any], dist: Distribution, seed: int, bootstrap: in
     }
 
 
-__all__ = ["FIGURES", "ROW_FIGURES", "inside_envelope", "quantile", "run", "statistics", "summary"]
+__all__ = ["FIGURES", "FIGURE_SET", "PERCENTILES", "ROW_FIGURES", "inside_envelope", "quantile", "run", "statistics", "summary"]

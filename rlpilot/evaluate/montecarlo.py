@@ -1,0 +1,133 @@
+"""The model-independent part of ``rlpilot eval --monte-carlo N``: a model's figures over
+N drawn plants, as a distribution (docs/montecarlo.md).
+
+A model's Monte-Carlo (the pure-pitch one: rlpilot/models/pitch/montecarlo.py; the
+longitudinal one: rlpilot/models/longitudinal/montecarlo.py) draws its plants, flies them
+and hands over, per column and controller, each plant's figures (``raw``: ``{figure: (n,)
+array, figure + ":step": which step or segment it was, "within_bar", "misses:KIND"}``).
+This module makes the statistics of them (:func:`statistics`): p50, p95, p99 (the empirical
+quantile, numpy's ``inverted_cdf``: a value some plant flew; never-settled counts as inf)
+and the worst, each percentile and the share within the bar with a bootstrap 95 % interval
+(plants resampled with replacement, seeded), and the worst plant; :func:`write_run` writes
+the JSON (and the PNG) and prints the tables (rlpilot/evaluate/mc_report.py).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+PERCENTILES = (50.0, 95.0, 99.0)
+BOOTSTRAP = 1000
+CONFIDENCE = 0.95
+
+
+@dataclass(frozen=True)
+class FigureSet:
+    """What a model's Monte-Carlo reports: its figures (a plant's: its worst step's or
+    segment's), their names and units, the ways a plant misses the bar, and how the report
+    words them."""
+
+    title: str  # "pure pitch"
+    figures: tuple[str, ...]
+    units: dict[str, tuple[str, str]]  # figure -> (name, unit)
+    misses: tuple[str, ...]  # "misses:KIND" keys of the raw figures
+    miss_labels: tuple[str, ...]  # their column headers
+    settling: str  # the figure whose inf is "never settled"
+    per_plant: str = "worst step"  # a plant's figure is its ...
+    symlog: dict[str, float] = field(default_factory=dict)  # figure -> the CDF axis' linear threshold
+
+
+def quantile(values: np.ndarray, pct: float) -> float:
+    """The empirical ``pct`` percentile (numpy's ``inverted_cdf``: a value of the sample)."""
+    return float(np.percentile(values, pct, method="inverted_cdf"))
+
+
+def bootstrap_ranks(n: int, rng: np.random.Generator, b: int) -> np.ndarray:
+    """``b`` resamples of ``n`` plants, each as its sorted ranks (ranks into a sorted sample:
+    the k-th smallest of a resample is ``sorted[ranks[:, k-1]]``)."""
+    return np.sort(rng.integers(0, n, (b, n), dtype=np.int32), axis=1)
+
+
+def statistics(raw: dict[str, np.ndarray], ranks: np.ndarray, rng: np.random.Generator,
+               fs: FigureSet) -> dict[str, Any]:
+    """One controller's distribution in one column: per figure p50/p95/p99/worst with the
+    bootstraps' intervals, the worst plant and step; the share within the bar with its interval."""
+    n = len(raw["within_bar"])
+    lo_q, hi_q = 100 * (1 - CONFIDENCE) / 2, 100 * (1 + CONFIDENCE) / 2
+    out: dict[str, Any] = {}
+    for f in fs.figures:
+        v = raw[f]
+        srt = np.sort(v)
+        row: dict[str, Any] = {}
+        for p in PERCENTILES:
+            k = max(1, math.ceil(p / 100.0 * n))  # inverted_cdf: the k-th smallest
+            boot = srt[ranks[:, k - 1]]
+            row[f"p{p:g}"] = quantile(v, p)
+            row[f"p{p:g}_ci"] = [quantile(boot, lo_q), quantile(boot, hi_q)]
+        worst = int(np.argmax(v))
+        row["worst"] = float(v[worst])
+        row["worst_plant"] = worst
+        row["worst_step"] = int(raw[f + ":step"][worst])
+        row["unsettled"] = int(np.isinf(v).sum()) if f == fs.settling else None
+        out[f] = row
+    share = float(np.mean(raw["within_bar"]))
+    boot = rng.binomial(n, share, ranks.shape[0]) / n
+    out["within_bar"] = {"share": share, "ci": [quantile(boot, lo_q), quantile(boot, hi_q)],
+                         "plants": int(raw["within_bar"].sum()), "of": n,
+                         "missing": {k: float(np.mean(raw["misses:" + k])) for k in fs.misses}}
+    return out
+
+
+def column_statistics(raw: dict[str, dict[str, dict[str, np.ndarray]]], n: int, seed: int, bootstrap: int,
+                      fs: FigureSet, worst_case: Callable[[str, int, int], dict[str, Any]]) -> dict[str, Any]:
+    """Per column and controller :func:`statistics`, each figure's worst plant described by
+    ``worst_case(column, plant position, step)``; the bootstrap seeded by ``seed``."""
+    rng = np.random.default_rng([int(seed), 29])
+    ranks = bootstrap_ranks(n, rng, bootstrap)
+    cols: dict[str, Any] = {}
+    for column, by_label in raw.items():
+        cols[column] = {}
+        for label, r in by_label.items():
+            st = statistics(r, ranks, rng, fs)
+            for f in fs.figures:
+                st[f]["worst_case"] = worst_case(column, st[f]["worst_plant"], st[f]["worst_step"])
+            cols[column][label] = st
+    return cols
+
+
+def specs(args: Any, default_policy: Callable[[], Any]) -> list[str]:
+    """The controllers of ``--controller``/``--compare`` (default: pid, lqr and the shipped
+    policy), each once."""
+    names = ([args.controller] if args.controller else []) + list(args.compare or [])
+    if not names:
+        names = ["pid", "lqr", str(default_policy())]
+    return list(dict.fromkeys(names))
+
+
+def write_run(args: Any, doc: dict[str, Any], raw: dict[str, Any], stem: str,
+              fs: FigureSet) -> int:
+    """``OUT/STEM.json`` and (unless ``--no-plot``) ``OUT/STEM.png``; the tables printed
+    (``--json``: the JSON)."""
+    from rlpilot.evaluate import mc_report
+    from rlpilot.evaluate.report import dumps
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    doc["json"] = str(out / f"{stem}.json")
+    if not args.no_plot:
+        doc["png"] = str(mc_report.plot_cdfs(raw, out / f"{stem}.png", fs))
+    text = dumps(doc)
+    Path(doc["json"]).write_text(json.dumps(json.loads(text), indent=1) + "\n", encoding="utf-8")
+    if args.json:
+        sys.stdout.write(text + "\n")
+    else:
+        sys.stdout.write(mc_report.format_text(doc, fs) + f"\nwrote {doc['json']}"
+                         + (f"\nwrote {doc['png']}" if "png" in doc else "") + "\n")
+    return 0
