@@ -231,15 +231,12 @@ def test_cli_writes_json_and_png_for_a_small_n(tmp_path, capsys):
     assert f"Monte-Carlo plant {worst['plant']} of seed 3" in capsys.readouterr().out
 
 
-def test_cli_refuses_a_bad_stress_and_the_longitudinal_model(capsys):
+def test_cli_refuses_a_bad_stress(capsys):
     from rlpilot.cli import main
 
     assert main(["eval", "--monte-carlo", "2", "--stress", "6", "--controller", "lqr", "--no-plot"]) == 2
     err = capsys.readouterr().err
     assert "stress" in err and err.count("\n") == 1
-    assert main(["eval", "--model", "longitudinal", "--monte-carlo", "2", "--controller", "lqr"]) == 2
-    err = capsys.readouterr().err
-    assert "expected --model pitch with --monte-carlo (not built yet for the others), got longitudinal" in err
 
 
 def test_plot_cdfs_draws_every_controller(tmp_path, flown):

@@ -152,6 +152,12 @@ def headline(results: dict) -> list[str]:
 
 
 MONTE_CARLO = ROOT / "docs" / "montecarlo" / "montecarlo_pitch.json"  # rlpilot eval --monte-carlo 10000 ...
+MONTE_CARLO_LONG = ROOT / "docs" / "montecarlo" / "montecarlo_longitudinal.json"
+#: result file -> the command that measured it
+MEASURED = {MONTE_CARLO: "rlpilot eval --monte-carlo 10000 --compare pid lqr policies/ddpg.safetensors "
+                         "--out docs/montecarlo",
+            MONTE_CARLO_LONG: "rlpilot eval --model longitudinal --monte-carlo 200 --compare pid lqr "
+                              "policies/ddpg_longitudinal.safetensors --out docs/montecarlo"}
 
 
 def _mc(v) -> str:
@@ -163,6 +169,13 @@ def montecarlo_pitch(doc: dict) -> list[str]:
     from rlpilot import models
 
     return models.get("pitch").evaluation.monte_carlo_markdown(doc).rstrip("\n").split("\n")
+
+
+def montecarlo_longitudinal(doc: dict) -> list[str]:
+    """docs/montecarlo.md's longitudinal tables (the longitudinal model's report)."""
+    from rlpilot import models
+
+    return models.get("longitudinal").evaluation.monte_carlo_markdown(doc).rstrip("\n").split("\n")
 
 
 def montecarlo_headline(doc: dict) -> list[str]:
@@ -183,6 +196,7 @@ def montecarlo_headline(doc: dict) -> list[str]:
 TABLES = {
     "montecarlo-pitch": (MONTE_CARLO, montecarlo_pitch),
     "montecarlo-headline": (MONTE_CARLO, montecarlo_headline),
+    "montecarlo-longitudinal": (MONTE_CARLO_LONG, montecarlo_longitudinal),
     "headline": (None, headline),
     "eval-pitch-nominal": ("eval_pitch.json", pitch_nominal),
     "eval-pitch-off-nominal": ("eval_pitch.json", pitch_off_nominal),
@@ -196,8 +210,7 @@ def render(name: str) -> str:
     if isinstance(file, Path):  # a result file elsewhere (the Monte-Carlo's, beside its PNG)
         return "\n".join(fn(json.loads(file.read_text(encoding="utf-8")))
                          + ["", f"Rendered by `python tools/render_docs.py` from {file.relative_to(ROOT)}, measured by "
-                                "`rlpilot eval --monte-carlo 10000 --compare pid lqr policies/ddpg.safetensors "
-                                "--out docs/montecarlo`."]) + "\n"
+                                f"`{MEASURED[file]}`."]) + "\n"
     if file is None:  # every result file
         return "\n".join(fn({f: json.loads((RESULTS / f).read_text(encoding="utf-8")) for f in MEASURE})
                          + ["", "Rendered by `python tools/render_docs.py` from docs/results/*.json."]) + "\n"

@@ -143,11 +143,12 @@ def _wrote(png, payload: dict, text: list, as_json: bool) -> None:
 
 def add_monte_carlo_arguments(p: argparse.ArgumentParser) -> None:
     """The Monte-Carlo options of ``rlpilot eval``."""
-    g = p.add_argument_group("Monte-Carlo (pure pitch so far; docs/montecarlo.md)")
+    g = p.add_argument_group("Monte-Carlo (docs/montecarlo.md)")
     g.add_argument("--monte-carlo", type=int, metavar="N", default=None,
                    help="fly N plants drawn from the training uncertainty (coefficients ±20 %%, 25 %% corners, "
-                        "servo lag 0-50 ms), each through the nominal scenario's 33 steps, calm and in light "
-                        "turbulence with sensor noise; report p50/p95/p99/worst with bootstrap intervals")
+                        "servo lag 0-50 ms; longitudinal: also mass ±10 %%, thrust ±15 %%), each through the "
+                        "nominal scenario's steps, calm and in light turbulence with sensor noise; report "
+                        "p50/p95/p99/worst with bootstrap intervals")
     g.add_argument("--seed", type=int, default=0, help="master seed of the plant draws (default 0)")
     g.add_argument("--stress", type=float, default=1.0, metavar="K",
                    help="widen every range K times beyond training (default 1; K x 20 %% < 100 %%)")

@@ -39,9 +39,23 @@ DEFAULT_CONTROLLER = "lqr"
 UNKNOWN_CONTROLLER = "expected a longitudinal controller in {names}, got {spec!r} (or a policy file path)"
 PLOT_PREFIX = "long_"
 DETAIL = "cases_detail"  # the JSON's per-case records
-monte_carlo = None  # rlpilot eval --monte-carlo: not built for this model yet
 KEEP_TRACES = True  # the policy bar counts envelope exits on the traces
 # ALL, SCENARIOS, get_scenario (scenarios.py) and summarise (segments.py): layer names too
+
+
+def monte_carlo(args, cfg) -> int:
+    """``rlpilot eval --model longitudinal --monte-carlo N`` / ``--monte-carlo-case I`` (montecarlo.py)."""
+    from rlpilot.models.longitudinal.montecarlo import main_mc
+
+    return main_mc(args, cfg)
+
+
+def monte_carlo_markdown(doc: dict) -> str:
+    """A longitudinal ``--monte-carlo`` JSON's tables in markdown (docs/montecarlo.md)."""
+    from rlpilot.evaluate.mc_report import markdown
+    from rlpilot.models.longitudinal.montecarlo import FIGURE_SET
+
+    return markdown(doc, FIGURE_SET)
 
 
 def scenario_error(name: str, owner: str) -> str:
