@@ -5,7 +5,9 @@ imported only to draw."""
 
 from __future__ import annotations
 
+import json
 import math
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -118,3 +120,24 @@ def markdown(doc: dict[str, Any], fs: FigureSet) -> str:
             out += ["| " + " | ".join(r) + " |" for r in rows]
             out.append("")
     return "\n".join(out).rstrip() + "\n"
+
+
+def write_run(args: Any, doc: dict[str, Any], raw: dict[str, Any], stem: str,
+              fs: FigureSet) -> int:
+    """``OUT/STEM.json`` and (unless ``--no-plot``) ``OUT/STEM.png``; the tables printed
+    (``--json``: the JSON)."""
+    from rlpilot.evaluate.report import dumps
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    doc["json"] = str(out / f"{stem}.json")
+    if not args.no_plot:
+        doc["png"] = str(plot_cdfs(raw, out / f"{stem}.png", fs))
+    text = dumps(doc)
+    Path(doc["json"]).write_text(json.dumps(json.loads(text), indent=1) + "\n", encoding="utf-8")
+    if args.json:
+        sys.stdout.write(text + "\n")
+    else:
+        sys.stdout.write(format_text(doc, fs) + f"\nwrote {doc['json']}"
+                         + (f"\nwrote {doc['png']}" if "png" in doc else "") + "\n")
+    return 0

@@ -8,17 +8,14 @@ array, figure + ":step": which step or segment it was, "within_bar", "misses:KIN
 This module makes the statistics of them (:func:`statistics`): p50, p95, p99 (the empirical
 quantile, numpy's ``inverted_cdf``: a value some plant flew; never-settled counts as inf)
 and the worst, each percentile and the share within the bar with a bootstrap 95 % interval
-(plants resampled with replacement, seeded), and the worst plant; :func:`write_run` writes
-the JSON (and the PNG) and prints the tables (rlpilot/evaluate/mc_report.py).
+(plants resampled with replacement, seeded), and the worst plant; rlpilot/evaluate/mc_report.py
+writes the JSON (and the PNG) and prints the tables (``write_run``).
 """
 
 from __future__ import annotations
 
-import json
 import math
-import sys
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
@@ -109,25 +106,3 @@ def specs(args: Any, default_policy: Callable[[], Any]) -> list[str]:
     if not names:
         names = ["pid", "lqr", str(default_policy())]
     return list(dict.fromkeys(names))
-
-
-def write_run(args: Any, doc: dict[str, Any], raw: dict[str, Any], stem: str,
-              fs: FigureSet) -> int:
-    """``OUT/STEM.json`` and (unless ``--no-plot``) ``OUT/STEM.png``; the tables printed
-    (``--json``: the JSON)."""
-    from rlpilot.evaluate import mc_report
-    from rlpilot.evaluate.report import dumps
-
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    doc["json"] = str(out / f"{stem}.json")
-    if not args.no_plot:
-        doc["png"] = str(mc_report.plot_cdfs(raw, out / f"{stem}.png", fs))
-    text = dumps(doc)
-    Path(doc["json"]).write_text(json.dumps(json.loads(text), indent=1) + "\n", encoding="utf-8")
-    if args.json:
-        sys.stdout.write(text + "\n")
-    else:
-        sys.stdout.write(mc_report.format_text(doc, fs) + f"\nwrote {doc['json']}"
-                         + (f"\nwrote {doc['png']}" if "png" in doc else "") + "\n")
-    return 0

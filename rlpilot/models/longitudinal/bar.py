@@ -172,7 +172,7 @@ def _holdable(cfg, aero: tuple[float, ...], mass: float, thrust: float, v: float
     return math.degrees(lo), math.degrees(hi)
 
 
-def _beyond(r: Result, i: int, cfg=None) -> bool:
+def beyond_segment(r: Result, i: int, cfg=None) -> bool:
     """Is segment ``i`` of ``r`` a pitch step to a pitch its plant (``cfg``'s aircraft with
     the case's scales) cannot hold at its airspeed?"""
     c = r.case
@@ -186,7 +186,7 @@ def _beyond(r: Result, i: int, cfg=None) -> bool:
 def beyond_holdable(results: Sequence[Result], cfg=None) -> list[tuple[str, float]]:
     """(case, airspeed SSE [m/s]) of the pitch steps beyond their plant's holdable range."""
     return [(r.case.label, r.segments[i].v_sse_m_s) for r in results for i in range(len(r.segments))
-            if _beyond(r, i, cfg)]
+            if beyond_segment(r, i, cfg)]
 
 
 def off_nominal_failures(results: Sequence[Result], bar: Bar = Bar(), cfg=None) -> int:
@@ -199,7 +199,7 @@ def off_nominal_failures(results: Sequence[Result], bar: Bar = Bar(), cfg=None) 
         for i, s in enumerate(r.segments):
             if s.kind in ("pitch", "both") and not (s.theta_settle_s is not None and s.theta_settle_s <= bar.off_settle_s):
                 ok = False
-            if not (s.theta_sse_deg <= bar.off_sse_deg and (s.v_sse_m_s <= bar.off_v_sse_m_s or _beyond(r, i, cfg))):
+            if not (s.theta_sse_deg <= bar.off_sse_deg and (s.v_sse_m_s <= bar.off_v_sse_m_s or beyond_segment(r, i, cfg))):
                 ok = False
         n += not ok
     return n

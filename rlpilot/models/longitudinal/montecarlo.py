@@ -35,7 +35,7 @@ import numpy as np
 
 from rlpilot.evaluate import montecarlo as mc
 from rlpilot.evaluate.runner import run_scenario
-from rlpilot.models.longitudinal.bar import Bar, _beyond
+from rlpilot.models.longitudinal.bar import Bar, beyond_segment
 from rlpilot.models.longitudinal.learning import TASK_PRESETS
 from rlpilot.models.longitudinal.scenarios import Scenario, nominal
 from rlpilot.sim.disturbance import GUST_PRESETS, NOISE_PRESETS, draw_aero_corner, draw_aero_scale
@@ -130,7 +130,7 @@ def plant_figures(results: Sequence[Any], cfg=None, bar: Bar = Bar()) -> dict[st
     for r in results:
         for i, s in enumerate(r.segments):
             pitch = s.kind in ("pitch", "both")
-            held = not _beyond(r, i, cfg)
+            held = not beyond_segment(r, i, cfg)
             settle = (math.inf if s.theta_settle_s is None else s.theta_settle_s) if pitch else -math.inf
             dev = s.v_dev_max_m_s if pitch and held and s.v_dev_max_m_s is not None else -math.inf
             row = {"theta_settle_s": settle, "theta_overshoot_pct": s.theta_overshoot_pct if pitch else None,
@@ -232,9 +232,12 @@ def main_mc(args: Any, cfg) -> int:
     """``--monte-carlo N`` or ``--monte-carlo-case I`` for the longitudinal model."""
     from pathlib import Path
 
+    from rlpilot import models
     from rlpilot.autopilot.policy_file import shipped_policy
     from rlpilot.errors import CliError
-    from rlpilot.models.longitudinal import evaluation as ev
+    from rlpilot.evaluate.mc_report import write_run
+
+    ev = models.get("longitudinal").evaluation  # not imported: it imports this module
 
     try:
         u = Uncertainty(stress=args.stress)
@@ -252,15 +255,17 @@ def main_mc(args: Any, cfg) -> int:
     res = run([c for _, c in built], [lb for lb, _ in built], args.monte_carlo, args.seed, u, cfg)
     doc = summary(res, u, args.seed)
     doc["controllers"] = [lb for lb, _ in built]
-    return mc.write_run(args, doc, res["raw"], STEM, FIGURE_SET)
+    return write_run(args, doc, res["raw"], STEM, FIGURE_SET)
 
 
 def _case(args: Any, built, u: Uncertainty, cfg) -> int:
     import sys
 
+    from rlpilot import models
     from rlpilot.errors import CliError
     from rlpilot.evaluate import report
-    from rlpilot.models.longitudinal import evaluation as ev
+
+    ev = models.get("longitudinal").evaluation
 
     if args.monte_carlo_case < 0:
         raise CliError(f"expected --monte-carlo-case I with I >= 0, got {args.monte_carlo_case}")

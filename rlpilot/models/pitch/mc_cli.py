@@ -74,7 +74,7 @@ def fly_all(built: list[tuple[str, Any, Any]], n: int, seed: int, dist) -> dict[
 
 def main_mc(args: argparse.Namespace, cfg) -> int:
     """Run ``--monte-carlo`` or ``--monte-carlo-case``."""
-    from rlpilot.evaluate.montecarlo import write_run
+    from rlpilot.evaluate.mc_report import write_run
     from rlpilot.models.pitch import montecarlo
     from rlpilot.models.pitch.mc_plants import Distribution
 
