@@ -178,13 +178,22 @@ def montecarlo_longitudinal(doc: dict) -> list[str]:
     return models.get("longitudinal").evaluation.monte_carlo_markdown(doc).rstrip("\n").split("\n")
 
 
+#: the README's Monte-Carlo rows per model: (label, the JSON's figure key)
+HEADLINE_FIGURES = {
+    "pitch": (("settling (s)", "settling_time_s"), ("overshoot (%)", "overshoot_pct"),
+              ("steady-state error (°)", "sse_deg"), ("elevator travel, TV (°/s)", "elevator_tv_deg_s")),
+    "longitudinal": (("pitch settling (s)", "theta_settle_s"), ("pitch SSE (°)", "theta_sse_deg"),
+                     ("airspeed SSE (m/s)", "v_sse_m_s"), ("elevator TV (°/s)", "elevator_tv_deg_s"),
+                     ("throttle TV (1/s)", "throttle_tv_per_s")),
+}
+
+
 def montecarlo_headline(doc: dict) -> list[str]:
     """The README's: p50 / p95 / worst of the calm column, and the share within the bar."""
     calm, names = doc["results"]["calm"], list(doc["results"]["calm"])
-    rows = [f"| pure pitch, {doc['plants']:,} plants | " + " | ".join(f"`{n}`" for n in names) + " |",
+    rows = [f"| {doc['model']}, {doc['plants']:,} plants | " + " | ".join(f"`{n}`" for n in names) + " |",
             "|---" * (len(names) + 1) + "|"]
-    for label, key in (("settling (s)", "settling_time_s"), ("overshoot (%)", "overshoot_pct"),
-                       ("steady-state error (°)", "sse_deg"), ("elevator travel, TV (°/s)", "elevator_tv_deg_s")):
+    for label, key in HEADLINE_FIGURES[doc["model"]]:
         rows.append(f"| {label} | " + " | ".join(" / ".join(_mc(calm[n][key][p]) for p in ("p50", "p95", "worst"))
                                                 for n in names) + " |")
     rows.append("| within the off-nominal bar | " + " | ".join(f"{100 * calm[n]['within_bar']['share']:.1f} %"
@@ -197,6 +206,7 @@ TABLES = {
     "montecarlo-pitch": (MONTE_CARLO, montecarlo_pitch),
     "montecarlo-headline": (MONTE_CARLO, montecarlo_headline),
     "montecarlo-longitudinal": (MONTE_CARLO_LONG, montecarlo_longitudinal),
+    "montecarlo-longitudinal-headline": (MONTE_CARLO_LONG, montecarlo_headline),
     "headline": (None, headline),
     "eval-pitch-nominal": ("eval_pitch.json", pitch_nominal),
     "eval-pitch-off-nominal": ("eval_pitch.json", pitch_off_nominal),
