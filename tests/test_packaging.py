@@ -6,6 +6,7 @@ tests/needs_extra.py names the extra that really installs each module it knows."
 from __future__ import annotations
 
 import ast
+import functools
 import importlib.metadata
 import re
 import sys
@@ -28,8 +29,15 @@ NOT_INSTALLED_NAMES = {"yaml": "pyyaml", "psycopg2": "psycopg2-binary", "pytest_
                        "rerun": "rerun-sdk", "stable_baselines3": "stable-baselines3"}
 
 
+@functools.cache
+def installed_distributions() -> dict[str, list[str]]:
+    """Top-level module -> the installed distributions providing it (read once: it walks
+    every installed package's file list)."""
+    return importlib.metadata.packages_distributions()
+
+
 def dist_of(module: str) -> str:
-    found = importlib.metadata.packages_distributions().get(module)
+    found = installed_distributions().get(module)
     return canonicalize_name(found[0] if found else NOT_INSTALLED_NAMES.get(module, module))
 
 
