@@ -32,7 +32,7 @@ def trim_model():
     (a trim at an airspeed and a flight-path angle; pure pitch has none)."""
     from rlpilot import models
 
-    return next(m for m in models.all_models() if hasattr(m.physics, "trim_rows"))
+    return next(m for m in models.all_models("physics") if hasattr(m.physics, "trim_rows"))
 
 
 def main(args: argparse.Namespace) -> int:

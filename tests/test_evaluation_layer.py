@@ -20,7 +20,7 @@ def test_the_docstring_lists_the_interface():
     assert {"start", "results", "SCENARIOS", "ALL", "report", "rank", "DEMO_STEPS"} <= set(NAMES)
 
 
-@pytest.mark.parametrize("name", models.names())
+@pytest.mark.parametrize("name", models.names("evaluation"))
 def test_every_model_layer_provides_every_name(name):
     ev = models.get(name).evaluation
     missing = [n for n in NAMES if not hasattr(ev, n)]
@@ -29,7 +29,7 @@ def test_every_model_layer_provides_every_name(name):
     assert all(n in ev.SCENARIOS for n in ("nominal", "perturbed", "gusty"))
 
 
-@pytest.mark.parametrize("name", models.names())
+@pytest.mark.parametrize("name", models.names("evaluation"))
 def test_one_rollout_flies_every_model(name):
     ev = models.get(name).evaluation
     sc = ev.get_scenario("nominal")

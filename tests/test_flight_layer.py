@@ -13,7 +13,7 @@ NAMES = ("AIR_DATA", "TRACE_COLUMNS", "SIM_TRACE_COLUMNS", "PARAM_RULES", "param
          "default_policy", "flyable_policy", "fly", "protection", "sim_plant", "simulator")
 
 
-@pytest.mark.parametrize("name", models.names())
+@pytest.mark.parametrize("name", models.names("flight"))
 def test_every_flight_layer_has_what_the_engines_read(name):
     model = models.get(name)
     fl = model.flight
@@ -27,6 +27,6 @@ def test_every_flight_layer_has_what_the_engines_read(name):
 def test_the_link_announces_the_registry_ids():
     from rlpilot.link.codec import Decoder, Encoder
 
-    for model in models.all_models():
+    for model in models.all_models():  # every model has an id, flown or not
         (m,) = Decoder().decode(Encoder(1, 2).model(model.model_id))
         assert models.by_id(m.value) is model

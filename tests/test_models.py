@@ -8,10 +8,40 @@ import pytest
 from rlpilot import models
 
 
-def test_the_registry_names_both_models_the_default_first():
-    assert models.names() == ("pitch", "longitudinal")
+def test_the_registry_names_the_models_the_default_first():
+    assert models.names() == ("pitch", "longitudinal", "6dof")
     assert models.DEFAULT == "pitch"
-    assert [m.name for m in models.all_models()] == ["pitch", "longitudinal"]
+    assert [m.name for m in models.all_models()] == ["pitch", "longitudinal", "6dof"]
+
+
+def test_the_models_by_layer():
+    assert models.names("physics") == models.names("learning") == ("pitch", "longitudinal", "6dof")
+    assert models.names("evaluation") == models.names("flight") == ("pitch", "longitudinal")
+    assert models.get(models.DEFAULT).layers == models.LAYERS
+    assert [m.name for m in models.all_models("flight")] == ["pitch", "longitudinal"]
+    with pytest.raises(ValueError, match="the model '6dof' has no flight layer"):
+        models.get("6dof").flight
+    with pytest.raises(ValueError, match="expected a model layer"):
+        models.names("os")
+    with pytest.raises(ValueError, match="expected layers among"):
+        models.Model("x", 99, "", "x-v0", (), (), (), "x", layers=("physics", "gui"))
+
+
+def test_the_engines_offer_the_models_with_their_layer():
+    import argparse
+
+    from rlpilot.autopilot import service
+    from rlpilot.evaluate import cli as eval_cli
+    from rlpilot.rl import train
+    from rlpilot.rl.train_config import trainable_models
+
+    def choices(mod):
+        p = argparse.ArgumentParser()
+        mod.configure_parser(p)
+        return next(a.choices for a in p._actions if "--model" in a.option_strings)
+
+    assert list(choices(eval_cli)) == list(choices(service)) == ["pitch", "longitudinal"]
+    assert list(choices(train)) == list(trainable_models()) == ["pitch", "longitudinal"]  # 6dof: a task, no presets
 
 
 def test_a_model_by_name_id_and_env_id():
@@ -24,13 +54,13 @@ def test_a_model_by_name_id_and_env_id():
     assert len({m.model_id for m in models.all_models()}) == len(models.names())
 
 
-@pytest.mark.parametrize("bad", ["6dof", "", None, 3, "x" * 500])
+@pytest.mark.parametrize("bad", ["7dof", "", None, 3, "x" * 500])
 def test_an_unknown_model_is_one_line_naming_the_models(bad):
     with pytest.raises(ValueError) as e:
         models.get(bad)
     msg = str(e.value)
     assert "\n" not in msg and len(msg) < 120
-    assert "expected a model, one of pitch, longitudinal" in msg
+    assert "expected a model, one of pitch, longitudinal, 6dof" in msg
 
 
 def test_an_unknown_layer_is_refused():

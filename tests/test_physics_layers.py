@@ -7,13 +7,26 @@ import pytest
 
 from rlpilot import models
 
-LAYER = ("Plant", "VARIATIONS", "make_plant", "params", "trim", "linearise")
+LAYER = ("Plant", "VARIATIONS", "make_plant", "trim", "linearise")
+#: rlpilot's own kernels add their coefficients and fly a batch in one plant (JSBSim's 6-DOF
+#: flies one aircraft per plant: tests/test_sixdof_physics.py)
+KERNEL = ("params",)
+KERNELS = [n for n in models.names("physics") if all(hasattr(models.get(n).physics, a) for a in KERNEL)]
 
 
-@pytest.mark.parametrize("name", models.names())
-def test_the_physics_layer_offers_the_interface_and_its_plants_fly(name):
+@pytest.mark.parametrize("name", models.names("physics"))
+def test_every_physics_layer_offers_the_interface(name):
     phys = models.get(name).physics
     assert all(hasattr(phys, a) for a in LAYER), [a for a in LAYER if not hasattr(phys, a)]
+
+
+def test_the_kernel_models_are_the_3dof_ones():
+    assert KERNELS == ["pitch", "longitudinal"]
+
+
+@pytest.mark.parametrize("name", KERNELS)
+def test_the_kernel_plants_fly_one_aircraft_or_a_batch(name):
+    phys = models.get(name).physics
     one, batch = phys.make_plant(rng=np.random.default_rng(0)), phys.make_plant(n=3, rng=np.random.default_rng(0))
     assert isinstance(one, phys.Plant) and isinstance(batch, phys.Plant) and one.n is None and batch.n == 3
     n_cmd = models.get(name).n_commands

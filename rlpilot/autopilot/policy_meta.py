@@ -25,9 +25,9 @@ ACTIVATIONS = ("relu", "tanh", "none")
 #: What a policy file flies: a registered model (``rlpilot.models``; a file without ``model``
 #: flies the default one, the pure-pitch model, as every file did before there were two). A
 #: model with a throttle flies the ``long_*`` layouts and carries a ``throttle`` block.
-MODELS = models.names()
+MODELS = models.names("flight")
 #: Outputs (actions) of each model's actor: one per command channel.
-ACTION_DIMS = {m.name: m.n_commands for m in models.all_models()}
+ACTION_DIMS = {m.name: m.n_commands for m in models.all_models("flight")}
 OUTPUTS = ("tanh", "clip")
 #: Most layers and widest layer an actor may have (the shipped ones: 3 layers, 300 wide);
 #: its size and cost per decision are bounded too (policy_file.MAX_PARAMETERS, MAX_MACS).

@@ -25,7 +25,7 @@ from rlpilot.sim.aircraft import AircraftConfig
 
 def airspeed_model() -> str:
     """The registered model whose policies this module flies: the one with a throttle."""
-    (name,) = [m.name for m in models.all_models() if flies_airspeed(m)]
+    (name,) = [m.name for m in models.all_models("flight") if flies_airspeed(m)]
     return name
 
 
@@ -50,7 +50,7 @@ class LongPolicyController:
 
     def __init__(self, policy: Policy, cfg: AircraftConfig | None = None):
         model = policy.meta.get("model", models.DEFAULT)
-        if not (model in models.names() and flies_airspeed(models.get(model))):
+        if not (model in models.names("flight") and flies_airspeed(models.get(model))):
             raise ValueError(f"expected a longitudinal policy, got model {model!r:.40}")
         self.policy = policy
         self.name = f"policy:{policy.meta.get('algo', '?')}/{policy.meta.get('preset', '?')}"

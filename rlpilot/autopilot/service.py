@@ -58,7 +58,7 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     what.add_argument("--policy", metavar="PATH",
                       help="policy file to fly (default: the shipped ddpg.safetensors)")
     what.add_argument("--controller", type=controller_arg, metavar="{pid,pid_seed,lqr,onnx:FILE}", help=CONTROLLER_HELP)
-    p.add_argument("--model", choices=models.names(), default=None,
+    p.add_argument("--model", choices=models.names("flight"), default=None,
                    help="pitch (the thesis' pure-pitch model) or longitudinal (pitch on the elevator, airspeed "
                         "on the throttle; the sitl must fly the same); default: the policy file's model, "
                         "else pitch")

@@ -22,7 +22,7 @@ CONTROLLER_HELP = "pid (tuned), pid_seed (the thesis' MATLAB gains), lqr, or a p
 def scenario_choices() -> list[str]:
     """The default model's scenarios and ``all``, then the other models' own."""
     out: list[str] = []
-    for i, m in enumerate(models.all_models()):
+    for i, m in enumerate(models.all_models("evaluation")):
         out += [n for n in m.evaluation.SCENARIOS if n not in out] + (["all"] if i == 0 else [])
     return out
 
@@ -38,7 +38,7 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--compare", nargs="+", metavar="NAME|PATH", default=None,
                    help="evaluate several controllers and print them side by side "
                         "(with --controller, that one comes first)")
-    p.add_argument("--model", choices=models.names(), default=None,
+    p.add_argument("--model", choices=models.names("evaluation"), default=None,
                    help="pitch: the pure-pitch thesis model; longitudinal: the 3-DOF aircraft with "
                         "elevator and throttle (controllers pid, lqr); default: the model the policy "
                         "files fly (their meta), else pitch")
@@ -171,7 +171,7 @@ def main(args: argparse.Namespace) -> int:
         raise CliError(str(exc)) from None
     if args.monte_carlo is not None or args.monte_carlo_case is not None:  # the model's Monte-Carlo
         model = models.get(resolve_model(args))
-        built_for = [m.name for m in models.all_models() if m.evaluation.monte_carlo is not None]
+        built_for = [m.name for m in models.all_models("evaluation") if m.evaluation.monte_carlo is not None]
         if model.evaluation.monte_carlo is None:
             raise CliError(f"expected --model {' or '.join(built_for)} with --monte-carlo (not built yet for the "
                            f"others), got {model.name}")
@@ -184,7 +184,7 @@ def main(args: argparse.Namespace) -> int:
         raise CliError(f"expected no --rerun-* flag with --model {model.name} (Rerun logs the "
                        f"{models.DEFAULT} model only)")
     if args.scenario != "all" and args.scenario not in ev.SCENARIOS:
-        owner = next(m.name for m in models.all_models() if args.scenario in m.evaluation.SCENARIOS)
+        owner = next(m.name for m in models.all_models("evaluation") if args.scenario in m.evaluation.SCENARIOS)
         raise CliError(ev.scenario_error(args.scenario, owner))
     specs = _controllers(args, ev.DEFAULT_CONTROLLER)
     ctls = [_build(ev, spec, cfg) for spec in specs]

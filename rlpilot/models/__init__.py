@@ -32,6 +32,7 @@ from types import ModuleType
 REGISTRY: dict[str, str] = {
     "pitch": "rlpilot.models.pitch",
     "longitudinal": "rlpilot.models.longitudinal",
+    "6dof": "rlpilot.models.sixdof",
 }
 #: Layers a model package provides, one module each.
 LAYERS = ("physics", "learning", "evaluation", "flight")
@@ -67,6 +68,17 @@ class Model:
     goals: tuple[Quantity, ...]
     commands: tuple[Channel, ...]
     package: str
+    #: the layers the model has (a subset of :data:`LAYERS`; a layer exists only if it works)
+    layers: tuple[str, ...] = LAYERS
+
+    def __post_init__(self) -> None:
+        unknown = [x for x in self.layers if x not in LAYERS]
+        if unknown:
+            raise ValueError(f"expected layers among {', '.join(LAYERS)}, got {unknown[0]!r:.40}")
+
+    def has(self, layer: str) -> bool:
+        """Whether the model has the layer ``layer``."""
+        return layer in self.layers
 
     @property
     def n_commands(self) -> int:
@@ -76,6 +88,8 @@ class Model:
         """The model's ``physics``, ``learning``, ``evaluation`` or ``flight`` module."""
         if name not in LAYERS:
             raise ValueError(f"expected a model layer, one of {', '.join(LAYERS)}; got {name!r}")
+        if name not in self.layers:
+            raise ValueError(f"the model {self.name!r} has no {name} layer (it has {', '.join(self.layers)})")
         return importlib.import_module(f"{self.package}.{name}")
 
     @property
@@ -105,12 +119,20 @@ def register(name: str, package: str) -> None:
     REGISTRY[name] = package
 
 
-def names() -> tuple[str, ...]:
-    """The registered model names, the default first."""
-    return tuple(REGISTRY)
+def _check_layer(layer: str | None) -> None:
+    if layer is not None and layer not in LAYERS:
+        raise ValueError(f"expected a model layer, one of {', '.join(LAYERS)}; got {layer!r:.40}")
 
 
-DEFAULT = next(iter(REGISTRY))
+def names(layer: str | None = None) -> tuple[str, ...]:
+    """The registered model names, the default first; with ``layer``, those that have it
+    (what an engine's ``--model`` offers: autopilot/sitl ``flight``, train ``learning``,
+    eval ``evaluation``, trim ``physics``)."""
+    _check_layer(layer)
+    return tuple(n for n in REGISTRY if layer is None or get(n).has(layer))
+
+
+DEFAULT = next(iter(REGISTRY))  # has every layer
 
 
 def get(name: str | Model) -> Model:
@@ -127,8 +149,9 @@ def get(name: str | Model) -> Model:
     return model
 
 
-def all_models() -> tuple[Model, ...]:
-    return tuple(get(n) for n in REGISTRY)
+def all_models(layer: str | None = None) -> tuple[Model, ...]:
+    """The registered models (with ``layer``: those that have it), the default first."""
+    return tuple(get(n) for n in names(layer))
 
 
 def by_id(model_id: int) -> Model | None:

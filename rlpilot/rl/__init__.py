@@ -25,7 +25,7 @@ def register_envs() -> None:
     """Register each model's env id with Gymnasium (idempotent)."""
     import gymnasium
 
-    for model in models.all_models():
+    for model in models.all_models("learning"):
         if model.env_id not in gymnasium.registry:
             gymnasium.register(id=model.env_id, entry_point=ENTRY_POINT, kwargs={"model": model.name},
                                max_episode_steps=None)

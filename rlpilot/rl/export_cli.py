@@ -38,7 +38,7 @@ from typing import Any
 from rlpilot import models
 from rlpilot.rl.export import (POLICY_OF, WHICH, checkpoint_activation, checkpoint_algo, checkpoint_layers,
                                read_checkpoint, space_size, train_meta)
-from rlpilot.rl.train_config import ALGOS, TrainConfig
+from rlpilot.rl.train_config import ALGOS, TrainConfig, trainable_models
 
 log = logging.getLogger(__name__)
 
@@ -50,7 +50,7 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
                                                      "(the observer, scaling and limits stay in its meta)")
     p.add_argument("--c", metavar="DIR", help="instead: write the whole decision step of the policy file CHECKPOINT "
                                               "(observer, actor, scaling, limits) as C99 into DIR")
-    p.add_argument("--model", choices=models.names(), default=None,
+    p.add_argument("--model", choices=trainable_models(), default=None,
                    help="pitch (rlpilot/Pitch-v0) or longitudinal (default: the run's config.json, else pitch)")
     p.add_argument("--algo", choices=ALGOS, default=None,
                    help="the checkpoint's algorithm (default: the run's config.json, else read from the checkpoint)")
@@ -76,8 +76,8 @@ def run_config(checkpoint: Path) -> dict[str, Any] | None:
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise ValueError(f"{p}: expected a run's config.json (model, train), got an unreadable one "
                          f"({type(exc).__name__}: {str(exc)[:80]})") from None
-    if model not in models.names():
-        raise ValueError(f"{p}: expected model {' or '.join(models.names())}, got {model!r:.40}")
+    if model not in trainable_models():
+        raise ValueError(f"{p}: expected model {' or '.join(trainable_models())}, got {model!r:.40}")
     if activation not in (None, "relu", "tanh"):
         raise ValueError(f"{p}: expected activation relu or tanh, got {activation!r:.40}")
     return {"model": model, "train": train, "activation": activation}

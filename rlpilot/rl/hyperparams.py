@@ -37,10 +37,10 @@ from typing import Any
 from rlpilot import models
 from rlpilot.errors import bounded_repr, read_small_file, write_atomic
 from rlpilot.rl.task_options import load_yaml, normalise_env_kwargs, plain_value, task_presets
-from rlpilot.rl.train_config import ALGOS, TrainConfig
+from rlpilot.rl.train_config import ALGOS, TrainConfig, trainable_models
 
 #: model name -> its env id (the registry's ``Model.env_id``; back: ``models.by_env_id``)
-ENV_IDS = {m.name: m.env_id for m in models.all_models()}
+ENV_IDS = {m.name: m.env_id for m in map(models.get, trainable_models())}
 MAX_FILE_BYTES = 1 << 20
 
 ALL = ALGOS
@@ -374,7 +374,7 @@ def write_example_files(folder: str | Path | None = None) -> list[Path]:
         p.unlink(missing_ok=True)
         head = (f"rlpilot's default {algo} preset (rl-zoo3 format): rlpilot train --hyperparams "
                 f"rlpilot/data/hyperparams/{p.name}\n")
-        for i, model in enumerate(models.all_models()):
+        for i, model in enumerate(map(models.get, trainable_models())):
             dump_hyperparams(model.learning.TRAIN_PRESETS[("default", algo)], model.env_id, p,
                              (head if i == 0 else "") + model.learning.HYPERPARAMS_COMMENT)
         written.append(p)

@@ -30,7 +30,7 @@ from rlpilot import models
 from rlpilot.rl.evaluation import better_candidate
 from rlpilot.rl.sb3_models import load_model, lr_schedule, make_model
 from rlpilot.rl.train_callback import evaluate_model, make_callback, snapshot
-from rlpilot.rl.train_config import ALGOS, TrainConfig, get_train_config, train_presets
+from rlpilot.rl.train_config import ALGOS, TrainConfig, get_train_config, train_presets, trainable_models
 
 log = logging.getLogger(__name__)
 
@@ -152,7 +152,7 @@ def train(cfg: TrainConfig, out: str | Path, run_dir: str | Path | None = None,
 # -- CLI ----------------------------------------------------------------------------------
 
 def configure_parser(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--model", choices=models.names(), default=models.DEFAULT,
+    p.add_argument("--model", choices=trainable_models(), default=models.DEFAULT,
                    help="pitch: rlpilot/Pitch-v0, the elevator (default); longitudinal: "
                         "rlpilot/Longitudinal-v0, elevator and throttle (preset default only)")
     p.add_argument("--algo", default="ddpg", help=f"one of {', '.join(ALGOS)} (default ddpg)")

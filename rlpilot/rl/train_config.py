@@ -108,6 +108,12 @@ class TrainConfig:
         return cls(**d)
 
 
+def trainable_models() -> tuple[str, ...]:
+    """The models ``rlpilot train``, ``tune`` and ``export`` offer: those whose learning layer
+    has training presets (``TRAIN_PRESETS``; a learning layer may be the task alone)."""
+    return tuple(n for n in models.names("learning") if hasattr(models.get(n).learning, "TRAIN_PRESETS"))
+
+
 def train_presets(model: str | models.Model = models.DEFAULT) -> dict[tuple[str, str], TrainConfig]:
     """The model's training presets, (preset, algo) -> TrainConfig (its learning layer's
     ``TRAIN_PRESETS``)."""

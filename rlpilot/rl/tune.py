@@ -29,6 +29,7 @@ from typing import Any
 from rlpilot import models
 from rlpilot.errors import CliError
 from rlpilot.rl import tune_space
+from rlpilot.rl.train_config import trainable_models
 
 log = logging.getLogger(__name__)
 
@@ -312,7 +313,7 @@ def comparison(study: Any, best: Any, model: Any = models.DEFAULT) -> str | None
 
 def configure_parser(p: argparse.ArgumentParser) -> None:
     p.epilog = "Search space, objective, pruning and many machines: docs/training.md (rlpilot tune)."
-    p.add_argument("--model", choices=models.names(), default=models.DEFAULT, help="the task (default pitch)")
+    p.add_argument("--model", choices=trainable_models(), default=models.DEFAULT, help="the task (default pitch)")
     p.add_argument("--algo", default="ddpg", help="ddpg, td3, sac, ppo or a2c (default ddpg)")
     p.add_argument("--preset", default="default", help="the training preset searched around (default default)")
     p.add_argument("--study", required=True, help="study name; workers with the same name and storage share it")

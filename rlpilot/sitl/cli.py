@@ -38,7 +38,7 @@ TRACE_COLUMNS = ("t_s", "theta_rad", "q_rad_s", "elevator_rad", "elevator_cmd_ra
 def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--autopilot", default=DEFAULT_AUTOPILOT_URL, metavar="URL",
                    help=f"autopilot link (default {DEFAULT_AUTOPILOT_URL})")
-    p.add_argument("--model", choices=models.names(), default=models.DEFAULT,
+    p.add_argument("--model", choices=models.names("flight"), default=models.DEFAULT,
                    help="pitch: the thesis' pure-pitch model (default); longitudinal: 3 DOF with throttle "
                         "(VFR_HUD + ATTITUDE each frame, servo3 = throttle)")
     p.add_argument("--initial-airspeed-m-s", type=float, default=None, metavar="V",

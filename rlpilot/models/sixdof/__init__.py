@@ -1,8 +1,8 @@
 """Six degrees of freedom on JSBSim: the seed aircraft (aircraft.toml) or any aircraft the
 ``jsbsim`` wheel ships (``jsbsim:c172p``). Goals roll, pitch and airspeed; commands the aileron
 on servo 1, the elevator on 2, the throttle on 3 and the rudder on 4 (JSBSim norms). Layers:
-physics today (rlpilot/models/__init__.py); not in the registry yet (the lead adds it when
-the engines can take it)."""
+physics and learning (``rlpilot/Attitude-v0``; rlpilot/models/__init__.py): ``rlpilot trim``
+and the Gymnasium env offer it; eval, train, the autopilot and the simulator link do not yet."""
 
 from rlpilot.models import Channel, Model, Quantity
 
@@ -21,4 +21,5 @@ MODEL = Model(
     commands=(Channel("aileron", "1", 1), Channel("elevator", "1", 2), Channel("throttle", "1", 3),
               Channel("rudder", "1", 4)),
     package=__name__,
+    layers=("physics", "learning"),
 )

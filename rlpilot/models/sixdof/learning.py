@@ -1,0 +1,377 @@
+"""The 6-DOF model's learning layer: ``rlpilot/Attitude-v0``, roll, pitch and airspeed
+tracking on JSBSim (the seed aircraft, or ``aircraft="jsbsim:NAME"``), the task part that
+:class:`rlpilot.rl.env.AircraftEnv` flies. Training presets are not here yet (part 2), so
+``rlpilot train`` does not offer this model (``rlpilot.rl.train_config.trainable_models``).
+
+## Description
+One JSBSim aircraft (:class:`rlpilot.sim.sixdof.plant.SixDofPlant`) behind rlpilot's four
+actuators holds a roll goal φ_goal, a pitch goal θ_goal and an airspeed goal V_goal, drawn
+per episode and changed once mid-episode with ``goal_change_prob``; sideslip is held near
+zero by the reward (coordination).
+
+## Action Space
+``Box(-1, 1, (4,), float32)``: (aileron, elevator, throttle, rudder), all four surfaces
+flown by the policy (no yaw damper: the reward's sideslip term asks for coordination).
+Aileron, elevator and rudder: the action is the JSBSim norm (±1, the aircraft's own travel);
+throttle = (a + 1)/2. rlpilot's actuators (rate limit, lag) come after.
+
+## Observation Space
+``Box(-10, 10, (19,), float32)``: e_φ/30°, e_θ/10°, e_V/5 m/s, p/(60°/s), q/(30°/s),
+r/(30°/s), φ/60°, θ/20°, (V − V_mid)/10 m/s, α/10°, β/10°, the four actuator positions
+(norms), φ_goal/60°, θ_goal/20°, (V_goal − V_mid)/10 m/s, (h − h0)/100 m (e = goal − value;
+V_mid the middle of the airspeed range).
+
+## Rewards
+``default``: −|e_φ|/30° − |e_θ|/10° − |e_V|/5 m/s (the ``phi``, ``theta``, ``v`` blocks, each
+weight 1/3), −0.2 |β|/5° and −0.05 Σ|Δa|. An early end subtracts ``terminal_penalty`` (50).
+
+## Starting State
+Trimmed (:func:`rlpilot.sim.sixdof.trim.trim`) in a coordinated turn at V0 ~ U(V range) and
+bank φ0 ~ U(±start_roll_deg), then the attitude kicked by Δθ ~ U(±start_pitch_deg) (JSBSim's
+initial condition, body velocities and rates kept). ``reset(options={"phi_goal_deg": ...,
+"theta_goal_deg": ..., "v_goal_m_s": ..., "v0_m_s": ..., "phi0_deg": ..., "theta0_deg": ...,
+"nominal": True})`` sets an exact case (a goal given switches randomisation off).
+
+## Randomisation (per episode, unless nominal)
+Mass and inertia (JSBSim's ``inertia/*`` cannot be set: an extra point mass at the centre of
+gravity, ``mass_pct``, scales the mass and adds nothing to the inertia; the inertia is not
+varied), the actuator lag (``lag_s_range``, on all four channels) and the turbulence level,
+one of none/light/moderate/severe (``turbulence_levels``, JSBSim's Milspec, seeded from the
+episode's generator). The seed aircraft's aero groups are not randomised yet.
+
+## Episode End
+Terminated when |φ| > ``roll_limit_deg`` (90°) or |θ| > ``envelope_deg`` (45°): an
+unrecoverable attitude; |α| > the stall limit (the seed's ``[envelope] alpha_max_deg``, 12°,
+else ``alpha_limit_deg``, 16°); the airspeed outside [V_min − 12, V_max + 15] m/s, or the
+altitude 300 m below the start. Truncated after ``episode_steps`` (1500 = 30 s).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from rlpilot.rl.reward import Blocks, total
+from rlpilot.rl.task import RAD, TaskConfig
+from rlpilot.sim.aircraft import AircraftConfig, default_config
+from rlpilot.sim.sixdof.fdm import SEED, TURBULENCE, Settings, is_jsbsim, set_turbulence
+from rlpilot.sim.sixdof.plant import SixDofPlant
+
+#: airspeed goal ranges [m/s] of the JSBSim aircraft (the seed's: its ``[envelope]``)
+V_RANGES = {"jsbsim:c172p": (35.0, 55.0), "jsbsim:J3Cub": (25.0, 35.0), "jsbsim:pa28": (40.0, 60.0)}
+N_OBS = 19
+
+
+@dataclass(frozen=True)
+class AttObservationSpec:
+    """The attitude task's one observation layout (module docstring); ``bound`` clips it."""
+
+    bound: float = 10.0
+
+    @property
+    def size(self) -> int:
+        return N_OBS
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"bound": self.bound}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "AttObservationSpec":
+        return cls(float(d.get("bound", 10.0)))
+
+
+@dataclass(frozen=True)
+class Task(TaskConfig):
+    """The attitude task: the shared fields (rl/task.py; ``goal_range_deg`` is the pitch goal
+    range, ``envelope_deg`` the pitch limit) and the 6-DOF part (module docstring)."""
+
+    OPTIONS = ("phi_goal_deg", "theta_goal_deg", "v_goal_m_s", "v0_m_s", "phi0_deg", "theta0_deg", "nominal")
+    GOALS = ("goal", "phi_goal", "v_goal")
+
+    observation: AttObservationSpec = field(default_factory=AttObservationSpec)
+    action_mode: str = "deflection"
+    goal_range_deg: tuple[float, float] = (-10.0, 10.0)
+    envelope_deg: float = 45.0
+    episode_steps: int = 1500
+    roll_range_deg: tuple[float, float] = (-60.0, 60.0)
+    roll_limit_deg: float = 90.0
+    v_goal_range_m_s: tuple[float, float] | None = None
+    start_roll_deg: float = 30.0
+    start_pitch_deg: float = 5.0
+    alpha_limit_deg: float = 16.0
+    mass_pct: float = 0.0
+    turbulence_levels: tuple[str, ...] = ("none",)
+
+    def check_part(self) -> None:
+        lo, hi = self.roll_range_deg
+        if not -self.roll_limit_deg < lo <= hi < self.roll_limit_deg:
+            raise ValueError(f"expected a roll goal range inside ±{self.roll_limit_deg:g} deg, got {self.roll_range_deg}")
+        bad = [t for t in self.turbulence_levels if t not in TURBULENCE]
+        if bad or not self.turbulence_levels:
+            raise ValueError(f"expected turbulence_levels among {', '.join(TURBULENCE)}, got {self.turbulence_levels}")
+        if not 0 <= self.mass_pct < 50:
+            raise ValueError(f"expected mass_pct in [0, 50), got {self.mass_pct!r}")
+        get_reward(self.reward)
+
+    def draw_start(self, rng: np.random.Generator, opts: dict[str, Any], v_range: tuple[float, float] = (42.0, 60.0),
+                   **ctx: Any) -> tuple[dict[str, Any], bool]:
+        got = {"phi_goal_deg": float(rng.uniform(*self.roll_range_deg)),
+               "theta_goal_deg": float(rng.uniform(*self.goal_range_deg)),
+               "v_goal_m_s": float(rng.uniform(*v_range)), "v0_m_s": float(rng.uniform(*v_range)),
+               "phi0_deg": float(rng.uniform(-1, 1) * self.start_roll_deg) if self.start == "random" else 0.0,
+               "theta0_deg": float(rng.uniform(-1, 1) * self.start_pitch_deg) if self.start == "random" else 0.0}
+        r, e = self.roll_limit_deg, self.envelope_deg
+        for key, lo, hi in (("phi_goal_deg", -r, r), ("theta_goal_deg", -e, e), ("v_goal_m_s", 1.0, 150.0),
+                            ("v0_m_s", 1.0, 150.0), ("phi0_deg", -60.0, 60.0), ("theta0_deg", -e, e)):
+            if key in opts:
+                x = float(opts[key])
+                if not lo <= x <= hi:
+                    raise ValueError(f"expected {key} in [{lo:g}, {hi:g}], got {x!r}")
+                got[key] = x
+        nominal = bool(opts.get("nominal", False)) or any(k in opts for k in ("phi_goal_deg", "theta_goal_deg",
+                                                                              "v_goal_m_s"))
+        return {"goal": got["theta_goal_deg"] * RAD, "phi_goal": got["phi_goal_deg"] * RAD,
+                "v_goal": got["v_goal_m_s"], "v0": got["v0_m_s"], "phi0": got["phi0_deg"] * RAD,
+                "theta0": got["theta0_deg"] * RAD}, nominal
+
+    def draw_scales(self, rng: np.random.Generator, nominal: bool, corner: bool) -> dict[str, Any]:
+        mass = 1.0 if nominal or self.mass_pct == 0 else float(1.0 + rng.uniform(-1, 1) * self.mass_pct / 100)
+        levels = self.turbulence_levels
+        turb = "none" if nominal else str(levels[int(rng.integers(len(levels)))])
+        return {"mass_scale": mass, "turbulence": turb, "turb_seed": int(rng.integers(1, 2**31 - 1))}
+
+    def draw_goals2(self, rng: np.random.Generator, part: dict[str, Any], v_range: tuple[float, float] = (42.0, 60.0),
+                    **ctx: Any) -> dict[str, float]:
+        return {"goal2": float(rng.uniform(*self.goal_range_deg)) * RAD,
+                "phi_goal2": float(rng.uniform(*self.roll_range_deg)) * RAD,
+                "v_goal2": float(rng.uniform(*v_range))}
+
+
+# -- rewards -----------------------------------------------------------------------------------
+
+@dataclass(slots=True)
+class RewardInputs:
+    err: float  # θ_goal − θ [rad] (what the reward engine scales)
+    phi_err: float  # [rad]
+    v_err: float  # [m/s]
+    beta: float  # [rad]
+    action: tuple
+    action_prev: tuple
+
+
+BLOCKS = Blocks({
+    "theta": lambda x, e, s, p: -abs(e) / 10.0,
+    "phi": lambda x, e, s, p: -abs(x.phi_err * s) / 30.0,
+    "v": lambda x, e, s, p: -abs(x.v_err) / 5.0,
+    "beta": lambda x, e, s, p: -abs(x.beta * s) / 5.0,
+    "action_change": lambda x, e, s, p: -sum(abs(a - b) for a, b in zip(x.action, x.action_prev)),
+}, {}, "an attitude reward block")
+BLOCKS.presets["default"] = BLOCKS.parse("phi:0.3333,theta:0.3333,v:0.3333,beta:0.2,action_change:0.05")
+
+
+def get_reward(name_or_text: str):
+    return BLOCKS.get(name_or_text, "an attitude reward preset")
+
+
+TASK_PRESETS: dict[str, Task] = {
+    # random starts and goals, goal changes, mass ±10 %, actuator lag 0..50 ms, all four
+    # turbulence levels
+    "default": Task(mass_pct=10.0, lag_s_range=(0.0, 0.05), turbulence_levels=tuple(TURBULENCE)),
+    "default_nominal": Task(goal_change_prob=0.0),
+}
+
+
+def get_task(name: str) -> Task:
+    if name not in TASK_PRESETS:
+        raise ValueError(f"expected an attitude task preset in {sorted(TASK_PRESETS)}, got {name!r}")
+    return TASK_PRESETS[name]
+
+
+# -- the env part ------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Aircraft:
+    """The aircraft the env flies: ``name`` (``seed`` or ``jsbsim:NAME``) and the rlpilot
+    aircraft file ``cfg`` (timing, actuators; the seed's aero), whose fields it reads through."""
+
+    name: str
+    cfg: AircraftConfig
+
+    def __getattr__(self, key: str) -> Any:
+        if key in ("name", "cfg") or key.startswith("__"):
+            raise AttributeError(key)
+        return getattr(self.cfg, key)
+
+
+def aircraft_for(task: Task, aircraft: "AircraftConfig | Aircraft | str | None" = None) -> Aircraft:
+    """``aircraft``: None (the seed), ``seed`` or ``jsbsim:NAME``, an rlpilot aircraft file
+    (the seed aircraft with it) or an :class:`Aircraft`."""
+    if isinstance(aircraft, Aircraft):
+        return aircraft
+    if isinstance(aircraft, AircraftConfig):
+        return Aircraft(SEED, aircraft)
+    name = SEED if aircraft is None else aircraft
+    if not isinstance(name, str) or not (name == SEED or is_jsbsim(name)):
+        raise ValueError(f"expected aircraft 'seed' or 'jsbsim:NAME', got {name!r:.60}")
+    return Aircraft(name, default_config())
+
+
+def v_range_of(aircraft: str, cfg: AircraftConfig) -> tuple[float, float]:
+    """The airspeed goal range of ``aircraft``: the seed's ``[envelope]``, a JSBSim one's
+    :data:`V_RANGES` (else 40..60 m/s)."""
+    if aircraft == SEED:
+        return cfg.envelope.airspeed_min_m_s, cfg.envelope.airspeed_max_m_s
+    return V_RANGES.get(aircraft, (40.0, 60.0))
+
+
+def setup(env: Any) -> None:
+    name = env.aircraft_name = env.aircraft.name
+    env.v_range = env.task.v_goal_range_m_s or v_range_of(name, env.aircraft.cfg)
+    env.v_mid = 0.5 * sum(env.v_range)
+    env.alpha_limit = (env.aircraft.envelope.alpha_max_deg if name == SEED else env.task.alpha_limit_deg) * RAD
+    env.roll_limit = env.task.roll_limit_deg * RAD
+    env.episode_ctx = {"v_range": env.v_range}
+
+
+def make_plant(env: Any, n: int | None, rng: np.random.Generator) -> "AttitudePlant":
+    if n is not None:
+        raise ValueError("the 6-DOF model has no batched env (JSBSim flies one aircraft per FGFDMExec)")
+    return AttitudePlant(env.aircraft)
+
+
+class _NoObserver:
+    """The attitude observation has no state of its own (module docstring)."""
+
+    def reset(self) -> None:
+        pass
+
+
+def make_observer(env: Any, n: int | None) -> _NoObserver:
+    return _NoObserver()
+
+
+POINTMASS = "inertia/pointmass-weight-lbs[0]"
+
+
+class AttitudePlant:
+    """What the env's reset configures on the 6-DOF plant: ``configure(**scales, gust=...)``.
+    The mass varies through the aircraft's first point mass (c172p's pilot: mass, inertia and
+    centre of gravity move together); an aircraft without one (the seed) keeps its mass."""
+
+    def __init__(self, aircraft: Aircraft):
+        self.aircraft, self.rng = aircraft, None
+        self.fresh()
+        fdm = self.plant.fdm
+        self.has_pointmass = bool(fdm.get_property_manager().hasNode(POINTMASS))
+        self.pointmass_lbs = fdm[POINTMASS] if self.has_pointmass else 0.0
+        self.mass_lbs = fdm["inertia/mass-slugs"] * 32.174
+        self.scales: dict[str, Any] = {}
+
+    def fresh(self) -> SixDofPlant:
+        """A new JSBSim instance (about 10 ms): a reset then depends on nothing the last
+        episode left in JSBSim (a re-trimmed instance differs in the 13th digit)."""
+        self.plant = SixDofPlant(self.aircraft.name, self.aircraft.cfg, Settings())
+        return self.plant
+
+    def configure(self, aero_scale: Any = None, lag_s: float = 0.0, gust: Any = None, **part: Any) -> None:
+        self.scales = {"lag_s": lag_s, **part}
+
+
+def _set_lag(plant: SixDofPlant, lag_s: float) -> None:
+    from dataclasses import replace
+
+    from rlpilot.sim.sixdof.actuators import Actuators
+
+    specs = tuple(replace(s, lag_s=max(s.lag_s, lag_s)) for s in plant.specs)
+    plant.actuators = Actuators(specs, plant.dt / plant.substeps)
+
+
+def _kick_attitude(fdm: Any, dtheta: float) -> None:
+    """Rotate the trimmed state's pitch attitude by ``dtheta`` (JSBSim initial condition;
+    body velocities, rates, bank and position kept)."""
+    state = {k: fdm[p] for k, p in (("u", "velocities/u-fps"), ("v", "velocities/v-fps"), ("w", "velocities/w-fps"),
+                                     ("p", "velocities/p-rad_sec"), ("q", "velocities/q-rad_sec"),
+                                     ("r", "velocities/r-rad_sec"), ("phi", "attitude/phi-rad"),
+                                     ("theta", "attitude/theta-rad"), ("psi", "attitude/psi-rad"),
+                                     ("h", "position/h-sl-ft"))}
+    for key, value in (("ic/h-sl-ft", state["h"]), ("ic/u-fps", state["u"]), ("ic/v-fps", state["v"]),
+                       ("ic/w-fps", state["w"]), ("ic/p-rad_sec", state["p"]), ("ic/q-rad_sec", state["q"]),
+                       ("ic/r-rad_sec", state["r"]), ("ic/phi-rad", state["phi"]),
+                       ("ic/theta-rad", state["theta"] + dtheta), ("ic/psi-true-rad", state["psi"])):
+        fdm[key] = value
+    fdm.run_ic()
+
+
+def start(env: Any, ep: Any) -> None:
+    """One reset: trimmed at V0 and bank φ0 (level flight at the range's middle where that
+    does not trim), the pitch kicked by θ0, the episode's mass, lag and turbulence."""
+    ap = env.plant
+    p, sc = ap.fresh(), {**ap.scales, **ep.part}
+    fdm = p.fdm
+    _set_lag(p, sc.get("lag_s", 0.0))
+    if ap.has_pointmass:
+        fdm[POINTMASS] = max(0.0, ap.pointmass_lbs + (sc.get("mass_scale", 1.0) - 1.0) * ap.mass_lbs)
+    try:
+        p.reset(ep.v0, ep.phi0, turbulence="none")
+    except ValueError:
+        p.reset(env.v_mid, 0.0, turbulence="none")
+    if ep.theta0:
+        _kick_attitude(fdm, ep.theta0)
+    set_turbulence(fdm, sc.get("turbulence", "none"), sc.get("turb_seed", 0))
+    env.h0 = p.altitude_m
+    _read(env)
+
+
+def _read(env: Any) -> None:
+    p = env.plant.plant
+    env.s = {k: p.read(k) for k in ("phi", "theta", "p", "q", "r", "alpha", "beta", "airspeed_m_s", "altitude_m")}
+
+
+def advance(env: Any, acts: tuple) -> tuple[float, bool]:
+    """One step of (aileron, elevator, throttle, rudder) actions: (reward, terminated)."""
+    a, e, t, r = acts
+    env.plant.plant.step(a, e, 0.5 * (t + 1.0), r)
+    _read(env)
+    s = env.s
+    x = RewardInputs(env.goal - s["theta"], wrap(env.phi_goal - s["phi"]), env.v_goal - s["airspeed_m_s"], s["beta"],
+                     acts, env.action_prev)
+    reward = float(total(env.reward_plan, x))
+    lo, hi = env.v_range
+    terminated = (abs(s["phi"]) > env.roll_limit or abs(s["theta"]) > env.env_limit or abs(s["alpha"]) > env.alpha_limit
+                  or not lo - 12.0 <= s["airspeed_m_s"] <= hi + 15.0 or s["altitude_m"] < env.h0 - 300.0)
+    return reward, bool(terminated)
+
+
+def wrap(x: float) -> float:
+    return (x + math.pi) % (2 * math.pi) - math.pi
+
+
+def goals_changed(env: Any, mask: Any) -> None:
+    pass
+
+
+def observe(env: Any, nt: Any, nq: Any) -> np.ndarray:
+    s, d = env.s, RAD
+    pos = env.plant.plant.positions
+    o = np.array([wrap(env.phi_goal - s["phi"]) / (30 * d), (env.goal - s["theta"] - nt) / (10 * d),
+                  (env.v_goal - s["airspeed_m_s"]) / 5.0, s["p"] / (60 * d), (s["q"] + nq) / (30 * d), s["r"] / (30 * d),
+                  s["phi"] / (60 * d), (s["theta"] + nt) / (20 * d), (s["airspeed_m_s"] - env.v_mid) / 10.0,
+                  s["alpha"] / (10 * d), s["beta"] / (10 * d), pos[0], pos[1], pos[2], pos[3],
+                  env.phi_goal / (60 * d), env.goal / (20 * d), (env.v_goal - env.v_mid) / 10.0,
+                  (s["altitude_m"] - env.h0) / 100.0])
+    b = env.task.observation.bound
+    return np.clip(o, -b, b).astype(np.float32)
+
+
+def info(env: Any) -> dict[str, float]:
+    s = env.s
+    return {"phi_rad": s["phi"], "theta_rad": s["theta"], "airspeed_m_s": s["airspeed_m_s"], "beta_rad": s["beta"],
+            "alpha_rad": s["alpha"], "h_m": s["altitude_m"], "phi_goal_rad": env.phi_goal,
+            "theta_goal_rad": env.goal, "v_goal_m_s": env.v_goal}
+
+
+__all__ = ["Aircraft", "AttObservationSpec", "BLOCKS", "RewardInputs", "TASK_PRESETS", "Task", "V_RANGES", "get_reward",
+           "get_task", "v_range_of"]
