@@ -3,7 +3,8 @@
 parameter names in :class:`PidGains`' comments), flying all four channels in JSBSim norms.
 
 - **Roll**: demanded roll rate p_d = (φ_goal − φ) / ``RLL2SRV_TCONST``, limited to
-  ``RLL_RATE_MAX``; aileron = scaler × (FF·p_d + P·(p_d − p) + I·∫(p_d − p) dt), the
+  ``RLL_RATE_MAX``, less the body roll rate of a coordinated turn at φ, −(g/V) tan φ sin θ
+  (without it a climbing turn holds a standing roll error); aileron = scaler × (FF·p_d + P·(p_d − p) + I·∫(p_d − p) dt), the
   integrator starting at the aileron the actuator holds (bumpless engagement).
 - **Pitch**: demanded pitch rate q_d = (θ_goal − θ) / ``PTCH2SRV_TCONST`` + the coordinated
   turn's pitch rate (g/V) tan φ sin φ (ArduPlane's turn compensation), limited to
@@ -54,8 +55,8 @@ class PidGains:
 
 #: per aircraft (the seed's and the JSBSim ones'); others take the default
 GAINS: dict[str, PidGains] = {
-    "seed": PidGains(roll_ff=0.4, roll_i=0.1),
-    "jsbsim:c172p": PidGains(roll_rate_max_deg_s=45.0, roll_ff=0.5, roll_i=0.1, pitch_p=1.2),
+    "seed": PidGains(roll_ff=0.4, roll_i=0.3),
+    "jsbsim:c172p": PidGains(roll_rate_max_deg_s=45.0, roll_ff=0.5, roll_i=0.3, pitch_p=1.2),
 }
 
 
@@ -91,16 +92,17 @@ class CascadedPid:
         # roll
         err = (phi_g - s["phi"] + math.pi) % (2 * math.pi) - math.pi
         lim = k.roll_rate_max_deg_s * RAD
-        p_d = _clip(err / k.roll_tconst_s, -lim, lim)
+        phi, theta = s["phi"], s["theta"]
+        turn_rate = G / v * math.tan(_clip(phi, -1.4, 1.4))  # a coordinated turn's heading rate
+        p_d = _clip(err / k.roll_tconst_s, -lim, lim) - turn_rate * math.sin(theta)
         e_p = p_d - s["p"]
         aileron = scaler * (k.roll_ff * p_d + k.roll_p * e_p) + self.i_roll
         if -1.0 < aileron < 1.0 or aileron * e_p < 0:
             self.i_roll += scaler * k.roll_i * e_p * dt
         aileron = _clip(aileron, -1.0, 1.0)
         # pitch (the elevator norm is positive nose down)
-        phi, theta = s["phi"], s["theta"]
         lim = k.pitch_rate_max_deg_s * RAD
-        turn = G / v * math.tan(_clip(phi, -1.4, 1.4)) * math.sin(phi) * math.cos(theta)
+        turn = turn_rate * math.sin(phi) * math.cos(theta)
         q_d = _clip((theta_g - theta) / k.pitch_tconst_s + turn, -lim, lim)
         e_q = q_d - s["q"]
         up = scaler * (k.pitch_ff * q_d + k.pitch_p * e_q) + self.i_pitch
