@@ -110,3 +110,23 @@ def test_the_protocol_on_five_episodes_per_level(aircraft):
     assert rows[0]["success %"] >= 60 and rows[0]["pitch overshoot %"] < 30
     text = bohn.table(rows)
     assert "Bøhn PID (PyFly, X8)" in text and text.count("\n") == len(rows) + 5
+
+
+def test_the_seed_varies_its_mass_inertia_and_aero_groups():
+    from rlpilot.models.sixdof.episode import AERO_GROUPS, seed_config
+    from rlpilot.sim.aircraft import default_config
+
+    cfg = default_config()
+    part = {"mass_scale": 1.1, "inertia_scale": 0.9, **{f"aero_{g}_scale": 1.2 for g in AERO_GROUPS}}
+    v = seed_config(cfg, part)
+    assert v.airframe.mass_kg == pytest.approx(770.0) and v.airframe.ixz_kg_m2 == pytest.approx(0.9 * 1144.0)
+    assert v.lateral.cl_p == pytest.approx(1.2 * cfg.lateral.cl_p) and v.aero.cm_de == pytest.approx(1.2 * cfg.aero.cm_de)
+    assert seed_config(cfg, {}) is cfg
+    env = AircraftEnv(model="6dof", task="default")
+    seen = set()
+    for seed in range(4):
+        env.reset(seed=seed)
+        fdm = env.plant.plant.fdm
+        seen.add((round(fdm["inertia/mass-slugs"], 6), round(fdm["inertia/ixx-slugs_ft2"], 6)))
+        assert abs(env._ep.aero_damping_scale - 1) <= 0.3 and env._ep.aero_damping_scale != 1.0
+    assert len(seen) == 4

@@ -32,12 +32,13 @@ initial condition, body velocities and rates kept). ``reset(options={"phi_goal_d
 "theta_goal_deg": ..., "v_goal_m_s": ..., "v0_m_s": ..., "phi0_deg": ..., "theta0_deg": ...,
 "nominal": True})`` sets an exact case (a goal given switches randomisation off).
 
-## Randomisation (per episode, unless nominal)
-Mass and inertia (JSBSim's ``inertia/*`` cannot be set: an extra point mass at the centre of
-gravity, ``mass_pct``, scales the mass and adds nothing to the inertia; the inertia is not
-varied), the actuator lag (``lag_s_range``, on all four channels) and the turbulence level,
-one of none/light/moderate/severe (``turbulence_levels``, JSBSim's Milspec, seeded from the
-episode's generator). The seed aircraft's aero groups are not randomised yet.
+## Randomisation (per episode, unless nominal; rlpilot/models/sixdof/episode.py)
+The mass (``mass_pct``), the actuator lag (``lag_s_range``, on all four channels) and the
+turbulence level, one of none/light/moderate/severe (``turbulence_levels``, JSBSim's Milspec,
+seeded from the episode's generator). On the seed aircraft, whose XML rlpilot writes, also the
+inertia (``inertia_pct``) and the aero coefficients in groups (``aero_groups``: lift, drag,
+static pitch ±10-20 %, controls ±10 %, lateral static ±15 %, damping ±30 %); a JSBSim
+aircraft's mass varies through its first point mass (c172p's pilot).
 
 ## Episode End
 Terminated when |φ| > ``roll_limit_deg`` (90°) or |θ| > ``envelope_deg`` (45°): an
@@ -57,8 +58,8 @@ import numpy as np
 from rlpilot.rl.reward import Blocks, total
 from rlpilot.rl.task import RAD, TaskConfig
 from rlpilot.sim.aircraft import AircraftConfig, default_config
-from rlpilot.sim.sixdof.fdm import SEED, TURBULENCE, Settings, is_jsbsim, set_turbulence
-from rlpilot.sim.sixdof.plant import SixDofPlant
+from rlpilot.models.sixdof.episode import AttitudePlant, draw_aero_groups
+from rlpilot.sim.sixdof.fdm import SEED, TURBULENCE, is_jsbsim
 
 #: airspeed goal ranges [m/s] of the JSBSim aircraft (the seed's: its ``[envelope]``)
 V_RANGES = {"jsbsim:c172p": (35.0, 55.0), "jsbsim:J3Cub": (25.0, 35.0), "jsbsim:pa28": (40.0, 60.0)}
@@ -103,6 +104,8 @@ class Task(TaskConfig):
     start_pitch_deg: float = 5.0
     alpha_limit_deg: float = 16.0
     mass_pct: float = 0.0
+    inertia_pct: float = 0.0
+    aero_groups: bool = False
     turbulence_levels: tuple[str, ...] = ("none",)
 
     def check_part(self) -> None:
@@ -112,8 +115,9 @@ class Task(TaskConfig):
         bad = [t for t in self.turbulence_levels if t not in TURBULENCE]
         if bad or not self.turbulence_levels:
             raise ValueError(f"expected turbulence_levels among {', '.join(TURBULENCE)}, got {self.turbulence_levels}")
-        if not 0 <= self.mass_pct < 50:
-            raise ValueError(f"expected mass_pct in [0, 50), got {self.mass_pct!r}")
+        for k in ("mass_pct", "inertia_pct"):
+            if not 0 <= getattr(self, k) < 50:
+                raise ValueError(f"expected {k} in [0, 50), got {getattr(self, k)!r}")
         get_reward(self.reward)
 
     def draw_start(self, rng: np.random.Generator, opts: dict[str, Any], v_range: tuple[float, float] = (42.0, 60.0),
@@ -141,7 +145,11 @@ class Task(TaskConfig):
         mass = 1.0 if nominal or self.mass_pct == 0 else float(1.0 + rng.uniform(-1, 1) * self.mass_pct / 100)
         levels = self.turbulence_levels
         turb = "none" if nominal else str(levels[int(rng.integers(len(levels)))])
-        return {"mass_scale": mass, "turbulence": turb, "turb_seed": int(rng.integers(1, 2**31 - 1))}
+        out = {"mass_scale": mass, "turbulence": turb, "turb_seed": int(rng.integers(1, 2**31 - 1))}
+        if not nominal and (self.aero_groups or self.inertia_pct):  # the seed's (episode.py)
+            out["inertia_scale"] = float(1.0 + rng.uniform(-1, 1) * self.inertia_pct / 100)
+            out.update(draw_aero_groups(rng, self.aero_groups))
+        return out
 
     def draw_goals2(self, rng: np.random.Generator, part: dict[str, Any], v_range: tuple[float, float] = (42.0, 60.0),
                     **ctx: Any) -> dict[str, float]:
@@ -179,7 +187,9 @@ def get_reward(name_or_text: str):
 TASK_PRESETS: dict[str, Task] = {
     # random starts and goals, goal changes, mass ±10 %, actuator lag 0..50 ms, all four
     # turbulence levels
-    "default": Task(mass_pct=10.0, lag_s_range=(0.0, 0.05), turbulence_levels=tuple(TURBULENCE)),
+    # (on the seed aircraft also inertia ±10 % and its aero groups, episode.py)
+    "default": Task(mass_pct=10.0, inertia_pct=10.0, aero_groups=True, lag_s_range=(0.0, 0.05),
+                    turbulence_levels=tuple(TURBULENCE)),
     "default_nominal": Task(goal_change_prob=0.0),
 }
 
@@ -236,10 +246,10 @@ def setup(env: Any) -> None:
     env.episode_ctx = {"v_range": env.v_range}
 
 
-def make_plant(env: Any, n: int | None, rng: np.random.Generator) -> "AttitudePlant":
+def make_plant(env: Any, n: int | None, rng: np.random.Generator) -> AttitudePlant:
     if n is not None:
         raise ValueError("the 6-DOF model has no batched env (JSBSim flies one aircraft per FGFDMExec)")
-    return AttitudePlant(env.aircraft)
+    return AttitudePlant(env.aircraft_name, env.aircraft.cfg)
 
 
 class _NoObserver:
@@ -253,75 +263,10 @@ def make_observer(env: Any, n: int | None) -> _NoObserver:
     return _NoObserver()
 
 
-POINTMASS = "inertia/pointmass-weight-lbs[0]"
-
-
-class AttitudePlant:
-    """What the env's reset configures on the 6-DOF plant: ``configure(**scales, gust=...)``.
-    The mass varies through the aircraft's first point mass (c172p's pilot: mass, inertia and
-    centre of gravity move together); an aircraft without one (the seed) keeps its mass."""
-
-    def __init__(self, aircraft: Aircraft):
-        self.aircraft, self.rng = aircraft, None
-        self.fresh()
-        fdm = self.plant.fdm
-        self.has_pointmass = bool(fdm.get_property_manager().hasNode(POINTMASS))
-        self.pointmass_lbs = fdm[POINTMASS] if self.has_pointmass else 0.0
-        self.mass_lbs = fdm["inertia/mass-slugs"] * 32.174
-        self.scales: dict[str, Any] = {}
-
-    def fresh(self) -> SixDofPlant:
-        """A new JSBSim instance (about 10 ms): a reset then depends on nothing the last
-        episode left in JSBSim (a re-trimmed instance differs in the 13th digit)."""
-        self.plant = SixDofPlant(self.aircraft.name, self.aircraft.cfg, Settings())
-        return self.plant
-
-    def configure(self, aero_scale: Any = None, lag_s: float = 0.0, gust: Any = None, **part: Any) -> None:
-        self.scales = {"lag_s": lag_s, **part}
-
-
-def _set_lag(plant: SixDofPlant, lag_s: float) -> None:
-    from dataclasses import replace
-
-    from rlpilot.sim.sixdof.actuators import Actuators
-
-    specs = tuple(replace(s, lag_s=max(s.lag_s, lag_s)) for s in plant.specs)
-    plant.actuators = Actuators(specs, plant.dt / plant.substeps)
-
-
-def _kick_attitude(fdm: Any, dtheta: float) -> None:
-    """Rotate the trimmed state's pitch attitude by ``dtheta`` (JSBSim initial condition;
-    body velocities, rates, bank and position kept)."""
-    state = {k: fdm[p] for k, p in (("u", "velocities/u-fps"), ("v", "velocities/v-fps"), ("w", "velocities/w-fps"),
-                                     ("p", "velocities/p-rad_sec"), ("q", "velocities/q-rad_sec"),
-                                     ("r", "velocities/r-rad_sec"), ("phi", "attitude/phi-rad"),
-                                     ("theta", "attitude/theta-rad"), ("psi", "attitude/psi-rad"),
-                                     ("h", "position/h-sl-ft"))}
-    for key, value in (("ic/h-sl-ft", state["h"]), ("ic/u-fps", state["u"]), ("ic/v-fps", state["v"]),
-                       ("ic/w-fps", state["w"]), ("ic/p-rad_sec", state["p"]), ("ic/q-rad_sec", state["q"]),
-                       ("ic/r-rad_sec", state["r"]), ("ic/phi-rad", state["phi"]),
-                       ("ic/theta-rad", state["theta"] + dtheta), ("ic/psi-true-rad", state["psi"])):
-        fdm[key] = value
-    fdm.run_ic()
-
-
 def start(env: Any, ep: Any) -> None:
     """One reset: trimmed at V0 and bank φ0 (level flight at the range's middle where that
     does not trim), the pitch kicked by θ0, the episode's mass, lag and turbulence."""
-    ap = env.plant
-    p, sc = ap.fresh(), {**ap.scales, **ep.part}
-    fdm = p.fdm
-    _set_lag(p, sc.get("lag_s", 0.0))
-    if ap.has_pointmass:
-        fdm[POINTMASS] = max(0.0, ap.pointmass_lbs + (sc.get("mass_scale", 1.0) - 1.0) * ap.mass_lbs)
-    try:
-        p.reset(ep.v0, ep.phi0, turbulence="none")
-    except ValueError:
-        p.reset(env.v_mid, 0.0, turbulence="none")
-    if ep.theta0:
-        _kick_attitude(fdm, ep.theta0)
-    set_turbulence(fdm, sc.get("turbulence", "none"), sc.get("turb_seed", 0))
-    env.h0 = p.altitude_m
+    env.h0 = env.plant.start(ep.part, env.v_mid).altitude_m
     _read(env)
 
 
