@@ -16,6 +16,10 @@ registry imports an environment's entry point. So the model packages import the 
 and no engine imports a model package (``tests/test_architecture.py``). This module itself
 imports nothing of rlpilot's, so every package may use it.
 
+A model declares the layers it has (``Model.layers``, default all four: a layer exists only
+if it works); :func:`names` and :func:`all_models` with a layer list the models that have it,
+which is what each engine's ``--model`` offers.
+
 Adding a model: write ``rlpilot/models/<name>/`` (its ``__init__`` defines ``MODEL``) and
 add one line to :data:`REGISTRY` (docs/design.md, "Adding a model"); a model kept outside
 rlpilot is added at run time with :func:`register`.
