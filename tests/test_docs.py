@@ -28,7 +28,7 @@ def test_the_site_builds_strictly(tmp_path):
     assert r.returncode == 0, r.stderr[-3000:]
     api = (tmp_path / "site" / "api" / "index.html").read_text(encoding="utf-8")
     for name in ("by_id", "register", "load_policy", "run_scenario", "summarise"):  # the docstrings were read
-        assert f'id="rlpilot.' in api and name in api, name
+        assert 'id="rlpilot.' in api and name in api, name
     wire = (tmp_path / "site" / "wire" / "index.html").read_text(encoding="utf-8")
     assert "Who is who" in wire and "The simulator link" in wire  # rlpilot/link/README.md, included
 
