@@ -99,7 +99,7 @@ def test_the_off_nominal_airspeed_sse_is_not_barred_beyond_the_plants_holdable_p
     figures and every other step's airspeed SSE still count."""
     from rlpilot.models.longitudinal.bar import Bar, beyond_holdable, describe, off_nominal_failures
     from support import run_long
-    from rlpilot.sim.longitudinal_trim import holdable_pitch_range
+    from rlpilot.sim.longitudinal.trim import holdable_pitch_range
 
     aero, mass, thrust = next((a, m, t) for label, a, m, t in PERTURBATIONS if label == "heavy-weak")
     hi = math.degrees(holdable_pitch_range(None, 50.0, aero, mass, thrust)[1])

@@ -362,8 +362,7 @@ def test_the_compiled_observer_is_the_observers_to_the_bit():
     pol = load_policy(shipped_policy())
     n = 50
     fast = rel_observer(pol.obs_spec, pol.limits.dt_s, n)
-    if fast is None:
-        pytest.skip("numba is not installed")
+    assert fast is not None  # numba is a dependency: the compiled observer is the one flown
     ref = Observer(pol.obs_spec, pol.limits.dt_s, n=n)
     rng = np.random.default_rng(3)
     out = np.empty((n, 6), np.float32)

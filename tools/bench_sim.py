@@ -134,7 +134,7 @@ def run(steps: int = 20_000, repeats: int = 3, model: str = "pitch") -> dict:
     }
     if model != "pitch":  # the pitch JSON keeps exactly its keys
         out["model"] = model
-        out["kernel"] = "numba"  # rlpilot/sim/longitudinal_model.py, compiled (one aircraft = a batch of one)
+        out["kernel"] = "numba"  # rlpilot/sim/longitudinal/kernel.py, compiled (one aircraft = a batch of one)
     return out
 
 

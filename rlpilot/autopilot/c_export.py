@@ -162,7 +162,7 @@ def _long_observer(policy: Any, dt: float) -> str:
     from rlpilot.autopilot.policy_speed import long_obs_spec
     from rlpilot.autopilot.trim_table import trim_table
     from rlpilot.autopilot.observation import LongObserver
-    from rlpilot.sim.longitudinal_model import CEPHES
+    from rlpilot.sim.longitudinal.kernel import CEPHES
 
     spec = long_obs_spec(policy)
     trim = trim_table()

@@ -216,7 +216,7 @@ static void sincos_core(double r, double *s, double *c)
     *c = 1.0 - 0.5 * zz + zz * zz * pc;
 }
 
-/* Cephes' sin and cos (rlpilot.sim.longitudinal_model.sincos): the simulator's bits. */
+/* Cephes' sin and cos (rlpilot.sim.longitudinal.kernel.sincos): the simulator's bits. */
 static void sincos_(double x, double *s, double *c)
 {
     double k, ss, cc;

@@ -4,7 +4,7 @@ longitudinal counterpart of the pure-pitch ``default_rel`` estimator
 (:mod:`rlpilot.autopilot.observation`), on the 3-DOF moment equation.
 
 Each frame the pitch acceleration measured by differencing q is compared with what the
-*nominal* aircraft's moment equation (sim/longitudinal_model.py,
+*nominal* aircraft's moment equation (sim/longitudinal/kernel.py,
 ``q' = pitch_coef · V² · (cm0 + cm_α·α + cm_q·q·c/(2V) + cm_δe·δe)``) predicts for the
 frame's mean V, α, q and the elevator command of that frame; the mismatch, divided by the
 nominal elevator effectiveness, is the elevator the aircraft behaves as if it were missing::
@@ -54,14 +54,14 @@ import math
 import numpy as np
 
 from rlpilot.sim.actuator import clip
-from rlpilot.sim.longitudinal_model import abs_, sincos
+from rlpilot.sim.longitudinal.kernel import abs_, sincos
 
 Number = Any
 
 
 def long_nominal_model() -> tuple[float, float, float, float, float]:
     """(pitch_coef [1/m²], cm0, cm_α, cm_q·c/2 [m], cm_δe) of the shipped aircraft."""
-    from rlpilot.sim.longitudinal_model import LongParams
+    from rlpilot.sim.longitudinal.kernel import LongParams
 
     p = LongParams.from_config()
     return (float(p.pitch_coef), float(p.cm0), float(p.cm_alpha), float(p.cm_q * p.half_chord_m),
@@ -71,7 +71,7 @@ def long_nominal_model() -> tuple[float, float, float, float, float]:
 def long_axial_model(cfg=None) -> tuple[float, ...]:
     """The 15 numbers of the thrust observer's nominal aircraft (module docstring)."""
     from rlpilot.sim.aircraft import default_config
-    from rlpilot.sim.longitudinal_model import LongParams
+    from rlpilot.sim.longitudinal.kernel import LongParams
 
     cfg = cfg or default_config()
     p = LongParams.from_config(cfg)

@@ -107,16 +107,18 @@ class TaskConfig:
 
     def draw_start(self, rng: np.random.Generator, opts: dict[str, Any], **ctx: Any) -> tuple[dict[str, Any], bool]:
         """(the episode's goals and start, whether the episode is nominal) from ``opts``
-        and ``rng``; ``ctx``: what the env knows (limits, ranges)."""
-        raise NotImplementedError
+        and ``rng``; ``ctx``: what the env knows (limits, ranges). Every model's Task defines it."""
+        raise TypeError(f"expected a model's Task (rlpilot/models/<name>/learning.py), got the shared "
+                        f"{type(self).__name__}, which draws no start")
 
     def draw_scales(self, rng: np.random.Generator, nominal: bool, corner: bool) -> dict[str, float]:
         """The model's own plant scales (drawn after the aero coefficients)."""
         return {}
 
     def draw_goals2(self, rng: np.random.Generator, part: dict[str, Any], **ctx: Any) -> dict[str, float]:
-        """The goals after the mid-episode change (``goal`` -> ``goal2``, ...)."""
-        raise NotImplementedError
+        """The goals after the mid-episode change (``goal`` -> ``goal2``, ...). Every model's Task defines it."""
+        raise TypeError(f"expected a model's Task (rlpilot/models/<name>/learning.py), got the shared "
+                        f"{type(self).__name__}, which draws no goals")
 
     # -- data -------------------------------------------------------------------------------
     def replace(self, **kw: Any) -> "TaskConfig":

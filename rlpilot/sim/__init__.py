@@ -1,6 +1,6 @@
 """Physics only: aircraft parameters, the pure-pitch and longitudinal dynamics (one kernel
 each, one aircraft = a batch of one: :func:`rlpilot.sim.plant.step_physics`,
-:func:`rlpilot.sim.longitudinal_model.step`) and their trim, the elevator and throttle
+:func:`rlpilot.sim.longitudinal.kernel.step`) and their trim, the elevator and throttle
 actuators, disturbances. The models' physics layers (``rlpilot/models/<name>/physics.py``)
 are small functions over it.
 

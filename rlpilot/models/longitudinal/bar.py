@@ -166,7 +166,7 @@ def score(c: dict[str, Any]) -> float:
 
 @lru_cache(maxsize=64)
 def _holdable(cfg, aero: tuple[float, ...], mass: float, thrust: float, v: float) -> tuple[float, float]:
-    from rlpilot.sim.longitudinal_trim import holdable_pitch_range
+    from rlpilot.sim.longitudinal.trim import holdable_pitch_range
 
     lo, hi = holdable_pitch_range(cfg, v, aero, mass, thrust)
     return math.degrees(lo), math.degrees(hi)

@@ -172,7 +172,7 @@ def protection(cfg: AircraftConfig | None, limits: ElevatorLimits, pitch_range: 
     from rlpilot.autopilot import protection as P
     from rlpilot.autopilot.trim_table import trim_table
     from rlpilot.sim.longitudinal import LongParams
-    from rlpilot.sim.longitudinal_trim import linearize, trim_arrays
+    from rlpilot.sim.longitudinal.trim import linearize, trim_arrays
 
     cfg = cfg or default_config()
     dt = cfg.timing.dt_s

@@ -3,7 +3,7 @@
 docstring lists what every model's physics layer offers).
 
 Here the plant is :class:`rlpilot.sim.longitudinal.LongPlant` (state u, w, q, theta, x, h;
-the elevator and the throttle), its one kernel :func:`rlpilot.sim.longitudinal_model.step`;
+the elevator and the throttle), its one kernel :func:`rlpilot.sim.longitudinal.kernel.step`;
 the trim holds an airspeed and a flight-path angle, the linear model is the ODE's Jacobian
 there, and the engine's bounds (:func:`holdable_pitch_range`, :func:`speed_change_time_s`)
 bound what a goal may ask. :func:`trim_rows` is what ``rlpilot trim`` prints of a trim.

@@ -1,7 +1,7 @@
 """Trim, linearisation, modes and the engine's bounds of the longitudinal model.
 
 - :func:`trim`: airspeed and flight-path angle -> alpha, theta, elevator, throttle (q = 0,
-  no gust), checked; :func:`trim_arrays` the solver (:func:`~rlpilot.sim.longitudinal_model.trim_solve`,
+  no gust), checked; :func:`trim_arrays` the solver (:func:`~rlpilot.sim.longitudinal.kernel.trim_solve`,
   compiled) on floats or arrays of any shape (a batch's per-aircraft trims), unchecked.
 - :func:`derivatives`: the ODE at a state, elevator and throttle; :func:`thrust_n`.
 - :func:`linearize`: (A, B) at a trim for states [u, w, q, theta], inputs [elevator, throttle]
@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from rlpilot.sim.aircraft import AircraftConfig, default_config
-from rlpilot.sim.longitudinal_model import (LongParams, atan2_, cephes_atan2, cephes_sincos, consts,
+from rlpilot.sim.longitudinal.kernel import (LongParams, atan2_, cephes_atan2, cephes_sincos, consts,
                                             constants, jit, rates, sincos)
 
 Number = Any
@@ -53,7 +53,7 @@ class Trim:
 @jit
 def _trim(k: tuple, v: float, gamma: float, iterations: int) -> tuple:
     """The trim of one aircraft (its :func:`constants` ``k``) at airspeed ``v`` and flight-path
-    angle ``gamma`` by the fixed-point iteration of :mod:`rlpilot.sim.longitudinal_trim`:
+    angle ``gamma`` by the fixed-point iteration of :mod:`rlpilot.sim.longitudinal.trim`:
     (alpha, elevator, throttle, thrust, cos alpha, sin alpha)."""
     cl0, cla, clde, cd0, cda, kin, cdde, cm0, cma, cmde = k[4], k[5], k[7], k[8], k[9], k[10], k[11], k[12], k[13], k[15]
     weight = k[24] * k[2]
@@ -144,7 +144,7 @@ def derivatives(u: float, w: float, q: float, theta: float, elevator: float, thr
                 p: LongParams, alpha_gust: float = 0.0) -> tuple[float, ...]:
     """d/dt (u, w, q, theta, x, h) of one aircraft (floats; ``p`` of one aircraft) for the
     elevator [rad] and throttle (0..1; the thrust at this state's airspeed), as the kernel
-    integrates them (the module docstring of :mod:`rlpilot.sim.longitudinal_model`)."""
+    integrates them (the module docstring of :mod:`rlpilot.sim.longitudinal.kernel`)."""
     return derivatives_one(consts(p)[:, 0].copy(), float(u), float(w), float(q), float(theta),
                            float(elevator), float(throttle), float(alpha_gust))
 

@@ -1,14 +1,14 @@
 """The longitudinal aircraft (3 DOF: u, w, q, theta, x, h), one or a batch, stepped per period.
 
-The physics and its one kernel are :mod:`rlpilot.sim.longitudinal_model` (axes, signs,
-equations, the drag reading), the trim and linear model :mod:`rlpilot.sim.longitudinal_trim`;
+The physics and its one kernel are :mod:`rlpilot.sim.longitudinal.kernel` (axes, signs,
+equations, the drag reading), the trim and linear model :mod:`rlpilot.sim.longitudinal.trim`;
 the names other packages use of both are importable from here. :class:`LongPlant` is
 :class:`rlpilot.sim.plant.Plant`'s longitudinal twin: the same elevator servo
 (:mod:`rlpilot.sim.actuator`), the same gust process (:mod:`rlpilot.sim.disturbance`, entering
 as an angle-of-attack disturbance), RK4 with ``cfg.timing.physics_substeps`` substeps, and a
 throttle actuator (saturation 0..1, rate limit, first-order lag: ``[throttle]``). One
 aircraft (``n=None``: Python floats) is the kernel's batch of one
-(:func:`~rlpilot.sim.longitudinal_model.step_one`, the same substep), so both agree to the bit.
+(:func:`~rlpilot.sim.longitudinal.kernel.step_one`, the same substep), so both agree to the bit.
 """
 
 from __future__ import annotations
@@ -21,8 +21,8 @@ import numpy as np
 from rlpilot.sim.actuator import ServoParams, ThrottleParams, throttle_step
 from rlpilot.sim.aircraft import AircraftConfig, default_config
 from rlpilot.sim.disturbance import GustConfig, GustProcess
-from rlpilot.sim.longitudinal_model import STATE, LongParams, atan2_, consts, sincos, step, step_one
-from rlpilot.sim.longitudinal_trim import (TRIM_ITERATIONS, Modes, Trim, derivatives, holdable_pitch_range,
+from rlpilot.sim.longitudinal.kernel import STATE, LongParams, atan2_, consts, sincos, step, step_one
+from rlpilot.sim.longitudinal.trim import (TRIM_ITERATIONS, Modes, Trim, derivatives, holdable_pitch_range,
                                            linearize, modes, speed_change_time_s, steady_at_throttle,
                                            thrust_n, trim, trim_arrays, trim_one)
 
@@ -40,7 +40,7 @@ def _vec(value: Any, n: int) -> np.ndarray:
 class LongPlant:
     """One aircraft (``n=None``) or ``n`` aircraft in longitudinal flight.
 
-    State (SI, body axes; see :mod:`rlpilot.sim.longitudinal_model`): ``u``, ``w`` [m/s],
+    State (SI, body axes; see :mod:`rlpilot.sim.longitudinal.kernel`): ``u``, ``w`` [m/s],
     ``q`` [rad/s], ``theta`` [rad], ``x`` [m] forward, ``h`` [m] up (from 0 at reset),
     ``elevator`` [rad] (servo position), ``throttle`` (0..1, actuator position), ``alpha_gust``
     [rad]; ``steps`` counts control periods since reset, ``time_s = steps * dt``.
