@@ -3,6 +3,10 @@ the model's, :func:`trim_model`'s physics layer ``trim_rows``).
 
     rlpilot trim --airspeed 50 [--gamma-deg 0] [--aircraft FILE]
     rlpilot trim --table            # level flight at 42, 50 and 60 m/s, side by side
+    rlpilot trim --model 6dof [--aircraft jsbsim:c172p] [--airspeed 50]   # level and a 30° turn, all modes
+
+A model's physics layer gives ``trim_rows`` (one trim's rows) or ``trim_table`` (the whole
+table: headers, rows, title).
 """
 
 from __future__ import annotations
@@ -25,18 +29,55 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
                    help="aircraft file (default: the shipped seed aircraft)")
     p.add_argument("--table", action="store_true",
                    help=f"level flight at {', '.join(f'{v:g}' for v in TABLE_AIRSPEEDS)} m/s")
+    p.add_argument("--model", choices=trim_models(), default=None,
+                   help="the model (default: the longitudinal trim); 6dof: JSBSim, the seed aircraft or "
+                        "--aircraft jsbsim:NAME, level and in a 30° turn at three airspeeds")
 
 
-def trim_model():
-    """The model ``rlpilot trim`` tabulates: the first whose physics layer has ``trim_rows``
-    (a trim at an airspeed and a flight-path angle; pure pitch has none)."""
+def trim_models() -> list[str]:
+    """The models whose physics layer has a trim to print (pure pitch has none)."""
     from rlpilot import models
 
+    return [m.name for m in models.all_models("physics")
+            if hasattr(m.physics, "trim_table") or hasattr(m.physics, "trim_rows")]
+
+
+def trim_model(name: str | None = None):
+    """The model ``rlpilot trim`` tabulates: ``name``, or the first with ``trim_rows`` (a
+    trim at an airspeed and a flight-path angle)."""
+    from rlpilot import models
+
+    if name is not None:
+        return models.get(name)
     return next(m for m in models.all_models("physics") if hasattr(m.physics, "trim_rows"))
+
+
+def _table(model, args: argparse.Namespace) -> int:
+    """A model's whole table (``trim_table``): its own aircraft names (``jsbsim:NAME``) too."""
+    from rlpilot.sim.aircraft import ConfigError, default_config, load_config
+
+    name = args.aircraft or None
+    try:
+        cfg = load_config(name) if name and not name.startswith("jsbsim:") else default_config()
+        headers, rows, title = model.physics.trim_table(name if name and name.startswith("jsbsim:") else None,
+                                                        None if args.airspeed is None else (args.airspeed,), cfg)
+    except (ConfigError, ValueError) as exc:
+        raise CliError(str(exc).splitlines()[0]) from None
+    print(render(headers, rows, align=["left"] + ["right"] * (len(headers) - 1), title=title))
+    return 0
 
 
 def main(args: argparse.Namespace) -> int:
     from rlpilot.sim.aircraft import ConfigError, default_config, load_config
+
+    for name, value in (("--airspeed", args.airspeed), ("--gamma-deg", args.gamma_deg)):
+        if value is not None and not math.isfinite(value):
+            raise CliError(f"expected a finite {name}, got {value!r}")
+    model = trim_model(getattr(args, "model", None))
+    if hasattr(model.physics, "trim_table"):
+        if args.gamma_deg != 0.0:
+            raise CliError(f"expected level flight (--gamma-deg 0) with --model {model.name}, got {args.gamma_deg:g}")
+        return _table(model, args)
 
     try:
         cfg = load_config(args.aircraft) if args.aircraft else default_config()
@@ -51,7 +92,7 @@ def main(args: argparse.Namespace) -> int:
         raise CliError(f"expected --gamma-deg in -30..30, got {args.gamma_deg:g}")
     speeds = TABLE_AIRSPEEDS if args.table else (
         cfg.flight_condition.airspeed_m_s if args.airspeed is None else args.airspeed,)
-    rows_for = trim_model().physics.trim_rows
+    rows_for = model.physics.trim_rows
     try:
         columns = [rows_for(cfg, v, math.radians(args.gamma_deg)) for v in speeds]
     except ValueError as exc:

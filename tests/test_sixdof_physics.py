@@ -277,3 +277,18 @@ def test_the_turbulence_sigmas_are_the_documented_ones():
     assert sig["none"] == (0.0, 0.0, 0.0)
     for level, want in documented.items():
         assert np.allclose(sig[level], want, rtol=0.25), (level, sig[level])
+
+
+def test_rlpilot_trim_prints_the_6dof_trims_and_modes_and_refuses_a_climb(capsys):
+    from rlpilot.cli import main
+
+    assert main(["trim", "--model", "6dof", "--airspeed", "50"]) == 0
+    out = capsys.readouterr().out
+    assert "50 m/s, φ 0°" in out and "50 m/s, φ 30°" in out
+    for mode in ("short period ωn", "phugoid ζ", "roll subsidence τ", "spiral τ", "Dutch roll ζ"):
+        assert mode in out, mode
+    assert main(["trim", "--model", "6dof", "--aircraft", "jsbsim:c172p", "--airspeed", "50"]) == 0
+    assert "jsbsim:c172p" in capsys.readouterr().out
+    assert main(["trim", "--model", "6dof", "--gamma-deg", "2"]) == 2
+    err = capsys.readouterr().err
+    assert "expected level flight (--gamma-deg 0) with --model 6dof, got 2" in err and err.count("\n") == 1

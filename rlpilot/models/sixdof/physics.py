@@ -25,7 +25,7 @@ from rlpilot.sim.sixdof.plant import SixDofPlant
 from rlpilot.sim.sixdof.table import TABLE_AIRSPEEDS, TABLE_BANKS_DEG, table_rows, trim_and_modes
 from rlpilot.sim.sixdof.trim import Trim
 
-__all__ = ["Plant", "VARIATIONS", "make_plant", "trim", "linearise", "modes", "trim_rows", "table_rows",
+__all__ = ["Plant", "VARIATIONS", "make_plant", "trim", "linearise", "modes", "trim_rows", "trim_table", "table_rows",
            "trim_and_modes", "TABLE_AIRSPEEDS", "TABLE_BANKS_DEG"]
 
 Plant = SixDofPlant
@@ -52,6 +52,15 @@ def linearise(plant: SixDofPlant, at: Trim | None = None) -> tuple[np.ndarray, n
     out = linearize(plant.fdm, t, plant.settings.altitude_m)
     plant.reset(t.airspeed_m_s, t.bank_rad)
     return out
+
+
+def trim_table(aircraft: str | None, airspeeds: tuple[float, ...] | None, cfg: AircraftConfig
+               ) -> tuple[list[str], list[list[str]], str]:
+    """``rlpilot trim --model 6dof``: (headers, rows, title) of ``aircraft`` (None: the seed
+    aircraft) level and in a 30° turn, at ``airspeeds`` or its three table airspeeds."""
+    name = aircraft or SEED
+    headers, rows = table_rows(name, airspeeds, cfg)
+    return headers, rows, f"6-DOF trim and modes on JSBSim: {name} (standard atmosphere, 4,000 ft)"
 
 
 def trim_rows(cfg: AircraftConfig, airspeed_m_s: float, gamma_rad: float = 0.0,
