@@ -8,9 +8,9 @@ options of one scalar controller (:func:`batch_controller` copies them from a
 its integrator an ``(n,)`` array. The arithmetic is the scalar one, operation for
 operation (numpy's elementwise IEEE operations on float64 arrays are Python's on floats),
 so row ``i`` of the batch gives the command the scalar controller gives aircraft ``i``:
-tests/test_montecarlo.py holds them equal to 1e-12 (they agree to the bit). Where numba is
-installed (and ``RLPILOT_NO_JIT`` is not set) the same arithmetic runs as a compiled loop
-over the aircraft (:func:`pid_rows`, :func:`lqr_rows`), else as numpy array operations.
+tests/test_montecarlo.py holds them equal to 1e-12 (they agree to the bit). By default the
+same arithmetic runs as a compiled loop over the aircraft (:func:`pid_rows`, :func:`lqr_rows`,
+compiled by :func:`rlpilot.sim.jit.compiled`); ``compiled=False`` runs numpy array operations.
 
 ``command(theta, q, goal, previous)`` takes the measured pitch [rad], pitch rate [rad/s],
 the goal [rad] and the flight computer's previous command [rad] (arrays of ``n``) and
@@ -19,13 +19,13 @@ returns the command before the flight computer's limits, as the scalar ``command
 
 from __future__ import annotations
 
-import os
 from typing import Any
 
 import numpy as np
 
 from rlpilot.autopilot.classical import LQR, PID, Design
 from rlpilot.sim.dynamics import trim_elevator
+from rlpilot.sim.jit import compiled
 
 
 def integrate_mask(error_rad: np.ndarray, q_rad_s: np.ndarray, band_rad: float,
@@ -84,23 +84,9 @@ def lqr_rows(theta, q, goal, prev, integral, out, kt, kq, ki, cm0, cma, cmde, ba
         out[i] = raw
 
 
-_KERNELS: list = []
-
-
 def kernels():
-    """(pid_rows, lqr_rows) compiled by numba, or None (no numba, or ``RLPILOT_NO_JIT=1``)."""
-    if not _KERNELS:
-        found = None
-        if os.environ.get("RLPILOT_NO_JIT", "") not in ("1", "true", "yes"):
-            try:
-                import numba
-            except ImportError:
-                numba = None
-            if numba is not None:
-                jit = numba.njit(cache=True, fastmath=False, error_model="numpy")
-                found = (jit(pid_rows), jit(lqr_rows))
-        _KERNELS.append(found)
-    return _KERNELS[0]
+    """(pid_rows, lqr_rows) compiled by numba (rlpilot/sim/jit.py)."""
+    return compiled(pid_rows), compiled(lqr_rows)
 
 
 def _f64(x) -> np.ndarray:

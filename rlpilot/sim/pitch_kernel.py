@@ -5,15 +5,14 @@ aircraft at a time in a numba loop (the Monte-Carlo's plant, rlpilot/models/pitc
 :func:`rlpilot.sim.plant.step_physics`, operation for operation and in the same order
 (numba with ``fastmath=False`` rounds every ``+ - *`` as numpy does), so a batch stepped
 here equals one stepped by :meth:`~rlpilot.sim.plant.Plant.step` to the bit
-(tests/test_montecarlo.py). Where numba is not installed (or ``RLPILOT_NO_JIT=1``)
-:func:`step_plant` steps the plant as it always does.
+(tests/test_montecarlo.py). It is compiled by :func:`rlpilot.sim.jit.compiled`.
 """
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
+
+from rlpilot.sim.jit import compiled
 
 
 def step_rows(theta, q, elevator, command, k, cm0, ca, cq, cde, alpha_gust, lim, step_max, gain, h, substeps):
@@ -44,23 +43,9 @@ def step_rows(theta, q, elevator, command, k, cm0, ca, cq, cde, alpha_gust, lim,
         theta[i], q[i], elevator[i] = th, qq, el
 
 
-_KERNEL: list = []
-
-
-def compiled():
-    """:func:`step_rows` compiled by numba (cached on disk), or None (no numba, or
-    ``RLPILOT_NO_JIT=1``)."""
-    if not _KERNEL:
-        kernel = None
-        if os.environ.get("RLPILOT_NO_JIT", "") not in ("1", "true", "yes"):
-            try:
-                import numba
-            except ImportError:
-                numba = None
-            if numba is not None:
-                kernel = numba.njit(cache=True, fastmath=False, error_model="numpy")(step_rows)
-        _KERNEL.append(kernel)
-    return _KERNEL[0]
+def compiled_step():
+    """:func:`step_rows` compiled by numba (rlpilot/sim/jit.py)."""
+    return compiled(step_rows)
 
 
 def _full(x, n: int) -> np.ndarray:
@@ -69,13 +54,13 @@ def _full(x, n: int) -> np.ndarray:
 
 class CompiledStep:
     """Steps a batched :class:`~rlpilot.sim.plant.Plant` (rk4; its aero scales and lags as
-    they are now) one control period at a time, compiled where numba is there: call it
+    they are now) one control period at a time, compiled: call it
     with the command [rad] and the gust angle of attack [rad] (None: none). The plant's
     state arrays are advanced in place; its gust process is left alone."""
 
     def __init__(self, plant):
         self.plant = plant
-        self.kernel = compiled()
+        self.kernel = compiled_step()
         n = plant.n
         p, sp = plant.params, plant.servo
         self.coeffs = tuple(_full(v, n) for v in (p.k_per_s2, p.cm0, p.cm_alpha, p.cm_q_eff, p.cm_de))
@@ -87,10 +72,6 @@ class CompiledStep:
     def __call__(self, command: np.ndarray, alpha_gust: np.ndarray | None = None) -> None:
         pl = self.plant
         gust = self.zero if alpha_gust is None else alpha_gust
-        if self.kernel is None:
-            pl.alpha_gust = gust
-            pl.step(command)
-            return
         k, cm0, ca, cq, cde = self.coeffs
         self.kernel(pl.theta, pl.q, pl.elevator, _full(command, pl.n), k, cm0, ca, cq, cde, _full(gust, pl.n),
                     *self.servo, self.gain, float(pl.h), int(pl.substeps))

@@ -13,12 +13,12 @@ else None (the policy then flies behind the :class:`Observer` itself).
 from __future__ import annotations
 
 import math
-import os
 from typing import Any
 
 import numpy as np
 
 from rlpilot.autopilot.observation import DEG
+from rlpilot.sim.jit import compiled
 
 
 def observe_rows(theta, q, goal, cmd, integral, q_prev, theta_prev, dist, servo, fresh, out, k, cm0, cma, cmq,
@@ -54,22 +54,9 @@ def observe_rows(theta, q, goal, cmd, integral, q_prev, theta_prev, dist, servo,
         q_prev[i], theta_prev[i], fresh[i] = qq, th, False
 
 
-_KERNEL: list = []
-
-
 def compiled_observe():
-    """:func:`observe_rows` compiled by numba, or None (no numba, or ``RLPILOT_NO_JIT=1``)."""
-    if not _KERNEL:
-        kernel = None
-        if os.environ.get("RLPILOT_NO_JIT", "") not in ("1", "true", "yes"):
-            try:
-                import numba
-            except ImportError:
-                numba = None
-            if numba is not None:
-                kernel = numba.njit(cache=True, fastmath=False, error_model="numpy")(observe_rows)
-        _KERNEL.append(kernel)
-    return _KERNEL[0]
+    """:func:`observe_rows` compiled by numba (rlpilot/sim/jit.py)."""
+    return compiled(observe_rows)
 
 
 class RelObserver:
@@ -102,8 +89,7 @@ class RelObserver:
 
 
 def rel_observer(spec: Any, dt_s: float, n: int) -> RelObserver | None:
-    """A compiled observer for ``spec`` where it is ``default_rel`` and numba is there, else None."""
+    """A compiled observer for ``spec`` where it is ``default_rel``, else None."""
     if spec.layout != "default_rel":
         return None
-    kernel = compiled_observe()
-    return None if kernel is None else RelObserver(spec, dt_s, n, kernel)
+    return RelObserver(spec, dt_s, n, compiled_observe())
