@@ -93,18 +93,15 @@ def _f64(x) -> np.ndarray:
     return np.ascontiguousarray(x, dtype=float)
 
 
-class BatchPID:
-    """:class:`~rlpilot.autopilot.classical.PID` for ``n`` aircraft (same gains and options)."""
+class _Batched:
+    """What both batched controllers share: the scalar one's design and name, ``n``
+    integrators, compiled or numpy arithmetic."""
 
-    def __init__(self, pid: PID, n: int, compiled: bool = True):
-        self.kp, self.ki, self.kd = pid.kp, pid.ki, pid.kd
-        self.design: Design = pid.design
-        self.anti_windup = pid.anti_windup
-        self.tracking_time_s = pid.tracking_time_s
-        self.integral_band_rad = pid.integral_band_rad
-        self.closing_time_s = pid.closing_time_s
-        self.feedforward = pid.feedforward
-        self.name = pid.name
+    def __init__(self, scalar: PID | LQR, n: int, compiled: bool):
+        self.design: Design = scalar.design
+        self.integral_band_rad = scalar.integral_band_rad
+        self.closing_time_s = scalar.closing_time_s
+        self.name = scalar.name
         self.n = int(n)
         self.compiled = compiled
         self.reset()
@@ -113,6 +110,17 @@ class BatchPID:
         """Clear every integrator."""
         self.integral = np.zeros(self.n)
         self.last_raw = np.zeros(self.n)
+
+
+class BatchPID(_Batched):
+    """:class:`~rlpilot.autopilot.classical.PID` for ``n`` aircraft (same gains and options)."""
+
+    def __init__(self, pid: PID, n: int, compiled: bool = True):
+        self.kp, self.ki, self.kd = pid.kp, pid.ki, pid.kd
+        self.anti_windup = pid.anti_windup
+        self.tracking_time_s = pid.tracking_time_s
+        self.feedforward = pid.feedforward
+        super().__init__(pid, n, compiled)
 
     def command(self, theta: np.ndarray, q: np.ndarray, goal: np.ndarray, previous: np.ndarray
                 ) -> np.ndarray:
@@ -147,24 +155,13 @@ class BatchPID:
         return raw
 
 
-class BatchLQR:
+class BatchLQR(_Batched):
     """:class:`~rlpilot.autopilot.classical.LQR` for ``n`` aircraft (same gain and options)."""
 
     def __init__(self, lqr: LQR, n: int, compiled: bool = True):
         self.k_theta, self.k_q, self.k_int = lqr.k_theta, lqr.k_q, lqr.k_int
-        self.design: Design = lqr.design
-        self.integral_band_rad = lqr.integral_band_rad
         self.integral_limit_rad = lqr.integral_limit_rad
-        self.closing_time_s = lqr.closing_time_s
-        self.name = lqr.name
-        self.n = int(n)
-        self.compiled = compiled
-        self.reset()
-
-    def reset(self) -> None:
-        """Clear every integrator."""
-        self.integral = np.zeros(self.n)
-        self.last_raw = np.zeros(self.n)
+        super().__init__(lqr, n, compiled)
 
     def command(self, theta: np.ndarray, q: np.ndarray, goal: np.ndarray, previous: np.ndarray
                 ) -> np.ndarray:
