@@ -1,10 +1,12 @@
 """The 6-DOF model's task (``rlpilot/Attitude-v0``, rlpilot/models/sixdof/learning.py), its
-cascaded PID (pid.py) and Bøhn et al.'s protocol on a small fixed subset (bohn.py; the
-100-episode sets are ``python tools/bohn_eval.py``)."""
+cascaded PID (pid.py), Bøhn et al.'s protocol on a small fixed subset (bohn.py; the
+100-episode sets are ``python tools/bohn_eval.py``) and the env vectorised in processes
+(vector.py)."""
 
 from __future__ import annotations
 
 import math
+import multiprocessing
 
 import gymnasium
 import numpy as np
@@ -15,6 +17,7 @@ import rlpilot.rl  # noqa: F401  (registers the env ids)
 from rlpilot import models
 from rlpilot.models.sixdof import bohn
 from rlpilot.models.sixdof.pid import CascadedPid, gains_for
+from rlpilot.models.sixdof.vector import env_factory, make_vec_env
 from rlpilot.rl.env import AircraftEnv
 
 pytest.importorskip("jsbsim")
@@ -130,3 +133,32 @@ def test_the_seed_varies_its_mass_inertia_and_aero_groups():
         seen.add((round(fdm["inertia/mass-slugs"], 6), round(fdm["inertia/ixx-slugs_ft2"], 6)))
         assert abs(env._ep.aero_damping_scale - 1) <= 0.3 and env._ep.aero_damping_scale != 1.0
     assert len(seen) == 4
+
+
+def _vec_run(seed: int) -> np.ndarray:
+    """Observations of a 2-worker vector env over a seeded reset and 20 random steps."""
+    envs = make_vec_env(2)
+    try:
+        obs, _ = envs.reset(seed=seed)
+        assert obs.shape == (2, 19) and obs.dtype == np.float32
+        rng, out = np.random.default_rng(seed), [obs]
+        for _ in range(20):
+            obs, r, term, trunc, _ = envs.step(rng.uniform(-1, 1, (2, 4)).astype(np.float32))
+            assert obs.shape == (2, 19) and r.shape == term.shape == trunc.shape == (2,)
+            out.append(obs)
+        return np.stack(out)
+    finally:
+        envs.close()
+
+
+def test_the_vectorised_env_steps_in_processes_reproducibly():
+    before = set(multiprocessing.active_children())
+    a, b = _vec_run(5), _vec_run(5)
+    assert set(multiprocessing.active_children()) <= before  # closed: no worker left
+    assert a.shape == (21, 2, 19) and np.array_equal(a, b)
+    assert not np.allclose(a[:, 0], a[:, 1])  # worker i is seeded with 5 + i
+    f = env_factory(seed=3)
+    assert np.array_equal(f().reset()[0], f().reset()[0])  # the factory's seed: reproducible resets
+    with pytest.raises(ValueError) as e:
+        make_vec_env(0)
+    assert str(e.value) == "expected n >= 1 workers, got 0"

@@ -2,10 +2,11 @@
 
 Usage::
 
-    python tools/bench_sim.py [--json] [--steps N] [--repeats R] [--model pitch|longitudinal]
+    python tools/bench_sim.py [--json] [--steps N] [--repeats R] [--model pitch|longitudinal|6dof]
 
 ``--model longitudinal`` measures ``rlpilot/Longitudinal-v0`` and the batched
 ``LongPlant`` instead (same keys; bar: env step <= 1.0x Pendulum-v1, batched >= 5 M/s).
+``--model 6dof`` measures the JSBSim model (its own keys, below; default 2,000 steps).
 
 Measures, in one process and interleaved so both see the same machine load:
 
@@ -18,6 +19,21 @@ Measures, in one process and interleaved so both see the same machine load:
   longitudinal model: its numba kernel), the best over the batch sizes, with each size in
   ``batched``. The plants come from the models' physics layers (``make_plant``).
 
+``--model 6dof``, interleaved the same way (the vector envs' workers in processes of their
+own; JSBSim flies one aircraft per ``FGFDMExec``, so there is no batch and no Pendulum row):
+
+- ``plant_step_us``: one ``SixDofPlant.step`` (a 0.02 s period: four actuators, two substeps,
+  6 JSBSim steps of 1/300 s; physics alone, ``models.get("6dof").physics.make_plant``) of
+  the seed aircraft and of ``jsbsim:c172p``, small random commands about trim, and
+  ``jsbsim_step_us``, the same per JSBSim step (a period / 6);
+- ``long_plant_step_us``: one scalar 3-DOF ``LongPlant.step`` beside them;
+- ``env_step_us``: one ``step`` of ``AircraftEnv(model="6dof")`` (the seed aircraft, default
+  task, random actions, resets on episode end included: a reset trims a fresh FGFDMExec);
+- ``vec_steps_per_s``: aircraft-steps per second, all workers together, of
+  ``rlpilot.models.sixdof.vector.make_vec_env(n)`` for n = 1, 2, 4 (spawned workers, random
+  actions as the env's, autoresets included; ``--steps`` aircraft-steps per run), against
+  ``cpus``: the workers share the machine's cores with each other and with the parent.
+
 Each figure is the best (fastest) of ``--repeats`` runs: the least disturbed by other
 processes on a shared machine. ``--json`` prints one JSON object on the last line.
 """
@@ -26,6 +42,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import time
 
@@ -96,9 +113,94 @@ def _time_batched(n: int, frames: int, model: str = "pitch") -> float:
 
 
 ENV_IDS = {"pitch": "rlpilot/Pitch-v0", "longitudinal": "rlpilot/Longitudinal-v0"}
+MODELS = (*ENV_IDS, "6dof")
+SIXDOF_AIRCRAFT = ("seed", "jsbsim:c172p")
+VEC_WORKERS = (1, 2, 4)
+
+
+def _time_vec(envs, actions: np.ndarray) -> float:
+    """Aircraft-steps per second of the vector env ``envs`` over ``actions`` (frames, n, 4)."""
+    envs.reset(seed=0)
+    step = envs.step
+    t0 = time.perf_counter()
+    for a in actions:
+        step(a)
+    return actions.shape[0] * actions.shape[1] / (time.perf_counter() - t0)
+
+
+def run_6dof(steps: int = 2_000, repeats: int = 3) -> dict:
+    """The ``--model 6dof`` figures (module docstring)."""
+    import jsbsim
+
+    from rlpilot.models.sixdof.vector import CONTEXT, make_vec_env
+    from rlpilot.rl.env import AircraftEnv
+
+    rng = np.random.default_rng(0)
+    noise = rng.uniform(-0.02, 0.02, (steps, 4))
+    plants = {ac: _make("6dof", aircraft=ac) for ac in SIXDOF_AIRCRAFT}
+    cmds = {ac: [tuple(float(x) for x in np.add(p.trim.controls, n)) for n in noise] for ac, p in plants.items()}
+    env = AircraftEnv(model="6dof")
+    a_env = rng.uniform(-1, 1, (steps, 4)).astype(np.float32)
+    vecs = {}
+    try:
+        for n in VEC_WORKERS:  # started once (spawn: about a second each), timed in the loop
+            vecs[n] = make_vec_env(n)
+        a_vec = {n: rng.uniform(-1, 1, (max(1, steps // n), n, 4)).astype(np.float32) for n in VEC_WORKERS}
+        plant_t = {ac: [] for ac in SIXDOF_AIRCRAFT}
+        long_t, env_t, vec_r = [], [], {n: [] for n in VEC_WORKERS}
+        for _ in range(repeats):  # interleaved: all see the same load
+            for ac, p in plants.items():
+                p.reset()
+                step = p.step
+                t0 = time.perf_counter()
+                for c in cmds[ac]:
+                    step(*c)
+                plant_t[ac].append((time.perf_counter() - t0) / steps)
+            long_t.append(_time_plant(steps, "longitudinal"))
+            env_t.append(_time_env(env, a_env))
+            for n, envs in vecs.items():
+                vec_r[n].append(_time_vec(envs, a_vec[n]))
+    finally:
+        for envs in vecs.values():
+            envs.close()
+    env.close()
+    per_period = {ac: p.substeps * p.jsb_per_substep for ac, p in plants.items()}
+    return {
+        "model": "6dof",
+        "plant_step_us": {ac: round(min(t) * 1e6, 2) for ac, t in plant_t.items()},
+        "jsbsim_step_us": {ac: round(min(t) * 1e6 / per_period[ac], 2) for ac, t in plant_t.items()},
+        "long_plant_step_us": round(min(long_t) * 1e6, 2),
+        "env_step_us": round(min(env_t) * 1e6, 2),
+        "vec_steps_per_s": {str(n): round(max(v)) for n, v in vec_r.items()},
+        "vec_context": CONTEXT,
+        "cpus": os.cpu_count(),
+        "steps": steps,
+        "repeats": repeats,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "jsbsim": jsbsim.__version__,
+    }
+
+
+def format_6dof(r: dict) -> str:
+    rows = [(f"SixDofPlant.step, {ac} (physics only, 0.02 s)",
+             f"{r['plant_step_us'][ac]:.2f} us ({r['jsbsim_step_us'][ac]:.2f} us per JSBSim step)")
+            for ac in r["plant_step_us"]]
+    rows.append(("scalar LongPlant.step (3-DOF, physics only)", f"{r['long_plant_step_us']:.2f} us"))
+    rows.append(("rlpilot/Attitude-v0 env.step (AircraftEnv, seed)", f"{r['env_step_us']:.2f} us"))
+    one = 1e6 / r["env_step_us"]  # steps/s of the one in-process env
+    rows += [(f"make_vec_env(n={n}) aggregate", f"{v:,.0f} steps/s ({v / one:.2f}x one env)")
+             for n, v in r["vec_steps_per_s"].items()]
+    from rlpilot.tables import render
+
+    return "\n".join([render(["measurement", "result"], rows, align="left"),
+                      f"(best of {r['repeats']} runs of {r['steps']:,} steps; vector env: {r['vec_context']} workers "
+                      f"on {r['cpus']} CPUs; python {r['python']}, numpy {r['numpy']}, jsbsim {r['jsbsim']})"])
 
 
 def run(steps: int = 20_000, repeats: int = 3, model: str = "pitch") -> dict:
+    if model == "6dof":
+        return run_6dof(steps, repeats)
     import gymnasium as gym
 
     import rlpilot.rl  # noqa: F401  (registers rlpilot/Pitch-v0 and rlpilot/Longitudinal-v0)
@@ -139,6 +241,8 @@ def run(steps: int = 20_000, repeats: int = 3, model: str = "pitch") -> dict:
 
 
 def format_table(r: dict) -> str:
+    if r.get("model") == "6dof":
+        return format_6dof(r)
     long = r.get("model") == "longitudinal"
     env, plant = ("Longitudinal-v0", "LongPlant") if long else ("Pitch-v0", "Plant")
     rows = [
@@ -161,11 +265,13 @@ def format_table(r: dict) -> str:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--json", action="store_true", help="print one JSON object on the last line")
-    p.add_argument("--steps", type=int, default=20_000, help="env steps per run (default 20000)")
+    p.add_argument("--steps", type=int, default=None, help="env steps per run (default 20000; 6dof: 2000)")
     p.add_argument("--repeats", type=int, default=3, help="runs per figure; the best is kept (default 3)")
-    p.add_argument("--model", choices=tuple(ENV_IDS), default="pitch",
-                   help="pitch (default) or longitudinal")
+    p.add_argument("--model", choices=MODELS, default="pitch",
+                   help="pitch (default), longitudinal or 6dof")
     args = p.parse_args(argv)
+    if args.steps is None:
+        args.steps = 2_000 if args.model == "6dof" else 20_000
     if args.steps < 100 or args.repeats < 1:
         p.error(f"expected --steps >= 100 and --repeats >= 1, got {args.steps} and {args.repeats}")
     r = run(args.steps, args.repeats, args.model)

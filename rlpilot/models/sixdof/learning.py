@@ -1,7 +1,10 @@
 """The 6-DOF model's learning layer: ``rlpilot/Attitude-v0``, roll, pitch and airspeed
 tracking on JSBSim (the seed aircraft, or ``aircraft="jsbsim:NAME"``), the task part that
-:class:`rlpilot.rl.env.AircraftEnv` flies. Training presets are not here yet (part 2), so
-``rlpilot train`` does not offer this model (``rlpilot.rl.train_config.trainable_models``).
+:class:`rlpilot.rl.env.AircraftEnv` flies. It passes check_env, and has a vectorised form:
+no in-process batch (JSBSim flies one aircraft per ``FGFDMExec``), but N envs in N processes,
+gymnasium's ``AsyncVectorEnv`` (:func:`rlpilot.models.sixdof.vector.make_vec_env`; its
+``env_factory`` serves SB3's ``SubprocVecEnv`` too). Training presets are not here yet (part
+2), so ``rlpilot train`` does not offer this model (``rlpilot.rl.train_config.trainable_models``).
 
 ## Description
 One JSBSim aircraft (:class:`rlpilot.sim.sixdof.plant.SixDofPlant`) behind rlpilot's four
@@ -248,7 +251,8 @@ def setup(env: Any) -> None:
 
 def make_plant(env: Any, n: int | None, rng: np.random.Generator) -> AttitudePlant:
     if n is not None:
-        raise ValueError("the 6-DOF model has no batched env (JSBSim flies one aircraft per FGFDMExec)")
+        raise ValueError(f"expected n=None (no batched 6-DOF env: JSBSim flies one aircraft per FGFDMExec; "
+                         f"rlpilot.models.sixdof.vector.make_vec_env runs them in processes), got n={n!r}")
     return AttitudePlant(env.aircraft_name, env.aircraft.cfg)
 
 
