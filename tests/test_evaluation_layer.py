@@ -12,18 +12,29 @@ from rlpilot import models
 from rlpilot.evaluate import runner
 
 DOC = models.get(models.DEFAULT).evaluation.__doc__
-#: the layer's names, as its docstring lists them (:func:`x` and :data:`X`)
-NAMES = sorted(set(re.findall(r":(?:func|data):`(\w+)`", DOC)))
+#: the layer's names, as its docstring lists them (:func:`x` and :data:`X`), per engine
+#: (the docstring's bullets: the rollout, rlpilot eval, training's ranking, rlpilot demo)
+PARTS = [sorted(set(re.findall(r":(?:func|data):`(\w+)`", part))) for part in DOC.split("\n- ")[1:5]]
+NAMES = sorted({n for part in PARTS for n in part})
+ROLLOUT_AND_EVAL = sorted(set(PARTS[0]) | set(PARTS[1]))
 
 
 def test_the_docstring_lists_the_interface():
     assert {"start", "results", "SCENARIOS", "ALL", "report", "rank", "DEMO_STEPS"} <= set(NAMES)
+    assert {"start", "results", "SCENARIOS", "report"} <= set(ROLLOUT_AND_EVAL) and "rank" in PARTS[2]
+    assert "DEMO_STEPS" in PARTS[3]
 
 
 @pytest.mark.parametrize("name", models.names("evaluation"))
 def test_every_model_layer_provides_every_name(name):
+    """The rollout's and eval's names for every model; training's ranking for the models
+    training offers; the demo's for the models with a flight layer."""
+    from rlpilot.rl.train_config import trainable_models
+
     ev = models.get(name).evaluation
-    missing = [n for n in NAMES if not hasattr(ev, n)]
+    need = list(ROLLOUT_AND_EVAL) + (PARTS[2] if name in trainable_models() else []) \
+        + (PARTS[3] if name in models.names("flight") else [])
+    missing = [n for n in need if not hasattr(ev, n)]
     assert not missing, f"{name}: {missing}"
     assert set(ev.ALL) <= set(ev.SCENARIOS) and ev.CONTROLLERS
     assert all(n in ev.SCENARIOS for n in ("nominal", "perturbed", "gusty"))

@@ -16,7 +16,8 @@ def test_the_registry_names_the_models_the_default_first():
 
 def test_the_models_by_layer():
     assert models.names("physics") == models.names("learning") == ("pitch", "longitudinal", "6dof")
-    assert models.names("evaluation") == models.names("flight") == ("pitch", "longitudinal")
+    assert models.names("evaluation") == ("pitch", "longitudinal", "6dof")
+    assert models.names("flight") == ("pitch", "longitudinal")
     assert models.get(models.DEFAULT).layers == models.LAYERS
     assert [m.name for m in models.all_models("flight")] == ["pitch", "longitudinal"]
     with pytest.raises(ValueError, match="the model '6dof' has no flight layer"):
@@ -40,7 +41,10 @@ def test_the_engines_offer_the_models_with_their_layer():
         mod.configure_parser(p)
         return next(a.choices for a in p._actions if "--model" in a.option_strings)
 
-    assert list(choices(eval_cli)) == list(choices(service)) == ["pitch", "longitudinal"]
+    from rlpilot import demo
+
+    assert list(choices(eval_cli)) == ["pitch", "longitudinal", "6dof"]
+    assert list(choices(service)) == list(choices(demo)) == ["pitch", "longitudinal"]  # flight: part 2
     assert list(choices(train)) == list(trainable_models()) == ["pitch", "longitudinal"]  # 6dof: a task, no presets
 
 

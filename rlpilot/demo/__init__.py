@@ -40,7 +40,7 @@ STARTUP_TIMEOUT_S = 60.0
 
 
 def configure_parser(p: argparse.ArgumentParser) -> None:
-    ev = {m.name: m.evaluation for m in models.all_models("evaluation")}
+    ev = {m.name: m.evaluation for m in models.all_models("flight")}
     first, *others = ev
     classical = list(dict.fromkeys(n for e in ev.values() for n in e.CONTROLLERS))
     what = p.add_mutually_exclusive_group()
@@ -51,7 +51,7 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--png", default=None, metavar="PATH",
                    help="the figure (default demo.png, demo_longitudinal.png with --model longitudinal; "
                         "with --out: in DIR)")
-    p.add_argument("--model", choices=models.names("evaluation"), default=models.DEFAULT,
+    p.add_argument("--model", choices=models.names("flight"), default=models.DEFAULT,
                    help="pitch (default) or longitudinal: pitch and airspeed targets, elevator and throttle")
     p.add_argument("--steps", default=None, metavar="DEG,DEG,...",
                    help=f"pitch targets in order [deg] (default {ev[first].DEMO_STEPS}; "
@@ -142,7 +142,7 @@ def main(args: argparse.Namespace) -> int:
             raise CliError(f"expected --speeds as {len(steps)} comma-separated airspeeds > 0 m/s (one per "
                            f"step), got {text!r}")
     elif args.speeds:
-        with_speeds = [m.name for m in models.all_models("evaluation") if m.evaluation.DEMO_SPEEDS]
+        with_speeds = [m.name for m in models.all_models("flight") if m.evaluation.DEMO_SPEEDS]
         raise CliError(f"expected --speeds with --model {' or '.join(with_speeds)} only, got {args.speeds!r}")
     if not (args.hold_s >= 1.5 and math.isfinite(args.hold_s)):
         raise CliError(f"expected --hold-s >= 1.5 (room to settle and measure), got {args.hold_s!r}")

@@ -40,20 +40,23 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
                         "(with --controller, that one comes first)")
     p.add_argument("--model", choices=models.names("evaluation"), default=None,
                    help="pitch: the pure-pitch thesis model; longitudinal: the 3-DOF aircraft with "
-                        "elevator and throttle (controllers pid, lqr); default: the model the policy "
+                        "elevator and throttle (controllers pid, lqr); 6dof: roll, pitch and airspeed on "
+                        "JSBSim (pid, lqr; --aircraft jsbsim:NAME); default: the model the policy "
                         "files fly (their meta), else pitch")
     p.add_argument("--scenario", "-s", choices=scenario_choices(), default="nominal",
                    help="nominal: the seed's goals from trim; gusty: light turbulence + sensor "
                         "noise; perturbed: ±20%% aero and 50 ms servo lag; turbulent: moderate "
                         "turbulence (no bar); all: the four (default: nominal). With --model "
                         "longitudinal: nominal (pitch + airspeed steps, the LQR acceptance), pitch, "
-                        "airspeed, combined, perturbed, gusty, all")
+                        "airspeed, combined, perturbed, gusty, all. With --model 6dof: nominal, "
+                        "perturbed, gusty, bohn (Bøhn et al.'s protocol), all")
     p.add_argument("--servo", choices=("real", "ideal"), default=None,
                    help="the elevator servo flown: real (the aircraft's: rate limit, lag) or ideal (the "
                         "thesis': no rate limit, no lag, saturation kept); default: a policy its own "
                         "(its task's servo), pid/lqr the real one")
-    p.add_argument("--aircraft", metavar="TOML", default=None,
-                   help="aircraft file (default: the shipped seed aircraft)")
+    p.add_argument("--aircraft", metavar="TOML|NAME", default=None,
+                   help="aircraft file (default: the shipped seed aircraft); with --model 6dof also "
+                        "seed or jsbsim:NAME, an aircraft the jsbsim wheel ships (jsbsim:c172p)")
     p.add_argument("--out", metavar="DIR", default="out",
                    help="directory for the PNG figures (default: out/)")
     p.add_argument("--no-plot", action="store_true", help="do not write PNG figures")
@@ -166,18 +169,18 @@ def main(args: argparse.Namespace) -> int:
     from rlpilot.evaluate.runner import jsonable, run_scenario
     from rlpilot.sim.aircraft import ConfigError, default_config, load_config
 
+    model = models.get(resolve_model(args))
+    load = getattr(model.evaluation, "load_aircraft", None)  # a model's own aircraft names (6dof: jsbsim:NAME)
     try:
-        cfg = load_config(args.aircraft) if args.aircraft else default_config()
-    except ConfigError as exc:
-        raise CliError(str(exc)) from None
+        cfg = load(args.aircraft) if load else load_config(args.aircraft) if args.aircraft else default_config()
+    except (ConfigError, ValueError) as exc:
+        raise CliError(str(exc).splitlines()[0]) from None
     if args.monte_carlo is not None or args.monte_carlo_case is not None:  # the model's Monte-Carlo
-        model = models.get(resolve_model(args))
         built_for = [m.name for m in models.all_models("evaluation") if m.evaluation.monte_carlo is not None]
         if model.evaluation.monte_carlo is None:
             raise CliError(f"expected --model {' or '.join(built_for)} with --monte-carlo (not built yet for the "
                            f"others), got {model.name}")
         return model.evaluation.monte_carlo(args, cfg)
-    model = models.get(resolve_model(args))
     ev = model.evaluation
     if ev.log_rerun is None and viz.rerun_requested(args):
         for spec in _controllers(args, ev.DEFAULT_CONTROLLER):

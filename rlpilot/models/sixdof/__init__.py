@@ -1,8 +1,9 @@
 """Six degrees of freedom on JSBSim: the seed aircraft (aircraft.toml) or any aircraft the
 ``jsbsim`` wheel ships (``jsbsim:c172p``). Goals roll, pitch and airspeed; commands the aileron
 on servo 1, the elevator on 2, the throttle on 3 and the rudder on 4 (JSBSim norms). Layers:
-physics and learning (``rlpilot/Attitude-v0``; rlpilot/models/__init__.py): ``rlpilot trim``
-and the Gymnasium env offer it; eval, train, the autopilot and the simulator link do not yet."""
+physics, learning (``rlpilot/Attitude-v0``) and evaluation (rlpilot/models/__init__.py):
+``rlpilot trim``, the Gymnasium env and ``rlpilot eval`` offer it; train, the demo, the
+autopilot and the simulator link do not yet (part 2)."""
 
 from rlpilot.models import Channel, Model, Quantity
 
@@ -21,5 +22,5 @@ MODEL = Model(
     commands=(Channel("aileron", "1", 1), Channel("elevator", "1", 2), Channel("throttle", "1", 3),
               Channel("rudder", "1", 4)),
     package=__name__,
-    layers=("physics", "learning"),
+    layers=("physics", "learning", "evaluation"),
 )

@@ -61,6 +61,16 @@ def pid_for(env: Any) -> CascadedPid:
     return CascadedPid(gains_for(env.aircraft_name), env.dt)
 
 
+def lqr_for(env: Any) -> Any:
+    from rlpilot.models.sixdof.lqr import lqr_for as make
+
+    return make(env)
+
+
+#: the protocol's controllers by name: a factory of ``env``
+CONTROLLERS: dict[str, Callable[[Any], Any]] = {"pid": pid_for, "lqr": lqr_for}
+
+
 def fly(env: Any, controller: Any, seed: int) -> dict[str, Any]:
     """One episode of the protocol: the errors, commands and whether the env ended it."""
     env.reset(seed=seed)
@@ -132,7 +142,7 @@ def evaluate(aircraft: str, level: str, n: int, seed0: int = 0,
 
 def table(rows: list[dict[str, Any]]) -> str:
     """A Markdown table of :func:`evaluate` rows, Bøhn's PID and PPO beside them."""
-    cols = ("aircraft", "turbulence", "episodes", "success %", "attitude success %", "failed at a throttle stop",
+    cols = ("aircraft", "controller", "turbulence", "episodes", "success %", "attitude success %", "failed at a throttle stop",
             "ended by the env", "pitch settling s",
             "airspeed settling s", "roll settling s", "pitch overshoot %", "control variation")
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
@@ -143,8 +153,8 @@ def table(rows: list[dict[str, Any]]) -> str:
     for r in rows:
         lines.append("| " + " | ".join(cell(r.get(c, math.nan)) for c in cols) + " |")
     for lvl, vals in BOHN.items():
-        for i, who in enumerate(("Bøhn PPO-MLP (PyFly, X8)", "Bøhn PID (PyFly, X8)")):
-            r = {"aircraft": who, "turbulence": lvl, "episodes": "–", "success %": vals["success"][i],
+        for i, who in enumerate(("PPO-MLP", "PID")):
+            r = {"aircraft": "Bøhn et al. (PyFly, X8)", "controller": who, "turbulence": lvl, "episodes": "–", "success %": vals["success"][i],
                  **{k: v[i] for k, v in vals.items() if k != "success"}}
             lines.append("| " + " | ".join(cell(r.get(c, math.nan)) for c in cols) + " |")
     return "\n".join(lines)

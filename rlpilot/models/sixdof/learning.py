@@ -288,10 +288,16 @@ def advance(env: Any, acts: tuple) -> tuple[float, bool]:
     x = RewardInputs(env.goal - s["theta"], wrap(env.phi_goal - s["phi"]), env.v_goal - s["airspeed_m_s"], s["beta"],
                      acts, env.action_prev)
     reward = float(total(env.reward_plan, x))
-    lo, hi = env.v_range
-    terminated = (abs(s["phi"]) > env.roll_limit or abs(s["theta"]) > env.env_limit or abs(s["alpha"]) > env.alpha_limit
-                  or not lo - 12.0 <= s["airspeed_m_s"] <= hi + 15.0 or s["altitude_m"] < env.h0 - 300.0)
-    return reward, bool(terminated)
+    return reward, outside(s, env.h0, env.roll_limit, env.env_limit, env.alpha_limit, env.v_range)
+
+
+def outside(s: dict[str, float], h0: float, roll_limit: float, pitch_limit: float, alpha_limit: float,
+            v_range: tuple[float, float]) -> bool:
+    """The episode's end (module docstring, "Episode End"): an unrecoverable attitude, a
+    stall, the airspeed out of range or the altitude 300 m below the start ``h0``."""
+    lo, hi = v_range
+    return bool(abs(s["phi"]) > roll_limit or abs(s["theta"]) > pitch_limit or abs(s["alpha"]) > alpha_limit
+                or not lo - 12.0 <= s["airspeed_m_s"] <= hi + 15.0 or s["altitude_m"] < h0 - 300.0)
 
 
 def wrap(x: float) -> float:

@@ -80,7 +80,8 @@ class CascadedPid:
         self.k, self.dt = gains, dt
         self.reset((0.0, 0.0, 0.5, 0.0))
 
-    def reset(self, positions: Any) -> None:
+    def reset(self, positions: Any = (0.0, 0.0, 0.5, 0.0)) -> None:
+        """The integrators at the ``positions`` the actuators hold (bumpless engagement)."""
         a, e, t, r = (float(x) for x in positions)
         self.i_roll, self.i_pitch, self.i_thr, self.i_yaw = a, -e, t, -r
 

@@ -123,8 +123,20 @@ def quiet() -> Iterator[None]:
             os.dup2(null.fileno(), 1)
             yield
     finally:
+        _flush_c_stdout()  # what C++ buffered goes to /dev/null, not into the stdout restored
         os.dup2(saved, 1)
         os.close(saved)
+
+
+def _flush_c_stdout() -> None:
+    """``fflush(NULL)``: std::cout shares C's stdout buffer (``sync_with_stdio``), so this empties
+    what JSBSim has written but not yet flushed (a pipe or file is block-buffered)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None).fflush(None)
+    except (OSError, AttributeError):
+        pass
 
 
 def new_fdm(aircraft: str, cfg: AircraftConfig, settings: Settings) -> Any:
