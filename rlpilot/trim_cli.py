@@ -4,6 +4,7 @@ the model's, :func:`trim_model`'s physics layer ``trim_rows``).
     rlpilot trim --airspeed 50 [--gamma-deg 0] [--aircraft FILE]
     rlpilot trim --table            # level flight at 42, 50 and 60 m/s, side by side
     rlpilot trim --model 6dof [--aircraft jsbsim:c172p] [--airspeed 50]   # level and a 30° turn, all modes
+    rlpilot trim ... --json         # the same table as one JSON object (docs/results/trim_6dof_*.json)
 
 A model's physics layer gives ``trim_rows`` (one trim's rows) or ``trim_table`` (the whole
 table: headers, rows, title).
@@ -29,6 +30,7 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
                    help="aircraft file (default: the shipped seed aircraft)")
     p.add_argument("--table", action="store_true",
                    help=f"level flight at {', '.join(f'{v:g}' for v in TABLE_AIRSPEEDS)} m/s")
+    p.add_argument("--json", action="store_true", help="print one JSON object (title, headers, rows)")
     p.add_argument("--model", choices=trim_models(), default=None,
                    help="the model (default: the longitudinal trim); 6dof: JSBSim, the seed aircraft or "
                         "--aircraft jsbsim:NAME, level and in a 30° turn at three airspeeds")
@@ -63,7 +65,16 @@ def _table(model, args: argparse.Namespace) -> int:
                                                         None if args.airspeed is None else (args.airspeed,), cfg)
     except (ConfigError, ValueError) as exc:
         raise CliError(str(exc).splitlines()[0]) from None
-    print(render(headers, rows, align=["left"] + ["right"] * (len(headers) - 1), title=title))
+    return _print(headers, rows, title, args)
+
+
+def _print(headers: list[str], rows: list[list[str]], title: str, args: argparse.Namespace) -> int:
+    if getattr(args, "json", False):
+        import json
+
+        print(json.dumps({"title": title, "headers": list(headers), "rows": [list(r) for r in rows]}))
+    else:
+        print(render(headers, rows, align=["left"] + ["right"] * (len(headers) - 1), title=title))
     return 0
 
 
@@ -101,5 +112,4 @@ def main(args: argparse.Namespace) -> int:
     rows = [[columns[0][i][0]] + [c[i][1] for c in columns] for i in range(len(columns[0]))]
     title = (f"Longitudinal trim ({'level' if args.gamma_deg == 0 else f'γ = {args.gamma_deg:g}°'}, "
              f"ρ = {cfg.flight_condition.air_density_kg_m3:g} kg/m³)")
-    print(render(headers, rows, align=["left"] + ["right"] * len(speeds), title=title))
-    return 0
+    return _print(headers, rows, title, args)

@@ -34,7 +34,7 @@ def test_the_attitude_env_passes_check_env(aircraft):
 
 def test_the_model_is_registered_with_the_layers_it_has():
     m = models.get("6dof")
-    assert m.env_id == "rlpilot/Attitude-v0" and m.layers == ("physics", "learning")
+    assert m.env_id == "rlpilot/Attitude-v0" and m.layers == ("physics", "learning", "evaluation")
     assert models.by_env_id("rlpilot/Attitude-v0") is m
 
 
@@ -112,7 +112,7 @@ def test_the_protocol_on_five_episodes_per_level(aircraft):
         assert r["failed at a throttle stop"] <= fails
     assert rows[0]["success %"] >= 60 and rows[0]["pitch overshoot %"] < 30
     text = bohn.table(rows)
-    assert "Bøhn PID (PyFly, X8)" in text and text.count("\n") == len(rows) + 5
+    assert "| Bøhn et al. (PyFly, X8) | PID | severe |" in text and text.count("\n") == len(rows) + 5
 
 
 def test_the_seed_varies_its_mass_inertia_and_aero_groups():

@@ -18,6 +18,9 @@ import subprocess
 import sys
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import render_sixdof  # noqa: E402  (the 6-DOF tables, beside this file)
+
 ROOT = Path(__file__).resolve().parent.parent
 DOCS = ROOT / "docs"
 RESULTS = DOCS / "results"
@@ -27,6 +30,7 @@ MEASURE = {
                         "--scenario", "all", "--json", "--no-plot"],
     "eval_longitudinal.json": ["eval", "--model", "longitudinal", "--compare", "pid", "lqr",
                                "policies/ddpg_longitudinal.safetensors", "--scenario", "all", "--json", "--no-plot"],
+    **render_sixdof.MEASURE,
 }
 
 
@@ -39,7 +43,8 @@ def _head(names: list[str], first: str) -> list[str]:
 
 
 def _command(name: str) -> str:
-    return "rlpilot " + " ".join(MEASURE[name])
+    cmd = MEASURE[name]
+    return f"python {' '.join(cmd)}" if cmd[0].endswith(".py") else "rlpilot " + " ".join(cmd)
 
 
 def pitch_nominal(r: dict) -> list[str]:
@@ -211,6 +216,7 @@ TABLES = {
     "eval-pitch-nominal": ("eval_pitch.json", pitch_nominal),
     "eval-pitch-off-nominal": ("eval_pitch.json", pitch_off_nominal),
     "eval-longitudinal": ("eval_longitudinal.json", longitudinal),
+    **render_sixdof.TABLES,
 }
 BLOCK = re.compile(r"(<!-- generated: (?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- end: (?P=name) -->)", re.S)
 
@@ -248,9 +254,11 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.measure:
         for file, cmd in MEASURE.items():
-            r = subprocess.run([sys.executable, "-m", "rlpilot", *cmd], capture_output=True, text=True,
-                               cwd=ROOT, check=True)
-            (RESULTS / file).write_text(r.stdout, encoding="utf-8")
+            tool = cmd[0].endswith(".py")  # a tool writes its file itself
+            r = subprocess.run([sys.executable, *cmd] if tool else [sys.executable, "-m", "rlpilot", *cmd],
+                               capture_output=True, text=True, cwd=ROOT, check=True)
+            if not tool:
+                (RESULTS / file).write_text(r.stdout, encoding="utf-8")
             print(f"measured docs/results/{file}")
     pages = rendered_pages()
     stale = [pg for pg, (old, new) in pages.items() if old != new]

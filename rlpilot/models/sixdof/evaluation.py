@@ -18,7 +18,6 @@ The scenarios: scenarios.py; the figures: figures.py.
 
 from __future__ import annotations
 
-import math
 from functools import lru_cache
 from pathlib import Path
 from typing import Any, Sequence

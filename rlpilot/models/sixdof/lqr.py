@@ -6,19 +6,24 @@ lateral and longitudinal together, with integral action on roll, pitch and airsp
 - the aircraft is trimmed level at :data:`SCHEDULE_POINTS` airspeeds over its envelope and
   linearised there (:func:`rlpilot.sim.sixdof.modes.linearize`: x = [u, v, w, p, q, r, φ, θ],
   u = [aileron, elevator, throttle, rudder] in JSBSim norms, finite differences on JSBSim);
-- the state is augmented with the integrals of the roll, pitch and airspeed errors
-  (y = [φ, θ, V], V linearised as (u₀u + w₀w)/V₀), discretised at the 0.02 s control period
+- the state is augmented with the four actuators as first-order lags and the integrals of the
+  roll, pitch and airspeed errors (y = [φ, θ, V], V linearised as (u₀u + w₀w)/V₀); a piston
+  engine's throttle column, which the linearisation's held rpm zeroes, is measured
+  (:func:`throttle_effect`); discretised at the 0.02 s control period
   (zero-order hold, ``scipy.linalg.expm``) and the gain is the discrete LQR's
   (``scipy.linalg.solve_discrete_are``) with Bryson weights (:class:`LqrWeights`: the
   largest acceptable value of each state, integral and command);
 - the gains, trims and reference states are interpolated linearly in the airspeed goal
-  between the schedule points (clamped at the ends).
+  between the schedule points (clamped at the ends) and in the goal bank between the turns.
 
-**Law** (:meth:`SixDofLqr.command`): u = u_trim(V_goal) − K_x (x − x_ref) − K_z z, where
-x_ref holds the goal attitude, the goal airspeed along the trimmed α, and the body rates of a
-coordinated turn at the goal bank (ω = g tan φ_goal / V_goal: p = −ω sin θ, q = ω sin φ cos θ,
-r = ω cos φ cos θ), so that a steady turn is not fought; z integrates y − y_goal and stops
-integrating a channel whose command is at its stop and would push further (anti-windup).
+**Law** (:meth:`SixDofLqr.command`): u = u_trim − K_x (x − x_ref) − K_a (a − u_trim) − K_z z:
+the trim, gain and reference of the schedule at the airspeed goal and the goal bank (trimmed
+level and in coordinated turns at :data:`SCHEDULE_BANKS_DEG`, mirrored for a left turn), so
+that a steady turn is not fought; x_ref is that trimmed turn with the goal's φ and θ and the α
+trimmed at the airspeed flown; a the actuator positions as the controller's own first-order
+model of them predicts (:func:`actuator_taus`); the roll error seen is clipped to
+:data:`ROLL_ERROR_MAX`; z integrates y − y_goal within :data:`INTEGRATE_WITHIN` of the goal and
+stops integrating a channel whose command is at its stop and would push further (anti-windup).
 The measured x comes from the airspeed, α and β (air-relative, as the aircraft's pitot and
 vanes give) and the body rates and attitude. :meth:`reset` zeroes the integrators.
 """
@@ -35,6 +40,9 @@ G = 9.80665
 RAD = math.pi / 180.0
 #: level-flight linearisations across the airspeed range (the gain schedule)
 SCHEDULE_POINTS = 3
+#: the roll error the law sees, at most (a reference governor: a 90° reversal flies at the rate
+#: of a 20° step; unclipped, the full-aileron roll rate built 18° of sideslip on the seed)
+ROLL_ERROR_MAX = 20.0 * RAD
 #: the integrators run only this close to the goal (roll, pitch [rad], airspeed [m/s]): a large
 #: step is the proportional part's (conditional integration, no wind-up on the way)
 INTEGRATE_WITHIN = (10.0 * RAD, 3.0 * RAD, 3.0)
@@ -229,6 +237,7 @@ class SixDofLqr:
         ref[6], ref[7] = phi_g, theta_g
         dx = x - ref
         dx[6] = (dx[6] + math.pi) % (2 * math.pi) - math.pi
+        dx[6] = _clip(dx[6], -ROLL_ERROR_MAX, ROLL_ERROR_MAX)  # a large roll step at a bounded rate
         e = np.array([dx[6], dx[7], v - v_g])
         if self.pos is None:
             self.pos = u0.copy()
