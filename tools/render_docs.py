@@ -19,6 +19,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+import render_domination  # noqa: E402  (the Monte-Carlo domination tables, beside this file)
 import render_sixdof  # noqa: E402  (the 6-DOF tables, beside this file)
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -212,6 +213,8 @@ TABLES = {
     "montecarlo-headline": (MONTE_CARLO, montecarlo_headline),
     "montecarlo-longitudinal": (MONTE_CARLO_LONG, montecarlo_longitudinal),
     "montecarlo-longitudinal-headline": (MONTE_CARLO_LONG, montecarlo_headline),
+    "domination-pitch": (MONTE_CARLO, render_domination.table),
+    "domination-longitudinal": (MONTE_CARLO_LONG, render_domination.table),
     "headline": (None, headline),
     "eval-pitch-nominal": ("eval_pitch.json", pitch_nominal),
     "eval-pitch-off-nominal": ("eval_pitch.json", pitch_off_nominal),
