@@ -377,3 +377,30 @@ def test_the_compiled_observer_is_the_observers_to_the_bit():
             q = q + np.radians(rng.normal(0, 3, n))
             theta = theta + q * 0.02
             cmd = cmd + np.radians(rng.normal(0, 0.5, n))
+
+
+def test_training_ranks_candidates_on_the_fixed_monte_carlo_sample(monkeypatch):
+    """Issue 29, item 2: a candidate that meets the nominal bar is scored on training's fixed
+    Monte-Carlo sample too; of two equal candidates, the one the distribution rewards wins."""
+    from rlpilot.autopilot.policy_file import load_policy
+    from rlpilot.models.pitch import evaluation as ev
+    from rlpilot.rl.evaluation import evaluate_policies
+
+    pol = load_policy(shipped_policy())
+    res = evaluate_policies({"actor": pol}, pol.meta, off_nominal=None)
+    d = res["distribution"]
+    assert (d["plants"], d["seed"]) == (ev.RANK_PLANTS, ev.RANK_SEED) and 0.0 < d["within_bar"] < 1.0
+    again = ev.distribution_penalty(pol, default_config())
+    assert again == d  # fixed and seeded: the same plants every evaluation
+    assert d["penalty"] >= 10.0 * (1.0 - d["within_bar"])
+    no_mc = dict(res)
+    monkeypatch.setattr(ev, "distribution_penalty", None)
+    plain = evaluate_policies({"actor": pol}, pol.meta, off_nominal=None)
+    assert "distribution" not in plain
+    assert res["score"] == pytest.approx(plain["score"] + 0.02 * min(d["penalty"], 20.0))
+    # two copies of one actor: the one with the better distribution is kept
+    monkeypatch.setattr(ev, "distribution_penalty",
+                        lambda p, cfg: {"penalty": 0.0 if p is pols["actor_target"] else 9.0})
+    pols = {"actor": pol, "actor_target": load_policy(shipped_policy())}
+    assert evaluate_policies(pols, pol.meta, off_nominal=None)["weights"] == "actor_target"
+    assert no_mc["weights"] == "actor"

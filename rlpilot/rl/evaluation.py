@@ -46,7 +46,9 @@ def evaluate_policies(pols: dict[str, Any], meta: dict[str, Any], scenario: str 
 
     The score is the model's bar score, +1 unless the nominal bar is met; a candidate that
     meets it is also flown through the ``off_nominal`` scenarios and scores 0.02 × its
-    off-nominal penalty (capped at 20) on top (:func:`rlpilot.rl.train.evaluate_model`)."""
+    off-nominal penalty (capped at 20) on top (:func:`rlpilot.rl.train.evaluate_model`), and
+    where the model ranks on a fixed Monte-Carlo sample (its layer's ``distribution_penalty``)
+    0.02 × that penalty (capped at 20) too: the record's ``distribution``."""
     from rlpilot import models
     from rlpilot.evaluate.runner import run_scenario
     from rlpilot.sim.actuator import with_servo
@@ -67,7 +69,13 @@ def evaluate_policies(pols: dict[str, Any], meta: dict[str, Any], scenario: str 
             off = ev.off_nominal_penalty(off_flown)
             score += 0.02 * min(off, 20.0)
             within = f"{len(off_flown) - ev.off_nominal_failures(off_flown)} of {len(off_flown)}"
+        dist = None
+        if bar["ok"] and ev.distribution_penalty is not None:  # the model's fixed Monte-Carlo sample
+            dist = ev.distribution_penalty(pol, cfg)
+            score += 0.02 * min(dist["penalty"], 20.0)
         res = {"summary": summary, "score": score, "bar": bar, "weights": which, "off_nominal_penalty": off}
+        if dist is not None:
+            res["distribution"] = dist
         if ev.OFF_NOMINAL_WITHIN:
             res["off_nominal_within"] = within
         best = better_candidate(best, res)

@@ -206,6 +206,7 @@ def report(results, summary, scenario: str, label: str, cfg):
 
 OFF_NOMINAL_WITHIN = True  # the ranking's record: the penalty and "N of M" cases within
 off_nominal_penalty, off_nominal_failures = bar.off_nominal_penalty, bar.off_nominal_failures
+distribution_penalty = None  # no ranking on a Monte-Carlo sample yet (the runner-flown sample is too slow)
 
 
 def prefly(pols, scenario: str, cfg) -> dict[str, Any]:

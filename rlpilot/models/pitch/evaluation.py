@@ -12,7 +12,8 @@ model's layer provides the same names, each engine using its share:
   :data:`PLOT_PREFIX`, :data:`KEEP_TRACES`, :func:`log_rerun` (or None: no Rerun log);
 - training's ranking (rlpilot/rl/evaluation.py): :func:`prefly`, :func:`rank`,
   :func:`policy_controller`, :func:`off_nominal_penalty`, :func:`off_nominal_failures`,
-  :data:`OFF_NOMINAL_WITHIN`;
+  :data:`OFF_NOMINAL_WITHIN`, :data:`distribution_penalty` (or None: no ranking on a
+  Monte-Carlo sample);
 - ``rlpilot demo``: :data:`DEMO_STEPS`, :data:`DEMO_SPEEDS` (None: no airspeed targets),
   :data:`DEMO_HOLD_S`, :data:`DEMO_BAR`, :data:`DEMO_PNG`, :data:`DEMO_POLICY`, :data:`DEMO_FALLBACK`,
   :func:`demo_tables`.
@@ -27,6 +28,8 @@ from __future__ import annotations
 import math
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from rlpilot.evaluate import runner, step_report
 from rlpilot.evaluate.runner import Flight, check_controller, jsonable
@@ -164,6 +167,29 @@ def log_rerun(rec, overlay, label: str, scenario: str, results, summary: dict, t
 # -- training's ranking of candidate weights (rlpilot/rl/evaluation.py) --------------------
 
 OFF_NOMINAL_WITHIN = False  # the ranking's record: the penalty only
+#: training's fixed Monte-Carlo sample (issue 29, item 2): plants, master seed (not the
+#: reported runs' seeds, 0 and 29)
+RANK_PLANTS, RANK_SEED = 200, 2902
+
+
+def distribution_penalty(pol, cfg) -> dict[str, Any]:
+    """A candidate over training's fixed, seeded Monte-Carlo sample (:data:`RANK_PLANTS`
+    plants of seed :data:`RANK_SEED`, calm, batched: montecarlo.py): the share of plants
+    within the off-nominal bar and the p95 settling and SSE; the penalty is 10 × the share
+    outside the bar plus the p95s' relative excess over the bar (settling 1.5 s, SSE 0.15°),
+    each capped at 1, so that training keeps what the distribution rewards."""
+    from rlpilot.evaluate.montecarlo import quantile
+    from rlpilot.models.pitch.montecarlo import run
+
+    raw = run([policy_controller(pol)], ["policy"], RANK_PLANTS, RANK_SEED, cfg=cfg, columns=("calm",),
+              workers=1)["raw"]["calm"]["policy"]
+    share = float(np.mean(raw["within_bar"]))
+    b = bar.Bar()
+    p95 = {k: quantile(np.asarray(raw[k], dtype=float), 95) for k in ("settling_time_s", "sse_deg")}
+    excess = sum(min(1.0, max(0.0, (v if math.isfinite(v) else 1e3) / lim - 1.0))
+                 for v, lim in ((p95["settling_time_s"], b.off_settle_s), (p95["sse_deg"], b.off_sse_deg)))
+    return {"plants": RANK_PLANTS, "seed": RANK_SEED, "within_bar": share, "p95": p95,
+            "penalty": 10.0 * (1.0 - share) + excess}
 off_nominal_penalty, off_nominal_failures = bar.off_nominal_penalty, bar.off_nominal_failures
 
 
