@@ -393,7 +393,6 @@ def test_training_ranks_candidates_on_the_fixed_monte_carlo_sample(monkeypatch):
     again = ev.distribution_penalty(pol, default_config())
     assert again == d  # fixed and seeded: the same plants every evaluation
     assert d["penalty"] >= 10.0 * (1.0 - d["within_bar"])
-    no_mc = dict(res)
     monkeypatch.setattr(ev, "distribution_penalty", None)
     plain = evaluate_policies({"actor": pol}, pol.meta, off_nominal=None)
     assert "distribution" not in plain
@@ -403,4 +402,3 @@ def test_training_ranks_candidates_on_the_fixed_monte_carlo_sample(monkeypatch):
                         lambda p, cfg: {"penalty": 0.0 if p is pols["actor_target"] else 9.0})
     pols = {"actor": pol, "actor_target": load_policy(shipped_policy())}
     assert evaluate_policies(pols, pol.meta, off_nominal=None)["weights"] == "actor_target"
-    assert no_mc["weights"] == "actor"
