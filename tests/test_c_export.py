@@ -23,7 +23,7 @@ import pytest
 
 from rlpilot.autopilot import observation
 from rlpilot.autopilot.c_export import CExportError, HEADER_NAME, SOURCE_NAME, write_c
-from rlpilot.autopilot.policy_speed import LongPolicyController
+from rlpilot.autopilot.policy_file import LongPolicyController
 from rlpilot.autopilot.policy_file import Policy, PolicyController, load_policy, save_policy, shipped_policies, \
     shipped_policy
 from rlpilot import models

@@ -10,10 +10,10 @@ import math
 import numpy as np
 import pytest
 
-from rlpilot.autopilot.classical_speed import (LQR_SCHEDULE_M_S, LongFlightComputer, LongLQR, LongMeasurement,
-                                              long_design, lqr_gains, make_long_controller)
-from rlpilot.autopilot.classical import discretise
-from rlpilot.autopilot.limits import ActionSpec, ElevatorLimits, ThrottleLimits
+from rlpilot.autopilot.classical import LongLQR, make_long_controller
+from rlpilot.autopilot.classical_design import LQR_SCHEDULE_M_S, discretise, long_design, lqr_gains
+from rlpilot.autopilot.controllers import FlightComputer, Measurement
+from rlpilot.autopilot.limits import ActionSpec, ElevatorLimits, LongLimits, ThrottleLimits
 from rlpilot.models.longitudinal.bar import acceptance, holdable_deg
 from rlpilot.models.longitudinal.scenarios import ACCEPTANCE_SEQUENCE, SPEED_SEQUENCES, Scenario, pitch_cases, speed_cases
 from support import run_long
@@ -56,12 +56,12 @@ def test_lqr_designs_are_stable_at_every_schedule_point():
 
 def test_flight_computer_holds_trim_and_limits_both_commands():
     d = long_design()
-    fc = LongFlightComputer(make_long_controller("lqr"), d.elevator_limits, d.throttle_limits)
+    fc = FlightComputer(make_long_controller("lqr"), LongLimits(d.elevator_limits, d.throttle_limits))
     de0, thr0, a0 = d.trim.at(50.0, -0.005)
     fc.reset(de0, thr0)
-    de, thr = fc.step(LongMeasurement(-0.005, 0.0, 50.0, a0, -0.005, 50.0))
+    de, thr = fc.step(Measurement(-0.005, 0.0, -0.005, 50.0, a0, 50.0))
     assert de == pytest.approx(de0, abs=1e-4) and thr == pytest.approx(thr0, abs=1e-3)
-    de, thr = fc.step(LongMeasurement(-0.005, 0.0, 40.0, a0, math.radians(8), 58.0))  # far from both goals
+    de, thr = fc.step(Measurement(-0.005, 0.0, math.radians(8), 40.0, a0, 58.0))  # far from both goals
     assert abs(de - de0) <= d.elevator_limits.max_step_rad + 1e-12 and abs(thr - thr0) <= 0.02 + 1e-4
     with pytest.raises(ValueError, match="expected a longitudinal controller in pid, lqr, got 'mpc'"):
         make_long_controller("mpc")

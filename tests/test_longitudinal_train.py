@@ -11,8 +11,8 @@ from functools import partial
 import numpy as np
 import pytest
 
-from rlpilot.autopilot.classical_speed import LongMeasurement
-from rlpilot.autopilot.policy_speed import LongPolicyController, load_long_policy
+from rlpilot.autopilot.controllers import Measurement
+from rlpilot.autopilot.policy_file import LongPolicyController, load_long_policy
 from rlpilot.autopilot.policy_file import PolicyFileError, load_policy, save_policy
 from rlpilot.models.longitudinal.learning import TRAIN_PRESETS as LONG_TRAIN_PRESETS
 from rlpilot.models.pitch.learning import TRAIN_PRESETS
@@ -128,8 +128,8 @@ def test_the_controller_commands_what_the_env_commands(trained):
     prev = (info["elevator_cmd_rad"], info["throttle_cmd"])
     for _ in range(60):
         a = pol.act(obs)
-        m = LongMeasurement(info["theta_rad"], info["q_rad_s"], info["airspeed_m_s"], info["alpha_rad"],
-                            info["theta_goal_rad"], info["v_goal_m_s"])
+        m = Measurement(info["theta_rad"], info["q_rad_s"], info["theta_goal_rad"], info["airspeed_m_s"],
+                        info["alpha_rad"], info["v_goal_m_s"])
         de, thr = ctl.command(m, prev)
         obs, _, term, _, info = env.step(a)
         assert (info["elevator_cmd_rad"], info["throttle_cmd"]) == pytest.approx((de, thr), abs=1e-9)

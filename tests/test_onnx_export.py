@@ -13,7 +13,7 @@ import numpy as np
 import onnx
 import pytest
 
-from rlpilot.autopilot.policy_speed import LongPolicyController
+from rlpilot.autopilot.policy_file import LongPolicyController
 from rlpilot.autopilot.make import make_controller
 from rlpilot.autopilot.onnx_policy import META_KEY, HASH_KEY, load_onnx_policy, policy_meta_text
 from rlpilot.autopilot.policy_file import PolicyController, PolicyFileError, load_policy, shipped_policies, shipped_policy

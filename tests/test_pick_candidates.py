@@ -40,7 +40,7 @@ def test_the_simulated_demo_tells_the_seed_files_apart_as_the_flown_demo_did():
     # step's airspeed bar by 0.08 m/s, s3 660k meets both bars
     from pick_candidates import judge_demo
 
-    from rlpilot.autopilot.policy_speed import LongPolicyController, load_long_policy
+    from rlpilot.autopilot.policy_file import LongPolicyController, load_long_policy
 
     s2 = judge_demo(LongPolicyController(load_long_policy(SEEDS / "ddpg_longitudinal_est_s2_670k.safetensors")))
     s3 = judge_demo(LongPolicyController(load_long_policy(SEEDS / "ddpg_longitudinal_est_s3_660k.safetensors")))

@@ -334,7 +334,7 @@ def long_meta(**changes):
 
 
 def test_long_policy_round_trip_two_outputs_and_the_layout(tmp_path):
-    from rlpilot.autopilot.policy_speed import LongPolicyController, load_long_policy, long_limits
+    from rlpilot.autopilot.policy_file import LongPolicyController, load_long_policy, long_limits
     from rlpilot.autopilot.observation import LongObservationSpec
 
     digest, w = long_policy(tmp_path / "l.safetensors")
@@ -406,7 +406,7 @@ def test_the_action_width_follows_the_model(tmp_path):
 
 def test_a_long_rel_policy_carries_its_estimator_and_refuses_a_bad_one(tmp_path):
     from rlpilot.autopilot.disturbance import long_nominal_model
-    from rlpilot.autopilot.policy_speed import LongPolicyController, load_long_policy
+    from rlpilot.autopilot.policy_file import LongPolicyController, load_long_policy
     from rlpilot.autopilot.observation import LongObservationSpec
 
     spec = LongObservationSpec("long_rel", dist_tau_s=0.25)
@@ -422,7 +422,7 @@ def test_a_long_rel_policy_carries_its_estimator_and_refuses_a_bad_one(tmp_path)
 
 def test_a_long_est_policy_carries_both_estimators_and_refuses_a_bad_one(tmp_path):
     from rlpilot.autopilot.disturbance import long_axial_model
-    from rlpilot.autopilot.policy_speed import LongPolicyController, load_long_policy
+    from rlpilot.autopilot.policy_file import LongPolicyController, load_long_policy
     from rlpilot.autopilot.observation import LongObservationSpec
 
     spec = LongObservationSpec("long_est", dist_tau_s=0.08, thrust_tau_s=0.7)

@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from rlpilot.autopilot.classical_speed import LongComputer, LongMeasurement, make_long_controller
+from rlpilot.autopilot.classical import make_long_controller
 from rlpilot.autopilot.controllers import FlightComputer, Measurement
 from rlpilot.autopilot.limits import ElevatorLimits, LongLimits, ThrottleLimits
 from rlpilot.autopilot.make import make_controller
@@ -53,7 +53,7 @@ class Flight:
             level = trim(cfg, 50.0)
             cmd = (float(level.elevator_rad), float(level.throttle))
             both = LongLimits(elev, ThrottleLimits.from_config(cfg))
-            self.modes = ModeManager(LongComputer(make_long_controller(controller, cfg), both), None, PwmMap(),
+            self.modes = ModeManager(FlightComputer(make_long_controller(controller, cfg), both), None, PwmMap(),
                                      cmd, lambda: ENVELOPE, disarmed_command=(cmd[0], 0.0),
                                      throttle_pwm=ThrottlePwm.from_throttle(cfg.throttle),
                                      protection=longitudinal_protection(cfg, elev, lambda: ENVELOPE))
@@ -67,7 +67,7 @@ class Flight:
         p = self.plant
         if self.model == "pitch":
             return Measurement(p.theta, p.q, 0.0)
-        return LongMeasurement(float(p.theta), float(p.q), float(p.airspeed_m_s), float(p.alpha_rad), 0.0, 50.0)
+        return Measurement(float(p.theta), float(p.q), 0.0, float(p.airspeed_m_s), float(p.alpha_rad), 50.0)
 
     def fly(self, seconds: float, stick) -> None:
         """``stick(t) -> x`` (MANUAL_CONTROL's pitch stick, -1000 full nose up .. 1000)."""
@@ -191,9 +191,9 @@ def test_air_data_that_cannot_be_right_never_drives_the_nose_down(airspeed, alph
     prot = longitudinal_protection(cfg, elev, lambda: ENVELOPE)
     prev = 0.0
     for _ in range(50):   # level, no rate: a neutral stick is nowhere near a limit
-        cmd, acted = prot.limit(0.0, LongMeasurement(0.0, 0.0, airspeed, alpha, 0.0, 50.0), prev)
+        cmd, acted = prot.limit(0.0, Measurement(0.0, 0.0, 0.0, airspeed, alpha, 50.0), prev)
         assert cmd == 0.0 and not acted
     # at the upper edge, full nose-up stick: still bounded, nose down only as much as θ needs
-    cmd, acted = prot.limit(-elev.limit_rad, LongMeasurement(math.radians(10.0), 0.0, airspeed, alpha, 0.0, 50.0),
+    cmd, acted = prot.limit(-elev.limit_rad, Measurement(math.radians(10.0), 0.0, 0.0, airspeed, alpha, 50.0),
                             -0.05)
     assert acted and -elev.limit_rad < cmd < 0.05

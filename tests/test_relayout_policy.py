@@ -8,8 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rlpilot.autopilot.policy_speed import LongPolicyController, load_long_policy
-from rlpilot.autopilot.policy_file import shipped_policy
+from rlpilot.autopilot.policy_file import LongPolicyController, load_long_policy, shipped_policy
 
 ROOT = Path(__file__).resolve().parent.parent
 TOOL = ROOT / "tools" / "relayout_policy.py"

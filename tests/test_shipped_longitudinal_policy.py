@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from rlpilot.autopilot.policy_speed import LongPolicyController, load_long_policy
+from rlpilot.autopilot.policy_file import LongPolicyController, load_long_policy
 from rlpilot.autopilot.policy_file import LONG_POLICY_NAME, shipped_long_policy, shipped_policy
 from rlpilot.models.longitudinal.bar import beyond_holdable, check, envelope_exits, off_nominal_failures
 from support import run_long

@@ -80,8 +80,7 @@ BASELINE = ("volatile double in[6];\nvolatile double out[2];\n"
 def flight_calls(policy, n: int) -> list:
     """``n`` decisions of the policy's flight computer in the nominal scenario: (measurement,
     previous), None where a flight starts."""
-    from rlpilot.autopilot.policy_speed import LongPolicyController
-    from rlpilot.autopilot.policy_file import PolicyController
+    from rlpilot.autopilot.policy_file import LongPolicyController, PolicyController
 
     long = policy.meta.get("model") == "longitudinal"
     inner = LongPolicyController(policy) if long else PolicyController(policy)
@@ -212,9 +211,9 @@ def main(argv: list[str] | None = None) -> int:
     from threadpoolctl import threadpool_limits
 
     from rlpilot.autopilot.c_export import write_c
-    from rlpilot.autopilot.policy_speed import LongPolicyController
     from rlpilot.autopilot.onnx_policy import load_onnx_policy, policy_meta_text, save_onnx
-    from rlpilot.autopilot.policy_file import PolicyController, load_policy, shipped_policies, shipped_policy
+    from rlpilot.autopilot.policy_file import (LongPolicyController, PolicyController, load_policy, shipped_policies,
+                                               shipped_policy)
 
     cc = shutil.which("cc")
     if cc is None:

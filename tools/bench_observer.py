@@ -52,8 +52,7 @@ def time_layout(layout: str, stream: list[tuple[float, ...]]) -> float:
 
 
 def time_actor(stream_len: int) -> float:
-    from rlpilot.autopilot.policy_speed import load_long_policy
-    from rlpilot.autopilot.policy_file import LONG_POLICY_NAME, shipped_policy
+    from rlpilot.autopilot.policy_file import LONG_POLICY_NAME, load_long_policy, shipped_policy
 
     pol = load_long_policy(shipped_policy(LONG_POLICY_NAME))
     x = np.zeros(9, dtype=np.float32)

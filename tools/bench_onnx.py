@@ -27,8 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 def observations(policy, n: int) -> np.ndarray:
     """``n`` observations the policy's flight computer hands its actor in flight."""
-    from rlpilot.autopilot.policy_speed import LongPolicyController
-    from rlpilot.autopilot.policy_file import PolicyController
+    from rlpilot.autopilot.policy_file import LongPolicyController, PolicyController
 
     seen: list[np.ndarray] = []
 

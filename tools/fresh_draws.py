@@ -47,7 +47,7 @@ def fresh_scenarios(seed: int, plants: int, gusts: int):
 
 
 def measure(spec: str, scenarios) -> dict:
-    from rlpilot.autopilot.policy_speed import LongPolicyController, load_long_policy
+    from rlpilot.autopilot.policy_file import LongPolicyController, load_long_policy
     from rlpilot.evaluate import run_scenario
     from rlpilot.models.longitudinal.bar import beyond_holdable, envelope_exits, off_nominal_failures
 

@@ -92,7 +92,7 @@ def judge_demo(controller, name: str = "default") -> dict:
 
 def judge(path: str) -> dict:
     """Every bar for one policy file (``path``), as a dict of figures and booleans."""
-    from rlpilot.autopilot.policy_speed import LongPolicyController, load_long_policy
+    from rlpilot.autopilot.policy_file import LongPolicyController, load_long_policy
     from rlpilot.evaluate import run_scenario
     from rlpilot.models.longitudinal.bar import check, envelope_exits, off_nominal_failures
 

@@ -27,8 +27,7 @@ sys.path.insert(0, str(ROOT))
 def relayout(src: Path, layout: str, out: Path, dist_tau_s: float | None = None,
              thrust_tau_s: float | None = None) -> str:
     from rlpilot.autopilot.observation import LongObservationSpec
-    from rlpilot.autopilot.policy_speed import load_long_policy
-    from rlpilot.autopilot.policy_file import save_policy
+    from rlpilot.autopilot.policy_file import load_long_policy, save_policy
 
     pol = load_long_policy(src)
     old = LongObservationSpec.from_dict(pol.meta["observation"])

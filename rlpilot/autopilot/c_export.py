@@ -8,7 +8,7 @@ weights as ``static const double`` arrays), the output mapping, the action scali
 (deflection or rate) and the limits (saturation, then the rate limit from the previous
 command; the throttle's too), all in double precision, transliterated operation for
 operation from the Python flight computer (:class:`~rlpilot.autopilot.policy_file.PolicyController`,
-:class:`~rlpilot.autopilot.policy_speed.LongPolicyController`). No allocation, no I/O, nothing
+:class:`~rlpilot.autopilot.policy_file.LongPolicyController`). No allocation, no I/O, nothing
 of libc but ``<math.h>`` (``tanh``; ``fabs``, ``rint`` for the thrust observer's sin/cos,
 which are Cephes' polynomials as the simulator's). The constants (scales, models, the
 nominal aircraft's trim table for the default aircraft) are the Python objects' own values,
@@ -159,7 +159,7 @@ def _dist_const(spec: Any, dt: float) -> tuple[float, ...]:
 
 
 def _long_observer(policy: Any, dt: float) -> str:
-    from rlpilot.autopilot.policy_speed import long_obs_spec
+    from rlpilot.autopilot.policy_file import long_obs_spec
     from rlpilot.autopilot.trim_table import trim_table
     from rlpilot.autopilot.observation import LongObserver
     from rlpilot.sim.longitudinal.kernel import CEPHES
@@ -219,7 +219,7 @@ def c_sources(policy: Any, source: str = "policy") -> tuple[str, str]:
     """(header, source) of the C decision step for ``policy`` (a loaded
     :class:`~rlpilot.autopilot.policy_file.Policy`); ``source`` names it in the comments.
     :class:`CExportError` (one line) for a policy it does not support."""
-    from rlpilot.autopilot.policy_speed import long_limits
+    from rlpilot.autopilot.policy_file import long_limits
 
     from rlpilot.autopilot.layouts import flies_airspeed
 

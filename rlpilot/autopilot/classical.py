@@ -1,5 +1,6 @@
 """Classical baselines behind the same :class:`~rlpilot.autopilot.controllers.Controller`
-interface as the learned policy: a PID and an LQR with integral action.
+interface as the learned policy: a PID and an LQR with integral action for pure pitch,
+and the longitudinal model's pair (below).
 
 Both return an elevator command [rad] *before* limits; the
 :class:`~rlpilot.autopilot.controllers.FlightComputer` saturates and rate-limits it exactly
@@ -34,19 +35,29 @@ The tuned PID and the LQR use a 1° band and a 1 s closing time; the seed PID in
 always (band ∞, closing time 0), as a MATLAB-tuned PID would. Why 1° and not the
 0.5° of docs/findings: on the ``perturbed`` scenario's ``soft`` plant the proportional
 loop alone leaves 0.58° of error, which a 0.5° band never lets the integrator see.
+
+The longitudinal model's baselines return ``(elevator [rad], throttle)`` before limits
+(:class:`~rlpilot.autopilot.limits.LongLimits`; signs as above, ``e_V = V_goal − V``;
+gains and weights: docs/evaluation.md, "Longitudinal"): :class:`LongPID`, pitch hold plus
+an autothrottle (PI on airspeed), each with the nominal trim as feed-forward and
+conditional integration near its goal; :class:`LongLQR`, one discrete LQR on (Δu, Δw, q,
+Δθ) and both error integrals, scheduled on the airspeed goal. The designs and LQR gains of
+both models: :mod:`rlpilot.autopilot.classical_design`.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from rlpilot.autopilot.classical_design import (LONG_LQR_Q, LONG_LQR_R, LQR_Q, LQR_R, LQR_SCHEDULE_M_S, Design,
+                                                LongDesign, discretise, long_design, lqr_gain, lqr_gains,
+                                                resolve_design, with_integrator)
 from rlpilot.autopilot.controllers import Measurement
 from rlpilot.autopilot.limits import ElevatorLimits
-from rlpilot.sim.aircraft import AircraftConfig, default_config
+from rlpilot.sim.aircraft import AircraftConfig
 from rlpilot.sim.dynamics import PlantParams, linearised, trim_elevator
 
 ANTI_WINDUP = ("clamp", "back_calculation", "none")
@@ -61,41 +72,19 @@ SEED_GAINS = (0.9059, 0.2738, 0.4407)
 TUNED_GAINS = (1.6, 1.5, 0.4)
 TUNED_BAND_DEG = 1.0
 TUNED_CLOSING_TIME_S = 1.0
-
-#: LQR weights on (theta - goal [rad], q [rad/s], ∫(theta - goal) [rad·s]) and on the
-#: elevator [rad], for the discrete design at the control period. Chosen by a grid
-#: search like the PID's: heavier theta or integral weights settle the nominal steps
-#: faster but limit-cycle against the rate limit once a 50 ms servo lag is added.
-LQR_Q = (3.0, 0.1, 3.0)
-LQR_R = 1.0
 LQR_BAND_DEG = 1.0
 LQR_CLOSING_TIME_S = 1.0
 
+LONG_CLASSICAL = ("pid", "lqr")
 
-@dataclass(frozen=True)
-class Design:
-    """What a controller was built from: nominal plant, control period, command limits."""
-
-    params: PlantParams
-    dt_s: float
-    limits: ElevatorLimits
-
-
-def resolve_design(cfg: AircraftConfig | None = None, params: PlantParams | None = None,
-                   dt_s: float | None = None, limits: ElevatorLimits | None = None) -> Design:
-    """Fill in the nominal plant, period and limits from ``cfg`` (default: the shipped
-    aircraft) wherever they are not given explicitly."""
-    if cfg is not None and not isinstance(cfg, AircraftConfig):
-        raise TypeError(f"expected cfg to be an AircraftConfig, got {type(cfg).__name__}")
-    cfg = cfg or default_config()
-    params = params if params is not None else PlantParams.from_config(cfg)
-    dt = float(dt_s) if dt_s is not None else cfg.timing.dt_s
-    if not (dt > 0 and math.isfinite(dt)):
-        raise ValueError(f"expected a control period dt_s > 0, got {dt_s!r}")
-    if limits is None:
-        act = cfg.actuator
-        limits = ElevatorLimits.from_degrees(act.limit_deg, act.rate_limit_deg_s, dt)
-    return Design(params, dt, limits)
+#: Pitch-hold PID (Kp [rad/rad], Ki [1/s], Kd [s]) and autothrottle PI (Kp [1/(m/s)],
+#: Ki [1/(m/s·s)]): grid-searched on the longitudinal ``nominal`` scenario (docs).
+LONG_PITCH_GAINS = (2.5, 2.0, 0.5)
+LONG_THROTTLE_GAINS = (0.6, 0.08)
+#: Integrate the pitch error within 1° (closing time 1 s, as the pitch baselines) and the
+#: airspeed error within 1 m/s, when not closing it faster than 4 s.
+PITCH_BAND_DEG, PITCH_CLOSING_S = 1.0, 1.0
+SPEED_BAND_M_S, SPEED_CLOSING_S = 1.0, 4.0
 
 
 def integrate_now(error_rad: float, q_rad_s: float, band_rad: float, closing_time_s: float) -> bool:
@@ -113,8 +102,10 @@ def integrate_now(error_rad: float, q_rad_s: float, band_rad: float, closing_tim
     return closing * closing_time_s <= abs(error_rad)
 
 
-def _limited(limits: ElevatorLimits, raw: float, previous: float) -> float:
-    return float(limits.apply(raw, previous))
+def _gate(raw: float, limited: float, push: float) -> bool:
+    """False when the command is limited and integrating (moving it by ``push``) would push
+    it further into the limit (conditional-integration anti-windup)."""
+    return not (limited != raw and (raw - limited) * push > 0)
 
 
 class PID:
@@ -207,91 +198,17 @@ class PID:
         raw = base - self.ki * self.integral
         # integrator update for the next frame (this frame used the current state)
         if self.ki > 0 and integrate_now(e, m.q_rad_s, self.integral_band_rad, self.closing_time_s):
+            lim = float(d.limits.apply(raw, previous_command_rad))
             if self.anti_windup == "back_calculation":
-                lim = _limited(d.limits, raw, previous_command_rad)
                 self.integral += d.dt_s * (e + (raw - lim) / (self.ki * self.tracking_time_s))
-            else:
-                new_integral = self.integral + e * d.dt_s
-                if self.anti_windup == "clamp":
-                    lim = _limited(d.limits, raw, previous_command_rad)
-                    # skip when limited and integrating pushes further into the limit
-                    # (integrating e moves the command by -Ki*e*dt)
-                    if lim != raw and (raw - lim) * e < 0:
-                        new_integral = self.integral
-                self.integral = new_integral
+            elif self.anti_windup == "none" or _gate(raw, lim, -e):  # integrating e moves it by -Ki*e*dt
+                self.integral += e * d.dt_s
         self.last_raw = raw
         return raw
 
     def __repr__(self) -> str:
         return (f"PID(name={self.name!r}, kp={self.kp}, ki={self.ki}, kd={self.kd}, "
                 f"anti_windup={self.anti_windup!r}, band_deg={math.degrees(self.integral_band_rad):g})")
-
-
-def discretise(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Zero-order-hold discretisation of x' = A x + B u at period ``dt``: the matrix
-    exponential of the block matrix [[A, B], [0, 0]] (what ``scipy.signal.cont2discrete``
-    does for ``method="zoh"``; a test holds them equal). scipy.linalg, not scipy.signal:
-    importing scipy.signal costs the flight computer about 0.5 s at start (it pulls in
-    scipy.stats), for this one call."""
-    from scipy.linalg import expm
-
-    n, m = a.shape[0], b.shape[1]
-    blk = np.zeros((n + m, n + m))
-    blk[:n, :n] = a
-    blk[:n, n:] = b
-    e = expm(blk * dt)
-    return e[:n, :n], e[:n, n:]
-
-
-def dlqr(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """Discrete LQR gain K (u = -K x) of x[k+1] = A x[k] + B u[k] for the cost
-    sum(x'Qx + u'Ru): ``scipy.linalg.solve_discrete_are`` and K = (R + B'PB)^-1 B'PA."""
-    from scipy.linalg import solve_discrete_are
-
-    p = solve_discrete_are(a, b, q, r)
-    return np.linalg.solve(r + b.T @ p @ b, b.T @ p @ a)
-
-
-def with_integrator(a: np.ndarray, b: np.ndarray, dt_s: float | None) -> tuple[np.ndarray, np.ndarray]:
-    """The pitch model augmented with the tracking integral as a third state: its discrete
-    forward-Euler sum (``dt_s``, what the controller runs) or, with ``dt_s`` None, the
-    continuous ∫ (theta - goal) dt."""
-    aa = np.zeros((3, 3))
-    aa[:2, :2] = a
-    ba = np.zeros((3, 1))
-    ba[:2] = b
-    if dt_s is None:
-        aa[2, 0] = 1.0
-    else:
-        aa[2, 0] = dt_s
-        aa[2, 2] = 1.0
-    return aa, ba
-
-
-def lqr_gain(params: PlantParams, dt_s: float, q_weights=LQR_Q, r_weight: float = LQR_R,
-             discrete: bool = True) -> np.ndarray:
-    """LQR gain K (shape (3,)) on x = (theta - goal, q, ∫(theta - goal) dt).
-
-    The plant is :func:`~rlpilot.sim.dynamics.linearised` (exact: the pure-pitch model is
-    linear) around the trim of the goal. ``discrete`` (default) solves the discrete
-    Riccati equation of the ZOH model at ``dt_s`` with the integrator as the forward-Euler
-    sum the controller actually runs (:func:`dlqr`); otherwise the continuous one.
-    """
-    from scipy.linalg import solve_continuous_are
-
-    a, b, _ = linearised(params)
-    qm = np.diag(np.asarray(q_weights, dtype=float))
-    rm = np.array([[float(r_weight)]])
-    if qm.shape != (3, 3) or np.any(np.diag(qm) < 0) or not r_weight > 0:
-        raise ValueError(f"expected 3 weights >= 0 and r > 0, got {q_weights!r}, {r_weight!r}")
-    if discrete:
-        aa, ba = with_integrator(*discretise(a, b, dt_s), dt_s)
-        k = dlqr(aa, ba, qm, rm)
-    else:
-        aa, ba = with_integrator(a, b, None)
-        p = solve_continuous_are(aa, ba, qm, rm)
-        k = np.linalg.solve(rm, ba.T @ p)
-    return k.ravel()
 
 
 class LQR:
@@ -362,9 +279,8 @@ class LQR:
         raw = ff - self.k_theta * x0 - self.k_q * m.q_rad_s - self.k_int * self.integral
         if self.k_int != 0.0 and integrate_now(-x0, m.q_rad_s, self.integral_band_rad,
                                                self.closing_time_s):
-            lim = _limited(d.limits, raw, previous_command_rad)
             # integrating x0 moves the command by -k_int*x0*dt
-            if not (lim != raw and (raw - lim) * (-self.k_int * x0) > 0):
+            if _gate(raw, float(d.limits.apply(raw, previous_command_rad)), -self.k_int * x0):
                 cap = self.integral_limit_rad / abs(self.k_int)
                 self.integral = min(max(self.integral + x0 * d.dt_s, -cap), cap)
         self.last_raw = raw
@@ -373,3 +289,111 @@ class LQR:
     def __repr__(self) -> str:
         return (f"LQR(name={self.name!r}, K=({self.k_theta:.4g}, {self.k_q:.4g}, {self.k_int:.4g}), "
                 f"band_deg={math.degrees(self.integral_band_rad):g})")
+
+
+class _Integrals:
+    """A longitudinal controller's two error integrals and the airspeed it differentiates."""
+
+    def reset(self) -> None:
+        self.integral = 0.0    # ∫e dt (PID), ∫(θ − θ_goal) dt (LQR) [rad·s]
+        self.v_integral = 0.0  # ∫e_V dt (PID), ∫(V − V_goal) dt (LQR) [m]
+        self.v_prev = math.nan
+
+    def _v_dot(self, v: float, dt_s: float) -> float:
+        v_dot = 0.0 if self.v_prev != self.v_prev else (v - self.v_prev) / dt_s
+        self.v_prev = v
+        return v_dot
+
+
+class LongPID(_Integrals):
+    """Pitch-attitude hold (PID, derivative on q) and autothrottle (PI on airspeed), each
+    with the nominal trim feed-forward: δe_ff at (V measured, θ_goal), throttle_ff at the
+    goals."""
+
+    def __init__(self, design: LongDesign | None = None, pitch_gains=LONG_PITCH_GAINS,
+                 throttle_gains=LONG_THROTTLE_GAINS, name: str = "pid"):
+        self.design = design or long_design()
+        self.kp, self.ki, self.kd = (float(g) for g in pitch_gains)
+        self.kp_v, self.ki_v = (float(g) for g in throttle_gains)
+        if not all(math.isfinite(g) and g >= 0 for g in (self.kp, self.ki, self.kd, self.kp_v, self.ki_v)):
+            raise ValueError(f"expected PID gains >= 0, got {pitch_gains!r}, {throttle_gains!r}")
+        self.name = name
+        self.reset()
+
+    def command(self, m: Measurement, previous: tuple[float, float]) -> tuple[float, float]:
+        d = self.design
+        e = m.theta_goal_rad - m.theta_rad
+        ev = m.airspeed_goal_m_s - m.airspeed_m_s
+        de_ff, _, _ = d.trim.at(m.airspeed_m_s, m.theta_goal_rad)
+        _, thr_ff, _ = d.trim.at(m.airspeed_goal_m_s, m.theta_goal_rad)
+        de = de_ff - self.kp * e + self.kd * m.q_rad_s - self.ki * self.integral
+        thr = thr_ff + self.kp_v * ev + self.ki_v * self.v_integral
+        if integrate_now(e, m.q_rad_s, math.radians(PITCH_BAND_DEG), PITCH_CLOSING_S) and \
+                _gate(de, d.elevator_limits.apply(de, previous[0]), -e):
+            self.integral += e * d.dt_s
+        if integrate_now(ev, self._v_dot(m.airspeed_m_s, d.dt_s), SPEED_BAND_M_S, SPEED_CLOSING_S) and \
+                _gate(thr, d.throttle_limits.apply(thr, previous[1]), ev):
+            self.v_integral += ev * d.dt_s
+        return de, thr
+
+
+class LongLQR(_Integrals):
+    """u = u_trim(goals) − K(V_goal)·(Δu, Δw, q, Δθ, ∫Δθ, ∫ΔV), K interpolated over the
+    designs at :data:`LQR_SCHEDULE_M_S`; the integrals run under the same conditional
+    integration as :class:`LongPID` (near the goal, not closing fast, not into a limit)."""
+
+    def __init__(self, design: LongDesign | None = None, q_weights=LONG_LQR_Q, r_weights=LONG_LQR_R,
+                 schedule_m_s=LQR_SCHEDULE_M_S, name: str = "lqr"):
+        self.design = design or long_design()
+        self.schedule = np.asarray(schedule_m_s, dtype=float)
+        self.gains = np.stack([lqr_gains(self.design.cfg, float(v), q_weights, r_weights, self.design.dt_s)
+                               for v in self.schedule])
+        self.weights = (tuple(q_weights), tuple(r_weights))
+        self.name = name
+        self._k: tuple[float, Any] | None = None
+        self.reset()
+
+    def gain(self, airspeed_goal_m_s: float) -> np.ndarray:
+        """The (2, 6) gain at the airspeed goal (linear between the design points)."""
+        s = self.schedule
+        v = min(max(airspeed_goal_m_s, s[0]), s[-1])
+        i = int(min(np.searchsorted(s, v, side="right") - 1, len(s) - 2))
+        f = (v - s[i]) / (s[i + 1] - s[i])
+        return (1 - f) * self.gains[i] + f * self.gains[i + 1]
+
+    def _free(self, de: float, thr: float, previous: tuple[float, float], col: int, err: float) -> bool:
+        """Integrating ``err`` (state ``col``) pushes neither command further into its limit."""
+        k, d = self._k[1], self.design
+        return _gate(de, d.elevator_limits.apply(de, previous[0]), -k[0][col] * -err) and \
+            _gate(thr, d.throttle_limits.apply(thr, previous[1]), -k[1][col] * -err)
+
+    def command(self, m: Measurement, previous: tuple[float, float]) -> tuple[float, float]:
+        d = self.design
+        vg, tg = m.airspeed_goal_m_s, m.theta_goal_rad
+        if self._k is None or self._k[0] != vg:
+            self._k = (vg, [[float(x) for x in row] for row in self.gain(vg)])
+        k = self._k[1]
+        de0, thr0, a0 = d.trim.at(vg, tg)
+        v, a = m.airspeed_m_s, m.alpha_rad
+        x = (v * math.cos(a) - vg * math.cos(a0), v * math.sin(a) - vg * math.sin(a0), m.q_rad_s,
+             m.theta_rad - tg, self.integral, self.v_integral)
+        de = de0 - sum(ki * xi for ki, xi in zip(k[0], x))
+        thr = thr0 - sum(ki * xi for ki, xi in zip(k[1], x))
+        e, ev = -x[3], vg - v
+        if integrate_now(e, m.q_rad_s, math.radians(PITCH_BAND_DEG), PITCH_CLOSING_S) and \
+                self._free(de, thr, previous, 4, e):
+            self.integral -= e * d.dt_s
+        if integrate_now(ev, self._v_dot(v, d.dt_s), SPEED_BAND_M_S, SPEED_CLOSING_S) and \
+                self._free(de, thr, previous, 5, ev):
+            self.v_integral -= ev * d.dt_s
+        return de, thr
+
+
+def make_long_controller(name: str, cfg: AircraftConfig | None = None, **kwargs: Any) -> LongPID | LongLQR:
+    """``pid`` or ``lqr`` for the longitudinal model, designed on ``cfg``'s nominal model."""
+    design = long_design(cfg)
+    if name == "pid":
+        return LongPID(design, **kwargs)
+    if name == "lqr":
+        return LongLQR(design, **kwargs)
+    raise ValueError(f"expected a longitudinal controller in {', '.join(LONG_CLASSICAL)}, got {name!r}")

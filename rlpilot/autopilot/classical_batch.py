@@ -23,7 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from rlpilot.autopilot.classical import LQR, PID, Design
+from rlpilot.autopilot.classical import LQR, PID
+from rlpilot.autopilot.classical_design import Design
 from rlpilot.sim.dynamics import trim_elevator
 from rlpilot.sim.jit import compiled
 

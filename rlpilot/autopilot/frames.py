@@ -7,7 +7,7 @@ flies many frame types.
 - :class:`AirDataFrames`: the frame's VFR_HUD (sent before its ATTITUDE) adds the
   airspeed and the climb rate; α is θ − γ with γ = asin(climb / V) (still air); the
   command is (elevator [rad], throttle 0..1) on servos 2 and 3, behind both limits
-  (:class:`~rlpilot.autopilot.limits.ElevatorThrottleLimits`). While VFR_HUD is lost the
+  (:class:`~rlpilot.autopilot.limits.LongLimits`). While VFR_HUD is lost the
   throttle is held at the last trim value (rate limited).
 
 Both give the initial command of a new flight (the nominal model's trim, which is all the
@@ -23,7 +23,6 @@ import time
 from typing import Any, Callable
 
 from rlpilot.autopilot.controllers import Measurement
-from rlpilot.autopilot.classical_speed import LongMeasurement
 from rlpilot.link.messages import Attitude, VfrHud
 from rlpilot.link.pwm import PwmQuantizer, ThrottlePwm
 
@@ -71,10 +70,10 @@ class AirDataFrames:
         v = hud.airspeed if hud.airspeed > 1.0 else 1.0
         return att.pitch - math.asin(max(-1.0, min(1.0, hud.climb / v)))
 
-    def measurement(self, att: Attitude, hud: VfrHud | None, goal: float, speed_goal: float) -> LongMeasurement:
+    def measurement(self, att: Attitude, hud: VfrHud | None, goal: float, speed_goal: float) -> Measurement:
         v = speed_goal if hud is None else hud.airspeed
         alpha = att.pitch if hud is None else self.alpha(att, hud)
-        return LongMeasurement(att.pitch, att.pitchspeed, v, alpha, goal, speed_goal)
+        return Measurement(att.pitch, att.pitchspeed, goal, v, alpha, speed_goal)
 
     def initial(self, att: Attitude, hud: VfrHud | None) -> tuple[float, float]:
         v = 50.0 if hud is None else hud.airspeed

@@ -28,6 +28,8 @@ multiply-adds per decision (the shipped actors: 4.7k to 92k; a 16-layer, 2800-wi
 that turns it into a policy file.
 
 The shipped policies are package data (``rlpilot/data/policies``): :func:`shipped_policy`.
+A policy of a model with a throttle (``long_*`` layouts, a ``throttle`` block next to
+``action``) flies behind :class:`LongPolicyController`, as in ``rlpilot/Longitudinal-v0``.
 """
 
 from __future__ import annotations
@@ -45,11 +47,12 @@ import numpy as np
 
 from rlpilot import models
 from rlpilot.autopilot.controllers import Measurement
-from rlpilot.autopilot.limits import ActionSpec, ElevatorLimits
-from rlpilot.autopilot.observation import LongObservationSpec, ObservationSpec, Observer, spec_class
+from rlpilot.autopilot.limits import ActionSpec, ElevatorLimits, ThrottleLimits
+from rlpilot.autopilot.observation import (LongObservationSpec, LongObserver, ObservationSpec, Observer,
+                                           flies_airspeed, spec_class)
 from rlpilot.autopilot import safetensors_file as st
-from rlpilot.autopilot.policy_meta import (ACTION_DIMS, ACTIVATIONS, MAX_WIDTH, OUTPUTS, check_meta,
-                                           model_of, parse_meta)
+from rlpilot.autopilot.trim_table import trim_table
+from rlpilot.autopilot.policy_meta import ACTION_DIMS, MAX_WIDTH, check_meta, model_of, parse_meta
 from rlpilot.sim.actuator import IDEAL_RATE_LIMIT_DEG_S, is_ideal_rate
 
 FORMAT = "rlpilot-policy"
@@ -61,8 +64,6 @@ MAX_META_DEPTH = 12
 #: Largest network flown: parameters (weights and biases) and multiply-adds per decision.
 MAX_PARAMETERS = 2_000_000
 MAX_MACS = 2_000_000
-__all__ = ["ACTIVATIONS", "OUTPUTS", "Policy", "PolicyController", "PolicyFileError", "load_policy",
-           "content_hash", "save_policy", "shipped_long_policy", "shipped_policy", "shipped_policies"]
 
 
 class PolicyFileError(ValueError):
@@ -162,18 +163,13 @@ def save_policy(path: str | Path, weights: list[tuple[np.ndarray, np.ndarray]],
     return write_policy_file(path, json.dumps(meta, sort_keys=True), tensors)
 
 
-def convert_command(path: Path) -> str:
-    """The command that turns the old ``.pt`` at ``path`` into a policy file."""
-    return f"rlpilot convert-policy {shlex.quote(str(path))}"
-
-
 def _foreign(p: Path, exc: st.ForeignFile) -> PolicyFileError:
     name = str(p)
     if exc.kind == "sb3":
         out = (name[:-4] if name.endswith(".zip") else name) + SUFFIX
         why = f"{exc}: run `rlpilot export {shlex.quote(name)} --out {shlex.quote(out)}` first"
     elif exc.kind in ("torch", "pickle"):
-        why = (f"{exc}, the old policy format: convert it once with `{convert_command(p)}` "
+        why = (f"{exc}, the old policy format: convert it once with `rlpilot convert-policy {shlex.quote(name)}` "
                f"(writes {p.with_suffix(SUFFIX).name})")
     else:
         why = str(exc)
@@ -353,3 +349,52 @@ class PolicyController:
         if not math.isfinite(a):
             return a
         return float(self.action.to_command(a, previous_command_rad, self.limits))
+
+
+def long_obs_spec(policy: Policy) -> LongObservationSpec:
+    return LongObservationSpec.from_dict(policy.meta["observation"])
+
+
+def long_limits(policy: Policy) -> tuple[ElevatorLimits, ThrottleLimits]:
+    """(elevator limits, throttle limits) the longitudinal policy was trained behind."""
+    a, t = policy.meta["action"], policy.meta["throttle"]
+    return (ElevatorLimits.from_degrees(a["limit_deg"], a["rate_limit_deg_s"], a["dt_s"]),
+            ThrottleLimits(t["low"], t["high"], t["rate_limit_per_s"], t["dt_s"]))
+
+
+def load_long_policy(path: str | Path) -> Policy:
+    """:func:`load_policy` expecting a policy of the model with a throttle (the longitudinal one)."""
+    (model,) = [m.name for m in models.all_models("flight") if flies_airspeed(m)]
+    return load_policy(path, expect_model=model)
+
+
+class LongPolicyController:
+    """Flies a longitudinal :class:`Policy`: ``command(m, previous) -> (elevator, throttle)``
+    (the observer with the nominal trim table of ``cfg``, default the shipped aircraft)."""
+
+    def __init__(self, policy: Policy, cfg: Any = None):
+        model = policy.meta.get("model", models.DEFAULT)
+        if not (model in models.names("flight") and flies_airspeed(models.get(model))):
+            raise ValueError(f"expected a longitudinal policy, got model {model!r:.40}")
+        self.policy = policy
+        self.name = f"policy:{policy.meta.get('algo', '?')}/{policy.meta.get('preset', '?')}"
+        self.elevator_limits, self.throttle_limits = long_limits(policy)
+        self.action = ActionSpec(policy.meta["action"]["mode"])
+        self.observer = LongObserver(long_obs_spec(policy), trim_table(cfg), self.elevator_limits.dt_s)
+        self.last_raw: tuple[float, float] = (0.0, 0.0)
+
+    def reset(self) -> None:
+        self.observer.reset()
+        self.last_raw = (0.0, 0.0)
+
+    def command(self, m: Measurement, previous: tuple[float, float]) -> tuple[float, float]:
+        pe, pt = previous
+        obs = self.observer.observe(m.theta_rad, m.q_rad_s, m.airspeed_m_s, m.theta_goal_rad,
+                                    m.airspeed_goal_m_s, pe, pt, m.alpha_rad)
+        a = self.policy.act(obs)
+        ae, at = float(a[0]), float(a[1])
+        self.last_raw = (ae, at)
+        if not (math.isfinite(ae) and math.isfinite(at)):
+            return ae, at
+        return (float(self.action.to_command(ae, pe, self.elevator_limits)),
+                float(self.action.to_throttle(at, pt, self.throttle_limits)))

@@ -253,7 +253,7 @@ def _admissible(cands: np.ndarray, peak: np.ndarray, edge: float, sign: float) -
 #: (each model's flight layer builds its own: ``rlpilot/models/<name>/flight.py`` ``protection``)
 def discrete_model(a: np.ndarray, b: np.ndarray, c: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """ZOH of x' = A x + B u + c (c as a second, constant input)."""
-    from rlpilot.autopilot.classical import discretise
+    from rlpilot.autopilot.classical_design import discretise
 
     ad, bd = discretise(a, np.column_stack([b, c]), dt)
     return ad, bd[:, :1], bd[:, 1]

@@ -6,7 +6,7 @@ the tables and the figure, training's ranking and the demo's airspeed table.
 One frame (the engine's, rlpilot/evaluate/runner.py, with two commands)::
 
     measured θ, q (truth + sensor noise), V, α (truth)
-    (δe, throttle) = LongFlightComputer.step(LongMeasurement(...))   # controller + both limits
+    (δe, throttle) = FlightComputer.step(Measurement(...))   # controller + both limits (LongLimits)
     plant.step(δe, throttle)                                          # servo, engine, RK4, gusts
 
 The plant is the scalar :class:`~rlpilot.sim.longitudinal.LongPlant`, started in trimmed
@@ -67,10 +67,10 @@ def resolve_controller(controller, cfg=None):
     if not isinstance(controller, (str, Path)):
         return check_controller(controller, "LongController")
     if str(controller) in CONTROLLERS:
-        from rlpilot.autopilot.classical_speed import make_long_controller
+        from rlpilot.autopilot.classical import make_long_controller
 
         return make_long_controller(str(controller), cfg)
-    from rlpilot.autopilot.policy_speed import LongPolicyController, load_long_policy
+    from rlpilot.autopilot.policy_file import LongPolicyController, load_long_policy
 
     return LongPolicyController(load_long_policy(controller), cfg)
 
@@ -78,8 +78,8 @@ def resolve_controller(controller, cfg=None):
 def start(controller, case, cfg, duration_s, gust_rng) -> Flight:
     """The case behind the aircraft's elevator and throttle limits (``duration_s``: the
     case's own, its segments)."""
-    from rlpilot.autopilot.classical_speed import LongFlightComputer, LongMeasurement
-    from rlpilot.autopilot.limits import ElevatorLimits, ThrottleLimits
+    from rlpilot.autopilot.controllers import FlightComputer, Measurement
+    from rlpilot.autopilot.limits import ElevatorLimits, LongLimits, ThrottleLimits
     from rlpilot.autopilot.trim_table import trim_table
     from rlpilot.sim.longitudinal import LongPlant
 
@@ -87,9 +87,9 @@ def start(controller, case, cfg, duration_s, gust_rng) -> Flight:
                       thrust_scale=case.thrust_scale, lag_s=case.lag_s, gust=case.gust, rng=gust_rng)
     plant.reset(case.v0_m_s, 0.0)
     theta_hold = float(plant.theta)
-    fc = LongFlightComputer(controller, ElevatorLimits.from_config(cfg), ThrottleLimits.from_config(cfg))
+    fc = FlightComputer(controller, LongLimits(ElevatorLimits.from_config(cfg), ThrottleLimits.from_config(cfg)))
     de0, thr0, _ = trim_table(cfg).at(case.v0_m_s, theta_hold)
-    fc.reset(de0, thr0)
+    fc.reset((float(de0), float(thr0)))
     per = int(round(case.segment_s / plant.dt))
     goals = [(theta_hold if g is None else math.radians(g), v) for g, v in case.segments]
     fc_step = fc.step
@@ -100,7 +100,7 @@ def start(controller, case, cfg, duration_s, gust_rng) -> Flight:
 
     def frame(k, th, q, x):
         th_goal, v_goal = goals[k // per]
-        de, thr = fc_step(LongMeasurement(th, q, x[2], x[3], th_goal, v_goal))
+        de, thr = fc_step(Measurement(th, q, th_goal, x[2], x[3], v_goal))
         return (de, thr), (de, thr, th_goal, v_goal)
 
     def finish(t, states, logs):
@@ -213,7 +213,7 @@ def prefly(pols, scenario: str, cfg) -> dict[str, Any]:
 
 
 def policy_controller(pol):
-    from rlpilot.autopilot.policy_speed import LongPolicyController
+    from rlpilot.autopilot.policy_file import LongPolicyController
 
     return LongPolicyController(pol)
 

@@ -27,7 +27,7 @@ from rlpilot.sim.aircraft import AircraftConfig, default_config
 
 if TYPE_CHECKING:  # pragma: no cover
     from rlpilot.autopilot.limits import ElevatorLimits, LongLimits, ThrottleLimits
-    from rlpilot.autopilot.policy_speed import LongPolicyController
+    from rlpilot.autopilot.policy_file import LongPolicyController
     from rlpilot.autopilot.protection import EnvelopeProtection
     from rlpilot.autopilot.vehicle import Flight
 
@@ -99,8 +99,7 @@ def flyable_policy(path: Path, cfg: AircraftConfig) -> LongPolicyController:
     both sides, if not)."""
     from rlpilot.autopilot.limits import ElevatorLimits, ThrottleLimits
     from rlpilot.autopilot.make import ONNX_PREFIX
-    from rlpilot.autopilot.policy_file import PolicyFileError, load_policy
-    from rlpilot.autopilot.policy_speed import LongPolicyController, long_limits
+    from rlpilot.autopilot.policy_file import LongPolicyController, PolicyFileError, load_policy, long_limits
 
     try:
         if str(path).startswith(ONNX_PREFIX):
@@ -125,11 +124,12 @@ def flyable_policy(path: Path, cfg: AircraftConfig) -> LongPolicyController:
 
 def fly(args, cfg: AircraftConfig, lim: ElevatorLimits, pwm, policy_path: Path | None, envelope) -> Flight:
     """The two-output computers behind both limits, the mode manager and the frames."""
-    from rlpilot.autopilot.classical_speed import LONG_CLASSICAL, LongComputer, make_long_controller
+    from rlpilot.autopilot.classical import LONG_CLASSICAL, make_long_controller
+    from rlpilot.autopilot.controllers import FlightComputer
     from rlpilot.autopilot.frames import AirDataFrames
     from rlpilot.autopilot.limits import LongLimits, ThrottleLimits
     from rlpilot.autopilot.modes import ModeManager
-    from rlpilot.autopilot.policy_speed import long_obs_spec
+    from rlpilot.autopilot.policy_file import long_obs_spec
     from rlpilot.autopilot.trim_table import trim_table
     from rlpilot.autopilot.vehicle import Flight
     from rlpilot.link.pwm import PwmQuantizer, ThrottlePwm
@@ -143,11 +143,11 @@ def fly(args, cfg: AircraftConfig, lim: ElevatorLimits, pwm, policy_path: Path |
                        f"longitudinal, got {args.controller!r}")
     both = LongLimits(lim, ThrottleLimits.from_config(cfg))
     fbwa_name = "lqr" if onnx or not args.controller else args.controller
-    classical = LongComputer(make_long_controller(fbwa_name, cfg), both)
+    classical = FlightComputer(make_long_controller(fbwa_name, cfg), both)
     policy = flyable_policy(args.controller if onnx else policy_path, cfg) if onnx or not args.controller else None
     if onnx:
         policy.name = f"onnx:{policy.name}"
-    learned = None if policy is None else LongComputer(policy, both)
+    learned = None if policy is None else FlightComputer(policy, both)
     level = trim(cfg, cfg.flight_condition.airspeed_m_s)
     level_cmd = (float(level.elevator_rad), float(level.throttle))
     throttle_pwm = ThrottlePwm.from_throttle(cfg.throttle)
