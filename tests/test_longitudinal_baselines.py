@@ -58,7 +58,7 @@ def test_flight_computer_holds_trim_and_limits_both_commands():
     d = long_design()
     fc = FlightComputer(make_long_controller("lqr"), LongLimits(d.elevator_limits, d.throttle_limits))
     de0, thr0, a0 = d.trim.at(50.0, -0.005)
-    fc.reset(de0, thr0)
+    fc.reset((float(de0), float(thr0)))
     de, thr = fc.step(Measurement(-0.005, 0.0, -0.005, 50.0, a0, 50.0))
     assert de == pytest.approx(de0, abs=1e-4) and thr == pytest.approx(thr0, abs=1e-3)
     de, thr = fc.step(Measurement(-0.005, 0.0, math.radians(8), 40.0, a0, 58.0))  # far from both goals
