@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from rlpilot.autopilot.classical import LQR, PID
-from rlpilot.autopilot.classical_batch import BatchLQR, BatchPID, batch_controller, integrate_mask
+from rlpilot.autopilot.classical_batch import BatchLQR, BatchPID, batch_controller
 from rlpilot.autopilot.controllers import Measurement
 from rlpilot.autopilot.policy_file import shipped_policy
 from rlpilot.models.pitch import mc_report, montecarlo
@@ -37,16 +37,15 @@ def _scalar_pair(kind: str):
     return LQR.design(CFG)
 
 
-@pytest.mark.parametrize("compiled", [True, False])
 @pytest.mark.parametrize("kind", ["pid", "pid_seed", "pid_back", "pid_none", "lqr"])
-def test_batched_classical_equals_the_scalar_controller(kind, compiled):
+def test_batched_classical_equals_the_scalar_controller(kind):
     """Random measurements (errors inside and outside the integration band, commands into
-    the limits) for 40 aircraft over 200 frames: every command and integrator to 1e-12,
-    compiled (numba) and as numpy array operations."""
+    the limits) for 40 aircraft over 200 frames: every command and integrator to 1e-12
+    (the compiled loop)."""
     rng = np.random.default_rng(5)
     n, frames = 40, 200
     scalars = [_scalar_pair(kind) for _ in range(n)]
-    batch = batch_controller(_scalar_pair(kind), n, compiled=compiled)
+    batch = batch_controller(_scalar_pair(kind), n)
     assert isinstance(batch, BatchLQR if kind == "lqr" else BatchPID)
     goal = np.radians(rng.uniform(-10, 10, n))
     theta = goal + np.radians(rng.uniform(-3, 3, n))
@@ -63,15 +62,6 @@ def test_batched_classical_equals_the_scalar_controller(kind, compiled):
     assert np.any(batch.integral != 0.0)
     batch.reset()
     assert not batch.integral.any()
-
-
-def test_integrate_mask_is_the_scalar_gate():
-    from rlpilot.autopilot.classical import integrate_now
-
-    e = np.array([0.0, 0.01, -0.01, 0.03, 0.001, -0.001])
-    q = np.array([0.0, 0.02, 0.02, 0.0, 0.01, -0.0005])
-    got = integrate_mask(e, q, math.radians(1.0), 1.0)
-    assert list(got) == [integrate_now(a, b, math.radians(1.0), 1.0) for a, b in zip(e, q)]
 
 
 def test_batch_controller_refuses_a_policy():

@@ -6,11 +6,10 @@ Each one flies ``n`` aircraft with the gains, design (nominal plant, period, lim
 options of one scalar controller (:func:`batch_controller` copies them from a
 :class:`PID` built by ``PID.tuned``/``PID.seed`` or an :class:`LQR` from ``LQR.design``),
 its integrator an ``(n,)`` array. The arithmetic is the scalar one, operation for
-operation (numpy's elementwise IEEE operations on float64 arrays are Python's on floats),
-so row ``i`` of the batch gives the command the scalar controller gives aircraft ``i``:
-tests/test_montecarlo.py holds them equal to 1e-12 (they agree to the bit). By default the
-same arithmetic runs as a compiled loop over the aircraft (:func:`pid_rows`, :func:`lqr_rows`,
-compiled by :func:`rlpilot.sim.jit.compiled`); ``compiled=False`` runs numpy array operations.
+operation, as a compiled loop over the aircraft (:func:`pid_rows`, :func:`lqr_rows`,
+compiled by :func:`rlpilot.sim.jit.compiled`), so row ``i`` of the batch gives the command
+the scalar controller gives aircraft ``i``: tests/test_montecarlo.py holds them equal to
+1e-12 (they agree to the bit).
 
 ``command(theta, q, goal, previous)`` takes the measured pitch [rad], pitch rate [rad/s],
 the goal [rad] and the flight computer's previous command [rad] (arrays of ``n``) and
@@ -25,18 +24,7 @@ import numpy as np
 
 from rlpilot.autopilot.classical import LQR, PID
 from rlpilot.autopilot.classical_design import Design
-from rlpilot.sim.dynamics import trim_elevator
 from rlpilot.sim.jit import compiled
-
-
-def integrate_mask(error_rad: np.ndarray, q_rad_s: np.ndarray, band_rad: float,
-                   closing_time_s: float) -> np.ndarray:
-    """:func:`~rlpilot.autopilot.classical.integrate_now` for arrays: True where
-    ``|e| < band`` and closing ``e`` at the current pitch rate takes at least
-    ``closing_time_s``."""
-    ae = np.abs(error_rad)
-    closing = np.where(error_rad > 0, q_rad_s, -q_rad_s)
-    return (ae < band_rad) & (closing * closing_time_s <= ae)
 
 
 AW_MODES = {"clamp": 0, "back_calculation": 1, "none": 2}
@@ -96,15 +84,14 @@ def _f64(x) -> np.ndarray:
 
 class _Batched:
     """What both batched controllers share: the scalar one's design and name, ``n``
-    integrators, compiled or numpy arithmetic."""
+    integrators, the compiled loop over them."""
 
-    def __init__(self, scalar: PID | LQR, n: int, compiled: bool):
+    def __init__(self, scalar: PID | LQR, n: int):
         self.design: Design = scalar.design
         self.integral_band_rad = scalar.integral_band_rad
         self.closing_time_s = scalar.closing_time_s
         self.name = scalar.name
         self.n = int(n)
-        self.compiled = compiled
         self.reset()
 
     def reset(self) -> None:
@@ -112,85 +99,52 @@ class _Batched:
         self.integral = np.zeros(self.n)
         self.last_raw = np.zeros(self.n)
 
+    def _run(self, kernel, theta, q, goal, previous, *args) -> np.ndarray:
+        """The compiled loop: the raw commands of every aircraft, the integrators advanced."""
+        raw = np.empty(self.n)
+        kernel(_f64(theta), _f64(q), _f64(goal), _f64(prev_or(previous, self.n)), self.integral, raw, *args)
+        self.last_raw = raw
+        return raw
+
 
 class BatchPID(_Batched):
     """:class:`~rlpilot.autopilot.classical.PID` for ``n`` aircraft (same gains and options)."""
 
-    def __init__(self, pid: PID, n: int, compiled: bool = True):
+    def __init__(self, pid: PID, n: int):
         self.kp, self.ki, self.kd = pid.kp, pid.ki, pid.kd
         self.anti_windup = pid.anti_windup
         self.tracking_time_s = pid.tracking_time_s
         self.feedforward = pid.feedforward
-        super().__init__(pid, n, compiled)
+        super().__init__(pid, n)
 
     def command(self, theta: np.ndarray, q: np.ndarray, goal: np.ndarray, previous: np.ndarray
                 ) -> np.ndarray:
         """Elevator commands [rad] (before limits), one per aircraft."""
         d = self.design
-        k = kernels() if self.compiled else None
-        if k is not None:
-            p, lim = d.params, d.limits
-            raw = np.empty(self.n)
-            k[0](_f64(theta), _f64(q), _f64(goal), _f64(prev_or(previous, self.n)), self.integral, raw, self.kp,
-                 self.ki, self.kd, float(p.cm0), float(p.cm_alpha), float(p.cm_de), bool(self.feedforward),
-                 self.integral_band_rad, self.closing_time_s, AW_MODES[self.anti_windup], self.tracking_time_s,
-                 float(d.dt_s), float(lim.limit_rad), float(lim.max_step_rad))
-            self.last_raw = raw
-            return raw
-        e = goal - theta
-        ff = trim_elevator(goal, d.params) if self.feedforward else 0.0
-        base = ff - self.kp * e + self.kd * q
-        raw = base - self.ki * self.integral
-        if self.ki > 0:
-            gate = integrate_mask(e, q, self.integral_band_rad, self.closing_time_s)
-            if self.anti_windup == "back_calculation":
-                lim = d.limits.apply(raw, previous)
-                new = self.integral + d.dt_s * (e + (raw - lim) / (self.ki * self.tracking_time_s))
-            else:
-                new = self.integral + e * d.dt_s
-                if self.anti_windup == "clamp":
-                    lim = d.limits.apply(raw, previous)
-                    new = np.where((lim != raw) & ((raw - lim) * e < 0), self.integral, new)
-            self.integral = np.where(gate, new, self.integral)
-        self.last_raw = raw
-        return raw
+        p, lim = d.params, d.limits
+        return self._run(kernels()[0], theta, q, goal, previous, self.kp, self.ki, self.kd, float(p.cm0),
+                         float(p.cm_alpha), float(p.cm_de), bool(self.feedforward), self.integral_band_rad,
+                         self.closing_time_s, AW_MODES[self.anti_windup], self.tracking_time_s, float(d.dt_s),
+                         float(lim.limit_rad), float(lim.max_step_rad))
 
 
 class BatchLQR(_Batched):
     """:class:`~rlpilot.autopilot.classical.LQR` for ``n`` aircraft (same gain and options)."""
 
-    def __init__(self, lqr: LQR, n: int, compiled: bool = True):
+    def __init__(self, lqr: LQR, n: int):
         self.k_theta, self.k_q, self.k_int = lqr.k_theta, lqr.k_q, lqr.k_int
         self.integral_limit_rad = lqr.integral_limit_rad
-        super().__init__(lqr, n, compiled)
+        super().__init__(lqr, n)
 
     def command(self, theta: np.ndarray, q: np.ndarray, goal: np.ndarray, previous: np.ndarray
                 ) -> np.ndarray:
         """Elevator commands [rad] (before limits), one per aircraft."""
         d = self.design
-        k = kernels() if self.compiled else None
-        if k is not None:
-            p, lim = d.params, d.limits
-            raw = np.empty(self.n)
-            cap = self.integral_limit_rad / abs(self.k_int) if self.k_int != 0.0 else 0.0
-            k[1](_f64(theta), _f64(q), _f64(goal), _f64(prev_or(previous, self.n)), self.integral, raw,
-                 self.k_theta, self.k_q, self.k_int, float(p.cm0), float(p.cm_alpha), float(p.cm_de),
-                 self.integral_band_rad, self.closing_time_s, cap, float(d.dt_s), float(lim.limit_rad),
-                 float(lim.max_step_rad))
-            self.last_raw = raw
-            return raw
-        x0 = theta - goal
-        ff = trim_elevator(goal, d.params)
-        raw = ff - self.k_theta * x0 - self.k_q * q - self.k_int * self.integral
-        if self.k_int != 0.0:
-            gate = integrate_mask(-x0, q, self.integral_band_rad, self.closing_time_s)
-            lim = d.limits.apply(raw, previous)
-            pushes = (lim != raw) & ((raw - lim) * (-self.k_int * x0) > 0)
-            cap = self.integral_limit_rad / abs(self.k_int)
-            new = np.minimum(np.maximum(self.integral + x0 * d.dt_s, -cap), cap)
-            self.integral = np.where(gate & ~pushes, new, self.integral)
-        self.last_raw = raw
-        return raw
+        p, lim = d.params, d.limits
+        cap = self.integral_limit_rad / abs(self.k_int) if self.k_int != 0.0 else 0.0
+        return self._run(kernels()[1], theta, q, goal, previous, self.k_theta, self.k_q, self.k_int, float(p.cm0),
+                         float(p.cm_alpha), float(p.cm_de), self.integral_band_rad, self.closing_time_s, cap,
+                         float(d.dt_s), float(lim.limit_rad), float(lim.max_step_rad))
 
 
 def prev_or(previous: Any, n: int) -> np.ndarray:
@@ -198,12 +152,11 @@ def prev_or(previous: Any, n: int) -> np.ndarray:
     return np.broadcast_to(np.asarray(previous, dtype=float), (n,))
 
 
-def batch_controller(controller: Any, n: int, compiled: bool = True) -> BatchPID | BatchLQR:
-    """The batched twin of a scalar :class:`PID` or :class:`LQR` for ``n`` aircraft
-    (``compiled``: numba's loop where it is there, else numpy's array operations)."""
+def batch_controller(controller: Any, n: int) -> BatchPID | BatchLQR:
+    """The batched twin of a scalar :class:`PID` or :class:`LQR` for ``n`` aircraft."""
     if isinstance(controller, PID):
-        return BatchPID(controller, n, compiled)
+        return BatchPID(controller, n)
     if isinstance(controller, LQR):
-        return BatchLQR(controller, n, compiled)
+        return BatchLQR(controller, n)
     raise TypeError(f"expected a PID or an LQR to batch, got {type(controller).__name__}")
 
