@@ -108,7 +108,29 @@ def _gate(raw: float, limited: float, push: float) -> bool:
     return not (limited != raw and (raw - limited) * push > 0)
 
 
-class PID:
+class _Integrating:
+    """What the pitch PID and LQR share: the design, the conditional-integration options,
+    the name and the integrator (``integral``: ∫e dt for the PID, ∫(theta - goal) dt for the
+    LQR [rad·s])."""
+
+    def _setup(self, design: Design | None, integral_band_deg: float, closing_time_s: float, name: str) -> None:
+        if not integral_band_deg > 0:
+            raise ValueError(f"expected integral_band_deg > 0, got {integral_band_deg!r}")
+        if not closing_time_s >= 0:
+            raise ValueError(f"expected closing_time_s >= 0, got {closing_time_s!r}")
+        self.design = design or resolve_design()
+        self.integral_band_rad = math.radians(integral_band_deg)
+        self.closing_time_s = float(closing_time_s)
+        self.name = name
+        self.reset()
+
+    def reset(self) -> None:
+        """Clear the integrator."""
+        self.integral = 0.0
+        self.last_raw = 0.0
+
+
+class PID(_Integrating):
     """PID pitch controller with trim feed-forward, derivative on the measured pitch rate
     and anti-windup.
 
@@ -142,24 +164,15 @@ class PID:
                 raise ValueError(f"expected PID gain {label} >= 0 (finite), got {v!r}")
         if anti_windup not in ANTI_WINDUP:
             raise ValueError(f"expected anti_windup in {ANTI_WINDUP}, got {anti_windup!r}")
-        if not integral_band_deg > 0:
-            raise ValueError(f"expected integral_band_deg > 0, got {integral_band_deg!r}")
+        self._setup(design, integral_band_deg, closing_time_s, name)
         self.kp, self.ki, self.kd = float(kp), float(ki), float(kd)
-        self.design = design or resolve_design()
         self.anti_windup = anti_windup
         if tracking_time_s is None:
             ti = self.kp / self.ki if self.ki > 0 else math.inf
             td = self.kd / self.kp if self.kp > 0 else 0.0
             tracking_time_s = math.sqrt(ti * td) if td > 0 else ti
         self.tracking_time_s = float(tracking_time_s)
-        if not closing_time_s >= 0:
-            raise ValueError(f"expected closing_time_s >= 0, got {closing_time_s!r}")
-        self.integral_band_rad = math.radians(integral_band_deg)
-        self.closing_time_s = float(closing_time_s)
         self.feedforward = feedforward
-        self.name = name
-        self.integral = 0.0  # ∫e dt [rad·s]
-        self.last_raw = 0.0
 
     # -- presets ----------------------------------------------------------------------
     @classmethod
@@ -184,11 +197,6 @@ class PID:
         return cls(*TUNED_GAINS, resolve_design(cfg, params, dt_s, limits), **options)
 
     # -- Controller protocol ------------------------------------------------------------
-    def reset(self) -> None:
-        """Clear the integrator."""
-        self.integral = 0.0
-        self.last_raw = 0.0
-
     def command(self, m: Measurement, previous_command_rad: float) -> float:
         """Elevator command [rad] (before limits) for measurement ``m``."""
         d = self.design
@@ -211,7 +219,7 @@ class PID:
                 f"anti_windup={self.anti_windup!r}, band_deg={math.degrees(self.integral_band_rad):g})")
 
 
-class LQR:
+class LQR(_Integrating):
     """State feedback on (theta - goal, q, ∫(theta - goal)) with trim feed-forward.
 
     ``de = de_trim(goal) - K · x`` with ``K`` from :func:`lqr_gain`. The integrator runs
@@ -230,19 +238,10 @@ class LQR:
         k = np.asarray(gain, dtype=float).ravel()
         if k.shape != (3,) or not np.all(np.isfinite(k)):
             raise ValueError(f"expected 3 finite LQR gains (theta, q, integral), got {gain!r}")
-        if not integral_band_deg > 0:
-            raise ValueError(f"expected integral_band_deg > 0, got {integral_band_deg!r}")
+        self._setup(design, integral_band_deg, closing_time_s, name)
         self.k_theta, self.k_q, self.k_int = (float(v) for v in k)
-        self.design = design or resolve_design()
-        if not closing_time_s >= 0:
-            raise ValueError(f"expected closing_time_s >= 0, got {closing_time_s!r}")
-        self.integral_band_rad = math.radians(integral_band_deg)
         self.integral_limit_rad = math.radians(integral_limit_deg)
-        self.closing_time_s = float(closing_time_s)
         self.weights = weights
-        self.name = name
-        self.integral = 0.0  # ∫(theta - goal) dt [rad·s]
-        self.last_raw = 0.0
 
     @classmethod
     def design(cls, cfg: AircraftConfig | None = None, params: PlantParams | None = None,
@@ -265,11 +264,6 @@ class LQR:
         dt = self.design.dt_s
         aa, ba = with_integrator(*discretise(a, b, dt), dt)
         return np.linalg.eigvals(aa - ba @ self.gain[None, :])
-
-    def reset(self) -> None:
-        """Clear the integrator."""
-        self.integral = 0.0
-        self.last_raw = 0.0
 
     def command(self, m: Measurement, previous_command_rad: float) -> float:
         """Elevator command [rad] (before limits) for measurement ``m``."""
