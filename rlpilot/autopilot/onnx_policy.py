@@ -29,7 +29,6 @@ when an ONNX file is written or read.
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 from typing import Any
 
@@ -39,7 +38,8 @@ from rlpilot import models
 from rlpilot.autopilot.limits import ElevatorLimits
 from rlpilot.autopilot.observation import spec_class
 from rlpilot.autopilot import safetensors_file as st
-from rlpilot.autopilot.policy_file import (MAX_MACS, MAX_PARAMETERS, Policy, PolicyFileError, content_hash)
+from rlpilot.autopilot.policy_file import (MAX_MACS, MAX_PARAMETERS, Policy, PolicyFileError, content_hash,
+                                           same_limits)
 from rlpilot.autopilot.policy_meta import ACTION_DIMS, MAX_WIDTH, check_meta, model_of, parse_meta
 
 SUFFIX = ".onnx"
@@ -208,7 +208,7 @@ def load_onnx_policy(path: str | Path, expect_limits: ElevatorLimits | None = No
             or model.graph.output != want.graph.output or len(model.graph.initializer) != len(want.graph.initializer)):
         raise PolicyFileError(f"{p}: expected the actor graph its meta describes (layers {layers}, output "
                               f"{meta['output']}), got another graph")
-    if expect_limits is not None and not _same_limits(expect_limits, plain.limits):
+    if expect_limits is not None and not same_limits(expect_limits, plain.limits):
         raise PolicyFileError(f"{p}: elevator limits mismatch: autopilot has {expect_limits.degrees()}, policy has "
                               f"{plain.limits.degrees()} (deg, deg/s, s)")
     return OnnxPolicy(weights, layers, meta["output"], meta, digest, _session(data))
@@ -223,8 +223,3 @@ def _session(data: bytes) -> Any:
     opts.intra_op_num_threads = opts.inter_op_num_threads = 1  # one decision at 100 Hz: no thread pool
     opts.log_severity_level = 3
     return ort.InferenceSession(data, opts, providers=["CPUExecutionProvider"])
-
-
-def _same_limits(a: ElevatorLimits, b: ElevatorLimits) -> bool:
-    return all(math.isclose(x, y, rel_tol=1e-9, abs_tol=1e-12) for x, y in
-               ((a.limit_rad, b.limit_rad), (a.rate_limit_rad_s, b.rate_limit_rad_s), (a.dt_s, b.dt_s)))

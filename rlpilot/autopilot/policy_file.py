@@ -222,7 +222,7 @@ def load_policy(path: str | Path, expect_obs: ObservationSpec | None = None,
         raise PolicyFileError(f"{p}: observation mismatch: env has {expect_obs.to_dict()}, "
                               f"policy has {obs.to_dict()}")
     policy = Policy(weights, activations, output, meta, digest)
-    if expect_limits is not None and not _same_limits(expect_limits, policy.limits):
+    if expect_limits is not None and not same_limits(expect_limits, policy.limits):
         hint = (" (trained on the ideal elevator, task servo 'ideal': it flies only where the servo has "
                 "no rate limit, e.g. rlpilot eval --servo ideal)") if policy.servo == "ideal" else ""
         raise PolicyFileError(f"{p}: elevator limits mismatch: autopilot has {_show_limits(expect_limits)}; "
@@ -287,7 +287,7 @@ def _check_network(p: Path, shapes: dict[str, tuple[int, ...]], layers: list[str
                               f"{macs:,} multiply-adds ({len(layers)} layers); not read")
 
 
-def _same_limits(a: ElevatorLimits, b: ElevatorLimits) -> bool:
+def same_limits(a: ElevatorLimits, b: ElevatorLimits) -> bool:
     return all(math.isclose(x, y, rel_tol=1e-9, abs_tol=1e-12) for x, y in
                ((a.limit_rad, b.limit_rad), (a.rate_limit_rad_s, b.rate_limit_rad_s), (a.dt_s, b.dt_s)))
 
