@@ -99,3 +99,34 @@ def test_a_piston_engine_s_throttle_effect_is_measured():
     plant = SixDofPlant("jsbsim:c172p")
     t = plant.reset(45.0)
     assert 0.3 < throttle_effect(plant, t) < 5.0  # m/s² per unit throttle
+
+
+def test_the_monte_carlo_draws_are_seeded_and_stress_widens_them():
+    from rlpilot.models.sixdof.montecarlo import AERO_GROUPS, Uncertainty, draw_one
+
+    a, b = draw_one(Uncertainty(), 5, 3), draw_one(Uncertainty(), 5, 3)
+    assert a == b and a != draw_one(Uncertainty(), 5, 4)
+    wide = [draw_one(Uncertainty(3.0), 0, i) for i in range(200)]
+    assert max(abs(p["aero_damping_scale"] - 1) for p in wide) > 0.30  # beyond the task's ±30 %
+    assert all(abs(p["aero_damping_scale"] - 1) <= 0.90 and 0.0 <= p["lag_s"] <= 0.15 for p in wide)
+    assert set(f"aero_{g}_scale" for g in AERO_GROUPS) <= set(a)
+    with pytest.raises(ValueError, match="expected a stress factor"):
+        Uncertainty(4.0)
+
+
+def test_the_monte_carlo_figures_are_the_runners_worst_step(tmp_path, capsys):
+    from rlpilot.models.sixdof.montecarlo import FIGURES, plant_figures, plant_scenario, run
+
+    res = run([ev.resolve_controller("pid")], ["pid"], 2, seed=7, columns=("calm",), workers=1)
+    raw = res["raw"]["calm"]["pid"]
+    assert set(FIGURES) <= set(raw) and raw["within_bar"].shape == (2,)
+    again = plant_figures(run_scenario("pid", plant_scenario(7, 1), ev.load_aircraft(None), keep_traces=False,
+                                       model="6dof"))
+    for f in FIGURES:
+        assert raw[f][1] == again[f] and raw[f + ":step"][1] == again[f + ":step"]
+    assert cli_main(["eval", "--model", "6dof", "--monte-carlo", "1", "-c", "pid", "--json", "--out",
+                     str(tmp_path), "--no-plot"]) == 0
+    doc = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert doc["model"] == "6dof" and doc["plants"] == 1 and set(doc["results"]) == {"calm", "turbulent"}
+    assert (tmp_path / "montecarlo_6dof.json").is_file()
+    assert "--monte-carlo-case 0 --seed 0" in doc["results"]["calm"]["pid"]["roll_settle_s"]["worst_case"]["fly_again"]

@@ -149,7 +149,8 @@ def add_monte_carlo_arguments(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("Monte-Carlo (docs/montecarlo.md)")
     g.add_argument("--monte-carlo", type=int, metavar="N", default=None,
                    help="fly N plants drawn from the training uncertainty (coefficients ±20 %%, 25 %% corners, "
-                        "servo lag 0-50 ms; longitudinal: also mass ±10 %%, thrust ±15 %%), each through the "
+                        "servo lag 0-50 ms; longitudinal: also mass ±10 %%, thrust ±15 %%; 6dof: mass, inertia, "
+                        "aero groups, actuator lag, on JSBSim), each through the "
                         "nominal scenario's steps, calm and in light turbulence with sensor noise; report "
                         "p50/p95/p99/worst with bootstrap intervals")
     g.add_argument("--seed", type=int, default=0, help="master seed of the plant draws (default 0)")

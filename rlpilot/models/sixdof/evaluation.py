@@ -44,7 +44,22 @@ DETAIL = "cases_detail"  # the JSON's per-case records
 KEEP_TRACES = False
 plot_compare = None  # the comparison is a table
 log_rerun = None  # Rerun logs the pure-pitch model only
-monte_carlo = None  # not built for this model yet
+
+
+def monte_carlo(args: Any, aircraft: Any) -> int:
+    """``rlpilot eval --model 6dof --monte-carlo N`` / ``--monte-carlo-case I`` (montecarlo.py)."""
+    from rlpilot.models.sixdof.montecarlo import main_mc
+
+    return main_mc(args, aircraft)
+
+
+def monte_carlo_markdown(doc: dict) -> str:
+    """A 6-DOF ``--monte-carlo`` JSON's tables in markdown (docs/montecarlo.md)."""
+    from rlpilot.evaluate.mc_report import markdown
+    from rlpilot.models.sixdof.montecarlo import FIGURE_SET
+
+    return markdown(doc, FIGURE_SET)
+
 __all__ = ["ALL", "SCENARIOS", "get_scenario", "summarise", "load_aircraft", "resolve_controller", "start", "results"]
 
 
