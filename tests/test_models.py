@@ -45,7 +45,7 @@ def test_the_engines_offer_the_models_with_their_layer():
 
     assert list(choices(eval_cli)) == ["pitch", "longitudinal", "6dof"]
     assert list(choices(service)) == list(choices(demo)) == ["pitch", "longitudinal"]  # flight: part 2
-    assert list(choices(train)) == list(trainable_models()) == ["pitch", "longitudinal"]  # 6dof: a task, no presets
+    assert list(choices(train)) == list(trainable_models()) == ["pitch", "longitudinal", "6dof"]
 
 
 def test_a_model_by_name_id_and_env_id():

@@ -363,8 +363,8 @@ def test_a_policy_of_the_other_model_is_refused_with_one_line(tmp_path):
 
 
 @pytest.mark.parametrize("changes, expected", [
-    ({"model": "sideways"}, "meta model: expected one of pitch, longitudinal, got str 'sideways'"),
-    ({"model": 2}, "meta model: expected one of pitch, longitudinal, got int 2"),
+    ({"model": "sideways"}, "meta model: expected one of pitch, longitudinal, 6dof, got str 'sideways'"),
+    ({"model": 2}, "meta model: expected one of pitch, longitudinal, 6dof, got int 2"),
     ({"throttle": ...}, "meta throttle: expected an object, got nothing"),
     ({"throttle__low": ...}, "meta throttle: expected the keys dt_s, high, low, rate_limit_per_s"),
     ({"throttle__extra": 1.0}, "meta throttle: expected the keys dt_s, high, low, rate_limit_per_s"),

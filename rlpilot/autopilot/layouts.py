@@ -100,7 +100,10 @@ def flies_airspeed(model) -> bool:
 
 
 def spec_class(model) -> type:
-    """The observation spec class of ``model``'s policies."""
+    """The observation spec class of ``model``'s policies (a model without a flight layer:
+    its learning layer's ``POLICY_OBSERVATION``)."""
+    if "flight" not in model.layers:
+        return model.learning.POLICY_OBSERVATION
     return LongObservationSpec if flies_airspeed(model) else ObservationSpec
 
 

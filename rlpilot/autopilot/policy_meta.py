@@ -24,10 +24,12 @@ from rlpilot.sim.aircraft import Actuator, ConfigError, Rule, Throttle, Timing, 
 ACTIVATIONS = ("relu", "tanh", "none")
 #: What a policy file flies: a registered model (``rlpilot.models``; a file without ``model``
 #: flies the default one, the pure-pitch model, as every file did before there were two). A
-#: model with a throttle flies the ``long_*`` layouts and carries a ``throttle`` block.
-MODELS = models.names("flight")
+#: model with a throttle flies the ``long_*`` layouts and carries a ``throttle`` block; a model
+#: without a flight layer (6dof) has its policy meta checked by its learning layer
+#: (``check_policy_meta``).
+MODELS = models.names()
 #: Outputs (actions) of each model's actor: one per command channel.
-ACTION_DIMS = {m.name: m.n_commands for m in models.all_models("flight")}
+ACTION_DIMS = {m.name: m.n_commands for m in models.all_models()}
 OUTPUTS = ("tanh", "clip")
 #: Most layers and widest layer an actor may have (the shipped ones: 3 layers, 300 wide);
 #: its size and cost per decision are bounded too (policy_file.MAX_PARAMETERS, MAX_MACS).
@@ -264,7 +266,13 @@ def check_meta(meta: dict[str, Any]) -> None:
     for key in ("algo", "preset", "command", "weights", "task_hash"):
         if key in meta:  # a training command names paths: longer
             _str(meta[key], f"meta {key}", max_len=2000 if key == "command" else 200)
-    if flies_airspeed(models.get(model_of(meta))):
+    model = models.get(model_of(meta))
+    if "flight" not in model.layers:  # no flight computer yet: the learning layer checks its policies
+        check = getattr(model.learning, "check_policy_meta", None)
+        if check is None:
+            raise MetaError(f"meta model: expected a model with policy files, got {model.name!r} (no training)")
+        check(meta)
+    elif flies_airspeed(model):
         check_long_observation(meta.get("observation"))
         check_action(meta.get("action"))
         check_throttle(meta.get("throttle"))

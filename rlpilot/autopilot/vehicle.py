@@ -42,6 +42,11 @@ def policy_model(path: Path):
     from rlpilot.autopilot.policy_meta import model_of
 
     try:
-        return models.get(model_of(load_policy(path).meta))
+        model = models.get(model_of(load_policy(path).meta))
     except PolicyFileError as exc:
         raise CliError(str(exc)) from None
+    if "flight" not in model.layers:
+        raise CliError(f"expected a policy file of a model the autopilot flies ({', '.join(models.names('flight'))}), "
+                       f"got a {model.name} policy at {path} (its flight layer is not built yet: rlpilot eval "
+                       f"--model {model.name} flies it)")
+    return model

@@ -154,7 +154,7 @@ def export(args: argparse.Namespace) -> str:
         raise
     return (f"wrote {out}: {model} {algo} {args.weights} of {ckpt} ({steps} steps), task {cfg.task!r}"
             f"{' with ' + json.dumps(cfg.to_dict()['env_kwargs']) if env_kwargs else ''}, observation "
-            f"{task.observation.layout} ({want_obs}), sha256 {pol.sha256[:12]}")
+            f"{getattr(task.observation, 'layout', 'of the task')} ({want_obs}), sha256 {pol.sha256[:12]}")
 
 
 def export_onnx(args: argparse.Namespace) -> str:

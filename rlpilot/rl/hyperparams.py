@@ -374,7 +374,8 @@ def write_example_files(folder: str | Path | None = None) -> list[Path]:
         p.unlink(missing_ok=True)
         head = (f"rlpilot's default {algo} preset (rl-zoo3 format): rlpilot train --hyperparams "
                 f"rlpilot/data/hyperparams/{p.name}\n")
-        for i, model in enumerate(map(models.get, trainable_models())):
+        have = [m for m in map(models.get, trainable_models()) if ("default", algo) in m.learning.TRAIN_PRESETS]
+        for i, model in enumerate(have):  # the models with a default preset for this algorithm
             dump_hyperparams(model.learning.TRAIN_PRESETS[("default", algo)], model.env_id, p,
                              (head if i == 0 else "") + model.learning.HYPERPARAMS_COMMENT)
         written.append(p)

@@ -72,7 +72,8 @@ def train(cfg: TrainConfig, out: str | Path, run_dir: str | Path | None = None,
     run_dir = Path(run_dir) if run_dir else Path("runs") / out.stem
     run_dir.mkdir(parents=True, exist_ok=True)
     task = task_of(model_def, cfg.task, cfg.env_kwargs)
-    env = AircraftVecEnv(model_def, cfg.n_envs, task, seed=cfg.seed * 1000)
+    make_env = getattr(learning, "make_vec_env", None)  # a model without a batched env (6dof: JSBSim)
+    env = (make_env or AircraftVecEnv)(model_def, cfg.n_envs, task, seed=cfg.seed * 1000)
     meta = train_meta(model_def, task, cfg, env.aircraft, command)  # the task's servo (ideal: no rate limit)
     # SB3's rollout/ep_rew_mean and ep_len_mean come from info["episode"], which a Monitor writes
     env = VecMonitor(env)

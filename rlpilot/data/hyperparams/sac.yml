@@ -52,3 +52,30 @@ rlpilot/Longitudinal-v0:
   eval_every: 5000
   eval_workers: 0
   torch_threads: 1
+
+# aileron, elevator, throttle and rudder on JSBSim (rlpilot train --model 6dof)
+rlpilot/Attitude-v0:
+  algo: sac
+  policy: MlpPolicy
+  n_timesteps: 600000
+  n_envs: 1
+  seed: 0
+  learning_rate: 0.001
+  gamma: 0.98
+  batch_size: 256
+  buffer_size: 500000
+  learning_starts: 2000
+  train_freq: 1
+  gradient_steps: 1
+  tau: 0.005
+  policy_kwargs: "dict(net_arch=dict(pi=[128, 128], qf=[128, 128]))"
+  env_kwargs: {}
+  preset: default
+  task: default
+  lr_final_fraction: 1.0
+  caps_lambda_t: 0.0
+  caps_lambda_s: 0.0
+  caps_sigma_s: 0.05
+  eval_every: 25000
+  eval_workers: 0
+  torch_threads: 1

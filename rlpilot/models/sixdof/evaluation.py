@@ -30,7 +30,8 @@ from rlpilot.evaluate.runner import Flight, check_controller
 from rlpilot.models.sixdof import bohn
 from rlpilot.models.sixdof.figures import (CHANNELS, COMMANDS, DEG, Result, Trace, bohn_figures, step_figures,
                                            summarise)
-from rlpilot.models.sixdof.learning import Aircraft, outside, v_range_of
+from rlpilot.models.sixdof.aircraft import Aircraft, v_range_of
+from rlpilot.models.sixdof.learning import outside
 from rlpilot.models.sixdof.scenarios import ALL, SCENARIOS, get_scenario
 from rlpilot.rl.task import RAD
 from rlpilot.tables import render
@@ -38,7 +39,7 @@ from rlpilot.tables import render
 NAME = "6dof"
 CONTROLLERS = ("pid", "lqr")
 DEFAULT_CONTROLLER = "lqr"
-UNKNOWN_CONTROLLER = "expected a 6dof controller in {names}, got {spec!r} (6-DOF policies come with part 2)"
+UNKNOWN_CONTROLLER = "expected a 6dof controller in {names} or a 6-DOF policy file path, got {spec!r}"
 PLOT_PREFIX = "6dof_"
 DETAIL = "cases_detail"  # the JSON's per-case records
 KEEP_TRACES = False
@@ -66,7 +67,7 @@ __all__ = ["ALL", "SCENARIOS", "get_scenario", "summarise", "load_aircraft", "re
 def load_aircraft(text: str | None) -> Aircraft:
     """``--aircraft``: ``seed`` or ``jsbsim:NAME`` (None: the seed), or an rlpilot aircraft
     file (the seed aircraft with it)."""
-    from rlpilot.models.sixdof.learning import aircraft_for
+    from rlpilot.models.sixdof.aircraft import aircraft_for
     from rlpilot.sim.aircraft import load_config
     from rlpilot.sim.sixdof.fdm import SEED, is_jsbsim
 
@@ -95,6 +96,12 @@ def resolve_controller(controller: Any, cfg: Any = None) -> Any:
         return CascadedPid(gains_for(ac.name), ac.cfg.timing.dt_s)
     if name == "lqr":
         return _lqr(ac)
+    from rlpilot.evaluate.runner import is_path
+
+    if is_path(name) or Path(name).is_file():
+        from rlpilot.models.sixdof.policy import load
+
+        return load(name)
     raise ValueError(UNKNOWN_CONTROLLER.format(names=", ".join(CONTROLLERS), spec=name))
 
 
@@ -169,6 +176,7 @@ def start(controller: Any, case: Any, cfg: Any, duration_s: float | None, gust_r
     def frame(k, th, q, x):
         s = dict(zip(read_keys, x))
         s["theta"], s["q"] = th, q
+        s["positions"], s["h0"] = plant.positions, h0  # what a policy's observation also reads
         state["k"] = k
         c = controller.command(s, goals)
         return c, (*c, *goals)
@@ -259,8 +267,47 @@ def plot_results(results: Sequence[Result], path: str | Path) -> Path:
     return save_figure(fig, path, dpi=80)
 
 
+# -- training's ranking of candidate weights (rlpilot/rl/evaluation.py; the bar: bar.py) ---------
+
+OFF_NOMINAL_WITHIN = True  # the ranking's record: "N of M" off-nominal cases within
+distribution_penalty = None  # no ranking on a Monte-Carlo sample (JSBSim: seconds a plant)
+
+
+def prefly(pols: dict[str, Any], scenario: str, cfg: Any) -> dict[str, Any]:
+    return {}  # no batch: JSBSim flies one aircraft per FGFDMExec
+
+
+def policy_controller(pol: Any) -> Any:
+    from rlpilot.models.sixdof.policy import SixDofPolicyController
+
+    return SixDofPolicyController(pol)
+
+
+def rank(pol: Any, scenario: str, cfg: Any, flown: Any = None):
+    """(summary: the worst figures, bar check, score) of one candidate on ``scenario``."""
+    from rlpilot.evaluate.runner import jsonable, run_scenario
+    from rlpilot.models.sixdof import bar
+
+    res = run_scenario(policy_controller(pol), scenario, _aircraft(cfg), keep_traces=False, model=NAME)
+    s = summarise(res)
+    c = bar.check(s)
+    return {"worst": jsonable(bar.worst_flat(s))}, jsonable(c), bar.score(c)
+
+
+def off_nominal_penalty(results: Any) -> float:
+    from rlpilot.models.sixdof import bar
+
+    return bar.off_nominal_penalty(results)
+
+
+def off_nominal_failures(results: Any) -> int:
+    from rlpilot.models.sixdof import bar
+
+    return bar.off_nominal_failures(results)
+
+
 def flights(args: Any, specs: list[str], ctls: list, cfg: Any):
-    names = list(specs)
+    names = [n if n in CONTROLLERS else Path(n).stem for n in specs]
     ac = _aircraft(cfg)
     return [(n, ac, None) for n in names], {"model": NAME, "aircraft": ac.name, "controllers": names,
                                             "channels": list(CHANNELS)}

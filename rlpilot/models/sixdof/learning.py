@@ -60,12 +60,10 @@ import numpy as np
 
 from rlpilot.rl.reward import Blocks, total
 from rlpilot.rl.task import RAD, TaskConfig
-from rlpilot.sim.aircraft import AircraftConfig, default_config
+from rlpilot.models.sixdof.aircraft import V_RANGES, Aircraft, aircraft_for, v_range_of
 from rlpilot.models.sixdof.episode import AttitudePlant, draw_aero_groups
-from rlpilot.sim.sixdof.fdm import SEED, TURBULENCE, is_jsbsim
+from rlpilot.sim.sixdof.fdm import SEED, TURBULENCE
 
-#: airspeed goal ranges [m/s] of the JSBSim aircraft (the seed's: its ``[envelope]``)
-V_RANGES = {"jsbsim:c172p": (35.0, 55.0), "jsbsim:J3Cub": (25.0, 35.0), "jsbsim:pa28": (40.0, 60.0)}
 N_OBS = 19
 
 
@@ -205,41 +203,6 @@ def get_task(name: str) -> Task:
 
 # -- the env part ------------------------------------------------------------------------------
 
-@dataclass(frozen=True)
-class Aircraft:
-    """The aircraft the env flies: ``name`` (``seed`` or ``jsbsim:NAME``) and the rlpilot
-    aircraft file ``cfg`` (timing, actuators; the seed's aero), whose fields it reads through."""
-
-    name: str
-    cfg: AircraftConfig
-
-    def __getattr__(self, key: str) -> Any:
-        if key in ("name", "cfg") or key.startswith("__"):
-            raise AttributeError(key)
-        return getattr(self.cfg, key)
-
-
-def aircraft_for(task: Task, aircraft: "AircraftConfig | Aircraft | str | None" = None) -> Aircraft:
-    """``aircraft``: None (the seed), ``seed`` or ``jsbsim:NAME``, an rlpilot aircraft file
-    (the seed aircraft with it) or an :class:`Aircraft`."""
-    if isinstance(aircraft, Aircraft):
-        return aircraft
-    if isinstance(aircraft, AircraftConfig):
-        return Aircraft(SEED, aircraft)
-    name = SEED if aircraft is None else aircraft
-    if not isinstance(name, str) or not (name == SEED or is_jsbsim(name)):
-        raise ValueError(f"expected aircraft 'seed' or 'jsbsim:NAME', got {name!r:.60}")
-    return Aircraft(name, default_config())
-
-
-def v_range_of(aircraft: str, cfg: AircraftConfig) -> tuple[float, float]:
-    """The airspeed goal range of ``aircraft``: the seed's ``[envelope]``, a JSBSim one's
-    :data:`V_RANGES` (else 40..60 m/s)."""
-    if aircraft == SEED:
-        return cfg.envelope.airspeed_min_m_s, cfg.envelope.airspeed_max_m_s
-    return V_RANGES.get(aircraft, (40.0, 60.0))
-
-
 def setup(env: Any) -> None:
     name = env.aircraft_name = env.aircraft.name
     env.v_range = env.task.v_goal_range_m_s or v_range_of(name, env.aircraft.cfg)
@@ -309,16 +272,25 @@ def goals_changed(env: Any, mask: Any) -> None:
 
 
 def observe(env: Any, nt: Any, nq: Any) -> np.ndarray:
-    s, d = env.s, RAD
-    pos = env.plant.plant.positions
-    o = np.array([wrap(env.phi_goal - s["phi"]) / (30 * d), (env.goal - s["theta"] - nt) / (10 * d),
-                  (env.v_goal - s["airspeed_m_s"]) / 5.0, s["p"] / (60 * d), (s["q"] + nq) / (30 * d), s["r"] / (30 * d),
-                  s["phi"] / (60 * d), (s["theta"] + nt) / (20 * d), (s["airspeed_m_s"] - env.v_mid) / 10.0,
+    s = env.s
+    return observation({**s, "theta": s["theta"] + nt, "q": s["q"] + nq}, (env.phi_goal, env.goal, env.v_goal),
+                       env.plant.plant.positions, env.h0, env.v_mid, env.task.observation.bound)
+
+
+def observation(s: dict[str, float], goals: tuple[float, float, float], positions: Any, h0: float, v_mid: float,
+                bound: float = 10.0) -> np.ndarray:
+    """The 19 scaled values of the module docstring from the state ``s`` (as measured),
+    the goals (φ, θ, V), the actuator positions, the start altitude and the airspeed range's
+    middle: what the env observes and what a policy's flight computer builds."""
+    d = RAD
+    phi_g, th_g, v_g = goals
+    pos = positions
+    o = np.array([wrap(phi_g - s["phi"]) / (30 * d), (th_g - s["theta"]) / (10 * d),
+                  (v_g - s["airspeed_m_s"]) / 5.0, s["p"] / (60 * d), s["q"] / (30 * d), s["r"] / (30 * d),
+                  s["phi"] / (60 * d), s["theta"] / (20 * d), (s["airspeed_m_s"] - v_mid) / 10.0,
                   s["alpha"] / (10 * d), s["beta"] / (10 * d), pos[0], pos[1], pos[2], pos[3],
-                  env.phi_goal / (60 * d), env.goal / (20 * d), (env.v_goal - env.v_mid) / 10.0,
-                  (s["altitude_m"] - env.h0) / 100.0])
-    b = env.task.observation.bound
-    return np.clip(o, -b, b).astype(np.float32)
+                  phi_g / (60 * d), th_g / (20 * d), (v_g - v_mid) / 10.0, (s["altitude_m"] - h0) / 100.0])
+    return np.clip(o, -bound, bound).astype(np.float32)
 
 
 def info(env: Any) -> dict[str, float]:
@@ -328,5 +300,15 @@ def info(env: Any) -> dict[str, float]:
             "theta_goal_rad": env.goal, "v_goal_m_s": env.v_goal}
 
 
-__all__ = ["Aircraft", "AttObservationSpec", "BLOCKS", "RewardInputs", "TASK_PRESETS", "Task", "V_RANGES", "get_reward",
-           "get_task", "v_range_of"]
+__all__ = ["Aircraft", "aircraft_for", "AttObservationSpec", "BLOCKS", "RewardInputs", "TASK_PRESETS", "Task", "V_RANGES", "get_reward",
+           "get_task", "v_range_of", "observation", "POLICY_OBSERVATION", "EVAL_WORKERS", "HYPERPARAMS_COMMENT",
+           "LOG_FIGURES", "PRESET_HINT", "PRESET_NOTE", "PRESETS", "TRAIN_PRESETS", "TRAIN_TASK", "TUNE_FIGURES",
+           "check_policy_meta", "evaluate", "make_vec_env", "meta_part", "show", "trained_line"]
+
+POLICY_OBSERVATION = AttObservationSpec  # a policy file's observation block (rlpilot/autopilot/layouts.py)
+
+# the training names the engines read from the learning layer (rl/train.py, rl/hyperparams.py)
+from rlpilot.models.sixdof.training import (EVAL_WORKERS, HYPERPARAMS_COMMENT, LOG_FIGURES,  # noqa: E402
+                                            PRESET_HINT, PRESET_NOTE, PRESETS, TRAIN_PRESETS, TRAIN_TASK,
+                                            TUNE_FIGURES, check_policy_meta, evaluate, make_vec_env, meta_part,
+                                            show, trained_line)

@@ -1,0 +1,105 @@
+"""6-DOF policy files: what ``rlpilot train --model 6dof`` writes (training.py), loaded and
+flown by ``rlpilot eval`` (policy.py), checked like every policy file (policy_meta.py), and
+refused in one line where no flight layer flies them yet. The fast tests build a file from
+random weights with the meta training writes; the tiny real training run is ``slow``."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from rlpilot import models
+from rlpilot.autopilot.policy_file import PolicyFileError, load_policy, save_policy
+from rlpilot.cli import main as cli_main
+from rlpilot.models.sixdof import learning
+from rlpilot.rl.env import AircraftEnv
+from rlpilot.rl.export import train_meta
+from rlpilot.rl.task_options import task_of
+from rlpilot.rl.train import get_train_config
+
+pytest.importorskip("jsbsim")
+
+
+def _file(tmp_path, meta_change=None, out_dim=4, name="p.safetensors"):
+    m = models.get("6dof")
+    cfg = get_train_config("default", "td3", "6dof")
+    task = task_of(m, cfg.task, cfg.env_kwargs)
+    meta = train_meta(m, task, cfg, learning.aircraft_for(task, None).cfg, "test")
+    if meta_change:
+        meta_change(meta)
+    rng = np.random.default_rng(0)
+    w = [(rng.normal(0, 0.1, (16, 19)), np.zeros(16)), (rng.normal(0, 0.1, (out_dim, 16)), np.zeros(out_dim))]
+    path = tmp_path / name
+    save_policy(path, [(a.astype(np.float32), b.astype(np.float32)) for a, b in w], ["relu", "none"], "tanh", meta)
+    return path
+
+
+def test_a_6dof_policy_file_round_trips_and_flies_like_the_env(tmp_path):
+    from rlpilot.models.sixdof.policy import load
+
+    path = _file(tmp_path)
+    pol = load_policy(path, expect_model="6dof")
+    assert pol.meta["model"] == "6dof" and pol.meta["aircraft"] == "seed" and pol.meta["v_range_m_s"] == [42.0, 60.0]
+    ctl = load(path)
+    env = AircraftEnv(model="6dof", task="default_nominal")
+    obs, _ = env.reset(seed=3)
+    s = dict(env.s, positions=env.plant.plant.positions, h0=env.h0)
+    goals = (env.phi_goal, env.goal, env.v_goal)
+    a = pol.act(obs)
+    assert ctl.command(s, goals) == pytest.approx((a[0], a[1], 0.5 * (a[2] + 1), a[3]))
+
+
+@pytest.mark.parametrize("change, msg", [
+    (lambda m: m.update(aircraft="c172p"), "meta aircraft: expected 'seed' or 'jsbsim:NAME'"),
+    (lambda m: m.update(v_range_m_s=[60, 40]), "meta v_range_m_s: expected [low, high]"),
+    (lambda m: m.update(observation={"layout": "default"}), "meta observation: expected"),
+])
+def test_a_bad_6dof_meta_is_one_line(tmp_path, change, msg):
+    path = _file(tmp_path, change)
+    with pytest.raises(PolicyFileError) as e:
+        load_policy(path)
+    assert msg in str(e.value) and "\n" not in str(e.value)
+
+
+def test_a_wrong_action_size_is_refused(tmp_path):
+    with pytest.raises(PolicyFileError, match="expected a 4-dimensional action"):
+        load_policy(_file(tmp_path, out_dim=2))
+
+
+def test_eval_flies_the_file_and_the_autopilot_refuses_it_in_one_line(tmp_path, capsys):
+    path = _file(tmp_path)
+    assert cli_main(["eval", "-c", str(path), "--scenario", "nominal", "--json", "--no-plot"]) == 0
+    doc = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert doc["model"] == "6dof" and doc["controllers"] == ["p"] and doc["scenarios"]["nominal"]["p"]["cases"] == 10
+    from rlpilot.autopilot.vehicle import policy_model
+    from rlpilot.errors import CliError
+
+    with pytest.raises(CliError, match="expected a policy file of a model the autopilot flies .* got a 6dof policy"):
+        policy_model(path)
+
+
+def test_the_ranking_grades_the_baselines_against_the_bar():
+    """The bar is set from part 1's baselines: neither meets it on every figure, and the
+    score grades them (0 only when met)."""
+    from rlpilot.evaluate.runner import run_scenario
+    from rlpilot.models.sixdof import bar, evaluation as ev
+
+    scores = {}
+    for name in ("pid", "lqr"):
+        s = ev.summarise(run_scenario(name, "nominal", ev.load_aircraft(None), keep_traces=False, model="6dof"))
+        c = bar.check(s)
+        scores[name] = bar.score(c)
+        assert c["ok"] is False and scores[name] > 0.0 and c["ended"]["ok"]
+    assert scores["lqr"] < scores["pid"]  # the PID's roll never settles within 1°: 20 s counted
+
+
+@pytest.mark.slow
+def test_a_tiny_training_run_writes_a_6dof_policy(tmp_path, capsys):
+    out = tmp_path / "tiny.safetensors"
+    assert cli_main(["train", "--model", "6dof", "--algo", "td3", "--timesteps", "2500", "--eval-every", "2500",
+                     "--out", str(out), "--run-dir", str(tmp_path / "run")]) == 0
+    assert "wrote" in capsys.readouterr().out
+    pol = load_policy(out, expect_model="6dof")
+    assert pol.meta["timesteps"] >= 2500 and pol.meta["algo"] == "td3"
