@@ -73,8 +73,8 @@ rlpilot/Attitude-v0:
   preset: default
   task: default
   lr_final_fraction: 1.0
-  caps_lambda_t: 0.0
-  caps_lambda_s: 0.0
+  caps_lambda_t: 0.5
+  caps_lambda_s: 0.5
   caps_sigma_s: 0.05
   eval_every: 25000
   eval_workers: 0

@@ -86,8 +86,8 @@ rlpilot/Attitude-v0:
   task: default
   lr_final_fraction: 1.0
   action_noise_final: null
-  caps_lambda_t: 0.0
-  caps_lambda_s: 0.0
+  caps_lambda_t: 0.5
+  caps_lambda_s: 0.5
   caps_sigma_s: 0.05
   ema_steps: 10000
   eval_every: 25000

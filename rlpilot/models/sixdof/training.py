@@ -29,11 +29,14 @@ TUNE_FIGURES = ("roll settle s", "pitch settle s", "airspeed settle s")
 HYPERPARAMS_COMMENT = "aileron, elevator, throttle and rudder on JSBSim (rlpilot train --model 6dof)"
 
 # One aircraft per env and one gradient step per transition: the update (not JSBSim, 77 µs a
-# step) is the cost. 128×128 networks: TD3 learned the attitude criteria on calm episodes from
-# about 75k steps in a first run (docs/sixdof.md, "Training").
+# step) is the cost. 128×128 networks. A first TD3 run without CAPS (a plain SB3 script, the
+# same hyper-parameters) succeeded on 5 of 10 calm Bøhn episodes at 125k steps, with a
+# control variation of 21 against the PID's 0.03: CAPS (λ 0.5, 0.5, as the longitudinal
+# preset) is on here for that (docs/sixdof.md, "Training").
 _OFF = dict(task="default", gamma=0.98, learning_rate=1e-3, actor_net=(128, 128), critic_net=(128, 128),
             n_envs=1, gradient_steps=1, batch_size=256, buffer_size=500_000, learning_starts=2_000,
-            action_noise=0.1, timesteps=600_000, eval_every=25_000, ema_steps=10_000)
+            action_noise=0.1, timesteps=600_000, eval_every=25_000, ema_steps=10_000, caps_lambda_t=0.5,
+            caps_lambda_s=0.5)
 
 TRAIN_PRESETS: dict[tuple[str, str], TrainConfig] = {
     ("default", "td3"): TrainConfig(algo="td3", **_OFF),
