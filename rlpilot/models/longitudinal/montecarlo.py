@@ -12,10 +12,13 @@ be flown again alone (:func:`plant_scenario`, ``--monte-carlo-case I``).
 
 Each plant flies the ``nominal`` scenario's 21 cases (19 pitch steps at 50 m/s, the two
 airspeed sequences: 26 segments) calm, and in light turbulence (σ_w 0.77 m/s) with low
-sensor noise (column ``turbulent``, every case of a plant in the same realisation). The
-longitudinal controllers are scalar: each plant is flown by the normal runner
-(rlpilot/evaluate/runner.py ``run_scenario``), plants spread over a pool of up to 2
-processes; only the figures are kept. A plant's figure is its worst segment's: pitch
+sensor noise (column ``turbulent``, every case of a plant in the same realisation). Every
+controller flies every plant in one batch (:func:`run`; rlpilot/models/longitudinal/mc_fly.py,
+the controllers' batched twins mc_batch.py), :data:`CHUNK` plants at a time on a pool of up
+to 2 processes; only the figures are kept. :func:`run_runner` flies the plants one by one
+through the normal runner (rlpilot/evaluate/runner.py ``run_scenario``) and takes
+:func:`plant_figures` of the results: the reference the batch is held to
+(tests/test_montecarlo_batch_longitudinal.py). A plant's figure is its worst segment's: pitch
 settling (inf: never settled), overshoot and SSE over the pitch steps; airspeed SSE over
 every segment and the airspeed deviation during the pitch steps, both but for the pitch
 steps beyond that plant's holdable range (where no throttle holds the airspeed: the bar's
@@ -37,6 +40,7 @@ from rlpilot.evaluate import montecarlo as mc
 from rlpilot.evaluate.runner import run_scenario
 from rlpilot.models.longitudinal.bar import Bar, beyond_segment
 from rlpilot.models.longitudinal.learning import TASK_PRESETS
+from rlpilot.models.longitudinal.mc_fly import Plants, fly_plants, per_plant, streams
 from rlpilot.models.longitudinal.scenarios import Scenario, nominal
 from rlpilot.sim.disturbance import GUST_PRESETS, NOISE_PRESETS, draw_aero_corner, draw_aero_scale
 
@@ -54,6 +58,8 @@ FIGURE_SET = mc.FigureSet(
     ("settling", "sse", "v_sse", "envelope"), ("miss settling", "miss SSE", "miss airspeed SSE", "miss envelope"),
     "theta_settle_s", per_plant="worst segment", symlog={"theta_overshoot_pct": 0.5, "theta_sse_deg": 0.01})
 STEM = "montecarlo_longitudinal"
+#: Plants per batch: ``chunk × 21 cases × controllers`` aircraft.
+CHUNK = 50
 
 
 @dataclass(frozen=True)
@@ -152,7 +158,7 @@ def plant_figures(results: Sequence[Any], cfg=None, bar: Bar = Bar()) -> dict[st
     return out
 
 
-#: What the forked workers fly (set by :func:`run` before the pool forks).
+#: What the forked workers fly (set by :func:`run` / :func:`run_runner` before the pool forks).
 _JOB: dict[str, Any] = {}
 
 
@@ -165,34 +171,85 @@ def _fly_plant(task: tuple[str, int]) -> dict[str, dict[str, Any]]:
             for label, ctl in zip(job["labels"], job["controllers"])}
 
 
-def run(controllers: Sequence[Any], labels: Sequence[str], n: int, seed: int = 0, u: Uncertainty = Uncertainty(),
-        cfg=None, columns: Sequence[str] = COLUMNS, bar: Bar = Bar(), workers: int | None = None) -> dict[str, Any]:
-    """Fly ``n`` plants of ``seed`` with every controller, plant by plant through the runner,
-    on ``workers`` processes (default: up to 2; the figures do not depend on it). Returns
-    ``{"plants": [draw_one ...], "raw": {column: {label: {figure: (n,) array, ...}}}, "seconds"}``."""
+def _fly_chunk(task: tuple[str, int]) -> dict[str, dict[str, np.ndarray]]:
+    """One chunk of plants in one column, every controller, batched: per label the per-plant figures."""
+    from threadpoolctl import threadpool_limits
+
+    column, start = task
+    job = _JOB
+    draws = job["plants"][start:start + job["chunk"]]
+    plants, cases = Plants.of(draws), job["cases"]
+    turb = None
+    if column == "turbulent":
+        turb = streams(plants.turbulence_seed, job["frames"], GUST, NOISE)
+    with threadpool_limits(limits=1, user_api="blas"):  # one BLAS thread: the same sums in every worker
+        segs = fly_plants(job["controllers"], plants, cases, job["cfg"], turb)
+    return {label: per_plant(seg, job["bar"]) for label, seg in zip(job["labels"], segs)}
+
+
+def _pool_map(fn, tasks: list, workers: int | None, chunksize: int) -> list:
+    workers = min(2, os.cpu_count() or 1) if workers is None else workers
+    if workers > 1 and len(tasks) > 1:
+        import multiprocessing
+
+        with multiprocessing.get_context("fork").Pool(min(workers, len(tasks))) as pool:
+            return pool.map(fn, tasks, chunksize=chunksize)
+    return [fn(t) for t in tasks]
+
+
+def _start(n: int, cfg, **job: Any):
     from rlpilot.sim.aircraft import default_config
 
     if n < 1:
         raise ValueError(f"expected at least 1 plant, got {n}")
     cfg = cfg or default_config()
-    t0 = time.perf_counter()
     _JOB.clear()
-    _JOB.update(seed=int(seed), u=u, cfg=cfg, bar=bar, labels=list(labels), controllers=list(controllers))
-    tasks = [(column, i) for column in columns for i in range(n)]
-    workers = min(2, os.cpu_count() or 1) if workers is None else workers
-    if workers > 1 and len(tasks) > 1:
-        import multiprocessing
+    _JOB.update(cfg=cfg, **job)
+    return cfg
 
-        with multiprocessing.get_context("fork").Pool(workers) as pool:
-            done = pool.map(_fly_plant, tasks, chunksize=max(1, len(tasks) // (8 * workers)))
-    else:
-        done = [_fly_plant(t) for t in tasks]
-    _JOB.clear()
+
+def run(controllers: Sequence[Any], labels: Sequence[str], n: int, seed: int = 0, u: Uncertainty = Uncertainty(),
+        cfg=None, columns: Sequence[str] = COLUMNS, bar: Bar = Bar(), workers: int | None = None,
+        chunk: int = CHUNK) -> dict[str, Any]:
+    """Fly ``n`` plants of ``seed`` with every controller, batched (``chunk`` plants a batch),
+    on ``workers`` processes (default: up to 2; the figures do not depend on it). Returns
+    ``{"plants": [draw_one ...], "raw": {column: {label: {figure: (n,) array, ...}}}, "seconds"}``."""
+    t0 = time.perf_counter()
+    plants = [draw_one(u, seed, i) for i in range(n)]
+    cases = nominal().cases
+    cfg = _start(n, cfg, plants=plants, chunk=chunk, cases=cases, bar=bar, labels=list(labels),
+                 controllers=list(controllers))
+    _JOB["frames"] = max(int(round(c.duration_s / cfg.timing.dt_s)) for c in cases)
+    tasks = [(column, s) for column in columns for s in range(0, n, chunk)]
+    try:
+        done = _pool_map(_fly_chunk, tasks, workers, 1)
+    finally:
+        _JOB.clear()
+    raw: dict[str, Any] = {}
+    for column in columns:
+        mine = [d for (c, _), d in zip(tasks, done) if c == column]
+        raw[column] = {lb: {k: np.concatenate([d[lb][k] for d in mine]) for k in mine[0][lb]} for lb in labels}
+    return {"plants": plants, "raw": raw, "seconds": time.perf_counter() - t0}
+
+
+def run_runner(controllers: Sequence[Any], labels: Sequence[str], n: int, seed: int = 0,
+               u: Uncertainty = Uncertainty(), cfg=None, columns: Sequence[str] = COLUMNS, bar: Bar = Bar(),
+               workers: int | None = None, plants: Sequence[int] | None = None) -> dict[str, Any]:
+    """:func:`run` plant by plant through the runner (the reference; ``plants``: which
+    plant indices, default ``range(n)``), :func:`plant_figures` of each plant's results."""
+    idx = list(range(n)) if plants is None else [int(i) for i in plants]
+    t0 = time.perf_counter()
+    cfg = _start(len(idx), cfg, seed=int(seed), u=u, bar=bar, labels=list(labels), controllers=list(controllers))
+    tasks = [(column, i) for column in columns for i in idx]
+    try:
+        done = _pool_map(_fly_plant, tasks, workers, max(1, len(tasks) // (8 * 2)))
+    finally:
+        _JOB.clear()
     raw: dict[str, Any] = {}
     for column in columns:
         mine = [d for (c, _), d in zip(tasks, done) if c == column]
         raw[column] = {lb: {k: np.array([d[lb][k] for d in mine]) for k in mine[0][lb]} for lb in labels}
-    return {"plants": [draw_one(u, seed, i) for i in range(n)], "raw": raw, "seconds": time.perf_counter() - t0}
+    return {"plants": [draw_one(u, seed, i) for i in idx], "raw": raw, "seconds": time.perf_counter() - t0}
 
 
 def summary(result: dict[str, Any], u: Uncertainty, seed: int, bootstrap: int = mc.BOOTSTRAP,
