@@ -32,7 +32,7 @@ import numpy as np
 from rlpilot.autopilot.classical_speed import (LongLQR, LongPID, PITCH_BAND_DEG, PITCH_CLOSING_S,
                                                SPEED_BAND_M_S, SPEED_CLOSING_S)
 from rlpilot.autopilot.policy_speed import LongPolicyController
-from rlpilot.sim.longitudinal.kernel import cephes_sincos
+from rlpilot.sim.longitudinal.kernel import cephes_atan2, cephes_sincos
 
 njit = numba.njit(cache=True, fastmath=False, error_model="numpy")
 DEG = 180.0 / math.pi
@@ -252,6 +252,29 @@ def limit_rows(raw_e, raw_t, pe, pt, lim):
         pe[i] = limit(raw_e[i], pe[i], -elim, elim, estep)
         pt[i] = limit(raw_t[i], pt[i], tlo, thi, tstep)
     return True
+
+
+@njit
+def air_data(st, v, al):
+    """Every aircraft's airspeed and body α of the state ``st`` (the kernel's (8, n)), as
+    LongPlant's ``airspeed_m_s`` and ``alpha_rad`` read them."""
+    for i in range(st.shape[1]):
+        u, w = st[0, i], st[1, i]
+        v[i] = math.sqrt(u * u + w * w)
+        al[i] = cephes_atan2(w, u)
+
+
+@njit
+def gust_rows(w, vref, src, cmd):
+    """The gust of each aircraft into ``cmd[2:5]`` (α_gust = w/V_ref of its plant, its sine
+    and cosine; (0, 0, 1) where it is 0), as LongPlant's ``alpha_gust`` sets them."""
+    for i in range(src.shape[0]):
+        a = w[src[i]] / vref
+        if a == 0.0:
+            cmd[2, i], cmd[3, i], cmd[4, i] = 0.0, 0.0, 1.0
+        else:
+            sn, cs = cephes_sincos(a)
+            cmd[2, i], cmd[3, i], cmd[4, i] = a, sn, cs
 
 
 def limits_tuple(elevator: Any, throttle: Any) -> tuple[float, ...]:

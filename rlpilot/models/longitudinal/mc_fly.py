@@ -27,11 +27,12 @@ import numpy as np
 from rlpilot.autopilot.limits import ElevatorLimits, ThrottleLimits
 from rlpilot.autopilot.trim_table import trim_table
 from rlpilot.evaluate.metrics import BAND_FRACTION, BAND_MIN_DEG, DEG, ZERO_STEP_RAD
-from rlpilot.models.longitudinal.mc_batch import batched, limit_rows, limits_tuple
+from rlpilot.models.longitudinal.mc_batch import air_data, batched, gust_rows, limit_rows, limits_tuple
 from rlpilot.models.longitudinal.segments import PITCH_STEP_MIN_DEG, SPEED_STEP_MIN_M_S, SSE_WINDOW_S
 from rlpilot.sim.aircraft import AircraftConfig
 from rlpilot.sim.disturbance import GustConfig, NoiseConfig
 from rlpilot.sim.longitudinal import LongPlant
+from rlpilot.sim.longitudinal.kernel import STATE, consts, step
 from rlpilot.sim.longitudinal.trim import holdable_pitch_range
 
 #: A segment's figures (:func:`segment_figures`), and what a plant's are made of.
@@ -174,12 +175,19 @@ def fly_group(controllers: Sequence[Any], plants: Plants, cases: Sequence[Any], 
         b = g.sigma_m_s * math.sqrt(1.0 - a * a)
         nt, nq = math.radians(z.theta_deg), math.radians(z.q_deg_s)
         w = turbulence.gust_normals[0] * g.sigma_m_s
+    # the plant's own step (LongPlant.step's kernel call) on the state held here
+    st = np.ascontiguousarray(np.stack([np.asarray(getattr(plant, x), dtype=float) for x in STATE]))
+    kc = consts(plant.params, plant.servo, plant.throttle_params, n)
+    cmd = np.zeros((5, n))
+    cmd[4] = 1.0  # no gust: (alpha, sin, cos) = (0, 0, 1)
+    h, sub = plant.h_step, plant.substeps
+    v, al = np.empty(n), np.empty(n)
     out: list[list[dict[str, np.ndarray]]] = []
     for f in range(frames + 1):
         seg, col = divmod(f, per)
-        v = plant.airspeed_m_s
-        th = plant.theta
-        sample = (th, v, plant.elevator, plant.throttle)
+        q, th = st[2], st[3]
+        air_data(st, v, al)
+        sample = (th, v, st[6], st[7])
         if f and col == 0:  # the previous segment ends with this sample
             for x, y in zip(buf, sample):
                 x[:, per] = y
@@ -195,8 +203,6 @@ def fly_group(controllers: Sequence[Any], plants: Plants, cases: Sequence[Any], 
         if col == 0:
             for ct, blk in zip(ctls, blocks):
                 ct.segment(tg[blk], vg[blk])
-        al = plant.alpha_rad
-        q = plant.q
         if noisy:
             zf = turbulence.noise_normals[f]
             th, q = th + nt * zf[0][src], q + nq * zf[1][src]
@@ -206,11 +212,12 @@ def fly_group(controllers: Sequence[Any], plants: Plants, cases: Sequence[Any], 
             bad = [ct.name for ct, blk in zip(ctls, blocks)
                    if not (np.isfinite(raw_e[blk]).all() and np.isfinite(raw_t[blk]).all())]
             raise ValueError(f"{', '.join(bad)} returned a non-finite command at frame {f}")
+        cmd[0], cmd[1] = pe, pt
         if gusty:
-            plant.alpha_gust = (w / vref)[src]
-        plant.step(pe, pt)
-        if gusty and f + 1 < frames:
-            w = a * w + b * turbulence.gust_normals[f + 1]
+            gust_rows(w, vref, src, cmd)
+            if f + 1 < frames:
+                w = a * w + b * turbulence.gust_normals[f + 1]
+        step(st, kc, cmd, h, sub)
     return out
 
 
