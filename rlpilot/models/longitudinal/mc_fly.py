@@ -32,7 +32,8 @@ from rlpilot.models.longitudinal.segments import PITCH_STEP_MIN_DEG, SPEED_STEP_
 from rlpilot.sim.aircraft import AircraftConfig
 from rlpilot.sim.disturbance import GustConfig, NoiseConfig
 from rlpilot.sim.longitudinal import LongPlant
-from rlpilot.sim.longitudinal.kernel import STATE, consts, step
+from rlpilot.sim.actuator import ServoParams, ThrottleParams
+from rlpilot.sim.longitudinal.kernel import CONSTS, STATE, consts, step
 from rlpilot.sim.longitudinal.trim import holdable_pitch_range
 
 #: A segment's figures (:func:`segment_figures`), and what a plant's are made of.
@@ -120,14 +121,15 @@ def segment_figures(t: np.ndarray, theta: np.ndarray, v: np.ndarray, elev: np.nd
     sel = t >= t[-1] - SSE_WINDOW_S + 1e-9
     j0 = int(np.argmax(sel))
     duration = float(t[-1] - t[0])
+    # the sums one row at a time, over contiguous 1-D arrays: numpy's pairwise sums as the runner's
+    mean = (lambda x, g: np.array([np.mean(np.abs(r[j0:] - gi)) for r, gi in zip(x, g)]))
+    travel = (lambda x: np.array([np.sum(np.abs(np.diff(r))) for r in x]))
     return {
         "kind_pitch": th_steps & ~v_steps, "kind_both": th_steps & v_steps,
         "theta_settle_s": settle, "theta_overshoot_pct": over,
-        "theta_sse_deg": np.mean(np.abs(theta[:, j0:] - theta_goal[:, None]), axis=1) * DEG,
-        "v_sse_m_s": np.mean(np.abs(v[:, j0:] - v_goal[:, None]), axis=1),
+        "theta_sse_deg": mean(theta, theta_goal) * DEG, "v_sse_m_s": mean(v, v_goal),
         "v_dev_max_m_s": np.where(v_steps, np.nan, np.abs(v - v_goal[:, None]).max(axis=1)),
-        "elevator_tv_deg_s": np.sum(np.abs(np.diff(elev, axis=1)), axis=1) * DEG / duration,
-        "throttle_tv_per_s": np.sum(np.abs(np.diff(thr, axis=1)), axis=1) / duration,
+        "elevator_tv_deg_s": travel(elev) * DEG / duration, "throttle_tv_per_s": travel(thr) / duration,
         "max_abs_theta": np.abs(theta).max(axis=1),
     }
 
@@ -178,6 +180,11 @@ def fly_group(controllers: Sequence[Any], plants: Plants, cases: Sequence[Any], 
     # the plant's own step (LongPlant.step's kernel call) on the state held here
     st = np.ascontiguousarray(np.stack([np.asarray(getattr(plant, x), dtype=float) for x in STATE]))
     kc = consts(plant.params, plant.servo, plant.throttle_params, n)
+    # the lag gains as one aircraft's plant has them (math.expm1; the batch's np.expm1 may differ by an ulp)
+    lags = rep(plants.lag_s)
+    kc[CONSTS.index("servo_gain")] = [ServoParams.from_actuator(cfg.actuator, plant.h_step, float(x)).lag_gain
+                                      for x in lags]
+    kc[CONSTS.index("thr_gain")] = ThrottleParams.from_config(cfg.throttle, plant.h_step).lag_gain
     cmd = np.zeros((5, n))
     cmd[4] = 1.0  # no gust: (alpha, sin, cos) = (0, 0, 1)
     h, sub = plant.h_step, plant.substeps
