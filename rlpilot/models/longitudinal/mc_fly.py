@@ -27,7 +27,9 @@ import numpy as np
 from rlpilot.autopilot.limits import ElevatorLimits, ThrottleLimits
 from rlpilot.autopilot.trim_table import trim_table
 from rlpilot.evaluate.metrics import BAND_FRACTION, BAND_MIN_DEG, DEG, ZERO_STEP_RAD
-from rlpilot.models.longitudinal.mc_batch import air_data, batched, gust_rows, limit_rows, limits_tuple
+from rlpilot.models.longitudinal.mc_batch import (BatchLongLQR, BatchLongPID, LongLQR, LongPID, air_data, gust_rows,
+                                                 limit_rows, limits_tuple)
+from rlpilot.models.longitudinal.mc_policy import BatchLongPolicy, LongPolicyController
 from rlpilot.models.longitudinal.segments import PITCH_STEP_MIN_DEG, SPEED_STEP_MIN_M_S, SSE_WINDOW_S
 from rlpilot.sim.aircraft import AircraftConfig
 from rlpilot.sim.disturbance import GustConfig, NoiseConfig
@@ -226,6 +228,18 @@ def fly_group(controllers: Sequence[Any], plants: Plants, cases: Sequence[Any], 
                 w = a * w + b * turbulence.gust_normals[f + 1]
         step(st, kc, cmd, h, sub)
     return out
+
+
+def batched(controller: Any, n: int) -> Any:
+    """The batched twin of a scalar longitudinal controller (a LongPID, a LongLQR, a policy's)."""
+    if isinstance(controller, LongLQR):
+        return BatchLongLQR(controller, n)
+    if isinstance(controller, LongPID):
+        return BatchLongPID(controller, n)
+    if isinstance(controller, LongPolicyController):
+        return BatchLongPolicy(controller, n)
+    raise TypeError(f"expected a LongPID, a LongLQR or a LongPolicyController to batch, got "
+                    f"{type(controller).__name__}")
 
 
 def holdable_deg(cfg: AircraftConfig, plants: Plants, v: float) -> tuple[np.ndarray, np.ndarray]:
