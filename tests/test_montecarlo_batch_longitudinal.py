@@ -1,0 +1,144 @@
+"""The batched longitudinal Monte-Carlo against the runner-flown one (issue 29): the batched
+controllers equal the scalar ones to the bit, the batched flight's per-plant figures equal
+the runner's (``montecarlo.run_runner``: each plant through ``run_scenario``, then
+``plant_figures``) exactly, and the shipped policy meets its distribution bar on a fixed
+1,000-plant sample (rlpilot/models/longitudinal/montecarlo.py, mc_fly.py, mc_batch.py,
+mc_policy.py)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from rlpilot.autopilot.classical_speed import LongFlightComputer, LongMeasurement
+from rlpilot.autopilot.limits import ElevatorLimits, ThrottleLimits
+from rlpilot.autopilot.policy_file import shipped_policy
+from rlpilot.models.longitudinal import evaluation
+from rlpilot.models.longitudinal import montecarlo as mc
+from rlpilot.models.longitudinal.mc_batch import limit_rows, limits_tuple
+from rlpilot.models.longitudinal.mc_fly import batched
+from rlpilot.models.longitudinal.mc_policy import BatchLongPolicy
+from rlpilot.sim.aircraft import default_config
+
+CFG = default_config()
+POLICY = str(shipped_policy(evaluation.DEMO_POLICY))
+LABELS = ["pid", "lqr", "ddpg"]
+
+
+def _controllers():
+    return [evaluation.resolve_controller(s, CFG) for s in ("pid", "lqr", POLICY)]
+
+
+def _measurements(rng, n: int, frames: int):
+    """Random-walk measurements of ``n`` aircraft around level flight, goals changing."""
+    th = np.radians(2.0) + 0.0 * rng.standard_normal(n)
+    q, v, al = np.zeros(n), np.full(n, 50.0), np.full(n, 0.03)
+    for f in range(frames):
+        th = th + 0.002 * rng.standard_normal(n)
+        q = 0.8 * q + 0.01 * rng.standard_normal(n)
+        v = v + 0.1 * rng.standard_normal(n)
+        al = al + 0.001 * rng.standard_normal(n)
+        tg = np.radians(np.where((f // 50) % 2, 4.0, -3.0) + 0.5 * (np.arange(n) % 3))
+        vg = np.where((f // 70) % 2, 55.0, 45.0) + (np.arange(n) % 2)
+        yield th, q, v, al, tg, vg
+
+
+def test_the_batched_controllers_give_the_scalar_commands_to_the_bit():
+    """PID, LQR and the shipped policy, 24 aircraft × 300 frames, each behind the flight
+    computer: every command equal (the policy's network: numpy's own sgemv per aircraft)."""
+    n = 24
+    el, th_lim = ElevatorLimits.from_config(CFG), ThrottleLimits.from_config(CFG)
+    fc = limits_tuple(el, th_lim)
+    for ctl in _controllers():
+        scalars = [LongFlightComputer(evaluation.resolve_controller(POLICY if hasattr(ctl, "policy") else ctl.name,
+                                                                    CFG), el, th_lim) for _ in range(n)]
+        for s in scalars:
+            s.reset(0.02, 0.5)
+        twin = batched(ctl, n)
+        pe, pt = np.full(n, 0.02), np.full(n, 0.5)
+        raw_e, raw_t = np.empty(n), np.empty(n)
+        last = None
+        for th, q, v, al, tg, vg in _measurements(np.random.default_rng(3), n, 300):
+            if last is None or not np.array_equal(vg, last):
+                twin.segment(tg, vg)
+                last = vg
+            ref = [s.step(LongMeasurement(*(float(x[i]) for x in (th, q, v, al, tg, vg)))) for i, s in
+                   enumerate(scalars)]
+            twin.command(th, q, v, al, tg, vg, pe, pt, raw_e, raw_t)
+            assert limit_rows(raw_e, raw_t, pe, pt, fc)
+            assert pe.tolist() == [r[0] for r in ref] and pt.tolist() == [r[1] for r in ref], ctl.name
+
+
+def test_the_policy_network_without_sgemv_agrees_to_float32_rounding():
+    ctl = evaluation.resolve_controller(POLICY, CFG)
+    x = np.random.default_rng(0).uniform(-2, 2, (300, 9)).astype(np.float32)
+    exact, blas = BatchLongPolicy(ctl, 300), BatchLongPolicy(ctl, 300, exact=False)
+    assert exact.net is not None and blas.net is None
+    ref = np.stack([ctl.policy.act(r) for r in x])
+    assert np.array_equal(exact.forward(x), ref)
+    assert np.allclose(blas.forward(x), ref, rtol=0, atol=1e-5)
+
+
+#: The plants flown both ways (seed 0; plants 1, 2 and 5 are corners): calm and turbulent.
+AGREE = {"calm": [0, 1, 2, 3], "turbulent": [4, 5, 6, 7]}
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, (bool, np.bool_)) or isinstance(b, (bool, np.bool_)):
+        return bool(a) == bool(b)
+    return a == b or (math.isnan(a) and math.isnan(b))
+
+
+def test_the_batched_figures_equal_the_runners_plant_by_plant():
+    """8 plants (4 calm, 4 turbulent, 3 corners), 21 cases, pid, lqr and the shipped policy:
+    every per-plant figure, its worst segment, every miss and the verdict equal."""
+    ctls = _controllers()
+    batch = mc.run(ctls, LABELS, 8, seed=0, cfg=CFG, workers=1)
+    assert [d["corner"] for d in batch["plants"]] == [False, True, True, False, False, True, False, False]
+    for column, idx in AGREE.items():
+        ref = mc.run_runner(ctls, LABELS, 8, seed=0, cfg=CFG, columns=(column,), workers=1, plants=idx)
+        for label in LABELS:
+            want, got = ref["raw"][column][label], batch["raw"][column][label]
+            assert set(want) == set(got) == set(mc.FIGURES) | {f + ":step" for f in mc.FIGURES} | {
+                "misses:" + k for k in mc.FIGURE_SET.misses} | {"within_bar"}
+            for key in want:
+                for j, i in enumerate(idx):
+                    assert _same(want[key][j], got[key][i]), (column, label, key, i, want[key][j], got[key][i])
+    assert not batch["raw"]["turbulent"]["ddpg"]["within_bar"][[4, 5, 6, 7]].all()  # the sample has misses
+
+
+def test_the_workers_and_the_chunks_change_no_figure():
+    ctls = [evaluation.resolve_controller("lqr", CFG)]
+    one = mc.run(ctls, ["lqr"], 5, seed=3, cfg=CFG, workers=1, columns=("turbulent",))
+    two = mc.run(ctls, ["lqr"], 5, seed=3, cfg=CFG, workers=2, chunk=2, columns=("turbulent",))
+    for k, v in one["raw"]["turbulent"]["lqr"].items():
+        assert np.array_equal(v, two["raw"]["turbulent"]["lqr"][k]), k
+
+
+#: issue 29's acceptance for the longitudinal policy: the shipped ddpg_longitudinal on a fixed
+#: 1,000-plant sample (seed 29), held below what it measured on 2026-12-22 (batched, equal to
+#: the runner's figures): calm 98.7 % within the bar, pitch settling p50 0.762 s and p95
+#: 0.961 s, pitch SSE p95 0.0735°, airspeed SSE p95 0.212 m/s, elevator TV p50 1.60°/s;
+#: turbulent 56.9 %, 0.859 s, SSE p95 0.105°, airspeed SSE p95 0.282 m/s, TV p50 4.09°/s.
+#: Beside it on the same plants: the LQR 32.5 % / 0.0 % within, the PID 12.4 % / 3.4 %.
+DIST_BAR = {"calm": {"share": 0.95, "settle_p50": 0.80, "settle_p95": 1.05, "sse_p95": 0.08, "v_sse_p95": 0.25,
+                     "tv_p50": 1.8},
+            "turbulent": {"share": 0.50, "settle_p50": 0.95, "settle_p95": math.inf, "sse_p95": 0.12,
+                          "v_sse_p95": 0.32, "tv_p50": 4.5}}
+
+
+@pytest.mark.slow
+def test_the_shipped_longitudinal_policy_meets_the_distribution_bar_on_1000_plants():
+    """1,000 plants × 21 cases × 2 columns, the policy alone (2 workers)."""
+    res = mc.run([evaluation.resolve_controller(POLICY, CFG)], ["ddpg"], 1000, seed=29, cfg=CFG)
+    doc = mc.summary(res, mc.Uncertainty(), 29, bootstrap=200)
+    for column, bar in DIST_BAR.items():
+        pol = doc["results"][column]["ddpg"]
+        assert pol["within_bar"]["share"] >= bar["share"], column
+        assert pol["theta_settle_s"]["p50"] <= bar["settle_p50"], column
+        assert pol["theta_settle_s"]["p95"] <= bar["settle_p95"], column
+        assert pol["theta_sse_deg"]["p95"] <= bar["sse_p95"], column
+        assert pol["v_sse_m_s"]["p95"] <= bar["v_sse_p95"], column
+        assert pol["elevator_tv_deg_s"]["p50"] <= bar["tv_p50"], column
