@@ -142,3 +142,25 @@ def test_the_shipped_longitudinal_policy_meets_the_distribution_bar_on_1000_plan
         assert pol["theta_sse_deg"]["p95"] <= bar["sse_p95"], column
         assert pol["v_sse_m_s"]["p95"] <= bar["v_sse_p95"], column
         assert pol["elevator_tv_deg_s"]["p50"] <= bar["tv_p50"], column
+
+
+class _Wrapped:
+    """A controller object of its own (no batched twin): the LQR behind a wrapper."""
+
+    def __init__(self):
+        self.inner = evaluation.resolve_controller("lqr", CFG)
+        self.name = "wrapped"
+
+    def reset(self):
+        self.inner.reset()
+
+    def command(self, m, previous):
+        return self.inner.command(m, previous)
+
+
+def test_a_controller_without_a_batched_twin_flies_through_the_runner():
+    got = mc.run([_Wrapped()], ["w"], 1, seed=2, cfg=CFG, columns=("calm",), workers=1)
+    want = mc.run([evaluation.resolve_controller("lqr", CFG)], ["w"], 1, seed=2, cfg=CFG, columns=("calm",),
+                  workers=1)
+    for k, v in want["raw"]["calm"]["w"].items():
+        assert np.array_equal(v, got["raw"]["calm"]["w"][k]), k

@@ -230,6 +230,13 @@ def fly_group(controllers: Sequence[Any], plants: Plants, cases: Sequence[Any], 
     return out
 
 
+def can_batch(controller: Any) -> bool:
+    """Has ``controller`` a batched twin (a LongPID, a LongLQR, a ``long_est`` policy's)?"""
+    if isinstance(controller, (LongLQR, LongPID)):
+        return True
+    return isinstance(controller, LongPolicyController) and controller.observer.spec.layout == "long_est"
+
+
 def batched(controller: Any, n: int) -> Any:
     """The batched twin of a scalar longitudinal controller (a LongPID, a LongLQR, a policy's)."""
     if isinstance(controller, LongLQR):

@@ -40,7 +40,7 @@ from rlpilot.evaluate import montecarlo as mc
 from rlpilot.evaluate.runner import run_scenario
 from rlpilot.models.longitudinal.bar import Bar, beyond_segment
 from rlpilot.models.longitudinal.learning import TASK_PRESETS
-from rlpilot.models.longitudinal.mc_fly import Plants, fly_plants, per_plant, streams
+from rlpilot.models.longitudinal.mc_fly import Plants, can_batch, fly_plants, per_plant, streams
 from rlpilot.models.longitudinal.scenarios import Scenario, nominal
 from rlpilot.sim.disturbance import GUST_PRESETS, NOISE_PRESETS, draw_aero_corner, draw_aero_scale
 
@@ -58,8 +58,9 @@ FIGURE_SET = mc.FigureSet(
     ("settling", "sse", "v_sse", "envelope"), ("miss settling", "miss SSE", "miss airspeed SSE", "miss envelope"),
     "theta_settle_s", per_plant="worst segment", symlog={"theta_overshoot_pct": 0.5, "theta_sse_deg": 0.01})
 STEM = "montecarlo_longitudinal"
-#: Plants per batch: ``chunk × 21 cases × controllers`` aircraft.
-CHUNK = 50
+#: Plants per batch: ``chunk × 21 cases × controllers`` aircraft (the pitch steps' 5,700 at
+#: 3 controllers: ~90 MB of segment traces).
+CHUNK = 100
 
 
 @dataclass(frozen=True)
@@ -212,8 +213,12 @@ def run(controllers: Sequence[Any], labels: Sequence[str], n: int, seed: int = 0
         cfg=None, columns: Sequence[str] = COLUMNS, bar: Bar = Bar(), workers: int | None = None,
         chunk: int = CHUNK) -> dict[str, Any]:
     """Fly ``n`` plants of ``seed`` with every controller, batched (``chunk`` plants a batch),
-    on ``workers`` processes (default: up to 2; the figures do not depend on it). Returns
-    ``{"plants": [draw_one ...], "raw": {column: {label: {figure: (n,) array, ...}}}, "seconds"}``."""
+    on ``workers`` processes (default: up to 2; the figures do not depend on it); a
+    controller without a batched twin (another observation layout, a controller object of
+    its own) makes it :func:`run_runner`. Returns ``{"plants": [draw_one ...], "raw":
+    {column: {label: {figure: (n,) array, ...}}}, "seconds"}``."""
+    if not all(can_batch(c) for c in controllers):
+        return run_runner(controllers, labels, n, seed, u, cfg, columns, bar, workers)
     t0 = time.perf_counter()
     plants = [draw_one(u, seed, i) for i in range(n)]
     cases = nominal().cases
