@@ -109,6 +109,19 @@ def test_the_batched_figures_equal_the_runners_plant_by_plant():
     assert not batch["raw"]["turbulent"]["ddpg"]["within_bar"][[4, 5, 6, 7]].all()  # the sample has misses
 
 
+@pytest.mark.slow
+def test_more_plants_agree_with_the_runner_in_both_columns():
+    """12 plants of another seed, each calm and turbulent (~40 s): every figure equal."""
+    ctls = _controllers()
+    batch = mc.run(ctls, LABELS, 12, seed=7, cfg=CFG, workers=1)
+    ref = mc.run_runner(ctls, LABELS, 12, seed=7, cfg=CFG)
+    for column in mc.COLUMNS:
+        for label in LABELS:
+            for key, want in ref["raw"][column][label].items():
+                got = batch["raw"][column][label][key]
+                assert all(_same(a, b) for a, b in zip(want, got)), (column, label, key, want, got)
+
+
 def test_the_workers_and_the_chunks_change_no_figure():
     ctls = [evaluation.resolve_controller("lqr", CFG)]
     one = mc.run(ctls, ["lqr"], 5, seed=3, cfg=CFG, workers=1, columns=("turbulent",))

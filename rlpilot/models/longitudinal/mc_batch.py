@@ -8,12 +8,8 @@ Each twin flies ``n`` aircraft with one scalar controller's gains, design and st
 arithmetic written again as a numba loop over the aircraft, operation for operation as
 the scalar Python runs it on floats (no fastmath: the same IEEE operations), the nominal
 trim table read as :meth:`TrimTable.at` reads it for one aircraft (:func:`trim_at`). So a
-row of the PID or the LQR gives the scalar controller's command to the bit. The policy's
-observer (``long_est``: the two error integrals, the moment and the thrust observers of
-rlpilot/autopilot/disturbance.py) is the scalar observer's arithmetic too, its float32
-observation equal to the bit; its network runs as float32 matrix products over the batch
-(:meth:`BatchLongPolicy.command`), which sum in another order than ``Policy.act``'s: the
-actions agree to float32 rounding.
+row of the PID or the LQR gives the scalar controller's command to the bit
+(tests/test_montecarlo_batch_longitudinal.py).
 
 ``command(theta, q, airspeed, alpha, theta_goal, v_goal, prev_e, prev_t, out_e, out_t)``
 takes the measurement (θ and q with the sensor noise), the goals and the flight computer's
@@ -194,14 +190,15 @@ def _f64(x: Any) -> np.ndarray:
     return np.ascontiguousarray(x, dtype=float)
 
 
-class BatchLongPID:
-    """:class:`LongPID` for ``n`` aircraft."""
+class _Twin:
+    """What both classical twins share: the scalar one's name, its design's period, limits
+    and trim table, and ``n`` aircraft's memory (∫e, ∫e_V, the previous airspeed)."""
 
-    def __init__(self, pid: LongPID, n: int):
-        d = pid.design
-        self.name, self.n = pid.name, n
-        self.gains = (pid.kp, pid.ki, pid.kd, pid.kp_v, pid.ki_v, float(d.dt_s), math.radians(PITCH_BAND_DEG),
-                      float(PITCH_CLOSING_S), float(SPEED_BAND_M_S), float(SPEED_CLOSING_S))
+    def __init__(self, scalar: Any, n: int):
+        d = scalar.design
+        self.name, self.n = scalar.name, n
+        self.gates = (float(d.dt_s), math.radians(PITCH_BAND_DEG), float(PITCH_CLOSING_S), float(SPEED_BAND_M_S),
+                      float(SPEED_CLOSING_S))
         self.lim = limits_tuple(d.elevator_limits, d.throttle_limits)
         self.tab, self.grid = table_of(d.trim)
         self.reset()
@@ -213,18 +210,25 @@ class BatchLongPID:
     def segment(self, theta_goal: np.ndarray, v_goal: np.ndarray) -> None:
         """The goals change (nothing to do: the PID reads them each frame)."""
 
+
+class BatchLongPID(_Twin):
+    """:class:`LongPID` for ``n`` aircraft."""
+
+    def __init__(self, pid: LongPID, n: int):
+        super().__init__(pid, n)
+        self.gains = (pid.kp, pid.ki, pid.kd, pid.kp_v, pid.ki_v) + self.gates
+
     def command(self, th, q, v, al, tg, vg, pe, pt, out_e, out_t) -> None:
         pid_rows(_f64(th), _f64(q), _f64(v), _f64(al), _f64(tg), _f64(vg), _f64(pe), _f64(pt), out_e, out_t,
                  self.st, self.gains, self.lim, self.tab, self.grid)
 
 
-class BatchLongLQR(BatchLongPID):
+class BatchLongLQR(_Twin):
     """:class:`LongLQR` for ``n`` aircraft (its gain per aircraft at its airspeed goal)."""
 
-    def __init__(self, lqr: LongLQR, n: int):  # noqa: D107 - the PID's design fields, the LQR's gains
-        super().__init__(_AsPid(lqr), n)
+    def __init__(self, lqr: LongLQR, n: int):
+        super().__init__(lqr, n)
         self.scalar = lqr
-        self.gains = self.gains[5:]
         self.k = np.zeros((n, 2, 6))
 
     def segment(self, theta_goal: np.ndarray, v_goal: np.ndarray) -> None:
@@ -234,12 +238,4 @@ class BatchLongLQR(BatchLongPID):
 
     def command(self, th, q, v, al, tg, vg, pe, pt, out_e, out_t) -> None:
         lqr_rows(_f64(th), _f64(q), _f64(v), _f64(al), _f64(tg), _f64(vg), _f64(pe), _f64(pt), out_e, out_t,
-                 self.st, self.k, self.gains, self.lim, self.tab, self.grid)
-
-
-class _AsPid:
-    """An LQR's design and name in the PID's fields (no gains of its own)."""
-
-    def __init__(self, lqr: LongLQR):
-        self.design, self.name = lqr.design, lqr.name
-        self.kp = self.ki = self.kd = self.kp_v = self.ki_v = 0.0
+                 self.st, self.k, self.gates, self.lim, self.tab, self.grid)

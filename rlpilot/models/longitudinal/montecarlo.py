@@ -14,7 +14,7 @@ Each plant flies the ``nominal`` scenario's 21 cases (19 pitch steps at 50 m/s, 
 airspeed sequences: 26 segments) calm, and in light turbulence (σ_w 0.77 m/s) with low
 sensor noise (column ``turbulent``, every case of a plant in the same realisation). Every
 controller flies every plant in one batch (:func:`run`; rlpilot/models/longitudinal/mc_fly.py,
-the controllers' batched twins mc_batch.py), :data:`CHUNK` plants at a time on a pool of up
+the controllers' batched twins mc_batch.py and mc_policy.py), :data:`CHUNK` plants at a time on a pool of up
 to 2 processes; only the figures are kept. :func:`run_runner` flies the plants one by one
 through the normal runner (rlpilot/evaluate/runner.py ``run_scenario``) and takes
 :func:`plant_figures` of the results: the reference the batch is held to
