@@ -12,12 +12,11 @@ import math
 import numpy as np
 import pytest
 
-from rlpilot.autopilot.classical_speed import LongFlightComputer, LongMeasurement
 from rlpilot.autopilot.limits import ElevatorLimits, ThrottleLimits
 from rlpilot.autopilot.policy_file import shipped_policy
 from rlpilot.models.longitudinal import evaluation
 from rlpilot.models.longitudinal import montecarlo as mc
-from rlpilot.models.longitudinal.mc_batch import limit_rows, limits_tuple
+from rlpilot.models.longitudinal.mc_batch import LongFlightComputer, LongMeasurement, limit_rows, limits_tuple
 from rlpilot.models.longitudinal.mc_fly import batched
 from rlpilot.models.longitudinal.mc_policy import BatchLongPolicy
 from rlpilot.sim.aircraft import default_config

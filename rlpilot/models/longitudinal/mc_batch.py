@@ -26,9 +26,10 @@ import numba
 import numpy as np
 
 # the one place the scalar longitudinal controllers are named (renames: change this line)
-from rlpilot.autopilot.classical_speed import (LongLQR, LongPID, PITCH_BAND_DEG, PITCH_CLOSING_S,
-                                               SPEED_BAND_M_S, SPEED_CLOSING_S)
-from rlpilot.autopilot.policy_speed import LongPolicyController  # noqa: F401 - mc_policy's
+# (LongFlightComputer, LongMeasurement, LongPolicyController: for mc_policy and the tests)
+from rlpilot.autopilot.classical_speed import (LongFlightComputer, LongLQR, LongMeasurement, LongPID,  # noqa: F401
+                                               PITCH_BAND_DEG, PITCH_CLOSING_S, SPEED_BAND_M_S, SPEED_CLOSING_S)
+from rlpilot.autopilot.policy_speed import LongPolicyController  # noqa: F401
 from rlpilot.sim.longitudinal.kernel import cephes_atan2, cephes_sincos
 
 njit = numba.njit(cache=True, fastmath=False, error_model="numpy")
