@@ -16,7 +16,8 @@ from rlpilot.autopilot.limits import ElevatorLimits, ThrottleLimits
 from rlpilot.autopilot.policy_file import shipped_policy
 from rlpilot.models.longitudinal import evaluation
 from rlpilot.models.longitudinal import montecarlo as mc
-from rlpilot.models.longitudinal.mc_batch import LongFlightComputer, LongMeasurement, limit_rows, limits_tuple
+from rlpilot.autopilot.limits import LongLimits
+from rlpilot.models.longitudinal.mc_batch import FlightComputer, Measurement, limit_rows, limits_tuple
 from rlpilot.models.longitudinal.mc_fly import batched
 from rlpilot.models.longitudinal.mc_policy import BatchLongPolicy
 from rlpilot.sim.aircraft import default_config
@@ -51,10 +52,10 @@ def test_the_batched_controllers_give_the_scalar_commands_to_the_bit():
     el, th_lim = ElevatorLimits.from_config(CFG), ThrottleLimits.from_config(CFG)
     fc = limits_tuple(el, th_lim)
     for ctl in _controllers():
-        scalars = [LongFlightComputer(evaluation.resolve_controller(POLICY if hasattr(ctl, "policy") else ctl.name,
-                                                                    CFG), el, th_lim) for _ in range(n)]
+        scalars = [FlightComputer(evaluation.resolve_controller(POLICY if hasattr(ctl, "policy") else ctl.name,
+                                                                CFG), LongLimits(el, th_lim)) for _ in range(n)]
         for s in scalars:
-            s.reset(0.02, 0.5)
+            s.reset((0.02, 0.5))
         twin = batched(ctl, n)
         pe, pt = np.full(n, 0.02), np.full(n, 0.5)
         raw_e, raw_t = np.empty(n), np.empty(n)
@@ -63,7 +64,7 @@ def test_the_batched_controllers_give_the_scalar_commands_to_the_bit():
             if last is None or not np.array_equal(vg, last):
                 twin.segment(tg, vg)
                 last = vg
-            ref = [s.step(LongMeasurement(*(float(x[i]) for x in (th, q, v, al, tg, vg)))) for i, s in
+            ref = [s.step(Measurement(*(float(x[i]) for x in (th, q, tg, v, al, vg)))) for i, s in
                    enumerate(scalars)]
             twin.command(th, q, v, al, tg, vg, pe, pt, raw_e, raw_t)
             assert limit_rows(raw_e, raw_t, pe, pt, fc)

@@ -1,6 +1,6 @@
 """The longitudinal flight computers for a batch of aircraft: the Monte-Carlo's twins of
 :class:`LongPID`, :class:`LongLQR` and :class:`LongPolicyController` (the scalar ones of
-rlpilot/autopilot/classical_speed.py and policy_speed.py, imported here and nowhere else in
+rlpilot/autopilot/classical.py and policy_file.py, imported here and nowhere else in
 the Monte-Carlo, so that a rename there is a one-line change here); the policy's twin is
 :mod:`rlpilot.models.longitudinal.mc_policy`.
 
@@ -25,11 +25,12 @@ from typing import Any
 import numba
 import numpy as np
 
-# the one place the scalar longitudinal controllers are named (renames: change this line)
-# (LongFlightComputer, LongMeasurement, LongPolicyController: for mc_policy and the tests)
-from rlpilot.autopilot.classical_speed import (LongFlightComputer, LongLQR, LongMeasurement, LongPID,  # noqa: F401
-                                               PITCH_BAND_DEG, PITCH_CLOSING_S, SPEED_BAND_M_S, SPEED_CLOSING_S)
-from rlpilot.autopilot.policy_speed import LongPolicyController  # noqa: F401
+# the one place the scalar longitudinal controllers are named (renames: change these lines)
+# (FlightComputer, Measurement, LongPolicyController: for mc_policy and the tests)
+from rlpilot.autopilot.classical import (LongLQR, LongPID, PITCH_BAND_DEG, PITCH_CLOSING_S,  # noqa: F401
+                                         SPEED_BAND_M_S, SPEED_CLOSING_S)
+from rlpilot.autopilot.controllers import FlightComputer, Measurement  # noqa: F401
+from rlpilot.autopilot.policy_file import LongPolicyController  # noqa: F401
 from rlpilot.sim.longitudinal.kernel import cephes_atan2, cephes_sincos
 
 njit = numba.njit(cache=True, fastmath=False, error_model="numpy")
@@ -66,7 +67,7 @@ def limit(cmd, prev, lo, hi, step):
 
 @njit
 def gate(raw, limited, push):
-    """classical_speed's conditional-integration anti-windup gate."""
+    """classical.py's conditional-integration anti-windup gate (the longitudinal controllers')."""
     return not (limited != raw and (raw - limited) * push > 0)
 
 
@@ -140,7 +141,7 @@ def lqr_rows(th, q, v, al, tg, vg, pe, pt, out_e, out_t, st, k, gains, lim, tab,
 
 @njit
 def limit_rows(raw_e, raw_t, pe, pt, lim):
-    """LongFlightComputer.step's limits on every aircraft, in place on ``pe``, ``pt``;
+    """FlightComputer.step's limits (the longitudinal pair's) on every aircraft, in place on ``pe``, ``pt``;
     False where a command is not finite (nothing changed then)."""
     elim, estep, tlo, thi, tstep = lim
     for i in range(raw_e.shape[0]):
