@@ -162,7 +162,7 @@ MONTE_CARLO_LONG = ROOT / "docs" / "montecarlo" / "montecarlo_longitudinal.json"
 #: result file -> the command that measured it
 MEASURED = {MONTE_CARLO: "rlpilot eval --monte-carlo 10000 --compare pid lqr policies/ddpg.safetensors "
                          "--out docs/montecarlo",
-            MONTE_CARLO_LONG: "rlpilot eval --model longitudinal --monte-carlo 200 --compare pid lqr "
+            MONTE_CARLO_LONG: "rlpilot eval --model longitudinal --monte-carlo 1000 --compare pid lqr "
                               "policies/ddpg_longitudinal.safetensors --out docs/montecarlo"}
 
 
