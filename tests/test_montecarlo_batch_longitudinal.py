@@ -177,3 +177,18 @@ def test_a_controller_without_a_batched_twin_flies_through_the_runner():
                   workers=1)
     for k, v in want["raw"]["calm"]["w"].items():
         assert np.array_equal(v, got["raw"]["calm"]["w"][k]), k
+
+
+@pytest.mark.slow  # ~13 s: the nominal scenario through the runner and the sample twice
+def test_training_ranks_longitudinal_candidates_on_the_fixed_sample():
+    """Issue 29, item 2: a candidate that meets the bar is scored on the fixed, seeded,
+    batched sample too (the same plants every evaluation)."""
+    from rlpilot.autopilot.policy_file import load_policy
+    from rlpilot.rl.evaluation import evaluate_policies
+
+    pol = load_policy(POLICY)
+    d = evaluation.distribution_penalty(pol, CFG)
+    assert (d["plants"], d["seed"]) == (evaluation.RANK_PLANTS, evaluation.RANK_SEED) and 0.9 <= d["within_bar"] <= 1.0
+    assert d == evaluation.distribution_penalty(pol, CFG)
+    res = evaluate_policies({"actor": pol}, pol.meta, off_nominal=None)
+    assert res["bar"]["ok"] and res["distribution"] == d

@@ -71,8 +71,9 @@ def evaluate_policies(pols: dict[str, Any], meta: dict[str, Any], scenario: str 
             within = f"{len(off_flown) - ev.off_nominal_failures(off_flown)} of {len(off_flown)}"
         dist = None
         if bar["ok"] and ev.distribution_penalty is not None:  # the model's fixed Monte-Carlo sample
-            dist = ev.distribution_penalty(pol, cfg)
-            score += 0.02 * min(dist["penalty"], 20.0)
+            dist = ev.distribution_penalty(pol, cfg)  # None: a candidate its batch cannot fly
+            if dist is not None:
+                score += 0.02 * min(dist["penalty"], 20.0)
         res = {"summary": summary, "score": score, "bar": bar, "weights": which, "off_nominal_penalty": off}
         if dist is not None:
             res["distribution"] = dist

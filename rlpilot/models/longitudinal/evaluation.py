@@ -206,7 +206,31 @@ def report(results, summary, scenario: str, label: str, cfg):
 
 OFF_NOMINAL_WITHIN = True  # the ranking's record: the penalty and "N of M" cases within
 off_nominal_penalty, off_nominal_failures = bar.off_nominal_penalty, bar.off_nominal_failures
-distribution_penalty = None  # no ranking on a Monte-Carlo sample yet (the runner-flown sample is too slow)
+#: training's fixed Monte-Carlo sample (issue 29, item 2): plants, master seed (not the reported runs' 0 and 29)
+RANK_PLANTS, RANK_SEED = 100, 2902  # 100: ~2.5 s a candidate (its evaluations come every 5k steps)
+
+
+def distribution_penalty(pol, cfg) -> dict[str, Any] | None:
+    """A candidate over training's fixed, seeded Monte-Carlo sample (:data:`RANK_PLANTS`
+    plants of seed :data:`RANK_SEED`, calm, batched: montecarlo.py): the share within the
+    off-nominal bar and the p95 pitch settling and airspeed SSE; the penalty is 10 × the
+    share outside the bar plus the p95s' relative excess over the bar, each capped at 1.
+    None for a candidate the batch cannot fly (an observation layout without a batched twin:
+    the runner would take minutes)."""
+    from rlpilot.evaluate.montecarlo import quantile
+    from rlpilot.models.longitudinal.montecarlo import can_batch, run
+
+    ctl = policy_controller(pol)
+    if not can_batch(ctl):
+        return None
+    raw = run([ctl], ["policy"], RANK_PLANTS, RANK_SEED, cfg=cfg, columns=("calm",), workers=1)["raw"]["calm"]["policy"]
+    share = float(np.mean(raw["within_bar"]))
+    b = bar.Bar()
+    p95 = {k: quantile(np.asarray(raw[k], dtype=float), 95) for k in ("theta_settle_s", "v_sse_m_s")}
+    excess = sum(min(1.0, max(0.0, (v if math.isfinite(v) else 1e3) / lim - 1.0))
+                 for v, lim in ((p95["theta_settle_s"], b.off_settle_s), (p95["v_sse_m_s"], b.off_v_sse_m_s)))
+    return {"plants": RANK_PLANTS, "seed": RANK_SEED, "within_bar": share, "p95": p95,
+            "penalty": 10.0 * (1.0 - share) + excess}
 
 
 def prefly(pols, scenario: str, cfg) -> dict[str, Any]:
