@@ -106,3 +106,45 @@ def specs(args: Any, default_policy: Callable[[], Any]) -> list[str]:
     if not names:
         names = ["pid", "lqr", str(default_policy())]
     return list(dict.fromkeys(names))
+
+
+def pool_map(fn: Callable[[Any], Any], tasks: list, workers: int | None = None, chunksize: int = 1) -> list:
+    """``fn`` over ``tasks`` on ``workers`` forked processes (default: up to 2; one: in this
+    process), in order. A model's Monte-Carlo sets what the workers fly in a module global
+    before calling (fork shares it)."""
+    import os
+
+    workers = min(2, os.cpu_count() or 1) if workers is None else workers
+    if workers > 1 and len(tasks) > 1:
+        import multiprocessing
+
+        with multiprocessing.get_context("fork").Pool(min(workers, len(tasks))) as pool:
+            return pool.map(fn, tasks, chunksize=chunksize)
+    return [fn(t) for t in tasks]
+
+
+def turbulence_draws(seeds: Any, frames: int, gust: Any, noise: Any) -> tuple[np.ndarray, np.ndarray]:
+    """What :func:`rlpilot.evaluate.runner.simulate` draws for a case of seed ``s`` in
+    ``frames`` frames: ``SeedSequence(s).spawn(2)``: the gust stream (the initial state, then
+    one normal per frame) and the noise stream (θ's, then q's, per frame); (frames, n) and
+    (frames, 2, n), zeros where the gust or the noise is off."""
+    g = np.zeros((frames, len(seeds)))
+    z = np.zeros((frames, 2, len(seeds)))
+    for j, s in enumerate(seeds):
+        grng, nrng = (np.random.default_rng(x) for x in np.random.SeedSequence(int(s)).spawn(2))
+        if gust.enabled:
+            g[:, j] = grng.standard_normal(frames)
+        if noise.enabled:
+            z[:, :, j] = nrng.standard_normal((frames, 2))
+    return g, z
+
+
+def sample_penalty(raw: dict[str, np.ndarray], limits: dict[str, float], plants: int, seed: int) -> dict[str, Any]:
+    """Training's ranking term of one candidate over a fixed sample (``raw``: one column's
+    per-plant figures): the share within the bar and the p95 of each figure of ``limits``;
+    the penalty is 10 × the share outside the bar plus each p95's relative excess over its
+    limit, capped at 1 (a never-settled inf counts as 1e3)."""
+    share = float(np.mean(raw["within_bar"]))
+    p95 = {k: quantile(np.asarray(raw[k], dtype=float), 95) for k in limits}
+    excess = sum(min(1.0, max(0.0, (v if math.isfinite(v) else 1e3) / limits[k] - 1.0)) for k, v in p95.items())
+    return {"plants": plants, "seed": seed, "within_bar": share, "p95": p95, "penalty": 10.0 * (1.0 - share) + excess}

@@ -51,3 +51,23 @@ def save_figure(fig, path: str | Path, dpi: int = 90) -> Path:
     fig.savefig(out, dpi=dpi)
     pyplot().close(fig)
     return out
+
+
+def traces_figure(results: Any, rows: int, height: float):
+    """(the results with traces, the figure, its ``rows`` axes sharing the time axis) of a
+    model's per-case plot; a one-line ValueError where no result kept its trace."""
+    rs = [r for r in results if r.trace is not None]
+    if not rs:
+        raise ValueError("expected results with traces to plot (keep_traces=True), got none")
+    fig, axes = pyplot().subplots(rows, 1, figsize=(10, height), sharex=True)
+    return rs, fig, axes
+
+
+def finish_traces_figure(fig, axes, labels: Any, title: str, path: str | Path) -> Path:
+    """Label and grid each axis, the time axis and the title; write the PNG."""
+    for ax, lab in zip(axes, labels):
+        ax.set_ylabel(lab)
+        ax.grid(True, alpha=0.3)
+    axes[-1].set_xlabel("time [s]")
+    fig.suptitle(title)
+    return save_figure(fig, path, dpi=80)

@@ -26,7 +26,7 @@ import numpy as np
 from rlpilot.evaluate import runner
 from rlpilot.evaluate.metrics import DEG
 from rlpilot.evaluate.report import cell as _f
-from rlpilot.evaluate.report import pyplot, save_figure
+from rlpilot.evaluate.report import finish_traces_figure, traces_figure
 from rlpilot.evaluate.runner import Flight, check_controller, jsonable
 from rlpilot.models.longitudinal import bar
 from rlpilot.models.longitudinal.scenarios import ALL, SCENARIOS, get_scenario
@@ -157,10 +157,7 @@ def compare_text(summaries: Sequence[dict[str, Any]], scenario: str) -> str:
 
 def plot_results(results: Sequence[Result], path: str | Path) -> Path:
     """θ, V, h, the elevator and the throttle against time, one line per case."""
-    rs = [r for r in results if r.trace is not None]
-    if not rs:
-        raise ValueError("expected results with traces to plot (keep_traces=True), got none")
-    fig, axes = pyplot().subplots(5, 1, figsize=(10, 12), sharex=True)
+    rs, fig, axes = traces_figure(results, 5, 12)
     for r in rs:
         tr = r.trace
         line = axes[0].plot(tr.t_s, tr.theta_rad * DEG, lw=1.0)[0]
@@ -170,12 +167,7 @@ def plot_results(results: Sequence[Result], path: str | Path) -> Path:
             ax.plot(tr.t_s, y, lw=1.0, color=line.get_color())
             if goal is not None:
                 ax.plot(tr.t_s[:-1], goal, ls="--", lw=0.7, color=line.get_color())
-    for ax, lab in zip(axes, ("θ, θ_goal [deg]", "V, V_goal [m/s]", "h [m]", "δe [deg]", "throttle")):
-        ax.set_ylabel(lab)
-        ax.grid(True, alpha=0.3)
-    axes[-1].set_xlabel("time [s]")
-    fig.suptitle(f"{rs[0].controller} - longitudinal {rs[0].scenario}")
-    return save_figure(fig, path, dpi=80)
+    return finish_traces_figure(fig, axes, ("θ, θ_goal [deg]", "V, V_goal [m/s]", "h [m]", "δe [deg]", "throttle"), f"{rs[0].controller} - longitudinal {rs[0].scenario}", path)
 
 
 plot_compare = None  # no overlay figure: the comparison is a table
@@ -217,20 +209,15 @@ def distribution_penalty(pol, cfg) -> dict[str, Any] | None:
     share outside the bar plus the p95s' relative excess over the bar, each capped at 1.
     None for a candidate the batch cannot fly (an observation layout without a batched twin:
     the runner would take minutes)."""
-    from rlpilot.evaluate.montecarlo import quantile
+    from rlpilot.evaluate.montecarlo import sample_penalty
     from rlpilot.models.longitudinal.montecarlo import can_batch, run
 
     ctl = policy_controller(pol)
     if not can_batch(ctl):
         return None
     raw = run([ctl], ["policy"], RANK_PLANTS, RANK_SEED, cfg=cfg, columns=("calm",), workers=1)["raw"]["calm"]["policy"]
-    share = float(np.mean(raw["within_bar"]))
     b = bar.Bar()
-    p95 = {k: quantile(np.asarray(raw[k], dtype=float), 95) for k in ("theta_settle_s", "v_sse_m_s")}
-    excess = sum(min(1.0, max(0.0, (v if math.isfinite(v) else 1e3) / lim - 1.0))
-                 for v, lim in ((p95["theta_settle_s"], b.off_settle_s), (p95["v_sse_m_s"], b.off_v_sse_m_s)))
-    return {"plants": RANK_PLANTS, "seed": RANK_SEED, "within_bar": share, "p95": p95,
-            "penalty": 10.0 * (1.0 - share) + excess}
+    return sample_penalty(raw, {"theta_settle_s": b.off_settle_s, "v_sse_m_s": b.off_v_sse_m_s}, RANK_PLANTS, RANK_SEED)
 
 
 def prefly(pols, scenario: str, cfg) -> dict[str, Any]:

@@ -27,6 +27,7 @@ import numpy as np
 from rlpilot.autopilot.limits import ElevatorLimits, ThrottleLimits
 from rlpilot.autopilot.trim_table import trim_table
 from rlpilot.evaluate.metrics import BAND_FRACTION, BAND_MIN_DEG, DEG, ZERO_STEP_RAD
+from rlpilot.evaluate.montecarlo import turbulence_draws
 from rlpilot.models.longitudinal.mc_batch import (BatchLongLQR, BatchLongPID, LongLQR, LongPID, air_data, gust_rows,
                                                  limit_rows, limits_tuple)
 from rlpilot.models.longitudinal.mc_policy import BatchLongPolicy, LongPolicyController
@@ -81,14 +82,7 @@ def streams(seeds: Sequence[int], frames: int, gust: GustConfig, noise: NoiseCon
     """What :func:`rlpilot.evaluate.runner.simulate` draws for a case of seed ``s`` in
     ``frames`` frames: the gust stream (its initial state, then one normal per frame) and
     the noise stream (θ's, then q's, per frame)."""
-    g = np.zeros((frames, len(seeds)))
-    z = np.zeros((frames, 2, len(seeds)))
-    for j, s in enumerate(seeds):
-        grng, nrng = (np.random.default_rng(x) for x in np.random.SeedSequence(int(s)).spawn(2))
-        if gust.enabled:
-            g[:, j] = grng.standard_normal(frames)
-        if noise.enabled:
-            z[:, :, j] = nrng.standard_normal((frames, 2))
+    g, z = turbulence_draws(seeds, frames, gust, noise)
     return Streams(gust, noise, g, z)
 
 

@@ -29,7 +29,6 @@ is *within the bar* when it meets the longitudinal off-nominal bar on every case
 from __future__ import annotations
 
 import math
-import os
 import time
 from dataclasses import dataclass, replace
 from typing import Any, Sequence
@@ -188,14 +187,7 @@ def _fly_chunk(task: tuple[str, int]) -> dict[str, dict[str, np.ndarray]]:
     return {label: per_plant(seg, job["bar"]) for label, seg in zip(job["labels"], segs)}
 
 
-def _pool_map(fn, tasks: list, workers: int | None, chunksize: int) -> list:
-    workers = min(2, os.cpu_count() or 1) if workers is None else workers
-    if workers > 1 and len(tasks) > 1:
-        import multiprocessing
-
-        with multiprocessing.get_context("fork").Pool(min(workers, len(tasks))) as pool:
-            return pool.map(fn, tasks, chunksize=chunksize)
-    return [fn(t) for t in tasks]
+_pool_map = mc.pool_map
 
 
 def _start(n: int, cfg, **job: Any):

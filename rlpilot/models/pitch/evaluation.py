@@ -29,7 +29,6 @@ import math
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 
 from rlpilot.evaluate import runner, step_report
 from rlpilot.evaluate.runner import Flight, check_controller, jsonable
@@ -178,18 +177,13 @@ def distribution_penalty(pol, cfg) -> dict[str, Any]:
     within the off-nominal bar and the p95 settling and SSE; the penalty is 10 × the share
     outside the bar plus the p95s' relative excess over the bar (settling 1.5 s, SSE 0.15°),
     each capped at 1, so that training keeps what the distribution rewards."""
-    from rlpilot.evaluate.montecarlo import quantile
+    from rlpilot.evaluate.montecarlo import sample_penalty
     from rlpilot.models.pitch.montecarlo import run
 
     raw = run([policy_controller(pol)], ["policy"], RANK_PLANTS, RANK_SEED, cfg=cfg, columns=("calm",),
               workers=1)["raw"]["calm"]["policy"]
-    share = float(np.mean(raw["within_bar"]))
     b = bar.Bar()
-    p95 = {k: quantile(np.asarray(raw[k], dtype=float), 95) for k in ("settling_time_s", "sse_deg")}
-    excess = sum(min(1.0, max(0.0, (v if math.isfinite(v) else 1e3) / lim - 1.0))
-                 for v, lim in ((p95["settling_time_s"], b.off_settle_s), (p95["sse_deg"], b.off_sse_deg)))
-    return {"plants": RANK_PLANTS, "seed": RANK_SEED, "within_bar": share, "p95": p95,
-            "penalty": 10.0 * (1.0 - share) + excess}
+    return sample_penalty(raw, {"settling_time_s": b.off_settle_s, "sse_deg": b.off_sse_deg}, RANK_PLANTS, RANK_SEED)
 off_nominal_penalty, off_nominal_failures = bar.off_nominal_penalty, bar.off_nominal_failures
 
 

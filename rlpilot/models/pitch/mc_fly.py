@@ -26,6 +26,7 @@ from rlpilot.autopilot.controllers import ControllerFault
 from rlpilot.autopilot.observation import Observer
 from rlpilot.models.pitch.mc_observe import rel_observer
 from rlpilot.evaluate.metrics import BAND_FRACTION, BAND_MIN_DEG, DEG, SSE_WINDOW_S, ZERO_STEP_RAD
+from rlpilot.evaluate.montecarlo import turbulence_draws
 from rlpilot.models.pitch.batch import limits_for
 from rlpilot.sim.aircraft import AircraftConfig
 from rlpilot.sim.disturbance import GustConfig, NoiseConfig
@@ -169,14 +170,7 @@ def turbulence_streams(seeds: Sequence[int], frames: int, gust: GustConfig, nois
     """What :func:`rlpilot.evaluate.runner.simulate` draws for a case of seed ``s`` in
     ``frames`` frames: ``SeedSequence(s).spawn(2)``: the gust stream (the initial state,
     then one normal per frame) and the noise stream (theta's, then q's, per frame)."""
-    g = np.empty((frames, len(seeds)))
-    z = np.empty((frames, 2, len(seeds)))
-    for j, s in enumerate(seeds):
-        grng, nrng = (np.random.default_rng(x) for x in np.random.SeedSequence(int(s)).spawn(2))
-        if gust.enabled:
-            g[:, j] = grng.standard_normal(frames)
-        if noise.enabled:
-            z[:, :, j] = nrng.standard_normal((frames, 2))
+    g, z = turbulence_draws(seeds, frames, gust, noise)
     return Turbulence(gust, noise, g, z)
 
 

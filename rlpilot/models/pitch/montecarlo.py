@@ -110,8 +110,6 @@ def run(controllers: Sequence[Any], labels: Sequence[str], n: int, seed: int = 0
     (default: up to 2 where the CPUs allow; the figures do not depend on it). Returns
     ``{"plants", "raw": {column: {label: {figure: (n,) array, figure+":step",
     "within_bar", "misses:..."}}}, "seconds", "steps"}``."""
-    import os
-
     from rlpilot.sim.aircraft import default_config
 
     cfg = cfg or default_config()
@@ -131,14 +129,7 @@ def run(controllers: Sequence[Any], labels: Sequence[str], n: int, seed: int = 0
                 controllers=list(controllers), labels=list(labels), bar=bar,
                 step_deg=np.array([c.goal_deg - c.theta0_deg for c in cases]))
     tasks = [(start, column) for column in columns for start in range(0, len(flown[column]), chunk)]
-    workers = min(2, os.cpu_count() or 1) if workers is None else workers
-    if workers > 1 and len(tasks) > 1:
-        import multiprocessing
-
-        with multiprocessing.get_context("fork").Pool(min(workers, len(tasks))) as pool:
-            done = pool.map(_fly_part, tasks, chunksize=1)
-    else:
-        done = [_fly_part(t) for t in tasks]
+    done = mc.pool_map(_fly_part, tasks, workers, 1)
     _JOB.clear()
     raw = {}
     for column in columns:

@@ -25,7 +25,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from rlpilot.evaluate.report import cell as _f
-from rlpilot.evaluate.report import pyplot, save_figure
+from rlpilot.evaluate.report import finish_traces_figure, traces_figure
 from rlpilot.evaluate.runner import Flight, check_controller
 from rlpilot.models.sixdof import bohn
 from rlpilot.models.sixdof.figures import (CHANNELS, COMMANDS, DEG, Result, Trace, bohn_figures, step_figures,
@@ -249,22 +249,14 @@ def compare_text(summaries: Sequence[dict[str, Any]], scenario: str) -> str:
 
 def plot_results(results: Sequence[Result], path: str | Path) -> Path:
     """Roll, pitch, airspeed and the four commands against time, one line per case."""
-    rs = [r for r in results if r.trace is not None]
-    if not rs:
-        raise ValueError("expected results with traces to plot (keep_traces=True), got none")
-    fig, axes = pyplot().subplots(4, 1, figsize=(10, 11), sharex=True)
+    rs, fig, axes = traces_figure(results, 4, 11)
     for r in rs:
         tr = r.trace
         for j, (y, k) in enumerate(((tr.phi_rad, DEG), (tr.theta_rad, DEG), (tr.airspeed_m_s, 1.0))):
             line = axes[j].plot(tr.t_s, y * k, lw=1.0)[0]
             axes[j].plot(tr.t_s[:-1], tr.goals[:, j] * k, ls="--", lw=0.7, color=line.get_color())
         axes[3].plot(tr.t_s[:-1], tr.commands, lw=0.6)
-    for ax, lab in zip(axes, ("φ [deg]", "θ [deg]", "V [m/s]", "commands (norm): " + ", ".join(COMMANDS))):
-        ax.set_ylabel(lab)
-        ax.grid(True, alpha=0.3)
-    axes[-1].set_xlabel("time [s]")
-    fig.suptitle(f"{rs[0].controller} - 6dof {rs[0].scenario}")
-    return save_figure(fig, path, dpi=80)
+    return finish_traces_figure(fig, axes, ("φ [deg]", "θ [deg]", "V [m/s]", "commands (norm): " + ", ".join(COMMANDS)), f"{rs[0].controller} - 6dof {rs[0].scenario}", path)
 
 
 # -- training's ranking of candidate weights (rlpilot/rl/evaluation.py; the bar: bar.py) ---------

@@ -24,7 +24,6 @@ elevator travel. There is no 6-DOF quality bar yet (part 2 sets it from these): 
 from __future__ import annotations
 
 import math
-import os
 import time
 from dataclasses import dataclass, replace
 from typing import Any, Sequence
@@ -147,14 +146,7 @@ def run(controllers: Sequence[Any], labels: Sequence[str], n: int, seed: int = 0
     _JOB.clear()
     _JOB.update(seed=int(seed), u=u, aircraft=aircraft, labels=list(labels), controllers=list(controllers))
     tasks = [(column, i) for column in columns for i in range(n)]
-    workers = min(2, os.cpu_count() or 1) if workers is None else workers
-    if workers > 1 and len(tasks) > 1:
-        import multiprocessing
-
-        with multiprocessing.get_context("fork").Pool(workers) as pool:
-            done = pool.map(_fly_plant, tasks, chunksize=max(1, len(tasks) // (8 * workers)))
-    else:
-        done = [_fly_plant(t) for t in tasks]
+    done = mc.pool_map(_fly_plant, tasks, workers, max(1, len(tasks) // 16))
     _JOB.clear()
     raw: dict[str, Any] = {}
     for column in columns:
