@@ -8,9 +8,12 @@ numba loop over the aircraft (:func:`observe_rows`): the float32 observation is 
 bit. Its network (:func:`net_rows`) runs each aircraft's layers as ``Policy.act`` runs them
 for one observation, the same BLAS matrix-vector product (``cblas_sgemv`` of the library
 numpy calls, found by :func:`blas_sgemv`), the bias and the ReLU in float32, the output's
-tanh numpy's: the actions are equal to the bit too. Where that library's ``cblas_sgemv``
-is not found, the network runs as float32 matrix products over the batch, which sum in
-another order than ``act``'s (the actions then agree to float32 rounding).
+tanh numpy's: the actions are equal to ``act``'s to the bit wherever numpy's matmul takes
+that BLAS route; numpy picks its own loop instead for some array alignments, so a run's
+actions can differ from another's in the last float32 bits (measured: 6e-10 on one throttle
+in a full test run; the tests hold the policy to 1e-6 relative). Where the library's
+``cblas_sgemv`` is not found, the network runs as float32 matrix products over the batch,
+which sum in another order than ``act``'s (float32 rounding).
 """
 
 from __future__ import annotations
