@@ -19,7 +19,9 @@ steps/s, so the table shows how much of the budget is learning; the default DDPG
 SB3's own ``TD3.train`` beside rl/fused_update.py's (what ``rlpilot train`` runs); and one
 training evaluation flown by the runner beside the batch (models/pitch/batch.py). ``--model longitudinal``
 does the same on ``rlpilot/Longitudinal-v0`` (its presets, rlpilot/models/longitudinal/training.py; the bar of
-issue 12; ``policies/ddpg_longitudinal.safetensors``).
+issue 12; ``policies/ddpg_longitudinal.safetensors``); ``--model 6dof`` on ``rlpilot/Attitude-v0``
+(JSBSim, one aircraft per env: its presets, rlpilot/models/sixdof/training.py; ``--algos
+ddpg,td3,sac``, the ones it has; no shipped 6-DOF policy, so no time to a bar).
 """
 
 from __future__ import annotations
@@ -45,8 +47,15 @@ def _config(model: str, algo: str):
 
 
 def _env(model: str, n_envs: int, task: str):
+    """The training env (a model without a batched env: its learning layer's ``make_vec_env``)."""
+    from rlpilot import models
+    from rlpilot.rl.task_options import task_of
     from rlpilot.rl.vec_env import AircraftVecEnv
 
+    m = models.get(model)
+    make = getattr(m.learning, "make_vec_env", None)
+    if make is not None:
+        return make(m, n_envs, task_of(m, task, {}), seed=0)
     return AircraftVecEnv(model, n_envs, task, seed=0)
 
 
@@ -104,6 +113,8 @@ def evaluation_s(repeat: int = 3) -> tuple[float, float]:
 
 
 def env_steps_per_s(n_envs: int = 8, steps: int = 20000, model: str = "pitch") -> float:
+    if model == "6dof":  # JSBSim: one aircraft per env, in this process
+        n_envs, steps = 1, min(steps, 4000)
     env = _env(model, n_envs, "train" if model == "longitudinal" else "default")
     env.reset()
     rng = np.random.default_rng(0)
@@ -135,6 +146,8 @@ def minutes_to_bar(train_now: bool, model: str = "pitch", seed: int = 0,
     if train_now:
         r = train_to_bar(model, seed, None, max_steps)
         return r["minutes"], "trained now" + (f", at {r['steps']} steps" if r["steps"] else f", {r['budget']} steps")
+    if model == "6dof":
+        return None, "no 6-DOF policy is shipped"
     name = "ddpg_longitudinal.safetensors" if model == "longitudinal" else "ddpg.safetensors"
     p = ROOT / "policies" / name
     if not p.is_file():
@@ -148,7 +161,7 @@ def minutes_to_bar(train_now: bool, model: str = "pitch", seed: int = 0,
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--model", choices=("pitch", "longitudinal"), default="pitch")
+    ap.add_argument("--model", choices=("pitch", "longitudinal", "6dof"), default="pitch")
     ap.add_argument("--seed", type=int, default=0, help="the --to-bar run's seed")
     ap.add_argument("--seeds", type=int, nargs="+", default=None, metavar="S",
                     help="with --hyperparams: train each file from each of these seeds (default: --seed); "
@@ -176,10 +189,11 @@ def main(argv: list[str] | None = None) -> int:
     mins, src = minutes_to_bar(args.to_bar, args.model, args.seed, args.max_steps)
     seeds = args.seeds if args.seeds else [args.seed]
     others = {(f, s): train_to_bar(args.model, s, f, args.max_steps) for f in args.hyperparams for s in seeds}
-    what = "" if args.model == "pitch" else "longitudinal "
+    what = {"pitch": "", "longitudinal": "longitudinal ", "6dof": "6dof "}[args.model]
     from rlpilot.tables import render
 
-    rows = [(f"{what}batched env alone (8 envs, peer)", f"{raw:.0f}")]
+    rows = [(f"{what}{'env alone (1 JSBSim aircraft, peer)' if args.model == '6dof' else 'batched env alone (8 envs, peer)'}",
+             f"{raw:.0f}")]
     rows += [(f"{what}train {a} (default preset)", f"{r:.0f}") for a, r in rates.items()]
     if sb3 is not None:
         rows.insert(2, (f"{what}train ddpg (default preset), SB3's own update (peer of the fused one)", f"{sb3:.0f}"))
@@ -189,7 +203,8 @@ def main(argv: list[str] | None = None) -> int:
         print(render(["one evaluation (policies/ddpg.safetensors, nominal scenario)", "s"],
                      [("runner, one case at a time (peer)", f"{ev[0]:.3f}"),
                       ("batch, every case at once (training's)", f"{ev[1]:.3f}")], align=["left", "right"]))
-    print(f"minutes to the {'policy bar of issue 12' if what else 'quality bar'} ({what}default DDPG): "
+    bar_name = {"pitch": "quality bar", "longitudinal": "policy bar of issue 12", "6dof": "6-DOF policy bar"}[args.model]
+    print(f"minutes to the {bar_name} ({what}default DDPG): "
           f"{'not met' if mins is None else f'{mins:.1f}'} ({src})")
     for (f, s), r in others.items():
         m = "not met" if r["minutes"] is None else f"{r['minutes']:.2f}"
