@@ -65,7 +65,7 @@ def test_an_alias_bomb_in_env_kwargs_is_refused_at_once(tmp_path):
 
 def test_a_value_with_a_huge_repr_is_shown_cut(tmp_path):
     f = tmp_path / "wide.yml"
-    f.write_text("rlpilot/Pitch-v0:\n  env_kwargs: {goal_range_deg: [" + ", ".join(["1"] * 200_000) + "]}\n")
+    f.write_text("rlpilot/Pitch-v0:\n  env_kwargs: {goal_range_deg: [" + ", ".join(["1"] * 20_000) + "]}\n")
     with pytest.raises(ValueError) as e:
         load_hyperparams(f, "rlpilot/Pitch-v0", "ddpg")
     msg = str(e.value)

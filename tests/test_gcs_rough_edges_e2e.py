@@ -101,6 +101,7 @@ def test_a_long_statustext_goes_in_chunks_that_pymavlink_reassembles():
     assert ours[0].id == ours[1].id != 0 and ours[0].text + ours[1].text == text
 
 
+@pytest.mark.slow  # 8 s: a MAVProxy session; make test-all
 def test_mavproxy_prints_no_fence_breach_and_the_whole_of_a_long_statustext(procs, tmp_path):
     mp_port = free_port()
     _, port = start_autopilot(procs, None, "--controller", "lqr", "--gcs", f"udpout:127.0.0.1:{mp_port}", wait=False)

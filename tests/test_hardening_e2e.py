@@ -342,6 +342,7 @@ def _step_figures(tmp_path: Path, name: str, goal_deg: float):
                         tr["elevator_rad"][sl])
 
 
+@pytest.mark.slow  # 24 s: the whole flood; make test-all
 @pytest.mark.timing
 def test_a_flood_on_every_port_loses_no_frame_and_the_step_meets_the_bar(procs, gs, tmp_path):
     """100k mixed bad datagrams (random bytes, truncated, bad CRC, MAVLink 1, unknown ids,

@@ -243,6 +243,7 @@ def test_a_longitudinal_flight_is_one_rerun_recording_with_airspeed_and_throttle
     assert thr.max() > 60 and np.all((thr >= 0) & (thr <= 100))
 
 
+@pytest.mark.slow  # 8 s: the demo's schedule (the pitch demo's is in the fast tier); make test-all
 def test_demo_flies_the_longitudinal_schedule_and_reports_pitch_and_airspeed(tmp_path):
     """The shipped longitudinal policy flies by default, and --check holds it to both bars."""
     out = subprocess.run(RL + ["demo", "--model", "longitudinal", "--speedup", "10", "--out", str(tmp_path),

@@ -24,7 +24,7 @@ def _hold(gs, pwm: int, seconds: float) -> None:
         gs.poll(0.05)
 
 
-@pytest.mark.parametrize("model", ["pitch", "longitudinal"])
+@pytest.mark.parametrize("model", ["pitch", pytest.param("longitudinal", marks=pytest.mark.slow)])  # 17 s each
 def test_full_stick_in_manual_over_mavlink_stays_in_the_envelope(procs, gs, tmp_path, model):
     extra = LONG if model == "longitudinal" else ()
     ap, port = start_autopilot(procs, gs, "--controller", "lqr", "--trace", str(tmp_path / "ap.npz"), *extra)

@@ -85,8 +85,8 @@ def test_the_policy_network_without_sgemv_agrees_to_float32_rounding():
     assert np.allclose(blas.forward(x), ref, rtol=0, atol=1e-5)
 
 
-#: The plants flown both ways (seed 0; plants 1, 2 and 5 are corners): calm and turbulent.
-AGREE = {"calm": [0, 1, 2, 3], "turbulent": [4, 5, 6, 7]}
+#: The plants flown both ways (seed 0; plants 1 and 5 are corners): calm and turbulent.
+AGREE = {"calm": [0, 1], "turbulent": [4, 5]}
 
 
 def _same(a, b) -> bool:
@@ -99,8 +99,9 @@ def _same(a, b) -> bool:
 
 
 def test_the_batched_figures_equal_the_runners_plant_by_plant():
-    """8 plants (4 calm, 4 turbulent, 3 corners), 21 cases, pid, lqr and the shipped policy:
-    every per-plant figure, its worst segment, every miss and the verdict equal."""
+    """8 plants batched; 4 of them (2 calm, 2 turbulent, corners 1 and 5 among them) flown
+    again by the runner, 21 cases, pid, lqr and the shipped policy: every per-plant figure,
+    its worst segment, every miss and the verdict the same (12 more plants: slow)."""
     ctls = _controllers()
     batch = mc.run(ctls, LABELS, 8, seed=0, cfg=CFG, workers=1)
     assert [d["corner"] for d in batch["plants"]] == [False, True, True, False, False, True, False, False]

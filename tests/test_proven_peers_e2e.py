@@ -75,6 +75,7 @@ def test_a_forged_param_request_list_reflects_a_few_times_its_size_and_no_stream
         g.close()
 
 
+@pytest.mark.slow  # 9 s; make test-all
 @pytest.mark.timing
 def test_nine_ports_heartbeating_never_evict_the_ground_station_already_there(procs, tmp_path):
     """Before: nine ports sending a HEARTBEAT every 50 ms evicted the real GCS from the

@@ -394,6 +394,7 @@ def test_garbage_flood_on_every_port_during_a_flight(procs, gs, tmp_path):
     assert at["latency_ms"].max() < 20.0  # never more than one frame
 
 
+@pytest.mark.slow  # 10 s: two processes' restart; make test-all
 def test_free_running_autopilot_stopped_and_restarted(procs, gs, tmp_path):
     port = free_port()
     ap1, _ = start_autopilot(procs, gs, "--controller", "pid", name="autopilot1", sim_port=port)
