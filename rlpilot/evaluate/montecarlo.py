@@ -148,3 +148,14 @@ def sample_penalty(raw: dict[str, np.ndarray], limits: dict[str, float], plants:
     p95 = {k: quantile(np.asarray(raw[k], dtype=float), 95) for k in limits}
     excess = sum(min(1.0, max(0.0, (v if math.isfinite(v) else 1e3) / limits[k] - 1.0)) for k, v in p95.items())
     return {"plants": plants, "seed": seed, "within_bar": share, "p95": p95, "penalty": 10.0 * (1.0 - share) + excess}
+
+
+def runner_plant(job: dict[str, Any], scenario: Any, figures: Callable[[list], dict[str, Any]], model: str,
+                 aircraft: Any, keep_traces: bool) -> dict[str, dict[str, Any]]:
+    """One plant's ``scenario`` flown by the runner with each of the job's controllers
+    (``job["labels"]``, ``job["controllers"]``): label -> ``figures(results)`` (a model's
+    runner-flown Monte-Carlo worker)."""
+    from rlpilot.evaluate.runner import run_scenario
+
+    return {label: figures(run_scenario(ctl, scenario, aircraft, keep_traces=keep_traces, model=model))
+            for label, ctl in zip(job["labels"], job["controllers"])}

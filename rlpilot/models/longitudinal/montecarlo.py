@@ -164,11 +164,10 @@ _JOB: dict[str, Any] = {}
 
 def _fly_plant(task: tuple[str, int]) -> dict[str, dict[str, Any]]:
     column, i = task
-    job = _JOB
-    sc = plant_scenario(job["seed"], i, job["u"], column)
-    return {label: plant_figures(run_scenario(ctl, sc, job["cfg"], keep_traces=True, model="longitudinal"),
-                                 job["cfg"], job["bar"])
-            for label, ctl in zip(job["labels"], job["controllers"])}
+    cfg, bar = _JOB["cfg"], _JOB["bar"]
+    sc = plant_scenario(_JOB["seed"], i, _JOB["u"], column)
+    return mc.runner_plant(_JOB, sc, lambda results: plant_figures(results, cfg, bar), "longitudinal", cfg,
+                           keep_traces=True)
 
 
 def _fly_chunk(task: tuple[str, int]) -> dict[str, dict[str, np.ndarray]]:

@@ -130,10 +130,8 @@ _JOB: dict[str, Any] = {}
 
 def _fly_plant(task: tuple[str, int]) -> dict[str, dict[str, Any]]:
     column, i = task
-    job = _JOB
-    sc = plant_scenario(job["seed"], i, job["u"], column)
-    return {label: plant_figures(run_scenario(ctl, sc, job["aircraft"], keep_traces=False, model="6dof"))
-            for label, ctl in zip(job["labels"], job["controllers"])}
+    sc = plant_scenario(_JOB["seed"], i, _JOB["u"], column)
+    return mc.runner_plant(_JOB, sc, plant_figures, "6dof", _JOB["aircraft"], keep_traces=False)
 
 
 def run(controllers: Sequence[Any], labels: Sequence[str], n: int, seed: int = 0, u: Uncertainty = Uncertainty(),
