@@ -246,7 +246,9 @@ class Modes:
     eigenvalues: tuple[complex, ...]
 
 
-def _pair(l1: complex, l2: complex) -> tuple[float, float, float]:
+def mode_pair(l1: complex, l2: complex) -> tuple[float, float, float]:
+    """Natural frequency [rad/s], damping ratio and period [s] (inf: not oscillatory) of a
+    pair of eigenvalues (the longitudinal and the 6-DOF modes' tables)."""
     wn = math.sqrt(abs(float((l1 * l2).real)))
     zeta = -float((l1 + l2).real) / (2.0 * wn)
     wd = abs(float(l1.imag))
@@ -259,7 +261,7 @@ def modes(a: np.ndarray) -> Modes:
     if a.shape != (4, 4):
         raise ValueError(f"expected a 4x4 state matrix [u, w, q, theta], got shape {a.shape}")
     lam = sorted(np.linalg.eigvals(a), key=abs)
-    ph, sp = _pair(lam[0], lam[1]), _pair(lam[2], lam[3])
+    ph, sp = mode_pair(lam[0], lam[1]), mode_pair(lam[2], lam[3])
     return Modes(*sp, *ph, tuple(complex(x) for x in lam))
 
 

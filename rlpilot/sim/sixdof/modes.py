@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from rlpilot.sim.longitudinal.trim import mode_pair
 from rlpilot.sim.sixdof.actuators import FCS_INPUT, NAMES
 from rlpilot.sim.sixdof.fdm import FT
 from rlpilot.sim.sixdof.trim import Trim
@@ -100,13 +101,6 @@ class Modes:
     eigenvalues: tuple[complex, ...]
 
 
-def _pair(l1: complex, l2: complex) -> tuple[float, float, float]:
-    wn = math.sqrt(abs((l1 * l2).real))
-    zeta = -(l1 + l2).real / (2.0 * wn)
-    wd = abs(l1.imag)
-    return wn, zeta, (2 * math.pi / wd if wd > 0 else math.inf)
-
-
 def modes(a: np.ndarray) -> Modes:
     """The modes of an 8×8 A (module docstring): those of its longitudinal block (u, w, q, θ)
     and of its lateral block (v, p, r, φ); ``eigenvalues`` are the full A's."""
@@ -114,9 +108,9 @@ def modes(a: np.ndarray) -> Modes:
     if a.shape != (8, 8):
         raise ValueError(f"expected an 8x8 state matrix [{', '.join(STATES)}], got shape {a.shape}")
     lon = sorted(np.linalg.eigvals(a[np.ix_(LONGITUDINAL, LONGITUDINAL)]), key=abs)
-    ph, sp = _pair(lon[0], lon[1]), _pair(lon[2], lon[3])
+    ph, sp = mode_pair(lon[0], lon[1]), mode_pair(lon[2], lon[3])
     lat = sorted(np.linalg.eigvals(a[np.ix_(LATERAL, LATERAL)]), key=lambda x: -abs(x.imag))
-    dr = _pair(lat[0], lat[1])
+    dr = mode_pair(lat[0], lat[1])
     spiral, roll = (float(x.real) for x in sorted(lat[2:], key=abs))
     return Modes(sp[0], sp[1], ph[0], ph[1], ph[2], -1.0 / roll, -1.0 / spiral if spiral else math.inf,
                  dr[0], dr[1], tuple(complex(x) for x in np.linalg.eigvals(a)))
