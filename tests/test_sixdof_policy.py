@@ -30,7 +30,7 @@ def _file(tmp_path, meta_change=None, out_dim=4, name="p.safetensors"):
     if meta_change:
         meta_change(meta)
     rng = np.random.default_rng(0)
-    w = [(rng.normal(0, 0.1, (16, 19)), np.zeros(16)), (rng.normal(0, 0.1, (out_dim, 16)), np.zeros(out_dim))]
+    w = [(rng.normal(0, 0.1, (16, 21)), np.zeros(16)), (rng.normal(0, 0.1, (out_dim, 16)), np.zeros(out_dim))]
     path = tmp_path / name
     save_policy(path, [(a.astype(np.float32), b.astype(np.float32)) for a, b in w], ["relu", "none"], "tanh", meta)
     return path
@@ -45,10 +45,13 @@ def test_a_6dof_policy_file_round_trips_and_flies_like_the_env(tmp_path):
     ctl = load(path)
     env = AircraftEnv(model="6dof", task="default_nominal")
     obs, _ = env.reset(seed=3)
-    s = dict(env.s, positions=env.plant.plant.positions, h0=env.h0)
+    ctl.reset(env.plant.plant.positions)
     goals = (env.phi_goal, env.goal, env.v_goal)
-    a = pol.act(obs)
-    assert ctl.command(s, goals) == pytest.approx((a[0], a[1], 0.5 * (a[2] + 1), a[3]))
+    for k in range(60):  # the integrals and the previous action, frame by frame, as the env keeps them
+        a = pol.act(obs)
+        assert ctl.command(dict(env.s), goals) == pytest.approx((a[0], a[1], 0.5 * (a[2] + 1), a[3]), abs=1e-6), k
+        obs, *_ = env.step(a)
+    assert any(abs(x) > 0 for x in ctl.integrals.values)
 
 
 @pytest.mark.parametrize("change, msg", [

@@ -28,7 +28,7 @@ AIRCRAFT = ("seed", "jsbsim:c172p")
 def test_the_attitude_env_passes_check_env(aircraft):
     env = gymnasium.make("rlpilot/Attitude-v0", **({} if aircraft == "seed" else {"aircraft": aircraft}))
     check_env(env.unwrapped)
-    assert env.action_space.shape == (4,) and env.observation_space.shape == (19,)
+    assert env.action_space.shape == (4,) and env.observation_space.shape == (21,)
     assert env.unwrapped.aircraft_name == aircraft
 
 
@@ -140,11 +140,11 @@ def _vec_run(seed: int) -> np.ndarray:
     envs = make_vec_env(2)
     try:
         obs, _ = envs.reset(seed=seed)
-        assert obs.shape == (2, 19) and obs.dtype == np.float32
+        assert obs.shape == (2, 21) and obs.dtype == np.float32
         rng, out = np.random.default_rng(seed), [obs]
         for _ in range(20):
             obs, r, term, trunc, _ = envs.step(rng.uniform(-1, 1, (2, 4)).astype(np.float32))
-            assert obs.shape == (2, 19) and r.shape == term.shape == trunc.shape == (2,)
+            assert obs.shape == (2, 21) and r.shape == term.shape == trunc.shape == (2,)
             out.append(obs)
         return np.stack(out)
     finally:
@@ -155,7 +155,7 @@ def test_the_vectorised_env_steps_in_processes_reproducibly():
     before = set(multiprocessing.active_children())
     a, b = _vec_run(5), _vec_run(5)
     assert set(multiprocessing.active_children()) <= before  # closed: no worker left
-    assert a.shape == (21, 2, 19) and np.array_equal(a, b)
+    assert a.shape == (21, 2, 21) and np.array_equal(a, b)
     assert not np.allclose(a[:, 0], a[:, 1])  # worker i is seeded with 5 + i
     f = env_factory(seed=3)
     assert np.array_equal(f().reset()[0], f().reset()[0])  # the factory's seed: reproducible resets

@@ -31,7 +31,7 @@ from rlpilot.models.sixdof import bohn
 from rlpilot.models.sixdof.figures import (CHANNELS, COMMANDS, DEG, Result, Trace, bohn_figures, step_figures,
                                            summarise)
 from rlpilot.models.sixdof.aircraft import Aircraft, v_range_of
-from rlpilot.models.sixdof.learning import outside
+from rlpilot.models.sixdof.learning import READ_KEYS, outside
 from rlpilot.models.sixdof.scenarios import ALL, SCENARIOS, get_scenario
 from rlpilot.rl.task import RAD
 from rlpilot.tables import render
@@ -168,7 +168,7 @@ def start(controller: Any, case: Any, cfg: Any, duration_s: float | None, gust_r
     if case.kind == "bohn":
         frames = bohn.MAX_STEPS
     state = {"ended": None, "k": 0}
-    read_keys = ("theta", "q", "phi", "p", "r", "alpha", "beta", "airspeed_m_s", "altitude_m")
+    read_keys = ("theta", "q", *(k for k in READ_KEYS if k not in ("theta", "q")))  # the runner reads θ, q first
 
     def read():
         return tuple(plant.read(k) for k in read_keys)

@@ -19,10 +19,18 @@ Aileron, elevator and rudder: the action is the JSBSim norm (±1, the aircraft's
 throttle = (a + 1)/2. rlpilot's actuators (rate limit, lag) come after.
 
 ## Observation Space
-``Box(-10, 10, (19,), float32)``: e_φ/30°, e_θ/10°, e_V/5 m/s, p/(60°/s), q/(30°/s),
-r/(30°/s), φ/60°, θ/20°, (V − V_mid)/10 m/s, α/10°, β/10°, the four actuator positions
-(norms), φ_goal/60°, θ_goal/20°, (V_goal − V_mid)/10 m/s, (h − h0)/100 m (e = goal − value;
-V_mid the middle of the airspeed range).
+``Box(-10, 10, (21,), float32)``, only what a flight computer has over MAVLink (ATTITUDE,
+VFR_HUD, GLOBAL_POSITION_INT and its own commands): e_φ/30°, e_θ/10°, e_V/5 m/s, p/(60°/s),
+q/(30°/s), r/(30°/s), φ/60°, θ/20°, (V − V_mid)/10 m/s, α_k/10°, β_k/10°, the previous action
+(4: aileron, elevator, throttle as 2·thr − 1, rudder), φ_goal/60°, θ_goal/20°,
+(V_goal − V_mid)/10 m/s, and the three error integrals I_φ/(10°·s), I_θ/(5°·s), I_V/(10 m/s·s)
+(e = goal − value; V_mid the middle of the airspeed range). α_k and β_k are kinematic: from
+the velocity over the ground in body axes (still air: the aerodynamic ones), as a flight
+computer computes them from GLOBAL_POSITION_INT's NED velocity and the attitude
+(:func:`kinematic_alpha_beta`). The integrals (:class:`Integrals`) integrate each error
+only while it is inside its band (10°, 5°, 3 m/s; conditional integration, no wind-up in
+a large step), clipped to ±20°·s, ±10°·s, ±20 m/s·s; they start at 0 and integrate from the
+second observation of a flight on.
 
 ## Rewards
 ``default``: −|e_φ|/30° − |e_θ|/10° − |e_V|/5 m/s (the ``phi``, ``theta``, ``v`` blocks, each
@@ -60,11 +68,16 @@ import numpy as np
 
 from rlpilot.rl.reward import Blocks, total
 from rlpilot.rl.task import RAD, TaskConfig
+
+DEG = 1.0 / RAD
 from rlpilot.models.sixdof.aircraft import V_RANGES, Aircraft, aircraft_for, v_range_of
 from rlpilot.models.sixdof.episode import AttitudePlant, draw_aero_groups
 from rlpilot.sim.sixdof.fdm import SEED, TURBULENCE
 
-N_OBS = 19
+N_OBS = 21
+LAYOUT = "att2"  # the observation above (the layout of files from before it, 19 values, is not flown)
+#: the error integrals: (band inside which it integrates, clip, observation scale), deg or m/s
+INT_SPEC = ((10.0, 20.0, 10.0), (5.0, 10.0, 5.0), (3.0, 20.0, 10.0))
 
 
 @dataclass(frozen=True)
@@ -78,11 +91,54 @@ class AttObservationSpec:
         return N_OBS
 
     def to_dict(self) -> dict[str, Any]:
-        return {"bound": self.bound}
+        return {"bound": self.bound, "layout": LAYOUT}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "AttObservationSpec":
         return cls(float(d.get("bound", 10.0)))
+
+
+class Integrals:
+    """The observation's three error integrals (module docstring), in deg·s and m/s·s: the
+    env's observer and a policy's flight computer keep one each, stepped once per frame."""
+
+    __slots__ = ("values", "primed", "dt")
+
+    def __init__(self, dt: float = 0.02):
+        self.dt = float(dt)
+        self.reset()
+
+    def reset(self) -> None:
+        self.values = [0.0, 0.0, 0.0]
+        self.primed = False
+
+    def step(self, errors: tuple[float, float, float]) -> list[float]:
+        """Integrate (e_φ [rad], e_θ [rad], e_V [m/s]) over one frame (not on a flight's first
+        call) and return the integrals' observation values."""
+        if self.primed:
+            vals = self.values
+            for i, (e, (band, clip, _s)) in enumerate(zip((errors[0] * DEG, errors[1] * DEG, errors[2]), INT_SPEC)):
+                if abs(e) < band:
+                    x = vals[i] + e * self.dt
+                    vals[i] = -clip if x < -clip else (clip if x > clip else x)
+        self.primed = True
+        return [v / sc for v, (_b, _c, sc) in zip(self.values, INT_SPEC)]
+
+
+def kinematic_alpha_beta(u: float, v: float, w: float) -> tuple[float, float]:
+    """α and β [rad] from the velocity over the ground in body axes (x forward, y right, z down)."""
+    vt = math.sqrt(u * u + v * v + w * w)
+    return math.atan2(w, u if abs(u) > 1e-6 else 1e-6), (math.asin(max(-1.0, min(1.0, v / vt))) if vt > 1e-6 else 0.0)
+
+
+def body_ground_velocity(phi: float, theta: float, psi: float, vn: float, ve: float, vd: float
+                         ) -> tuple[float, float, float]:
+    """The NED velocity (GLOBAL_POSITION_INT's vx, vy, vz [m/s]) in body axes, ZYX Euler angles."""
+    cf, sf, ct, st, cp, sp = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta), math.cos(psi), math.sin(psi)
+    u = ct * cp * vn + ct * sp * ve - st * vd
+    v = (sf * st * cp - cf * sp) * vn + (sf * st * sp + cf * cp) * ve + sf * ct * vd
+    w = (cf * st * cp + sf * sp) * vn + (cf * st * sp - sf * cp) * ve + cf * ct * vd
+    return u, v, w
 
 
 @dataclass(frozen=True)
@@ -219,15 +275,28 @@ def make_plant(env: Any, n: int | None, rng: np.random.Generator) -> AttitudePla
     return AttitudePlant(env.aircraft_name, env.aircraft.cfg)
 
 
-class _NoObserver:
-    """The attitude observation has no state of its own (module docstring)."""
+class _Observer:
+    """The env's memory for the observation: the error integrals and the previous action
+    (at a flight's start: the trimmed actuator positions, as actions)."""
+
+    def __init__(self, env: Any):
+        self.env = env
+        self.integrals = Integrals(env.dt)
+        self.prev = [0.0, 0.0, 0.0, 0.0]
 
     def reset(self) -> None:
-        pass
+        self.integrals.reset()
+        self.prev = actions_of(self.env.plant.plant.positions)
 
 
-def make_observer(env: Any, n: int | None) -> _NoObserver:
-    return _NoObserver()
+def actions_of(positions: Any) -> list[float]:
+    """Commands (aileron, elevator, throttle 0..1, rudder) as the actions that give them."""
+    a, e, t, r = (float(x) for x in positions)
+    return [a, e, 2.0 * t - 1.0, r]
+
+
+def make_observer(env: Any, n: int | None) -> _Observer:
+    return _Observer(env)
 
 
 def start(env: Any, ep: Any) -> None:
@@ -237,15 +306,19 @@ def start(env: Any, ep: Any) -> None:
     _read(env)
 
 
+READ_KEYS = ("phi", "theta", "p", "q", "r", "alpha", "beta", "airspeed_m_s", "altitude_m", "ug", "vg", "wg")
+
+
 def _read(env: Any) -> None:
     p = env.plant.plant
-    env.s = {k: p.read(k) for k in ("phi", "theta", "p", "q", "r", "alpha", "beta", "airspeed_m_s", "altitude_m")}
+    env.s = {k: p.read(k) for k in READ_KEYS}
 
 
 def advance(env: Any, acts: tuple) -> tuple[float, bool]:
     """One step of (aileron, elevator, throttle, rudder) actions: (reward, terminated)."""
     a, e, t, r = acts
     env.plant.plant.step(a, e, 0.5 * (t + 1.0), r)
+    env.observer.prev = list(acts)
     _read(env)
     s = env.s
     x = RewardInputs(env.goal - s["theta"], wrap(env.phi_goal - s["phi"]), env.v_goal - s["airspeed_m_s"], s["beta"],
@@ -273,23 +346,27 @@ def goals_changed(env: Any, mask: Any) -> None:
 
 def observe(env: Any, nt: Any, nq: Any) -> np.ndarray:
     s = env.s
+    ob = env.observer
     return observation({**s, "theta": s["theta"] + nt, "q": s["q"] + nq}, (env.phi_goal, env.goal, env.v_goal),
-                       env.plant.plant.positions, env.h0, env.v_mid, env.task.observation.bound)
+                       ob.prev, ob.integrals, env.v_mid, env.task.observation.bound)
 
 
-def observation(s: dict[str, float], goals: tuple[float, float, float], positions: Any, h0: float, v_mid: float,
-                bound: float = 10.0) -> np.ndarray:
-    """The 19 scaled values of the module docstring from the state ``s`` (as measured),
-    the goals (φ, θ, V), the actuator positions, the start altitude and the airspeed range's
-    middle: what the env observes and what a policy's flight computer builds."""
+def observation(s: dict[str, float], goals: tuple[float, float, float], prev_action: Any, integrals: Integrals,
+                v_mid: float, bound: float = 10.0) -> np.ndarray:
+    """The 21 scaled values of the module docstring from the state ``s`` as measured (φ, θ,
+    p, q, r, airspeed, and ug/vg/wg: the velocity over the ground in body axes [m/s]), the
+    goals (φ, θ, V), the previous action and the airspeed range's middle, stepping
+    ``integrals`` one frame: what the env observes and what a policy's flight computer builds."""
     d = RAD
     phi_g, th_g, v_g = goals
-    pos = positions
-    o = np.array([wrap(phi_g - s["phi"]) / (30 * d), (th_g - s["theta"]) / (10 * d),
-                  (v_g - s["airspeed_m_s"]) / 5.0, s["p"] / (60 * d), s["q"] / (30 * d), s["r"] / (30 * d),
-                  s["phi"] / (60 * d), s["theta"] / (20 * d), (s["airspeed_m_s"] - v_mid) / 10.0,
-                  s["alpha"] / (10 * d), s["beta"] / (10 * d), pos[0], pos[1], pos[2], pos[3],
-                  phi_g / (60 * d), th_g / (20 * d), (v_g - v_mid) / 10.0, (s["altitude_m"] - h0) / 100.0])
+    e_phi, e_th, e_v = wrap(phi_g - s["phi"]), th_g - s["theta"], v_g - s["airspeed_m_s"]
+    alpha, beta = kinematic_alpha_beta(s["ug"], s["vg"], s["wg"])
+    ints = integrals.step((e_phi, e_th, e_v))
+    a = prev_action
+    o = np.array([e_phi / (30 * d), e_th / (10 * d), e_v / 5.0, s["p"] / (60 * d), s["q"] / (30 * d),
+                  s["r"] / (30 * d), s["phi"] / (60 * d), s["theta"] / (20 * d), (s["airspeed_m_s"] - v_mid) / 10.0,
+                  alpha / (10 * d), beta / (10 * d), a[0], a[1], a[2], a[3],
+                  phi_g / (60 * d), th_g / (20 * d), (v_g - v_mid) / 10.0, ints[0], ints[1], ints[2]])
     return np.clip(o, -bound, bound).astype(np.float32)
 
 
@@ -300,7 +377,8 @@ def info(env: Any) -> dict[str, float]:
             "theta_goal_rad": env.goal, "v_goal_m_s": env.v_goal}
 
 
-__all__ = ["Aircraft", "aircraft_for", "AttObservationSpec", "BLOCKS", "RewardInputs", "TASK_PRESETS", "Task", "V_RANGES", "get_reward",
+__all__ = ["Aircraft", "aircraft_for", "AttObservationSpec", "Integrals", "kinematic_alpha_beta",
+           "body_ground_velocity", "actions_of", "READ_KEYS", "LAYOUT", "BLOCKS", "RewardInputs", "TASK_PRESETS", "Task", "V_RANGES", "get_reward",
            "get_task", "v_range_of", "observation", "POLICY_OBSERVATION", "EVAL_WORKERS", "HYPERPARAMS_COMMENT",
            "LOG_FIGURES", "PRESET_HINT", "PRESET_NOTE", "PRESETS", "TRAIN_PRESETS", "TRAIN_TASK", "TUNE_FIGURES",
            "check_policy_meta", "evaluate", "make_vec_env", "meta_part", "show", "trained_line"]

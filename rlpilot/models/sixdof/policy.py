@@ -9,26 +9,38 @@ from __future__ import annotations
 
 from typing import Any
 
-from rlpilot.models.sixdof.learning import observation
+from rlpilot.models.sixdof.learning import Integrals, actions_of, observation
 
 
 class SixDofPolicyController:
-    """A loaded 6-DOF :class:`~rlpilot.autopilot.policy_file.Policy` behind the controller API."""
+    """A loaded 6-DOF :class:`~rlpilot.autopilot.policy_file.Policy` behind the controller API,
+    with the observation's memory: the error integrals and its own previous action."""
 
-    def __init__(self, policy: Any, name: str | None = None):
+    def __init__(self, policy: Any, name: str | None = None, dt: float = 0.02):
         meta = policy.meta
         lo, hi = meta["v_range_m_s"]
         self.policy, self.v_mid, self.bound = policy, 0.5 * (lo + hi), float(meta["observation"]["bound"])
         self.aircraft = meta["aircraft"]
         self.name = name or "policy"
+        self.integrals = Integrals(dt)
+        self.prev = [0.0, 0.0, 0.0, 0.0]
+        self.last_raw: tuple = (0.0, 0.0, 0.0, 0.0)
 
     def reset(self, positions: Any = None) -> None:
-        """No state of its own (the observation is the measurement's)."""
+        """A new flight: the integrals at 0, the previous action from the actuator
+        ``positions`` (aileron, elevator, throttle 0..1, rudder; None: keep the last)."""
+        self.integrals.reset()
+        if positions is not None:
+            self.prev = actions_of(positions)
 
     def command(self, s: dict[str, Any], goals: tuple[float, float, float]) -> tuple[float, float, float, float]:
-        o = observation(s, goals, s["positions"], s["h0"], self.v_mid, self.bound)
-        a = self.policy.act(o)
-        return float(a[0]), float(a[1]), 0.5 * (float(a[2]) + 1.0), float(a[3])
+        """The four commands for the measured state ``s`` (φ, θ, p, q, r, airspeed_m_s and
+        ug/vg/wg, the velocity over the ground in body axes) and the goals (φ, θ, V)."""
+        o = observation(s, goals, self.prev, self.integrals, self.v_mid, self.bound)
+        a = [max(-1.0, min(1.0, float(x))) for x in self.policy.act(o)]
+        self.prev = a
+        self.last_raw = tuple(a)
+        return a[0], a[1], 0.5 * (a[2] + 1.0), a[3]
 
 
 def load(path: Any) -> SixDofPolicyController:

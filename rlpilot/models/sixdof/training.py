@@ -33,7 +33,7 @@ HYPERPARAMS_COMMENT = "aileron, elevator, throttle and rudder on JSBSim (rlpilot
 # same hyper-parameters) succeeded on 5 of 10 calm Bøhn episodes at 125k steps, with a
 # control variation of 21 against the PID's 0.03: CAPS (λ 0.5, 0.5, as the longitudinal
 # preset) is on here for that (docs/sixdof.md, "Training").
-_OFF = dict(task="default", gamma=0.98, learning_rate=1e-3, actor_net=(128, 128), critic_net=(128, 128),
+_OFF = dict(task="default", gamma=0.99, learning_rate=1e-3, actor_net=(128, 128), critic_net=(128, 128),
             n_envs=1, gradient_steps=1, batch_size=256, buffer_size=500_000, learning_starts=2_000,
             action_noise=0.1, timesteps=600_000, eval_every=25_000, ema_steps=10_000, caps_lambda_t=0.5,
             caps_lambda_s=0.5)
@@ -76,10 +76,13 @@ def check_policy_meta(meta: dict[str, Any]) -> None:
     from rlpilot.autopilot.policy_meta import MetaError, check_action
     from rlpilot.sim.sixdof.fdm import SEED, is_jsbsim
 
+    from rlpilot.models.sixdof.learning import LAYOUT
+
     obs = meta.get("observation")
-    if not (isinstance(obs, dict) and set(obs) == {"bound"} and isinstance(obs["bound"], (int, float))
-            and 0 < float(obs["bound"]) <= 100):
-        raise MetaError(f"meta observation: expected {{\"bound\": 0 < x <= 100}} (the attitude layout), got {obs!r:.80}")
+    if not (isinstance(obs, dict) and set(obs) == {"bound", "layout"} and isinstance(obs["bound"], (int, float))
+            and 0 < float(obs["bound"]) <= 100 and obs["layout"] == LAYOUT):
+        raise MetaError(f"meta observation: expected {{\"bound\": 0 < x <= 100, \"layout\": \"{LAYOUT}\"}} (the "
+                        f"attitude layout), got {obs!r:.80}")
     check_action(meta.get("action"))
     ac = meta.get("aircraft")
     if not (isinstance(ac, str) and (ac == SEED or is_jsbsim(ac)) and len(ac) <= 64):

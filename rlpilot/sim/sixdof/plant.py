@@ -25,6 +25,7 @@ READ = {"phi": ("attitude/phi-rad", 1.0), "theta": ("attitude/theta-rad", 1.0),
         "q": ("velocities/q-rad_sec", 1.0), "r": ("velocities/r-rad_sec", 1.0),
         "alpha": ("aero/alpha-rad", 1.0), "beta": ("aero/beta-rad", 1.0),
         "airspeed_m_s": ("velocities/vt-fps", FT), "altitude_m": ("position/h-sl-ft", FT),
+        "ug": ("velocities/u-fps", FT), "vg": ("velocities/v-fps", FT), "wg": ("velocities/w-fps", FT),
         "u": ("velocities/u-aero-fps", FT), "v": ("velocities/v-aero-fps", FT), "w": ("velocities/w-aero-fps", FT)}
 
 
