@@ -1,7 +1,7 @@
 """Training throughput of every algorithm, and the default preset's time to the quality bar.
 
     python tools/bench_train.py [--model pitch|longitudinal] [--steps N] [--to-bar
-        [--hyperparams FILE ...] [--seeds S ...] [--max-steps N]] [--throughput FILE ...] [--json]
+        [--hyperparams FILE ...] [--seeds S ...] [--max-steps N]] [--throughput FILE ...] [--sbx] [--json]
 
 For each algorithm it runs the ``default`` preset for ``--steps`` environment steps after
 learning has started and reports env-steps/s (the learner, not the environment, is the
@@ -21,7 +21,8 @@ training evaluation flown by the runner beside the batch (models/pitch/batch.py)
 does the same on ``rlpilot/Longitudinal-v0`` (its presets, rlpilot/models/longitudinal/training.py; the bar of
 issue 12; ``policies/ddpg_longitudinal.safetensors``); ``--model 6dof`` on ``rlpilot/Attitude-v0``
 (JSBSim, one aircraft per env: its presets, rlpilot/models/sixdof/training.py; ``--algos
-ddpg,td3,sac``, the ones it has; no shipped 6-DOF policy, so no time to a bar).
+ddpg,td3,sac``, the ones it has). ``--sbx`` measures SBX (``sbx-rl``, stable-baselines3 in JAX, not a
+dependency: install it beside) on the same presets and env in the same run.
 """
 
 from __future__ import annotations
@@ -89,6 +90,39 @@ def steps_per_s(algo: str, steps: int, model: str = "pitch", hyperparams: str | 
     rate = steps / (time.perf_counter() - t)
     torch.set_num_threads(1)
     return rate
+
+
+def sbx_steps_per_s(algo: str, steps: int, model: str = "pitch") -> float | None:
+    """Env-steps/s of SBX's ``algo`` (stable-baselines3 in JAX, PyPI ``sbx-rl``; XLA on one
+    thread, as the torch presets) with the default preset's networks, batch, buffer, γ and
+    learning rate on the same training env; None where sbx-rl is not installed. SBX has no
+    CAPS and no moving-average actor: what it leaves out is the fused path's extra work."""
+    import os
+
+    os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1")
+    try:
+        import sbx
+    except ImportError:
+        return None
+    from stable_baselines3.common.logger import Logger
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    cfg = _config(model, algo)
+    env = _env(model, cfg.n_envs, cfg.task)
+    n = env.action_space.shape[0]
+    kw = dict(learning_rate=cfg.learning_rate, buffer_size=cfg.buffer_size, learning_starts=min(cfg.learning_starts, 500),
+              batch_size=cfg.batch_size, gamma=cfg.gamma, tau=cfg.tau, train_freq=cfg.train_freq,
+              gradient_steps=cfg.gradient_steps, seed=0, verbose=0,
+              policy_kwargs={"net_arch": {"pi": list(cfg.actor_net), "qf": list(cfg.critic_net)}})
+    if algo in ("td3", "ddpg"):
+        kw["action_noise"] = NormalActionNoise(np.zeros(n), cfg.action_noise * np.ones(n))
+    cls = {"td3": sbx.TD3, "ddpg": sbx.DDPG, "sac": sbx.SAC}[algo]
+    agent = cls("MlpPolicy", env, **kw)
+    agent.set_logger(Logger(None, []))
+    agent.learn(kw["learning_starts"] + 2 * cfg.n_envs + 200)  # past the start and the jit compilation
+    t = time.perf_counter()
+    agent.learn(steps, reset_num_timesteps=False)
+    return steps / (time.perf_counter() - t)
 
 
 def evaluation_s(repeat: int = 3) -> tuple[float, float]:
@@ -174,6 +208,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-steps", type=int, default=None, help="with --to-bar: cap every run at N steps")
     ap.add_argument("--throughput", nargs="+", default=[], metavar="FILE",
                     help="also measure the training env-steps/s of these presets' DDPG (rl-zoo3 files)")
+    ap.add_argument("--sbx", action="store_true",
+                    help="also measure SBX (sbx-rl, JAX) on the same presets: td3, sac and ddpg of --algos")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     if args.hyperparams and not args.to_bar:
@@ -184,6 +220,11 @@ def main(argv: list[str] | None = None) -> int:
     rates = {a: steps_per_s(a, args.steps, args.model) for a in args.algos.split(",")}
     thr = {f: steps_per_s("ddpg", args.steps, args.model, f) for f in args.throughput}
     sb3 = steps_per_s("ddpg", args.steps, args.model, fused=False) if "ddpg" in rates else None
+    sbx_rates = {a: sbx_steps_per_s(a, args.steps, args.model) for a in rates if a in ("td3", "sac", "ddpg")} \
+        if args.sbx else {}
+    if args.sbx and any(r is None for r in sbx_rates.values()):
+        print("--sbx: expected sbx-rl to be installed (pip install sbx-rl), got no module 'sbx'", file=sys.stderr)
+        return 2
     ev = evaluation_s() if args.model == "pitch" else None
     raw = env_steps_per_s(model=args.model)
     mins, src = minutes_to_bar(args.to_bar, args.model, args.seed, args.max_steps)
@@ -198,6 +239,7 @@ def main(argv: list[str] | None = None) -> int:
     if sb3 is not None:
         rows.insert(2, (f"{what}train ddpg (default preset), SB3's own update (peer of the fused one)", f"{sb3:.0f}"))
     rows += [(f"{what}train ddpg ({f})", f"{r:.0f}") for f, r in thr.items()]
+    rows += [(f"{what}train {a}, SBX (JAX; no CAPS, no moving average)", f"{r:.0f}") for a, r in sbx_rates.items()]
     print(render(["what", "env-steps/s"], rows, align=["left", "right"]))
     if ev is not None:
         print(render(["one evaluation (policies/ddpg.safetensors, nominal scenario)", "s"],
@@ -222,6 +264,7 @@ def main(argv: list[str] | None = None) -> int:
                           "ddpg_sb3_update_steps_per_s": None if sb3 is None else round(sb3, 1),
                           "evaluation_s": None if ev is None else {"runner": round(ev[0], 4), "batch": round(ev[1], 4)},
                           "throughput": {f: round(r, 1) for f, r in thr.items()},
+                          "sbx_steps_per_s": {a: round(r, 1) for a, r in sbx_rates.items()},
                           "minutes_to_bar": None if mins is None else round(mins, 2),
                           "minutes_to_bar_source": src,
                           "presets_to_bar": [dict(file=f, seed=s, **{k: (round(v, 2) if isinstance(v, float) else v)

@@ -34,7 +34,9 @@ second observation of a flight on.
 
 ## Rewards
 ``default``: −|e_φ|/30° − |e_θ|/10° − |e_V|/5 m/s (the ``phi``, ``theta``, ``v`` blocks, each
-weight 1/3), −0.2 |β|/5° and −0.05 Σ|Δa|. An early end subtracts ``terminal_penalty`` (50).
+weight 1/3), −0.2 |β|/5° and −0.05 Σ|Δa|. ``banded``: the same plus 0.3 × the share of the three
+errors inside the evaluation's settling bands (1°, 0.5°, 0.5 m/s; the ``band`` block, the seed's
+bonus near the goal per channel). An early end subtracts ``terminal_penalty`` (50).
 
 ## Starting State
 Trimmed (:func:`rlpilot.sim.sixdof.trim.trim`) in a coordinated turn at V0 ~ U(V range) and
@@ -233,8 +235,12 @@ BLOCKS = Blocks({
     "v": lambda x, e, s, p: -abs(x.v_err) / 5.0,
     "beta": lambda x, e, s, p: -abs(x.beta * s) / 5.0,
     "action_change": lambda x, e, s, p: -sum(abs(a - b) for a, b in zip(x.action, x.action_prev)),
+    # the share of the three errors inside the evaluation's settling bands (1°, 0.5°, 0.5 m/s):
+    # the seed's bonus near the goal, per channel
+    "band": lambda x, e, s, p: ((abs(x.phi_err * s) < 1.0) + (abs(e) < 0.5) + (abs(x.v_err) < 0.5)) / 3.0,
 }, {}, "an attitude reward block")
 BLOCKS.presets["default"] = BLOCKS.parse("phi:0.3333,theta:0.3333,v:0.3333,beta:0.2,action_change:0.05")
+BLOCKS.presets["banded"] = BLOCKS.parse("phi:0.3333,theta:0.3333,v:0.3333,beta:0.2,action_change:0.05,band:0.3")
 
 
 def get_reward(name_or_text: str):
