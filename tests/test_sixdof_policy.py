@@ -6,6 +6,7 @@ random weights with the meta training writes; the tiny real training run is ``sl
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -106,3 +107,31 @@ def test_a_tiny_training_run_writes_a_6dof_policy(tmp_path, capsys):
     assert "wrote" in capsys.readouterr().out
     pol = load_policy(out, expect_model="6dof")
     assert pol.meta["timesteps"] >= 2500 and pol.meta["algo"] == "td3"
+
+
+def test_the_kinematic_alpha_and_beta_are_the_aerodynamic_ones_in_still_air():
+    """What a flight computer computes from GLOBAL_POSITION_INT's NED velocity and the
+    attitude is what JSBSim's aerodynamics sees, where there is no wind (a sideslipping turn)."""
+    env = AircraftEnv(model="6dof", task="default_nominal")
+    env.reset(options={"phi_goal_deg": 40.0, "theta_goal_deg": 3.0, "v_goal_m_s": 55.0, "phi0_deg": 20.0})
+    fdm = env.plant.plant.fdm
+    for _ in range(40):
+        env.step(np.array([0.3, -0.1, 0.2, 0.25], dtype=np.float32))  # rudder: a sideslip
+    s = env.s
+    ned = [fdm[f"velocities/v-{k}-fps"] * 0.3048 for k in ("north", "east", "down")]
+    u, v, w = learning.body_ground_velocity(s["phi"], s["theta"], fdm["attitude/psi-rad"], *ned)
+    assert (u, v, w) == pytest.approx((s["ug"], s["vg"], s["wg"]), abs=1e-6)
+    alpha, beta = learning.kinematic_alpha_beta(u, v, w)
+    assert abs(s["beta"]) > 0.02 and alpha == pytest.approx(s["alpha"], abs=1e-6) and beta == pytest.approx(s["beta"], abs=1e-6)
+
+
+def test_the_integrals_integrate_inside_their_bands_only_and_clip():
+    ints = learning.Integrals(0.02)
+    assert ints.step((0.1, 0.01, 1.0)) == [0.0, 0.0, 0.0]  # a flight's first call: nothing to integrate yet
+    rad = math.pi / 180
+    ints.step((20 * rad, 2 * rad, 5.0))  # roll and airspeed outside their bands (10°, 3 m/s): not integrated
+    assert ints.values == pytest.approx([0.0, 0.04, 0.0])
+    for _ in range(1000):
+        ints.step((-9 * rad, 4 * rad, 2.9))
+    assert ints.values == pytest.approx([-20.0, 10.0, 20.0])  # clipped: ±20°·s, ±10°·s, ±20 m/s·s
+    assert ints.step((0.0, 0.0, 0.0)) == pytest.approx([-2.0, 2.0, 2.0])  # the observation's scales
