@@ -36,7 +36,7 @@ second observation of a flight on.
 ``default``: −|e_φ|/30° − |e_θ|/10° − |e_V|/5 m/s (the ``phi``, ``theta``, ``v`` blocks, each
 weight 1/3), −0.2 |β|/5° and −0.05 Σ|Δa|. ``banded``: the same plus 0.3 × the share of the three
 errors inside the evaluation's settling bands (1°, 0.5°, 0.5 m/s; the ``band`` block, the seed's
-bonus near the goal per channel). An early end subtracts ``terminal_penalty`` (50).
+bonus near the goal per channel). An early end subtracts ``terminal_penalty`` (200 in the training preset ``default``).
 
 ## Starting State
 Trimmed (:func:`rlpilot.sim.sixdof.trim.trim`) in a coordinated turn at V0 ~ U(V range) and
@@ -251,8 +251,11 @@ TASK_PRESETS: dict[str, Task] = {
     # random starts and goals, goal changes, mass ±10 %, actuator lag 0..50 ms, all four
     # turbulence levels
     # (on the seed aircraft also inertia ±10 % and its aero groups, episode.py)
+    # An early end costs 200: more than the discounted cost of flying on (at γ 0.99 and about
+    # −1 a step, −100), so that ending an episode is never the cheaper way out (at 50, TD3 at
+    # γ 0.99 learnt to crash within 22 steps).
     "default": Task(mass_pct=10.0, inertia_pct=10.0, aero_groups=True, lag_s_range=(0.0, 0.05),
-                    turbulence_levels=tuple(TURBULENCE)),
+                    turbulence_levels=tuple(TURBULENCE), terminal_penalty=200.0),
     "default_nominal": Task(goal_change_prob=0.0),
 }
 

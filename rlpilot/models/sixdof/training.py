@@ -19,7 +19,7 @@ from typing import Any
 from rlpilot.rl.train_callback import evaluate_model
 from rlpilot.rl.train_config import TrainConfig
 
-PRESETS = ("default",)
+PRESETS = ("default", "banded")
 PRESET_NOTE = " for --model 6dof"
 PRESET_HINT = ""
 TRAIN_TASK = "default"
@@ -42,6 +42,9 @@ TRAIN_PRESETS: dict[tuple[str, str], TrainConfig] = {
     ("default", "td3"): TrainConfig(algo="td3", **_OFF),
     ("default", "ddpg"): TrainConfig(algo="ddpg", **_OFF),
     ("default", "sac"): TrainConfig(algo="sac", **{**_OFF, "action_noise": 0.0}),
+    # the reward's ``banded`` preset (learning.py: a bonus inside the settling bands), γ 0.98
+    ("banded", "td3"): TrainConfig(algo="td3", preset="banded", env_kwargs={"reward": "banded"},
+                                   **{**_OFF, "gamma": 0.98}),
 }
 
 
