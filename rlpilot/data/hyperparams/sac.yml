@@ -61,7 +61,7 @@ rlpilot/Attitude-v0:
   n_envs: 1
   seed: 0
   learning_rate: 0.001
-  gamma: 0.98
+  gamma: 0.99
   batch_size: 256
   buffer_size: 500000
   learning_starts: 2000

@@ -74,10 +74,10 @@ from rlpilot.rl.task import RAD, TaskConfig
 DEG = 1.0 / RAD
 from rlpilot.models.sixdof.aircraft import V_RANGES, Aircraft, aircraft_for, v_range_of
 from rlpilot.models.sixdof.episode import AttitudePlant, draw_aero_groups
+from rlpilot.models.sixdof.training import LAYOUT
 from rlpilot.sim.sixdof.fdm import SEED, TURBULENCE
 
 N_OBS = 21
-LAYOUT = "att2"  # the observation above (the layout of files from before it, 19 values, is not flown)
 #: the error integrals: (band inside which it integrates, clip, observation scale), deg or m/s
 INT_SPEC = ((10.0, 20.0, 10.0), (5.0, 10.0, 5.0), (3.0, 20.0, 10.0))
 
@@ -111,8 +111,7 @@ class Integrals:
         self.reset()
 
     def reset(self) -> None:
-        self.values = [0.0, 0.0, 0.0]
-        self.primed = False
+        self.values, self.primed = [0.0, 0.0, 0.0], False
 
     def step(self, errors: tuple[float, float, float]) -> list[float]:
         """Integrate (e_φ [rad], e_θ [rad], e_V [m/s]) over one frame (not on a flight's first

@@ -20,6 +20,7 @@ from rlpilot.rl.train_callback import evaluate_model
 from rlpilot.rl.train_config import TrainConfig
 
 PRESETS = ("default", "banded")
+LAYOUT = "att2"  # the observation layout (learning.py's module docstring); files of the 19-value one are refused
 PRESET_NOTE = " for --model 6dof"
 PRESET_HINT = ""
 TRAIN_TASK = "default"
@@ -78,8 +79,6 @@ def check_policy_meta(meta: dict[str, Any]) -> None:
     observation (its bound), the action block, the aircraft and its airspeed range."""
     from rlpilot.autopilot.policy_meta import MetaError, check_action
     from rlpilot.sim.sixdof.fdm import SEED, is_jsbsim
-
-    from rlpilot.models.sixdof.learning import LAYOUT
 
     obs = meta.get("observation")
     if not (isinstance(obs, dict) and set(obs) == {"bound", "layout"} and isinstance(obs["bound"], (int, float))
