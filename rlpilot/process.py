@@ -34,7 +34,9 @@ def add_process_arguments(p: argparse.ArgumentParser, role: str) -> None:
     """``--aircraft``, ``--signing-key``, ``--trace``, ``--stats`` and the ``--rerun-*`` flags."""
     p.add_argument("--aircraft", metavar="TOML", default=None,
                    help="aircraft configuration: the servo's limits and PWM calibration, the pitch "
-                        "envelope, ... (default: the shipped seed aircraft; give both processes the same)")
+                        "envelope, ... (default: the shipped seed aircraft; give both processes the same); "
+                        "--model 6dof also takes seed or jsbsim:NAME (an aircraft the jsbsim wheel ships, "
+                        "e.g. jsbsim:c172p)")
     p.add_argument("--signing-key", metavar="FILE",
                    help="MAVLink 2 signing on every link: passphrase on the file's first line")
     p.add_argument("--trace", metavar="PATH", help="write a per-frame trace (.csv or .npz) at exit")
@@ -80,15 +82,27 @@ class LinkProcess:
         self.role = role
         self.trace_columns = trace_columns
         self.cfg: AircraftConfig = default_config()
+        self.aircraft_name: str | None = None
         self.signing: Signing | None = None
         self.trace: TraceWriter | None = None
         self.rec = None
+
+    def check_aircraft(self, flight) -> None:
+        """A ``jsbsim:NAME`` aircraft only for a model that flies one (its flight layer's
+        ``JSBSIM_AIRCRAFT``); CliError (one line) otherwise."""
+        name = self.aircraft_name
+        if name is not None and name != "seed" and not getattr(flight, "JSBSIM_AIRCRAFT", False):
+            raise CliError(f"expected --aircraft TOML (an rlpilot aircraft file) for this model, got {name!r} "
+                           "(a JSBSim aircraft flies with --model 6dof)")
 
     def prepare(self) -> None:
         """Every check that needs no socket: files, paths, the signing key."""
         a = self.args
         try:
-            self.cfg = load_config(a.aircraft) if a.aircraft else default_config()
+            name = a.aircraft
+            #: ``seed`` or ``jsbsim:NAME`` (a 6-DOF aircraft: the seed's configuration file): None for a file
+            self.aircraft_name = name if name and (name == "seed" or name.startswith("jsbsim:")) else None
+            self.cfg = load_config(name) if name and self.aircraft_name is None else default_config()
             if a.trace:
                 check_trace_path(a.trace)
                 check_output_path(a.trace, "--trace")

@@ -229,16 +229,11 @@ class CommandHandler:
     def rc_override(self, port: "GcsPort", m: RcChannelsOverride, addr) -> None:
         if not _for_us(m):
             return
-        ch2, ch3 = m.channels[1], m.channels[2]
-        now = time.monotonic()
-        if 0 < ch2 < 65535:
-            self.svc.modes.manual_elevator_pwm(ch2, now)
-        if 0 < ch3 < 65535 and self.svc.air_data:
-            self.svc.modes.manual_throttle_pwm(ch3, now)
+        self.svc.modes.rc_override(m.channels, time.monotonic(), self.svc.air_data)
 
     def manual_control(self, port: "GcsPort", m: ManualControl, addr) -> None:
         if m.target in (0, M.AUTOPILOT_SYSTEM):
-            self.svc.modes.manual_stick(m.x, time.monotonic(), m.z if self.svc.air_data else None)
+            self.svc.modes.manual_control(m, time.monotonic(), self.svc.air_data)
 
 
 def _for_us(m) -> bool:

@@ -149,8 +149,15 @@ class GroundSide:
             self.event(Event("target_refused", f"target refused: {d.reason}", "warning"), reply=(port, addr))
             return
         self.targets_accepted += 1
-        svc.set_goal(d.pitch_rad)
+        hook = getattr(svc.frame_model, "attitude_target", None)  # a model that flies roll sets it too
+        if hook is None:
+            svc.set_goal(d.pitch_rad)
+            said = ()
+        else:
+            said = hook(svc, m, d.pitch_rad)  # roll from q (clamped), the thrust field's note
         port.endpoint.sendto(port.encoder.attitude_target(svc.last_ms or 0, svc.goal_q), addr)
+        for ev in said:
+            self.event(ev, reply=(port, addr))
         if d.clamped:
             self.targets_clamped += 1
             self.event(Event("target_clamped", f"target {math.degrees(d.requested_rad):.2f} clamped to "
@@ -279,9 +286,14 @@ class GroundSide:
         svc = self.svc
         t_ms = svc.last_ms or 0
         if msg_id == M.MSG_ATTITUDE:
-            return None if svc.last_ms is None else enc.attitude(t_ms, svc.last_theta, svc.last_q)
+            if svc.last_ms is None:
+                return None
+            a = svc.last_att
+            if svc.position and a is not None:  # a model that flies roll: the whole attitude
+                return enc.attitude(t_ms, a.pitch, a.pitchspeed, a.roll, a.yaw, a.rollspeed, a.yawspeed)
+            return enc.attitude(t_ms, svc.last_theta, svc.last_q)
         if msg_id == M.MSG_SERVO_OUTPUT_RAW:
-            return None if svc.last_ms is None else enc.servo_output_raw(t_ms * 1000, svc.last_pwm, svc.last_pwm3)
+            return None if svc.last_ms is None else enc.servo_output_raw(t_ms * 1000, *svc.last_servos)
         if msg_id == M.MSG_ATTITUDE_TARGET:
             return enc.attitude_target(t_ms, svc.goal_q)
         if msg_id == M.MSG_VFR_HUD:
@@ -289,8 +301,15 @@ class GroundSide:
             if h is None:  # pure pitch (or no frame yet): the flight condition's airspeed
                 v = svc.airspeed_m_s
                 return enc.vfr_hud(v, v, 0, 0, 0.0, 0.0)
-            thr = int(round(100 * svc.last_cmd[1]))  # a frame with VFR_HUD flies the throttle
-            return enc.vfr_hud(h.airspeed, h.groundspeed, h.heading, thr, h.alt, h.climb)
+            # a frame with VFR_HUD flies the throttle (its index in the command: the frames')
+            thr = int(round(100 * svc.last_cmd[getattr(svc.frame_model, "throttle_index", 1)]))
+            hud = enc.vfr_hud(h.airspeed, h.groundspeed, h.heading, thr, h.alt, h.climb)
+            g = svc.frame_gpos  # with it, the position (a map shows the track): one datagram, two frames
+            if g is None:
+                return hud
+            hdg = g.heading_rad if g.heading_rad is not None else 0.0
+            return hud + enc.global_position_int(t_ms, g.lat_deg, g.lon_deg, g.alt_m, g.relative_alt_m, g.vn_m_s,
+                                                 g.ve_m_s, g.vd_m_s, hdg)
         if msg_id == M.MSG_SYS_STATUS:
             healthy = not svc.watch.attitude_lost and svc.last_ms is not None
             dropped = sum(p.decoder.counters.dropped for p in self.ports)

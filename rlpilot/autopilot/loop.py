@@ -43,7 +43,7 @@ from rlpilot.autopilot.params import Params
 from rlpilot.autopilot.sim_port import SimPort
 from rlpilot.link import messages as M
 from rlpilot.link.endpoint import Spinner, UdpEndpoint, spin_budget_s
-from rlpilot.link.messages import Attitude, NamedValueInt, VfrHud, pitch_to_quaternion
+from rlpilot.link.messages import Attitude, GlobalPositionInt, NamedValueInt, VfrHud, euler_to_quaternion
 from rlpilot.link.pwm import PwmMap, PwmQuantizer
 from rlpilot.link.signing import Signing
 
@@ -82,6 +82,10 @@ class ApFrame:
     airspeed_m_s: float = math.nan      # longitudinal: the frame's VFR_HUD airspeed
     airspeed_goal_m_s: float = math.nan
     throttle_cmd: float = math.nan      # longitudinal: the throttle commanded (0..1)
+    phi_rad: float = math.nan           # 6-DOF: roll as received, its goal, the aileron and rudder commands (norms)
+    phi_goal_rad: float = math.nan
+    aileron_cmd: float = math.nan
+    rudder_cmd: float = math.nan
 
 
 class AutopilotService:
@@ -105,17 +109,24 @@ class AutopilotService:
         self.model = model if model is not None else models.get(models.DEFAULT)
         self.frame_model = frames if frames is not None else AttitudeFrames(self.quant, self.trim)
         self.air_data = self.frame_model.air_data
+        #: the frame takes GLOBAL_POSITION_INT in (and relays it, with roll and yaw, to the GCS)
+        self.position = getattr(self.frame_model, "position", False)
+        self.gpos: GlobalPositionInt | None = None        # the last GLOBAL_POSITION_INT from the simulator
+        self.frame_gpos: GlobalPositionInt | None = None  # the one the last frame flew with
+        self.last_att: Attitude | None = None             # the last frame's ATTITUDE
         self.speed_goal = cfg.airspeed_m_s
         self.hud: VfrHud | None = None        # the last VFR_HUD from the simulator
         self.frame_hud: VfrHud | None = None  # the one the last frame flew with
         self.hold_throttle = 0.0              # the trim throttle, held while VFR_HUD is lost
         self.last_pwm3 = 0
         self.goal = 0.0
-        self.goal_q = pitch_to_quaternion(0.0)
+        self.roll_goal = 0.0
+        self.goal_q = euler_to_quaternion(0.0, 0.0)
         # last frame
         self.last_ms: int | None = None
         self.last_raw = b""
         self.last_pwm = cfg.pwm.trim_us
+        self.last_servos: tuple[int, ...] = (cfg.pwm.trim_us, 0)  # servo_output_raw's (servo2, servo3[, servo1, servo4])
         self.last_theta = 0.0
         self.last_q = 0.0
         self.last_cmd = 0.0
@@ -139,9 +150,11 @@ class AutopilotService:
     def event_sinks(self) -> list[Callable[[float, str, str], None]]:
         return self.ground.event_sinks
 
-    def set_goal(self, pitch_rad: float) -> None:
+    def set_goal(self, pitch_rad: float, roll_rad: float = 0.0) -> None:
+        """The attitude target: pitch (and roll, a model with ailerons; 0 on the others)."""
         self.goal = pitch_rad
-        self.goal_q = pitch_to_quaternion(pitch_rad)
+        self.roll_goal = roll_rad
+        self.goal_q = euler_to_quaternion(roll_rad, pitch_rad)
 
     def pitch_range(self) -> tuple[float, float]:
         """The active envelope [rad] (the PTCH_LIM_* parameters)."""
@@ -178,6 +191,8 @@ class AutopilotService:
                     self.watch.hud_seen(now)
                 else:  # air data that cannot be right: as if lost (the throttle is held)
                     self.bad_attitude += 1
+            elif tm is GlobalPositionInt and self.position:
+                self.gpos = m
             elif tm is NamedValueInt and m.name == M.MODEL_VALUE_NAME:
                 sim.heard(addr, now)
                 self._sim_announced(m.value)
@@ -200,8 +215,10 @@ class AutopilotService:
         t_ms = m.time_boot_ms
         last = self.last_ms
         ep, enc = self.sim.ep, self.sim.enc
-        hud = self.hud
+        hud, gpos = self.hud, self.gpos
         raw = m.raw if hud is None else m.raw + hud.raw
+        if gpos is not None:
+            raw += gpos.raw
         if t_ms == last:  # repeated frame: same answer, no state change, if it *is* a repeat
             if raw != self.last_raw:
                 self.mismatched_repeats += 1
@@ -209,14 +226,14 @@ class AutopilotService:
                     self.ground.event(Event("repeat_mismatch", f"frame {t_ms} ms repeated with other "
                                                                "values: dropped", "warning"))
                 return
-            ep.sendto(enc.servo_output_raw(t_ms * 1000, self.last_pwm, self.last_pwm3), addr)
+            ep.sendto(enc.servo_output_raw(t_ms * 1000, *self.last_servos), addr)
             self.repeated += 1
             self._attitude_seen()
             return
         theta, q = m.pitch, m.pitchspeed
         if not (math.isfinite(theta) and math.isfinite(q)):
             self.bad_attitude += 1  # still answer exactly once: hold the last command
-            ep.sendto(enc.servo_output_raw(t_ms * 1000, self.last_pwm, self.last_pwm3), addr)
+            ep.sendto(enc.servo_output_raw(t_ms * 1000, *self.last_servos), addr)
             return
         new_flight = last is None or t_ms < last
         modes = self.modes
@@ -226,9 +243,11 @@ class AutopilotService:
             frames.reset()
             if last is not None:
                 self.restarts += 1
+        self.frame_gpos = gpos
         cmd = frames.command(self, m, hud)
-        pwm, pwm3 = frames.pwm(cmd)
-        reply = enc.servo_output_raw(t_ms * 1000, pwm, pwm3)
+        servos = frames.pwm(cmd)
+        pwm, pwm3 = servos[0], servos[1]
+        reply = enc.servo_output_raw(t_ms * 1000, *servos)
         ep.sendto(reply + enc.model(self.model.model_id, t_ms) if new_flight else reply, addr)
         lat = time.perf_counter_ns() - t0_ns
         # ---- bookkeeping after the answer is on its way
@@ -236,6 +255,7 @@ class AutopilotService:
         self.latency_n += 1
         self.frames += 1
         self.last_ms, self.last_raw, self.last_pwm, self.last_pwm3 = t_ms, raw, pwm, pwm3
+        self.last_servos, self.last_att = servos, m
         self.frame_hud = hud
         self.last_theta, self.last_q, self.last_cmd = theta, q, cmd
         if new_flight and last is not None:

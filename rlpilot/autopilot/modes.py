@@ -177,6 +177,19 @@ class ModeManager:
         self.armed = armed
         return "armed" if armed else "disarmed"
 
+    def rc_override(self, channels, now: float, air_data: bool) -> None:
+        """RC_CHANNELS_OVERRIDE's channels (PWM; 0 and 65535: no value): ch 2 the elevator, ch 3
+        the throttle where the model has one (``air_data``)."""
+        ch2, ch3 = channels[1], channels[2]
+        if 0 < ch2 < 65535:
+            self.manual_elevator_pwm(ch2, now)
+        if 0 < ch3 < 65535 and air_data:
+            self.manual_throttle_pwm(ch3, now)
+
+    def manual_control(self, m, now: float, air_data: bool) -> None:
+        """MANUAL_CONTROL: x the pitch stick, z the throttle where the model has one."""
+        self.manual_stick(m.x, now, m.z if air_data else None)
+
     def manual_elevator_pwm(self, pwm_us: int, now: float) -> None:
         if 800 <= pwm_us <= 2200:
             self.manual = (self.pwm.to_rad(pwm_us)[0], now)

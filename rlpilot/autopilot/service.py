@@ -59,9 +59,9 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
                       help="policy file to fly (default: the shipped ddpg.safetensors)")
     what.add_argument("--controller", type=controller_arg, metavar="{pid,pid_seed,lqr,onnx:FILE}", help=CONTROLLER_HELP)
     p.add_argument("--model", choices=models.names("flight"), default=None,
-                   help="pitch (the thesis' pure-pitch model) or longitudinal (pitch on the elevator, airspeed "
-                        "on the throttle; the sitl must fly the same); default: the policy file's model, "
-                        "else pitch")
+                   help="pitch (the thesis' pure-pitch model), longitudinal (pitch on the elevator, airspeed "
+                        "on the throttle) or 6dof (roll, pitch and airspeed on JSBSim: aileron, elevator, throttle, "
+                        "rudder); the sitl must fly the same; default: the policy file's model, else pitch")
     p.add_argument("--sim", default=DEFAULT_SIM_URL, metavar="URL",
                    help=f"simulator link (default {DEFAULT_SIM_URL})")
     p.add_argument("--gcs", action="append", metavar="URL",
@@ -204,6 +204,7 @@ def main(args: argparse.Namespace) -> int:
     model = models.get(args.model) if args.model else (
         policy_model(policy_path) if policy_path is not None else models.get(models.DEFAULT))
     fl = model.flight
+    proc.check_aircraft(fl)
     if not args.controller and policy_path is None:
         policy_path = fl.default_policy()
     envelope = (lambda: (math.radians(params["PTCH_LIM_MIN_DEG"]), math.radians(params["PTCH_LIM_MAX_DEG"])))
@@ -236,8 +237,10 @@ def main(args: argparse.Namespace) -> int:
     limit_blas_threads(1)
     svc = AutopilotService(modes, params, endpoints[0], endpoints[1:], scfg, frames=flight.frames, model=model)
 
+    limit_params = LIMIT_PARAMS + tuple(getattr(fl, "LIMIT_PARAMS", ()))  # the model's own (AIL_*, RUD_*)
+
     def apply(name: str, value: float) -> None:  # a parameter set by a ground station takes effect
-        if name in LIMIT_PARAMS:
+        if name in limit_params:
             try:
                 modes.set_limits(fl.limits(name, params, modes.limits, aircraft_limits, cfg))
             except ValueError as exc:  # (THR_MIN >= THR_MAX): keep the limits flying now, say so

@@ -24,6 +24,7 @@ a spoof and is dropped), and the shared :class:`~rlpilot.link.signing.Signing` s
 
 from __future__ import annotations
 
+import math
 import struct
 from dataclasses import dataclass, fields
 
@@ -97,14 +98,27 @@ class Encoder:
         return self.frame(M.MSG_HEARTBEAT, P.HEARTBEAT.pack(custom_mode & 0xFFFFFFFF, type_, autopilot,
                                                             base_mode, system_status, 3))
 
-    def attitude(self, time_boot_ms: int, pitch: float, pitchspeed: float) -> bytes:
-        return self.frame(M.MSG_ATTITUDE, P.ATTITUDE.pack(int(time_boot_ms) & 0xFFFFFFFF, 0.0, pitch, 0.0,
-                                                          0.0, pitchspeed, 0.0))
+    def attitude(self, time_boot_ms: int, pitch: float, pitchspeed: float, roll: float = 0.0, yaw: float = 0.0,
+                 rollspeed: float = 0.0, yawspeed: float = 0.0) -> bytes:
+        return self.frame(M.MSG_ATTITUDE, P.ATTITUDE.pack(int(time_boot_ms) & 0xFFFFFFFF, roll, pitch, yaw,
+                                                          rollspeed, pitchspeed, yawspeed))
 
-    def servo_output_raw(self, time_usec: int, servo2_raw: int, servo3_raw: int = 0) -> bytes:
+    def servo_output_raw(self, time_usec: int, servo2_raw: int, servo3_raw: int = 0, servo1_raw: int = 0,
+                         servo4_raw: int = 0) -> bytes:
         return self.frame(M.MSG_SERVO_OUTPUT_RAW, P.SERVO_OUTPUT_RAW.pack(
-            int(time_usec) % M.FRAME_ECHO_MODULO, 0, int(servo2_raw), int(servo3_raw), 0, 0, 0, 0, 0,
-            0, 0, 0, 0, 0, 0, 0, 0, 0))
+            int(time_usec) % M.FRAME_ECHO_MODULO, int(servo1_raw), int(servo2_raw), int(servo3_raw),
+            int(servo4_raw), 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0))
+
+    def global_position_int(self, time_boot_ms: int, lat_deg: float, lon_deg: float, alt_m: float,
+                            relative_alt_m: float, vn_m_s: float, ve_m_s: float, vd_m_s: float,
+                            heading_rad: float) -> bytes:
+        """GLOBAL_POSITION_INT (#33): degE7, mm, cm/s (clamped to int16), heading cdeg 0..35999."""
+        cms = (lambda v: max(-32767, min(32767, int(round(v * 100.0)))))
+        hdg = int(round(math.degrees(heading_rad) * 100.0)) % 36000
+        return self.frame(M.MSG_GLOBAL_POSITION_INT, P.GLOBAL_POSITION_INT.pack(
+            int(time_boot_ms) & 0xFFFFFFFF, int(round(lat_deg * 1e7)), int(round(lon_deg * 1e7)),
+            int(round(alt_m * 1000.0)), int(round(relative_alt_m * 1000.0)), cms(vn_m_s), cms(ve_m_s), cms(vd_m_s),
+            hdg))
 
     def attitude_target(self, time_boot_ms: int, q, type_mask: int = M.PITCH_ONLY_MASK) -> bytes:
         return self.frame(M.MSG_ATTITUDE_TARGET, P.ATTITUDE_TARGET.pack(

@@ -79,6 +79,7 @@ MSG_SERVO_OUTPUT_RAW = 36
 MSG_MANUAL_CONTROL = 69
 MSG_RC_CHANNELS_OVERRIDE = 70
 MSG_VFR_HUD = 74
+MSG_GLOBAL_POSITION_INT = 33
 MSG_COMMAND_INT = 75
 MSG_COMMAND_LONG = 76
 MSG_COMMAND_ACK = 77
@@ -139,6 +140,8 @@ class ServoOutputRaw(Message):
     port: int = 0
     servo2_raw: int = 0
     servo3_raw: int = 0
+    servo1_raw: int = 0
+    servo4_raw: int = 0
 
 
 @dataclass(slots=True)
@@ -261,6 +264,23 @@ class VfrHud(Message):
 
 
 @dataclass(slots=True)
+class GlobalPositionInt(Message):
+    """GLOBAL_POSITION_INT (#33) in SI: degrees, m, m/s (NED), heading [rad] (None: unknown)."""
+
+    time_boot_ms: int = 0
+    lat_deg: float = 0.0
+    lon_deg: float = 0.0
+    alt_m: float = 0.0
+    relative_alt_m: float = 0.0
+    vn_m_s: float = 0.0
+    ve_m_s: float = 0.0
+    vd_m_s: float = 0.0
+    heading_rad: float | None = None
+    #: the payload as it came on the wire (a repeated frame must repeat it too)
+    raw: bytes = field(default=b"", repr=False)
+
+
+@dataclass(slots=True)
 class SysStatus(Message):
     sensors_present: int = 0
     sensors_enabled: int = 0
@@ -307,3 +327,21 @@ def quaternion_pitch(q) -> float:
     w, x, y, z = q
     s = 2.0 * (w * y - x * z)
     return math.asin(min(1.0, max(-1.0, s)))
+
+
+def euler_to_quaternion(roll_rad: float, pitch_rad: float, yaw_rad: float = 0.0) -> tuple[float, float, float, float]:
+    """[w, x, y, z] of the ZYX Euler angles (yaw, then pitch, then roll); with roll = yaw = 0
+    exactly :func:`pitch_to_quaternion`."""
+    if roll_rad == 0.0 and yaw_rad == 0.0:
+        return pitch_to_quaternion(pitch_rad)
+    cr, sr = math.cos(0.5 * roll_rad), math.sin(0.5 * roll_rad)
+    cp, sp = math.cos(0.5 * pitch_rad), math.sin(0.5 * pitch_rad)
+    cy, sy = math.cos(0.5 * yaw_rad), math.sin(0.5 * yaw_rad)
+    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy)
+
+
+def quaternion_roll(q) -> float:
+    """Euler roll [rad] of a unit quaternion [w, x, y, z] (ZYX convention)."""
+    w, x, y, z = q
+    return math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))

@@ -10,12 +10,13 @@ reference decoder.
 
 from __future__ import annotations
 
+import math
 import struct
 from typing import Callable
 
 from rlpilot.link import messages as M
 from rlpilot.link.messages import (Attitude, AttitudeTarget, AutopilotVersion, CommandAck, CommandInt,
-                                   CommandLong, Heartbeat, ManualControl, Message, ParamRequestList,
+                                   CommandLong, GlobalPositionInt, Heartbeat, ManualControl, Message, ParamRequestList,
                                    NamedValueInt, ParamRequestRead, ParamSet, ParamValue, RcChannelsOverride, ServoOutputRaw,
                                    SetAttitudeTarget, SetMode, StatusText, SysStatus, VfrHud)
 
@@ -31,6 +32,7 @@ SERVO_OUTPUT_RAW = struct.Struct("<IHHHHHHHHBHHHHHHHH")
 MANUAL_CONTROL = struct.Struct("<hhhhHBHBhhhhhhhh")
 RC_CHANNELS_OVERRIDE = struct.Struct("<HHHHHHHHBBHHHHHHHHHH")
 VFR_HUD = struct.Struct("<ffffhH")
+GLOBAL_POSITION_INT = struct.Struct("<IiiiihhhH")
 COMMAND_INT = struct.Struct("<ffffiifHBBBBB")
 COMMAND_LONG = struct.Struct("<fffffffHBBB")
 COMMAND_ACK = struct.Struct("<HBBiBB")
@@ -47,6 +49,7 @@ LAYOUTS = {
     M.MSG_PARAM_VALUE: PARAM_VALUE, M.MSG_PARAM_SET: PARAM_SET, M.MSG_ATTITUDE: ATTITUDE,
     M.MSG_SERVO_OUTPUT_RAW: SERVO_OUTPUT_RAW, M.MSG_MANUAL_CONTROL: MANUAL_CONTROL,
     M.MSG_RC_CHANNELS_OVERRIDE: RC_CHANNELS_OVERRIDE, M.MSG_VFR_HUD: VFR_HUD, M.MSG_COMMAND_INT: COMMAND_INT,
+    M.MSG_GLOBAL_POSITION_INT: GLOBAL_POSITION_INT,
     M.MSG_COMMAND_LONG: COMMAND_LONG, M.MSG_COMMAND_ACK: COMMAND_ACK,
     M.MSG_SET_ATTITUDE_TARGET: SET_ATTITUDE_TARGET, M.MSG_ATTITUDE_TARGET: ATTITUDE_TARGET,
     M.MSG_AUTOPILOT_VERSION: AUTOPILOT_VERSION, M.MSG_STATUSTEXT: STATUSTEXT,
@@ -77,7 +80,7 @@ def _attitude(p: bytes, s: int, c: int, signed: bool) -> Attitude:
 
 def _servo(p: bytes, s: int, c: int, signed: bool) -> ServoOutputRaw:
     v = SERVO_OUTPUT_RAW.unpack(p)
-    return ServoOutputRaw(s, c, signed, v[0], v[9], v[2], v[3])
+    return ServoOutputRaw(s, c, signed, v[0], v[9], v[2], v[3], v[1], v[4])
 
 
 def _set_attitude_target(p: bytes, s: int, c: int, signed: bool) -> SetAttitudeTarget:
@@ -155,6 +158,13 @@ def _vfr_hud(p: bytes, s: int, c: int, signed: bool) -> VfrHud:
     return VfrHud(s, c, signed, airspeed, ground, heading, throttle, alt, climb, p)
 
 
+def _global_position_int(p: bytes, s: int, c: int, signed: bool) -> GlobalPositionInt:
+    t, lat, lon, alt, rel, vx, vy, vz, hdg = GLOBAL_POSITION_INT.unpack(p)
+    heading = None if hdg == 65535 else math.radians(hdg * 0.01)
+    return GlobalPositionInt(s, c, signed, t, lat * 1e-7, lon * 1e-7, alt * 1e-3, rel * 1e-3, vx * 0.01, vy * 0.01,
+                             vz * 0.01, heading, p)
+
+
 def _sys_status(p: bytes, s: int, c: int, signed: bool) -> SysStatus:
     v = SYS_STATUS.unpack(p)
     return SysStatus(s, c, signed, v[0], v[1], v[2], v[3], v[6], v[7])
@@ -174,5 +184,6 @@ CONVERT: dict[int, Callable[[bytes, int, int, bool], Message]] = {
     M.MSG_COMMAND_ACK: _command_ack, M.MSG_SET_MODE: _set_mode, M.MSG_PARAM_REQUEST_LIST: _param_request_list,
     M.MSG_PARAM_REQUEST_READ: _param_request_read, M.MSG_PARAM_SET: _param_set, M.MSG_PARAM_VALUE: _param_value,
     M.MSG_RC_CHANNELS_OVERRIDE: _rc_override, M.MSG_MANUAL_CONTROL: _manual_control, M.MSG_VFR_HUD: _vfr_hud,
+    M.MSG_GLOBAL_POSITION_INT: _global_position_int,
     M.MSG_SYS_STATUS: _sys_status, M.MSG_AUTOPILOT_VERSION: _autopilot_version,
 }

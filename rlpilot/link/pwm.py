@@ -125,3 +125,38 @@ class ThrottlePwm:
         clamped = not (self.min_us <= pwm <= self.max_us)
         p = min(max(pwm, self.min_us), self.max_us)
         return (p - self.min_us) / (self.max_us - self.min_us), clamped
+
+
+@dataclass(frozen=True)
+class SurfacePwm:
+    """A control surface's PWM in JSBSim norms (−1..1, the 6-DOF model's servos 1, 2, 4): the
+    servo's calibration ``map`` (min/trim/max/reversed; its ``limit_deg`` is norm 1) and
+    ``sign``: −1 where the wire's positive is the norm's negative (the rudder: positive is nose
+    right on the wire, nose left in JSBSim's norm)."""
+
+    map: PwmMap = PwmMap()
+    sign: float = 1.0
+
+    @property
+    def min_us(self) -> int:
+        return self.map.min_us
+
+    @property
+    def max_us(self) -> int:
+        return self.map.max_us
+
+    @property
+    def trim_us(self) -> int:
+        return self.map.trim_us
+
+    def to_us(self, norm: float) -> float:
+        """Unrounded PWM [µs] (clamped to the range); what :class:`PwmQuantizer` rounds."""
+        return self.map.to_us(math.radians(self.sign * norm * self.map.limit_deg))
+
+    def to_pwm(self, norm: float) -> int:
+        return int(round(self.to_us(norm)))
+
+    def to_norm(self, pwm: float) -> tuple[float, bool]:
+        """(norm, clamped?) for a PWM value; out-of-range PWM is clamped."""
+        rad, clamped = self.map.to_rad(pwm)
+        return self.sign * math.degrees(rad) / self.map.limit_deg, clamped

@@ -40,9 +40,13 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
                    help=f"autopilot link (default {DEFAULT_AUTOPILOT_URL})")
     p.add_argument("--model", choices=models.names("flight"), default=models.DEFAULT,
                    help="pitch: the thesis' pure-pitch model (default); longitudinal: 3 DOF with throttle "
-                        "(VFR_HUD + ATTITUDE each frame, servo3 = throttle)")
+                        "(VFR_HUD + ATTITUDE each frame, servo3 = throttle); 6dof: JSBSim, --aircraft seed|jsbsim:NAME "
+                        "(VFR_HUD + GLOBAL_POSITION_INT + ATTITUDE each frame, servos 1-4)")
     p.add_argument("--initial-airspeed-m-s", type=float, default=None, metavar="V",
-                   help="longitudinal: start trimmed in level flight at V (default: the flight condition's, 50)")
+                   help="longitudinal, 6dof: start trimmed in level flight at V (default: the flight condition's, 50; "
+                        "6dof: the aircraft's, 50 on the seed)")
+    p.add_argument("--turbulence", choices=("none", "light", "moderate", "severe"), default="none",
+                   help="6dof: JSBSim's turbulence (Milspec; default none; seeded by --seed)")
     p.add_argument("--no-lockstep", action="store_true",
                    help="free-running at wall-clock rate with the newest reply (default: lockstep)")
     p.add_argument("--speedup", type=float, default=1.0, metavar="X",
@@ -112,6 +116,11 @@ def main(args: argparse.Namespace) -> int:
             raise ValueError(f"expected --seed in 0..2^63-1, got {args.seed}")
         url = parse_url(args.autopilot)
         pwm = PwmMap.from_actuator(proc.cfg.actuator)
+        fl = models.get(args.model).flight
+        proc.check_aircraft(fl)
+        if args.turbulence != "none" and not getattr(fl, "TURBULENCE", False):
+            raise ValueError(f"expected --turbulence none with --model {args.model} (--gusts sets its "
+                             f"disturbance), got {args.turbulence}")
         plant = build_plant(args, proc.cfg)
         ep = UdpEndpoint(url)
     except (LinkError, ValueError) as exc:

@@ -1,9 +1,9 @@
 """Six degrees of freedom on JSBSim: the seed aircraft (aircraft.toml) or any aircraft the
 ``jsbsim`` wheel ships (``jsbsim:c172p``). Goals roll, pitch and airspeed; commands the aileron
 on servo 1, the elevator on 2, the throttle on 3 and the rudder on 4 (JSBSim norms). Layers:
-physics, learning (``rlpilot/Attitude-v0``) and evaluation (rlpilot/models/__init__.py):
-``rlpilot trim``, the Gymnasium env and ``rlpilot eval`` offer it; train, the demo, the
-autopilot and the simulator link do not yet (part 2)."""
+physics, learning (``rlpilot/Attitude-v0``), evaluation and flight (rlpilot/models/__init__.py):
+``rlpilot trim``, the Gymnasium env, ``rlpilot eval``, ``rlpilot sitl`` and ``rlpilot autopilot``
+offer it (flight.py: the MAVLink frames, the four-channel modes)."""
 
 from rlpilot.models import Channel, Model, Quantity
 
@@ -22,5 +22,4 @@ MODEL = Model(
     commands=(Channel("aileron", "1", 1), Channel("elevator", "1", 2), Channel("throttle", "1", 3),
               Channel("rudder", "1", 4)),
     package=__name__,
-    layers=("physics", "learning", "evaluation"),
 )

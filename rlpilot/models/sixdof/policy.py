@@ -7,6 +7,7 @@ actor's deterministic action as the four commands (throttle (a + 1)/2), as the e
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from rlpilot.models.sixdof.learning import Integrals, actions_of, observation
@@ -25,6 +26,7 @@ class SixDofPolicyController:
         self.integrals = Integrals(dt)
         self.prev = [0.0, 0.0, 0.0, 0.0]
         self.last_raw: tuple = (0.0, 0.0, 0.0, 0.0)
+        self.last_obs = None  # the last observation (what the autopilot records as the policy's inputs)
 
     def reset(self, positions: Any = None) -> None:
         """A new flight: the integrals at 0, the previous action from the actuator
@@ -37,7 +39,11 @@ class SixDofPolicyController:
         """The four commands for the measured state ``s`` (φ, θ, p, q, r, airspeed_m_s and
         ug/vg/wg, the velocity over the ground in body axes) and the goals (φ, θ, V)."""
         o = observation(s, goals, self.prev, self.integrals, self.v_mid, self.bound)
-        a = [max(-1.0, min(1.0, float(x))) for x in self.policy.act(o)]
+        self.last_obs = o
+        raw = [float(x) for x in self.policy.act(o)]
+        if not all(math.isfinite(x) for x in raw):  # never clipped into a full deflection: the caller falls back
+            raise ValueError(f"{self.name} returned a non-finite action {raw!r}")
+        a = [max(-1.0, min(1.0, x)) for x in raw]
         self.prev = a
         self.last_raw = tuple(a)
         return a[0], a[1], 0.5 * (a[2] + 1.0), a[3]
