@@ -18,6 +18,7 @@ VERBS: dict[str, tuple[str, str]] = {
     "sitl": ("rlpilot.sitl.cli", "run the software-in-the-loop simulator process (MAVLink over UDP)"),
     "autopilot": ("rlpilot.autopilot.service", "run the autopilot process: policy (or PID/LQR) behind limits and failsafes"),
     "set-pitch": ("rlpilot.link.gcs", "ground-station helper: set the autopilot's pitch target and wait for confirmation"),
+    "set-attitude": ("rlpilot.link.set_attitude", "ground-station helper: set the 6-DOF autopilot's roll and pitch target and wait for confirmation"),
     "set-speed": ("rlpilot.link.set_speed", "ground-station helper: set the longitudinal autopilot's airspeed target and wait for the answer"),
     "demo": ("rlpilot.demo", "simulator + autopilot with the shipped policy, a series of pitch steps, a figures table"),
     "train": ("rlpilot.rl.train", "train a policy with stable-baselines3 and export the policy file"),

@@ -1,0 +1,105 @@
+"""``rlpilot set-attitude ROLL PITCH``: set the 6-DOF autopilot's attitude target (roll and
+pitch [deg], SET_ATTITUDE_TARGET with the quaternion of roll and pitch, yaw 0) and wait for the
+confirming ATTITUDE_TARGET, like ``set-pitch``.
+
+Exit codes: 0 the target is active (printed; a clamped target is active too, the line says
+to what); 2 bad input; 3 no heartbeat or no confirmation within ``--timeout-s``; 4 refused.
+A pitch-only autopilot echoes roll 0: that is a clamp to 0 as far as this command knows.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+
+from rlpilot.link.gcs import (DEFAULT_URL, EXIT_OK, EXIT_REFUSED, EXIT_TIMEOUT, EXIT_USAGE, MATCH_TOL_RAD,
+                              GcsTimeout, GroundStation)
+from rlpilot.link.messages import AttitudeTarget, LinkError, StatusText, euler_to_quaternion, quaternion_pitch, \
+    quaternion_roll
+
+RESEND_S = 0.5
+SETTLE_S = 0.3  # after a target that differs from the one asked for: the clamp is its answer
+
+
+def set_attitude(gs: GroundStation, roll_deg: float, pitch_deg: float, timeout_s: float = 5.0) -> tuple[str, float, float]:
+    """(status ``ok``/``clamped``/``refused``, active roll, active pitch [deg]); GcsTimeout if no answer.
+
+    ``ok``: an ATTITUDE_TARGET with the requested roll and pitch; ``clamped``: an
+    ATTITUDE_TARGET that followed our request with other angles (the autopilot's STATUSTEXT
+    says why); ``refused``: a "target refused" STATUSTEXT."""
+    if not (math.isfinite(roll_deg) and math.isfinite(pitch_deg)):
+        raise ValueError(f"expected a finite roll and pitch in degrees, got {roll_deg!r}, {pitch_deg!r}")
+    deadline = time.monotonic() + timeout_s
+    if gs.autopilot is None or gs.listens and gs.heartbeat is None:
+        gs.wait_heartbeat(timeout_s)
+    want = (math.radians(roll_deg), math.radians(pitch_deg))
+    q = euler_to_quaternion(*want)
+    other = None  # (roll, pitch) of the first echo after our request that is not it
+    while True:
+        gs.send_target_q(q)
+        sent = time.monotonic()
+        resend_at = min(deadline, sent + RESEND_S)
+        while time.monotonic() < resend_at:
+            for m in gs.poll(resend_at - time.monotonic()):
+                if type(m) is AttitudeTarget:
+                    got = (quaternion_roll(m.q), quaternion_pitch(m.q))
+                    if all(abs(a - b) <= MATCH_TOL_RAD for a, b in zip(got, want)):
+                        return "ok", math.degrees(got[0]), math.degrees(got[1])
+                    if other is None:
+                        other = got
+                elif type(m) is StatusText and m.text.startswith("target refused"):
+                    return "refused", math.nan, math.nan
+            if other is not None and time.monotonic() - sent >= SETTLE_S:
+                return "clamped", math.degrees(other[0]), math.degrees(other[1])
+        if time.monotonic() >= deadline:
+            raise GcsTimeout(f"expected an ATTITUDE_TARGET confirming roll {roll_deg:g} pitch {pitch_deg:g} deg "
+                             f"within {timeout_s:g} s, got none")
+
+
+def configure_parser(p: argparse.ArgumentParser) -> None:
+    p.add_argument("roll", type=str, metavar="ROLL", help="roll target [deg], positive right wing down")
+    p.add_argument("pitch", type=str, metavar="PITCH", help="pitch target [deg], positive nose up")
+    p.add_argument("--gcs", default=DEFAULT_URL, metavar="URL",
+                   help=f"where to meet the autopilot (default {DEFAULT_URL}: where it streams to)")
+    p.add_argument("--timeout-s", type=float, default=5.0, metavar="T",
+                   help="give up after T s without heartbeat or confirmation (default 5)")
+    p.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing: passphrase on the first line")
+
+
+def main(args: argparse.Namespace) -> int:
+    vals = []
+    for what, text in (("roll", args.roll), ("pitch", args.pitch)):
+        try:
+            v = float(text)
+        except ValueError:
+            v = math.nan
+        if not math.isfinite(v):
+            print(f"rlpilot set-attitude: error: expected a finite {what} in degrees, got {text!r}", file=sys.stderr)
+            return EXIT_USAGE
+        vals.append(v)
+    if not (args.timeout_s > 0 and math.isfinite(args.timeout_s)):
+        print(f"rlpilot set-attitude: error: expected --timeout-s > 0, got {args.timeout_s!r}", file=sys.stderr)
+        return EXIT_USAGE
+    try:
+        from rlpilot.link.signing import load_signing_key
+
+        key = load_signing_key(args.signing_key) if args.signing_key else None
+        gs = GroundStation(args.gcs, key)
+    except LinkError as exc:
+        print(f"rlpilot set-attitude: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    try:
+        status, roll, pitch = set_attitude(gs, vals[0], vals[1], args.timeout_s)
+    except GcsTimeout as exc:
+        print(f"rlpilot set-attitude: error: {exc}", file=sys.stderr)
+        return EXIT_TIMEOUT
+    finally:
+        gs.close()
+    if status == "refused":
+        print(f"rlpilot set-attitude: error: roll {vals[0]:g} pitch {vals[1]:g} deg refused", file=sys.stderr)
+        return EXIT_REFUSED
+    line = f"attitude target roll {roll:.2f} pitch {pitch:.2f} deg active"
+    print(line if status == "ok" else f"{line} (asked for roll {vals[0]:g} pitch {vals[1]:g}: clamped)")
+    return EXIT_OK
