@@ -20,7 +20,10 @@ def test_every_flight_layer_has_what_the_engines_read(name):
     assert [n for n in NAMES if not hasattr(fl, n)] == []
     assert fl.AIR_DATA == flies_airspeed(model)  # VFR_HUD in exactly where there is a throttle to fly
     specs = [s.name for s in fl.param_specs(default_config())]
-    assert bool(specs) == fl.AIR_DATA and all(s.startswith(("ARSPD_", "THR_")) for s in specs)
+    # the airspeed envelope and the throttle; a model with more surfaces adds their limits (LIMIT_PARAMS)
+    # and, with ailerons, the bank limit
+    own = getattr(fl, "LIMIT_PARAMS", ()) + (("ROLL_LIMIT_DEG",) if model.n_commands == 4 else ())
+    assert bool(specs) == fl.AIR_DATA and all(s.startswith(("ARSPD_", "THR_")) or s in own for s in specs)
     assert bool(fl.TRACE_COLUMNS) == bool(fl.SIM_TRACE_COLUMNS) == fl.AIR_DATA
 
 

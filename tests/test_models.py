@@ -17,11 +17,11 @@ def test_the_registry_names_the_models_the_default_first():
 def test_the_models_by_layer():
     assert models.names("physics") == models.names("learning") == ("pitch", "longitudinal", "6dof")
     assert models.names("evaluation") == ("pitch", "longitudinal", "6dof")
-    assert models.names("flight") == ("pitch", "longitudinal")
+    assert models.names("flight") == ("pitch", "longitudinal", "6dof")
     assert models.get(models.DEFAULT).layers == models.LAYERS
-    assert [m.name for m in models.all_models("flight")] == ["pitch", "longitudinal"]
-    with pytest.raises(ValueError, match="the model '6dof' has no flight layer"):
-        models.get("6dof").flight
+    assert [m.name for m in models.all_models("flight")] == ["pitch", "longitudinal", "6dof"]
+    with pytest.raises(ValueError, match="the model 'x' has no flight layer"):
+        models.Model("x", 99, "", "x-v0", (), (), (), "x", layers=("physics",)).flight
     with pytest.raises(ValueError, match="expected a model layer"):
         models.names("os")
     with pytest.raises(ValueError, match="expected layers among"):
@@ -44,7 +44,8 @@ def test_the_engines_offer_the_models_with_their_layer():
     from rlpilot import demo
 
     assert list(choices(eval_cli)) == ["pitch", "longitudinal", "6dof"]
-    assert list(choices(service)) == list(choices(demo)) == ["pitch", "longitudinal"]  # flight: part 2
+    assert list(choices(service)) == ["pitch", "longitudinal", "6dof"]
+    assert list(choices(demo)) == ["pitch", "longitudinal"]  # the 6-DOF demo: part 2, item 6
     assert list(choices(train)) == list(trainable_models()) == ["pitch", "longitudinal", "6dof"]
 
 

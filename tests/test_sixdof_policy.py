@@ -71,16 +71,14 @@ def test_a_wrong_action_size_is_refused(tmp_path):
         load_policy(_file(tmp_path, out_dim=2))
 
 
-def test_eval_flies_the_file_and_the_autopilot_refuses_it_in_one_line(tmp_path, capsys):
+def test_eval_flies_the_file_and_the_autopilot_takes_it_as_a_6dof_policy(tmp_path, capsys):
     path = _file(tmp_path)
     assert cli_main(["eval", "-c", str(path), "--scenario", "nominal", "--json", "--no-plot"]) == 0
     doc = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert doc["model"] == "6dof" and doc["controllers"] == ["p"] and doc["scenarios"]["nominal"]["p"]["cases"] == 10
     from rlpilot.autopilot.vehicle import policy_model
-    from rlpilot.errors import CliError
 
-    with pytest.raises(CliError, match="expected a policy file of a model the autopilot flies .* got a 6dof policy"):
-        policy_model(path)
+    assert policy_model(path).name == "6dof"  # `rlpilot autopilot --policy FILE` flies the 6-DOF model
 
 
 def test_the_ranking_grades_the_baselines_against_the_bar():

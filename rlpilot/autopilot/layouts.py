@@ -99,10 +99,18 @@ def flies_airspeed(model) -> bool:
     return any(c.name == "throttle" for c in model.commands)
 
 
+def own_policy_files(model) -> bool:
+    """Whether ``model``'s learning layer describes and checks its own policy files
+    (``POLICY_OBSERVATION``, ``check_policy_meta``: the 6-DOF model's) rather than the
+    engine's pitch and pitch-and-airspeed layouts, which cover the elevator and the throttle
+    only: a model with any other command channel."""
+    return any(c.name not in ("elevator", "throttle") for c in model.commands)
+
+
 def spec_class(model) -> type:
-    """The observation spec class of ``model``'s policies (a model without a flight layer:
+    """The observation spec class of ``model``'s policies (a model with its own policy files:
     its learning layer's ``POLICY_OBSERVATION``)."""
-    if "flight" not in model.layers:
+    if own_policy_files(model):
         return model.learning.POLICY_OBSERVATION
     return LongObservationSpec if flies_airspeed(model) else ObservationSpec
 

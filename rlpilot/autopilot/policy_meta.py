@@ -17,7 +17,7 @@ from typing import Any
 
 from rlpilot import models
 from rlpilot.autopilot.limits import ACTION_MODES
-from rlpilot.autopilot.layouts import LAYOUTS, LONG_LAYOUTS, flies_airspeed
+from rlpilot.autopilot.layouts import LAYOUTS, LONG_LAYOUTS, flies_airspeed, own_policy_files
 from rlpilot.sim.actuator import SERVOS
 from rlpilot.sim.aircraft import Actuator, ConfigError, Rule, Throttle, Timing, rule_of
 
@@ -267,7 +267,7 @@ def check_meta(meta: dict[str, Any]) -> None:
         if key in meta:  # a training command names paths: longer
             _str(meta[key], f"meta {key}", max_len=2000 if key == "command" else 200)
     model = models.get(model_of(meta))
-    if "flight" not in model.layers:  # no flight computer yet: the learning layer checks its policies
+    if own_policy_files(model):  # the learning layer checks its policies (the 6-DOF model's)
         check = getattr(model.learning, "check_policy_meta", None)
         if check is None:
             raise MetaError(f"meta model: expected a model with policy files, got {model.name!r} (no training)")

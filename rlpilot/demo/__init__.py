@@ -39,8 +39,14 @@ log = logging.getLogger("rlpilot.demo")
 STARTUP_TIMEOUT_S = 60.0
 
 
+def demo_models() -> dict:
+    """name -> evaluation layer of the models the demo flies: a flight layer and demo steps
+    (``DEMO_STEPS`` in the evaluation layer; the 6-DOF demo is not built yet)."""
+    return {m.name: m.evaluation for m in models.all_models("flight") if hasattr(m.evaluation, "DEMO_STEPS")}
+
+
 def configure_parser(p: argparse.ArgumentParser) -> None:
-    ev = {m.name: m.evaluation for m in models.all_models("flight")}
+    ev = demo_models()
     first, *others = ev
     classical = list(dict.fromkeys(n for e in ev.values() for n in e.CONTROLLERS))
     what = p.add_mutually_exclusive_group()
@@ -51,7 +57,7 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--png", default=None, metavar="PATH",
                    help="the figure (default demo.png, demo_longitudinal.png with --model longitudinal; "
                         "with --out: in DIR)")
-    p.add_argument("--model", choices=models.names("flight"), default=models.DEFAULT,
+    p.add_argument("--model", choices=tuple(ev), default=models.DEFAULT,
                    help="pitch (default) or longitudinal: pitch and airspeed targets, elevator and throttle")
     p.add_argument("--steps", default=None, metavar="DEG,DEG,...",
                    help=f"pitch targets in order [deg] (default {ev[first].DEMO_STEPS}; "

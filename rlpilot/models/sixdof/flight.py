@@ -140,8 +140,7 @@ def fly(args, cfg: AircraftConfig, lim, pwm, policy_path: Path | None, envelope:
     from rlpilot.models.sixdof.aircraft import Aircraft
     from rlpilot.models.sixdof.evaluation import resolve_controller
     from rlpilot.models.sixdof.flight_frames import SixDofFrames
-    from rlpilot.models.sixdof.flight_modes import Flown, SixDofModes, SixDofProtection
-    from rlpilot.models.sixdof.pid import gains_for
+    from rlpilot.models.sixdof.flight_modes import Flown, SixDofModes
     from rlpilot.sim.sixdof.plant import SixDofPlant
 
     name = aircraft_name(args)
@@ -161,8 +160,7 @@ def fly(args, cfg: AircraftConfig, lim, pwm, policy_path: Path | None, envelope:
     classical = FlightComputer(Flown(classical_ctl, fbwa_name), four)
     learned = None if policy is None else FlightComputer(Flown(policy, f"policy {Path(str(policy_path)).name}"), four)
     surfaces, throttle_pwm = surface_pwms(cfg)
-    alpha = (cfg.envelope.alpha_max_deg if name == "seed" else 16.0) * math.pi / 180.0
-    prot = SixDofProtection(four, gains_for(name), level, envelope, alpha, math.radians(ROLL_LIMIT_DEG))
+    prot = protection(cfg, four, envelope, name, level)
     disarmed = (level[0], level[1], 0.0, level[3])
     modes = SixDofModes(classical, learned, level, envelope, surfaces=surfaces, throttle_pwm=throttle_pwm,
                         protection=prot, armed=not args.start_disarmed, disarmed_command=disarmed)
@@ -172,6 +170,21 @@ def fly(args, cfg: AircraftConfig, lim, pwm, policy_path: Path | None, envelope:
     what = fbwa_name if policy is None else f"policy {policy_path}"
     primary = learned.controller if learned is not None else classical.controller
     return Flight(modes, frames, what, fbwa_name, primary, () if policy is None else OBS_NAMES)
+
+
+def protection(cfg: AircraftConfig, limits, pitch_range: Callable, aircraft: str = "seed", trim: tuple | None = None):
+    """MANUAL's envelope protection (:class:`~rlpilot.models.sixdof.flight_modes.SixDofProtection`):
+    the aircraft's PID gains for the hold law, about ``trim`` (default: the nominal level trim),
+    its stall limit (the seed's ``[envelope] alpha_max_deg``, else the task's 16°)."""
+    from rlpilot.models.sixdof.flight_modes import SixDofProtection
+    from rlpilot.models.sixdof.pid import gains_for
+
+    if trim is None:
+        from rlpilot.sim.sixdof.plant import SixDofPlant
+
+        trim = tuple(float(x) for x in SixDofPlant(aircraft, cfg).trim.controls)
+    alpha = (cfg.envelope.alpha_max_deg if aircraft == "seed" else 16.0) * math.pi / 180.0
+    return SixDofProtection(limits, gains_for(aircraft), trim, pitch_range, alpha, math.radians(ROLL_LIMIT_DEG))
 
 
 def surface_pwms(cfg: AircraftConfig):
