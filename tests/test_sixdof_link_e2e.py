@@ -1,0 +1,257 @@
+"""The 6-DOF aircraft flown over MAVLink: `rlpilot sitl --model 6dof` (JSBSim) and `rlpilot
+autopilot --model 6dof` as real processes on loopback, lockstep (so that the machine's load
+cannot change a verdict): FBWA's LQR steps within the 6-DOF bar, GUIDED's plumbing with a policy
+file (the attitude target's echo, the policy flying, a NaN policy dropped to FBWA), FBWA's sticks
+over RC_CHANNELS_OVERRIDE, MAVProxy's `attitude` and `rc 1`, MAVSDK, a mismatched model, garbage."""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from rlpilot.link import messages as wire
+from rlpilot.link.codec import Encoder
+from rlpilot.link.messages import Attitude, AttitudeTarget, Heartbeat, euler_to_quaternion, quaternion_roll
+from rlpilot.link.set_attitude import set_attitude
+from rlpilot.link.trace import read_trace
+from rlpilot.models.sixdof.bar import Bar
+from rlpilot.models.sixdof.flight_frames import THRUST_NOTE
+
+from support import (MavProxy, finish, free_port, gcs_url, servo_reply, sim_socket, sitl, start_autopilot,
+                     statustext, wait_for)
+
+pytestmark = pytest.mark.slow
+pytest.importorskip("jsbsim")
+SIX = ("--model", "6dof")
+BAR = Bar()
+
+
+def _settle_s(t, x, goal: float, band: float) -> float | None:
+    """Time to stay within ``band`` of ``goal`` (None if the trace ends outside it)."""
+    out = np.flatnonzero(np.abs(x - goal) > band)
+    if out.size and out[-1] == len(x) - 1:
+        return None
+    return float(t[out[-1] + 1] - t[0]) if out.size else 0.0
+
+
+def _policy_file(tmp_path, nan: bool = False):
+    """A 6-DOF policy file (random weights: plumbing, not quality; ``nan``: finite weights whose
+    output is inf - inf = NaN once the roll error is not 0)."""
+    from rlpilot import models
+    from rlpilot.autopilot.policy_file import save_policy
+    from rlpilot.models.sixdof import learning
+    from rlpilot.rl.task_options import task_of
+    from rlpilot.rl.train import train_meta
+    from rlpilot.rl.train_config import get_train_config
+
+    m = models.get("6dof")
+    cfg = get_train_config("default", "td3", "6dof")
+    task = task_of(m, cfg.task, cfg.env_kwargs)
+    meta = train_meta(m, task, cfg, learning.aircraft_for(task, None).cfg, "test")
+    if nan:
+        w1 = np.zeros((2, 21), dtype=np.float32)
+        w1[0, 0], w1[1, 0] = 3e38, -3e38
+        w = [(w1, np.zeros(2)), (np.ones((4, 2)), np.zeros(4))]
+    else:
+        rng = np.random.default_rng(0)
+        w = [(rng.normal(0, 0.05, (16, 21)), np.zeros(16)), (rng.normal(0, 0.05, (4, 16)), np.zeros(4))]
+    path = tmp_path / ("nan.safetensors" if nan else "p.safetensors")
+    save_policy(path, [(a.astype(np.float32), b.astype(np.float32)) for a, b in w], ["none" if nan else "relu", "none"],
+                "tanh", meta)
+    return path
+
+
+def test_fbwa_lqr_flies_a_roll_step_and_a_pitch_step_within_the_bar(procs, gs, tmp_path):
+    ap, port = start_autopilot(procs, gs, "--controller", "lqr", *SIX, "--trace", str(tmp_path / "ap.npz"))
+    assert gs.heartbeat.custom_mode == 5  # no policy: FBWA
+    status, roll, pitch = set_attitude(gs, 30.0, 0.0)
+    assert status == "ok" and roll == pytest.approx(30.0, abs=1e-3) and pitch == pytest.approx(0.0, abs=1e-3)
+    s = sitl(procs, "roll", port, *SIX, "--speedup", "0", "--duration", "8", tmp=tmp_path)
+    assert finish(s, 120) == 0
+    tr = read_trace(tmp_path / "roll.npz")
+    settle = _settle_s(tr["t_s"], np.degrees(tr["phi_rad"]), 30.0, 1.0)
+    assert settle is not None and settle <= BAR.roll_settle_s, settle
+    assert abs(np.degrees(tr["theta_rad"][-50:])).max() < 0.5   # pitch held through the turn
+    assert abs(tr["beta_rad"]).max() < math.radians(3.0)        # coordinated (the rudder flies)
+    # a second flight (the simulator restarted): a pitch step
+    assert set_attitude(gs, 0.0, 3.0)[0] == "ok"
+    s = sitl(procs, "pitch", port, *SIX, "--speedup", "0", "--duration", "5", tmp=tmp_path)
+    assert finish(s, 120) == 0
+    tr = read_trace(tmp_path / "pitch.npz")
+    settle = _settle_s(tr["t_s"], np.degrees(tr["theta_rad"]), 3.0, 0.5)
+    assert settle is not None and settle <= BAR.pitch_settle_s, settle
+    assert abs(np.degrees(tr["phi_rad"])).max() < 1.0
+    assert procs.stop(ap) == 0
+    at = read_trace(tmp_path / "ap.npz")
+    assert np.all(at["mode"] == 5.0) and np.isfinite(at["aileron_cmd"]).all() and np.isfinite(at["rudder_cmd"]).all()
+    assert set(np.round(np.degrees(at["phi_goal_rad"]), 6)) == {30.0, 0.0}
+
+
+def test_guided_echoes_the_attitude_target_and_the_policy_flies_it(procs, gs, tmp_path):
+    pol = _policy_file(tmp_path)
+    ap, port = start_autopilot(procs, gs, "--policy", str(pol), *SIX, "--trace", str(tmp_path / "ap.npz"))
+    assert gs.heartbeat.custom_mode == 15  # a policy: GUIDED
+    status, roll, pitch = set_attitude(gs, 20.0, 2.0)
+    assert status == "ok" and (roll, pitch) == (pytest.approx(20.0, abs=1e-3), pytest.approx(2.0, abs=1e-3))
+    # the yaw part of a quaternion is ignored (as ArduPlane's GUIDED): the echo has roll and pitch only
+    gs.send_target_q(euler_to_quaternion(math.radians(-10.0), math.radians(1.0), math.radians(90.0)))
+    echo = wait_for(gs, lambda m: type(m) is AttitudeTarget and abs(math.degrees(quaternion_roll(m.q)) + 10) < 1e-3, 3,
+                    "the echo of roll -10")
+    assert echo.q == pytest.approx(euler_to_quaternion(math.radians(-10.0), math.radians(1.0)), abs=1e-6)
+    s = sitl(procs, "sitl", port, *SIX, "--speedup", "0", "--duration", "2", tmp=tmp_path)
+    assert finish(s, 120) == 0
+    assert procs.stop(ap) == 0
+    at = read_trace(tmp_path / "ap.npz")
+    assert len(at["t_s"]) == 100 and np.all(at["mode"] == 15.0)
+    assert np.degrees(at["phi_goal_rad"]) == pytest.approx(-10.0)
+    # the policy's own outputs fly (its raw action changes frame to frame), behind the limits
+    assert np.ptp(at["policy_raw"]) > 1e-4 and np.all(np.abs(at["aileron_cmd"]) <= 1.0)
+    assert np.all((at["throttle_cmd"] >= 0) & (at["throttle_cmd"] <= 1))
+
+
+def test_a_nan_policy_drops_to_fbwa_and_the_lqr_flies_on(procs, gs, tmp_path):
+    pol = _policy_file(tmp_path, nan=True)
+    ap, port = start_autopilot(procs, gs, "--policy", str(pol), *SIX, "--trace", str(tmp_path / "ap.npz"),
+                               "--stats", str(tmp_path / "ap.json"))
+    assert set_attitude(gs, 10.0, 0.0)[0] == "ok"
+    s = sitl(procs, "sitl", port, *SIX, "--speedup", "0", "--duration", "6", tmp=tmp_path)
+    st = statustext(gs, "policy fault", 60)
+    assert "fallback lqr engaged (FBWA)" in st.text
+    assert finish(s, 120) == 0
+    hb = wait_for(gs, lambda m: type(m) is Heartbeat, 3, "HEARTBEAT")
+    assert hb.custom_mode == 5
+    assert procs.stop(ap) == 0
+    stats = json.loads((tmp_path / "ap.json").read_text())
+    assert stats["mode"] == "FBWA" and "non-finite" in stats["fault"]
+    tr = read_trace(tmp_path / "sitl.npz")
+    assert abs(np.degrees(tr["phi_rad"][-50:]) - 10.0).max() < 1.0  # the LQR took the target over
+
+
+def test_fbwa_sticks_over_rc_channels_override_are_angle_demands_and_rc3_the_throttle(procs, gs, tmp_path):
+    ap, port = start_autopilot(procs, gs, "--controller", "lqr", *SIX, "--trace", str(tmp_path / "ap.npz"))
+    stop = threading.Event()
+    rc = (1700, 1300, 1600, 65535) + (65535,) * 14  # half right, half nose up, throttle 62.5 %
+
+    def pilot():  # a transmitter: the override repeated (an FBWA stick holds 3 s)
+        while not stop.is_set():
+            gs.send(gs.enc.rc_channels_override(rc))
+            stop.wait(0.3)
+
+    gs.send(gs.enc.rc_channels_override(rc))
+    t = threading.Thread(target=pilot, daemon=True)
+    t.start()
+    try:
+        s = sitl(procs, "sitl", port, *SIX, "--speedup", "0", "--duration", "10", tmp=tmp_path)
+        assert finish(s, 120) == 0
+    finally:
+        stop.set()
+        t.join(2)
+    assert procs.stop(ap) == 0
+    tr, at = read_trace(tmp_path / "sitl.npz"), read_trace(tmp_path / "ap.npz")
+    assert abs(np.degrees(tr["phi_rad"][-50:]) - 22.5).max() < 1.0
+    assert abs(np.degrees(tr["theta_rad"][-50:]) - 5.0).max() < 0.5
+    assert at["throttle_cmd"][-1] == pytest.approx(0.625) and tr["throttle"][-1] == pytest.approx(0.625, abs=0.01)
+
+
+def test_mavproxy_flies_attitude_with_a_30_degree_bank_and_fbwa_with_rc_1(procs, gs, tmp_path):
+    mp_port = free_port()
+    ap, port = start_autopilot(procs, gs, "--controller", "lqr", *SIX, "--gcs", f"udpout:127.0.0.1:{mp_port}",
+                               "--gcs", gcs_url(gs))
+    s = sitl(procs, "sitl", port, *SIX, "--speedup", "1", "--duration", "90", tmp=tmp_path)
+    mp = MavProxy(procs, mp_port, tmp_path, modules="param,mode,arm,cmdlong,signing,rc")
+    try:
+        mp.expect(r"FBWA> ")
+        w, x, y, z = euler_to_quaternion(math.radians(30.0), 0.0)
+        mp.send(f"attitude {w:.6f} {x:.6f} {y:.6f} {z:.6f} 0.5")  # type_mask 7: the thrust 0.5 not ignored
+        mp.expect(THRUST_NOTE)
+        wait_for(gs, lambda m: type(m) is AttitudeTarget and abs(math.degrees(quaternion_roll(m.q)) - 30) < 0.01, 5,
+                 "the 30 deg roll target")
+        wait_for(gs, lambda m: type(m) is Attitude and abs(math.degrees(m.roll) - 30) < 1.5, 20, "a 30 deg bank")
+        assert "thrust ignored" not in mp.read_for(1.0)  # said once
+        mp.send("mode FBWA")
+        mp.expect(r"FBWA> ")
+        mp.send("rc 1 1700")                  # the roll stick: half of ROLL_LIMIT_DEG's 45
+        wait_for(gs, lambda m: type(m) is Attitude and abs(math.degrees(m.roll) - 22.5) < 1.5, 20, "a 22.5 deg bank")
+    finally:
+        mp.close()
+        procs.stop(s)
+        procs.stop(ap)
+
+
+def test_mavsdk_reads_roll_pitch_and_the_mode(procs, tmp_path):
+    from mavsdk import ComponentType, Configuration, Mavsdk
+    from mavsdk.plugins.mavlink_direct.mavlink_direct import MavlinkDirect
+    from mavsdk.plugins.telemetry.telemetry import Telemetry
+
+    sdk_port = free_port()
+    ap, port = start_autopilot(procs, None, "--controller", "lqr", *SIX, "--gcs", f"udpout:127.0.0.1:{sdk_port}",
+                               wait=False)
+    s = sitl(procs, "sitl", port, *SIX, "--speedup", "1", "--duration", "60", tmp=tmp_path)
+    sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+    try:
+        assert int(sdk.add_any_connection(f"udpin://127.0.0.1:{sdk_port}")) == 0
+        system = sdk.first_autopilot(30.0)
+        assert system is not None
+        tel, direct = Telemetry(system), MavlinkDirect(system)
+        modes = []
+        direct.subscribe_message("HEARTBEAT", lambda m, _ud: modes.append(json.loads(m.fields_json)["custom_mode"]))
+        deadline = time.monotonic() + 20
+        att = None
+        while time.monotonic() < deadline:
+            att = tel.attitude_euler()
+            if math.isfinite(att.roll_deg) and math.isfinite(att.pitch_deg) and modes:
+                break
+            time.sleep(0.2)
+        assert modes and modes[-1] == 5                         # FBWA (ArduPlane's number)
+        assert abs(att.roll_deg) < 2 and abs(att.pitch_deg) < 3  # level flight
+        direct.destroy()
+    finally:
+        sdk.destroy()
+        procs.stop(s)
+        procs.stop(ap)
+
+
+def test_a_pitch_simulator_is_refused_by_the_6dof_autopilot(procs, gs, tmp_path):
+    ap, port = start_autopilot(procs, gs, "--controller", "lqr", *SIX, "--stats", str(tmp_path / "ap.json"))
+    s = sitl(procs, "sitl", port, "--speedup", "0", "--duration", "1", "--stall-timeout-s", "3", tmp=tmp_path)
+    assert finish(s, 60) == 3  # refused both ways: the lockstep simulator waits, then gives up
+    log = s.log.read_text()
+    assert "the autopilot flies the 6dof model, this simulator the pitch model: refused" in log
+    assert procs.stop(ap) == 0
+    stats = json.loads((tmp_path / "ap.json").read_text())
+    assert stats["model_refused"] and stats["frames"] == 0
+
+
+def test_garbage_and_nan_on_the_6dof_links_never_stop_the_autopilot(procs, gs, tmp_path):
+    ap, port = start_autopilot(procs, gs, "--controller", "lqr", *SIX, "--stats", str(tmp_path / "ap.json"))
+    sim = sim_socket()
+    enc = Encoder(wire.SIM_SYSTEM, wire.SIM_COMPONENT)
+    addr = ("127.0.0.1", port)
+    try:
+        sim.sendto(enc.model(3) + enc.attitude(0, 0.0, 0.0), addr)
+        first = servo_reply(sim, 5.0)
+        assert first is not None and 1100 <= first.servo1_raw <= 1900 and 1100 <= first.servo4_raw <= 1900
+        rng = np.random.default_rng(1)
+        for k in range(1, 40):
+            junk = bytes(rng.integers(0, 256, int(rng.integers(1, 300)), dtype=np.uint8))
+            nan = math.nan if k % 3 == 0 else 0.0
+            sim.sendto(junk, addr)
+            sim.sendto(enc.vfr_hud(50.0 if k % 4 else math.nan, 50, 0, 50, 0.0, 0.0)
+                       + enc.global_position_int(20 * k, -35.0, 149.0, 500.0, 0.0, 50.0, 0.0, 0.0, 0.0)
+                       + enc.attitude(20 * k, 0.0, 0.0, roll=nan, yaw=nan), addr)
+            gs.send(junk)
+            gs.send(gs.enc.set_attitude_target((math.nan, 0.0, 0.0, 0.0)))
+            gs.send(gs.enc.rc_channels_override((70000 % 65536, 0, 99, 3000) + (65535,) * 14))
+            assert servo_reply(sim, 5.0) is not None  # every frame answered, none skipped
+        status, roll, _ = set_attitude(gs, 10.0, 0.0)
+        assert status == "ok" and roll == pytest.approx(10.0, abs=1e-3)
+    finally:
+        sim.close()
+    assert procs.stop(ap) == 0
+    stats = json.loads((tmp_path / "ap.json").read_text())
+    assert stats["frames"] == 40 and stats["bad_attitude"] > 0 and stats["targets_refused"] >= 39
