@@ -41,13 +41,13 @@ def _settle_s(t, x, goal: float, band: float) -> float | None:
 
 def _policy_file(tmp_path, nan: bool = False):
     """A 6-DOF policy file (random weights: plumbing, not quality; ``nan``: finite weights whose
-    output is inf - inf = NaN once the roll error is not 0)."""
+    output is inf - inf = NaN once the roll error is beyond 4°)."""
     from rlpilot import models
     from rlpilot.autopilot.policy_file import save_policy
     from rlpilot.models.sixdof import learning
+    from rlpilot.rl.export import train_meta
     from rlpilot.rl.task_options import task_of
-    from rlpilot.rl.train import train_meta
-    from rlpilot.rl.train_config import get_train_config
+    from rlpilot.rl.train import get_train_config
 
     m = models.get("6dof")
     cfg = get_train_config("default", "td3", "6dof")
@@ -55,8 +55,8 @@ def _policy_file(tmp_path, nan: bool = False):
     meta = train_meta(m, task, cfg, learning.aircraft_for(task, None).cfg, "test")
     if nan:
         w1 = np.zeros((2, 21), dtype=np.float32)
-        w1[0, 0], w1[1, 0] = 3e38, -3e38
-        w = [(w1, np.zeros(2)), (np.ones((4, 2)), np.zeros(4))]
+        w1[0, 0], w1[1, 0] = 3e38, -3e38  # the roll error's input (e_φ/30°): beyond 4° the sums overflow
+        w = [(w1, np.array([3e38, -3e38])), (np.ones((4, 2)), np.zeros(4))]
     else:
         rng = np.random.default_rng(0)
         w = [(rng.normal(0, 0.05, (16, 21)), np.zeros(16)), (rng.normal(0, 0.05, (4, 16)), np.zeros(4))]
@@ -120,7 +120,7 @@ def test_a_nan_policy_drops_to_fbwa_and_the_lqr_flies_on(procs, gs, tmp_path):
                                "--stats", str(tmp_path / "ap.json"))
     assert set_attitude(gs, 10.0, 0.0)[0] == "ok"
     s = sitl(procs, "sitl", port, *SIX, "--speedup", "0", "--duration", "6", tmp=tmp_path)
-    st = statustext(gs, "policy fault", 60)
+    st = statustext(gs, "policy fault", 30)
     assert "fallback lqr engaged (FBWA)" in st.text
     assert finish(s, 120) == 0
     hb = wait_for(gs, lambda m: type(m) is Heartbeat, 3, "HEARTBEAT")
@@ -248,6 +248,9 @@ def test_garbage_and_nan_on_the_6dof_links_never_stop_the_autopilot(procs, gs, t
             gs.send(gs.enc.set_attitude_target((math.nan, 0.0, 0.0, 0.0)))
             gs.send(gs.enc.rc_channels_override((70000 % 65536, 0, 99, 3000) + (65535,) * 14))
             assert servo_reply(sim, 5.0) is not None  # every frame answered, none skipped
+        end = time.monotonic() + 1.0  # the refusals of the NaN targets above, said (rate limited) before ours
+        while time.monotonic() < end:
+            gs.poll(0.1)
         status, roll, _ = set_attitude(gs, 10.0, 0.0)
         assert status == "ok" and roll == pytest.approx(10.0, abs=1e-3)
     finally:

@@ -13,8 +13,10 @@ elevator positive nose down, the rudder positive nose left, as JSBSim's FCS), th
   travel; RC 2 as the elevator's map: high = nose down, full travel = PTCH_LIM_MIN_DEG, low =
   nose up to PTCH_LIM_MAX_DEG); a stick without input for :data:`STICK_TIMEOUT_S` (ArduPilot's
   RC_OVERRIDE_TIME, 3 s: MAVProxy repeats its overrides once a second) hands its axis back to
-  the ground station's target. RC 3 (or z) flies the throttle while it is fresh; without it the
-  classical controller's throttle holds the airspeed target (DO_CHANGE_SPEED).
+  the ground station's target. RC 3 (or z) flies the throttle while it is fresh (and the
+  controller's airspeed goal is then the airspeed flown: it flies the attitude alone, as
+  ArduPlane's FBWA); without RC 3 the classical controller's throttle holds the airspeed target
+  (DO_CHANGE_SPEED).
 - RC value 0 releases a channel (as ArduPilot); 65535 and values outside 800..2200 µs are ignored.
 """
 
@@ -246,9 +248,12 @@ class SixDofModes(ModeManager):
     def _stick_goals(self, m: SixDofMeasurement, now: float) -> SixDofMeasurement:
         """FBWA: the roll and pitch sticks that are fresh as angle demands."""
         roll, elev = self._stick(0, now, STICK_TIMEOUT_S), self._stick(1, now, STICK_TIMEOUT_S)
-        if roll is None and elev is None:
+        thr = self._stick(THROTTLE, now, STICK_TIMEOUT_S)
+        if roll is None and elev is None and thr is None:
             return m
         phi_g, th_g, v_g = m.goals
+        if thr is not None:  # the pilot flies the throttle: no airspeed error for the controller to fly
+            v_g = m.s["airspeed_m_s"]
         if roll is not None:
             phi_g = _clip(roll, -1.0, 1.0) * self.roll_limit_rad
         if elev is not None:
