@@ -113,12 +113,10 @@ class Encoder:
                             relative_alt_m: float, vn_m_s: float, ve_m_s: float, vd_m_s: float,
                             heading_rad: float) -> bytes:
         """GLOBAL_POSITION_INT (#33): degE7, mm, cm/s (clamped to int16), heading cdeg 0..35999."""
-        cms = (lambda v: max(-32767, min(32767, int(round(v * 100.0)))))
-        hdg = int(round(math.degrees(heading_rad) * 100.0)) % 36000
+        cms, r = (lambda v: max(-32767, min(32767, round(v * 100.0)))), round
         return self.frame(M.MSG_GLOBAL_POSITION_INT, P.GLOBAL_POSITION_INT.pack(
-            int(time_boot_ms) & 0xFFFFFFFF, int(round(lat_deg * 1e7)), int(round(lon_deg * 1e7)),
-            int(round(alt_m * 1000.0)), int(round(relative_alt_m * 1000.0)), cms(vn_m_s), cms(ve_m_s), cms(vd_m_s),
-            hdg))
+            int(time_boot_ms) & 0xFFFFFFFF, r(lat_deg * 1e7), r(lon_deg * 1e7), r(alt_m * 1e3), r(relative_alt_m * 1e3),
+            cms(vn_m_s), cms(ve_m_s), cms(vd_m_s), r(math.degrees(heading_rad) * 100.0) % 36000))
 
     def attitude_target(self, time_boot_ms: int, q, type_mask: int = M.PITCH_ONLY_MASK) -> bytes:
         return self.frame(M.MSG_ATTITUDE_TARGET, P.ATTITUDE_TARGET.pack(
