@@ -376,6 +376,8 @@ def _frame_of(sent: deque, echo: int) -> int | None:
 
 
 def _fmt_cmd(cmd) -> str:
+    if isinstance(cmd, tuple) and len(cmd) == 4:  # the 6-DOF model's, in JSBSim norms
+        return "aileron {:.3f}, elevator {:.3f}, throttle {:.2f}, rudder {:.3f} (norms)".format(*cmd)
     if isinstance(cmd, tuple):
         return f"{math.degrees(cmd[0]):.2f} deg, throttle {cmd[1]:.2f}"
     return f"{math.degrees(cmd):.2f} deg"
