@@ -265,3 +265,13 @@ def test_a_nan_policy_raises_instead_of_flying_full_deflection():
     s = dict(phi=0.0, theta=0.0, p=0.0, q=0.0, r=0.0, airspeed_m_s=50.0, ug=50.0, vg=0.0, wg=0.0)
     with pytest.raises(ValueError, match="non-finite"):
         ctl.command(s, (0.0, 0.0, 50.0))
+
+
+def test_set_attitude_refuses_bad_input_in_one_line(capsys):
+    from rlpilot.cli import main
+
+    assert main(["set-attitude", "nan", "0"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == "rlpilot set-attitude: error: expected a finite roll in degrees, got 'nan'"
+    assert main(["set-attitude", "10", "x"]) == 2
+    assert "expected a finite pitch in degrees, got 'x'" in capsys.readouterr().err

@@ -67,8 +67,17 @@ def _policy_file(tmp_path, nan: bool = False):
 
 
 def test_fbwa_lqr_flies_a_roll_step_and_a_pitch_step_within_the_bar(procs, gs, tmp_path):
-    ap, port = start_autopilot(procs, gs, "--controller", "lqr", *SIX, "--trace", str(tmp_path / "ap.npz"))
-    assert gs.heartbeat.custom_mode == 5  # no policy: FBWA
+    at = _steps_within_the_bar(procs, gs, tmp_path, "--controller", "lqr", mode=5)  # no policy: FBWA
+    assert np.isfinite(at["aileron_cmd"]).all() and np.isfinite(at["rudder_cmd"]).all()
+
+
+def _steps_within_the_bar(procs, gs, tmp_path, *args: str, mode: int):
+    """Two flights (the simulator restarted between them): roll 0 -> 30 deg, then pitch to 3 deg
+    at wings level, each settled within the 6-DOF bar (rlpilot/models/sixdof/bar.py: roll 1 deg
+    band within 4.5 s, pitch 0.5 deg within 1.5 s), the autopilot in ``mode`` throughout (the
+    shipped policy's GUIDED test: ``"--policy", PATH, mode=15``); the autopilot's trace."""
+    ap, port = start_autopilot(procs, gs, *args, *SIX, "--trace", str(tmp_path / "ap.npz"))
+    assert gs.heartbeat.custom_mode == mode
     status, roll, pitch = set_attitude(gs, 30.0, 0.0)
     assert status == "ok" and roll == pytest.approx(30.0, abs=1e-3) and pitch == pytest.approx(0.0, abs=1e-3)
     s = sitl(procs, "roll", port, *SIX, "--speedup", "0", "--duration", "8", tmp=tmp_path)
@@ -88,8 +97,9 @@ def test_fbwa_lqr_flies_a_roll_step_and_a_pitch_step_within_the_bar(procs, gs, t
     assert abs(np.degrees(tr["phi_rad"])).max() < 1.0
     assert procs.stop(ap) == 0
     at = read_trace(tmp_path / "ap.npz")
-    assert np.all(at["mode"] == 5.0) and np.isfinite(at["aileron_cmd"]).all() and np.isfinite(at["rudder_cmd"]).all()
+    assert np.all(at["mode"] == float(mode)) and len(at["t_s"]) == 650
     assert set(np.round(np.degrees(at["phi_goal_rad"]), 6)) == {30.0, 0.0}
+    return at
 
 
 def test_guided_echoes_the_attitude_target_and_the_policy_flies_it(procs, gs, tmp_path):
@@ -156,6 +166,36 @@ def test_fbwa_sticks_over_rc_channels_override_are_angle_demands_and_rc3_the_thr
     assert abs(np.degrees(tr["phi_rad"][-50:]) - 22.5).max() < 1.0
     assert abs(np.degrees(tr["theta_rad"][-50:]) - 5.0).max() < 0.5
     assert at["throttle_cmd"][-1] == pytest.approx(0.625) and tr["throttle"][-1] == pytest.approx(0.625, abs=0.01)
+
+
+def test_manual_full_aileron_is_stopped_at_the_bank_edge_and_flies_again_away_from_it(procs, gs, tmp_path):
+    ap, port = start_autopilot(procs, gs, "--controller", "lqr", *SIX, "--trace", str(tmp_path / "ap.npz"))
+    gs.send(gs.enc.set_mode(0))
+    wait_for(gs, lambda m: type(m) is Heartbeat and m.custom_mode == 0, 5, "MANUAL")
+    stop = threading.Event()
+    rc = [1900] + [65535] * 17  # full right aileron; the other channels silent: level trim
+
+    def pilot():  # MANUAL: a channel silent for 0.5 s goes to trim, so the transmitter repeats
+        while not stop.is_set():
+            gs.send(gs.enc.rc_channels_override(tuple(rc)))
+            stop.wait(0.1)
+
+    t = threading.Thread(target=pilot, daemon=True)
+    t.start()
+    try:
+        s = sitl(procs, "sitl", port, *SIX, "--speedup", "0", "--duration", "4", tmp=tmp_path)
+        assert finish(s, 120) == 0
+        st = statustext(gs, "MANUAL: envelope protection acting", 10)
+        assert st.severity == wire.SEVERITY["warning"]
+    finally:
+        stop.set()
+        t.join(2)
+    assert procs.stop(ap) == 0
+    tr = read_trace(tmp_path / "sitl.npz")
+    phi = np.degrees(tr["phi_rad"])
+    assert phi.max() <= 45.0 + 5.0 + 2.0 and phi[-50:].min() >= 45.0  # held at the edge (ROLL_LIMIT_DEG + 5)
+    k = int(np.argmax(phi > 20.0))
+    assert tr["aileron"][k] > 0.9  # far from the edge the stick flies unbounded
 
 
 def test_mavproxy_flies_attitude_with_a_30_degree_bank_and_fbwa_with_rc_1(procs, gs, tmp_path):

@@ -38,7 +38,8 @@ STICK_TIMEOUT_S = 3.0
 BANK_MARGIN_DEG = 5.0    # MANUAL: the bank edge beyond ROLL_LIMIT_DEG
 PITCH_MARGIN_DEG = 5.0   # MANUAL: the pitch edges beyond PTCH_LIM_*
 ALPHA_MARGIN_DEG = 1.0   # MANUAL: the α edge below the stall limit
-HORIZON_S = 1.0          # the protection acts once attitude + rate × this reaches an edge
+ROLL_DECEL_DEG_S2 = 120.0  # the protection acts once the attitude plus its stopping distance at this
+PITCH_DECEL_DEG_S2 = 60.0  # deceleration (rate² / 2a) reaches within BAND_DEG of an edge
 BAND_DEG = 2.0
 
 
@@ -129,8 +130,9 @@ class SixDofProtection:
     (PTCH_LIM_* + :data:`PITCH_MARGIN_DEG`) and α (the stall limit − :data:`ALPHA_MARGIN_DEG`).
 
     A surface is bounded only in a frame where the stick would carry the aircraft past an
-    edge: the attitude plus its rate over :data:`HORIZON_S` reaches within :data:`BAND_DEG`
-    of the edge, and the stick asks for more than the hold law — the PID's rate loop
+    edge: the attitude plus its stopping distance (rate² / 2a, a = :data:`ROLL_DECEL_DEG_S2`,
+    :data:`PITCH_DECEL_DEG_S2`) reaches within :data:`BAND_DEG` of the edge, and the stick
+    asks for more than the hold law — the PID's rate loop
     (``gains``: ArduPlane's RLL/PTCH_RATE_FF + P, rate demand (edge − x)/TCONST within the rate
     limit) — would, toward the edge. No latch: a stick away from the edge flies at once. The
     rudder and the throttle are the pilot's."""
@@ -159,14 +161,15 @@ class SixDofProtection:
         ail, elev, thr, rud = (float(x) for x in pilot)
         v = max(float(s["airspeed_m_s"]), 5.0)
         scaler = _clip(k.scaling_speed_m_s / v, 0.5, 2.0)
-        h, band = HORIZON_S, math.radians(BAND_DEG)
+        band = math.radians(BAND_DEG)
+        ahead = (lambda rate, decel: rate * abs(rate) / (2.0 * math.radians(decel)))  # the stopping distance
         acted = False
         # roll: aileron + rolls right (φ +)
         edge = self.roll_limit_rad + math.radians(BANK_MARGIN_DEG)
         phi, p = s["phi"], s["p"]
         ff_p = k.roll_ff + k.roll_p
         for sign in (1.0, -1.0):
-            if sign * (phi + p * h) >= edge - band:
+            if sign * (phi + ahead(p, ROLL_DECEL_DEG_S2)) >= edge - band:
                 bound = self.trim[0] + sign * self._law(sign * phi, sign * p, edge, k.roll_tconst_s,
                                                         k.roll_rate_max_deg_s, ff_p, k.roll_p, scaler)
                 if sign * ail > sign * bound:
@@ -180,15 +183,16 @@ class SixDofProtection:
                                             scaler))
         up = -elev
         up_trim = -self.trim[1]
-        if th + q * h >= hi + over - band:                  # nose-up edge: θ
+        stop = ahead(q, PITCH_DECEL_DEG_S2)
+        if th + stop >= hi + over - band:                   # nose-up edge: θ
             b = up_trim + law(th, q, hi + over)
             if up > b:
                 up, acted = b, True
-        if math.isfinite(alpha) and alpha + q * h >= self.alpha_edge - band:  # nose-up edge: α (the stall)
+        if math.isfinite(alpha) and alpha + stop >= self.alpha_edge - band:  # nose-up edge: α (the stall)
             b = up_trim + law(alpha, q, self.alpha_edge)
             if up > b:
                 up, acted = b, True
-        if -(th + q * h) >= -(lo - over) - band:            # nose-down edge: θ
+        if -(th + stop) >= -(lo - over) - band:             # nose-down edge: θ
             b = up_trim - law(-th, -q, -(lo - over))
             if up < b:
                 up, acted = b, True
