@@ -298,3 +298,25 @@ def test_garbage_and_nan_on_the_6dof_links_never_stop_the_autopilot(procs, gs, t
     assert procs.stop(ap) == 0
     stats = json.loads((tmp_path / "ap.json").read_text())
     assert stats["frames"] == 40 and stats["bad_attitude"] > 0 and stats["targets_refused"] >= 39
+
+
+def test_roll_limit_deg_clamps_the_roll_target_and_a_bad_value_is_refused(procs, gs):
+    from rlpilot.link.messages import CommandAck, ParamValue
+
+    start_autopilot(procs, gs, "--controller", "lqr", *SIX)
+    gs.send(gs.enc.param_set("ROLL_LIMIT_DEG", 70.0))  # beyond the trained roll-goal range (60)
+    pv = wait_for(gs, lambda m: type(m) is ParamValue and m.param_id == "ROLL_LIMIT_DEG", 5, "the value in force")
+    assert pv.param_value == 45.0
+    assert "ROLL_LIMIT_DEG 70: not in 0..60" in statustext(gs, "ROLL_LIMIT_DEG").text
+    gs.send(gs.enc.param_set("ROLL_LIMIT_DEG", 30.0))
+    wait_for(gs, lambda m: type(m) is ParamValue and m.param_id == "ROLL_LIMIT_DEG" and m.param_value == 30.0, 5,
+             "ROLL_LIMIT_DEG 30")
+    status, roll, pitch = set_attitude(gs, 40.0, 1.0)
+    assert status == "clamped" and roll == pytest.approx(30.0, abs=1e-3) and pitch == pytest.approx(1.0, abs=1e-3)
+    said = [m for m in gs.statustexts if m.text == "roll 40.00 deg clamped to 30.00"]  # heard by set_attitude
+    assert (said[0] if said else statustext(gs, "roll 40.00 deg clamped to 30.00")).severity == \
+        wire.SEVERITY["warning"]
+    gs.send(gs.enc.command_long(wire.MAV_CMD_DO_CHANGE_SPEED, (0, 80, -1)))  # the airspeed target, clamped
+    ack = wait_for(gs, lambda m: type(m) is CommandAck and m.command == wire.MAV_CMD_DO_CHANGE_SPEED, 3, "the ACK")
+    assert ack.result == wire.MAV_RESULT_ACCEPTED
+    assert any(m.text == "speed 80.00 clamped to 60.00 m/s" for m in gs.statustexts)  # said before the ACK
