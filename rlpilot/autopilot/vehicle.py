@@ -11,6 +11,17 @@ adds: frame fields), ``param_specs(cfg)`` and ``PARAM_RULES`` (the parameters it
 cfg)`` (the limits once a parameter is set; ValueError: refused), ``default_policy()``,
 ``flyable_policy(path, cfg)``, ``fly(...)`` (the :class:`Flight`), ``sim_plant(args, cfg,
 options)`` and ``simulator(cfg)`` (the simulator's plant and loop).
+
+Optional, where a model needs them (the 6-DOF one, ``rlpilot/models/sixdof/flight.py``):
+``LIMIT_PARAMS`` (its own parameters that change the limits, beyond ELEV_*/THR_*),
+``JSBSIM_AIRCRAFT`` (``--aircraft`` may name ``jsbsim:NAME``), ``TURBULENCE`` (``rlpilot sitl
+--turbulence``). Its frames object may add ``position`` (GLOBAL_POSITION_INT in, the whole
+ATTITUDE and the position relayed to the ground stations), ``throttle_index`` (the throttle's
+place in the command, for VFR_HUD) and ``attitude_target(svc, msg, pitch_rad)`` (it sets the
+target from SET_ATTITUDE_TARGET itself, roll included, and returns the events to announce);
+its ``pwm(cmd)`` returns servo_output_raw's (servo2, servo3[, servo1, servo4]). The mode
+manager takes pilot input through ``rc_override(channels, now, air_data)`` and
+``manual_control(msg, now, air_data)``, which a model's subclass may widen to more channels.
 """
 
 from __future__ import annotations
