@@ -107,6 +107,12 @@ def own_policy_files(model) -> bool:
     return any(c.name not in ("elevator", "throttle") for c in model.commands)
 
 
+def flies_long(model) -> bool:
+    """Whether ``model``'s policies are the engine's pitch-and-airspeed ones (elevator and
+    throttle: the longitudinal model's)."""
+    return flies_airspeed(model) and not own_policy_files(model)
+
+
 def spec_class(model) -> type:
     """The observation spec class of ``model``'s policies (a model with its own policy files:
     its learning layer's ``POLICY_OBSERVATION``)."""

@@ -43,13 +43,14 @@ from typing import Any
 import numpy as np
 
 from rlpilot.autopilot.layouts import (ESTIMATED, LAYOUTS, LONG_LAYOUTS, MODEL_LAYOUTS, LongObservationSpec,
-                                       ObservationSpec, flies_airspeed, nominal_model, own_policy_files,
-                                       spec_class)
+                                       ObservationSpec, flies_airspeed, flies_long, nominal_model,
+                                       own_policy_files, spec_class)
 from rlpilot.sim.actuator import clip
 from rlpilot.sim.dynamics import PlantParams, trim_elevator
 
 __all__ = ["LAYOUTS", "MODEL_LAYOUTS", "ObservationSpec", "Observer", "nominal_model", "LONG_LAYOUTS",
-           "LongObservationSpec", "LongObserver", "flies_airspeed", "own_policy_files", "spec_class"]
+           "LongObservationSpec", "LongObserver", "flies_airspeed", "flies_long", "own_policy_files",
+           "spec_class"]
 
 Number = Any
 DEG = 180.0 / math.pi

@@ -49,7 +49,7 @@ from rlpilot import models
 from rlpilot.autopilot.controllers import Measurement
 from rlpilot.autopilot.limits import ActionSpec, ElevatorLimits, ThrottleLimits
 from rlpilot.autopilot.observation import (LongObservationSpec, LongObserver, ObservationSpec, Observer,
-                                           flies_airspeed, own_policy_files, spec_class)
+                                           flies_long, spec_class)
 from rlpilot.autopilot import safetensors_file as st
 from rlpilot.autopilot.trim_table import trim_table
 from rlpilot.autopilot.policy_meta import ACTION_DIMS, MAX_WIDTH, check_meta, model_of, parse_meta
@@ -364,7 +364,7 @@ def long_limits(policy: Policy) -> tuple[ElevatorLimits, ThrottleLimits]:
 
 def load_long_policy(path: str | Path) -> Policy:
     """:func:`load_policy` expecting a policy of the model with a throttle (the longitudinal one)."""
-    (model,) = [m.name for m in models.all_models("flight") if flies_airspeed(m) and not own_policy_files(m)]
+    (model,) = [m.name for m in models.all_models("flight") if flies_long(m)]
     return load_policy(path, expect_model=model)
 
 
@@ -374,8 +374,7 @@ class LongPolicyController:
 
     def __init__(self, policy: Policy, cfg: Any = None):
         model = policy.meta.get("model", models.DEFAULT)
-        if not (model in models.names("flight") and flies_airspeed(models.get(model))
-                and not own_policy_files(models.get(model))):
+        if not (model in models.names("flight") and flies_long(models.get(model))):
             raise ValueError(f"expected a longitudinal policy, got model {model!r:.40}")
         self.policy = policy
         self.name = f"policy:{policy.meta.get('algo', '?')}/{policy.meta.get('preset', '?')}"
