@@ -213,6 +213,8 @@ def test_mavproxy_flies_attitude_with_a_30_degree_bank_and_fbwa_with_rc_1(procs,
                  "the 30 deg roll target")
         wait_for(gs, lambda m: type(m) is Attitude and abs(math.degrees(m.roll) - 30) < 1.5, 20, "a 30 deg bank")
         assert "thrust ignored" not in mp.read_for(1.0)  # said once
+        mp.send("status GLOBAL_POSITION_INT")            # the position a map shows: CMAC plus the track
+        mp.expect(r"GLOBAL_POSITION_INT \{time_boot_ms : \d+, lat : -3536\d+, lon : 14916\d+")
         mp.send("mode FBWA")
         mp.expect(r"FBWA> ")
         mp.send("rc 1 1700")                  # the roll stick: half of ROLL_LIMIT_DEG's 45
