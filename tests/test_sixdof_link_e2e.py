@@ -20,7 +20,7 @@ from rlpilot.link.messages import Attitude, AttitudeTarget, Heartbeat, euler_to_
 from rlpilot.link.set_attitude import set_attitude
 from rlpilot.link.trace import read_trace
 from rlpilot.models.sixdof.bar import Bar
-from rlpilot.models.sixdof.flight_frames import THRUST_NOTE
+from rlpilot.models.sixdof.flight_frames import POSITION_LOST, THRUST_NOTE
 
 from support import (MavProxy, finish, free_port, gcs_url, servo_reply, sim_socket, sitl, start_autopilot,
                      statustext, wait_for)
@@ -293,6 +293,8 @@ def test_garbage_and_nan_on_the_6dof_links_never_stop_the_autopilot(procs, gs, t
         end = time.monotonic() + 1.0  # the refusals of the NaN targets above, said (rate limited) before ours
         while time.monotonic() < end:
             gs.poll(0.1)
+        said = [m.text for m in gs.statustexts]  # frame 0 came without its position, the others with it
+        assert POSITION_LOST in said and "GLOBAL_POSITION_INT regained" in said
         status, roll, _ = set_attitude(gs, 10.0, 0.0)
         assert status == "ok" and roll == pytest.approx(10.0, abs=1e-3)
     finally:

@@ -6,7 +6,9 @@ ATTITUDE (roll, pitch, yaw, rates). The measurement is what a flight computer ha
 p, q, r, the airspeed, the velocity over the ground in body axes (ug, vg, wg: the NED velocity
 rotated by the attitude, :func:`~rlpilot.models.sixdof.learning.body_ground_velocity`) and the
 kinematic α, β from it (still air: the aerodynamic ones), which the classical controllers
-take as α and β. Without GLOBAL_POSITION_INT the velocity is taken as (V, 0, 0) (α = β = 0).
+take as α and β. The position must be the frame's own (its ``time_boot_ms`` the ATTITUDE's):
+without it (lost, late, never sent) the velocity is taken as (V, 0, 0) (α = β = 0), and a
+STATUSTEXT says so once, another when it is back.
 While VFR_HUD is lost the throttle is held at the level trim's (rate limited).
 
 Out: SERVO_OUTPUT_RAW servo1 aileron, servo2 elevator, servo3 throttle, servo4 rudder (the
@@ -35,6 +37,7 @@ from rlpilot.models.sixdof.flight_modes import THROTTLE, SixDofMeasurement
 from rlpilot.models.sixdof.learning import body_ground_velocity, kinematic_alpha_beta
 
 THRUST_NOTE = "thrust ignored: airspeed from DO_CHANGE_SPEED"
+POSITION_LOST = "GLOBAL_POSITION_INT lost: alpha, beta taken as 0"
 ROLL_TOLERANCE_RAD = math.radians(0.01)
 
 
@@ -52,6 +55,7 @@ class SixDofFrames:
         self.level_cmd = level_cmd
         self.elevator_deg = elevator_deg_per_norm
         self.thrust_said = False
+        self.position_lost = False  # a new flight's first frames without it say so
         self.last_phi = math.nan
         self.last_phi_goal = math.nan
 
@@ -78,8 +82,14 @@ class SixDofFrames:
         if not all(math.isfinite(x) for x in (att.roll, att.yaw, att.rollspeed, att.yawspeed)):
             svc.bad_attitude += 1  # the engine checked θ and q; an attitude that cannot be right: hold
             return modes.previous
-        m = SixDofMeasurement(self.state(att, hud, svc.frame_gpos, svc.speed_goal), (svc.roll_goal, svc.goal,
-                                                                                      svc.speed_goal))
+        gpos = svc.frame_gpos
+        if gpos is not None and gpos.time_boot_ms != att.time_boot_ms:
+            gpos = None  # not this frame's: a velocity of another moment is no measurement
+        if (gpos is None) != self.position_lost:
+            self.position_lost = gpos is None
+            svc.ground.event(Event("position_lost", POSITION_LOST, "warning") if self.position_lost
+                             else Event("position_lost", "GLOBAL_POSITION_INT regained", "notice"))
+        m = SixDofMeasurement(self.state(att, hud, gpos, svc.speed_goal), (svc.roll_goal, svc.goal, svc.speed_goal))
         cmd = modes.step(m, time.monotonic())
         if svc.watch.hud_lost:  # no airspeed: the throttle held at the level trim's
             held = (cmd[0], cmd[1], self.level_cmd[THROTTLE], cmd[3])
