@@ -324,3 +324,12 @@ def test_roll_limit_deg_clamps_the_roll_target_and_a_bad_value_is_refused(procs,
     ack = wait_for(gs, lambda m: type(m) is CommandAck and m.command == wire.MAV_CMD_DO_CHANGE_SPEED, 3, "the ACK")
     assert ack.result == wire.MAV_RESULT_ACCEPTED
     assert any(m.text == "speed 80.00 clamped to 60.00 m/s" for m in gs.statustexts)  # said before the ACK
+
+
+def test_set_attitude_says_when_the_autopilot_flies_pitch_alone(procs, gs):
+    from rlpilot.link.gcs import GcsTimeout
+
+    start_autopilot(procs, gs, "--controller", "lqr")  # the pure-pitch model: its echo holds roll 0
+    with pytest.raises(GcsTimeout, match=r"confirming roll 20 pitch 2 deg within 1.5 s, got none \(its echoes hold "
+                                         r"roll 0: an autopilot that flies pitch alone\?"):
+        set_attitude(gs, 20.0, 2.0, timeout_s=1.5)

@@ -4,7 +4,7 @@ confirming ATTITUDE_TARGET, like ``set-pitch``.
 
 Exit codes: 0 the target is active (printed; a clamped target is active too, the line says
 to what); 2 bad input; 3 no heartbeat or no confirmation within ``--timeout-s``; 4 refused.
-A pitch-only autopilot echoes roll 0: that is a clamp to 0 as far as this command knows.
+A pitch-only autopilot echoes roll 0 without a clamp: no confirmation (exit 3, the line says so).
 """
 
 from __future__ import annotations
@@ -20,15 +20,14 @@ from rlpilot.link.messages import AttitudeTarget, LinkError, StatusText, euler_t
     quaternion_roll
 
 RESEND_S = 0.5
-SETTLE_S = 0.3  # after a target that differs from the one asked for: the clamp is its answer
 
 
 def set_attitude(gs: GroundStation, roll_deg: float, pitch_deg: float, timeout_s: float = 5.0) -> tuple[str, float, float]:
     """(status ``ok``/``clamped``/``refused``, active roll, active pitch [deg]); GcsTimeout if no answer.
 
-    ``ok``: an ATTITUDE_TARGET with the requested roll and pitch; ``clamped``: an
-    ATTITUDE_TARGET that followed our request with other angles (the autopilot's STATUSTEXT
-    says why); ``refused``: a "target refused" STATUSTEXT."""
+    ``ok``: an ATTITUDE_TARGET with the requested roll and pitch; ``clamped``: the autopilot's
+    clamp STATUSTEXT, which follows its echo (so the last echo heard is the target it made
+    of ours); ``refused``: a "target refused" STATUSTEXT."""
     if not (math.isfinite(roll_deg) and math.isfinite(pitch_deg)):
         raise ValueError(f"expected a finite roll and pitch in degrees, got {roll_deg!r}, {pitch_deg!r}")
     deadline = time.monotonic() + timeout_s
@@ -36,26 +35,29 @@ def set_attitude(gs: GroundStation, roll_deg: float, pitch_deg: float, timeout_s
         gs.wait_heartbeat(timeout_s)
     want = (math.radians(roll_deg), math.radians(pitch_deg))
     q = euler_to_quaternion(*want)
-    other = None  # (roll, pitch) of the first echo after our request that is not it
+    last = None        # (roll, pitch) of the last echo heard that is not ours
+    pitch_only = False  # an echo with our pitch and roll 0: an autopilot that flies no roll
     while True:
         gs.send_target_q(q)
-        sent = time.monotonic()
-        resend_at = min(deadline, sent + RESEND_S)
+        resend_at = min(deadline, time.monotonic() + RESEND_S)
         while time.monotonic() < resend_at:
             for m in gs.poll(resend_at - time.monotonic()):
                 if type(m) is AttitudeTarget:
                     got = (quaternion_roll(m.q), quaternion_pitch(m.q))
                     if all(abs(a - b) <= MATCH_TOL_RAD for a, b in zip(got, want)):
                         return "ok", math.degrees(got[0]), math.degrees(got[1])
-                    if other is None:
-                        other = got
-                elif type(m) is StatusText and m.text.startswith("target refused"):
-                    return "refused", math.nan, math.nan
-            if other is not None and time.monotonic() - sent >= SETTLE_S:
-                return "clamped", math.degrees(other[0]), math.degrees(other[1])
+                    last = got
+                    pitch_only |= abs(got[1] - want[1]) <= MATCH_TOL_RAD and got[0] == 0.0 and want[0] != 0.0
+                elif type(m) is StatusText:
+                    if m.text.startswith("target refused"):
+                        return "refused", math.nan, math.nan
+                    if "clamped to" in m.text and last is not None:
+                        return "clamped", math.degrees(last[0]), math.degrees(last[1])
         if time.monotonic() >= deadline:
+            hint = " (its echoes hold roll 0: an autopilot that flies pitch alone? --model 6dof flies roll)" \
+                if pitch_only else ""
             raise GcsTimeout(f"expected an ATTITUDE_TARGET confirming roll {roll_deg:g} pitch {pitch_deg:g} deg "
-                             f"within {timeout_s:g} s, got none")
+                             f"within {timeout_s:g} s, got none{hint}")
 
 
 def configure_parser(p: argparse.ArgumentParser) -> None:
