@@ -23,9 +23,9 @@ from rlpilot.rl.train import get_train_config
 pytest.importorskip("jsbsim")
 
 
-def _file(tmp_path, meta_change=None, out_dim=4, name="p.safetensors"):
+def _file(tmp_path, meta_change=None, out_dim=4, name="p.safetensors", preset="default"):
     m = models.get("6dof")
-    cfg = get_train_config("default", "td3", "6dof")
+    cfg = get_train_config(preset, "td3", "6dof")
     task = task_of(m, cfg.task, cfg.env_kwargs)
     meta = train_meta(m, task, cfg, learning.aircraft_for(task, None).cfg, "test")
     if meta_change:
@@ -37,22 +37,32 @@ def _file(tmp_path, meta_change=None, out_dim=4, name="p.safetensors"):
     return path
 
 
-def test_a_6dof_policy_file_round_trips_and_flies_like_the_env(tmp_path):
+@pytest.mark.parametrize("preset", ["default", "coordinated"])
+def test_a_6dof_policy_file_round_trips_and_flies_like_the_env(tmp_path, preset):
+    """Frame by frame, the flight computer's controller commands what the env flies: the
+    observation's memory and, with the turn coordinator, the rudder."""
     from rlpilot.models.sixdof.policy import load
 
-    path = _file(tmp_path)
+    path = _file(tmp_path, preset=preset)
     pol = load_policy(path, expect_model="6dof")
     assert pol.meta["model"] == "6dof" and pol.meta["aircraft"] == "seed" and pol.meta["v_range_m_s"] == [42.0, 60.0]
     ctl = load(path)
-    env = AircraftEnv(model="6dof", task="default_nominal")
+    coordinated = preset == "coordinated"
+    assert pol.meta["rudder"] == ("coordinator" if coordinated else "policy")
+    env = AircraftEnv(model="6dof", task="default_nominal", rudder=pol.meta["rudder"])
     obs, _ = env.reset(seed=3)
     ctl.reset(env.plant.plant.positions)
     goals = (env.phi_goal, env.goal, env.v_goal)
+    rudders = []
     for k in range(60):  # the integrals and the previous action, frame by frame, as the env keeps them
         a = pol.act(obs)
-        assert ctl.command(dict(env.s), goals) == pytest.approx((a[0], a[1], 0.5 * (a[2] + 1), a[3]), abs=1e-6), k
+        cmd = ctl.command(dict(env.s), goals)
         obs, *_ = env.step(a)
+        flown = env.observer.prev
+        assert cmd == pytest.approx((a[0], a[1], 0.5 * (a[2] + 1), flown[3] if coordinated else a[3]), abs=1e-6), k
+        rudders.append(flown[3] - a[3])
     assert any(abs(x) > 0 for x in ctl.integrals.values)
+    assert bool(max(abs(x) for x in rudders) > 1e-3) is coordinated  # the coordinator's rudder, not the action's
 
 
 @pytest.mark.parametrize("change, msg", [

@@ -34,7 +34,7 @@ def test_the_attitude_env_passes_check_env(aircraft):
 
 def test_the_model_is_registered_with_the_layers_it_has():
     m = models.get("6dof")
-    assert m.env_id == "rlpilot/Attitude-v0" and m.layers == ("physics", "learning", "evaluation")
+    assert m.env_id == "rlpilot/Attitude-v0" and m.layers == ("physics", "learning", "evaluation", "flight")
     assert models.by_env_id("rlpilot/Attitude-v0") is m
 
 

@@ -14,7 +14,11 @@ zero by the reward (coordination).
 
 ## Action Space
 ``Box(-1, 1, (4,), float32)``: (aileron, elevator, throttle, rudder), all four surfaces
-flown by the policy (no yaw damper: the reward's sideslip term asks for coordination).
+flown by the policy (the reward's sideslip term asks for coordination); with
+``rudder="coordinator"`` the fourth action is not flown: the rudder is the cascaded PID's turn
+coordinator and yaw damper (:class:`~rlpilot.models.sixdof.pid.TurnCoordinator`, on the
+kinematic β), so the policy flies roll, pitch and airspeed on aileron, elevator and throttle,
+as Bøhn et al.'s policy flies the X8, which has no rudder.
 Aileron, elevator and rudder: the action is the JSBSim norm (±1, the aircraft's own travel);
 throttle = (a + 1)/2. rlpilot's actuators (rate limit, lag) come after.
 
@@ -62,7 +66,6 @@ altitude 300 m below the start. Truncated after ``episode_steps`` (1500 = 30 s).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -71,15 +74,15 @@ import numpy as np
 from rlpilot.rl.reward import Blocks, total
 from rlpilot.rl.task import RAD, TaskConfig
 
-DEG = 1.0 / RAD
 from rlpilot.models.sixdof.aircraft import V_RANGES, Aircraft, aircraft_for, v_range_of
 from rlpilot.models.sixdof.episode import AttitudePlant, draw_aero_groups
+from rlpilot.models.sixdof.observation import (Integrals, actions_of, body_ground_velocity, kinematic_alpha_beta,
+                                               observation, wrap)
 from rlpilot.models.sixdof.training import LAYOUT
 from rlpilot.sim.sixdof.fdm import SEED, TURBULENCE
 
 N_OBS = 21
-#: the error integrals: (band inside which it integrates, clip, observation scale), deg or m/s
-INT_SPEC = ((10.0, 20.0, 10.0), (5.0, 10.0, 5.0), (3.0, 20.0, 10.0))
+RUDDERS = ("policy", "coordinator")
 
 
 @dataclass(frozen=True)
@@ -98,48 +101,6 @@ class AttObservationSpec:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "AttObservationSpec":
         return cls(float(d.get("bound", 10.0)))
-
-
-class Integrals:
-    """The observation's three error integrals (module docstring), in deg·s and m/s·s: the
-    env's observer and a policy's flight computer keep one each, stepped once per frame."""
-
-    __slots__ = ("values", "primed", "dt")
-
-    def __init__(self, dt: float = 0.02):
-        self.dt = float(dt)
-        self.reset()
-
-    def reset(self) -> None:
-        self.values, self.primed = [0.0, 0.0, 0.0], False
-
-    def step(self, errors: tuple[float, float, float]) -> list[float]:
-        """Integrate (e_φ [rad], e_θ [rad], e_V [m/s]) over one frame (not on a flight's first
-        call) and return the integrals' observation values."""
-        if self.primed:
-            vals = self.values
-            for i, (e, (band, clip, _s)) in enumerate(zip((errors[0] * DEG, errors[1] * DEG, errors[2]), INT_SPEC)):
-                if abs(e) < band:
-                    x = vals[i] + e * self.dt
-                    vals[i] = -clip if x < -clip else (clip if x > clip else x)
-        self.primed = True
-        return [v / sc for v, (_b, _c, sc) in zip(self.values, INT_SPEC)]
-
-
-def kinematic_alpha_beta(u: float, v: float, w: float) -> tuple[float, float]:
-    """α and β [rad] from the velocity over the ground in body axes (x forward, y right, z down)."""
-    vt = math.sqrt(u * u + v * v + w * w)
-    return math.atan2(w, u if abs(u) > 1e-6 else 1e-6), (math.asin(max(-1.0, min(1.0, v / vt))) if vt > 1e-6 else 0.0)
-
-
-def body_ground_velocity(phi: float, theta: float, psi: float, vn: float, ve: float, vd: float
-                         ) -> tuple[float, float, float]:
-    """The NED velocity (GLOBAL_POSITION_INT's vx, vy, vz [m/s]) in body axes, ZYX Euler angles."""
-    cf, sf, ct, st, cp, sp = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta), math.cos(psi), math.sin(psi)
-    u = ct * cp * vn + ct * sp * ve - st * vd
-    v = (sf * st * cp - cf * sp) * vn + (sf * st * sp + cf * cp) * ve + sf * ct * vd
-    w = (cf * st * cp + sf * sp) * vn + (cf * st * sp - sf * cp) * ve + cf * ct * vd
-    return u, v, w
 
 
 @dataclass(frozen=True)
@@ -165,8 +126,11 @@ class Task(TaskConfig):
     inertia_pct: float = 0.0
     aero_groups: bool = False
     turbulence_levels: tuple[str, ...] = ("none",)
+    rudder: str = "policy"  # or "coordinator" (module docstring, "Action Space")
 
     def check_part(self) -> None:
+        if self.rudder not in RUDDERS:
+            raise ValueError(f"expected rudder in {', '.join(RUDDERS)}, got {self.rudder!r:.40}")
         lo, hi = self.roll_range_deg
         if not -self.roll_limit_deg < lo <= hi < self.roll_limit_deg:
             raise ValueError(f"expected a roll goal range inside ±{self.roll_limit_deg:g} deg, got {self.roll_range_deg}")
@@ -291,16 +255,16 @@ class _Observer:
         self.env = env
         self.integrals = Integrals(env.dt)
         self.prev = [0.0, 0.0, 0.0, 0.0]
+        self.coordinator = None
 
     def reset(self) -> None:
         self.integrals.reset()
-        self.prev = actions_of(self.env.plant.plant.positions)
+        pos = self.env.plant.plant.positions
+        self.prev = actions_of(pos)
+        if self.env.task.rudder == "coordinator":
+            from rlpilot.models.sixdof.pid import TurnCoordinator, gains_for
 
-
-def actions_of(positions: Any) -> list[float]:
-    """Commands (aileron, elevator, throttle 0..1, rudder) as the actions that give them."""
-    a, e, t, r = (float(x) for x in positions)
-    return [a, e, 2.0 * t - 1.0, r]
+            self.coordinator = TurnCoordinator(gains_for(self.env.aircraft_name), self.env.dt, pos[3])
 
 
 def make_observer(env: Any, n: int | None) -> _Observer:
@@ -325,8 +289,12 @@ def _read(env: Any) -> None:
 def advance(env: Any, acts: tuple) -> tuple[float, bool]:
     """One step of (aileron, elevator, throttle, rudder) actions: (reward, terminated)."""
     a, e, t, r = acts
+    ob = env.observer
+    if ob.coordinator is not None:  # the rudder is the turn coordinator's, on what a flight computer has
+        s = env.s
+        r = ob.coordinator.command(s, kinematic_alpha_beta(s["ug"], s["vg"], s["wg"])[1])
     env.plant.plant.step(a, e, 0.5 * (t + 1.0), r)
-    env.observer.prev = list(acts)
+    ob.prev = [a, e, t, r]
     _read(env)
     s = env.s
     x = RewardInputs(env.goal - s["theta"], wrap(env.phi_goal - s["phi"]), env.v_goal - s["airspeed_m_s"], s["beta"],
@@ -344,10 +312,6 @@ def outside(s: dict[str, float], h0: float, roll_limit: float, pitch_limit: floa
                 or not lo - 12.0 <= s["airspeed_m_s"] <= hi + 15.0 or s["altitude_m"] < h0 - 300.0)
 
 
-def wrap(x: float) -> float:
-    return (x + math.pi) % (2 * math.pi) - math.pi
-
-
 def goals_changed(env: Any, mask: Any) -> None:
     pass
 
@@ -357,25 +321,6 @@ def observe(env: Any, nt: Any, nq: Any) -> np.ndarray:
     ob = env.observer
     return observation({**s, "theta": s["theta"] + nt, "q": s["q"] + nq}, (env.phi_goal, env.goal, env.v_goal),
                        ob.prev, ob.integrals, env.v_mid, env.task.observation.bound)
-
-
-def observation(s: dict[str, float], goals: tuple[float, float, float], prev_action: Any, integrals: Integrals,
-                v_mid: float, bound: float = 10.0) -> np.ndarray:
-    """The 21 scaled values of the module docstring from the state ``s`` as measured (φ, θ,
-    p, q, r, airspeed, and ug/vg/wg: the velocity over the ground in body axes [m/s]), the
-    goals (φ, θ, V), the previous action and the airspeed range's middle, stepping
-    ``integrals`` one frame: what the env observes and what a policy's flight computer builds."""
-    d = RAD
-    phi_g, th_g, v_g = goals
-    e_phi, e_th, e_v = wrap(phi_g - s["phi"]), th_g - s["theta"], v_g - s["airspeed_m_s"]
-    alpha, beta = kinematic_alpha_beta(s["ug"], s["vg"], s["wg"])
-    ints = integrals.step((e_phi, e_th, e_v))
-    a = prev_action
-    o = np.array([e_phi / (30 * d), e_th / (10 * d), e_v / 5.0, s["p"] / (60 * d), s["q"] / (30 * d),
-                  s["r"] / (30 * d), s["phi"] / (60 * d), s["theta"] / (20 * d), (s["airspeed_m_s"] - v_mid) / 10.0,
-                  alpha / (10 * d), beta / (10 * d), a[0], a[1], a[2], a[3],
-                  phi_g / (60 * d), th_g / (20 * d), (v_g - v_mid) / 10.0, ints[0], ints[1], ints[2]])
-    return np.clip(o, -bound, bound).astype(np.float32)
 
 
 def info(env: Any) -> dict[str, float]:

@@ -68,6 +68,26 @@ def _clip(x: float, lo: float, hi: float) -> float:
     return lo if x < lo else (hi if x > hi else x)
 
 
+class TurnCoordinator:
+    """The PID's rudder (module docstring): a turn coordinator with a yaw damper, also the
+    rudder of a policy trained with ``rudder="coordinator"`` (learning.py). ``command(s,
+    beta)`` reads phi, theta, r and airspeed_m_s from ``s``; β is the caller's (the
+    aerodynamic one, or the kinematic one a flight computer has)."""
+
+    def __init__(self, gains: PidGains, dt: float = 0.02, rudder: float = 0.0):
+        self.k, self.dt = gains, dt
+        self.i_yaw = -float(rudder)  # the integrator at the rudder held (bumpless)
+
+    def command(self, s: dict[str, float], beta: float) -> float:
+        k = self.k
+        v, phi = max(s["airspeed_m_s"], 5.0), s["phi"]
+        r_c = G / v * math.sin(phi) * math.cos(s["theta"])  # the norm is positive nose left
+        yaw = k.yaw_damp * (r_c - s["r"]) + k.yaw_slip * beta + self.i_yaw
+        if -1.0 < yaw < 1.0 or yaw * beta < 0:
+            self.i_yaw += k.yaw_int * beta * self.dt
+        return _clip(-yaw, -1.0, 1.0)
+
+
 class CascadedPid:
     """``command(s, goals) -> (aileron, elevator, throttle, rudder)`` in JSBSim norms, one
     control period ``dt`` each; ``s`` holds phi, theta, p, q, r, beta, airspeed_m_s [SI];
@@ -83,7 +103,8 @@ class CascadedPid:
     def reset(self, positions: Any = (0.0, 0.0, 0.5, 0.0)) -> None:
         """The integrators at the ``positions`` the actuators hold (bumpless engagement)."""
         a, e, t, r = (float(x) for x in positions)
-        self.i_roll, self.i_pitch, self.i_thr, self.i_yaw = a, -e, t, -r
+        self.i_roll, self.i_pitch, self.i_thr = a, -e, t
+        self.yaw = TurnCoordinator(self.k, self.dt, r)
 
     def command(self, s: dict[str, float], goals: tuple[float, float, float]) -> tuple[float, float, float, float]:
         k, dt = self.k, self.dt
@@ -110,12 +131,7 @@ class CascadedPid:
         if -1.0 < up < 1.0 or up * e_q < 0:
             self.i_pitch += scaler * k.pitch_i * e_q * dt
         elevator = _clip(-up, -1.0, 1.0)
-        # rudder: turn coordinator and yaw damper (the norm is positive nose left)
-        r_c = G / v * math.sin(phi) * math.cos(theta)
-        yaw = k.yaw_damp * (r_c - s["r"]) + k.yaw_slip * s["beta"] + self.i_yaw
-        if -1.0 < yaw < 1.0 or yaw * s["beta"] < 0:
-            self.i_yaw += k.yaw_int * s["beta"] * dt
-        rudder = _clip(-yaw, -1.0, 1.0)
+        rudder = self.yaw.command(s, s["beta"])
         # airspeed on the throttle
         e_v = v_g - s["airspeed_m_s"]
         thr = self.i_thr + k.thr_p * e_v

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from rlpilot.models.sixdof.learning import Integrals, actions_of, observation
+from rlpilot.models.sixdof.learning import Integrals, actions_of, kinematic_alpha_beta, observation
 
 
 class SixDofPolicyController:
@@ -26,6 +26,9 @@ class SixDofPolicyController:
         self.integrals = Integrals(dt)
         self.prev = [0.0, 0.0, 0.0, 0.0]
         self.last_raw: tuple = (0.0, 0.0, 0.0, 0.0)
+        self.dt = dt
+        self.coordinated = meta.get("rudder", "policy") == "coordinator"
+        self.coordinator = None
         self.last_obs = None  # the last observation (what the autopilot records as the policy's inputs)
 
     def reset(self, positions: Any = None) -> None:
@@ -34,6 +37,10 @@ class SixDofPolicyController:
         self.integrals.reset()
         if positions is not None:
             self.prev = actions_of(positions)
+        if self.coordinated:  # the rudder of a policy trained with the turn coordinator (learning.py)
+            from rlpilot.models.sixdof.pid import TurnCoordinator, gains_for
+
+            self.coordinator = TurnCoordinator(gains_for(self.aircraft), self.dt, self.prev[3])
 
     def command(self, s: dict[str, Any], goals: tuple[float, float, float]) -> tuple[float, float, float, float]:
         """The four commands for the measured state ``s`` (φ, θ, p, q, r, airspeed_m_s and
@@ -44,8 +51,12 @@ class SixDofPolicyController:
         if not all(math.isfinite(x) for x in raw):  # never clipped into a full deflection: the caller falls back
             raise ValueError(f"{self.name} returned a non-finite action {raw!r}")
         a = [max(-1.0, min(1.0, x)) for x in raw]
-        self.prev = a
         self.last_raw = tuple(a)
+        if self.coordinated:
+            if self.coordinator is None:
+                self.reset()
+            a[3] = self.coordinator.command(s, kinematic_alpha_beta(s["ug"], s["vg"], s["wg"])[1])
+        self.prev = a
         return a[0], a[1], 0.5 * (a[2] + 1.0), a[3]
 
 

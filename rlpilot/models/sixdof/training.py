@@ -19,7 +19,7 @@ from typing import Any
 from rlpilot.rl.train_callback import evaluate_model
 from rlpilot.rl.train_config import TrainConfig
 
-PRESETS = ("default", "banded")
+PRESETS = ("default", "banded", "coordinated")
 LAYOUT = "att2"  # the observation layout (learning.py's module docstring); files of the 19-value one are refused
 PRESET_NOTE = " for --model 6dof"
 PRESET_HINT = ""
@@ -46,6 +46,10 @@ TRAIN_PRESETS: dict[tuple[str, str], TrainConfig] = {
     # the reward's ``banded`` preset (learning.py: a bonus inside the settling bands), γ 0.98
     ("banded", "td3"): TrainConfig(algo="td3", preset="banded", env_kwargs={"reward": "banded"},
                                    **{**_OFF, "gamma": 0.98}),
+    # the rudder flown by the turn coordinator (learning.py, "Action Space"), the banded reward, γ 0.98
+    ("coordinated", "td3"): TrainConfig(algo="td3", preset="coordinated",
+                                        env_kwargs={"reward": "banded", "rudder": "coordinator"},
+                                        **{**_OFF, "gamma": 0.98}),
 }
 
 
@@ -71,7 +75,7 @@ def meta_part(task: Any, aircraft: Any) -> dict[str, Any]:
 
     ac = aircraft_for(task, aircraft if isinstance(aircraft, str) else None)
     lo, hi = task.v_goal_range_m_s or v_range_of(ac.name, ac.cfg)
-    return {"model": "6dof", "aircraft": ac.name, "v_range_m_s": [float(lo), float(hi)]}
+    return {"model": "6dof", "aircraft": ac.name, "v_range_m_s": [float(lo), float(hi)], "rudder": task.rudder}
 
 
 def check_policy_meta(meta: dict[str, Any]) -> None:
@@ -89,6 +93,8 @@ def check_policy_meta(meta: dict[str, Any]) -> None:
     ac = meta.get("aircraft")
     if not (isinstance(ac, str) and (ac == SEED or is_jsbsim(ac)) and len(ac) <= 64):
         raise MetaError(f"meta aircraft: expected 'seed' or 'jsbsim:NAME', got {ac!r:.60}")
+    if meta.get("rudder", "policy") not in ("policy", "coordinator"):
+        raise MetaError(f"meta rudder: expected 'policy' or 'coordinator', got {meta.get('rudder')!r:.40}")
     vr = meta.get("v_range_m_s")
     if not (isinstance(vr, list) and len(vr) == 2 and all(isinstance(v, (int, float)) for v in vr)
             and 1.0 <= vr[0] < vr[1] <= 150.0):
