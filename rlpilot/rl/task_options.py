@@ -53,6 +53,8 @@ def _typed(v: Any, typ: str, where: str) -> Any:
     if base.startswith("tuple[") and isinstance(v, (list, tuple)) \
             and len(v) == base.count(",") + 1 and all(type(x) in (int, float) for x in v):
         return tuple(float(x) for x in v)
+    if base == "tuple[str, ...]" and isinstance(v, (list, tuple)) and v and all(type(x) is str for x in v):
+        return tuple(v)  # e.g. the 6-DOF turbulence levels: [none, light]
     if not base.startswith(("tuple", "float", "int", "str", "bool")) and (isinstance(v, dict) or hasattr(v, "to_dict")):
         return v  # the observation spec: a mapping of its fields
     raise ValueError(f"{where}: expected {base if base != 'str' else 'a name'}{' or null' if base != typ else ''}, "
