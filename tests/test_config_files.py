@@ -146,3 +146,12 @@ def test_dump_hyperparams_replaces_the_file_atomically_and_never_through_a_plant
     dump_hyperparams(cfg, "rlpilot/Pitch-v0", out)
     assert target.read_text() == "keep me\n" and out.is_file() and not out.is_symlink()
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".hp.yml.")] == []  # no temp left
+
+
+def test_env_kwargs_give_a_list_of_names_where_the_task_wants_a_tuple_of_them():
+    from rlpilot.rl.task_options import parse_env_kwargs as parse
+
+    pytest.importorskip("jsbsim")
+    assert parse(["turbulence_levels=[none,light]"], "6dof") == {"turbulence_levels": ("none", "light")}
+    with pytest.raises(ValueError, match=r"expected tuple\[str, \.\.\.\]"):
+        parse(["turbulence_levels=[none,3]"], "6dof")
