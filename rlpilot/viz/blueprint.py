@@ -91,7 +91,7 @@ def default_blueprint(*, gusts: bool = False, policy: bool = True,
         right.append(rrb.TextDocumentView(name="Step response", origin="/",
                                           contents=[f"/{_v.FIGURES}/**"]))
         shares.append(2)
-    return _blueprint(rrb.Vertical(*left, row_shares=rows),
+    return columns_blueprint(rrb.Vertical(*left, row_shares=rows),
                       rrb.Vertical(*right, row_shares=shares))
 
 
@@ -109,12 +109,12 @@ def eval_blueprint(controllers: Sequence[str]) -> rrb.Blueprint:
         rrb.TextLogView(name="Cases", origin="/", contents=[f"/{_v.EVENTS}/**"]),
         rrb.TextDocumentView(name="Step response", origin="/", contents=[f"/{_v.FIGURES}/**"]),
         row_shares=[1, 2])
-    return _blueprint(left, right)
+    return columns_blueprint(left, right)
 
 
-def _blueprint(left: rrb.Vertical, right: rrb.Vertical) -> rrb.Blueprint:
+def columns_blueprint(*columns: rrb.Vertical, column_shares: Sequence[float] = (3, 2)) -> rrb.Blueprint:
     return rrb.Blueprint(
-        rrb.Horizontal(left, right, column_shares=[3, 2]),
+        rrb.Horizontal(*columns, column_shares=list(column_shares)),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
         rrb.TimePanel(timeline=_v.TIMELINE, state="collapsed"),

@@ -132,6 +132,40 @@ def read_recording(path: str | os.PathLike[str], *, recording_id: str | None = N
     return out
 
 
+def read_entity(path: str | os.PathLike[str], entity: str, *, recording_id: str | None = None,
+                timeline: str = _v.TIMELINE) -> dict[str, tuple[np.ndarray, list[Any]]]:
+    """Every component logged on ``entity`` (e.g. ``"world/aircraft/body"``) of one recording:
+    ``{"Transform3D:quaternion": (times_s, [row, ...]), ...}``, each row as rerun stores it
+    (a list of the row's instances), sorted by time (static rows first, time NaN)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        reader = RrdReader(path)
+    stores = reader.recordings()
+    if recording_id is not None:
+        stores = [s for s in stores if s.recording_id == str(recording_id)]
+    if not stores:
+        raise ValueError(f"expected a recording{'' if recording_id is None else ' ' + repr(recording_id)} "
+                         f"in {path}, found none")
+    want = "/" + entity.lstrip("/")
+    found: dict[str, list[tuple[float, Any]]] = {}
+    for chunk in reader.stream(store=stores[0]):
+        if chunk.entity_path != want:
+            continue
+        rb = chunk.to_record_batch()
+        names = rb.schema.names
+        n = rb.num_rows
+        t = (rb.column(timeline).cast(pa.int64()).to_numpy(zero_copy_only=False) / 1e9
+             if timeline in names else np.full(n, np.nan))
+        for name in names:
+            if ":" in name:
+                found.setdefault(name, []).extend(zip(t.tolist(), rb.column(name).to_pylist()))
+    out: dict[str, tuple[np.ndarray, list[Any]]] = {}
+    for name, rows in found.items():
+        rows.sort(key=lambda r: -np.inf if np.isnan(r[0]) else r[0])
+        out[name] = (np.array([r[0] for r in rows], dtype=float), [r[1] for r in rows])
+    return out
+
+
 def rerun_cli() -> str:
     """Path of the ``rerun`` CLI (PATH, else next to this interpreter)."""
     exe = _v.rerun_executable()

@@ -6,9 +6,8 @@ Per-frame calls (``log_sim``, ``log_autopilot``) only append floats to Python li
 comes first, and rerun's own batcher encodes and writes them on its background thread. A
 per-frame call therefore costs a microsecond or two and never waits on a sink (see
 tools/bench_viz.py). Text (mode changes, events, figures) is rare and logged directly.
-Every per-frame call and every text carries the wall clock (``wall_time``) beside
-``sim_time``. The layout (:mod:`rlpilot.viz.blueprint`) is sent by :meth:`Recorder.set_layout`
-(or, if nobody calls it, the default one at the first flush).
+Every per-frame call and every text carries the wall clock (``wall_time``) beside ``sim_time``.
+The layout (:mod:`rlpilot.viz.blueprint`) is sent by :meth:`Recorder.set_layout` (else at the first flush).
 """
 
 from __future__ import annotations
@@ -29,7 +28,7 @@ from rlpilot.tables import to_markdown
 from rlpilot.viz import sinks as _sinks
 from rlpilot.viz.blueprint import STYLE, default_blueprint, obs_style
 from rlpilot.viz.series import SeriesGroup, as_array
-from rlpilot.viz.viewer import host_port, port_open, spawn_viewer
+from rlpilot.viz.viewer import viewer_targets
 
 log = logging.getLogger(__name__)
 
@@ -74,6 +73,7 @@ class Recorder:
         self._closed = False
         self.send_blueprints = True  # False: another process sends the layout
         self._blueprint_sent = False
+        self.layout_defaults: dict[str, bool] = {}  # set_layout's at the first flush (6-DOF sinks: 3-D)
         self._log_styling()
         atexit.register(self.close)
 
@@ -89,29 +89,7 @@ class Recorder:
         stream.set_log_time_enabled(False)  # one timeline: sim_time
         stream.set_log_tick_enabled(False)
         sinks: list[Any] = []
-        names: list[str] = []
-        urls: list[str] = []
-        if spawn:
-            exe = _v.rerun_executable()
-            reason = _v.viewer_unavailable_reason(exe)
-            if reason is None:
-                reason = spawn_viewer(exe, port)
-            if reason is None:
-                urls.append(f"rerun+http://127.0.0.1:{port}/proxy")
-                names.append(f"spawned viewer :{port}")
-            else:
-                others = [s for s, on in (("--rerun-connect", connect_url),
-                                          ("--rerun-save", save_path)) if on]
-                cont = (f"logging goes on to {' and '.join(others)}" if others
-                        else "nothing will be logged")
-                log.warning("--rerun-spawn: cannot start a Rerun viewer (%s); %s", reason, cont)
-        if connect_url and connect_url not in urls:
-            urls.append(connect_url)
-            names.append(f"viewer {connect_url}")
-            hp = host_port(connect_url)
-            if hp is not None and not port_open(hp[1], hp[0]):
-                log.warning("--rerun-connect: no Rerun viewer at %s yet; the data is queued "
-                            "until one listens there", connect_url)
+        urls, names = viewer_targets(spawn, connect_url, save_path, port)
         for url in urls:
             sinks.append(rr.GrpcSink(url))
         if save_path:
@@ -144,13 +122,17 @@ class Recorder:
 
     # -- layout ------------------------------------------------------------------------------
     def set_layout(self, *, gusts: bool = False, policy: bool = True, figures: bool = False,
-                   airspeed: bool = False, longitudinal: bool = False) -> None:
-        """Send the default layout with the panels this flight has (no empty ones): the gust
-        panel with ``gusts``, the policy's inputs and raw output with ``policy``, the
-        step-response table with ``figures``, the airspeed, throttle and altitude panels with
-        ``airspeed`` (a model with air data; ``longitudinal``: its old name, still passed by
-        rlpilot.demo). A process knows its own side; for the other it assumes the other
-        process's default (the sitl flies no gusts, the autopilot a policy). Nothing is sent where another process sends the layout (--rerun-no-blueprint)."""
+                   airspeed: bool = False, longitudinal: bool = False, attitude3d: bool = False) -> None:
+        """Send the default layout with the panels this flight has (no empty ones): gusts,
+        the policy's inputs and output, the step-response table, the air-data panels
+        (``airspeed``; ``longitudinal`` its old name); ``attitude3d``: the 6-DOF layout
+        (:func:`rlpilot.viz.sixdof.blueprint`). A process knows its own side and assumes the
+        other's default (the sitl flies no gusts, the autopilot a policy). Nothing is sent
+        where another process sends the layout (--rerun-no-blueprint)."""
+        if attitude3d:
+            from rlpilot.viz.sixdof import blueprint
+
+            return self.send_blueprint(blueprint(policy=policy, figures=figures))
         self.send_blueprint(default_blueprint(gusts=gusts, policy=policy, figures=figures,
                                               airspeed=airspeed or longitudinal))
 
@@ -165,6 +147,9 @@ class Recorder:
         g = SeriesGroup(*paths)
         self._groups.append(g)
         return g
+
+    def add_group(self, group: Any) -> None:  # an object with send(stream): the 3-D poses
+        self._groups.append(group)
 
     def set_obs_names(self, names: Sequence[str]) -> None:
         """Name the policy's inputs: one series ``autopilot/policy_obs/<name>`` each."""
@@ -231,12 +216,6 @@ class Recorder:
             c.append((goal - th) * _RAD2DEG)
         if mode_number is None and mode is not None:
             mode_number = _v.MODE_NUMBERS.get(mode)
-        if mode_number is not None or armed is not None:
-            g = self._state
-            g.times.append(t)
-            g.walls.append(w)
-            g.values[0].append(math.nan if mode_number is None else float(mode_number))
-            g.values[1].append(math.nan if armed is None else float(bool(armed)))
         if policy_raw is not None:
             if not isinstance(policy_raw, (float, int)):
                 policy_raw = _first(policy_raw)
@@ -244,6 +223,20 @@ class Recorder:
             g.times.append(t)
             g.walls.append(w)
             g.values[0].append(float(policy_raw))
+        self.log_frame_state(t, w, mode=mode, armed=armed, mode_number=mode_number, latency_ms=latency_ms, obs=obs)
+
+    def log_frame_state(self, t_s: float, wall_s: float, *, mode: str | None, armed: bool | None,
+                        mode_number: float | None, latency_ms: float | None = None, obs: Any = None) -> None:
+        """What every model's decision logs (:meth:`log_autopilot`, the 6-DOF sink): mode number,
+        arming, latency, the policy's observation (None: none flies), the mode's text when it
+        changes; then :meth:`tick`."""
+        t = float(t_s)
+        if mode_number is not None or armed is not None:
+            g = self._state
+            g.times.append(t)
+            g.walls.append(wall_s)
+            g.values[0].append(math.nan if mode_number is None else float(mode_number))
+            g.values[1].append(math.nan if armed is None else float(bool(armed)))
         if obs is not None:
             vals = obs.tolist() if hasattr(obs, "tolist") else list(obs)
             g = self._obs
@@ -251,19 +244,19 @@ class Recorder:
                 self.set_obs_names([f"obs{i}" for i in range(len(vals))])
                 g = self._obs
             g.times.append(t)
-            g.walls.append(w)
+            g.walls.append(wall_s)
             for lst, x in zip(g.values, vals):
                 lst.append(x)
         if latency_ms is not None:
             g = self._lat
             g.times.append(t)
-            g.walls.append(w)
+            g.walls.append(wall_s)
             g.values[0].append(float(latency_ms))
         if mode is not None:
             label = mode if armed is None or armed else f"{mode}, disarmed"
             if label != self._mode:
                 self._mode = label
-                self._set_times(t, w)
+                self._set_times(t, wall_s)
                 self.stream.log(_v.AP_MODE, rr.TextLog(str(label), level="INFO"))
         self.tick()
 
@@ -298,16 +291,26 @@ class Recorder:
         self.flush_buffers()
 
     # -- adapters for the processes' per-frame hooks (duck-typed: viz imports neither) ------
-    def sim_frame_sink(self, gusts: bool, airspeed: bool = False) -> Callable[[Any], None]:
-        """A callable for ``Simulator.frame_sinks`` (:mod:`rlpilot.viz.sinks`)."""
+    def sim_frame_sink(self, gusts: bool, airspeed: bool = False, *, attitude3d: bool = False,
+                       **shape: Any) -> Callable[[Any], None]:
+        """A callable for ``Simulator.frame_sinks`` (:mod:`rlpilot.viz.sinks`; ``attitude3d``:
+        the 6-DOF frame's, :func:`rlpilot.viz.sixdof.sim_frame_sink` with ``shape``)."""
+        if attitude3d:
+            from rlpilot.viz import sixdof
+            return sixdof.sim_frame_sink(self, **shape)
         return (_sinks.airspeed_sim_frame_sink if airspeed else _sinks.sim_frame_sink)(self, gusts)
 
     def autopilot_frame_sink(self, *, policy_modes: Iterable[str] | None = None,
                              mode_labels: Mapping[str, str] | None = None,
-                             obs_names: Sequence[str] | None = None, airspeed: bool = False) -> Callable[[Any], None]:
-        """A callable for ``AutopilotService.frame_sinks`` (:mod:`rlpilot.viz.sinks`)."""
+                             obs_names: Sequence[str] | None = None, airspeed: bool = False,
+                             attitude3d: bool = False, **shape: Any) -> Callable[[Any], None]:
+        """A callable for ``AutopilotService.frame_sinks`` (:mod:`rlpilot.viz.sinks`; ``attitude3d``:
+        the 6-DOF frame's, :func:`rlpilot.viz.sixdof.autopilot_frame_sink` with ``shape``)."""
         make = _sinks.airspeed_autopilot_frame_sink if airspeed else _sinks.autopilot_frame_sink
-        return make(self, policy_modes=policy_modes, mode_labels=mode_labels, obs_names=obs_names)
+        if attitude3d:
+            from rlpilot.viz import sixdof
+            make = sixdof.autopilot_frame_sink
+        return make(self, policy_modes=policy_modes, mode_labels=mode_labels, obs_names=obs_names, **shape)
 
     def eval_overlay(self, controllers: Sequence[str]) -> Any:
         """eval's overlay (:class:`rlpilot.viz.overlay.EvalOverlay`): sends its layout."""
@@ -360,7 +363,7 @@ class Recorder:
         self._pending = 0
         self._last_flush = time.monotonic()
         if not self._blueprint_sent:
-            self.set_layout()
+            self.set_layout(**self.layout_defaults)
         for g in self._groups:
             g.send(self.stream)
 
@@ -391,8 +394,6 @@ class Recorder:
 
 def _first(x: Any) -> float:
     try:
-        import numpy as np
-
         a = np.asarray(x, dtype=float).ravel()
         return float(a[0]) if a.size else math.nan
     except Exception:  # noqa: BLE001

@@ -3,6 +3,7 @@ is the ``rerun`` executable, started detached)."""
 
 from __future__ import annotations
 
+import logging
 import os
 import re
 import signal
@@ -11,7 +12,41 @@ import subprocess
 import tempfile
 import time
 
+from rlpilot import viz as _v
 from rlpilot.viz import DEFAULT_VIEWER_PORT
+
+log = logging.getLogger(__name__)
+
+
+def viewer_targets(spawn: bool, connect_url: str | None, save_path: str | None,
+                   port: int = DEFAULT_VIEWER_PORT) -> tuple[list[str], list[str]]:
+    """(the viewer URLs to stream to, the sinks' names): the spawned viewer's (one warning
+    line, and none, where it cannot start) and ``connect_url`` (a warning if nothing listens
+    there yet: the data is queued)."""
+    names: list[str] = []
+    urls: list[str] = []
+    if spawn:
+        exe = _v.rerun_executable()
+        reason = _v.viewer_unavailable_reason(exe)
+        if reason is None:
+            reason = spawn_viewer(exe, port)
+        if reason is None:
+            urls.append(f"rerun+http://127.0.0.1:{port}/proxy")
+            names.append(f"spawned viewer :{port}")
+        else:
+            others = [s for s, on in (("--rerun-connect", connect_url),
+                                      ("--rerun-save", save_path)) if on]
+            cont = (f"logging goes on to {' and '.join(others)}" if others
+                    else "nothing will be logged")
+            log.warning("--rerun-spawn: cannot start a Rerun viewer (%s); %s", reason, cont)
+    if connect_url and connect_url not in urls:
+        urls.append(connect_url)
+        names.append(f"viewer {connect_url}")
+        hp = host_port(connect_url)
+        if hp is not None and not port_open(hp[1], hp[0]):
+            log.warning("--rerun-connect: no Rerun viewer at %s yet; the data is queued "
+                        "until one listens there", connect_url)
+    return urls, names
 
 
 def host_port(url: str) -> tuple[str, int] | None:
