@@ -119,13 +119,17 @@ def test_sim_and_autopilot_log_body_path_and_ghost_into_one_rrd(tmp_path):
     body = read_entity(sim_p, a3.BODY)
     t, q = body["Transform3D:quaternion"]
     np.testing.assert_allclose(t, t_exp, atol=1e-9)
-    for k in (0, 25, 100):
+    heading = read_entity(sim_p, a3.AIRCRAFT)
+    t_h, q_h = heading["Transform3D:quaternion"]
+    np.testing.assert_allclose(t_h, t_exp, atol=1e-9)
+    for k in (0, 25, 100):  # body -> NED: the heading frame's yaw, then the body's pitch and roll
         f = _sim_frame(k)
-        np.testing.assert_allclose(_quat_to_matrix(q[k][0]), _matrix(f.phi_rad, f.theta_rad, f.psi_rad), atol=1e-6)
+        r = _quat_to_matrix(q_h[k][0]) @ _quat_to_matrix(q[k][0])
+        np.testing.assert_allclose(r, _matrix(f.phi_rad, f.theta_rad, f.psi_rad), atol=1e-6)
     _, boxes = body["Boxes3D:half_sizes"]
     np.testing.assert_allclose(boxes[0], a3.aircraft_boxes(15.47, 1.211)[1], rtol=1e-6)
 
-    t, tr = read_entity(sim_p, a3.AIRCRAFT)["Transform3D:translation"]
+    t, tr = heading["Transform3D:translation"]
     np.testing.assert_allclose(t, t_exp, atol=1e-9)
     np.testing.assert_allclose(np.array([r[0] for r in tr]), np.column_stack(
         [t_exp / DT, 0.5 * t_exp / DT, -0.2 * t_exp / DT]), atol=1e-4)  # NED: z = −alt
@@ -145,7 +149,8 @@ def test_sim_and_autopilot_log_body_path_and_ghost_into_one_rrd(tmp_path):
     t, q = ghost["Transform3D:quaternion"]
     np.testing.assert_allclose(t, t_exp, atol=1e-9)
     f = _ap_frame(40)
-    np.testing.assert_allclose(_quat_to_matrix(q[40][0]), _matrix(f.phi_goal_rad, f.theta_goal_rad, f.psi_rad),
+    r = _quat_to_matrix(q_h[40][0]) @ _quat_to_matrix(q[40][0])  # in the heading frame the sitl logs
+    np.testing.assert_allclose(r, _matrix(f.phi_goal_rad, f.theta_goal_rad, _sim_frame(40).psi_rad),
                                atol=1e-6)  # goal roll and pitch, the aircraft's yaw
     assert ghost["Boxes3D:fill_mode"][1][0] != body["Boxes3D:fill_mode"][1][0]  # wireframe vs solid
     assert not read_entity(ap_p, a3.BODY)  # the ghost's process logs no body

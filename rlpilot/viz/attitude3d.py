@@ -10,14 +10,19 @@ Frames, stated once and logged as ``ViewCoordinates`` (static):
 
 Entities (paths in :data:`ENTITIES`):
 
-- ``world/aircraft``: ``Transform3D`` translation (north, east, −alt) of the c.g. (sitl);
-- ``world/aircraft/body``: ``Transform3D`` rotation body → NED, the quaternion of the
-  ZYX Euler angles (ψ about z, then θ about y, then φ about x), and the aircraft's shape
-  (``Boxes3D``, solid, static; sized from the span and the chord) (sitl);
+- ``world/aircraft``: ``Transform3D`` translation (north, east, −alt) of the c.g. and the
+  yaw rotation R_z(ψ): the heading frame (sitl);
+- ``world/aircraft/body``: ``Transform3D`` rotation R_y(θ) R_x(φ), so that body → NED is
+  the ZYX Euler rotation R_z(ψ) R_y(θ) R_x(φ) (ψ about z, then θ about y, then φ about x),
+  and the aircraft's shape (``Boxes3D``, solid, static; sized from the span and the chord)
+  (sitl);
 - ``world/aircraft/ghost``: the same shape as a wireframe in another colour, rotated by the
-  goal roll and pitch with the aircraft's yaw (autopilot). A child of ``world/aircraft``, it
-  sits exactly on the aircraft's c.g. without the autopilot converting GLOBAL_POSITION_INT
-  (a rounding of lat/lon would put the ghost metres off a 15 m aircraft);
+  goal roll and pitch, R_y(θ_goal) R_x(φ_goal) (autopilot). A child of the heading frame, it
+  sits exactly on the aircraft's c.g. with the aircraft's yaw as the sitl flies them, without
+  the autopilot converting GLOBAL_POSITION_INT (a rounding of lat/lon would put it metres off
+  a 15 m aircraft);
+- ``world/aircraft/marker``: a point at the c.g. (static), what the whole-track view shows of
+  the aircraft at a kilometre's scale;
 - ``world/path``: the flown track (``LineStrips3D``), one two-point segment per
   :attr:`Pose3D.path_every` frames (sitl); the 3-D views show every segment up to the time
   cursor (their visible time range starts at −∞).
@@ -38,11 +43,12 @@ import rerun.blueprint as rrb
 from rlpilot import viz as _v
 
 WORLD = "world"
-AIRCRAFT = "world/aircraft"  # translation (NED, from the start)
-BODY = "world/aircraft/body"  # rotation body -> NED, and the solid shape
-GHOST = "world/aircraft/ghost"  # rotation goal roll/pitch, the aircraft's yaw; wireframe shape
+AIRCRAFT = "world/aircraft"  # translation (NED, from the start) and yaw: the heading frame
+BODY = "world/aircraft/body"  # rotation pitch, roll (in the heading frame), and the solid shape
+GHOST = "world/aircraft/ghost"  # rotation goal pitch, goal roll; the wireframe shape
+MARKER = "world/aircraft/marker"  # a point at the c.g. (the track view's aircraft)
 PATH = "world/path"  # the flown track, segments
-ENTITIES = (WORLD, AIRCRAFT, BODY, GHOST, PATH)
+ENTITIES = (WORLD, AIRCRAFT, BODY, GHOST, MARKER, PATH)
 
 #: colours: fuselage and tail, left wing (port, red as its navigation light), right wing
 #: (starboard, green), the ghost (translucent orange), the path
@@ -116,7 +122,7 @@ def aircraft_boxes(span_m: float = DEFAULT_SPAN_M, chord_m: float = DEFAULT_CHOR
 def log_static_world(stream: rr.RecordingStream) -> None:
     """The frames (module docstring), static; both processes log them (the same values)."""
     stream.log(WORLD, rr.ViewCoordinates.FRD, static=True)  # NED
-    stream.log(PATH, rr.LineStrips3D.from_fields(colors=[PATH_RGB], radii=[0.4]), static=True)
+    stream.log(PATH, rr.LineStrips3D.from_fields(colors=[PATH_RGB], radii=[-2.0]), static=True)  # 2 ui points
 
 
 def log_body_shape(stream: rr.RecordingStream, span_m: float = DEFAULT_SPAN_M,
@@ -124,6 +130,7 @@ def log_body_shape(stream: rr.RecordingStream, span_m: float = DEFAULT_SPAN_M,
     centers, half, colors = aircraft_boxes(span_m, chord_m)
     stream.log(BODY, rr.Boxes3D(centers=centers, half_sizes=half, colors=colors,
                                 fill_mode=rr.components.FillMode.Solid), static=True)
+    stream.log(MARKER, rr.Points3D([[0.0, 0.0, 0.0]], colors=[GHOST_RGBA[:3]], radii=[-5.0]), static=True)
 
 
 def log_ghost_shape(stream: rr.RecordingStream, span_m: float = DEFAULT_SPAN_M,
@@ -190,10 +197,11 @@ class Pose3D:
         if self.times:
             idx = _time_columns(self.times, self.walls)
             phi, theta, psi, n, e, h = (np.asarray(v, dtype=np.float64) for v in self.values)
+            zero = np.zeros_like(phi)
             stream.send_columns(AIRCRAFT, indexes=idx, columns=rr.Transform3D.columns(
-                translation=np.column_stack([n, e, -h])))
+                translation=np.column_stack([n, e, -h]), quaternion=quaternion_zyx(zero, zero, psi)))
             stream.send_columns(BODY, indexes=idx, columns=rr.Transform3D.columns(
-                quaternion=quaternion_zyx(phi, theta, psi)))
+                quaternion=quaternion_zyx(phi, theta, zero)))
             self.times, self.walls = [], []
             self.values = tuple([] for _ in range(6))
         if self._segs:
@@ -205,38 +213,38 @@ class Pose3D:
 
 class Ghost3D:
     """The autopilot's buffered target attitude (a recorder group: ``send(stream)``): goal
-    roll and pitch, the aircraft's yaw as received."""
+    roll and pitch in the aircraft's heading frame (its yaw is the parent's, as flown)."""
 
     __slots__ = ("times", "walls", "values")
 
     def __init__(self) -> None:
         self.times: list[float] = []
         self.walls: list[float] = []
-        self.values: tuple[list[float], ...] = ([], [], [])
+        self.values: tuple[list[float], ...] = ([], [])
 
-    def add(self, t_s: float, wall_s: float | None, phi_goal: float, theta_goal: float, psi: float) -> None:
+    def add(self, t_s: float, wall_s: float | None, phi_goal: float, theta_goal: float) -> None:
         self.times.append(t_s)
         if wall_s is not None:
             self.walls.append(wall_s)
-        a, b, c = self.values
+        a, b = self.values
         a.append(phi_goal)
         b.append(theta_goal)
-        c.append(psi if math.isfinite(psi) else 0.0)
 
     def send(self, stream: rr.RecordingStream) -> None:
         if not self.times:
             return
-        q = quaternion_zyx(*(np.asarray(v, dtype=np.float64) for v in self.values))
+        phi, theta = (np.asarray(v, dtype=np.float64) for v in self.values)
+        q = quaternion_zyx(phi, theta, np.zeros_like(phi))
         stream.send_columns(GHOST, indexes=_time_columns(self.times, self.walls),
                             columns=rr.Transform3D.columns(quaternion=q))
         self.times, self.walls = [], []
-        self.values = ([], [], [])
+        self.values = ([], [])
 
 
 # -- layout ------------------------------------------------------------------------------------
 
 #: the chase camera, in NED metres from the aircraft: behind, to the left and above it
-CHASE_EYE = (-38.0, -22.0, -14.0)
+CHASE_EYE = (-24.0, -11.0, -7.0)
 
 
 def _all_history() -> rrb.VisibleTimeRange:
@@ -245,10 +253,10 @@ def _all_history() -> rrb.VisibleTimeRange:
 
 
 def chase_view(name: str = "Attitude: aircraft, target ghost (orange), path") -> rrb.Spatial3DView:
-    """The 3-D view that follows the aircraft (origin ``world/aircraft``: the horizon stays
-    level, the body rolls and pitches, the ghost shows the goal)."""
+    """The 3-D view that follows the aircraft from behind (origin ``world/aircraft``, the
+    heading frame: the horizon stays level, the body rolls and pitches, the ghost shows the goal)."""
     return rrb.Spatial3DView(
-        name=name, origin=f"/{AIRCRAFT}", contents=[f"/{WORLD}/**"], time_ranges=[_all_history()],
+        name=name, origin=f"/{AIRCRAFT}", contents=[f"/{WORLD}/**", f"- /{MARKER}"], time_ranges=[_all_history()],
         eye_controls=rrb.EyeControls3D(position=CHASE_EYE, look_target=(0.0, 0.0, 0.0), eye_up=(0.0, 0.0, -1.0)),
         line_grid=rrb.LineGrid3D(visible=True, spacing=10.0),
         background=(24, 26, 32))

@@ -8,7 +8,7 @@ Duck-typed, as :mod:`rlpilot.viz.sinks`: viz imports neither the simulator nor t
   ``north_m``, ``east_m``, ``alt_m`` (above the start) and the actuators' positions
   ``aileron``, ``elevator``, ``throttle``, ``rudder`` (norms: −1…1, throttle 0…1).
 - The autopilot's frame: ``t_s``, ``mode``, ``armed``, ``latency_ms``, the attitude as
-  received ``phi_rad``, ``theta_rad``, ``psi_rad`` (ATTITUDE), ``airspeed_m_s`` (VFR_HUD),
+  received ``phi_rad``, ``theta_rad`` (ATTITUDE), ``airspeed_m_s`` (VFR_HUD),
   the goals ``phi_goal_rad``, ``theta_goal_rad``, ``airspeed_goal_m_s``, the commands after
   the limits (``command``: (aileron, elevator, throttle, rudder), or the four attributes
   ``aileron_cmd`` … ``rudder_cmd``), ``policy_raw`` (the actor's four outputs) and ``obs``.
@@ -179,7 +179,7 @@ def autopilot_frame_sink(rec: Recorder, *, policy_modes: Iterable[str] | None = 
         v[9].append(ele)
         v[10].append(thr * 100.0)
         v[11].append(rud)
-        ghost.add(t, w, phi_g, theta_g, float(getattr(f, "psi_rad", 0.0)))
+        ghost.add(t, w, phi_g, theta_g)
         flying = (raw_modes is None or mode in raw_modes) and armed is not False
         pr = getattr(f, "policy_raw", None)
         if flying and pr is not None and not isinstance(pr, (float, int)):
