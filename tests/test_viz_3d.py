@@ -82,7 +82,7 @@ def _sim_frame(k: int) -> SimpleNamespace:
         p_rad_s=0.1, q_rad_s=0.02, r_rad_s=-0.03, airspeed_m_s=50.0 + 0.1 * k, alpha_rad=0.05,
         beta_rad=0.001 * k, north_m=1.0 * k, east_m=0.5 * k, alt_m=0.2 * k, lat_deg=47.0, lon_deg=8.0,
         aileron=0.01 * k, elevator=-0.1, throttle=0.6, rudder=0.02, aileron_cmd=0.0, elevator_cmd=0.0,
-        throttle_cmd=0.0, rudder_cmd=0.0)
+        throttle_cmd=0.0, rudder_cmd=0.0, elevator_rad=math.radians(-1.5))
 
 
 def _ap_frame(k: int, mode: str = "GUIDED", armed: bool = True) -> SimpleNamespace:
@@ -90,7 +90,8 @@ def _ap_frame(k: int, mode: str = "GUIDED", armed: bool = True) -> SimpleNamespa
     return SimpleNamespace(
         t_s=t, mode=mode, armed=armed, latency_ms=0.2, phi_rad=math.radians(-29.0), theta_rad=math.radians(2.5),
         psi_rad=0.01 * k, airspeed_m_s=50.2, phi_goal_rad=math.radians(-30.0), theta_goal_rad=math.radians(3.0),
-        airspeed_goal_m_s=55.0, command=(0.1, -0.2, 0.7, 0.05), policy_raw=np.array([0.1, -0.2, 0.3, 0.05]),
+        airspeed_goal_m_s=55.0, aileron_cmd=0.1, elevator_cmd_rad=math.radians(-3.0), throttle_cmd=0.7,
+        rudder_cmd=0.05, policy_raw=np.array([0.1, -0.2, 0.3, 0.05]),
         obs=np.arange(5, dtype=float) + k)
 
 
@@ -159,12 +160,14 @@ def test_sim_and_autopilot_log_body_path_and_ghost_into_one_rrd(tmp_path):
     np.testing.assert_allclose(d[viz.SIM_PHI][1][50], _sim_frame(50).phi_rad * DEG)
     np.testing.assert_allclose(d[viz.SIM_AILERON][1], 0.01 * np.arange(n))
     np.testing.assert_allclose(d[viz.SIM_THROTTLE][1], 60.0)
+    np.testing.assert_allclose(d[viz.SIM_ELEVATOR][1], -1.5)
     d = viz.read_recording(ap_p)
     np.testing.assert_allclose(d[viz.AP_PHI_GOAL][1], -30.0)
     np.testing.assert_allclose(d[viz.AP_ROLL_ERROR][1], -1.0)
     np.testing.assert_allclose(d[viz.AP_AIRSPEED_GOAL][1], 55.0)
     np.testing.assert_allclose(d[viz.AP_THROTTLE_CMD][1], 70.0)
     np.testing.assert_allclose(d[viz.AP_RUDDER_CMD][1], 0.05)
+    np.testing.assert_allclose(d[viz.AP_ELEVATOR_CMD][1], -3.0)
     t, raw = d["autopilot/policy_raw/aileron"]  # only while the policy flies (GUIDED)
     assert len(t) == 60 and np.allclose(raw, 0.1)
     assert len(d[viz.policy_obs_path("o4")][0]) == 60
@@ -188,7 +191,8 @@ def test_the_6dof_layout_has_the_3d_views_and_the_series(tmp_path):
     (views,) = blueprint_views(path)
     for name in ("Attitude: aircraft, target ghost (orange), path", "Flight path (north, east, altitude)",
                  "Roll φ: truth, received, goal (deg)", "Pitch θ: truth, received, goal (deg)",
-                 "Airspeed: truth, received, goal (m/s)", "Surfaces: servo and command (norm, −1…1)",
+                 "Airspeed: truth, received, goal (m/s)", "Aileron, rudder: servo and command (norm, −1…1)",
+                 "Elevator: command vs servo (deg)",
                  "Throttle: command vs engine (%)", "Step response"):
         assert name in views, name
     assert "Policy inputs (observation, GUIDED)" not in views  # no policy, no empty panel

@@ -71,11 +71,13 @@ def main(argv: list[str] | None = None) -> int:
                 q_rad_s=s["q"], r_rad_s=s["r"], airspeed_m_s=s["airspeed_m_s"], alpha_rad=s["alpha"],
                 beta_rad=s["beta"], north_m=fdm["position/distance-from-start-lat-mt"] * _sign_n(fdm),
                 east_m=fdm["position/distance-from-start-lon-mt"] * _sign_e(fdm), alt_m=s["altitude_m"] - h0,
-                aileron=pos[0], elevator=pos[1], throttle=pos[2], rudder=pos[3]))
+                aileron=pos[0], elevator=pos[1], throttle=pos[2], rudder=pos[3],
+                elevator_rad=plant.surface_deg("elevator", pos[1]) * RAD))
             ap_sink(SimpleNamespace(
                 t_s=t, mode="FBWA", armed=True, latency_ms=None, phi_rad=s["phi"], theta_rad=s["theta"],
                 psi_rad=s["psi"], airspeed_m_s=s["airspeed_m_s"], phi_goal_rad=goals[0], theta_goal_rad=goals[1],
-                airspeed_goal_m_s=goals[2], command=cmd, policy_raw=None, obs=None))
+                airspeed_goal_m_s=goals[2], aileron_cmd=cmd[0], elevator_cmd_rad=plant.surface_deg("elevator", cmd[1]) * RAD,
+                throttle_cmd=cmd[2], rudder_cmd=cmd[3], policy_raw=None, obs=None))
             plant.step(*cmd)
             k += 1
     rec.close()

@@ -73,20 +73,19 @@ SIM_THROTTLE = "sim/throttle_pct"  # the engine's actual throttle
 AP_AIRSPEED_GOAL = "autopilot/airspeed_goal_m_s"
 AP_AIRSPEED_MEAS = "autopilot/airspeed_meas_m_s"  # as received in VFR_HUD
 AP_THROTTLE_CMD = "autopilot/throttle_cmd_pct"  # the command after ThrottleLimits
-# the 6-DOF model (--model 6dof) adds (surfaces in JSBSim's norms, -1..1; rlpilot.viz.sixdof):
+# the 6-DOF model (--model 6dof) adds (aileron, rudder in JSBSim's norms, -1..1; the elevator in
+# degrees on sim/elevator_deg, autopilot/elevator_cmd_deg; rlpilot.viz.sixdof):
 SIM_PHI = "sim/phi_deg"
 SIM_PSI = "sim/psi_deg"
 SIM_P = "sim/p_deg_s"
 SIM_R = "sim/r_deg_s"
 SIM_BETA = "sim/beta_deg"
 SIM_AILERON = "sim/aileron_norm"  # the servos' actual positions
-SIM_ELEVATOR_NORM = "sim/elevator_norm"
 SIM_RUDDER = "sim/rudder_norm"
 AP_PHI_GOAL = "autopilot/phi_goal_deg"
 AP_PHI_MEAS = "autopilot/phi_meas_deg"  # φ as received in ATTITUDE
 AP_ROLL_ERROR = "autopilot/roll_error_deg"  # φ goal − φ received (wrapped)
 AP_AILERON_CMD = "autopilot/aileron_cmd_norm"  # the commands after the limits
-AP_ELEVATOR_CMD_NORM = "autopilot/elevator_cmd_norm"
 AP_RUDDER_CMD = "autopilot/rudder_cmd_norm"
 # and the 3-D view (rlpilot.viz.attitude3d): world (NED), world/aircraft, world/aircraft/body,
 # world/aircraft/ghost, world/path

@@ -5,13 +5,13 @@ Duck-typed, as :mod:`rlpilot.viz.sinks`: viz imports neither the simulator nor t
 
 - The sitl's frame (``SixDofSimFrame``): ``t_s``, ``phi_rad``, ``theta_rad``, ``psi_rad``,
   ``p_rad_s``, ``q_rad_s``, ``r_rad_s``, ``airspeed_m_s``, ``alpha_rad``, ``beta_rad``,
-  ``north_m``, ``east_m``, ``alt_m`` (above the start) and the actuators' positions
-  ``aileron``, ``elevator``, ``throttle``, ``rudder`` (norms: −1…1, throttle 0…1).
+  ``north_m``, ``east_m``, ``alt_m`` (above the start), the actuators' positions ``aileron``,
+  ``throttle``, ``rudder`` (norms: −1…1, throttle 0…1) and the elevator ``elevator_rad``.
 - The autopilot's frame: ``t_s``, ``mode``, ``armed``, ``latency_ms``, the attitude as
   received ``phi_rad``, ``theta_rad`` (ATTITUDE), ``airspeed_m_s`` (VFR_HUD),
   the goals ``phi_goal_rad``, ``theta_goal_rad``, ``airspeed_goal_m_s``, the commands after
-  the limits (``command``: (aileron, elevator, throttle, rudder), or the four attributes
-  ``aileron_cmd`` … ``rudder_cmd``), ``policy_raw`` (the actor's four outputs) and ``obs``.
+  the limits ``aileron_cmd``, ``throttle_cmd``, ``rudder_cmd`` (norms) and ``elevator_cmd_rad``,
+  ``policy_raw`` (the actor's four outputs) and ``obs``.
 """
 
 from __future__ import annotations
@@ -34,11 +34,11 @@ _DEG = 180.0 / math.pi
 CHANNELS = ("aileron", "elevator", "throttle", "rudder")
 
 SIM_SERIES = (_v.SIM_PHI, _v.SIM_THETA, _v.SIM_PSI, _v.SIM_P, _v.SIM_Q, _v.SIM_R, _v.SIM_AIRSPEED,
-              _v.SIM_ALPHA, _v.SIM_BETA, _v.SIM_ALT, _v.SIM_AILERON, _v.SIM_ELEVATOR_NORM,
+              _v.SIM_ALPHA, _v.SIM_BETA, _v.SIM_ALT, _v.SIM_AILERON, _v.SIM_ELEVATOR,
               _v.SIM_THROTTLE, _v.SIM_RUDDER)
 AP_SERIES = (_v.AP_PHI_GOAL, _v.AP_THETA_GOAL, _v.AP_AIRSPEED_GOAL, _v.AP_PHI_MEAS, _v.AP_THETA_MEAS,
              _v.AP_AIRSPEED_MEAS, _v.AP_ROLL_ERROR, _v.AP_TRACKING_ERROR, _v.AP_AILERON_CMD,
-             _v.AP_ELEVATOR_CMD_NORM, _v.AP_THROTTLE_CMD, _v.AP_RUDDER_CMD)
+             _v.AP_ELEVATOR_CMD, _v.AP_THROTTLE_CMD, _v.AP_RUDDER_CMD)
 
 
 def policy_raw_path(channel: str) -> str:
@@ -62,8 +62,6 @@ STYLE: dict[str, tuple[str, tuple[int, int, int], float]] = {
     _v.SIM_ALT: ("altitude above the start (m)", (44, 160, 44), 1.5),
     _v.SIM_AILERON: ("aileron servo", (31, 119, 180), 2.0),
     _v.AP_AILERON_CMD: ("aileron command", (174, 199, 232), 1.0),
-    _v.SIM_ELEVATOR_NORM: ("elevator servo", (214, 39, 40), 2.0),
-    _v.AP_ELEVATOR_CMD_NORM: ("elevator command", (255, 152, 150), 1.0),
     _v.SIM_RUDDER: ("rudder servo", (44, 160, 44), 2.0),
     _v.AP_RUDDER_CMD: ("rudder command", (152, 223, 138), 1.0),
     _v.SIM_THROTTLE: ("throttle (engine)", (148, 103, 189), 2.0),
@@ -115,20 +113,12 @@ def sim_frame_sink(rec: Recorder, *, span_m: float | None = None, chord_m: float
         v[8].append(float(f.beta_rad) * _DEG)
         v[9].append(float(f.alt_m))
         v[10].append(float(f.aileron))
-        v[11].append(float(f.elevator))
+        v[11].append(float(f.elevator_rad) * _DEG)
         v[12].append(float(f.throttle) * 100.0)
         v[13].append(float(f.rudder))
         add(t, w, phi, theta, psi, float(f.north_m), float(f.east_m), float(f.alt_m))
         rec.tick()
     return sink
-
-
-def _commands(f: Any) -> tuple[float, float, float, float]:
-    cmd = getattr(f, "command", None)
-    if cmd is not None and not isinstance(cmd, (float, int)):
-        a, e, t, r = (float(x) for x in cmd)
-        return a, e, t, r
-    return tuple(float(getattr(f, f"{c}_cmd", math.nan)) for c in CHANNELS)  # type: ignore[return-value]
 
 
 def _wrap(x: float) -> float:
@@ -174,11 +164,10 @@ def autopilot_frame_sink(rec: Recorder, *, policy_modes: Iterable[str] | None = 
         v[5].append(float(getattr(f, "airspeed_m_s", math.nan)))
         v[6].append(_wrap(phi_g - phi) * _DEG)
         v[7].append((theta_g - theta) * _DEG)
-        ail, ele, thr, rud = _commands(f)
-        v[8].append(ail)
-        v[9].append(ele)
-        v[10].append(thr * 100.0)
-        v[11].append(rud)
+        v[8].append(float(f.aileron_cmd))
+        v[9].append(float(f.elevator_cmd_rad) * _DEG)
+        v[10].append(float(f.throttle_cmd) * 100.0)
+        v[11].append(float(f.rudder_cmd))
         ghost.add(t, w, phi_g, theta_g)
         flying = (raw_modes is None or mode in raw_modes) and armed is not False
         pr = getattr(f, "policy_raw", None)
@@ -204,12 +193,13 @@ def blueprint(*, policy: bool = True, figures: bool = False) -> rrb.Blueprint:
         series_view("Pitch θ: truth, received, goal (deg)", _v.SIM_THETA, _v.AP_THETA_MEAS, _v.AP_THETA_GOAL),
         series_view("Airspeed: truth, received, goal (m/s)", _v.SIM_AIRSPEED, _v.AP_AIRSPEED_MEAS,
                     _v.AP_AIRSPEED_GOAL),
-        series_view("Surfaces: servo and command (norm, −1…1)", _v.SIM_AILERON, _v.AP_AILERON_CMD,
-                    _v.SIM_ELEVATOR_NORM, _v.AP_ELEVATOR_CMD_NORM, _v.SIM_RUDDER, _v.AP_RUDDER_CMD),
+        series_view("Aileron, rudder: servo and command (norm, −1…1)", _v.SIM_AILERON, _v.AP_AILERON_CMD,
+                    _v.SIM_RUDDER, _v.AP_RUDDER_CMD),
+        series_view("Elevator: command vs servo (deg)", _v.AP_ELEVATOR_CMD, _v.SIM_ELEVATOR),
         series_view("Throttle: command vs engine (%)", _v.AP_THROTTLE_CMD, _v.SIM_THROTTLE),
         series_view("Rates p, q, r (deg/s)", _v.SIM_P, _v.SIM_Q, _v.SIM_R),
         series_view("α, β (deg)", _v.SIM_ALPHA, _v.SIM_BETA),
-        row_shares=[2, 2, 2, 2, 1.5, 1.5, 1.5])
+        row_shares=[2, 2, 2, 1.5, 1.5, 1.5, 1.5, 1.5])
     right: list = [rrb.Horizontal(
         series_view(MODE_VIEW, _v.AP_MODE_NUMBER, y_range=(-1.0, 16.0)),
         series_view(ARMED_VIEW, _v.AP_ARMED, y_range=(-0.1, 1.1)), column_shares=[3, 2]),
