@@ -275,11 +275,13 @@ def main(args: argparse.Namespace) -> int:
     if rec is not None:
         # policy_raw is the actor's output only while a policy flies (PID/LQR: absent)
         # the layout: the policy's panels only with a policy (the sitl's side: no gusts, its default)
-        rec.set_layout(policy=not args.controller, airspeed=fl.AIR_DATA)
+        a3d = getattr(fl, "ATTITUDE_3D", False)  # the target attitude as a ghost (rlpilot.viz.attitude3d)
+        rec.set_layout(policy=not args.controller, airspeed=fl.AIR_DATA, attitude3d=a3d)
         svc.frame_sinks.append(rec.autopilot_frame_sink(
             policy_modes=() if args.controller else ("GUIDED",),
             mode_labels={"GUIDED": f"GUIDED: {what}", "FBWA": f"FBWA: {fbwa}", "MANUAL": "MANUAL"},
-            obs_names=flight.obs_names, airspeed=fl.AIR_DATA))
+            obs_names=flight.obs_names, airspeed=fl.AIR_DATA, attitude3d=a3d,
+            **(fl.viz_shape(args, cfg) if a3d else {})))
         svc.event_sinks.append(rec.event_sink())
 
     log.info("autopilot: flying %s (%s) in %s%s (FBWA: %s); sim %s; gcs %s; %s%s", what, model.name, modes.name,

@@ -146,8 +146,10 @@ def main(args: argparse.Namespace) -> int:
     if rec is not None:
         # the layout: the gust panel only with gusts (the autopilot's side: a policy, its default)
         gusts = args.gusts != "off"
-        rec.set_layout(gusts=gusts, airspeed=fl.AIR_DATA)
-        sim.frame_sinks.append(rec.sim_frame_sink(gusts=gusts, airspeed=fl.AIR_DATA))
+        a3d = getattr(fl, "ATTITUDE_3D", False)  # the 3-D view of the body and its path (rlpilot.viz.attitude3d)
+        shape = fl.viz_shape(args, proc.cfg, plant) if a3d else {}
+        rec.set_layout(gusts=gusts, airspeed=fl.AIR_DATA, attitude3d=a3d)
+        sim.frame_sinks.append(rec.sim_frame_sink(gusts=gusts, airspeed=fl.AIR_DATA, attitude3d=a3d, **shape))
     n = None if args.duration is None else int(round(args.duration / plant.dt))
     mode = "lockstep" + (f" at {args.speedup:g}x" if args.speedup > 0 else " as fast as possible") \
         if not args.no_lockstep else "free-running (real time)"

@@ -30,6 +30,7 @@ from rlpilot.errors import CliError
 from rlpilot.sim.aircraft import AircraftConfig
 
 AIR_DATA = True
+ATTITUDE_3D = True  # Rerun's 3-D view: the body, its path and the target ghost (rlpilot.viz.attitude3d; viz_shape)
 JSBSIM_AIRCRAFT = True
 TURBULENCE = True
 SHIPPED_POLICY = "td3_6dof.safetensors"
@@ -54,6 +55,21 @@ def aircraft_name(args) -> str:
     """``--aircraft``'s 6-DOF aircraft: ``seed`` (also for an rlpilot aircraft file) or ``jsbsim:NAME``."""
     name = getattr(args, "aircraft", None)
     return name if name and name.startswith("jsbsim:") else "seed"
+
+
+def viz_shape(args, cfg: AircraftConfig, plant=None) -> dict[str, float]:
+    """The span and the chord Rerun's 3-D view draws the aircraft with: the seed's from the
+    aircraft file, a JSBSim aircraft's from its metrics (``plant``'s, else a plant built here)."""
+    name = aircraft_name(args)
+    if name == "seed":
+        return {"span_m": cfg.airframe.span_m, "chord_m": cfg.airframe.mac_m}
+    if plant is None:
+        from rlpilot.sim.sixdof.plant import SixDofPlant
+
+        plant = SixDofPlant(name, cfg)
+    from rlpilot.sim.sixdof.fdm import FT
+
+    return {"span_m": plant.fdm["metrics/bw-ft"] * FT, "chord_m": plant.fdm["metrics/cbarw-ft"] * FT}
 
 
 def param_specs(cfg: AircraftConfig) -> tuple[ParamSpec, ...]:
