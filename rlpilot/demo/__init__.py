@@ -27,6 +27,7 @@ import time
 from pathlib import Path
 
 from rlpilot import models, viz
+from rlpilot.demo import attitude
 from rlpilot.demo.flight import Flight, fly_schedule, free_udp_port, merge_traces, rlpilot_cmd, stop_process, tail
 from rlpilot.demo.report import figure_rows, format_table, plot, step_table
 from rlpilot.errors import CliError
@@ -116,15 +117,35 @@ def new_link_key(out: Path) -> Path:
 
 
 def main(args: argparse.Namespace) -> int:
-    from rlpilot.link.messages import LinkError
-    from rlpilot.link.gcs import GcsTimeout, GroundStation
-    from rlpilot.link.signing import load_signing_key
-    from rlpilot.link.trace import read_trace
-
     model = models.get(args.model)
     ev = model.evaluation
     args.steps = args.steps or ev.DEMO_STEPS
     args.hold_s = args.hold_s if args.hold_s is not None else ev.DEMO_HOLD_S
+    plan = None  # a model whose steps are attitudes (ROLL:PITCH pairs, set-attitude): rlpilot/demo/attitude.py
+    if ev.DEMO_ATTITUDE:
+        plan = attitude.parse_plan(args.steps, args.speeds, ev)
+        steps, speeds = [t.pitch_deg for t in plan], [t.airspeed_m_s for t in plan]
+    else:
+        steps, speeds = _pitch_steps(args, ev)
+    if not (args.hold_s >= 1.5 and math.isfinite(args.hold_s)):
+        raise CliError(f"expected --hold-s >= 1.5 (room to settle and measure), got {args.hold_s!r}")
+    if not (args.speedup > 0 and math.isfinite(args.speedup)):
+        raise CliError(f"expected --speedup > 0, got {args.speedup!r}")
+    out_given = args.out != "out/demo"
+    out = Path(args.out)
+    if ev.DEMO_RRD and not viz.rerun_requested(args):  # this model's own recording, beside its figure
+        args.rerun_save = str(out / ev.DEMO_RRD if out_given else Path(ev.DEMO_RRD))
+        out.mkdir(parents=True, exist_ok=True)
+    if args.rerun_save:
+        try:
+            viz.check_save_path(args.rerun_save)
+        except viz.RecordingError as exc:
+            raise CliError(str(exc)) from None
+    return _fly(args, model, plan, steps, speeds, out, out_given)
+
+
+def _pitch_steps(args: argparse.Namespace, ev) -> tuple[list[float], list[float] | None]:
+    """``--steps`` (pitch targets [deg]) and ``--speeds`` of a pitch-step model (CliError, one line)."""
     try:
         steps = [float(s) for s in args.steps.split(",") if s.strip()]
     except ValueError:
@@ -144,18 +165,18 @@ def main(args: argparse.Namespace) -> int:
     elif args.speeds:
         with_speeds = [m.name for m in models.all_models("flight") if m.evaluation.DEMO_SPEEDS]
         raise CliError(f"expected --speeds with --model {' or '.join(with_speeds)} only, got {args.speeds!r}")
-    if not (args.hold_s >= 1.5 and math.isfinite(args.hold_s)):
-        raise CliError(f"expected --hold-s >= 1.5 (room to settle and measure), got {args.hold_s!r}")
-    if not (args.speedup > 0 and math.isfinite(args.speedup)):
-        raise CliError(f"expected --speedup > 0, got {args.speedup!r}")
-    if args.rerun_save:
-        try:
-            viz.check_save_path(args.rerun_save)
-        except viz.RecordingError as exc:
-            raise CliError(str(exc)) from None
+    return steps, speeds
+
+
+def _fly(args: argparse.Namespace, model, plan, steps, speeds, out: Path, out_given: bool) -> int:
+    """Start the pair, fly the steps (``plan``: the attitude targets), report; the exit code."""
+    from rlpilot.link.messages import LinkError
+    from rlpilot.link.gcs import GcsTimeout, GroundStation
+    from rlpilot.link.signing import load_signing_key
+    from rlpilot.link.trace import read_trace
+
+    ev = model.evaluation
     fly_args, what = _what_flies(args)
-    out_given = args.out != "out/demo"
-    out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     parts = {role: out / f"rerun_{role}.rrd" for role in ("sitl", "autopilot", "demo")}
     for name in ("sitl.npz", "autopilot.npz", *(p.name for p in parts.values())):
@@ -165,7 +186,7 @@ def main(args: argparse.Namespace) -> int:
     fly_args = fly_args + model_args
     if rec is not None:  # demo knows both sides: no gusts, a policy unless --controller/lqr
         rec.set_layout(gusts=False, policy=fly_args[0] == "--policy", figures=True,
-                       longitudinal=model.n_commands > 1)
+                       longitudinal=model.n_commands > 1, attitude3d=getattr(model.flight, "ATTITUDE_3D", False))
 
     key_file = new_link_key(out)  # the pair (and the demo's GCS) sign: no local process can fly them
     try:
@@ -186,8 +207,8 @@ def main(args: argparse.Namespace) -> int:
     ap = sim = None
     ap_log = open(out / "autopilot.log", "w", encoding="utf-8")
     sim_log = open(out / "sitl.log", "w", encoding="utf-8")
-    intro = (f"demo: flying {what}; steps {', '.join(f'{s:g}' for s in steps)} deg, {args.hold_s:g} s each, "
-             f"lockstep at {args.speedup:g}x")
+    shown = "; ".join(t.label() for t in plan) if plan else f"{', '.join(f'{s:g}' for s in steps)} deg"
+    intro = f"demo: flying {what}; steps {shown}, {args.hold_s:g} s each, lockstep at {args.speedup:g}x"
     print(intro, flush=True)
     if rec is not None:
         rec.log_event(0.0, intro)
@@ -202,7 +223,10 @@ def main(args: argparse.Namespace) -> int:
                 raise CliError(f"expected a heartbeat from the autopilot within {STARTUP_TIMEOUT_S:g} s, got none")
             gs.poll(0.2)
         sim = subprocess.Popen(sim_cmd, stdout=sim_log, stderr=subprocess.STDOUT, env=env)
-        fly_schedule(gs, steps, args.hold_s, ap, sim, out, rec, speeds)
+        if plan:
+            attitude.fly_plan(gs, plan, args.hold_s, ap, sim, out, rec)
+        else:
+            fly_schedule(gs, steps, args.hold_s, ap, sim, out, rec, speeds)
     except GcsTimeout as exc:
         raise CliError(f"ground-station link: {exc}") from None
     finally:
@@ -218,6 +242,11 @@ def main(args: argparse.Namespace) -> int:
     if rc_sim not in (0, None) or rc_ap not in (0, None):
         log.warning("process exit codes: sitl %s, autopilot %s", rc_sim, rc_ap)
 
+    png = Path(args.png) if args.png else (out / ev.DEMO_PNG if out_given else Path(ev.DEMO_PNG))
+    if plan:
+        ok = attitude.report(out, ev, what, png, f"rlpilot demo --model {model.name}: {what}, SITL lockstep over "
+                             "MAVLink", rec)
+        return _finish(args, rec, parts, ok)
     flight = merge_traces(read_trace(out / "sitl.npz"), read_trace(out / "autopilot.npz"))
     rows = step_table(flight)
     table, ok = format_table(rows, ev.DEMO_BAR)
@@ -227,13 +256,17 @@ def main(args: argparse.Namespace) -> int:
     for extra, extra_ok in ev.demo_tables(flight):
         print(extra)
         ok = ok and extra_ok
-    png = Path(args.png) if args.png else (out / ev.DEMO_PNG if out_given else Path(ev.DEMO_PNG))
     png.parent.mkdir(parents=True, exist_ok=True)
     plot(flight, png, f"rlpilot demo: {what}, SITL lockstep over MAVLink")
     print(f"wrote {png} (traces and logs in {out}/)")
     if rec is not None:
         rec.log_figures(figure_rows(rows, ev.DEMO_BAR), title=f"Step response over MAVLink: {what} "
                                                  f"(quality bar {'met' if ok else 'NOT met'})")
+    return _finish(args, rec, parts, ok)
+
+
+def _finish(args: argparse.Namespace, rec, parts: dict[str, Path], ok: bool) -> int:
+    if rec is not None:
         rec.close()
     if args.rerun_save:
         _merge_rerun_parts(parts, Path(args.rerun_save))

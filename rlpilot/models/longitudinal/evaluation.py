@@ -242,6 +242,7 @@ def rank(pol, scenario: str, cfg, flown=None):
 
 DEMO_STEPS, DEMO_SPEEDS, DEMO_HOLD_S = "0,3,0,0,2", "50,50,50,45,50", 12.0
 DEMO_BAR = bar.Bar()
+DEMO_ATTITUDE, DEMO_RRD = False, None  # pitch steps flown with set-pitch; the recording where --rerun-save says
 DEMO_PNG = "demo_longitudinal.png"  # the demo's figure (each model its own file)
 DEMO_POLICY = "ddpg_longitudinal.safetensors"
 DEMO_FALLBACK = ("note: no longitudinal policy is shipped yet: flying the longitudinal LQR", "lqr (longitudinal)")

@@ -16,7 +16,10 @@ model's layer provides the same names, each engine using its share:
   Monte-Carlo sample);
 - ``rlpilot demo``: :data:`DEMO_STEPS`, :data:`DEMO_SPEEDS` (None: no airspeed targets),
   :data:`DEMO_HOLD_S`, :data:`DEMO_BAR`, :data:`DEMO_PNG`, :data:`DEMO_POLICY`, :data:`DEMO_FALLBACK`,
-  :func:`demo_tables`.
+  :func:`demo_tables`, :data:`DEMO_RRD` (the recording written without ``--rerun-save``; None:
+  none) and :data:`DEMO_ATTITUDE` (True: the steps are ``ROLL:PITCH`` pairs flown with
+  set-attitude, rlpilot/demo/attitude.py, and the layer also gives ``demo_report``,
+  ``demo_plot`` and ``demo_trim_pitch_deg``: the 6-DOF model).
 
 Pure pitch flies the step-response family (:mod:`rlpilot.evaluate.steps`,
 :mod:`rlpilot.evaluate.step_report`); its scenarios are ``scenarios.py``, its bar ``bar.py``,
@@ -221,6 +224,7 @@ def rank(pol, scenario: str, cfg, flown=None):
 
 DEMO_STEPS, DEMO_SPEEDS, DEMO_HOLD_S = "0,3,-5,6,0", None, 4.0
 DEMO_BAR = bar.Bar()
+DEMO_ATTITUDE, DEMO_RRD = False, None  # pitch steps flown with set-pitch; the recording where --rerun-save says
 DEMO_PNG = "demo.png"  # the demo's figure (each model its own file)
 DEMO_POLICY = "ddpg.safetensors"  # shipped (rlpilot/data/policies); where missing, the LQR flies:
 DEMO_FALLBACK = ("note: the shipped policy {path} does not exist yet: flying the LQR instead",

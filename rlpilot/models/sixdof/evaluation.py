@@ -1,6 +1,6 @@
 """Six degrees of freedom, the evaluation layer (the rollout's and ``rlpilot eval``'s names of
-rlpilot/models/pitch/evaluation.py; training's ranking and the demo come with part 2's policy
-and flight layer): ``rlpilot eval --model 6dof [--aircraft jsbsim:NAME] --compare pid lqr``.
+rlpilot/models/pitch/evaluation.py; the demo's: demo.py): ``rlpilot eval --model 6dof
+[--aircraft jsbsim:NAME] --compare pid lqr``.
 
 One frame (the engine's, rlpilot/evaluate/runner.py)::
 
@@ -31,6 +31,9 @@ from rlpilot.models.sixdof import bohn
 from rlpilot.models.sixdof.figures import (CHANNELS, COMMANDS, DEG, Result, Trace, bohn_figures, step_figures,
                                            summarise)
 from rlpilot.models.sixdof.aircraft import Aircraft, v_range_of
+from rlpilot.models.sixdof.demo import (DEMO_ATTITUDE, DEMO_BAR, DEMO_FALLBACK, DEMO_HOLD_S, DEMO_PNG,
+                                        DEMO_POLICY, DEMO_RRD, DEMO_SPEEDS, DEMO_STEPS, demo_plot, demo_report,
+                                        demo_tables, demo_trim_pitch_deg)
 from rlpilot.models.sixdof.learning import READ_KEYS, outside
 from rlpilot.models.sixdof.scenarios import ALL, SCENARIOS, get_scenario
 from rlpilot.rl.task import RAD
@@ -61,7 +64,9 @@ def monte_carlo_markdown(doc: dict) -> str:
 
     return markdown(doc, FIGURE_SET)
 
-__all__ = ["ALL", "SCENARIOS", "get_scenario", "summarise", "load_aircraft", "resolve_controller", "start", "results"]
+__all__ = ["ALL", "SCENARIOS", "get_scenario", "summarise", "load_aircraft", "resolve_controller", "start", "results",
+           "DEMO_ATTITUDE", "DEMO_BAR", "DEMO_FALLBACK", "DEMO_HOLD_S", "DEMO_PNG", "DEMO_POLICY", "DEMO_RRD",
+           "DEMO_SPEEDS", "DEMO_STEPS", "demo_plot", "demo_report", "demo_tables", "demo_trim_pitch_deg"]
 
 
 def load_aircraft(text: str | None) -> Aircraft:
