@@ -45,7 +45,7 @@ def test_the_engines_offer_the_models_with_their_layer():
 
     assert list(choices(eval_cli)) == ["pitch", "longitudinal", "6dof"]
     assert list(choices(service)) == ["pitch", "longitudinal", "6dof"]
-    assert list(choices(demo)) == ["pitch", "longitudinal"]  # the 6-DOF demo: part 2, item 6
+    assert list(choices(demo)) == ["pitch", "longitudinal", "6dof"]
     assert list(choices(train)) == list(trainable_models()) == ["pitch", "longitudinal", "6dof"]
 
 

@@ -13,6 +13,12 @@ ONE Rerun recording: demo gives them the same ``--recording-id``, each saves its
 under ``--out`` while flying, and demo merges the parts, with its own events (targets) and
 the step-response table, into PATH.rrd at the end. ``--rerun-spawn`` / ``--rerun-connect``
 stream the same recording live (demo spawns the viewer, the processes connect to it).
+
+``--model 6dof`` (a model whose evaluation layer says ``DEMO_ATTITUDE``) flies attitude steps
+instead (:mod:`rlpilot.demo.attitude`): ``ROLL:PITCH`` targets with the ``set-attitude`` code
+path and the airspeeds with ``set-speed``; the model reports the figures against its bar and
+writes its own figure and recording (``demo_6dof.png``, ``demo_6dof.rrd``: without
+``--rerun-save`` too), never the pitch demo's.
 """
 
 from __future__ import annotations
@@ -42,7 +48,7 @@ STARTUP_TIMEOUT_S = 60.0
 
 def demo_models() -> dict:
     """name -> evaluation layer of the models the demo flies: a flight layer and demo steps
-    (``DEMO_STEPS`` in the evaluation layer; the 6-DOF demo is not built yet)."""
+    (``DEMO_STEPS`` in the evaluation layer)."""
     return {m.name: m.evaluation for m in models.all_models("flight") if hasattr(m.evaluation, "DEMO_STEPS")}
 
 
@@ -56,12 +62,14 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="out/demo", metavar="DIR",
                    help="where the traces, stats and process logs go (default out/demo)")
     p.add_argument("--png", default=None, metavar="PATH",
-                   help="the figure (default demo.png, demo_longitudinal.png with --model longitudinal; "
-                        "with --out: in DIR)")
+                   help="the figure (default demo.png, demo_longitudinal.png with --model longitudinal, "
+                        "demo_6dof.png with --model 6dof; with --out: in DIR)")
     p.add_argument("--model", choices=tuple(ev), default=models.DEFAULT,
-                   help="pitch (default) or longitudinal: pitch and airspeed targets, elevator and throttle")
+                   help="pitch (default), longitudinal (pitch and airspeed targets, elevator and throttle) or "
+                        "6dof (roll, pitch and airspeed targets on JSBSim; also writes demo_6dof.rrd)")
     p.add_argument("--steps", default=None, metavar="DEG,DEG,...",
-                   help=f"pitch targets in order [deg] (default {ev[first].DEMO_STEPS}; "
+                   help=f"pitch targets in order [deg]; 6dof: ROLL:PITCH pairs, PITCH a number or trim (default "
+                        f"{ev[first].DEMO_STEPS}; "
                         + "; ".join(f"{m} {ev[m].DEMO_STEPS}" for m in others) + ")")
     speeds = [(m, e.DEMO_SPEEDS) for m, e in ev.items() if e.DEMO_SPEEDS]
     p.add_argument("--speeds", default=None, metavar="M_S,M_S,...",

@@ -131,8 +131,8 @@ def demo_report(sim: dict[str, np.ndarray], ap: dict[str, np.ndarray], bar: Bar 
     text += (f"\n6-DOF bar: roll <= {bar.roll_settle_s:g} s, pitch <= {bar.pitch_settle_s:g} s, airspeed <= "
              f"{bar.airspeed_settle_s:g} s into 1° / 0.5° / 0.5 m/s, nothing leaves the envelope: "
              + ("met" if ok else "NOT met (" + "; ".join(fails or ["no step flown"]) + ")"))
-    return text, ok, [{k: v for k, v in r.items() if k != "ok"} | {"bar": "ok" if r["ok"] else "MISSED"}
-                      for r in rows]
+    return text, ok, [{k: ("-" if v is None else v) for k, v in r.items() if k != "ok"}
+                      | {"bar": "-" if r["bar [s]"] is None else ("ok" if r["ok"] else "MISSED")} for r in rows]
 
 
 def demo_plot(sim: dict[str, np.ndarray], ap: dict[str, np.ndarray], path: str | Path, title: str) -> None:
