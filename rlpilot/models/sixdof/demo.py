@@ -63,12 +63,20 @@ def _limits() -> tuple[float, float, float, float, float]:
     return math.radians(90.0), math.radians(45.0), math.radians(cfg.envelope.alpha_max_deg), lo, hi
 
 
+MERGE_FRAMES = 25  # goal changes within 0.5 s of a step's first one are that step's (set-speed, then set-attitude)
+
+
 def steps_of(goals: np.ndarray) -> list[tuple[int, int]]:
     """(start, end) frame indices of each commanded goal set: from where any of the three goals
-    changes to the next change (the goals the flight started with are no step)."""
+    changes to the next change (the goals the flight started with are no step; changes within
+    :data:`MERGE_FRAMES` of a step's first one belong to it: its goals are those at its end)."""
     change = np.flatnonzero(np.any(np.abs(np.diff(goals, axis=0)) > 1e-9, axis=1)) + 1
-    cuts = [*change.tolist(), len(goals)]
-    return [(a, b) for a, b in zip(cuts[:-1], cuts[1:]) if b - a >= 3]
+    cuts: list[int] = []
+    for c in change.tolist():
+        if not cuts or c - cuts[-1] > MERGE_FRAMES:
+            cuts.append(c)
+    cuts.append(len(goals))
+    return [(a, b) for a, b in zip(cuts[:-1], cuts[1:]) if b - a > MERGE_FRAMES]
 
 
 def demo_report(sim: dict[str, np.ndarray], ap: dict[str, np.ndarray], bar: Bar = DEMO_BAR
@@ -89,12 +97,12 @@ def demo_report(sim: dict[str, np.ndarray], ap: dict[str, np.ndarray], bar: Bar 
          "airspeed_m_s": sim["airspeed_m_s"][k], "altitude_m": h[k]}, h[0], roll_lim, pitch_lim, alpha_lim, (lo, hi))]
     rows, travel, fails = [], [], []
     for i, (a, b) in enumerate(steps_of(goals)):
+        g = goals[b - 1]  # the step's goals (all of them set by now)
         tr = Trace(t[a:b] - t[a], sim["phi_rad"][a:b], sim["theta_rad"][a:b], sim["airspeed_m_s"][a:b],
-                   sim["beta_rad"][a:b], h[a:b], cmds[a:b - 1], goals[a:b - 1], None)
+                   sim["beta_rad"][a:b], h[a:b], cmds[a:b - 1], np.tile(g, (b - 1 - a, 1)), None)
         fig = step_figures(tr, dt)
-        label = (f"{i + 1}: roll {math.degrees(goals[a, 0]):+.0f}°, pitch {math.degrees(goals[a, 1]):+.1f}°, "
-                 f"{goals[a, 2]:.0f} m/s")
-        speed_step = a > 0 and abs(goals[a, 2] - goals[a - 1, 2]) > 1e-9
+        label = f"{i + 1}: roll {math.degrees(g[0]):+.0f}°, pitch {math.degrees(g[1]):+.1f}°, {g[2]:.0f} m/s"
+        speed_step = abs(g[2] - goals[a - 1, 2]) > 1e-9
         for ch in CHANNELS:
             unit, k = UNITS[ch]
             if f"{ch} settle s" in fig:
