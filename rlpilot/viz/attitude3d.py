@@ -244,7 +244,7 @@ class Ghost3D:
 # -- layout ------------------------------------------------------------------------------------
 
 #: the chase camera, in NED metres from the aircraft: behind, to the left and above it
-CHASE_EYE = (-24.0, -11.0, -7.0)
+CHASE_EYE = (-21.0, -4.0, -6.5)
 
 
 def _all_history() -> rrb.VisibleTimeRange:
