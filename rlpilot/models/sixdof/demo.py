@@ -130,9 +130,9 @@ def demo_report(sim: dict[str, np.ndarray], ap: dict[str, np.ndarray], bar: Bar 
               f"{r['sse']:.3f} {r['unit']}" + (" (max dev)" if r["stepped"] == "hold" else ""),
               "-" if r["bar [s]"] is None else f"{r['bar [s]']:g}",
               "-" if r["bar [s]"] is None else ("ok" if r["ok"] else "MISSED")) for r in rows]
-    text = render(("step", "channel", "", "settle [s]", "overshoot [%]", "sse (last 1 s)", "bar [s]", ""), cells,
+    text = render(("step", "channel", "kind", "settle [s]", "overshoot [%]", "sse (last 1 s)", "bar [s]", "met"), cells,
                   align=["left", "left", "left", "right", "right", "right", "right", "left"])
-    text += "\n\ncontrol travel (Σ|Δu| / T, norm/s), sideslip and altitude change per step:\n"
+    text += "\n\ncontrol travel (Σ|Δu| / T, norm/s, the commands as flown), sideslip and altitude change per step:\n"
     text += render(("step", *COMMANDS, "β max [deg]", "Δh [m]"),
                    [(s, *(f"{x:.3f}" for x in v[:4]), f"{v[4]:.2f}", f"{v[5]:+.1f}") for s, *v in travel],
                    align=["left"] + ["right"] * 6)
