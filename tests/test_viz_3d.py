@@ -205,3 +205,27 @@ def test_the_pose_buffers_cost_nothing_until_sent():
     assert len(p.times) == 7 and len(p._segs) == 2  # segments at frames 3 and 6
     with pytest.raises(ValueError, match="path_every"):
         a3.Pose3D(path_every=0)
+
+
+def test_the_screenshot_tool_refuses_a_recording_without_the_3d_view(tmp_path):
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location(
+        "viz_screenshot", Path(__file__).resolve().parents[1] / "tools" / "viz_screenshot.py")
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    pitch, six = tmp_path / "pitch.rrd", tmp_path / "six.rrd"
+    rec = viz.open_recording(_args("--rerun-save", str(pitch)), "sitl")
+    rec.log_sim(0.0, 0.01, 0.0, 0.0)
+    rec.close()
+    assert len(tool.missing_3d(str(pitch))) == 6
+    assert tool.main([str(pitch), str(tmp_path / "x.png"), "--check-3d"]) == 1 and not (tmp_path / "x.png").exists()
+    sim = viz.open_recording(_args("--rerun-save", str(six), "--recording-id", "r"), "sitl")
+    sink = sim.sim_frame_sink(False, attitude3d=True)
+    ap = sim.autopilot_frame_sink(attitude3d=True)  # one stream here: both parts in one file
+    for k in range(12):
+        sink(_sim_frame(k))
+        ap(_ap_frame(k))
+    sim.close()
+    assert tool.missing_3d(str(six)) == []
