@@ -94,7 +94,7 @@ def test_set_speed_then_set_attitude_a_few_frames_apart_is_one_airspeed_step():
 
 def test_a_slow_roll_and_a_stall_are_named():
     text, ok, _ = EV.demo_report(*_flight(tau_roll=2.0))
-    assert not ok and "step 1 roll settle 6.8" in text and "> 4.5 s" in text
+    assert not ok and "NOT met (step 1 roll: settles in 6.8" in text and "(bar 4.5 s))" in text
     text, ok, _ = EV.demo_report(*_flight(alpha_deg=20.0))
     assert not ok and "left the envelope at t = 0.00 s" in text
 

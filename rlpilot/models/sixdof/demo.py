@@ -111,8 +111,8 @@ def demo_report(sim: dict[str, np.ndarray], ap: dict[str, np.ndarray], bar: Bar 
                 limit = getattr(bar, LIMITS[ch]) if held else None
                 ok = limit is None or settle is not None and settle <= limit
                 if not ok:
-                    fails.append(f"step {i + 1} {ch} settle {'never' if settle is None else f'{settle:.2f} s'} "
-                                 f"> {limit:g} s")
+                    fails.append(f"step {i + 1} {ch}: " + ("never settles" if settle is None else
+                                                                f"settles in {settle:.2f} s") + f" (bar {limit:g} s)")
                 rows.append({"step": label, "channel": ch, "stepped": "step", "settle [s]": settle,
                              "overshoot [%]": fig[f"{ch} overshoot %"], "sse": fig[f"{ch} sse"],
                              "unit": unit, "bar [s]": limit, "ok": ok})
