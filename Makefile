@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: venv demo test test-all test-timing bench docs clean
+.PHONY: venv demo demo-6dof test test-all test-timing bench docs clean
 
 venv: $(STAMP)
 
@@ -17,6 +17,9 @@ $(STAMP): requirements.txt pyproject.toml
 
 demo: venv
 	$(BIN)/rlpilot demo --rerun-save demo.rrd
+
+demo-6dof: venv  # roll, pitch and airspeed steps on JSBSim: demo_6dof.png, demo_6dof.rrd (its Rerun 3-D view)
+	$(BIN)/rlpilot demo --model 6dof --check
 
 test: venv
 	$(BIN)/python -m pytest -m "not slow" -q
