@@ -111,16 +111,15 @@ def test_the_6dof_demo_has_its_own_files():
 
 @pytest.mark.slow
 def test_demo_6dof_check_flies_the_schedule_and_writes_its_png_and_rrd(tmp_path):
+    from rlpilot.demo import default_policy_path
     from rlpilot.viz import attitude3d as a3
-    from rlpilot.viz.reader import read_entity, recordings_in
+    from rlpilot.viz.reader import blueprint_views, read_entity, recordings_in
 
     out = subprocess.run(RL + ["demo", "--model", "6dof", "--speedup", "8", "--out", str(tmp_path), "--check"],
                          capture_output=True, text=True, timeout=300, cwd=tmp_path,
                          env=dict(os.environ, PYTHONUNBUFFERED="1", RERUN_ANALYTICS="false"))
     assert out.returncode == 0, out.stdout + out.stderr
     text = out.stdout
-    from rlpilot.demo import default_policy_path
-
     if default_policy_path("6dof") is None:  # no shipped 6-DOF policy yet: the LQR, and it says so
         assert "no 6-DOF policy is shipped yet" in text and "demo: flying lqr" in text
     else:
@@ -132,6 +131,10 @@ def test_demo_6dof_check_flies_the_schedule_and_writes_its_png_and_rrd(tmp_path)
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert not (tmp_path / "demo.png").exists() and not (tmp_path / "demo.rrd").exists()
     assert len(recordings_in(rrd)) == 1  # sitl + autopilot + demo: one recording
+    (views,) = blueprint_views(rrd)  # one layout, the demo's: the 3-D views and the table
+    assert views[:2] == ["Attitude: aircraft, target ghost (orange), path", "Flight path (north, east, altitude)"]
+    assert "Step response" in views
+    assert ("Policy inputs (observation, GUIDED)" in views) == (default_policy_path("6dof") is not None)
     body, ghost, path = (read_entity(rrd, e) for e in (a3.BODY, a3.GHOST, a3.PATH))
     n = len(body["Transform3D:quaternion"][1])
     assert n > 2000 and len(ghost["Transform3D:quaternion"][1]) >= n - 5  # the sitl's body, the autopilot's ghost
