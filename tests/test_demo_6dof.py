@@ -142,3 +142,22 @@ def test_demo_6dof_check_flies_the_schedule_and_writes_its_png_and_rrd(tmp_path)
     assert "Boxes3D:half_sizes" in body and "Boxes3D:half_sizes" in ghost
     assert "sitl: done:" in (tmp_path / "sitl.log").read_text()
     assert "autopilot: done:" in (tmp_path / "autopilot.log").read_text()
+
+
+@pytest.mark.parametrize("argv,msg", [
+    (["--steps=1:x"], "expected --steps as comma-separated ROLL:PITCH"),
+    (["--steps=1:2,3:4", "--speeds=50"], "expected --speeds as 2 comma-separated airspeeds"),
+    (["--hold-s", "1"], "expected --hold-s >= 1.5"),
+    (["--rerun-save", "/nonexistent/x.rrd"], "existing directory")])
+def test_bad_6dof_demo_input_is_one_line_before_anything_starts(argv, msg, tmp_path):
+    import argparse
+
+    from rlpilot import demo
+
+    p = argparse.ArgumentParser()
+    demo.configure_parser(p)
+    out = tmp_path / "out"
+    args = p.parse_args(["--model", "6dof", "--out", str(out), *argv])
+    with pytest.raises(CliError, match=msg) as e:
+        demo.main(args)
+    assert "\n" not in str(e.value) and not out.exists()  # nothing started, nothing written
