@@ -29,11 +29,11 @@ def test_the_docstring_lists_the_interface():
 def test_every_model_layer_provides_every_name(name):
     """The rollout's and eval's names for every model; training's ranking for the models
     training offers; the demo's for the models the demo flies (a flight layer and demo steps:
-    not yet the 6-DOF model, whose demo is part 2's item 6)."""
+    all three)."""
     from rlpilot.demo import demo_models
     from rlpilot.rl.train_config import trainable_models
 
-    assert {"pitch", "longitudinal"} <= set(demo_models()) <= set(models.names("flight"))
+    assert set(demo_models()) == set(models.names("flight")) == {"pitch", "longitudinal", "6dof"}
 
     ev = models.get(name).evaluation
     need = list(ROLLOUT_AND_EVAL) + (PARTS[2] if name in trainable_models() else []) \
