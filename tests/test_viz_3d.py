@@ -108,7 +108,7 @@ def test_sim_and_autopilot_log_body_path_and_ghost_into_one_rrd(tmp_path):
     n = 101
     for k in range(n):
         sim_sink(_sim_frame(k))
-        ap_sink(_ap_frame(k, "GUIDED" if k < 60 else "FBWA"))
+        ap_sink(_ap_frame(k, "GUIDED" if k < 60 else "FBWA" if k < 100 else "MANUAL"))
     sim.close()
     ap.close()
     for p in (sim_p, ap_p):
@@ -153,6 +153,9 @@ def test_sim_and_autopilot_log_body_path_and_ghost_into_one_rrd(tmp_path):
     r = _quat_to_matrix(q_h[40][0]) @ _quat_to_matrix(q[40][0])  # in the heading frame the sitl logs
     np.testing.assert_allclose(r, _matrix(f.phi_goal_rad, f.theta_goal_rad, _sim_frame(40).psi_rad),
                                atol=1e-6)  # goal roll and pitch, the aircraft's yaw
+    f = _ap_frame(100)  # MANUAL: no target, the ghost on the attitude received
+    r = _quat_to_matrix(q_h[100][0]) @ _quat_to_matrix(q[100][0])
+    np.testing.assert_allclose(r, _matrix(f.phi_rad, f.theta_rad, _sim_frame(100).psi_rad), atol=1e-6)
     assert ghost["Boxes3D:fill_mode"][1][0] != body["Boxes3D:fill_mode"][1][0]  # wireframe vs solid
     assert not read_entity(ap_p, a3.BODY)  # the ghost's process logs no body
 
@@ -171,8 +174,8 @@ def test_sim_and_autopilot_log_body_path_and_ghost_into_one_rrd(tmp_path):
     t, raw = d["autopilot/policy_raw/aileron"]  # only while the policy flies (GUIDED)
     assert len(t) == 60 and np.allclose(raw, 0.1)
     assert len(d[viz.policy_obs_path("o4")][0]) == 60
-    assert d[viz.AP_MODE][1] == ["GUIDED: policy", "FBWA"]
-    np.testing.assert_allclose(d[viz.AP_MODE_NUMBER][1], [15.0] * 60 + [5.0] * 41)
+    assert d[viz.AP_MODE][1] == ["GUIDED: policy", "FBWA", "MANUAL"]
+    np.testing.assert_allclose(d[viz.AP_MODE_NUMBER][1], [15.0] * 60 + [5.0] * 40 + [0.0])
 
 
 def rr_frd():

@@ -131,7 +131,8 @@ def autopilot_frame_sink(rec: Recorder, *, policy_modes: Iterable[str] | None = 
                          chord_m: float | None = None) -> Callable[[Any], None]:
     """A callable for the 6-DOF ``AutopilotService.frame_sinks``: goals, what was received,
     the commands, mode and arming, latency, the policy's inputs and raw outputs while it flies
-    (``policy_modes``, as :func:`rlpilot.viz.sinks.autopilot_frame_sink`), and the ghost."""
+    (``policy_modes``, as :func:`rlpilot.viz.sinks.autopilot_frame_sink`), and the ghost: the
+    goal roll and pitch (in MANUAL, which has no attitude target, the attitude received)."""
     rec.layout_defaults = {"attitude3d": True}
     g = rec.series(*AP_SERIES)
     raw = rec.series(*(policy_raw_path(c) for c in CHANNELS))
@@ -168,7 +169,10 @@ def autopilot_frame_sink(rec: Recorder, *, policy_modes: Iterable[str] | None = 
         v[9].append(float(f.elevator_cmd_rad) * _DEG)
         v[10].append(float(f.throttle_cmd) * 100.0)
         v[11].append(float(f.rudder_cmd))
-        ghost.add(t, w, phi_g, theta_g)
+        if mode == "MANUAL":  # no attitude target: the ghost sits on the attitude received
+            ghost.add(t, w, phi, theta)
+        else:
+            ghost.add(t, w, phi_g, theta_g)
         flying = (raw_modes is None or mode in raw_modes) and armed is not False
         pr = getattr(f, "policy_raw", None)
         if flying and pr is not None and not isinstance(pr, (float, int)):
