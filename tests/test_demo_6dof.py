@@ -101,6 +101,7 @@ def test_a_slow_roll_and_a_stall_are_named():
 
 def test_the_6dof_demo_has_its_own_files():
     assert EV.DEMO_PNG == "demo_6dof.png" and EV.DEMO_RRD == "demo_6dof.rrd"
+    assert EV.DEMO_POLICY == models.get("6dof").flight.SHIPPED_POLICY  # the demo flies what the autopilot would
     pitch = models.get("pitch").evaluation
     assert pitch.DEMO_PNG == "demo.png" and pitch.DEMO_RRD is None and not pitch.DEMO_ATTITUDE
     plan = attitude.parse_plan(EV.DEMO_STEPS, None, SimpleNamespace(
