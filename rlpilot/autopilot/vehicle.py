@@ -15,8 +15,9 @@ options)`` and ``simulator(cfg)`` (the simulator's plant and loop).
 Optional, where a model needs them (the 6-DOF one, ``rlpilot/models/sixdof/flight.py``):
 ``LIMIT_PARAMS`` (its own parameters that change the limits, beyond ELEV_*/THR_*),
 ``JSBSIM_AIRCRAFT`` (``--aircraft`` may name ``jsbsim:NAME``), ``TURBULENCE`` (``rlpilot sitl
---turbulence``), ``ATTITUDE_3D`` with ``viz_shape(args, cfg, plant=None)`` (the sitl and the autopilot log
-Rerun's 3-D view, :mod:`rlpilot.viz.attitude3d`, with the aircraft's span and chord). Its frames object may add ``position`` (GLOBAL_POSITION_INT in, the whole
+--turbulence``), ``ATTITUDE_3D`` with ``viz_shape(args, cfg, plant=None)`` (the sitl and the
+autopilot log Rerun's 3-D view, :mod:`rlpilot.viz.attitude3d`, with the aircraft's span and
+chord). Its frames object may add ``position`` (GLOBAL_POSITION_INT in, the whole
 ATTITUDE and the position relayed to the ground stations), ``throttle_index`` (the throttle's
 place in the command, for VFR_HUD) and ``attitude_target(svc, msg, pitch_rad)`` (it sets the
 target from SET_ATTITUDE_TARGET itself, roll included, and returns the events to announce);
