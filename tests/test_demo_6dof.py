@@ -162,3 +162,22 @@ def test_bad_6dof_demo_input_is_one_line_before_anything_starts(argv, msg, tmp_p
     with pytest.raises(CliError, match=msg) as e:
         demo.main(args)
     assert "\n" not in str(e.value) and not out.exists()  # nothing started, nothing written
+
+
+def test_the_6dof_demo_saves_its_recording_beside_a_live_view(tmp_path, monkeypatch):
+    import argparse
+
+    from rlpilot import demo
+
+    seen = {}
+    monkeypatch.setattr(demo, "_fly", lambda args, *a: seen.setdefault("save", args.rerun_save) and 0)
+    p = argparse.ArgumentParser()
+    demo.configure_parser(p)
+    for extra, want in (([], tmp_path / "o" / "demo_6dof.rrd"), (["--rerun-spawn"], tmp_path / "o" / "demo_6dof.rrd"),
+                        (["--rerun-save", str(tmp_path / "mine.rrd")], tmp_path / "mine.rrd")):
+        seen.clear()
+        demo.main(p.parse_args(["--model", "6dof", "--out", str(tmp_path / "o"), *extra]))
+        assert seen["save"] == str(want), extra
+    seen.clear()
+    demo.main(p.parse_args(["--out", str(tmp_path / "p")]))  # the pitch demo: a recording only where asked
+    assert seen["save"] is None

@@ -147,7 +147,7 @@ def main(args: argparse.Namespace) -> int:
         raise CliError(f"expected --speedup > 0, got {args.speedup!r}")
     out_given = args.out != "out/demo"
     out = Path(args.out)
-    if ev.DEMO_RRD and not viz.rerun_requested(args):  # this model's own recording, beside its figure
+    if ev.DEMO_RRD and not args.rerun_save:  # this model's own recording, beside its figure (live views: too)
         args.rerun_save = str(out / ev.DEMO_RRD if out_given else Path(ev.DEMO_RRD))
         out.mkdir(parents=True, exist_ok=True)
     if args.rerun_save:
