@@ -38,7 +38,7 @@ DEMO_POLICY = "td3_6dof.safetensors"  # the flight layer's SHIPPED_POLICY
 DEMO_FALLBACK = ("note: no 6-DOF policy is shipped yet ({path}): flying the 6-DOF LQR in FBWA instead",
                  "lqr (6dof, FBWA; no shipped policy yet)")
 DEMO_ATTITUDE = True  # the steps are roll:pitch pairs flown with set-attitude (rlpilot/demo/attitude.py)
-UNITS = {"roll": ("deg", DEG), "pitch": ("deg", DEG), "airspeed": ("m/s", 1.0)}
+UNITS = {"roll": "deg", "pitch": "deg", "airspeed": "m/s"}
 LIMITS = {"roll": "roll_settle_s", "pitch": "pitch_settle_s", "airspeed": "airspeed_settle_s"}
 
 
@@ -104,7 +104,7 @@ def demo_report(sim: dict[str, np.ndarray], ap: dict[str, np.ndarray], bar: Bar 
         label = f"{i + 1}: roll {math.degrees(g[0]):+.0f}°, pitch {math.degrees(g[1]):+.1f}°, {g[2]:.0f} m/s"
         speed_step = abs(g[2] - goals[a - 1, 2]) > 1e-9
         for ch in CHANNELS:
-            unit, k = UNITS[ch]
+            unit = UNITS[ch]
             if f"{ch} settle s" in fig:
                 settle = fig[f"{ch} settle s"]
                 held = (ch == "airspeed") == speed_step  # an airspeed step holds its airspeed, the others roll, pitch
