@@ -13,6 +13,12 @@ ONE Rerun recording: demo gives them the same ``--recording-id``, each saves its
 under ``--out`` while flying, and demo merges the parts, with its own events (targets) and
 the step-response table, into PATH.rrd at the end. ``--rerun-spawn`` / ``--rerun-connect``
 stream the same recording live (demo spawns the viewer, the processes connect to it).
+
+``--model 6dof`` (a model whose evaluation layer says ``DEMO_ATTITUDE``) flies attitude steps
+instead (:mod:`rlpilot.demo.attitude`): ``ROLL:PITCH`` targets with the ``set-attitude`` code
+path and the airspeeds with ``set-speed``; the model reports the figures against its bar and
+writes its own figure and recording (``demo_6dof.png``, ``demo_6dof.rrd``: without
+``--rerun-save`` too), never the pitch demo's.
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ import time
 from pathlib import Path
 
 from rlpilot import models, viz
+from rlpilot.demo import attitude
 from rlpilot.demo.flight import Flight, fly_schedule, free_udp_port, merge_traces, rlpilot_cmd, stop_process, tail
 from rlpilot.demo.report import figure_rows, format_table, plot, step_table
 from rlpilot.errors import CliError
@@ -41,7 +48,7 @@ STARTUP_TIMEOUT_S = 60.0
 
 def demo_models() -> dict:
     """name -> evaluation layer of the models the demo flies: a flight layer and demo steps
-    (``DEMO_STEPS`` in the evaluation layer; the 6-DOF demo is not built yet)."""
+    (``DEMO_STEPS`` in the evaluation layer)."""
     return {m.name: m.evaluation for m in models.all_models("flight") if hasattr(m.evaluation, "DEMO_STEPS")}
 
 
@@ -55,12 +62,14 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="out/demo", metavar="DIR",
                    help="where the traces, stats and process logs go (default out/demo)")
     p.add_argument("--png", default=None, metavar="PATH",
-                   help="the figure (default demo.png, demo_longitudinal.png with --model longitudinal; "
-                        "with --out: in DIR)")
+                   help="the figure (default demo.png, demo_longitudinal.png with --model longitudinal, "
+                        "demo_6dof.png with --model 6dof; with --out: in DIR)")
     p.add_argument("--model", choices=tuple(ev), default=models.DEFAULT,
-                   help="pitch (default) or longitudinal: pitch and airspeed targets, elevator and throttle")
+                   help="pitch (default), longitudinal (pitch and airspeed targets, elevator and throttle) or "
+                        "6dof (roll, pitch and airspeed targets on JSBSim; also writes demo_6dof.rrd)")
     p.add_argument("--steps", default=None, metavar="DEG,DEG,...",
-                   help=f"pitch targets in order [deg] (default {ev[first].DEMO_STEPS}; "
+                   help=f"pitch targets in order [deg]; 6dof: ROLL:PITCH pairs, PITCH a number or trim (default "
+                        f"{ev[first].DEMO_STEPS}; "
                         + "; ".join(f"{m} {ev[m].DEMO_STEPS}" for m in others) + ")")
     speeds = [(m, e.DEMO_SPEEDS) for m, e in ev.items() if e.DEMO_SPEEDS]
     p.add_argument("--speeds", default=None, metavar="M_S,M_S,...",
@@ -122,15 +131,35 @@ def new_link_key(out: Path) -> Path:
 
 
 def main(args: argparse.Namespace) -> int:
-    from rlpilot.link.messages import LinkError
-    from rlpilot.link.gcs import GcsTimeout, GroundStation
-    from rlpilot.link.signing import load_signing_key
-    from rlpilot.link.trace import read_trace
-
     model = models.get(args.model)
     ev = model.evaluation
     args.steps = args.steps or ev.DEMO_STEPS
     args.hold_s = args.hold_s if args.hold_s is not None else ev.DEMO_HOLD_S
+    plan = None  # a model whose steps are attitudes (ROLL:PITCH pairs, set-attitude): rlpilot/demo/attitude.py
+    if ev.DEMO_ATTITUDE:
+        plan = attitude.parse_plan(args.steps, args.speeds, ev)
+        steps, speeds = [t.pitch_deg for t in plan], [t.airspeed_m_s for t in plan]
+    else:
+        steps, speeds = _pitch_steps(args, ev)
+    if not (args.hold_s >= 1.5 and math.isfinite(args.hold_s)):
+        raise CliError(f"expected --hold-s >= 1.5 (room to settle and measure), got {args.hold_s!r}")
+    if not (args.speedup > 0 and math.isfinite(args.speedup)):
+        raise CliError(f"expected --speedup > 0, got {args.speedup!r}")
+    out_given = args.out != "out/demo"
+    out = Path(args.out)
+    if ev.DEMO_RRD and not args.rerun_save:  # this model's own recording, beside its figure (live views: too)
+        args.rerun_save = str(out / ev.DEMO_RRD if out_given else Path(ev.DEMO_RRD))
+        out.mkdir(parents=True, exist_ok=True)
+    if args.rerun_save:
+        try:
+            viz.check_save_path(args.rerun_save)
+        except viz.RecordingError as exc:
+            raise CliError(str(exc)) from None
+    return _fly(args, model, plan, steps, speeds, out, out_given)
+
+
+def _pitch_steps(args: argparse.Namespace, ev) -> tuple[list[float], list[float] | None]:
+    """``--steps`` (pitch targets [deg]) and ``--speeds`` of a pitch-step model (CliError, one line)."""
     try:
         steps = [float(s) for s in args.steps.split(",") if s.strip()]
     except ValueError:
@@ -150,18 +179,18 @@ def main(args: argparse.Namespace) -> int:
     elif args.speeds:
         with_speeds = [m.name for m in models.all_models("flight") if m.evaluation.DEMO_SPEEDS]
         raise CliError(f"expected --speeds with --model {' or '.join(with_speeds)} only, got {args.speeds!r}")
-    if not (args.hold_s >= 1.5 and math.isfinite(args.hold_s)):
-        raise CliError(f"expected --hold-s >= 1.5 (room to settle and measure), got {args.hold_s!r}")
-    if not (args.speedup > 0 and math.isfinite(args.speedup)):
-        raise CliError(f"expected --speedup > 0, got {args.speedup!r}")
-    if args.rerun_save:
-        try:
-            viz.check_save_path(args.rerun_save)
-        except viz.RecordingError as exc:
-            raise CliError(str(exc)) from None
+    return steps, speeds
+
+
+def _fly(args: argparse.Namespace, model, plan, steps, speeds, out: Path, out_given: bool) -> int:
+    """Start the pair, fly the steps (``plan``: the attitude targets), report; the exit code."""
+    from rlpilot.link.messages import LinkError
+    from rlpilot.link.gcs import GcsTimeout, GroundStation
+    from rlpilot.link.signing import load_signing_key
+    from rlpilot.link.trace import read_trace
+
+    ev = model.evaluation
     fly_args, what = _what_flies(args)
-    out_given = args.out != "out/demo"
-    out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     parts = {role: out / f"rerun_{role}.rrd" for role in ("sitl", "autopilot", "demo")}
     for name in ("sitl.npz", "autopilot.npz", *(p.name for p in parts.values())):
@@ -171,7 +200,7 @@ def main(args: argparse.Namespace) -> int:
     fly_args = fly_args + model_args
     if rec is not None:  # demo knows both sides: no gusts, a policy unless --controller/lqr
         rec.set_layout(gusts=False, policy=fly_args[0] == "--policy", figures=True,
-                       longitudinal=model.n_commands > 1)
+                       longitudinal=model.n_commands > 1, attitude3d=getattr(model.flight, "ATTITUDE_3D", False))
 
     key_file = new_link_key(out)  # the pair (and the demo's GCS) sign: no local process can fly them
     try:
@@ -192,8 +221,8 @@ def main(args: argparse.Namespace) -> int:
     ap = sim = None
     ap_log = open(out / "autopilot.log", "w", encoding="utf-8")
     sim_log = open(out / "sitl.log", "w", encoding="utf-8")
-    intro = (f"demo: flying {what}; steps {', '.join(f'{s:g}' for s in steps)} deg, {args.hold_s:g} s each, "
-             f"lockstep at {args.speedup:g}x")
+    shown = "; ".join(t.label() for t in plan) if plan else f"{', '.join(f'{s:g}' for s in steps)} deg"
+    intro = f"demo: flying {what}; steps {shown}, {args.hold_s:g} s each, lockstep at {args.speedup:g}x"
     print(intro, flush=True)
     if rec is not None:
         rec.log_event(0.0, intro)
@@ -208,7 +237,10 @@ def main(args: argparse.Namespace) -> int:
                 raise CliError(f"expected a heartbeat from the autopilot within {STARTUP_TIMEOUT_S:g} s, got none")
             gs.poll(0.2)
         sim = subprocess.Popen(sim_cmd, stdout=sim_log, stderr=subprocess.STDOUT, env=env)
-        fly_schedule(gs, steps, args.hold_s, ap, sim, out, rec, speeds)
+        if plan:
+            attitude.fly_plan(gs, plan, args.hold_s, ap, sim, out, rec)
+        else:
+            fly_schedule(gs, steps, args.hold_s, ap, sim, out, rec, speeds)
     except GcsTimeout as exc:
         raise CliError(f"ground-station link: {exc}") from None
     finally:
@@ -224,6 +256,11 @@ def main(args: argparse.Namespace) -> int:
     if rc_sim not in (0, None) or rc_ap not in (0, None):
         log.warning("process exit codes: sitl %s, autopilot %s", rc_sim, rc_ap)
 
+    png = Path(args.png) if args.png else (out / ev.DEMO_PNG if out_given else Path(ev.DEMO_PNG))
+    if plan:
+        ok = attitude.report(out, ev, what, png, f"rlpilot demo --model {model.name}: {what}, SITL lockstep over "
+                             "MAVLink", rec)
+        return _finish(args, rec, parts, ok)
     flight = merge_traces(read_trace(out / "sitl.npz"), read_trace(out / "autopilot.npz"))
     rows = step_table(flight)
     table, ok = format_table(rows, ev.DEMO_BAR)
@@ -233,13 +270,17 @@ def main(args: argparse.Namespace) -> int:
     for extra, extra_ok in ev.demo_tables(flight):
         print(extra)
         ok = ok and extra_ok
-    png = Path(args.png) if args.png else (out / ev.DEMO_PNG if out_given else Path(ev.DEMO_PNG))
     png.parent.mkdir(parents=True, exist_ok=True)
     plot(flight, png, f"rlpilot demo: {what}, SITL lockstep over MAVLink")
     print(f"wrote {png} (traces and logs in {out}/)")
     if rec is not None:
         rec.log_figures(figure_rows(rows, ev.DEMO_BAR), title=f"Step response over MAVLink: {what} "
                                                  f"(quality bar {'met' if ok else 'NOT met'})")
+    return _finish(args, rec, parts, ok)
+
+
+def _finish(args: argparse.Namespace, rec, parts: dict[str, Path], ok: bool) -> int:
+    if rec is not None:
         rec.close()
     if args.rerun_save:
         _merge_rerun_parts(parts, Path(args.rerun_save))
