@@ -26,7 +26,9 @@ EXTRA_FILES = {"tune": {"rlpilot/rl/tune.py"}, "onnx": {"rlpilot/autopilot/onnx_
                "jsbsim": {"rlpilot/sim/sixdof/fdm.py"}}  # the 6-DOF model: jsbsim imported in one file
 #: import name -> distribution where they differ, for a module not installed here
 NOT_INSTALLED_NAMES = {"yaml": "pyyaml", "psycopg2": "psycopg2-binary", "pytest_timeout": "pytest-timeout",
-                       "rerun": "rerun-sdk", "stable_baselines3": "stable-baselines3"}
+                       "rerun": "rerun-sdk", "stable_baselines3": "stable-baselines3", "sbx": "sbx-rl"}
+#: extras no test needs, each imported only by the tools named (a peer a benchmark measures)
+BENCH_ONLY = {"sbx": {"tools/bench_train.py"}}
 
 
 @functools.cache
@@ -90,7 +92,8 @@ def test_every_import_of_the_tests_and_tools_is_in_the_dev_extra():
     have = set(requirements()) | extra_closure("dev")
     for folder in ("tests", "tools"):
         for module, files in third_party_imports(folder).items():
-            assert dist_of(module) in have, f"{module}, imported by {sorted(files)}: not in rlpilot[dev]"
+            bench = [e for e, allowed in BENCH_ONLY.items() if dist_of(module) in requirements(e) and files <= allowed]
+            assert dist_of(module) in have or bench, f"{module}, imported by {sorted(files)}: not in rlpilot[dev]"
     assert {"pytest-timeout", "optuna", "mavproxy", "mavsdk", "jsbsim"} <= have  # plugins and executables too
 
 
@@ -117,7 +120,8 @@ def test_requirements_txt_pins_lie_in_pyprojects_ranges():
     for name, parent in by_parent.items():
         assert parent in pins and name in {canonicalize_name(Requirement(r).name)
                                            for r in importlib.metadata.requires(parent) or ()}, (name, parent)
-    assert set(declared) - {"rlpilot", *by_parent} <= set(pins)
+    bench = {d for e in BENCH_ONLY for d in requirements(e)}  # not installed by make: a benchmark's peer
+    assert set(declared) - {"rlpilot", *by_parent, *bench} <= set(pins)
     for name, r in declared.items():
         if name in pins:
             assert r.specifier.contains(pins[name], prereleases=True), f"requirements.txt {name}=={pins[name]} vs {r}"
