@@ -13,14 +13,13 @@ simulator's, with the autopilot's goals joined on its frames) goes to the model'
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from rlpilot.demo.flight import tail
+from rlpilot.demo.flight import Pacer
 from rlpilot.errors import CliError
 
 
@@ -71,27 +70,14 @@ def fly_plan(gs, plan: list[Target], hold_s: float, ap, sim, out: Path, rec=None
     from rlpilot.link.set_attitude import set_attitude
     from rlpilot.link.set_speed import set_speed
 
-    sim_t = [0.0]
-
-    def on_msg(m) -> None:
-        if type(m).__name__ == "Attitude":
-            sim_t[0] = m.time_boot_ms * 1e-3
-
-    gs.handlers.append(on_msg)
-    next_hb, started, i, step_at = 0.0, False, 0, 0.0
+    pace = Pacer(gs, ap, sim, out)
+    started, i, step_at = False, 0, 0.0
     while True:
-        now = time.monotonic()
-        if now >= next_hb:
-            gs.send_heartbeat()
-            next_hb = now + 1.0
-        for proc, name in ((ap, "autopilot"), (sim, "sitl")):
-            if proc.poll() is not None:
-                raise CliError(f"the {name} exited early with code {proc.returncode}: {tail(out / (name + '.log'))}")
-        started = started or gs.last_attitude is not None
+        started = pace.tick() or started
         if started:
-            if i < len(plan) and (i == 0 or sim_t[0] >= step_at + hold_s):
+            if i < len(plan) and (i == 0 or pace.sim_t >= step_at + hold_s):
                 tg = plan[i]
-                step_at = sim_t[0]
+                step_at = pace.sim_t
                 lines = []
                 if i == 0 or tg.airspeed_m_s != plan[i - 1].airspeed_m_s:
                     _, line = set_speed(gs, tg.airspeed_m_s, 5.0)
@@ -106,7 +92,7 @@ def fly_plan(gs, plan: list[Target], hold_s: float, ap, sim, out: Path, rec=None
                 if status == "refused":
                     raise CliError(f"the autopilot refused the target {tg.label()}")
                 i += 1
-            elif i >= len(plan) and sim_t[0] >= step_at + hold_s:
+            elif i >= len(plan) and pace.sim_t >= step_at + hold_s:
                 return
         gs.poll(0.05)
 

@@ -83,51 +83,59 @@ def merge_traces(sim: dict, ap: dict) -> Flight:
                   np.asarray(sim["elevator_rad"]), np.asarray(sim["elevator_cmd_rad"]), goal, v, v_goal)
 
 
+class Pacer:
+    """A demo's clock and watch: the simulated time (the frames' ATTITUDE time), the ground
+    station's heartbeats at 1 Hz, and both processes (CliError with the log's tail if one exits)."""
+
+    def __init__(self, gs, ap, sim, out: Path):
+        self.gs, self.out, self.procs = gs, out, ((ap, "autopilot"), (sim, "sitl"))
+        self.sim_t, self.next_hb = 0.0, 0.0
+        gs.handlers.append(self._on_msg)
+
+    def _on_msg(self, m) -> None:
+        if type(m).__name__ == "Attitude":
+            self.sim_t = m.time_boot_ms * 1e-3
+
+    def tick(self) -> bool:
+        """A heartbeat when one is due and the processes checked; whether frames have come."""
+        now = time.monotonic()
+        if now >= self.next_hb:
+            self.gs.send_heartbeat()
+            self.next_hb = now + 1.0
+        for proc, name in self.procs:
+            if proc.poll() is not None:
+                raise CliError(f"the {name} exited early with code {proc.returncode}: "
+                               f"{tail(self.out / (name + '.log'))}")
+        return self.gs.last_attitude is not None
+
+
 def fly_schedule(gs, steps: list[float], hold_s: float, ap, sim, out: Path, rec=None,
                  speeds: list[float] | None = None) -> None:
     """Command each target when the simulated time says the previous one was held long
     enough; send GCS heartbeats at 1 Hz meanwhile. ``speeds`` (longitudinal): the airspeed
     target of each step, sent (MAV_CMD_DO_CHANGE_SPEED) when it changes."""
-    sim_t = [0.0]
-
-    def on_msg(m) -> None:
-        if type(m).__name__ == "Attitude":
-            sim_t[0] = m.time_boot_ms * 1e-3
-
-    gs.handlers.append(on_msg)
-    next_hb = 0.0
-    started = False
-    i = 0
-    step_at = 0.0
+    pace = Pacer(gs, ap, sim, out)
+    started, i, step_at = False, 0, 0.0
     while True:
-        now = time.monotonic()
-        if now >= next_hb:
-            gs.send_heartbeat()
-            next_hb = now + 1.0
-        for proc, name in ((ap, "autopilot"), (sim, "sitl")):
-            if proc.poll() is not None:
-                raise CliError(f"the {name} exited early with code {proc.returncode}: "
-                                 f"{tail(out / (name + '.log'))}")
-        if not started and gs.last_attitude is not None:
-            started = True
+        started = pace.tick() or started
         if started:
-            if i < len(steps) and (i == 0 or sim_t[0] >= step_at + hold_s):
+            if i < len(steps) and (i == 0 or pace.sim_t >= step_at + hold_s):
                 if speeds is not None and (i == 0 or speeds[i] != speeds[i - 1]):
                     from rlpilot.link.set_speed import set_speed
 
                     _, line = set_speed(gs, speeds[i], 5.0)
-                    print(f"demo: t={sim_t[0]:6.2f} s  set-speed {speeds[i]:g} m/s -> {line}", flush=True)
+                    print(f"demo: t={pace.sim_t:6.2f} s  set-speed {speeds[i]:g} m/s -> {line}", flush=True)
                 res = gs.set_pitch(steps[i], timeout_s=5.0)
                 # the confirmation carries the frame time at which the target changed
-                step_at = res.time_boot_ms * 1e-3 if res.time_boot_ms is not None else sim_t[0]
-                msg = f"demo: t={sim_t[0]:6.2f} s  set-pitch {steps[i]:g} deg -> {res.status}"
+                step_at = res.time_boot_ms * 1e-3 if res.time_boot_ms is not None else pace.sim_t
+                msg = f"demo: t={pace.sim_t:6.2f} s  set-pitch {steps[i]:g} deg -> {res.status}"
                 if res.status != "ok":
                     msg += f" ({res.reason})"
                 print(msg, flush=True)
                 if rec is not None:
-                    rec.log_event(step_at, msg.replace(f"t={sim_t[0]:6.2f} s  ", ""),
+                    rec.log_event(step_at, msg.replace(f"t={pace.sim_t:6.2f} s  ", ""),
                                   "info" if res.status == "ok" else "warning")
                 i += 1
-            elif i >= len(steps) and sim_t[0] >= step_at + hold_s:
+            elif i >= len(steps) and pace.sim_t >= step_at + hold_s:
                 return
         gs.poll(0.05)
