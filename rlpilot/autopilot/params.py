@@ -79,6 +79,24 @@ class Below:
         return f"expected {self.lo} < {self.hi}, got {a:g} >= {b:g}"
 
 
+def air_data_specs(cfg, note: str = "") -> tuple[ParamSpec, ...]:
+    """The parameters of a model with air data and a throttle (``cfg`` an AircraftConfig):
+    ARSPD_FBW_MIN/MAX (what DO_CHANGE_SPEED is clamped to) and THR_MIN/MAX/SLEWRATE, each
+    doc ending with ``note``."""
+    v = cfg.flight_condition.airspeed_m_s
+    env = cfg.envelope
+    rate = 100.0 * cfg.throttle.rate_limit_per_s
+    return (
+        ParamSpec("ARSPD_FBW_MIN", min(env.airspeed_min_m_s, v), min(env.airspeed_min_m_s, v), v, "m/s",
+                  f"airspeed envelope, low end{note}"),
+        ParamSpec("ARSPD_FBW_MAX", max(env.airspeed_max_m_s, v), v, max(env.airspeed_max_m_s, v), "m/s",
+                  f"airspeed envelope, high end{note}"),
+        ParamSpec("THR_MIN", 0.0, 0.0, 100.0, "%", f"throttle command floor{note}"),
+        ParamSpec("THR_MAX", 100.0, 0.0, 100.0, "%", f"throttle command ceiling{note}"),
+        ParamSpec("THR_SLEWRATE", rate, 1.0, rate, "%/s", f"throttle command rate limit{note}"),
+    )
+
+
 class ParamsFileError(ValueError):
     """The parameter file cannot be written (one line); ``code`` the errno's name (ENOSPC)."""
 

@@ -20,7 +20,7 @@ import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Callable
 
-from rlpilot.autopilot.params import Below, ParamSpec
+from rlpilot.autopilot.params import Below, ParamSpec, air_data_specs
 from rlpilot.errors import CliError
 from rlpilot.models.longitudinal import MODEL
 from rlpilot.sim.aircraft import AircraftConfig, default_config
@@ -42,18 +42,7 @@ PARAM_RULES = (Below("THR_MIN", "THR_MAX"),)
 
 def param_specs(cfg: AircraftConfig) -> tuple[ParamSpec, ...]:
     """The airspeed envelope (what DO_CHANGE_SPEED is clamped to) and the throttle limits."""
-    v = cfg.flight_condition.airspeed_m_s
-    env = cfg.envelope
-    return (
-        ParamSpec("ARSPD_FBW_MIN", min(env.airspeed_min_m_s, v), min(env.airspeed_min_m_s, v), v, "m/s",
-                  "airspeed envelope, low end (longitudinal)"),
-        ParamSpec("ARSPD_FBW_MAX", max(env.airspeed_max_m_s, v), v, max(env.airspeed_max_m_s, v), "m/s",
-                  "airspeed envelope, high end (longitudinal)"),
-        ParamSpec("THR_MIN", 0.0, 0.0, 100.0, "%", "throttle command floor (longitudinal)"),
-        ParamSpec("THR_MAX", 100.0, 0.0, 100.0, "%", "throttle command ceiling (longitudinal)"),
-        ParamSpec("THR_SLEWRATE", 100.0 * cfg.throttle.rate_limit_per_s, 1.0, 100.0 * cfg.throttle.rate_limit_per_s,
-                  "%/s", "throttle command rate limit (longitudinal)"),
-    )
+    return air_data_specs(cfg, " (longitudinal)")
 
 
 def limits_text(params) -> str:

@@ -25,7 +25,7 @@ import math
 from pathlib import Path
 from typing import Callable
 
-from rlpilot.autopilot.params import Below, ParamSpec
+from rlpilot.autopilot.params import Below, ParamSpec, air_data_specs
 from rlpilot.errors import CliError
 from rlpilot.sim.aircraft import AircraftConfig
 
@@ -74,23 +74,13 @@ def viz_shape(args, cfg: AircraftConfig, plant=None) -> dict[str, float]:
 
 def param_specs(cfg: AircraftConfig) -> tuple[ParamSpec, ...]:
     """ROLL_LIMIT_DEG, the aileron's and the rudder's limits, the airspeed envelope, the throttle."""
-    env = cfg.envelope
-    v = cfg.flight_condition.airspeed_m_s
     out = [ParamSpec("ROLL_LIMIT_DEG", ROLL_LIMIT_DEG, 0.0, ROLL_GOAL_RANGE_DEG, "deg",
                      "largest bank target (GUIDED, FBWA's stick); MANUAL protects 5 deg beyond")]
     for name, servo, what in (("AIL", cfg.aileron, "aileron"), ("RUD", cfg.rudder, "rudder")):
         out += [ParamSpec(f"{name}_LIM_DEG", servo.limit_deg, 1.0, servo.limit_deg, "deg", f"{what} command authority"),
                 ParamSpec(f"{name}_RATE_DEGS", servo.rate_limit_deg_s, 1.0, servo.rate_limit_deg_s, "deg/s",
                           f"{what} command rate limit")]
-    return (*out,
-            ParamSpec("ARSPD_FBW_MIN", min(env.airspeed_min_m_s, v), min(env.airspeed_min_m_s, v), v, "m/s",
-                      "airspeed envelope, low end"),
-            ParamSpec("ARSPD_FBW_MAX", max(env.airspeed_max_m_s, v), v, max(env.airspeed_max_m_s, v), "m/s",
-                      "airspeed envelope, high end"),
-            ParamSpec("THR_MIN", 0.0, 0.0, 100.0, "%", "throttle command floor"),
-            ParamSpec("THR_MAX", 100.0, 0.0, 100.0, "%", "throttle command ceiling"),
-            ParamSpec("THR_SLEWRATE", 100.0 * cfg.throttle.rate_limit_per_s, 1.0, 100.0 * cfg.throttle.rate_limit_per_s,
-                      "%/s", "throttle command rate limit"))
+    return (*out, *air_data_specs(cfg))
 
 
 def limits_text(params) -> str:
