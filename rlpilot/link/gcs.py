@@ -220,6 +220,30 @@ def mavproxy_attitude_command(pitch_deg: float) -> str:
     return f"attitude {w:.6f} {x:g} {y:.6f} {z:g} 0"
 
 
+def run_verb(verb: str, args: argparse.Namespace, call, hint=lambda exc, url: "") -> tuple:
+    """A ground-station verb's common part: ``--timeout-s`` checked, the signing key read, the
+    link opened (``--gcs``), ``call(gs)`` run and the link closed. ``(call's result, None)``, or
+    ``(None, exit code)`` after a one-line error (``hint(exc, url)`` adds to a link's)."""
+    if not (args.timeout_s > 0 and math.isfinite(args.timeout_s)):
+        print(f"rlpilot {verb}: error: expected --timeout-s > 0, got {args.timeout_s!r}", file=sys.stderr)
+        return None, EXIT_USAGE
+    url = None
+    try:
+        key = load_signing_key(args.signing_key) if args.signing_key else None
+        url = parse_url(args.gcs)
+        gs = GroundStation(args.gcs, key)
+    except LinkError as exc:
+        print(f"rlpilot {verb}: error: {exc}{hint(exc, url)}", file=sys.stderr)
+        return None, EXIT_USAGE
+    try:
+        return call(gs), None
+    except GcsTimeout as exc:
+        print(f"rlpilot {verb}: error: {exc}", file=sys.stderr)
+        return None, EXIT_TIMEOUT
+    finally:
+        gs.close()
+
+
 def main(args: argparse.Namespace) -> int:
     try:
         deg = float(args.deg)
@@ -231,29 +255,16 @@ def main(args: argparse.Namespace) -> int:
     if args.quaternion:
         print(mavproxy_attitude_command(deg))
         return EXIT_OK
-    if not (args.timeout_s > 0 and math.isfinite(args.timeout_s)):
-        print(f"rlpilot set-pitch: error: expected --timeout-s > 0, got {args.timeout_s!r}", file=sys.stderr)
-        return EXIT_USAGE
-    url = None
-    try:
-        key = load_signing_key(args.signing_key) if args.signing_key else None
-        url = parse_url(args.gcs)
-        gs = GroundStation(args.gcs, key)
-    except LinkError as exc:
-        hint = ""
+    def hint(exc: LinkError, url) -> str:
         if "in use" in str(exc) and url is not None and url.listens:
-            hint = (f" (a ground station such as MAVProxy or QGroundControl may hold {url.host}:{url.port}, or "
+            return (f" (a ground station such as MAVProxy or QGroundControl may hold {url.host}:{url.port}, or "
                     f"another set-pitch; the autopilot streams to 14550 and 14551 by default: give it another "
                     f"--gcs udpout:HOST:PORT and set-pitch --gcs udpin:HOST:PORT)")
-        print(f"rlpilot set-pitch: error: {exc}{hint}", file=sys.stderr)
-        return EXIT_USAGE
-    try:
-        res = gs.set_pitch(deg, args.timeout_s)
-    except GcsTimeout as exc:
-        print(f"rlpilot set-pitch: error: {exc}", file=sys.stderr)
-        return EXIT_TIMEOUT
-    finally:
-        gs.close()
+        return ""
+
+    res, code = run_verb("set-pitch", args, lambda gs: gs.set_pitch(deg, args.timeout_s), hint)
+    if code is not None:
+        return code
     if res.status == "ok":
         print(f"pitch target {res.active_deg:.2f} deg active")
     elif res.status == "clamped":

@@ -14,9 +14,9 @@ import math
 import sys
 import time
 
-from rlpilot.link.gcs import (DEFAULT_URL, EXIT_OK, EXIT_REFUSED, EXIT_TIMEOUT, EXIT_USAGE, MATCH_TOL_RAD,
-                              GcsTimeout, GroundStation)
-from rlpilot.link.messages import AttitudeTarget, LinkError, StatusText, euler_to_quaternion, quaternion_pitch, \
+from rlpilot.link.gcs import (DEFAULT_URL, EXIT_OK, EXIT_REFUSED, EXIT_USAGE, MATCH_TOL_RAD, GcsTimeout,
+                              GroundStation, run_verb)
+from rlpilot.link.messages import AttitudeTarget, StatusText, euler_to_quaternion, quaternion_pitch, \
     quaternion_roll
 
 RESEND_S = 0.5
@@ -81,24 +81,10 @@ def main(args: argparse.Namespace) -> int:
             print(f"rlpilot set-attitude: error: expected a finite {what} in degrees, got {text!r}", file=sys.stderr)
             return EXIT_USAGE
         vals.append(v)
-    if not (args.timeout_s > 0 and math.isfinite(args.timeout_s)):
-        print(f"rlpilot set-attitude: error: expected --timeout-s > 0, got {args.timeout_s!r}", file=sys.stderr)
-        return EXIT_USAGE
-    try:
-        from rlpilot.link.signing import load_signing_key
-
-        key = load_signing_key(args.signing_key) if args.signing_key else None
-        gs = GroundStation(args.gcs, key)
-    except LinkError as exc:
-        print(f"rlpilot set-attitude: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    try:
-        status, roll, pitch = set_attitude(gs, vals[0], vals[1], args.timeout_s)
-    except GcsTimeout as exc:
-        print(f"rlpilot set-attitude: error: {exc}", file=sys.stderr)
-        return EXIT_TIMEOUT
-    finally:
-        gs.close()
+    got, code = run_verb("set-attitude", args, lambda gs: set_attitude(gs, vals[0], vals[1], args.timeout_s))
+    if code is not None:
+        return code
+    status, roll, pitch = got
     if status == "refused":
         print(f"rlpilot set-attitude: error: roll {vals[0]:g} pitch {vals[1]:g} deg refused", file=sys.stderr)
         return EXIT_REFUSED

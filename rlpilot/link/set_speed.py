@@ -15,9 +15,8 @@ import sys
 import time
 
 from rlpilot.link import messages as M
-from rlpilot.link.gcs import DEFAULT_URL, EXIT_OK, EXIT_REFUSED, EXIT_TIMEOUT, EXIT_USAGE, GcsTimeout, GroundStation
-from rlpilot.link.messages import CommandAck, LinkError, StatusText
-from rlpilot.link.signing import load_signing_key
+from rlpilot.link.gcs import DEFAULT_URL, EXIT_OK, EXIT_REFUSED, EXIT_USAGE, GcsTimeout, GroundStation, run_verb
+from rlpilot.link.messages import CommandAck, StatusText
 
 RESEND_S = 0.5
 _CLAMP_RE = re.compile(r"speed (-?[0-9.]+) clamped to (-?[0-9.]+) m/s")
@@ -64,22 +63,10 @@ def main(args: argparse.Namespace) -> int:
     if not (math.isfinite(v) and v > 0):
         print(f"rlpilot set-speed: error: expected an airspeed > 0 m/s, got {args.speed!r}", file=sys.stderr)
         return EXIT_USAGE
-    if not (args.timeout_s > 0 and math.isfinite(args.timeout_s)):
-        print(f"rlpilot set-speed: error: expected --timeout-s > 0, got {args.timeout_s!r}", file=sys.stderr)
-        return EXIT_USAGE
-    try:
-        key = load_signing_key(args.signing_key) if args.signing_key else None
-        gs = GroundStation(args.gcs, key)
-    except LinkError as exc:
-        print(f"rlpilot set-speed: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    try:
-        result, line = set_speed(gs, v, args.timeout_s)
-    except GcsTimeout as exc:
-        print(f"rlpilot set-speed: error: {exc}", file=sys.stderr)
-        return EXIT_TIMEOUT
-    finally:
-        gs.close()
+    got, code = run_verb("set-speed", args, lambda gs: set_speed(gs, v, args.timeout_s))
+    if code is not None:
+        return code
+    result, line = got
     if result == M.MAV_RESULT_ACCEPTED:
         print(line)
         return EXIT_OK
