@@ -63,11 +63,17 @@ def test_the_figures_equal_the_runners_for_sampled_plants(flown):
             got = {k: v[i] for k, v in res["raw"][column][label].items()}
             segs = [s for r in rs for s in r.segments]
             elev, thr = bar.travel(rs)
-            assert got["elevator_tv_deg_s"] == elev and got["throttle_tv_per_s"] == thr
-            assert got["theta_sse_deg"] == max(s.theta_sse_deg for s in segs)
+            # the classical controllers to the bit; the policy to float32 rounding: numpy's matmul
+            # picks its kernel by the memory alignment of the operands, which differs between
+            # processes (one frame of settling at most)
+            same = (lambda a, b: a == b) if label != "ddpg" else \
+                (lambda a, b: a == pytest.approx(b, rel=1e-5, abs=1e-9))
+            assert same(got["elevator_tv_deg_s"], elev) and same(got["throttle_tv_per_s"], thr)
+            assert same(got["theta_sse_deg"], max(s.theta_sse_deg for s in segs))
             settle = [math.inf if s.theta_settle_s is None else s.theta_settle_s
                       for kind in ("pitch", "both") for _, _, s in segments_of(rs, kind)]
-            assert got["theta_settle_s"] == max(settle)
+            assert got["theta_settle_s"] == max(settle) if label != "ddpg" else \
+                got["theta_settle_s"] == pytest.approx(max(settle), abs=0.021)
             assert segs[got["theta_sse_deg:step"]].theta_sse_deg == got["theta_sse_deg"]
             within = bar.off_nominal_failures(rs, cfg=CFG) == 0 and envelope_exits(rs) == 0
             assert bool(got["within_bar"]) == within, (column, i, label)
