@@ -50,6 +50,11 @@ TRAIN_PRESETS: dict[tuple[str, str], TrainConfig] = {
     ("coordinated", "td3"): TrainConfig(algo="td3", preset="coordinated",
                                         env_kwargs={"reward": "banded", "rudder": "coordinator"},
                                         **{**_OFF, "gamma": 0.98}),
+    ("coordinated", "ppo"): TrainConfig(algo="ppo", preset="coordinated", task="default",
+                                        env_kwargs={"reward": "banded", "rudder": "coordinator"},
+                                        gamma=0.99, learning_rate=3e-4, actor_net=(64, 64), critic_net=(64, 64),
+                                        n_envs=8, n_steps=256, batch_size=256, timesteps=10_000_000,
+                                        eval_every=100_000),
 }
 
 
