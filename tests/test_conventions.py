@@ -207,6 +207,15 @@ def test_the_file_replaces_the_preset_the_cli_env_kwargs_and_flags_win(tmp_path)
         resolve_train_config("pitch", None, "ddpg", None, {"goal_range_deg": (-40.0, 40.0)})
 
 
+def test_the_files_preset_may_offer_an_algorithm_the_default_preset_has_not(tmp_path):
+    p = tmp_path / "f.yml"
+    p.write_text("rlpilot/Attitude-v0:\n  algo: ppo\n  preset: coordinated\n  n_timesteps: 1000\n")
+    cfg = resolve_train_config("6dof", None, "ppo", p)
+    assert (cfg.preset, cfg.algo, cfg.timesteps) == ("coordinated", "ppo", 1000)
+    with pytest.raises(ValueError, match=r"expected --algo in ddpg, sac, td3 for --preset default.*got 'ppo'"):
+        resolve_train_config("6dof", "default", "ppo", None)
+
+
 def test_rlpilot_train_with_a_file_env_kwargs_and_flags(tmp_path):
     hp = tmp_path / "small.yml"
     dump_hyperparams(tiny("ddpg", timesteps=99_999, seed=3, actor_net=(8,), critic_net=(16,),

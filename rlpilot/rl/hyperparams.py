@@ -352,7 +352,10 @@ def resolve_train_config(model: str, preset: str | None, algo: str, hyperparams:
     if model not in ENV_IDS:
         raise ValueError(f"expected model {' or '.join(ENV_IDS)}, got {model!r}")
     presets = models.get(model).learning.PRESETS
-    get_train_config(preset or "default", algo, model)  # the preset's and the algorithm's own messages first
+    if preset is not None:  # the preset's and the algorithm's own messages first
+        get_train_config(preset, algo, model)
+    elif algo not in ALGOS or algo == "a3c":
+        get_train_config("default", algo, model)
     over = load_hyperparams(hyperparams, ENV_IDS[model], algo) if hyperparams else {}
     if preset is None:
         preset = over["preset"] if over.get("preset") in presets else "default"

@@ -132,6 +132,10 @@ def get_train_config(preset: str, algo: str, model: str | models.Model = models.
                          "has no A3C; --algo a2c --n-envs K is its synchronous form")
     if algo not in ALGOS:
         raise ValueError(f"expected --algo in {', '.join(ALGOS)}, got {algo!r}")
+    if (preset, algo) not in learning.TRAIN_PRESETS:
+        have = sorted(a for p, a in learning.TRAIN_PRESETS if p == preset)
+        raise ValueError(f"expected --algo in {', '.join(have)} for --preset {preset}{learning.PRESET_NOTE}, "
+                         f"got {algo!r}")
     cfg = learning.TRAIN_PRESETS[(preset, algo)]
     clean = {k: v for k, v in overrides.items() if v is not None}
     return dataclasses.replace(cfg, **clean) if clean else cfg
