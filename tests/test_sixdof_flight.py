@@ -116,6 +116,29 @@ def test_global_position_int_and_four_servos_round_trip_through_pymavlink():
                                                                                              0.6))
 
 
+def test_the_autopilot_decodes_a_whole_announced_6dof_frame_and_the_aircraft_ids():
+    from rlpilot.autopilot.sim_port import SimPort
+    from rlpilot.sim.sixdof.fdm import aircraft_id, aircraft_named
+
+    frames = SimpleNamespace(aircraft="jsbsim:c172p", aircraft_id=aircraft_id("jsbsim:c172p"),
+                             aircraft_named=aircraft_named)
+    sim_enc = Encoder(M.SIM_SYSTEM, M.SIM_COMPONENT)
+    port = SimPort(SimpleNamespace(target=None), None)
+    ann = port.announcement(models.get("6dof"), frames, 0)
+    data = (sim_enc.model(3) + sim_enc.named_value_int(M.AIRCRAFT_VALUE_NAME, aircraft_id("seed"))
+            + sim_enc.vfr_hud(50.0, 50.0, 90, 40, 100.0, 0.0) + sim_enc.global_position_int(0, -35.0, 149.0, 500.0, 0.0,
+                                                                                             50.0, 0.0, 0.0, 0.0)
+            + sim_enc.attitude(0, 0.01, 0.0))
+    got = port.dec.decode(data)  # the simulator's first-second datagram: all five
+    assert [type(m).__name__ for m in got][-1] == "Attitude" and len(got) == 5
+    assert [(m.name, m.value) for m in Decoder().decode(ann)] == [("RLP_MODEL", 3), ("RLP_ACFT", frames.aircraft_id)]
+    assert port.announced_aircraft(aircraft_id("seed"), frames).severity == "critical" and port.refused
+    assert port.announced_aircraft(aircraft_id("seed"), frames) is None  # the same again: nothing new to say
+    assert port.announced_aircraft(frames.aircraft_id, frames).severity == "notice" and not port.refused
+    assert aircraft_named(aircraft_id("jsbsim:c172p")) == "jsbsim:c172p" and aircraft_named(12345) == "unknown (12345)"
+    assert -2**31 <= aircraft_id("jsbsim:c172p") < 2**31 and aircraft_id("seed") != aircraft_id("jsbsim:c172p")
+
+
 def _frames():
     from rlpilot.models.sixdof.flight_frames import SixDofFrames
 

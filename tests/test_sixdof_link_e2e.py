@@ -269,6 +269,34 @@ def test_a_pitch_simulator_is_refused_by_the_6dof_autopilot(procs, gs, tmp_path)
     assert stats["model_refused"] and stats["frames"] == 0
 
 
+def test_a_simulator_flying_another_aircraft_is_refused_at_both_ends_and_the_same_aircraft_flies(procs, gs,
+                                                                                                   tmp_path):
+    ap, port = start_autopilot(procs, gs, "--controller", "lqr", *SIX, "--stats", str(tmp_path / "ap.json"))
+    s = sitl(procs, "sitl", port, *SIX, "--aircraft", "jsbsim:c172p", "--speedup", "0", "--duration", "1",
+             "--stall-timeout-s", "3", tmp=tmp_path)
+    assert finish(s, 90) == 3  # refused both ways: the lockstep simulator waits, then gives up
+    assert sum("the autopilot flies the aircraft seed, this simulator jsbsim:c172p: refused" in ln
+               for ln in s.log.read_text().splitlines()) == 1, s.log.read_text()[-2000:]
+    assert procs.stop(ap) == 0
+    assert sum("the simulator flies the aircraft jsbsim:c172p, this autopilot seed: its frames are refused" in ln
+               for ln in ap.log.read_text().splitlines()) == 1, ap.log.read_text()[-2000:]
+    stats = json.loads((tmp_path / "ap.json").read_text())
+    assert stats["model_refused"] and stats["frames"] == 0 and stats["refused_frames"] > 0
+    # the control: the same simulator beside an autopilot for its aircraft flies
+    ap2, port2 = start_autopilot(procs, gs, "--controller", "lqr", *SIX, "--aircraft", "jsbsim:c172p",
+                                 "--stats", str(tmp_path / "ap2.json"))
+    s2 = sitl(procs, "sitl", port2, *SIX, "--aircraft", "jsbsim:c172p", "--speedup", "0", "--duration", "1.5",
+              "--stall-timeout-s", "3", "--stats", str(tmp_path / "sim2.json"), tmp=tmp_path)
+    assert finish(s2, 90) == 0, s2.log.read_text()[-2000:]
+    assert procs.stop(ap2) == 0
+    stats2 = json.loads((tmp_path / "ap2.json").read_text())
+    assert not stats2["model_refused"] and stats2["frames"] >= 75
+    # every frame answered, the announced ones of the first second too (a resend or two of frame 0:
+    # the simulator may send it before the autopilot's socket is bound)
+    sim2 = json.loads((tmp_path / "sim2.json").read_text())
+    assert sim2["frames"] == 75 and sim2["resent"] <= 3 and not sim2["aircraft_refused"], s2.log.read_text()[-3000:]
+
+
 def test_garbage_and_nan_on_the_6dof_links_never_stop_the_autopilot(procs, gs, tmp_path):
     ap, port = start_autopilot(procs, gs, "--controller", "lqr", *SIX, "--stats", str(tmp_path / "ap.json"))
     sim = sim_socket()

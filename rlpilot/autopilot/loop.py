@@ -193,20 +193,21 @@ class AutopilotService:
                     self.bad_attitude += 1
             elif tm is GlobalPositionInt and self.position:
                 self.gpos = m
-            elif tm is NamedValueInt and m.name == M.MODEL_VALUE_NAME:
+            elif tm is NamedValueInt and m.name in (M.MODEL_VALUE_NAME, M.AIRCRAFT_VALUE_NAME):
                 sim.heard(addr, now)
-                self._sim_announced(m.value)
+                self._sim_announced(m.name, m.value)
             else:
                 sim.not_sim += 1
 
-    def _sim_announced(self, value: int) -> None:
-        ev = self.sim.announced(value, self.model)
+    def _sim_announced(self, name: str, value: int) -> None:
+        ev = (self.sim.announced(value, self.model) if name == M.MODEL_VALUE_NAME
+              else self.sim.announced_aircraft(value, self.frame_model))
         if ev is not None:
             self.ground.event(ev)
 
     @property
     def model_refused(self) -> bool:
-        return self.sim.model_refused
+        return self.sim.refused
 
     def _frame(self, m: Attitude, addr, t0_ns: int) -> None:
         if self.model_refused:
@@ -248,7 +249,7 @@ class AutopilotService:
         servos = frames.pwm(cmd)
         pwm, pwm3 = servos[0], servos[1]
         reply = enc.servo_output_raw(t_ms * 1000, *servos)
-        ep.sendto(reply + enc.model(self.model.model_id, t_ms) if new_flight else reply, addr)
+        ep.sendto(reply + self.sim.announcement(self.model, frames, t_ms) if new_flight else reply, addr)
         lat = time.perf_counter_ns() - t0_ns
         # ---- bookkeeping after the answer is on its way
         self.latency_ns[self.latency_n & (LATENCY_RING - 1)] = lat
@@ -307,7 +308,8 @@ class AutopilotService:
         self.ground.heartbeats(now, status)
         sim = self.sim
         if sim.pinned is not None:
-            sim.ep.sendto(self.ground.heartbeat(sim.enc, status) + sim.enc.model(self.model.model_id), sim.pinned)
+            sim.ep.sendto(self.ground.heartbeat(sim.enc, status) + sim.announcement(self.model, self.frame_model),
+                          sim.pinned)
 
     # ------------------------------------------------------------------ loop
     def run(self, run_time_s: float | None = None) -> None:

@@ -9,8 +9,10 @@ pinned address (a raw socket) is believed. Signed (``--signing-key`` on both pro
 a frame without a valid signature is dropped before it is decoded
 (rlpilot/link/README.md, "What the simulator link trusts").
 
-The model: both processes announce theirs (NAMED_VALUE_INT ``RLP_MODEL``). While the
-simulator's is not ours, its frames are refused (not answered), with one CRITICAL line.
+The model: both processes announce theirs (NAMED_VALUE_INT ``RLP_MODEL``), and a model
+whose frames name an aircraft (6-DOF: ``frames.aircraft``) its aircraft too (``RLP_ACFT``).
+While the simulator's model or aircraft is not ours, its frames are refused (not answered),
+with one CRITICAL line.
 """
 
 from __future__ import annotations
@@ -39,7 +41,9 @@ class SimPort:
     def __init__(self, endpoint: UdpEndpoint, signing: Signing | None):
         self.ep = endpoint
         self.enc = Encoder(M.AUTOPILOT_SYSTEM, M.AUTOPILOT_COMPONENT, signing, 0)
-        self.dec = Decoder(signing, v1=False, own=(M.AUTOPILOT_SYSTEM, M.AUTOPILOT_COMPONENT), max_frames=4)
+        # the most a simulator datagram holds: the 6-DOF frame (VFR_HUD, GLOBAL_POSITION_INT,
+        # ATTITUDE) behind the model's and the aircraft's announcements
+        self.dec = Decoder(signing, v1=False, own=(M.AUTOPILOT_SYSTEM, M.AUTOPILOT_COMPONENT), max_frames=5)
         self.pinned = endpoint.target          # udpout: fixed for good
         self.fixed = endpoint.target is not None
         self.last_heard = -math.inf
@@ -48,7 +52,43 @@ class SimPort:
         self.repins = 0
         self.sim_model: int | None = None   # the announced model id
         self.model_refused = False
+        self.sim_aircraft: int | None = None  # the announced aircraft id (6-DOF)
+        self.aircraft_refused = False
         self._logged = -math.inf
+
+    @property
+    def refused(self) -> bool:
+        return self.model_refused or self.aircraft_refused
+
+    def announcement(self, model: Model, frames, t_ms: int = 0) -> bytes:
+        """Our model (and the frames' aircraft, where they name one) as announced on this link."""
+        out = self.enc.model(model.model_id, t_ms)
+        if getattr(frames, "aircraft", None) is None:
+            return out
+        return out + self.enc.named_value_int(M.AIRCRAFT_VALUE_NAME, frames.aircraft_id, t_ms)
+
+    def announced_aircraft(self, value: int, frames) -> Event | None:
+        """The simulator announced aircraft id ``value``: refuse its frames while it is not the
+        one ``frames`` fly (``frames.aircraft``); the event to tell, on a change."""
+        if value == self.sim_aircraft or getattr(frames, "aircraft", None) is None:
+            return None
+        self.sim_aircraft, ours = value, frames.aircraft
+        if value != frames.aircraft_id:
+            self.aircraft_refused = True
+            theirs = frames.aircraft_named(value)
+            self._error("the simulator flies the aircraft %s, this autopilot %s: its frames are refused (start both "
+                        "with the same --aircraft)", theirs, ours)
+            return Event("aircraft_mismatch", f"sim flies {theirs}, autopilot {ours}: frames refused", "critical")
+        if self.aircraft_refused:
+            self.aircraft_refused = False
+            return Event("aircraft_mismatch", f"sim flies {ours}: frames accepted", "notice")
+        return None
+
+    def _error(self, fmt: str, *args) -> None:
+        now = time.monotonic()
+        if now - self._logged >= MODEL_LOG_EVERY_S:  # announcements flipping cost one line per 5 s
+            self._logged = now
+            log.error(fmt, *args)
 
     def admits(self, addr, now: float) -> bool:
         """May a datagram from ``addr`` be decoded at all?"""
@@ -78,11 +118,8 @@ class SimPort:
         theirs = f"unknown ({value})" if known is None else known.name
         if value != model.model_id:
             self.model_refused = True
-            now = time.monotonic()
-            if now - self._logged >= MODEL_LOG_EVERY_S:  # announcements flipping cost one line per 5 s
-                self._logged = now
-                log.error("the simulator flies the %s model, this autopilot the %s model: its frames are refused "
-                          "(start both with the same --model)", theirs, ours)
+            self._error("the simulator flies the %s model, this autopilot the %s model: its frames are refused "
+                        "(start both with the same --model)", theirs, ours)
             return Event("model_mismatch", f"sim flies {theirs}, autopilot {ours}: frames refused", "critical")
         if self.model_refused:
             self.model_refused = False

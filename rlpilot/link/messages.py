@@ -306,6 +306,9 @@ class NamedValueInt(Message):
 #: the simulator link's model announcement (NAMED_VALUE_INT, both ways): its name; the value
 #: is the model's id, ``rlpilot.models.get(name).model_id`` (rlpilot/link/README.md, "The model announced")
 MODEL_VALUE_NAME = "RLP_MODEL"
+#: the 6-DOF aircraft's announcement beside it (NAMED_VALUE_INT, both ways): the value is
+#: CRC-32 of the aircraft's name as a signed int32 (rlpilot.sim.sixdof.fdm.aircraft_id)
+AIRCRAFT_VALUE_NAME = "RLP_ACFT"
 
 
 @dataclass(slots=True)

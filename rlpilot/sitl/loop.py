@@ -124,8 +124,15 @@ class Simulator:
     def _datagram(self, t_ms: int, meas: tuple) -> bytes:
         """The frame's datagram, behind the model announcement where it is due."""
         if t_ms < ANNOUNCE_FOR_MS or t_ms % 1000 == 0:  # encoded first: signed timestamps rise in order
-            return self.enc.model(self.model.model_id, t_ms) + self._encode(t_ms, meas)
+            return self._announcement(t_ms) + self._encode(t_ms, meas)
         return self._encode(t_ms, meas)
+
+    def _announcement(self, t_ms: int) -> bytes:
+        """The model announcement (a model whose aircraft varies adds the aircraft's)."""
+        return self.enc.model(self.model.model_id, t_ms)
+
+    def _peer_aircraft(self, value: int) -> None:
+        """The autopilot announced aircraft id ``value`` (a model whose aircraft varies checks it)."""
 
     def _peer_announced(self, value: int) -> None:
         """The autopilot's model id: another model than ours is refused (one error line)."""
@@ -189,7 +196,9 @@ class Simulator:
         for m in ours:
             if type(m) is NamedValueInt and m.name == M.MODEL_VALUE_NAME:
                 self._peer_announced(m.value)
-        if self.stats.model_refused:
+            elif type(m) is NamedValueInt and m.name == M.AIRCRAFT_VALUE_NAME:
+                self._peer_aircraft(m.value)
+        if self.stats.model_refused or self.stats.aircraft_refused:
             return []
         return [m for m in ours if type(m) is ServoOutputRaw]
 

@@ -2,7 +2,9 @@
 rudder (``rlpilot sitl --model 6dof [--aircraft seed|jsbsim:NAME]``).
 
 The same loops as :class:`~rlpilot.sitl.loop.Simulator` (lockstep, free-running, who may
-answer, the echo check, the model announcement); each frame sends, in one datagram:
+answer, the echo check, the model announcement, and beside it the aircraft's: NAMED_VALUE_INT
+``RLP_ACFT``, :func:`~rlpilot.sim.sixdof.fdm.aircraft_id`; an autopilot announcing another
+aircraft is refused as another model is, in one error line); each frame sends, in one datagram:
 
 - VFR_HUD: true airspeed, groundspeed, heading [deg], throttle [%], altitude above the start
   [m], climb [m/s];
@@ -21,10 +23,13 @@ Silent autopilot (free-running): the trim the plant started from.
 
 from __future__ import annotations
 
+import logging
 import math
+import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from rlpilot.link import messages as M
 from rlpilot.link.messages import ServoOutputRaw
 from rlpilot.link.pwm import SurfacePwm, ThrottlePwm
 from rlpilot.sitl.loop import Simulator
@@ -35,6 +40,7 @@ if TYPE_CHECKING:  # pragma: no cover
 #: (lat, lon) [deg] of the track's origin: ArduPilot SITL's default home (CMAC, Canberra)
 ORIGIN = (-35.363261, 149.165230)
 EARTH_RADIUS_M = 6378137.0
+log = logging.getLogger("rlpilot.sitl")
 FT = 0.3048
 
 
@@ -93,6 +99,29 @@ class SixDofSimulator(Simulator):
         self.h0 = float(plant.altitude_m)
         self.north = self.east = 0.0
         self.throttle_clamped = 0
+        from rlpilot.sim.sixdof.fdm import aircraft_id
+
+        self.aircraft_id = aircraft_id(plant.aircraft)
+        self.peer_aircraft: int | None = None
+        self._aircraft_logged = -math.inf
+
+    def _announcement(self, t_ms: int) -> bytes:
+        return super()._announcement(t_ms) + self.enc.named_value_int(M.AIRCRAFT_VALUE_NAME, self.aircraft_id, t_ms)
+
+    def _peer_aircraft(self, value: int) -> None:
+        """Another aircraft than ours is refused (one error line, at most one per 5 s)."""
+        if value == self.peer_aircraft:
+            return
+        self.peer_aircraft, ours = value, value == self.aircraft_id
+        now = time.monotonic()
+        if (not ours or self.stats.aircraft_refused) and now - self._aircraft_logged >= 5.0:
+            from rlpilot.sim.sixdof.fdm import aircraft_named
+
+            self._aircraft_logged = now
+            log.log(logging.WARNING if ours else logging.ERROR, "sitl: the autopilot flies the aircraft %s, this "
+                    "simulator %s: %s", aircraft_named(value), self.plant.aircraft,
+                    "accepted" if ours else "refused (start both with the same --aircraft)")
+        self.stats.aircraft_refused = not ours
 
     def lat_lon(self, north_m: float, east_m: float) -> tuple[float, float]:
         lat0, lon0 = self.origin

@@ -17,6 +17,7 @@ class SitlStats:
     pwm_clamped: int = 0
     trim_holds: int = 0         # free-running: times the elevator went to trim
     model_refused: bool = False  # the autopilot announced another model: its replies are not flown
+    aircraft_refused: bool = False  # 6-DOF: the autopilot announced another aircraft: the same
     wall_s: float = 0.0
     sim_s: float = 0.0
     jitter_ms: list[float] = field(default_factory=list)  # free-running: send time - schedule
@@ -29,6 +30,7 @@ class SitlStats:
         return {
             "frames": self.frames, "resent": self.resent, "missed": self.missed, "stale": self.stale,
             "foreign": self.foreign, "model_refused": self.model_refused,
+            "aircraft_refused": self.aircraft_refused,
             "pwm_clamped": self.pwm_clamped, "trim_holds": self.trim_holds, "wall_s": self.wall_s,
             "sim_s": self.sim_s, "speedup": self.speedup(),
             "jitter_p50_ms": None if j is None else float(np.percentile(j, 50)),

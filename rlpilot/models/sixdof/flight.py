@@ -172,7 +172,7 @@ def fly(args, cfg: AircraftConfig, lim, pwm, policy_path: Path | None, envelope:
                         protection=prot, armed=not args.start_disarmed, disarmed_command=disarmed)
     dither = not args.no_pwm_dither
     frames = SixDofFrames(tuple(PwmQuantizer(s, dither) for s in surfaces), throttle_pwm, level,
-                          cfg.actuator.limit_deg)
+                          cfg.actuator.limit_deg, name)
     what = fbwa_name if policy is None else f"policy {policy_path}"
     primary = learned.controller if learned is not None else classical.controller
     return Flight(modes, frames, what, fbwa_name, primary, () if policy is None else OBS_NAMES)

@@ -49,7 +49,11 @@ class SixDofFrames:
     throttle_index = THROTTLE
 
     def __init__(self, quants: tuple[PwmQuantizer, PwmQuantizer, PwmQuantizer], throttle_pwm: ThrottlePwm,
-                 level_cmd: tuple[float, float, float, float], elevator_deg_per_norm: float):
+                 level_cmd: tuple[float, float, float, float], elevator_deg_per_norm: float, aircraft: str = "seed"):
+        from rlpilot.sim.sixdof.fdm import aircraft_id
+
+        self.aircraft = aircraft  # announced on the simulator link (RLP_ACFT), another refused (sim_port.py)
+        self.aircraft_id = aircraft_id(aircraft)
         self.quants = quants  # aileron, elevator, rudder
         self.throttle_pwm = throttle_pwm
         self.level_cmd = level_cmd
@@ -58,6 +62,12 @@ class SixDofFrames:
         self.position_lost = False  # a new flight's first frames without it say so
         self.last_phi = math.nan
         self.last_phi_goal = math.nan
+
+    @staticmethod
+    def aircraft_named(value: int) -> str:
+        from rlpilot.sim.sixdof.fdm import aircraft_named
+
+        return aircraft_named(value)
 
     # ------------------------------------------------------------------ in
     @staticmethod

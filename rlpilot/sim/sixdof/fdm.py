@@ -26,6 +26,7 @@ import contextlib
 import math
 import os
 import tempfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterator
@@ -99,6 +100,21 @@ def jsbsim_module() -> Any:
 
 def is_jsbsim(aircraft: str) -> bool:
     return aircraft.startswith(PREFIX)
+
+
+def aircraft_id(aircraft: str) -> int:
+    """The aircraft's id on the simulator link (RLP_ACFT): CRC-32 of its name, as a signed int32."""
+    v = zlib.crc32(aircraft.encode("utf-8"))
+    return v - (1 << 32) if v >= 1 << 31 else v
+
+
+def aircraft_named(value: int) -> str:
+    """The aircraft announced with ``value`` (``seed`` or ``jsbsim:NAME`` of the installed
+    wheel), else ``unknown (value)``."""
+    for name in (SEED, *(PREFIX + n for n in shipped_aircraft())):
+        if aircraft_id(name) == value:
+            return name
+    return f"unknown ({value})"
 
 
 def shipped_aircraft() -> list[str]:
