@@ -78,6 +78,18 @@ def test_the_parameters_and_their_ranges():
     assert prm.set("THR_MIN", 100.0) is not None     # a rule: THR_MIN < THR_MAX
 
 
+@pytest.mark.parametrize("aircraft,lo,hi,cruise", [(None, 42.0, 60.0, 50.0), ("jsbsim:c172p", 35.0, 55.0, 50.0),
+                                                   ("jsbsim:J3Cub", 25.0, 35.0, 30.0)])
+def test_the_airspeed_envelope_and_the_cruise_are_the_aircrafts(aircraft, lo, hi, cruise):
+    cfg, args = default_config(), SimpleNamespace(aircraft=aircraft)
+    if aircraft is None:  # the seed's: its aircraft file's envelope about its flight condition
+        env = cfg.envelope
+        lo, hi, cruise = env.airspeed_min_m_s, env.airspeed_max_m_s, cfg.flight_condition.airspeed_m_s
+    specs = {s.name: s for s in _flight().param_specs(cfg, args)}
+    assert (specs["ARSPD_FBW_MIN"].default, specs["ARSPD_FBW_MAX"].default) == (lo, hi)
+    assert _flight().cruise_airspeed_m_s(args, cfg) == cruise and lo <= cruise <= hi
+
+
 def test_channel_limits_saturate_and_rate_limit_each_channel_in_its_units():
     cfg = default_config()
     vals = {s.name: s.default for s in _flight().param_specs(cfg)}

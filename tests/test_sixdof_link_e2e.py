@@ -283,18 +283,22 @@ def test_a_simulator_flying_another_aircraft_is_refused_at_both_ends_and_the_sam
     stats = json.loads((tmp_path / "ap.json").read_text())
     assert stats["model_refused"] and stats["frames"] == 0 and stats["refused_frames"] > 0
     # the control: the same simulator beside an autopilot for its aircraft flies
-    ap2, port2 = start_autopilot(procs, gs, "--controller", "lqr", *SIX, "--aircraft", "jsbsim:c172p",
-                                 "--stats", str(tmp_path / "ap2.json"))
+    ap2, port2 = start_autopilot(procs, None, "--controller", "lqr", *SIX, "--aircraft", "jsbsim:c172p",
+                                 "--stats", str(tmp_path / "ap2.json"), "--gcs", f"udpout:127.0.0.1:{free_port()}",
+                                 name="autopilot2")
+    deadline = time.monotonic() + 60  # listening, so that no frame is sent before its socket is bound
+    while "autopilot started" not in ap2.log.read_text():
+        assert ap2.poll() is None and time.monotonic() < deadline, ap2.log.read_text()[-2000:]
+        time.sleep(0.1)
     s2 = sitl(procs, "sitl", port2, *SIX, "--aircraft", "jsbsim:c172p", "--speedup", "0", "--duration", "1.5",
               "--stall-timeout-s", "3", "--stats", str(tmp_path / "sim2.json"), tmp=tmp_path)
     assert finish(s2, 90) == 0, s2.log.read_text()[-2000:]
     assert procs.stop(ap2) == 0
     stats2 = json.loads((tmp_path / "ap2.json").read_text())
     assert not stats2["model_refused"] and stats2["frames"] >= 75
-    # every frame answered, the announced ones of the first second too (a resend or two of frame 0:
-    # the simulator may send it before the autopilot's socket is bound)
-    sim2 = json.loads((tmp_path / "sim2.json").read_text())
-    assert sim2["frames"] == 75 and sim2["resent"] <= 3 and not sim2["aircraft_refused"], s2.log.read_text()[-3000:]
+    assert "airspeed 35..55 m/s" in ap2.log.read_text()  # the c172p's envelope, not the seed's
+    sim2 = json.loads((tmp_path / "sim2.json").read_text())  # every frame answered, the announced ones too
+    assert (sim2["frames"], sim2["resent"], sim2["aircraft_refused"]) == (75, 0, False), s2.log.read_text()[-3000:]
 
 
 def test_garbage_and_nan_on_the_6dof_links_never_stop_the_autopilot(procs, gs, tmp_path):

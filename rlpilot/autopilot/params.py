@@ -79,18 +79,18 @@ class Below:
         return f"expected {self.lo} < {self.hi}, got {a:g} >= {b:g}"
 
 
-def air_data_specs(cfg, note: str = "") -> tuple[ParamSpec, ...]:
+def air_data_specs(cfg, note: str = "", v_range: tuple[float, float] | None = None,
+                   cruise_m_s: float | None = None) -> tuple[ParamSpec, ...]:
     """The parameters of a model with air data and a throttle (``cfg`` an AircraftConfig):
-    ARSPD_FBW_MIN/MAX (what DO_CHANGE_SPEED is clamped to) and THR_MIN/MAX/SLEWRATE, each
-    doc ending with ``note``."""
-    v = cfg.flight_condition.airspeed_m_s
-    env = cfg.envelope
+    ARSPD_FBW_MIN/MAX (what DO_CHANGE_SPEED is clamped to: ``v_range``, default the aircraft
+    file's envelope, each end on its side of ``cruise_m_s``, default its flight condition) and
+    THR_MIN/MAX/SLEWRATE, each doc ending with ``note``."""
+    v = cfg.flight_condition.airspeed_m_s if cruise_m_s is None else cruise_m_s
+    lo, hi = (cfg.envelope.airspeed_min_m_s, cfg.envelope.airspeed_max_m_s) if v_range is None else v_range
     rate = 100.0 * cfg.throttle.rate_limit_per_s
     return (
-        ParamSpec("ARSPD_FBW_MIN", min(env.airspeed_min_m_s, v), min(env.airspeed_min_m_s, v), v, "m/s",
-                  f"airspeed envelope, low end{note}"),
-        ParamSpec("ARSPD_FBW_MAX", max(env.airspeed_max_m_s, v), v, max(env.airspeed_max_m_s, v), "m/s",
-                  f"airspeed envelope, high end{note}"),
+        ParamSpec("ARSPD_FBW_MIN", min(lo, v), min(lo, v), v, "m/s", f"airspeed envelope, low end{note}"),
+        ParamSpec("ARSPD_FBW_MAX", max(hi, v), v, max(hi, v), "m/s", f"airspeed envelope, high end{note}"),
         ParamSpec("THR_MIN", 0.0, 0.0, 100.0, "%", f"throttle command floor{note}"),
         ParamSpec("THR_MAX", 100.0, 0.0, 100.0, "%", f"throttle command ceiling{note}"),
         ParamSpec("THR_SLEWRATE", rate, 1.0, rate, "%/s", f"throttle command rate limit{note}"),

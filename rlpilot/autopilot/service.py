@@ -148,7 +148,7 @@ def autopilot_params(cfg: AircraftConfig, widest: tuple[float, float], start: tu
         ParamSpec("FS_GCS_TIMEOUT", gcs_timeout_s(args), 1.0, 3600.0, "s", "GCS-loss failsafe", "--gcs-timeout-s"),
         ParamSpec("FS_ATT_TIMEOUT", attitude_timeout_s(args), 0.1, 3600.0, "s", "attitude-loss failsafe",
                   "--attitude-timeout-s"),
-        *flight.param_specs(cfg),
+        *flight.param_specs(cfg, args),
         ParamSpec("CTRL_BUDGET_MS", 1e3 * BUDGET_S, 0.5, 20.0, "ms", "decision budget (thread CPU time)"),
         ParamSpec("CTRL_BUDGET_N", float(BUDGET_FRAMES), 1.0, 50.0, "frames",
                   "decisions over the budget in a row before a policy is dropped to FBWA"),
@@ -222,7 +222,8 @@ def main(args: argparse.Namespace) -> int:
             params.save()
     except ValueError as exc:
         raise CliError(str(exc)) from None
-    scfg = ServiceConfig(pwm, not args.no_pwm_dither, proc.signing, cfg.flight_condition.airspeed_m_s)
+    cruise = getattr(fl, "cruise_airspeed_m_s", lambda a, c: c.flight_condition.airspeed_m_s)(args, cfg)
+    scfg = ServiceConfig(pwm, not args.no_pwm_dither, proc.signing, cruise)
     proc.trace_columns = TRACE_COLUMNS + fl.TRACE_COLUMNS
     aircraft_limits = ElevatorLimits.from_config(cfg)
 

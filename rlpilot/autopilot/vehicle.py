@@ -6,7 +6,7 @@ plugs its pieces in through its flight layer, ``rlpilot/models/<name>/flight.py`
 (reached as ``rlpilot.models.get(name).flight``; the pure-pitch one is the example):
 ``AIR_DATA`` (the frames take VFR_HUD in: an airspeed goal, the throttle on servo 3,
 DO_CHANGE_SPEED, the throttle stick, the airspeed panels), ``TRACE_COLUMNS`` / ``SIM_TRACE_COLUMNS`` (the trace columns it
-adds: frame fields), ``param_specs(cfg)`` and ``PARAM_RULES`` (the parameters it adds),
+adds: frame fields), ``param_specs(cfg, args)`` and ``PARAM_RULES`` (the parameters it adds),
 ``limits_text(params)`` (the start line's part), ``limits(name, params, current, aircraft,
 cfg)`` (the limits once a parameter is set; ValueError: refused), ``default_policy()``,
 ``flyable_policy(path, cfg)``, ``fly(...)`` (the :class:`Flight`), ``sim_plant(args, cfg,
@@ -14,7 +14,8 @@ options)`` and ``simulator(cfg)`` (the simulator's plant and loop).
 
 Optional, where a model needs them (the 6-DOF one, ``rlpilot/models/sixdof/flight.py``):
 ``LIMIT_PARAMS`` (its own parameters that change the limits, beyond ELEV_*/THR_*),
-``JSBSIM_AIRCRAFT`` (``--aircraft`` may name ``jsbsim:NAME``), ``TURBULENCE`` (``rlpilot sitl
+``JSBSIM_AIRCRAFT`` (``--aircraft`` may name ``jsbsim:NAME``), ``cruise_airspeed_m_s(args, cfg)``
+(the airspeed goal a flight starts with, if not the aircraft file's flight condition), ``TURBULENCE`` (``rlpilot sitl
 --turbulence``), ``ATTITUDE_3D`` with ``viz_shape(args, cfg, plant=None)`` (the sitl and the
 autopilot log Rerun's 3-D view, :mod:`rlpilot.viz.attitude3d`, with the aircraft's span and
 chord). Its frames object may add ``position`` (GLOBAL_POSITION_INT in, the whole

@@ -40,7 +40,7 @@ SIM_TRACE_COLUMNS = ("airspeed_m_s", "alpha_rad", "alt_m", "climb_m_s", "throttl
 PARAM_RULES = (Below("THR_MIN", "THR_MAX"),)
 
 
-def param_specs(cfg: AircraftConfig) -> tuple[ParamSpec, ...]:
+def param_specs(cfg: AircraftConfig, args=None) -> tuple[ParamSpec, ...]:
     """The airspeed envelope (what DO_CHANGE_SPEED is clamped to) and the throttle limits."""
     return air_data_specs(cfg, " (longitudinal)")
 

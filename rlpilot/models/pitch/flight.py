@@ -34,7 +34,7 @@ SHIPPED_POLICY = "ddpg.safetensors"
 PARAM_RULES: tuple = ()
 
 
-def param_specs(cfg: AircraftConfig) -> tuple:
+def param_specs(cfg: AircraftConfig, args=None) -> tuple:
     """Pure pitch adds no parameter: airspeed is the flight condition's, no throttle."""
     return ()
 

@@ -72,15 +72,27 @@ def viz_shape(args, cfg: AircraftConfig, plant=None) -> dict[str, float]:
     return {"span_m": plant.fdm["metrics/bw-ft"] * FT, "chord_m": plant.fdm["metrics/cbarw-ft"] * FT}
 
 
-def param_specs(cfg: AircraftConfig) -> tuple[ParamSpec, ...]:
-    """ROLL_LIMIT_DEG, the aileron's and the rudder's limits, the airspeed envelope, the throttle."""
+def param_specs(cfg: AircraftConfig, args=None) -> tuple[ParamSpec, ...]:
+    """ROLL_LIMIT_DEG, the aileron's and the rudder's limits, the airspeed envelope (``--aircraft``'s
+    airspeed range about its cruise, :func:`cruise_airspeed_m_s`), the throttle."""
+    from rlpilot.models.sixdof.aircraft import v_range_of
+
     out = [ParamSpec("ROLL_LIMIT_DEG", ROLL_LIMIT_DEG, 0.0, ROLL_GOAL_RANGE_DEG, "deg",
                      "largest bank target (GUIDED, FBWA's stick); MANUAL protects 5 deg beyond")]
     for name, servo, what in (("AIL", cfg.aileron, "aileron"), ("RUD", cfg.rudder, "rudder")):
         out += [ParamSpec(f"{name}_LIM_DEG", servo.limit_deg, 1.0, servo.limit_deg, "deg", f"{what} command authority"),
                 ParamSpec(f"{name}_RATE_DEGS", servo.rate_limit_deg_s, 1.0, servo.rate_limit_deg_s, "deg/s",
                           f"{what} command rate limit")]
-    return (*out, *air_data_specs(cfg))
+    name = aircraft_name(args)
+    return (*out, *air_data_specs(cfg, "", v_range_of(name, cfg), cruise_airspeed_m_s(args, cfg)))
+
+
+def cruise_airspeed_m_s(args, cfg: AircraftConfig) -> float:
+    """The airspeed goal a flight starts with: the ``--aircraft``'s trim airspeed (the one the
+    simulator starts at without --initial-airspeed-m-s)."""
+    from rlpilot.sim.sixdof.plant import default_airspeed
+
+    return default_airspeed(aircraft_name(args), cfg)
 
 
 def limits_text(params) -> str:
@@ -160,7 +172,7 @@ def fly(args, cfg: AircraftConfig, lim, pwm, policy_path: Path | None, envelope:
     except ValueError as exc:
         raise CliError(f"--aircraft {name}: {exc}") from None
     policy = None if args.controller else flyable_policy(policy_path, cfg, name)
-    values = {s.name: s.default for s in param_specs(cfg)}
+    values = {s.name: s.default for s in param_specs(cfg, args)}
     values.update(ELEV_LIM_DEG=math.degrees(lim.limit_rad), ELEV_RATE_DEGS=math.degrees(lim.rate_limit_rad_s))
     four = channel_limits(cfg, values)
     classical = FlightComputer(Flown(classical_ctl, fbwa_name), four)

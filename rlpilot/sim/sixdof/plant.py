@@ -29,6 +29,14 @@ READ = {"phi": ("attitude/phi-rad", 1.0), "theta": ("attitude/theta-rad", 1.0),
         "u": ("velocities/u-aero-fps", FT), "v": ("velocities/v-aero-fps", FT), "w": ("velocities/w-aero-fps", FT)}
 
 
+def default_airspeed(aircraft: str, cfg: AircraftConfig) -> float:
+    """Where the aircraft starts and cruises: the seed's flight condition airspeed; 50 m/s on a
+    JSBSim aircraft (J3Cub: 30)."""
+    if aircraft == SEED:
+        return cfg.flight_condition.airspeed_m_s
+    return 30.0 if aircraft == "jsbsim:J3Cub" else 50.0
+
+
 class SixDofPlant:
     """One 6-DOF aircraft: ``aircraft`` is ``seed`` (aircraft.toml) or ``jsbsim:NAME``.
 
@@ -58,10 +66,7 @@ class SixDofPlant:
         self.reset()
 
     def default_airspeed(self) -> float:
-        """The seed's flight condition airspeed; 50 m/s on a JSBSim aircraft (J3Cub: 30)."""
-        if self.aircraft == SEED:
-            return self.cfg.flight_condition.airspeed_m_s
-        return 30.0 if self.aircraft == "jsbsim:J3Cub" else 50.0
+        return default_airspeed(self.aircraft, self.cfg)
 
     def reset(self, airspeed_m_s: float | None = None, bank_rad: float = 0.0,
               turbulence: str | None = None, seed: int | None = None) -> Trim:
