@@ -107,6 +107,21 @@ def test_the_ranking_grades_the_baselines_against_the_bar():
     assert scores["lqr"] < scores["pid"]  # the PID's roll never settles within 1°: 20 s counted
 
 
+def test_of_two_candidates_that_settle_nothing_the_closer_one_ranks_first():
+    from rlpilot.models.sixdof import bar
+
+    def summary(sse: float) -> dict:
+        kinds = {k: {"worst": {f"{k} settle s": None, f"{k} sse": sse}} for k in ("roll", "pitch", "airspeed")}
+        return {"ended": 0, **kinds, "all": {"worst": {"roll settle s": None, "roll sse": sse,
+                                                       "pitch settle s": None, "pitch sse": sse}}}
+
+    near, far, lost = (bar.score(bar.check(summary(x))) for x in (0.6, 3.0, 1e6))
+    assert near < far < lost and lost == bar.score(bar.check({"ended": 0}))  # capped: as bad as nothing flown
+    settled = summary(0.1)
+    settled["pitch"]["worst"]["pitch settle s"] = 1.2
+    assert bar.score(bar.check(settled)) < bar.score(bar.check(summary(0.1)))
+
+
 @pytest.mark.slow
 def test_a_tiny_training_run_writes_a_6dof_policy(tmp_path, capsys):
     out = tmp_path / "tiny.safetensors"

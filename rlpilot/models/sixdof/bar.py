@@ -6,9 +6,11 @@ settles roll in 4.36 s worst case, the PID pitch in 1.36 s and airspeed in 6.22 
 airspeed step settles (the all-at-once steps' airspeed, out of the seed's engine's reach at a
 climbing 30° turn for both baselines, is not held to it), and the worst settling is within
 the bar's times; the all-at-once steps' roll and pitch settle too. :func:`score` is the sum of
-the relative excesses (0 when met), an unsettled figure counting as 20 s, plus a small
-tie-breaker on the settling times; off the nominal plant (``perturbed``, ``gusty``) a case
-fails when it ends or a roll or pitch step does not settle.
+the relative excesses (0 when met), an unsettled figure counting as 20 s plus 0.1 s per
+settling band of its worst steady error (``sse``, capped at 100 bands: of two candidates
+that settle nothing, the closer one ranks first), plus a small tie-breaker on the settling
+times; off the nominal plant (``perturbed``, ``gusty``) a case fails when it ends or a roll or
+pitch step does not settle.
 """
 
 from __future__ import annotations
@@ -17,6 +19,8 @@ from dataclasses import dataclass
 from typing import Any
 
 UNSETTLED_S = 20.0
+#: the settling bands of the held figures' channels (figures.py: deg, deg, m/s)
+BANDS = {"roll": 1.0, "pitch": 0.5, "airspeed": 0.5}
 
 
 @dataclass(frozen=True)
@@ -37,10 +41,14 @@ def check(summary: dict[str, Any], bar: Bar = Bar()) -> dict[str, Any]:
     out: dict[str, Any] = {}
     ok = summary.get("ended", 0) == 0
     for kind, fig, field_ in HELD:
-        v = summary.get(kind, {}).get("worst", {}).get(fig, None) if kind in summary else None
+        worst = summary.get(kind, {}).get("worst", {}) if kind in summary else {}
+        v = worst.get(fig, None)
         lim = getattr(bar, field_)
         met = v is not None and v <= lim
-        out[f"{kind}: {fig}"] = {"value": v, "limit": lim, "ok": met}
+        channel = fig.split()[0]
+        sse = worst.get(f"{channel} sse")
+        out[f"{kind}: {fig}"] = {"value": v, "limit": lim, "ok": met,
+                                 "sse_bands": None if sse is None else float(sse) / BANDS[channel]}
         ok &= met
     out["ended"] = {"value": summary.get("ended", 0), "limit": 0, "ok": summary.get("ended", 0) == 0}
     out["ok"] = bool(ok)
@@ -52,7 +60,10 @@ def score(c: dict[str, Any]) -> float:
     for k, v in c.items():
         if not isinstance(v, dict) or k == "ended":
             continue
-        val = UNSETTLED_S if v["value"] is None else v["value"]
+        val = v["value"]
+        if val is None:
+            bands = v.get("sse_bands")
+            val = UNSETTLED_S + 0.1 * (100.0 if bands is None else min(float(bands), 100.0))
         total += max(0.0, val / v["limit"] - 1.0)
         tie += 0.001 * val / v["limit"]
     return total + tie + float(c["ended"]["value"])
