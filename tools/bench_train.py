@@ -1,7 +1,8 @@
 """Training throughput of every algorithm, and the default preset's time to the quality bar.
 
-    python tools/bench_train.py [--model pitch|longitudinal] [--steps N] [--to-bar
-        [--hyperparams FILE ...] [--seeds S ...] [--max-steps N]] [--throughput FILE ...] [--sbx] [--json]
+    python tools/bench_train.py [--model pitch|longitudinal|6dof] [--steps N] [--to-bar
+        [--hyperparams FILE ...] [--seeds S ...] [--max-steps N] [--max-minutes M]] [--throughput FILE ...]
+        [--sbx] [--json]
 
 For each algorithm it runs the ``default`` preset for ``--steps`` environment steps after
 learning has started and reports env-steps/s (the learner, not the environment, is the
@@ -20,9 +21,13 @@ SB3's own ``TD3.train`` beside rl/fused_update.py's (what ``rlpilot train`` runs
 training evaluation flown by the runner beside the batch (models/pitch/batch.py). ``--model longitudinal``
 does the same on ``rlpilot/Longitudinal-v0`` (its presets, rlpilot/models/longitudinal/training.py; the bar of
 issue 12; ``policies/ddpg_longitudinal.safetensors``); ``--model 6dof`` on ``rlpilot/Attitude-v0``
-(JSBSim, one aircraft per env: its presets, rlpilot/models/sixdof/training.py; ``--algos
-ddpg,td3,sac``, the ones it has). ``--sbx`` measures SBX (``sbx-rl``, stable-baselines3 in JAX, not a
-dependency: install it beside) on the same presets and env in the same run.
+(JSBSim, one aircraft per env: its presets, rlpilot/models/sixdof/training.py; ddpg, td3
+and sac on ``default``, ppo on ``coordinated``, the preset of the shipped policy); there
+``--to-bar`` trains the shipped policy's preset (PPO, ``coordinated``) and, beside it in the same
+run, the default DDPG (the torch path with the fused update), each until the 6-DOF policy bar is
+met or ``--max-minutes`` (default 60) of wall time have passed. ``--sbx`` measures SBX
+(``sbx-rl``, stable-baselines3 in JAX, not a dependency: install it beside) on the same presets
+and env in the same run.
 """
 
 from __future__ import annotations
@@ -41,10 +46,18 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 
 
+#: (preset, algo) of the shipped policy where it is not the default DDPG's, and so ``--to-bar``'s
+SHIPPED = {"6dof": ("coordinated", "ppo")}
+
+
 def _config(model: str, algo: str):
+    """The default preset's ``algo``, else the first preset that has it (6-DOF PPO: ``coordinated``)."""
+    from rlpilot import models
     from rlpilot.rl.train import get_train_config
 
-    return get_train_config("default", algo, model)
+    presets = models.get(model).learning.TRAIN_PRESETS
+    preset = "default" if ("default", algo) in presets else next(p for p, a in presets if a == algo)
+    return get_train_config(preset, algo, model)
 
 
 def _env(model: str, n_envs: int, task: str):
@@ -159,29 +172,47 @@ def env_steps_per_s(n_envs: int = 8, steps: int = 20000, model: str = "pitch") -
     return steps / (time.perf_counter() - t)
 
 
+class _OutOfTime(Exception):
+    pass
+
+
 def train_to_bar(model: str = "pitch", seed: int = 0, hyperparams: str | None = None,
-                 max_steps: int | None = None) -> dict:
-    """Train DDPG (the default preset, or ``hyperparams``' preset) until the bar is met or
-    the budget ends: {"minutes", "steps" (None: not met), "budget", "steps_per_s"}."""
+                 max_steps: int | None = None, algo: str = "ddpg", preset: str | None = None,
+                 max_minutes: float | None = None) -> dict:
+    """Train ``algo`` (the default preset, or ``preset``, or ``hyperparams``' preset) until the
+    bar is met or the budget ends (its steps, or ``max_minutes`` of wall time, checked at each
+    evaluation): {"minutes", "steps" (None: not met), "budget", "steps_per_s"}."""
     from rlpilot.rl.hyperparams import resolve_train_config
     from rlpilot.rl.train import train
 
-    cfg = resolve_train_config(model, None, "ddpg", hyperparams, seed=seed, timesteps=max_steps)
+    cfg = resolve_train_config(model, preset, algo, hyperparams, seed=seed, timesteps=max_steps)
+    t0, seen = time.perf_counter(), {"steps": 0}
+
+    def on_eval(steps: int, res: dict) -> None:
+        seen["steps"] = steps
+        if max_minutes is not None and time.perf_counter() - t0 > 60.0 * max_minutes and not res["bar"]["ok"]:
+            raise _OutOfTime
+
     with tempfile.TemporaryDirectory() as d:
-        rep = train(cfg, Path(d) / "p.safetensors", Path(d) / "run",
-                    progress_bar=False, stop_at_bar=True, model_kind=model)
+        try:
+            rep = train(cfg, Path(d) / "p.safetensors", Path(d) / "run", progress_bar=False, stop_at_bar=True,
+                        model_kind=model, on_eval=on_eval)
+        except _OutOfTime:
+            wall = time.perf_counter() - t0
+            return {"minutes": None, "steps": None, "budget": f"{max_minutes:g} min ({seen['steps']} steps)",
+                    "steps_per_s": round(seen["steps"] / wall, 1)}
     hit = rep.get("bar_met_at")
     return {"minutes": hit["wall_s"] / 60.0 if hit else None, "steps": hit["timesteps"] if hit else None,
-            "budget": cfg.timesteps, "steps_per_s": rep.get("steps_per_s")}
+            "budget": f"{rep['timesteps']} steps", "steps_per_s": rep.get("steps_per_s")}
 
 
 def minutes_to_bar(train_now: bool, model: str = "pitch", seed: int = 0,
-                   max_steps: int | None = None) -> tuple[float | None, str]:
+                   max_steps: int | None = None, max_minutes: float | None = None) -> tuple[float | None, str]:
     if train_now:
-        r = train_to_bar(model, seed, None, max_steps)
-        return r["minutes"], "trained now" + (f", at {r['steps']} steps" if r["steps"] else f", {r['budget']} steps")
+        r = train_to_bar(model, seed, None, max_steps, max_minutes=max_minutes)
+        return r["minutes"], "trained now" + (f", at {r['steps']} steps" if r["steps"] else f", {r['budget']}")
     if model == "6dof":
-        return None, "no 6-DOF policy is shipped"
+        return None, "the 6-DOF policy's figure: --to-bar"
     name = "ddpg_longitudinal.safetensors" if model == "longitudinal" else "ddpg.safetensors"
     p = ROOT / "policies" / name
     if not p.is_file():
@@ -206,6 +237,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--hyperparams", nargs="+", default=[], metavar="FILE",
                     help="with --to-bar: also train these presets (rl-zoo3 files) to the bar, beside the default")
     ap.add_argument("--max-steps", type=int, default=None, help="with --to-bar: cap every run at N steps")
+    ap.add_argument("--max-minutes", type=float, default=None,
+                    help="with --to-bar: end a run that has not met the bar after M minutes (6dof: default 60)")
     ap.add_argument("--throughput", nargs="+", default=[], metavar="FILE",
                     help="also measure the training env-steps/s of these presets' DDPG (rl-zoo3 files)")
     ap.add_argument("--sbx", action="store_true",
@@ -227,7 +260,12 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     ev = evaluation_s() if args.model == "pitch" else None
     raw = env_steps_per_s(model=args.model)
-    mins, src = minutes_to_bar(args.to_bar, args.model, args.seed, args.max_steps)
+    cap = args.max_minutes if args.max_minutes is not None else (60.0 if args.model in SHIPPED else None)
+    mins, src = minutes_to_bar(args.to_bar, args.model, args.seed, args.max_steps, cap)
+    shipped = None
+    if args.to_bar and args.model in SHIPPED:  # the shipped policy's preset, beside the default DDPG
+        preset, algo = SHIPPED[args.model]
+        shipped = (preset, algo, train_to_bar(args.model, args.seed, None, args.max_steps, algo, preset, cap))
     seeds = args.seeds if args.seeds else [args.seed]
     others = {(f, s): train_to_bar(args.model, s, f, args.max_steps) for f in args.hyperparams for s in seeds}
     what = {"pitch": "", "longitudinal": "longitudinal ", "6dof": "6dof "}[args.model]
@@ -235,7 +273,7 @@ def main(argv: list[str] | None = None) -> int:
 
     rows = [(f"{what}{'env alone (1 JSBSim aircraft, peer)' if args.model == '6dof' else 'batched env alone (8 envs, peer)'}",
              f"{raw:.0f}")]
-    rows += [(f"{what}train {a} (default preset)", f"{r:.0f}") for a, r in rates.items()]
+    rows += [(f"{what}train {a} ({_config(args.model, a).preset} preset)", f"{r:.0f}") for a, r in rates.items()]
     if sb3 is not None:
         rows.insert(2, (f"{what}train ddpg (default preset), SB3's own update (peer of the fused one)", f"{sb3:.0f}"))
     rows += [(f"{what}train ddpg ({f})", f"{r:.0f}") for f, r in thr.items()]
@@ -248,9 +286,15 @@ def main(argv: list[str] | None = None) -> int:
     bar_name = {"pitch": "quality bar", "longitudinal": "policy bar of issue 12", "6dof": "6-DOF policy bar"}[args.model]
     print(f"minutes to the {bar_name} ({what}default DDPG): "
           f"{'not met' if mins is None else f'{mins:.1f}'} ({src})")
+    if shipped is not None:
+        preset, algo, r = shipped
+        m = "not met" if r["minutes"] is None else f"{r['minutes']:.1f}"
+        at = f"at {r['steps']} steps" if r["steps"] else r["budget"]
+        print(f"minutes to the same bar ({what}{algo.upper()}, preset {preset}, the shipped policy's): {m} ({at}, "
+              f"{r['steps_per_s']} steps/s)")
     for (f, s), r in others.items():
         m = "not met" if r["minutes"] is None else f"{r['minutes']:.2f}"
-        at = f"at {r['steps']} steps" if r["steps"] else f"{r['budget']} steps"
+        at = f"at {r['steps']} steps" if r["steps"] else r["budget"]
         print(f"minutes to the same bar ({what}DDPG, {f}, seed {s}): {m} ({at}, {r['steps_per_s']} steps/s)")
     for f in args.hyperparams if len(seeds) > 1 else []:
         mins_f = [others[(f, s)]["minutes"] for s in seeds]
@@ -267,6 +311,8 @@ def main(argv: list[str] | None = None) -> int:
                           "sbx_steps_per_s": {a: round(r, 1) for a, r in sbx_rates.items()},
                           "minutes_to_bar": None if mins is None else round(mins, 2),
                           "minutes_to_bar_source": src,
+                          "shipped_preset_to_bar": None if shipped is None else
+                          {"preset": shipped[0], "algo": shipped[1], **shipped[2]},
                           "presets_to_bar": [dict(file=f, seed=s, **{k: (round(v, 2) if isinstance(v, float) else v)
                                                                       for k, v in r.items()})
                                              for (f, s), r in others.items()]}))
