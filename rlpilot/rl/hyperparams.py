@@ -63,7 +63,7 @@ KEYS: dict[str, tuple[str, tuple[str, ...]]] = {
     "caps_lambda_s": ("caps_lambda_s", OFF), "caps_sigma_s": ("caps_sigma_s", OFF),
     "ema_steps": ("ema_steps", NOISY), "eval_every": ("eval_every", ALL), "policy_delay": ("policy_delay", NOISY),
     "eval_workers": ("eval_workers", ALL),
-    "torch_threads": ("torch_threads", ALL),
+    "torch_threads": ("torch_threads", ALL), "log_std_init": ("log_std_init", ON),
 }
 RL_ZOO_NAMES = {"timesteps": "n_timesteps", "action_noise": "noise_std", "actor_net": "policy_kwargs",
                 "critic_net": "policy_kwargs"}
@@ -72,6 +72,8 @@ INT_MIN = {"timesteps": 1, "n_envs": 1, "eval_every": 1, "batch_size": 1, "buffe
            "train_freq": 1, "torch_threads": 1, "gradient_steps": -1}
 #: upper bounds of the integer fields
 INT_MAX = {"eval_workers": 1}
+#: the float fields that may be negative: their ranges
+SIGNED = {"log_std_init": (-5.0, 2.0)}
 
 
 def relevant_fields(algo: str) -> tuple[str, ...]:
@@ -160,6 +162,11 @@ def _value(field: str, v: Any, typ: str, where: str) -> Any:
                 v = float(v)
             except ValueError:
                 pass
+        if field in SIGNED:
+            lo, hi = SIGNED[field]
+            if type(v) not in (int, float) or not lo <= v <= hi:
+                raise ValueError(f"{where}: expected a number in [{lo:g}, {hi:g}], got {_show(v)}")
+            return float(v)
         if type(v) not in (int, float) or not (v >= 0.0 and v != float("inf")):
             raise ValueError(f"{where}: expected a number >= 0, got {_show(v)}")
         v = float(v)

@@ -50,7 +50,7 @@ def make_model(cfg: TrainConfig, env: Any, verbose: int = 0) -> Any:
                 model.policy_delay = cfg.policy_delay
         model.configure_caps(cfg.caps_lambda_t, cfg.caps_lambda_s, cfg.caps_sigma_s)
         return model
-    pk = dict(net_arch=dict(pi=list(cfg.actor_net), vf=list(cfg.critic_net)))
+    pk = dict(net_arch=dict(pi=list(cfg.actor_net), vf=list(cfg.critic_net)), log_std_init=cfg.log_std_init)
     if cfg.algo == "ppo":
         return PPO("MlpPolicy", env, n_steps=cfg.n_steps, batch_size=cfg.batch_size,
                    ent_coef=cfg.ent_coef, policy_kwargs=pk, **common)

@@ -71,6 +71,9 @@ class TrainConfig:
     """rollout length per environment (PPO/A2C)"""
     ent_coef: float = 0.0
     """entropy coefficient (PPO/A2C)"""
+    log_std_init: float = 0.0
+    """PPO/A2C: the Gaussian policy's initial log standard deviation (SB3's ``log_std_init``;
+    0: std 1, the full command range)"""
     eval_every: int = 5_000
     """environment steps between step-response evaluations (best checkpoint kept)"""
     policy_delay: int = 0

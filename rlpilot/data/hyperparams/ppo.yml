@@ -19,6 +19,7 @@ rlpilot/Pitch-v0:
   eval_every: 5000
   eval_workers: 0
   torch_threads: 1
+  log_std_init: 0.0
 
 # elevator and throttle (rlpilot train --model longitudinal)
 rlpilot/Longitudinal-v0:
@@ -40,3 +41,4 @@ rlpilot/Longitudinal-v0:
   eval_every: 20000
   eval_workers: 0
   torch_threads: 1
+  log_std_init: 0.0

@@ -38,7 +38,8 @@ second observation of a flight on.
 
 ## Rewards
 ``default``: −|e_φ|/30° − |e_θ|/10° − |e_V|/5 m/s (the ``phi``, ``theta``, ``v`` blocks, each
-weight 1/3), −0.2 |β|/5° and −0.05 Σ|Δa|. ``banded``: the same plus 0.3 × the share of the three
+weight 1/3), −0.2 |β|/5° and −0.05 Σ|Δa|. (With ``rudder="coordinator"`` the fourth action, not flown, is left out of Σ|Δa|.)
+``banded``: the same plus 0.3 × the share of the three
 errors inside the evaluation's settling bands (1°, 0.5°, 0.5 m/s; the ``band`` block, the seed's
 bonus near the goal per channel). An early end subtracts ``terminal_penalty`` (200 in the training preset ``default``).
 
@@ -290,15 +291,17 @@ def advance(env: Any, acts: tuple) -> tuple[float, bool]:
     """One step of (aileron, elevator, throttle, rudder) actions: (reward, terminated)."""
     a, e, t, r = acts
     ob = env.observer
+    prev = env.action_prev
     if ob.coordinator is not None:  # the rudder is the turn coordinator's, on what a flight computer has
         s = env.s
         r = ob.coordinator.command(s, kinematic_alpha_beta(s["ug"], s["vg"], s["wg"])[1])
+        acts, prev = (a, e, t, 0.0), (prev[0], prev[1], prev[2], 0.0)  # the action not flown costs nothing
     env.plant.plant.step(a, e, 0.5 * (t + 1.0), r)
     ob.prev = [a, e, t, r]
     _read(env)
     s = env.s
     x = RewardInputs(env.goal - s["theta"], wrap(env.phi_goal - s["phi"]), env.v_goal - s["airspeed_m_s"], s["beta"],
-                     acts, env.action_prev)
+                     acts, prev)
     reward = float(total(env.reward_plan, x))
     return reward, outside(s, env.h0, env.roll_limit, env.env_limit, env.alpha_limit, env.v_range)
 

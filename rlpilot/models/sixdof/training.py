@@ -54,7 +54,7 @@ TRAIN_PRESETS: dict[tuple[str, str], TrainConfig] = {
                                         env_kwargs={"reward": "banded", "rudder": "coordinator"},
                                         gamma=0.99, learning_rate=3e-4, actor_net=(64, 64), critic_net=(64, 64),
                                         n_envs=8, n_steps=256, batch_size=256, timesteps=10_000_000,
-                                        eval_every=100_000),
+                                        eval_every=100_000, log_std_init=-1.2),
 }
 
 
