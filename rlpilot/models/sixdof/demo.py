@@ -34,7 +34,7 @@ DEMO_HOLD_S = 10.0
 DEMO_BAR = Bar()
 DEMO_PNG = "demo_6dof.png"  # the demo's figure (each model its own file); the recording: demo_6dof.rrd
 DEMO_RRD = "demo_6dof.rrd"
-DEMO_POLICY = "td3_6dof.safetensors"  # the flight layer's SHIPPED_POLICY
+DEMO_POLICY = "ppo_6dof.safetensors"  # the flight layer's SHIPPED_POLICY
 DEMO_FALLBACK = ("note: no 6-DOF policy is shipped yet ({path}): flying the 6-DOF LQR in FBWA instead",
                  "lqr (6dof, FBWA; no shipped policy yet)")
 DEMO_ATTITUDE = True  # the steps are roll:pitch pairs flown with set-attitude (rlpilot/demo/attitude.py)

@@ -16,7 +16,7 @@ The names the flight engines read are listed in :mod:`rlpilot.autopilot.vehicle`
   ``--controller pid``) with RC 1/2 as angle demands and RC 3 the throttle (without RC 3: the
   controller's throttle holds the airspeed target), MANUAL RC 1-4 to the surfaces behind the
   envelope protection;
-- the shipped policy ``td3_6dof.safetensors`` where the installation has it (:func:`default_policy`).
+- the shipped policy ``ppo_6dof.safetensors`` where the installation has it (:func:`default_policy`).
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ AIR_DATA = True
 ATTITUDE_3D = True  # Rerun's 3-D view: the body, its path and the target ghost (rlpilot.viz.attitude3d; viz_shape)
 JSBSIM_AIRCRAFT = True
 TURBULENCE = True
-SHIPPED_POLICY = "td3_6dof.safetensors"
+SHIPPED_POLICY = "ppo_6dof.safetensors"
 CLASSICAL = ("lqr", "pid")
 ROLL_LIMIT_DEG = 45.0
 ROLL_GOAL_RANGE_DEG = 60.0
@@ -125,7 +125,7 @@ def limits(name: str, params, current, aircraft, cfg: AircraftConfig):
 
 
 def default_policy() -> Path:
-    """The shipped 6-DOF policy (package data ``td3_6dof.safetensors``); CliError where absent."""
+    """The shipped 6-DOF policy (package data ``ppo_6dof.safetensors``); CliError where absent."""
     from rlpilot.autopilot.policy_file import shipped_policies, shipped_policy
 
     if SHIPPED_POLICY not in shipped_policies():
