@@ -72,23 +72,26 @@ class SimPort:
         one ``frames`` fly (``frames.aircraft``); the event to tell, on a change."""
         if value == self.sim_aircraft or getattr(frames, "aircraft", None) is None:
             return None
-        self.sim_aircraft, ours = value, frames.aircraft
-        if value != frames.aircraft_id:
-            self.aircraft_refused = True
-            theirs = frames.aircraft_named(value)
-            self._error("the simulator flies the aircraft %s, this autopilot %s: its frames are refused (start both "
-                        "with the same --aircraft)", theirs, ours)
-            return Event("aircraft_mismatch", f"sim flies {theirs}, autopilot {ours}: frames refused", "critical")
-        if self.aircraft_refused:
-            self.aircraft_refused = False
-            return Event("aircraft_mismatch", f"sim flies {ours}: frames accepted", "notice")
-        return None
+        self.sim_aircraft = value
+        same = value == frames.aircraft_id
+        return self._judge("aircraft_refused", same, "aircraft_mismatch", "" if same else frames.aircraft_named(value),
+                           frames.aircraft, "the simulator flies the aircraft %s, this autopilot %s: its frames are "
+                                            "refused (start both with the same --aircraft)")
 
-    def _error(self, fmt: str, *args) -> None:
-        now = time.monotonic()
-        if now - self._logged >= MODEL_LOG_EVERY_S:  # announcements flipping cost one line per 5 s
-            self._logged = now
-            log.error(fmt, *args)
+    def _judge(self, flag: str, same: bool, kind: str, theirs: str, ours: str, line: str) -> Event | None:
+        """Refuse the simulator's frames (``flag``) while its announcement is not ours, in one
+        error line (``line`` of theirs and ours); the event to tell, on a change."""
+        if not same:
+            setattr(self, flag, True)
+            now = time.monotonic()
+            if now - self._logged >= MODEL_LOG_EVERY_S:  # announcements flipping cost one line per 5 s
+                self._logged = now
+                log.error(line, theirs, ours)
+            return Event(kind, f"sim flies {theirs}, autopilot {ours}: frames refused", "critical")
+        if getattr(self, flag):
+            setattr(self, flag, False)
+            return Event(kind, f"sim flies {ours}: frames accepted", "notice")
+        return None
 
     def admits(self, addr, now: float) -> bool:
         """May a datagram from ``addr`` be decoded at all?"""
@@ -113,15 +116,8 @@ class SimPort:
         if value == self.sim_model:
             return None
         self.sim_model = value
-        ours = model.name
         known = models.by_id(value)
         theirs = f"unknown ({value})" if known is None else known.name
-        if value != model.model_id:
-            self.model_refused = True
-            self._error("the simulator flies the %s model, this autopilot the %s model: its frames are refused "
-                        "(start both with the same --model)", theirs, ours)
-            return Event("model_mismatch", f"sim flies {theirs}, autopilot {ours}: frames refused", "critical")
-        if self.model_refused:
-            self.model_refused = False
-            return Event("model_mismatch", f"sim flies {ours}: frames accepted", "notice")
-        return None
+        return self._judge("model_refused", value == model.model_id, "model_mismatch", theirs, model.name,
+                           "the simulator flies the %s model, this autopilot the %s model: its frames are refused "
+                           "(start both with the same --model)")
