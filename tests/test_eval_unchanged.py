@@ -3,7 +3,9 @@ every model prints what tools/golden_eval.py recorded (tests/data/eval_golden.js
 
 Strings, keys, counts and lists must be equal; numbers equal to 1e-9 relative, so that a
 machine whose libm rounds a last bit another way still passes, and a change of behaviour
-(a figure that moves by more than rounding) fails naming the key."""
+(a figure that moves by more than rounding) fails naming the key. The runs pin the numeric
+kernels (``golden_eval.PINNED``: OpenBLAS's Haswell kernels, numpy without its AVX-512 loops),
+so that an AVX2 machine and an AVX-512 one print the same figures."""
 
 from __future__ import annotations
 
