@@ -34,7 +34,8 @@ from pathlib import Path
 
 from rlpilot import models, viz
 from rlpilot.demo import attitude
-from rlpilot.demo.flight import Flight, fly_schedule, free_udp_port, merge_traces, rlpilot_cmd, stop_process, tail
+from rlpilot.demo.flight import (Flight, fly_schedule, free_udp_port, merge_traces, parse_speeds, rlpilot_cmd,
+                                  stop_process, tail)
 from rlpilot.demo.report import figure_rows, format_table, plot, step_table
 from rlpilot.errors import CliError
 
@@ -169,13 +170,7 @@ def _pitch_steps(args: argparse.Namespace, ev) -> tuple[list[float], list[float]
     speeds = None
     if ev.DEMO_SPEEDS:
         text = args.speeds or (ev.DEMO_SPEEDS if args.steps == ev.DEMO_STEPS else ",".join(["50"] * len(steps)))
-        try:
-            speeds = [float(s) for s in text.split(",") if s.strip()]
-        except ValueError:
-            speeds = []
-        if len(speeds) != len(steps) or not all(math.isfinite(v) and v > 0 for v in speeds):
-            raise CliError(f"expected --speeds as {len(steps)} comma-separated airspeeds > 0 m/s (one per "
-                           f"step), got {text!r}")
+        speeds = parse_speeds(text, len(steps))
     elif args.speeds:
         with_speeds = [m.name for m in models.all_models("flight") if m.evaluation.DEMO_SPEEDS]
         raise CliError(f"expected --speeds with --model {' or '.join(with_speeds)} only, got {args.speeds!r}")

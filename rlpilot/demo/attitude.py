@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from rlpilot.demo.flight import Pacer
+from rlpilot.demo.flight import Pacer, parse_speeds
 from rlpilot.errors import CliError
 
 
@@ -40,13 +40,7 @@ def parse_plan(steps_text: str, speeds_text: str | None, ev: Any) -> list[Target
     if speeds_text is None:
         first = ev.DEMO_SPEEDS.split(",")[0]
         speeds_text = ev.DEMO_SPEEDS if steps_text == ev.DEMO_STEPS else ",".join([first] * len(pairs))
-    try:
-        speeds = [float(s) for s in speeds_text.split(",") if s.strip()]
-    except ValueError:
-        speeds = []
-    if len(speeds) != len(pairs) or not all(math.isfinite(v) and v > 0 for v in speeds):
-        raise CliError(f"expected --speeds as {len(pairs)} comma-separated airspeeds > 0 m/s (one per step), "
-                       f"got {speeds_text!r}")
+    speeds = parse_speeds(speeds_text, len(pairs))
     out = []
     for pair, v in zip(pairs, speeds):
         roll, _, pitch = pair.partition(":")

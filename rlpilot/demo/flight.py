@@ -3,6 +3,7 @@ pitch targets, and the flown traces joined frame by frame."""
 
 from __future__ import annotations
 
+import math
 import signal
 import socket
 import subprocess
@@ -14,6 +15,17 @@ from pathlib import Path
 import numpy as np
 
 from rlpilot.errors import CliError
+
+
+def parse_speeds(text: str, n: int) -> list[float]:
+    """``--speeds M_S,...``: ``n`` airspeeds > 0 m/s, one per step (CliError, one line)."""
+    try:
+        speeds = [float(s) for s in text.split(",") if s.strip()]
+    except ValueError:
+        speeds = []
+    if len(speeds) != n or not all(math.isfinite(v) and v > 0 for v in speeds):
+        raise CliError(f"expected --speeds as {n} comma-separated airspeeds > 0 m/s (one per step), got {text!r}")
+    return speeds
 
 
 def free_udp_port(host: str = "127.0.0.1") -> int:
