@@ -168,8 +168,9 @@ def test_export_refuses_what_it_cannot_export(tmp_path):
     assert not (tmp_path / "x.onnx").exists()
 
 
-@pytest.mark.parametrize("model,policy,goal", [("pitch", "ddpg.safetensors", 3.0),
-                                               ("longitudinal", "ddpg_longitudinal.safetensors", 2.0)])
+@pytest.mark.parametrize("model,policy,goal", [  # the longitudinal flight (24 s) in the slow tier
+    ("pitch", "ddpg.safetensors", 3.0),
+    pytest.param("longitudinal", "ddpg_longitudinal.safetensors", 2.0, marks=pytest.mark.slow)])
 def test_autopilot_flies_the_onnx_actor_in_a_lockstep_sitl_flight(exported, procs, tmp_path, model, policy, goal):
     """The exported file is complete: the autopilot flies it in lockstep (the simulator waits
     for each reply, so the flight is the same on a busy machine) and holds the goal set

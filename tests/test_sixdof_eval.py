@@ -26,6 +26,7 @@ def _eval_json(capsys, *argv):
     return json.loads(capsys.readouterr().out.strip().splitlines()[-1])
 
 
+@pytest.mark.slow  # 17 s of JSBSim: every scenario, both baselines
 def test_eval_all_flies_both_baselines_through_every_scenario(capsys):
     doc = _eval_json(capsys, "--compare", "pid", "lqr", "--scenario", "all")
     assert doc["model"] == "6dof" and doc["aircraft"] == "seed" and doc["controllers"] == ["pid", "lqr"]

@@ -303,6 +303,7 @@ def _check_child_traces(d: dict) -> None:
     np.testing.assert_allclose(d[viz.AP_THETA_GOAL][0], t, atol=1e-9)  # same timeline
 
 
+@pytest.mark.slow  # 21 s: two processes and a saving server
 def test_two_processes_stream_into_one_saving_server(tmp_path):
     """Both processes --rerun-connect to `rerun --serve-grpc --save` (a proxy, no window)."""
     from rlpilot.viz.reader import recordings_in, rerun_cli
