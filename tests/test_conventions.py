@@ -216,6 +216,33 @@ def test_the_files_preset_may_offer_an_algorithm_the_default_preset_has_not(tmp_
         resolve_train_config("6dof", "default", "ppo", None)
 
 
+def test_gsde_from_a_file_reaches_ppo_and_its_deterministic_actor_is_the_exported_one(tmp_path):
+    import numpy as np
+
+    from rlpilot.rl.export import actor_layers
+    from rlpilot.rl.train import make_model
+    from rlpilot.rl.vec_env import AircraftVecEnv
+
+    p = tmp_path / "f.yml"
+    p.write_text("rlpilot/Pitch-v0:\n  algo: ppo\n  use_sde: true\n  sde_sample_freq: 4\n  n_envs: 2\n")
+    cfg = resolve_train_config("pitch", None, "ppo", p)
+    assert (cfg.use_sde, cfg.sde_sample_freq) == (True, 4)
+    model = make_model(cfg, AircraftVecEnv("pitch", 2, cfg.task, seed=0))
+    assert model.use_sde and model.sde_sample_freq == 4
+    w, acts, out = actor_layers(model)
+    obs = np.random.default_rng(0).normal(size=(5, w[0][0].shape[1])).astype(np.float32)
+    x = obs
+    for (wt, b), a in zip(w, acts):
+        x = x @ wt.T + b
+        x = np.tanh(x) if a == "tanh" else x
+    want, _ = model.predict(obs, deterministic=True)  # SB3's deterministic action: the mean, clipped
+    assert out == "clip" and np.allclose(np.clip(x, -1, 1), want, atol=1e-5)
+    for bad in ("maybe", 1):  # (YAML 1.1 reads yes as true)
+        p.write_text(f"rlpilot/Pitch-v0:\n  algo: ppo\n  use_sde: {bad}\n")
+        with pytest.raises(ValueError, match="use_sde: expected true or false"):
+            resolve_train_config("pitch", None, "ppo", p)
+
+
 def test_rlpilot_train_with_a_file_env_kwargs_and_flags(tmp_path):
     hp = tmp_path / "small.yml"
     dump_hyperparams(tiny("ddpg", timesteps=99_999, seed=3, actor_net=(8,), critic_net=(16,),

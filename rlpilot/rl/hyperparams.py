@@ -63,13 +63,14 @@ KEYS: dict[str, tuple[str, tuple[str, ...]]] = {
     "caps_lambda_s": ("caps_lambda_s", OFF), "caps_sigma_s": ("caps_sigma_s", OFF),
     "ema_steps": ("ema_steps", NOISY), "eval_every": ("eval_every", ALL), "policy_delay": ("policy_delay", NOISY),
     "eval_workers": ("eval_workers", ALL),
-    "torch_threads": ("torch_threads", ALL), "log_std_init": ("log_std_init", ON),
+    "torch_threads": ("torch_threads", ALL), "log_std_init": ("log_std_init", ON), "use_sde": ("use_sde", ON),
+    "sde_sample_freq": ("sde_sample_freq", ON),
 }
 RL_ZOO_NAMES = {"timesteps": "n_timesteps", "action_noise": "noise_std", "actor_net": "policy_kwargs",
                 "critic_net": "policy_kwargs"}
 #: lower bounds of the integer fields
 INT_MIN = {"timesteps": 1, "n_envs": 1, "eval_every": 1, "batch_size": 1, "buffer_size": 1, "n_steps": 1,
-           "train_freq": 1, "torch_threads": 1, "gradient_steps": -1}
+           "train_freq": 1, "torch_threads": 1, "gradient_steps": -1, "sde_sample_freq": -1}
 #: upper bounds of the integer fields
 INT_MAX = {"eval_workers": 1}
 #: the float fields that may be negative: their ranges
@@ -173,6 +174,10 @@ def _value(field: str, v: Any, typ: str, where: str) -> Any:
         if field in ("gamma", "tau", "lr_final_fraction") and not 0.0 < v <= 1.0 and \
                 not (field == "lr_final_fraction" and v == 0.0):
             raise ValueError(f"{where}: expected a number in (0, 1], got {v!r}")
+        return v
+    if typ == "bool":
+        if type(v) is not bool:
+            raise ValueError(f"{where}: expected true or false, got {_show(v)}")
         return v
     if typ == "str":
         if not isinstance(v, str) or not v:

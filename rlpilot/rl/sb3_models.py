@@ -51,10 +51,11 @@ def make_model(cfg: TrainConfig, env: Any, verbose: int = 0) -> Any:
         model.configure_caps(cfg.caps_lambda_t, cfg.caps_lambda_s, cfg.caps_sigma_s)
         return model
     pk = dict(net_arch=dict(pi=list(cfg.actor_net), vf=list(cfg.critic_net)), log_std_init=cfg.log_std_init)
+    sde = dict(use_sde=cfg.use_sde, sde_sample_freq=cfg.sde_sample_freq)
     if cfg.algo == "ppo":
         return PPO("MlpPolicy", env, n_steps=cfg.n_steps, batch_size=cfg.batch_size,
-                   ent_coef=cfg.ent_coef, policy_kwargs=pk, **common)
-    return A2C("MlpPolicy", env, n_steps=cfg.n_steps, ent_coef=cfg.ent_coef, policy_kwargs=pk, **common)
+                   ent_coef=cfg.ent_coef, policy_kwargs=pk, **sde, **common)
+    return A2C("MlpPolicy", env, n_steps=cfg.n_steps, ent_coef=cfg.ent_coef, policy_kwargs=pk, **sde, **common)
 
 
 def load_model(cfg: TrainConfig, path: Path, env: Any) -> Any:

@@ -74,6 +74,12 @@ class TrainConfig:
     log_std_init: float = 0.0
     """PPO/A2C: the Gaussian policy's initial log standard deviation (SB3's ``log_std_init``;
     0: std 1, the full command range)"""
+    use_sde: bool = False
+    """PPO/A2C: generalised state-dependent exploration (gSDE, SB3's ``use_sde``): the noise is a
+    function of the state, drawn anew every ``sde_sample_freq`` steps, so that it is smooth in
+    time (a slow channel, e.g. a slew-limited throttle, sees it) instead of new at every step"""
+    sde_sample_freq: int = -1
+    """PPO/A2C with gSDE: steps between new noise matrices (-1: once per rollout)"""
     eval_every: int = 5_000
     """environment steps between step-response evaluations (best checkpoint kept)"""
     policy_delay: int = 0

@@ -19,6 +19,8 @@ rlpilot/Pitch-v0:
   eval_workers: 0
   torch_threads: 1
   log_std_init: 0.0
+  use_sde: false
+  sde_sample_freq: -1
 
 # elevator and throttle (rlpilot train --model longitudinal)
 rlpilot/Longitudinal-v0:
@@ -40,3 +42,5 @@ rlpilot/Longitudinal-v0:
   eval_workers: 0
   torch_threads: 1
   log_std_init: 0.0
+  use_sde: false
+  sde_sample_freq: -1
