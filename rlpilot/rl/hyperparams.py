@@ -62,9 +62,8 @@ KEYS: dict[str, tuple[str, tuple[str, ...]]] = {
     "action_noise_final": ("action_noise_final", NOISY), "caps_lambda_t": ("caps_lambda_t", OFF),
     "caps_lambda_s": ("caps_lambda_s", OFF), "caps_sigma_s": ("caps_sigma_s", OFF),
     "ema_steps": ("ema_steps", NOISY), "eval_every": ("eval_every", ALL), "policy_delay": ("policy_delay", NOISY),
-    "eval_workers": ("eval_workers", ALL),
-    "torch_threads": ("torch_threads", ALL), "log_std_init": ("log_std_init", ON), "use_sde": ("use_sde", ON),
-    "sde_sample_freq": ("sde_sample_freq", ON),
+    "eval_workers": ("eval_workers", ALL), "torch_threads": ("torch_threads", ALL),
+    "log_std_init": ("log_std_init", ON), "use_sde": ("use_sde", ON), "sde_sample_freq": ("sde_sample_freq", ON),
 }
 RL_ZOO_NAMES = {"timesteps": "n_timesteps", "action_noise": "noise_std", "actor_net": "policy_kwargs",
                 "critic_net": "policy_kwargs"}
